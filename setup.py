@@ -1,0 +1,41 @@
+"""ament_python package tmd_torque (layout of ros2/demos demo_nodes_py)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "tmd_torque"
+
+# Only tmd_torque and its subpackages: colcon puts build/, install/ and log/ inside this root
+# package, and a bare find_packages() would pick up whatever lies there.
+PYTHON_PACKAGES = find_packages(include=["tmd_torque", "tmd_torque.*"])
+
+# Console scripts: every node, plus the `tmd-torque` command line and the bring-up command.
+NODES = {
+    "impedance_setpoint": "tmd_torque.ros.impedance_node:main",
+}
+TOOLS = {
+    "tmd-torque": "tmd_torque.cli:main",
+    "bringup": "tmd_torque.ros.bringup:main",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=PYTHON_PACKAGES,
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="tmd_torque maintainers",
+    maintainer_email="maintainers@tmd-torque.dev",
+    description="Real-time grasp torque control for a DLR-Hand-II-class hand (ROS 2 Jazzy).",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [f"{name} = {target}" for name, target in {**NODES, **TOOLS}.items()],
+    },
+)

@@ -1,0 +1,244 @@
+"""impedance_setpoint: torques -> joint position set-points (paper Eq. 8) + the gravity ramp (V-D).
+
+Subscribes
+    ``torques`` (tmd_torque_msgs/JointTorques, reliable, depth 1): the torques to apply.
+    ``joint_states`` (sensor_msgs/JointState, sensor-data QoS): measured joint positions q_m.
+    ``object_lifted`` (std_msgs/Bool): explicit lift signal for the ramp.
+    ``lift_pose`` (geometry_msgs/PoseStamped): measured pose of the lifted body (object or hand);
+        its rise in z since the ramp started is the measured lift.
+Publishes
+    ``hand_position_controller/commands`` (std_msgs/Float64MultiArray, reliable, depth 1):
+        q_d = clamp(tau) / k_p + q_m, one value per joint in ``joint_names`` order, as a ros2_control
+        forward position controller takes it.
+    ``gravity_ramp`` (tmd_torque_msgs/GravityRamp): estimate and state of the ramp, for the torque
+        predictor and the arm's lifting force.
+Services
+    ``~/start_ramp``, ``~/reset_ramp`` (std_srvs/Trigger).
+
+A set-point is computed for every accepted torque message, with the latest accepted joint state.
+Nothing is published from a torque message that is stale, unstamped, non-finite, of the wrong
+length, or names unknown/missing joints, nor when the latest joint state is older than
+``max_joint_state_age_s``; each rejection is logged (throttled) and counted.
+"""
+
+from __future__ import annotations
+
+import collections
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from tmd_torque.control.gravity_ramp import GravityRamp, RampConfig, RampState
+from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD, setpoint_q_d
+from tmd_torque.hand import description as hand
+from tmd_torque.ros import conversions as conv
+from tmd_torque_msgs.msg import GravityRamp as GravityRampMsg
+from tmd_torque_msgs.msg import JointTorques
+
+COMMANDS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def effective_torque_limits(joint_names, tau_min_param, tau_max_param):
+    """Parameter limits intersected with the hand's own limits for joints the hand description
+    knows: parameters can tighten the limits, never widen them."""
+    lo = np.asarray(tau_min_param, dtype=float).copy()
+    hi = np.asarray(tau_max_param, dtype=float).copy()
+    n = len(joint_names)
+    if lo.shape != (n,) or hi.shape != (n,):
+        raise ValueError(f"tau_min_nm and tau_max_nm need {n} values each")
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) or np.any(lo > hi):
+        raise ValueError("torque limits must be finite with tau_min_nm <= tau_max_nm")
+    for i, name in enumerate(joint_names):
+        if name in hand.ACTUATED_JOINT_NAMES:
+            j = hand.ACTUATED_JOINT_NAMES.index(name)
+            lo[i] = max(lo[i], hand.TAU_MIN_NM[j])
+            hi[i] = min(hi[i], hand.TAU_MAX_NM[j])
+    if np.any(lo > hi):
+        raise ValueError("torque limit parameters do not overlap the hand's own limits")
+    return lo, hi
+
+
+class ImpedanceSetpointNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("impedance_setpoint", **kwargs)
+        n = len(hand.ACTUATED_JOINT_NAMES)
+        ro = ParameterDescriptor(read_only=True)
+        positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
+        self.declare_parameter("joint_names", list(hand.ACTUATED_JOINT_NAMES), ParameterDescriptor(
+            description="actuated joints, in the order of the position controller", read_only=True))
+        self.declare_parameter("k_p_nm_per_rad", [DEFAULT_K_P_NM_PER_RAD] * n, ParameterDescriptor(
+            description="joint stiffness k_p of the impedance controller (N m/rad), per joint; "
+                        "default 5.0, the authors' simulation of this hand used 3.69-5",
+            read_only=True))
+        self.declare_parameter("tau_min_nm", hand.TAU_MIN_NM.tolist(), ParameterDescriptor(
+            description="lower torque limits (N m); can only tighten the hand's limits",
+            read_only=True))
+        self.declare_parameter("tau_max_nm", hand.TAU_MAX_NM.tolist(), ParameterDescriptor(
+            description="upper torque limits (N m); can only tighten the hand's limits",
+            read_only=True))
+        self.declare_parameter("max_torque_age_s", 0.25, ParameterDescriptor(
+            description="torque messages older than this are rejected (s)",
+            floating_point_range=[positive], read_only=True))
+        self.declare_parameter("max_joint_state_age_s", 0.1, ParameterDescriptor(
+            description="no set-point while the latest joint state is older than this (s)",
+            floating_point_range=[positive], read_only=True))
+        defaults = RampConfig()
+        for name, value, desc in (
+            ("ramp.f_g_start_n", defaults.f_g_start_n, "first gravity estimate (N)"),
+            ("ramp.f_g_max_n", defaults.f_g_max_n, "the estimate never exceeds this (N)"),
+            ("ramp.rate_n_per_s", defaults.rate_n_per_s, "ramp rate (N/s)"),
+            ("ramp.lift_height_threshold_m", defaults.lift_height_threshold_m,
+             "measured rise that counts as lifted (m)"),
+            ("ramp.publish_rate_hz", 50.0, "rate of the ramp update and gravity_ramp topic (Hz)"),
+        ):
+            self.declare_parameter(name, value, ParameterDescriptor(
+                description=desc, floating_point_range=[positive], read_only=True))
+        self.declare_parameter("ramp.auto_start", False, ParameterDescriptor(
+            description="start the ramp when the node starts (else call ~/start_ramp)",
+            read_only=True))
+
+        gp = self.get_parameter
+        self.joint_names = list(gp("joint_names").value)
+        self.k_p = np.asarray(gp("k_p_nm_per_rad").value, dtype=float)
+        if self.k_p.shape != (len(self.joint_names),) or np.any(~np.isfinite(self.k_p)) \
+                or np.any(self.k_p <= 0):
+            raise ValueError("k_p_nm_per_rad needs one finite value > 0 per joint")
+        self.tau_min, self.tau_max = effective_torque_limits(
+            self.joint_names, gp("tau_min_nm").value, gp("tau_max_nm").value)
+        self.max_torque_age_s = float(gp("max_torque_age_s").value)
+        self.max_joint_state_age_s = float(gp("max_joint_state_age_s").value)
+        self.ramp = GravityRamp(RampConfig(
+            f_g_start_n=float(gp("ramp.f_g_start_n").value),
+            f_g_max_n=float(gp("ramp.f_g_max_n").value),
+            rate_n_per_s=float(gp("ramp.rate_n_per_s").value),
+            lift_height_threshold_m=float(gp("ramp.lift_height_threshold_m").value)))
+
+        self.q_m: np.ndarray | None = None
+        self.q_m_stamp_s: float | None = None
+        self.lift_z0_m: float | None = None
+        self.lift_height_m: float | None = None
+        self.lifted_signal = False
+        self.last_q_d: np.ndarray | None = None
+        self.rejections: collections.Counter[str] = collections.Counter()
+
+        self.cmd_pub = self.create_publisher(
+            Float64MultiArray, "hand_position_controller/commands", COMMANDS_QOS)
+        self.ramp_pub = self.create_publisher(GravityRampMsg, "gravity_ramp", COMMANDS_QOS)
+        self.create_subscription(JointTorques, "torques", self._on_torques, COMMANDS_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_joint_state,
+                                 qos_profile_sensor_data)
+        self.create_subscription(Bool, "object_lifted", self._on_lifted, COMMANDS_QOS)
+        self.create_subscription(PoseStamped, "lift_pose", self._on_lift_pose,
+                                 qos_profile_sensor_data)
+        self.create_service(Trigger, "~/start_ramp", self._on_start_ramp)
+        self.create_service(Trigger, "~/reset_ramp", self._on_reset_ramp)
+        self.create_timer(1.0 / float(gp("ramp.publish_rate_hz").value), self._on_ramp_timer)
+        if gp("ramp.auto_start").value:
+            self.ramp.start(self._now_s())
+        self.get_logger().info(
+            f"impedance_setpoint up: {len(self.joint_names)} joints, k_p {self.k_p.tolist()} "
+            f"N m/rad, tau in [{self.tau_min.min():.2f}, {self.tau_max.max():.2f}] N m")
+
+    # -- helpers --------------------------------------------------------------------------
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _reject(self, reason: str, detail: str) -> None:
+        self.rejections[reason] += 1
+        self.get_logger().warning(f"{detail}; no set-point published", throttle_duration_sec=1.0)
+
+    # -- callbacks ------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            conv.check_age(msg.header.stamp, self._now_s(), self.max_joint_state_age_s,
+                           "joint_states")
+            q = conv.joint_state_positions(msg, self.joint_names)
+        except conv.ConversionError as err:
+            self.rejections["joint_state"] += 1
+            self.get_logger().warning(f"ignoring joint state: {err}", throttle_duration_sec=1.0)
+            return
+        self.q_m = q
+        self.q_m_stamp_s = conv.stamp_to_s(msg.header.stamp)
+
+    def _on_torques(self, msg: JointTorques) -> None:
+        now = self._now_s()
+        try:
+            conv.check_age(msg.header.stamp, now, self.max_torque_age_s, "torques")
+            tau = conv.joint_torques_array(msg, self.joint_names)
+        except conv.ConversionError as err:
+            self._reject("torques", str(err))
+            return
+        if self.q_m is None:
+            self._reject("no_joint_state", "no joint state received yet")
+            return
+        age = now - self.q_m_stamp_s
+        if age > self.max_joint_state_age_s:
+            self._reject("stale_joint_state",
+                         f"latest joint state is {age * 1e3:.1f} ms old "
+                         f"> {self.max_joint_state_age_s * 1e3:.1f} ms")
+            return
+        q_d = setpoint_q_d(tau, self.q_m, self.k_p, self.tau_min, self.tau_max)
+        self.last_q_d = q_d
+        self.cmd_pub.publish(conv.position_commands(q_d, self.joint_names))
+
+    def _on_lifted(self, msg: Bool) -> None:
+        self.lifted_signal = bool(msg.data)
+
+    def _on_lift_pose(self, msg: PoseStamped) -> None:
+        z = float(msg.pose.position.z)
+        if not np.isfinite(z):
+            self.rejections["lift_pose"] += 1
+            self.get_logger().warning("ignoring lift_pose with non-finite z",
+                                      throttle_duration_sec=1.0)
+            return
+        if self.ramp.state == RampState.RAMPING and self.lift_z0_m is None:
+            self.lift_z0_m = z
+        if self.lift_z0_m is not None:
+            self.lift_height_m = z - self.lift_z0_m
+
+    def _on_ramp_timer(self) -> None:
+        self.ramp.update(self._now_s(), lifted=self.lifted_signal or None,
+                         lift_height_m=self.lift_height_m)
+        self.ramp_pub.publish(conv.make_gravity_ramp(self.ramp, self.get_clock().now().to_msg()))
+
+    def _on_start_ramp(self, request, response):
+        try:
+            self.ramp.start(self._now_s())
+        except ValueError as err:
+            response.success, response.message = False, str(err)
+            return response
+        self.lift_z0_m, self.lift_height_m, self.lifted_signal = None, None, False
+        response.success, response.message = True, "ramp started"
+        return response
+
+    def _on_reset_ramp(self, request, response):
+        self.ramp.reset()
+        self.lift_z0_m, self.lift_height_m, self.lifted_signal = None, None, False
+        response.success, response.message = True, "ramp reset"
+        return response
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ImpedanceSetpointNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
