@@ -17,6 +17,7 @@ NODES = {
 TOOLS = {
     "tmd-torque": "tmd_torque.cli:main",
     "bringup": "tmd_torque.ros.bringup:main",
+    "demo_scenario": "tmd_torque.ros.demo_scenario:main",
 }
 
 setup(

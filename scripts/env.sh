@@ -7,6 +7,8 @@ source "$_tmd_venv/bin/activate"
 export AMENT_PREFIX_PATH="$_tmd_venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 # shellcheck disable=SC1091
 source "$_tmd_root/install/setup.bash"
+# The package's executables (what `ros2 run tmd_torque <exe>` runs) on PATH for convenience.
+export PATH="$_tmd_root/install/tmd_torque/lib/tmd_torque:$PATH"
 # Never export _ROS_WHEELS_BOOTSTRAP_COMPLETE: rclpy's re-exec sets LD_LIBRARY_PATH itself.
 unset _ROS_WHEELS_BOOTSTRAP_COMPLETE
 # Latency-critical processes: one BLAS/OpenMP thread (see shared/ENVIRONMENT.md).

@@ -1,0 +1,137 @@
+"""bringup: start the tmd_torque node suite as separate processes with their configuration.
+
+The PyPI-wheel install has no `ros2 launch`; this does what the launch file does: each node of
+``tmd_torque.ros.suite.SUITE`` is found the way `ros2 run` finds it (ament index prefix +
+``lib/tmd_torque/<exe>``) and started with ``--ros-args --params-file share/tmd_torque/config/..``.
+Output lines are prefixed with the node name. Ctrl-C (or ``--duration``) stops all nodes: SIGINT,
+then SIGTERM/SIGKILL for any that do not exit in time.
+
+    bringup                     # run the suite until Ctrl-C
+    bringup --demo              # start the suite, run the demo scenario against it, stop
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
+
+from tmd_torque.ros.suite import SUITE
+
+PACKAGE = "tmd_torque"
+
+
+def executable_path(exe: str) -> str:
+    """Path of a node executable as `ros2 run tmd_torque <exe>` resolves it."""
+    path = os.path.join(get_package_prefix(PACKAGE), "lib", PACKAGE, exe)
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f"executable {exe!r} not found at {path} (is the package built?)")
+    return path
+
+
+def config_path(config: str) -> str:
+    path = os.path.join(get_package_share_directory(PACKAGE), "config", config)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"config {config!r} not found at {path}")
+    return path
+
+
+def _pump(name: str, stream) -> None:
+    for line in iter(stream.readline, ""):
+        sys.stdout.write(f"[{name}] {line}")
+        sys.stdout.flush()
+
+
+class Suite:
+    """The running node processes."""
+
+    def __init__(self, nodes=SUITE, extra_args: list[str] | None = None) -> None:
+        self.procs: dict[str, subprocess.Popen] = {}
+        for exe, config in nodes:
+            cmd = [executable_path(exe), "--ros-args", "--params-file", config_path(config)]
+            cmd += extra_args or []
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    text=True, bufsize=1)
+            threading.Thread(target=_pump, args=(exe, proc.stdout), daemon=True).start()
+            self.procs[exe] = proc
+
+    def dead(self) -> dict[str, int]:
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout_s
+        for proc in self.procs.values():
+            try:
+                proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def wait_for_nodes(names, timeout_s: float = 30.0) -> list[str]:
+    """Block until every node in ``names`` is visible in the ROS graph; returns the missing ones."""
+    import rclpy
+
+    rclpy.init()
+    node = rclpy.create_node("tmd_bringup_probe")
+    try:
+        deadline = time.monotonic() + timeout_s
+        missing = list(names)
+        while time.monotonic() < deadline:
+            present = set(node.get_node_names())
+            missing = [n for n in names if n not in present]
+            if not missing:
+                break
+            rclpy.spin_once(node, timeout_sec=0.2)
+        return missing
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="bringup", description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=0.0,
+                        help="stop after this many seconds (0: run until Ctrl-C)")
+    parser.add_argument("--demo", action="store_true",
+                        help="run the demo scenario against the suite, then stop")
+    args = parser.parse_args(argv)
+
+    suite = Suite()
+    status = 0
+    try:
+        missing = wait_for_nodes([exe for exe, _ in SUITE])
+        if missing:
+            print(f"bringup: nodes did not come up: {missing}; exited: {suite.dead()}",
+                  file=sys.stderr)
+            return 1
+        print(f"bringup: suite up: {', '.join(suite.procs)}", flush=True)
+        if args.demo:
+            from tmd_torque.ros import demo_scenario
+
+            status = demo_scenario.main([])
+        else:
+            t_end = time.monotonic() + args.duration if args.duration > 0 else float("inf")
+            while time.monotonic() < t_end:
+                if suite.dead():
+                    print(f"bringup: node exited: {suite.dead()}", file=sys.stderr)
+                    return 1
+                time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        suite.stop()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
