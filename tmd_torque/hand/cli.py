@@ -1,0 +1,72 @@
+"""``tmd-torque hand ...``: export the hand model.
+
+``tmd-torque hand export --format urdf|mjcf -o FILE [--fixed-base] [--kp 5.0] [--kd 0.3]``
+writes the URDF (Pinocchio / ROS) or the standalone MJCF (MuJoCo) of ``default_hand()``,
+atomically (temporary file in the target folder, then ``os.replace``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import tempfile
+from pathlib import Path
+
+from tmd_torque.hand.description import default_hand
+
+LOG = logging.getLogger(__name__)
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise FileNotFoundError(f"output folder {folder} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a model file is world-readable
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def export_model(fmt: str, *, fixed_base: bool = False, kp: float = 5.0, kd: float = 0.3) -> str:
+    """The model text of ``default_hand()`` in format ``urdf`` or ``mjcf``."""
+    hand = default_hand()
+    if fmt == "urdf":
+        from tmd_torque.hand.urdf import hand_urdf
+
+        return hand_urdf(hand)
+    if fmt == "mjcf":
+        from tmd_torque.hand.mjcf import hand_mjcf
+
+        return hand_mjcf(hand, mocap_base=not fixed_base, kp=kp, kd=kd)
+    raise ValueError(f"unknown format {fmt!r} (use urdf or mjcf)")
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    text = export_model(args.format, fixed_base=args.fixed_base, kp=args.kp, kd=args.kd)
+    write_text_atomic(Path(args.output), text)
+    LOG.info("wrote %s hand model to %s (%d bytes)", args.format, args.output, len(text))
+    return 0
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``hand`` and its subcommands on the top-level ``subparsers``."""
+    hand = subparsers.add_parser("hand", help="the hand model (description, URDF, MJCF)")
+    sub = hand.add_subparsers(dest="hand_command", required=True)
+    exp = sub.add_parser("export", help="write the hand's URDF or MJCF")
+    exp.add_argument("--format", choices=("urdf", "mjcf"), required=True)
+    exp.add_argument("-o", "--output", required=True, help="output file")
+    exp.add_argument("--fixed-base", action="store_true",
+                     help="MJCF: palm fixed in the world instead of a mocap body")
+    exp.add_argument("--kp", type=float, default=5.0, help="MJCF joint stiffness, N m/rad")
+    exp.add_argument("--kd", type=float, default=0.3, help="MJCF joint damping, N m s/rad")
+    exp.set_defaults(func=_cmd_export)
+    return hand
