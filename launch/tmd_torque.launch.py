@@ -9,9 +9,9 @@ Where launch/launch_ros are not installed (the PyPI-wheel path), `ros2 run tmd_t
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch_ros.actions import Node
 
+from launch import LaunchDescription
 from tmd_torque.ros.suite import SUITE
 
 

@@ -21,7 +21,7 @@ if [ ! -x "$VENV/bin/python" ]; then
   log "creating virtual environment $VENV"
   "$PYTHON" -m venv "$VENV"
 fi
-req_hash="$(hash_of requirements/requirements.txt requirements/constraints.txt)"
+req_hash="$(hash_of requirements/*.txt)"
 if [ "$(cat "$VENV/.tmd_requirements.sha256" 2>/dev/null)" != "$req_hash" ]; then
   log "installing requirements (pinned in requirements/constraints.txt)"
   "$VENV/bin/python" -m pip install --quiet --upgrade "pip==$PIP_VERSION"

@@ -53,7 +53,8 @@ def test_clamp_matches_elementwise_min_max():
     rng = np.random.default_rng(1)
     tau = rng.uniform(-5, 5, 12)
     out = clamp_torques(tau, hand.TAU_MIN_NM, hand.TAU_MAX_NM)
-    expected = [min(max(t, lo), hi) for t, lo, hi in zip(tau, hand.TAU_MIN_NM, hand.TAU_MAX_NM)]
+    limits = zip(tau, hand.TAU_MIN_NM, hand.TAU_MAX_NM, strict=True)
+    expected = [min(max(t, lo), hi) for t, lo, hi in limits]
     np.testing.assert_array_equal(out, expected)
 
 
@@ -91,7 +92,7 @@ def test_ramp_saturates_and_never_exceeds_max():
     ramp.start(0.0)
     values = [ramp.update(t) for t in np.linspace(0.0, 10.0, 101)]
     assert max(values) == 3.0 and ramp.state == RampState.SATURATED
-    assert all(b >= a for a, b in zip(values, values[1:]))  # monotone
+    assert all(b >= a for a, b in zip(values, values[1:], strict=False))  # monotone
 
 
 def test_ramp_lift_signal_and_bad_times():

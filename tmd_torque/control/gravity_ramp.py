@@ -86,8 +86,8 @@ class GravityRamp:
                lift_height_m: float | None = None) -> float:
         """Advance to time t_s (s) and return the estimate F_g (N).
 
-        ``lifted``: explicit lift signal, if any. ``lift_height_m``: measured lift (m) since the ramp
-        started, if any (NaN or None: unknown). Time must not go backwards.
+        ``lifted``: explicit lift signal, if any. ``lift_height_m``: measured lift (m) since the
+        ramp started, if any (NaN or None: unknown). Time must not go backwards.
         """
         t = self._check_time(t_s)
         if lift_height_m is not None:

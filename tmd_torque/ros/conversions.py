@@ -13,7 +13,6 @@ import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-
 from tmd_torque_msgs.msg import GravityRamp, JointTorques
 
 
@@ -46,7 +45,8 @@ def check_age(stamp: TimeMsg, now_s: float, max_age_s: float, what: str) -> floa
     if age > max_age_s:
         raise ConversionError(f"{what}: stale, {age * 1e3:.1f} ms old > {max_age_s * 1e3:.1f} ms")
     if age < -max_age_s:
-        raise ConversionError(f"{what}: stamped {-age * 1e3:.1f} ms in the future (clock mismatch?)")
+        raise ConversionError(
+            f"{what}: stamped {-age * 1e3:.1f} ms in the future (clock mismatch?)")
     return age
 
 

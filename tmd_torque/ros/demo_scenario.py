@@ -27,13 +27,13 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from tmd_torque_msgs.msg import GravityRamp, JointTorques
 
 from tmd_torque.control.baselines import baseline_scaled_nm
 from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD
 from tmd_torque.hand import description as hand
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
-from tmd_torque_msgs.msg import GravityRamp, JointTorques
 
 LIFT_SPEED_M_S = 0.05
 

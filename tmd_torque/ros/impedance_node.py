@@ -8,8 +8,8 @@ Subscribes
         its rise in z since the ramp started is the measured lift.
 Publishes
     ``hand_position_controller/commands`` (std_msgs/Float64MultiArray, reliable, depth 1):
-        q_d = clamp(tau) / k_p + q_m, one value per joint in ``joint_names`` order, as a ros2_control
-        forward position controller takes it.
+        q_d = clamp(tau) / k_p + q_m, one value per joint in ``joint_names`` order, as a
+        ros2_control forward position controller takes it.
     ``gravity_ramp`` (tmd_torque_msgs/GravityRamp): estimate and state of the ramp, for the torque
         predictor and the arm's lifting force.
 Services
@@ -35,13 +35,13 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
+from tmd_torque_msgs.msg import GravityRamp as GravityRampMsg
+from tmd_torque_msgs.msg import JointTorques
 
 from tmd_torque.control.gravity_ramp import GravityRamp, RampConfig, RampState
 from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD, setpoint_q_d
 from tmd_torque.hand import description as hand
 from tmd_torque.ros import conversions as conv
-from tmd_torque_msgs.msg import GravityRamp as GravityRampMsg
-from tmd_torque_msgs.msg import JointTorques
 
 COMMANDS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -70,7 +70,6 @@ class ImpedanceSetpointNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("impedance_setpoint", **kwargs)
         n = len(hand.ACTUATED_JOINT_NAMES)
-        ro = ParameterDescriptor(read_only=True)
         positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
         self.declare_parameter("joint_names", list(hand.ACTUATED_JOINT_NAMES), ParameterDescriptor(
             description="actuated joints, in the order of the position controller", read_only=True))

@@ -1,0 +1,246 @@
+"""The impedance_setpoint node over real DDS: Eq. (8) set-points, bad input, the gravity ramp.
+
+The node under test and a tester node run in one executor; messages travel through the rmw
+(Fast DDS), not through Python calls.
+"""
+
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from tmd_torque_msgs.msg import GravityRamp, JointTorques  # noqa: E402
+
+from tmd_torque.hand import description as hand  # noqa: E402
+from tmd_torque.ros.impedance_node import COMMANDS_QOS, ImpedanceSetpointNode  # noqa: E402
+
+NAMES = list(hand.ACTUATED_JOINT_NAMES)
+K_P = [2.0 + 0.5 * i for i in range(12)]  # distinct per joint: catches ordering mistakes
+
+
+class Harness:
+    def __init__(self, ros, **overrides):
+        params = [Parameter("k_p_nm_per_rad", value=K_P),
+                  Parameter("ramp.rate_n_per_s", value=4.0),
+                  Parameter("ramp.f_g_max_n", value=6.0),
+                  Parameter("max_joint_state_age_s", value=0.5)]
+        params += [Parameter(k, value=v) for k, v in overrides.items()]
+        self.node = ImpedanceSetpointNode(parameter_overrides=params)
+        self.tester = ros.create_node("impedance_tester")
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.tester)
+        self.commands, self.ramps = [], []
+        self.tester.create_subscription(Float64MultiArray, "hand_position_controller/commands",
+                                        lambda m: self.commands.append(np.array(m.data)),
+                                        COMMANDS_QOS)
+        self.tester.create_subscription(GravityRamp, "gravity_ramp", self.ramps.append,
+                                        COMMANDS_QOS)
+        self.js_pub = self.tester.create_publisher(JointState, "joint_states",
+                                                   qos_profile_sensor_data)
+        self.tau_pub = self.tester.create_publisher(JointTorques, "torques", COMMANDS_QOS)
+        self.pose_pub = self.tester.create_publisher(PoseStamped, "lift_pose",
+                                                     qos_profile_sensor_data)
+        self.spin_until(lambda: self.tau_pub.get_subscription_count() > 0
+                        and self.js_pub.get_subscription_count() > 0
+                        and self.node.cmd_pub.get_subscription_count() > 0)
+
+    def now(self, offset_s=0.0):
+        return (self.tester.get_clock().now() + Duration(seconds=offset_s)).to_msg() \
+            if offset_s >= 0 else (self.tester.get_clock().now()
+                                   - Duration(seconds=-offset_s)).to_msg()
+
+    def spin_until(self, cond, timeout_s=5.0):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+            if cond():
+                return True
+        return False
+
+    def spin_for(self, duration_s):
+        self.spin_until(lambda: False, duration_s)
+
+    def send_joint_state(self, q, names=NAMES, stamp=None):
+        msg = JointState()
+        msg.header.stamp = stamp or self.now()
+        msg.name = list(names)
+        msg.position = [float(v) for v in q]
+        before = self.node.rejections["joint_state"]
+        self.js_pub.publish(msg)
+        sent_s = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        # wait until the node has taken it (or rejected it)
+        assert self.spin_until(lambda: self.node.q_m_stamp_s == sent_s
+                               or self.node.rejections["joint_state"] > before)
+
+    def send_torques(self, tau, names=NAMES, stamp=None, f_g_n=1.0):
+        msg = JointTorques()
+        msg.header.stamp = stamp or self.now()
+        msg.joint_names = list(names)
+        msg.effort_nm = [float(v) for v in tau]
+        msg.f_g_n = f_g_n
+        msg.predictor = "test"
+        self.tau_pub.publish(msg)
+
+    def expect_command(self, timeout_s=2.0):
+        n = len(self.commands)
+        assert self.spin_until(lambda: len(self.commands) > n, timeout_s), "no set-point arrived"
+        return self.commands[-1]
+
+    def expect_no_command(self, wait_s=0.4):
+        n = len(self.commands)
+        self.spin_for(wait_s)
+        assert len(self.commands) == n, "a set-point was published from bad input"
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.tester.destroy_node()
+
+
+@pytest.fixture
+def harness(ros):
+    h = Harness(ros)
+    yield h
+    h.close()
+
+
+def test_setpoint_is_eq8_per_joint(harness):
+    rng = np.random.default_rng(3)
+    q_m = rng.uniform(-0.2, 1.0, 12)
+    tau = rng.uniform(-3.0, 3.0, 12)  # some beyond the limits
+    harness.send_joint_state(q_m)
+    perm = rng.permutation(12)  # the message may list joints in any order
+    harness.send_torques(tau[perm], names=[NAMES[i] for i in perm])
+    q_d = harness.expect_command()
+    for i in range(12):  # independent Eq. (8) with the clamp, element by element
+        tau_i = min(max(tau[i], hand.TAU_MIN_NM[i]), hand.TAU_MAX_NM[i])
+        assert q_d[i] == pytest.approx(tau_i / K_P[i] + q_m[i], abs=1e-12)
+
+
+def test_joint_states_with_extra_joints_are_accepted(harness):
+    q16 = np.linspace(0.0, 1.5, 16)
+    harness.send_joint_state(q16, names=hand.JOINT_NAMES)
+    harness.send_torques(np.zeros(12))
+    q_d = harness.expect_command()
+    np.testing.assert_allclose(q_d, q16[hand.ACTUATED_TO_FULL_INDEX])
+
+
+@pytest.mark.parametrize("case", ["nan", "inf", "short", "unknown_name", "missing_name",
+                                  "duplicate_name", "stale", "unstamped", "future", "bad_f_g"])
+def test_bad_torques_publish_nothing(harness, case):
+    harness.send_joint_state(np.zeros(12))
+    tau, names, stamp, f_g = np.full(12, 0.5), list(NAMES), None, 1.0
+    if case == "nan":
+        tau[4] = np.nan
+    elif case == "inf":
+        tau[0] = np.inf
+    elif case == "short":
+        tau = tau[:11]
+    elif case == "unknown_name":
+        names[3] = "f9_j0"
+    elif case == "missing_name":
+        tau, names = tau[:11], names[:11]
+    elif case == "duplicate_name":
+        names[1] = names[0]
+    elif case == "stale":
+        stamp = harness.now(-2.0)
+    elif case == "unstamped":
+        from builtin_interfaces.msg import Time
+        stamp = Time()
+    elif case == "future":
+        stamp = harness.now(+2.0)
+    elif case == "bad_f_g":
+        f_g = float("nan")
+    before = sum(harness.node.rejections.values())
+    harness.send_torques(tau, names=names, stamp=stamp, f_g_n=f_g)
+    harness.expect_no_command()
+    assert sum(harness.node.rejections.values()) == before + 1
+    # the pipe itself works: a good message right after produces a set-point
+    harness.send_torques(np.full(12, 0.5))
+    harness.expect_command()
+
+
+def test_stale_or_missing_joint_state_publishes_nothing(harness):
+    harness.send_torques(np.zeros(12))  # no joint state yet
+    harness.expect_no_command()
+    assert harness.node.rejections["no_joint_state"] == 1
+    harness.send_joint_state(np.zeros(12), stamp=harness.now(-1.0))  # rejected on arrival
+    harness.send_torques(np.zeros(12))
+    harness.expect_no_command()
+    harness.send_joint_state(np.zeros(12))
+    harness.spin_for(0.7)  # the accepted joint state ages past max_joint_state_age_s (0.5 s)
+    harness.send_torques(np.zeros(12))
+    harness.expect_no_command()
+    assert harness.node.rejections["stale_joint_state"] >= 1
+    harness.send_joint_state(np.zeros(12))
+    harness.send_torques(np.zeros(12))
+    harness.expect_command()
+
+
+def test_nan_joint_state_is_ignored(harness):
+    q = np.zeros(12)
+    q[2] = np.nan
+    harness.send_joint_state(q)
+    harness.send_torques(np.zeros(12))
+    harness.expect_no_command()
+
+
+def _call(harness, service):
+    client = harness.tester.create_client(Trigger, f"impedance_setpoint/{service}")
+    assert client.wait_for_service(timeout_sec=5.0)
+    future = client.call_async(Trigger.Request())
+    assert harness.spin_until(future.done)
+    return future.result()
+
+
+def test_ramp_rises_stops_on_measured_lift(harness):
+    assert _call(harness, "start_ramp").success
+    assert not _call(harness, "start_ramp").success  # already running
+    harness.spin_for(0.5)
+    rising = [r.f_g_estimate_n for r in harness.ramps if r.state == GravityRamp.STATE_RAMPING]
+    assert len(rising) > 5 and rising[-1] > rising[0]
+    assert all(b >= a for a, b in zip(rising, rising[1:], strict=False))
+    for z in (0.0, 0.002, 0.01):  # the lifted body rises 10 mm
+        pose = PoseStamped()
+        pose.header.stamp = harness.now()
+        pose.pose.position.z = z
+        harness.pose_pub.publish(pose)
+        harness.spin_for(0.1)
+    assert harness.spin_until(lambda: harness.ramps[-1].state == GravityRamp.STATE_LIFTED)
+    frozen = harness.ramps[-1].f_g_estimate_n
+    harness.spin_for(0.3)
+    assert harness.ramps[-1].f_g_estimate_n == frozen
+    assert harness.ramps[-1].state == GravityRamp.STATE_LIFTED
+
+
+def test_ramp_never_exceeds_its_maximum(harness):
+    assert _call(harness, "start_ramp").success
+    harness.spin_until(lambda: harness.ramps and
+                       harness.ramps[-1].state == GravityRamp.STATE_SATURATED, 5.0)
+    assert harness.ramps[-1].state == GravityRamp.STATE_SATURATED
+    assert max(r.f_g_estimate_n for r in harness.ramps) == pytest.approx(6.0)
+    assert _call(harness, "reset_ramp").success
+    harness.spin_for(0.1)
+    assert harness.ramps[-1].state == GravityRamp.STATE_IDLE
+
+
+def test_limit_parameters_can_only_tighten(ros):
+    wide = Harness(ros, tau_max_nm=[10.0] * 12, tau_min_nm=[-10.0] * 12)
+    try:
+        np.testing.assert_allclose(wide.node.tau_max, hand.TAU_MAX_NM)
+        wide.send_joint_state(np.zeros(12))
+        wide.send_torques(np.full(12, 9.0))
+        q_d = wide.expect_command()
+        np.testing.assert_allclose(q_d * np.array(K_P), hand.TAU_MAX_NM)
+    finally:
+        wide.close()
