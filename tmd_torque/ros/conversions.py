@@ -13,7 +13,8 @@ import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-from tmd_torque_msgs.msg import GravityRamp, JointTorques
+
+from tmd_torque_msgs.msg import GraspState, GravityRamp, JointTorques
 
 
 class ConversionError(ValueError):
@@ -133,6 +134,34 @@ def position_commands(q_d_rad, joint_names: Sequence[str]) -> Float64MultiArray:
 def commands_array(msg: Float64MultiArray, n: int) -> np.ndarray:
     """std_msgs/Float64MultiArray from a position controller topic -> (n,) array, validated."""
     return _finite_array(msg.data, n, "commands.data")
+
+
+def pose_to_arrays(pose) -> tuple[np.ndarray, np.ndarray]:
+    """geometry_msgs/Pose -> (position (3,) m, quaternion (4,) x y z w), validated: finite values
+    and a unit quaternion (|q| within 1e-3 of 1; normalised on return)."""
+    p = np.array([pose.position.x, pose.position.y, pose.position.z], dtype=float)
+    quat = np.array([pose.orientation.x, pose.orientation.y, pose.orientation.z,
+                     pose.orientation.w], dtype=float)
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(quat))):
+        raise ConversionError("pose contains NaN or inf")
+    norm = float(np.linalg.norm(quat))
+    if abs(norm - 1.0) > 1e-3:
+        raise ConversionError(f"pose orientation is not a unit quaternion (|q| = {norm:.4f})")
+    return p, quat / norm
+
+
+def grasp_state_arrays(msg: GraspState, joint_names: Sequence[str]):
+    """tmd_torque_msgs/GraspState -> (q (n,) rad, f_g (N), p_hand (3,) m, quat_xyzw (4,)).
+
+    Joint names must match ``joint_names`` as a set (any order; no unknown, missing or duplicate
+    names); all values finite; F_g >= 0; the orientation a unit quaternion.
+    """
+    q = _finite_array(msg.position_rad, len(msg.joint_names), "grasp_state.position_rad")
+    idx = _index_by_name(msg.joint_names, joint_names, "grasp_state", allow_extra=False)
+    if not math.isfinite(msg.f_g_n) or msg.f_g_n < 0.0:
+        raise ConversionError(f"grasp_state.f_g_n must be finite and >= 0, got {msg.f_g_n}")
+    p, quat = pose_to_arrays(msg.hand_pose)
+    return q[idx], float(msg.f_g_n), p, quat
 
 
 def make_gravity_ramp(ramp, stamp: TimeMsg) -> GravityRamp:

@@ -1,16 +1,16 @@
 """demo_scenario: a short scripted grasp-and-lift against the running node suite.
 
 What it does (no simulator yet; the MuJoCo sim bridge replaces the scripted parts):
-1. publishes the measured joint states of a fixed grasp configuration at 100 Hz,
-2. starts the gravity-estimate ramp (``impedance_setpoint/start_ramp``),
-3. for every ramp estimate F_g publishes the scaled-baseline torques (F_g / 10 N) tau_bc, the way
-   the torque predictor will,
-4. stands in for the arm and the object: the arm lifts with the estimate as its lifting force, and
+1. publishes the measured joint states of a fixed grasp configuration at 100 Hz (the hand),
+2. starts the gravity-estimate ramp (``impedance_setpoint/start_ramp``); the torque_predictor
+   turns each estimate into torques (its configured predictor) and impedance_setpoint turns those
+   into position set-points (Eq. 8),
+3. stands in for the arm and the object: the arm lifts with the estimate as its lifting force, and
    the object (true weight ``--weight-n``) rises at 5 cm/s once the lifting force exceeds its
    weight; that height is published on ``lift_pose`` so the node detects the lift from motion.
-It checks every set-point against Eq. (8) computed here independently and prints a JSON summary.
-Exit status 0 if the lift was detected, every set-point matched Eq. (8) and no torque implied by a
-set-point exceeded the limits.
+It checks every set-point against Eq. (8), computed here independently from the torques seen on
+the ``torques`` topic, and prints a JSON summary. Exit status 0 if the lift was detected, every
+set-point matched Eq. (8) and no torque implied by a set-point exceeded the limits.
 """
 
 from __future__ import annotations
@@ -27,13 +27,12 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from tmd_torque_msgs.msg import GravityRamp, JointTorques
 
-from tmd_torque.control.baselines import baseline_scaled_nm
 from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD
 from tmd_torque.hand import description as hand
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
+from tmd_torque_msgs.msg import GravityRamp, JointTorques
 
 LIFT_SPEED_M_S = 0.05
 
@@ -49,7 +48,6 @@ def main(argv=None) -> int:
     rclpy.init()
     node = rclpy.create_node("tmd_demo_scenario")
     js_pub = node.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
-    tau_pub = node.create_publisher(JointTorques, "torques", COMMANDS_QOS)
     pose_pub = node.create_publisher(PoseStamped, "lift_pose", qos_profile_sensor_data)
     state = {"ramp": None, "z": 0.0, "commands": [], "sent": [], "t_last": None}
 
@@ -59,9 +57,14 @@ def main(argv=None) -> int:
     def on_cmd(msg: Float64MultiArray) -> None:
         state["commands"].append(np.asarray(msg.data))
 
+    def on_torques(msg: JointTorques) -> None:
+        state["sent"].append(conv.joint_torques_array(msg, names))
+        state["predictor"] = msg.predictor
+
     node.create_subscription(GravityRamp, "gravity_ramp", on_ramp, COMMANDS_QOS)
     node.create_subscription(Float64MultiArray, "hand_position_controller/commands", on_cmd,
                              COMMANDS_QOS)
+    node.create_subscription(JointTorques, "torques", on_torques, COMMANDS_QOS)
     start = node.create_client(Trigger, "impedance_setpoint/start_ramp")
     reset = node.create_client(Trigger, "impedance_setpoint/reset_ramp")
 
@@ -80,11 +83,6 @@ def main(argv=None) -> int:
         if ramp is not None and ramp.state in (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED):
             if ramp.f_g_estimate_n > args.weight_n:  # the arm's lifting force exceeds the weight
                 state["z"] += LIFT_SPEED_M_S * dt
-            tau = baseline_scaled_nm(ramp.f_g_estimate_n)
-            tau_pub.publish(conv.make_joint_torques(
-                names, tau, stamp=node.get_clock().now().to_msg(), f_g_n=ramp.f_g_estimate_n,
-                predictor="baseline_scaled", compute_time_s=0.0, clamped=False))
-            state["sent"].append(tau)
         pose = PoseStamped()
         pose.header.stamp = node.get_clock().now().to_msg()
         pose.pose.position.z = state["z"]
@@ -116,8 +114,8 @@ def main(argv=None) -> int:
             rclpy.spin_once(node, timeout_sec=0.01)
         ramp = state["ramp"]
         cmds = np.array(state["commands"]) if state["commands"] else np.zeros((0, len(names)))
-        # Independent check of Eq. (8): every command is q_grasp + tau / k_p for a torque vector
-        # within the limits that is one of the torque vectors sent.
+        # Independent check of Eq. (8): every command is q_grasp + tau / k_p for one of the torque
+        # vectors the predictor published, and within the limits.
         implied_tau = (cmds - q_grasp) * DEFAULT_K_P_NM_PER_RAD
         sent = np.array(state["sent"]) if state["sent"] else np.zeros((0, len(names)))
         matches = all(np.min(np.max(np.abs(sent - t), axis=1)) < 1e-9 for t in implied_tau) \
@@ -132,6 +130,8 @@ def main(argv=None) -> int:
             "ramp_reason": ramp.reason if ramp else None,
             "f_g_estimate_n": round(ramp.f_g_estimate_n, 3) if ramp else None,
             "true_weight_n": args.weight_n,
+            "predictor": state.get("predictor"),
+            "torque_messages": int(len(sent)),
             "setpoints_received": int(len(cmds)),
             "setpoints_match_eq8": bool(matches),
             "torques_within_limits": within,

@@ -1,0 +1,217 @@
+"""torque_predictor: joint torques for the current grasp (paper Eq. 7), as a topic and a service.
+
+Subscribes
+    ``joint_states`` (sensor_msgs/JointState, sensor-data QoS): measured joint angles q.
+    ``hand_pose`` (geometry_msgs/PoseStamped): the hand (palm) pose in the object frame; only
+        predictors that need it (optimizer, network) wait for it.
+    ``gravity_ramp`` (tmd_torque_msgs/GravityRamp): the F_g estimate, if ``f_g_source`` is
+        ``gravity_ramp``.
+    ``sdf_grid`` (tmd_torque_msgs/SdfGrid, transient local): the latest observation (kept as the
+        message; only predictors that need a grid convert it).
+Publishes
+    ``torques`` (tmd_torque_msgs/JointTorques, reliable, depth 1) at ``publish_rate_hz`` while the
+    inputs are fresh; always clamped to the hand's torque limits, with the predictor's name and
+    its compute time.
+Services
+    ``predict_torques`` (tmd_torque_msgs/PredictTorques): a prediction for the grasp state in the
+    request (and its grid, or the latest one on the topic). Bad requests get success=false and a
+    message saying why; nothing else changes.
+
+F_g comes from the gravity ramp (``f_g_source: gravity_ramp``, default; objects of unknown mass,
+Sec. V-D) or from the ``f_g_n`` parameter (``f_g_source: parameter``, known mass). A missing or
+stale input publishes nothing and says so (throttled log, ``self.rejections``).
+"""
+
+from __future__ import annotations
+
+import collections
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+
+from tmd_torque.control import predictors
+from tmd_torque.hand import description as hand
+from tmd_torque.ros import conversions as conv
+from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
+from tmd_torque_msgs.srv import PredictTorques
+
+RELIABLE_1 = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+F_G_SOURCES = ("gravity_ramp", "parameter")
+#: Ramp states whose estimate is meaningful for a prediction.
+ACTIVE_RAMP_STATES = (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED,
+                      GravityRamp.STATE_SATURATED)
+
+
+class TorquePredictorNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("torque_predictor", **kwargs)
+        positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
+        self.declare_parameter("predictor", "baseline_scaled", ParameterDescriptor(
+            description=f"torque predictor: one of {predictors.available()}", read_only=True))
+        self.declare_parameter("f_g_source", "gravity_ramp", ParameterDescriptor(
+            description="where F_g comes from: gravity_ramp (estimate topic) or parameter",
+            read_only=True))
+        self.declare_parameter("f_g_n", 0.0, ParameterDescriptor(
+            description="F_g (N) when f_g_source is parameter",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e3)]))
+        self.declare_parameter("publish_rate_hz", 50.0, ParameterDescriptor(
+            description="rate of the torques topic (Hz)", floating_point_range=[positive],
+            read_only=True))
+        self.declare_parameter("max_input_age_s", 0.1, ParameterDescriptor(
+            description="joint states and hand poses older than this are not used (s)",
+            floating_point_range=[positive], read_only=True))
+        self.declare_parameter("max_ramp_age_s", 0.5, ParameterDescriptor(
+            description="a gravity_ramp estimate older than this is not used (s)",
+            floating_point_range=[positive], read_only=True))
+
+        gp = self.get_parameter
+        self.joint_names = list(hand.ACTUATED_JOINT_NAMES)
+        self.predictor = predictors.make_predictor(gp("predictor").value)
+        self.f_g_source = gp("f_g_source").value
+        if self.f_g_source not in F_G_SOURCES:
+            raise ValueError(f"f_g_source must be one of {F_G_SOURCES}, got {self.f_g_source!r}")
+        self.max_input_age_s = float(gp("max_input_age_s").value)
+        self.max_ramp_age_s = float(gp("max_ramp_age_s").value)
+
+        self.q: np.ndarray | None = None
+        self.q_stamp_s: float | None = None
+        self.hand_pose: tuple[np.ndarray, np.ndarray] | None = None
+        self.hand_pose_stamp_s: float | None = None
+        self.ramp: GravityRamp | None = None
+        self.grid_msg: SdfGrid | None = None
+        self.rejections: collections.Counter[str] = collections.Counter()
+
+        self.torque_pub = self.create_publisher(JointTorques, "torques", RELIABLE_1)
+        self.create_subscription(JointState, "joint_states", self._on_joint_state,
+                                 qos_profile_sensor_data)
+        self.create_subscription(PoseStamped, "hand_pose", self._on_hand_pose,
+                                 qos_profile_sensor_data)
+        self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, RELIABLE_1)
+        self.create_subscription(SdfGrid, "sdf_grid", self._on_grid, LATCHED)
+        self.create_service(PredictTorques, "predict_torques", self._on_predict)
+        self.create_timer(1.0 / float(gp("publish_rate_hz").value), self._on_timer)
+        self.get_logger().info(
+            f"torque_predictor up: predictor {self.predictor.name}, F_g from {self.f_g_source}")
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _warn(self, reason: str, text: str) -> None:
+        self.rejections[reason] += 1
+        self.get_logger().warning(text, throttle_duration_sec=1.0)
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            conv.check_age(msg.header.stamp, self._now_s(), self.max_input_age_s, "joint_states")
+            self.q = conv.joint_state_positions(msg, self.joint_names)
+            self.q_stamp_s = conv.stamp_to_s(msg.header.stamp)
+        except conv.ConversionError as err:
+            self._warn("joint_state", f"ignoring joint state: {err}")
+
+    def _on_hand_pose(self, msg: PoseStamped) -> None:
+        try:
+            conv.check_age(msg.header.stamp, self._now_s(), self.max_input_age_s, "hand_pose")
+            self.hand_pose = conv.pose_to_arrays(msg.pose)
+            self.hand_pose_stamp_s = conv.stamp_to_s(msg.header.stamp)
+        except conv.ConversionError as err:
+            self._warn("hand_pose", f"ignoring hand pose: {err}")
+
+    def _on_ramp(self, msg: GravityRamp) -> None:
+        if not np.isfinite(msg.f_g_estimate_n) or msg.f_g_estimate_n < 0.0:
+            self._warn("gravity_ramp", f"ignoring gravity_ramp with F_g {msg.f_g_estimate_n}")
+            return
+        self.ramp = msg
+
+    def _on_grid(self, msg: SdfGrid) -> None:
+        self.grid_msg = msg
+
+    # -- prediction -----------------------------------------------------------------------
+    def _f_g_now(self, now_s: float) -> float:
+        if self.f_g_source == "parameter":
+            return float(self.get_parameter("f_g_n").value)
+        if self.ramp is None:
+            raise ValueError("no gravity_ramp estimate received yet")
+        if self.ramp.state not in ACTIVE_RAMP_STATES:
+            raise ValueError("gravity ramp is idle (call impedance_setpoint/start_ramp)")
+        age = now_s - conv.stamp_to_s(self.ramp.header.stamp)
+        if age > self.max_ramp_age_s:
+            raise ValueError(f"gravity_ramp estimate is stale ({age * 1e3:.0f} ms)")
+        return float(self.ramp.f_g_estimate_n)
+
+    def _grid_array(self, msg: SdfGrid | None):
+        if not self.predictor.needs_grid:
+            return None
+        if msg is None:
+            raise ValueError("no SDF grid received yet")
+        return conv.sdf_grid_array(msg)
+
+    def _publish(self, prediction: predictors.Prediction, f_g_n: float) -> JointTorques:
+        return conv.make_joint_torques(
+            self.joint_names, prediction.tau_nm, stamp=self.get_clock().now().to_msg(),
+            f_g_n=f_g_n, predictor=prediction.predictor,
+            compute_time_s=prediction.compute_time_s, clamped=prediction.clamped)
+
+    def _on_timer(self) -> None:
+        now = self._now_s()
+        try:
+            if self.q is None or now - self.q_stamp_s > self.max_input_age_s:
+                raise ValueError("no fresh joint state")
+            pose = None
+            if self.predictor.needs_hand_pose:
+                if self.hand_pose is None or now - self.hand_pose_stamp_s > self.max_input_age_s:
+                    raise ValueError("no fresh hand pose")
+                pose = self.hand_pose
+            f_g = self._f_g_now(now)
+            inp = predictors.PredictionInput(
+                q_rad=self.q, f_g_n=f_g,
+                p_object_hand_m=None if pose is None else pose[0],
+                quat_xyzw_object_hand=None if pose is None else pose[1],
+                sdf=self._grid_array(self.grid_msg))
+            prediction = predictors.predict_safe(self.predictor, inp)
+        except (ValueError, conv.ConversionError) as err:
+            self._warn("timer", f"no torques published: {err}")
+            return
+        self.torque_pub.publish(self._publish(prediction, f_g))
+
+    def _on_predict(self, request: PredictTorques.Request, response: PredictTorques.Response):
+        try:
+            q, f_g, p, quat = conv.grasp_state_arrays(request.grasp_state, self.joint_names)
+            grid = self._grid_array(request.grid if request.use_grid else self.grid_msg)
+            inp = predictors.PredictionInput(q_rad=q, f_g_n=f_g, p_object_hand_m=p,
+                                             quat_xyzw_object_hand=quat, sdf=grid)
+            prediction = predictors.predict_safe(self.predictor, inp)
+        except (ValueError, conv.ConversionError) as err:
+            self.rejections["service"] += 1
+            response.success, response.message = False, f"rejected: {err}"
+            return response
+        response.torques = self._publish(prediction, f_g)
+        response.success = True
+        response.message = "clamped to the torque limits" if prediction.clamped else "ok"
+        return response
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = TorquePredictorNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
