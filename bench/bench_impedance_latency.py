@@ -23,11 +23,11 @@ import rclpy
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from tmd_torque_msgs.msg import JointTorques
 
 from tmd_torque.hand import description as hand
 from tmd_torque.ros.bringup import executable_path
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
+from tmd_torque_msgs.msg import JointTorques
 
 RELAY = textwrap.dedent("""
     import rclpy

@@ -18,10 +18,10 @@ from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
-from tmd_torque_msgs.msg import GravityRamp, JointTorques  # noqa: E402
 
 from tmd_torque.hand import description as hand  # noqa: E402
 from tmd_torque.ros.impedance_node import COMMANDS_QOS, ImpedanceSetpointNode  # noqa: E402
+from tmd_torque_msgs.msg import GravityRamp, JointTorques  # noqa: E402
 
 NAMES = list(hand.ACTUATED_JOINT_NAMES)
 K_P = [2.0 + 0.5 * i for i in range(12)]  # distinct per joint: catches ordering mistakes

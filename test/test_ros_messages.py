@@ -7,6 +7,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+
 from tmd_torque_msgs.msg import GraspState, GravityRamp, JointTorques, SdfGrid  # noqa: E402
 from tmd_torque_msgs.srv import PredictTorques  # noqa: E402
 

@@ -35,13 +35,13 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
-from tmd_torque_msgs.msg import GravityRamp as GravityRampMsg
-from tmd_torque_msgs.msg import JointTorques
 
 from tmd_torque.control.gravity_ramp import GravityRamp, RampConfig, RampState
 from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD, setpoint_q_d
 from tmd_torque.hand import description as hand
 from tmd_torque.ros import conversions as conv
+from tmd_torque_msgs.msg import GravityRamp as GravityRampMsg
+from tmd_torque_msgs.msg import JointTorques
 
 COMMANDS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 

@@ -1,0 +1,80 @@
+"""``tmd-torque grasps ...``: sample grasps of an object, inspect grasp files.
+
+``tmd-torque grasps sample OBJECT -o FILE [--seed S] [--candidates N]`` samples grasps
+(``tmd_torque.grasps.sampler``) of the object spec OBJECT (``tmd_torque.objects.loader``) and
+writes them atomically to FILE (docs/GRASP_FORMAT.md).
+``tmd-torque grasps info FILE`` validates a grasp file and prints one line per grasp with its
+contacts (points within 1 mm, Sec. IV-B).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+import numpy as np
+
+LOG = logging.getLogger(__name__)
+
+
+def _cmd_sample(args: argparse.Namespace) -> int:
+    from tmd_torque.grasps.format import save_grasps
+    from tmd_torque.grasps.sampler import sample_grasps
+    from tmd_torque.objects import load_object
+
+    out = Path(args.output)
+    if not out.parent.is_dir():
+        raise FileNotFoundError(f"output folder {out.parent} does not exist")
+    if args.candidates < 1:
+        raise ValueError(f"--candidates must be >= 1, got {args.candidates}")
+    rng = np.random.default_rng(args.seed)
+    obj = load_object(args.object, rng=rng)
+    LOG.info("object %s: %.3f kg, extents %s m, mesh %s", obj.spec, obj.mass_kg,
+             np.round(obj.extents_m, 3), obj.mesh_status)
+    grasps = sample_grasps(obj, rng, n_candidates=args.candidates)
+    for g in grasps:
+        g.meta["seed"] = args.seed
+    save_grasps(out, grasps)
+    LOG.info("wrote %d grasps to %s", len(grasps), out)
+    if not grasps:
+        LOG.warning("no grasp found for %s; try more --candidates", obj.spec)
+        return 1
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from tmd_torque.grasps.contacts import grasp_contacts
+    from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.hand.kinematics import HandKinematics
+    from tmd_torque.objects import load_object
+
+    grasps = load_grasps(args.file)
+    print(f"{args.file}: {len(grasps)} grasps")
+    kin = HandKinematics()
+    objects = {}
+    for i, g in enumerate(grasps):
+        if g.object_spec not in objects:
+            objects[g.object_spec] = load_object(g.object_spec)
+        c = grasp_contacts(g, objects[g.object_spec], kin)
+        print(f"{i:3d} group {g.group} {g.score_kind} {g.score:.4f} contacts {len(c):2d} "
+              f"fingers {','.join(c.fingers_in_contact) or '-'}"
+              f"{' palm' if c.palm_in_contact else ''} {g.object_spec}")
+    return 0
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``grasps sample`` and ``grasps info`` on the top-level subparsers."""
+    p = subparsers.add_parser("grasps", help="sample and inspect grasps (Sec. IV-B)")
+    sub = p.add_subparsers(dest="grasps_command", required=True)
+    s = sub.add_parser("sample", help="sample grasps of an object and write a grasp file")
+    s.add_argument("object", help="object spec, e.g. box:0.06,0.10,0.18 or ycb:005_tomato_soup_can")
+    s.add_argument("-o", "--output", required=True, help="grasp file to write (JSON)")
+    s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    s.add_argument("--candidates", type=int, default=512,
+                   help="grasp candidates to try (default 512)")
+    s.set_defaults(func=_cmd_sample)
+    i = sub.add_parser("info", help="validate a grasp file and list its grasps with contacts")
+    i.add_argument("file", help="grasp file (JSON)")
+    i.set_defaults(func=_cmd_info)
+    return p

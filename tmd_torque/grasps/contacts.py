@@ -1,0 +1,159 @@
+"""Contacts of a grasp (paper Sec. IV-B): the potential contact points within 1 mm of the object.
+
+For a grasp (T_object_hand = (R, t), q) every potential contact point i of the hand (Fig. 2,
+``tmd_torque.hand.contact_points``) is placed by forward kinematics at p_i^hand(q)
+(``HandKinematics.contact_points_hand``) and moved to the object frame,
+
+    p_i^obj = R p_i^hand + t,
+
+where its signed distance d_i to the object's collision surface and the object's outward normal
+n_i^obj at the closest surface point are evaluated (``tmd_torque.objects.geometry``). Point i is a
+contact when
+
+    -max_penetration_m <= d_i < threshold_m        (default threshold 1 mm, Sec. IV-B).
+
+Decision on penetration: points slightly *inside* the object count. After closing the fingers in
+MuJoCo the soft contacts (silicone tips: solimp width 3 mm) penetrate by a few tenths of a
+millimetre up to ~2 mm, and a real fingertip deforms the same way; the paper's "closer than 1 mm
+to the surface" is therefore read as signed distance below 1 mm. Points deeper than
+``max_penetration_m`` (default 5 mm) are not contacts: they belong to geometry that passed
+through the object, which the simulator would not produce.
+
+Returned quantities (all in the hand frame, ARCHITECTURE.md):
+    p_contact_hand_m = p_i^hand (the hand's point: the Jacobian below is the Jacobian of it),
+    n_contact_hand   = R^T n_i^obj (outward object normal),
+    J_hand           = d p^hand / d q_12 stacked (3N x 12), Eq. (2): tau = J^T f,
+    com_hand_m       = R^T (c^obj - t),
+    gravity_dir_hand = R^T [0, 0, -1] (gravity acts along -z of the object frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tmd_torque.grasps.format import Grasp
+from tmd_torque.hand.kinematics import HandKinematics
+from tmd_torque.objects import ObjectModel, closest_point_and_normal, load_object
+
+DEFAULT_THRESHOLD_M = 1e-3
+DEFAULT_MAX_PENETRATION_M = 5e-3
+
+
+@dataclass(frozen=True)
+class GraspContacts:
+    """The N contacts of a grasp, hand frame (see the module docstring).
+
+    Attributes:
+        point_indices: (N,) indices into the hand's potential contact points.
+        link_names: (N,) name of the link carrying each point (``palm``, ``f1_l3``, ...).
+        p_contact_hand_m: (N, 3) contact positions (m).
+        n_contact_hand: (N, 3) unit outward object normals.
+        distance_m: (N,) signed distance of each point to the object surface (m; < 0 inside).
+        J_hand: (3N, 12) contact Jacobian w.r.t. the actuated joints (m/rad).
+        com_hand_m: (3,) object centre of mass (m).
+        gravity_dir_hand: (3,) unit direction of gravity.
+    """
+
+    point_indices: np.ndarray
+    link_names: tuple[str, ...]
+    p_contact_hand_m: np.ndarray
+    n_contact_hand: np.ndarray
+    distance_m: np.ndarray
+    J_hand: np.ndarray
+    com_hand_m: np.ndarray
+    gravity_dir_hand: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.point_indices.shape[0])
+
+    @property
+    def fingers_in_contact(self) -> tuple[str, ...]:
+        """Sorted finger names (``f1``..``f4``) with at least one contact (palm excluded)."""
+        return tuple(sorted({n.split("_")[0] for n in self.link_names if n.startswith("f")}))
+
+    @property
+    def palm_in_contact(self) -> bool:
+        return any(not n.startswith("f") for n in self.link_names)
+
+
+def _check_threshold(threshold_m: float, max_penetration_m: float) -> None:
+    for name, v in (("threshold_m", threshold_m), ("max_penetration_m", max_penetration_m)):
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and 0.0 < v <= 0.05):
+            raise ValueError(f"{name} must be a number in (0, 0.05] m, got {v!r}")
+
+
+def contacts_at_pose(
+    obj: ObjectModel,
+    kin: HandKinematics,
+    p_hand_object_m,
+    R_object_hand,  # noqa: N803
+    q_rad,
+    *,
+    threshold_m: float = DEFAULT_THRESHOLD_M,
+    max_penetration_m: float = DEFAULT_MAX_PENETRATION_M,
+) -> GraspContacts:
+    """``grasp_contacts`` for an explicit hand pose (p, R) in the object frame and q (12,)."""
+    _check_threshold(threshold_m, max_penetration_m)
+    t = np.asarray(p_hand_object_m, dtype=float)
+    R = np.asarray(R_object_hand, dtype=float)
+    if t.shape != (3,) or R.shape != (3, 3) or not (np.all(np.isfinite(t)) and
+                                                     np.all(np.isfinite(R))):
+        raise ValueError("p_hand_object_m must be (3,) and R_object_hand (3, 3), finite")
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        raise ValueError("R_object_hand is not a rotation matrix")
+    p_hand_all, _ = kin.contact_points_hand(q_rad)
+    p_obj_all = p_hand_all @ R.T + t
+    # cheap pre-filter: points far outside the object's bounding box cannot be within threshold
+    lo, hi = obj.bounds_object_m
+    margin = threshold_m + 1e-4
+    near = np.all((p_obj_all >= lo - margin) & (p_obj_all <= hi + margin), axis=1)
+    cand = np.flatnonzero(near)
+    if cand.size:
+        _, n_obj, d = closest_point_and_normal(obj, p_obj_all[cand])
+        keep = (d < threshold_m) & (d >= -max_penetration_m)
+    else:
+        n_obj, d, keep = np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=bool)
+    idx = cand[keep]
+    cps = kin.contact_points
+    link_names = tuple(cps.link_names[i] for i in cps.link_index[idx])
+    J = kin.contact_jacobian(q_rad, idx)
+    return GraspContacts(
+        point_indices=idx,
+        link_names=link_names,
+        p_contact_hand_m=p_hand_all[idx],
+        n_contact_hand=n_obj[keep] @ R,  # rows: R^T n
+        distance_m=d[keep],
+        J_hand=J,
+        com_hand_m=R.T @ (np.asarray(obj.com_object_m, dtype=float) - t),
+        gravity_dir_hand=R.T @ np.array([0.0, 0.0, -1.0]),
+    )
+
+
+def grasp_contacts(
+    grasp: Grasp,
+    obj: ObjectModel | None = None,
+    kin: HandKinematics | None = None,
+    threshold_m: float = DEFAULT_THRESHOLD_M,
+    *,
+    max_penetration_m: float = DEFAULT_MAX_PENETRATION_M,
+) -> GraspContacts:
+    """The contacts of ``grasp`` (Sec. IV-B; definition in the module docstring).
+
+    Args:
+        grasp: the grasp (pose T_object_hand and q).
+        obj: its object; loaded from ``grasp.object_spec`` when None.
+        kin: hand kinematics; a default ``HandKinematics()`` when None (build one and pass it
+            when calling this in a loop).
+        threshold_m: contact threshold on the signed distance (m), 1 mm in the paper.
+        max_penetration_m: deepest penetration still counted as a contact (m).
+    """
+    if not isinstance(grasp, Grasp):
+        raise ValueError(f"grasp must be a Grasp, got {type(grasp).__name__}")
+    obj = load_object(grasp.object_spec) if obj is None else obj
+    kin = HandKinematics() if kin is None else kin
+    return contacts_at_pose(
+        obj, kin, grasp.p_hand_object_m, grasp.R_object_hand, grasp.q_rad,
+        threshold_m=threshold_m, max_penetration_m=max_penetration_m,
+    )

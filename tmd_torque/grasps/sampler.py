@@ -1,0 +1,546 @@
+"""Grasp sampler: a stand-in for the paper's grasp network (Sec. IV-B, grasps of [20]).
+
+Per candidate k (all randomness from the injected generator):
+
+1. Approach direction a_k (object frame, unit; the direction the hand moves in), uniform on the
+   sphere cap a_z <= ``max_approach_z`` (no approaches from below the table).
+2. Palm orientation: the hand's approach axis (palm inner-face normal, hand +z) along a_k,
+   rotated about it by psi_k ~ U(0, 2 pi):  R_object_hand = [x, a x x, a] with
+   x = cos psi x0 + sin psi (a x x0), x0 any unit vector orthogonal to a.
+3. Pre-shape q0: abduction ~ U(+-``abduction_max_rad``), flexion j1 ~ U(``preshape_j1_rad``),
+   j2 ~ U(``preshape_j2_rad``): the fingers open (negative flexion spreads them) for the approach.
+4. Approach: the hand's grasp centre (on the palm axis between fingers and thumb) is aimed at
+   the object's centre of mass plus a lateral offset (uniform in a disc of radius
+   ``lateral_offset_m``) plus a lift u (z_max - c_z) ``aim_lift_frac``, u ~ U(0, 1), that
+   keeps the large palm of side grasps above the table; the hand moves along a_k until the
+   palm is ``palm_gap`` ~
+   U(``palm_gap_range_m``) from the object or any other hand geom is 2 mm from it. The
+   standoff s solves D(s) = 0 for D(s) = min(d_palm(s) - gap, d_fingers(s) - 2 mm), d from
+   MuJoCo's ``mj_geomDistance`` (the table top is an obstacle as well: the hand also stops
+   2 mm before it), by sphere tracing s <- s - D(s) (|dD/ds| <= 1, so it never
+   passes the root).
+5. Closing: in a small MuJoCo scene (hand on a mocap base, object fixed, table plane at z = 0,
+   no gravity) the position targets of j1 and j2 of all fingers ramp simultaneously from q0 to
+   fully closed within ``close_time_s``; a finger's targets freeze at its measured angles plus
+   ``hold_torque_nm / kp`` as soon as its contact normal force on the object (or the table)
+   exceeds ``stop_force_n``. After ``settle_time_s`` the measured q is the grasp's q.
+6. Contacts: ``grasp_contacts`` (hand potential points within 1 mm). A candidate is kept when
+   the thumb and at least one other finger touch the object (fingers resting on the table are
+   listed in ``meta["fingers_on_table"]``).
+
+Score (default, ``score_kind = "epsilon_gws"``): the Ferrari-Canny epsilon quality, the radius of
+the largest origin-centred ball in the convex hull of the contact wrenches
+
+    w_ij = [f_ij ; (p_i - c) x f_ij / L],  f_ij = -n_i + mu (cos phi_j t1_i + sin phi_j t2_i),
+
+8 friction-cone edges per contact, mu_i the hand's friction of the contact's link (0.9 on the
+silicone fingertips, 0.09 elsewhere; the simulator's values), L = the largest distance of an object
+vertex from the centre of mass c; epsilon = 0 without force closure. Ties are broken by the
+number of fingers in contact, then contacts. ``score_fn(obj, contacts, grasp) -> float``
+replaces it (e.g. by the optimizer's F_g^max) with ``score_kind`` naming it.
+
+Selection (Sec. IV-B): the kept candidates are split into eight approach-direction groups by
+spherical k-means (k-means++ seeding from the generator, cosine similarity), groups numbered by
+decreasing downward component -a_z of their mean direction (group 0 ~ top grasps); the best
+``per_group`` (3) of each group are returned: 24 grasps per object when every group has enough.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from tmd_torque.grasps.contacts import GraspContacts, contacts_at_pose
+from tmd_torque.grasps.format import N_GROUPS, Grasp
+from tmd_torque.hand.description import (
+    ACTUATED_JOINT_NAMES,
+    FINGER_NAMES,
+    JOINT_NAMES,
+    Q_MAX_RAD,
+    Q_MIN_RAD,
+    THUMB_NAME,
+    HandDescription,
+    default_hand,
+)
+from tmd_torque.hand.kinematics import HandKinematics
+from tmd_torque.hand.mjcf import hand_mjcf_parts
+from tmd_torque.objects import ObjectModel
+from tmd_torque.objects.mjcf import object_mjcf_parts
+
+log = logging.getLogger(__name__)
+
+ScoreFn = Callable[[ObjectModel, GraspContacts, Grasp], float]
+
+
+@dataclass(frozen=True)
+class SamplerConfig:
+    """Settings of ``sample_grasps`` (units in the names; see the module docstring)."""
+
+    n_candidates: int = 512
+    n_groups: int = N_GROUPS
+    per_group: int = 3
+    max_approach_z: float = 0.1
+    abduction_max_rad: float = 0.25
+    preshape_j1_rad: tuple[float, float] = (-0.35, -0.1)
+    preshape_j2_rad: tuple[float, float] = (-0.17, 0.0)
+    aim_lift_frac: float = 0.6
+    palm_gap_range_m: tuple[float, float] = (0.003, 0.04)
+    lateral_offset_m: float = 0.012
+    finger_clearance_m: float = 0.002
+    close_j1_rad: float = 1.45
+    close_j2_rad: float = 1.7
+    close_time_s: float = 0.5
+    settle_time_s: float = 0.15
+    kp_nm_per_rad: float = 10.0
+    kd_nms_per_rad: float = 0.3
+    stop_force_n: float = 0.3
+    hold_torque_nm: float = 0.05
+
+    def __post_init__(self) -> None:
+        def pos(name, v):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"SamplerConfig.{name} must be a positive number, got {v!r}")
+
+        if not isinstance(self.n_candidates, int) or self.n_candidates < 1:
+            raise ValueError(f"n_candidates must be a positive integer, got {self.n_candidates}")
+        if not (1 <= self.n_groups <= N_GROUPS) or self.per_group < 1:
+            raise ValueError(f"n_groups must be in 1..{N_GROUPS} and per_group >= 1")
+        if not (-1.0 < self.max_approach_z <= 1.0):
+            raise ValueError("max_approach_z must lie in (-1, 1]")
+        for name in ("close_time_s", "settle_time_s", "kp_nm_per_rad", "stop_force_n",
+                     "lateral_offset_m", "finger_clearance_m"):
+            pos(name, getattr(self, name))
+        lo, hi = self.palm_gap_range_m
+        if not (0 < lo <= hi < 0.2):
+            raise ValueError(f"palm_gap_range_m must satisfy 0 < lo <= hi < 0.2, got {lo, hi}")
+
+
+# --- geometry helpers ---------------------------------------------------------------------------
+def sample_approach_dirs(rng: np.random.Generator, n: int, max_z: float) -> np.ndarray:
+    """n unit vectors uniform on the sphere cap z <= max_z (Archimedes: z uniform)."""
+    z = rng.uniform(-1.0, max_z, size=n)
+    phi = rng.uniform(0.0, 2.0 * math.pi, size=n)
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def hand_rotation(approach_dir, psi_rad: float) -> np.ndarray:
+    """R_object_hand whose z column is the approach direction, rotated by psi about it."""
+    a = np.asarray(approach_dir, dtype=float)
+    a = a / np.linalg.norm(a)
+    e = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x0 = e - (e @ a) * a
+    x0 /= np.linalg.norm(x0)
+    y0 = np.cross(a, x0)
+    x = math.cos(psi_rad) * x0 + math.sin(psi_rad) * y0
+    return np.column_stack([x, np.cross(a, x), a])
+
+
+def _mat_to_quat_wxyz(R: np.ndarray) -> np.ndarray:  # noqa: N803
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
+    return q
+
+
+def grasp_centre_hand_m(hand: HandDescription) -> np.ndarray:
+    """Aim point on the palm's inner face: midway between the mean base of fingers 1-3 and the
+    thumb base (x, y), on the inner face z = box_max z (hand frame, m)."""
+    others = [np.asarray(f.base_xyz_m) for f in hand.fingers if f.name != THUMB_NAME]
+    thumb = np.asarray(hand.finger(THUMB_NAME).base_xyz_m)
+    xy = 0.5 * (np.mean(others, axis=0)[:2] + thumb[:2])
+    return np.array([xy[0], xy[1], hand.palm.box_max_m[2]])
+
+
+# --- score --------------------------------------------------------------------------------------
+def epsilon_quality(
+    p_hand_m: np.ndarray, n_hand: np.ndarray, com_hand_m: np.ndarray, length_m: float,
+    mu=0.5, n_edges: int = 8,
+) -> float:
+    """Ferrari-Canny epsilon (see the module docstring); 0 without force closure.
+
+    ``mu``: one friction coefficient, or one per contact (N,)."""
+    p = np.asarray(p_hand_m, dtype=float)
+    n = np.asarray(n_hand, dtype=float)
+    mu = np.broadcast_to(np.asarray(mu, dtype=float), (len(p),))[:, None, None]
+    if len(p) < 2:
+        return 0.0
+    helper = np.where(np.abs(n[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    t1 = np.cross(n, helper)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(n, t1)
+    phi = 2.0 * math.pi * np.arange(n_edges) / n_edges
+    f = (-n[:, None, :] + mu * (np.cos(phi)[None, :, None] * t1[:, None, :]
+                                + np.sin(phi)[None, :, None] * t2[:, None, :]))
+    r = (p - com_hand_m)[:, None, :]
+    tau = np.cross(np.broadcast_to(r, f.shape), f) / length_m
+    w = np.concatenate([f, tau], axis=2).reshape(-1, 6)
+    try:
+        hull = ConvexHull(w)
+    except (QhullError, ValueError):
+        return 0.0  # wrenches span less than 6 dimensions: no force closure
+    offsets = hull.equations[:, -1]  # n . x + offset <= 0 inside
+    if np.any(offsets >= 0.0):
+        return 0.0
+    return float(np.min(-offsets))
+
+
+def contact_friction(hand: HandDescription, link_names) -> np.ndarray:
+    """Friction coefficient per contact: fingertip links ``tip_friction``, others
+    ``link_friction`` (the hand MJCF's values)."""
+    tips = {lk.name for lk in hand.links if lk.is_fingertip}
+    return np.array([hand.tip_friction if n in tips else hand.link_friction for n in link_names])
+
+
+def _default_score(obj: ObjectModel, contacts: GraspContacts, hand: HandDescription,
+                   length_m: float) -> float:
+    mu = contact_friction(hand, contacts.link_names)
+    return epsilon_quality(contacts.p_contact_hand_m, contacts.n_contact_hand,
+                           contacts.com_hand_m, length_m, mu=mu)
+
+
+# --- the closing scene --------------------------------------------------------------------------
+class ClosingScene:
+    """Hand (mocap base) + fixed object + table plane, no gravity: closes fingers to contact."""
+
+    def __init__(self, obj: ObjectModel, cfg: SamplerConfig, hand: HandDescription):
+        self.obj, self.cfg, self.hand = obj, cfg, hand
+        hp = hand_mjcf_parts(hand, mocap_base=True, kp=cfg.kp_nm_per_rad, kd=cfg.kd_nms_per_rad)
+        op = object_mjcf_parts(obj, "object", free=False)
+        xml = f"""<mujoco model="grasp_sampler">
+{hp["compiler"]}
+{hp["option"]}
+<option gravity="0 0 0"/>
+<default>
+{hp["default"]}
+</default>
+<asset>
+{hp["asset"]}
+{op["asset"]}
+</asset>
+<worldbody>
+<geom name="table" type="plane" size="1 1 0.01" pos="0 0 0" rgba="0.5 0.5 0.5 1"/>
+{op["body"]}
+{hp["worldbody"]}
+</worldbody>
+<contact>
+{hp["contact"]}
+</contact>
+<equality>
+{hp["equality"]}
+</equality>
+<actuator>
+{hp["actuator"]}
+</actuator>
+</mujoco>"""
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.mocap_id = int(m.body("palm").mocapid[0])
+        self.obj_body = m.body("object").id
+        self.table_geom = m.geom("table").id
+        self.obj_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == self.obj_body]
+        self.qadr = np.array([m.joint(n).qposadr[0] for n in JOINT_NAMES])
+        self.act_qadr = np.array([m.joint(n).qposadr[0] for n in ACTUATED_JOINT_NAMES])
+        self.act_id = np.array([m.actuator(n).id for n in ACTUATED_JOINT_NAMES])
+        # collision geoms of the hand, and which finger (0..3) or the palm (-1) each belongs to
+        hand_bodies = {m.body("palm").id: -1}
+        for fi, f in enumerate(hand.fingers):
+            for lk in f.links:
+                hand_bodies[m.body(lk.name).id] = fi
+        self.hand_geoms, self.geom_finger = [], {}
+        for g in range(m.ngeom):
+            b = int(m.geom_bodyid[g])
+            if b in hand_bodies and m.geom_contype[g] != 0:
+                self.hand_geoms.append(g)
+                self.geom_finger[g] = hand_bodies[b]
+        self.palm_geoms = [g for g in self.hand_geoms if self.geom_finger[g] == -1]
+        self.finger_geoms = [g for g in self.hand_geoms if self.geom_finger[g] >= 0]
+        self._force = np.zeros(6)
+
+    def set_state(self, p_hand_m, R_hand, q16) -> None:  # noqa: N803
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.mocap_pos[self.mocap_id] = p_hand_m
+        d.mocap_quat[self.mocap_id] = _mat_to_quat_wxyz(R_hand)
+        d.qpos[self.qadr] = q16
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_collision(self.model, d)
+
+    def min_distance(self, geoms, targets, distmax: float = 0.5) -> float:
+        m, d = self.model, self.data
+        best = distmax
+        for g in geoms:
+            for t in targets:
+                best = min(best, mujoco.mj_geomDistance(m, d, g, t, distmax, None))
+        return best
+
+    def finger_forces_n(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per finger total contact normal force (N) on the object and on the table."""
+        m, d = self.model, self.data
+        f_obj = np.zeros(len(self.hand.fingers))
+        f_table = np.zeros(len(self.hand.fingers))
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            hg = g1 if g1 in self.geom_finger else (g2 if g2 in self.geom_finger else None)
+            if hg is None or self.geom_finger[hg] < 0:
+                continue
+            og = g2 if hg == g1 else g1
+            if og == self.table_geom:
+                out = f_table
+            elif og in self.obj_geoms:
+                out = f_obj
+            else:
+                continue
+            mujoco.mj_contactForce(m, d, i, self._force)
+            out[self.geom_finger[hg]] += abs(self._force[0])
+        return f_obj, f_table
+
+    def close(self, q0_12: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ramp the flexion targets to closed; a finger stops when it presses on the object or
+        the table. Returns (q12, fingers that stopped on the table (4,) bool)."""
+        cfg, m, d = self.cfg, self.model, self.data
+        dt = m.opt.timestep
+        n_close = max(1, int(round(cfg.close_time_s / dt)))
+        n_settle = max(1, int(round(cfg.settle_time_s / dt)))
+        target = q0_12.copy()
+        closed = q0_12.copy()
+        for fi in range(len(FINGER_NAMES)):
+            closed[3 * fi + 1] = cfg.close_j1_rad
+            closed[3 * fi + 2] = cfg.close_j2_rad
+        closed = np.clip(closed, Q_MIN_RAD, Q_MAX_RAD)
+        stopped = np.zeros(len(FINGER_NAMES), dtype=bool)
+        d.ctrl[self.act_id] = q0_12
+        on_table = np.zeros(len(FINGER_NAMES), dtype=bool)
+        for k in range(n_close + n_settle):
+            s = min(1.0, (k + 1) / n_close)
+            ramp = q0_12 + s * (closed - q0_12)
+            for fi in range(len(FINGER_NAMES)):
+                if not stopped[fi]:
+                    target[3 * fi: 3 * fi + 3] = ramp[3 * fi: 3 * fi + 3]
+            d.ctrl[self.act_id] = target
+            mujoco.mj_step(m, d)
+            f_obj, f_table = self.finger_forces_n()
+            for fi in np.flatnonzero(~stopped & ((f_obj > cfg.stop_force_n)
+                                                 | (f_table > cfg.stop_force_n))):
+                stopped[fi] = True
+                on_table[fi] = f_table[fi] > cfg.stop_force_n
+                sl = slice(3 * fi + 1, 3 * fi + 3)
+                target[sl] = d.qpos[self.act_qadr[sl]] + cfg.hold_torque_nm / cfg.kp_nm_per_rad
+        q12 = np.clip(d.qpos[self.act_qadr].copy(), Q_MIN_RAD, Q_MAX_RAD)
+        return q12, on_table
+
+
+# --- k-means on the sphere ----------------------------------------------------------------------
+def spherical_kmeans(dirs: np.ndarray, k: int, rng: np.random.Generator, iters: int = 30):
+    """Labels (n,) and unit centres (k, 3): k-means++ seeding, cosine assignment."""
+    n = len(dirs)
+    k = min(k, n)
+    centres = [dirs[int(rng.integers(n))]]
+    for _ in range(1, k):
+        d2 = np.min(1.0 - dirs @ np.array(centres).T, axis=1).clip(0.0)
+        p = d2 / d2.sum() if d2.sum() > 0 else np.full(n, 1.0 / n)
+        centres.append(dirs[int(rng.choice(n, p=p))])
+    C = np.array(centres)
+    labels = np.zeros(n, dtype=int)
+    for _ in range(iters):
+        labels = np.argmax(dirs @ C.T, axis=1)
+        newC = C.copy()
+        for j in range(k):
+            sel = dirs[labels == j]
+            if len(sel):
+                v = sel.sum(axis=0)
+                if np.linalg.norm(v) > 1e-12:
+                    newC[j] = v / np.linalg.norm(v)
+        if np.allclose(newC, C):
+            break
+        C = newC
+    return labels, C
+
+
+# --- the sampler --------------------------------------------------------------------------------
+@dataclass
+class Candidate:
+    grasp: Grasp
+    contacts: GraspContacts
+    n_fingers: int
+
+
+def _object_length_m(obj: ObjectModel) -> float:
+    v = np.asarray(obj.mesh.vertices) - obj.com_object_m
+    return float(np.max(np.linalg.norm(v, axis=1)))
+
+
+def sample_candidates(
+    obj: ObjectModel,
+    rng: np.random.Generator,
+    cfg: SamplerConfig,
+    *,
+    kin: HandKinematics | None = None,
+    score_fn: ScoreFn | None = None,
+    score_kind: str = "epsilon_gws",
+    log_every_s: float = 10.0,
+) -> list[Candidate]:
+    """All kept candidates (steps 1-6 of the module docstring), before grouping."""
+    hand = default_hand() if kin is None else kin.hand
+    kin = HandKinematics(hand) if kin is None else kin
+    scene = ClosingScene(obj, cfg, hand)
+    centre_hand = grasp_centre_hand_m(hand)
+    length_m = _object_length_m(obj)
+    n = cfg.n_candidates
+    dirs = sample_approach_dirs(rng, n, cfg.max_approach_z)
+    psis = rng.uniform(0.0, 2.0 * math.pi, size=n)
+    gaps = rng.uniform(*cfg.palm_gap_range_m, size=n)
+    lat = rng.uniform(size=(n, 3))
+    lift_m = cfg.aim_lift_frac * max(0.0, float(obj.bounds_object_m[1, 2] - obj.com_object_m[2]))
+    abd = rng.uniform(-cfg.abduction_max_rad, cfg.abduction_max_rad, size=(n, 4))
+    flex = np.stack([rng.uniform(*cfg.preshape_j1_rad, size=(n, 4)),
+                     rng.uniform(*cfg.preshape_j2_rad, size=(n, 4))], axis=2)
+    reach0 = length_m + 0.35
+    kept: list[Candidate] = []
+    rejected = {"no_standoff": 0, "no_opposition": 0}
+    t0 = t_log = time.monotonic()
+    for k in range(n):
+        a = dirs[k]
+        R = hand_rotation(a, psis[k])
+        rr, th = cfg.lateral_offset_m * math.sqrt(lat[k, 0]), 2.0 * math.pi * lat[k, 1]
+        aim = obj.com_object_m + rr * (math.cos(th) * R[:, 0] + math.sin(th) * R[:, 1])
+        aim[2] += lat[k, 2] * lift_m
+        q0 = np.zeros(12)
+        for fi in range(4):
+            q0[3 * fi: 3 * fi + 3] = (abd[k, fi], flex[k, fi, 0], flex[k, fi, 1])
+        q0 = np.clip(q0, Q_MIN_RAD, Q_MAX_RAD)
+        q16 = np.zeros(len(JOINT_NAMES))
+        for fi in range(4):
+            q16[4 * fi: 4 * fi + 4] = (q0[3 * fi], q0[3 * fi + 1], q0[3 * fi + 2], q0[3 * fi + 2])
+        # step 4: p_hand(s) = aim - R centre_hand - s a; shrink s by sphere tracing
+        base = aim - R @ centre_hand
+        s = reach0
+        ok = False
+        for _ in range(60):
+            scene.set_state(base - s * a, R, q16)
+            dp = scene.min_distance(scene.palm_geoms, scene.obj_geoms) - gaps[k]
+            df = scene.min_distance(scene.finger_geoms, scene.obj_geoms) - cfg.finger_clearance_m
+            dt = scene.min_distance(scene.hand_geoms, [scene.table_geom]) - cfg.finger_clearance_m
+            D = min(dp, df, dt)
+            if abs(D) < 3e-4:
+                ok = True
+                break
+            if D < 0.0 and s >= reach0:
+                break  # too close at the start: the hand starts below the table top
+            s -= D
+            if s < -length_m:
+                break  # passed the object without touching it
+        if not ok:
+            rejected["no_standoff"] += 1
+            log.debug("candidate %d: no approach stop (dp %.3f df %.3f dt %.3f), a %s", k, dp,
+                      df, dt, np.round(a, 2))
+            continue
+        p_hand = base - s * a
+        scene.set_state(p_hand, R, q16)
+        q12, on_table = scene.close(q0)
+        contacts = contacts_at_pose(obj, kin, p_hand, R, q12)
+        fingers = contacts.fingers_in_contact
+        if THUMB_NAME not in fingers or len(fingers) < 2:
+            rejected["no_opposition"] += 1
+            log.debug("candidate %d: no opposition, fingers %s, dp %.3f df %.3f, a %s", k,
+                      fingers, dp, df, np.round(a, 2))
+            continue
+        quat_wxyz = _mat_to_quat_wxyz(R)
+        g = Grasp(
+            object_spec=obj.spec,
+            p_hand_object_m=p_hand,
+            quat_xyzw_object_hand=np.array([*quat_wxyz[1:], quat_wxyz[0]]),
+            q_rad=q12,
+            approach_dir_object=a,
+            group=0,
+            score=0.0,
+            score_kind=score_kind,
+            meta={
+                "sampler": "tmd_torque.grasps.sampler",
+                "candidate": k,
+                "psi_rad": float(psis[k]),
+                "palm_gap_m": float(gaps[k]),
+                "preshape_q_rad": [float(v) for v in q0],
+                "n_contacts": len(contacts),
+                "fingers_in_contact": list(fingers),
+                "fingers_on_table": [FINGER_NAMES[i] for i in np.flatnonzero(on_table)],
+            },
+        )
+        if score_fn is None:
+            g.score = _default_score(obj, contacts, hand, length_m)
+        else:
+            g.score = float(score_fn(obj, contacts, g))
+            if not math.isfinite(g.score):
+                raise ValueError(f"score_fn returned a non-finite score {g.score}")
+        kept.append(Candidate(g, contacts, len(fingers)))
+        now = time.monotonic()
+        if now - t_log > log_every_s:
+            t_log = now
+            log.info("%s: candidate %d/%d, %d kept, %.1f s", obj.spec, k + 1, n, len(kept),
+                     now - t0)
+    log.info("%s: %d/%d candidates kept (rejected %s) in %.1f s", obj.spec, len(kept), n,
+             rejected, time.monotonic() - t0)
+    return kept
+
+
+def select_grasps(
+    cands: list[Candidate], rng: np.random.Generator, n_groups: int = N_GROUPS, per_group: int = 3
+) -> list[Grasp]:
+    """Group by approach direction (spherical k-means) and keep the best ``per_group`` each."""
+    if not cands:
+        return []
+    dirs = np.array([c.grasp.approach_dir_object for c in cands])
+    labels, centres = spherical_kmeans(dirs, n_groups, rng)
+    order = np.argsort(centres[:, 2], kind="stable")  # most downward (top grasps) first
+    rank = {int(j): r for r, j in enumerate(order)}
+    out = []
+    for j in order:
+        members = [c for c, lab in zip(cands, labels, strict=True) if lab == j]
+        members.sort(key=lambda c: (c.grasp.score, c.n_fingers, len(c.contacts)), reverse=True)
+        for c in members[:per_group]:
+            c.grasp.group = rank[int(j)]
+            out.append(c.grasp)
+    return out
+
+
+def sample_grasps(
+    obj: ObjectModel,
+    rng: np.random.Generator,
+    n_candidates: int | None = None,
+    *,
+    config: SamplerConfig | None = None,
+    kin: HandKinematics | None = None,
+    score_fn: ScoreFn | None = None,
+    score_kind: str | None = None,
+) -> list[Grasp]:
+    """Sample grasps of ``obj`` (module docstring): up to n_groups x per_group (24) grasps.
+
+    Args:
+        obj: the object (``tmd_torque.objects.load_object``).
+        rng: the seeded generator all randomness comes from (same seed -> same grasps).
+        n_candidates: candidates to try (overrides ``config.n_candidates``).
+        config: sampler settings.
+        kin: hand kinematics to reuse.
+        score_fn: ``(obj, contacts, grasp) -> float`` replacing the epsilon score (higher is
+            better), e.g. F_g^max from the optimizer; ``score_kind`` names it.
+    """
+    if not isinstance(obj, ObjectModel):
+        raise ValueError(f"obj must be an ObjectModel, got {type(obj).__name__}")
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError("rng must be a numpy.random.Generator")
+    cfg = config or SamplerConfig()
+    if n_candidates is not None:
+        cfg = SamplerConfig(**{**cfg.__dict__, "n_candidates": int(n_candidates)})
+    if score_fn is not None and not callable(score_fn):
+        raise ValueError("score_fn must be callable")
+    kind = score_kind or ("epsilon_gws" if score_fn is None else "custom")
+    cands = sample_candidates(obj, rng, cfg, kin=kin, score_fn=score_fn, score_kind=kind)
+    return select_grasps(cands, rng, cfg.n_groups, cfg.per_group)

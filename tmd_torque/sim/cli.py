@@ -1,0 +1,121 @@
+"""``tmd-torque sim ...``: the simulated evaluation of the paper (Sec. V-A, V-B).
+
+``tmd-torque sim run GRASP_FILE --torques NAME --f-g N [--index I] [--seed S] [--json]``
+    one protocol run: close the grasp, apply the source's torques for F_g via Eq. (8), remove
+    the table; prints broke, translation (mm), rotation (deg), q_closed, contacts, sim time.
+``tmd-torque sim sweep GRASP_FILE --torques NAME --f-g N [--index I] [--step 0.5] [--json]``
+    the F'_g sweep: the largest tested F' in [0, F_g + 10 N] the grasp holds.
+
+``--torques`` names a registered torque source (``tmd_torque.sim.torque_sources``); the object
+is built from the grasp's ``object_spec``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+
+LOG = logging.getLogger(__name__)
+
+
+def _force(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
+    if not math.isfinite(v) or v < 0.0:
+        raise argparse.ArgumentTypeError(f"must be finite and >= 0 N, got {text!r}")
+    return v
+
+
+def _load(args):
+    from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.objects.loader import load_object
+    from tmd_torque.sim.torque_sources import get_torque_source
+
+    grasps = load_grasps(args.grasp_file)
+    if not grasps:
+        raise ValueError(f"{args.grasp_file}: holds no grasps")
+    if not (0 <= args.index < len(grasps)):
+        raise ValueError(f"--index {args.index} outside 0..{len(grasps) - 1}")
+    grasp = grasps[args.index]
+    source = get_torque_source(args.torques)
+    obj = load_object(grasp.object_spec)
+    return grasp, obj, source
+
+
+def _settings(args):
+    from dataclasses import replace
+
+    from tmd_torque.sim.settings import SimSettings
+
+    st = SimSettings()
+    if args.hold_time is not None:
+        st = replace(st, hold_time_s=args.hold_time)
+    return st
+
+
+def _emit(d: dict, as_json: bool, lines: list[str]) -> None:
+    if as_json:
+        print(json.dumps(d, indent=1, allow_nan=False))
+    else:
+        print("\n".join(lines))
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from tmd_torque.sim.protocol import run_grasp
+
+    grasp, obj, source = _load(args)
+    res = run_grasp(grasp, obj, source, args.f_g, seed=args.seed, settings=_settings(args))
+    d = {"grasp_file": str(args.grasp_file), "index": args.index, "torques": args.torques,
+         "object_spec": grasp.object_spec, **res.to_dict()}
+    _emit(d, args.json, [
+        f"{obj.name} grasp {args.index}, {args.torques}, F_g = {args.f_g:g} N:",
+        f"  broke {res.broke}  translation {res.translation_mm:.2f} mm  "
+        f"rotation {res.rotation_deg:.2f} deg  max drop {res.max_drop_mm:.2f} mm",
+        f"  contacts {res.n_contacts} ({', '.join(res.fingers_in_contact)})  "
+        f"sim {res.sim_time_s:.2f} s in {res.wall_time_s:.2f} s wall",
+    ])
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from tmd_torque.sim.protocol import sweep
+
+    grasp, obj, source = _load(args)
+    res = sweep(grasp, obj, source, args.f_g, args.step, seed=args.seed, settings=_settings(args))
+    d = {"grasp_file": str(args.grasp_file), "index": args.index, "torques": args.torques,
+         "object_spec": grasp.object_spec, **res.to_dict()}
+    fp = "none (broke at every force)" if res.f_prime_n is None else f"{res.f_prime_n:g} N"
+    _emit(d, args.json, [
+        f"{obj.name} grasp {args.index}, {args.torques}, F_g = {args.f_g:g} N:",
+        f"  F'_g = {fp}{'  (held the whole interval)' if res.held_whole_interval else ''}",
+        f"  {len(res.forces_n)} forces, sim {res.sim_time_s:.1f} s in {res.wall_time_s:.1f} s wall",
+    ])
+    return 0
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``sim`` and its subcommands on the top-level ``subparsers``."""
+    sim = subparsers.add_parser("sim", help="MuJoCo evaluation protocol (paper Sec. V)")
+    sub = sim.add_subparsers(dest="sim_command", required=True)
+    for name, func, help_ in (("run", _cmd_run, "one protocol run of a grasp"),
+                              ("sweep", _cmd_sweep, "F'_g sweep of a grasp (Sec. V-B)")):
+        p = sub.add_parser(name, help=help_)
+        p.add_argument("grasp_file", help="grasp file (tmd_torque/grasps JSON)")
+        p.add_argument("--torques", required=True,
+                       help="torque source: baseline-constant, baseline-scaled, zero, or any "
+                            "registered name")
+        p.add_argument("--f-g", type=_force, required=True, dest="f_g",
+                       help="gravitational force magnitude F_g the torques are for (N)")
+        p.add_argument("--index", type=int, default=0, help="grasp index in the file")
+        p.add_argument("--seed", type=int, default=0, help="seed of the object pose noise")
+        p.add_argument("--hold-time", type=float, default=None,
+                       help="settle time after the table is removed (s, default 1.0)")
+        p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+        if name == "sweep":
+            p.add_argument("--step", type=_force, default=0.5, help="force step (N)")
+        p.set_defaults(func=func)
+    return sim

@@ -1,0 +1,138 @@
+"""Settings of the simulated evaluation protocol (paper Sec. V-A), with the reasons for each value.
+
+Time
+----
+``timestep_s = 2 ms`` is the hand model's own step and the authors' 500 Hz control rate
+(hand-and-peers-facts.md); the set-points are updated once per control period
+``1 / control_hz``. With the hand's armature (2e-4 kg m^2) and k_p = 5 N m/rad the joint
+oscillator has omega dt = sqrt(k_p / I) dt = 0.32 < 0.4 (see ``tmd_torque.hand.mjcf``), and the
+contact time constants (fingertip 10 ms, links 5 ms, table/object 20 ms) are at least 2.5 steps,
+MuJoCo's stability rule (timeconst >= 2 dt). A 1 ms step is a setting away (``timestep_s``);
+on the example box grasp (``tmd_torque.sim.examples``, primitive and mesh) the baseline-scaled
+F'_g for F_g = 1, 2, 4, 6, 8 N came out the same with 1 ms and 2 ms steps (one 0.5 N step apart
+in one of ten cases), at 1.5x the cost.
+
+Contacts
+--------
+The hand's collision geoms carry ``priority=1``, so every hand-object contact takes the hand's
+friction, condim, solref and solimp (fingertips: mu = 0.9, condim 4, 10 ms / critical, solimp
+0.6-0.95 over 3 mm for the yielding silicone; links: mu = 0.09, harder): the facts' 0.9 / 0.09.
+The object's own friction below only acts against the table (MuJoCo takes the larger of the two).
+Table and object use bit 2 of contype/conaffinity and the hand bit 1 only, so the table never
+touches the hand: grasps are tested as the paper's grasp generator made them, with no table
+collision of the approaching hand.
+
+Gravity and F_g
+---------------
+World gravity is on (-9.81 m/s^2 along world z, which is object -z in the resting pose) and the
+finger links are gravity-compensated (``gravcomp``, as the hand's torque controllers do; the
+optimizer ignores link weights). The object keeps the mass and inertia of its ``ObjectModel``
+throughout; during a weight phase testing the force F the sim adds the constant force
+``(m g - F) e_z`` at the centre of mass, so the object's net weight is exactly F (F = 0 is a
+weightless object). One compiled model thus serves the whole F'_g sweep, the contact and solver
+dynamics do not change with F (negative-mass or zero-mass bodies are never needed), and only the
+load changes, which is what Sec. V-B varies.
+
+Randomness
+----------
+``run_grasp(..., seed)`` draws from ``numpy.random.default_rng(seed)`` a tiny perturbation of the
+object's initial pose on the table (x, y ~ N(0, ``object_xy_noise_m``), yaw ~
+N(0, ``object_yaw_noise_rad``)); the grasp pose stays relative to the unperturbed object. With
+the defaults (0.1 mm, 0.1 deg) a seed probes the sensitivity of a grasp; set both to 0 for no
+randomness at all. MuJoCo itself is deterministic, so equal seeds give identical runs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+from tmd_torque.control.impedance import DEFAULT_K_D_NMS_PER_RAD, DEFAULT_K_P_NM_PER_RAD
+
+GRAVITY_M_S2 = 9.81
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """All knobs of scene and protocol (SI units; see the module docstring for the reasons)."""
+
+    # --- physics
+    timestep_s: float = 0.002
+    control_hz: float = 500.0
+    k_p_nm_per_rad: float = DEFAULT_K_P_NM_PER_RAD
+    k_d_nms_per_rad: float = DEFAULT_K_D_NMS_PER_RAD
+    gravity_m_s2: float = GRAVITY_M_S2
+    # --- scene
+    table_half_extents_m: tuple[float, float, float] = (0.4, 0.4, 0.02)
+    #: how far the table is moved down when it is "removed" (m)
+    table_drop_m: float = 1.0
+    table_friction: float = 0.8
+    object_friction: float = 0.5
+    #: initial gap between the object and the table top (m); it settles onto the table
+    object_drop_gap_m: float = 0.0005
+    # --- randomness (see module docstring)
+    object_xy_noise_m: float = 1e-4
+    object_yaw_noise_rad: float = math.radians(0.1)
+    # --- protocol, Sec. V-A
+    #: the object settles on the table before the hand starts (s)
+    settle_on_table_s: float = 0.2
+    #: the fingers close during the last ``closing_distance_m`` of the approach (paper: 2 cm)
+    closing_distance_m: float = 0.02
+    #: extra start distance before the closing segment (m): hand starts 2 cm + clearance back
+    approach_clearance_m: float = 0.03
+    approach_speed_m_s: float = 0.05
+    #: flexion opening of the start pre-shape relative to the grasp's q (rad, j1 and j2)
+    open_offset_rad: float = 0.35
+    #: flexion closing target beyond the grasp's q, reached at the same joint speed (rad)
+    close_overshoot_rad: float = 0.4
+    #: torque with which a finger that touched the object keeps touching it (N m, flexion)
+    touch_torque_nm: float = 0.05
+    #: settle time after closing before q_closed is read (s)
+    close_settle_s: float = 0.2
+    #: torques act while the table still carries the object, before it is removed (s)
+    torque_on_table_s: float = 0.1
+    #: settle time after the table is removed; deviations are measured at its end (s)
+    hold_time_s: float = 1.0
+    #: the grasp breaks when the object moves more than this down along gravity (paper: 6 mm)
+    break_drop_m: float = 0.006
+    #: stop a weight phase as soon as the grasp broke (its deviations are then at that time)
+    stop_at_break: bool = True
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool):
+                continue
+            vals = v if isinstance(v, tuple) else (v,)
+            for x in vals:
+                if not isinstance(x, (int, float)) or not math.isfinite(float(x)):
+                    raise ValueError(f"SimSettings.{f.name} must be finite numbers, got {v!r}")
+        positive = ("timestep_s", "control_hz", "k_p_nm_per_rad", "approach_speed_m_s",
+                    "closing_distance_m", "open_offset_rad", "break_drop_m", "table_drop_m",
+                    "hold_time_s")
+        for name in positive:
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"SimSettings.{name} must be > 0, got {getattr(self, name)!r}")
+        non_negative = ("k_d_nms_per_rad", "gravity_m_s2", "table_friction", "object_friction",
+                        "object_drop_gap_m", "object_xy_noise_m", "object_yaw_noise_rad",
+                        "settle_on_table_s", "approach_clearance_m", "close_overshoot_rad",
+                        "touch_torque_nm", "close_settle_s", "torque_on_table_s")
+        for name in non_negative:
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"SimSettings.{name} must be >= 0, got {getattr(self, name)!r}")
+        if len(self.table_half_extents_m) != 3 or min(self.table_half_extents_m) <= 0.0:
+            raise ValueError("SimSettings.table_half_extents_m must be 3 positive numbers")
+        if self.control_steps < 1 or abs(self.control_steps * self.timestep_s * self.control_hz
+                                           - 1.0) > 1e-6:
+            raise ValueError(
+                f"the control period 1/{self.control_hz} Hz must be a whole number of "
+                f"{self.timestep_s} s steps"
+            )
+
+    @property
+    def control_steps(self) -> int:
+        """Physics steps per control period."""
+        return int(round(1.0 / (self.control_hz * self.timestep_s)))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
