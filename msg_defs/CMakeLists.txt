@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GraspState.msg"
   "msg/GravityRamp.msg"
   "srv/PredictTorques.srv"
+  "srv/LoadScenario.srv"
   DEPENDENCIES std_msgs geometry_msgs
 )
 
