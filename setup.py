@@ -19,6 +19,7 @@ TOOLS = {
     "tmd-torque": "tmd_torque.cli:main",
     "bringup": "tmd_torque.ros.bringup:main",
     "demo_scenario": "tmd_torque.ros.demo_scenario:main",
+    "recorder": "tmd_torque.ros.recorder_node:main",
 }
 
 setup(

@@ -1,7 +1,23 @@
-"""The node suite: one list used by the bring-up command and by the launch file."""
+"""The node suite: one list used by the bring-up command and by the launch file, and the topics
+of a grasp episode (what the recorder writes and the replay reads)."""
 
 #: (executable in lib/tmd_torque/, its configuration file in share/tmd_torque/config/).
 SUITE: tuple[tuple[str, str], ...] = (
     ("impedance_setpoint", "impedance_setpoint.yaml"),
     ("torque_predictor", "torque_predictor.yaml"),
 )
+
+#: Topics of a grasp episode: name -> (message type ``pkg/msg/Type``, QoS role). Roles:
+#: ``sensor`` (best effort), ``reliable`` (reliable, depth 10 for recording), ``latched``
+#: (reliable + transient local).
+EPISODE_TOPICS: dict[str, tuple[str, str]] = {
+    "joint_states": ("sensor_msgs/msg/JointState", "sensor"),
+    "torques": ("tmd_torque_msgs/msg/JointTorques", "reliable"),
+    "hand_position_controller/commands": ("std_msgs/msg/Float64MultiArray", "reliable"),
+    "gravity_ramp": ("tmd_torque_msgs/msg/GravityRamp", "reliable"),
+    "object_pose": ("geometry_msgs/msg/PoseStamped", "sensor"),
+    "hand_pose": ("geometry_msgs/msg/PoseStamped", "sensor"),
+    "lift_pose": ("geometry_msgs/msg/PoseStamped", "sensor"),
+    "sdf_grid": ("tmd_torque_msgs/msg/SdfGrid", "latched"),
+    "contact_markers": ("visualization_msgs/msg/MarkerArray", "sensor"),
+}

@@ -1,0 +1,90 @@
+"""recorder: record a grasp episode (the suite's topics) to an MCAP bag in the rosbag2 layout.
+
+    recorder --ros-args -p output:=/tmp/episode.mcap [-p topics:="[joint_states, torques]"]
+             [-p scenario.object_spec:=ycb:006_mustard_bottle -p scenario.grasp_file:=... ]
+
+Subscribes raw (serialised CDR, no deserialisation) to every topic in ``topics`` (default: all of
+``tmd_torque.ros.suite.EPISODE_TOPICS``) with the QoS of its role, and writes each message with its
+receive time. The ``scenario.*`` parameters are stored as the bag's ``scenario`` metadata so that a
+replay can load the same object and grasp. The file appears (atomic rename) when the node stops;
+``ros2 bag info`` reads it on a ROS install.
+"""
+
+from __future__ import annotations
+
+import os
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+from tmd_torque.ros.bag import BagWriter, message_class
+from tmd_torque.ros.suite import EPISODE_TOPICS
+
+QOS_BY_ROLE = {
+    "sensor": qos_profile_sensor_data,
+    "reliable": QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+    "latched": QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL),
+}
+SCENARIO_KEYS = ("object_spec", "grasp_file", "grasp_index", "seed", "note")
+
+
+class RecorderNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("recorder", **kwargs)
+        self.declare_parameter("output", "", ParameterDescriptor(
+            description="path of the MCAP file to write (its folder must exist)", read_only=True))
+        self.declare_parameter("topics", list(EPISODE_TOPICS), ParameterDescriptor(
+            description="topics to record (names from the suite's episode topics)",
+            read_only=True))
+        for key in SCENARIO_KEYS:
+            self.declare_parameter(f"scenario.{key}", "", ParameterDescriptor(
+                description=f"scenario metadata stored in the bag: {key}", read_only=True))
+        output = self.get_parameter("output").value
+        if not output:
+            raise ValueError("parameter 'output' (the MCAP path) is required")
+        topics = list(self.get_parameter("topics").value)
+        unknown = [t for t in topics if t not in EPISODE_TOPICS]
+        if unknown:
+            raise ValueError(f"unknown episode topics {unknown}; known: {list(EPISODE_TOPICS)}")
+        self.writer = BagWriter(os.path.abspath(output))
+        self.writer.add_metadata("scenario", {
+            k: self.get_parameter(f"scenario.{k}").value for k in SCENARIO_KEYS})
+        for topic in topics:
+            type_name, role = EPISODE_TOPICS[topic]
+            resolved = self.resolve_topic_name(topic)
+            self.create_subscription(
+                message_class(type_name), topic,
+                lambda data, t=resolved, ty=type_name: self._on_message(t, ty, data),
+                QOS_BY_ROLE[role], raw=True)
+        self.get_logger().info(f"recorder up: {len(topics)} topics -> {output}")
+
+    def _on_message(self, topic: str, type_name: str, data: bytes) -> None:
+        self.writer.write_serialized(topic, type_name, data, self.get_clock().now().nanoseconds)
+
+    def close(self) -> None:
+        self.writer.close()
+        self.get_logger().info(f"recorder wrote {self.writer.count} messages to "
+                               f"{self.writer.path}")
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
