@@ -14,6 +14,7 @@ import sys
 #: Subsystem command modules, in the order they appear in ``--help``.
 SUBSYSTEMS = (
     "tmd_torque.hand.cli",
+    "tmd_torque.grasps.cli",
     "tmd_torque.sim.cli",
 )
 

@@ -14,7 +14,8 @@ contact when
 
 Decision on penetration: points slightly *inside* the object count. After closing the fingers in
 MuJoCo the soft contacts (silicone tips: solimp width 3 mm) penetrate by a few tenths of a
-millimetre up to ~2 mm, and a real fingertip deforms the same way; the paper's "closer than 1 mm
+millimetre up to 2.5 mm (measured on test/data/grasps_*.json), and a real fingertip deforms the
+same way; the paper's "closer than 1 mm
 to the surface" is therefore read as signed distance below 1 mm. Points deeper than
 ``max_penetration_m`` (default 5 mm) are not contacts: they belong to geometry that passed
 through the object, which the simulator would not produce.

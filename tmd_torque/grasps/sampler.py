@@ -13,12 +13,11 @@ Per candidate k (all randomness from the injected generator):
    the object's centre of mass plus a lateral offset (uniform in a disc of radius
    ``lateral_offset_m``) plus a lift u (z_max - c_z) ``aim_lift_frac``, u ~ U(0, 1), that
    keeps the large palm of side grasps above the table; the hand moves along a_k until the
-   palm is ``palm_gap`` ~
-   U(``palm_gap_range_m``) from the object or any other hand geom is 2 mm from it. The
-   standoff s solves D(s) = 0 for D(s) = min(d_palm(s) - gap, d_fingers(s) - 2 mm), d from
-   MuJoCo's ``mj_geomDistance`` (the table top is an obstacle as well: the hand also stops
-   2 mm before it), by sphere tracing s <- s - D(s) (|dD/ds| <= 1, so it never
-   passes the root).
+   palm is ``palm_gap`` ~ U(``palm_gap_range_m``) from the object or any other hand geom is
+   2 mm from the object or the table top. The standoff s solves D(s) = 0 for
+   D(s) = min(d_palm(s) - gap, d_fingers(s) - 2 mm, d_table(s) - 2 mm), d from MuJoCo's
+   ``mj_geomDistance``, by sphere tracing s <- s - D(s) (|dD/ds| <= 1, so it never passes the
+   root). Candidates whose hand starts inside the table (low side approaches) are rejected.
 5. Closing: in a small MuJoCo scene (hand on a mocap base, object fixed, table plane at z = 0,
    no gravity) the position targets of j1 and j2 of all fingers ramp simultaneously from q0 to
    fully closed within ``close_time_s``; a finger's targets freeze at its measured angles plus

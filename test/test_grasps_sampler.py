@@ -1,0 +1,164 @@
+"""Grasp sampler: geometry helpers, epsilon quality, grouping, closing to contact, determinism."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from tmd_torque.grasps import cli
+from tmd_torque.grasps.contacts import grasp_contacts
+from tmd_torque.grasps.format import load_grasps
+from tmd_torque.grasps.sampler import (
+    epsilon_quality,
+    hand_rotation,
+    sample_approach_dirs,
+    sample_grasps,
+    spherical_kmeans,
+)
+from tmd_torque.hand.description import Q_MAX_RAD, Q_MIN_RAD
+from tmd_torque.hand.kinematics import HandKinematics
+from tmd_torque.objects import load_object
+
+BOX = "box:0.06,0.08,0.16"
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return HandKinematics()
+
+
+@pytest.fixture(scope="module")
+def box_grasps(kin):
+    obj = load_object(BOX)
+    return obj, sample_grasps(obj, np.random.default_rng(7), n_candidates=80, kin=kin)
+
+
+def test_approach_dirs_and_rotation():
+    rng = np.random.default_rng(0)
+    a = sample_approach_dirs(rng, 500, 0.1)
+    np.testing.assert_allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-12)
+    assert a[:, 2].max() <= 0.1 and a[:, 2].min() >= -1.0
+    # Archimedes: z uniform -> mean of z on the cap = (-1 + 0.1) / 2
+    assert abs(a[:, 2].mean() + 0.45) < 0.05
+    for d, psi in zip(a[:20], rng.uniform(0, 6.3, 20), strict=True):
+        R = hand_rotation(d, psi)
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        np.testing.assert_allclose(R[:, 2], d, atol=1e-12)
+    # psi rotates about the approach axis
+    R0, R1 = hand_rotation(a[0], 0.0), hand_rotation(a[0], 0.5)
+    assert np.arccos(np.clip(R0[:, 0] @ R1[:, 0], -1, 1)) == pytest.approx(0.5)
+
+
+def test_epsilon_quality_properties():
+    # six contacts at the face centres of a cube, with friction: force closure
+    p = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]]) * 0.05
+    n = p / 0.05
+    eps = epsilon_quality(p, n, np.zeros(3), 0.1, mu=0.5)
+    assert eps > 0
+    # frictionless face-centre contacts exert no torque: the wrenches span 3 dimensions only
+    assert epsilon_quality(p, n, np.zeros(3), 0.1, mu=0.0) == 0.0
+    # two antipodal contacts cannot resist a torque about their axis without torsion: no closure
+    assert epsilon_quality(p[:2], n[:2], np.zeros(3), 0.1, mu=0.9) == 0.0
+    # invariant under a translation of the whole configuration (exactly) and under a rotation
+    # up to the orientation of the 8-edge cone polygons about each normal (a few percent)
+    t = np.array([0.1, -0.2, 0.3])
+    assert epsilon_quality(p + t, n, t, 0.1, mu=0.5) == pytest.approx(eps, rel=1e-9)
+    R = Rotation.from_euler("xyz", [0.3, 1.1, -0.4]).as_matrix()
+    eps_moved = epsilon_quality(p @ R.T + t, n @ R.T, t, 0.1, mu=0.5)
+    assert eps_moved == pytest.approx(eps, rel=0.05)
+    # more friction never lowers the quality
+    assert epsilon_quality(p, n, np.zeros(3), 0.1, mu=0.8) >= eps
+
+
+def test_spherical_kmeans_recovers_clusters():
+    rng = np.random.default_rng(1)
+    centres = np.array([[0, 0, -1.0], [1, 0, 0], [0, -1, 0]])
+    pts = np.concatenate([c + 0.05 * rng.normal(size=(30, 3)) for c in centres])
+    pts /= np.linalg.norm(pts, axis=1, keepdims=True)
+    labels, C = spherical_kmeans(pts, 3, rng)
+    for k in range(3):
+        assert len(set(labels[30 * k: 30 * (k + 1)])) == 1
+    assert np.max(np.abs(np.sort(C @ centres.T, axis=0)[-1] - 1)) < 0.01
+
+
+def test_box_grasps_touch_the_object(box_grasps, kin):
+    obj, grasps = box_grasps
+    assert 8 <= len(grasps) <= 24
+    groups = [g.group for g in grasps]
+    assert set(groups) <= set(range(8))
+    assert max(groups.count(k) for k in set(groups)) <= 3
+    for g in grasps:
+        c = grasp_contacts(g, obj, kin)
+        assert "f4" in c.fingers_in_contact and len(c.fingers_in_contact) >= 2
+        assert np.all(np.abs(c.distance_m) < 5e-3)
+        assert np.all(g.q_rad >= Q_MIN_RAD) and np.all(g.q_rad <= Q_MAX_RAD)
+        assert g.approach_dir_object[2] <= 0.1 + 1e-12
+        # the palm faces the object: hand +z = approach direction
+        np.testing.assert_allclose(g.R_object_hand[:, 2], g.approach_dir_object, atol=1e-9)
+        assert g.score >= 0 and g.score_kind == "epsilon_gws"
+        # no part of the hand's contact points lies deep inside the table
+        p_obj = kin.contact_points_hand(g.q_rad)[0] @ g.R_object_hand.T + g.p_hand_object_m
+        assert p_obj[:, 2].min() > -0.005
+    # within a group, grasps are sorted by score
+    for k in set(groups):
+        s = [g.score for g in grasps if g.group == k]
+        assert s == sorted(s, reverse=True)
+
+
+def test_sampler_deterministic_for_a_seed(box_grasps, kin):
+    obj, grasps = box_grasps
+    again = sample_grasps(obj, np.random.default_rng(7), n_candidates=80, kin=kin)
+    assert len(again) == len(grasps)
+    for g, h in zip(grasps, again, strict=True):
+        np.testing.assert_array_equal(g.q_rad, h.q_rad)
+        np.testing.assert_array_equal(g.p_hand_object_m, h.p_hand_object_m)
+        assert g.group == h.group and g.score == h.score
+    other = sample_grasps(obj, np.random.default_rng(8), n_candidates=80, kin=kin)
+    assert not np.allclose(other[0].p_hand_object_m, grasps[0].p_hand_object_m)
+
+
+def test_score_fn_hook(kin):
+    obj = load_object("cylinder:0.03,0.10")
+    calls = []
+
+    def n_contacts(o, contacts, grasp):
+        calls.append(len(contacts))
+        return float(len(contacts))
+
+    gs = sample_grasps(obj, np.random.default_rng(2), n_candidates=30, kin=kin,
+                       score_fn=n_contacts, score_kind="n_contacts")
+    assert gs and calls
+    for g in gs:
+        assert g.score_kind == "n_contacts"
+        assert g.score == len(grasp_contacts(g, obj, kin))
+    with pytest.raises(ValueError):
+        sample_grasps(obj, np.random.default_rng(2), n_candidates=5, score_fn=3)
+    with pytest.raises(ValueError):
+        sample_grasps(obj, 42, n_candidates=5)
+    with pytest.raises(ValueError):
+        sample_grasps(obj, np.random.default_rng(2), n_candidates=0)
+
+
+def test_cli_sample_writes_valid_file(tmp_path, capsys):
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command", required=True)
+    cli.add_parser(sub)
+    out = tmp_path / "g.json"
+    args = parser.parse_args(["grasps", "sample", "sphere:0.035", "-o", str(out), "--seed", "3",
+                              "--candidates", "40"])
+    assert args.func(args) in (0, 1)
+    grasps = load_grasps(out)
+    assert all(g.object_spec == "sphere:0.035" and g.meta["seed"] == 3 for g in grasps)
+    assert json.loads(out.read_text())["format"] == "tmd_torque/grasps"
+    args = parser.parse_args(["grasps", "info", str(out)])
+    assert args.func(args) == 0
+    assert f"{len(grasps)} grasps" in capsys.readouterr().out
+    bad = parser.parse_args(["grasps", "sample", "box:1,1,1", "-o", str(tmp_path / "x.json")])
+    with pytest.raises(ValueError):
+        bad.func(bad)
+    assert not (tmp_path / "x.json").exists()
