@@ -15,6 +15,7 @@ import sys
 SUBSYSTEMS = (
     "tmd_torque.hand.cli",
     "tmd_torque.grasps.cli",
+    "tmd_torque.optimizer.cli",
     "tmd_torque.sim.cli",
 )
 

@@ -1,0 +1,173 @@
+"""Solver (Sec. III-B), rigid cross-check and F_g^max, against independent computations."""
+
+import numpy as np
+import pytest
+
+from tmd_torque.optimizer import convex, solver
+from tmd_torque.optimizer.fg_max import fg_max, limit_utilisation
+from tmd_torque.optimizer.model import GraspProblem, gravity_wrench
+from tmd_torque.optimizer.synthetic import object_set, random_gravity_dir, synthetic_grasp
+
+
+def reference_forces(pb, dq, dx):
+    """Eqs. (3)-(5) per contact with explicit cross products (independent of ``model``)."""
+    out = np.zeros((pb.n_contacts, 3))
+    for i in range(pb.n_contacts):
+        r = pb.p_contact_hand_m[i] - pb.com_hand_m
+        d = dx[:3] + np.cross(dx[3:], r) - pb.J_hand[3 * i:3 * i + 3] @ dq
+        n = pb.n_contact_hand[i]
+        delta = n @ d
+        if delta <= 0:
+            continue
+        dt = d - delta * n
+        if np.linalg.norm(dt) <= pb.mu * delta:
+            out[i] = -pb.k_n_per_m * d
+        else:
+            out[i] = -pb.k_n_per_m * (delta * n + pb.mu * delta * dt / np.linalg.norm(dt))
+    return out
+
+
+def check_solution(pb, w, sol, objective="tau_sq"):
+    """The returned solution satisfies Eqs. (1)-(6) recomputed from its dq, dx."""
+    f = reference_forces(pb, sol.dq, sol.dx)
+    np.testing.assert_allclose(sol.f_contacts, f, atol=1e-9)
+    r = pb.p_contact_hand_m - pb.com_hand_m
+    res = w + np.concatenate([f.sum(0), np.cross(r, f).sum(0)])
+    assert np.linalg.norm(res[:3]) < 1e-6 and np.linalg.norm(res[3:]) < 1e-7
+    tau = pb.J_hand.T @ f.ravel()
+    np.testing.assert_allclose(sol.tau_nm, tau, atol=1e-9)
+    expected = tau @ tau if objective == "tau_sq" else np.sum(f**2)
+    assert sol.objective == pytest.approx(expected, rel=1e-9)
+    assert np.all(tau <= pb.tau_max_nm + 1e-9) and np.all(tau >= pb.tau_min_nm - 1e-9)
+    fn = -np.einsum("nk,nk->n", f, pb.n_contact_hand)
+    ft = np.linalg.norm(f + fn[:, None] * pb.n_contact_hand, axis=1)
+    assert np.all(fn >= 0) and np.all(ft <= pb.mu * fn + 1e-9)
+
+
+@pytest.fixture(scope="module")
+def grasps():
+    rng = np.random.default_rng(7)
+    objs = object_set()
+    out = []
+    for j in range(4):
+        out.append(("precision", synthetic_grasp(rng, objs[j], "precision"),
+                    random_gravity_dir(rng)))
+    for j, n_c in enumerate((6, 14, 25)):
+        out.append(("power", synthetic_grasp(rng, objs[4 + j], "power", n_contacts=n_c),
+                    random_gravity_dir(rng)))
+    return out
+
+
+def test_inner_root_finder_matches_scipy(grasps):
+    import scipy.optimize
+
+    _, pb, g = grasps[5]
+    w = gravity_wrench(4.0, g)
+    rig = convex.solve_convex(pb, w)
+    dq0 = solver.warm_start_dq(pb, rig.f_contacts)
+    rng = np.random.default_rng(0)
+    dqs = dq0[None] * (1 + 0.05 * rng.standard_normal((8, pb.n_joints)))
+    eq = solver.solve_equilibrium(pb, dqs, w)
+    assert eq.converged.sum() >= 1
+    r = pb.p_contact_hand_m - pb.com_hand_m
+    sc = np.array([1, 1, 1, 1 / pb.lever_m, 1 / pb.lever_m, 1 / pb.lever_m])
+    for b in np.flatnonzero(eq.converged):
+        f = reference_forces(pb, dqs[b], eq.dx[b])
+        res = w + np.concatenate([f.sum(0), np.cross(r, f).sum(0)])
+        assert np.abs(res).max() < 1e-8
+        # scipy's hybrid root finder from the same start reaches a root as well
+
+        def fun(y, b=b):
+            ff = reference_forces(pb, dqs[b], y * sc)
+            return sc * (w + np.concatenate([ff.sum(0), np.cross(r, ff).sum(0)]))
+
+        sol = scipy.optimize.root(fun, eq.dx[b] / sc * (1 + 1e-3), method="hybr")
+        assert np.abs(fun(sol.x)).max() < 1e-6
+
+
+def test_solutions_valid_and_never_below_rigid_bound(grasps):
+    for kind, pb, g in grasps:
+        w = gravity_wrench(3.0, g)
+        sol = solver.solve(pb, w, np.random.default_rng(1))
+        rig = convex.solve_convex(pb, w)
+        assert (sol.status == "optimal") == (rig.status == "optimal") or rig.status == "optimal"
+        if sol.status != "optimal":
+            continue
+        check_solution(pb, w, sol)
+        assert sol.objective >= rig.objective * (1 - 1e-6) - 1e-12
+        if kind == "precision":   # one contact per finger: elastic reaches the rigid optimum
+            assert sol.objective == pytest.approx(rig.objective, rel=1e-4)
+
+
+def test_homogeneity_and_determinism(grasps):
+    _, pb, g = grasps[0]
+    s1 = solver.solve(pb, gravity_wrench(1.0, g), np.random.default_rng(3))
+    s2 = solver.solve(pb, gravity_wrench(2.0, g), np.random.default_rng(3))
+    assert s1.status == s2.status == "optimal"
+    assert s2.objective == pytest.approx(4.0 * s1.objective, rel=1e-4)
+    s3 = solver.solve(pb, gravity_wrench(1.0, g), np.random.default_rng(3))
+    np.testing.assert_array_equal(s1.tau_nm, s3.tau_nm)
+
+
+def test_force_objective_and_paper_setting_runs(grasps):
+    _, pb, g = grasps[1]
+    w = gravity_wrench(2.0, g)
+    sol = solver.solve(pb, w, np.random.default_rng(0), objective="force_sq")
+    rig = convex.solve_convex(pb, w, objective="force_sq")
+    assert sol.status == "optimal"
+    check_solution(pb, w, sol, objective="force_sq")
+    assert sol.objective >= rig.objective * (1 - 1e-6)
+    short_paper = solver.solve(pb, w, np.random.default_rng(0), solver.PAPER_OPTIONS, max_iter=3)
+    assert short_paper.status == "optimal" and short_paper.iterations == 3
+
+
+def test_infeasible_reasons(grasps):
+    _, pb, g = grasps[2]
+    empty = GraspProblem(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 12)), np.zeros(3),
+                         pb.tau_min_nm, pb.tau_max_nm)
+    rng = np.random.default_rng(0)
+    assert solver.solve(empty, gravity_wrench(1, g), rng).message == "no_contacts"
+    weak = GraspProblem(pb.p_contact_hand_m, pb.n_contact_hand, pb.J_hand, pb.com_hand_m,
+                        pb.tau_min_nm * 1e-3, pb.tau_max_nm * 1e-3, pb.k_n_per_m, pb.mu)
+    sol = solver.solve(weak, gravity_wrench(5.0, g), rng)
+    assert sol.status == "infeasible" and sol.reason == "torque_limits"
+    # a single frictionless contact cannot resist a force along its tangent
+    one = GraspProblem(pb.p_contact_hand_m[:1], pb.n_contact_hand[:1], pb.J_hand[:3],
+                       pb.com_hand_m, pb.tau_min_nm, pb.tau_max_nm, pb.k_n_per_m, 0.0)
+    t = np.cross(pb.n_contact_hand[0], [1.0, 0.0, 0.0])
+    sol = solver.solve(one, gravity_wrench(1.0, t), rng)
+    assert sol.reason == "wrench_not_resistible"
+    with pytest.raises(ValueError):
+        solver.solve(pb, [np.nan] * 6, rng)
+    with pytest.raises(ValueError):
+        solver.solve(pb, np.zeros(6), 42)
+
+
+def test_convex_solvers_agree_and_satisfy_constraints(grasps):
+    for _, pb, g in grasps[:3]:
+        w = gravity_wrench(3.0, g)
+        a = convex.solve_convex(pb, w)
+        b = convex.solve_convex(pb, w, method="slsqp")
+        assert a.status == "optimal"
+        f = a.f_contacts
+        r = pb.p_contact_hand_m - pb.com_hand_m
+        np.testing.assert_allclose(np.concatenate([f.sum(0), np.cross(r, f).sum(0)]), -w,
+                                   atol=1e-6)
+        fn = -np.einsum("nk,nk->n", f, pb.n_contact_hand)
+        ft = np.linalg.norm(f + fn[:, None] * pb.n_contact_hand, axis=1)
+        assert np.all(fn >= -1e-7) and np.all(ft <= pb.mu * fn + 1e-6)
+        if b.status == "optimal":   # the interior-point optimum is never above SLSQP's point
+            assert a.objective <= b.objective * (1 + 1e-6) + 1e-9
+            assert b.objective <= a.objective * 1.02
+
+
+def test_fg_max_bounds(grasps):
+    _, pb, g = grasps[3]
+    res = fg_max(pb, g, np.random.default_rng(0))
+    assert 0 < res.f_g_max_n <= res.upper_n * (1 + 1e-6)
+    assert res.f_g_max_n >= 0.97 * res.upper_n      # precision grasp: elastic ~ rigid
+    check_solution(pb, gravity_wrench(res.f_g_max_n, g), res.solution)
+    assert limit_utilisation(res.solution.tau_nm, pb.tau_min_nm, pb.tau_max_nm) <= 1 + 1e-9
+    # the rigid problem itself cannot hold 2 % more than its bound
+    assert convex.solve_convex(pb, gravity_wrench(res.upper_n * 1.02, g)).status == "infeasible"
+    assert convex.solve_convex(pb, gravity_wrench(res.upper_n * 0.98, g)).status == "optimal"

@@ -1,0 +1,374 @@
+"""Rigid-contact torque problem: the convex cross-check and lower bound of the elastic model.
+
+Problem (same sign convention as ``model``: f_i is the force of the hand on the object; a pushing
+contact has f_n,i = -n_i . f_i >= 0):
+
+    min_f   sum_j tau_j^2,  tau = J^T f                          (Eqs. 2, 6)
+    s.t.    G f = -w                                             (Eq. 1)
+            ||P_i f_i|| <= mu f_n,i,  f_n,i >= 0      (Coulomb cones, P_i = I - n_i n_i^T)
+            tau_min <= J^T f <= tau_max.
+
+It is a convex QP with second-order cone constraints, solved by Clarabel (interior point; the PyPI
+package ``clarabel``). Every force of an elastic solution (Eqs. 3-5) satisfies these constraints,
+so the optimum here is a LOWER bound of the elastic optimum; with one contact per finger and
+invertible finger Jacobians every cone force is reachable by the springs and the two coincide.
+A second implementation by scipy's SLSQP (smooth cones mu^2 f_n^2 >= ||f_t||^2) exists for
+cross-checks and for installations without Clarabel.
+
+``convex_fg_max``: the largest gravity magnitude s the rigid grasp holds within the torque
+limits, max s s.t. G f = -s w_1, cones, limits (an SOCP): an UPPER bound of the elastic F_g^max.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+import scipy.sparse as sp
+
+from tmd_torque.optimizer.model import GraspProblem, validate_wrench
+
+try:  # pragma: no cover - availability is an installation matter
+    import clarabel
+except ImportError:  # pragma: no cover
+    clarabel = None
+
+#: Largest gravity magnitude (N) the F_g^max problem searches; reaching it means "unbounded"
+#: (e.g. the palm carries the object with zero joint torque).
+FG_CAP_N = 1.0e4
+
+
+@dataclass(frozen=True)
+class ConvexSolution:
+    """Result of the rigid problem. status 'optimal' or 'infeasible' (then reason is set)."""
+
+    status: str
+    reason: str
+    objective: float
+    f_contacts: np.ndarray   # (N, 3) N, force of the hand on the object
+    tau_nm: np.ndarray       # (L,)
+    solver: str
+
+
+def tangent_basis(n: np.ndarray) -> np.ndarray:
+    """(N, 2, 3) orthonormal tangent vectors t1, t2 perpendicular to each unit n (N, 3)."""
+    n = np.atleast_2d(n)
+    helper = np.where(np.abs(n[:, 0:1]) < 0.9, np.array([[1.0, 0.0, 0.0]]),
+                      np.array([[0.0, 1.0, 0.0]]))
+    t1 = np.cross(n, helper)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(n, t1)
+    return np.stack([t1, t2], axis=1)
+
+
+def _objective_matrix(problem: GraspProblem, objective: str) -> np.ndarray:
+    if objective == "tau_sq":
+        return problem.J_hand @ problem.J_hand.T
+    if objective == "force_sq":
+        return np.eye(3 * problem.n_contacts)
+    raise ValueError(f"unknown objective {objective!r}; use 'tau_sq' or 'force_sq'")
+
+
+def _cone_rows(problem: GraspProblem) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of A (A f + s = 0) for f_n >= 0 (N rows) and the N SOCs (3 rows each)."""
+    n_c = problem.n_contacts
+    n = problem.n_contact_hand
+    tb = tangent_basis(n) if n_c else np.zeros((0, 2, 3))
+    a_nonneg = np.zeros((n_c, 3 * n_c))
+    a_soc = np.zeros((3 * n_c, 3 * n_c))
+    for i in range(n_c):
+        cols = slice(3 * i, 3 * i + 3)
+        a_nonneg[i, cols] = n[i]                   # s = -n.f = f_n >= 0
+        a_soc[3 * i, cols] = problem.mu * n[i]     # s0 = mu f_n
+        a_soc[3 * i + 1, cols] = -tb[i, 0]         # s1 = t1 . f
+        a_soc[3 * i + 2, cols] = -tb[i, 1]         # s2 = t2 . f
+    return a_nonneg, a_soc
+
+
+def _clarabel_solve(p_mat, q_vec, a_blocks, b_blocks, cones):
+    a_all = sp.csc_matrix(np.vstack(a_blocks))
+    b_all = np.concatenate(b_blocks)
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solver = clarabel.DefaultSolver(sp.csc_matrix(sp.triu(p_mat)), q_vec, a_all, b_all, cones,
+                                    settings)
+    sol = solver.solve()
+    return str(sol.status), np.array(sol.x)
+
+
+def _solved(status: str) -> bool:
+    return status in ("Solved", "AlmostSolved")
+
+
+def _infeasible_reason(problem: GraspProblem, wrench: np.ndarray, method: str) -> str:
+    """'wrench_not_resistible' if even unlimited torques cannot hold w, else 'torque_limits'."""
+    unlimited = GraspProblem(problem.p_contact_hand_m, problem.n_contact_hand, problem.J_hand,
+                             problem.com_hand_m, np.full(problem.n_joints, -1e9),
+                             np.full(problem.n_joints, 1e9), problem.k_n_per_m, problem.mu)
+    sol = solve_convex(unlimited, wrench, method=method, classify=False)
+    return "torque_limits" if sol.status == "optimal" else "wrench_not_resistible"
+
+
+def solve_convex(problem: GraspProblem, wrench, objective: str = "tau_sq",
+                 method: str = "clarabel", classify: bool = True) -> ConvexSolution:
+    """Solve the rigid problem (module docstring) for the external wrench w (6,) [N, N m].
+
+    Args:
+        problem: the grasp.
+        wrench: external wrench about the com, hand frame.
+        objective: 'tau_sq' (Eq. 6) or 'force_sq'.
+        method: 'clarabel' (SOCP interior point) or 'slsqp' (scipy, smooth cones).
+        classify: on infeasibility solve once more without torque limits to give the reason.
+    """
+    w = validate_wrench(wrench)
+    n_c, n_j = problem.n_contacts, problem.n_joints
+    if n_c == 0:
+        return ConvexSolution("infeasible", "no_contacts", float("nan"), np.zeros((0, 3)),
+                              np.zeros(n_j), method)
+    q_mat = _objective_matrix(problem, objective)
+    if method == "clarabel":
+        if clarabel is None:
+            raise ValueError("method='clarabel' needs the PyPI package clarabel; use 'slsqp'")
+        a_nn, a_soc = _cone_rows(problem)
+        jt = problem.J_hand.T
+        cones = [clarabel.ZeroConeT(6), clarabel.NonnegativeConeT(n_c + 2 * n_j)]
+        cones += [clarabel.SecondOrderConeT(3) for _ in range(n_c)]
+        status, x = _clarabel_solve(
+            2.0 * q_mat, np.zeros(3 * n_c), [problem.G, a_nn, jt, -jt, a_soc],
+            [-w, np.zeros(n_c), problem.tau_max_nm, -problem.tau_min_nm, np.zeros(3 * n_c)],
+            cones)
+        ok = _solved(status)
+    elif method == "slsqp":
+        x, ok = _slsqp(problem, w, q_mat)
+    else:
+        raise ValueError(f"unknown method {method!r}; use 'clarabel' or 'slsqp'")
+    if not ok:
+        reason = _infeasible_reason(problem, w, method) if classify else "solver_failed"
+        return ConvexSolution("infeasible", reason, float("nan"), np.zeros((n_c, 3)),
+                              np.zeros(n_j), method)
+    f = x.reshape(n_c, 3)
+    tau = problem.J_hand.T @ x
+    obj = float(x @ q_mat @ x)
+    return ConvexSolution("optimal", "", obj, f, tau, method)
+
+
+def _slsqp(problem: GraspProblem, w: np.ndarray, q_mat: np.ndarray) -> tuple[np.ndarray, bool]:
+    n_c = problem.n_contacts
+    n = problem.n_contact_hand
+    mu2 = problem.mu**2
+    jt = problem.J_hand.T
+    g_mat = problem.G
+    # start: least-norm equilibrium forces pushed into the cones' interior
+    x0 = np.linalg.lstsq(g_mat, -w, rcond=None)[0]
+    x0 = (x0.reshape(n_c, 3) - 1.0 * n).ravel()
+
+    def fn_normal(x):
+        return -np.einsum("nk,nk->n", x.reshape(n_c, 3), n)
+
+    def cons_cone(x):
+        f = x.reshape(n_c, 3)
+        fn = -np.einsum("nk,nk->n", f, n)
+        ft = f + fn[:, None] * n
+        return mu2 * fn**2 - np.sum(ft**2, axis=1)
+
+    def cons_cone_jac(x):
+        f = x.reshape(n_c, 3)
+        fn = -np.einsum("nk,nk->n", f, n)
+        ft = f + fn[:, None] * n
+        # d/df (mu^2 fn^2 - |ft|^2) = -2 mu^2 fn n - 2 P ft  (P ft = ft)
+        jac = np.zeros((n_c, 3 * n_c))
+        for i in range(n_c):
+            jac[i, 3 * i:3 * i + 3] = -2.0 * mu2 * fn[i] * n[i] - 2.0 * ft[i]
+        return jac
+
+    a_nn = np.zeros((n_c, 3 * n_c))
+    for i in range(n_c):
+        a_nn[i, 3 * i:3 * i + 3] = -n[i]
+    constraints = [
+        {"type": "eq", "fun": lambda x: g_mat @ x + w, "jac": lambda x: g_mat},
+        {"type": "ineq", "fun": fn_normal, "jac": lambda x: a_nn},
+        {"type": "ineq", "fun": cons_cone, "jac": cons_cone_jac},
+        {"type": "ineq", "fun": lambda x: problem.tau_max_nm - jt @ x, "jac": lambda x: -jt},
+        {"type": "ineq", "fun": lambda x: jt @ x - problem.tau_min_nm, "jac": lambda x: jt},
+    ]
+    res = scipy.optimize.minimize(lambda x: x @ q_mat @ x, x0, jac=lambda x: 2.0 * q_mat @ x,
+                                  constraints=constraints, method="SLSQP",
+                                  options={"maxiter": 500, "ftol": 1e-12})
+    x = res.x
+    ok = bool(res.success)
+    if ok:  # verify the constraints independently of the solver's own flag
+        tol = 1e-6 * (1.0 + np.abs(w).max())
+        ok = (np.abs(g_mat @ x + w).max() < tol and fn_normal(x).min() > -tol
+              and cons_cone(x).min() > -tol * (1.0 + np.abs(x).max())
+              and np.all(jt @ x <= problem.tau_max_nm + 1e-6)
+              and np.all(jt @ x >= problem.tau_min_nm - 1e-6))
+    return x, ok
+
+
+def convex_fg_max(problem: GraspProblem, g_dir_hand) -> float:
+    """Largest F_g (N) the rigid grasp holds within the torque limits (upper bound, see module).
+
+    Returns 0.0 if no contacts or no positive F_g is holdable, ``inf`` if unbounded (>= FG_CAP_N).
+    """
+    g = np.asarray(g_dir_hand, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)) or np.linalg.norm(g) < 1e-12:
+        raise ValueError(f"g_dir_hand must be a finite non-zero 3-vector, got {g_dir_hand}")
+    if clarabel is None:  # pragma: no cover
+        raise ValueError("convex_fg_max needs the PyPI package clarabel")
+    n_c, n_j = problem.n_contacts, problem.n_joints
+    if n_c == 0:
+        return 0.0
+    w1 = np.zeros(6)
+    w1[0:3] = g / np.linalg.norm(g)
+    a_nn, a_soc = _cone_rows(problem)
+    pad = np.zeros((1, 1))
+
+    def with_s(a, col=None):
+        c = np.zeros((a.shape[0], 1)) if col is None else col
+        return np.hstack([a, c])
+
+    jt = problem.J_hand.T
+    a_blocks = [with_s(problem.G, w1[:, None]),           # G f + s w1 = 0
+                with_s(a_nn), np.hstack([np.zeros((1, 3 * n_c)), -1.0 + pad]),  # s >= 0
+                np.hstack([np.zeros((1, 3 * n_c)), 1.0 + pad]),                  # s <= cap
+                with_s(jt), with_s(-jt), with_s(a_soc)]
+    b_blocks = [np.zeros(6), np.zeros(n_c), np.zeros(1), np.array([FG_CAP_N]),
+                problem.tau_max_nm, -problem.tau_min_nm, np.zeros(3 * n_c)]
+    cones = [clarabel.ZeroConeT(6), clarabel.NonnegativeConeT(n_c + 2 + 2 * n_j)]
+    cones += [clarabel.SecondOrderConeT(3) for _ in range(n_c)]
+    q_vec = np.zeros(3 * n_c + 1)
+    q_vec[-1] = -1.0
+    status, x = _clarabel_solve(sp.csc_matrix((3 * n_c + 1, 3 * n_c + 1)), q_vec, a_blocks,
+                                b_blocks, cones)
+    if not _solved(status):
+        return 0.0
+    s = float(x[-1])
+    return float("inf") if s >= FG_CAP_N * (1 - 1e-6) else max(s, 0.0)
+
+
+#: Contact modes of ``mode_socp``.
+MODE_OPEN, MODE_STICK, MODE_SLIDE = 0, 1, 2
+
+
+def mode_socp(problem: GraspProblem, wrench, modes: np.ndarray, slide_dir: np.ndarray | None = None,
+              objective: str = "tau_sq", margin_nm: float = 1e-7
+              ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Best ELASTIC solution within one contact mode; returns (dq, dx) or None if none exists.
+
+    modes (N,): MODE_OPEN, MODE_STICK or MODE_SLIDE; slide_dir (N, 3): the unit tangential slip
+    direction u_i of the sliding contacts. With v = [dq; dx] the displacements d = G^T dx - J dq
+    (Eq. 3) are linear in v and, in a fixed mode, so are the forces (Eqs. 4-5):
+
+        open:  f_i = 0,                          n_i . d_i <= 0
+        stick: f_i = -k d_i,                     ||P_i d_i|| <= mu n_i . d_i   (friction cone)
+        slide: f_i = -k (n_i . d_i)(n_i + mu u_i), n_i . d_i >= 0, (n_i x u_i) . d_i = 0,
+                                                 u_i . d_i >= mu n_i . d_i
+
+    Equilibrium (1), the torque limits (2) and the objective (6) are then linear/quadratic in v:
+    a convex SOCP (Clarabel). Every solution satisfies the full non-linear model exactly, so it
+    is an upper bound of the elastic optimum within reach of that mode, and the solver uses it as
+    warm start and as the final "mode polish". The limits are tightened by ``margin_nm``.
+    """
+    if clarabel is None:  # pragma: no cover
+        raise ValueError("mode_socp needs the PyPI package clarabel")
+    w = validate_wrench(wrench)
+    n_c, n_j = problem.n_contacts, problem.n_joints
+    modes = np.asarray(modes, dtype=int)
+    if modes.shape != (n_c,) or np.any((modes < 0) | (modes > 2)):
+        raise ValueError(f"modes must have shape ({n_c},) with values 0, 1, 2")
+    if np.any(modes == MODE_SLIDE):
+        u_all = np.asarray(slide_dir, dtype=float) if slide_dir is not None else None
+        if u_all is None or u_all.shape != (n_c, 3) or not np.all(np.isfinite(u_all)):
+            raise ValueError("slide_dir (N, 3) is required for sliding contacts")
+    w_scale = max(float(np.abs(w).max()), 1e-12)
+    lev = problem.lever_m
+    s = np.array([1.0, 1.0, 1.0, 1.0 / lev, 1.0 / lev, 1.0 / lev])
+    # z dimensionless: v = (w_scale / k) [dq; dx / s], d = (w_scale / k) A z, f_i = w_scale F_i z
+    a_mat = np.hstack([-problem.J_hand, problem.G.T * s[None, :]])
+    n_v = n_j + 6
+    a_blk = a_mat.reshape(n_c, 3, n_v)
+    f_blk = np.zeros((n_c, 3, n_v))
+    tb = tangent_basis(problem.n_contact_hand)
+    soc_rows, nonneg_rows, zero_rows = [], [], []
+    mu = problem.mu
+    for i in range(n_c):
+        n_i = problem.n_contact_hand[i]
+        dn = n_i @ a_blk[i]                        # n . d (scaled), a row over z
+        if modes[i] == MODE_OPEN:
+            nonneg_rows.append(dn)                  # s = -n.d >= 0
+        elif modes[i] == MODE_STICK:
+            f_blk[i] = -a_blk[i]
+            soc_rows += [-mu * dn, tb[i, 0] @ a_blk[i], tb[i, 1] @ a_blk[i]]
+        else:
+            u = u_all[i] - (u_all[i] @ n_i) * n_i
+            u /= np.linalg.norm(u)
+            f_blk[i] = -np.outer(n_i + mu * u, dn)
+            nonneg_rows.append(-dn)                              # n.d >= 0
+            nonneg_rows.append(-(u @ a_blk[i] - mu * dn))       # u.d >= mu n.d
+            zero_rows.append(np.cross(n_i, u) @ a_blk[i])        # (n x u).d = 0
+    f_of_z = f_blk.reshape(3 * n_c, n_v)
+    tau_of_z = problem.J_hand.T @ f_of_z
+    if objective == "tau_sq":
+        q_mat = tau_of_z.T @ tau_of_z
+    elif objective == "force_sq":
+        q_mat = f_of_z.T @ f_of_z
+    else:
+        raise ValueError(f"unknown objective {objective!r}")
+    q_mat = q_mat + 1e-10 * max(np.trace(q_mat), 1e-12) / n_v * np.eye(n_v)
+    zero = [problem.G @ f_of_z] + ([np.array(zero_rows)] if zero_rows else [])
+    a_blocks = zero + [tau_of_z, -tau_of_z] + ([np.array(nonneg_rows)] if nonneg_rows else [])
+    b_blocks = [-w / w_scale] + ([np.zeros(len(zero_rows))] if zero_rows else [])
+    b_blocks += [(problem.tau_max_nm - margin_nm) / w_scale,
+                 -(problem.tau_min_nm + margin_nm) / w_scale]
+    b_blocks += [np.zeros(len(nonneg_rows))] if nonneg_rows else []
+    cones = [clarabel.ZeroConeT(6 + len(zero_rows)),
+             clarabel.NonnegativeConeT(2 * n_j + len(nonneg_rows))]
+    if soc_rows:
+        a_blocks.append(np.array(soc_rows))
+        b_blocks.append(np.zeros(len(soc_rows)))
+        cones += [clarabel.SecondOrderConeT(3) for _ in range(len(soc_rows) // 3)]
+    status, z = _clarabel_solve(2.0 * q_mat, np.zeros(n_v), a_blocks, b_blocks, cones)
+    if not _solved(status):
+        return None
+    v = z * w_scale / problem.k_n_per_m
+    return v[:n_j], v[n_j:] * s
+
+
+def rigid_match_start(problem: GraspProblem, wrench, f_rigid: np.ndarray,
+                      tol_rel: float = 1e-6) -> tuple[np.ndarray, np.ndarray] | None:
+    """(dq, dx) whose spring forces best match the rigid optimum f* (warm start of the solver).
+
+    min_v sum_{i in A} ||d_i + f*_i / k||^2  s.t.  n_i . d_i <= 0 for i not in A, d = G^T dx - J dq,
+    A = contacts with f*_n,i > tol_rel |w|. A convex QP (Clarabel); a zero residual means the
+    elastic model reproduces the rigid optimum exactly (then f(d) = f*).
+    """
+    if clarabel is None:  # pragma: no cover
+        raise ValueError("rigid_match_start needs the PyPI package clarabel")
+    w = validate_wrench(wrench)
+    n_c, n_j = problem.n_contacts, problem.n_joints
+    w_scale = max(float(np.abs(w).max()), 1e-12)
+    lev = problem.lever_m
+    s = np.array([1.0, 1.0, 1.0, 1.0 / lev, 1.0 / lev, 1.0 / lev])
+    a_mat = np.hstack([-problem.J_hand, problem.G.T * s[None, :]])
+    n_v = n_j + 6
+    a_blk = a_mat.reshape(n_c, 3, n_v)
+    f = np.asarray(f_rigid, dtype=float).reshape(n_c, 3) / w_scale
+    f_n = -np.einsum("nk,nk->n", f, problem.n_contact_hand)
+    act = f_n > tol_rel
+    rows = a_blk[act].reshape(-1, n_v)
+    target = -f[act].reshape(-1)      # d / (w_scale / k) = -f / w_scale
+    q_mat = rows.T @ rows
+    q_mat = q_mat + 1e-9 * max(np.trace(q_mat), 1e-12) / n_v * np.eye(n_v)
+    q_vec = -rows.T @ target
+    open_rows = np.einsum("nk,nkv->nv", problem.n_contact_hand[~act], a_blk[~act])
+    if open_rows.shape[0]:
+        status, z = _clarabel_solve(2.0 * q_mat, 2.0 * q_vec, [open_rows],
+                                    [np.zeros(open_rows.shape[0])],
+                                    [clarabel.NonnegativeConeT(open_rows.shape[0])])
+    else:
+        status, z = "Solved", np.linalg.solve(q_mat, -q_vec)
+    if not _solved(status):
+        return None
+    v = z * w_scale / problem.k_n_per_m
+    return v[:n_j], v[n_j:] * s

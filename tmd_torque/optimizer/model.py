@@ -1,0 +1,322 @@
+"""Elastic hand-object contact model of the paper, Sec. III-A, Eqs. (1)-(6).
+
+Problem. A grasp has N point contacts i with position p_i and OUTWARD object surface normal n_i
+(hand frame). The hand exerts the force f_i on the object at p_i. With the grasp matrix
+G = [G_1 ... G_N] (6 x 3N), G_i = [I_3; [r_i]x], r_i = p_i - c (c the object's centre of mass),
+the object is in static equilibrium under the external wrench w (about c, hand frame) iff
+
+    w = -G f                                                                            (1)
+
+and the joint torques that hold the contact forces are
+
+    tau = J^T f,                                                                        (2)
+
+J (3N x L) being the contact Jacobian (linear velocity of the hand's contact points with respect to
+the L actuated joint velocities).
+
+Springs at the contacts. Small displacements of the object dx = [dv; dw] (m, rad; a twist about c)
+and of the joints dq (rad) load the contact springs with
+
+    d = G^T dx - J dq,       d_i = (dv + dw x r_i) - J_i dq,                            (3)
+
+i.e. d_i is the displacement of the OBJECT's material point at contact i minus that of the HAND's
+point: the relative displacement of the object against the finger.
+
+Sign convention (the paper leaves it implicit; this is the one used everywhere here):
+
+* the penetration of contact i is delta_i = n_i . d_i (m). With n_i outward, delta_i > 0 means the
+  finger point has moved INTO the object (e.g. dx = 0, J_i dq = -s n_i, s > 0 gives delta_i = s);
+* the spring acts on the object as a restoring force, f_i = -k d_i while sticking, so a pushing
+  finger produces a force on the object along -n_i with magnitude f_n,i = k delta_i      (4)
+  and a contact with delta_i <= 0 (finger pulled away) carries no force at all (not sticky);
+* with d_t,i = d_i - delta_i n_i the tangential spring displacement, the tangential force is
+  f_t,i = -k d_t,i while ||d_t,i|| <= mu delta_i (sticking) and otherwise slides on the Coulomb
+  cone, f_t,i = -k mu delta_i d_t,i / ||d_t,i||, so that ||f_t,i|| <= mu f_n,i always.     (5)
+
+The force law f_i(d_i) is continuous and positively homogeneous of degree one: f(s d) = s f(d) for
+s > 0. Consequently the optimal torques do not depend on k (only dq and dx scale with 1/k), and
+without active torque limits the optimal torques scale linearly with the wrench magnitude.
+
+Objective (6): sum_j tau_j^2; alternatives (sum_i ||f_i||^2) are selected by name, see
+``OBJECTIVES``.
+
+Everything is vectorised over a batch (population) of B candidates: dq (B, L), dx (B, 6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+#: Default contact spring stiffness (N/m). Silicone fingertips of a few mm thickness deflect by
+#: about a millimetre under a newton; the value only scales dq and dx, never the optimal torques
+#: (the force law is positively homogeneous, see the module docstring).
+DEFAULT_K_N_PER_M = 1000.0
+#: Default friction coefficient: a conservative value below silicone on household objects
+#: (0.6-1.0); the paper uses "a conservative friction coefficient that covers all our scenarios".
+DEFAULT_MU = 0.5
+
+#: Names of the wrench components, [fx fy fz tx ty tz] (N, N m), about the com, hand frame.
+WRENCH_FORCE = slice(0, 3)
+WRENCH_TORQUE = slice(3, 6)
+
+
+def _finite_array(name: str, value, shape: tuple) -> np.ndarray:
+    arr = np.array(value, dtype=float, copy=True)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf")
+    arr.setflags(write=False)
+    return arr
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]x for v (..., 3): the matrices with [v]x a = v x a, shape (..., 3, 3)."""
+    v = np.asarray(v, dtype=float)
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1] = -v[..., 2]
+    out[..., 0, 2] = v[..., 1]
+    out[..., 1, 0] = v[..., 2]
+    out[..., 1, 2] = -v[..., 0]
+    out[..., 2, 0] = -v[..., 1]
+    out[..., 2, 1] = v[..., 0]
+    return out
+
+
+@dataclass(frozen=True)
+class GraspProblem:
+    """One grasp, ROS- and hand-agnostic, everything in the hand frame (SI units).
+
+    Attributes:
+        p_contact_hand_m: (N, 3) contact positions (m).
+        n_contact_hand: (N, 3) OUTWARD unit object surface normals at the contacts.
+        J_hand: (3N, L) contact Jacobian, rows 3i..3i+2 the linear velocity (m/s) of the hand's
+            point at contact i per actuated joint velocity (rad/s). L = 12 for the hand.
+        com_hand_m: (3,) object centre of mass (m).
+        tau_min_nm, tau_max_nm: (L,) joint torque limits (N m), tau_min < 0 < tau_max.
+        k_n_per_m: contact spring stiffness k (N/m), > 0.
+        mu: Coulomb friction coefficient, >= 0.
+
+    N = 0 is allowed (the solver then reports status 'infeasible', reason 'no_contacts').
+    Arrays are copied and made read-only; bad input raises ``ValueError``.
+    """
+
+    p_contact_hand_m: np.ndarray
+    n_contact_hand: np.ndarray
+    J_hand: np.ndarray
+    com_hand_m: np.ndarray
+    tau_min_nm: np.ndarray
+    tau_max_nm: np.ndarray
+    k_n_per_m: float = DEFAULT_K_N_PER_M
+    mu: float = DEFAULT_MU
+
+    def __post_init__(self):
+        p = np.asarray(self.p_contact_hand_m, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise ValueError(f"p_contact_hand_m must have shape (N, 3), got {p.shape}")
+        n_c = p.shape[0]
+        p = _finite_array("p_contact_hand_m", p, (n_c, 3))
+        n = _finite_array("n_contact_hand", self.n_contact_hand, (n_c, 3))
+        if n_c and np.any(np.abs(np.linalg.norm(n, axis=1) - 1.0) > 1e-6):
+            raise ValueError("n_contact_hand must be unit vectors (|n| = 1 within 1e-6)")
+        J = np.asarray(self.J_hand, dtype=float)
+        if J.ndim != 2 or J.shape[0] != 3 * n_c or J.shape[1] < 1:
+            raise ValueError(f"J_hand must have shape (3N, L) = ({3 * n_c}, L), got {J.shape}")
+        n_j = J.shape[1]
+        J = _finite_array("J_hand", J, (3 * n_c, n_j))
+        com = _finite_array("com_hand_m", self.com_hand_m, (3,))
+        lo = _finite_array("tau_min_nm", self.tau_min_nm, (n_j,))
+        hi = _finite_array("tau_max_nm", self.tau_max_nm, (n_j,))
+        if np.any(lo >= 0.0) or np.any(hi <= 0.0):
+            raise ValueError("torque limits must satisfy tau_min_nm < 0 < tau_max_nm")
+        k = float(self.k_n_per_m)
+        mu = float(self.mu)
+        if not (np.isfinite(k) and k > 0.0):
+            raise ValueError(f"k_n_per_m must be finite and > 0, got {self.k_n_per_m}")
+        if not (np.isfinite(mu) and mu >= 0.0):
+            raise ValueError(f"mu must be finite and >= 0, got {self.mu}")
+        for name, val in (("p_contact_hand_m", p), ("n_contact_hand", n), ("J_hand", J),
+                          ("com_hand_m", com), ("tau_min_nm", lo), ("tau_max_nm", hi),
+                          ("k_n_per_m", k), ("mu", mu)):
+            object.__setattr__(self, name, val)
+
+    @property
+    def n_contacts(self) -> int:
+        return self.p_contact_hand_m.shape[0]
+
+    @property
+    def n_joints(self) -> int:
+        return self.J_hand.shape[1]
+
+    @cached_property
+    def r_contact_m(self) -> np.ndarray:
+        """(N, 3) lever arms r_i = p_i - c (m)."""
+        return self.p_contact_hand_m - self.com_hand_m
+
+    @cached_property
+    def G_blocks(self) -> np.ndarray:
+        """(N, 6, 3) grasp-matrix blocks G_i = [I_3; [r_i]x] (Eq. 1)."""
+        out = np.zeros((self.n_contacts, 6, 3))
+        out[:, 0:3, :] = np.eye(3)
+        out[:, 3:6, :] = skew(self.r_contact_m)
+        return out
+
+    @cached_property
+    def G(self) -> np.ndarray:
+        """(6, 3N) grasp matrix: G f = sum_i [f_i; r_i x f_i] (Eq. 1)."""
+        return np.transpose(self.G_blocks, (1, 0, 2)).reshape(6, 3 * self.n_contacts)
+
+    @cached_property
+    def J_blocks(self) -> np.ndarray:
+        """(N, 3, L) per-contact Jacobian blocks J_i."""
+        return self.J_hand.reshape(self.n_contacts, 3, self.n_joints)
+
+    @cached_property
+    def lever_m(self) -> float:
+        """Characteristic lever arm (m): RMS of |r_i|, floored at 1 cm. Scales torque rows."""
+        if self.n_contacts == 0:
+            return 0.01
+        return max(float(np.sqrt(np.mean(np.sum(self.r_contact_m**2, axis=1)))), 0.01)
+
+
+def gravity_wrench(f_g_n: float, g_dir_hand) -> np.ndarray:
+    """External wrench of gravity, w = [F_g g_dir; 0] (N, N m) about the com, hand frame.
+
+    Gravity acts at the centre of mass, so its torque about the com is zero. ``g_dir_hand`` is
+    normalised; F_g >= 0 (N).
+    """
+    f_g = float(f_g_n)
+    if not (np.isfinite(f_g) and f_g >= 0.0):
+        raise ValueError(f"f_g_n must be finite and >= 0, got {f_g_n}")
+    g = np.asarray(g_dir_hand, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)) or np.linalg.norm(g) < 1e-12:
+        raise ValueError(f"g_dir_hand must be a finite non-zero 3-vector, got {g_dir_hand}")
+    w = np.zeros(6)
+    w[WRENCH_FORCE] = f_g * g / np.linalg.norm(g)
+    return w
+
+
+def validate_wrench(wrench) -> np.ndarray:
+    """A finite 6-vector [fx fy fz tx ty tz] (N, N m), or ``ValueError``."""
+    w = np.asarray(wrench, dtype=float)
+    if w.shape != (6,) or not np.all(np.isfinite(w)):
+        raise ValueError(f"wrench must be a finite 6-vector [f; tau], got {wrench}")
+    return w.copy()
+
+
+def _batch(name: str, value, width: int) -> tuple[np.ndarray, bool]:
+    arr = np.asarray(value, dtype=float)
+    single = arr.ndim == 1
+    arr = np.atleast_2d(arr)
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise ValueError(f"{name} must have shape ({width},) or (B, {width}), got {arr.shape}")
+    return arr, single
+
+
+def displacements(problem: GraspProblem, dq, dx) -> np.ndarray:
+    """Spring displacements d = G^T dx - J dq (Eq. 3), shape (B, N, 3) (m).
+
+    dq (B, L) rad, dx (B, 6) = [dv (m); dw (rad)]; 1-D inputs are a batch of one.
+    """
+    dq2, _ = _batch("dq", dq, problem.n_joints)
+    dx2, _ = _batch("dx", dx, 6)
+    return _displacements(problem, dq2, dx2)
+
+
+def _displacements(problem: GraspProblem, dq: np.ndarray, dx: np.ndarray) -> np.ndarray:
+    # G_i^T dx = dv + dw x r_i, written as one matrix product for speed
+    d = dx @ problem.G - dq @ problem.J_hand.T
+    return d.reshape(d.shape[0], problem.n_contacts, 3)
+
+
+@dataclass(frozen=True)
+class ContactState:
+    """Forces on the object and contact modes for a batch: f (B, N, 3) N; masks (B, N)."""
+
+    f_n: np.ndarray          # (B, N, 3) force the hand exerts on the object (N)
+    in_contact: np.ndarray   # (B, N) delta > 0
+    sliding: np.ndarray      # (B, N) in contact and on the friction cone boundary
+    penetration_m: np.ndarray  # (B, N) delta = n . d
+    dfdd: np.ndarray | None  # (B, N, 3, 3) Jacobian df_i/dd_i (N/m), if requested
+
+
+def contact_forces(problem: GraspProblem, d: np.ndarray, jacobian: bool = False) -> ContactState:
+    """Contact forces on the object from the spring displacements, Eqs. (4)-(5).
+
+    f_i = -k d_i                                   if delta_i > 0, ||d_t,i|| <= mu delta_i
+    f_i = -k (delta_i n_i + mu delta_i u_i)        if delta_i > 0, ||d_t,i|| >  mu delta_i
+    f_i = 0                                        if delta_i <= 0
+    with delta_i = n_i . d_i, d_t,i = d_i - delta_i n_i, u_i = d_t,i / ||d_t,i||.
+
+    With ``jacobian`` also df_i/dd_i: -k I (stick); -k [n n^T + mu (u n^T + delta (P - u u^T) /
+    ||d_t||)] with P = I - n n^T (slide); 0 (no contact).
+    """
+    k, mu = problem.k_n_per_m, problem.mu
+    n = problem.n_contact_hand
+    d = np.asarray(d, dtype=float)
+    delta = np.einsum("bnk,nk->bn", d, n)
+    d_t = d - delta[..., None] * n
+    t_norm = np.sqrt(np.einsum("bnk,bnk->bn", d_t, d_t))
+    in_contact = delta > 0.0
+    stick = in_contact & (t_norm <= mu * delta)
+    slide = in_contact & ~stick
+    safe_t = np.where(slide, t_norm, 1.0)
+    u = d_t / safe_t[..., None]
+    f_slide = -k * (delta[..., None] * n + mu * delta[..., None] * u)
+    f = np.where(stick[..., None], -k * d, np.where(slide[..., None], f_slide, 0.0))
+    dfdd = None
+    if jacobian:
+        eye = np.eye(3)
+        nn = np.einsum("ni,nj->nij", n, n)
+        un = np.einsum("bni,nj->bnij", u, n)
+        uu = np.einsum("bni,bnj->bnij", u, u)
+        p_mat = eye - nn
+        scale = (delta / safe_t)[..., None, None]
+        j_slide = -k * (nn[None] + mu * (un + scale * (p_mat[None] - uu)))
+        dfdd = np.where(stick[..., None, None], -k * eye,
+                        np.where(slide[..., None, None], j_slide, 0.0))
+    return ContactState(f, in_contact, slide, delta, dfdd)
+
+
+def object_wrench(problem: GraspProblem, f: np.ndarray) -> np.ndarray:
+    """G f: the wrench (B, 6) [N, N m] of the contact forces f (B, N, 3) about the com."""
+    return f.reshape(f.shape[0], -1) @ problem.G.T
+
+
+def equilibrium_residual(problem: GraspProblem, f: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+    """w + G f (B, 6): zero iff Eq. (1) w = -G f holds."""
+    return wrench[None, :] + object_wrench(problem, f)
+
+
+def joint_torques(problem: GraspProblem, f: np.ndarray) -> np.ndarray:
+    """tau = J^T f (Eq. 2), (B, L) N m, for forces f (B, N, 3)."""
+    return f.reshape(f.shape[0], -1) @ problem.J_hand
+
+
+def objective_tau_sq(tau_nm: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Eq. (6): sum_j tau_j^2 (N^2 m^2)."""
+    return np.sum(tau_nm**2, axis=-1)
+
+
+def objective_force_sq(tau_nm: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Alternative objective: sum_i ||f_i||^2 (N^2)."""
+    return np.sum(f.reshape(f.shape[0], -1) ** 2, axis=-1)
+
+
+#: Pluggable objectives: name -> function(tau (B, L), f (B, N, 3)) -> (B,).
+OBJECTIVES = {"tau_sq": objective_tau_sq, "force_sq": objective_force_sq}
+
+
+def residual_jacobian_dx(problem: GraspProblem, dfdd: np.ndarray) -> np.ndarray:
+    """d(w + G f)/d dx = sum_i G_i (df_i/dd_i) G_i^T, shape (B, 6, 6)."""
+    gb = problem.G_blocks
+    return np.einsum("iac,bicd,ied->bae", gb, dfdd, gb, optimize=True)
+
+
+def residual_jacobian_dq(problem: GraspProblem, dfdd: np.ndarray) -> np.ndarray:
+    """d(w + G f)/d dq = -sum_i G_i (df_i/dd_i) J_i, shape (B, 6, L)."""
+    return -np.einsum("iac,bicd,idl->bal", problem.G_blocks, dfdd, problem.J_blocks,
+                      optimize=True)

@@ -1,0 +1,533 @@
+"""Torque optimizer of the paper, Sec. III-B: outer evolutionary search over dq, inner root finder.
+
+Problem (Eqs. 1-6, ``model``):  min_dq  sum_j tau_j(dq)^2
+    with tau = J^T f(d),  d = G^T dx*(dq) - J dq  and dx*(dq) a root of  R(dx) = w + G f(d) = 0,
+    subject to tau_min <= tau <= tau_max.
+
+Strategy.
+1. Inner root finder (per candidate dq, batched over the population): the residual R is piecewise
+   smooth in dx (contacts open/close, stick/slide), so a semi-smooth Newton method is used with the
+   analytic Jacobian dR/ddx = sum_i G_i (df_i/dd_i) G_i^T (``model.residual_jacobian_dx``),
+   Levenberg-Marquardt regularised (the Jacobian is singular while too few contacts are closed),
+   plus a small "ghost" normal stiffness eps k n n^T for open contacts in the Jacobian only (it
+   gives the direction in which the object falls onto the fingers), and a backtracking line search
+   on the merit ||S R||^2 (S scales torque rows by 1 / lever so both rows are in N). It starts from
+   the all-sticking linear equilibrium k G G^T dx = w + k G J dq. The root counts as found when
+   the residual force is below tol (N) and the torque residual below tol * lever (N m).
+   A candidate without a root, or with torques outside the limits, is infeasible: it gets the
+   penalty BIG (1 + violation), which ranks it behind every feasible one.
+2. Starts (multi-start, each refined locally): (a) the rigid convex optimum f* (``convex``)
+   mapped to the least-squares (dq, dx) with G^T dx - J dq = -f*/k (exact for precision grasps
+   with invertible finger Jacobians); (b) the best match of f* with the open contacts kept open
+   (``convex.rigid_match_start``); (c) the exact elastic optimum in the contact mode of f*
+   (``convex.mode_socp``); (d) dq = 0.
+   Local refinement: SLSQP on the joint (dq, dx) problem with the analytic piecewise derivatives
+   (``polish_slsqp``), then the exact optimum within the contact mode reached (``mode_socp``,
+   a convex SOCP once open/stick/slide and the slip directions are fixed).
+3. Outer search: CMA-ES (PyPI ``cma``) around the best point, in the scale-free coordinates
+   u = k dq / W (W the wrench magnitude), the whole population evaluated in one batched Newton
+   solve; its best point is refined again. ``PAPER_OPTIONS`` (population 120, 2000 iterations,
+   no refinement) is the paper's setting and the reference of the benchmark.
+4. Every returned solution is re-solved at a tight tolerance and verified against the full
+   non-linear model (residuals, limits) before it is reported 'optimal'.
+
+Infeasible reasons: 'no_contacts' (N = 0), 'wrench_not_resistible' (no candidate had an
+equilibrium, or the rigid problem without limits is infeasible), 'torque_limits' (equilibria exist
+but none within the limits).
+
+Paper setting (the reference): population 120, 2000 iterations (``PAPER_OPTIONS``).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, replace
+
+import cma
+import numpy as np
+
+from tmd_torque.optimizer import convex
+from tmd_torque.optimizer.model import (
+    OBJECTIVES,
+    GraspProblem,
+    _displacements,
+    contact_forces,
+    equilibrium_residual,
+    joint_torques,
+    residual_jacobian_dx,
+    validate_wrench,
+)
+
+LOG = logging.getLogger(__name__)
+
+#: Penalty level of infeasible candidates (in units of the warm-start objective scale).
+BIG = 1.0e6
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Settings of ``solve``.
+
+    popsize, max_iter: CMA-ES population and iteration cap.
+    sigma0: initial CMA-ES step relative to the RMS of the start point in the scaled
+        coordinates u = k dq / W (W the wrench magnitude).
+    patience, rtol: stop when the best feasible objective improved by less than rtol (relative)
+        over the last ``patience`` iterations.
+    newton_tol_n: inner root tolerance (N; torque rows N m / lever) during the search.
+    final_tol_n: tolerance of the verified final solution (N).
+    newton_max_iter: inner Newton iteration cap.
+    warm_start: start at the mapped convex solution (else at dq = 0).
+    polish: refine the start and the CMA-ES result by SLSQP on the joint (dq, dx) problem
+        (``polish_slsqp``), then by the exact optimum within the contact mode found
+        (``convex.mode_socp``, up to ``mode_polish_rounds`` times); every polished candidate is
+        re-verified by the root finder.
+    objective: name in ``model.OBJECTIVES``.
+    """
+
+    popsize: int = 12
+    max_iter: int = 40
+    sigma0: float = 0.1
+    patience: int = 15
+    rtol: float = 1e-6
+    newton_tol_n: float = 1e-9
+    final_tol_n: float = 1e-9
+    newton_max_iter: int = 40
+    warm_start: bool = True
+    polish: bool = True
+    polish_max_iter: int = 200
+    mode_polish_rounds: int = 3
+    objective: str = "tau_sq"
+
+    def __post_init__(self):
+        if self.popsize < 2 or self.max_iter < 0 or self.patience < 1:
+            raise ValueError("popsize >= 2, max_iter >= 0 and patience >= 1 are required")
+        if not (self.sigma0 > 0 and self.rtol >= 0 and self.newton_tol_n > 0
+                and self.final_tol_n > 0 and self.newton_max_iter >= 1):
+            raise ValueError("sigma0, newton_tol_n, final_tol_n must be > 0, rtol >= 0")
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {sorted(OBJECTIVES)}")
+
+
+#: The paper's setting (Sec. III-B): population 120, 2000 iterations, no early stop.
+PAPER_OPTIONS = SolverOptions(popsize=120, max_iter=2000, patience=2000, rtol=0.0, polish=False)
+
+
+@dataclass(frozen=True)
+class Solution:
+    """Result of ``solve``. Forces are those of the hand on the object (hand frame)."""
+
+    status: str                  # 'optimal' or 'infeasible'
+    tau_nm: np.ndarray           # (L,)
+    objective: float
+    dq: np.ndarray               # (L,) rad
+    dx: np.ndarray               # (6,) [m, rad]
+    f_contacts: np.ndarray       # (N, 3) N
+    residual_force_n: float      # ||force part of w + G f||
+    residual_torque_nm: float    # ||torque part of w + G f||
+    torque_margin_nm: float      # min_j min(tau_max - tau, tau - tau_min); < 0 violates
+    n_in_contact: int
+    n_sliding: int
+    iterations: int
+    wall_time_s: float
+    message: str                 # '' or the infeasibility reason
+    convex_objective: float = float("nan")  # rigid lower bound (same objective), nan if none
+
+    @property
+    def reason(self) -> str:
+        return self.message if self.status == "infeasible" else ""
+
+
+@dataclass
+class EquilibriumResult:
+    """Batched inner solve: dx (B, 6), converged (B,), merit (B,) = ||S R||^2, iterations."""
+
+    dx: np.ndarray
+    converged: np.ndarray
+    merit: np.ndarray
+    iterations: int
+
+
+def _scales(problem: GraspProblem) -> np.ndarray:
+    lev = problem.lever_m
+    return np.array([1.0, 1.0, 1.0, 1.0 / lev, 1.0 / lev, 1.0 / lev])
+
+
+def _residual(problem, dq, dx, w, jacobian):
+    d = _displacements(problem, dq, dx)
+    st = contact_forces(problem, d, jacobian=jacobian)
+    return equilibrium_residual(problem, st.f_n, w), st
+
+
+def all_stick_dx(problem: GraspProblem, dq: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+    """Linear equilibrium with every contact sticking: k G G^T dx = w + k G J dq, (B, 6)."""
+    k = problem.k_n_per_m
+    s = _scales(problem)
+    ggt = problem.G @ problem.G.T
+    rhs = wrench[None, :] + k * (dq @ problem.J_hand.T) @ problem.G.T
+    a = s[:, None] * (k * ggt) * s[None, :] + 1e-12 * k * np.eye(6)
+    y = np.linalg.solve(a, (s * rhs).T).T
+    return y * s
+
+
+def solve_equilibrium(problem: GraspProblem, dq, wrench, dx0=None, tol_n: float = 1e-9,
+                      max_iter: int = 40, ghost: float = 1e-3, max_halvings: int = 16,
+                      max_slow: int = 4) -> EquilibriumResult:
+    """Batched semi-smooth Newton for dx with w + G f(G^T dx - J dq) = 0 (Eq. 1, module doc).
+
+    Args:
+        problem: the grasp.
+        dq: (B, L) joint displacements (rad).
+        wrench: (6,) external wrench [N, N m].
+        dx0: (B, 6) start; default the all-sticking linear equilibrium.
+        tol_n: residual tolerance (N; torque rows in N m divided by the lever arm).
+        max_iter: Newton iterations.
+        ghost: relative normal stiffness of open contacts in the Jacobian only.
+        max_halvings: line-search halvings before a candidate counts as stuck (no root).
+        max_slow: iterations with less than 10 % merit decrease before it counts as stuck
+            (semi-smooth Newton converges superlinearly near a root, so a stall means the
+            merit ||S R||^2 sits at a positive local minimum).
+    """
+    w = validate_wrench(wrench)
+    dq = np.atleast_2d(np.asarray(dq, dtype=float))
+    if dq.shape[1] != problem.n_joints or not np.all(np.isfinite(dq)):
+        raise ValueError(f"dq must be finite with shape (B, {problem.n_joints})")
+    n_b = dq.shape[0]
+    s = _scales(problem)
+    k = problem.k_n_per_m
+    dx = all_stick_dx(problem, dq, w) if dx0 is None else np.array(dx0, dtype=float)
+    if dx.shape != (n_b, 6):
+        raise ValueError(f"dx0 must have shape ({n_b}, 6)")
+    res, st = _residual(problem, dq, dx, w, True)
+    merit = np.sum((s * res) ** 2, axis=1)
+    tol2 = tol_n**2
+    active = merit > tol2
+    failed = np.zeros(n_b, dtype=bool)
+    slow = np.zeros(n_b, dtype=int)
+    merit_before = merit.copy()
+    dfdd = st.dfdd
+    open_mask = ~st.in_contact
+    nn = np.einsum("ni,nj->nij", problem.n_contact_hand, problem.n_contact_hand)
+    it = 0
+    for it in range(1, max_iter + 1):  # noqa: B007
+        idx = np.flatnonzero(active & ~failed)
+        if idx.size == 0:
+            it -= 1
+            break
+        kk = dfdd[idx] - ghost * k * open_mask[idx][..., None, None] * nn[None]
+        jac = residual_jacobian_dx(problem, kk)
+        js = s[None, :, None] * jac * s[None, None, :]
+        r_s = s * res[idx]
+        jtj = np.einsum("bki,bkj->bij", js, js)
+        lam = 1e-12 * np.trace(jtj, axis1=1, axis2=2)[:, None, None] + 1e-30
+        step = -np.linalg.solve(jtj + lam * np.eye(6), np.einsum("bki,bk->bi", js, r_s)[..., None])
+        step = step[..., 0] * s
+        # line search: full step for all first, then all halvings of the rest in one batch
+        cand = dx[idx] + step
+        r_t, _st = _residual(problem, dq[idx], cand, w, False)
+        m_t = np.sum((s * r_t) ** 2, axis=1)
+        ok = m_t <= (1.0 - 1e-4) * merit[idx]
+        dx[idx[ok]] = cand[ok]
+        merit[idx[ok]] = m_t[ok]
+        pend = np.flatnonzero(~ok)
+        if pend.size:
+            alphas = 0.5 ** np.arange(1, max_halvings + 1)
+            n_p, n_a = pend.size, alphas.size
+            cand = (dx[idx[pend]][:, None, :] + alphas[None, :, None] * step[pend][:, None, :])
+            cand = cand.reshape(n_p * n_a, 6)
+            r_t, _st = _residual(problem, np.repeat(dq[idx[pend]], n_a, axis=0), cand, w, False)
+            m_t = np.sum((s * r_t) ** 2, axis=1).reshape(n_p, n_a)
+            ok_a = m_t <= (1.0 - 1e-4 * alphas[None, :]) * merit[idx[pend]][:, None]
+            has = ok_a.any(axis=1)
+            first = np.argmax(ok_a, axis=1)
+            rows = np.flatnonzero(has)
+            acc = idx[pend[rows]]
+            dx[acc] = cand.reshape(n_p, n_a, 6)[rows, first[rows]]
+            merit[acc] = m_t[rows, first[rows]]
+            pend = pend[~has]
+        failed[idx[pend]] = True
+        upd = idx[np.isin(np.arange(idx.size), pend, invert=True)]
+        if upd.size:
+            res_u, st_u = _residual(problem, dq[upd], dx[upd], w, True)
+            res[upd] = res_u
+            dfdd[upd] = st_u.dfdd
+            open_mask[upd] = ~st_u.in_contact
+            merit[upd] = np.sum((s * res_u) ** 2, axis=1)
+        slow[idx] = np.where(merit[idx] > 0.9 * merit_before[idx], slow[idx] + 1, 0)
+        failed |= slow >= max_slow
+        merit_before = merit.copy()
+        active = merit > tol2
+    return EquilibriumResult(dx, merit <= tol2, merit, it)
+
+
+@dataclass
+class _Eval:
+    dx: np.ndarray
+    converged: np.ndarray
+    tau: np.ndarray
+    f: np.ndarray
+    obj: np.ndarray
+    violation: np.ndarray
+    fitness: np.ndarray
+
+
+def _evaluate(problem, dq, w, opts, obj_scale, dx0=None, tol_n=None) -> _Eval:
+    eq = solve_equilibrium(problem, dq, w, dx0=dx0, tol_n=tol_n or opts.newton_tol_n,
+                           max_iter=opts.newton_max_iter)
+    d = _displacements(problem, dq, eq.dx)
+    st = contact_forces(problem, d)
+    tau = joint_torques(problem, st.f_n)
+    obj = OBJECTIVES[opts.objective](tau, st.f_n)
+    viol = np.sum(np.maximum(tau - problem.tau_max_nm, 0) + np.maximum(problem.tau_min_nm - tau,
+                                                                       0), axis=1)
+    fitness = obj.copy()
+    lim = viol > 0
+    fitness[lim] = BIG * obj_scale * (1.0 + viol[lim])
+    nor = ~eq.converged
+    fitness[nor] = BIG * obj_scale * (1e3 + np.sqrt(eq.merit[nor]))
+    return _Eval(eq.dx, eq.converged, tau, st.f_n, obj, viol, fitness)
+
+
+def warm_start_dq(problem: GraspProblem, f_target: np.ndarray) -> np.ndarray:
+    """Least-squares dq (with free dx) such that G^T dx - J dq = -f*/k, i.e. f(d) = f*.
+
+    Columns are scaled (rotations by the lever arm) and a tiny ridge keeps dq bounded where J is
+    rank deficient.
+    """
+    k = problem.k_n_per_m
+    s = _scales(problem)
+    a = np.hstack([-problem.J_hand, problem.G.T * s[None, :]])
+    target = -np.asarray(f_target, dtype=float).ravel() / k
+    ridge = 1e-9 * max(np.abs(a).max(), 1e-12)
+    a_r = np.vstack([a, ridge * np.eye(a.shape[1])])
+    t_r = np.concatenate([target, np.zeros(a.shape[1])])
+    sol = np.linalg.lstsq(a_r, t_r, rcond=None)[0]
+    return sol[: problem.n_joints]
+
+
+def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0: np.ndarray,
+                 objective: str = "tau_sq", max_iter: int = 200,
+                 margin_nm: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
+    """Local refinement of (dq, dx) by SLSQP on the joint problem, returns (dq, dx).
+
+    min_{dq, dx} objective(tau(d))  s.t.  w + G f(d) = 0,  tau_min + m <= tau <= tau_max - m,
+    d = G^T dx - J dq, with the analytic piecewise derivatives df/dd of Eqs. (4)-(5). The
+    result is only a candidate: the caller re-solves dx for its dq with the Newton root finder
+    and verifies it against the full model. Where the cut-offs make the gradient vanish SLSQP
+    stops; the evolutionary search around it is what escapes such points (Sec. III-B).
+    """
+    import scipy.optimize
+
+    k = problem.k_n_per_m
+    s = _scales(problem)
+    w_scale = max(_wrench_scale(problem, wrench), 1e-12)
+    n_j, n_c = problem.n_joints, problem.n_contacts
+    a_mat = np.hstack([-problem.J_hand, problem.G.T * s[None, :]])  # d = A [dq; dx / s]
+    a_blocks = a_mat.reshape(n_c, 3, n_j + 6)
+    conv = w_scale / k   # z = v / conv is scale free
+    cache: dict = {}
+
+    def ev(z):
+        key = z.tobytes()
+        if key not in cache:
+            v = z * conv
+            d = (a_mat @ v).reshape(1, n_c, 3)
+            st = contact_forces(problem, d, jacobian=True)
+            f = st.f_n.reshape(-1)
+            dfdz = np.einsum("nij,njk->nik", st.dfdd[0], a_blocks).reshape(3 * n_c, -1) * conv
+            tau = problem.J_hand.T @ f
+            dtau = problem.J_hand.T @ dfdz
+            res = s * (wrench + problem.G @ f) / w_scale
+            dres = s[:, None] * (problem.G @ dfdz) / w_scale
+            if objective == "tau_sq":
+                obj, dobj = tau @ tau, 2.0 * tau @ dtau
+            else:
+                obj, dobj = f @ f, 2.0 * f @ dfdz
+            cache.clear()
+            cache[key] = (obj / w_scale**2, dobj / w_scale**2, res, dres, tau, dtau)
+        return cache[key]
+
+    hi = problem.tau_max_nm - margin_nm
+    lo = problem.tau_min_nm + margin_nm
+    cons = [{"type": "eq", "fun": lambda z: ev(z)[2], "jac": lambda z: ev(z)[3]},
+            {"type": "ineq", "fun": lambda z: hi - ev(z)[4], "jac": lambda z: -ev(z)[5]},
+            {"type": "ineq", "fun": lambda z: ev(z)[4] - lo, "jac": lambda z: ev(z)[5]}]
+    z0 = np.concatenate([dq0, dx0 / s]) / conv
+    res = scipy.optimize.minimize(lambda z: ev(z)[0], z0, jac=lambda z: ev(z)[1],
+                                  constraints=cons, method="SLSQP",
+                                  options={"maxiter": max_iter, "ftol": 1e-12})
+    v = res.x * conv
+    return v[:n_j], v[n_j:] * s
+
+
+def contact_modes(problem: GraspProblem, dq: np.ndarray, dx: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Modes (N,) (convex.MODE_OPEN/_STICK/_SLIDE) and unit slip directions (N, 3) at (dq, dx)."""
+    d = _displacements(problem, dq[None], dx[None])
+    st = contact_forces(problem, d)
+    modes = np.where(st.in_contact[0], np.where(st.sliding[0], convex.MODE_SLIDE,
+                                                convex.MODE_STICK), convex.MODE_OPEN)
+    d_t = d[0] - st.penetration_m[0][:, None] * problem.n_contact_hand
+    norm = np.linalg.norm(d_t, axis=1, keepdims=True)
+    u = np.where(norm > 0, d_t / np.where(norm > 0, norm, 1.0), 0.0)
+    return modes, u
+
+
+def rigid_modes(problem: GraspProblem, f_rigid: np.ndarray, wrench: np.ndarray,
+                tol_rel: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Contact modes of a rigid solution: open (f_n ~ 0), slide (on the cone), else stick;
+    slip directions u = -f_t / |f_t| (a sliding contact's force is -k delta (n + mu u))."""
+    n = problem.n_contact_hand
+    f_n = -np.einsum("nk,nk->n", f_rigid, n)
+    f_t = f_rigid + f_n[:, None] * n
+    t_norm = np.linalg.norm(f_t, axis=1)
+    w_scale = max(float(np.abs(wrench).max()), 1e-300)
+    modes = np.where(f_n > tol_rel * w_scale,
+                     np.where(t_norm >= problem.mu * f_n * (1 - 1e-6), convex.MODE_SLIDE,
+                              convex.MODE_STICK), convex.MODE_OPEN)
+    u = -f_t / np.where(t_norm > 0, t_norm, 1.0)[:, None]
+    return modes, u
+
+
+def _wrench_scale(problem: GraspProblem, w: np.ndarray) -> float:
+    return float(max(np.linalg.norm(w[0:3]), np.linalg.norm(w[3:6]) / problem.lever_m))
+
+
+def _infeasible(problem, message, t0, iters=0, conv_obj=float("nan")) -> Solution:
+    n_j, n_c = problem.n_joints, problem.n_contacts
+    nan = float("nan")
+    return Solution("infeasible", np.full(n_j, nan), nan, np.full(n_j, nan), np.full(6, nan),
+                    np.full((n_c, 3), nan), nan, nan, nan, 0, 0, iters,
+                    time.perf_counter() - t0, message, conv_obj)
+
+
+def _package(problem, dq, w, opts, obj_scale, dx0, iters, t0, conv_obj) -> Solution | None:
+    """Tight re-solve and full verification of one candidate; None if it fails."""
+    ev = _evaluate(problem, dq[None], w, opts, obj_scale, dx0=dx0[None], tol_n=opts.final_tol_n)
+    if not ev.converged[0]:
+        ev = _evaluate(problem, dq[None], w, opts, obj_scale, tol_n=opts.final_tol_n)
+    if not ev.converged[0] or ev.violation[0] > 0:
+        return None
+    d = _displacements(problem, dq[None], ev.dx)
+    st = contact_forces(problem, d)
+    res = equilibrium_residual(problem, st.f_n, w)[0]
+    tau = ev.tau[0]
+    margin = float(np.min(np.minimum(problem.tau_max_nm - tau, tau - problem.tau_min_nm)))
+    return Solution("optimal", tau, float(ev.obj[0]), dq.copy(), ev.dx[0].copy(), st.f_n[0],
+                    float(np.linalg.norm(res[0:3])), float(np.linalg.norm(res[3:6])), margin,
+                    int(st.in_contact[0].sum()), int(st.sliding[0].sum()), iters,
+                    time.perf_counter() - t0, "", conv_obj)
+
+
+def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
+          options: SolverOptions | None = None, **overrides) -> Solution:
+    """Minimal torques (Eq. 6) holding the external wrench w, under Eqs. (1)-(5) (module doc).
+
+    Args:
+        problem: the grasp (hand frame).
+        wrench: (6,) external wrench [fx fy fz tx ty tz] (N, N m) about the com, hand frame;
+            e.g. ``model.gravity_wrench(F_g, g_dir_hand)``.
+        rng: seeded generator; the only source of randomness (CMA-ES samples).
+        options: settings; keyword overrides replace single fields.
+    """
+    t0 = time.perf_counter()
+    w = validate_wrench(wrench)
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError("rng must be a numpy.random.Generator")
+    opts = replace(options or SolverOptions(), **overrides)
+    n_j = problem.n_joints
+    if problem.n_contacts == 0:
+        return _infeasible(problem, "no_contacts", t0)
+    scale_w = _wrench_scale(problem, w)
+    if scale_w == 0.0:
+        zero = np.zeros(n_j)
+        sol = _package(problem, zero, w, opts, 1.0, np.zeros(6), 0, t0, 0.0)
+        if sol is not None:
+            return sol
+    k = problem.k_n_per_m
+    rigid = convex.solve_convex(problem, w, objective=opts.objective)
+    if rigid.status != "optimal":
+        return _infeasible(problem, rigid.reason, t0)
+    conv_obj = rigid.objective
+    obj_scale = max(conv_obj, 1e-12 * scale_w**2, 1e-30)
+    to_u = k / scale_w
+    dq0 = warm_start_dq(problem, rigid.f_contacts) if opts.warm_start else np.zeros(n_j)
+    best = {"fit": np.inf, "dq": dq0.copy(), "dx": np.zeros(6), "any_root": False}
+
+    def consider(dq_batch, dx0=None) -> _Eval:
+        ev = _evaluate(problem, dq_batch, w, opts, obj_scale, dx0=dx0)
+        best["any_root"] |= bool(ev.converged.any())
+        i_b = int(np.argmin(ev.fitness))
+        if ev.fitness[i_b] < best["fit"]:
+            best.update(fit=float(ev.fitness[i_b]), dq=dq_batch[i_b].copy(), dx=ev.dx[i_b].copy())
+        return ev
+
+    def refine(dq: np.ndarray, dx: np.ndarray | None) -> None:
+        """SLSQP then mode polish from one point; improvements go to ``best`` via consider."""
+        ev = consider(dq[None], None if dx is None else dx[None])
+        point = (float(ev.fitness[0]), dq, ev.dx[0])
+        if not opts.polish:
+            return
+        dx_start = point[2] if ev.converged[0] else all_stick_dx(problem, dq[None], w)[0]
+        dq_p, dx_p = polish_slsqp(problem, w, dq, dx_start, opts.objective, opts.polish_max_iter)
+        if np.all(np.isfinite(dq_p)) and np.all(np.isfinite(dx_p)):
+            ev = consider(dq_p[None], dx0=dx_p[None])
+            if ev.fitness[0] < point[0]:
+                point = (float(ev.fitness[0]), dq_p, ev.dx[0])
+        for _ in range(opts.mode_polish_rounds):
+            if point[0] >= BIG * obj_scale:
+                return
+            modes, u = contact_modes(problem, point[1], point[2])
+            r = convex.mode_socp(problem, w, modes, u, opts.objective)
+            if r is None:
+                return
+            ev = consider(r[0][None], dx0=r[1][None])
+            if not ev.fitness[0] < point[0] * (1.0 - 1e-9):
+                return
+            point = (float(ev.fitness[0]), r[0], ev.dx[0])
+
+    # multi-start: (a) least-squares map of f*, (b) best match of f* under the open-contact
+    # constraints, (c) the exact optimum in the rigid optimum's contact mode, (d) dq = 0 (the
+    # palm alone may hold the object with zero torque)
+    refine(dq0, None)
+    refine(np.zeros(n_j), None)
+    if opts.warm_start:
+        match = convex.rigid_match_start(problem, w, rigid.f_contacts)
+        if match is not None:
+            refine(match[0], match[1])
+        modes, u = rigid_modes(problem, rigid.f_contacts, w)
+        r = convex.mode_socp(problem, w, modes, u, opts.objective)
+        if r is not None:
+            refine(r[0], r[1])
+    u_start = best["dq"] * to_u
+    sigma = opts.sigma0 * max(float(np.sqrt(np.mean(u_start**2))), 1.0)
+    iters = 0
+    if opts.max_iter > 0:
+        es = cma.CMAEvolutionStrategy(
+            u_start, sigma,
+            {"popsize": opts.popsize, "seed": np.nan, "verbose": -9, "verb_log": 0,
+             "verb_disp": 0, "tolfun": 0, "tolx": 1e-14, "tolflatfitness": 10**9,
+             "tolstagnation": 10**9, "tolfunhist": 0, "maxiter": 10**9,
+             "randn": lambda *shape: rng.standard_normal(shape)})
+        history = [best["fit"]]
+        fit_before_cma = best["fit"]
+        while iters < opts.max_iter and not es.stop():
+            iters += 1
+            u_pop = np.asarray(es.ask())
+            ev = consider(u_pop / to_u)
+            es.tell(list(u_pop), ev.fitness.tolist())
+            history.append(best["fit"])
+            if iters >= opts.patience and best["fit"] < BIG * obj_scale:
+                old = history[-1 - opts.patience]
+                if old - best["fit"] <= opts.rtol * abs(best["fit"]):
+                    break
+            if iters % 200 == 0:
+                LOG.info("cma iteration %d best objective %.6g", iters, best["fit"])
+        if best["fit"] < fit_before_cma:
+            refine(best["dq"].copy(), best["dx"].copy())
+    if best["fit"] < BIG * obj_scale:
+        sol = _package(problem, best["dq"], w, opts, obj_scale, best["dx"], iters, t0, conv_obj)
+        if sol is not None:
+            return sol
+    reason = "torque_limits" if best["any_root"] else "wrench_not_resistible"
+    return _infeasible(problem, reason, t0, iters, conv_obj)
