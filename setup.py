@@ -12,8 +12,10 @@ PYTHON_PACKAGES = find_packages(include=["tmd_torque", "tmd_torque.*"])
 
 # Console scripts: every node, plus the `tmd-torque` command line and the bring-up command.
 NODES = {
+    "sim_bridge": "tmd_torque.ros.sim_bridge_node:main",
     "impedance_setpoint": "tmd_torque.ros.impedance_node:main",
     "torque_predictor": "tmd_torque.ros.torque_predictor_node:main",
+    "voxelizer": "tmd_torque.ros.voxelizer_node:main",
 }
 TOOLS = {
     "tmd-torque": "tmd_torque.cli:main",

@@ -164,6 +164,82 @@ def grasp_state_arrays(msg: GraspState, joint_names: Sequence[str]):
     return q[idx], float(msg.f_g_n), p, quat
 
 
+# -- sim bridge --
+# Messages of the sim_bridge node (tmd_torque.ros.sim_bridge_node); its point cloud uses
+# ``make_point_cloud2`` below. Message modules are imported inside the functions so that this
+# section needs no change to the imports above.
+
+def make_joint_state(joint_names: Sequence[str], q_rad, qdot_rad_s, effort_nm, *,
+                     stamp: TimeMsg) -> JointState:
+    """Positions (rad), velocities (rad/s), efforts (N m) -> sensor_msgs/JointState."""
+    n = len(joint_names)
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(joint_names)
+    msg.position = _finite_array(q_rad, n, "q_rad").tolist()
+    msg.velocity = _finite_array(qdot_rad_s, n, "qdot_rad_s").tolist()
+    msg.effort = _finite_array(effort_nm, n, "effort_nm").tolist()
+    return msg
+
+
+def make_pose_stamped(p_m, quat_xyzw, *, frame_id: str, stamp: TimeMsg):
+    """Position (3,) m and unit quaternion (4,) x y z w -> geometry_msgs/PoseStamped."""
+    from geometry_msgs.msg import PoseStamped
+
+    p = _finite_array(p_m, 3, "p_m")
+    q = _finite_array(quat_xyzw, 4, "quat_xyzw")
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > 1e-3:
+        raise ConversionError(f"quat_xyzw is not a unit quaternion (|q| = {norm:.4f})")
+    q = q / norm
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in p)
+    (msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z,
+     msg.pose.orientation.w) = (float(v) for v in q)
+    return msg
+
+
+def make_contact_markers(names: Sequence[str], f_world_n, p_world_m, *, frame_id: str,
+                         stamp: TimeMsg, scale_m_per_n: float = 0.02, ns: str = "contact_force"):
+    """Per body (finger or palm) an ARROW from its mean contact point p to p + s F (F the summed
+    contact force on the object, N; s = ``scale_m_per_n``), marker id = row index; rows without
+    contact (NaN point) get a DELETE marker of the same id -> visualization_msgs/MarkerArray."""
+    from geometry_msgs.msg import Point
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    f = np.asarray(f_world_n, dtype=float)
+    p = np.asarray(p_world_m, dtype=float)
+    n = len(names)
+    if f.shape != (n, 3) or p.shape != (n, 3):
+        raise ConversionError(f"forces and points must have shape ({n}, 3)")
+    if not np.all(np.isfinite(f)):
+        raise ConversionError("contact forces contain NaN or inf")
+    if not math.isfinite(scale_m_per_n) or scale_m_per_n <= 0.0:
+        raise ConversionError(f"scale_m_per_n must be finite and > 0, got {scale_m_per_n}")
+    out = MarkerArray()
+    for i, name in enumerate(names):
+        m = Marker()
+        m.header.stamp = stamp
+        m.header.frame_id = frame_id
+        m.ns, m.id = ns, i
+        if not np.all(np.isfinite(p[i])):
+            m.action = Marker.DELETE
+            out.markers.append(m)
+            continue
+        m.type, m.action = Marker.ARROW, Marker.ADD
+        tip = p[i] + scale_m_per_n * f[i]
+        m.points = [Point(x=float(a[0]), y=float(a[1]), z=float(a[2])) for a in (p[i], tip)]
+        m.scale.x, m.scale.y, m.scale.z = 0.004, 0.008, 0.01  # shaft, head diameter, head length
+        m.color.r, m.color.g, m.color.b, m.color.a = (1.0, 0.3, 0.0, 1.0) if name != "palm" \
+            else (0.2, 0.4, 1.0, 1.0)
+        m.text = name
+        m.pose.orientation.w = 1.0
+        out.markers.append(m)
+    return out
+
+
 def make_gravity_ramp(ramp, stamp: TimeMsg) -> GravityRamp:
     """tmd_torque.control.gravity_ramp.GravityRamp -> tmd_torque_msgs/GravityRamp."""
     msg = GravityRamp()
@@ -176,3 +252,145 @@ def make_gravity_ramp(ramp, stamp: TimeMsg) -> GravityRamp:
     msg.lift_height_m = float(ramp.lift_height_m)
     msg.reason = ramp.reason
     return msg
+
+
+# -- SDF grids and point clouds --
+# (numpy buffers, never Python lists: a 48^3 grid is 110 592 floats)
+import array  # noqa: E402
+
+from geometry_msgs.msg import Pose  # noqa: E402
+from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
+
+from tmd_torque_msgs.msg import SdfGrid  # noqa: E402
+
+_XYZ = ("x", "y", "z")
+
+
+def point_cloud2_xyz(msg: PointCloud2, drop_invalid: bool = False) -> np.ndarray:
+    """sensor_msgs/PointCloud2 with float32 fields x, y, z (any offsets, any extra fields,
+    either endianness) -> (N, 3) float64, read through a numpy structured view of the buffer.
+
+    Raises for missing or non-float32 x/y/z fields, a buffer whose size does not match
+    height * row_step, row_step < width * point_step, a field beyond point_step, an empty cloud,
+    and for NaN/inf points unless ``drop_invalid`` (then they are removed, as an organised cloud
+    with is_dense = false marks pixels without a return).
+    """
+    fields = {f.name: f for f in msg.fields}
+    for name in _XYZ:
+        f = fields.get(name)
+        if f is None:
+            raise ConversionError(f"points: no field {name!r} (fields {sorted(fields)})")
+        if f.datatype != PointField.FLOAT32 or f.count != 1:
+            raise ConversionError(f"points: field {name!r} must be one FLOAT32 "
+                                  f"(datatype {f.datatype}, count {f.count})")
+        if f.offset + 4 > msg.point_step:
+            raise ConversionError(f"points: field {name!r} at offset {f.offset} exceeds "
+                                  f"point_step {msg.point_step}")
+    n = int(msg.width) * int(msg.height)
+    if n == 0:
+        raise ConversionError("points: empty cloud (width * height = 0)")
+    if msg.row_step < msg.width * msg.point_step:
+        raise ConversionError(f"points: row_step {msg.row_step} < width {msg.width} * "
+                              f"point_step {msg.point_step}")
+    buf = np.frombuffer(msg.data, dtype=np.uint8)
+    if buf.size != msg.row_step * msg.height:
+        raise ConversionError(f"points: {buf.size} data bytes, expected row_step * height = "
+                              f"{msg.row_step * msg.height}")
+    endian = ">" if msg.is_bigendian else "<"
+    dtype = np.dtype({"names": list(_XYZ), "formats": [endian + "f4"] * 3,
+                      "offsets": [fields[k].offset for k in _XYZ], "itemsize": msg.point_step})
+    rows = buf.reshape(msg.height, msg.row_step)[:, : msg.width * msg.point_step]
+    rec = np.ascontiguousarray(rows).view(dtype).reshape(-1)
+    xyz = np.stack([rec[k].astype(np.float64) for k in _XYZ], axis=1)
+    finite = np.all(np.isfinite(xyz), axis=1)
+    if not np.all(finite):
+        if not drop_invalid:
+            raise ConversionError(f"points: {int(np.count_nonzero(~finite))} of {n} points are "
+                                  "NaN or inf")
+        xyz = xyz[finite]
+        if len(xyz) == 0:
+            raise ConversionError("points: no finite point in the cloud")
+    return xyz
+
+
+def make_point_cloud2(points_m, *, frame_id: str, stamp: TimeMsg) -> PointCloud2:
+    """(N, 3) points -> unorganised sensor_msgs/PointCloud2 (float32 x y z, little endian)."""
+    p = np.asarray(points_m, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ConversionError(f"points must have shape (N, 3), got {p.shape}")
+    msg = PointCloud2()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = 1, int(len(p))
+    msg.fields = [PointField(name=k, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+                  for i, k in enumerate(_XYZ)]
+    msg.is_bigendian = False
+    msg.point_step = 12
+    msg.row_step = 12 * len(p)
+    msg.is_dense = bool(np.all(np.isfinite(p)))
+    msg.data = array.array("B", p.astype("<f4").tobytes())
+    return msg
+
+
+def pose_to_matrix(pose: Pose) -> np.ndarray:
+    """geometry_msgs/Pose -> 4x4 transform, validated by ``pose_to_arrays`` (finite values, a
+    unit quaternion within 1e-3)."""
+    from tmd_torque.perception.sdf_grid import pose_matrix
+
+    p, quat = pose_to_arrays(pose)
+    return pose_matrix(p, quat)
+
+
+def make_sdf_grid(sdf_m, spec, *, stamp: TimeMsg, frame_id: str, object_id: str = "",
+                  source: str = "") -> SdfGrid:
+    """(nx, ny, nz) signed distances + its GridSpec -> tmd_torque_msgs/SdfGrid, data in C order
+    over (x, y, z), z fastest (the message's documented order)."""
+    g = np.asarray(sdf_m)
+    if g.shape != tuple(spec.shape):
+        raise ConversionError(f"sdf grid has shape {g.shape}, spec says {tuple(spec.shape)}")
+    if not np.all(np.isfinite(g)):
+        raise ConversionError("sdf grid contains NaN or inf")
+    msg = SdfGrid()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.size_x, msg.size_y, msg.size_z = (int(n) for n in g.shape)
+    msg.resolution_m = float(spec.resolution_m)
+    o = spec.origin_m
+    msg.origin_m.x, msg.origin_m.y, msg.origin_m.z = (float(v) for v in o)
+    msg.truncation_m = float(spec.truncation_m)
+    msg.object_id = object_id
+    msg.source = source
+    msg.data = array.array("f", np.ascontiguousarray(g, dtype="=f4").tobytes())
+    return msg
+
+
+def sdf_grid_array(msg: SdfGrid):
+    """tmd_torque_msgs/SdfGrid -> ((nx, ny, nz) float32 array, GridSpec).
+
+    Raises for zero sizes, a data length other than size_x * size_y * size_z, a non-positive or
+    non-finite resolution or truncation, a non-finite origin, or non-finite values.
+    """
+    from tmd_torque.perception.sdf_grid import GridSpec
+
+    shape = (int(msg.size_x), int(msg.size_y), int(msg.size_z))
+    if min(shape) == 0:
+        raise ConversionError(f"sdf_grid: zero size {shape}")
+    data = np.frombuffer(msg.data, dtype=np.float32) if isinstance(msg.data, array.array) \
+        else np.asarray(msg.data, dtype=np.float32)
+    if data.size != shape[0] * shape[1] * shape[2]:
+        raise ConversionError(f"sdf_grid: {data.size} values, expected {shape}")
+    if not np.all(np.isfinite(data)):
+        raise ConversionError("sdf_grid: data contains NaN or inf")
+    origin = np.array([msg.origin_m.x, msg.origin_m.y, msg.origin_m.z], dtype=float)
+    res, trunc = float(msg.resolution_m), float(msg.truncation_m)
+    if not (np.all(np.isfinite(origin)) and math.isfinite(res) and res > 0
+            and math.isfinite(trunc) and trunc > 0):
+        raise ConversionError("sdf_grid: origin, resolution and truncation must be finite, "
+                              "resolution and truncation > 0")
+    centre = origin + res * 0.5 * (np.asarray(shape, dtype=float) - 1.0)
+    try:
+        spec = GridSpec(shape=shape, resolution_m=res, centre_hand_m=tuple(centre),
+                        truncation_m=trunc)
+    except ValueError as err:
+        raise ConversionError(f"sdf_grid: {err}") from err
+    return data.reshape(shape).copy(), spec

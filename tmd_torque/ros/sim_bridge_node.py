@@ -1,0 +1,485 @@
+"""sim_bridge: the MuJoCo simulated hand (``tmd_torque.sim.bridge``) standing in for the real one.
+
+On start (and on ``~/load_scenario``) it runs the paper's protocol up to the closed grasp (Sec.
+V-A: object on the table, approach, fingers closing in the last 2 cm) and then simulates live:
+the 12 joint impedance actuators track the latest position set-points (Eq. 8 is applied by the
+impedance_setpoint node: q_d = tau / k_p + q_m), the arm lifts with the gravity ramp's estimate
+as its lifting force (Sec. V-D; the object rises only when the estimate exceeds its weight and
+the grasp holds), and a simulated depth camera sees the object.
+
+Subscribes
+    ``hand_position_controller/commands`` (std_msgs/Float64MultiArray, reliable, depth 1):
+        12 set-points q_d (rad), ACTUATED_JOINT_NAMES order (a ros2_control forward position
+        controller's input). NaN/inf or a wrong length: rejected, logged, counted in
+        ``self.rejections['command']``; they never reach the actuators.
+    ``gravity_ramp`` (tmd_torque_msgs/GravityRamp, reliable, depth 1): ``f_g_estimate_n`` is
+        the arm's lifting force while the state is RAMPING, LIFTED or SATURATED (else 0).
+Publishes
+    ``joint_states`` (sensor_msgs/JointState, sensor-data QoS) at ``joint_state_rate_hz``: the
+        16 JOINT_NAMES with position (rad), velocity (rad/s), effort (N m: the actuator torque
+        at the 12 actuated joints, 0 at the coupled distal joints f{i}_j3, see
+        ``tmd_torque.sim.bridge``).
+    ``object_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``): the
+        object frame in the world.
+    ``lift_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``): the
+        same pose; its rise in z is the measured lift of the impedance node's ramp.
+    ``hand_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``object``): the hand
+        (palm) in the object frame, T_object_hand (what the predictor needs).
+    ``hand_pose_world`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``):
+        the hand (palm) in the world (for the voxelizer's T_W_hand).
+    ``points`` (sensor_msgs/PointCloud2, sensor-data QoS, frame ``world_frame``) at
+        ``point_cloud_rate_hz``: x, y, z FLOAT32 hits of the depth camera on the object (and
+        on the table top with ``camera.include_table``; never on the hand).
+    ``contact_markers`` (visualization_msgs/MarkerArray, reliable, depth 1) at
+        ``markers_rate_hz``: an arrow per finger (and the palm) with its summed contact force
+        on the object, ``marker_scale_m_per_n`` metres per newton.
+    ``~/status`` (std_msgs/String, reliable, depth 1): a JSON object at ``status_rate_hz`` and
+        on every change of mode: ``mode`` (``commanded`` or ``hold``), ``reason``, times,
+        rejection counts, lift height and force, table state, the scenario.
+    ``/clock`` (rosgraph_msgs/Clock, reliable, depth 1) every step when ``publish_clock``.
+Services
+    ``~/load_scenario`` (tmd_torque_msgs/LoadScenario): load (object, grasp file, index, mass,
+        seed); on failure success=false and the current scenario runs on unchanged.
+    ``~/reset`` (std_srvs/Trigger): reload the current scenario (same grasp, object, seed).
+    ``~/remove_table`` (std_srvs/Trigger): move the table away (protocol step 5).
+
+Timing. A wall-clock timer (steady clock, ``tick_rate_hz``) advances the simulation in whole
+control periods T = 1 / ``control_rate_hz`` so that sim time follows ``real_time_factor`` x wall
+time (0: as fast as possible, one joint-state period per tick); if it falls behind by more than
+``max_lag_s`` of sim time it drops the backlog (counted in ``self.overruns``, logged). One
+single-threaded executor: commands received between ticks act from the next control period.
+Stamps and the watchdog use the bridge's *sim clock* (sim seconds since the node started,
+monotonic across scenario reloads) when ``publish_clock`` is set, else the node's ROS clock.
+
+Watchdog. Without a fresh valid set-point within ``command_timeout_s`` the bridge is in *hold*
+mode: it keeps applying the last valid set-point (or, before the first one of a scenario, the
+closed grasp's light-touch set-point), warns (throttled) and says so on ``~/status``.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import math
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from tmd_torque.grasps.format import load_grasps
+from tmd_torque.hand import description as hand
+from tmd_torque.objects import load_object
+from tmd_torque.ros import conversions as conv
+from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays, with_mass
+from tmd_torque.sim.examples import box_pinch_grasp
+from tmd_torque.sim.settings import SimSettings
+from tmd_torque_msgs.msg import GravityRamp
+from tmd_torque_msgs.srv import LoadScenario
+
+RELIABLE_1 = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+#: ramp states in which the estimate is the arm's lifting force
+LIFTING_RAMP_STATES = (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED,
+                       GravityRamp.STATE_SATURATED)
+#: the physics step never exceeds the hand model's 2 ms (``tmd_torque.sim.settings``)
+MAX_TIMESTEP_S = 0.002
+
+
+def sim_settings_for(control_rate_hz: float, k_p: float, k_d: float) -> SimSettings:
+    """SimSettings with the control rate (timestep min(2 ms, 1 / rate); the period must be a
+    whole number of steps) and the joint impedance gains (N m/rad, N m s/rad)."""
+    return SimSettings(timestep_s=min(MAX_TIMESTEP_S, 1.0 / control_rate_hz),
+                       control_hz=control_rate_hz, k_p_nm_per_rad=k_p, k_d_nms_per_rad=k_d)
+
+
+class Scenario:
+    """What a scenario is made of (kept so that ``~/reset`` reloads exactly the same)."""
+
+    def __init__(self, grasp, obj, seed: int, grasp_file: str, grasp_index: int):
+        self.grasp, self.obj, self.seed = grasp, obj, int(seed)
+        self.grasp_file, self.grasp_index = grasp_file, int(grasp_index)
+
+    def describe(self) -> dict:
+        return {"object": self.obj.spec, "mass_kg": float(self.obj.mass_kg),
+                "grasp_file": self.grasp_file or "<built-in box_pinch_grasp>",
+                "grasp_index": self.grasp_index, "seed": self.seed}
+
+
+def make_scenario(object_spec: str, grasp_file: str, grasp_index: int, object_mass_kg: float,
+                  seed: int) -> Scenario:
+    """Read grasp file + object. ``grasp_file`` empty: the built-in example grasp
+    (``tmd_torque.sim.examples.box_pinch_grasp``, index must be 0); ``object_spec`` empty: the
+    grasp's own object; ``object_mass_kg`` > 0 overrides the mass. Raises ValueError or
+    FileNotFoundError."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    if not math.isfinite(object_mass_kg) or object_mass_kg < 0.0:
+        raise ValueError(f"object_mass_kg must be finite and >= 0, got {object_mass_kg!r}")
+    if grasp_file:
+        grasps = load_grasps(grasp_file)
+        if not 0 <= grasp_index < len(grasps):
+            raise ValueError(f"grasp_index {grasp_index} out of range: {grasp_file} holds "
+                             f"{len(grasps)} grasps")
+        grasp = grasps[grasp_index]
+        obj = load_object(object_spec or grasp.object_spec)
+    else:
+        if grasp_index != 0:
+            raise ValueError("without a grasp_file only grasp_index 0 (the built-in grasp) exists")
+        obj = load_object(object_spec) if object_spec else None
+        grasp = box_pinch_grasp(obj)
+        obj = obj if obj is not None else load_object(grasp.object_spec)
+    if object_mass_kg > 0.0:
+        obj = with_mass(obj, object_mass_kg)
+    return Scenario(grasp, obj, seed, grasp_file, grasp_index)
+
+
+class SimBridgeNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("sim_bridge", **kwargs)
+        positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
+        non_negative = FloatingPointRange(from_value=0.0, to_value=1e6)
+
+        def declare(name, value, description, fp_range=None, int_range=None):
+            self.declare_parameter(name, value, ParameterDescriptor(
+                description=description, read_only=True,
+                floating_point_range=[fp_range] if fp_range else [],
+                integer_range=[int_range] if int_range else []))
+
+        declare("object_spec", "", "object spec (tmd_torque.objects); empty: the grasp's object")
+        declare("grasp_file", "", "grasp file (JSON); empty: the built-in box_pinch_grasp")
+        declare("grasp_index", 0, "which grasp of the file (0-based)",
+                int_range=IntegerRange(from_value=0, to_value=1_000_000, step=1))
+        declare("object_mass_kg", 0.0, "> 0: override the object's mass (kg)", non_negative)
+        declare("seed", 0, "seed of the object pose noise",
+                int_range=IntegerRange(from_value=0, to_value=2**31 - 1, step=1))
+        declare("control_rate_hz", 500.0, "control rate: set-points act per period (Hz)",
+                positive)
+        declare("k_p_nm_per_rad", 5.0, "joint stiffness of the impedance actuators (N m/rad); "
+                "must equal the impedance_setpoint node's k_p", positive)
+        declare("k_d_nms_per_rad", 0.3, "joint damping of the impedance actuators (N m s/rad)",
+                non_negative)
+        declare("joint_state_rate_hz", 100.0, "joint_states and pose topics rate, sim time (Hz)",
+                positive)
+        declare("point_cloud_rate_hz", 1.0, "points topic rate, sim time (Hz); 0: off",
+                non_negative)
+        declare("markers_rate_hz", 10.0, "contact_markers rate, sim time (Hz); 0: off",
+                non_negative)
+        declare("marker_scale_m_per_n", 0.02, "arrow length per newton of contact force (m/N)",
+                positive)
+        declare("status_rate_hz", 2.0, "~/status rate, wall time (Hz)", positive)
+        declare("camera.position_m", [0.45, 0.0, 0.3], "depth camera position, world (m)")
+        declare("camera.look_at_m", [0.0, 0.0, 0.05], "point the camera looks at, world (m)")
+        declare("camera.width", 160, "image width (pixels)",
+                int_range=IntegerRange(from_value=1, to_value=4096, step=1))
+        declare("camera.height", 120, "image height (pixels)",
+                int_range=IntegerRange(from_value=1, to_value=4096, step=1))
+        declare("camera.fov_deg", 45.0, "vertical field of view (deg)",
+                FloatingPointRange(from_value=1.0, to_value=170.0))
+        declare("camera.max_range_m", 3.0, "depth range (m)", positive)
+        declare("camera.include_table", False, "points: also the table-top hits (else the "
+                "object's only; the hand's never)")
+        declare("command_timeout_s", 0.2, "hold mode without a fresh set-point for this long (s)",
+                positive)
+        declare("real_time_factor", 1.0, "sim seconds per wall second; 0: as fast as possible",
+                FloatingPointRange(from_value=0.0, to_value=1000.0))
+        declare("tick_rate_hz", 250.0, "rate of the stepping timer, wall time (Hz)", positive)
+        declare("max_lag_s", 0.1, "sim time backlog that is dropped instead of caught up (s)",
+                positive)
+        declare("publish_clock", False, "publish /clock (sim time) and stamp with it")
+        declare("world_frame", "world", "frame id of world-frame topics")
+        declare("lift.speed_m_s", ArmLiftSettings().lift_speed_m_s,
+                "arm lift speed while the lifting force exceeds the object's weight (m/s)",
+                positive)
+        declare("lift.max_height_m", ArmLiftSettings().max_lift_height_m,
+                "the arm stops after this rise (m)", positive)
+
+        gp = self.get_parameter
+        self.settings = sim_settings_for(float(gp("control_rate_hz").value),
+                                         float(gp("k_p_nm_per_rad").value),
+                                         float(gp("k_d_nms_per_rad").value))
+        self.lift_settings = ArmLiftSettings(float(gp("lift.speed_m_s").value),
+                                             float(gp("lift.max_height_m").value))
+        self.camera_pos_m = np.asarray(gp("camera.position_m").value, dtype=float)
+        self.camera_look_at_m = np.asarray(gp("camera.look_at_m").value, dtype=float)
+        self.camera_size = (int(gp("camera.width").value), int(gp("camera.height").value))
+        self.camera_fov_deg = float(gp("camera.fov_deg").value)
+        self.camera_range_m = float(gp("camera.max_range_m").value)
+        self.camera_include_table = bool(gp("camera.include_table").value)
+        camera_rays(  # validates the camera once, at start
+            self.camera_pos_m, self.camera_look_at_m, *self.camera_size, self.camera_fov_deg)
+        self.command_timeout_s = float(gp("command_timeout_s").value)
+        self.rtf = float(gp("real_time_factor").value)
+        self.publish_clock = bool(gp("publish_clock").value)
+        self.world_frame = str(gp("world_frame").value)
+        self.marker_scale = float(gp("marker_scale_m_per_n").value)
+        self.max_lag_s = float(gp("max_lag_s").value)
+        T = 1.0 / self.settings.control_hz  # noqa: N806
+        self.period_s = T
+
+        def every(rate_hz: float) -> int:  # control periods between publications (0: off)
+            return 0 if rate_hz <= 0.0 else max(1, round(1.0 / (rate_hz * T)))
+
+        self.js_every = every(float(gp("joint_state_rate_hz").value))
+        self.pc_every = every(float(gp("point_cloud_rate_hz").value))
+        self.mk_every = every(float(gp("markers_rate_hz").value))
+
+        # state
+        self.rejections: collections.Counter[str] = collections.Counter()
+        self.overruns = 0
+        self.n_periods = 0  # control periods stepped since the node started (the sim clock)
+        self.hold_mode = True
+        self.hold_reason = "no set-point yet"
+        self._last_cmd_s: float | None = None
+
+        self.scenario = make_scenario(
+            str(gp("object_spec").value), str(gp("grasp_file").value),
+            int(gp("grasp_index").value), float(gp("object_mass_kg").value),
+            int(gp("seed").value))
+        self.bridge = self._new_bridge(self.scenario)
+
+        # interfaces
+        sensor = qos_profile_sensor_data
+        self.js_pub = self.create_publisher(JointState, "joint_states", sensor)
+        self.object_pose_pub = self.create_publisher(PoseStamped, "object_pose", sensor)
+        self.lift_pose_pub = self.create_publisher(PoseStamped, "lift_pose", sensor)
+        self.hand_pose_pub = self.create_publisher(PoseStamped, "hand_pose", sensor)
+        self.hand_pose_world_pub = self.create_publisher(PoseStamped, "hand_pose_world", sensor)
+        self.points_pub = self.create_publisher(PointCloud2, "points", sensor)
+        self.markers_pub = self.create_publisher(MarkerArray, "contact_markers", RELIABLE_1)
+        self.status_pub = self.create_publisher(String, "~/status", RELIABLE_1)
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", RELIABLE_1) \
+            if self.publish_clock else None
+        self.create_subscription(Float64MultiArray, "hand_position_controller/commands",
+                                 self._on_command, RELIABLE_1)
+        self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, RELIABLE_1)
+        self.create_service(LoadScenario, "~/load_scenario", self._on_load_scenario)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/remove_table", self._on_remove_table)
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        tick = 1e-4 if self.rtf == 0.0 else 1.0 / float(gp("tick_rate_hz").value)
+        self._anchor()
+        self.create_timer(tick, self._on_tick, clock=steady)
+        self.create_timer(1.0 / float(gp("status_rate_hz").value), self._publish_status,
+                          clock=steady)
+        self._publish_outputs(force_all=True)
+        self.get_logger().info(
+            f"sim_bridge up: {self.scenario.describe()}, q_closed "
+            f"{np.round(self.bridge.closed.q_closed_rad, 3).tolist()} rad, fingers in contact "
+            f"{list(self.bridge.closed.fingers_in_contact)}, real_time_factor {self.rtf}")
+
+    # -- scenario ----------------------------------------------------------------------
+    def _new_bridge(self, scenario: Scenario) -> BridgeSim:
+        b = BridgeSim(self.settings, self.lift_settings)
+        b.load(scenario.grasp, scenario.obj, scenario.seed)
+        return b
+
+    def _switch_to(self, scenario: Scenario, bridge: BridgeSim) -> None:
+        self.scenario, self.bridge = scenario, bridge
+        self._last_cmd_s = None
+        self._set_hold(True, "new scenario: light-touch set-point until the first command")
+        self._anchor()
+        self._publish_outputs(force_all=True)
+
+    # -- time --------------------------------------------------------------------------
+    @property
+    def sim_clock_s(self) -> float:
+        """Sim seconds stepped since the node started (monotonic across reloads)."""
+        return self.n_periods * self.period_s
+
+    def now_s(self) -> float:
+        if self.publish_clock:
+            return self.sim_clock_s
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _stamp(self):
+        if self.publish_clock:
+            return conv.s_to_stamp(self.sim_clock_s)
+        return self.get_clock().now().to_msg()
+
+    def _anchor(self) -> None:
+        self._anchor_wall_s = time.monotonic()
+        self._anchor_periods = self.n_periods
+
+    # -- callbacks ---------------------------------------------------------------------
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            q_d = conv.commands_array(msg, hand.N_ACTUATED)
+            self.bridge.set_position_setpoints(q_d)
+        except ValueError as err:
+            self.rejections["command"] += 1
+            self.get_logger().warning(f"rejected set-point command: {err}",
+                                      throttle_duration_sec=1.0)
+            return
+        self._last_cmd_s = self.now_s()
+        if self.hold_mode:
+            self._set_hold(False, "fresh set-points")
+
+    def _on_ramp(self, msg: GravityRamp) -> None:
+        f = float(msg.f_g_estimate_n)
+        if not math.isfinite(f) or f < 0.0:
+            self.rejections["gravity_ramp"] += 1
+            self.get_logger().warning(f"ignoring gravity_ramp with estimate {f}",
+                                      throttle_duration_sec=1.0)
+            return
+        self.bridge.set_lift_force(f if msg.state in LIFTING_RAMP_STATES else 0.0)
+
+    def _on_load_scenario(self, request, response):
+        try:
+            scenario = make_scenario(request.object_spec, request.grasp_file,
+                                     int(request.grasp_index), float(request.object_mass_kg),
+                                     int(request.seed))
+            bridge = self._new_bridge(scenario)
+        except (ValueError, FileNotFoundError, OSError) as err:
+            response.success, response.message = False, f"scenario not loaded: {err}"
+            self.get_logger().error(response.message)
+            return response
+        self._switch_to(scenario, bridge)
+        response.success = True
+        response.message = f"loaded {scenario.describe()}; fingers in contact " \
+                           f"{list(bridge.closed.fingers_in_contact)}"
+        response.q_closed_rad = [float(v) for v in bridge.closed.q_closed_rad]
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_reset(self, request, response):
+        try:
+            bridge = self._new_bridge(self.scenario)
+        except ValueError as err:  # the scenario loaded before, so this is unexpected
+            response.success, response.message = False, f"reset failed: {err}"
+            return response
+        self._switch_to(self.scenario, bridge)
+        response.success, response.message = True, f"reloaded {self.scenario.describe()}"
+        return response
+
+    def _on_remove_table(self, request, response):
+        removed = self.bridge.remove_table()
+        response.success = removed
+        response.message = "table removed" if removed else "table already removed"
+        return response
+
+    # -- stepping ----------------------------------------------------------------------
+    def _on_tick(self) -> None:
+        if self.rtf == 0.0:
+            n = self.js_every or 1
+        else:
+            target = self._anchor_periods + self.rtf * (time.monotonic() - self._anchor_wall_s) \
+                / self.period_s
+            n = int(math.floor(target - self.n_periods + 1e-9))
+            lag_max = max(1, round(self.max_lag_s / self.period_s))
+            if n > lag_max:
+                self.overruns += 1
+                self.get_logger().warning(
+                    f"simulation cannot keep real_time_factor {self.rtf}: dropping "
+                    f"{(n - lag_max) * self.period_s:.3f} s of sim time", throttle_duration_sec=5.0)
+                n = lag_max
+                self._anchor_wall_s = time.monotonic()
+                self._anchor_periods = self.n_periods + n
+        if n <= 0:
+            return
+        self._check_watchdog()
+        while n > 0:
+            # step up to the next joint-state publication, then publish what is due
+            k = n if not self.js_every else min(n, self.js_every - self.n_periods % self.js_every)
+            self.bridge.step_periods(k)
+            self.n_periods += k
+            n -= k
+            self._publish_outputs()
+        if self.clock_pub is not None:
+            self.clock_pub.publish(ClockMsg(clock=self._stamp()))
+
+    def _check_watchdog(self) -> None:
+        now = self.now_s()
+        if self._last_cmd_s is None:
+            return  # already in hold mode with the light-touch set-point
+        age = now - self._last_cmd_s
+        if age > self.command_timeout_s:
+            if not self.hold_mode:
+                self._set_hold(True, f"no set-point for {age:.3f} s > {self.command_timeout_s} s")
+            self.get_logger().warning(
+                f"no fresh set-point for {age:.2f} s: holding the last valid one",
+                throttle_duration_sec=2.0)
+
+    def _set_hold(self, hold: bool, reason: str) -> None:
+        changed = hold != self.hold_mode
+        self.hold_mode, self.hold_reason = hold, reason
+        if changed:
+            self._publish_status()
+
+    def _publish_outputs(self, force_all: bool = False) -> None:
+        n = self.n_periods
+
+        def due(every: int) -> bool:
+            return every > 0 and (force_all or n % every == 0)
+
+        if due(self.js_every):
+            stamp = self._stamp()
+            q, qd, eff = self.bridge.joint_state()
+            self.js_pub.publish(conv.make_joint_state(hand.JOINT_NAMES, q, qd, eff, stamp=stamp))
+            p_o, q_o = self.bridge.object_pose_world()
+            pose = conv.make_pose_stamped(p_o, q_o, frame_id=self.world_frame, stamp=stamp)
+            self.object_pose_pub.publish(pose)
+            self.lift_pose_pub.publish(pose)
+            p_h, q_h = self.bridge.hand_pose_in_object()
+            self.hand_pose_pub.publish(
+                conv.make_pose_stamped(p_h, q_h, frame_id="object", stamp=stamp))
+            p_h, q_h = self.bridge.hand_pose_world()
+            self.hand_pose_world_pub.publish(
+                conv.make_pose_stamped(p_h, q_h, frame_id=self.world_frame, stamp=stamp))
+        if due(self.pc_every):
+            pts = self.bridge.point_cloud_world(
+                self.camera_pos_m, self.camera_look_at_m, *self.camera_size,
+                self.camera_fov_deg, self.camera_range_m, self.camera_include_table)
+            self.points_pub.publish(conv.make_point_cloud2(
+                pts, frame_id=self.world_frame, stamp=self._stamp()))
+        if due(self.mk_every):
+            cf = self.bridge.contact_forces_hand()
+            self.markers_pub.publish(conv.make_contact_markers(
+                cf.names, cf.f_object_world_n, cf.p_world_m, frame_id=self.world_frame,
+                stamp=self._stamp(), scale_m_per_n=self.marker_scale))
+
+    def _publish_status(self) -> None:
+        b = self.bridge
+        status = {
+            "mode": "hold" if self.hold_mode else "commanded",
+            "reason": self.hold_reason,
+            "sim_clock_s": self.sim_clock_s,
+            "scenario_time_s": b.time_s,
+            "real_time_factor": self.rtf,
+            "rejections": dict(self.rejections),
+            "overruns": self.overruns,
+            "lift_force_n": b.lift_force_n,
+            "object_weight_n": b.object_weight_n,
+            "lift_height_m": b.lift_height_m,
+            "table_removed": b.table_removed,
+            "scenario": self.scenario.describe(),
+        }
+        self.status_pub.publish(String(data=json.dumps(status)))
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimBridgeNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
