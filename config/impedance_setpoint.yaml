@@ -9,6 +9,9 @@ impedance_setpoint:
     # tighten the hand description's limits, never widen them.
     tau_min_nm: [-1.0, -2.0, -1.2, -1.0, -2.0, -1.2, -1.0, -2.0, -1.2, -1.0, -2.0, -1.2]
     tau_max_nm: [1.0, 2.0, 1.2, 1.0, 2.0, 1.2, 1.0, 2.0, 1.2, 1.0, 2.0, 1.2]
+    # q_m of Eq. (8): latched (at the first torques after start / ramp start / ~/latch, as the
+    # paper sets q_d from the closed grasp) or latest (pure torque control, for comparison).
+    q_m_mode: latched
     max_torque_age_s: 0.25
     max_joint_state_age_s: 0.1
     ramp:

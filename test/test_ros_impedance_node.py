@@ -244,3 +244,35 @@ def test_limit_parameters_can_only_tighten(ros):
         np.testing.assert_allclose(q_d * np.array(K_P), hand.TAU_MAX_NM)
     finally:
         wide.close()
+
+
+def test_q_m_is_latched_until_relatch(harness):
+    q1, q2 = np.full(12, 0.1), np.full(12, 0.4)
+    tau = np.full(12, 0.5)
+    harness.send_joint_state(q1)
+    harness.send_torques(tau)
+    np.testing.assert_allclose(harness.expect_command(), tau / np.array(K_P) + q1)
+    harness.send_joint_state(q2)  # the fingers moved: Eq. (8) keeps the latched q_m
+    harness.send_torques(tau)
+    np.testing.assert_allclose(harness.expect_command(), tau / np.array(K_P) + q1)
+    assert _call(harness, "latch").success
+    harness.send_joint_state(q2)
+    harness.send_torques(tau)
+    np.testing.assert_allclose(harness.expect_command(), tau / np.array(K_P) + q2)
+    assert _call(harness, "start_ramp").success  # a new ramp also re-latches
+    q3 = np.full(12, 0.2)
+    harness.send_joint_state(q3)
+    harness.send_torques(tau)
+    np.testing.assert_allclose(harness.expect_command(), tau / np.array(K_P) + q3)
+
+
+def test_latest_mode_follows_every_joint_state(ros):
+    h = Harness(ros, q_m_mode="latest")
+    try:
+        tau = np.full(12, 0.5)
+        for q in (np.full(12, 0.1), np.full(12, 0.4)):
+            h.send_joint_state(q)
+            h.send_torques(tau)
+            np.testing.assert_allclose(h.expect_command(), tau / np.array(K_P) + q)
+    finally:
+        h.close()

@@ -13,9 +13,18 @@ Publishes
     ``gravity_ramp`` (tmd_torque_msgs/GravityRamp): estimate and state of the ramp, for the torque
         predictor and the arm's lifting force.
 Services
-    ``~/start_ramp``, ``~/reset_ramp`` (std_srvs/Trigger).
+    ``~/start_ramp``, ``~/reset_ramp`` (std_srvs/Trigger; both also re-latch q_m),
+    ``~/latch`` (std_srvs/Trigger): latch q_m again at the next torque message.
 
-A set-point is computed for every accepted torque message, with the latest accepted joint state.
+A set-point is computed for every accepted torque message. Eq. (8) needs the measured joint angles
+q_m at the moment the torques are set; with ``q_m_mode: latched`` (default, as in the paper's
+protocol where q_m is the closed grasp) q_m is latched from the latest joint state at the first
+accepted torque message after start, after ``~/start_ramp``/``~/reset_ramp`` or after ``~/latch``,
+and kept for all later torque messages, so the controller keeps its stiffness about that
+configuration: a joint that moves by dq from it sees its torque change by -k_p dq.
+With ``q_m_mode: latest`` every message uses the latest joint state, which makes the controller a
+pure torque source (no impedance correction; offered for comparison).
+
 Nothing is published from a torque message that is stale, unstamped, non-finite, of the wrong
 length, or names unknown/missing joints, nor when the latest joint state is older than
 ``max_joint_state_age_s``; each rejection is logged (throttled) and counted.
@@ -83,6 +92,10 @@ class ImpedanceSetpointNode(Node):
         self.declare_parameter("tau_max_nm", hand.TAU_MAX_NM.tolist(), ParameterDescriptor(
             description="upper torque limits (N m); can only tighten the hand's limits",
             read_only=True))
+        self.declare_parameter("q_m_mode", "latched", ParameterDescriptor(
+            description="q_m of Eq. (8): latched (at the first torques after start/ramp "
+                        "start/~/latch) or latest (every message; pure torque control)",
+            read_only=True))
         self.declare_parameter("max_torque_age_s", 0.25, ParameterDescriptor(
             description="torque messages older than this are rejected (s)",
             floating_point_range=[positive], read_only=True))
@@ -112,6 +125,9 @@ class ImpedanceSetpointNode(Node):
             raise ValueError("k_p_nm_per_rad needs one finite value > 0 per joint")
         self.tau_min, self.tau_max = effective_torque_limits(
             self.joint_names, gp("tau_min_nm").value, gp("tau_max_nm").value)
+        self.q_m_mode = gp("q_m_mode").value
+        if self.q_m_mode not in ("latched", "latest"):
+            raise ValueError(f"q_m_mode must be latched or latest, got {self.q_m_mode!r}")
         self.max_torque_age_s = float(gp("max_torque_age_s").value)
         self.max_joint_state_age_s = float(gp("max_joint_state_age_s").value)
         self.ramp = GravityRamp(RampConfig(
@@ -126,6 +142,8 @@ class ImpedanceSetpointNode(Node):
         self.lift_height_m: float | None = None
         self.lifted_signal = False
         self.last_q_d: np.ndarray | None = None
+        #: q_m used by Eq. (8) in latched mode; None: latch at the next accepted torques
+        self.q_m_latched: np.ndarray | None = None
         self.rejections: collections.Counter[str] = collections.Counter()
 
         self.cmd_pub = self.create_publisher(
@@ -139,6 +157,7 @@ class ImpedanceSetpointNode(Node):
                                  qos_profile_sensor_data)
         self.create_service(Trigger, "~/start_ramp", self._on_start_ramp)
         self.create_service(Trigger, "~/reset_ramp", self._on_reset_ramp)
+        self.create_service(Trigger, "~/latch", self._on_latch)
         self.create_timer(1.0 / float(gp("ramp.publish_rate_hz").value), self._on_ramp_timer)
         if gp("ramp.auto_start").value:
             self.ramp.start(self._now_s())
@@ -184,7 +203,14 @@ class ImpedanceSetpointNode(Node):
                          f"latest joint state is {age * 1e3:.1f} ms old "
                          f"> {self.max_joint_state_age_s * 1e3:.1f} ms")
             return
-        q_d = setpoint_q_d(tau, self.q_m, self.k_p, self.tau_min, self.tau_max)
+        if self.q_m_mode == "latest":
+            q_ref = self.q_m
+        else:
+            if self.q_m_latched is None:
+                self.q_m_latched = self.q_m.copy()
+                self.get_logger().info(f"latched q_m = {np.round(self.q_m_latched, 4).tolist()}")
+            q_ref = self.q_m_latched
+        q_d = setpoint_q_d(tau, q_ref, self.k_p, self.tau_min, self.tau_max)
         self.last_q_d = q_d
         self.cmd_pub.publish(conv.position_commands(q_d, self.joint_names))
 
@@ -215,13 +241,20 @@ class ImpedanceSetpointNode(Node):
             response.success, response.message = False, str(err)
             return response
         self.lift_z0_m, self.lift_height_m, self.lifted_signal = None, None, False
+        self.q_m_latched = None
         response.success, response.message = True, "ramp started"
         return response
 
     def _on_reset_ramp(self, request, response):
         self.ramp.reset()
         self.lift_z0_m, self.lift_height_m, self.lifted_signal = None, None, False
+        self.q_m_latched = None
         response.success, response.message = True, "ramp reset"
+        return response
+
+    def _on_latch(self, request, response):
+        self.q_m_latched = None
+        response.success, response.message = True, "q_m is latched at the next torque message"
         return response
 
 
