@@ -20,7 +20,7 @@ NODES = {
 TOOLS = {
     "tmd-torque": "tmd_torque.cli:main",
     "bringup": "tmd_torque.ros.bringup:main",
-    "demo_scenario": "tmd_torque.ros.demo_scenario:main",
+    "grasp_lift_demo": "tmd_torque.ros.grasp_lift_demo:main",
     "recorder": "tmd_torque.ros.recorder_node:main",
 }
 
@@ -33,6 +33,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        (f"share/{PACKAGE}/grasps", glob("grasps/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -33,7 +33,7 @@ else
 fi
 
 # -- 2. colcon build (interfaces + package) --------------------------------------------------
-src_hash="$(cd "$ROOT" && { find msg_defs setup.py setup.cfg package.xml resource config launch \
+src_hash="$(cd "$ROOT" && { find msg_defs setup.py setup.cfg package.xml resource config launch grasps \
   -type f -print0 | sort -z | xargs -0 sha256sum; } | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$ROOT/install/.tmd_build.sha256" 2>/dev/null)" != "$src_hash" ] \
     || [ ! -f "$ROOT/install/setup.bash" ]; then

@@ -39,7 +39,7 @@ def test_every_console_script_is_where_ros2_run_looks():
         assert os.access(path, os.X_OK), f"{name} not executable at {path}"
 
 
-@pytest.mark.parametrize("name", ["tmd-torque", "bringup", "demo_scenario"])
+@pytest.mark.parametrize("name", ["tmd-torque", "bringup", "grasp_lift_demo"])
 def test_tools_start(name):
     out = subprocess.run([_exe(name), "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr

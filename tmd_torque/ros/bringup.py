@@ -7,7 +7,8 @@ Output lines are prefixed with the node name. Ctrl-C (or ``--duration``) stops a
 then SIGTERM/SIGKILL for any that do not exit in time.
 
     bringup                     # run the suite until Ctrl-C
-    bringup --demo              # start the suite, run the demo scenario against it, stop
+    bringup --demo              # start the suite, run the grasp-and-lift demo against it, stop
+    bringup --demo --record out/episode.mcap   # ... and record the episode to MCAP
 """
 
 from __future__ import annotations
@@ -51,11 +52,15 @@ def _pump(name: str, stream) -> None:
 class Suite:
     """The running node processes."""
 
-    def __init__(self, nodes=SUITE, extra_args: list[str] | None = None) -> None:
+    def __init__(self, nodes=SUITE, extra_args: dict[str, list[str]] | None = None) -> None:
+        """Start ``nodes`` ((executable, config file or None)); ``extra_args[exe]`` are appended
+        after ``--ros-args``."""
         self.procs: dict[str, subprocess.Popen] = {}
         for exe, config in nodes:
-            cmd = [executable_path(exe), "--ros-args", "--params-file", config_path(config)]
-            cmd += extra_args or []
+            cmd = [executable_path(exe), "--ros-args"]
+            if config is not None:
+                cmd += ["--params-file", config_path(config)]
+            cmd += (extra_args or {}).get(exe, [])
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     text=True, bufsize=1)
             threading.Thread(target=_pump, args=(exe, proc.stdout), daemon=True).start()
@@ -103,22 +108,33 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=0.0,
                         help="stop after this many seconds (0: run until Ctrl-C)")
     parser.add_argument("--demo", action="store_true",
-                        help="run the demo scenario against the suite, then stop")
+                        help="run the grasp-and-lift demo (grasp_lift_demo) against the suite")
+    parser.add_argument("--record", default="",
+                        help="also record the episode topics to this MCAP file")
+    parser.add_argument("--demo-args", default="",
+                        help="extra arguments for grasp_lift_demo, e.g. '--index 2'")
     args = parser.parse_args(argv)
 
-    suite = Suite()
+    nodes = list(SUITE)
+    extra: dict[str, list[str]] = {}
+    if args.record:
+        nodes.append(("recorder", None))
+        extra["recorder"] = ["-p", f"output:={os.path.abspath(args.record)}"]
+    suite = Suite(nodes, extra)
     status = 0
     try:
-        missing = wait_for_nodes([exe for exe, _ in SUITE])
+        missing = wait_for_nodes([exe for exe, _ in nodes])
         if missing:
             print(f"bringup: nodes did not come up: {missing}; exited: {suite.dead()}",
                   file=sys.stderr)
             return 1
         print(f"bringup: suite up: {', '.join(suite.procs)}", flush=True)
         if args.demo:
-            from tmd_torque.ros import demo_scenario
+            import shlex
 
-            status = demo_scenario.main([])
+            from tmd_torque.ros import grasp_lift_demo
+
+            status = grasp_lift_demo.main(shlex.split(args.demo_args))
         else:
             t_end = time.monotonic() + args.duration if args.duration > 0 else float("inf")
             while time.monotonic() < t_end:

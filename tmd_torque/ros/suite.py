@@ -3,6 +3,7 @@ of a grasp episode (what the recorder writes and the replay reads)."""
 
 #: (executable in lib/tmd_torque/, its configuration file in share/tmd_torque/config/).
 SUITE: tuple[tuple[str, str], ...] = (
+    ("sim_bridge", "sim_bridge.yaml"),
     ("impedance_setpoint", "impedance_setpoint.yaml"),
     ("torque_predictor", "torque_predictor.yaml"),
 )

@@ -1,0 +1,279 @@
+"""grasp_lift_demo: grasp and lift a YCB object of unknown mass with the running node suite.
+
+The main job (paper Sec. V-D, in simulation). Against sim_bridge, torque_predictor and
+impedance_setpoint (and the voxelizer, when it runs) it:
+
+1. loads the scenario into the simulated hand (``sim_bridge/load_scenario``: the object on the
+   table, the hand approaching along the grasp's approach direction, fingers closing until they
+   touch; paper Sec. V-A),
+2. starts the gravity-estimate ramp (``impedance_setpoint/start_ramp``): the estimate starts small
+   and rises; torque_predictor turns it into torques, impedance_setpoint into set-points (Eq. 8,
+   q_m latched at the closed grasp), and the arm lifts with the estimate as its lifting force,
+3. waits until the ramp detects the lift from the object's measured rise (or saturates), keeps
+   holding while the arm lifts on for ``--hold-s``,
+4. prints the outcome as JSON — lifted or not, final F_g estimate vs the true weight (which the
+   suite never sees), the object's translation/rotation relative to the hand from the moment the
+   torques were first applied to the end — and saves a picture of the grasp with the force of
+   each finger (like the paper's Fig. 1), built from the suite's own topics: the object pose,
+   the joint states (hand links by Pinocchio forward kinematics) and the contact-force markers.
+
+Exit status 0 if the object was lifted with the hand and every torque the suite sent (topic
+``torques``) and every effort the hand measured stayed within the torque limits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from ament_index_python.packages import get_package_share_directory
+from geometry_msgs.msg import PoseStamped
+from rclpy.qos import qos_profile_sensor_data
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from tmd_torque.grasps.format import load_grasps
+from tmd_torque.hand import description as hand
+from tmd_torque.hand.kinematics import HandKinematics
+from tmd_torque.objects import load_object
+from tmd_torque.ros import conversions as conv
+from tmd_torque.ros.impedance_node import COMMANDS_QOS
+from tmd_torque.sim.plots import FingerForce, save_grasp_figure
+from tmd_torque_msgs.msg import GravityRamp, JointTorques
+from tmd_torque_msgs.srv import LoadScenario
+
+DEFAULT_GRASPS = "ycb_006_mustard_bottle.json"
+TOL_NM = 1e-6
+
+
+def _pose_matrix(msg: PoseStamped) -> np.ndarray:
+    p, quat = conv.pose_to_arrays(msg.pose)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(quat).as_matrix()
+    T[:3, 3] = p
+    return T
+
+
+def _deviation(T_hand_obj_0: np.ndarray, T_hand_obj_1: np.ndarray) -> tuple[float, float]:
+    """Translation (mm) and rotation (deg) of the object relative to the hand between two times."""
+    dt_mm = 1e3 * float(np.linalg.norm(T_hand_obj_1[:3, 3] - T_hand_obj_0[:3, 3]))
+    R = T_hand_obj_0[:3, :3].T @ T_hand_obj_1[:3, :3]
+    angle = math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0))))
+    return dt_mm, angle
+
+
+class Observer:
+    """Collects what the suite publishes."""
+
+    def __init__(self, node) -> None:
+        self.node = node
+        self.ramp: GravityRamp | None = None
+        self.object_pose: PoseStamped | None = None
+        self.hand_pose_world: PoseStamped | None = None
+        self.joint_state: JointState | None = None
+        self.markers: MarkerArray | None = None
+        self.torques: list[JointTorques] = []
+        self.max_effort_violation_nm = 0.0
+        self.effort_names = None
+        node.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, COMMANDS_QOS)
+        node.create_subscription(JointTorques, "torques", self.torques.append, COMMANDS_QOS)
+        node.create_subscription(PoseStamped, "object_pose", self._on_object,
+                                 qos_profile_sensor_data)
+        node.create_subscription(PoseStamped, "hand_pose_world", self._on_hand,
+                                 qos_profile_sensor_data)
+        node.create_subscription(JointState, "joint_states", self._on_js, qos_profile_sensor_data)
+        node.create_subscription(MarkerArray, "contact_markers", self._on_markers,
+                                 qos_profile_sensor_data)
+
+    def _on_ramp(self, msg):
+        self.ramp = msg
+
+    def _on_object(self, msg):
+        self.object_pose = msg
+
+    def _on_hand(self, msg):
+        self.hand_pose_world = msg
+
+    def _on_markers(self, msg):
+        if any(m.action == m.ADD for m in msg.markers):
+            self.markers = msg
+
+    def _on_js(self, msg):
+        self.joint_state = msg
+        effort16 = np.asarray(msg.effort, dtype=float)
+        if len(effort16) == len(hand.JOINT_NAMES) and list(msg.name) == list(hand.JOINT_NAMES):
+            tau12 = hand.coupling_matrix().T @ effort16  # actuator torques (j3 entries are 0)
+            over = np.maximum(tau12 - hand.TAU_MAX_NM, hand.TAU_MIN_NM - tau12)
+            self.max_effort_violation_nm = max(self.max_effort_violation_nm, float(over.max()))
+
+    def T_hand_object(self) -> np.ndarray | None:
+        if self.object_pose is None or self.hand_pose_world is None:
+            return None
+        return np.linalg.inv(_pose_matrix(self.hand_pose_world)) @ _pose_matrix(self.object_pose)
+
+
+def _call(node, client, request, timeout_s: float):
+    if not client.wait_for_service(timeout_sec=timeout_s):
+        raise RuntimeError(f"service {client.srv_name} not available")
+    future = client.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+    if future.result() is None:
+        raise RuntimeError(f"service {client.srv_name} did not answer")
+    return future.result()
+
+
+def _spin_until(node, cond, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.01)
+        if cond():
+            return True
+    return False
+
+
+def _figure(obs: Observer, obj, path: Path, title: str) -> Path:
+    """The Fig. 1-like picture from the suite's topics (see the module docstring)."""
+    T_w_obj = _pose_matrix(obs.object_pose)
+    verts = (T_w_obj[:3, :3] @ obj.mesh.vertices.T).T + T_w_obj[:3, 3]
+    T_w_hand = _pose_matrix(obs.hand_pose_world)
+    q12 = conv.joint_state_positions(obs.joint_state, hand.ACTUATED_JOINT_NAMES)
+    poses = HandKinematics().link_poses(q12)
+
+    def world(name):
+        R, p = poses[name]
+        return T_w_hand[:3, :3] @ p + T_w_hand[:3, 3]
+
+    segments = []
+    for finger in hand.FINGER_NAMES:
+        chain = [f"{finger}_l{k}" for k in range(4)] + [f"{finger}_tip"]
+        pts = [world(n) for n in chain]
+        segments += list(zip(pts[:-1], pts[1:], strict=True))
+    forces = []
+    scale = None
+    for m in (obs.markers.markers if obs.markers else []):
+        if m.action != m.ADD or len(m.points) != 2:
+            continue
+        p0 = np.array([m.points[0].x, m.points[0].y, m.points[0].z])
+        p1 = np.array([m.points[1].x, m.points[1].y, m.points[1].z])
+        scale = scale or _marker_scale()
+        forces.append(FingerForce(m.text or f"id{m.id}", p0, (p1 - p0) / scale))
+    palm = hand.default_hand().palm
+    corners_hand = np.array(list(itertools.product(*zip(palm.box_min_m, palm.box_max_m,
+                                                         strict=True))))
+    palm_world = (T_w_hand[:3, :3] @ corners_hand.T).T + T_w_hand[:3, 3]
+    return save_grasp_figure(path, vertices_world_m=verts, faces=obj.mesh.faces,
+                             segments_world_m=segments, forces=forces, title=title,
+                             boxes_world_m=[palm_world])
+
+
+def _marker_scale() -> float:
+    """The sim bridge's marker scale (m per N), read from its installed configuration."""
+    import yaml
+
+    cfg = Path(get_package_share_directory("tmd_torque")) / "config" / "sim_bridge.yaml"
+    return float(yaml.safe_load(cfg.read_text())["sim_bridge"]["ros__parameters"]
+                 ["marker_scale_m_per_n"])
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="grasp_lift_demo", description=__doc__.splitlines()[0])
+    parser.add_argument("--grasp-file", default=None,
+                        help=f"grasp file (default: share/tmd_torque/grasps/{DEFAULT_GRASPS})")
+    parser.add_argument("--index", type=int, default=0, help="grasp index in the file")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--hold-s", type=float, default=2.0,
+                        help="keep holding (and lifting) this long after the lift (s)")
+    parser.add_argument("--timeout-s", type=float, default=40.0)
+    parser.add_argument("--out", default="out", help="folder for the picture")
+    args = parser.parse_args(argv)
+
+    grasp_file = args.grasp_file or os.path.join(
+        get_package_share_directory("tmd_torque"), "grasps", DEFAULT_GRASPS)
+    grasp = load_grasps(grasp_file)[args.index]
+    obj = load_object(grasp.object_spec)
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    rclpy.init()
+    node = rclpy.create_node("tmd_grasp_lift_demo")
+    obs = Observer(node)
+    result: dict = {"ok": False, "object": obj.spec, "grasp_file": grasp_file,
+                    "grasp_index": args.index}
+    try:
+        req = LoadScenario.Request(grasp_file=os.path.abspath(grasp_file),
+                                   grasp_index=args.index, seed=args.seed)
+        res = _call(node, node.create_client(LoadScenario, "sim_bridge/load_scenario"), req, 60.0)
+        if not res.success:
+            raise RuntimeError(f"load_scenario failed: {res.message}")
+        for srv in ("reset_ramp", "start_ramp"):
+            r = _call(node, node.create_client(Trigger, f"impedance_setpoint/{srv}"),
+                      Trigger.Request(), 10.0)
+            if not r.success:
+                raise RuntimeError(f"{srv} failed: {r.message}")
+        # the reference pose: object in the hand frame when the first torques arrive
+        n_before = len(obs.torques)
+        if not _spin_until(node, lambda: len(obs.torques) > n_before
+                           and obs.T_hand_object() is not None, 10.0):
+            raise RuntimeError("no torques from torque_predictor after the ramp started")
+        T0 = obs.T_hand_object()
+        z_obj0 = obs.object_pose.pose.position.z
+        z_hand0 = obs.hand_pose_world.pose.position.z
+        t_start = time.monotonic()
+        done = _spin_until(node, lambda: obs.ramp is not None and obs.ramp.state in (
+            GravityRamp.STATE_LIFTED, GravityRamp.STATE_SATURATED), args.timeout_s)
+        t_lift = time.monotonic() - t_start
+        _spin_until(node, lambda: False, args.hold_s)
+        T1 = obs.T_hand_object()
+        trans_mm, rot_deg = _deviation(T0, T1)
+        hand_rise_mm = 1e3 * (obs.hand_pose_world.pose.position.z - z_hand0)
+        obj_rise_mm = 1e3 * (obs.object_pose.pose.position.z - z_obj0)
+        # lifted: the ramp saw the lift, the arm rose, and the object came along with the hand
+        lifted = bool(done and obs.ramp.state == GravityRamp.STATE_LIFTED
+                      and hand_rise_mm > 10.0 and obj_rise_mm > 0.8 * hand_rise_mm)
+        tau = np.array([t.effort_nm for t in obs.torques]) if obs.torques else np.zeros((0, 12))
+        within = bool(len(tau) and np.all(tau <= hand.TAU_MAX_NM + TOL_NM)
+                      and np.all(tau >= hand.TAU_MIN_NM - TOL_NM)
+                      and obs.max_effort_violation_nm <= TOL_NM)
+        picture = _figure(obs, obj, out_dir / "grasp_lift.png",
+                          f"{obj.name}: F_g estimate {obs.ramp.f_g_estimate_n:.2f} N, "
+                          f"true weight {obj.weight_n:.2f} N")
+        result.update({
+            "ok": lifted and within,
+            "lifted": lifted,
+            "ramp_state": {0: "idle", 1: "ramping", 2: "lifted", 3: "saturated"}[obs.ramp.state],
+            "ramp_reason": obs.ramp.reason,
+            "time_to_lift_s": round(t_lift, 2),
+            "f_g_estimate_n": round(obs.ramp.f_g_estimate_n, 3),
+            "true_weight_n": round(obj.weight_n, 3),
+            "estimate_minus_weight_n": round(obs.ramp.f_g_estimate_n - obj.weight_n, 3),
+            "hand_rise_mm": round(hand_rise_mm, 1),
+            "object_rise_mm": round(obj_rise_mm, 1),
+            "translation_in_hand_mm": round(trans_mm, 2),
+            "rotation_in_hand_deg": round(rot_deg, 2),
+            "predictor": obs.torques[-1].predictor if obs.torques else None,
+            "torque_messages": len(obs.torques),
+            "max_abs_tau_nm": round(float(np.abs(tau).max()), 3) if len(tau) else None,
+            "torques_within_limits": within,
+            "picture": str(picture),
+        })
+    except RuntimeError as err:
+        result["error"] = str(err)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(json.dumps(result, indent=2), flush=True)
+    return 0 if result["ok"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""Pictures of simulated grasps: the object, the hand's links and the force each finger applies,
+like the paper's Fig. 1 (forces drawn as coloured lines in the negative force direction).
+
+Rendering is matplotlib (Agg, no display): a 3-D view of the object's triangles, the hand's link
+capsules as thick segments, and per finger one arrow from its mean contact point along the force
+it exerts on the object, scaled by ``m_per_n``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+FINGER_COLOURS = {"f1": "tab:red", "f2": "tab:green", "f3": "tab:blue", "f4": "tab:orange",
+                  "palm": "tab:purple"}
+
+
+@dataclass(frozen=True)
+class FingerForce:
+    """The summed contact force of one finger (or the palm) on the object, world frame."""
+
+    finger: str
+    p_world_m: np.ndarray   # (3,) mean contact point (m)
+    f_world_n: np.ndarray   # (3,) force on the object (N)
+
+
+def save_grasp_figure(path: str | os.PathLike, *, vertices_world_m: np.ndarray,
+                      faces: np.ndarray, segments_world_m: list[tuple[np.ndarray, np.ndarray]],
+                      forces: list[FingerForce], title: str, m_per_n: float = 0.01,
+                      boxes_world_m: list[np.ndarray] | None = None,
+                      max_faces: int = 3000) -> Path:
+    """Write the picture as PNG (atomically: temp file + rename) and return its path.
+
+    ``boxes_world_m``: boxes (e.g. the palm) as (8, 3) corner arrays in ``itertools.product``
+    order of (x, y, z) in {lo, hi}, drawn as thin wire frames."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"folder {path.parent} does not exist")
+    v = np.asarray(vertices_world_m, dtype=float)
+    f = np.asarray(faces, dtype=int)
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+        raise ValueError("vertices must be (V,3) and faces (F,3)")
+    if len(f) > max_faces:  # a regular subset keeps the picture light
+        f = f[np.linspace(0, len(f) - 1, max_faces).astype(int)]
+    fig = plt.figure(figsize=(7, 7))
+    ax = fig.add_subplot(projection="3d")
+    ax.add_collection3d(Poly3DCollection(v[f], facecolor=(0.7, 0.7, 0.75, 0.35),
+                                         edgecolor=(0.4, 0.4, 0.45, 0.08), linewidth=0.2))
+    points = [v]
+    for p0, p1 in segments_world_m:
+        seg = np.array([p0, p1])
+        ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color="0.25", linewidth=5, alpha=0.8,
+                solid_capstyle="round")
+        points.append(seg)
+    for corners in boxes_world_m or []:
+        c = np.asarray(corners, dtype=float).reshape(8, 3)
+        for i in range(8):
+            for bit in (1, 2, 4):  # the corners differing in one coordinate share an edge
+                j = i ^ bit
+                if j > i:
+                    ax.plot(*c[[i, j]].T, color="0.35", linewidth=1.0)
+        points.append(c)
+    for ff in forces:
+        p = np.asarray(ff.p_world_m, dtype=float)
+        tip = p - m_per_n * np.asarray(ff.f_world_n, dtype=float)  # Fig. 1: negative direction
+        colour = FINGER_COLOURS.get(ff.finger, "black")
+        ax.plot([p[0], tip[0]], [p[1], tip[1]], [p[2], tip[2]], color=colour, linewidth=3,
+                label=f"{ff.finger}: {np.linalg.norm(ff.f_world_n):.2f} N")
+        ax.scatter(*p, color=colour, s=20)
+        points.append(np.array([p, tip]))
+    allp = np.vstack(points)
+    centre = 0.5 * (allp.min(axis=0) + allp.max(axis=0))
+    half = 0.5 * float(np.max(allp.max(axis=0) - allp.min(axis=0))) + 1e-3
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title(title, fontsize=10)
+    if forces:
+        ax.legend(loc="upper left", fontsize=8,
+                  title=f"finger forces (lines: -F, {m_per_n * 100:.1f} cm/N)")
+    tmp = path.with_name(path.name + ".part.png")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
