@@ -103,7 +103,19 @@ def test_launch_file_describes_the_suite():
     assert len(module.generate_launch_description().entities) == len(NODES)
 
 
-def test_bringup_demo_runs_the_scenario():
-    out = subprocess.run([_exe("bringup"), "--demo"], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stdout + out.stderr
-    assert '"setpoints_match_eq8": true' in out.stdout
+def test_bringup_demo_lifts_the_object_through_the_suite(tmp_path):
+    """The multi-process integration test: the whole suite over DDS (sim_bridge, the predictor
+    with the scaled baseline, impedance_setpoint with the gravity ramp) lifts a YCB object of
+    unknown mass, with every torque within the limits, and records the episode."""
+    bag_path = tmp_path / "episode.mcap"
+    out = subprocess.run([_exe("bringup"), "--demo", "--record", str(bag_path),
+                          "--demo-args", f"--out {tmp_path}"],
+                         capture_output=True, text=True, timeout=240)
+    assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]
+    assert '"lifted": true' in out.stdout and '"torques_within_limits": true' in out.stdout
+    assert (tmp_path / "grasp_lift.png").stat().st_size > 10_000
+    from tmd_torque.ros import bag
+
+    topics = {m.topic for m in bag.read_bag(bag_path)}
+    assert {"/joint_states", "/torques", "/hand_position_controller/commands",
+            "/gravity_ramp", "/object_pose"} <= topics
