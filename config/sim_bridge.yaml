@@ -31,7 +31,7 @@ sim_bridge:
       fov_deg: 45.0
       max_range_m: 3.0
       # also the table-top hits (free space / support plane for shape completion)
-      include_table: false
+      include_table: true
     # Watchdog: hold the last valid set-point without a fresh one for this long (s).
     command_timeout_s: 0.2
     # 1.0 = real time; 0.0 = as fast as possible. tick_rate_hz: the stepping timer (wall).

@@ -48,8 +48,9 @@ from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
+from tmd_torque.ros.torque_predictor_node import LATCHED
 from tmd_torque.sim.plots import FingerForce, save_grasp_figure
-from tmd_torque_msgs.msg import GravityRamp, JointTorques
+from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import LoadScenario
 
 DEFAULT_GRASPS = "ycb_006_mustard_bottle.json"
@@ -94,6 +95,11 @@ class Observer:
         node.create_subscription(JointState, "joint_states", self._on_js, qos_profile_sensor_data)
         node.create_subscription(MarkerArray, "contact_markers", self._on_markers,
                                  qos_profile_sensor_data)
+        self.grid: SdfGrid | None = None
+        node.create_subscription(SdfGrid, "sdf_grid", self._on_grid, LATCHED)
+
+    def _on_grid(self, msg):
+        self.grid = msg
 
     def _on_ramp(self, msg):
         self.ramp = msg
@@ -265,6 +271,10 @@ def main(argv=None) -> int:
             "max_abs_tau_nm": round(float(np.abs(tau).max()), 3) if len(tau) else None,
             "torques_within_limits": within,
             "picture": str(picture),
+            "sdf_grid": None if obs.grid is None else {
+                "source": obs.grid.source,
+                "size": [obs.grid.size_x, obs.grid.size_y, obs.grid.size_z],
+                "occupied_voxels": int(np.sum(np.asarray(obs.grid.data) < 0.0))},
         })
     except RuntimeError as err:
         result["error"] = str(err)

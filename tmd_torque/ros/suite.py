@@ -6,6 +6,7 @@ SUITE: tuple[tuple[str, str], ...] = (
     ("sim_bridge", "sim_bridge.yaml"),
     ("impedance_setpoint", "impedance_setpoint.yaml"),
     ("torque_predictor", "torque_predictor.yaml"),
+    ("voxelizer", "voxelizer.yaml"),
 )
 
 #: Topics of a grasp episode: name -> (message type ``pkg/msg/Type``, QoS role). Roles:

@@ -1,0 +1,35 @@
+"""Perception for torque prediction (paper Sec. IV-A): the object observation o of Eq. (7).
+
+``sdf_grid``: the 48^3 signed distance grid in the hand frame, from a mesh or a completed point set.
+``depth_view``: synthetic single-view depth point clouds (pinhole camera, exact ray casting).
+``completion``: geometric completion of the unseen side of a single-view point cloud.
+"""
+
+from tmd_torque.perception.completion import CompletionConfig, CompletionResult, complete_shape
+from tmd_torque.perception.depth_view import DepthView, render_point_cloud
+from tmd_torque.perception.sdf_grid import (
+    DEFAULT_GRID,
+    GridSpec,
+    inside_mask,
+    pose_matrix,
+    sdf_for_object,
+    sdf_from_mesh,
+    sdf_from_points,
+    transform_points,
+)
+
+__all__ = [
+    "DEFAULT_GRID",
+    "CompletionConfig",
+    "CompletionResult",
+    "DepthView",
+    "GridSpec",
+    "complete_shape",
+    "inside_mask",
+    "pose_matrix",
+    "render_point_cloud",
+    "sdf_for_object",
+    "sdf_from_mesh",
+    "sdf_from_points",
+    "transform_points",
+]

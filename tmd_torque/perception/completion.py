@@ -1,0 +1,238 @@
+"""Geometric shape completion of a single-view depth point cloud (observation o of Sec. IV-A).
+
+The network of Sec. IV-A sees the object as an SDF; a depth camera sees only the front of it. The
+authors complete the unseen side with a learned completion (0.7 s per view, facts file); this is a
+geometric one in the spirit of Bohg et al. 2011 ("Mind the gap: robotic grasping under incomplete
+observation"): household objects standing on a table are mostly mirror symmetric about a
+vertical plane, and the visible points, mirrored about the right plane, cover the back side.
+
+Steps (all in the world frame W, table plane z = table_z_m, camera centre c):
+
+1. Object points x_i (above the table by more than ``table_tol_m``) and the other observed points
+   (the table, the background), which mark space the camera saw to be free.
+2. Candidate planes: vertical (normal n(theta) = (cos theta, sin theta, 0), so the mirrored object
+   still stands on the table), theta within +-``max_angle_deg`` of the horizontal viewing
+   direction (the plane faces the camera: mirroring about it moves the front surface to the
+   back; a plane that contains the viewing direction would only swap left and right and add
+   nothing unseen), offset n . x = n . xbar + s for s in [0, ``max_offset_frac`` * extent] behind
+   the centroid xbar of the visible points (extent = their largest horizontal spread).
+   Mirror: x' = x - 2 (n . x - n . xbar - s) n.
+3. Score (visibility constraint of Bohg et al.): a mirrored point x' seen from c along
+   u = (x' - c)/|x' - c| at range r' = |x' - c| violates the observation when the camera saw a
+   surface farther away in that direction (an observed point within ``ray_radius`` of u with
+   range r_obs > r' + ``depth_tol_m``, or no return at all in a direction inside the observed
+   field of view, i.e. the cone of the observed rays): the camera would have seen x'. Mirrored
+   points behind the observed surface (occluded) or on it are consistent; mirrored points below
+   the table violate as well. The angular ray radius is 1.5 x the median angular spacing of the
+   observed points (about 1.5 pixels). cost(theta, s) = violating fraction + ``compact_weight``
+   * s / extent: among consistent planes the most compact completion wins (an elevated camera sees
+   the table behind the object, which bounds s from above; the silhouette bounds it from below).
+   If even the best plane has a violating fraction above ``max_violation``, the object is not
+   mirror symmetric in a way this view supports, and the mirrored points are not used.
+4. Support: the object stands on the table if its lowest visible point is within
+   ``support_gap_m`` of it; then the completed points' projections onto z = table_z_m are added
+   (the unseen bottom is the footprint).
+5. Surface: the convex hull of visible + mirrored (+ footprint) points, a closed, watertight mesh
+   whose SDF ``sdf_grid.sdf_from_mesh`` computes exactly. Convex hull rather than an alpha shape
+   or Poisson surface: it is parameter-free and never has holes (the sign of the SDF stays
+   correct), it is what the simulator collides with anyway (tmd_torque.objects: MuJoCo collides
+   every mesh object as its convex hull), and a single view rarely shows concavities reliably;
+   cavities (mug, bowl) are filled in (measured in bench/bench_voxelizer.py).
+
+``method="visible_hull"`` skips steps 2-3 (hull of the visible points and their footprint): the
+baseline that the completion must beat.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+METHODS = ("mirror_hull", "visible_hull")
+
+
+@dataclass(frozen=True)
+class CompletionConfig:
+    """Parameters of ``complete_shape`` (module docstring, steps 1-5)."""
+
+    method: str = "mirror_hull"
+    table_tol_m: float = 0.003
+    support_gap_m: float = 0.01
+    max_angle_deg: float = 45.0
+    angle_step_deg: float = 7.5
+    max_offset_frac: float = 1.0
+    offset_step_m: float = 0.003
+    depth_tol_m: float = 0.004
+    compact_weight: float = 0.05
+    max_violation: float = 0.01
+    max_score_points: int = 300
+    min_points: int = 10
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        for name in ("table_tol_m", "support_gap_m", "max_angle_deg", "max_offset_frac",
+                     "depth_tol_m", "compact_weight", "max_violation"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"CompletionConfig.{name} must be finite and >= 0, got {v}")
+        for name in ("angle_step_deg", "offset_step_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"CompletionConfig.{name} must be finite and > 0, got {v}")
+        if self.max_score_points < 10 or self.min_points < 4:
+            raise ValueError("max_score_points must be >= 10 and min_points >= 4")
+
+
+@dataclass(frozen=True)
+class CompletionResult:
+    """A completed shape in the world frame.
+
+    Attributes:
+        mesh_world: closed convex surface (trimesh, m, world frame).
+        points_world_m: (M, 3) the points it is the hull of (visible, mirrored, footprint).
+        visible_world_m: (N, 3) the object points used (table points removed).
+        plane_normal: (3,) normal of the chosen symmetry plane (None for visible_hull).
+        plane_offset_m: n . x of the plane (m) (None for visible_hull).
+        violation: fraction of mirrored points that contradict the view (0 for visible_hull).
+        on_table: whether the support constraint (footprint) was applied.
+    """
+
+    mesh_world: trimesh.Trimesh
+    points_world_m: np.ndarray
+    visible_world_m: np.ndarray
+    plane_normal: np.ndarray | None
+    plane_offset_m: float | None
+    violation: float
+    on_table: bool
+
+
+def _check_cloud(points, what: str) -> np.ndarray:
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"{what} must have shape (N, 3), got {np.shape(points)}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{what} contain NaN or inf")
+    return p
+
+
+class _View:
+    """Observed rays from the camera: unit directions (KD tree) and ranges."""
+
+    def __init__(self, camera: np.ndarray, observed: np.ndarray) -> None:
+        rel = observed - camera
+        self.r = np.linalg.norm(rel, axis=1)
+        if np.any(self.r <= 1e-6):
+            raise ValueError("an observed point coincides with the camera position")
+        self.u = rel / self.r[:, None]
+        self.tree = cKDTree(self.u)
+        self.camera = camera
+        if len(observed) > 1:
+            dd, _ = self.tree.query(self.u, k=2)
+            spacing = float(np.median(dd[:, 1]))
+        else:
+            spacing = 1e-3
+        self.ray_radius = 1.5 * max(spacing, 1e-5)
+        mean = self.u.mean(axis=0)
+        self.axis = mean / np.linalg.norm(mean)
+        self.cos_field = float(np.min(self.u @ self.axis))
+
+    def violations(self, pts: np.ndarray, depth_tol_m: float) -> np.ndarray:
+        """True for points the camera would have seen in front of an observed surface."""
+        rel = pts - self.camera
+        r = np.linalg.norm(rel, axis=1)
+        u = rel / np.maximum(r, 1e-9)[:, None]
+        d, idx = self.tree.query(u, k=1, distance_upper_bound=self.ray_radius)
+        seen = np.isfinite(d)
+        # a direction inside the observed field of view without any return is free space
+        bad = (u @ self.axis) >= self.cos_field
+        bad[seen] = self.r[idx[seen]] > r[seen] + depth_tol_m
+        return bad
+
+
+def _hull_mesh(points: np.ndarray) -> trimesh.Trimesh:
+    try:
+        hull = ConvexHull(points)
+    except (QhullError, ValueError) as exc:
+        raise ValueError(f"the completed points span no volume (convex hull failed: {exc})") \
+            from exc
+    mesh = trimesh.Trimesh(vertices=points, faces=hull.simplices, process=True)
+    mesh.remove_unreferenced_vertices()
+    trimesh.repair.fix_normals(mesh)
+    return mesh
+
+
+def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0,
+                   free_points_world_m=None,
+                   config: CompletionConfig = CompletionConfig()) -> CompletionResult:
+    """Complete a single-view object point cloud (module docstring).
+
+    Args:
+        points_world_m: (N, 3) observed points of the object (world frame, m); points within
+            ``table_tol_m`` of the table or below it are dropped.
+        camera_pos_world_m: (3,) camera centre (m).
+        table_z_m: height of the table plane (m).
+        free_points_world_m: optional (K, 3) other observed points (table, background) that
+            mark free space for the visibility score.
+        config: ``CompletionConfig``.
+    """
+    pts = _check_cloud(points_world_m, "points_world_m")
+    cam = np.asarray(camera_pos_world_m, dtype=float)
+    if cam.shape != (3,) or not np.all(np.isfinite(cam)):
+        raise ValueError("camera_pos_world_m must be 3 finite numbers")
+    if not math.isfinite(table_z_m):
+        raise ValueError("table_z_m must be finite")
+    free = np.zeros((0, 3)) if free_points_world_m is None else _check_cloud(
+        free_points_world_m, "free_points_world_m")
+    above = pts[:, 2] > table_z_m + config.table_tol_m
+    obj = pts[above]
+    free = np.concatenate([free, pts[~above]])
+    if len(obj) < config.min_points:
+        raise ValueError(f"only {len(obj)} object points above the table "
+                         f"(need {config.min_points})")
+    on_table = bool(obj[:, 2].min() - table_z_m <= config.support_gap_m)
+
+    plane_n, plane_o, violation = None, None, 0.0
+    completed = obj
+    if config.method == "mirror_hull":
+        view = _View(cam, np.concatenate([obj, free]))
+        xbar = obj.mean(axis=0)
+        horiz = xbar[:2] - cam[:2]
+        theta0 = math.atan2(horiz[1], horiz[0]) if np.linalg.norm(horiz) > 1e-9 else 0.0
+        spread = obj[:, :2] - xbar[:2]
+        extent = float(2.0 * np.max(np.linalg.norm(spread, axis=1)))
+        step = max(1, len(obj) // config.max_score_points)
+        score_pts = obj[::step]
+        n_ang = int(round(config.max_angle_deg / config.angle_step_deg))
+        thetas = theta0 + np.radians(config.angle_step_deg) * np.arange(-n_ang, n_ang + 1)
+        offsets = np.arange(0.0, config.max_offset_frac * extent + 1e-12, config.offset_step_m)
+        best = (np.inf, None, None, None)
+        for th in thetas:
+            n = np.array([math.cos(th), math.sin(th), 0.0])
+            h = (score_pts - xbar) @ n  # signed height above the plane through xbar
+            for s in offsets:
+                mirrored = score_pts - 2.0 * (h - s)[:, None] * n
+                bad = view.violations(mirrored, config.depth_tol_m)
+                bad |= mirrored[:, 2] < table_z_m - config.depth_tol_m
+                frac = float(np.mean(bad))
+                cost = frac + config.compact_weight * s / max(extent, 1e-9)
+                if cost < best[0]:
+                    best = (cost, n, s, frac)
+        _, n, s, violation = best
+        if violation <= config.max_violation:
+            plane_n = n
+            plane_o = float(xbar @ n + s)
+            mirrored = obj - 2.0 * ((obj - xbar) @ n - s)[:, None] * n
+            completed = np.concatenate([obj, mirrored])
+    if on_table:
+        foot = completed.copy()
+        foot[:, 2] = table_z_m
+        completed = np.concatenate([completed, foot])
+    mesh = _hull_mesh(completed)
+    return CompletionResult(mesh_world=mesh, points_world_m=completed, visible_world_m=obj,
+                            plane_normal=plane_n, plane_offset_m=plane_o,
+                            violation=float(violation), on_table=on_table)

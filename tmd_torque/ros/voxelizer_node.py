@@ -1,0 +1,359 @@
+"""voxelizer: the object observation o of Eq. (7) as an SDF grid in the hand frame (Sec. IV-A).
+
+Subscribes
+    ``grasp_state`` (tmd_torque_msgs/GraspState, reliable, depth 1): the hand (palm) pose in the
+        world frame W (header.frame_id must be ``world_frame``; no tf2 on this install).
+    ``hand_pose_world`` (geometry_msgs/PoseStamped, sensor-data QoS): the same hand pose as a
+        plain pose (what sim_bridge publishes); either topic sets the hand pose.
+    ``points`` (sensor_msgs/PointCloud2, sensor-data QoS; point-cloud mode): a single-view depth
+        cloud, float32 x y z, in W, from the fixed camera at ``camera_position_m``.
+    ``object_pose`` (geometry_msgs/PoseStamped, sensor-data QoS; mesh mode): pose of the object
+        frame in W.
+Publishes
+    ``sdf_grid`` (tmd_torque_msgs/SdfGrid, reliable, transient local, depth 1: latched): the grid
+        ``GridSpec`` (``grid.*`` parameters) in the hand frame ``hand_frame``; source ``mesh`` or
+        ``point_cloud_completed``.
+
+Modes. Mesh mode when ``object_spec`` (a ``tmd_torque.objects.load_object`` spec, e.g.
+``ycb:006_mustard_bottle``) or ``object_mesh`` (a mesh file, its own frame is the object frame)
+is set: grid = sdf_from_mesh(T_hand_object mesh), T_hand_object = T_W_hand^-1 T_W_object.
+Otherwise point-cloud mode: the cloud is cropped to the grid cube enlarged by ``crop_margin_m``
+(hand frame); points within ``table_tol_m`` of the table plane z = ``table_z_m`` (W) and the rest
+of the cloud mark free space; the object points are completed (``tmd_torque.perception.
+completion``, in W, with the camera position and the table as support) and the completed mesh is
+voxelised in the hand frame.
+
+Rebuild rule (the grid is only rebuilt when what it shows can have changed):
+- the grid moved relative to the object: the largest displacement of the 8 grid-cube corners,
+  mapped by the old and by the new pose (T_object_hand in mesh mode, T_W_hand in point-cloud
+  mode), exceeds ``rebuild_displacement_m`` (default 2.5 mm = half a voxel);
+- mesh mode: the first pair of grasp state and object pose;
+- point-cloud mode: a new cloud whose object points differ from the ones of the current
+  completion: symmetric mean nearest-point distance (Chamfer) above ``cloud_change_m`` (3 mm) or
+  a point count changed by more than 30 %; then the completion is redone too.
+A hand pose that moved less than the threshold, or a cloud of the same object from the same
+view, publishes nothing new: the latched grid stays valid.
+
+Bad input is logged (throttled), counted in ``self.rejections`` and publishes nothing: wrong
+frame_id, unstamped/stale/future stamps (``max_cloud_age_s``, ``max_pose_age_s``), NaN/inf
+poses or a non-unit quaternion, unknown/missing joints or NaN joint angles in grasp_state, clouds
+without float32 x/y/z, with NaN/inf points (unless ``drop_invalid_points``), empty or with fewer
+than ``min_object_points`` object points, and a cloud before the first grasp state.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+from scipy.spatial import cKDTree
+from sensor_msgs.msg import PointCloud2
+
+from tmd_torque.hand import description as hand
+from tmd_torque.perception.completion import METHODS, CompletionConfig, complete_shape
+from tmd_torque.perception.sdf_grid import GridSpec, sdf_from_mesh, transform_points
+from tmd_torque.ros import conversions as conv
+from tmd_torque_msgs.msg import GraspState, SdfGrid
+
+#: the latched grid: a late subscriber still receives the last one
+GRID_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def grid_displacement_m(spec: GridSpec, T_a, T_b) -> float:  # noqa: N803
+    """max_i |T_a c_i - T_b c_i| over the 8 corners c_i of the grid cube (m)."""
+    c = spec.corners_m()
+    return float(np.max(np.linalg.norm(transform_points(T_a, c) - transform_points(T_b, c),
+                                       axis=1)))
+
+
+def cloud_change_m(tree_old: cKDTree, pts_old: np.ndarray, pts_new: np.ndarray) -> float:
+    """Symmetric mean nearest-point distance between two point sets (m)."""
+    d_new, _ = tree_old.query(pts_new, k=1)
+    d_old, _ = cKDTree(pts_new).query(pts_old, k=1)
+    return float(0.5 * (d_new.mean() + d_old.mean()))
+
+
+class VoxelizerNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("voxelizer", **kwargs)
+        positive = FloatingPointRange(from_value=1e-6, to_value=1e3)
+        d = GridSpec()
+
+        def declare(name, value, desc, **extra):
+            self.declare_parameter(name, value, ParameterDescriptor(
+                description=desc, read_only=True, **extra))
+
+        declare("world_frame", "world", "frame W of points, grasp_state and object_pose")
+        declare("hand_frame", hand.PALM_NAME, "frame_id of the published grid (the hand frame)")
+        declare("grid.size", list(d.shape), "voxels along x, y, z (paper: 48^3)",
+                integer_range=[IntegerRange(from_value=1, to_value=512, step=1)])
+        declare("grid.resolution_m", d.resolution_m, "voxel edge (m)",
+                floating_point_range=[positive])
+        declare("grid.centre_hand_m", list(d.centre_hand_m),
+                "centre of the grid cube in the hand frame (m)")
+        declare("grid.truncation_m", d.truncation_m, "distances clipped to +- this (m)",
+                floating_point_range=[positive])
+        declare("object_spec", "", "mesh mode: tmd_torque.objects spec, e.g. ycb:025_mug")
+        declare("object_mesh", "", "mesh mode: mesh file (.stl/.obj/.ply, m, its own frame)")
+        declare("object_id", "", "object_id of the published grid (default: spec or file stem)")
+        declare("camera_position_m", [0.5, -0.2, 0.4],
+                "point-cloud mode: camera centre in W (m), for the completion")
+        declare("table_z_m", 0.0, "height of the table plane in W (m)")
+        declare("table_tol_m", 0.003, "points within this of the table are table (m)",
+                floating_point_range=[positive])
+        declare("crop_margin_m", 0.05, "points farther than this outside the grid are ignored (m)",
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)])
+        declare("min_object_points", 30, "fewer object points than this: the cloud is rejected",
+                integer_range=[IntegerRange(from_value=4, to_value=10**7, step=1)])
+        declare("drop_invalid_points", False,
+                "drop NaN/inf points (organised clouds, is_dense false) instead of rejecting")
+        declare("completion.method", "mirror_hull", f"shape completion, one of {METHODS}")
+        declare("rebuild_displacement_m", 0.0025,
+                "rebuild when the grid corners moved more than this relative to the object (m)",
+                floating_point_range=[positive])
+        declare("cloud_change_m", 0.003,
+                "re-complete when a new cloud's object points differ by more than this (m)",
+                floating_point_range=[positive])
+        declare("max_cloud_age_s", 1.0, "older clouds are rejected (s)",
+                floating_point_range=[positive])
+        declare("max_pose_age_s", 0.5, "older grasp states / object poses are rejected (s)",
+                floating_point_range=[positive])
+
+        gp = self.get_parameter
+        self.world_frame = str(gp("world_frame").value)
+        self.hand_frame = str(gp("hand_frame").value)
+        self.spec = GridSpec(shape=tuple(gp("grid.size").value),
+                             resolution_m=float(gp("grid.resolution_m").value),
+                             centre_hand_m=tuple(gp("grid.centre_hand_m").value),
+                             truncation_m=float(gp("grid.truncation_m").value))
+        self.camera_pos = np.asarray(gp("camera_position_m").value, dtype=float)
+        if self.camera_pos.shape != (3,) or not np.all(np.isfinite(self.camera_pos)):
+            raise ValueError("camera_position_m needs 3 finite values")
+        self.table_z = float(gp("table_z_m").value)
+        self.table_tol = float(gp("table_tol_m").value)
+        self.crop_margin = float(gp("crop_margin_m").value)
+        self.min_object_points = int(gp("min_object_points").value)
+        self.drop_invalid = bool(gp("drop_invalid_points").value)
+        self.completion = CompletionConfig(method=str(gp("completion.method").value),
+                                           table_tol_m=self.table_tol)
+        self.rebuild_displacement = float(gp("rebuild_displacement_m").value)
+        self.cloud_change = float(gp("cloud_change_m").value)
+        self.max_cloud_age = float(gp("max_cloud_age_s").value)
+        self.max_pose_age = float(gp("max_pose_age_s").value)
+
+        spec_str, mesh_path = str(gp("object_spec").value), str(gp("object_mesh").value)
+        if spec_str and mesh_path:
+            raise ValueError("set object_spec or object_mesh, not both")
+        self.object_tris: np.ndarray | None = None  # mesh mode: (F, 3, 3), object frame
+        self.object_id = str(gp("object_id").value)
+        if spec_str:
+            from tmd_torque.objects import load_object
+
+            self.object_tris = np.asarray(load_object(spec_str).mesh.triangles, dtype=float)
+            self.object_id = self.object_id or spec_str
+        elif mesh_path:
+            self.object_tris = self._load_mesh_file(mesh_path)
+            self.object_id = self.object_id or Path(mesh_path).stem
+        self.mesh_mode = self.object_tris is not None
+
+        self.T_W_hand: np.ndarray | None = None
+        self.T_W_object: np.ndarray | None = None
+        self.grasp_stamp = None
+        self.pose_stamp = None
+        self.completed = None  # CompletionResult of the current object cloud (W)
+        self.completed_tree: cKDTree | None = None
+        self.completed_stamp = None
+        self.built_pose: np.ndarray | None = None  # the pose the latched grid was built for
+        self.built_completion = None
+        self.last_grid: np.ndarray | None = None
+        self.builds = 0
+        self.last_build_s = float("nan")
+        self.rejections: collections.Counter[str] = collections.Counter()
+
+        self.grid_pub = self.create_publisher(SdfGrid, "sdf_grid", GRID_QOS)
+        self.create_subscription(GraspState, "grasp_state", self._on_grasp_state, STATE_QOS)
+        self.create_subscription(PoseStamped, "hand_pose_world", self._on_hand_pose_world,
+                                 qos_profile_sensor_data)
+        if self.mesh_mode:
+            self.create_subscription(PoseStamped, "object_pose", self._on_object_pose,
+                                     qos_profile_sensor_data)
+        else:
+            self.create_subscription(PointCloud2, "points", self._on_points,
+                                     qos_profile_sensor_data)
+        self.get_logger().info(
+            f"voxelizer up: {'mesh ' + self.object_id if self.mesh_mode else 'point-cloud'} "
+            f"mode, grid {self.spec.shape} x {self.spec.resolution_m * 1e3:.1f} mm at "
+            f"{self.spec.centre_hand_m} in {self.hand_frame}")
+
+    @staticmethod
+    def _load_mesh_file(path: str) -> np.ndarray:
+        import trimesh
+
+        p = Path(path)
+        if not p.is_file():
+            raise FileNotFoundError(f"object_mesh {path!r} does not exist")
+        try:
+            mesh = trimesh.load(p, force="mesh")
+        except Exception as exc:  # trimesh raises many types for corrupt files
+            raise ValueError(f"object_mesh {path!r} cannot be read: {exc}") from exc
+        tris = np.asarray(mesh.triangles, dtype=float)
+        if tris.size == 0 or not np.all(np.isfinite(tris)):
+            raise ValueError(f"object_mesh {path!r} has no finite triangles")
+        return tris
+
+    # -- helpers --------------------------------------------------------------------------
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _reject(self, reason: str, detail: str) -> None:
+        self.rejections[reason] += 1
+        self.get_logger().warning(f"{detail}; no grid published", throttle_duration_sec=1.0)
+
+    def _check_header(self, header, max_age_s: float, what: str) -> None:
+        if header.frame_id != self.world_frame:
+            raise conv.ConversionError(
+                f"{what}: frame_id {header.frame_id!r}, expected {self.world_frame!r}")
+        conv.check_age(header.stamp, self._now_s(), max_age_s, what)
+
+    def _publish(self, grid: np.ndarray, stamp, source: str) -> None:
+        self.last_grid = grid
+        self.builds += 1
+        self.grid_pub.publish(conv.make_sdf_grid(
+            grid, self.spec, stamp=stamp, frame_id=self.hand_frame, object_id=self.object_id,
+            source=source))
+
+    # -- callbacks ------------------------------------------------------------------------
+    def _on_grasp_state(self, msg: GraspState) -> None:
+        try:
+            self._check_header(msg.header, self.max_pose_age, "grasp_state")
+            conv.grasp_state_arrays(msg, hand.ACTUATED_JOINT_NAMES)
+            T = conv.pose_to_matrix(msg.hand_pose)
+        except (conv.ConversionError, ValueError) as err:
+            self._reject("grasp_state", str(err))
+            return
+        self.T_W_hand, self.grasp_stamp = T, msg.header.stamp
+        self._maybe_rebuild()
+
+    def _on_hand_pose_world(self, msg: PoseStamped) -> None:
+        try:
+            self._check_header(msg.header, self.max_pose_age, "hand_pose_world")
+            T = conv.pose_to_matrix(msg.pose)
+        except (conv.ConversionError, ValueError) as err:
+            self._reject("hand_pose_world", str(err))
+            return
+        self.T_W_hand, self.grasp_stamp = T, msg.header.stamp
+        self._maybe_rebuild()
+
+    def _on_object_pose(self, msg: PoseStamped) -> None:
+        try:
+            self._check_header(msg.header, self.max_pose_age, "object_pose")
+            T = conv.pose_to_matrix(msg.pose)
+        except (conv.ConversionError, ValueError) as err:
+            self._reject("object_pose", str(err))
+            return
+        self.T_W_object, self.pose_stamp = T, msg.header.stamp
+        self._maybe_rebuild()
+
+    def _on_points(self, msg: PointCloud2) -> None:
+        try:
+            self._check_header(msg.header, self.max_cloud_age, "points")
+            pts_w = conv.point_cloud2_xyz(msg, drop_invalid=self.drop_invalid)
+        except conv.ConversionError as err:
+            self._reject("points", str(err))
+            return
+        if self.T_W_hand is None:
+            self._reject("no_grasp_state", "point cloud before the first hand pose")
+            return
+        # crop to the grid cube (+ margin) in the hand frame; split object / free space
+        T_hand_W = np.linalg.inv(self.T_W_hand)  # noqa: N806
+        p_hand = transform_points(T_hand_W, pts_w)
+        lo, hi = self.spec.bounds_m()
+        in_box = np.all((p_hand >= lo - self.crop_margin) & (p_hand <= hi + self.crop_margin),
+                        axis=1)
+        is_obj = in_box & (pts_w[:, 2] > self.table_z + self.table_tol)
+        obj, free = pts_w[is_obj], pts_w[~is_obj]
+        if len(obj) < self.min_object_points:
+            self._reject("points", f"points: {len(obj)} object points near the hand "
+                                   f"(need {self.min_object_points})")
+            return
+        if self.completed is not None:
+            vis = self.completed.visible_world_m
+            change = cloud_change_m(self.completed_tree, vis, obj)
+            ratio = len(obj) / max(len(vis), 1)
+            if change <= self.cloud_change and 0.7 <= ratio <= 1.0 / 0.7:
+                return self._maybe_rebuild()
+        try:
+            result = complete_shape(obj, self.camera_pos, table_z_m=self.table_z,
+                                    free_points_world_m=free, config=self.completion)
+        except ValueError as err:
+            self._reject("completion", f"completion failed: {err}")
+            return
+        self.completed = result
+        self.completed_tree = cKDTree(result.visible_world_m)
+        self.completed_stamp = msg.header.stamp
+        self._maybe_rebuild()
+
+    def _maybe_rebuild(self) -> None:
+        if self.T_W_hand is None:
+            return
+        if self.mesh_mode:
+            if self.T_W_object is None:
+                return
+            pose = np.linalg.inv(self.T_W_object) @ self.T_W_hand  # T_object_hand
+            stamp = max(self.grasp_stamp, self.pose_stamp, key=conv.stamp_to_s)
+        else:
+            if self.completed is None:
+                return
+            pose = self.T_W_hand
+            stamp = self.completed_stamp
+        if (self.built_pose is not None and self.built_completion is self.completed
+                and grid_displacement_m(self.spec, pose, self.built_pose)
+                <= self.rebuild_displacement):
+            return
+        t0 = time.perf_counter()
+        if self.mesh_mode:
+            T_hand_object = np.linalg.inv(pose)  # noqa: N806
+            tris = self.object_tris @ T_hand_object[:3, :3].T + T_hand_object[:3, 3]
+            source = "mesh"
+        else:
+            T_hand_W = np.linalg.inv(pose)  # noqa: N806
+            tris = np.asarray(self.completed.mesh_world.triangles)
+            tris = tris @ T_hand_W[:3, :3].T + T_hand_W[:3, 3]
+            source = "point_cloud_completed"
+        grid = sdf_from_mesh(tris, self.spec)
+        self.last_build_s = time.perf_counter() - t0
+        self.built_pose, self.built_completion = pose, self.completed
+        self._publish(grid, stamp, source)
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = VoxelizerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
