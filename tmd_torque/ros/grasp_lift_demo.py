@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import math
 import os
 import sys
 import time
@@ -37,7 +36,6 @@ import rclpy
 from ament_index_python.packages import get_package_share_directory
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import qos_profile_sensor_data
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -49,28 +47,13 @@ from tmd_torque.objects import load_object
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
 from tmd_torque.ros.torque_predictor_node import LATCHED
+from tmd_torque.sim.episode import EpisodeOutcome, episode_outcome
 from tmd_torque.sim.plots import FingerForce, save_grasp_figure
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import LoadScenario
 
 DEFAULT_GRASPS = "ycb_006_mustard_bottle.json"
 TOL_NM = 1e-6
-
-
-def _pose_matrix(msg: PoseStamped) -> np.ndarray:
-    p, quat = conv.pose_to_arrays(msg.pose)
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(quat).as_matrix()
-    T[:3, 3] = p
-    return T
-
-
-def _deviation(T_hand_obj_0: np.ndarray, T_hand_obj_1: np.ndarray) -> tuple[float, float]:
-    """Translation (mm) and rotation (deg) of the object relative to the hand between two times."""
-    dt_mm = 1e3 * float(np.linalg.norm(T_hand_obj_1[:3, 3] - T_hand_obj_0[:3, 3]))
-    R = T_hand_obj_0[:3, :3].T @ T_hand_obj_1[:3, :3]
-    angle = math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0))))
-    return dt_mm, angle
 
 
 class Observer:
@@ -84,6 +67,8 @@ class Observer:
         self.joint_state: JointState | None = None
         self.markers: MarkerArray | None = None
         self.torques: list[JointTorques] = []
+        self.object_series: list[tuple[float, np.ndarray]] = []
+        self.hand_series: list[tuple[float, np.ndarray]] = []
         self.max_effort_violation_nm = 0.0
         self.effort_names = None
         node.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, COMMANDS_QOS)
@@ -106,9 +91,18 @@ class Observer:
 
     def _on_object(self, msg):
         self.object_pose = msg
+        self.object_series.append((conv.stamp_to_s(msg.header.stamp),
+                                   conv.pose_to_matrix(msg.pose)))
 
     def _on_hand(self, msg):
         self.hand_pose_world = msg
+        self.hand_series.append((conv.stamp_to_s(msg.header.stamp),
+                                 conv.pose_to_matrix(msg.pose)))
+
+    def outcome(self, t0_s: float) -> EpisodeOutcome:
+        t_o, T_o = zip(*self.object_series, strict=True)
+        t_h, T_h = zip(*self.hand_series, strict=True)
+        return episode_outcome(t_o, np.array(T_o), t_h, np.array(T_h), t0_s)
 
     def _on_markers(self, msg):
         if any(m.action == m.ADD for m in msg.markers):
@@ -121,11 +115,6 @@ class Observer:
             tau12 = hand.coupling_matrix().T @ effort16  # actuator torques (j3 entries are 0)
             over = np.maximum(tau12 - hand.TAU_MAX_NM, hand.TAU_MIN_NM - tau12)
             self.max_effort_violation_nm = max(self.max_effort_violation_nm, float(over.max()))
-
-    def T_hand_object(self) -> np.ndarray | None:
-        if self.object_pose is None or self.hand_pose_world is None:
-            return None
-        return np.linalg.inv(_pose_matrix(self.hand_pose_world)) @ _pose_matrix(self.object_pose)
 
 
 def _call(node, client, request, timeout_s: float):
@@ -149,9 +138,9 @@ def _spin_until(node, cond, timeout_s: float) -> bool:
 
 def _figure(obs: Observer, obj, path: Path, title: str) -> Path:
     """The Fig. 1-like picture from the suite's topics (see the module docstring)."""
-    T_w_obj = _pose_matrix(obs.object_pose)
+    T_w_obj = conv.pose_to_matrix(obs.object_pose.pose)
     verts = (T_w_obj[:3, :3] @ obj.mesh.vertices.T).T + T_w_obj[:3, 3]
-    T_w_hand = _pose_matrix(obs.hand_pose_world)
+    T_w_hand = conv.pose_to_matrix(obs.hand_pose_world.pose)
     q12 = conv.joint_state_positions(obs.joint_state, hand.ACTUATED_JOINT_NAMES)
     poses = HandKinematics().link_poses(q12)
 
@@ -229,23 +218,17 @@ def main(argv=None) -> int:
         # the reference pose: object in the hand frame when the first torques arrive
         n_before = len(obs.torques)
         if not _spin_until(node, lambda: len(obs.torques) > n_before
-                           and obs.T_hand_object() is not None, 10.0):
+                           and obs.object_series and obs.hand_series, 10.0):
             raise RuntimeError("no torques from torque_predictor after the ramp started")
-        T0 = obs.T_hand_object()
-        z_obj0 = obs.object_pose.pose.position.z
-        z_hand0 = obs.hand_pose_world.pose.position.z
+        t0_s = conv.stamp_to_s(obs.torques[n_before].header.stamp)
         t_start = time.monotonic()
         done = _spin_until(node, lambda: obs.ramp is not None and obs.ramp.state in (
             GravityRamp.STATE_LIFTED, GravityRamp.STATE_SATURATED), args.timeout_s)
         t_lift = time.monotonic() - t_start
         _spin_until(node, lambda: False, args.hold_s)
-        T1 = obs.T_hand_object()
-        trans_mm, rot_deg = _deviation(T0, T1)
-        hand_rise_mm = 1e3 * (obs.hand_pose_world.pose.position.z - z_hand0)
-        obj_rise_mm = 1e3 * (obs.object_pose.pose.position.z - z_obj0)
+        outcome = obs.outcome(t0_s)
         # lifted: the ramp saw the lift, the arm rose, and the object came along with the hand
-        lifted = bool(done and obs.ramp.state == GravityRamp.STATE_LIFTED
-                      and hand_rise_mm > 10.0 and obj_rise_mm > 0.8 * hand_rise_mm)
+        lifted = bool(done and obs.ramp.state == GravityRamp.STATE_LIFTED and outcome.lifted)
         tau = np.array([t.effort_nm for t in obs.torques]) if obs.torques else np.zeros((0, 12))
         within = bool(len(tau) and np.all(tau <= hand.TAU_MAX_NM + TOL_NM)
                       and np.all(tau >= hand.TAU_MIN_NM - TOL_NM)
@@ -262,10 +245,7 @@ def main(argv=None) -> int:
             "f_g_estimate_n": round(obs.ramp.f_g_estimate_n, 3),
             "true_weight_n": round(obj.weight_n, 3),
             "estimate_minus_weight_n": round(obs.ramp.f_g_estimate_n - obj.weight_n, 3),
-            "hand_rise_mm": round(hand_rise_mm, 1),
-            "object_rise_mm": round(obj_rise_mm, 1),
-            "translation_in_hand_mm": round(trans_mm, 2),
-            "rotation_in_hand_deg": round(rot_deg, 2),
+            **{k: v for k, v in outcome.to_dict().items() if k != "lifted"},
             "predictor": obs.torques[-1].predictor if obs.torques else None,
             "torque_messages": len(obs.torques),
             "max_abs_tau_nm": round(float(np.abs(tau).max()), 3) if len(tau) else None,
