@@ -22,6 +22,7 @@ TOOLS = {
     "bringup": "tmd_torque.ros.bringup:main",
     "grasp_lift_demo": "tmd_torque.ros.grasp_lift_demo:main",
     "recorder": "tmd_torque.ros.recorder_node:main",
+    "replay": "tmd_torque.ros.replay:main",
 }
 
 setup(

@@ -106,3 +106,20 @@ def test_type_names():
         bag.message_class("tmd_torque_msgs/srv/PredictTorques")
     with pytest.raises(bag.BagError):
         bag.message_class("nope_msgs/msg/Nope")
+
+
+def test_replay_refuses_bags_without_an_episode(tmp_path):
+    from tmd_torque.ros.replay import load_episode
+
+    path = tmp_path / "no_cmds.mcap"
+    with bag.BagWriter(path) as w:
+        w.write("/torques", JointTorques(), 1)
+    with pytest.raises(bag.BagError, match="nothing to replay"):
+        load_episode(str(path))
+    from std_msgs.msg import Float64MultiArray
+
+    path = tmp_path / "no_scenario.mcap"
+    with bag.BagWriter(path) as w:
+        w.write("/hand_position_controller/commands", Float64MultiArray(data=[0.0] * 12), 1)
+    with pytest.raises(bag.BagError, match="scenario is unknown"):
+        load_episode(str(path))

@@ -39,7 +39,7 @@ def test_every_console_script_is_where_ros2_run_looks():
         assert os.access(path, os.X_OK), f"{name} not executable at {path}"
 
 
-@pytest.mark.parametrize("name", ["tmd-torque", "bringup", "grasp_lift_demo"])
+@pytest.mark.parametrize("name", ["tmd-torque", "bringup", "grasp_lift_demo", "replay"])
 def test_tools_start(name):
     out = subprocess.run([_exe(name), "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
@@ -118,4 +118,14 @@ def test_bringup_demo_lifts_the_object_through_the_suite(tmp_path):
 
     topics = {m.topic for m in bag.read_bag(bag_path)}
     assert {"/joint_states", "/torques", "/hand_position_controller/commands",
-            "/gravity_ramp", "/object_pose"} <= topics
+            "/gravity_ramp", "/object_pose", "/sim_bridge/scenario"} <= topics
+    # replay the recorded episode against a fresh sim bridge: the same outcome
+    out = subprocess.run([_exe("replay"), str(bag_path), "--out", str(tmp_path / "r.json")],
+                         capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]
+    import json
+
+    result = json.loads((tmp_path / "r.json").read_text())
+    assert result["recorded"]["lifted"] and result["replayed"]["lifted"]
+    assert result["set_points"] > 50
+    assert abs(result["difference"]["object_rise_mm"]) < 20.0

@@ -33,6 +33,9 @@ Publishes
     ``contact_markers`` (visualization_msgs/MarkerArray, reliable, depth 1) at
         ``markers_rate_hz``: an arrow per finger (and the palm) with its summed contact force
         on the object, ``marker_scale_m_per_n`` metres per newton.
+    ``~/scenario`` (std_msgs/String, latched): JSON of the loaded scenario (object spec, mass,
+        seed, the grasp itself, q_closed), published on every load: recorded with an episode
+        so that it can be replayed.
     ``~/status`` (std_msgs/String, reliable, depth 1): a JSON object at ``status_rate_hz`` and
         on every change of mode: ``mode`` (``commanded`` or ``hold``), ``reason``, times,
         rejection counts, lift height and force, table state, the scenario.
@@ -70,7 +73,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Float64MultiArray, String
@@ -88,6 +91,8 @@ from tmd_torque_msgs.msg import GravityRamp
 from tmd_torque_msgs.srv import LoadScenario
 
 RELIABLE_1 = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: ramp states in which the estimate is the arm's lifting force
 LIFTING_RAMP_STATES = (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED,
                        GravityRamp.STATE_SATURATED)
@@ -257,6 +262,7 @@ class SimBridgeNode(Node):
         self.points_pub = self.create_publisher(PointCloud2, "points", sensor)
         self.markers_pub = self.create_publisher(MarkerArray, "contact_markers", RELIABLE_1)
         self.status_pub = self.create_publisher(String, "~/status", RELIABLE_1)
+        self.scenario_pub = self.create_publisher(String, "~/scenario", LATCHED)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", RELIABLE_1) \
             if self.publish_clock else None
         self.create_subscription(Float64MultiArray, "hand_position_controller/commands",
@@ -273,6 +279,7 @@ class SimBridgeNode(Node):
         self.create_timer(1.0 / float(gp("status_rate_hz").value), self._publish_status,
                           clock=steady)
         self._publish_outputs(force_all=True)
+        self._publish_scenario()
         self.get_logger().info(
             f"sim_bridge up: {self.scenario.describe()}, q_closed "
             f"{np.round(self.bridge.closed.q_closed_rad, 3).tolist()} rad, fingers in contact "
@@ -284,8 +291,18 @@ class SimBridgeNode(Node):
         b.load(scenario.grasp, scenario.obj, scenario.seed)
         return b
 
+    def _publish_scenario(self) -> None:
+        """The current scenario with its grasp, latched: what a recorded episode needs to be
+        replayed (tmd_torque.ros.replay)."""
+        sc = self.scenario
+        self.scenario_pub.publish(String(data=json.dumps({
+            **sc.describe(), "object_spec": sc.obj.spec, "grasp": sc.grasp.to_dict(),
+            "q_closed_rad": self.bridge.closed.q_closed_rad.tolist(),
+            "sim_clock_s": self.sim_clock_s})))
+
     def _switch_to(self, scenario: Scenario, bridge: BridgeSim) -> None:
         self.scenario, self.bridge = scenario, bridge
+        self._publish_scenario()
         self._last_cmd_s = None
         self._set_hold(True, "new scenario: light-touch set-point until the first command")
         self._anchor()

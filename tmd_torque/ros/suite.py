@@ -19,7 +19,10 @@ EPISODE_TOPICS: dict[str, tuple[str, str]] = {
     "gravity_ramp": ("tmd_torque_msgs/msg/GravityRamp", "reliable"),
     "object_pose": ("geometry_msgs/msg/PoseStamped", "sensor"),
     "hand_pose": ("geometry_msgs/msg/PoseStamped", "sensor"),
+    "hand_pose_world": ("geometry_msgs/msg/PoseStamped", "sensor"),
     "lift_pose": ("geometry_msgs/msg/PoseStamped", "sensor"),
     "sdf_grid": ("tmd_torque_msgs/msg/SdfGrid", "latched"),
     "contact_markers": ("visualization_msgs/msg/MarkerArray", "sensor"),
+    "sim_bridge/scenario": ("std_msgs/msg/String", "latched"),
+    "sim_bridge/status": ("std_msgs/msg/String", "reliable"),
 }
