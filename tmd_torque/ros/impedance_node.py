@@ -35,10 +35,8 @@ from __future__ import annotations
 import collections
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -49,6 +47,7 @@ from tmd_torque.control.gravity_ramp import GravityRamp, RampConfig, RampState
 from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD, setpoint_q_d
 from tmd_torque.hand import description as hand
 from tmd_torque.ros import conversions as conv
+from tmd_torque.ros.node_main import run_node
 from tmd_torque_msgs.msg import GravityRamp as GravityRampMsg
 from tmd_torque_msgs.msg import JointTorques
 
@@ -259,17 +258,7 @@ class ImpedanceSetpointNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ImpedanceSetpointNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(ImpedanceSetpointNode, args)
 
 
 if __name__ == "__main__":

@@ -27,10 +27,8 @@ from __future__ import annotations
 import collections
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -38,6 +36,7 @@ from sensor_msgs.msg import JointState
 from tmd_torque.control import predictors
 from tmd_torque.hand import description as hand
 from tmd_torque.ros import conversions as conv
+from tmd_torque.ros.node_main import run_node
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import PredictTorques
 
@@ -200,17 +199,7 @@ class TorquePredictorNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TorquePredictorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(TorquePredictorNode, args)
 
 
 if __name__ == "__main__":

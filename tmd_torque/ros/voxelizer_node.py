@@ -48,10 +48,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -66,6 +64,7 @@ from tmd_torque.hand import description as hand
 from tmd_torque.perception.completion import METHODS, CompletionConfig, complete_shape
 from tmd_torque.perception.sdf_grid import GridSpec, sdf_from_mesh, transform_points
 from tmd_torque.ros import conversions as conv
+from tmd_torque.ros.node_main import run_node
 from tmd_torque_msgs.msg import GraspState, SdfGrid
 
 #: the latched grid: a late subscriber still receives the last one
@@ -342,17 +341,7 @@ class VoxelizerNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = VoxelizerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(VoxelizerNode, args)
 
 
 if __name__ == "__main__":
