@@ -26,6 +26,8 @@ def test_recorder_process_writes_the_episode(ros, tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     node = ros.create_node("recorder_feeder")
     try:
+        # the writer keeps 100 samples: a recorder process stalled by a busy machine still gets
+        # every one (with a shallow writer history a stalled reader loses the oldest)
         tau_pub = node.create_publisher(JointTorques, "torques", QOS_BY_ROLE["reliable"])
         js_pub = node.create_publisher(JointState, "joint_states", QOS_BY_ROLE["sensor"])
         deadline = time.monotonic() + 30

@@ -24,7 +24,8 @@ from tmd_torque.ros.suite import EPISODE_TOPICS
 
 QOS_BY_ROLE = {
     "sensor": qos_profile_sensor_data,
-    "reliable": QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+    # a deep queue so that a recorder busy writing never drops what a reliable writer delivered
+    "reliable": QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
     "latched": QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL),
 }

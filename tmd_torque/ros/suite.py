@@ -10,7 +10,7 @@ SUITE: tuple[tuple[str, str], ...] = (
 )
 
 #: Topics of a grasp episode: name -> (message type ``pkg/msg/Type``, QoS role). Roles:
-#: ``sensor`` (best effort), ``reliable`` (reliable, depth 10 for recording), ``latched``
+#: ``sensor`` (best effort), ``reliable`` (reliable, depth 100 for recording), ``latched``
 #: (reliable + transient local).
 EPISODE_TOPICS: dict[str, tuple[str, str]] = {
     "joint_states": ("sensor_msgs/msg/JointState", "sensor"),
