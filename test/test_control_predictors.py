@@ -55,3 +55,27 @@ def test_predictors_needing_inputs_refuse_without_them():
     with pytest.raises(ValueError, match="SDF"):
         predictors.predict_safe(needs, _inp(p_object_hand_m=np.zeros(3),
                                             quat_xyzw_object_hand=np.array([0, 0, 0, 1.0])))
+
+
+def test_optimizer_predictor_matches_the_optimizer_on_the_grasp():
+    """Through the registry, the optimizer predictor gives the torques of solving the grasp's own
+    problem directly (independent path: problem_from_grasp + solve)."""
+    from pathlib import Path
+
+    from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.optimizer.from_grasp import problem_from_grasp
+    from tmd_torque.optimizer.model import gravity_wrench
+    from tmd_torque.optimizer.solver import solve
+
+    grasp = load_grasps(Path(__file__).parent / "data" / "grasps_box.json")[2]
+    pred = predictors.make_predictor("optimizer", object_spec=grasp.object_spec)
+    assert pred.needs_hand_pose
+    inp = _inp(q_rad=grasp.q_rad, f_g_n=1.0, p_object_hand_m=grasp.p_hand_object_m,
+               quat_xyzw_object_hand=grasp.quat_xyzw_object_hand)
+    out = predictors.predict_safe(pred, inp)
+    problem, g_dir = problem_from_grasp(grasp)
+    direct = solve(problem, gravity_wrench(1.0, g_dir), np.random.default_rng(0))
+    assert direct.status == "optimal"
+    np.testing.assert_allclose(out.tau_nm, direct.tau_nm, atol=1e-6)
+    with pytest.raises(ValueError, match="does not take"):
+        predictors.make_predictor("baseline_scaled", object_spec="box:0.1,0.1,0.1")

@@ -70,3 +70,28 @@ def test_bad_input(grasp_file, tmp_path):
         run(["optimize", str(grasp_file[0]), "--f-g", "1", "--index", "999"])
     with pytest.raises(ValueError):
         run(["optimize", str(grasp_file[0]), "--f-g", "-1"])
+
+
+def test_problem_from_grasp_friction_is_the_simulated_one_times_the_factor(grasp_file):
+    """mu_i = 0.8 x the friction MuJoCo uses for the geom of contact i's link."""
+    import mujoco
+
+    from tmd_torque.grasps.contacts import grasp_contacts
+    from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.hand.mjcf import hand_mjcf
+    from tmd_torque.optimizer.from_grasp import FRICTION_SAFETY_FACTOR, problem_from_grasp
+
+    model = mujoco.MjModel.from_xml_string(hand_mjcf(mocap_base=False))
+    kinds = set()
+    for g in load_grasps(grasp_file[0]):
+        c = grasp_contacts(g)
+        pb, _ = problem_from_grasp(g)
+        sim_mu = np.array([model.geom_friction[model.geom(f"{name}_col").id, 0]
+                           for name in c.link_names])
+        np.testing.assert_allclose(pb.mu_contacts, FRICTION_SAFETY_FACTOR * sim_mu, rtol=1e-12)
+        kinds |= {round(float(m), 4) for m in sim_mu}
+        one, _ = problem_from_grasp(g, mu=0.3)
+        np.testing.assert_array_equal(one.mu_contacts, 0.3)
+    assert FRICTION_SAFETY_FACTOR == 0.8 and 0.9 in kinds
+    with pytest.raises(ValueError):
+        problem_from_grasp(load_grasps(grasp_file[0])[0], friction_factor=1.5)

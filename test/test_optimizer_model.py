@@ -48,6 +48,7 @@ def rand_problem(seed, n_c=7, mu=0.6):
 def reference_forces(pb, dq, dx):
     """Eqs. (3)-(5) written per contact with explicit cross products."""
     out = np.zeros((pb.n_contacts, 3))
+    mu = np.broadcast_to(np.asarray(pb.mu, dtype=float), (pb.n_contacts,))
     for i in range(pb.n_contacts):
         r = pb.p_contact_hand_m[i] - pb.com_hand_m
         d = dx[:3] + np.cross(dx[3:], r) - pb.J_hand[3 * i:3 * i + 3] @ dq
@@ -56,10 +57,11 @@ def reference_forces(pb, dq, dx):
         if delta <= 0:
             continue
         dt = d - delta * n
-        if np.linalg.norm(dt) <= pb.mu * delta:
+        if np.linalg.norm(dt) <= mu[i] * delta:
             out[i] = -pb.k_n_per_m * d
         else:
-            out[i] = -pb.k_n_per_m * (delta * n + pb.mu * delta * dt / np.linalg.norm(dt))
+            out[i] = -pb.k_n_per_m * (delta * n + mu[i] * delta * dt
+                                      / np.linalg.norm(dt))
     return out
 
 
@@ -159,3 +161,63 @@ def test_synthetic_fingers_push_into_the_object():
             continue   # palm contact
         # positive flexion moves the hand point into the object: n . (J e_j) <= 0
         assert np.all(pb.n_contact_hand[i] @ block[:, flex] <= 1e-12)
+
+
+def with_mu(pb, mu):
+    return M.GraspProblem(pb.p_contact_hand_m, pb.n_contact_hand, pb.J_hand, pb.com_hand_m,
+                          pb.tau_min_nm, pb.tau_max_nm, pb.k_n_per_m, mu)
+
+
+def test_per_contact_friction_forces_and_jacobian():
+    pb, rng = rand_problem(4)
+    mu = rng.uniform(0.05, 1.0, pb.n_contacts)
+    pv = with_mu(pb, mu)
+    np.testing.assert_array_equal(pv.mu_contacts, mu)
+    dq = rng.normal(scale=0.02, size=(8, 5))
+    dx = rng.normal(scale=0.002, size=(8, 6))
+    st = M.contact_forces(pv, M.displacements(pv, dq, dx))
+    for b in range(8):
+        np.testing.assert_allclose(st.f_n[b], reference_forces(pv, dq[b], dx[b]), atol=1e-12)
+    # displacements d = a n + t, |t| = r mu_i a: contact i sticks iff r < 1 with ITS mu_i
+    n = pv.n_contact_hand
+    ratio = rng.uniform(0.0, 2.0, (6, pv.n_contacts))
+    t = rng.normal(size=(6, pv.n_contacts, 3))
+    t -= np.einsum("bnk,nk->bn", t, n)[..., None] * n
+    t /= np.linalg.norm(t, axis=2, keepdims=True)
+    a = 1e-3
+    d = a * n[None] + (ratio * mu * a)[..., None] * t
+    st = M.contact_forces(pv, d)
+    assert np.all(st.in_contact)
+    np.testing.assert_array_equal(st.sliding, ratio > 1.0)
+    fn = -np.einsum("bnk,nk->bn", st.f_n, n)
+    ft = np.linalg.norm(st.f_n + fn[..., None] * n, axis=2)
+    np.testing.assert_allclose(fn, pv.k_n_per_m * a, rtol=1e-12)
+    np.testing.assert_allclose(ft, pv.k_n_per_m * a * mu * np.minimum(ratio, 1.0), rtol=1e-9)
+    # a uniform vector is the scalar
+    ps, pu = with_mu(pb, 0.4), with_mu(pb, np.full(pb.n_contacts, 0.4))
+    d = M.displacements(ps, dq, dx)
+    np.testing.assert_array_equal(M.contact_forces(ps, d).f_n, M.contact_forces(pu, d).f_n)
+    # Jacobian by central differences with per-contact mu
+    d1 = rng.normal(scale=1e-3, size=(1, pv.n_contacts, 3))
+    jac = M.contact_forces(pv, d1, jacobian=True).dfdd[0]
+    h = 1e-9
+    for i in range(pv.n_contacts):
+        for c in range(3):
+            dp, dm = d1.copy(), d1.copy()
+            dp[0, i, c] += h
+            dm[0, i, c] -= h
+            num = (M.contact_forces(pv, dp).f_n[0, i] - M.contact_forces(pv, dm).f_n[0, i])
+            np.testing.assert_allclose(jac[i][:, c], num / (2 * h), atol=1e-3)
+
+
+def test_per_contact_friction_validation():
+    pb, _ = rand_problem(5)
+    for bad in (np.full(pb.n_contacts + 1, 0.5), np.full((pb.n_contacts, 1), 0.5),
+                np.r_[np.full(pb.n_contacts - 1, 0.5), -0.1],
+                np.r_[np.full(pb.n_contacts - 1, 0.5), np.nan], "abc"):
+        with pytest.raises(ValueError):
+            with_mu(pb, bad)
+    mu = np.full(pb.n_contacts, 0.3)
+    pv = with_mu(pb, mu)
+    mu[0] = 0.9                      # the problem keeps its own read-only copy
+    assert pv.mu_contacts[0] == 0.3 and not pv.mu.flags.writeable

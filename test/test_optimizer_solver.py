@@ -12,6 +12,7 @@ from tmd_torque.optimizer.synthetic import object_set, random_gravity_dir, synth
 def reference_forces(pb, dq, dx):
     """Eqs. (3)-(5) per contact with explicit cross products (independent of ``model``)."""
     out = np.zeros((pb.n_contacts, 3))
+    mu = np.broadcast_to(np.asarray(pb.mu, dtype=float), (pb.n_contacts,))
     for i in range(pb.n_contacts):
         r = pb.p_contact_hand_m[i] - pb.com_hand_m
         d = dx[:3] + np.cross(dx[3:], r) - pb.J_hand[3 * i:3 * i + 3] @ dq
@@ -20,10 +21,11 @@ def reference_forces(pb, dq, dx):
         if delta <= 0:
             continue
         dt = d - delta * n
-        if np.linalg.norm(dt) <= pb.mu * delta:
+        if np.linalg.norm(dt) <= mu[i] * delta:
             out[i] = -pb.k_n_per_m * d
         else:
-            out[i] = -pb.k_n_per_m * (delta * n + pb.mu * delta * dt / np.linalg.norm(dt))
+            out[i] = -pb.k_n_per_m * (delta * n + mu[i] * delta * dt
+                                      / np.linalg.norm(dt))
     return out
 
 
@@ -41,7 +43,7 @@ def check_solution(pb, w, sol, objective="tau_sq"):
     assert np.all(tau <= pb.tau_max_nm + 1e-9) and np.all(tau >= pb.tau_min_nm - 1e-9)
     fn = -np.einsum("nk,nk->n", f, pb.n_contact_hand)
     ft = np.linalg.norm(f + fn[:, None] * pb.n_contact_hand, axis=1)
-    assert np.all(fn >= 0) and np.all(ft <= pb.mu * fn + 1e-9)
+    assert np.all(fn >= 0) and np.all(ft <= pb.mu_contacts * fn + 1e-9)
 
 
 @pytest.fixture(scope="module")
@@ -171,3 +173,85 @@ def test_fg_max_bounds(grasps):
     # the rigid problem itself cannot hold 2 % more than its bound
     assert convex.solve_convex(pb, gravity_wrench(res.upper_n * 1.02, g)).status == "infeasible"
     assert convex.solve_convex(pb, gravity_wrench(res.upper_n * 0.98, g)).status == "optimal"
+
+
+def with_mu(pb, mu):
+    return GraspProblem(pb.p_contact_hand_m, pb.n_contact_hand, pb.J_hand, pb.com_hand_m,
+                        pb.tau_min_nm, pb.tau_max_nm, pb.k_n_per_m, mu)
+
+
+def test_per_contact_friction_in_rigid_and_elastic_solvers(grasps):
+    _, pb0, g = grasps[5]
+    rng = np.random.default_rng(11)
+    mu = rng.uniform(0.1, 0.9, pb0.n_contacts)
+    pb = with_mu(pb0, mu)
+    w = gravity_wrench(2.0, g)
+    a = convex.solve_convex(pb, w)
+    assert a.status == "optimal"
+    f = a.f_contacts
+    fn = -np.einsum("nk,nk->n", f, pb.n_contact_hand)
+    ft = np.linalg.norm(f + fn[:, None] * pb.n_contact_hand, axis=1)
+    assert np.all(fn >= -1e-7) and np.all(ft <= mu * fn + 1e-6)   # each its own cone
+    b = convex.solve_convex(pb, w, method="slsqp")
+    if b.status == "optimal":
+        assert a.objective <= b.objective * (1 + 1e-5) + 1e-9
+    # more friction on every contact never needs more torque; the uniform vector is the scalar
+    more = convex.solve_convex(with_mu(pb0, mu + 0.3), w)
+    assert more.objective <= a.objective * (1 + 1e-6) + 1e-12
+    s1 = convex.solve_convex(with_mu(pb0, 0.5), w)
+    s2 = convex.solve_convex(with_mu(pb0, np.full(pb0.n_contacts, 0.5)), w)
+    assert s1.objective == pytest.approx(s2.objective, rel=1e-6)
+    sol = solver.solve(pb, w, np.random.default_rng(0))
+    assert sol.status == "optimal"
+    check_solution(pb, w, sol)
+    assert sol.objective >= a.objective * (1 - 1e-6) - 1e-12
+
+
+def test_default_reaches_the_paper_setting_reference(grasps):
+    """The default (local search over contact modes) is within 1 % of CMA-ES at population 120
+    (30 iterations here, a bounded stand-in of the paper's 2000) on power grasps."""
+    for _, pb, g in grasps[4:]:
+        w = gravity_wrench(3.0, g)
+        fast = solver.solve(pb, w, np.random.default_rng(2))
+        ref = solver.solve(pb, w, np.random.default_rng(2), solver.PAPER_OPTIONS, max_iter=30)
+        if ref.status != "optimal":
+            continue
+        assert fast.status == "optimal"
+        assert fast.objective <= ref.objective * 1.01 + 1e-12
+
+
+def test_local_search_leaves_a_bad_contact_mode(grasps):
+    _, pb, g = grasps[6]
+    w = gravity_wrench(3.0, g)
+    rig = convex.solve_convex(pb, w)
+    modes, u = solver.rigid_modes(pb, rig.f_contacts, w)
+    best = convex.mode_socp_duals(pb, w, modes, u)
+    assert best is not None
+    assert np.all(best.gain_to_open >= 0) and np.all(best.gain_to_stick >= 0)
+    assert np.all(best.gain_to_slide[modes != convex.MODE_STICK] == 0)
+    # a neighbouring mode that is feasible but clearly worse: one contact switched
+    start = None
+    for i in range(pb.n_contacts):
+        bad = modes.copy()
+        bad[i] = convex.MODE_STICK if modes[i] != convex.MODE_STICK else convex.MODE_SLIDE
+        r = convex.mode_socp_duals(pb, w, bad, u)
+        if r is not None and r.objective > 1.02 * best.objective:
+            start = r
+            break
+    assert start is not None
+    opts = solver.SolverOptions()
+
+    def consider(dq, dx0=None):
+        return solver._evaluate(pb, dq, w, opts, rig.objective, dx0=dx0)
+
+    dq0 = start.dq
+    ev0 = consider(dq0[None], start.dx[None])
+    fit, dq, dx = solver.local_search(pb, w, opts, consider, (float(ev0.fitness[0]), dq0,
+                                                               ev0.dx[0]), rig.objective)
+    assert fit <= ev0.fitness[0]
+    assert ev0.fitness[0] > 1.02 * best.objective
+    assert fit <= best.objective * 1.001         # back to the rigid mode's optimum
+    sol = solver._package(pb, dq, w, opts, rig.objective, dx, 0, 0.0, rig.objective)
+    assert sol is not None
+    check_solution(pb, w, sol)
+    assert sol.objective >= rig.objective * (1 - 1e-6)

@@ -5,8 +5,9 @@ object frame and the SDF observation o) and returns 12 torques (N m). ``predict_
 predictor with the guarantees the nodes rely on: inputs validated, a non-finite or wrongly shaped
 prediction raises instead of being used, and the result is clamped to the hand's torque limits.
 
-Registered now: the paper's two heuristic baselines (Sec. V-A). The optimizer on known contacts
-and the learned network register themselves here when they exist (``register``).
+Registered: the paper's two heuristic baselines (Sec. V-A) and the Sec. III optimizer on the
+contacts of a known object (``optimizer``, option ``object_spec``). The learned network is not
+built yet; it will register here (``register``).
 """
 
 from __future__ import annotations
@@ -103,7 +104,11 @@ def available() -> list[str]:
 def make_predictor(name: str, **options) -> Predictor:
     if name not in _REGISTRY:
         raise ValueError(f"unknown predictor {name!r}; available: {available()}")
-    return _REGISTRY[name](**options)
+    try:
+        return _REGISTRY[name](**options)
+    except TypeError as err:
+        raise ValueError(f"predictor {name!r} does not take the options {options}: {err}") \
+            from err
 
 
 def predict_safe(predictor: Predictor, inp: PredictionInput) -> Prediction:
@@ -128,3 +133,14 @@ register("baseline_constant", lambda: Predictor(
 register("baseline_scaled", lambda: Predictor(
     "baseline_scaled", lambda inp: baseline_scaled_nm(inp.f_g_n),
     description="paper Sec. V-A: (F_g / 10 N) times the constant baseline"))
+
+
+def _optimizer_factory(**options) -> Predictor:
+    """The torque optimizer (Sec. III) on the contacts of a known object: needs ``object_spec``
+    and the hand pose in the object frame (imported lazily: it pulls in Pinocchio and clarabel)."""
+    from tmd_torque.optimizer.predictor import optimizer_predictor
+
+    return optimizer_predictor(**options)
+
+
+register("optimizer", _optimizer_factory)

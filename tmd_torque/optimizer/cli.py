@@ -14,7 +14,7 @@ import json
 
 import numpy as np
 
-from tmd_torque.optimizer.model import DEFAULT_MU
+from tmd_torque.optimizer.from_grasp import FRICTION_SAFETY_FACTOR
 
 
 def _load(args):
@@ -24,7 +24,7 @@ def _load(args):
     grasps = load_grasps(args.grasp_file)
     if not 0 <= args.index < len(grasps):
         raise ValueError(f"--index {args.index} out of range: the file has {len(grasps)} grasps")
-    if not (np.isfinite(args.mu) and args.mu >= 0):
+    if args.mu is not None and not (np.isfinite(args.mu) and args.mu >= 0):
         raise ValueError(f"--mu must be >= 0, got {args.mu}")
     return problem_from_grasp(grasps[args.index], mu=args.mu)
 
@@ -82,8 +82,9 @@ def _cmd_fg_max(args: argparse.Namespace) -> int:
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("grasp_file", help="grasp file (JSON, tmd_torque.grasps.format)")
     p.add_argument("--index", type=int, default=0, help="grasp index in the file (default 0)")
-    p.add_argument("--mu", type=float, default=DEFAULT_MU,
-                   help=f"friction coefficient (default {DEFAULT_MU})")
+    p.add_argument("--mu", type=float, default=None,
+                   help="one friction coefficient for all contacts (default: per contact, "
+                        f"{FRICTION_SAFETY_FACTOR} x the simulated friction of its link)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the search (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 

@@ -5,7 +5,8 @@ contact has f_n,i = -n_i . f_i >= 0):
 
     min_f   sum_j tau_j^2,  tau = J^T f                          (Eqs. 2, 6)
     s.t.    G f = -w                                             (Eq. 1)
-            ||P_i f_i|| <= mu f_n,i,  f_n,i >= 0      (Coulomb cones, P_i = I - n_i n_i^T)
+            ||P_i f_i|| <= mu_i f_n,i,  f_n,i >= 0  (Coulomb cones, P_i = I - n_i n_i^T,
+                                                     mu_i the contact's own coefficient)
             tau_min <= J^T f <= tau_max.
 
 It is a convex QP with second-order cone constraints, solved by Clarabel (interior point; the PyPI
@@ -75,18 +76,19 @@ def _cone_rows(problem: GraspProblem) -> tuple[np.ndarray, np.ndarray]:
     n_c = problem.n_contacts
     n = problem.n_contact_hand
     tb = tangent_basis(n) if n_c else np.zeros((0, 2, 3))
+    mu = problem.mu_contacts
     a_nonneg = np.zeros((n_c, 3 * n_c))
     a_soc = np.zeros((3 * n_c, 3 * n_c))
     for i in range(n_c):
         cols = slice(3 * i, 3 * i + 3)
         a_nonneg[i, cols] = n[i]                   # s = -n.f = f_n >= 0
-        a_soc[3 * i, cols] = problem.mu * n[i]     # s0 = mu f_n
+        a_soc[3 * i, cols] = mu[i] * n[i]          # s0 = mu_i f_n
         a_soc[3 * i + 1, cols] = -tb[i, 0]         # s1 = t1 . f
         a_soc[3 * i + 2, cols] = -tb[i, 1]         # s2 = t2 . f
     return a_nonneg, a_soc
 
 
-def _clarabel_solve(p_mat, q_vec, a_blocks, b_blocks, cones):
+def _clarabel_solve(p_mat, q_vec, a_blocks, b_blocks, cones, duals: bool = False):
     a_all = sp.csc_matrix(np.vstack(a_blocks))
     b_all = np.concatenate(b_blocks)
     settings = clarabel.DefaultSettings()
@@ -94,6 +96,8 @@ def _clarabel_solve(p_mat, q_vec, a_blocks, b_blocks, cones):
     solver = clarabel.DefaultSolver(sp.csc_matrix(sp.triu(p_mat)), q_vec, a_all, b_all, cones,
                                     settings)
     sol = solver.solve()
+    if duals:
+        return str(sol.status), np.array(sol.x), np.array(sol.z)
     return str(sol.status), np.array(sol.x)
 
 
@@ -156,7 +160,7 @@ def solve_convex(problem: GraspProblem, wrench, objective: str = "tau_sq",
 def _slsqp(problem: GraspProblem, w: np.ndarray, q_mat: np.ndarray) -> tuple[np.ndarray, bool]:
     n_c = problem.n_contacts
     n = problem.n_contact_hand
-    mu2 = problem.mu**2
+    mu2 = problem.mu_contacts**2
     jt = problem.J_hand.T
     g_mat = problem.G
     # start: least-norm equilibrium forces pushed into the cones' interior
@@ -179,7 +183,7 @@ def _slsqp(problem: GraspProblem, w: np.ndarray, q_mat: np.ndarray) -> tuple[np.
         # d/df (mu^2 fn^2 - |ft|^2) = -2 mu^2 fn n - 2 P ft  (P ft = ft)
         jac = np.zeros((n_c, 3 * n_c))
         for i in range(n_c):
-            jac[i, 3 * i:3 * i + 3] = -2.0 * mu2 * fn[i] * n[i] - 2.0 * ft[i]
+            jac[i, 3 * i:3 * i + 3] = -2.0 * mu2[i] * fn[i] * n[i] - 2.0 * ft[i]
         return jac
 
     a_nn = np.zeros((n_c, 3 * n_c))
@@ -251,24 +255,61 @@ def convex_fg_max(problem: GraspProblem, g_dir_hand) -> float:
 MODE_OPEN, MODE_STICK, MODE_SLIDE = 0, 1, 2
 
 
+@dataclass(frozen=True)
+class ModeSolution:
+    """Result of ``mode_socp_duals``: the best elastic point within one contact mode.
+
+    dq (L,) rad, dx (6,) [m, rad]; objective (N^2 m^2 for 'tau_sq'); status: Clarabel's;
+    gain_to_open, gain_to_stick, gain_to_slide (N,): the dual value (marginal decrease of the
+    scaled objective per unit relaxation) of the constraint that separates contact i from the
+    neighbouring mode (0 where that switch is not a neighbour of i's mode); see
+    ``mode_socp_duals``."""
+
+    dq: np.ndarray
+    dx: np.ndarray
+    objective: float
+    status: str
+    gain_to_open: np.ndarray
+    gain_to_stick: np.ndarray
+    gain_to_slide: np.ndarray
+
+
 def mode_socp(problem: GraspProblem, wrench, modes: np.ndarray, slide_dir: np.ndarray | None = None,
               objective: str = "tau_sq", margin_nm: float = 1e-7
               ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Best ELASTIC solution within one contact mode; returns (dq, dx) or None if none exists.
+    """(dq, dx) of ``mode_socp_duals`` or None if the mode admits no solution."""
+    r = mode_socp_duals(problem, wrench, modes, slide_dir, objective, margin_nm)
+    return None if r is None else (r.dq, r.dx)
+
+
+def mode_socp_duals(problem: GraspProblem, wrench, modes: np.ndarray,
+                    slide_dir: np.ndarray | None = None, objective: str = "tau_sq",
+                    margin_nm: float = 1e-7, accept_inexact: bool = True
+                    ) -> ModeSolution | None:
+    """Best ELASTIC solution within one contact mode, with the duals that guide mode switches.
 
     modes (N,): MODE_OPEN, MODE_STICK or MODE_SLIDE; slide_dir (N, 3): the unit tangential slip
     direction u_i of the sliding contacts. With v = [dq; dx] the displacements d = G^T dx - J dq
     (Eq. 3) are linear in v and, in a fixed mode, so are the forces (Eqs. 4-5):
 
-        open:  f_i = 0,                          n_i . d_i <= 0
-        stick: f_i = -k d_i,                     ||P_i d_i|| <= mu n_i . d_i   (friction cone)
-        slide: f_i = -k (n_i . d_i)(n_i + mu u_i), n_i . d_i >= 0, (n_i x u_i) . d_i = 0,
-                                                 u_i . d_i >= mu n_i . d_i
+        open:  f_i = 0,                          n_i . d_i <= 0                     (a)
+        stick: f_i = -k d_i,                     ||P_i d_i|| <= mu_i n_i . d_i      (b)
+        slide: f_i = -k (n_i . d_i)(n_i + mu_i u_i), n_i . d_i >= 0,               (c)
+                                                 (n_i x u_i) . d_i = 0,
+                                                 u_i . d_i >= mu_i n_i . d_i        (d)
 
     Equilibrium (1), the torque limits (2) and the objective (6) are then linear/quadratic in v:
     a convex SOCP (Clarabel). Every solution satisfies the full non-linear model exactly, so it
-    is an upper bound of the elastic optimum within reach of that mode, and the solver uses it as
-    warm start and as the final "mode polish". The limits are tightened by ``margin_nm``.
+    is an upper bound of the elastic optimum within reach of that mode. The limits are tightened
+    by ``margin_nm``.
+
+    Mode switches (the local search of ``solver``). Clarabel's duals z (A v + s = b, s in K,
+    P v + q + A^T z = 0) are the marginal decrease of the optimum when a constraint is relaxed.
+    The constraint that separates contact i from a neighbouring mode is (a) for open -> stick,
+    the cone (b) (dual z_0) for stick -> slide and, at the apex, stick -> open, n.d >= 0 of (c)
+    for slide -> open and (d) for slide -> stick; its dual is returned as the gain of that
+    switch. ``accept_inexact`` also accepts Clarabel's 'InsufficientProgress' point (degenerate
+    modes with no interior); callers verify every point against the full model anyway.
     """
     if clarabel is None:  # pragma: no cover
         raise ValueError("mode_socp needs the PyPI package clarabel")
@@ -281,6 +322,8 @@ def mode_socp(problem: GraspProblem, wrench, modes: np.ndarray, slide_dir: np.nd
         u_all = np.asarray(slide_dir, dtype=float) if slide_dir is not None else None
         if u_all is None or u_all.shape != (n_c, 3) or not np.all(np.isfinite(u_all)):
             raise ValueError("slide_dir (N, 3) is required for sliding contacts")
+    if objective not in ("tau_sq", "force_sq"):
+        raise ValueError(f"unknown objective {objective!r}")
     w_scale = max(float(np.abs(w).max()), 1e-12)
     lev = problem.lever_m
     s = np.array([1.0, 1.0, 1.0, 1.0 / lev, 1.0 / lev, 1.0 / lev])
@@ -291,30 +334,33 @@ def mode_socp(problem: GraspProblem, wrench, modes: np.ndarray, slide_dir: np.nd
     f_blk = np.zeros((n_c, 3, n_v))
     tb = tangent_basis(problem.n_contact_hand)
     soc_rows, nonneg_rows, zero_rows = [], [], []
-    mu = problem.mu
+    # dual bookkeeping: (contact, switch) -> ("nonneg" | "soc", index within its block)
+    duals: list[tuple[int, str, str, int]] = []
+    mu_c = problem.mu_contacts
     for i in range(n_c):
+        mu = mu_c[i]
         n_i = problem.n_contact_hand[i]
         dn = n_i @ a_blk[i]                        # n . d (scaled), a row over z
         if modes[i] == MODE_OPEN:
+            duals.append((i, "stick", "nonneg", len(nonneg_rows)))
             nonneg_rows.append(dn)                  # s = -n.d >= 0
         elif modes[i] == MODE_STICK:
             f_blk[i] = -a_blk[i]
+            duals.append((i, "slide", "soc", len(soc_rows)))
+            duals.append((i, "open", "soc", len(soc_rows)))
             soc_rows += [-mu * dn, tb[i, 0] @ a_blk[i], tb[i, 1] @ a_blk[i]]
         else:
             u = u_all[i] - (u_all[i] @ n_i) * n_i
             u /= np.linalg.norm(u)
             f_blk[i] = -np.outer(n_i + mu * u, dn)
+            duals.append((i, "open", "nonneg", len(nonneg_rows)))
             nonneg_rows.append(-dn)                              # n.d >= 0
+            duals.append((i, "stick", "nonneg", len(nonneg_rows)))
             nonneg_rows.append(-(u @ a_blk[i] - mu * dn))       # u.d >= mu n.d
             zero_rows.append(np.cross(n_i, u) @ a_blk[i])        # (n x u).d = 0
     f_of_z = f_blk.reshape(3 * n_c, n_v)
     tau_of_z = problem.J_hand.T @ f_of_z
-    if objective == "tau_sq":
-        q_mat = tau_of_z.T @ tau_of_z
-    elif objective == "force_sq":
-        q_mat = f_of_z.T @ f_of_z
-    else:
-        raise ValueError(f"unknown objective {objective!r}")
+    q_mat = tau_of_z.T @ tau_of_z if objective == "tau_sq" else f_of_z.T @ f_of_z
     q_mat = q_mat + 1e-10 * max(np.trace(q_mat), 1e-12) / n_v * np.eye(n_v)
     zero = [problem.G @ f_of_z] + ([np.array(zero_rows)] if zero_rows else [])
     a_blocks = zero + [tau_of_z, -tau_of_z] + ([np.array(nonneg_rows)] if nonneg_rows else [])
@@ -328,11 +374,22 @@ def mode_socp(problem: GraspProblem, wrench, modes: np.ndarray, slide_dir: np.nd
         a_blocks.append(np.array(soc_rows))
         b_blocks.append(np.zeros(len(soc_rows)))
         cones += [clarabel.SecondOrderConeT(3) for _ in range(len(soc_rows) // 3)]
-    status, z = _clarabel_solve(2.0 * q_mat, np.zeros(n_v), a_blocks, b_blocks, cones)
-    if not _solved(status):
+    status, x, z_dual = _clarabel_solve(2.0 * q_mat, np.zeros(n_v), a_blocks, b_blocks, cones,
+                                        duals=True)
+    if not (_solved(status) or (accept_inexact and status == "InsufficientProgress")):
         return None
-    v = z * w_scale / problem.k_n_per_m
-    return v[:n_j], v[n_j:] * s
+    if not np.all(np.isfinite(x)):
+        return None
+    off_nonneg = 6 + len(zero_rows) + 2 * n_j
+    off_soc = off_nonneg + len(nonneg_rows)
+    gains = {"open": np.zeros(n_c), "stick": np.zeros(n_c), "slide": np.zeros(n_c)}
+    for i, to, block, k in duals:
+        idx = (off_nonneg if block == "nonneg" else off_soc) + k
+        gains[to][i] = max(float(z_dual[idx]), 0.0)
+    obj = float(x @ (q_mat @ x)) * w_scale**2
+    v = x * w_scale / problem.k_n_per_m
+    return ModeSolution(v[:n_j], v[n_j:] * s, obj, status, gains["open"], gains["stick"],
+                        gains["slide"])
 
 
 def rigid_match_start(problem: GraspProblem, wrench, f_rigid: np.ndarray,

@@ -98,7 +98,9 @@ class GraspProblem:
         com_hand_m: (3,) object centre of mass (m).
         tau_min_nm, tau_max_nm: (L,) joint torque limits (N m), tau_min < 0 < tau_max.
         k_n_per_m: contact spring stiffness k (N/m), > 0.
-        mu: Coulomb friction coefficient, >= 0.
+        mu: Coulomb friction coefficient(s), >= 0: one scalar for all contacts or one per
+            contact, shape (N,) (e.g. silicone fingertips vs. hard links, see
+            ``from_grasp.problem_from_grasp``). ``mu_contacts`` is always the (N,) vector.
 
     N = 0 is allowed (the solver then reports status 'infeasible', reason 'no_contacts').
     Arrays are copied and made read-only; bad input raises ``ValueError``.
@@ -111,7 +113,7 @@ class GraspProblem:
     tau_min_nm: np.ndarray
     tau_max_nm: np.ndarray
     k_n_per_m: float = DEFAULT_K_N_PER_M
-    mu: float = DEFAULT_MU
+    mu: float | np.ndarray = DEFAULT_MU
 
     def __post_init__(self):
         p = np.asarray(self.p_contact_hand_m, dtype=float)
@@ -133,10 +135,20 @@ class GraspProblem:
         if np.any(lo >= 0.0) or np.any(hi <= 0.0):
             raise ValueError("torque limits must satisfy tau_min_nm < 0 < tau_max_nm")
         k = float(self.k_n_per_m)
-        mu = float(self.mu)
         if not (np.isfinite(k) and k > 0.0):
             raise ValueError(f"k_n_per_m must be finite and > 0, got {self.k_n_per_m}")
-        if not (np.isfinite(mu) and mu >= 0.0):
+        try:
+            mu_arr = np.array(self.mu, dtype=float, copy=True)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"mu must be a number or an (N,) array, got {self.mu!r}") from exc
+        if mu_arr.ndim == 0:
+            mu = float(mu_arr)
+        elif mu_arr.shape == (n_c,):
+            mu = mu_arr
+            mu.setflags(write=False)
+        else:
+            raise ValueError(f"mu must be a scalar or have shape ({n_c},), got {mu_arr.shape}")
+        if not (np.all(np.isfinite(mu_arr)) and np.all(mu_arr >= 0.0)):
             raise ValueError(f"mu must be finite and >= 0, got {self.mu}")
         for name, val in (("p_contact_hand_m", p), ("n_contact_hand", n), ("J_hand", J),
                           ("com_hand_m", com), ("tau_min_nm", lo), ("tau_max_nm", hi),
@@ -146,6 +158,13 @@ class GraspProblem:
     @property
     def n_contacts(self) -> int:
         return self.p_contact_hand_m.shape[0]
+
+    @cached_property
+    def mu_contacts(self) -> np.ndarray:
+        """(N,) friction coefficient of each contact (the scalar ``mu`` broadcast)."""
+        out = np.broadcast_to(np.asarray(self.mu, dtype=float), (self.n_contacts,)).copy()
+        out.setflags(write=False)
+        return out
 
     @property
     def n_joints(self) -> int:
@@ -249,12 +268,14 @@ def contact_forces(problem: GraspProblem, d: np.ndarray, jacobian: bool = False)
     f_i = -k d_i                                   if delta_i > 0, ||d_t,i|| <= mu delta_i
     f_i = -k (delta_i n_i + mu delta_i u_i)        if delta_i > 0, ||d_t,i|| >  mu delta_i
     f_i = 0                                        if delta_i <= 0
-    with delta_i = n_i . d_i, d_t,i = d_i - delta_i n_i, u_i = d_t,i / ||d_t,i||.
+    with delta_i = n_i . d_i, d_t,i = d_i - delta_i n_i, u_i = d_t,i / ||d_t,i|| and mu = mu_i,
+    the contact's own friction coefficient (``GraspProblem.mu_contacts``).
 
     With ``jacobian`` also df_i/dd_i: -k I (stick); -k [n n^T + mu (u n^T + delta (P - u u^T) /
     ||d_t||)] with P = I - n n^T (slide); 0 (no contact).
     """
-    k, mu = problem.k_n_per_m, problem.mu
+    k = problem.k_n_per_m
+    mu = problem.mu_contacts[None, :]          # (1, N): per-contact friction
     n = problem.n_contact_hand
     d = np.asarray(d, dtype=float)
     delta = np.einsum("bnk,nk->bn", d, n)
@@ -265,7 +286,7 @@ def contact_forces(problem: GraspProblem, d: np.ndarray, jacobian: bool = False)
     slide = in_contact & ~stick
     safe_t = np.where(slide, t_norm, 1.0)
     u = d_t / safe_t[..., None]
-    f_slide = -k * (delta[..., None] * n + mu * delta[..., None] * u)
+    f_slide = -k * (delta[..., None] * n + (mu * delta)[..., None] * u)
     f = np.where(stick[..., None], -k * d, np.where(slide[..., None], f_slide, 0.0))
     dfdd = None
     if jacobian:
@@ -275,7 +296,7 @@ def contact_forces(problem: GraspProblem, d: np.ndarray, jacobian: bool = False)
         uu = np.einsum("bni,bnj->bnij", u, u)
         p_mat = eye - nn
         scale = (delta / safe_t)[..., None, None]
-        j_slide = -k * (nn[None] + mu * (un + scale * (p_mat[None] - uu)))
+        j_slide = -k * (nn[None] + mu[..., None, None] * (un + scale * (p_mat[None] - uu)))
         dfdd = np.where(stick[..., None, None], -k * eye,
                         np.where(slide[..., None, None], j_slide, 0.0))
     return ContactState(f, in_contact, slide, delta, dfdd)

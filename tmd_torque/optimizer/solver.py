@@ -16,18 +16,22 @@ Strategy.
    the residual force is below tol (N) and the torque residual below tol * lever (N m).
    A candidate without a root, or with torques outside the limits, is infeasible: it gets the
    penalty BIG (1 + violation), which ranks it behind every feasible one.
-2. Starts (multi-start, each refined locally): (a) the rigid convex optimum f* (``convex``)
-   mapped to the least-squares (dq, dx) with G^T dx - J dq = -f*/k (exact for precision grasps
-   with invertible finger Jacobians); (b) the best match of f* with the open contacts kept open
-   (``convex.rigid_match_start``); (c) the exact elastic optimum in the contact mode of f*
-   (``convex.mode_socp``); (d) dq = 0.
-   Local refinement: SLSQP on the joint (dq, dx) problem with the analytic piecewise derivatives
-   (``polish_slsqp``), then the exact optimum within the contact mode reached (``mode_socp``,
-   a convex SOCP once open/stick/slide and the slip directions are fixed).
-3. Outer search: CMA-ES (PyPI ``cma``) around the best point, in the scale-free coordinates
-   u = k dq / W (W the wrench magnitude), the whole population evaluated in one batched Newton
-   solve; its best point is refined again. ``PAPER_OPTIONS`` (population 120, 2000 iterations,
-   no refinement) is the paper's setting and the reference of the benchmark.
+2. Starts, in this order: (c) the exact elastic optimum in the contact mode of the rigid convex
+   optimum f* (``convex.mode_socp``), (b) the best match of f* with the open contacts kept open
+   (``convex.rigid_match_start``), (a) f* mapped to the least-squares (dq, dx) with
+   G^T dx - J dq = -f*/k, (d) dq = 0.
+   Local search from each (``local_search``, an active-set method over contact modes): SLSQP on
+   the joint (dq, dx) problem with the analytic piecewise derivatives (``polish_slsqp``), the
+   exact optimum within the contact mode reached (``convex.mode_socp_duals``), then single-
+   contact mode switches (open/stick/slide) ranked by the SOCP's dual values
+   (``mode_switch_candidates``); repeated while it improves.
+   Certificate: the rigid optimum is a lower bound, so a point within ``certify_rtol`` of it is
+   globally optimal and the search stops there (no further starts, no CMA-ES).
+3. Outer search (only when not certified): CMA-ES (PyPI ``cma``) around the best point, in the
+   scale-free coordinates u = k dq / W (W the wrench magnitude), the whole population evaluated
+   in one batched Newton solve; its best point is refined again. ``PAPER_OPTIONS`` (population
+   120, 2000 iterations, no local search, no certificate) is the paper's setting and the
+   reference of the benchmark.
 4. Every returned solution is re-solved at a tight tolerance and verified against the full
    non-linear model (residuals, limits) before it is reported 'optimal'.
 
@@ -97,6 +101,10 @@ class SolverOptions:
     polish: bool = True
     polish_max_iter: int = 200
     mode_polish_rounds: int = 3
+    local_rounds: int = 8
+    mode_switch_candidates: int = 4
+    certify: bool = True
+    certify_rtol: float = 1e-6
     objective: str = "tau_sq"
 
     def __post_init__(self):
@@ -107,10 +115,13 @@ class SolverOptions:
             raise ValueError("sigma0, newton_tol_n, final_tol_n must be > 0, rtol >= 0")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {sorted(OBJECTIVES)}")
+        if self.local_rounds < 0 or self.mode_switch_candidates < 0 or self.certify_rtol < 0:
+            raise ValueError("local_rounds, mode_switch_candidates, certify_rtol must be >= 0")
 
 
 #: The paper's setting (Sec. III-B): population 120, 2000 iterations, no early stop.
-PAPER_OPTIONS = SolverOptions(popsize=120, max_iter=2000, patience=2000, rtol=0.0, polish=False)
+PAPER_OPTIONS = SolverOptions(popsize=120, max_iter=2000, patience=2000, rtol=0.0, polish=False,
+                              certify=False)
 
 
 @dataclass(frozen=True)
@@ -383,10 +394,114 @@ def rigid_modes(problem: GraspProblem, f_rigid: np.ndarray, wrench: np.ndarray,
     t_norm = np.linalg.norm(f_t, axis=1)
     w_scale = max(float(np.abs(wrench).max()), 1e-300)
     modes = np.where(f_n > tol_rel * w_scale,
-                     np.where(t_norm >= problem.mu * f_n * (1 - 1e-6), convex.MODE_SLIDE,
+                     np.where(t_norm >= problem.mu_contacts * f_n * (1 - 1e-6), convex.MODE_SLIDE,
                               convex.MODE_STICK), convex.MODE_OPEN)
     u = -f_t / np.where(t_norm > 0, t_norm, 1.0)[:, None]
     return modes, u
+
+
+def mode_switch_candidates(problem: GraspProblem, ms: convex.ModeSolution, modes: np.ndarray,
+                           slide_dir: np.ndarray, max_candidates: int
+                           ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Neighbouring contact modes of the mode optimum ``ms``, best expected gain first.
+
+    A neighbour differs from ``modes`` in one contact i whose point sits on the boundary to the
+    new mode (primal test on d_i at ms) and whose separating constraint has a positive dual
+    (``convex.mode_socp_duals``: the marginal gain of relaxing it):
+    open -> stick; stick -> slide (on the cone, ||d_t|| >= mu delta, slip direction
+    u = d_t / ||d_t||); stick -> open (at the apex, delta ~ 0); slide -> stick (u.d ~ mu delta);
+    slide -> open (delta ~ 0). Returns up to ``max_candidates`` (modes, slip directions).
+    """
+    d = _displacements(problem, ms.dq[None], ms.dx[None])[0]
+    n = problem.n_contact_hand
+    delta = np.einsum("nk,nk->n", d, n)
+    d_t = d - delta[:, None] * n
+    t_norm = np.linalg.norm(d_t, axis=1)
+    mu = problem.mu_contacts
+    scale = max(float(np.max(np.abs(d))), 1e-300)
+    tol = 1e-6 * scale
+    cands: list[tuple[float, int, int]] = []
+    for i in range(problem.n_contacts):
+        if modes[i] == convex.MODE_OPEN:
+            if delta[i] > -tol:
+                cands.append((ms.gain_to_stick[i], i, convex.MODE_STICK))
+        elif modes[i] == convex.MODE_STICK:
+            if delta[i] > tol and t_norm[i] >= mu[i] * delta[i] - tol and t_norm[i] > tol:
+                cands.append((ms.gain_to_slide[i], i, convex.MODE_SLIDE))
+            if delta[i] <= tol:
+                cands.append((ms.gain_to_open[i], i, convex.MODE_OPEN))
+        else:
+            if t_norm[i] <= mu[i] * delta[i] + tol:
+                cands.append((ms.gain_to_stick[i], i, convex.MODE_STICK))
+            if delta[i] <= tol:
+                cands.append((ms.gain_to_open[i], i, convex.MODE_OPEN))
+    top = max((c[0] for c in cands), default=0.0)
+    cands = [c for c in cands if c[0] > 1e-9 * max(top, 1e-300)]
+    cands.sort(key=lambda c: -c[0])
+    out = []
+    for _, i, new_mode in cands[:max_candidates]:
+        m = modes.copy()
+        m[i] = new_mode
+        u = slide_dir.copy()
+        if new_mode == convex.MODE_SLIDE:
+            u[i] = d_t[i] / t_norm[i]
+        out.append((m, u))
+    return out
+
+
+def local_search(problem: GraspProblem, wrench: np.ndarray, opts: SolverOptions, consider,
+                 point: tuple[float, np.ndarray, np.ndarray], obj_scale: float,
+                 stop=lambda: False) -> tuple[float, np.ndarray, np.ndarray]:
+    """Active-set local search over contact modes from ``point`` = (fitness, dq, dx).
+
+    One round: (1) SLSQP on the joint (dq, dx) problem (``polish_slsqp``: moves slip
+    directions and force distribution continuously); (2) the exact optimum within the contact
+    mode reached (``convex.mode_socp_duals``); (3) mode switches: the up to
+    ``opts.mode_switch_candidates`` single-contact switches with the largest dual gains
+    (``mode_switch_candidates``), each solved exactly in its mode, all verified in one batched
+    root-finder call, the best one kept. Rounds repeat while they improve the fitness (relative
+    1e-9), at most ``opts.local_rounds`` times, or until ``stop()`` (the rigid bound reached).
+    ``consider(dq (B, L), dx0 (B, 6)) -> _Eval`` verifies candidates and records the best.
+    """
+    w = wrench
+
+    def better(ev, i, cur):
+        return ev.fitness[i] < cur[0] * (1.0 - 1e-9) if cur[0] > 0 else ev.fitness[i] < cur[0]
+
+    for _ in range(opts.local_rounds):
+        start_fit = point[0]
+        feasible = point[0] < BIG * obj_scale
+        dx_start = point[2] if feasible else all_stick_dx(problem, point[1][None], w)[0]
+        dq_p, dx_p = polish_slsqp(problem, w, point[1], dx_start, opts.objective,
+                                  opts.polish_max_iter)
+        if np.all(np.isfinite(dq_p)) and np.all(np.isfinite(dx_p)):
+            ev = consider(dq_p[None], dx_p[None])
+            if better(ev, 0, point):
+                point = (float(ev.fitness[0]), dq_p, ev.dx[0])
+        if point[0] >= BIG * obj_scale or stop():
+            break
+        modes, u = contact_modes(problem, point[1], point[2])
+        ms = convex.mode_socp_duals(problem, w, modes, u, opts.objective)
+        if ms is not None:
+            ev = consider(ms.dq[None], ms.dx[None])
+            if better(ev, 0, point):
+                point = (float(ev.fitness[0]), ms.dq, ev.dx[0])
+            if stop():
+                break
+            sols = []
+            for m2, u2 in mode_switch_candidates(problem, ms, modes, u,
+                                                 opts.mode_switch_candidates):
+                r = convex.mode_socp_duals(problem, w, m2, u2, opts.objective)
+                if r is not None and r.objective < point[0] * (1.0 - 1e-9):
+                    sols.append(r)
+            if sols:
+                ev = consider(np.array([r.dq for r in sols]), np.array([r.dx for r in sols]))
+                i_b = int(np.argmin(ev.fitness))
+                if better(ev, i_b, point):
+                    point = (float(ev.fitness[i_b]), sols[i_b].dq, ev.dx[i_b])
+        if stop() or not point[0] < start_fit * (1.0 - 1e-9):
+            break
+    return point
 
 
 def _wrench_scale(problem: GraspProblem, w: np.ndarray) -> float:
@@ -462,47 +577,41 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
             best.update(fit=float(ev.fitness[i_b]), dq=dq_batch[i_b].copy(), dx=ev.dx[i_b].copy())
         return ev
 
-    def refine(dq: np.ndarray, dx: np.ndarray | None) -> None:
-        """SLSQP then mode polish from one point; improvements go to ``best`` via consider."""
-        ev = consider(dq[None], None if dx is None else dx[None])
-        point = (float(ev.fitness[0]), dq, ev.dx[0])
-        if not opts.polish:
-            return
-        dx_start = point[2] if ev.converged[0] else all_stick_dx(problem, dq[None], w)[0]
-        dq_p, dx_p = polish_slsqp(problem, w, dq, dx_start, opts.objective, opts.polish_max_iter)
-        if np.all(np.isfinite(dq_p)) and np.all(np.isfinite(dx_p)):
-            ev = consider(dq_p[None], dx0=dx_p[None])
-            if ev.fitness[0] < point[0]:
-                point = (float(ev.fitness[0]), dq_p, ev.dx[0])
-        for _ in range(opts.mode_polish_rounds):
-            if point[0] >= BIG * obj_scale:
-                return
-            modes, u = contact_modes(problem, point[1], point[2])
-            r = convex.mode_socp(problem, w, modes, u, opts.objective)
-            if r is None:
-                return
-            ev = consider(r[0][None], dx0=r[1][None])
-            if not ev.fitness[0] < point[0] * (1.0 - 1e-9):
-                return
-            point = (float(ev.fitness[0]), r[0], ev.dx[0])
+    def certified() -> bool:
+        """The best point reaches the rigid lower bound: globally optimal, stop searching."""
+        return opts.certify and (best["fit"] <= conv_obj * (1.0 + opts.certify_rtol)
+                                 + 1e-14 * obj_scale)
 
-    # multi-start: (a) least-squares map of f*, (b) best match of f* under the open-contact
-    # constraints, (c) the exact optimum in the rigid optimum's contact mode, (d) dq = 0 (the
-    # palm alone may hold the object with zero torque)
-    refine(dq0, None)
-    refine(np.zeros(n_j), None)
+    def refine(dq: np.ndarray, dx: np.ndarray | None) -> None:
+        """Local search from one point (``local_search``); improvements go to ``best``."""
+        ev = consider(dq[None], None if dx is None else dx[None])
+        if opts.polish:
+            local_search(problem, w, opts, consider, (float(ev.fitness[0]), dq, ev.dx[0]),
+                         obj_scale, certified)
+
+    # multi-start: (c) the exact optimum in the rigid optimum's contact mode, (b) best match of
+    # f* under the open-contact constraints, (a) least-squares map of f*, (d) dq = 0 (the palm
+    # alone may hold the object with zero torque); stop as soon as one reaches the rigid bound
+    starts = []
     if opts.warm_start:
-        match = convex.rigid_match_start(problem, w, rigid.f_contacts)
-        if match is not None:
-            refine(match[0], match[1])
         modes, u = rigid_modes(problem, rigid.f_contacts, w)
         r = convex.mode_socp(problem, w, modes, u, opts.objective)
         if r is not None:
-            refine(r[0], r[1])
+            starts.append(r)
+        starts.append(lambda: convex.rigid_match_start(problem, w, rigid.f_contacts))
+    starts += [(dq0, None), (np.zeros(n_j), None)]
+    for start in starts:
+        if callable(start):
+            start = start()
+            if start is None:
+                continue
+        refine(start[0], start[1])
+        if certified():
+            break
     u_start = best["dq"] * to_u
     sigma = opts.sigma0 * max(float(np.sqrt(np.mean(u_start**2))), 1.0)
     iters = 0
-    if opts.max_iter > 0:
+    if opts.max_iter > 0 and not certified():
         es = cma.CMAEvolutionStrategy(
             u_start, sigma,
             {"popsize": opts.popsize, "seed": np.nan, "verbose": -9, "verb_log": 0,

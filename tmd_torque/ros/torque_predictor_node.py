@@ -3,7 +3,7 @@
 Subscribes
     ``joint_states`` (sensor_msgs/JointState, sensor-data QoS): measured joint angles q.
     ``hand_pose`` (geometry_msgs/PoseStamped): the hand (palm) pose in the object frame; only
-        predictors that need it (optimizer, network) wait for it.
+        predictors that need it (optimizer, with ``object_spec``) wait for it.
     ``gravity_ramp`` (tmd_torque_msgs/GravityRamp): the F_g estimate, if ``f_g_source`` is
         ``gravity_ramp``.
     ``sdf_grid`` (tmd_torque_msgs/SdfGrid, transient local): the latest observation (kept as the
@@ -55,6 +55,9 @@ class TorquePredictorNode(Node):
         positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
         self.declare_parameter("predictor", "baseline_scaled", ParameterDescriptor(
             description=f"torque predictor: one of {predictors.available()}", read_only=True))
+        self.declare_parameter("object_spec", "", ParameterDescriptor(
+            description="the known object, for predictors that need it (optimizer): a "
+                        "tmd_torque.objects spec, e.g. ycb:006_mustard_bottle", read_only=True))
         self.declare_parameter("f_g_source", "gravity_ramp", ParameterDescriptor(
             description="where F_g comes from: gravity_ramp (estimate topic) or parameter",
             read_only=True))
@@ -73,7 +76,9 @@ class TorquePredictorNode(Node):
 
         gp = self.get_parameter
         self.joint_names = list(hand.ACTUATED_JOINT_NAMES)
-        self.predictor = predictors.make_predictor(gp("predictor").value)
+        spec = gp("object_spec").value
+        self.predictor = predictors.make_predictor(
+            gp("predictor").value, **({"object_spec": spec} if spec else {}))
         self.f_g_source = gp("f_g_source").value
         if self.f_g_source not in F_G_SOURCES:
             raise ValueError(f"f_g_source must be one of {F_G_SOURCES}, got {self.f_g_source!r}")

@@ -6,6 +6,11 @@
 ``tmd-torque sim sweep GRASP_FILE --torques NAME --f-g N [--index I] [--step 0.5] [--json]``
     the F'_g sweep: the largest tested F' in [0, F_g + 10 N] the grasp holds.
 
+``tmd-torque sim evaluate [--grasps FILE] [--out out/eval] [--n-grasps 100] [--max-wall-s T]``
+    the validation of Sec. V-B/V-C (``tmd_torque.sim.evaluate``): F_g ~ U(0.1, min(20, F_g^max))
+    per grasp, F'_g - F_g and the object movement for the optimizer and both baselines;
+    results.json (resumable) and the Fig. 5 / Fig. 7 plots in the output folder.
+
 ``--torques`` names a registered torque source (``tmd_torque.sim.torque_sources``); the object
 is built from the grasp's ``object_spec``.
 """
@@ -97,6 +102,40 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.sim import evaluate as ev
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.grasps is None:
+        grasps = ev.grasp_set(out / "grasps.json")
+    else:
+        grasps = load_grasps(args.grasps)
+    cfg = ev.EvalConfig(methods=tuple(args.methods), seed=args.seed, step_n=args.step)
+    doc = ev.evaluate(grasps, out, n_grasps=args.n_grasps, config=cfg,
+                      max_wall_s=args.max_wall_s)
+    summ = ev.summary(doc)
+    paths = ev.plots(doc, out) if summ["n_grasps"] else []
+    summ["plots"] = [str(p) for p in paths]
+    summ["results"] = str(out / ev.RESULTS_NAME)
+    if args.json:
+        print(json.dumps(summ, indent=1))
+    else:
+        print(f"{summ['n_grasps']} grasps on {summ['n_objects']} objects "
+              f"({summ['n_skipped']} skipped: F_g^max < 0.1 N)")
+        for name, m in summ["methods"].items():
+            d = m["f_prime_minus_f_g_n"]
+            fmt = {k: (None if v is None else round(v, 2)) for k, v in d.items()}
+            print(f"  {name}: F'_g - F_g quantiles {fmt}; hold at F_g {m['frac_hold_at_f_g']}; "
+                  f"translation q90 {m['translation_mm']['q90']} mm, rotation q90 "
+                  f"{m['rotation_deg']['q90']} deg")
+        print("plots:", ", ".join(summ["plots"]))
+    return 0
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``sim`` and its subcommands on the top-level ``subparsers``."""
     sim = subparsers.add_parser("sim", help="MuJoCo evaluation protocol (paper Sec. V)")
@@ -106,8 +145,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_)
         p.add_argument("grasp_file", help="grasp file (tmd_torque/grasps JSON)")
         p.add_argument("--torques", required=True,
-                       help="torque source: baseline-constant, baseline-scaled, zero, or any "
-                            "registered name")
+                       help="torque source: baseline-constant, baseline-scaled, zero, "
+                            "optimizer, or any registered name")
         p.add_argument("--f-g", type=_force, required=True, dest="f_g",
                        help="gravitational force magnitude F_g the torques are for (N)")
         p.add_argument("--index", type=int, default=0, help="grasp index in the file")
@@ -118,4 +157,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         if name == "sweep":
             p.add_argument("--step", type=_force, default=0.5, help="force step (N)")
         p.set_defaults(func=func)
+    from tmd_torque.sim.evaluate import METHODS
+
+    e = sub.add_parser("evaluate", help="validation over many grasps (Sec. V-B Fig. 5, V-C Fig. 7)")
+    e.add_argument("--grasps", default=None,
+                   help="grasp file (default: the fixed sampled set, cached as OUT/grasps.json)")
+    e.add_argument("--out", default="out/eval", help="output folder (results.json, plots)")
+    e.add_argument("--n-grasps", type=int, default=100, help="grasps to evaluate")
+    e.add_argument("--methods", nargs="+", default=list(METHODS), help="torque sources")
+    e.add_argument("--seed", type=int, default=0, help="seed of F_g and the pose noise")
+    e.add_argument("--step", type=_force, default=0.5, help="force step of the F' grid (N)")
+    e.add_argument("--max-wall-s", type=float, default=None,
+                   help="stop after this many seconds (resume by running again)")
+    e.add_argument("--json", action="store_true", help="print the summary as JSON")
+    e.set_defaults(func=_cmd_evaluate)
     return sim

@@ -13,7 +13,9 @@ Built-in sources (the paper's baselines, Sec. V-A, ``tmd_torque.control.baseline
 
 - ``baseline-constant``: tau_bc = (0, 1.6, 0.8) N m per finger, independent of F_g;
 - ``baseline-scaled``: tau_bs = (F_g / 10 N) tau_bc;
-- ``zero``: tau = 0 (the fingers only keep their closed positions; for tests).
+- ``zero``: tau = 0 (the fingers only keep their closed positions; for tests);
+- ``optimizer``: the Sec. III optimizer on the closed grasp (``tmd_torque.optimizer.sim_source``,
+  registered lazily, imported on first use); it raises a ``ValueError`` when infeasible.
 
 Other subsystems add theirs by name with ``register_torque_source(name, factory)``, where
 ``factory`` is a zero-argument callable returning a source, or a lazy ``"module:attribute"``
@@ -82,6 +84,7 @@ _REGISTRY: dict[str, _Factory] = {
     BaselineConstant.name: BaselineConstant,
     BaselineScaled.name: BaselineScaled,
     ZeroTorques.name: ZeroTorques,
+    "optimizer": "tmd_torque.optimizer.sim_source:OptimizerTorques",
 }
 
 
