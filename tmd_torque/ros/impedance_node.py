@@ -25,6 +25,10 @@ configuration: a joint that moves by dq from it sees its torque change by -k_p d
 With ``q_m_mode: latest`` every message uses the latest joint state, which makes the controller a
 pure torque source (no impedance correction; offered for comparison).
 
+Torques outside [tau_min, tau_max] are clamped (Eq. 8 takes clamp(tau)); as a sound predictor
+sends them already clamped, each such message is counted (``clamped_count``) and warned about
+(throttled).
+
 Nothing is published from a torque message that is stale, unstamped, non-finite, of the wrong
 length, or names unknown/missing joints, nor when the latest joint state is older than
 ``max_joint_state_age_s``; each rejection is logged (throttled) and counted.
@@ -144,6 +148,8 @@ class ImpedanceSetpointNode(Node):
         #: q_m used by Eq. (8) in latched mode; None: latch at the next accepted torques
         self.q_m_latched: np.ndarray | None = None
         self.rejections: collections.Counter[str] = collections.Counter()
+        #: accepted torque messages with a torque outside [tau_min, tau_max] (clamped, warned)
+        self.clamped_count = 0
 
         self.cmd_pub = self.create_publisher(
             Float64MultiArray, "hand_position_controller/commands", COMMANDS_QOS)
@@ -209,6 +215,14 @@ class ImpedanceSetpointNode(Node):
                 self.q_m_latched = self.q_m.copy()
                 self.get_logger().info(f"latched q_m = {np.round(self.q_m_latched, 4).tolist()}")
             q_ref = self.q_m_latched
+        excess = np.maximum(tau - self.tau_max, self.tau_min - tau)
+        if np.any(excess > 0.0):
+            j = int(np.argmax(excess))
+            self.clamped_count += 1
+            self.get_logger().warning(
+                f"torques outside the limits clamped ({self.clamped_count} messages so far): "
+                f"{self.joint_names[j]} {tau[j]:.3f} N m not in [{self.tau_min[j]:.2f}, "
+                f"{self.tau_max[j]:.2f}] N m", throttle_duration_sec=1.0)
         q_d = setpoint_q_d(tau, q_ref, self.k_p, self.tau_min, self.tau_max)
         self.last_q_d = q_d
         self.cmd_pub.publish(conv.position_commands(q_d, self.joint_names))
