@@ -5,10 +5,12 @@ Runs ``tmd_torque.sim.evaluate`` on the fixed grasp set of the benchmarks
 and the paper's two baselines: per grasp F_g ~ U(0.1 N, min(20 N, F_g^max)), F'_g - F_g and the
 object movement at F_g; prints the summary (quantiles per method; the baseline-constant is the
 baseline measured in the same run) and writes results.json (resumable) and the two PNG plots
-into ``--out``.
+into ``--out``. The simulation uses ``SimSettings()`` (MuJoCo's noslip friction, 10 iterations,
+see ``tmd_torque.sim.settings``); ``--noslip-iterations N`` overrides it (0: MuJoCo's soft,
+creeping friction). A results file of another configuration needs another ``--out``.
 
     OMP_NUM_THREADS=1 python bench/bench_eval.py [--n-grasps 100] [--out out/eval]
-        [--max-wall-s 540]
+        [--max-wall-s 540] [--noslip-iterations 10]
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import time
 from pathlib import Path
 
 from tmd_torque.sim import evaluate as ev
+from tmd_torque.sim.settings import SimSettings
 
 DATA = Path(__file__).resolve().parent / "data" / "grasp_set_v1.json"
 
@@ -30,12 +33,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("out/eval"))
     ap.add_argument("--max-wall-s", type=float, default=None,
                     help="stop after this many seconds; run again to resume")
+    ap.add_argument("--noslip-iterations", type=int, default=SimSettings().noslip_iterations)
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     logging.getLogger("tmd_torque.sim.protocol").setLevel(logging.ERROR)
     grasps = ev.grasp_set(DATA)
     t0 = time.perf_counter()
-    doc = ev.evaluate(grasps, args.out, n_grasps=args.n_grasps, max_wall_s=args.max_wall_s)
+    cfg = ev.EvalConfig(settings=SimSettings(noslip_iterations=args.noslip_iterations))
+    doc = ev.evaluate(grasps, args.out, n_grasps=args.n_grasps, config=cfg,
+                      max_wall_s=args.max_wall_s)
     wall = time.perf_counter() - t0
     summ = ev.summary(doc)
     summ["plots"] = [str(p) for p in ev.plots(doc, args.out)] if summ["n_grasps"] else []

@@ -265,7 +265,12 @@ def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite):
     assert not obs.real_torques(t_idle + IN_FLIGHT_S, t_idle_end)
     assert not obs.since("commands", t_kill + IN_FLIGHT_S, t_idle_end)
     assert obs.mode() == "hold"
-    assert obs.last("status")[1]["lift_force_n"] == 0.0  # the arm stops, never pushes down
+    # the arm stops lifting (never pushes down) once the IDLE ramp reaches the sim; the status
+    # comes at 2 Hz and a loaded machine delays it, so wait for it
+    deadline = time.monotonic() + 5.0
+    while obs.last("status")[1]["lift_force_n"] != 0.0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert obs.last("status")[1]["lift_force_n"] == 0.0
     idle = _held(obs, t_restart, t_idle_end)
 
     # resume from the last estimate (module docstring: restart, start_ramp, object_lifted)

@@ -148,3 +148,106 @@ def test_optimizer_predictor(box, closed_sim):
                                            quat_xyzw_object_hand=g.quat_xyzw_object_hand))
     with pytest.raises(ValueError):
         optimizer_predictor(BOX_SPEC, no_such_option=1)
+
+
+def _fd_point_jacobian(kin, q12, link, p_hand_m, eps=1e-6):
+    """Independent J of a point rigidly attached to ``link``: central differences of
+    p(q) = R_l(q) R_l(q0)^T (p - p_l(q0)) + p_l(q) from Pinocchio's link poses."""
+    R0, p0 = kin.link_poses(q12)[link]
+    r_link = R0.T @ (np.asarray(p_hand_m) - p0)
+    J = np.zeros((3, 12))
+    for j in range(12):
+        dq = np.zeros(12)
+        dq[j] = eps
+        Rp, pp = kin.link_poses(q12 + dq)[link]
+        Rm, pm = kin.link_poses(q12 - dq)[link]
+        J[:, j] = ((Rp @ r_link + pp) - (Rm @ r_link + pm)) / (2 * eps)
+    return J
+
+
+def test_optimizer_on_mujoco_contacts(closed_sim):
+    from tmd_torque.optimizer.sim_source import mujoco_contact_problem
+
+    sim, closed = closed_sim
+    src = OptimizerTorques(contacts="mujoco")
+    pb, g_dir, links = mujoco_contact_problem(closed, src.kin)
+    cs = [c for c in closed.contacts if c.body in src.kin.frame_names]
+    assert pb.n_contacts == len(cs) >= 2 and links == [c.body for c in cs]
+    np.testing.assert_allclose(pb.p_contact_hand_m, [c.p_hand_m for c in cs], atol=1e-12)
+    np.testing.assert_allclose(pb.n_contact_hand, [c.n_hand for c in cs], atol=1e-9)
+    for k, c in enumerate(cs):
+        J_fd = _fd_point_jacobian(src.kin, closed.q_closed_rad, c.body, c.p_hand_m)
+        np.testing.assert_allclose(pb.J_hand[3 * k:3 * k + 3], J_fd, atol=1e-6)
+    # MuJoCo's normal: from the object toward the finger that carries the contact
+    for c in cs:
+        R, p = src.kin.link_poses(closed.q_closed_rad)[c.body]
+        assert np.dot(c.n_hand, p - c.p_hand_m) > -0.02  # link origin lies outside the object
+    # the source solves exactly this problem: the same status and torques as solve() on it
+    ref = solve(pb, gravity_wrench(0.5, g_dir), np.random.default_rng(0))
+    if ref.status == "optimal":
+        np.testing.assert_allclose(src(closed, 0.5), ref.tau_nm, atol=1e-9)
+    else:  # MuJoCo gives few contacts per finger (see bench/diagnose_holding.py)
+        with pytest.raises(OptimizerInfeasibleError) as err:
+            src(closed, 0.5)
+        assert err.value.reason == ref.reason
+    with pytest.raises(ValueError, match="contacts"):
+        OptimizerTorques(contacts="nearest")
+
+
+def test_noslip_setting_is_validated_and_applied(box):
+    from tmd_torque.sim.settings import SimSettings
+
+    for bad in (-1, 2.5, True, 10_000):
+        with pytest.raises(ValueError, match="noslip"):
+            SimSettings(noslip_iterations=bad)
+    sim = GraspSimulation(box_pinch_grasp(box), box, settings=SimSettings(noslip_iterations=3))
+    assert sim.model.opt.noslip_iterations == 3
+    assert SimSettings().noslip_iterations == 10
+
+
+def test_noslip_removes_friction_creep_below_the_limit():
+    """MuJoCo's soft friction creeps below the Coulomb limit; noslip makes it stick (the reason
+    for ``SimSettings.noslip_iterations``). A box on a 20 deg slope (tan = 0.36 < mu = 0.9), the
+    fingertip contact parameters of the hand; slide distance over 1 s after settling."""
+    import math
+
+    import mujoco
+
+    from tmd_torque.hand import mjcf
+
+    def slide_mm(noslip: int) -> float:
+        xml = f"""<mujoco><option timestep="0.002" cone="elliptic" impratio="10"
+          noslip_iterations="{noslip}"/><worldbody>
+          <geom type="plane" size="1 1 0.1" euler="0 {math.radians(20)} 0" friction="0.9"
+                solref="{" ".join(map(str, mjcf.TIP_SOLREF))}"
+                solimp="{" ".join(map(str, mjcf.TIP_SOLIMP))}"
+                priority="1" condim="4"/>
+          <body pos="0 0 0.03" euler="0 {math.radians(20)} 0"><freejoint/>
+            <geom type="box" size="0.02 0.02 0.02" mass="0.2"/></body></worldbody></mujoco>"""
+        m = mujoco.MjModel.from_xml_string(xml)
+        d = mujoco.MjData(m)
+        mujoco.mj_step(m, d, nstep=250)
+        x0 = d.qpos[:3].copy()
+        mujoco.mj_step(m, d, nstep=500)
+        return 1e3 * float(np.linalg.norm(d.qpos[:3] - x0))
+
+    # measured: 5e-3 mm creep (0.2 kg on a plane; through the light, impedance-controlled
+    # fingers of a grasp it reaches mm/s), 0 with noslip
+    creep, stick = slide_mm(0), slide_mm(10)
+    assert creep > 2e-3 and stick < 0.05 * creep
+
+
+def test_noslip_reduces_the_drop_of_a_held_grasp(box):
+    """The box pinch grasp holding F = 2 N with baseline-scaled torques for F_g = 2 N: the
+    object's drop over the hold with MuJoCo's soft friction vs with noslip (the protocol's
+    own drop measure and MuJoCo's object pose, the same run otherwise)."""
+    from tmd_torque.sim.settings import SimSettings
+
+    drops = {}
+    for ns in (0, 10):
+        st = SimSettings(noslip_iterations=ns, stop_at_break=False, hold_time_s=0.5)
+        sim = GraspSimulation(box_pinch_grasp(box), box, seed=0, settings=st)
+        closed = sim.close()
+        sim.apply_torques(BaselineScaled()(closed, 2.0))
+        drops[ns] = sim.hold(2.0).max_drop_mm
+    assert drops[10] < drops[0]

@@ -329,6 +329,9 @@ class GraspSimulation:
         if self.scene.obj is not obj or self.scene.settings != settings:
             raise ValueError("scene was built for another object or other settings")
         self.model = self.scene.model
+        # friction without creep (settings docstring); the scene was built for these settings,
+        # so setting it on a shared scene's model is idempotent
+        self.model.opt.noslip_iterations = int(settings.noslip_iterations)
         self.data = mujoco.MjData(self.model)
         self._state_closed: np.ndarray | None = None
         self._state_torqued: np.ndarray | None = None

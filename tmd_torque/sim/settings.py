@@ -22,6 +22,25 @@ Table and object use bit 2 of contype/conaffinity and the hand bit 1 only, so th
 touches the hand: grasps are tested as the paper's grasp generator made them, with no table
 collision of the approaching hand.
 
+Friction without creep (``noslip_iterations = 10``)
+--------------------------------------------------
+MuJoCo's friction is a soft constraint: below the Coulomb limit a contact still slips slowly
+(the friction rows are regularised like every soft constraint). On a 0.2 kg box resting on a
+20 deg fingertip-like slope this is only 5e-3 mm/s, but between the light, impedance-controlled
+fingers of a grasp the object crept down by millimetres per second and crossed the 6 mm break
+line within the 1 s hold (``bench/diagnose_holding.py``, first 20 evaluated grasps: 13 of 15
+optimizer runs broke, with joint motion below 0.05 rad, a drop growing over 0.07-0.95 s and, at
+the break, contacts at f_t = 0.8-1.0 mu f_n; a 0.5 s weight ramp only delayed them). The
+paper's model is Coulomb friction (Eq. 5), which sticks below the limit. MuJoCo's noslip
+post-processing
+(``mjOption.noslip_iterations``: a PGS pass on the friction rows after the main solver) removes
+this drift. On the 100-grasp evaluation (``bench/bench_eval.py``) 10 iterations moved the
+optimizer's median F'_g - F_g from -0.57 N to +0.03 N and its holds at F_g from 36 % to 67 %
+(translation q90 5.9 -> 3.0 mm, rotation q90 12.9 -> 5.9 deg); 30 iterations gave the same
+within noise (median -0.03 N, 62 %). It costs about 3x per step (23 -> 73 us on the example box
+grasp). 0 restores MuJoCo's default soft friction. ``GraspSimulation`` sets it on the compiled
+model.
+
 Gravity and F_g
 ---------------
 World gravity is on (-9.81 m/s^2 along world z, which is object -z in the resting pose) and the
@@ -62,6 +81,8 @@ class SimSettings:
     k_p_nm_per_rad: float = DEFAULT_K_P_NM_PER_RAD
     k_d_nms_per_rad: float = DEFAULT_K_D_NMS_PER_RAD
     gravity_m_s2: float = GRAVITY_M_S2
+    #: MuJoCo noslip iterations (friction without creep, see the module docstring); 0 = off
+    noslip_iterations: int = 10
     # --- scene
     table_half_extents_m: tuple[float, float, float] = (0.4, 0.4, 0.02)
     #: how far the table is moved down when it is "removed" (m)
@@ -120,6 +141,10 @@ class SimSettings:
         for name in non_negative:
             if getattr(self, name) < 0.0:
                 raise ValueError(f"SimSettings.{name} must be >= 0, got {getattr(self, name)!r}")
+        if isinstance(self.noslip_iterations, bool) or not isinstance(
+                self.noslip_iterations, int) or not 0 <= self.noslip_iterations <= 1000:
+            raise ValueError("SimSettings.noslip_iterations must be an integer in [0, 1000], "
+                             f"got {self.noslip_iterations!r}")
         if len(self.table_half_extents_m) != 3 or min(self.table_half_extents_m) <= 0.0:
             raise ValueError("SimSettings.table_half_extents_m must be 3 positive numbers")
         if self.control_steps < 1 or abs(self.control_steps * self.timestep_s * self.control_hz
