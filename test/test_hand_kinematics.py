@@ -252,3 +252,18 @@ def test_power_grasp_on_a_sphere_finds_contacts_on_every_finger(kin):
     for f in hd.FINGER_NAMES + ("pa",):
         assert np.any(near & (finger_of_point == f)), f
     assert near.sum() >= 8
+
+
+def test_point_jacobian_of_potential_points_equals_the_contact_jacobian():
+    """point_jacobian (points given in the hand frame + their link) agrees with
+    contact_jacobian (points given by index) for the same physical points."""
+    kin = HandKinematics()
+    rng = np.random.default_rng(7)
+    q = rng.uniform(0.0, 0.6, 12)
+    idx = rng.choice(len(kin.contact_points), 25, replace=False)
+    p_hand, _ = kin.contact_points_hand(q)
+    names = [kin.contact_points.link_names[i] for i in kin.contact_points.link_index[idx]]
+    np.testing.assert_allclose(kin.point_jacobian(q, names, p_hand[idx]),
+                               kin.contact_jacobian(q, idx), atol=1e-12)
+    with pytest.raises(ValueError):
+        kin.point_jacobian(q, ["nope"], np.zeros((1, 3)))

@@ -161,6 +161,35 @@ class HandKinematics:
         return J.reshape(-1, self.C.shape[1])
 
 
+    def has_link(self, name: str) -> bool:
+        """Whether ``name`` is a link frame of the model (palm, f{i}_l{k}, f{i}_tip)."""
+        return name in self._frame_id
+
+    def point_jacobian(self, q12, link_names, p_hand_m) -> np.ndarray:
+        """J (3N x 12) of arbitrary points rigidly attached to named links, given in the hand
+        frame at q12 (e.g. MuJoCo's own contact points): J_k = Jv_l - [p_k - p_l]x Jw_l with the
+        link frame Jacobian (LOCAL_WORLD_ALIGNED) and the coupling folded in."""
+        p = np.asarray(p_hand_m, dtype=float).reshape(-1, 3)
+        names = list(link_names)
+        if len(names) != len(p) or not np.all(np.isfinite(p)):
+            raise ValueError("need one finite point per link name")
+        unknown = [n for n in names if n not in self._frame_id]
+        if unknown:
+            raise ValueError(f"unknown links {unknown}")
+        J = np.zeros((3 * len(p), self.C.shape[1]))
+        if not names:
+            return J
+        pin.computeJointJacobians(self.model, self.data, self._q_pin(q12))
+        pin.updateFramePlacements(self.model, self.data)
+        for k, name in enumerate(names):
+            fid = self._frame_id[name]
+            Jf = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+            Jf = Jf @ self._C_pin
+            r = p[k] - np.asarray(self.data.oMf[fid].translation)
+            J[3 * k:3 * k + 3] = Jf[:3] - skew(r) @ Jf[3:]
+        return J
+
+
 def grasp_matrix(p_contacts_m, com_m) -> np.ndarray:
     """G (6 x 3N), Eq. (G): G f = [sum f_i; sum (p_i - com) x f_i], all in one frame."""
     p = np.asarray(p_contacts_m, dtype=float)

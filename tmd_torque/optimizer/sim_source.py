@@ -45,28 +45,16 @@ def mujoco_contact_problem(closed, kin, *, mu: float | None = None,
     """The elastic problem on MuJoCo's contacts of ``closed`` (module docstring).
 
     Returns (problem, g_dir_hand = R_object_hand^T [0, 0, -1], link name of each contact)."""
-    import pinocchio as pin
     from scipy.spatial.transform import Rotation
 
     from tmd_torque.hand.description import TAU_MAX_NM, TAU_MIN_NM
-    from tmd_torque.hand.kinematics import skew
 
-    cs = [c for c in closed.contacts if c.body in kin._frame_id]
-    n_j = kin.C.shape[1]
+    cs = [c for c in closed.contacts if kin.has_link(c.body)]
     p = np.array([c.p_hand_m for c in cs], dtype=float).reshape(-1, 3)
     n = np.array([c.n_hand for c in cs], dtype=float).reshape(-1, 3)
     if len(cs):
         n = n / np.linalg.norm(n, axis=1, keepdims=True)
-    J = np.zeros((3 * len(cs), n_j))
-    if cs:
-        pin.computeJointJacobians(kin.model, kin.data, kin._q_pin(closed.q_closed_rad))
-        pin.updateFramePlacements(kin.model, kin.data)
-        for k, c in enumerate(cs):
-            fid = kin._frame_id[c.body]
-            Jf = pin.getFrameJacobian(kin.model, kin.data, fid, pin.LOCAL_WORLD_ALIGNED)
-            Jf = Jf @ kin._C_pin
-            r = p[k] - np.array(kin.data.oMf[fid].translation)
-            J[3 * k:3 * k + 3] = Jf[:3] - skew(r) @ Jf[3:]
+    J = kin.point_jacobian(closed.q_closed_rad, [c.body for c in cs], p)
     R_oh = Rotation.from_quat(closed.quat_xyzw_object_hand).as_matrix()
     com_hand = R_oh.T @ (np.asarray(closed.obj.com_object_m, dtype=float)
                          - np.asarray(closed.p_hand_object_m, dtype=float))
