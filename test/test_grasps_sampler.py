@@ -162,3 +162,25 @@ def test_cli_sample_writes_valid_file(tmp_path, capsys):
     with pytest.raises(ValueError):
         bad.func(bad)
     assert not (tmp_path / "x.json").exists()
+
+
+def test_fg_max_score_ranks_by_the_optimizers_holdable_weight(tmp_path):
+    """`grasps sample --score fg-max`: every kept grasp's score is its F_g^max, recomputed here
+    independently from the saved grasp; within a group the scores are sorted."""
+    from tmd_torque.cli import main as cli_main
+    from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.optimizer.fg_max import fg_max
+    from tmd_torque.optimizer.from_grasp import problem_from_grasp
+
+    out = tmp_path / "g.json"
+    assert cli_main(["grasps", "sample", "box:0.05,0.07,0.12", "-o", str(out), "--seed", "1",
+                     "--candidates", "24", "--score", "fg-max"]) == 0
+    grasps = load_grasps(out)
+    assert grasps and all(g.score_kind == "fg_max_n" for g in grasps)
+    for g in grasps[:3]:
+        problem, g_dir = problem_from_grasp(g)
+        again = fg_max(problem, g_dir, np.random.default_rng(1)).f_g_max_n
+        assert g.score == pytest.approx(again, rel=1e-6, abs=1e-9)
+    for group in {g.group for g in grasps}:
+        scores = [g.score for g in grasps if g.group == group]
+        assert scores == sorted(scores, reverse=True)

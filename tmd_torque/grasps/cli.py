@@ -32,7 +32,13 @@ def _cmd_sample(args: argparse.Namespace) -> int:
     obj = load_object(args.object, rng=rng)
     LOG.info("object %s: %.3f kg, extents %s m, mesh %s", obj.spec, obj.mass_kg,
              np.round(obj.extents_m, 3), obj.mesh_status)
-    grasps = sample_grasps(obj, rng, n_candidates=args.candidates)
+    if args.score == "fg-max":
+        from tmd_torque.optimizer.fg_max import fg_max_score_fn
+
+        grasps = sample_grasps(obj, rng, n_candidates=args.candidates,
+                               score_fn=fg_max_score_fn(args.seed), score_kind="fg_max_n")
+    else:
+        grasps = sample_grasps(obj, rng, n_candidates=args.candidates)
     for g in grasps:
         g.meta["seed"] = args.seed
     save_grasps(out, grasps)
@@ -73,6 +79,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     s.add_argument("--candidates", type=int, default=512,
                    help="grasp candidates to try (default 512)")
+    s.add_argument("--score", choices=("epsilon", "fg-max"), default="epsilon",
+                   help="rank grasps by the Ferrari-Canny epsilon (default, fast) or by the "
+                        "optimizer's F_g^max (N), the largest weight held within the limits")
     s.set_defaults(func=_cmd_sample)
     i = sub.add_parser("info", help="validate a grasp file and list its grasps with contacts")
     i.add_argument("file", help="grasp file (JSON)")
