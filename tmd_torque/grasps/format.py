@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from tmd_torque.atomic import atomic_write_text
 from tmd_torque.hand.description import ACTUATED_JOINT_NAMES, Q_MAX_RAD, Q_MIN_RAD
 
 FORMAT_NAME = "tmd_torque/grasps"
@@ -214,21 +213,7 @@ def grasps_to_json(grasps: list[Grasp]) -> str:
 def save_grasps(path, grasps: list[Grasp]) -> Path:
     """Write grasps to ``path`` atomically (temporary file in the same folder, then os.replace)."""
     text = grasps_to_json(grasps)  # validate before touching the file system
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise FileNotFoundError(f"folder does not exist: {path.parent}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a data file is world-readable
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic_write_text(path, text + "\n")
 
 
 def grasps_from_json(text: str, source: str = "<string>") -> list[Grasp]:

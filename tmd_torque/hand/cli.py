@@ -9,31 +9,19 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
-import tempfile
 from pathlib import Path
 
+from tmd_torque.atomic import atomic_write_text
 from tmd_torque.hand.description import default_hand
 
 LOG = logging.getLogger(__name__)
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise FileNotFoundError(f"output folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a model file is world-readable
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``text`` to ``path`` atomically (``tmd_torque.atomic``); the folder must exist."""
+    if not Path(path).parent.is_dir():
+        raise FileNotFoundError(f"output folder {Path(path).parent} does not exist")
+    atomic_write_text(path, text)
 
 
 def export_model(fmt: str, *, fixed_base: bool = False, kp: float = 5.0, kd: float = 0.3) -> str:

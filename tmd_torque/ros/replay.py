@@ -33,6 +33,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray
 
+from tmd_torque.atomic import atomic_write_text
 from tmd_torque.grasps.format import grasp_from_dict, save_grasps
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.bag import BagError, read_bag
@@ -222,10 +223,7 @@ def main(argv=None) -> int:
     text = json.dumps(result, indent=2)
     print(text, flush=True)
     if args.out:
-        tmp = args.out + ".part"
-        with open(tmp, "w") as f:
-            f.write(text + "\n")
-        os.replace(tmp, args.out)
+        atomic_write_text(args.out, text + "\n")
     return 0 if result["same_lifted"] else 1
 
 

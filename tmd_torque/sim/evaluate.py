@@ -40,14 +40,13 @@ import collections
 import json
 import logging
 import math
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from tmd_torque.atomic import atomic_write, atomic_write_text
 from tmd_torque.grasps.format import Grasp, load_grasps, save_grasps
 from tmd_torque.sim.settings import SimSettings
 
@@ -154,17 +153,7 @@ def f_prime_top_down(sim, forces_n: list[float]) -> tuple[float | None, int]:
 
 
 def _atomic_json(path: Path, doc: dict) -> None:
-    text = json.dumps(doc, indent=1, allow_nan=False)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False))
 
 
 def load_results(path) -> dict:
@@ -332,17 +321,7 @@ def _density(ax, values, label, lo, hi):
 
 
 def _save_fig(fig, path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120), suffix=".png")
 
 
 def plots(doc: dict, out_dir) -> list[Path]:

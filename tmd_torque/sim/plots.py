@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tmd_torque.atomic import atomic_write
+
 FINGER_COLOURS = {"f1": "tab:red", "f2": "tab:green", "f3": "tab:blue", "f4": "tab:orange",
                   "palm": "tab:purple"}
 
@@ -91,8 +93,8 @@ def save_grasp_figure(path: str | os.PathLike, *, vertices_world_m: np.ndarray,
     if forces:
         ax.legend(loc="upper left", fontsize=8,
                   title=f"finger forces (lines: -F, {m_per_n * 100:.1f} cm/N)")
-    tmp = path.with_name(path.name + ".part.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    try:
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight"),
+                            suffix=".png")
+    finally:
+        plt.close(fig)
