@@ -35,7 +35,7 @@ from std_msgs.msg import Bool, Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from tmd_torque.hand import description as hand
-from tmd_torque.ros.bringup import config_path, executable_path
+from tmd_torque.ros.bringup import config_path, executable_path, stop_processes
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
 from tmd_torque_msgs.msg import GravityRamp, JointTorques
 from tmd_torque_msgs.srv import LoadScenario, PredictTorques
@@ -97,16 +97,7 @@ class SuiteProcesses:
                        for line in lines[-n:])
 
     def stop(self, timeout_s: float = 5.0) -> None:
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + timeout_s
-        for proc in self.procs.values():
-            try:
-                proc.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_processes(self.procs.values(), timeout_s)
 
 
 def T_hand_object(msg: PoseStamped) -> np.ndarray:
