@@ -9,7 +9,7 @@ pytest.importorskip("rclpy")
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
 from tmd_torque_msgs.msg import GraspState, GravityRamp, JointTorques, SdfGrid  # noqa: E402
-from tmd_torque_msgs.srv import PredictTorques  # noqa: E402
+from tmd_torque_msgs.srv import LoadScenario, PredictTorques  # noqa: E402
 
 
 def _grid():
@@ -82,7 +82,17 @@ def _same(a, b) -> bool:
     return a == b
 
 
-@pytest.mark.parametrize("make", [_grid, _torques, _grasp_state, _ramp, _request, _response])
+def _load_request():
+    return LoadScenario.Request(object_spec="ycb:006_mustard_bottle", grasp_file="/tmp/g.json",
+                                grasp_index=3, object_mass_kg=0.6, seed=7)
+
+
+def _load_response():
+    return LoadScenario.Response(success=True, message="loaded", q_closed_rad=[0.1] * 12)
+
+
+@pytest.mark.parametrize("make", [_grid, _torques, _grasp_state, _ramp, _request, _response,
+                                  _load_request, _load_response])
 def test_round_trip(make):
     msg = make()
     data = serialize_message(msg)
