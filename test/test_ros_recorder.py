@@ -35,6 +35,10 @@ def test_recorder_process_writes_the_episode(ros, tmp_path):
                 and time.monotonic() < deadline:
             time.sleep(0.05)
         assert tau_pub.get_subscription_count() > 0, "recorder did not subscribe"
+        # Discovery is asymmetric: the writer sees the reader before the reader knows the writer,
+        # and a best-effort reader drops samples of writers it does not know yet. Give the
+        # recorder's side time to finish discovery (CI machines are busy).
+        time.sleep(1.0)
         for i in range(20):
             msg = JointTorques()
             msg.effort_nm = [float(i)]
@@ -56,7 +60,9 @@ def test_recorder_process_writes_the_episode(ros, tmp_path):
     efforts = [m.msg.effort_nm[0] for m in messages if m.topic == "/torques"]
     assert efforts == [float(i) for i in range(20)]  # reliable: all, in order
     positions = [m.msg.position[0] for m in messages if m.topic == "/joint_states"]
-    assert len(positions) >= 15 and np.all(np.diff(positions) > 0)
+    # best effort: losses are allowed, order and the late samples are not
+    assert len(positions) >= 5 and np.all(np.diff(positions) > 0)
+    assert positions[-1] == pytest.approx(0.19)
     assert bag.read_metadata(out)["scenario"]["object_spec"] == "box:0.05,0.05,0.1"
 
 
