@@ -4,7 +4,8 @@ rosbag2's default storage in Jazzy is MCAP with profile ``ros2``: one schema per
 (encoding ``ros2msg``, name ``pkg/msg/Type``, data = the type's ``.msg`` text followed, for every
 type it depends on, by a line of 80 ``=``, a line ``MSG: pkg/msg/Dep`` and that type's ``.msg``),
 one channel per topic (message encoding ``cdr``), and the messages as rclpy-serialised CDR.
-`ros2 bag info` / `ros2 bag play` read such a file on a ROS install.
+This is the layout `ros2 bag info` / `ros2 bag play` read; rosbag2 is not on PyPI, so the tests
+check the files with mcap's reader and mcap_ros2's independent decoder.
 
 The writer writes to ``<path>.part`` and renames on ``close()``: a crash never leaves a file that
 looks complete. The reader checks that every channel's schema is a type it can import.

@@ -5,9 +5,11 @@
 
 Subscribes raw (serialised CDR, no deserialisation) to every topic in ``topics`` (default: all of
 ``tmd_torque.ros.suite.EPISODE_TOPICS``) with the QoS of its role, and writes each message with its
-receive time. The ``scenario.*`` parameters are stored as the bag's ``scenario`` metadata so that a
-replay can load the same object and grasp. The file appears (atomic rename) when the node stops;
-``ros2 bag info`` reads it on a ROS install.
+receive time. The ``scenario.*`` parameters are stored as the bag's ``scenario`` metadata (notes
+for the reader; ``replay`` takes the scenario from the recorded ``/sim_bridge/scenario`` topic).
+The file appears (atomic rename) when the node stops. It is written in the layout rosbag2 reads
+(``ros2 bag info``); that tool is not on PyPI, so here the files are checked with mcap's reader
+and mcap_ros2's independent decoder instead.
 """
 
 from __future__ import annotations
