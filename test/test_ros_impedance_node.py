@@ -247,14 +247,15 @@ def test_limit_parameters_can_only_tighten(ros):
 
 
 def test_q_m_is_latched_until_relatch(harness):
-    q1, q2 = np.full(12, 0.1), np.full(12, 0.4)
+    q1, q2 = np.full(12, 0.1), np.full(12, 0.15)
     tau = np.full(12, 0.5)
     harness.send_joint_state(q1)
     harness.send_torques(tau)
     np.testing.assert_allclose(harness.expect_command(), tau / np.array(K_P) + q1)
-    harness.send_joint_state(q2)  # the fingers moved: Eq. (8) keeps the latched q_m
+    harness.send_joint_state(q2)  # the fingers moved a little: Eq. (8) keeps the latched q_m
     harness.send_torques(tau)
     np.testing.assert_allclose(harness.expect_command(), tau / np.array(K_P) + q1)
+    q2 = np.full(12, 0.4)
     assert _call(harness, "latch").success
     harness.send_joint_state(q2)
     harness.send_torques(tau)
@@ -276,3 +277,23 @@ def test_latest_mode_follows_every_joint_state(ros):
             np.testing.assert_allclose(h.expect_command(), tau / np.array(K_P) + q)
     finally:
         h.close()
+
+
+def test_setpoint_keeps_the_torque_at_the_measured_q_within_limits(harness):
+    """A finger that moved far from the latched q_m: the set-point is limited so that
+    k_p (q_d - q_measured) stays within the limits (checked joint by joint)."""
+    q1 = np.zeros(12)
+    harness.send_joint_state(q1)
+    harness.send_torques(np.full(12, 0.9))
+    harness.expect_command()
+    q_far = np.full(12, -1.0)  # pushed 1 rad open: k_p * 1 rad is far beyond every limit
+    harness.send_joint_state(q_far)
+    tau = np.full(12, 0.9)
+    harness.send_torques(tau)
+    q_d = harness.expect_command()
+    for i in range(12):
+        applied = K_P[i] * (q_d[i] - q_far[i])
+        assert hand.TAU_MIN_NM[i] - 1e-9 <= applied <= hand.TAU_MAX_NM[i] + 1e-9
+        unclipped = min(tau[i], hand.TAU_MAX_NM[i]) / K_P[i] + q1[i]
+        assert q_d[i] == pytest.approx(min(unclipped, q_far[i] + hand.TAU_MAX_NM[i] / K_P[i]))
+    assert harness.node.safety_clipped_count >= 1

@@ -411,20 +411,39 @@ def test_absurd_torques_are_clamped_to_the_limits(suite):
     t1 = time.monotonic()
     commands = obs.since("commands", t0, t1 + IN_FLIGHT_S)
     assert len(commands) >= n // 2
-    # Eq. 8 with the clamp: K_P (q_d - q_m) = clamp(tau); q_m is latched within 10 ms of q_ref
-    # while the hand holds still (1 mrad -> 5 mN m)
-    implied = np.array([K_P * (q_d - q_ref) for _, q_d in commands])
+    # Eq. 8 with the clamp: K_P (q_d - q_m) = clamp(tau) with q_m latched (within 10 ms of q_ref,
+    # the hand holding still: 1 mrad -> 5 mN m) ... unless the node's safety limit is active:
+    # the rogue torques move the fingers, and the set-point is then limited so that the torque
+    # at the measured q, K_P (q_d - q), sits at a limit. Every joint of every set-point is one
+    # or the other; the first set-point, before any motion, is plain Eq. 8.
     clamped = np.clip(tau_rogue, hand.TAU_MIN_NM, hand.TAU_MAX_NM)
-    np.testing.assert_allclose(implied, np.tile(clamped, (len(commands), 1)), atol=5e-3,
+    js = obs.since("js", t0 - 1.0, t1 + IN_FLIGHT_S)
+    t_js = np.array([t for t, _, _ in js])
+    implied, at_q = [], []
+    for t_c, q_d in commands:
+        _, q_now, _ = js[max(int(np.searchsorted(t_js, t_c, side="right")) - 1, 0)]
+        implied.append(K_P * (q_d - q_ref))
+        at_q.append(K_P * (q_d - q_now))
+    implied, at_q = np.array(implied), np.array(at_q)
+    np.testing.assert_allclose(implied[0], clamped, atol=5e-3,
                                err_msg=f"q_ref {np.round(q_ref, 4).tolist()}, latched: "
                                f"{obs.logs('impedance_setpoint', 'latched', t0 - 1.0)}")
-    assert np.all(implied <= hand.TAU_MAX_NM + 5e-3) and np.all(implied >= hand.TAU_MIN_NM - 5e-3)
+    # This observer sees the joint states up to one 10 ms sample apart from the node, and the
+    # fingers pushed by the rogue move up to ~3 rad/s: 0.25 N m of slack on K_P (q_d - q). The
+    # exact property is tested on the node itself (test_ros_impedance_node.py) and on the sim's
+    # measured actuator torques below.
+    slack = 0.25
+    eq8 = np.isclose(implied, clamped, atol=5e-3)
+    at_limit = np.isclose(at_q, hand.TAU_MAX_NM, atol=slack) | \
+        np.isclose(at_q, hand.TAU_MIN_NM, atol=slack)
+    assert np.all(eq8 | at_limit), (implied[~(eq8 | at_limit)], at_q[~(eq8 | at_limit)])
+    assert np.all(at_q <= hand.TAU_MAX_NM + slack) and np.all(at_q >= hand.TAU_MIN_NM - slack)
     assert obs.wait_log("impedance_setpoint", "clamped", t0)
     tau_meas = np.array([tau for _, _, tau in obs.since("js", t0, t1)])
     obs.assert_within_limits(t_test)
     assert obs.call("reset_ramp").success
     print(f"\n[absurd torques] {n} rogue messages of |tau| = 50 N m -> {len(commands)} "
-          f"set-points at the limits (max |k_p (q_d - q_m)| {np.abs(implied).max():.3f} N m); "
+          f"set-points (max |k_p (q_d - q)| at the measured q {np.abs(at_q).max():.3f} N m); "
           f"measured actuator torque max |tau| {np.abs(tau_meas).max():.3f} N m, per joint max "
           f"{np.round(np.abs(tau_meas).max(axis=0), 2).tolist()}")
 

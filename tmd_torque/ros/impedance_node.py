@@ -27,7 +27,9 @@ pure torque source (no impedance correction; offered for comparison).
 
 Torques outside [tau_min, tau_max] are clamped (Eq. 8 takes clamp(tau)); as a sound predictor
 sends them already clamped, each such message is counted (``clamped_count``) and warned about
-(throttled).
+(throttled). With a latched q_m, a joint that has moved far from it would see an impedance torque
+k_p (q_d - q) beyond the limits; the set-point is therefore also limited to
+q + [tau_min, tau_max] / k_p at the latest measured q (counted in ``safety_clipped_count``, warned).
 
 Nothing is published from a torque message that is stale, unstamped, non-finite, of the wrong
 length, or names unknown/missing joints, nor when the latest joint state is older than
@@ -150,6 +152,8 @@ class ImpedanceSetpointNode(Node):
         self.rejections: collections.Counter[str] = collections.Counter()
         #: accepted torque messages with a torque outside [tau_min, tau_max] (clamped, warned)
         self.clamped_count = 0
+        #: set-points limited so that the torque at the latest measured q is within the limits
+        self.safety_clipped_count = 0
 
         self.cmd_pub = self.create_publisher(
             Float64MultiArray, "hand_position_controller/commands", COMMANDS_QOS)
@@ -224,6 +228,17 @@ class ImpedanceSetpointNode(Node):
                 f"{self.joint_names[j]} {tau[j]:.3f} N m not in [{self.tau_min[j]:.2f}, "
                 f"{self.tau_max[j]:.2f}] N m", throttle_duration_sec=1.0)
         q_d = setpoint_q_d(tau, q_ref, self.k_p, self.tau_min, self.tau_max)
+        # Safety: the impedance torque k_p (q_d - q) at the latest measured q stays within the
+        # limits too (with a latched q_m a finger that moved far would otherwise see more).
+        q_d_safe = np.clip(q_d, self.q_m + self.tau_min / self.k_p,
+                           self.q_m + self.tau_max / self.k_p)
+        if np.any(q_d_safe != q_d):
+            self.safety_clipped_count += 1
+            self.get_logger().warning(
+                "set-point limited so that k_p (q_d - q_m) stays within the torque limits at the "
+                f"measured joint angles ({self.safety_clipped_count} messages so far)",
+                throttle_duration_sec=1.0)
+            q_d = q_d_safe
         self.last_q_d = q_d
         self.cmd_pub.publish(conv.position_commands(q_d, self.joint_names))
 
