@@ -86,7 +86,7 @@ from tmd_torque.hand.description import (
     N_ACTUATED,
 )
 from tmd_torque.objects.model import ObjectModel
-from tmd_torque.sim.protocol import ClosedGrasp, GraspSimulation
+from tmd_torque.sim.protocol import ClosedGrasp, GraspSimulation, finite_vector
 from tmd_torque.sim.settings import SimSettings
 
 #: rows of ``contact_forces_hand``: the four fingers, then the palm
@@ -127,18 +127,6 @@ class FingerContactForces:
     n_contacts: np.ndarray
 
 
-def _finite_vector(value, n: int, what: str) -> np.ndarray:
-    try:
-        v = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{what} must be {n} numbers: {exc}") from exc
-    if v.shape != (n,):
-        raise ValueError(f"{what} must have shape ({n},), got {v.shape}")
-    if not np.all(np.isfinite(v)):
-        raise ValueError(f"{what} contains NaN or inf: {v.tolist()}")
-    return v
-
-
 def _finite_number(value, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{what} must be a number, got {value!r}")
@@ -162,8 +150,8 @@ def with_mass(obj: ObjectModel, mass_kg: float) -> ObjectModel:
 def camera_rays(camera_pos_m, look_at_m, width: int, height: int, fov_deg: float) -> np.ndarray:
     """(H * W, 3) unit ray directions (world) of the pinhole camera of the module docstring,
     row-major from the top-left pixel."""
-    c = _finite_vector(camera_pos_m, 3, "camera_pos")
-    t = _finite_vector(look_at_m, 3, "look_at")
+    c = finite_vector(camera_pos_m, 3, "camera_pos")
+    t = finite_vector(look_at_m, 3, "look_at")
     for name, v in (("width", width), ("height", height)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= 4096:
             raise ValueError(f"{name} must be an integer in 1..4096, got {v!r}")
@@ -256,7 +244,7 @@ class BridgeSim:
         """Set the 12 impedance set-points q_d (rad, ACTUATED_JOINT_NAMES order); they act from
         the next control period on. NaN/inf, wrong length -> ValueError, nothing changes."""
         self._need()
-        q = _finite_vector(q_d_rad, N_ACTUATED, "q_d_rad")
+        q = finite_vector(q_d_rad, N_ACTUATED, "q_d_rad")
         self._q_sp = q
         self._n_setpoints += 1
 

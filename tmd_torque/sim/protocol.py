@@ -286,17 +286,22 @@ def _check_force(name: str, f) -> float:
     return f
 
 
+def finite_vector(value, n: int, what: str, unit: str = "") -> np.ndarray:
+    """``value`` as an (n,) array of finite floats, else ValueError naming ``what``."""
+    try:
+        v = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} must be {n} numbers{unit}: {exc}") from exc
+    if v.shape != (n,):
+        raise ValueError(f"{what} must have shape ({n},), got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{what} contains NaN or inf: {v.tolist()}")
+    return v
+
+
 def check_torques(tau_nm, what: str = "tau_nm") -> np.ndarray:
     """Validate a torque vector: (12,) finite numbers (N m), ACTUATED_JOINT_NAMES order."""
-    try:
-        tau = np.array(tau_nm, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{what} must be 12 numbers (N m): {exc}") from exc
-    if tau.shape != (N_ACTUATED,):
-        raise ValueError(f"{what} must have shape (12,), got {tau.shape}")
-    if not np.all(np.isfinite(tau)):
-        raise ValueError(f"{what} contains NaN or inf: {tau.tolist()}")
-    return tau
+    return finite_vector(tau_nm, N_ACTUATED, what, " (N m)")
 
 
 def _check_grasp(grasp: Grasp) -> None:
