@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from optimizer_reference import reference_forces
 
 from tmd_torque.optimizer import model as M
 from tmd_torque.optimizer.synthetic import object_set, synthetic_grasp
@@ -43,26 +44,6 @@ def rand_problem(seed, n_c=7, mu=0.6):
     return M.GraspProblem(rng.normal(scale=0.05, size=(n_c, 3)), n,
                           rng.normal(scale=0.05, size=(3 * n_c, 5)), rng.normal(scale=0.01, size=3),
                           -np.ones(5), np.ones(5), 800.0, mu), rng
-
-
-def reference_forces(pb, dq, dx):
-    """Eqs. (3)-(5) written per contact with explicit cross products."""
-    out = np.zeros((pb.n_contacts, 3))
-    mu = np.broadcast_to(np.asarray(pb.mu, dtype=float), (pb.n_contacts,))
-    for i in range(pb.n_contacts):
-        r = pb.p_contact_hand_m[i] - pb.com_hand_m
-        d = dx[:3] + np.cross(dx[3:], r) - pb.J_hand[3 * i:3 * i + 3] @ dq
-        n = pb.n_contact_hand[i]
-        delta = n @ d
-        if delta <= 0:
-            continue
-        dt = d - delta * n
-        if np.linalg.norm(dt) <= mu[i] * delta:
-            out[i] = -pb.k_n_per_m * d
-        else:
-            out[i] = -pb.k_n_per_m * (delta * n + mu[i] * delta * dt
-                                      / np.linalg.norm(dt))
-    return out
 
 
 def test_forces_wrench_torques_match_reference():
