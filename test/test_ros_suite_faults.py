@@ -40,6 +40,7 @@ the state it needs. Bounded: about 25 s on a 2-core machine.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import time
@@ -417,6 +418,12 @@ def test_absurd_torques_are_clamped_to_the_limits(suite):
     # at the measured q, K_P (q_d - q), sits at a limit. Every joint of every set-point is one
     # or the other; the first set-point, before any motion, is plain Eq. 8.
     clamped = np.clip(tau_rogue, hand.TAU_MIN_NM, hand.TAU_MAX_NM)
+    # the q_m the node latched at the first rogue message, from its own log line (4 decimals:
+    # 0.25 mN m at k_p 5); q_ref, this observer's last joint state before, can differ by a few
+    # mrad while the fingers still settle
+    assert obs.wait_log("impedance_setpoint", "latched q_m", t0)
+    line = obs.logs("impedance_setpoint", "latched q_m", t0)[-1]
+    q_ref = np.array(json.loads(line.split("latched q_m = ", 1)[1]))
     js = obs.since("js", t0 - 1.0, t1 + IN_FLIGHT_S)
     t_js = np.array([t for t, _, _ in js])
     implied, at_q = [], []
@@ -425,9 +432,8 @@ def test_absurd_torques_are_clamped_to_the_limits(suite):
         implied.append(K_P * (q_d - q_ref))
         at_q.append(K_P * (q_d - q_now))
     implied, at_q = np.array(implied), np.array(at_q)
-    np.testing.assert_allclose(implied[0], clamped, atol=5e-3,
-                               err_msg=f"q_ref {np.round(q_ref, 4).tolist()}, latched: "
-                               f"{obs.logs('impedance_setpoint', 'latched', t0 - 1.0)}")
+    np.testing.assert_allclose(implied[0], clamped, atol=2e-3,
+                               err_msg=f"latched q_m {np.round(q_ref, 4).tolist()}")
     # This observer sees the joint states up to one 10 ms sample apart from the node, and the
     # fingers pushed by the rogue move up to ~3 rad/s: 0.25 N m of slack on K_P (q_d - q). The
     # exact property is tested on the node itself (test_ros_impedance_node.py) and on the sim's
