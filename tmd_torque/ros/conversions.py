@@ -6,15 +6,19 @@ message; a caller that catches it has changed nothing.
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
-from sensor_msgs.msg import JointState
+from geometry_msgs.msg import Point, Pose, PoseStamped
+from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from visualization_msgs.msg import Marker, MarkerArray
 
-from tmd_torque_msgs.msg import GraspState, GravityRamp, JointTorques
+from tmd_torque.perception.sdf_grid import GridSpec, pose_matrix
+from tmd_torque_msgs.msg import GraspState, GravityRamp, JointTorques, SdfGrid
 
 
 class ConversionError(ValueError):
@@ -136,6 +140,14 @@ def commands_array(msg: Float64MultiArray, n: int) -> np.ndarray:
     return _finite_array(msg.data, n, "commands.data")
 
 
+def _unit_quaternion(quat: np.ndarray, what: str) -> np.ndarray:
+    """A finite quaternion within 1e-3 of unit length, normalised; else ConversionError."""
+    norm = float(np.linalg.norm(quat))
+    if abs(norm - 1.0) > 1e-3:
+        raise ConversionError(f"{what} is not a unit quaternion (|q| = {norm:.4f})")
+    return quat / norm
+
+
 def pose_to_arrays(pose) -> tuple[np.ndarray, np.ndarray]:
     """geometry_msgs/Pose -> (position (3,) m, quaternion (4,) x y z w), validated: finite values
     and a unit quaternion (|q| within 1e-3 of 1; normalised on return)."""
@@ -144,10 +156,7 @@ def pose_to_arrays(pose) -> tuple[np.ndarray, np.ndarray]:
                      pose.orientation.w], dtype=float)
     if not (np.all(np.isfinite(p)) and np.all(np.isfinite(quat))):
         raise ConversionError("pose contains NaN or inf")
-    norm = float(np.linalg.norm(quat))
-    if abs(norm - 1.0) > 1e-3:
-        raise ConversionError(f"pose orientation is not a unit quaternion (|q| = {norm:.4f})")
-    return p, quat / norm
+    return p, _unit_quaternion(quat, "pose orientation")
 
 
 def grasp_state_arrays(msg: GraspState, joint_names: Sequence[str]):
@@ -166,8 +175,7 @@ def grasp_state_arrays(msg: GraspState, joint_names: Sequence[str]):
 
 # -- sim bridge --
 # Messages of the sim_bridge node (tmd_torque.ros.sim_bridge_node); its point cloud uses
-# ``make_point_cloud2`` below. Message modules are imported inside the functions so that this
-# section needs no change to the imports above.
+# ``make_point_cloud2`` below.
 
 def make_joint_state(joint_names: Sequence[str], q_rad, qdot_rad_s, effort_nm, *,
                      stamp: TimeMsg) -> JointState:
@@ -184,14 +192,8 @@ def make_joint_state(joint_names: Sequence[str], q_rad, qdot_rad_s, effort_nm, *
 
 def make_pose_stamped(p_m, quat_xyzw, *, frame_id: str, stamp: TimeMsg):
     """Position (3,) m and unit quaternion (4,) x y z w -> geometry_msgs/PoseStamped."""
-    from geometry_msgs.msg import PoseStamped
-
     p = _finite_array(p_m, 3, "p_m")
-    q = _finite_array(quat_xyzw, 4, "quat_xyzw")
-    norm = float(np.linalg.norm(q))
-    if abs(norm - 1.0) > 1e-3:
-        raise ConversionError(f"quat_xyzw is not a unit quaternion (|q| = {norm:.4f})")
-    q = q / norm
+    q = _unit_quaternion(_finite_array(quat_xyzw, 4, "quat_xyzw"), "quat_xyzw")
     msg = PoseStamped()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
@@ -206,9 +208,6 @@ def make_contact_markers(names: Sequence[str], f_world_n, p_world_m, *, frame_id
     """Per body (finger or palm) an ARROW from its mean contact point p to p + s F (F the summed
     contact force on the object, N; s = ``scale_m_per_n``), marker id = row index; rows without
     contact (NaN point) get a DELETE marker of the same id -> visualization_msgs/MarkerArray."""
-    from geometry_msgs.msg import Point
-    from visualization_msgs.msg import Marker, MarkerArray
-
     f = np.asarray(f_world_n, dtype=float)
     p = np.asarray(p_world_m, dtype=float)
     n = len(names)
@@ -256,12 +255,6 @@ def make_gravity_ramp(ramp, stamp: TimeMsg) -> GravityRamp:
 
 # -- SDF grids and point clouds --
 # (numpy buffers, never Python lists: a 48^3 grid is 110 592 floats)
-import array  # noqa: E402
-
-from geometry_msgs.msg import Pose  # noqa: E402
-from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
-
-from tmd_torque_msgs.msg import SdfGrid  # noqa: E402
 
 _XYZ = ("x", "y", "z")
 
@@ -335,8 +328,6 @@ def make_point_cloud2(points_m, *, frame_id: str, stamp: TimeMsg) -> PointCloud2
 def pose_to_matrix(pose: Pose) -> np.ndarray:
     """geometry_msgs/Pose -> 4x4 transform, validated by ``pose_to_arrays`` (finite values, a
     unit quaternion within 1e-3)."""
-    from tmd_torque.perception.sdf_grid import pose_matrix
-
     p, quat = pose_to_arrays(pose)
     return pose_matrix(p, quat)
 
@@ -370,8 +361,6 @@ def sdf_grid_array(msg: SdfGrid):
     Raises for zero sizes, a data length other than size_x * size_y * size_z, a non-positive or
     non-finite resolution or truncation, a non-finite origin, or non-finite values.
     """
-    from tmd_torque.perception.sdf_grid import GridSpec
-
     shape = (int(msg.size_x), int(msg.size_y), int(msg.size_z))
     if min(shape) == 0:
         raise ConversionError(f"sdf_grid: zero size {shape}")
