@@ -4,7 +4,6 @@ The node under test and a tester node run in one executor; messages travel throu
 (Fast DDS), not through Python calls.
 """
 
-import time
 
 import numpy as np
 import pytest
@@ -12,9 +11,9 @@ import pytest
 pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from ros_harness import NodeHarness  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -27,7 +26,7 @@ NAMES = list(hand.ACTUATED_JOINT_NAMES)
 K_P = [2.0 + 0.5 * i for i in range(12)]  # distinct per joint: catches ordering mistakes
 
 
-class Harness:
+class Harness(NodeHarness):
     def __init__(self, ros, **overrides):
         params = [Parameter("k_p_nm_per_rad", value=K_P),
                   Parameter("ramp.rate_n_per_s", value=4.0),
@@ -35,10 +34,7 @@ class Harness:
                   Parameter("max_joint_state_age_s", value=0.5)]
         params += [Parameter(k, value=v) for k, v in overrides.items()]
         self.node = ImpedanceSetpointNode(parameter_overrides=params)
-        self.tester = ros.create_node("impedance_tester")
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.tester)
+        self._start(self.node, ros.create_node("impedance_tester"))
         self.commands, self.ramps = [], []
         self.tester.create_subscription(Float64MultiArray, "hand_position_controller/commands",
                                         lambda m: self.commands.append(np.array(m.data)),
@@ -58,17 +54,6 @@ class Harness:
         return (self.tester.get_clock().now() + Duration(seconds=offset_s)).to_msg() \
             if offset_s >= 0 else (self.tester.get_clock().now()
                                    - Duration(seconds=-offset_s)).to_msg()
-
-    def spin_until(self, cond, timeout_s=5.0):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-            if cond():
-                return True
-        return False
-
-    def spin_for(self, duration_s):
-        self.spin_until(lambda: False, duration_s)
 
     def send_joint_state(self, q, names=NAMES, stamp=None):
         msg = JointState()
@@ -101,10 +86,6 @@ class Harness:
         self.spin_for(wait_s)
         assert len(self.commands) == n, "a set-point was published from bad input"
 
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.tester.destroy_node()
 
 
 @pytest.fixture

@@ -15,9 +15,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseStamped  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
+from ros_harness import NodeHarness  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 from sensor_msgs.msg import JointState, PointCloud2, PointField  # noqa: E402
@@ -36,16 +36,15 @@ GRASPS_BOX = Path(__file__).parent / "data" / "grasps_box.json"
 ACT = [hand.JOINT_NAMES.index(n) for n in hand.ACTUATED_JOINT_NAMES]
 
 
-class Harness:
+class Harness(NodeHarness):
+    SPIN_STEP_S = 0.005
+
     def __init__(self, ros, **overrides):
         params = {"point_cloud_rate_hz": 5.0, "markers_rate_hz": 20.0, "status_rate_hz": 10.0,
                   **overrides}
         self.node = SimBridgeNode(parameter_overrides=[Parameter(k, value=v)
                                                        for k, v in params.items()])
-        self.tester = ros.create_node("sim_bridge_tester")
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.tester)
+        self._start(self.node, ros.create_node("sim_bridge_tester"))
         self.js, self.points, self.status, self.markers, self.clock = [], [], [], [], []
         self.poses = {"object_pose": [], "lift_pose": [], "hand_pose": [], "hand_pose_world": []}
         sub = self.tester.create_subscription
@@ -65,17 +64,6 @@ class Harness:
                                and self.ramp_pub.get_subscription_count() > 0
                                and self.node.js_pub.get_subscription_count() > 0
                                and len(self.js) > 0)
-
-    def spin_until(self, cond, timeout_s=5.0):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.005)
-            if cond():
-                return True
-        return False
-
-    def spin_for(self, duration_s):
-        self.spin_until(lambda: False, duration_s)
 
     def command(self, q_d):
         """Publish a set-point and wait until the node took it (or rejected it)."""
@@ -97,10 +85,6 @@ class Harness:
         assert self.spin_until(future.done, 10.0)
         return future.result()
 
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.tester.destroy_node()
 
 
 @pytest.fixture

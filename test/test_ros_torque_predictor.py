@@ -7,9 +7,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 from rclpy.duration import Duration  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from ros_harness import NodeHarness  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from tmd_torque.control.baselines import baseline_constant_nm  # noqa: E402
@@ -22,14 +22,13 @@ NAMES = list(hand.ACTUATED_JOINT_NAMES)
 TAU_BC = baseline_constant_nm()
 
 
-class Harness:
+class Harness(NodeHarness):
+    SPIN_TIMEOUT_S = 3.0
+
     def __init__(self, ros, **params):
         self.node = TorquePredictorNode(
             parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-        self.tester = ros.create_node("predictor_tester")
-        self.executor = SingleThreadedExecutor()
-        for n in (self.node, self.tester):
-            self.executor.add_node(n)
+        self._start(self.node, ros.create_node("predictor_tester"))
         self.torques = []
         self.tester.create_subscription(JointTorques, "torques", self.torques.append, RELIABLE_1)
         self.js_pub = self.tester.create_publisher(JointState, "joint_states",
@@ -39,14 +38,6 @@ class Harness:
         assert self.client.wait_for_service(timeout_sec=5.0)
         self.spin_until(lambda: self.js_pub.get_subscription_count() > 0
                         and self.node.torque_pub.get_subscription_count() > 0)
-
-    def spin_until(self, cond, timeout_s=3.0):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-            if cond():
-                return True
-        return False
 
     def stamp(self, age_s=0.0):
         return (self.tester.get_clock().now() - Duration(seconds=age_s)).to_msg()
@@ -77,10 +68,6 @@ class Harness:
         assert self.spin_until(future.done)
         return future.result()
 
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.tester.destroy_node()
 
 
 @pytest.fixture

@@ -1,7 +1,6 @@
 """voxelizer over real DDS, and the SdfGrid / PointCloud2 conversions with hand-built messages."""
 
 import array
-import time
 
 import numpy as np
 import pytest
@@ -10,9 +9,9 @@ pytest.importorskip("rclpy")
 from builtin_interfaces.msg import Time  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from ros_harness import NodeHarness  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 
 from tmd_torque.hand import description as hand  # noqa: E402
@@ -112,14 +111,13 @@ def test_sdf_grid_message_order_and_round_trip():
 
 
 # -- the node over DDS ---------------------------------------------------------------------------
-class Harness:
+class Harness(NodeHarness):
+    SPIN_TIMEOUT_S = 10.0
+
     def __init__(self, ros, **params):
         self.node = VoxelizerNode(parameter_overrides=[Parameter(k, value=v)
                                                        for k, v in params.items()])
-        self.tester = ros.create_node("voxelizer_tester")
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.tester)
+        self._start(self.node, ros.create_node("voxelizer_tester"))
         self.grids = []
         self.gs_pub = self.tester.create_publisher(GraspState, "grasp_state", STATE_QOS)
         self.pose_pub = self.tester.create_publisher(PoseStamped, "object_pose",
@@ -134,14 +132,6 @@ class Harness:
         t = self.tester.get_clock().now()
         return (t + Duration(seconds=offset_s) if offset_s >= 0
                 else t - Duration(seconds=-offset_s)).to_msg()
-
-    def spin_until(self, cond, timeout_s=10.0):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-            if cond():
-                return True
-        return False
 
     def grasp_state(self, p=(0.0, 0.0, -0.1), quat=(0.0, 0.0, 0.0, 1.0), stamp=None,
                     frame="world"):
@@ -164,10 +154,6 @@ class Harness:
         assert self.spin_until(lambda: getattr(self.node, stamp_attr) == msg.header.stamp
                                or sum(self.node.rejections.values()) > rejected, 3.0)
 
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.tester.destroy_node()
 
 
 def _object_pose(h, p=(0.0, 0.0, 0.0), stamp=None):
