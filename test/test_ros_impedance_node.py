@@ -97,7 +97,7 @@ def harness(ros):
 
 def test_setpoint_is_eq8_per_joint(harness):
     rng = np.random.default_rng(3)
-    q_m = rng.uniform(-0.2, 1.0, 12)
+    q_m = rng.uniform(hand.Q_MIN_RAD, hand.Q_MAX_RAD)  # anywhere in the joint range
     tau = rng.uniform(-3.0, 3.0, 12)  # some beyond the limits
     harness.send_joint_state(q_m)
     perm = rng.permutation(12)  # the message may list joints in any order
@@ -109,7 +109,8 @@ def test_setpoint_is_eq8_per_joint(harness):
 
 
 def test_joint_states_with_extra_joints_are_accepted(harness):
-    q16 = np.linspace(0.0, 1.5, 16)
+    q16 = hand.Q_MIN_FULL_RAD + np.linspace(0.05, 0.95, 16) * (hand.Q_MAX_FULL_RAD
+                                                                - hand.Q_MIN_FULL_RAD)
     harness.send_joint_state(q16, names=hand.JOINT_NAMES)
     harness.send_torques(np.zeros(12))
     q_d = harness.expect_command()
@@ -267,7 +268,7 @@ def test_setpoint_keeps_the_torque_at_the_measured_q_within_limits(harness):
     harness.send_joint_state(q1)
     harness.send_torques(np.full(12, 0.9))
     harness.expect_command()
-    q_far = np.full(12, -1.0)  # pushed 1 rad open: k_p * 1 rad is far beyond every limit
+    q_far = np.full(12, -0.5)  # pushed 0.5 rad open: k_p * 0.5 rad is beyond every limit
     harness.send_joint_state(q_far)
     tau = np.full(12, 0.9)
     harness.send_torques(tau)

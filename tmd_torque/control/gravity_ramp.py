@@ -63,13 +63,14 @@ class GravityRamp:
         self.config = config or RampConfig()
         self.reset()
 
-    def reset(self) -> None:
+    def reset(self, reason: str = "reset") -> None:
+        """Back to IDLE at F_start; ``reason`` says why (in the ramp message)."""
         self.state = RampState.IDLE
         self.f_g_estimate_n = self.config.f_g_start_n
         self.t_start_s: float | None = None
         self.t_last_s: float | None = None
         self.lift_height_m = math.nan
-        self.reason = "reset"
+        self.reason = str(reason)
 
     def start(self, t_s: float) -> None:
         """Start ramping from F_start at time t_s (s). Only from IDLE."""

@@ -1,7 +1,9 @@
 """All message <-> numpy conversion of tmd_torque, in one place (the nav2 PyCostmap2D pattern).
 
 Every function validates its input and raises ``ConversionError`` (a ``ValueError``) with a clear
-message; a caller that catches it has changed nothing.
+message; a caller that catches it has changed nothing. Physical quantities are also checked
+against the declared bounds of ``tmd_torque.bounds`` (joint angles within the joint range plus a
+margin, forces, grid sizes and resolutions): a finite but absurd value is rejected the same way.
 """
 
 from __future__ import annotations
@@ -17,12 +19,21 @@ from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
+from tmd_torque import bounds
 from tmd_torque.perception.sdf_grid import GridSpec, pose_matrix
 from tmd_torque_msgs.msg import GraspState, GravityRamp, JointTorques, SdfGrid
 
 
 class ConversionError(ValueError):
     """A message that cannot be turned into valid arrays."""
+
+
+def _bounded(fn, *args, **kwargs):
+    """Call a ``tmd_torque.bounds`` check; its BoundsError becomes a ConversionError."""
+    try:
+        return fn(*args, **kwargs)
+    except bounds.BoundsError as err:
+        raise ConversionError(str(err)) from err
 
 
 def stamp_to_s(stamp: TimeMsg) -> float:
@@ -84,7 +95,8 @@ def joint_state_positions(msg: JointState, joint_names: Sequence[str]) -> np.nda
     """sensor_msgs/JointState -> positions (rad) of ``joint_names``, in that order.
 
     Extra joints in the message (e.g. the coupled distal joints) are ignored; missing joints,
-    duplicates, a position array whose length differs from ``name`` or non-finite values raise.
+    duplicates, a position array whose length differs from ``name``, non-finite values or a
+    position outside the joint range + margin (``tmd_torque.bounds``) raise.
     """
     if len(msg.position) != len(msg.name):
         raise ConversionError(
@@ -93,7 +105,7 @@ def joint_state_positions(msg: JointState, joint_names: Sequence[str]) -> np.nda
     q = np.asarray(msg.position, dtype=float)[idx]
     if not np.all(np.isfinite(q)):
         raise ConversionError("joint_states: position contains NaN or inf")
-    return q
+    return _bounded(bounds.check_joint_positions, q, list(joint_names), "joint_states")
 
 
 def joint_torques_array(msg: JointTorques, joint_names: Sequence[str]) -> np.ndarray:
@@ -105,6 +117,7 @@ def joint_torques_array(msg: JointTorques, joint_names: Sequence[str]) -> np.nda
     idx = _index_by_name(msg.joint_names, joint_names, "torques", allow_extra=False)
     if not math.isfinite(msg.f_g_n) or msg.f_g_n < 0.0:
         raise ConversionError(f"torques.f_g_n must be finite and >= 0, got {msg.f_g_n}")
+    _bounded(bounds.check_force, msg.f_g_n, "torques.f_g_n")
     return tau[idx]
 
 
@@ -163,12 +176,15 @@ def grasp_state_arrays(msg: GraspState, joint_names: Sequence[str]):
     """tmd_torque_msgs/GraspState -> (q (n,) rad, f_g (N), p_hand (3,) m, quat_xyzw (4,)).
 
     Joint names must match ``joint_names`` as a set (any order; no unknown, missing or duplicate
-    names); all values finite; F_g >= 0; the orientation a unit quaternion.
+    names); all values finite; q within the joint range + margin and F_g within the force bound
+    (``tmd_torque.bounds``); the orientation a unit quaternion.
     """
     q = _finite_array(msg.position_rad, len(msg.joint_names), "grasp_state.position_rad")
     idx = _index_by_name(msg.joint_names, joint_names, "grasp_state", allow_extra=False)
     if not math.isfinite(msg.f_g_n) or msg.f_g_n < 0.0:
         raise ConversionError(f"grasp_state.f_g_n must be finite and >= 0, got {msg.f_g_n}")
+    _bounded(bounds.check_force, msg.f_g_n, "grasp_state.f_g_n")
+    _bounded(bounds.check_joint_positions, q[idx], list(joint_names), "grasp_state")
     p, quat = pose_to_arrays(msg.hand_pose)
     return q[idx], float(msg.f_g_n), p, quat
 
@@ -177,17 +193,31 @@ def grasp_state_arrays(msg: GraspState, joint_names: Sequence[str]):
 # Messages of the sim_bridge node (tmd_torque.ros.sim_bridge_node); its point cloud uses
 # ``make_point_cloud2`` below.
 
+EPOCH_PREFIX = "epoch:"
+
+
 def make_joint_state(joint_names: Sequence[str], q_rad, qdot_rad_s, effort_nm, *,
-                     stamp: TimeMsg) -> JointState:
-    """Positions (rad), velocities (rad/s), efforts (N m) -> sensor_msgs/JointState."""
+                     stamp: TimeMsg, epoch: str = "") -> JointState:
+    """Positions (rad), velocities (rad/s), efforts (N m) -> sensor_msgs/JointState; a non-empty
+    ``epoch`` (the sim bridge's scenario epoch) goes into ``header.frame_id`` as
+    ``epoch:<epoch>`` (read back by ``joint_state_epoch``)."""
     n = len(joint_names)
     msg = JointState()
     msg.header.stamp = stamp
+    if epoch:
+        msg.header.frame_id = EPOCH_PREFIX + epoch
     msg.name = list(joint_names)
     msg.position = _finite_array(q_rad, n, "q_rad").tolist()
     msg.velocity = _finite_array(qdot_rad_s, n, "qdot_rad_s").tolist()
     msg.effort = _finite_array(effort_nm, n, "effort_nm").tolist()
     return msg
+
+
+def joint_state_epoch(msg: JointState) -> str:
+    """The hand's epoch from a joint state's ``header.frame_id`` (``make_joint_state``); "" if
+    the publisher gives none (a hand driver that does not number its epochs)."""
+    frame = msg.header.frame_id
+    return frame[len(EPOCH_PREFIX):] if frame.startswith(EPOCH_PREFIX) else ""
 
 
 def make_pose_stamped(p_m, quat_xyzw, *, frame_id: str, stamp: TimeMsg):
@@ -358,12 +388,13 @@ def make_sdf_grid(sdf_m, spec, *, stamp: TimeMsg, frame_id: str, object_id: str 
 def sdf_grid_array(msg: SdfGrid):
     """tmd_torque_msgs/SdfGrid -> ((nx, ny, nz) float32 array, GridSpec).
 
-    Raises for zero sizes, a data length other than size_x * size_y * size_z, a non-positive or
-    non-finite resolution or truncation, a non-finite origin, or non-finite values.
+    Raises for sizes, resolution, truncation or origin outside the bounds of
+    ``tmd_torque.bounds`` (checked first, before the data is touched), a data length other than
+    size_x * size_y * size_z, or non-finite values.
     """
     shape = (int(msg.size_x), int(msg.size_y), int(msg.size_z))
-    if min(shape) == 0:
-        raise ConversionError(f"sdf_grid: zero size {shape}")
+    _bounded(bounds.check_grid_header, shape, msg.resolution_m, msg.truncation_m,
+             (msg.origin_m.x, msg.origin_m.y, msg.origin_m.z), len(msg.data), "sdf_grid")
     data = np.frombuffer(msg.data, dtype=np.float32) if isinstance(msg.data, array.array) \
         else np.asarray(msg.data, dtype=np.float32)
     if data.size != shape[0] * shape[1] * shape[2]:
@@ -383,3 +414,10 @@ def sdf_grid_array(msg: SdfGrid):
     except ValueError as err:
         raise ConversionError(f"sdf_grid: {err}") from err
     return data.reshape(shape).copy(), spec
+
+
+def validate_sdf_grid(msg: SdfGrid) -> None:
+    """Raise ConversionError unless ``msg`` is a grid ``sdf_grid_array`` accepts: what a node
+    checks of every grid it receives, whether or not it uses it (a grid of the wrong size, NaN
+    values, zero size or a negative resolution is an error of the sender either way)."""
+    sdf_grid_array(msg)

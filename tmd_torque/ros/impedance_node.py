@@ -27,7 +27,20 @@ pure torque source (no impedance correction; offered for comparison).
 
 Torques outside [tau_min, tau_max] are clamped (Eq. 8 takes clamp(tau)); as a sound predictor
 sends them already clamped, each such message is counted (``clamped_count``) and warned about
-(throttled). With a latched q_m, a joint that has moved far from it would see an impedance torque
+(throttled). A torque above ``torque_reject_factor`` (default 10, ``tmd_torque.bounds``) times
+its limit is not clamped but rejected: only a bug upstream produces 1e30 N m, and its sender's
+other values are not to be trusted either (counted in ``rejections['absurd_torques']``).
+Joint states with a position outside the joint range + margin are rejected
+(``tmd_torque.bounds``).
+
+Hand restarts. The sim bridge numbers its epochs (a new one at every start and scenario load)
+in each joint state's ``header.frame_id`` (``conversions.joint_state_epoch``). When the epoch
+changes, the latched q_m belongs to a hand state that no longer exists: the node drops the latch
+and resets the ramp to IDLE (reason ``hand restarted ...``, logged as a warning, counted in
+``hand_restarts``); the suite then waits for ``~/start_ramp`` like after a fresh start.
+
+Every callback catches everything (``node_main.guarded``): a service answers success=false with
+the reason. With a latched q_m, a joint that has moved far from it would see an impedance torque
 k_p (q_d - q) beyond the limits; the set-point is therefore also limited to
 q + [tau_min, tau_max] / k_p at the latest measured q (counted in ``safety_clipped_count``, warned).
 
@@ -49,11 +62,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
+from tmd_torque import bounds
 from tmd_torque.control.gravity_ramp import GravityRamp, RampConfig, RampState
 from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD, setpoint_q_d
 from tmd_torque.hand import description as hand
 from tmd_torque.ros import conversions as conv
-from tmd_torque.ros.node_main import run_node
+from tmd_torque.ros.node_main import guarded, guarded_service, run_node
 from tmd_torque_msgs.msg import GravityRamp as GravityRampMsg
 from tmd_torque_msgs.msg import JointTorques
 
@@ -107,6 +121,11 @@ class ImpedanceSetpointNode(Node):
         self.declare_parameter("max_joint_state_age_s", 0.1, ParameterDescriptor(
             description="no set-point while the latest joint state is older than this (s)",
             floating_point_range=[positive], read_only=True))
+        self.declare_parameter("torque_reject_factor", bounds.TORQUE_REJECT_FACTOR,
+                               ParameterDescriptor(
+            description="torques above this multiple of their limit are rejected, not clamped",
+            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1e6)],
+            read_only=True))
         defaults = RampConfig()
         for name, value, desc in (
             ("ramp.f_g_start_n", defaults.f_g_start_n, "first gravity estimate (N)"),
@@ -135,6 +154,7 @@ class ImpedanceSetpointNode(Node):
             raise ValueError(f"q_m_mode must be latched or latest, got {self.q_m_mode!r}")
         self.max_torque_age_s = float(gp("max_torque_age_s").value)
         self.max_joint_state_age_s = float(gp("max_joint_state_age_s").value)
+        self.torque_reject_factor = float(gp("torque_reject_factor").value)
         self.ramp = GravityRamp(RampConfig(
             f_g_start_n=float(gp("ramp.f_g_start_n").value),
             f_g_max_n=float(gp("ramp.f_g_max_n").value),
@@ -154,6 +174,10 @@ class ImpedanceSetpointNode(Node):
         self.clamped_count = 0
         #: set-points limited so that the torque at the latest measured q is within the limits
         self.safety_clipped_count = 0
+        #: the hand's epoch of the latest joint state ("" until one names it)
+        self.hand_epoch = ""
+        #: epoch changes seen (each dropped the latch and reset the ramp)
+        self.hand_restarts = 0
 
         self.cmd_pub = self.create_publisher(
             Float64MultiArray, "hand_position_controller/commands", COMMANDS_QOS)
@@ -183,6 +207,7 @@ class ImpedanceSetpointNode(Node):
         self.get_logger().warning(f"{detail}; no set-point published", throttle_duration_sec=1.0)
 
     # -- callbacks ------------------------------------------------------------------------
+    @guarded
     def _on_joint_state(self, msg: JointState) -> None:
         try:
             conv.check_age(msg.header.stamp, self._now_s(), self.max_joint_state_age_s,
@@ -192,9 +217,28 @@ class ImpedanceSetpointNode(Node):
             self.rejections["joint_state"] += 1
             self.get_logger().warning(f"ignoring joint state: {err}", throttle_duration_sec=1.0)
             return
+        epoch = conv.joint_state_epoch(msg)
+        if epoch and epoch != self.hand_epoch:
+            if self.hand_epoch:
+                self._on_hand_restart(self.hand_epoch, epoch)
+            self.hand_epoch = epoch
         self.q_m = q
         self.q_m_stamp_s = conv.stamp_to_s(msg.header.stamp)
 
+    def _on_hand_restart(self, old: str, new: str) -> None:
+        """A new hand epoch (module docstring): drop the latch, ramp to IDLE, say so."""
+        self.hand_restarts += 1
+        was = self.ramp.state.name
+        self.q_m_latched = None
+        self.last_q_d = None
+        self.ramp.reset(f"hand restarted (epoch {old} -> {new}): ramp reset from {was}")
+        self.lift_z0_m, self.lift_height_m, self.lifted_signal = None, None, False
+        self.get_logger().warning(
+            f"hand restarted (epoch {old} -> {new}): latched q_m dropped, ramp {was} -> IDLE; "
+            "call ~/start_ramp to begin again")
+        self.ramp_pub.publish(conv.make_gravity_ramp(self.ramp, self.get_clock().now().to_msg()))
+
+    @guarded
     def _on_torques(self, msg: JointTorques) -> None:
         now = self._now_s()
         try:
@@ -202,6 +246,12 @@ class ImpedanceSetpointNode(Node):
             tau = conv.joint_torques_array(msg, self.joint_names)
         except conv.ConversionError as err:
             self._reject("torques", str(err))
+            return
+        try:
+            bounds.check_torque_magnitude(tau, self.tau_min, self.tau_max,
+                                          self.torque_reject_factor, self.joint_names)
+        except bounds.BoundsError as err:
+            self._reject("absurd_torques", str(err))
             return
         if self.q_m is None:
             self._reject("no_joint_state", "no joint state received yet")
@@ -242,9 +292,11 @@ class ImpedanceSetpointNode(Node):
         self.last_q_d = q_d
         self.cmd_pub.publish(conv.position_commands(q_d, self.joint_names))
 
+    @guarded
     def _on_lifted(self, msg: Bool) -> None:
         self.lifted_signal = bool(msg.data)
 
+    @guarded
     def _on_lift_pose(self, msg: PoseStamped) -> None:
         z = float(msg.pose.position.z)
         if not np.isfinite(z):
@@ -257,11 +309,13 @@ class ImpedanceSetpointNode(Node):
         if self.lift_z0_m is not None:
             self.lift_height_m = z - self.lift_z0_m
 
+    @guarded
     def _on_ramp_timer(self) -> None:
         self.ramp.update(self._now_s(), lifted=self.lifted_signal or None,
                          lift_height_m=self.lift_height_m)
         self.ramp_pub.publish(conv.make_gravity_ramp(self.ramp, self.get_clock().now().to_msg()))
 
+    @guarded_service
     def _on_start_ramp(self, request, response):
         try:
             self.ramp.start(self._now_s())
@@ -273,6 +327,7 @@ class ImpedanceSetpointNode(Node):
         response.success, response.message = True, "ramp started"
         return response
 
+    @guarded_service
     def _on_reset_ramp(self, request, response):
         self.ramp.reset()
         self.lift_z0_m, self.lift_height_m, self.lifted_signal = None, None, False
@@ -280,6 +335,7 @@ class ImpedanceSetpointNode(Node):
         response.success, response.message = True, "ramp reset"
         return response
 
+    @guarded_service
     def _on_latch(self, request, response):
         self.q_m_latched = None
         response.success, response.message = True, "q_m is latched at the next torque message"

@@ -1,16 +1,113 @@
-"""The one ``main()`` of every tmd_torque node (the Jazzy demo_nodes_py pattern)."""
+"""The one ``main()`` of every tmd_torque node (the Jazzy demo_nodes_py pattern), and the guards
+that keep every callback of a node from killing it.
+
+A node process never outlives the process that started it: on Linux ``run_node`` asks the kernel
+for SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``); rclpy handles SIGTERM like Ctrl-C
+(a clean shutdown: ``close()``, ``destroy_node``, ``rclpy.try_shutdown``). So a bring-up killed
+with kill -9 leaves no orphaned node driving the hand. ``TMD_NO_PDEATHSIG=1`` turns it off for a
+node meant to outlive its starter.
+"""
 
 from __future__ import annotations
+
+import ctypes
+import functools
+import inspect
+import os
+import signal
+import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
+PR_SET_PDEATHSIG = 1
+
+
+#: set by ``bringup`` for the nodes it starts: its pid (the parent the node must die with)
+PARENT_PID_ENV = "TMD_PARENT_PID"
+
+
+def die_with_parent(sig: int = signal.SIGTERM) -> bool:
+    """Ask the kernel to send ``sig`` to this process when its parent exits (Linux
+    ``prctl(PR_SET_PDEATHSIG)``). Returns whether it was set."""
+    if not sys.platform.startswith("linux"):
+        return False
+    libc = ctypes.CDLL(None, use_errno=True)
+    return libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
+
+
+def parent_gone() -> bool:
+    """True if the parent named by ``TMD_PARENT_PID`` is no longer this process's parent (it
+    died before ``die_with_parent`` was armed: the signal will never come)."""
+    expected = os.environ.get(PARENT_PID_ENV, "")
+    return expected.isdigit() and os.getppid() != int(expected)
+
+
+def _count_internal_error(node, where: str, err: BaseException) -> str:
+    counter = getattr(node, "rejections", None)
+    if counter is not None:
+        counter["internal_error"] += 1
+    text = f"{where}: unexpected {type(err).__name__}: {err}"
+    node.get_logger().error(text, throttle_duration_sec=1.0)
+    return text
+
+
+def guarded(method):
+    """Decorator for subscription and timer callbacks (methods): any exception is logged
+    (throttled), counted in ``self.rejections['internal_error']`` if the node has that counter,
+    and swallowed, so that the executor keeps spinning."""
+    @functools.wraps(method)
+    def wrapper(self, *args):
+        try:
+            return method(self, *args)
+        except Exception as err:  # a callback never kills the node
+            _count_internal_error(self, method.__name__, err)
+            return None
+    return wrapper
+
+
+def guarded_service(method):
+    """Decorator for service callbacks ``(self, request, response)``, plain or ``async``: any
+    exception becomes ``success = false`` with the reason in ``message`` (the service types of
+    this package and std_srvs/Trigger have both fields), and the node keeps serving."""
+    def fail(self, response, err):
+        text = _count_internal_error(self, method.__name__, err)
+        response.success = False
+        response.message = f"internal error: {text}"
+        return response
+
+    if inspect.iscoroutinefunction(method):
+        @functools.wraps(method)
+        async def async_wrapper(self, request, response):
+            try:
+                return await method(self, request, response)
+            except Exception as err:  # a handler always answers
+                return fail(self, response, err)
+        return async_wrapper
+
+    @functools.wraps(method)
+    def wrapper(self, request, response):
+        try:
+            return method(self, request, response)
+        except Exception as err:  # a handler always answers
+            return fail(self, response, err)
+    return wrapper
+
 
 def run_node(node_class, args=None) -> None:
-    """rclpy.init, construct ``node_class()``, spin until Ctrl-C or an external shutdown, then
-    ``node.close()`` if the node has one (e.g. to finish a file), ``destroy_node`` and
-    ``rclpy.try_shutdown``. A node whose constructor raises (bad parameters) ends the process
-    with that error."""
+    """rclpy.init, construct ``node_class()``, spin until Ctrl-C, SIGTERM or an external
+    shutdown, then ``node.close()`` if the node has one (e.g. to finish a file),
+    ``destroy_node`` and ``rclpy.try_shutdown``. A node whose constructor raises (bad
+    parameters) ends the process with that error. The process dies with its parent (module
+    docstring)."""
+    if os.environ.get("TMD_NO_PDEATHSIG") != "1":
+        die_with_parent()
+        if parent_gone():
+            return  # the bring-up died while this process started: nobody to run for
+    # A process started in the background by a non-interactive shell inherits SIGINT ignored;
+    # restore Python's handler so that rclpy's (installed by init, for SIGINT and SIGTERM)
+    # chains to it and Ctrl-C / SIGINT always stops the node.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     rclpy.init(args=args)
     node = None
     try:

@@ -136,6 +136,11 @@ class TorquePredictorNode(Node):
         self.ramp = msg
 
     def _on_grid(self, msg: SdfGrid) -> None:
+        try:
+            conv.validate_sdf_grid(msg)  # sizes, resolution, NaN: tmd_torque.bounds
+        except conv.ConversionError as err:
+            self._warn("sdf_grid", f"ignoring sdf_grid: {err}")
+            return
         self.grid_msg = msg
 
     # -- prediction -----------------------------------------------------------------------
@@ -189,6 +194,8 @@ class TorquePredictorNode(Node):
     def _on_predict(self, request: PredictTorques.Request, response: PredictTorques.Response):
         try:
             q, f_g, p, quat = conv.grasp_state_arrays(request.grasp_state, self.joint_names)
+            if request.use_grid:  # checked whether or not the predictor uses it
+                conv.validate_sdf_grid(request.grid)
             grid = self._grid_array(request.grid if request.use_grid else self.grid_msg)
             inp = predictors.PredictionInput(q_rad=q, f_g_n=f_g, p_object_hand_m=p,
                                              quat_xyzw_object_hand=quat, sdf=grid)
@@ -196,6 +203,12 @@ class TorquePredictorNode(Node):
         except (ValueError, conv.ConversionError) as err:
             self.rejections["service"] += 1
             response.success, response.message = False, f"rejected: {err}"
+            return response
+        except Exception as err:  # a handler never dies: answer and keep serving
+            self.rejections["service"] += 1
+            response.success = False
+            response.message = f"internal error: {type(err).__name__}: {err}"
+            self.get_logger().error(response.message)
             return response
         response.torques = self._publish(prediction, f_g)
         response.success = True
