@@ -17,6 +17,7 @@ SUBSYSTEMS = (
     "tmd_torque.grasps.cli",
     "tmd_torque.optimizer.cli",
     "tmd_torque.sim.cli",
+    "tmd_torque.data.cli",
 )
 
 
@@ -40,6 +41,11 @@ def main(argv=None) -> int:
     except (ValueError, FileNotFoundError) as err:
         print(f"tmd-torque: error: {err}", file=sys.stderr)
         return 2
+    except Exception as err:  # any other failure: one line, non-zero exit (-v: the traceback)
+        if args.verbose:
+            raise
+        print(f"tmd-torque: error: {type(err).__name__}: {err}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from tmd_torque.atomic import atomic_write_text
+from tmd_torque.bounds import GRASP_FILE_BYTES_MAX, JSON_DEPTH_MAX, json_depth
 from tmd_torque.hand.description import ACTUATED_JOINT_NAMES, Q_MAX_RAD, Q_MIN_RAD
 
 FORMAT_NAME = "tmd_torque/grasps"
@@ -177,6 +178,9 @@ def grasp_from_dict(d: dict, index: int | None = None) -> Grasp:
     meta = d["meta"]
     if not isinstance(meta, dict):
         raise ValueError(f"{where}: meta must be a JSON object")
+    depth = json_depth(meta)  # without recursion: any depth the parser accepted
+    if depth > JSON_DEPTH_MAX:
+        raise ValueError(f"{where}: meta nests {depth} levels deep (at most {JSON_DEPTH_MAX})")
     return Grasp(
         object_spec=spec,
         p_hand_object_m=p,
@@ -222,6 +226,9 @@ def grasps_from_json(text: str, source: str = "<string>") -> list[Grasp]:
         doc = json.loads(text, parse_constant=_reject_constant)
     except ValueError as exc:  # JSONDecodeError, or NaN/Infinity from _reject_constant
         raise ValueError(f"{source}: not valid JSON: {exc}") from exc
+    except RecursionError as exc:  # nesting deeper than the parser's recursion limit
+        raise ValueError(f"{source}: JSON nested too deeply (at most {JSON_DEPTH_MAX} levels "
+                         "are accepted)") from exc
     if not isinstance(doc, dict):
         raise ValueError(f"{source}: top level must be a JSON object")
     if doc.get("format") != FORMAT_NAME:
@@ -255,11 +262,19 @@ def load_grasps(path) -> list[Grasp]:
         FileNotFoundError: no such file.
         ValueError: not JSON, wrong format/version, or any invalid grasp field (non-finite
             numbers, quaternion not unit within 1e-4, joint names not ACTUATED_JOINT_NAMES,
-            q outside the joint range by more than 1e-3 rad, group outside 0..7, ...).
+            q outside the joint range by more than 1e-3 rad, group outside 0..7, ``meta``
+            nested deeper than ``tmd_torque.bounds.JSON_DEPTH_MAX``, ...), a directory, or a
+            file larger than ``tmd_torque.bounds.GRASP_FILE_BYTES_MAX``.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory, not a grasp file")
     if not path.is_file():
         raise FileNotFoundError(f"grasp file not found: {path}")
+    size = path.stat().st_size
+    if size > GRASP_FILE_BYTES_MAX:
+        raise ValueError(f"{path}: {size} bytes, larger than any grasp file "
+                         f"({GRASP_FILE_BYTES_MAX} bytes)")
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:

@@ -18,7 +18,10 @@ LOG = logging.getLogger(__name__)
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (``tmd_torque.atomic``); the folder must exist."""
+    """Write ``text`` to ``path`` atomically (``tmd_torque.atomic``); the folder must exist and
+    ``path`` must not be a directory (ValueError)."""
+    if Path(path).is_dir():
+        raise ValueError(f"{path} is a directory: give a file name, e.g. {Path(path) / 'hand.xml'}")
     if not Path(path).parent.is_dir():
         raise FileNotFoundError(f"output folder {Path(path).parent} does not exist")
     atomic_write_text(path, text)
