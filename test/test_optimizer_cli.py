@@ -61,6 +61,9 @@ def test_optimize_and_fg_max_json(grasp_file, capsys):
     assert run(["fg-max", str(path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["f_g_max_n"] is None or out["f_g_max_n"] >= 0
+    if out["f_g_max_n"] is not None and out["rigid_bound_n"] is not None:
+        assert out["f_g_max_n"] <= out["upper_bound_n"] <= out["rigid_bound_n"] * (1 + 1e-9)
+        assert out["rigid_upper_n"] == out["rigid_bound_n"]
 
 
 def test_bad_input(grasp_file, tmp_path):

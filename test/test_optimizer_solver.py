@@ -1,5 +1,7 @@
 """Solver (Sec. III-B), rigid cross-check and F_g^max, against independent computations."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from optimizer_reference import reference_forces
@@ -236,3 +238,53 @@ def test_local_search_leaves_a_bad_contact_mode(grasps):
     assert sol is not None
     check_solution(pb, w, sol)
     assert sol.objective >= rig.objective * (1 - 1e-6)
+
+
+def test_certified_optimal_apart_from_best_found(grasps):
+    """status 'optimal' = a verified feasible solution (best found); certified_optimal only where
+    it reaches the rigid lower bound (objective <= (1 + certify_rtol) x convex_objective)."""
+    seen = set()
+    for kind, pb, g in grasps:
+        w = gravity_wrench(3.0, g)
+        for opts in (None, replace(solver.PAPER_OPTIONS, max_iter=3)):
+            sol = solver.solve(pb, w, np.random.default_rng(1), opts)
+            if sol.status != "optimal":
+                assert not sol.best_found and not sol.certified_optimal
+                continue
+            assert sol.best_found
+            reaches = sol.objective <= sol.convex_objective * (1 + 1e-6) + 1e-14
+            assert sol.certified_optimal == bool(reaches)
+            assert sol.optimality_ratio == pytest.approx(sol.objective / sol.convex_objective)
+            assert (sol.stopped_by == "certified") == sol.certified_optimal
+            seen.add(sol.certified_optimal)
+            if kind == "precision" and opts is None:
+                assert sol.certified_optimal
+    assert seen == {True, False}
+
+
+def test_time_budget_and_extra_starts(grasps):
+    _, pb, g = grasps[5]
+    w = gravity_wrench(3.0, g)
+    quick = solver.solve(pb, w, np.random.default_rng(0), max_time_s=1e-6, certify=False)
+    assert quick.stopped_by == "time" and quick.iterations == 0
+    if quick.status == "optimal":
+        check_solution(pb, w, quick)
+    with pytest.raises(ValueError):
+        solver.SolverOptions(max_time_s=0.0)
+    # a verified solution at 1 N, rescaled to 3 N, is a valid start and a valid point
+    one = solver.solve(pb, gravity_wrench(1.0, g), np.random.default_rng(0))
+    assert one.status == "optimal"
+    pt = solver.verify_point(pb, 3 * one.dq, 3 * one.dx, w, tol_n=3e-9)
+    if pt is not None:
+        check_solution(pb, w, pt)
+    assert solver.verify_point(pb, one.dq, one.dx, w) is None   # 1 N forces do not hold 3 N
+    bare = dict(max_iter=0, warm_start=False, polish=False)
+    plain = solver.solve(pb, w, np.random.default_rng(0), **bare)
+    hinted = solver.solve(pb, w, np.random.default_rng(0), initial_dq=[3 * one.dq], **bare)
+    assert hinted.status == "optimal"
+    check_solution(pb, w, hinted)
+    # the rescaled start is used: 9 x the 1 N objective, better than the bare search's
+    assert hinted.objective == pytest.approx(9 * one.objective, rel=1e-6)
+    assert plain.status != "optimal" or plain.objective > 1.5 * hinted.objective
+    with pytest.raises(ValueError):
+        solver.solve(pb, w, np.random.default_rng(0), initial_dq=[np.zeros(3)])

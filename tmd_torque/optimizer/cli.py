@@ -4,7 +4,9 @@
 solves Eqs. (1)-(6) for grasp I of the file under gravity of magnitude F_g (N, along -z of the
 object frame) plus an optional extra wrench (N, N m; about the com, hand frame), and prints the
 torques, objective, residuals, status, contacts and time.
-``tmd-torque fg-max GRASP_FILE [--index I] [--json]`` prints F_g^max (``fg_max``).
+``tmd-torque fg-max GRASP_FILE [--index I] [--json]`` prints F_g^max (``fg_max``): the verified
+value, the final bracket's upper end ``upper_bound_n``, the rigid bound ``rigid_bound_n`` (also
+under its old key ``rigid_upper_n``), which solve gave the value and why the search stopped.
 """
 
 from __future__ import annotations
@@ -68,7 +70,9 @@ def _cmd_fg_max(args: argparse.Namespace) -> int:
     problem, g_dir = _load(args)
     res = fg_max(problem, g_dir, np.random.default_rng(args.seed))
     out = {"f_g_max_n": _finite(res.f_g_max_n), "unbounded": bool(np.isinf(res.f_g_max_n)),
-           "rigid_upper_n": _finite(res.upper_n), "n_solves": res.n_solves,
+           "upper_bound_n": _finite(res.upper_bound_n), "rigid_bound_n": _finite(res.rigid_bound_n),
+           "rigid_upper_n": _finite(res.rigid_bound_n),  # old key of rigid_bound_n
+           "lower_from": res.lower_from, "stopped_by": res.stopped_by, "n_solves": res.n_solves,
            "n_contacts": problem.n_contacts, "message": res.message,
            "wall_time_s": res.wall_time_s}
     if args.json:

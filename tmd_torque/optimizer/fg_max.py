@@ -3,47 +3,87 @@
     F_g^max = sup { F_g : exists (dq, dx) with Eqs. (1)-(5) for w = F_g [g; 0] and
                           tau_min <= tau <= tau_max }.
 
-Structure used. The force law is positively homogeneous (``model``): if (dq, dx) holds the unit
-wrench w_1 = [g; 0] with torques tau_1, then (s dq, s dx) holds s w_1 with torques s tau_1.
-With the limit utilisation rho(tau) = max_j max(tau_j / tau_max_j, tau_j / tau_min_j) (>= 0;
-tau_min < 0 < tau_max), every elastic solution y found at any F_g proves F_g / rho(tau(y)) feasible.
+Structure used. The force law is positively homogeneous (``model``): if (dq, dx) holds the
+wrench w with torques tau, then (s dq, s dx) holds s w with torques s tau (s > 0). With the limit
+utilisation rho(tau) = max_j max(tau_j / tau_max_j, tau_j / tau_min_j) (>= 0; tau_min < 0 <
+tau_max), every elastic solution found at any load F (with or without the limits) therefore
+gives a feasible point at F / rho: its rescaled copy, which is checked against the full model
+(``solver.verify_point``) before it counts. Without torque limits feasibility does not depend
+on the load at all, so a failed unlimited solve at one load is a miss of the search, never a
+property of the grasp.
 
 Procedure (documented choice):
-1. Upper bound: the rigid problem ``convex.convex_fg_max`` (an SOCP; any elastic solution is a
-   rigid one, so F_g^max <= F_rigid).
-2. Lower bound: the elastic optimum at F_g = 1 N without limits binding gives lo = 1 / rho.
-3. Bisection on [lo, hi] with the elastic solver (``solver.solve`` with the limits) as the
-   feasibility oracle: a feasible solve at F raises lo to F / rho(tau(F)) >= F, an infeasible one
-   ('torque_limits') lowers hi to F. Stop when hi - lo <= rtol hi or after max_solves.
-   An unbounded rigid bound is capped at ``convex.FG_CAP_N``.
-The result is ``lo``: a value the elastic model verifiably holds (its solution is returned).
-The solver is a stochastic search, so a missed feasible point makes the result conservative
-(never optimistic).
+1. Rigid bound R: ``convex.convex_fg_max`` (an SOCP), cross-checked by the rigid torque problem
+   ``convex.solve_convex`` just below and just above it; where the check disagrees R is
+   recomputed by bisection with ``solve_convex`` as the oracle (``rigid_fg_max``). Any elastic
+   solution is a rigid one, so F_g^max <= R. R = 0 (no positive load is held even rigidly)
+   ends the search: 'wrench_not_resistible'.
+2. Lower end lo: unlimited elastic solves at the unit loads (default 1, 0.5, 2 N, in this order,
+   until one succeeds); a success at F gives the verified point F / rho.
+3. Bracket [lo, hi]: lo is the largest verified point so far (it never decreases and its solution
+   is kept); hi = min(R, the loads above lo at which a limited elastic solve failed). A failed
+   solve is not a proof (the search is stochastic), so a later success above a failed load
+   removes that load from the bracket. Bisection f = (lo + hi) / 2 with the limited solver,
+   started also from the best verified solution rescaled to f; a success at f raises lo to
+   max(f, f / rho(f)). Stop when hi - lo <= rtol hi, after ``max_solves`` elastic solves, or
+   after ``max_time_s`` (each solve gets the remaining time as its budget).
+The result is lo with its verified solution (the rescaled copy of the best solve, i.e. a valid
+equilibrium within the limits at exactly f_g_max_n, not necessarily the torque-minimal one):
+conservative, never optimistic. ``upper_bound_n`` is the final hi: an upper bound only as far
+as the failed solves are (R itself is one).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from tmd_torque.optimizer import convex
 from tmd_torque.optimizer.model import GraspProblem, gravity_wrench
-from tmd_torque.optimizer.solver import Solution, SolverOptions, solve
+from tmd_torque.optimizer.solver import Solution, SolverOptions, solve, verify_point
+
+#: Unit loads (N) of step 2, tried in this order until one unlimited solve succeeds.
+UNIT_LOADS_N = (1.0, 0.5, 2.0)
+#: Default wall-time budget (s) of one ``fg_max`` call (the solves are cut to what is left). A
+#: safety cap on the worst case: where it is reached the result depends on the machine's speed
+#: (``stopped_by == 'time'``); pass None for results that depend on the seed alone.
+DEFAULT_MAX_TIME_S = 5.0
+#: Relative safety margin of a rescaled solution below the torque limits.
+_SCALE_MARGIN = 1e-9
 
 
 @dataclass(frozen=True)
 class FgMaxResult:
-    """f_g_max_n: verified holdable F_g^max (N); upper_n: rigid bound (N); solution: the elastic
-    solution at f_g_max_n (None if 0 or inf); n_solves: elastic solves used."""
+    """Result of ``fg_max`` (module docstring).
+
+    f_g_max_n: verified holdable F_g^max (N): ``solution`` holds it within the limits; 0 if no
+        load was verified, inf if zero torque holds any load.
+    upper_bound_n: the upper end of the final bracket (N): min(rigid_bound_n, the loads above
+        f_g_max_n where the elastic search failed); an upper bound only as far as those failed
+        solves are proofs (``rigid_bound_n`` is one).
+    solution: the verified elastic solution at f_g_max_n (None if 0 or inf).
+    n_solves: elastic solves used; wall_time_s: time (s); message: '' or why it stopped short.
+    rigid_bound_n: the rigid F_g^max (N), an upper bound of the elastic one (``rigid_fg_max``).
+    lower_from: which solve gave f_g_max_n ('unit 1 N', 'bisection 3.2 N', ...).
+    stopped_by: 'converged' (bracket within rtol), 'max_solves', 'time', or '' (no search).
+    """
 
     f_g_max_n: float
-    upper_n: float
+    upper_bound_n: float
     solution: Solution | None
     n_solves: int
     wall_time_s: float
     message: str
+    rigid_bound_n: float = float("nan")
+    lower_from: str = ""
+    stopped_by: str = ""
+
+    @property
+    def upper_n(self) -> float:
+        """Old name of ``upper_bound_n`` (the final bracket's upper end)."""
+        return self.upper_bound_n
 
 
 def limit_utilisation(tau_nm: np.ndarray, tau_min_nm: np.ndarray, tau_max_nm: np.ndarray
@@ -53,56 +93,178 @@ def limit_utilisation(tau_nm: np.ndarray, tau_min_nm: np.ndarray, tau_max_nm: np
     return float(np.max(np.maximum(tau / tau_max_nm, tau / tau_min_nm)))
 
 
+def _rigid_feasible(problem: GraspProblem, g: np.ndarray, f_n: float) -> bool:
+    return convex.solve_convex(problem, gravity_wrench(f_n, g), classify=False).status == "optimal"
+
+
+def rigid_fg_max(problem: GraspProblem, g_dir_hand, rtol: float = 1e-3,
+                 max_checks: int = 40) -> float:
+    """Rigid F_g^max (N): ``convex.convex_fg_max``, checked with ``convex.solve_convex`` at
+    (1 -+ rtol) of it; if the check fails, bisection with ``solve_convex`` as the oracle to
+    relative precision rtol (the largest load found feasible is returned). 0.0 if no positive
+    load is held, inf if unbounded (>= ``convex.FG_CAP_N``)."""
+    g = np.asarray(g_dir_hand, dtype=float)
+    est = convex.convex_fg_max(problem, g)
+    if np.isinf(est):
+        return est
+    tiny = 1e-6
+    if est > tiny and _rigid_feasible(problem, g, est * (1 - rtol)) and not _rigid_feasible(
+            problem, g, est * (1 + rtol)):
+        return float(est)
+    # the estimate failed its check: bracket the bound with the torque problem itself
+    lo, hi = 0.0, None
+    f = max(est, tiny)
+    for _ in range(max_checks):
+        if _rigid_feasible(problem, g, f):
+            lo = f
+            if f >= convex.FG_CAP_N:
+                return float("inf")
+            f *= 2.0
+        else:
+            hi = f
+            break
+    if hi is None:
+        return float(lo)
+    if lo == 0.0:  # find a feasible load below hi
+        f = hi
+        while f > tiny and lo == 0.0:
+            f *= 0.25
+            if _rigid_feasible(problem, g, f):
+                lo = f
+            else:
+                hi = f
+        if lo == 0.0:
+            return 0.0
+    for _ in range(max_checks):
+        if hi - lo <= rtol * hi:
+            break
+        mid = 0.5 * (lo + hi)
+        if _rigid_feasible(problem, g, mid):
+            lo = mid
+        else:
+            hi = mid
+    return float(lo)
+
+
+def _unlimited(problem: GraspProblem) -> GraspProblem:
+    big = np.full(problem.n_joints, 1e9)
+    return GraspProblem(problem.p_contact_hand_m, problem.n_contact_hand, problem.J_hand,
+                        problem.com_hand_m, -big, big, problem.k_n_per_m, problem.mu)
+
+
 def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
            options: SolverOptions | None = None, rtol: float = 0.01,
-           max_solves: int = 12) -> FgMaxResult:
-    """F_g^max (N) of the grasp for gravity along ``g_dir_hand`` (hand frame); see module doc."""
+           max_solves: int = 12, *, unit_loads_n=UNIT_LOADS_N,
+           max_time_s: float | None = DEFAULT_MAX_TIME_S) -> FgMaxResult:
+    """F_g^max (N) of the grasp for gravity along ``g_dir_hand`` (hand frame); see module doc.
+
+    Args:
+        problem: the grasp; g_dir_hand: gravity direction (hand frame).
+        rng: seeded generator of the elastic solves.
+        options: solver settings of the elastic solves.
+        rtol: relative width of the final bracket.
+        max_solves: cap on elastic solves (unit loads included).
+        unit_loads_n: loads (N) of the unlimited solves of step 2.
+        max_time_s: wall-time budget (s), None for none; a solve in progress gets what is left,
+            so the call overruns it by at most one verification.
+    """
     t0 = time.perf_counter()
     if not 0 < rtol < 1 or max_solves < 1:
         raise ValueError("need 0 < rtol < 1 and max_solves >= 1")
+    loads = tuple(float(f) for f in unit_loads_n)
+    if not loads or not all(np.isfinite(f) and f > 0 for f in loads):
+        raise ValueError(f"unit_loads_n must be positive loads, got {unit_loads_n!r}")
+    if max_time_s is not None and not max_time_s > 0:
+        raise ValueError(f"max_time_s must be > 0 or None, got {max_time_s!r}")
     g = np.asarray(g_dir_hand, dtype=float)
     gravity_wrench(1.0, g)  # validates the direction
+    base = options or SolverOptions()
     if problem.n_contacts == 0:
-        return FgMaxResult(0.0, 0.0, None, 0, time.perf_counter() - t0, "no_contacts")
-    hi = min(convex.convex_fg_max(problem, g), convex.FG_CAP_N)
-    if hi == 0.0:
-        return FgMaxResult(0.0, 0.0, None, 0, time.perf_counter() - t0, "wrench_not_resistible")
-    big = np.full(problem.n_joints, 1e9)
-    unlimited = GraspProblem(problem.p_contact_hand_m, problem.n_contact_hand, problem.J_hand,
-                             problem.com_hand_m, -big, big, problem.k_n_per_m, problem.mu)
-    unit = solve(unlimited, gravity_wrench(1.0, g), rng, options)
-    n_solves = 1
-    if unit.status != "optimal":
-        return FgMaxResult(0.0, hi, None, n_solves, time.perf_counter() - t0, unit.message)
-    rho = limit_utilisation(unit.tau_nm, problem.tau_min_nm, problem.tau_max_nm)
-    if rho <= 0.0:
-        return FgMaxResult(float("inf"), hi, None, n_solves, time.perf_counter() - t0,
-                           "zero torque holds any load")
-    lo = min(1.0 / rho, hi)
-    best = None
-    while hi - lo > rtol * hi and n_solves < max_solves:
-        f_try = 0.5 * (lo + hi)
-        sol = solve(problem, gravity_wrench(f_try, g), rng, options)
-        n_solves += 1
+        return FgMaxResult(0.0, 0.0, None, 0, time.perf_counter() - t0, "no_contacts", 0.0)
+    rigid = rigid_fg_max(problem, g)
+    if rigid == 0.0:
+        return FgMaxResult(0.0, 0.0, None, 0, time.perf_counter() - t0,
+                           "wrench_not_resistible", 0.0)
+    cap = min(rigid, convex.FG_CAP_N)
+    deadline = None if max_time_s is None else t0 + max_time_s
+    state = {"lo": 0.0, "sol": None, "from": "", "n": 0}
+    failed: list[float] = []
+
+    def time_left() -> float | None:
+        return None if deadline is None else deadline - time.perf_counter()
+
+    def opts_now() -> SolverOptions:
+        left = time_left()
+        return base if left is None else replace(base, max_time_s=max(left, 1e-3))
+
+    def offer(sol: Solution, f_n: float, label: str) -> bool:
+        """Verified points from a solve at f_n: its rescaled copy at f_n / rho (and f_n itself
+        when inside the limits). Returns False for zero torques (any load holds)."""
+        rho = limit_utilisation(sol.tau_nm, problem.tau_min_nm, problem.tau_max_nm)
+        if rho <= 0.0:
+            return False
+        for f_ver in sorted((f_n * (1.0 - _SCALE_MARGIN) / rho, f_n), reverse=True):
+            if f_ver <= state["lo"]:
+                continue
+            s = f_ver / f_n
+            ver = verify_point(problem, s * sol.dq, s * sol.dx, gravity_wrench(f_ver, g),
+                               tol_n=base.final_tol_n * max(1.0, s), objective=base.objective,
+                               convex_objective=sol.convex_objective * s * s,
+                               certify_rtol=base.certify_rtol)
+            if ver is not None:
+                state.update(lo=f_ver, sol=ver, **{"from": label})
+                break
+        return True
+
+    def result(message: str, stopped_by: str) -> FgMaxResult:
+        lo = state["lo"]
+        hi = min([cap] + [f for f in failed if f > lo])
+        if lo > cap:   # a verified point above the rigid bound: report it, never drop it
+            hi = lo
+            message = message or "verified load above the rigid bound (rigid solver inexact)"
+        if state["sol"] is None:
+            message = message or "no verified feasible F_g found"
+        return FgMaxResult(float(lo), float(hi), state["sol"], state["n"],
+                           time.perf_counter() - t0, message, float(rigid), state["from"],
+                           stopped_by)
+
+    # step 2: unit loads, without limits (feasibility there does not depend on the load)
+    unlimited = _unlimited(problem)
+    for f_u in loads:
+        if state["n"] >= max_solves or (time_left() is not None and time_left() <= 0):
+            break
+        sol = solve(unlimited, gravity_wrench(f_u, g), rng, opts_now())
+        state["n"] += 1
         if sol.status == "optimal":
-            rho_f = limit_utilisation(sol.tau_nm, problem.tau_min_nm, problem.tau_max_nm)
-            lo = min(max(f_try, f_try / max(rho_f, 1e-300)), hi)
-            best = (f_try, sol)
+            if not offer(sol, f_u, f"unit {f_u:g} N"):
+                return FgMaxResult(float("inf"), float("inf"), None, state["n"],
+                                   time.perf_counter() - t0, "zero torque holds any load",
+                                   float(rigid), f"unit {f_u:g} N")
+            if state["sol"] is not None:
+                break
+    # step 3: bisection on [lo, hi] with the limited solver
+    while True:
+        lo = state["lo"]
+        hi = min([cap] + [f for f in failed if f > lo])
+        if hi - lo <= rtol * hi:
+            return result("", "converged")
+        if state["n"] >= max_solves:
+            return result("", "max_solves")
+        if time_left() is not None and time_left() <= 0:
+            return result("", "time")
+        f_try = 0.5 * (lo + hi)
+        hints = () if state["sol"] is None else (state["sol"].dq * (f_try / lo),)
+        sol = solve(problem, gravity_wrench(f_try, g), rng, opts_now(), initial_dq=hints)
+        state["n"] += 1
+        if sol.status == "optimal":
+            if not offer(sol, f_try, f"bisection {f_try:.4g} N"):
+                return FgMaxResult(float("inf"), float("inf"), None, state["n"],
+                                   time.perf_counter() - t0, "zero torque holds any load",
+                                   float(rigid), f"bisection {f_try:.4g} N")
+            if state["lo"] < f_try * (1.0 - 1e-6):  # its verification failed: a miss
+                failed.append(f_try)
         else:
-            hi = f_try
-    # the verified solution at lo: scale the best feasible one (homogeneity) or re-solve
-    sol = solve(problem, gravity_wrench(lo, g), rng, options)
-    n_solves += 1
-    if sol.status != "optimal" and best is not None:
-        lo, sol = best
-    elif sol.status != "optimal":
-        lo, sol = lo * (1 - rtol), solve(problem, gravity_wrench(lo * (1 - rtol), g), rng,
-                                         options)
-        n_solves += 1
-        if sol.status != "optimal":
-            return FgMaxResult(0.0, hi, None, n_solves, time.perf_counter() - t0,
-                               "no verified feasible F_g found")
-    return FgMaxResult(float(lo), float(hi), sol, n_solves, time.perf_counter() - t0, "")
+            failed.append(f_try)
 
 
 def fg_max_score_fn(seed: int = 0):

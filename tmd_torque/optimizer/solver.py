@@ -87,6 +87,12 @@ class SolverOptions:
         (``convex.mode_socp``, up to ``mode_polish_rounds`` times); every polished candidate is
         re-verified by the root finder.
     objective: name in ``model.OBJECTIVES``.
+    certify, certify_rtol: stop as soon as the best point is within ``certify_rtol`` (relative)
+        of the rigid lower bound; such a solution is reported ``certified_optimal``.
+    max_time_s: wall-time budget (s) of the search, None for none. It is checked between
+        starts, local-search rounds and CMA-ES iterations, so a solve may overrun it by one
+        such step (plus the final verification); the best verified point found so far is
+        returned (``Solution.stopped_by == 'time'``).
     """
 
     popsize: int = 12
@@ -106,6 +112,7 @@ class SolverOptions:
     certify: bool = True
     certify_rtol: float = 1e-6
     objective: str = "tau_sq"
+    max_time_s: float | None = None
 
     def __post_init__(self):
         if self.popsize < 2 or self.max_iter < 0 or self.patience < 1:
@@ -117,6 +124,8 @@ class SolverOptions:
             raise ValueError(f"objective must be one of {sorted(OBJECTIVES)}")
         if self.local_rounds < 0 or self.mode_switch_candidates < 0 or self.certify_rtol < 0:
             raise ValueError("local_rounds, mode_switch_candidates, certify_rtol must be >= 0")
+        if self.max_time_s is not None and not self.max_time_s > 0:
+            raise ValueError(f"max_time_s must be > 0 s or None, got {self.max_time_s!r}")
 
 
 #: The paper's setting (Sec. III-B): population 120, 2000 iterations, no early stop.
@@ -143,10 +152,26 @@ class Solution:
     wall_time_s: float
     message: str                 # '' or the infeasibility reason
     convex_objective: float = float("nan")  # rigid lower bound (same objective), nan if none
+    certified_optimal: bool = False  # objective within certify_rtol of the rigid lower bound
+    stopped_by: str = ""         # 'certified', 'converged', 'max_iter', 'time', 'no_search'
 
     @property
     def reason(self) -> str:
         return self.message if self.status == "infeasible" else ""
+
+    @property
+    def best_found(self) -> bool:
+        """A verified feasible solution was found (status 'optimal'): the best the search found,
+        globally optimal only where ``certified_optimal``."""
+        return self.status == "optimal"
+
+    @property
+    def optimality_ratio(self) -> float:
+        """objective / rigid lower bound (>= 1 up to round-off; 1 is globally optimal); nan
+        when infeasible or the bound is 0."""
+        if self.status != "optimal" or not self.convex_objective > 0:
+            return float("nan")
+        return float(self.objective / self.convex_objective)
 
 
 @dataclass
@@ -508,15 +533,21 @@ def _wrench_scale(problem: GraspProblem, w: np.ndarray) -> float:
     return float(max(np.linalg.norm(w[0:3]), np.linalg.norm(w[3:6]) / problem.lever_m))
 
 
-def _infeasible(problem, message, t0, iters=0, conv_obj=float("nan")) -> Solution:
+def _infeasible(problem, message, t0, iters=0, conv_obj=float("nan"), stopped_by="") -> Solution:
     n_j, n_c = problem.n_joints, problem.n_contacts
     nan = float("nan")
     return Solution("infeasible", np.full(n_j, nan), nan, np.full(n_j, nan), np.full(6, nan),
                     np.full((n_c, 3), nan), nan, nan, nan, 0, 0, iters,
-                    time.perf_counter() - t0, message, conv_obj)
+                    time.perf_counter() - t0, message, conv_obj, False, stopped_by)
 
 
-def _package(problem, dq, w, opts, obj_scale, dx0, iters, t0, conv_obj) -> Solution | None:
+def _is_certified(objective: float, conv_obj: float, rtol: float, obj_scale: float) -> bool:
+    return bool(np.isfinite(conv_obj) and objective <= conv_obj * (1.0 + rtol)
+                + 1e-14 * obj_scale)
+
+
+def _package(problem, dq, w, opts, obj_scale, dx0, iters, t0, conv_obj,
+             stopped_by="") -> Solution | None:
     """Tight re-solve and full verification of one candidate; None if it fails."""
     ev = _evaluate(problem, dq[None], w, opts, obj_scale, dx0=dx0[None], tol_n=opts.final_tol_n)
     if not ev.converged[0]:
@@ -528,14 +559,50 @@ def _package(problem, dq, w, opts, obj_scale, dx0, iters, t0, conv_obj) -> Solut
     res = equilibrium_residual(problem, st.f_n, w)[0]
     tau = ev.tau[0]
     margin = float(np.min(np.minimum(problem.tau_max_nm - tau, tau - problem.tau_min_nm)))
-    return Solution("optimal", tau, float(ev.obj[0]), dq.copy(), ev.dx[0].copy(), st.f_n[0],
+    obj = float(ev.obj[0])
+    cert = _is_certified(obj, conv_obj, opts.certify_rtol, obj_scale)
+    return Solution("optimal", tau, obj, dq.copy(), ev.dx[0].copy(), st.f_n[0],
                     float(np.linalg.norm(res[0:3])), float(np.linalg.norm(res[3:6])), margin,
                     int(st.in_contact[0].sum()), int(st.sliding[0].sum()), iters,
-                    time.perf_counter() - t0, "", conv_obj)
+                    time.perf_counter() - t0, "", conv_obj, cert,
+                    "certified" if cert else stopped_by)
+
+
+def verify_point(problem: GraspProblem, dq, dx, wrench, tol_n: float = 1e-9,
+                 objective: str = "tau_sq", convex_objective: float = float("nan"),
+                 certify_rtol: float = 1e-6) -> Solution | None:
+    """The point (dq, dx) as a ``Solution`` if it satisfies Eqs. (1)-(5) and the torque limits
+    (no root finding: the residual of Eq. 1 at exactly this dx must be below ``tol_n``, N, with
+    torque rows divided by the lever as in ``solve_equilibrium``); None otherwise.
+
+    Used to carry a verified solution to another load: the force law is positively homogeneous
+    (``model``), so (s dq, s dx) holds s w with torques s tau, up to round-off."""
+    w = validate_wrench(wrench)
+    dq = np.asarray(dq, dtype=float).reshape(-1)
+    dx = np.asarray(dx, dtype=float).reshape(-1)
+    if dq.shape != (problem.n_joints,) or dx.shape != (6,) or not (
+            np.all(np.isfinite(dq)) and np.all(np.isfinite(dx))):
+        return None
+    d = _displacements(problem, dq[None], dx[None])
+    st = contact_forces(problem, d)
+    res = equilibrium_residual(problem, st.f_n, w)[0]
+    if not np.sum((_scales(problem) * res) ** 2) <= tol_n**2:
+        return None
+    tau = joint_torques(problem, st.f_n)[0]
+    margin = float(np.min(np.minimum(problem.tau_max_nm - tau, tau - problem.tau_min_nm)))
+    if not margin >= 0.0:
+        return None
+    obj = float(OBJECTIVES[objective](tau[None], st.f_n)[0])
+    scale = max(_wrench_scale(problem, w), 1e-300)
+    cert = _is_certified(obj, convex_objective, certify_rtol, scale**2 * 1e-12)
+    return Solution("optimal", tau, obj, dq.copy(), dx.copy(), st.f_n[0],
+                    float(np.linalg.norm(res[0:3])), float(np.linalg.norm(res[3:6])), margin,
+                    int(st.in_contact[0].sum()), int(st.sliding[0].sum()), 0, 0.0, "",
+                    convex_objective, cert, "certified" if cert else "verified_point")
 
 
 def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
-          options: SolverOptions | None = None, **overrides) -> Solution:
+          options: SolverOptions | None = None, *, initial_dq=(), **overrides) -> Solution:
     """Minimal torques (Eq. 6) holding the external wrench w, under Eqs. (1)-(5) (module doc).
 
     Args:
@@ -544,6 +611,13 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
             e.g. ``model.gravity_wrench(F_g, g_dir_hand)``.
         rng: seeded generator; the only source of randomness (CMA-ES samples).
         options: settings; keyword overrides replace single fields.
+        initial_dq: extra start points (each (L,) rad), refined after the built-in starts
+            (e.g. a solution of a neighbouring load rescaled to this one: the force law is
+            positively homogeneous, so s dq holds s w).
+
+    The result's ``status`` is 'optimal' when a verified feasible solution was found (the
+    best one found); ``certified_optimal`` says whether it reaches the rigid lower bound
+    (globally optimal), ``optimality_ratio`` how far it is from it.
     """
     t0 = time.perf_counter()
     w = validate_wrench(wrench)
@@ -551,6 +625,9 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
         raise ValueError("rng must be a numpy.random.Generator")
     opts = replace(options or SolverOptions(), **overrides)
     n_j = problem.n_joints
+    hints = [np.asarray(h, dtype=float).reshape(-1) for h in initial_dq]
+    if any(h.shape != (n_j,) or not np.all(np.isfinite(h)) for h in hints):
+        raise ValueError(f"initial_dq must hold finite ({n_j},) vectors")
     if problem.n_contacts == 0:
         return _infeasible(problem, "no_contacts", t0)
     scale_w = _wrench_scale(problem, w)
@@ -559,6 +636,14 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
         sol = _package(problem, zero, w, opts, 1.0, np.zeros(6), 0, t0, 0.0)
         if sol is not None:
             return sol
+    deadline = None if opts.max_time_s is None else t0 + opts.max_time_s
+    timed_out = {"flag": False}
+
+    def out_of_time() -> bool:
+        if deadline is not None and time.perf_counter() > deadline:
+            timed_out["flag"] = True
+        return timed_out["flag"]
+
     k = problem.k_n_per_m
     rigid = convex.solve_convex(problem, w, objective=opts.objective)
     if rigid.status != "optimal":
@@ -579,19 +664,23 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
 
     def certified() -> bool:
         """The best point reaches the rigid lower bound: globally optimal, stop searching."""
-        return opts.certify and (best["fit"] <= conv_obj * (1.0 + opts.certify_rtol)
-                                 + 1e-14 * obj_scale)
+        return opts.certify and _is_certified(best["fit"], conv_obj, opts.certify_rtol,
+                                              obj_scale)
+
+    def stop() -> bool:
+        return certified() or out_of_time()
 
     def refine(dq: np.ndarray, dx: np.ndarray | None) -> None:
         """Local search from one point (``local_search``); improvements go to ``best``."""
         ev = consider(dq[None], None if dx is None else dx[None])
-        if opts.polish:
+        if opts.polish and not stop():
             local_search(problem, w, opts, consider, (float(ev.fitness[0]), dq, ev.dx[0]),
-                         obj_scale, certified)
+                         obj_scale, stop)
 
     # multi-start: (c) the exact optimum in the rigid optimum's contact mode, (b) best match of
     # f* under the open-contact constraints, (a) least-squares map of f*, (d) dq = 0 (the palm
-    # alone may hold the object with zero torque); stop as soon as one reaches the rigid bound
+    # alone may hold the object with zero torque), (e) the caller's starts; stop as soon as one
+    # reaches the rigid bound (or the time is up)
     starts = []
     if opts.warm_start:
         modes, u = rigid_modes(problem, rigid.f_contacts, w)
@@ -600,18 +689,20 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
             starts.append(r)
         starts.append(lambda: convex.rigid_match_start(problem, w, rigid.f_contacts))
     starts += [(dq0, None), (np.zeros(n_j), None)]
+    starts += [(h, None) for h in hints]
     for start in starts:
         if callable(start):
             start = start()
             if start is None:
                 continue
         refine(start[0], start[1])
-        if certified():
+        if stop():
             break
     u_start = best["dq"] * to_u
     sigma = opts.sigma0 * max(float(np.sqrt(np.mean(u_start**2))), 1.0)
     iters = 0
-    if opts.max_iter > 0 and not certified():
+    stopped_by = "no_search" if opts.max_iter == 0 else "max_iter"
+    if opts.max_iter > 0 and not stop():
         es = cma.CMAEvolutionStrategy(
             u_start, sigma,
             {"popsize": opts.popsize, "seed": np.nan, "verbose": -9, "verb_log": 0,
@@ -620,7 +711,7 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
              "randn": lambda *shape: rng.standard_normal(shape)})
         history = [best["fit"]]
         fit_before_cma = best["fit"]
-        while iters < opts.max_iter and not es.stop():
+        while iters < opts.max_iter and not es.stop() and not out_of_time():
             iters += 1
             u_pop = np.asarray(es.ask())
             ev = consider(u_pop / to_u)
@@ -629,14 +720,20 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
             if iters >= opts.patience and best["fit"] < BIG * obj_scale:
                 old = history[-1 - opts.patience]
                 if old - best["fit"] <= opts.rtol * abs(best["fit"]):
+                    stopped_by = "converged"
                     break
             if iters % 200 == 0:
                 LOG.info("cma iteration %d best objective %.6g", iters, best["fit"])
-        if best["fit"] < fit_before_cma:
+        if es.stop():
+            stopped_by = "converged"
+        if best["fit"] < fit_before_cma and not out_of_time():
             refine(best["dq"].copy(), best["dx"].copy())
+    if timed_out["flag"]:
+        stopped_by = "time"
     if best["fit"] < BIG * obj_scale:
-        sol = _package(problem, best["dq"], w, opts, obj_scale, best["dx"], iters, t0, conv_obj)
+        sol = _package(problem, best["dq"], w, opts, obj_scale, best["dx"], iters, t0, conv_obj,
+                       stopped_by)
         if sol is not None:
             return sol
     reason = "torque_limits" if best["any_root"] else "wrench_not_resistible"
-    return _infeasible(problem, reason, t0, iters, conv_obj)
+    return _infeasible(problem, reason, t0, iters, conv_obj, stopped_by)
