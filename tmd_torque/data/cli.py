@@ -1,0 +1,76 @@
+"""``tmd-torque data``: generate a labelled dataset on Ray, print its card, build observations."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from tmd_torque.data.generate import card, generate
+    from tmd_torque.data.labels import LabelConfig
+
+    cfg = LabelConfig(seed=args.seed, n_candidates=args.candidates,
+                      labels_per_grasp=args.labels_per_grasp)
+    doc = generate(args.out, args.objects, args.seed, workers=args.workers,
+                   address=args.address, config=cfg, include_ycb=not args.no_ycb,
+                   retry_failed=args.retry_failed, max_objects_this_run=args.max_objects)
+    print(json.dumps(card(doc), indent=1))
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from tmd_torque.data.generate import card, read_manifest
+
+    doc = read_manifest(args.dir)
+    if doc is None:
+        raise FileNotFoundError(f"{args.dir}: no dataset manifest")
+    print(json.dumps({"label_config": doc["label_config"], **card(doc)}, indent=1))
+    return 0
+
+
+def _cmd_observations(args: argparse.Namespace) -> int:
+    from tmd_torque.data.observations import build_observations
+
+    res = build_observations(args.dir, workers=args.workers, address=args.address,
+                             check=args.check)
+    print(json.dumps(res, indent=1))
+    return 0
+
+
+def _positive(v: str) -> int:
+    n = int(v)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("data", help="training data (Sec. IV-B): generate, info, SDFs")
+    sub = p.add_subparsers(dest="data_command", required=True)
+    g = sub.add_parser("generate", help="label objects x grasps x F_g on Ray (resumable)")
+    g.add_argument("--out", required=True, help="dataset folder (created; rerun to resume)")
+    g.add_argument("--objects", type=_positive, required=True,
+                   help="objects in the dataset (all 78 YCB objects + procedural ones)")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--workers", type=_positive, default=None,
+                   help="local Ray CPUs (default: all cores)")
+    g.add_argument("--address", default=None, help="Ray cluster address (auto | ray://...)")
+    g.add_argument("--candidates", type=_positive, default=96,
+                   help="grasp candidates per object")
+    g.add_argument("--labels-per-grasp", type=_positive, default=4)
+    g.add_argument("--no-ycb", action="store_true", help="procedural objects only")
+    g.add_argument("--retry-failed", action="store_true")
+    g.add_argument("--max-objects", type=_positive, default=None,
+                   help="stop after this many objects in this run (rerun to continue)")
+    g.set_defaults(func=_cmd_generate)
+    i = sub.add_parser("info", help="print the dataset card")
+    i.add_argument("dir")
+    i.set_defaults(func=_cmd_info)
+    o = sub.add_parser("observations", help="(re)build the SDF observations of a dataset")
+    o.add_argument("dir")
+    o.add_argument("--workers", type=_positive, default=None)
+    o.add_argument("--address", default=None)
+    o.add_argument("--check", action="store_true",
+                   help="verify regenerated grids against the recorded hashes")
+    o.set_defaults(func=_cmd_observations)

@@ -1,0 +1,301 @@
+"""Dataset generation on Ray (Sec. IV-B at scale): one task per object, sharded, resumable.
+
+Layout of a dataset folder DIR::
+
+    DIR/manifest.json          format, label config, split definition, one record per object:
+                               {spec, split, family, status: done | failed, reason, shard,
+                                sha256, n_grasps, n_labels, n_optimal, n_held, times}
+    DIR/labels/<object_id>.npz one compressed label shard per object (``labels.LABEL_FIELDS``)
+
+Engine: Ray core. ``ray.init()`` starts a local instance with ``workers`` CPUs (default: all
+cores); ``address`` ("auto" or "ray://host:port") joins an existing cluster unchanged (the
+package is shipped to the workers with ``runtime_env={"py_modules": [tmd_torque]}``). One task =
+one object (``labels.label_object``), retried by Ray if its worker dies (``max_retries``); the
+task returns the shard's bytes and only the driver writes files, so workers need no shared file
+system.
+
+Reliability:
+* every shard is written atomically (temp file + rename, ``tmd_torque.atomic``) and the manifest
+  is rewritten atomically after every shard, so a ``kill -9`` of the driver loses at most the
+  objects in flight;
+* on start the driver reconciles the folder: shards listed with a matching hash are done; a
+  shard present but not yet listed (killed between the two writes) is validated by loading it
+  and then listed; stray temp files are removed; everything else is submitted again;
+* an object that fails (unreadable or open mesh, too big for the hand) is recorded with its
+  reason and skipped; it never stops the run (``--retry-failed`` tries those again);
+* determinism: an object's labels depend only on (seed, object id) (``labels``), not on the
+  number of workers or the order of completion.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tmd_torque.atomic import atomic_write, atomic_write_text
+from tmd_torque.data import split as split_mod
+from tmd_torque.data.labels import LABEL_FIELDS, LabelConfig, label_object, object_seed
+
+log = logging.getLogger(__name__)
+
+MANIFEST = "manifest.json"
+FORMAT = "tmd_torque/dataset-labels"
+VERSION = 1
+
+
+def sha256_file(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def shard_bytes(arrays: dict) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def load_shard(path) -> dict:
+    """The arrays of a label shard; ValueError naming the file if it is corrupt or incomplete."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as exc:  # zipfile / numpy raise many kinds for a damaged file
+        raise ValueError(f"{path}: not a readable label shard ({type(exc).__name__}: {exc})"
+                         ) from exc
+    missing = [k for k in LABEL_FIELDS if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: label shard misses fields {missing}")
+    return arrays
+
+
+def _task(entry_dict: dict, cfg_dict: dict) -> dict:
+    """Body of one Ray task: label one object; never raises for a bad object."""
+    logging.getLogger("tmd_torque").setLevel(logging.ERROR)
+    entry = split_mod.ObjectEntry(**entry_dict)
+    t0 = time.perf_counter()
+    try:
+        arrays, summary = label_object(entry, LabelConfig(**cfg_dict))
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        return {"object_id": entry.object_id, "ok": False,
+                "reason": f"{type(exc).__name__}: {exc}"[:300],
+                "wall_s": time.perf_counter() - t0}
+    return {"object_id": entry.object_id, "ok": True, "data": shard_bytes(arrays),
+            "summary": summary, "wall_s": time.perf_counter() - t0}
+
+
+def read_manifest(out_dir) -> dict | None:
+    p = Path(out_dir) / MANIFEST
+    if not p.is_file():
+        return None
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{p}: corrupt manifest ({exc}); move it away to rebuild it from the "
+                         "shards") from exc
+    if doc.get("format") != FORMAT:
+        raise ValueError(f"{p}: not a {FORMAT} manifest")
+    return doc
+
+
+def write_manifest(out_dir, doc: dict) -> None:
+    atomic_write_text(Path(out_dir) / MANIFEST, json.dumps(doc, indent=1, sort_keys=True))
+
+
+def reconcile(out_dir, doc: dict) -> dict:
+    """Bring the manifest in line with the shards on disk (module docstring)."""
+    out = Path(out_dir)
+    labels = out / "labels"
+    labels.mkdir(parents=True, exist_ok=True)
+    for tmp in labels.glob(".*.tmp"):
+        tmp.unlink()
+    objects = doc["objects"]
+    for oid, rec in list(objects.items()):
+        if rec.get("status") == "done":
+            p = out / rec["shard"]
+            if not p.is_file() or sha256_file(p) != rec.get("sha256"):
+                log.warning("%s: shard missing or changed; it will be regenerated", oid)
+                rec.update(status="pending", sha256=None)
+    for p in sorted(labels.glob("*.npz")):
+        oid = p.stem
+        rec = objects.get(oid)
+        if rec is None or rec.get("status") == "done":
+            continue
+        try:
+            arrays = load_shard(p)
+        except ValueError as exc:
+            log.warning("%s; removing it", exc)
+            p.unlink()
+            continue
+        summary = json.loads(str(arrays["summary_json"]))
+        rec.update(_done_record(p.relative_to(out), sha256_file(p), summary))
+    return doc
+
+
+def _done_record(shard_rel, sha: str, summary: dict) -> dict:
+    return {"status": "done", "reason": None, "shard": str(shard_rel), "sha256": sha,
+            **{k: summary[k] for k in ("n_grasps", "n_labels", "n_optimal", "n_held")},
+            "times": summary["times"]}
+
+
+def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = None,
+             address: str | None = None, config: LabelConfig | None = None,
+             include_ycb: bool = True, retry_failed: bool = False,
+             max_objects_this_run: int | None = None, progress: bool = True) -> dict:
+    """Generate (or finish) the dataset in ``out_dir``; returns the manifest document."""
+    import ray
+
+    cfg = config or LabelConfig(seed=seed)
+    if cfg.seed != seed:
+        raise ValueError("config.seed must equal seed")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    entries = split_mod.dataset_objects(n_objects, seed, include_ycb=include_ycb)
+    doc = read_manifest(out)
+    cfg_d = cfg.to_dict()
+    if doc is None:
+        doc = {"format": FORMAT, "version": VERSION, "label_config": cfg_d,
+               "n_objects": n_objects, "include_ycb": include_ycb,
+               "split": {"ycb_test": list(split_mod.YCB_TEST), "ycb_val": list(split_mod.YCB_VAL),
+                         "procedural_seed": split_mod.PROCEDURAL_SEED,
+                         "procedural_ranges": split_mod.PROCEDURAL_RANGE},
+               "objects": {}}
+    elif doc["label_config"] != json.loads(json.dumps(cfg_d)):
+        raise ValueError(f"{out / MANIFEST} was made with another label configuration "
+                         f"{doc['label_config']}; use another --out")
+    doc["n_objects"] = max(int(doc.get("n_objects", 0)), n_objects)
+    for e in entries:
+        doc["objects"].setdefault(e.object_id, {**e.to_dict(), "status": "pending"})
+    doc = reconcile(out, doc)
+    write_manifest(out, doc)
+    wanted = {e.object_id for e in entries}
+    todo = [e for e in entries if doc["objects"][e.object_id]["status"] == "pending"
+            or (retry_failed and doc["objects"][e.object_id]["status"] == "failed")]
+    # a fixed pseudo-random order (crc32 of the id) mixes splits and families, so a run that
+    # is stopped early (or --max-objects) still leaves every split represented
+    todo.sort(key=lambda e: object_seed(e.object_id))
+    if max_objects_this_run is not None:
+        todo = todo[:max_objects_this_run]
+    n_done0 = sum(1 for k, r in doc["objects"].items() if k in wanted and r["status"] != "pending")
+    if not todo:
+        log.info("dataset %s complete: nothing to do", out)
+        return doc
+    if address:
+        import tmd_torque
+
+        ray.init(address=address, runtime_env={"py_modules": [tmd_torque]},
+                 log_to_driver=False)
+    else:
+        ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False,
+                 log_to_driver=False, object_store_memory=256 * 1024 * 1024,
+                 logging_level=logging.WARNING)
+    try:
+        return _run(ray, out, doc, todo, cfg_d, len(entries), n_done0, progress)
+    finally:
+        ray.shutdown()
+
+
+def _run(ray, out: Path, doc: dict, todo, cfg_d, n_total: int, n_done0: int,
+         progress: bool) -> dict:
+    from tqdm import tqdm
+
+    task = ray.remote(max_retries=3, num_cpus=1)(_task)
+    n_slots = max(1, int(ray.cluster_resources().get("CPU", 1))) * 2
+    pending = list(todo)
+    inflight = {}
+    samples = sum(int(r.get("n_labels", 0)) for r in doc["objects"].values()
+                  if r["status"] == "done")
+    t0 = time.monotonic()
+    s0 = samples
+    bar = tqdm(total=n_total, initial=n_done0, unit="obj", disable=not progress,
+               desc="objects", dynamic_ncols=True)
+    try:
+        while pending or inflight:
+            while pending and len(inflight) < n_slots:
+                e = pending.pop(0)
+                inflight[task.remote(e.to_dict(), cfg_d)] = e
+            ready, _ = ray.wait(list(inflight), num_returns=1)
+            for ref in ready:
+                e = inflight.pop(ref)
+                res = ray.get(ref)
+                rec = doc["objects"][e.object_id]
+                if res["ok"]:
+                    rel = Path("labels") / f"{e.object_id}.npz"
+                    data = res["data"]
+                    atomic_write(out / rel, lambda tmp, d=data: Path(tmp).write_bytes(d))
+                    rec.update(_done_record(rel, hashlib.sha256(data).hexdigest(),
+                                            res["summary"]))
+                    samples += res["summary"]["n_labels"]
+                else:
+                    rec.update(status="failed", reason=res["reason"])
+                write_manifest(out, doc)
+                bar.update(1)
+                rate = (samples - s0) / max(1e-9, time.monotonic() - t0)
+                bar.set_postfix(samples=samples, samples_per_s=f"{rate:.2f}")
+    finally:
+        bar.close()
+    return doc
+
+
+def card(doc: dict) -> dict:
+    """The dataset card: counts per split and family, grasps, labels per status, statistics."""
+    import collections
+
+    objs = doc["objects"].values()
+    per = collections.defaultdict(lambda: collections.Counter())
+    for r in objs:
+        per[(r["split"], r["family"])][r["status"]] += 1
+    done = [r for r in objs if r["status"] == "done"]
+    tot = {k: sum(int(r.get(k, 0)) for r in done)
+           for k in ("n_grasps", "n_labels", "n_optimal", "n_held")}
+    times = collections.Counter()
+    for r in done:
+        times.update({k: v for k, v in r.get("times", {}).items()})
+    return {
+        "objects": {"done": len(done), "failed": sum(r["status"] == "failed" for r in objs),
+                    "pending": sum(r["status"] == "pending" for r in objs)},
+        "by_split_family": {f"{s}/{f}": dict(c) for (s, f), c in sorted(per.items())},
+        **tot, "cpu_time_s": dict(times),
+        "failures": collections.Counter(
+            (r.get("reason") or "")[:60] for r in objs if r["status"] == "failed"),
+    }
+
+
+def label_table(out_dir, splits=None) -> dict:
+    """All labels of the done shards as flat arrays (one row per label), with the grasp-level
+    fields repeated per label: the training/evaluation view of the dataset."""
+    doc = read_manifest(out_dir)
+    if doc is None:
+        raise ValueError(f"{out_dir}: no {MANIFEST}")
+    cols: dict[str, list] = {}
+    for oid, rec in sorted(doc["objects"].items()):
+        if rec["status"] != "done" or (splits and rec["split"] not in splits):
+            continue
+        a = load_shard(Path(out_dir) / rec["shard"])
+        gi = a["label_grasp"]
+        n = len(gi)
+        if n == 0:
+            continue
+        row = {"object_id": np.full(n, oid), "split": np.full(n, rec["split"]),
+               "family": np.full(n, rec["family"]), "grasp_index": gi}
+        for k in ("q_closed_rad", "p_hand_object_m", "quat_xyzw_object_hand", "f_g_max_n",
+                  "n_contacts"):
+            row[k] = a[k][gi]
+        for k in ("f_g_n", "tau_nm", "status", "objective", "bound_ratio", "held",
+                  "translation_mm", "rotation_deg", "sim_verified", "source"):
+            row[k] = a[k]
+        for k, v in row.items():
+            cols.setdefault(k, []).append(v)
+    if not cols:
+        raise ValueError(f"{out_dir}: no labels in splits {splits}")
+    return {k: np.concatenate(v) for k, v in cols.items()}

@@ -1,0 +1,264 @@
+"""Labels of one object (Sec. IV-B): grasps x F_g with optimizer torques and simulated verdicts.
+
+For object O (an ``ObjectEntry``), all randomness from generators seeded by
+(seed, crc32(object_id)), so an object's labels do not depend on which dataset, worker or order
+produced them:
+
+1. Grasps: ``tmd_torque.grasps.sampler.sample_grasps`` (8 approach groups x best 3), from
+   ``n_candidates`` candidates.
+2. Per grasp j: the Sec. V-A protocol closes it in MuJoCo (``GraspSimulation.close``, object
+   pose noise seed j); the CLOSED grasp (measured q, actual hand pose relative to the object) is
+   what the network sees and what is labelled: contacts = potential points within 1 mm
+   (``problem_from_grasp``), F_g^max by ``tmd_torque.optimizer.fg_max`` (gravity along the
+   object's -z).
+3. Per grasp, K values F_g,jk ~ U(0.1 N, min(20 N, F_g^max)) (paper: one; K >= 4 here), each
+   with the optimizer's minimal torques tau_jk (Eq. 6; status, objective, residuals, rigid-bound
+   ratio) and its verdict in the simulation: tau_jk applied through Eq. (8) from the closed
+   state, table removed, net weight F_g,jk for the protocol's hold time: held (no 6 mm drop),
+   translation (mm), rotation (deg).
+   Grasps with F_g^max < 0.1 N keep their record with zero labels; infeasible labels keep
+   their status with NaN torques (never dropped; a training filter excludes them).
+
+The result is a dict of numpy arrays (``LABEL_FIELDS``), written as one compressed npz shard by
+``tmd_torque.data.generate``; strings are stored as fixed-width unicode (no pickles).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import zlib
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from tmd_torque.data.split import ObjectEntry
+
+#: Objects larger than this (largest extent, m) cannot be grasped by the hand: rejected.
+MAX_OBJECT_EXTENT_M = 0.30
+
+
+@dataclass(frozen=True)
+class LabelConfig:
+    """Settings of the labelling (module docstring). Forces in N."""
+
+    seed: int = 0
+    n_candidates: int = 96
+    labels_per_grasp: int = 4
+    f_g_min_n: float = 0.1
+    f_g_cap_n: float = 20.0
+    fg_max_solves: int = 8
+    #: relative precision of F_g^max (it only bounds the F_g interval; 3 % is ample)
+    fg_max_rtol: float = 0.03
+    #: wall-time budget of one grasp's labelling (s); beyond it its remaining labels are
+    #: recorded as 'timeout' (keeps a pathological grasp from stalling a worker)
+    grasp_budget_s: float = 30.0
+
+    def __post_init__(self):
+        if self.labels_per_grasp < 1 or self.n_candidates < 1 or self.fg_max_solves < 1:
+            raise ValueError("labels_per_grasp, n_candidates and fg_max_solves must be >= 1")
+        if not (0 < self.f_g_min_n < self.f_g_cap_n) or not self.grasp_budget_s > 0:
+            raise ValueError("need 0 < f_g_min_n < f_g_cap_n and grasp_budget_s > 0")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def object_seed(object_id: str) -> int:
+    """A stable 32-bit integer of an object id (crc32), for seeding."""
+    return zlib.crc32(object_id.encode("utf-8"))
+
+
+def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
+    """(arrays, summary) of one object; raises ValueError for an object that cannot be used
+    (unreadable mesh, too big for the hand), with the reason."""
+    from tmd_torque.grasps.format import grasps_to_json
+    from tmd_torque.grasps.sampler import sample_grasps
+    from tmd_torque.hand.kinematics import HandKinematics
+    from tmd_torque.objects import load_object
+    from tmd_torque.optimizer.fg_max import fg_max, limit_utilisation
+    from tmd_torque.optimizer.from_grasp import problem_from_grasp
+    from tmd_torque.optimizer.model import gravity_wrench
+    from tmd_torque.optimizer.solver import solve
+    from tmd_torque.sim.protocol import GraspSimulation
+    from tmd_torque.sim.scene import build_scene
+    from tmd_torque.sim.settings import SimSettings
+
+    t0 = time.perf_counter()
+    times = {"load_s": 0.0, "sampling_s": 0.0, "closing_s": 0.0, "fg_max_s": 0.0,
+             "optimizer_s": 0.0, "sim_verdict_s": 0.0}
+    obj = load_object(entry.spec)
+    ext = float(np.max(obj.extents_m))
+    if ext > MAX_OBJECT_EXTENT_M:
+        raise ValueError(f"largest extent {ext:.3f} m > {MAX_OBJECT_EXTENT_M} m: too big for "
+                         "the hand")
+    times["load_s"] = time.perf_counter() - t0
+    oseed = object_seed(entry.object_id)
+    kin = HandKinematics()
+    t = time.perf_counter()
+    grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
+                           kin=kin)
+    times["sampling_s"] = time.perf_counter() - t
+    settings = SimSettings()
+    scene = build_scene(obj, settings) if grasps else None
+    K = cfg.labels_per_grasp
+    g_rows: dict[str, list] = {k: [] for k in (
+        "q_closed_rad", "p_hand_object_m", "quat_xyzw_object_hand", "f_g_max_n",
+        "n_contacts", "n_sim_contacts", "closing_shift_mm", "grasp_group", "grasp_status")}
+    l_rows: dict[str, list] = {k: [] for k in (
+        "label_grasp", "f_g_n", "tau_nm", "status", "objective", "bound_ratio",
+        "residual_force_n", "residual_torque_nm", "held", "translation_mm", "rotation_deg",
+        "sim_verified", "source")}
+    for j, grasp in enumerate(grasps):
+        tg = time.perf_counter()
+        status = "ok"
+        try:
+            sim = GraspSimulation(grasp, obj, seed=j, settings=settings, scene=scene)
+            closed = sim.close()
+            times["closing_s"] += time.perf_counter() - tg
+            gc = closed.grasp_closed()
+            problem, g_dir = problem_from_grasp(gc, obj, kin)
+            t = time.perf_counter()
+            rng = np.random.default_rng([cfg.seed, oseed, 1, j])
+            fm = fg_max(problem, g_dir, rng, rtol=cfg.fg_max_rtol, max_solves=cfg.fg_max_solves)
+            times["fg_max_s"] += time.perf_counter() - t
+            f_max = float(fm.f_g_max_n)
+        except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+            # a grasp the protocol or the optimizer cannot handle: recorded, never fatal
+            g_rows["q_closed_rad"].append(np.full(12, np.nan))
+            g_rows["p_hand_object_m"].append(np.full(3, np.nan))
+            g_rows["quat_xyzw_object_hand"].append(np.full(4, np.nan))
+            for k, v in (("f_g_max_n", np.nan), ("n_contacts", 0), ("n_sim_contacts", 0),
+                         ("closing_shift_mm", np.nan), ("grasp_group", grasp.group)):
+                g_rows[k].append(v)
+            g_rows["grasp_status"].append(f"error: {type(exc).__name__}: {exc}"[:200])
+            continue
+        g_rows["q_closed_rad"].append(np.asarray(closed.q_closed_rad, float))
+        g_rows["p_hand_object_m"].append(np.asarray(closed.p_hand_object_m, float))
+        g_rows["quat_xyzw_object_hand"].append(np.asarray(closed.quat_xyzw_object_hand, float))
+        g_rows["f_g_max_n"].append(f_max if math.isfinite(f_max) else cfg.f_g_cap_n)
+        g_rows["n_contacts"].append(problem.n_contacts)
+        g_rows["n_sim_contacts"].append(len(closed.contacts))
+        g_rows["closing_shift_mm"].append(1e3 * closed.object_shift_closing_m)
+        g_rows["grasp_group"].append(grasp.group)
+        if not f_max >= cfg.f_g_min_n:
+            g_rows["grasp_status"].append(
+                f"f_g_max {f_max:.3g} N < {cfg.f_g_min_n} N ({fm.message or 'limits'})")
+            continue
+        g_rows["grasp_status"].append(status)
+        hi = min(cfg.f_g_cap_n, f_max)
+        # the unit-load optimum without limits: by homogeneity (module docstring) it gives the
+        # exact optimum F tau_1 for every F whose scaled torques stay within the limits
+        t = time.perf_counter()
+        unit = solve(_unlimited(problem), gravity_wrench(1.0, g_dir),
+                     np.random.default_rng([cfg.seed, oseed, 4, j]))
+        times["optimizer_s"] += time.perf_counter() - t
+        if unit.status == "optimal":
+            rho_unit = limit_utilisation(unit.tau_nm, problem.tau_min_nm, problem.tau_max_nm)
+        else:
+            unit, rho_unit = None, math.inf
+        forces = np.random.default_rng([cfg.seed, oseed, 2, j]).uniform(cfg.f_g_min_n, hi, K)
+        for k, f_g in enumerate(forces):
+            l_rows["label_grasp"].append(len(g_rows["grasp_status"]) - 1)
+            l_rows["f_g_n"].append(float(f_g))
+            if time.perf_counter() - tg > cfg.grasp_budget_s:
+                _append_missing(l_rows, "timeout")
+                l_rows["source"].append("none")
+                continue
+            t = time.perf_counter()
+            if unit is not None and f_g * rho_unit <= 1.0:
+                sol = _scaled(unit, float(f_g))
+            else:
+                sol = solve(problem, gravity_wrench(float(f_g), g_dir),
+                            np.random.default_rng([cfg.seed, oseed, 3, j, k]))
+            times["optimizer_s"] += time.perf_counter() - t
+            l_rows["source"].append("scaled_unit" if sol is not None and unit is not None
+                                    and f_g * rho_unit <= 1.0 else "solved")
+            if sol.status != "optimal":
+                _append_missing(l_rows, f"infeasible: {sol.reason}"[:120], sol)
+                continue
+            t = time.perf_counter()
+            sim.apply_torques(sol.tau_nm)
+            h = sim.hold(float(f_g))
+            times["sim_verdict_s"] += time.perf_counter() - t
+            conv = float(sol.convex_objective)
+            l_rows["tau_nm"].append(np.asarray(sol.tau_nm, float))
+            l_rows["status"].append("optimal")
+            l_rows["objective"].append(float(sol.objective))
+            l_rows["bound_ratio"].append(float(sol.objective / conv) if conv > 0 else np.nan)
+            l_rows["residual_force_n"].append(float(sol.residual_force_n))
+            l_rows["residual_torque_nm"].append(float(sol.residual_torque_nm))
+            l_rows["held"].append(not h.broke)
+            l_rows["translation_mm"].append(float(h.translation_mm))
+            l_rows["rotation_deg"].append(float(h.rotation_deg))
+            l_rows["sim_verified"].append(True)
+    arrays = _to_arrays(entry, cfg, grasps, g_rows, l_rows)
+    times["total_s"] = time.perf_counter() - t0
+    summary = {"n_grasps": len(grasps), "n_labels": len(l_rows["f_g_n"]),
+               "n_optimal": int(sum(s == "optimal" for s in l_rows["status"])),
+               "n_held": int(sum(bool(v) for v in l_rows["held"])), "times": times}
+    arrays["summary_json"] = np.array(json.dumps(summary))
+    arrays["grasps_json"] = np.array(grasps_to_json(grasps) if grasps else "[]")
+    return arrays, summary
+
+
+def _unlimited(problem):
+    from tmd_torque.optimizer.model import GraspProblem
+
+    big = np.full(problem.n_joints, 1e9)
+    return GraspProblem(problem.p_contact_hand_m, problem.n_contact_hand, problem.J_hand,
+                        problem.com_hand_m, -big, big, problem.k_n_per_m, problem.mu)
+
+
+def _scaled(unit, f_g_n: float):
+    """The unit-load solution scaled to F_g (homogeneity: (s dq, s dx) holds s w)."""
+    from dataclasses import replace
+
+    s = float(f_g_n)
+    return replace(unit, tau_nm=s * unit.tau_nm, objective=s * s * unit.objective,
+                   dq=s * unit.dq, dx=s * unit.dx, f_contacts=s * unit.f_contacts,
+                   residual_force_n=s * unit.residual_force_n,
+                   residual_torque_nm=s * unit.residual_torque_nm,
+                   convex_objective=s * s * unit.convex_objective)
+
+
+def _append_missing(l_rows: dict, status: str, sol=None) -> None:
+    l_rows["tau_nm"].append(np.full(12, np.nan))
+    l_rows["status"].append(status)
+    for k in ("objective", "bound_ratio", "residual_force_n", "residual_torque_nm",
+              "translation_mm", "rotation_deg"):
+        l_rows[k].append(np.nan)
+    l_rows["held"].append(False)
+    l_rows["sim_verified"].append(False)
+
+
+def _to_arrays(entry, cfg, grasps, g_rows, l_rows) -> dict:
+    out = {"object_id": np.array(entry.object_id), "object_spec": np.array(entry.spec),
+           "split": np.array(entry.split), "family": np.array(entry.family),
+           "config_json": np.array(json.dumps(cfg.to_dict(), sort_keys=True))}
+    widths = {"q_closed_rad": 12, "p_hand_object_m": 3, "quat_xyzw_object_hand": 4,
+              "tau_nm": 12}
+    for rows in (g_rows, l_rows):
+        for k, v in rows.items():
+            if k in widths:
+                out[k] = np.asarray(v, dtype=np.float64).reshape(len(v), widths[k])
+            elif k in ("grasp_status", "status", "source"):
+                out[k] = np.asarray(v, dtype="<U200") if v else np.zeros(0, "<U1")
+            elif k in ("held", "sim_verified"):
+                out[k] = np.asarray(v, dtype=bool)
+            elif k in ("label_grasp", "n_contacts", "n_sim_contacts", "grasp_group"):
+                out[k] = np.asarray(v, dtype=np.int32)
+            else:
+                out[k] = np.asarray(v, dtype=np.float64)
+    return out
+
+
+#: Array fields every label shard has (``load_shard`` checks them).
+LABEL_FIELDS = (
+    "object_id", "object_spec", "split", "family", "config_json", "q_closed_rad",
+    "p_hand_object_m", "quat_xyzw_object_hand", "f_g_max_n", "n_contacts", "n_sim_contacts",
+    "closing_shift_mm", "grasp_group", "grasp_status", "label_grasp", "f_g_n", "tau_nm",
+    "status", "objective", "bound_ratio", "residual_force_n", "residual_torque_nm", "held",
+    "translation_mm", "rotation_deg", "sim_verified", "source", "summary_json", "grasps_json",
+)
