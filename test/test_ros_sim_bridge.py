@@ -25,6 +25,7 @@ from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
+from tmd_torque import bounds  # noqa: E402
 from tmd_torque.hand import description as hand  # noqa: E402
 from tmd_torque.objects import signed_distance  # noqa: E402
 from tmd_torque.ros import conversions as conv  # noqa: E402
@@ -133,11 +134,15 @@ def test_command_drives_joints_by_the_impedance_law(harness):
     assert q0[j] - q[j] > 0.2 and abs(q[j] - q_d[j]) < 0.01
     # at rest, the measured effort is k_p (q_d - q) - k_d qdot (friction 0.02 N m aside)
     assert abs(eff[j] - (5.0 * (q_d[j] - q[j]) - 0.3 * qdot[j])) < 0.01
-    # an absurd set-point: the effort saturates at the hand's torque limits, no further
-    harness.command(q + 50.0)
+    # a set-point beyond the range: clamped into range + tau_max / k_p; the effort stays
+    # within the hand's torque limits
+    harness.command(q + 0.9)
+    assert harness.node.rejections["command_clamped"] == 1
+    lo, hi = bounds.setpoint_clamp_range(5.0)
+    np.testing.assert_allclose(b.q_setpoint_rad, np.clip(q + 0.9, lo, hi))
     harness.spin_for(0.1)
     eff = np.array(harness.latest_js().effort)
-    np.testing.assert_allclose(eff[ACT], hand.TAU_MAX_NM, atol=1e-9)
+    assert np.all(np.abs(eff[ACT]) <= hand.TAU_MAX_NM + 1e-9)
     assert np.all(eff[[hand.JOINT_NAMES.index(f"f{i}_j3") for i in range(1, 5)]] == 0.0)
 
 

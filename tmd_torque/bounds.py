@@ -245,6 +245,20 @@ def check_file_size(path, max_bytes: int, what: str) -> int:
     return size
 
 
+def check_mesh_file(path) -> None:
+    """A mesh file within ``MESH_FILE_BYTES_MAX``, and a binary STL within ``MESH_FACES_MAX``
+    faces by its header (read before the mesh is parsed: an over-budget mesh costs nothing);
+    other formats are counted after parsing (``check_object``)."""
+    size = check_file_size(path, MESH_FILE_BYTES_MAX, "mesh file")
+    if size < 84 or not str(path).lower().endswith(".stl"):
+        return
+    with open(path, "rb") as f:
+        head = f.read(84)
+    n_faces = int.from_bytes(head[80:84], "little")
+    if size == 84 + 50 * n_faces and n_faces > MESH_FACES_MAX:  # a binary STL
+        raise BoundsError(f"mesh file {path}: {n_faces} faces, budget {MESH_FACES_MAX}")
+
+
 def json_depth(value) -> int:
     """Nesting depth of a parsed JSON value (lists/dicts; a scalar is 0), computed without
     recursion so that any depth the parser accepted can be measured."""
@@ -266,4 +280,5 @@ def json_depth(value) -> int:
 __all__ = [name for name in dir() if name.isupper() or name in (
     "Bound", "BoundsError", "check_scalar", "joint_range", "check_joint_positions",
     "setpoint_clamp_range", "limit_setpoints", "check_torque_magnitude", "check_force",
-    "check_grid_header", "check_object", "check_file_size", "json_depth", "describe")]
+    "check_grid_header", "check_object", "check_file_size", "check_mesh_file", "json_depth",
+    "describe")]

@@ -10,15 +10,20 @@ the grasp holds), and a simulated depth camera sees the object.
 Subscribes
     ``hand_position_controller/commands`` (std_msgs/Float64MultiArray, reliable, depth 1):
         12 set-points q_d (rad), ACTUATED_JOINT_NAMES order (a ros2_control forward position
-        controller's input). NaN/inf or a wrong length: rejected, logged, counted in
-        ``self.rejections['command']``; they never reach the actuators.
+        controller's input). NaN/inf, a wrong length or a set-point more than
+        ``tmd_torque.bounds.SETPOINT_REJECT_MARGIN_RAD`` outside the joint range: rejected,
+        logged, counted in ``self.rejections['command']``; they never reach the actuators.
+        Within that, set-points are clamped into the joint range +- tau_max / k_p
+        (``bounds.limit_setpoints``; counted in ``self.rejections['command_clamped']``), so
+        MuJoCo never sees a huge control.
     ``gravity_ramp`` (tmd_torque_msgs/GravityRamp, reliable, depth 1): ``f_g_estimate_n`` is
-        the arm's lifting force while the state is RAMPING, LIFTED or SATURATED (else 0).
+        the arm's lifting force while the state is RAMPING, LIFTED or SATURATED (else 0);
+        outside ``bounds.FORCE_N``: rejected.
 Publishes
     ``joint_states`` (sensor_msgs/JointState, sensor-data QoS) at ``joint_state_rate_hz``: the
         16 JOINT_NAMES with position (rad), velocity (rad/s), effort (N m: the actuator torque
         at the 12 actuated joints, 0 at the coupled distal joints f{i}_j3, see
-        ``tmd_torque.sim.bridge``).
+        ``tmd_torque.sim.bridge``). ``header.frame_id`` carries the hand's epoch (below).
     ``object_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``): the
         object frame in the world.
     ``lift_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``): the
@@ -42,7 +47,10 @@ Publishes
     ``/clock`` (rosgraph_msgs/Clock, reliable, depth 1) every step when ``publish_clock``.
 Services
     ``~/load_scenario`` (tmd_torque_msgs/LoadScenario): load (object, grasp file, index, mass,
-        seed); on failure success=false and the current scenario runs on unchanged.
+        seed); on failure success=false and the current scenario runs on unchanged. Mass,
+        object size, mesh faces and file sizes are checked against ``tmd_torque.bounds``. The
+        loading (files, the protocol's approach and closing) runs in a worker thread while the
+        simulation keeps stepping; one load at a time (requests meanwhile wait their turn).
     ``~/reset`` (std_srvs/Trigger): reload the current scenario (same grasp, object, seed).
     ``~/remove_table`` (std_srvs/Trigger): move the table away (protocol step 5).
 
@@ -54,6 +62,15 @@ single-threaded executor: commands received between ticks act from the next cont
 Stamps and the watchdog use the bridge's *sim clock* (sim seconds since the node started,
 monotonic across scenario reloads) when ``publish_clock`` is set, else the node's ROS clock.
 
+Epoch. Every start of the node and every (re)load of a scenario starts a new *epoch*
+``<boot id>.<load count>`` (boot id: random per process start): a state that has nothing to do
+with the set-points computed before. It is in ``~/status``, ``~/scenario`` and in every
+joint state's ``header.frame_id`` (``epoch:<epoch>``, see ``conversions.joint_state_epoch``), so
+that impedance_setpoint notices a restarted hand and drops its latched q_m and its ramp.
+
+Every subscription, timer and service callback catches everything: a failing service answers
+success=false with the reason, and the node keeps serving.
+
 Watchdog. Without a fresh valid set-point within ``command_timeout_s`` the bridge is in *hold*
 mode: it keeps applying the last valid set-point (or, before the first one of a scenario, the
 closed grasp's light-touch set-point), warns (throttled) and says so on ``~/status``.
@@ -64,25 +81,31 @@ from __future__ import annotations
 import collections
 import json
 import math
+import secrets
+import threading
 import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from tmd_torque import bounds
 from tmd_torque.grasps.format import load_grasps
 from tmd_torque.hand import description as hand
 from tmd_torque.objects import load_object
+from tmd_torque.objects.loader import parse_spec
 from tmd_torque.ros import conversions as conv
-from tmd_torque.ros.node_main import run_node
+from tmd_torque.ros.node_main import guarded, guarded_service, run_node
 from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays, with_mass
 from tmd_torque.sim.examples import box_pinch_grasp
 from tmd_torque.sim.settings import SimSettings
@@ -123,18 +146,27 @@ def make_scenario(object_spec: str, grasp_file: str, grasp_index: int, object_ma
                   seed: int) -> Scenario:
     """Read grasp file + object. ``grasp_file`` empty: the built-in example grasp
     (``tmd_torque.sim.examples.box_pinch_grasp``, index must be 0); ``object_spec`` empty: the
-    grasp's own object; ``object_mass_kg`` > 0 overrides the mass. Raises ValueError or
-    FileNotFoundError."""
+    grasp's own object; ``object_mass_kg`` > 0 overrides the mass. Bounds
+    (``tmd_torque.bounds``): the mass, the object's largest extent and its mesh face count,
+    the sizes of the grasp file and of a mesh file (checked before they are read). Raises
+    ValueError or FileNotFoundError."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     if not math.isfinite(object_mass_kg) or object_mass_kg < 0.0:
         raise ValueError(f"object_mass_kg must be finite and >= 0, got {object_mass_kg!r}")
+    if object_mass_kg > 0.0:
+        bounds.check_scalar(object_mass_kg, bounds.OBJECT_MASS_KG, "object_mass_kg")
+    if object_spec:
+        _check_mesh_file(object_spec)
     if grasp_file:
+        bounds.check_file_size(grasp_file, bounds.GRASP_FILE_BYTES_MAX, "grasp file")
         grasps = load_grasps(grasp_file)
         if not 0 <= grasp_index < len(grasps):
             raise ValueError(f"grasp_index {grasp_index} out of range: {grasp_file} holds "
                              f"{len(grasps)} grasps")
         grasp = grasps[grasp_index]
+        if not object_spec:
+            _check_mesh_file(grasp.object_spec)
         obj = load_object(object_spec or grasp.object_spec)
     else:
         if grasp_index != 0:
@@ -144,7 +176,16 @@ def make_scenario(object_spec: str, grasp_file: str, grasp_index: int, object_ma
         obj = obj if obj is not None else load_object(grasp.object_spec)
     if object_mass_kg > 0.0:
         obj = with_mass(obj, object_mass_kg)
+    bounds.check_object(obj.mass_kg, obj.extents_m, len(obj.mesh.faces), f"object {obj.spec}")
     return Scenario(grasp, obj, seed, grasp_file, grasp_index)
+
+
+def _check_mesh_file(object_spec: str) -> None:
+    """A mesh-file spec's file within the bounds (``bounds.check_mesh_file``: size, and the face
+    count of a binary STL from its header), before it is parsed."""
+    kind, arg, _ = parse_spec(object_spec)
+    if kind == "mesh":
+        bounds.check_mesh_file(arg)
 
 
 class SimBridgeNode(Node):
@@ -244,6 +285,9 @@ class SimBridgeNode(Node):
         self.hold_mode = True
         self.hold_reason = "no set-point yet"
         self._last_cmd_s: float | None = None
+        self.boot_id = secrets.token_hex(4)
+        self.n_loads = 0
+        self._loading: str | None = None  # what the worker thread is loading, if anything
 
         self.scenario = make_scenario(
             str(gp("object_spec").value), str(gp("grasp_file").value),
@@ -267,9 +311,14 @@ class SimBridgeNode(Node):
         self.create_subscription(Float64MultiArray, "hand_position_controller/commands",
                                  self._on_command, RELIABLE_1)
         self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, RELIABLE_1)
-        self.create_service(LoadScenario, "~/load_scenario", self._on_load_scenario)
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        # the loading services in a group of their own: while one awaits its worker thread,
+        # the default group (stepping timer, commands) keeps running; loads queue up
+        loader_group = MutuallyExclusiveCallbackGroup()
+        self.create_service(LoadScenario, "~/load_scenario", self._on_load_scenario,
+                            callback_group=loader_group)
+        self.create_service(Trigger, "~/reset", self._on_reset, callback_group=loader_group)
         self.create_service(Trigger, "~/remove_table", self._on_remove_table)
+        self.k_p_nm_per_rad = float(gp("k_p_nm_per_rad").value)
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         tick = 1e-4 if self.rtf == 0.0 else 1.0 / float(gp("tick_rate_hz").value)
@@ -297,10 +346,16 @@ class SimBridgeNode(Node):
         self.scenario_pub.publish(String(data=json.dumps({
             **sc.describe(), "object_spec": sc.obj.spec, "grasp": sc.grasp.to_dict(),
             "q_closed_rad": self.bridge.closed.q_closed_rad.tolist(),
-            "sim_clock_s": self.sim_clock_s})))
+            "sim_clock_s": self.sim_clock_s, "epoch": self.epoch})))
+
+    @property
+    def epoch(self) -> str:
+        """``<boot id>.<load count>``: new at every start and every (re)load (module docstring)."""
+        return f"{self.boot_id}.{self.n_loads}"
 
     def _switch_to(self, scenario: Scenario, bridge: BridgeSim) -> None:
         self.scenario, self.bridge = scenario, bridge
+        self.n_loads += 1
         self._publish_scenario()
         self._last_cmd_s = None
         self._set_hold(True, "new scenario: light-touch set-point until the first command")
@@ -328,56 +383,96 @@ class SimBridgeNode(Node):
         self._anchor_periods = self.n_periods
 
     # -- callbacks ---------------------------------------------------------------------
+    @guarded
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:
             q_d = conv.commands_array(msg, hand.N_ACTUATED)
+            q_d, clamped = bounds.limit_setpoints(q_d, self.k_p_nm_per_rad)
             self.bridge.set_position_setpoints(q_d)
         except ValueError as err:
             self.rejections["command"] += 1
             self.get_logger().warning(f"rejected set-point command: {err}",
                                       throttle_duration_sec=1.0)
             return
+        if clamped:
+            self.rejections["command_clamped"] += 1
+            self.get_logger().warning(
+                "set-points beyond the joint range +- tau_max / k_p clamped "
+                f"({self.rejections['command_clamped']} commands so far)",
+                throttle_duration_sec=1.0)
         self._last_cmd_s = self.now_s()
         if self.hold_mode:
             self._set_hold(False, "fresh set-points")
 
+    @guarded
     def _on_ramp(self, msg: GravityRamp) -> None:
         f = float(msg.f_g_estimate_n)
-        if not math.isfinite(f) or f < 0.0:
+        try:
+            bounds.check_force(f, "gravity_ramp.f_g_estimate_n")
+        except bounds.BoundsError as err:
             self.rejections["gravity_ramp"] += 1
-            self.get_logger().warning(f"ignoring gravity_ramp with estimate {f}",
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(f"ignoring gravity_ramp: {err}", throttle_duration_sec=1.0)
             return
         self.bridge.set_lift_force(f if msg.state in LIFTING_RAMP_STATES else 0.0)
 
-    def _on_load_scenario(self, request, response):
+    async def _load_off_loop(self, what: str, build):
+        """Run ``build()`` (files, protocol approach and closing: seconds for a big mesh) in a
+        worker thread while this executor keeps stepping the simulation; returns its result
+        or raises its exception. One at a time: ValueError if a load is under way."""
+        if self._loading is not None:
+            raise ValueError(f"busy: still loading {self._loading}")
+        self._loading = what
+        done: Future = Future()
+
+        def work():
+            try:
+                done.set_result(build())
+            except BaseException as err:  # handed to the awaiting callback  # noqa: BLE001
+                done.set_exception(err)
+
         try:
+            threading.Thread(target=work, name="scenario-loader", daemon=True).start()
+            return await done
+        finally:
+            self._loading = None
+
+    @guarded_service
+    async def _on_load_scenario(self, request, response):
+        def build():
             scenario = make_scenario(request.object_spec, request.grasp_file,
                                      int(request.grasp_index), float(request.object_mass_kg),
                                      int(request.seed))
-            bridge = self._new_bridge(scenario)
-        except (ValueError, FileNotFoundError, OSError) as err:
+            return scenario, self._new_bridge(scenario)
+
+        try:
+            scenario, bridge = await self._load_off_loop(
+                f"scenario {request.object_spec or request.grasp_file or '<built-in>'}", build)
+        except (ValueError, FileNotFoundError, OSError, RecursionError) as err:
             response.success, response.message = False, f"scenario not loaded: {err}"
             self.get_logger().error(response.message)
             return response
         self._switch_to(scenario, bridge)
         response.success = True
         response.message = f"loaded {scenario.describe()}; fingers in contact " \
-                           f"{list(bridge.closed.fingers_in_contact)}"
+                           f"{list(bridge.closed.fingers_in_contact)}; epoch {self.epoch}"
         response.q_closed_rad = [float(v) for v in bridge.closed.q_closed_rad]
         self.get_logger().info(response.message)
         return response
 
-    def _on_reset(self, request, response):
+    @guarded_service
+    async def _on_reset(self, request, response):
+        scenario = self.scenario
         try:
-            bridge = self._new_bridge(self.scenario)
+            bridge = await self._load_off_loop("reset", lambda: self._new_bridge(scenario))
         except ValueError as err:  # the scenario loaded before, so this is unexpected
             response.success, response.message = False, f"reset failed: {err}"
             return response
-        self._switch_to(self.scenario, bridge)
-        response.success, response.message = True, f"reloaded {self.scenario.describe()}"
+        self._switch_to(scenario, bridge)
+        response.success = True
+        response.message = f"reloaded {scenario.describe()}; epoch {self.epoch}"
         return response
 
+    @guarded_service
     def _on_remove_table(self, request, response):
         removed = self.bridge.remove_table()
         response.success = removed
@@ -385,6 +480,7 @@ class SimBridgeNode(Node):
         return response
 
     # -- stepping ----------------------------------------------------------------------
+    @guarded
     def _on_tick(self) -> None:
         if self.rtf == 0.0:
             n = self.js_every or 1
@@ -441,7 +537,8 @@ class SimBridgeNode(Node):
         if due(self.js_every):
             stamp = self._stamp()
             q, qd, eff = self.bridge.joint_state()
-            self.js_pub.publish(conv.make_joint_state(hand.JOINT_NAMES, q, qd, eff, stamp=stamp))
+            self.js_pub.publish(conv.make_joint_state(hand.JOINT_NAMES, q, qd, eff, stamp=stamp,
+                                                      epoch=self.epoch))
             p_o, q_o = self.bridge.object_pose_world()
             pose = conv.make_pose_stamped(p_o, q_o, frame_id=self.world_frame, stamp=stamp)
             self.object_pose_pub.publish(pose)
@@ -464,9 +561,12 @@ class SimBridgeNode(Node):
                 cf.names, cf.f_object_world_n, cf.p_world_m, frame_id=self.world_frame,
                 stamp=self._stamp(), scale_m_per_n=self.marker_scale))
 
+    @guarded
     def _publish_status(self) -> None:
         b = self.bridge
         status = {
+            "epoch": self.epoch,
+            "loading": self._loading,
             "mode": "hold" if self.hold_mode else "commanded",
             "reason": self.hold_reason,
             "sim_clock_s": self.sim_clock_s,
