@@ -1,8 +1,10 @@
-# `colcon build` / `colcon test` from the repository root: the ament_python package is the root
-# itself and the interface package lives in msg_defs/ (colcon does not look inside a package).
+# `colcon build` / `colcon test` from the repository root (what scripts/setup.sh runs): the
+# packages of this repository, without crawling the rest of the tree (out/, data/, ...). In a
+# workspace (the repository cloned as ws/src/tmd_torque) colcon finds the same packages by
+# itself: see colcon.pkg.
 build:
-  base-paths: [".", "msg_defs"]
+  base-paths: ["ros_package", "msg_defs", "third_party"]
 list:
-  base-paths: [".", "msg_defs"]
+  base-paths: ["ros_package", "msg_defs", "third_party"]
 test:
-  base-paths: [".", "msg_defs"]
+  base-paths: ["ros_package", "msg_defs", "third_party"]

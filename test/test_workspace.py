@@ -1,0 +1,136 @@
+"""The standard ROS 2 workspace: this repository cloned as ws/src/tmd_torque and built with a plain
+`colcon build` from ws/ (README, install path 2), here with the PyPI-wheel toolchain as the
+underlay (the venv is the ament prefix, as /opt/ros/jazzy is with apt). colcon must find all
+three packages of the repository (colcon.pkg keeps it from stopping at the root package.xml),
+build them, and the result must work from the workspace alone: the messages serialize, the
+ament index points into ws/install, the console scripts are where `ros2 run` looks."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+VENV = Path(sys.prefix)
+PACKAGES = {
+    "tmd_torque": "src/tmd_torque/ros_package",
+    "tmd_torque_msgs": "src/tmd_torque/msg_defs",
+    "tf2_msgs": "src/tmd_torque/third_party/tf2_msgs",
+}
+
+pytestmark = [pytest.mark.slow, pytest.mark.ros]
+
+
+def _clone_files(dest: Path) -> None:
+    """What a clone of the working tree holds: tracked files and untracked, not ignored ones
+    (symlinks kept as symlinks, as git checks them out)."""
+    out = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+                         cwd=ROOT, capture_output=True, check=True)
+    for rel in filter(None, out.stdout.decode().split("\0")):
+        src = ROOT / rel
+        if not src.is_symlink() and not src.exists():
+            continue  # deleted in the working tree, not yet in the index
+        target = dest / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if src.is_symlink():
+            target.symlink_to(os.readlink(src))
+        elif src.is_file():
+            shutil.copy2(src, target)
+
+
+def _underlay_env() -> dict[str, str]:
+    """The environment of a user who sourced only the underlay and activated the venv: nothing of
+    this checkout's own install/ (which scripts/tmd put on the paths)."""
+    keep = {k: v for k, v in os.environ.items()
+            if k in ("HOME", "USER", "LANG", "LC_ALL", "TMPDIR", "TERM")}
+    system_path = [p for p in os.environ.get("PATH", "/usr/bin:/bin").split(os.pathsep)
+                   if str(ROOT) not in p and str(VENV) not in p]
+    return {**keep,
+            "PATH": os.pathsep.join([str(VENV / "bin"), *system_path]),
+            "VIRTUAL_ENV": str(VENV),
+            "AMENT_PREFIX_PATH": str(VENV),
+            "CMAKE_PREFIX_PATH": str(VENV),
+            "PYTHONDONTWRITEBYTECODE": "1"}
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory):
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("needs a git checkout to clone from")
+    if not (VENV / "bin" / "colcon").exists():
+        pytest.skip("colcon is not installed in this environment")
+    ws = tmp_path_factory.mktemp("ws")
+    _clone_files(ws / "src" / "tmd_torque")
+    env = _underlay_env()
+    listed = subprocess.run(["colcon", "list"], cwd=ws, env=env, capture_output=True, text=True,
+                            timeout=120)
+    build = subprocess.run(["colcon", "build", "--event-handlers", "console_direct-"], cwd=ws,
+                           env=env, capture_output=True, text=True, timeout=900)
+    return ws, env, listed, build
+
+
+def test_plain_colcon_list_finds_every_package_of_the_repository(workspace):
+    _, _, listed, _ = workspace
+    assert listed.returncode == 0, listed.stderr
+    found = {}
+    for line in listed.stdout.splitlines():
+        name, path, build_type = line.split("\t")
+        found[name] = (path, build_type)
+    assert found == {
+        "tmd_torque": (PACKAGES["tmd_torque"], "(ros.ament_python)"),
+        "tmd_torque_msgs": (PACKAGES["tmd_torque_msgs"], "(ros.ament_cmake)"),
+        "tf2_msgs": (PACKAGES["tf2_msgs"], "(ros.ament_cmake)"),
+    }
+
+
+def test_plain_colcon_build_builds_all_packages(workspace):
+    ws, _, _, build = workspace
+    assert build.returncode == 0, build.stdout[-4000:] + build.stderr[-4000:]
+    assert "3 packages finished" in build.stdout, build.stdout[-2000:]
+    lib = ws / "install" / "tmd_torque" / "lib" / "tmd_torque"
+    scripts = {p.name for p in lib.iterdir()}
+    assert {"sim_bridge", "impedance_setpoint", "torque_predictor", "voxelizer",
+            "tmd-torque", "bringup"} <= scripts
+    share = ws / "install" / "tmd_torque" / "share" / "tmd_torque"
+    assert {p.name for p in (share / "config").iterdir()} == {
+        p.name for p in (ROOT / "config").glob("*.yaml")}
+    assert (share / "launch" / "tmd_torque.launch.py").is_file()
+
+
+def test_the_workspace_alone_runs_the_package(workspace, tmp_path):
+    ws, env, _, build = workspace
+    assert build.returncode == 0, build.stderr[-4000:]
+    probe = textwrap.dedent("""
+        import json
+        import tmd_torque
+        from ament_index_python.packages import get_package_prefix
+        from geometry_msgs.msg import TransformStamped
+        from rclpy.serialization import deserialize_message, serialize_message
+        from tf2_msgs.msg import TFMessage
+        from tmd_torque_msgs.msg import JointTorques
+        tf = TFMessage(transforms=[TransformStamped(child_frame_id="palm")])
+        tf = deserialize_message(serialize_message(tf), TFMessage)
+        jt = deserialize_message(serialize_message(JointTorques(effort_nm=[1.5])), JointTorques)
+        prefixes = {p: get_package_prefix(p) for p in ("tmd_torque", "tmd_torque_msgs", "tf2_msgs")}
+        print(json.dumps({"module": tmd_torque.__file__, "child": tf.transforms[0].child_frame_id,
+                          "tau": list(jt.effort_nm), **prefixes}))
+        """)
+    out = subprocess.run(["bash", "-c", f'source "{ws}/install/setup.bash" && python -c "$0"',
+                          probe], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-3000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["child"] == "palm" and got["tau"] == [1.5]
+    for pkg in ("tmd_torque", "tmd_torque_msgs", "tf2_msgs"):
+        assert got[pkg] == str(ws / "install" / pkg)
+    assert got["module"].startswith(str(ws / "install" / "tmd_torque"))
+    help_out = subprocess.run(
+        ["bash", "-c", f'source "{ws}/install/setup.bash" && '
+         f'"{ws}/install/tmd_torque/lib/tmd_torque/tmd-torque" --help'],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert help_out.returncode == 0 and "usage" in help_out.stdout.lower(), help_out.stderr
