@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from tmd_torque.bounds import setpoint_clamp_range
 from tmd_torque.control.baselines import baseline_scaled_nm
 from tmd_torque.control.impedance import setpoint_q_d
 from tmd_torque.hand.description import (
@@ -126,14 +127,27 @@ def test_setpoint_moves_a_free_joint_to_it(sim):
     assert abs(q16[JOINT_NAMES.index("f1_j3")] - q) < 2e-3
 
 
-def test_absurd_setpoint_is_limited_to_the_torque_limits(sim):
+def test_setpoint_beyond_the_range_is_clamped_and_torques_stay_within_limits(sim):
     q = sim.closed.q_closed_rad
-    for sign, limit in ((+1.0, TAU_MAX_NM), (-1.0, TAU_MIN_NM)):
-        sim.set_position_setpoints(q + sign * 100.0)
+    lo, hi = setpoint_clamp_range(sim.settings.k_p_nm_per_rad)
+    for sign in (+1.0, -1.0):
+        sim.set_position_setpoints(q + sign * 0.9)  # beyond the range, within the reject margin
+        np.testing.assert_array_equal(sim.q_setpoint_rad, np.clip(q + sign * 0.9, lo, hi))
         sim.step(0.01)
-        np.testing.assert_allclose(sim.actuator_torques_nm(), limit, rtol=0, atol=1e-12)
+        assert np.all(sim.actuator_torques_nm() <= TAU_MAX_NM + 1e-12)
+        assert np.all(sim.actuator_torques_nm() >= TAU_MIN_NM - 1e-12)
         _, _, eff = sim.joint_state()
         assert np.all(np.abs(eff) <= np.max(TAU_MAX_NM) + 1e-12)
+
+
+@pytest.mark.parametrize("offset", [100.0, -100.0, 1e11])
+def test_absurd_setpoint_is_rejected_and_changes_nothing(sim, offset):
+    before = sim.q_setpoint_rad
+    with pytest.raises(ValueError, match="outside the joint range"):
+        sim.set_position_setpoints(sim.closed.q_closed_rad + offset)
+    np.testing.assert_array_equal(sim.q_setpoint_rad, before)
+    sim.step(0.01)
+    assert np.all(np.isfinite(sim.data.ctrl)) and np.all(np.abs(sim.data.ctrl) < 10.0)
 
 
 def test_effort_of_coupled_joints(sim):

@@ -78,6 +78,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from tmd_torque.bounds import limit_setpoints
 from tmd_torque.grasps.format import Grasp
 from tmd_torque.hand.description import (
     ACTUATED_JOINT_NAMES,
@@ -242,9 +243,13 @@ class BridgeSim:
     # --- commands ------------------------------------------------------------------------
     def set_position_setpoints(self, q_d_rad) -> None:
         """Set the 12 impedance set-points q_d (rad, ACTUATED_JOINT_NAMES order); they act from
-        the next control period on. NaN/inf, wrong length -> ValueError, nothing changes."""
+        the next control period on. NaN/inf, wrong length, or more than
+        ``bounds.SETPOINT_REJECT_MARGIN_RAD`` outside the joint range -> ValueError, nothing
+        changes; within that, clamped into the joint range +- tau_max / k_p
+        (``bounds.limit_setpoints``), so that MuJoCo never sees a huge control."""
         self._need()
         q = finite_vector(q_d_rad, N_ACTUATED, "q_d_rad")
+        q, _ = limit_setpoints(q, self.settings.k_p_nm_per_rad)
         self._q_sp = q
         self._n_setpoints += 1
 
