@@ -3,8 +3,11 @@
 The PyPI-wheel install has no `ros2 launch`; this does what the launch file does: each node of
 ``tmd_torque.ros.suite.SUITE`` is found the way `ros2 run` finds it (ament index prefix +
 ``lib/tmd_torque/<exe>``) and started with ``--ros-args --params-file share/tmd_torque/config/..``.
-Output lines are prefixed with the node name. Ctrl-C (or ``--duration``) stops all nodes: SIGINT,
-then SIGTERM/SIGKILL for any that do not exit in time.
+Output lines are prefixed with the node name. Ctrl-C, SIGINT or SIGTERM (however bringup was
+started: in the foreground, in the background of a shell, under a supervisor) or ``--duration``
+stops all nodes: SIGINT, then SIGTERM, then SIGKILL for any that do not exit in time; bringup
+exits 0 after a stop by signal. The nodes never outlive bringup: each arms a parent-death signal
+(``node_main.run_node``), so even after kill -9 of bringup they shut down.
 
     bringup                     # run the suite until Ctrl-C
     bringup --demo              # start the suite, run the grasp-and-lift demo against it, stop
@@ -23,6 +26,7 @@ import time
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
+from tmd_torque.ros.node_main import PARENT_PID_ENV
 from tmd_torque.ros.suite import SUITE
 
 PACKAGE = "tmd_torque"
@@ -56,13 +60,21 @@ class Suite:
         """Start ``nodes`` ((executable, config file or None)); ``extra_args[exe]`` are appended
         after ``--ros-args``."""
         self.procs: dict[str, subprocess.Popen] = {}
+        try:
+            self._start(nodes, extra_args)
+        except BaseException:  # a failed start or a signal midway: stop what runs already
+            self.stop()
+            raise
+
+    def _start(self, nodes, extra_args) -> None:
         for exe, config in nodes:
             cmd = [executable_path(exe), "--ros-args"]
             if config is not None:
                 cmd += ["--params-file", config_path(config)]
             cmd += (extra_args or {}).get(exe, [])
+            env = {**os.environ, PARENT_PID_ENV: str(os.getpid())}
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    text=True, bufsize=1)
+                                    text=True, bufsize=1, env=env)
             threading.Thread(target=_pump, args=(exe, proc.stdout), daemon=True).start()
             self.procs[exe] = proc
 
@@ -74,8 +86,8 @@ class Suite:
 
 
 def stop_processes(procs, timeout_s: float = 5.0) -> None:
-    """SIGINT every running process (a clean node shutdown), SIGKILL those still running after
-    ``timeout_s`` in all, and reap them."""
+    """SIGINT every running process (a clean node shutdown); SIGTERM those still running after
+    ``timeout_s``, SIGKILL those still running 2 s later; reap them all."""
     procs = list(procs)
     for proc in procs:
         if proc.poll() is None:
@@ -85,15 +97,34 @@ def stop_processes(procs, timeout_s: float = 5.0) -> None:
         try:
             proc.wait(max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+            proc.terminate()
+            try:
+                proc.wait(2.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+class Stopped(Exception):
+    """Raised in the main thread by SIGINT/SIGTERM (``install_stop_signals``)."""
+
+
+def install_stop_signals() -> None:
+    """SIGINT and SIGTERM raise ``Stopped`` in the main thread, also when SIGINT was inherited
+    as ignored (a process started in the background of a non-interactive shell)."""
+    def on_signal(signum, frame):
+        raise Stopped(signal.Signals(signum).name)
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
 
 
 def wait_for_nodes(names, timeout_s: float = 30.0) -> list[str]:
     """Block until every node in ``names`` is visible in the ROS graph; returns the missing ones."""
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # bringup handles the signals
     node = rclpy.create_node("tmd_bringup_probe")
     try:
         deadline = time.monotonic() + timeout_s
@@ -121,15 +152,17 @@ def main(argv=None) -> int:
     parser.add_argument("--demo-args", default="",
                         help="extra arguments for grasp_lift_demo, e.g. '--index 2'")
     args = parser.parse_args(argv)
+    install_stop_signals()
 
     nodes = list(SUITE)
     extra: dict[str, list[str]] = {}
     if args.record:
         nodes.append(("recorder", None))
         extra["recorder"] = ["-p", f"output:={os.path.abspath(args.record)}"]
-    suite = Suite(nodes, extra)
     status = 0
+    suite = None
     try:
+        suite = Suite(nodes, extra)
         missing = wait_for_nodes([exe for exe, _ in nodes])
         if missing:
             print(f"bringup: nodes did not come up: {missing}; exited: {suite.dead()}",
@@ -149,10 +182,14 @@ def main(argv=None) -> int:
                     print(f"bringup: node exited: {suite.dead()}", file=sys.stderr)
                     return 1
                 time.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
+    except (KeyboardInterrupt, Stopped) as why:
+        print(f"bringup: stopping the suite ({why or 'SIGINT'})", file=sys.stderr, flush=True)
     finally:
-        suite.stop()
+        # a second signal while stopping must not leave nodes behind
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if suite is not None:
+            suite.stop()
     return status
 
 
