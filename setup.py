@@ -16,6 +16,7 @@ NODES = {
     "impedance_setpoint": "tmd_torque.ros.impedance_node:main",
     "torque_predictor": "tmd_torque.ros.torque_predictor_node:main",
     "voxelizer": "tmd_torque.ros.voxelizer_node:main",
+    "state_publisher": "tmd_torque.ros.state_publisher_node:main",
 }
 TOOLS = {
     "tmd-torque": "tmd_torque.cli:main",

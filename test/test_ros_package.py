@@ -80,7 +80,8 @@ def test_setup_cfg_installs_scripts_into_lib_package():
 
 def test_package_xml_is_valid_for_catkin_pkg():
     catkin_pkg = pytest.importorskip("catkin_pkg.package")
-    for path in (ROOT / "package.xml", ROOT / "msg_defs" / "package.xml"):
+    for path in (ROOT / "package.xml", ROOT / "msg_defs" / "package.xml",
+                 ROOT / "third_party" / "tf2_msgs" / "package.xml"):
         pkg = catkin_pkg.parse_package(str(path))
         pkg.validate()
     root = catkin_pkg.parse_package(str(ROOT / "package.xml"))

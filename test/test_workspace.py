@@ -95,7 +95,7 @@ def test_plain_colcon_build_builds_all_packages(workspace):
     lib = ws / "install" / "tmd_torque" / "lib" / "tmd_torque"
     scripts = {p.name for p in lib.iterdir()}
     assert {"sim_bridge", "impedance_setpoint", "torque_predictor", "voxelizer",
-            "tmd-torque", "bringup"} <= scripts
+            "state_publisher", "tmd-torque", "bringup"} <= scripts
     share = ws / "install" / "tmd_torque" / "share" / "tmd_torque"
     assert {p.name for p in (share / "config").iterdir()} == {
         p.name for p in (ROOT / "config").glob("*.yaml")}

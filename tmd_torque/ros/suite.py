@@ -7,6 +7,7 @@ SUITE: tuple[tuple[str, str], ...] = (
     ("impedance_setpoint", "impedance_setpoint.yaml"),
     ("torque_predictor", "torque_predictor.yaml"),
     ("voxelizer", "voxelizer.yaml"),
+    ("state_publisher", "state_publisher.yaml"),
 )
 
 #: Topics of a grasp episode: name -> (message type ``pkg/msg/Type``, QoS role). Roles:

@@ -1,0 +1,10 @@
+# state_publisher: robot_description (the hand's URDF, latched) and /tf for RViz: world -> palm
+# and world -> object from sim_bridge's poses, the hand's links from joint_states.
+state_publisher:
+  ros__parameters:
+    world_frame: world            # = sim_bridge world_frame (parent of the poses it publishes)
+    hand_frame: palm              # the URDF's root link
+    object_frame: object
+    # The links from joint_states, as robot_state_publisher would; the launch file sets this
+    # false where it starts robot_state_publisher (apt ROS 2).
+    publish_link_transforms: true
