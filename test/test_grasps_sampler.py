@@ -13,9 +13,11 @@ from tmd_torque.grasps import cli
 from tmd_torque.grasps.contacts import grasp_contacts
 from tmd_torque.grasps.format import load_grasps
 from tmd_torque.grasps.sampler import (
+    SamplerConfig,
     epsilon_quality,
     hand_rotation,
     sample_approach_dirs,
+    sample_grasp_set,
     sample_grasps,
     spherical_kmeans,
 )
@@ -31,10 +33,20 @@ def kin():
     return HandKinematics()
 
 
+#: fg_max without its wall-time cap: results depend on the seed alone, not the machine's load
+CFG = SamplerConfig(fg_max_time_s=None)
+
+
 @pytest.fixture(scope="module")
-def box_grasps(kin):
+def box_set(kin):
     obj = load_object(BOX)
-    return obj, sample_grasps(obj, np.random.default_rng(7), n_candidates=80, kin=kin)
+    return obj, *sample_grasp_set(obj, np.random.default_rng(7), n_candidates=80, kin=kin,
+                                  config=CFG)
+
+
+@pytest.fixture(scope="module")
+def box_grasps(box_set):
+    return box_set[0], box_set[1]
 
 
 def test_approach_dirs_and_rotation():
@@ -112,13 +124,13 @@ def test_box_grasps_touch_the_object(box_grasps, kin):
 
 def test_sampler_deterministic_for_a_seed(box_grasps, kin):
     obj, grasps = box_grasps
-    again = sample_grasps(obj, np.random.default_rng(7), n_candidates=80, kin=kin)
+    again = sample_grasps(obj, np.random.default_rng(7), n_candidates=80, kin=kin, config=CFG)
     assert len(again) == len(grasps)
     for g, h in zip(grasps, again, strict=True):
         np.testing.assert_array_equal(g.q_rad, h.q_rad)
         np.testing.assert_array_equal(g.p_hand_object_m, h.p_hand_object_m)
         assert g.group == h.group and g.score == h.score
-    other = sample_grasps(obj, np.random.default_rng(8), n_candidates=80, kin=kin)
+    other = sample_grasps(obj, np.random.default_rng(8), n_candidates=80, kin=kin, config=CFG)
     assert not np.allclose(other[0].p_hand_object_m, grasps[0].p_hand_object_m)
 
 
@@ -184,3 +196,39 @@ def test_fg_max_score_ranks_by_the_optimizers_holdable_weight(tmp_path):
     for group in {g.group for g in grasps}:
         scores = [g.score for g in grasps if g.group == group]
         assert scores == sorted(scores, reverse=True)
+
+
+def test_kept_grasps_hold_weight_and_unfilled_groups_are_reported(box_set, kin):
+    """Issue 8 item 5: every returned grasp holds >= 0.5 N (verified F_g^max, the grasp as
+    sampled); without the check the same seed returns grasps that hold less; groups with fewer
+    than 3 accepted grasps are reported."""
+    from tmd_torque.optimizer import convex
+    from tmd_torque.optimizer.from_grasp import problem_from_grasp
+    from tmd_torque.optimizer.model import gravity_wrench
+    from tmd_torque.optimizer.solver import solve
+
+    obj, grasps, report = box_set
+    assert grasps and report.min_fg_max_n == 0.5
+    for g in grasps:
+        assert g.meta["fg_max_n"] >= 0.5 and g.meta["fg_max_threshold_n"] == 0.5
+        pb, g_dir = problem_from_grasp(g, obj, kin)   # rebuilt from the saved grasp
+        assert convex.solve_convex(pb, gravity_wrench(0.5, g_dir)).status == "optimal"
+        sol = solve(pb, gravity_wrench(0.5, g_dir), np.random.default_rng(0))
+        assert sol.status == "optimal" and sol.torque_margin_nm >= 0
+    assert [d["group"] for d in report.groups] == list(range(8))
+    for d in report.groups:
+        assert d["n_accepted"] == sum(g.group == d["group"] for g in grasps)
+        assert d["filled"] == (d["n_accepted"] == 3)
+        assert d["n_accepted"] <= d["n_checked"] <= d["n_candidates"]
+    assert report.unfilled_groups == [d["group"] for d in report.groups if not d["filled"]]
+    assert report.unfilled_groups   # this seed leaves groups unfilled: they are reported
+    plain = sample_grasps(obj, np.random.default_rng(7), n_candidates=80, kin=kin,
+                          config=SamplerConfig(min_fg_max_n=0.0))
+    weak = 0
+    for g in plain:
+        assert "fg_max_n" not in g.meta
+        pb, g_dir = problem_from_grasp(g, obj, kin)
+        weak += convex.solve_convex(pb, gravity_wrench(0.5, g_dir)).status != "optimal"
+    assert weak >= 1   # the grasp network's plain top 3 includes grasps that hold nothing
+    with pytest.raises(ValueError):
+        SamplerConfig(min_fg_max_n=-1.0)

@@ -42,6 +42,17 @@ Selection (Sec. IV-B): the kept candidates are split into eight approach-directi
 spherical k-means (k-means++ seeding from the generator, cosine similarity), groups numbered by
 decreasing downward component -a_z of their mean direction (group 0 ~ top grasps); the best
 ``per_group`` (3) of each group are returned: 24 grasps per object when every group has enough.
+
+Holding check (issue 8): a grasp is returned only if it can hold weight. Going down each group in
+score order, a candidate is accepted when its verified F_g^max (``optimizer.fg_max``, the elastic
+model with the torque limits, gravity along the object's -z) is >= ``min_fg_max_n`` (0.5 N),
+measured on the grasp as sampled: the contacts after closing in this sampler's scene, with the
+planned friction of ``optimizer.from_grasp`` (0.8 x the simulated friction of each link). The
+search per candidate is capped by ``fg_max_solves`` and ``fg_max_time_s``; its generator is
+seeded from the sampler's generator and the candidate index. Accepted grasps carry
+``meta["fg_max_n"]`` and ``meta["fg_max_rigid_bound_n"]``. Groups with fewer than ``per_group``
+accepted grasps are reported (``sample_grasp_set``'s ``SamplingReport``, and a log line);
+``min_fg_max_n = 0`` switches the check off (the grasp network's plain top 3).
 """
 
 from __future__ import annotations
@@ -101,6 +112,9 @@ class SamplerConfig:
     kd_nms_per_rad: float = 0.3
     stop_force_n: float = 0.3
     hold_torque_nm: float = 0.05
+    min_fg_max_n: float = 0.5
+    fg_max_solves: int = 8
+    fg_max_time_s: float | None = 5.0
 
     def __post_init__(self) -> None:
         def pos(name, v):
@@ -116,6 +130,13 @@ class SamplerConfig:
         for name in ("close_time_s", "settle_time_s", "kp_nm_per_rad", "stop_force_n",
                      "lateral_offset_m", "finger_clearance_m"):
             pos(name, getattr(self, name))
+        if not (isinstance(self.min_fg_max_n, (int, float)) and math.isfinite(self.min_fg_max_n)
+                and self.min_fg_max_n >= 0):
+            raise ValueError(f"min_fg_max_n must be a number >= 0 N, got {self.min_fg_max_n!r}")
+        if not isinstance(self.fg_max_solves, int) or self.fg_max_solves < 1:
+            raise ValueError(f"fg_max_solves must be an integer >= 1, got {self.fg_max_solves!r}")
+        if self.fg_max_time_s is not None:
+            pos("fg_max_time_s", self.fg_max_time_s)
         lo, hi = self.palm_gap_range_m
         if not (0 < lo <= hi < 0.2):
             raise ValueError(f"palm_gap_range_m must satisfy 0 < lo <= hi < 0.2, got {lo, hi}")
@@ -490,11 +511,53 @@ def sample_candidates(
     return kept
 
 
+def candidate_fg_max(obj: ObjectModel, cand: Candidate, hand: HandDescription,
+                     rng: np.random.Generator, cfg: SamplerConfig):
+    """``optimizer.fg_max`` of a candidate as sampled (its contacts after closing, the planned
+    per-link friction, the hand's torque limits, gravity along the object's -z)."""
+    from tmd_torque.hand.description import TAU_MAX_NM, TAU_MIN_NM
+    from tmd_torque.optimizer.fg_max import fg_max
+    from tmd_torque.optimizer.from_grasp import contact_mu
+    from tmd_torque.optimizer.model import GraspProblem
+
+    c = cand.contacts
+    problem = GraspProblem(c.p_contact_hand_m, c.n_contact_hand, c.J_hand, c.com_hand_m,
+                           TAU_MIN_NM, TAU_MAX_NM, mu=contact_mu(c.link_names, hand))
+    return fg_max(problem, c.gravity_dir_hand, rng, max_solves=cfg.fg_max_solves,
+                  max_time_s=cfg.fg_max_time_s)
+
+
+@dataclass
+class SamplingReport:
+    """What ``sample_grasp_set`` did. groups: one dict per approach group (``group``,
+    ``n_candidates`` in it, ``n_checked`` by F_g^max, ``n_accepted``, ``filled``);
+    unfilled_groups: groups with fewer than per_group accepted grasps (empty ones included)."""
+
+    n_candidates: int
+    n_kept_candidates: int
+    per_group: int
+    min_fg_max_n: float
+    groups: list[dict]
+    unfilled_groups: list[int]
+    wall_time_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
 def select_grasps(
-    cands: list[Candidate], rng: np.random.Generator, n_groups: int = N_GROUPS, per_group: int = 3
+    cands: list[Candidate], rng: np.random.Generator, n_groups: int = N_GROUPS, per_group: int = 3,
+    accept: Callable[[Candidate], bool] | None = None, groups_out: list | None = None,
 ) -> list[Grasp]:
-    """Group by approach direction (spherical k-means) and keep the best ``per_group`` each."""
+    """Group by approach direction (spherical k-means) and keep the best ``per_group`` each.
+
+    ``accept(candidate) -> bool``: a candidate is kept only if accepted (checked in score order,
+    until the group has per_group). ``groups_out``: a list that receives one dict per group
+    (``SamplingReport.groups``)."""
     if not cands:
+        if groups_out is not None:
+            groups_out.extend({"group": j, "n_candidates": 0, "n_checked": 0,
+                               "n_accepted": 0, "filled": False} for j in range(n_groups))
         return []
     dirs = np.array([c.grasp.approach_dir_object for c in cands])
     labels, centres = spherical_kmeans(dirs, n_groups, rng)
@@ -504,10 +567,80 @@ def select_grasps(
     for j in order:
         members = [c for c, lab in zip(cands, labels, strict=True) if lab == j]
         members.sort(key=lambda c: (c.grasp.score, c.n_fingers, len(c.contacts)), reverse=True)
-        for c in members[:per_group]:
+        n_checked = n_acc = 0
+        for c in members:
+            if n_acc >= per_group:
+                break
+            n_checked += 1
+            if accept is not None and not accept(c):
+                continue
+            n_acc += 1
             c.grasp.group = rank[int(j)]
             out.append(c.grasp)
+        if groups_out is not None:
+            groups_out.append({"group": rank[int(j)], "n_candidates": len(members),
+                               "n_checked": n_checked, "n_accepted": n_acc,
+                               "filled": n_acc >= per_group})
+    if groups_out is not None:  # k-means may return fewer centres than groups (few candidates)
+        groups_out.extend({"group": j, "n_candidates": 0, "n_checked": 0, "n_accepted": 0,
+                           "filled": False} for j in range(len(order), n_groups))
     return out
+
+
+def sample_grasp_set(
+    obj: ObjectModel,
+    rng: np.random.Generator,
+    n_candidates: int | None = None,
+    *,
+    config: SamplerConfig | None = None,
+    kin: HandKinematics | None = None,
+    score_fn: ScoreFn | None = None,
+    score_kind: str | None = None,
+) -> tuple[list[Grasp], SamplingReport]:
+    """``sample_grasps`` with its ``SamplingReport`` (groups checked, accepted, unfilled)."""
+    if not isinstance(obj, ObjectModel):
+        raise ValueError(f"obj must be an ObjectModel, got {type(obj).__name__}")
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError("rng must be a numpy.random.Generator")
+    t0 = time.monotonic()
+    cfg = config or SamplerConfig()
+    if n_candidates is not None:
+        cfg = SamplerConfig(**{**cfg.__dict__, "n_candidates": int(n_candidates)})
+    if score_fn is not None and not callable(score_fn):
+        raise ValueError("score_fn must be callable")
+    kind = score_kind or ("epsilon_gws" if score_fn is None else "custom")
+    hand = default_hand() if kin is None else kin.hand
+    kin = HandKinematics(hand) if kin is None else kin
+    cands = sample_candidates(obj, rng, cfg, kin=kin, score_fn=score_fn, score_kind=kind)
+    accept = None
+    if cfg.min_fg_max_n > 0:
+        fg_seed = int(rng.integers(2**63))
+
+        def accept(c: Candidate) -> bool:
+            res = candidate_fg_max(obj, c, hand, np.random.default_rng(
+                [fg_seed, int(c.grasp.meta["candidate"])]), cfg)
+            f = float(res.f_g_max_n)
+            c.grasp.meta["fg_max_n"] = f if math.isfinite(f) else None
+            c.grasp.meta["fg_max_unbounded"] = bool(math.isinf(f))
+            c.grasp.meta["fg_max_rigid_bound_n"] = (float(res.rigid_bound_n)
+                                                    if math.isfinite(res.rigid_bound_n) else None)
+            c.grasp.meta["fg_max_threshold_n"] = cfg.min_fg_max_n
+            return f >= cfg.min_fg_max_n
+
+    groups: list[dict] = []
+    grasps = select_grasps(cands, rng, cfg.n_groups, cfg.per_group, accept=accept,
+                           groups_out=groups)
+    groups.sort(key=lambda d: d["group"])
+    report = SamplingReport(cfg.n_candidates, len(cands), cfg.per_group, cfg.min_fg_max_n,
+                            groups, [d["group"] for d in groups if not d["filled"]],
+                            time.monotonic() - t0)
+    if report.unfilled_groups:
+        log.warning("%s: %d grasps; groups with fewer than %d grasps of F_g^max >= %g N: %s "
+                    "(accepted %s of checked %s)", obj.spec, len(grasps), cfg.per_group,
+                    cfg.min_fg_max_n, report.unfilled_groups,
+                    [groups[j]["n_accepted"] for j in report.unfilled_groups],
+                    [groups[j]["n_checked"] for j in report.unfilled_groups])
+    return grasps, report
 
 
 def sample_grasps(
@@ -520,7 +653,9 @@ def sample_grasps(
     score_fn: ScoreFn | None = None,
     score_kind: str | None = None,
 ) -> list[Grasp]:
-    """Sample grasps of ``obj`` (module docstring): up to n_groups x per_group (24) grasps.
+    """Sample grasps of ``obj`` (module docstring): up to n_groups x per_group (24) grasps, each
+    with a verified F_g^max >= ``config.min_fg_max_n``; unfilled groups are logged
+    (``sample_grasp_set`` returns them).
 
     Args:
         obj: the object (``tmd_torque.objects.load_object``).
@@ -531,15 +666,5 @@ def sample_grasps(
         score_fn: ``(obj, contacts, grasp) -> float`` replacing the epsilon score (higher is
             better), e.g. F_g^max from the optimizer; ``score_kind`` names it.
     """
-    if not isinstance(obj, ObjectModel):
-        raise ValueError(f"obj must be an ObjectModel, got {type(obj).__name__}")
-    if not isinstance(rng, np.random.Generator):
-        raise ValueError("rng must be a numpy.random.Generator")
-    cfg = config or SamplerConfig()
-    if n_candidates is not None:
-        cfg = SamplerConfig(**{**cfg.__dict__, "n_candidates": int(n_candidates)})
-    if score_fn is not None and not callable(score_fn):
-        raise ValueError("score_fn must be callable")
-    kind = score_kind or ("epsilon_gws" if score_fn is None else "custom")
-    cands = sample_candidates(obj, rng, cfg, kin=kin, score_fn=score_fn, score_kind=kind)
-    return select_grasps(cands, rng, cfg.n_groups, cfg.per_group)
+    return sample_grasp_set(obj, rng, n_candidates, config=config, kin=kin, score_fn=score_fn,
+                            score_kind=score_kind)[0]
