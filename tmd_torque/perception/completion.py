@@ -29,17 +29,30 @@ Steps (all in the world frame W, table plane z = table_z_m, camera centre c):
    the table behind the object, which bounds s from above; the silhouette bounds it from below).
    If even the best plane has a violating fraction above ``max_violation``, the object is not
    mirror symmetric in a way this view supports, and the mirrored points are not used.
-4. Support: the object stands on the table if its lowest visible point is within
+4. Plausibility (a view-consistent plane can still be absurd: mirrored points that land outside
+   the camera's field of view contradict nothing, so for a long object the best plane could lie
+   far behind it, e.g. 048_hammer: 0.26 m behind the visible points, a completed shape 0.82 m
+   across; bench/bench_voxelizer.py --split test). A plane is plausible if it lies at most
+   ``max_plane_gap_frac`` * extent behind the deepest visible point (along n; a face-on box
+   shows no depth, its plane lies half its unseen depth behind, allowed up to half the visible
+   extent) and the completed shape (with its footprint) has a diameter (largest extent)
+   <= max(``max_extent_m``, diameter of the visible hull) (a size prior: no larger than an
+   object the hand can hold; the 48^3 grid of 5 mm is 0.24 m wide) and <= ``max_growth`` *
+   the visible hull's diameter. The plausible plane of lowest cost is used if its violating
+   fraction is <= ``max_violation`` (as in step 3). Else the completion falls back to the
+   visible hull and says why in ``CompletionResult.fallback_reason`` (a string that starts
+   with one of ``FALLBACK_REASONS``; also for step 3's fallback), for the callers to log.
+5. Support: the object stands on the table if its lowest visible point is within
    ``support_gap_m`` of it; then the completed points' projections onto z = table_z_m are added
    (the unseen bottom is the footprint).
-5. Surface: the convex hull of visible + mirrored (+ footprint) points, a closed, watertight mesh
+6. Surface: the convex hull of visible + mirrored (+ footprint) points, a closed, watertight mesh
    whose SDF ``sdf_grid.sdf_from_mesh`` computes exactly. Convex hull rather than an alpha shape
    or Poisson surface: it is parameter-free and never has holes (the sign of the SDF stays
    correct), it is what the simulator collides with anyway (tmd_torque.objects: MuJoCo collides
    every mesh object as its convex hull), and a single view rarely shows concavities reliably;
    cavities (mug, bowl) are filled in (measured in bench/bench_voxelizer.py).
 
-``method="visible_hull"`` skips steps 2-3 (hull of the visible points and their footprint): the
+``method="visible_hull"`` skips steps 2-4 (hull of the visible points and their footprint): the
 baseline that the completion must beat.
 """
 
@@ -51,8 +64,14 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull, QhullError, cKDTree
+from scipy.spatial.distance import pdist
 
 METHODS = ("mirror_hull", "visible_hull")
+#: Prefixes of ``CompletionResult.fallback_reason`` (module docstring, step 4):
+#: no candidate plane agrees with the view; the only planes that agree lie too far behind the
+#: visible points; the completed shape would exceed the size prior; or grow the visible hull by
+#: more than ``max_growth``.
+FALLBACK_REASONS = ("mirror_inconsistent", "plane_too_far", "too_large", "grows_too_much")
 
 
 @dataclass(frozen=True)
@@ -71,12 +90,15 @@ class CompletionConfig:
     max_violation: float = 0.01
     max_score_points: int = 300
     min_points: int = 10
+    max_plane_gap_frac: float = 0.5  # step 4: plane at most this x extent behind the points
+    max_extent_m: float = 0.30  # step 4: size prior on the completed diameter (m)
+    max_growth: float = 1.5  # step 4: completed diameter <= this x the visible hull's
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         for name in ("table_tol_m", "support_gap_m", "max_angle_deg", "max_offset_frac",
-                     "depth_tol_m", "compact_weight", "max_violation"):
+                     "depth_tol_m", "compact_weight", "max_violation", "max_plane_gap_frac"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"CompletionConfig.{name} must be finite and >= 0, got {v}")
@@ -84,6 +106,12 @@ class CompletionConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"CompletionConfig.{name} must be finite and > 0, got {v}")
+        if not (math.isfinite(self.max_extent_m) and self.max_extent_m > 0.0):
+            raise ValueError(f"CompletionConfig.max_extent_m must be finite and > 0, "
+                             f"got {self.max_extent_m}")
+        if not (math.isfinite(self.max_growth) and self.max_growth >= 1.0):
+            raise ValueError(f"CompletionConfig.max_growth must be finite and >= 1, "
+                             f"got {self.max_growth}")
         if self.max_score_points < 10 or self.min_points < 4:
             raise ValueError("max_score_points must be >= 10 and min_points >= 4")
 
@@ -100,6 +128,11 @@ class CompletionResult:
         plane_offset_m: n . x of the plane (m) (None for visible_hull).
         violation: fraction of mirrored points that contradict the view (0 for visible_hull).
         on_table: whether the support constraint (footprint) was applied.
+        fallback_reason: None when the mirrored points are used (or method is visible_hull);
+            else why ``mirror_hull`` fell back to the visible hull, starting with one of
+            ``FALLBACK_REASONS`` (module docstring, step 4). Callers log it.
+        extent_m: diameter (largest extent, m) of the completed points (with the footprint).
+        visible_extent_m: diameter (m) of the visible hull's points (visible + footprint).
     """
 
     mesh_world: trimesh.Trimesh
@@ -109,6 +142,9 @@ class CompletionResult:
     plane_offset_m: float | None
     violation: float
     on_table: bool
+    fallback_reason: str | None = None
+    extent_m: float = float("nan")
+    visible_extent_m: float = float("nan")
 
 
 def _check_cloud(points, what: str) -> np.ndarray:
@@ -166,6 +202,25 @@ def _hull_mesh(points: np.ndarray) -> trimesh.Trimesh:
     return mesh
 
 
+def _diameter(points: np.ndarray) -> float:
+    """Largest distance between two of the points (over their convex hull's vertices)."""
+    if len(points) < 2:
+        return 0.0
+    try:
+        points = points[ConvexHull(points).vertices]
+    except (QhullError, ValueError):  # flat or degenerate: all points (subsampled)
+        points = points[:: max(1, len(points) // 2000)]
+    return float(np.max(pdist(points)))
+
+
+def _with_footprint(points: np.ndarray, table_z_m: float, on_table: bool) -> np.ndarray:
+    if not on_table:
+        return points
+    foot = points.copy()
+    foot[:, 2] = table_z_m
+    return np.concatenate([points, foot])
+
+
 def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0,
                    free_points_world_m=None,
                    config: CompletionConfig = CompletionConfig()) -> CompletionResult:
@@ -196,8 +251,9 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
                          f"(need {config.min_points})")
     on_table = bool(obj[:, 2].min() - table_z_m <= config.support_gap_m)
 
-    plane_n, plane_o, violation = None, None, 0.0
+    plane_n, plane_o, violation, reason = None, None, 0.0, None
     completed = obj
+    visible_extent = _diameter(_with_footprint(obj, table_z_m, on_table))
     if config.method == "mirror_hull":
         view = _View(cam, np.concatenate([obj, free]))
         xbar = obj.mean(axis=0)
@@ -210,29 +266,73 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
         n_ang = int(round(config.max_angle_deg / config.angle_step_deg))
         thetas = theta0 + np.radians(config.angle_step_deg) * np.arange(-n_ang, n_ang + 1)
         offsets = np.arange(0.0, config.max_offset_frac * extent + 1e-12, config.offset_step_m)
-        best = (np.inf, None, None, None)
-        for th in thetas:
+        gap_max = config.max_plane_gap_frac * extent
+        size_max = max(config.max_extent_m, visible_extent)
+        grow_max = config.max_growth * visible_extent
+        cands = []  # (cost, frac, theta index, s, gap behind the deepest visible point)
+        for i, th in enumerate(thetas):
             n = np.array([math.cos(th), math.sin(th), 0.0])
             h = (score_pts - xbar) @ n  # signed height above the plane through xbar
+            h_deep = float(np.max((obj - xbar) @ n))
             for s in offsets:
                 mirrored = score_pts - 2.0 * (h - s)[:, None] * n
                 bad = view.violations(mirrored, config.depth_tol_m)
                 bad |= mirrored[:, 2] < table_z_m - config.depth_tol_m
                 frac = float(np.mean(bad))
                 cost = frac + config.compact_weight * s / max(extent, 1e-9)
-                if cost < best[0]:
-                    best = (cost, n, s, frac)
-        _, n, s, violation = best
-        if violation <= config.max_violation:
-            plane_n = n
-            plane_o = float(xbar @ n + s)
-            mirrored = obj - 2.0 * ((obj - xbar) @ n - s)[:, None] * n
-            completed = np.concatenate([obj, mirrored])
-    if on_table:
-        foot = completed.copy()
-        foot[:, 2] = table_z_m
-        completed = np.concatenate([completed, foot])
+                cands.append((cost, frac, i, float(s), float(s) - h_deep))
+        cands.sort(key=lambda c: c[0])  # stable: equal costs keep the search order
+        violation = cands[0][1]
+        size_reason = None
+        for c in (c for c in cands if c[4] <= gap_max):  # the best plausible plane wins ...
+            if c[1] > config.max_violation:  # ... if the view supports it (as without bounds)
+                break
+            n = np.array([math.cos(thetas[c[2]]), math.sin(thetas[c[2]]), 0.0])
+            mirrored = obj - 2.0 * ((obj - xbar) @ n - c[3])[:, None] * n
+            cloud = np.concatenate([obj, mirrored])
+            ext_c = float(np.max(np.ptp(cloud, axis=0)))  # <= the diameter: a cheap reject
+            if ext_c <= min(size_max, grow_max) + 1e-9:
+                ext_c = _diameter(_with_footprint(cloud, table_z_m, on_table))
+            if ext_c <= size_max + 1e-9 and ext_c <= grow_max + 1e-9:
+                plane_n, plane_o, violation = n, float(xbar @ n + c[3]), c[1]
+                completed = cloud
+                break
+            if size_reason is None:  # the reason of the best view-consistent near plane
+                violation = c[1]
+                if ext_c > size_max + 1e-9:
+                    size_reason = (f"too_large: mirrored about the best view-consistent plane "
+                                   f"(gap {c[4]:+.3f} m behind the visible points), the shape "
+                                   f"would be >= {ext_c:.3f} m across (size prior "
+                                   f"{size_max:.3f} m: max_extent_m {config.max_extent_m:g} m "
+                                   f"or the visible hull's {visible_extent:.3f} m)")
+                else:
+                    size_reason = (f"grows_too_much: mirrored about the best view-consistent "
+                                   f"plane (gap {c[4]:+.3f} m behind the visible points), the "
+                                   f"shape would be >= {ext_c:.3f} m across, "
+                                   f"{ext_c / max(visible_extent, 1e-9):.2f} x the visible "
+                                   f"hull's {visible_extent:.3f} m (limit "
+                                   f"{config.max_growth:g} x)")
+        if plane_n is None:
+            best = cands[0]
+            if size_reason is not None:
+                reason = size_reason
+            elif best[1] <= config.max_violation:  # it agrees with the view but lies too far
+                violation = best[1]
+                reason = (f"plane_too_far: the mirror plane that agrees best with the view lies "
+                          f"{best[4]:.3f} m behind the deepest visible point (limit "
+                          f"{gap_max:.3f} m = {config.max_plane_gap_frac:g} x visible extent "
+                          f"{extent:.3f} m)")
+            else:
+                reason = (f"mirror_inconsistent: the best mirror plane contradicts the view for "
+                          f"{violation:.1%} of the mirrored points (limit "
+                          f"{config.max_violation:.1%})")
+        if reason is not None:
+            reason += "; visible hull used"
+    completed = _with_footprint(completed, table_z_m, on_table)
     mesh = _hull_mesh(completed)
+    extent_m = visible_extent if plane_n is None else _diameter(completed)
     return CompletionResult(mesh_world=mesh, points_world_m=completed, visible_world_m=obj,
                             plane_normal=plane_n, plane_offset_m=plane_o,
-                            violation=float(violation), on_table=on_table)
+                            violation=float(violation), on_table=on_table,
+                            fallback_reason=reason, extent_m=extent_m,
+                            visible_extent_m=visible_extent)
