@@ -9,6 +9,13 @@ check the files with mcap's reader and mcap_ros2's independent decoder.
 
 The writer writes to ``<path>.part`` and renames on ``close()``: a crash never leaves a file that
 looks complete. The reader checks that every channel's schema is a type it can import.
+
+Crash safety. ``BagWriter.flush()`` (the recorder calls it every ``flush_period_s``) ends the
+chunk in progress, writes it and fsyncs the file: after a crash (kill -9, power loss) the
+``.part`` holds every message up to the last flush as complete MCAP records, but no summary or
+footer, which the standard readers need. ``recover_bag`` (``tmd-torque bag recover FILE``, like
+``mcap recover``) reads the records sequentially up to the first incomplete one and writes them
+into a new, complete MCAP file that the standard readers and ``replay`` read.
 """
 
 from __future__ import annotations
@@ -22,6 +29,8 @@ from pathlib import Path
 
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from mcap.reader import make_reader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from rclpy.serialization import deserialize_message, serialize_message
 
@@ -143,6 +152,14 @@ class BagWriter:
                                  data=bytes(data), sequence=self._sequence)
         self.count += 1
 
+    def flush(self) -> None:
+        """End the chunk in progress, write it and fsync: everything written so far survives a
+        crash of this process (readable after ``recover_bag``)."""
+        if self._file.closed:
+            return
+        self._writer.flush()
+        os.fsync(self._file.fileno())
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """An MCAP metadata record (e.g. the scenario of an episode: object, grasp, seed)."""
         self._writer.add_metadata(name=name, data={str(k): str(v) for k, v in data.items()})
@@ -195,6 +212,7 @@ def read_bag(path: str | os.PathLike, topics: list[str] | None = None) -> Iterat
         raise FileNotFoundError(f"bag {path} not found")
     with open(path, "rb") as f:
         try:
+            _check_complete(f, path)
             reader = make_reader(f)
             for schema, channel, message in reader.iter_messages(topics=topics,
                                                                  log_time_order=True):
@@ -208,3 +226,97 @@ def read_bag(path: str | os.PathLike, topics: list[str] | None = None) -> Iterat
         except Exception as err:  # mcap raises its own types for corrupt files
             raise BagError(f"{path}: not a readable MCAP bag ({type(err).__name__}: {err})") \
                 from err
+
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _check_complete(f, path: Path) -> None:
+    """BagError unless the file ends with the MCAP magic (a finished file; a crashed
+    recording does not: it needs ``recover_bag``)."""
+    f.seek(0, os.SEEK_END)
+    size = f.tell()
+    if size >= len(MCAP_MAGIC):
+        f.seek(size - len(MCAP_MAGIC))
+        tail = f.read(len(MCAP_MAGIC))
+    else:
+        tail = b""
+    f.seek(0)
+    if tail != MCAP_MAGIC:
+        raise BagError(f"{path}: not a finished MCAP bag (no footer: an interrupted recording?); "
+                       f"recover it with: tmd-torque bag recover {path}")
+
+
+@dataclass(frozen=True)
+class RecoverReport:
+    """What ``recover_bag`` found: messages copied, whether the source ended mid-record (and
+    why), and the output path."""
+
+    output: Path
+    messages: int
+    channels: int
+    metadata: int
+    truncated: bool
+    reason: str
+
+
+def default_recovered_path(src: Path) -> Path:
+    """``episode.mcap.part`` -> ``episode.mcap``; anything else -> ``<name>.recovered.mcap``."""
+    if src.name.endswith(".mcap.part"):
+        return src.with_name(src.name[: -len(".part")])
+    return src.with_name(src.stem + ".recovered.mcap")
+
+
+def recover_bag(src: str | os.PathLike, dst: str | os.PathLike | None = None) -> RecoverReport:
+    """Copy every complete record of a possibly truncated MCAP file (a crashed recording) into
+    a new, finished MCAP file (module docstring). Schemas, channels, metadata and messages keep
+    their content, times and sequence numbers; the summary and footer are written new. The
+    output is written atomically (a temporary file beside it, then rename); ``dst`` must not
+    be ``src``. Raises BagError for a file that is not MCAP at all."""
+    src = Path(src)
+    if not src.is_file():
+        raise FileNotFoundError(f"bag {src} not found")
+    dst = Path(dst) if dst else default_recovered_path(src)
+    if dst.resolve() == src.resolve():
+        raise BagError(f"recover: output {dst} is the input")
+    if not dst.parent.is_dir():
+        raise FileNotFoundError(f"folder {dst.parent} does not exist")
+    with open(src, "rb") as f:
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise BagError(f"{src}: not an MCAP file (no magic)")
+    part = dst.with_name(dst.name + ".recovering")  # not ".part": that may be the source
+    schemas: dict[int, int] = {}
+    channels: dict[int, int] = {}
+    n_msgs = n_meta = 0
+    truncated, reason = False, "complete"
+    with open(src, "rb") as fin, open(part, "wb") as fout:
+        writer = Writer(fout, compression=CompressionType.ZSTD)
+        writer.start(profile="ros2", library="tmd_torque (recovered)")
+        try:
+            for rec in StreamReader(fin, record_size_limit=2**31).records:
+                if isinstance(rec, Schema):
+                    if rec.id not in schemas:
+                        schemas[rec.id] = writer.register_schema(rec.name, rec.encoding,
+                                                                  rec.data)
+                elif isinstance(rec, Channel):
+                    if rec.id not in channels and rec.schema_id in schemas:
+                        channels[rec.id] = writer.register_channel(
+                            rec.topic, rec.message_encoding, schemas[rec.schema_id],
+                            dict(rec.metadata))
+                elif isinstance(rec, Message):
+                    if rec.channel_id in channels:
+                        writer.add_message(channels[rec.channel_id], rec.log_time, rec.data,
+                                           rec.publish_time, rec.sequence)
+                        n_msgs += 1
+                elif isinstance(rec, Metadata):
+                    writer.add_metadata(rec.name, dict(rec.metadata))
+                    n_meta += 1
+        except Exception as err:  # noqa: BLE001 - any error ends the usable data
+            # the end of a crashed recording: an incomplete record (mcap's EndOfFile), a
+            # chunk cut short (a zstd error), a record length past the end
+            truncated, reason = True, f"{type(err).__name__}: {err}"
+        writer.finish()
+        fout.flush()
+        os.fsync(fout.fileno())
+    os.replace(part, dst)
+    return RecoverReport(dst, n_msgs, len(channels), n_meta, truncated, reason)
