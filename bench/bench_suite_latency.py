@@ -51,7 +51,7 @@ from std_srvs.srv import Trigger
 from tmd_torque.hand import description as hand
 from tmd_torque.ros.bringup import config_path, executable_path, wait_for_nodes
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
-from tmd_torque.ros.suite import SUITE
+from tmd_torque.ros.suite import SHARED_CONFIG, SUITE
 from tmd_torque_msgs.msg import GraspState, JointTorques
 from tmd_torque_msgs.srv import LoadScenario, PredictTorques
 
@@ -264,12 +264,13 @@ def main() -> int:
     parser.add_argument("--n", type=int, default=200, help="service calls per client")
     args = parser.parse_args()
 
-    with open(config_path("impedance_setpoint.yaml")) as f:
-        k_p = np.asarray(yaml.safe_load(f)["impedance_setpoint"]["ros__parameters"]
-                         ["k_p_nm_per_rad"], dtype=float)
+    with open(config_path(SHARED_CONFIG)) as f:
+        k_p = np.broadcast_to(np.asarray(yaml.safe_load(f)["/**"]["ros__parameters"]
+                                         ["k_p_nm_per_rad"], dtype=float), (12,))
     log = tempfile.NamedTemporaryFile("w", prefix="bench_suite_", suffix=".log", delete=False)
     procs = [subprocess.Popen([executable_path(exe), "--ros-args", "--params-file",
-                               config_path(cfg)], stdout=log, stderr=subprocess.STDOUT)
+                               config_path(SHARED_CONFIG), "--params-file", config_path(cfg)],
+                              stdout=log, stderr=subprocess.STDOUT)
              for exe, cfg in SUITE]
     procs.append(subprocess.Popen([sys.executable, "-c", BASELINE], stdout=log,
                                   stderr=subprocess.STDOUT))

@@ -3,8 +3,8 @@
 impedance_setpoint:
   ros__parameters:
     joint_names: [f1_j0, f1_j1, f1_j2, f2_j0, f2_j1, f2_j2, f3_j0, f3_j1, f3_j2, f4_j0, f4_j1, f4_j2]
-    # Joint stiffness (N m/rad); the authors' simulation of this hand used 3.69-5 N m/rad.
-    k_p_nm_per_rad: [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]
+    # Joint stiffness k_p: config/shared.yaml (the authors' simulation of this hand used 3.69-5
+    # N m/rad).
     # Torque limits (N m): abduction 1.0, proximal flexion 2.0, coupled middle 1.2. These can only
     # tighten the hand description's limits, never widen them.
     tau_min_nm: [-1.0, -2.0, -1.2, -1.0, -2.0, -1.2, -1.0, -2.0, -1.2, -1.0, -2.0, -1.2]

@@ -12,20 +12,16 @@ sim_bridge:
     grasp_index: 0
     object_mass_kg: 0.0
     seed: 0
-    # Joint impedance: 500 Hz as the real hand's controller; k_p must equal impedance_setpoint's.
+    # Joint impedance at 500 Hz as the real hand's controller; k_p, k_d: config/shared.yaml.
     control_rate_hz: 500.0
-    k_p_nm_per_rad: 5.0
-    k_d_nms_per_rad: 0.3
     # Output rates (sim time, Hz); 0.0 switches points / markers off.
     joint_state_rate_hz: 100.0
     point_cloud_rate_hz: 1.0
     markers_rate_hz: 10.0
     marker_scale_m_per_n: 0.02
     status_rate_hz: 2.0
-    # Depth camera (world frame, m): 0.54 m from the object, 45 deg vertical field of view.
+    # Depth camera, 45 deg vertical field of view; its pose (world frame): config/shared.yaml.
     camera:
-      position_m: [0.45, 0.0, 0.3]
-      look_at_m: [0.0, 0.0, 0.05]
       width: 160
       height: 120
       fov_deg: 45.0
@@ -39,7 +35,6 @@ sim_bridge:
     tick_rate_hz: 250.0
     max_lag_s: 0.1
     publish_clock: false
-    world_frame: world
     # Arm model (Sec. V-D): rises at speed_m_s while the lifting force exceeds m g.
     lift:
       speed_m_s: 0.03

@@ -2,8 +2,7 @@
 # and world -> object from sim_bridge's poses, the hand's links from joint_states.
 state_publisher:
   ros__parameters:
-    world_frame: world            # = sim_bridge world_frame (parent of the poses it publishes)
-    hand_frame: palm              # the URDF's root link
+    # world_frame and hand_frame (the URDF's root link): config/shared.yaml
     object_frame: object
     # The links from joint_states, as robot_state_publisher would; the launch file sets this
     # false where it starts robot_state_publisher (apt ROS 2).

@@ -3,8 +3,8 @@
 # Floats are written as 1.0, never 1 (a double parameter).
 voxelizer:
   ros__parameters:
-    world_frame: world          # frame W of points, grasp_state.hand_pose and object_pose
-    hand_frame: palm            # frame_id of the published grid
+    # world_frame (W: points, grasp_state.hand_pose, object_pose), hand_frame (the grid's frame)
+    # and the camera pose: config/shared.yaml.
     grid:
       size: [48, 48, 48]        # paper Sec. IV-A
       resolution_m: 0.005       # 0.24 m cube
@@ -17,8 +17,8 @@ voxelizer:
     object_spec: ""             # e.g. ycb:006_mustard_bottle
     object_mesh: ""             # or a mesh file (m, its own frame = the object frame)
     object_id: ""
-    # Point-cloud mode: fixed camera in W, table plane z = table_z_m as the support constraint.
-    camera_position_m: [0.45, 0.0, 0.3]   # = sim_bridge camera.position_m
+    # Point-cloud mode: the fixed camera (camera.position_m, shared), table plane z = table_z_m
+    # as the support constraint.
     table_z_m: 0.0
     table_tol_m: 0.003
     crop_margin_m: 0.05

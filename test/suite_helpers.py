@@ -37,6 +37,7 @@ from std_srvs.srv import Trigger
 from tmd_torque.hand import description as hand
 from tmd_torque.ros.bringup import config_path, executable_path, stop_processes
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
+from tmd_torque.ros.suite import SHARED_CONFIG
 from tmd_torque_msgs.msg import GravityRamp, JointTorques
 from tmd_torque_msgs.srv import LoadScenario, PredictTorques
 
@@ -73,7 +74,7 @@ class SuiteProcesses:
     def start(self, exe: str, extra_args: list[str] | None = None) -> subprocess.Popen:
         if exe in self.procs and self.procs[exe].poll() is None:
             raise RuntimeError(f"{exe} is still running")
-        cmd = [executable_path(exe), "--ros-args",
+        cmd = [executable_path(exe), "--ros-args", "--params-file", config_path(SHARED_CONFIG),
                "--params-file", config_path(self.configs[exe]), *(extra_args or [])]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 bufsize=1, env=dict(os.environ))

@@ -24,7 +24,7 @@ def _console_scripts():
     return names
 
 
-from tmd_torque.ros.suite import SUITE  # noqa: E402
+from tmd_torque.ros.suite import SHARED_CONFIG, SUITE  # noqa: E402
 
 NODES = [exe for exe, _ in SUITE]
 
@@ -51,7 +51,9 @@ def test_node_starts_with_its_config_and_stops_cleanly(name):
     config = os.path.join(ament.get_package_share_directory("tmd_torque"), "config",
                           f"{name}.yaml")
     assert os.path.isfile(config)
-    proc = subprocess.Popen([_exe(name), "--ros-args", "--params-file", config],
+    shared = os.path.join(os.path.dirname(config), SHARED_CONFIG)
+    proc = subprocess.Popen([_exe(name), "--ros-args", "--params-file", shared,
+                             "--params-file", config],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.monotonic() + 30.0

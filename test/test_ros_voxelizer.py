@@ -250,7 +250,7 @@ def _box_view():
 
 @pytest.fixture
 def cloud_harness(ros):
-    h = Harness(ros, camera_position_m=CAM.tolist(), max_cloud_age_s=5.0)
+    h = Harness(ros, **{"camera.position_m": CAM.tolist()}, max_cloud_age_s=5.0)
     yield h
     h.close()
 

@@ -27,7 +27,7 @@ import time
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
 from tmd_torque.ros.node_main import PARENT_PID_ENV
-from tmd_torque.ros.suite import SUITE
+from tmd_torque.ros.suite import SHARED_CONFIG, SUITE
 
 PACKAGE = "tmd_torque"
 
@@ -68,7 +68,7 @@ class Suite:
 
     def _start(self, nodes, extra_args) -> None:
         for exe, config in nodes:
-            cmd = [executable_path(exe), "--ros-args"]
+            cmd = [executable_path(exe), "--ros-args", "--params-file", config_path(SHARED_CONFIG)]
             if config is not None:
                 cmd += ["--params-file", config_path(config)]
             cmd += (extra_args or {}).get(exe, [])

@@ -97,14 +97,14 @@ def effective_torque_limits(joint_names, tau_min_param, tau_max_param):
 class ImpedanceSetpointNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("impedance_setpoint", **kwargs)
-        n = len(hand.ACTUATED_JOINT_NAMES)
         positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
         self.declare_parameter("joint_names", list(hand.ACTUATED_JOINT_NAMES), ParameterDescriptor(
             description="actuated joints, in the order of the position controller", read_only=True))
-        self.declare_parameter("k_p_nm_per_rad", [DEFAULT_K_P_NM_PER_RAD] * n, ParameterDescriptor(
-            description="joint stiffness k_p of the impedance controller (N m/rad), per joint; "
-                        "default 5.0, the authors' simulation of this hand used 3.69-5",
-            read_only=True))
+        self.declare_parameter("k_p_nm_per_rad", DEFAULT_K_P_NM_PER_RAD, ParameterDescriptor(
+            description="joint stiffness k_p of the impedance controller (N m/rad): one value "
+                        "for every joint (config/shared.yaml, shared with sim_bridge) or a list "
+                        "per joint; the authors' simulation of this hand used 3.69-5",
+            read_only=True, dynamic_typing=True))
         self.declare_parameter("tau_min_nm", hand.TAU_MIN_NM.tolist(), ParameterDescriptor(
             description="lower torque limits (N m); can only tighten the hand's limits",
             read_only=True))
@@ -144,6 +144,8 @@ class ImpedanceSetpointNode(Node):
         gp = self.get_parameter
         self.joint_names = list(gp("joint_names").value)
         self.k_p = np.asarray(gp("k_p_nm_per_rad").value, dtype=float)
+        if self.k_p.ndim == 0:
+            self.k_p = np.full(len(self.joint_names), float(self.k_p))
         if self.k_p.shape != (len(self.joint_names),) or np.any(~np.isfinite(self.k_p)) \
                 or np.any(self.k_p <= 0):
             raise ValueError("k_p_nm_per_rad needs one finite value > 0 per joint")

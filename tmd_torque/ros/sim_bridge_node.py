@@ -210,7 +210,7 @@ class SimBridgeNode(Node):
         declare("control_rate_hz", 500.0, "control rate: set-points act per period (Hz)",
                 positive)
         declare("k_p_nm_per_rad", 5.0, "joint stiffness of the impedance actuators (N m/rad); "
-                "must equal the impedance_setpoint node's k_p", positive)
+                "shared with impedance_setpoint (config/shared.yaml)", positive)
         declare("k_d_nms_per_rad", 0.3, "joint damping of the impedance actuators (N m s/rad)",
                 non_negative)
         declare("joint_state_rate_hz", 100.0, "joint_states and pose topics rate, sim time (Hz)",
@@ -222,7 +222,8 @@ class SimBridgeNode(Node):
         declare("marker_scale_m_per_n", 0.02, "arrow length per newton of contact force (m/N)",
                 positive)
         declare("status_rate_hz", 2.0, "~/status rate, wall time (Hz)", positive)
-        declare("camera.position_m", [0.45, 0.0, 0.3], "depth camera position, world (m)")
+        declare("camera.position_m", [0.45, 0.0, 0.3],
+                "depth camera position, world (m); shared with the voxelizer")
         declare("camera.look_at_m", [0.0, 0.0, 0.05], "point the camera looks at, world (m)")
         declare("camera.width", 160, "image width (pixels)",
                 int_range=IntegerRange(from_value=1, to_value=4096, step=1))

@@ -1,6 +1,10 @@
 """The node suite: one list used by the bring-up command and by the launch file, and the topics
 of a grasp episode (what the recorder writes and the replay reads)."""
 
+#: The parameters several nodes share (``/**:``; k_p, k_d, the camera pose, frame ids), in
+#: share/tmd_torque/config/: given to every node before its own configuration file.
+SHARED_CONFIG = "shared.yaml"
+
 #: (executable in lib/tmd_torque/, its configuration file in share/tmd_torque/config/).
 SUITE: tuple[tuple[str, str], ...] = (
     ("sim_bridge", "sim_bridge.yaml"),

@@ -6,7 +6,7 @@ Subscribes
     ``hand_pose_world`` (geometry_msgs/PoseStamped, sensor-data QoS): the same hand pose as a
         plain pose (what sim_bridge publishes); either topic sets the hand pose.
     ``points`` (sensor_msgs/PointCloud2, sensor-data QoS; point-cloud mode): a single-view depth
-        cloud, float32 x y z, in W, from the fixed camera at ``camera_position_m``.
+        cloud, float32 x y z, in W, from the fixed camera at ``camera.position_m``.
     ``object_pose`` (geometry_msgs/PoseStamped, sensor-data QoS; mesh mode): pose of the object
         frame in W.
 Publishes
@@ -110,8 +110,9 @@ class VoxelizerNode(Node):
         declare("object_spec", "", "mesh mode: tmd_torque.objects spec, e.g. ycb:025_mug")
         declare("object_mesh", "", "mesh mode: mesh file (.stl/.obj/.ply, m, its own frame)")
         declare("object_id", "", "object_id of the published grid (default: spec or file stem)")
-        declare("camera_position_m", [0.5, -0.2, 0.4],
-                "point-cloud mode: camera centre in W (m), for the completion")
+        declare("camera.position_m", [0.45, 0.0, 0.3],
+                "point-cloud mode: camera centre in W (m), for the completion; shared with "
+                "sim_bridge (config/shared.yaml)")
         declare("table_z_m", 0.0, "height of the table plane in W (m)")
         declare("table_tol_m", 0.003, "points within this of the table are table (m)",
                 floating_point_range=[positive])
@@ -140,9 +141,9 @@ class VoxelizerNode(Node):
                              resolution_m=float(gp("grid.resolution_m").value),
                              centre_hand_m=tuple(gp("grid.centre_hand_m").value),
                              truncation_m=float(gp("grid.truncation_m").value))
-        self.camera_pos = np.asarray(gp("camera_position_m").value, dtype=float)
+        self.camera_pos = np.asarray(gp("camera.position_m").value, dtype=float)
         if self.camera_pos.shape != (3,) or not np.all(np.isfinite(self.camera_pos)):
-            raise ValueError("camera_position_m needs 3 finite values")
+            raise ValueError("camera.position_m needs 3 finite values")
         self.table_z = float(gp("table_z_m").value)
         self.table_tol = float(gp("table_tol_m").value)
         self.crop_margin = float(gp("crop_margin_m").value)
