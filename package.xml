@@ -22,9 +22,11 @@
   <exec_depend>tmd_torque_msgs</exec_depend>
   <!-- third_party/tf2_msgs on the PyPI-wheel path, ROS 2's own with apt -->
   <exec_depend>tf2_msgs</exec_depend>
-  <!-- launch/tmd_torque.launch.py (not on the PyPI-wheel path; bringup starts the suite there) -->
+  <!-- launch/tmd_torque.launch.py, which also starts robot_state_publisher (none of the three
+       is on the PyPI-wheel path; bringup starts the suite there) -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>robot_state_publisher</exec_depend>
 
   <!-- Python libraries with rosdep keys in ros/rosdistro (rosdep/python.yaml) or a ROS package -->
   <exec_depend>python3-numpy</exec_depend>

@@ -4,6 +4,8 @@ state_publisher:
   ros__parameters:
     # world_frame and hand_frame (the URDF's root link): config/shared.yaml
     object_frame: object
-    # The links from joint_states, as robot_state_publisher would; the launch file sets this
-    # false where it starts robot_state_publisher (apt ROS 2).
+    # robot_state_publisher's two jobs, done here where it is not installed (the PyPI-wheel
+    # path): the URDF on robot_description and the links' transforms from joint_states. The
+    # launch file sets both false where it starts robot_state_publisher (apt ROS 2).
+    publish_robot_description: true
     publish_link_transforms: true

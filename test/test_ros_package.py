@@ -103,7 +103,11 @@ def test_launch_file_describes_the_suite():
         "launch_file", os.path.join(share, "launch", "tmd_torque.launch.py"))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    assert len(module.generate_launch_description().entities) == len(NODES)
+    from launch_ros.actions import Node
+
+    entities = module.generate_launch_description().entities
+    ours = [e for e in entities if isinstance(e, Node) and e.node_package == "tmd_torque"]
+    assert sorted(e.node_executable for e in ours) == sorted(NODES)
 
 
 def test_bringup_demo_lifts_the_object_through_the_suite(tmp_path):

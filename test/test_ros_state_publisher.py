@@ -152,3 +152,19 @@ def test_link_transforms_compose_to_the_forward_kinematics(harness):
 def test_hand_frame_must_be_the_urdf_root(ros):
     with pytest.raises(ValueError, match="root link"):
         StatePublisherNode(parameter_overrides=[Parameter("hand_frame", value="hand")])
+
+
+def test_where_robot_state_publisher_runs_only_the_world_transforms(ros):
+    h = Harness(ros, publish_robot_description=False, publish_link_transforms=False)
+    try:
+        got = []
+        h.tester.create_subscription(String, "robot_description", got.append, LATCHED_QOS)
+        h.js_pub.publish(JointState(name=list(JOINT_NAMES), position=[0.0] * 16))
+        h.hand_pub.publish(h.pose((0.0, 0.0, 0.3), (0.0, 0.0, 0.0, 1.0)))
+        assert h.spin_until(lambda: ("world", "palm") in h.transforms())
+        h.spin_for(0.5)
+        assert not got and not h.tf_static
+        assert set(h.transforms()) == {("world", "palm")}
+        assert h.js_pub.get_subscription_count() == 0
+    finally:
+        h.close()

@@ -3,7 +3,9 @@
 Publishes
     ``robot_description`` (std_msgs/String, reliable + transient local, depth 1, as
         robot_state_publisher offers it): the hand's URDF (``tmd_torque.hand.urdf.hand_urdf``),
-        once; late subscribers (RViz's RobotModel, robot_state_publisher) get it too.
+        once; late subscribers (RViz's RobotModel) get it too. With
+        ``publish_robot_description`` (off where the launch file starts robot_state_publisher,
+        which then publishes it).
     ``/tf`` (tf2_msgs/TFMessage, reliable, depth 100: tf2_ros's dynamic broadcaster QoS):
         ``world_frame`` -> ``hand_frame`` from ``hand_pose_world`` and ``world_frame`` ->
         ``object_frame`` from ``object_pose`` (sim_bridge's poses, their stamps); with
@@ -81,6 +83,9 @@ class StatePublisherNode(Node):
         declare("world_frame", "world", "fixed frame: parent of the hand and object frames")
         declare("hand_frame", "palm", "frame of the hand (palm); the URDF's root link")
         declare("object_frame", "object", "frame of the grasped object")
+        declare("publish_robot_description", True,
+                "publish the URDF on robot_description (robot_state_publisher's job; false "
+                "where it runs)")
         declare("publish_link_transforms", True,
                 "publish the URDF's link transforms from joint_states (robot_state_publisher's "
                 "job; false where it runs)")
@@ -88,6 +93,7 @@ class StatePublisherNode(Node):
         self.world_frame = str(gp("world_frame").value)
         self.hand_frame = str(gp("hand_frame").value)
         self.object_frame = str(gp("object_frame").value)
+        self.publish_description = bool(gp("publish_robot_description").value)
         self.publish_links = bool(gp("publish_link_transforms").value)
         frames = (self.world_frame, self.hand_frame, self.object_frame)
         if not all(frames) or len(set(frames)) != 3:
@@ -105,7 +111,8 @@ class StatePublisherNode(Node):
         self.description_pub = self.create_publisher(String, "robot_description", LATCHED_QOS)
         self.tf_pub = self.create_publisher(TFMessage, "/tf", TF_QOS)
         self.tf_static_pub = self.create_publisher(TFMessage, "/tf_static", LATCHED_QOS)
-        self.description_pub.publish(String(data=self.urdf))
+        if self.publish_description:
+            self.description_pub.publish(String(data=self.urdf))
         if self.publish_links:
             stamp = self.get_clock().now().to_msg()
             self.tf_static_pub.publish(TFMessage(transforms=[
@@ -117,10 +124,11 @@ class StatePublisherNode(Node):
                                  qos_profile_sensor_data)
         self.create_subscription(PoseStamped, "object_pose", self._on_object_pose,
                                  qos_profile_sensor_data)
+        described = f"robot_description ({len(self.joints)} joints), " \
+            if self.publish_description else ""
         self.get_logger().info(
-            f"state_publisher up: robot_description ({len(self.joints)} joints), /tf "
-            f"{self.world_frame} -> {self.hand_frame}, {self.object_frame}"
-            f"{' and the hand links' if self.publish_links else ''}")
+            f"state_publisher up: {described}/tf {self.world_frame} -> {self.hand_frame}, "
+            f"{self.object_frame}{' and the hand links' if self.publish_links else ''}")
 
     def _reject(self, reason: str, detail: str) -> None:
         self.rejections[reason] += 1
