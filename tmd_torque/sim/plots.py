@@ -1,9 +1,10 @@
 """Pictures of simulated grasps: the object, the hand's links and the force each finger applies,
 like the paper's Fig. 1 (forces drawn as coloured lines in the negative force direction).
 
-Rendering is matplotlib (Agg, no display): a 3-D view of the object's triangles, the hand's link
-capsules as thick segments, and per finger one arrow from its mean contact point along the force
-it exerts on the object, scaled by ``m_per_n``.
+Rendering is matplotlib on its own Agg canvas (``Figure`` + ``FigureCanvasAgg``: no display,
+no pyplot, and the process's backend is left alone): a 3-D view of the object's triangles, the
+hand's link capsules as thick segments, and per finger one arrow from its mean contact point along
+the force it exerts on the object, scaled by ``m_per_n``.
 """
 
 from __future__ import annotations
@@ -38,11 +39,9 @@ def save_grasp_figure(path: str | os.PathLike, *, vertices_world_m: np.ndarray,
 
     ``boxes_world_m``: boxes (e.g. the palm) as (8, 3) corner arrays in ``itertools.product``
     order of (x, y, z) in {lo, hi}, drawn as thin wire frames."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # also registers "3d"
 
     path = Path(path)
     if not path.parent.is_dir():
@@ -53,7 +52,8 @@ def save_grasp_figure(path: str | os.PathLike, *, vertices_world_m: np.ndarray,
         raise ValueError("vertices must be (V,3) and faces (F,3)")
     if len(f) > max_faces:  # a regular subset keeps the picture light
         f = f[np.linspace(0, len(f) - 1, max_faces).astype(int)]
-    fig = plt.figure(figsize=(7, 7))
+    fig = Figure(figsize=(7, 7))
+    FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
     ax.add_collection3d(Poly3DCollection(v[f], facecolor=(0.7, 0.7, 0.75, 0.35),
                                          edgecolor=(0.4, 0.4, 0.45, 0.08), linewidth=0.2))
@@ -93,8 +93,5 @@ def save_grasp_figure(path: str | os.PathLike, *, vertices_world_m: np.ndarray,
     if forces:
         ax.legend(loc="upper left", fontsize=8,
                   title=f"finger forces (lines: -F, {m_per_n * 100:.1f} cm/N)")
-    try:
-        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight"),
-                            suffix=".png")
-    finally:
-        plt.close(fig)
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight"),
+                        suffix=".png")
