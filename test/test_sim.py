@@ -326,3 +326,25 @@ def test_cli_run_and_sweep_print_json(tmp_path, box, box_grasp, capsys):
         args.func(args)
     with pytest.raises(SystemExit):
         parser.parse_args(["sim", "run", str(path), "--torques", "zero", "--f-g", "-1"])
+
+
+def test_guarded_closing_does_not_push_the_object():
+    """Issue 8 item 6. Grasp 20 of bench/data/grasp_set_v1.json (a 4 x 6.6 x 11 cm box, 0.15 kg):
+    finger f3 finds no object surface, closes on into the overshoot and, through f2's distal
+    link, pushed the box 33 mm over the table. Guarded closing (a closing finger stops when it
+    runs into a stopped finger) keeps the box within 3 mm, with the same fingers on it."""
+    from pathlib import Path
+
+    from tmd_torque.grasps.format import load_grasps
+
+    g = load_grasps(Path(__file__).parent / "data" / "grasps_closing_regression.json")[0]
+    obj = load_object(g.object_spec)
+    old = GraspSimulation(g, obj, seed=20, settings=SimSettings(stop_on_finger_contact=False))
+    c_old = old.close()
+    assert c_old.object_shift_closing_m > 0.01        # the failure, still reproducible
+    sim = GraspSimulation(g, obj, seed=20)
+    c = sim.close()
+    assert c.object_shift_closing_m <= 0.003
+    assert "f4" in c.fingers_in_contact and len(c.fingers_in_contact) >= 2
+    assert c.object_settle_drift_m < 0.002 and c.object_settle_time_s >= 0.2
+    assert c.summary()["object_settle_tilt_deg"] < 1.0

@@ -87,6 +87,14 @@ def _quat_xyzw_to_wxyz(q) -> np.ndarray:
     return np.array([q[3], q[0], q[1], q[2]])
 
 
+def _yaw_rad(R) -> float:  # noqa: N803
+    """Heading of a rotation: the angle of its x axis projected on the world xy plane (the
+    y axis where x is vertical)."""
+    R = np.asarray(R, dtype=float)
+    v = R[:, 0] if np.hypot(R[0, 0], R[1, 0]) > 1e-6 else R[:, 1]
+    return float(math.atan2(v[1], v[0]))
+
+
 def rotation_angle_deg(R_0, R_1) -> float:  # noqa: N803
     """angle(R_0^T R_1) = arccos((tr(R_0^T R_1) - 1) / 2) in degrees (0..180)."""
     c = (np.trace(np.asarray(R_0).T @ np.asarray(R_1)) - 1.0) / 2.0
@@ -143,6 +151,10 @@ class ClosedGrasp:
     #: how far the fingers pushed the object's centre of mass while closing (m)
     object_shift_closing_m: float
     sim_time_s: float
+    #: how long the object settled on the table before the approach (s)
+    object_settle_time_s: float = float("nan")
+    #: how far the object tilted while settling (deg; the hand follows translation and yaw only)
+    object_settle_tilt_deg: float = float("nan")
 
     @property
     def fingers_in_contact(self) -> tuple[str, ...]:
@@ -167,6 +179,8 @@ class ClosedGrasp:
             "start_penetration_mm": 1e3 * float(self.start_penetration_m),
             "object_settle_drift_mm": 1e3 * float(self.object_settle_drift_m),
             "object_shift_closing_mm": 1e3 * float(self.object_shift_closing_m),
+            "object_settle_time_s": float(self.object_settle_time_s),
+            "object_settle_tilt_deg": float(self.object_settle_tilt_deg),
             "p_hand_object_m": [float(v) for v in self.p_hand_object_m],
             "quat_xyzw_object_hand": [float(v) for v in self.quat_xyzw_object_hand],
         }
@@ -368,6 +382,15 @@ class GraspSimulation:
         R = Rotation.from_quat(_quat_wxyz_to_xyzw(self.data.qpos[a + 3:a + 7])).as_matrix()
         return p, R
 
+    def _object_speed_m_s(self) -> float:
+        """Speed of the object's centre of mass (m/s), from its free joint's velocity."""
+        a = self.scene.object_dof_adr
+        v = self.data.qvel[a:a + 3]
+        w = self.data.qvel[a + 3:a + 6]  # body frame angular velocity
+        _, R = self._object_pose()
+        r = np.asarray(self.obj.com_object_m, dtype=float)
+        return float(np.linalg.norm(v + R @ np.cross(w, r)))
+
     def _object_com_world(self) -> np.ndarray:
         p, R = self._object_pose()
         return p + R @ np.asarray(self.obj.com_object_m, dtype=float)
@@ -395,6 +418,26 @@ class GraspSimulation:
         f = self.scene.geom_finger[hg]
         touch[f[f >= 0]] = True
         return touch
+
+    def _fingers_pressing_on(self, frozen: np.ndarray) -> np.ndarray:
+        """(4,) bool: fingers whose links touch a link of a finger in ``frozen`` (a closing
+        finger that runs into a stopped one would push it, and through it the object)."""
+        out = np.zeros(len(FINGER_NAMES), dtype=bool)
+        n = self.data.ncon
+        if n == 0 or not np.any(frozen):
+            return out
+        g = self.data.contact.geom[:n]
+        hand = self.scene.hand_geom_mask[g]
+        both = hand[:, 0] & hand[:, 1]
+        fa = self.scene.geom_finger[g[both, 0]]
+        fb = self.scene.geom_finger[g[both, 1]]
+        for a, b in zip(fa, fb, strict=True):
+            if a >= 0 and b >= 0 and a != b:
+                if frozen[b] and not frozen[a]:
+                    out[a] = True
+                if frozen[a] and not frozen[b]:
+                    out[b] = True
+        return out
 
     def _step(self, n: int) -> None:
         mujoco.mj_step(self.model, self.data, nstep=n)
@@ -456,9 +499,36 @@ class GraspSimulation:
         n_ctrl = st.control_steps
         dt_ctrl = n_ctrl * st.timestep_s
         com_placed = self._object_com_world()
+        p_placed, R_placed = self._object_pose()
+        # step 1: settle, at least settle_on_table_s and on until the object is at rest
         self._step(max(1, round(st.settle_on_table_s / st.timestep_s)))
+        t_settle = st.settle_on_table_s
+        n_chunk = max(1, round(0.05 / st.timestep_s))
+        while (t_settle < st.settle_on_table_max_s
+               and self._object_speed_m_s() > st.settle_speed_m_s):
+            self._step(n_chunk)
+            t_settle += n_chunk * st.timestep_s
         mujoco.mj_forward(m, d)
         com_rest = self._object_com_world()
+        if st.grasp_on_settled_object:
+            # the hand follows the object's motion while settling (translation and yaw; a tilt
+            # cannot be followed without changing gravity in the object frame): the approach
+            # starts from where the object now is
+            p_set, R_set = self._object_pose()
+            yaw = _yaw_rad(R_set) - _yaw_rad(R_placed)
+            R_z = Rotation.from_euler("z", yaw).as_matrix()
+            p_grasp = p_set + R_z @ (p_grasp - p_placed)
+            a_world = R_z @ a_world
+            R_wh = Rotation.from_matrix(R_z) * R_wh
+            quat_wh = _quat_xyzw_to_wxyz(R_wh.as_quat())
+            p_start = p_grasp - d_total * a_world
+            d.mocap_pos[sc.palm_mocap_id] = p_start
+            d.mocap_quat[sc.palm_mocap_id] = quat_wh
+            mujoco.mj_forward(m, d)
+        settle_tilt_deg = rotation_angle_deg(
+            Rotation.from_euler("z", _yaw_rad(R_placed)).as_matrix().T @ R_placed,
+            Rotation.from_euler("z", _yaw_rad(self._object_pose()[1])).as_matrix().T
+            @ self._object_pose()[1])
 
         # approach + closing, set-points at the control rate
         omega = st.open_offset_rad * st.approach_speed_m_s / st.closing_distance_m
@@ -475,6 +545,8 @@ class GraspSimulation:
             if t >= st.approach_clearance_m / st.approach_speed_m_s:
                 u = min(omega * (t - st.approach_clearance_m / st.approach_speed_m_s), u_end)
                 touch = self._fingers_touching()
+                if st.stop_on_finger_contact:
+                    touch |= self._fingers_pressing_on(frozen)
                 new = touch & ~frozen
                 if np.any(new):
                     q_m = self.q_measured_rad()
@@ -517,6 +589,8 @@ class GraspSimulation:
             object_settle_drift_m=float(np.linalg.norm(com_rest - com_placed)),
             object_shift_closing_m=float(np.linalg.norm(self._object_com_world() - com_rest)),
             sim_time_s=float(d.time),
+            object_settle_time_s=float(t_settle),
+            object_settle_tilt_deg=float(settle_tilt_deg),
         )
         self._com0_world_m = self._object_com_world()
         self._R0_world_object = R_o

@@ -41,6 +41,24 @@ within noise (median -0.03 N, 62 %). It costs about 3x per step (23 -> 73 us on 
 grasp). 0 restores MuJoCo's default soft friction. ``GraspSimulation`` sets it on the compiled
 model.
 
+Settling and guarded closing (issue 8 item 6)
+---------------------------------------------
+The object settles for at least ``settle_on_table_s`` and on, in 50 ms steps up to
+``settle_on_table_max_s``, until its centre of mass moves slower than ``settle_speed_m_s``; the
+hand's start and grasp poses then follow the object's settling motion (translation and yaw,
+``grasp_on_settled_object``; a tilt is only reported, ``ClosedGrasp.object_settle_tilt_deg``,
+since following it would change gravity in the object frame). Each finger stops closing at its
+first contact with the object, and (``stop_on_finger_contact``) also when it runs into a finger
+that already stopped: fingers without an object surface in reach (e.g. those that rested on the
+table in the sampler's scene, where the table collides with the hand) used to close on into the
+overshoot and push the object through their neighbour. Measured with
+``bench/bench_closing.py`` (object displacement during closing, mm):
+bench set (first 40, round-robin) q50/q90/max 1.34/22.2/59.4 without the finger-contact stop,
+0.22/0.58/1.79 with it (median fingers in contact 3 both); 54 freshly sampled candidates on YCB
+mug, orange, sugar box and a cylinder (``sample_candidates``, seed 3) 1.07/22.3/58.2 ->
+0.30/0.61/1.08. ``close_overshoot_rad`` 0.1 or 0.2 instead of 0.4 changed nothing measurable
+with the stop (q90 0.56, 0.59 mm).
+
 Gravity and F_g
 ---------------
 World gravity is on (-9.81 m/s^2 along world z, which is object -z in the resting pose) and the
@@ -95,8 +113,16 @@ class SimSettings:
     object_xy_noise_m: float = 1e-4
     object_yaw_noise_rad: float = math.radians(0.1)
     # --- protocol, Sec. V-A
-    #: the object settles on the table before the hand starts (s)
+    #: the object settles on the table before the hand starts (s): at least this long, and on
+    #: (in 50 ms steps, up to ``settle_on_table_max_s``) until its speed is below
+    #: ``settle_speed_m_s``
     settle_on_table_s: float = 0.2
+    settle_on_table_max_s: float = 1.0
+    settle_speed_m_s: float = 1e-3
+    #: place the hand relative to the settled object (its translation and yaw while settling)
+    grasp_on_settled_object: bool = True
+    #: guarded closing: a closing finger also stops when it runs into a finger that stopped
+    stop_on_finger_contact: bool = True
     #: the fingers close during the last ``closing_distance_m`` of the approach (paper: 2 cm)
     closing_distance_m: float = 0.02
     #: extra start distance before the closing segment (m): hand starts 2 cm + clearance back
@@ -136,7 +162,8 @@ class SimSettings:
                 raise ValueError(f"SimSettings.{name} must be > 0, got {getattr(self, name)!r}")
         non_negative = ("k_d_nms_per_rad", "gravity_m_s2", "table_friction", "object_friction",
                         "object_drop_gap_m", "object_xy_noise_m", "object_yaw_noise_rad",
-                        "settle_on_table_s", "approach_clearance_m", "close_overshoot_rad",
+                        "settle_on_table_s", "settle_on_table_max_s", "settle_speed_m_s",
+                        "approach_clearance_m", "close_overshoot_rad",
                         "touch_torque_nm", "close_settle_s", "torque_on_table_s")
         for name in non_negative:
             if getattr(self, name) < 0.0:
