@@ -2,7 +2,8 @@
 
 ``tmd-torque grasps sample OBJECT -o FILE [--seed S] [--candidates N]`` samples grasps
 (``tmd_torque.grasps.sampler``) of the object spec OBJECT (``tmd_torque.objects.loader``) and
-writes them atomically to FILE (docs/GRASP_FORMAT.md).
+writes them atomically to FILE (docs/GRASP_FORMAT.md). On a terminal, with tqdm installed, a
+progress bar over the candidates shows the rate and the time left (``--no-progress``: off).
 ``tmd-torque grasps info FILE`` validates a grasp file and prints one line per grasp with its
 contacts (points within 1 mm, Sec. IV-B).
 """
@@ -18,9 +19,27 @@ import numpy as np
 LOG = logging.getLogger(__name__)
 
 
+def candidate_progress(total: int, enabled: bool = True):
+    """(callback, bar): a tqdm bar over ``total`` candidates (rate, ETA) and the sampler's
+    ``progress(done, total)`` callback that advances it; (None, None) when disabled or tqdm is
+    not installed. The bar shows only on a terminal (tqdm's ``disable=None``)."""
+    if not enabled:
+        return None, None
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None, None
+    bar = tqdm(total=total, desc="grasp candidates", unit="cand", disable=None, leave=True)
+
+    def advance(done: int, _total: int) -> None:
+        bar.update(done - bar.n)
+
+    return advance, bar
+
+
 def _cmd_sample(args: argparse.Namespace) -> int:
     from tmd_torque.grasps.format import save_grasps
-    from tmd_torque.grasps.sampler import sample_grasps
+    from tmd_torque.grasps.sampler import sample_grasp_set
     from tmd_torque.objects import load_object
 
     out = Path(args.output)
@@ -32,13 +51,18 @@ def _cmd_sample(args: argparse.Namespace) -> int:
     obj = load_object(args.object, rng=rng)
     LOG.info("object %s: %.3f kg, extents %s m, mesh %s", obj.spec, obj.mass_kg,
              np.round(obj.extents_m, 3), obj.mesh_status)
+    score = {}
     if args.score == "fg-max":
         from tmd_torque.optimizer.fg_max import fg_max_score_fn
 
-        grasps = sample_grasps(obj, rng, n_candidates=args.candidates,
-                               score_fn=fg_max_score_fn(args.seed), score_kind="fg_max_n")
-    else:
-        grasps = sample_grasps(obj, rng, n_candidates=args.candidates)
+        score = {"score_fn": fg_max_score_fn(args.seed), "score_kind": "fg_max_n"}
+    progress, bar = candidate_progress(args.candidates, args.progress)
+    try:
+        grasps, _ = sample_grasp_set(obj, rng, n_candidates=args.candidates, progress=progress,
+                                     **score)
+    finally:
+        if bar is not None:
+            bar.close()
     for g in grasps:
         g.meta["seed"] = args.seed
     save_grasps(out, grasps)
@@ -82,6 +106,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     s.add_argument("--score", choices=("epsilon", "fg-max"), default="epsilon",
                    help="rank grasps by the Ferrari-Canny epsilon (default, fast) or by the "
                         "optimizer's F_g^max (N), the largest weight held within the limits")
+    s.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="no progress bar (shown on a terminal when tqdm is installed)")
     s.set_defaults(func=_cmd_sample)
     i = sub.add_parser("info", help="validate a grasp file and list its grasps with contacts")
     i.add_argument("file", help="grasp file (JSON)")

@@ -407,8 +407,10 @@ def sample_candidates(
     score_fn: ScoreFn | None = None,
     score_kind: str = "epsilon_gws",
     log_every_s: float = 10.0,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[Candidate]:
-    """All kept candidates (steps 1-6 of the module docstring), before grouping."""
+    """All kept candidates (steps 1-6 of the module docstring), before grouping.
+    ``progress(done, total)``, if given, is called as candidates finish (e.g. a progress bar)."""
     hand = default_hand() if kin is None else kin.hand
     kin = HandKinematics(hand) if kin is None else kin
     scene = ClosingScene(obj, cfg, hand)
@@ -428,6 +430,8 @@ def sample_candidates(
     rejected = {"no_standoff": 0, "no_opposition": 0}
     t0 = t_log = time.monotonic()
     for k in range(n):
+        if progress is not None and k:
+            progress(k, n)
         a = dirs[k]
         R = hand_rotation(a, psis[k])
         rr, th = cfg.lateral_offset_m * math.sqrt(lat[k, 0]), 2.0 * math.pi * lat[k, 1]
@@ -506,6 +510,8 @@ def sample_candidates(
             t_log = now
             log.info("%s: candidate %d/%d, %d kept, %.1f s", obj.spec, k + 1, n, len(kept),
                      now - t0)
+    if progress is not None:
+        progress(n, n)
     log.info("%s: %d/%d candidates kept (rejected %s) in %.1f s", obj.spec, len(kept), n,
              rejected, time.monotonic() - t0)
     return kept
@@ -596,8 +602,10 @@ def sample_grasp_set(
     kin: HandKinematics | None = None,
     score_fn: ScoreFn | None = None,
     score_kind: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[list[Grasp], SamplingReport]:
-    """``sample_grasps`` with its ``SamplingReport`` (groups checked, accepted, unfilled)."""
+    """``sample_grasps`` with its ``SamplingReport`` (groups checked, accepted, unfilled).
+    ``progress(done, total)``: called as the candidates finish (``sample_candidates``)."""
     if not isinstance(obj, ObjectModel):
         raise ValueError(f"obj must be an ObjectModel, got {type(obj).__name__}")
     if not isinstance(rng, np.random.Generator):
@@ -611,7 +619,8 @@ def sample_grasp_set(
     kind = score_kind or ("epsilon_gws" if score_fn is None else "custom")
     hand = default_hand() if kin is None else kin.hand
     kin = HandKinematics(hand) if kin is None else kin
-    cands = sample_candidates(obj, rng, cfg, kin=kin, score_fn=score_fn, score_kind=kind)
+    cands = sample_candidates(obj, rng, cfg, kin=kin, score_fn=score_fn, score_kind=kind,
+                              progress=progress)
     accept = None
     if cfg.min_fg_max_n > 0:
         fg_seed = int(rng.integers(2**63))
