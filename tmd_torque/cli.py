@@ -18,6 +18,7 @@ SUBSYSTEMS = (
     "tmd_torque.optimizer.cli",
     "tmd_torque.sim.cli",
     "tmd_torque.data.cli",
+    "tmd_torque.network.cli",
     "tmd_torque.ros.bag_cli",
 )
 

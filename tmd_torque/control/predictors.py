@@ -6,8 +6,8 @@ predictor with the guarantees the nodes rely on: inputs validated, a non-finite 
 prediction raises instead of being used, and the result is clamped to the hand's torque limits.
 
 Registered: the paper's two heuristic baselines (Sec. V-A) and the Sec. III optimizer on the
-contacts of a known object (``optimizer``, option ``object_spec``). The learned network is not
-built yet; it will register here (``register``).
+contacts of a known object (``optimizer``, option ``object_spec``), and the learned network of
+Sec. IV (``network``, options ``weights`` and ``runtime``; needs the hand pose and the grid).
 """
 
 from __future__ import annotations
@@ -144,3 +144,14 @@ def _optimizer_factory(**options) -> Predictor:
 
 
 register("optimizer", _optimizer_factory)
+
+
+def _network_factory(**options) -> Predictor:
+    """The torque network (Sec. IV) from shipped or given weights (``weights``: base path;
+    ``runtime``: ``tmd_torque.network.runtime.RUNTIMES``); imported lazily (torch, onnxruntime)."""
+    from tmd_torque.network.sources import network_predictor
+
+    return network_predictor(**options)
+
+
+register("network", _network_factory)

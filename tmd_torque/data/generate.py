@@ -196,6 +196,8 @@ def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = No
         ray.init(address=address, runtime_env={"py_modules": [tmd_torque]},
                  log_to_driver=False)
     else:
+        # Ray renices its workers to 15 by default; the workers are the job here
+        os.environ.setdefault("RAY_worker_niceness", "0")
         ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False,
                  log_to_driver=False, object_store_memory=256 * 1024 * 1024,
                  logging_level=logging.WARNING)

@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 
 from tmd_torque.control import predictors
 from tmd_torque.hand import description as hand
+from tmd_torque.perception.sdf_grid import DEFAULT_GRID
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.node_main import run_node
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
@@ -58,6 +59,13 @@ class TorquePredictorNode(Node):
         self.declare_parameter("object_spec", "", ParameterDescriptor(
             description="the known object, for predictors that need it (optimizer): a "
                         "tmd_torque.objects spec, e.g. ycb:006_mustard_bottle", read_only=True))
+        self.declare_parameter("network_weights", "", ParameterDescriptor(
+            description="predictor network: weights base path (.safetensors + .json card); "
+                        "empty = the weights shipped in tmd_torque/network/weights",
+            read_only=True))
+        self.declare_parameter("network_runtime", "onnxruntime", ParameterDescriptor(
+            description="predictor network: inference runtime (torch, torch_traced, "
+                        "onnxruntime, openvino)", read_only=True))
         self.declare_parameter("f_g_source", "gravity_ramp", ParameterDescriptor(
             description="where F_g comes from: gravity_ramp (estimate topic) or parameter",
             read_only=True))
@@ -77,8 +85,12 @@ class TorquePredictorNode(Node):
         gp = self.get_parameter
         self.joint_names = list(hand.ACTUATED_JOINT_NAMES)
         spec = gp("object_spec").value
-        self.predictor = predictors.make_predictor(
-            gp("predictor").value, **({"object_spec": spec} if spec else {}))
+        name = gp("predictor").value
+        options = {"object_spec": spec} if spec else {}
+        if name == "network":  # refuses to start on missing, corrupt or mismatched weights
+            options = {"weights": gp("network_weights").value or None,
+                       "runtime": gp("network_runtime").value}
+        self.predictor = predictors.make_predictor(name, **options)
         self.f_g_source = gp("f_g_source").value
         if self.f_g_source not in F_G_SOURCES:
             raise ValueError(f"f_g_source must be one of {F_G_SOURCES}, got {self.f_g_source!r}")
@@ -161,7 +173,19 @@ class TorquePredictorNode(Node):
             return None
         if msg is None:
             raise ValueError("no SDF grid received yet")
-        return conv.sdf_grid_array(msg)
+        grid, spec = conv.sdf_grid_array(msg)
+        if spec.shape != DEFAULT_GRID.shape or any(
+                abs(a - b) > 1e-6 for a, b in zip(
+                    (spec.resolution_m, spec.truncation_m, *spec.centre_hand_m),
+                    (DEFAULT_GRID.resolution_m, DEFAULT_GRID.truncation_m,
+                     *DEFAULT_GRID.centre_hand_m), strict=True)):
+            raise ValueError(
+                f"sdf_grid is not the grid the predictor was trained on: shape {spec.shape}, "
+                f"resolution {spec.resolution_m} m, truncation {spec.truncation_m} m, centre "
+                f"{tuple(round(v, 4) for v in spec.centre_hand_m)} m; expected "
+                f"{DEFAULT_GRID.shape}, {DEFAULT_GRID.resolution_m}, "
+                f"{DEFAULT_GRID.truncation_m}, {DEFAULT_GRID.centre_hand_m}")
+        return grid
 
     def _publish(self, prediction: predictors.Prediction, f_g_n: float) -> JointTorques:
         return conv.make_joint_torques(

@@ -15,7 +15,9 @@ Built-in sources (the paper's baselines, Sec. V-A, ``tmd_torque.control.baseline
 - ``baseline-scaled``: tau_bs = (F_g / 10 N) tau_bc;
 - ``zero``: tau = 0 (the fingers only keep their closed positions; for tests);
 - ``optimizer``: the Sec. III optimizer on the closed grasp (``tmd_torque.optimizer.sim_source``,
-  registered lazily, imported on first use); it raises a ``ValueError`` when infeasible.
+  registered lazily, imported on first use); it raises a ``ValueError`` when infeasible;
+- ``network`` / ``network-observed``: the torque network of Sec. IV on the exact / the completed
+  single-view SDF (``tmd_torque.network.sources``, lazily; needs the shipped weights).
 
 Other subsystems add theirs by name with ``register_torque_source(name, factory)``, where
 ``factory`` is a zero-argument callable returning a source, or a lazy ``"module:attribute"``
@@ -85,6 +87,8 @@ _REGISTRY: dict[str, _Factory] = {
     BaselineScaled.name: BaselineScaled,
     ZeroTorques.name: ZeroTorques,
     "optimizer": "tmd_torque.optimizer.sim_source:OptimizerTorques",
+    "network": "tmd_torque.network.sources:NetworkTorques",
+    "network-observed": "tmd_torque.network.sources:network_observed_source",
 }
 
 

@@ -1,0 +1,212 @@
+"""Dataset generation (tmd_torque.data): split, labels, the Ray driver, resume after kill -9,
+determinism across worker counts, observations and their quantisation."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tmd_torque.data import split
+from tmd_torque.data.generate import _task, card, generate, label_table, load_shard, read_manifest
+from tmd_torque.data.labels import LabelConfig
+from tmd_torque.data.observations import (
+    build_observations,
+    dequantise,
+    load_observations,
+    quantisation_error_mm,
+    quantise,
+)
+from tmd_torque.hand.description import TAU_MAX_NM, TAU_MIN_NM
+
+#: a tiny configuration: few candidates, so that a procedural object labels in seconds
+TINY = dict(n_candidates=12, labels_per_grasp=4, fg_max_solves=4)
+
+
+def _labels_hash(ds: Path) -> str:
+    doc = read_manifest(ds)
+    h = hashlib.sha256()
+    for _oid, rec in sorted(doc["objects"].items()):
+        if rec["status"] != "done":
+            continue
+        a = load_shard(ds / rec["shard"])
+        for k in ("f_g_n", "tau_nm", "held", "q_closed_rad", "f_g_max_n"):
+            h.update(np.ascontiguousarray(np.nan_to_num(a[k], nan=-7.0)).tobytes())
+    return h.hexdigest()
+
+
+def test_split_is_fixed_and_disjoint():
+    assert len(split.YCB_TEST) >= 20 and not set(split.YCB_TEST) & set(split.YCB_VAL)
+    from tmd_torque.objects.loader import ycb_names
+
+    assert set(split.YCB_TEST) <= set(ycb_names())
+    entries = split.dataset_objects(120, seed=0)
+    ids = [e.object_id for e in entries]
+    assert len(ids) == len(set(ids))
+    for e in entries:
+        if e.family == "ycb":
+            assert e.split == split.ycb_split(e.object_id[4:])
+        else:
+            k = int(e.object_id[5:])
+            lo, hi = split.PROCEDURAL_RANGE[e.split]
+            assert lo <= k < hi
+        assert split.entry_from_id(e.object_id) == e  # the id determines the object
+    assert {e.split for e in entries} == {"train", "val", "test"}
+    # a different seed never moves an index into another split's range
+    for e in split.dataset_objects(90, seed=3, include_ycb=False):
+        assert split.procedural_split(int(e.object_id[5:])) == e.split
+
+
+def test_bad_object_is_recorded_not_raised():
+    entry = split.ObjectEntry("proc-x", "box:5.0,0.1,0.1", "train", "box")  # 5 m: rejected
+    res = _task(entry.to_dict(), LabelConfig(**TINY).to_dict())
+    assert res["ok"] is False and "range" in res["reason"]
+    big = split.ObjectEntry("mesh-big", "box:0.39,0.39,0.39", "train", "box")
+    res = _task(big.to_dict(), LabelConfig(**TINY).to_dict())
+    assert res["ok"] is False and "too big" in res["reason"]
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    ds = tmp_path_factory.mktemp("ds") / "tiny"
+    generate(ds, 3, 0, workers=1, config=LabelConfig(seed=0, **TINY), include_ycb=False,
+             progress=False)
+    return ds
+
+
+def test_tiny_dataset_labels(tiny_dataset):
+    doc = read_manifest(tiny_dataset)
+    recs = list(doc["objects"].values())
+    assert len(recs) == 3 and all(r["status"] == "done" for r in recs)
+    c = card(doc)
+    assert c["n_labels"] == sum(r["n_labels"] for r in recs) and c["n_labels"] > 0
+    for r in recs:
+        p = tiny_dataset / r["shard"]
+        assert hashlib.sha256(p.read_bytes()).hexdigest() == r["sha256"]
+        a = load_shard(p)
+        n_g = len(a["grasp_status"])
+        assert a["q_closed_rad"].shape == (n_g, 12)
+        assert np.all(a["label_grasp"] < n_g)
+        ok = a["status"] == "optimal"
+        tau = a["tau_nm"][ok]
+        assert np.all(np.isfinite(tau))
+        assert np.all(tau <= TAU_MAX_NM + 1e-6) and np.all(tau >= TAU_MIN_NM - 1e-6)
+        assert np.all(np.isnan(a["tau_nm"][~ok]))  # infeasible labels keep their status
+        f = a["f_g_n"]
+        fmax = a["f_g_max_n"][a["label_grasp"]]
+        assert np.all((f >= 0.1) & (f <= np.minimum(20.0, fmax) + 1e-9))
+        # labels per grasp: K for every grasp with F_g^max >= 0.1 N
+        counts = np.bincount(a["label_grasp"], minlength=n_g)
+        assert set(counts[a["grasp_status"] == "ok"].tolist()) <= {TINY["labels_per_grasp"]}
+        assert np.all(a["sim_verified"] == ok)
+    t = label_table(tiny_dataset)
+    assert len(t["f_g_n"]) == c["n_labels"]
+
+
+def test_rerun_is_a_no_op_and_a_damaged_shard_is_regenerated(tiny_dataset, tmp_path):
+    import shutil
+
+    ds = tmp_path / "copy"
+    shutil.copytree(tiny_dataset, ds)
+    h0 = _labels_hash(ds)
+    doc = read_manifest(ds)
+    oid, rec = sorted(doc["objects"].items())[0]
+    (ds / rec["shard"]).write_bytes(b"truncated")  # damaged after it was listed
+    generate(ds, 3, 0, workers=1, config=LabelConfig(seed=0, **TINY), include_ycb=False,
+             progress=False)
+    assert _labels_hash(ds) == h0
+    with pytest.raises(ValueError, match="another label configuration"):
+        generate(ds, 3, 0, workers=1, config=LabelConfig(seed=0, n_candidates=13),
+                 include_ycb=False, progress=False)
+
+
+def test_same_labels_on_two_workers(tiny_dataset, tmp_path):
+    ds = tmp_path / "two"
+    generate(ds, 3, 0, workers=2, config=LabelConfig(seed=0, **TINY), include_ycb=False,
+             progress=False)
+    assert _labels_hash(ds) == _labels_hash(tiny_dataset)
+
+
+def _cli(ds: Path, n: int) -> list[str]:
+    return [sys.executable, "-m", "tmd_torque.cli", "data", "generate", "--out", str(ds),
+            "--objects", str(n), "--no-ycb", "--workers", "1", "--candidates", "12"]
+
+
+def test_kill_9_of_the_driver_then_resume(tmp_path):
+    """kill -9 of the driver mid-run, then the same command: complete, nothing lost or doubled,
+    no half-written shard (labels_per_grasp and fg_max solves at their CLI defaults)."""
+    ds = tmp_path / "killed"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(_cli(ds, 4), env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            doc = read_manifest(ds) if (ds / "manifest.json").is_file() else None
+            if doc and sum(r["status"] == "done" for r in doc["objects"].values()) >= 1:
+                break
+            time.sleep(0.5)
+        else:
+            pytest.fail("no shard within 240 s")
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver and its Ray processes
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    done_before = {k for k, r in read_manifest(ds)["objects"].items() if r["status"] == "done"}
+    assert 1 <= len(done_before) < 4
+    out = subprocess.run(_cli(ds, 4), env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    doc = read_manifest(ds)
+    assert all(r["status"] == "done" for r in doc["objects"].values())
+    shards = sorted(p.name for p in (ds / "labels").iterdir())
+    assert shards == sorted(f"{k}.npz" for k in doc["objects"])  # no temp file, no duplicate
+    for r in doc["objects"].values():
+        load_shard(ds / r["shard"])
+        assert hashlib.sha256((ds / r["shard"]).read_bytes()).hexdigest() == r["sha256"]
+    assert json.loads(out.stdout)["objects"]["done"] == 4
+
+
+def test_quantisation_error_bound():
+    rng = np.random.default_rng(0)
+    d = rng.uniform(-0.05, 0.05, (48, 48, 48))
+    t = 0.03
+    code = quantise(d, t)
+    assert code.dtype == np.uint8
+    back = dequantise(code, t)
+    assert np.max(np.abs(back - np.clip(d, -t, t))) <= t / 255 / 2 * 1.0001
+    assert quantisation_error_mm(d, t) <= 1e3 * t / 255 / 2 * 1.0001
+    assert dequantise(quantise(np.array([-t, 0.0, t]), t), t).tolist() == pytest.approx(
+        [-t, 0.0, t], abs=1e-4)
+
+
+def test_observations_match_the_exact_sdf_and_hash(tiny_dataset):
+    from scipy.spatial.transform import Rotation
+
+    from tmd_torque.objects import load_object
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+
+    res = build_observations(tiny_dataset, workers=1, progress=False)
+    assert res["objects"] == 3
+    again = build_observations(tiny_dataset, workers=1, check=True, progress=False)
+    assert again["hash_mismatches"] == [] and again["built"] == 3
+    doc = read_manifest(tiny_dataset)
+    oid, rec = next((k, r) for k, r in sorted(doc["objects"].items()) if r["n_labels"])
+    a = load_shard(tiny_dataset / rec["shard"])
+    o = load_observations(tiny_dataset / "sdf" / f"{oid}.npz")
+    j = int(a["label_grasp"][0])
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(a["quat_xyzw_object_hand"][j]).as_matrix()
+    T[:3, 3] = a["p_hand_object_m"][j]
+    ref = sdf_for_object(load_object(rec["spec"]).mesh, np.linalg.inv(T), DEFAULT_GRID)
+    got = dequantise(o["exact"][j], DEFAULT_GRID.truncation_m)
+    assert np.max(np.abs(got - ref)) < 1e-4
+    assert (got < 0).sum() > 0  # the object is in the grid

@@ -1,0 +1,252 @@
+"""The torque network (tmd_torque.network): inputs, the F_g scaling, training on a small set,
+checkpoint resume after kill -9, weights that are checked on load, export to the runtimes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from tmd_torque.network import cli as net_cli
+from tmd_torque.network.model import CONFIGS, NetConfig, TorqueNet, make_x, pose_features
+from tmd_torque.network.runtime import RUNTIMES, NetworkPredictor, make_runtime
+from tmd_torque.network.train import TrainData, accuracy, predict
+from tmd_torque.network.weights import WeightsError, load_weights, save_weights
+
+
+def test_cli_choices_match_the_code():
+    assert net_cli.NETS == tuple(sorted(CONFIGS))
+    assert net_cli.RUNTIME_CHOICES == RUNTIMES
+
+
+def test_pose_features_are_sign_and_yaw_invariant_and_match_an_independent_computation():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        R = Rotation.random(random_state=rng)
+        p = rng.normal(0, 0.1, 3)
+        f = pose_features(p, R.as_quat())
+        # independent: gravity (0,0,-1) and the object origin, expressed in the hand frame
+        T_oh = np.eye(4)
+        T_oh[:3, :3], T_oh[:3, 3] = R.as_matrix(), p
+        T_ho = np.linalg.inv(T_oh)
+        assert np.allclose(f[:3], T_ho[:3, :3] @ [0, 0, -1], atol=1e-12)
+        assert np.allclose(f[3:], T_ho[:3, 3], atol=1e-12)
+        assert np.allclose(pose_features(p, -R.as_quat()), f)  # q and -q: one rotation
+        yaw = Rotation.from_euler("z", rng.uniform(0, 6.3))
+        assert np.allclose(pose_features(yaw.apply(p), (yaw * R).as_quat()), f, atol=1e-12)
+    # a different tilt changes the features
+    assert not np.allclose(pose_features(p, Rotation.from_euler("x", 0.3).as_quat()), f)
+
+
+def test_output_is_f_g_times_the_head_and_normalisation_is_inside():
+    torch.manual_seed(0)
+    m = TorqueNet(CONFIGS["cpu"]).eval()
+    m.set_normalisation(np.linspace(0, 1, 19), np.linspace(1, 2, 19))
+    sdf = torch.randn(2, 1, 48, 48, 48)
+    x = torch.from_numpy(make_x(np.zeros((2, 6)), np.zeros((2, 12)), [2.0, 2.0]))
+    with torch.no_grad():
+        y = m(sdf, x)
+        z = m.encoder(sdf)
+        xn = (x - m.head.x_mean) / m.head.x_std
+        ref = x[:, -1:] * m.head.mlp(torch.cat([z, xn], 1))
+    assert torch.allclose(y, ref)
+    x0 = x.clone()
+    x0[:, -1] = 0.0
+    with torch.no_grad():
+        assert torch.all(m(sdf, x0) == 0)  # no load, no torque
+
+
+def _synthetic_data(n_grids=24, per_grid=4, seed=0) -> TrainData:
+    """Labels that depend on the grid (a blob's position) and on F_g: learnable."""
+    rng = np.random.default_rng(seed)
+    ex = np.full((n_grids, 48, 48, 48), 255, np.uint8)
+    centres = rng.integers(8, 40, (n_grids, 3))
+    for g, c in enumerate(centres):
+        ex[g, c[0] - 6:c[0] + 6, c[1] - 6:c[1] + 6, c[2] - 6:c[2] + 6] = 0
+    gi = np.repeat(np.arange(n_grids), per_grid)
+    f = rng.uniform(0.5, 8.0, len(gi))
+    x = make_x(rng.normal(size=(len(gi), 6)), rng.normal(size=(len(gi), 12)), f)
+    w = (centres[gi] - 24) / 16.0
+    tau = (f[:, None] * 0.05 * np.concatenate([w, w, w, w], axis=1)).astype(np.float32)
+    n = len(gi)
+    return TrainData(ex, ex.copy(), np.ones(n_grids, bool), gi, x, tau,
+                     np.array([f"o{g}" for g in gi]), np.full(n, "box"), np.ones(n, bool), "h")
+
+
+def test_small_training_lowers_the_loss():
+    torch.manual_seed(0)
+    data = _synthetic_data()
+    cfg = NetConfig(name="tiny", channels=(2, 4, 4, 4), feature_dim=16, head_width=32,
+                    head_layers=2)
+    m = TorqueNet(cfg)
+    m.set_normalisation(data.x_raw.mean(0), data.x_raw.std(0))
+    before = accuracy(predict(m, data, False), data.tau_nm)["mae_nm"]
+    opt = torch.optim.Adam(m.parameters(), 3e-3)
+    rng = np.random.default_rng(0)
+    from tmd_torque.network.train import batch_grids
+
+    m.train()
+    for _ in range(150):
+        idx = rng.integers(0, data.n, 32)
+        loss = torch.mean((m(batch_grids(data, idx, np.zeros(32, bool)),
+                             torch.from_numpy(data.x_raw[idx])) - torch.from_numpy(
+                                 data.tau_nm[idx])) ** 2)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    after = accuracy(predict(m, data, False), data.tau_nm)["mae_nm"]
+    assert after < 0.5 * before
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    torch.manual_seed(1)
+    m = TorqueNet(CONFIGS["cpu"])
+    m.set_normalisation(np.zeros(19), np.ones(19))
+    base = tmp_path_factory.mktemp("w") / "net"
+    save_weights(m, base, {"note": "test weights (random)"})
+    return base
+
+
+def test_weights_round_trip_and_corruption_is_refused(weights, tmp_path):
+    import shutil
+
+    m, card = load_weights(weights)
+    assert card["config"]["name"] == "cpu" and len(card["sha256"]) == 64
+    bad = tmp_path / "bad"
+    for mutate, match in (
+        (lambda st, js: st.write_bytes(st.read_bytes()[:1000]), "SHA-256"),      # truncated
+        (lambda st, js: st.write_bytes(b"\0" + st.read_bytes()[1:]), "SHA-256"),  # flipped
+        (lambda st, js: st.unlink(), "not found"),                                 # missing
+        (lambda st, js: js.write_text("{"), "corrupt"),                            # bad card
+        (lambda st, js: js.write_text(json.dumps({**json.loads(js.read_text()),
+                                                  "config": {"channels": [1, 2, 3, 4]}})),
+         "cannot load"),
+    ):
+        for suffix in (".safetensors", ".json"):
+            shutil.copyfile(weights.with_suffix(suffix), bad.with_suffix(suffix))
+        mutate(bad.with_suffix(".safetensors"), bad.with_suffix(".json"))
+        with pytest.raises(WeightsError, match=match) as exc:
+            load_weights(bad)
+        assert str(bad.name) in str(exc.value)
+
+
+def test_runtimes_agree_with_torch(weights):
+    m, _ = load_weights(weights)
+    rng = np.random.default_rng(0)
+    sdf = rng.uniform(-1, 1, (1, 1, 48, 48, 48)).astype(np.float32)
+    x = make_x(rng.normal(size=(1, 6)), rng.normal(size=(1, 12)), [4.0])
+    with torch.no_grad():
+        ref = m(torch.from_numpy(sdf), torch.from_numpy(x)).numpy()
+    assert np.abs(ref).max() > 1e-4
+    for name in RUNTIMES:
+        rt = make_runtime(m, name)
+        out = rt.run_head(rt.encode(sdf), x)
+        assert np.max(np.abs(out - ref)) <= 1e-4, name
+
+
+def test_predictor_caches_the_encoder(weights):
+    net = NetworkPredictor(weights)
+    sdf = np.full((48, 48, 48), 0.03, np.float32)
+    sdf[20:28, 20:28, 20:28] = -0.01
+    a = net.predict(sdf, np.zeros(6), np.zeros(12), 3.0)
+    b = net.predict(sdf, np.zeros(6), np.zeros(12), 6.0)
+    assert a.encoder_ran and not b.encoder_ran
+    assert np.allclose(b.tau_nm, 2 * a.tau_nm, rtol=1e-4, atol=1e-7)  # same head input but F_g
+    sdf2 = sdf.copy()
+    sdf2[0, 0, 0] = -0.02
+    assert net.predict(sdf2, np.zeros(6), np.zeros(12), 3.0).encoder_ran
+    with pytest.raises(ValueError, match="shape"):
+        net.predict(np.zeros((40, 48, 48), np.float32), np.zeros(6), np.zeros(12), 3.0)
+    bad = sdf.copy()
+    bad[1, 1, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        net.predict(bad, np.zeros(6), np.zeros(12), 3.0)
+
+
+def _write_tiny_dataset(ds: Path) -> None:
+    """A label dataset on disk in the generator's format, with synthetic labels (fast)."""
+    from tmd_torque.data.generate import FORMAT, shard_bytes, write_manifest
+    from tmd_torque.data.labels import LABEL_FIELDS
+
+    (ds / "labels").mkdir(parents=True)
+    (ds / "sdf").mkdir()
+    objects = {}
+    rng = np.random.default_rng(0)
+    for k, sp in enumerate(["train"] * 4 + ["val"] * 2):
+        oid = f"proc-{k}"
+        G, K = 3, 4
+        gi = np.repeat(np.arange(G), K)
+        L = len(gi)
+        a = {f: np.zeros(0) for f in LABEL_FIELDS}
+        quat = Rotation.random(G, random_state=rng).as_quat()
+        a.update(object_id=np.array(oid), object_spec=np.array("box:0.05,0.05,0.1"),
+                 split=np.array(sp), family=np.array("box"), config_json=np.array("{}"),
+                 q_closed_rad=rng.uniform(0, 1, (G, 12)), p_hand_object_m=rng.normal(0, .1, (G, 3)),
+                 quat_xyzw_object_hand=quat, f_g_max_n=np.full(G, 20.0),
+                 label_grasp=gi.astype(np.int32), f_g_n=rng.uniform(0.1, 10, L),
+                 tau_nm=rng.uniform(-0.5, 0.5, (L, 12)), status=np.full(L, "optimal"),
+                 held=np.ones(L, bool), sim_verified=np.ones(L, bool),
+                 grasp_status=np.full(G, "ok"), summary_json=np.array("{}"),
+                 grasps_json=np.array("[]"))
+        data = shard_bytes(a)
+        (ds / "labels" / f"{oid}.npz").write_bytes(data)
+        codes = rng.integers(0, 256, (G, 48, 48, 48)).astype(np.uint8)
+        np.savez_compressed(ds / "sdf" / f"{oid}.npz", exact=codes, observed=codes,
+                            has_observed=np.array(True))
+        import hashlib
+
+        objects[oid] = {"status": "done", "split": sp, "family": "box",
+                        "shard": f"labels/{oid}.npz", "sha256": hashlib.sha256(data).hexdigest(),
+                        "spec": "box:0.05,0.05,0.1", "n_labels": L}
+    write_manifest(ds, {"format": FORMAT, "version": 1, "label_config": {}, "objects": objects})
+
+
+def _train_cmd(ds: Path, run: Path, steps: int) -> list[str]:
+    return [sys.executable, "-m", "tmd_torque.cli", "network", "train", "--data", str(ds),
+            "--out", str(run), "--steps", str(steps), "--eval-every", "10", "--threads", "1",
+            "--batch", "8"]
+
+
+def test_train_kill_9_then_resume_continues_from_the_checkpoint(tmp_path):
+    ds, run = tmp_path / "ds", tmp_path / "run"
+    _write_tiny_dataset(ds)
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(_train_cmd(ds, run, 400), env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while not (run / "checkpoint.pt").is_file() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert (run / "checkpoint.pt").is_file(), "no checkpoint within 300 s"
+        time.sleep(1.0)
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    step0 = int(ck["step"])
+    assert 10 <= step0 < 400
+    out = subprocess.run(_train_cmd(ds, run, step0 + 20), env=env, capture_output=True,
+                         text=True, timeout=600)
+    # another step count is another configuration: refused, the checkpoint kept
+    assert out.returncode != 0 and "another training configuration" in out.stderr
+    out = subprocess.run(_train_cmd(ds, run, 400), env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    doc = json.loads((run / "metrics.json").read_text())
+    assert doc["step"] == 400 and doc["finished"]
+    steps = [h["step"] for h in doc["history"]]
+    assert steps == sorted(set(steps)) and steps[-1] == 400  # no step validated twice
+    assert (run / "training_curve.png").stat().st_size > 1000
+    load_weights(run / "best")  # the best weights load with their hash

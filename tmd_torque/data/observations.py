@@ -1,0 +1,225 @@
+"""SDF observations of a labelled dataset (Sec. IV-A), regenerated from the label shards.
+
+The labels are what is expensive; the observations are recomputed deterministically from the
+object meshes and the closed grasps' poses, one shard per object::
+
+    DIR/sdf/<object_id>.npz   exact    (G, 48, 48, 48) uint8  SDF of the mesh in each grasp's
+                                                              hand frame
+                              observed (G, 48, 48, 48) uint8  SDF of the voxelizer's completion
+                                                              of one synthetic depth view
+                              view_json                       camera, completion method, fallback
+    DIR/sdf_manifest.json     sha256 of every SDF shard's grids (``--check`` compares)
+
+Grids are built for the grasps that have labels; the others (F_g^max < 0.1 N, failed) stay
+zero. Kinds (flag per sample): ``exact`` = ``sdf_for_object(mesh, T_hand_object)``;
+``observed`` = the same for the completed shape (``perception.completion.complete_shape``, the
+voxelizer node's completion) of one depth view of the object resting upright on the table,
+camera 0.54 m from the object centre at azimuth ~ U(0, 360) deg and elevation ~ U(13, 36) deg
+(the two views of ``bench/bench_voxelizer.py``), seeded by the object id. Every grasp has both
+kinds.
+
+Quantisation: d in [-t, t] (t = truncation, 30 mm) -> round((d / t + 1) 127.5) in 0..255; the
+error is at most t / 255 / 2 = 0.059 mm (``dequantise``; measured by ``quantisation_error_mm``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import logging
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tmd_torque.atomic import atomic_write, atomic_write_text
+from tmd_torque.data.labels import object_seed
+
+log = logging.getLogger(__name__)
+
+SDF_MANIFEST = "sdf_manifest.json"
+CAMERA_DISTANCE_M = 0.54
+ELEVATION_RANGE_DEG = (13.0, 36.0)
+
+
+def quantise(sdf_m: np.ndarray, truncation_m: float) -> np.ndarray:
+    """uint8 code of an SDF grid clipped to +-truncation (module docstring)."""
+    x = np.clip(np.asarray(sdf_m, dtype=np.float64) / truncation_m, -1.0, 1.0)
+    return np.round((x + 1.0) * 127.5).astype(np.uint8)
+
+
+def dequantise(code: np.ndarray, truncation_m: float) -> np.ndarray:
+    """float32 SDF (m) of a uint8 code."""
+    return ((code.astype(np.float32) / 127.5) - 1.0) * np.float32(truncation_m)
+
+
+def quantisation_error_mm(sdf_m: np.ndarray, truncation_m: float) -> float:
+    """Largest |dequantise(quantise(d)) - clip(d)| (mm) over a grid."""
+    d = np.clip(sdf_m, -truncation_m, truncation_m)
+    return 1e3 * float(np.max(np.abs(dequantise(quantise(d, truncation_m), truncation_m) - d)))
+
+
+def observed_view(mesh_object, object_id: str):
+    """(camera position, look-at) of the object's synthetic view (module docstring), object
+    resting with its frame at the world origin."""
+    rng = np.random.default_rng([object_seed(object_id), 7])
+    az = rng.uniform(0.0, 2 * math.pi)
+    el = math.radians(rng.uniform(*ELEVATION_RANGE_DEG))
+    look = np.array([0.0, 0.0, float(mesh_object.bounds[1, 2]) / 2])
+    cam = look + CAMERA_DISTANCE_M * np.array([math.cos(el) * math.cos(az),
+                                               math.cos(el) * math.sin(az), math.sin(el)])
+    return cam, look
+
+
+def complete_object(mesh_object, object_id: str):
+    """(completed mesh in the object frame, view info) of the object's synthetic view."""
+    from tmd_torque.perception.completion import complete_shape
+    from tmd_torque.perception.depth_view import render_point_cloud
+
+    cam, look = observed_view(mesh_object, object_id)
+    view = render_point_cloud(mesh_object, cam, look, 160, 120, 40.0, table_z_m=0.0)
+    free = view.points_world_m[view.on_table]
+    res = complete_shape(view.object_points_world_m, cam, free_points_world_m=free)
+    info = {"camera_m": [float(v) for v in cam], "n_points": int((~view.on_table).sum()),
+            "plane": None if res.plane_normal is None else [float(v) for v in res.plane_normal],
+            "fallback": getattr(res, "fallback_reason", None)}
+    return res.mesh_world, info
+
+
+def object_observations(spec: str, object_id: str, p_hand_object_m: np.ndarray,
+                        quat_xyzw_object_hand: np.ndarray) -> dict:
+    """Both SDF kinds (uint8) for the G closed grasps of one object (module docstring)."""
+    from scipy.spatial.transform import Rotation
+
+    from tmd_torque.objects import load_object
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+
+    obj = load_object(spec)
+    spec_grid = DEFAULT_GRID
+    G = len(p_hand_object_m)
+    exact = np.zeros((G, *spec_grid.shape), np.uint8)
+    observed = np.zeros_like(exact)
+    completed, info = (None, {"error": "no grasps"}) if G == 0 else (None, {})
+    if G:
+        try:
+            completed, info = complete_object(obj.mesh, object_id)
+        except ValueError as exc:  # too few visible points: the observed kind is absent
+            info = {"error": str(exc)}
+    has_obs = completed is not None
+    for j in range(G):
+        if not np.all(np.isfinite(p_hand_object_m[j])):
+            continue
+        T_oh = np.eye(4)
+        T_oh[:3, :3] = Rotation.from_quat(quat_xyzw_object_hand[j]).as_matrix()
+        T_oh[:3, 3] = p_hand_object_m[j]
+        T_ho = np.linalg.inv(T_oh)
+        exact[j] = quantise(sdf_for_object(obj.mesh, T_ho, spec_grid), spec_grid.truncation_m)
+        if has_obs:
+            observed[j] = quantise(sdf_for_object(completed, T_ho, spec_grid),
+                                   spec_grid.truncation_m)
+    return {"exact": exact, "observed": observed, "has_observed": np.array(has_obs),
+            "view_json": np.array(json.dumps(info)),
+            "truncation_m": np.array(spec_grid.truncation_m)}
+
+
+def grids_sha256(arrays: dict) -> str:
+    h = hashlib.sha256()
+    for k in ("exact", "observed"):
+        h.update(np.ascontiguousarray(arrays[k]).tobytes())
+    return h.hexdigest()
+
+
+def _obs_task(spec: str, object_id: str, p, quat) -> dict:
+    logging.getLogger("tmd_torque").setLevel(logging.ERROR)
+    t0 = time.perf_counter()
+    a = object_observations(spec, object_id, p, quat)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **a)
+    return {"object_id": object_id, "data": buf.getvalue(), "grids_sha256": grids_sha256(a),
+            "wall_s": time.perf_counter() - t0}
+
+
+def load_observations(path) -> dict:
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            a = {k: z[k] for k in z.files}
+    except Exception as exc:  # zipfile / numpy raise many kinds for a damaged file
+        raise ValueError(f"{path}: not a readable SDF shard ({type(exc).__name__}: {exc})"
+                         ) from exc
+    for k in ("exact", "observed", "has_observed"):
+        if k not in a:
+            raise ValueError(f"{path}: SDF shard misses {k!r}")
+    return a
+
+
+def build_observations(out_dir, *, workers: int | None = None, address: str | None = None,
+                       check: bool = False, progress: bool = True) -> dict:
+    """Build the missing SDF shards of every done label shard (Ray, one task per object).
+
+    With ``check``, every shard is rebuilt and its grid hash compared with the recorded one."""
+    import ray
+    from tqdm import tqdm
+
+    from tmd_torque.data.generate import load_shard, read_manifest
+
+    out = Path(out_dir)
+    doc = read_manifest(out)
+    if doc is None:
+        raise FileNotFoundError(f"{out}: no dataset manifest")
+    (out / "sdf").mkdir(exist_ok=True)
+    for tmp in (out / "sdf").glob(".*.tmp"):
+        tmp.unlink()
+    mp = out / SDF_MANIFEST
+    sdf_doc = json.loads(mp.read_text()) if mp.is_file() else {"objects": {}}
+    todo = []
+    for oid, rec in sorted(doc["objects"].items()):
+        if rec["status"] != "done":
+            continue
+        shard = out / "sdf" / f"{oid}.npz"
+        known = sdf_doc["objects"].get(oid)
+        if not check and known and shard.is_file():
+            continue
+        a = load_shard(out / rec["shard"])
+        # grids only for grasps with labels (the others have F_g^max < 0.1 N or failed)
+        p = a["p_hand_object_m"].copy()
+        p[~np.isin(np.arange(len(p)), a["label_grasp"])] = np.nan
+        todo.append((rec["spec"], oid, p, a["quat_xyzw_object_hand"]))
+    mismatches: list[str] = []
+    if todo:
+        if address:
+            import tmd_torque
+
+            ray.init(address=address, runtime_env={"py_modules": [tmd_torque]},
+                     log_to_driver=False)
+        else:
+            # Ray renices its workers to 15 by default; the workers are the job here
+            os.environ.setdefault("RAY_worker_niceness", "0")
+            ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False,
+                     log_to_driver=False, object_store_memory=512 * 1024 * 1024,
+                     logging_level=logging.WARNING)
+        try:
+            task = ray.remote(max_retries=3, num_cpus=1)(_obs_task)
+            refs = [task.remote(*t) for t in todo]
+            remaining = list(refs)
+            with tqdm(total=len(refs), unit="obj", desc="SDF", disable=not progress) as bar:
+                while remaining:
+                    ready, remaining = ray.wait(remaining, num_returns=1)
+                    res = ray.get(ready[0])
+                    oid = res["object_id"]
+                    known = sdf_doc["objects"].get(oid)
+                    if check and known and known["grids_sha256"] != res["grids_sha256"]:
+                        mismatches.append(oid)
+                    atomic_write(out / "sdf" / f"{oid}.npz",
+                                 lambda tmp, d=res["data"]: Path(tmp).write_bytes(d))
+                    sdf_doc["objects"][oid] = {"grids_sha256": res["grids_sha256"],
+                                               "wall_s": res["wall_s"]}
+                    atomic_write_text(mp, json.dumps(sdf_doc, indent=1, sort_keys=True))
+                    bar.update(1)
+        finally:
+            ray.shutdown()
+    return {"built": len(todo), "objects": len(sdf_doc["objects"]),
+            "checked": check, "hash_mismatches": mismatches}

@@ -1,0 +1,140 @@
+"""``tmd-torque network``: train, ship, predict, accuracy on a split, latency bench."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from tmd_torque.network.train import TrainConfig, train
+
+    cfg = TrainConfig(net=args.net, steps=args.steps, batch=args.batch, lr=args.lr,
+                      seed=args.seed, eval_every=args.eval_every, threads=args.threads,
+                      held_only=not args.all_labels)
+    doc = train(args.data, args.out, cfg, max_wall_s=args.max_wall_s)
+    best = doc["best"] or {}
+    print(json.dumps({"step": doc["step"], "finished": doc["finished"], "n_train": doc["n_train"],
+                      "n_val": doc["n_val"], "best_step": best.get("step"),
+                      "val_mae_exact_nm": best.get("val_exact", {}).get("mae_nm"),
+                      "val_mae_observed_nm": best.get("val_observed", {}).get("mae_nm"),
+                      "weights": str(Path(args.out) / "best.safetensors")}, indent=1))
+    return 0
+
+
+def _cmd_ship(args: argparse.Namespace) -> int:
+    from tmd_torque.network.weights import DEFAULT_NAME, WEIGHTS_DIR, load_weights, weights_paths
+
+    load_weights(Path(args.run) / "best")  # checks the hash before anything is copied
+    src_st, src_card = weights_paths(Path(args.run) / "best")
+    dst_st, dst_card = weights_paths(WEIGHTS_DIR / DEFAULT_NAME)
+    WEIGHTS_DIR.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src_st, dst_st)
+    shutil.copyfile(src_card, dst_card)
+    _, card = load_weights()
+    print(json.dumps({"shipped": str(dst_st), "sha256": card["sha256"]}, indent=1))
+    return 0
+
+
+def _cmd_predict(args: argparse.Namespace) -> int:
+    from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.network.model import pose_features
+    from tmd_torque.network.runtime import NetworkPredictor
+    from tmd_torque.network.sources import _T_hand_object
+    from tmd_torque.objects import load_object
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+
+    grasps = load_grasps(args.grasp_file)
+    if not 0 <= args.index < len(grasps):
+        raise ValueError(f"--index {args.index} out of range: the file has {len(grasps)} grasps")
+    g = grasps[args.index]
+    if not (args.f_g > 0 and args.f_g < 1e3):
+        raise ValueError(f"--f-g must be in (0, 1000) N, got {args.f_g}")
+    obj = load_object(g.object_spec)
+    mesh = obj.mesh
+    if args.sdf == "observed":
+        from tmd_torque.data.observations import complete_object
+
+        mesh = complete_object(obj.mesh, obj.spec)[0]
+    sdf = sdf_for_object(mesh, _T_hand_object(g.p_hand_object_m, g.quat_xyzw_object_hand),
+                         DEFAULT_GRID)
+    net = NetworkPredictor(args.weights, runtime=args.runtime)
+    out = net.predict(sdf, pose_features(g.p_hand_object_m, g.quat_xyzw_object_hand), g.q_rad,
+                      args.f_g)
+    doc = {"tau_nm": [float(v) for v in out.tau_nm], "f_g_n": args.f_g, "sdf": args.sdf,
+           "compute_time_s": out.compute_s, "runtime": args.runtime, "weights_sha256": net.sha256}
+    print(json.dumps(doc, indent=1) if args.json else
+          " ".join(f"{v:+.4f}" for v in out.tau_nm) + f"  ({1e3 * out.compute_s:.2f} ms)")
+    return 0
+
+
+def _cmd_accuracy(args: argparse.Namespace) -> int:
+    from tmd_torque.network.evaluate import accuracy_table
+
+    doc = accuracy_table(args.data, args.split, weights=args.weights)
+    if args.out:
+        from tmd_torque.atomic import atomic_write_text
+
+        atomic_write_text(args.out, json.dumps(doc, indent=1))
+    print(json.dumps(doc["summary"], indent=1))
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from tmd_torque.network.evaluate import latency_table
+
+    doc = latency_table(args.weights, n=args.n, repeats=args.repeats, threads=args.threads)
+    print(json.dumps(doc, indent=1))
+    return 0
+
+
+#: choices of --net and --runtime, spelled out so that building the parser needs no torch import
+#: (a test checks them against ``model.CONFIGS`` and ``runtime.RUNTIMES``)
+NETS = ("cpu", "paper")
+RUNTIME_CHOICES = ("torch", "torch_traced", "onnxruntime", "openvino")
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("network", help="the torque network (Sec. IV)")
+    sub = p.add_subparsers(dest="network_command", required=True)
+    t = sub.add_parser("train", help="train on a dataset (resumable: rerun the same command)")
+    t.add_argument("--data", required=True, help="dataset folder (tmd-torque data generate)")
+    t.add_argument("--out", required=True, help="run folder (checkpoint, best weights, metrics)")
+    t.add_argument("--net", choices=NETS, default="cpu")
+    t.add_argument("--steps", type=int, default=8000)
+    t.add_argument("--batch", type=int, default=64)
+    t.add_argument("--lr", type=float, default=1e-3)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--eval-every", type=int, default=500)
+    t.add_argument("--threads", type=int, default=2)
+    t.add_argument("--all-labels", action="store_true",
+                   help="train on every optimal label, not only those that held in the sim")
+    t.add_argument("--max-wall-s", type=float, default=None,
+                   help="stop after this many seconds (rerun to resume)")
+    t.set_defaults(func=_cmd_train)
+    s = sub.add_parser("ship", help="copy a run's best weights to the package's weights/")
+    s.add_argument("run")
+    s.set_defaults(func=_cmd_ship)
+    pr = sub.add_parser("predict", help="12 torques for a grasp of a grasp file")
+    pr.add_argument("grasp_file")
+    pr.add_argument("--index", type=int, default=0)
+    pr.add_argument("--f-g", type=float, required=True, help="gravity magnitude (N)")
+    pr.add_argument("--sdf", choices=("exact", "observed"), default="exact")
+    pr.add_argument("--weights", default=None, help="weights base path (default: shipped)")
+    pr.add_argument("--runtime", choices=RUNTIME_CHOICES, default="onnxruntime")
+    pr.add_argument("--json", action="store_true")
+    pr.set_defaults(func=_cmd_predict)
+    a = sub.add_parser("accuracy", help="torque accuracy vs the optimizer labels of a split")
+    a.add_argument("--data", required=True)
+    a.add_argument("--split", default="test", choices=("train", "val", "test"))
+    a.add_argument("--weights", default=None)
+    a.add_argument("--out", default=None, help="write the full table as JSON")
+    a.set_defaults(func=_cmd_accuracy)
+    b = sub.add_parser("bench", help="batch-1 latency of every runtime (p50/p99)")
+    b.add_argument("--weights", default=None)
+    b.add_argument("-n", type=int, default=300)
+    b.add_argument("--repeats", type=int, default=3)
+    b.add_argument("--threads", type=int, default=1)
+    b.set_defaults(func=_cmd_bench)

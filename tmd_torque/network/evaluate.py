@@ -1,0 +1,109 @@
+"""Judging the network offline: torque accuracy on a split, latency of the runtimes.
+
+``accuracy_table``: per-joint MAE (N m) and relative error ||tau_hat - tau|| / ||tau|| of the
+network against the optimizer's labels (status 'optimal', held or not) of a split, on exact and
+on observed SDFs, beside the same numbers for the paper's two baselines (Sec. V-A) on the same
+labels; also per object family.
+
+``latency_table``: batch-1 latency (p50/p99 over ``n`` calls, ``repeats`` repeats, median of the
+repeats) of the full forward pass (encoder + head) and of the head alone for every runtime of
+``tmd_torque.network.runtime``, with the max |tau| difference to eager torch fp32 (the baseline
+of the ratio column) on the same inputs.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def _baselines(f_g: np.ndarray) -> dict[str, np.ndarray]:
+    from tmd_torque.control.baselines import baseline_constant_nm, baseline_scaled_nm
+
+    bc = baseline_constant_nm()
+    return {"baseline_constant": np.tile(bc, (len(f_g), 1)),
+            "baseline_scaled": np.stack([baseline_scaled_nm(f) for f in f_g])}
+
+
+def accuracy_table(ds_dir, split: str = "test", weights=None) -> dict:
+    from tmd_torque.network.train import accuracy, load_data, predict
+    from tmd_torque.network.weights import load_weights
+
+    model, card = load_weights(weights)
+    data = load_data(ds_dir, (split,), held_only=False)
+    f_g = data.x_raw[:, -1].astype(float)
+    preds = {"network_exact": predict(model, data, False),
+             "network_observed": predict(model, data, True)}
+    preds.update(_baselines(f_g))
+    rows = {name: accuracy(p, data.tau_nm) for name, p in preds.items()}
+    fam = {}
+    for f in sorted(set(data.family.tolist())):
+        m = data.family == f
+        fam[f] = {name: accuracy(p[m], data.tau_nm[m])["mae_nm"] for name, p in preds.items()}
+        fam[f]["n"] = int(m.sum())
+    held = data.held
+    summary = {
+        "split": split, "n_labels": data.n, "n_objects": int(len(set(data.object_id.tolist()))),
+        "n_observed_grids": int(data.has_observed.sum()), "weights_sha256": card["sha256"],
+        **{name: {"mae_nm": r["mae_nm"], "rel_err_median": r["rel_err_median"],
+                  "mae_per_joint_nm": [round(v, 4) for v in r["mae_per_joint_nm"]]}
+           for name, r in rows.items()},
+        "held_labels_only": {name: accuracy(p[held], data.tau_nm[held])["mae_nm"]
+                             for name, p in preds.items()} if held.any() else None,
+    }
+    return {"summary": summary, "per_family_mae_nm": fam}
+
+
+def _sphere_sdf() -> np.ndarray:
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID
+
+    c = DEFAULT_GRID.voxel_centres_m()
+    d = np.linalg.norm(c - np.array([0.01, 0.0, 0.14]), axis=-1) - 0.04
+    return np.clip(d, -DEFAULT_GRID.truncation_m, DEFAULT_GRID.truncation_m).astype(np.float32)
+
+
+def latency_table(weights=None, n: int = 300, repeats: int = 3, threads: int = 1) -> dict:
+    import torch
+
+    from tmd_torque.network.model import make_x
+    from tmd_torque.network.runtime import RUNTIMES, grid_input, make_runtime
+    from tmd_torque.network.weights import load_weights
+
+    model, card = load_weights(weights)
+    sdf = grid_input(_sphere_sdf())
+    x = make_x([[0.0, 0.0, -1.0, 0.0, 0.0, 0.12]], np.zeros((1, 12)) + 0.4, [5.0])
+    with torch.no_grad():
+        ref = model(torch.from_numpy(sdf), torch.from_numpy(x)).numpy()
+    rows = {}
+    for name in RUNTIMES:
+        rt = make_runtime(model, name, threads)
+        z = rt.encode(sdf)
+        out = rt.run_head(z, x)
+        for _ in range(20):
+            rt.run_head(rt.encode(sdf), x)
+        full, head = [], []
+        for _ in range(repeats):
+            tf, th = [], []
+            for _ in range(n):
+                t0 = time.perf_counter()
+                rt.run_head(rt.encode(sdf), x)
+                t1 = time.perf_counter()
+                rt.run_head(z, x)
+                t2 = time.perf_counter()
+                tf.append(t1 - t0)
+                th.append(t2 - t1)
+            full.append((np.percentile(tf, 50), np.percentile(tf, 99)))
+            head.append((np.percentile(th, 50), np.percentile(th, 99)))
+        full, head = np.asarray(full) * 1e3, np.asarray(head) * 1e3
+        rows[name] = {"full_p50_ms": float(np.median(full[:, 0])),
+                      "full_p99_ms": float(np.median(full[:, 1])),
+                      "full_p99_repeats_ms": [round(float(v), 3) for v in full[:, 1]],
+                      "head_p50_ms": float(np.median(head[:, 0])),
+                      "head_p99_ms": float(np.median(head[:, 1])),
+                      "max_abs_diff_vs_torch_nm": float(np.max(np.abs(out - ref)))}
+    base = rows["torch"]["full_p50_ms"]
+    for r in rows.values():
+        r["speedup_p50_vs_torch_eager"] = base / r["full_p50_ms"]
+    return {"weights_sha256": card["sha256"], "net": card["config"]["name"], "threads": threads,
+            "n": n, "repeats": repeats, "runtimes": rows}

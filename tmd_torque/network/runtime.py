@@ -1,0 +1,184 @@
+"""Serving the torque network: ONNX export, inference runtimes, the cached-encoder predictor.
+
+Runtimes (``RUNTIMES``), all batch 1 and float32, one intra-op thread by default (the node shares
+the cores with MuJoCo and the executors; ENVIRONMENT.md measured one thread as steadier):
+
+* ``torch``: eager PyTorch;
+* ``torch_traced``: ``torch.jit.optimize_for_inference(torch.jit.trace(...))`` (oneDNN kernels);
+* ``onnxruntime``: the model exported to ONNX (``torch.onnx.export``, TorchScript exporter) and
+  run by onnxruntime's CPU provider;
+* ``openvino``: the same ONNX graph compiled by OpenVINO for the CPU in f32.
+
+The network is split in two graphs, encoder E (grid -> 512 features) and head H (features, raw
+inputs -> tau): ``NetworkPredictor`` runs E only when it is given a new grid (the voxelizer
+republishes only when the hand moved relative to the object) and H for every (h, q, F_g), so the
+per-step cost is the head's. The weights are loaded and hash-checked by
+``tmd_torque.network.weights``; the ONNX graphs are exported from them in memory at start-up.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from tmd_torque.network.model import GRID_SHAPE, N_X, TRUNCATION_M, TorqueNet, make_x
+
+RUNTIMES = ("torch", "torch_traced", "onnxruntime", "openvino")
+
+
+def export_onnx(model: TorqueNet) -> tuple[bytes, bytes]:
+    """(encoder, head) ONNX graphs of the model, batch dimension dynamic."""
+    import warnings
+
+    model.eval()
+    sdf = torch.zeros(1, 1, *GRID_SHAPE)
+    z = torch.zeros(1, model.cfg.feature_dim)
+    x = torch.zeros(1, N_X)
+    x[0, -1] = 1.0
+    enc, head = io.BytesIO(), io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(model.encoder, (sdf,), enc, dynamo=False, input_names=["sdf"],
+                          output_names=["z"], dynamic_axes={"sdf": {0: "b"}, "z": {0: "b"}},
+                          opset_version=17)
+        torch.onnx.export(model.head, (z, x), head, dynamo=False, input_names=["z", "x"],
+                          output_names=["tau"],
+                          dynamic_axes={"z": {0: "b"}, "x": {0: "b"}, "tau": {0: "b"}},
+                          opset_version=17)
+    return enc.getvalue(), head.getvalue()
+
+
+class _Torch:
+    def __init__(self, model: TorqueNet, traced: bool):
+        self.model = model.eval()
+        self.enc, self.head = model.encoder, model.head
+        if traced:
+            with torch.no_grad():
+                sdf = torch.zeros(1, 1, *GRID_SHAPE)
+                x = torch.zeros(1, N_X)
+                z = model.encoder(sdf)
+                self.enc = torch.jit.optimize_for_inference(
+                    torch.jit.trace(model.encoder, (sdf,)))
+                self.head = torch.jit.optimize_for_inference(
+                    torch.jit.trace(model.head, (z, x)))
+
+    def encode(self, sdf: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self.enc(torch.from_numpy(sdf)).numpy()
+
+    def run_head(self, z: np.ndarray, x: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self.head(torch.from_numpy(z), torch.from_numpy(x)).numpy()
+
+
+class _Ort:
+    def __init__(self, model: TorqueNet, threads: int):
+        import onnxruntime as ort
+
+        enc, head = export_onnx(model)
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = threads
+        so.inter_op_num_threads = 1
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        prov = ["CPUExecutionProvider"]
+        self.enc = ort.InferenceSession(enc, so, providers=prov)
+        self.head = ort.InferenceSession(head, so, providers=prov)
+
+    def encode(self, sdf: np.ndarray) -> np.ndarray:
+        return self.enc.run(None, {"sdf": sdf})[0]
+
+    def run_head(self, z: np.ndarray, x: np.ndarray) -> np.ndarray:
+        return self.head.run(None, {"z": z, "x": x})[0]
+
+
+class _OpenVino:
+    def __init__(self, model: TorqueNet, threads: int):
+        import openvino as ov
+
+        enc, head = export_onnx(model)
+        core = ov.Core()
+        cfg = {"INFERENCE_NUM_THREADS": threads, "INFERENCE_PRECISION_HINT": "f32",
+               "PERFORMANCE_HINT": "LATENCY"}
+        self.enc = core.compile_model(core.read_model(enc), "CPU", cfg).create_infer_request()
+        self.head = core.compile_model(core.read_model(head), "CPU", cfg).create_infer_request()
+
+    def encode(self, sdf: np.ndarray) -> np.ndarray:
+        return np.array(self.enc.infer({0: sdf})[0], copy=True)
+
+    def run_head(self, z: np.ndarray, x: np.ndarray) -> np.ndarray:
+        return np.array(self.head.infer({0: z, 1: x})[0], copy=True)
+
+
+def make_runtime(model: TorqueNet, runtime: str = "onnxruntime", threads: int = 1):
+    """An object with ``encode(sdf (B,1,48,48,48) f32) -> z`` and ``run_head(z, x) -> tau``."""
+    if runtime not in RUNTIMES:
+        raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
+    if runtime in ("torch", "torch_traced"):
+        torch.set_num_threads(threads)
+        return _Torch(model, traced=runtime == "torch_traced")
+    if runtime == "onnxruntime":
+        return _Ort(model, threads)
+    return _OpenVino(model, threads)
+
+
+def grid_input(sdf_m: np.ndarray) -> np.ndarray:
+    """(1, 1, 48, 48, 48) float32 network input of an SDF grid in metres (clipped, / trunc)."""
+    g = np.asarray(sdf_m, dtype=np.float32)
+    if g.shape != GRID_SHAPE:
+        raise ValueError(f"SDF grid must have shape {GRID_SHAPE}, got {g.shape}")
+    if not np.all(np.isfinite(g)):
+        raise ValueError("SDF grid contains NaN/inf")
+    return (np.clip(g, -TRUNCATION_M, TRUNCATION_M) / TRUNCATION_M)[None, None]
+
+
+@dataclass
+class NetworkOutput:
+    tau_nm: np.ndarray
+    compute_s: float
+    encoder_ran: bool
+
+
+class NetworkPredictor:
+    """Eq. (7) with a cached encoder: ``predict(sdf, pose features, q, F_g)``.
+
+    ``grid_key`` identifies the grid (e.g. the SdfGrid message stamp); without one the grid's
+    bytes are hashed. The encoder runs only when the key changes."""
+
+    def __init__(self, weights=None, runtime: str = "onnxruntime", threads: int = 1):
+        from tmd_torque.network.weights import load_weights
+
+        self.model, self.card = load_weights(weights)
+        self.runtime_name = runtime
+        self.rt = make_runtime(self.model, runtime, threads)
+        self.sha256 = self.card["sha256"]
+        self._key = None
+        self._z: np.ndarray | None = None
+
+    def encode(self, sdf_m: np.ndarray, grid_key=None) -> bool:
+        """Run the encoder if the grid changed; True if it ran."""
+        if grid_key is None:
+            import hashlib
+
+            grid_key = hashlib.sha1(np.ascontiguousarray(sdf_m, np.float32).tobytes()
+                                    ).hexdigest()
+        if self._z is not None and grid_key == self._key:
+            return False
+        z = self.rt.encode(grid_input(sdf_m))
+        self._z, self._key = np.ascontiguousarray(z, np.float32), grid_key
+        return True
+
+    def predict(self, sdf_m: np.ndarray, pose_feat, q_rad, f_g_n: float, grid_key=None
+                ) -> NetworkOutput:
+        t0 = time.perf_counter()
+        ran = self.encode(sdf_m, grid_key)
+        x = make_x(pose_feat, q_rad, [f_g_n])
+        if not np.all(np.isfinite(x)):
+            raise ValueError("network input (pose, q, F_g) contains NaN/inf")
+        tau = self.rt.run_head(self._z, x)[0].astype(float)
+        if not np.all(np.isfinite(tau)):
+            raise ValueError("network output contains NaN/inf")
+        return NetworkOutput(tau, time.perf_counter() - t0, ran)

@@ -1,0 +1,333 @@
+"""Training of the torque network (paper Sec. IV-B) on a ``tmd_torque.data`` dataset.
+
+Data. One sample = (o, h, q, F_g, tau) with o the exact or the observed SDF of its grasp
+(``tmd_torque.data.observations``), drawn with probability ``observed_fraction`` for the observed
+kind where the grasp has one. Labels: by default only optimizer solutions ('optimal') whose
+torques HELD the object at F_g in the simulation (``held_only``; the paper trains on all
+optimizer labels; here the simulator's verdict removes labels whose minimal torques sit on the
+wrong side of the friction edge in the simulator that judges them). Train/val are the dataset's
+object splits (the test split is never loaded here).
+
+Loss: L2 on tau (N m), the paper's. Optimiser: Adam. Schedule (documented choice): the paper's
+lr 1e-4 over 100k iterations does not fit this CPU's budget (~8k steps of batch 64 in ~30 min for
+the ``cpu`` net), so lr 1e-3 with a 200-step warm-up and cosine decay to 1e-5 over ``steps``;
+the weights of the best validation MAE are kept.
+
+Reliability: a checkpoint (model, optimiser, step, RNG states, config, normalisation, dataset
+hash, history) is written atomically every ``checkpoint_every_s`` seconds and at every
+validation; the same command resumes from it after a crash (``kill -9``), bit-identically
+continuing the sample stream. Progress: a tqdm bar with loss and ETA; ``metrics.json`` and
+``training_curve.png`` in the run folder.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from tmd_torque.atomic import atomic_write, atomic_write_text
+from tmd_torque.network.model import CONFIGS, N_X, TorqueNet, make_x, pose_features
+
+log = logging.getLogger(__name__)
+
+CKPT = "checkpoint.pt"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    net: str = "cpu"
+    steps: int = 8000
+    batch: int = 64
+    lr: float = 1e-3
+    lr_min: float = 1e-5
+    warmup_steps: int = 200
+    weight_decay: float = 0.0
+    observed_fraction: float = 0.5
+    held_only: bool = True
+    seed: int = 0
+    eval_every: int = 500
+    checkpoint_every_s: float = 60.0
+    threads: int = 2
+
+    def __post_init__(self):
+        if self.net not in CONFIGS:
+            raise ValueError(f"net must be one of {sorted(CONFIGS)}, got {self.net!r}")
+        if self.steps < 1 or self.batch < 1 or self.eval_every < 1 or self.threads < 1:
+            raise ValueError("steps, batch, eval_every and threads must be >= 1")
+        if not (0 < self.lr_min <= self.lr) or not 0 <= self.observed_fraction <= 1:
+            raise ValueError("need 0 < lr_min <= lr and observed_fraction in [0, 1]")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class TrainData:
+    """Grids per grasp (uint8 codes) and labels per sample of some splits of a dataset."""
+
+    sdf_exact: np.ndarray       # (G, 48, 48, 48) uint8
+    sdf_observed: np.ndarray    # (G, 48, 48, 48) uint8
+    has_observed: np.ndarray    # (G,) bool
+    grasp: np.ndarray           # (L,) index into the grids
+    x_raw: np.ndarray           # (L, 19) float32 [pose features, q, F_g]
+    tau_nm: np.ndarray          # (L, 12)
+    object_id: np.ndarray       # (L,)
+    family: np.ndarray          # (L,)
+    held: np.ndarray            # (L,) bool (sim verdict of the label)
+    dataset_hash: str
+
+    @property
+    def n(self) -> int:
+        return len(self.grasp)
+
+
+def dataset_hash(records: list[tuple[str, str]]) -> str:
+    """SHA-256 over the sorted (object id, shard sha256) pairs a model was trained on."""
+    h = hashlib.sha256()
+    for oid, sha in sorted(records):
+        h.update(f"{oid}:{sha}\n".encode())
+    return h.hexdigest()
+
+
+def load_data(ds_dir, splits, *, held_only: bool = True, require_observed: bool = False,
+              max_objects: int | None = None) -> TrainData:
+    """The samples of ``splits`` (module docstring); grasps without kept labels are dropped."""
+    from tmd_torque.data.generate import load_shard, read_manifest
+    from tmd_torque.data.observations import load_observations
+
+    ds = Path(ds_dir)
+    doc = read_manifest(ds)
+    if doc is None:
+        raise FileNotFoundError(f"{ds}: no dataset manifest")
+    ex, ob, has, gi, xs, taus, oids, fams, helds, recs = [], [], [], [], [], [], [], [], [], []
+    n_g = 0
+    for oid, rec in sorted(doc["objects"].items()):
+        if rec["status"] != "done" or rec["split"] not in splits:
+            continue
+        if max_objects is not None and len(recs) >= max_objects:
+            break
+        sdf_path = ds / "sdf" / f"{oid}.npz"
+        if not sdf_path.is_file():
+            continue  # observations not built yet for this object
+        a = load_shard(ds / rec["shard"])
+        keep = a["status"] == "optimal"
+        if held_only:
+            keep &= a["held"]
+        if not keep.any():
+            continue
+        o = load_observations(sdf_path)
+        if len(o["exact"]) != len(a["q_closed_rad"]):
+            raise ValueError(f"{sdf_path}: {len(o['exact'])} grids for "
+                             f"{len(a['q_closed_rad'])} grasps; rebuild the observations")
+        if require_observed and not bool(o["has_observed"]):
+            continue
+        recs.append((oid, rec["sha256"]))
+        used = np.unique(a["label_grasp"][keep])
+        remap = {int(g): n_g + k for k, g in enumerate(used)}
+        ex.append(o["exact"][used])
+        ob.append(o["observed"][used])
+        has.append(np.full(len(used), bool(o["has_observed"])))
+        n_g += len(used)
+        lg = a["label_grasp"][keep]
+        gi.append(np.array([remap[int(g)] for g in lg], dtype=np.int64))
+        pf = pose_features(a["p_hand_object_m"][lg], a["quat_xyzw_object_hand"][lg])
+        xs.append(make_x(pf, a["q_closed_rad"][lg], a["f_g_n"][keep]))
+        taus.append(a["tau_nm"][keep].astype(np.float32))
+        oids.append(np.full(int(keep.sum()), oid))
+        fams.append(np.full(int(keep.sum()), rec["family"]))
+        helds.append(a["held"][keep])
+    if not recs:
+        raise ValueError(f"{ds}: no usable samples in splits {list(splits)} (are the SDF "
+                         "observations built? `tmd-torque data observations DIR`)")
+    return TrainData(np.concatenate(ex), np.concatenate(ob), np.concatenate(has),
+                     np.concatenate(gi), np.concatenate(xs), np.concatenate(taus),
+                     np.concatenate(oids), np.concatenate(fams), np.concatenate(helds),
+                     dataset_hash(recs))
+
+
+def grids_to_tensor(codes: np.ndarray) -> torch.Tensor:
+    """(B, 48, 48, 48) uint8 codes -> (B, 1, 48, 48, 48) float32 d / truncation in [-1, 1]."""
+    t = torch.from_numpy(np.ascontiguousarray(codes)).to(torch.float32)
+    return (t / 127.5 - 1.0).unsqueeze(1)
+
+
+def batch_grids(data: TrainData, idx: np.ndarray, observed: np.ndarray) -> torch.Tensor:
+    g = data.grasp[idx]
+    codes = np.where(observed[:, None, None, None], data.sdf_observed[g], data.sdf_exact[g])
+    return grids_to_tensor(codes)
+
+
+def lr_at(cfg: TrainConfig, step: int) -> float:
+    if step < cfg.warmup_steps:
+        return cfg.lr * (step + 1) / cfg.warmup_steps
+    u = (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps)
+    return cfg.lr_min + 0.5 * (cfg.lr - cfg.lr_min) * (1 + math.cos(math.pi * min(1.0, u)))
+
+
+@torch.no_grad()
+def predict(model: TorqueNet, data: TrainData, observed: bool, batch: int = 256) -> np.ndarray:
+    """(L, 12) predictions for every sample of ``data`` on one SDF kind (exact / observed)."""
+    model.eval()
+    out = np.zeros((data.n, 12), np.float32)
+    for s in range(0, data.n, batch):
+        idx = np.arange(s, min(data.n, s + batch))
+        obs = np.full(len(idx), observed) & data.has_observed[data.grasp[idx]]
+        out[idx] = model(batch_grids(data, idx, obs), torch.from_numpy(data.x_raw[idx])).numpy()
+    return out
+
+
+def accuracy(pred: np.ndarray, tau: np.ndarray) -> dict:
+    """Per-joint MAE (N m), overall MAE, and the median relative error ||e|| / ||tau||."""
+    err = pred - tau
+    rel = np.linalg.norm(err, axis=1) / np.maximum(np.linalg.norm(tau, axis=1), 1e-9)
+    return {"mae_nm": float(np.abs(err).mean()),
+            "mae_per_joint_nm": [float(v) for v in np.abs(err).mean(axis=0)],
+            "rel_err_median": float(np.median(rel)), "rel_err_q90": float(np.quantile(rel, 0.9)),
+            "n": int(len(tau))}
+
+
+def _save_ckpt(path: Path, payload: dict) -> None:
+    atomic_write(path, lambda tmp: torch.save(payload, tmp), suffix=".pt")
+
+
+def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
+          max_wall_s: float | None = None) -> dict:
+    """Train (or resume) into ``out_dir``; returns the metrics document (also metrics.json)."""
+    from tqdm import tqdm
+
+    from tmd_torque.network.weights import save_weights
+
+    torch.set_num_threads(cfg.threads)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_load = time.perf_counter()
+    tr = load_data(ds_dir, ("train",), held_only=cfg.held_only)
+    va = load_data(ds_dir, ("val",), held_only=cfg.held_only)
+    log.info("train: %d samples on %d grids, val: %d samples (%.0f s to load)", tr.n,
+             len(tr.sdf_exact), va.n, time.perf_counter() - t_load)
+    torch.manual_seed(cfg.seed)
+    model = TorqueNet(CONFIGS[cfg.net])
+    mean, std = tr.x_raw.mean(axis=0), tr.x_raw.std(axis=0)
+    model.set_normalisation(mean, std)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    rng = np.random.default_rng(cfg.seed)
+    step, history, best = 0, [], None
+    ckpt_path = out / CKPT
+    if ckpt_path.is_file():
+        ck = torch.load(ckpt_path, weights_only=True)
+        if ck["config"] != cfg.to_dict():
+            raise ValueError(f"{ckpt_path} was made with another training configuration "
+                             f"{ck['config']}; use another --out")
+        if ck["dataset_hash"] != tr.dataset_hash:
+            raise ValueError(f"{ckpt_path} was trained on another dataset state "
+                             f"({ck['dataset_hash'][:12]} vs {tr.dataset_hash[:12]})")
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optim"])
+        rng.bit_generator.state = json.loads(ck["np_rng"])
+        torch.set_rng_state(ck["torch_rng"])
+        step, history, best = int(ck["step"]), json.loads(ck["history"]), json.loads(ck["best"])
+        log.info("resuming from %s at step %d", ckpt_path, step)
+
+    def checkpoint():
+        _save_ckpt(ckpt_path, {"model": model.state_dict(), "optim": opt.state_dict(),
+                               "step": step, "config": cfg.to_dict(),
+                               "np_rng": json.dumps(rng.bit_generator.state),
+                               "torch_rng": torch.get_rng_state(),
+                               "dataset_hash": tr.dataset_hash, "history": json.dumps(history),
+                               "best": json.dumps(best)})
+
+    def validate():
+        nonlocal best
+        ex = accuracy(predict(model, va, False), va.tau_nm)
+        ob = accuracy(predict(model, va, True), va.tau_nm)
+        score = 0.5 * (ex["mae_nm"] + ob["mae_nm"])
+        history.append({"step": step, "train_loss": float(np.mean(losses)) if losses else None,
+                        "val_mae_exact_nm": ex["mae_nm"], "val_mae_observed_nm": ob["mae_nm"],
+                        "lr": lr_at(cfg, max(0, step - 1)), "wall_s": time.perf_counter() - t0})
+        if best is None or score < best["score"]:
+            best = {"score": score, "step": step, "val_exact": ex, "val_observed": ob}
+            card = {"trained_on": {"dataset": str(Path(ds_dir).name),
+                                   "dataset_hash": tr.dataset_hash, "n_train_samples": tr.n,
+                                   "n_val_samples": va.n, "n_train_grids": len(tr.sdf_exact)},
+                    "train_config": cfg.to_dict(), "best_step": step, "val_exact": ex,
+                    "val_observed": ob}
+            save_weights(model, out / "best", card)
+        model.train()
+
+    t0 = time.perf_counter()
+    losses: list[float] = []
+    t_ck = time.monotonic()
+    model.train()
+    bar = tqdm(total=cfg.steps, initial=step, desc="train", disable=not progress,
+               dynamic_ncols=True)
+    try:
+        while step < cfg.steps:
+            if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
+                log.info("train: wall-time budget used at step %d (rerun to resume)", step)
+                break
+            idx = rng.integers(0, tr.n, cfg.batch)
+            obs = (rng.random(cfg.batch) < cfg.observed_fraction) & tr.has_observed[tr.grasp[idx]]
+            for g in opt.param_groups:
+                g["lr"] = lr_at(cfg, step)
+            pred = model(batch_grids(tr, idx, obs), torch.from_numpy(tr.x_raw[idx]))
+            loss = torch.mean((pred - torch.from_numpy(tr.tau_nm[idx])) ** 2)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            losses.append(float(loss))
+            losses = losses[-200:]
+            step += 1
+            bar.update(1)
+            if step % 20 == 0:
+                bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}")
+            if step % cfg.eval_every == 0 or step == cfg.steps:
+                validate()
+                checkpoint()
+                t_ck = time.monotonic()
+                bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}",
+                                val_mae=f"{history[-1]['val_mae_exact_nm']:.4f}")
+            elif time.monotonic() - t_ck > cfg.checkpoint_every_s:
+                checkpoint()
+                t_ck = time.monotonic()
+    finally:
+        bar.close()
+    doc = {"config": cfg.to_dict(), "step": step, "finished": step >= cfg.steps,
+           "dataset_hash": tr.dataset_hash, "n_train": tr.n, "n_val": va.n, "best": best,
+           "history": history}
+    atomic_write_text(out / "metrics.json", json.dumps(doc, indent=1))
+    if history:
+        plot_curve(history, out / "training_curve.png")
+    return doc
+
+
+def plot_curve(history: list[dict], path: Path) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6, 4))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    s = [h["step"] for h in history]
+    ax.plot(s, [math.sqrt(h["train_loss"]) if h["train_loss"] else np.nan for h in history],
+            label="train RMSE (last 200 steps)")
+    ax.plot(s, [h["val_mae_exact_nm"] for h in history], label="val MAE, exact SDF")
+    ax.plot(s, [h["val_mae_observed_nm"] for h in history], label="val MAE, observed SDF")
+    ax.set_xlabel("step")
+    ax.set_ylabel("N m")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110), suffix=".png")
+    return path
+
+
+__all__ = ["N_X", "TrainConfig", "TrainData", "accuracy", "load_data", "predict", "train"]
