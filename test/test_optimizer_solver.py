@@ -288,3 +288,31 @@ def test_time_budget_and_extra_starts(grasps):
     assert plain.status != "optimal" or plain.objective > 1.5 * hinted.objective
     with pytest.raises(ValueError):
         solver.solve(pb, w, np.random.default_rng(0), initial_dq=[np.zeros(3)])
+
+
+def test_rescue_from_a_fraction_of_the_load():
+    """Issue 8 item 3. Grasp 56 of bench/data/grasp_set_v1.json (can:0.0271,0.1122): at 0.6 x
+    its rigid F_g^max (0.90 N) the search alone ends 'torque_limits' although twice the 0.45 N
+    solution holds within the limits; the default rescue (half the load, rescaled, refined)
+    finds it, certified at the rigid bound."""
+    from pathlib import Path
+
+    from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.objects import load_object
+    from tmd_torque.optimizer.fg_max import rigid_fg_max
+    from tmd_torque.optimizer.from_grasp import problem_from_grasp
+
+    g = load_grasps(Path(__file__).parent / "data" / "grasps_solver_regression.json")[0]
+    pb, g_dir = problem_from_grasp(g, load_object(g.object_spec))
+    w = gravity_wrench(0.6 * rigid_fg_max(pb, g_dir), g_dir)
+    alone = solver.solve(pb, w, np.random.default_rng(0), rescue_fraction=None)
+    assert alone.status == "infeasible" and alone.reason == "torque_limits"
+    half = solver.solve(pb, 0.5 * w, np.random.default_rng(0))
+    assert half.status == "optimal"
+    assert solver.verify_point(pb, 2 * half.dq, 2 * half.dx, w, tol_n=2e-9) is not None
+    sol = solver.solve(pb, w, np.random.default_rng(0))
+    assert sol.status == "optimal" and sol.stopped_by in ("rescued", "certified")
+    check_solution(pb, w, sol)
+    assert sol.certified_optimal
+    with pytest.raises(ValueError):
+        solver.SolverOptions(rescue_fraction=1.0)

@@ -24,7 +24,8 @@ Procedure (documented choice):
    is kept); hi = min(R, the loads above lo at which a limited elastic solve failed). A failed
    solve is not a proof (the search is stochastic), so a later success above a failed load
    removes that load from the bracket. Bisection f = (lo + hi) / 2 with the limited solver,
-   started also from the best verified solution rescaled to f; a success at f raises lo to
+   started also from the best verified solution rescaled to f (so the solver's own
+   ``rescue_fraction`` is switched off here); a success at f raises lo to
    max(f, f / rho(f)). Stop when hi - lo <= rtol hi, after ``max_solves`` elastic solves, or
    after ``max_time_s`` (each solve gets the remaining time as its budget).
 The result is lo with its verified solution (the rescaled copy of the best solve, i.e. a valid
@@ -178,7 +179,8 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
         raise ValueError(f"max_time_s must be > 0 or None, got {max_time_s!r}")
     g = np.asarray(g_dir_hand, dtype=float)
     gravity_wrench(1.0, g)  # validates the direction
-    base = options or SolverOptions()
+    # the solver's own rescue (a fraction of the load, rescaled) is what the bracket's hints do
+    base = replace(options or SolverOptions(), rescue_fraction=None)
     if problem.n_contacts == 0:
         return FgMaxResult(0.0, 0.0, None, 0, time.perf_counter() - t0, "no_contacts", 0.0)
     rigid = rigid_fg_max(problem, g)

@@ -93,6 +93,11 @@ class SolverOptions:
         starts, local-search rounds and CMA-ES iterations, so a solve may overrun it by one
         such step (plus the final verification); the best verified point found so far is
         returned (``Solution.stopped_by == 'time'``).
+    rescue_fraction: when the search ends with equilibria but none within the limits
+        ('torque_limits'), solve the load times this fraction (no rescue there) and refine
+        its solution rescaled to the full load (homogeneity: s dq holds s w with torques
+        s tau) under the limits; None switches it off. Issue 8 item 3: a search at 0.90 N
+        failed where twice the 0.45 N solution holds within the limits.
     """
 
     popsize: int = 12
@@ -113,6 +118,7 @@ class SolverOptions:
     certify_rtol: float = 1e-6
     objective: str = "tau_sq"
     max_time_s: float | None = None
+    rescue_fraction: float | None = 0.5
 
     def __post_init__(self):
         if self.popsize < 2 or self.max_iter < 0 or self.patience < 1:
@@ -124,6 +130,9 @@ class SolverOptions:
             raise ValueError(f"objective must be one of {sorted(OBJECTIVES)}")
         if self.local_rounds < 0 or self.mode_switch_candidates < 0 or self.certify_rtol < 0:
             raise ValueError("local_rounds, mode_switch_candidates, certify_rtol must be >= 0")
+        if self.rescue_fraction is not None and not 0 < self.rescue_fraction < 1:
+            raise ValueError(f"rescue_fraction must lie in (0, 1) or be None, got "
+                             f"{self.rescue_fraction!r}")
         if self.max_time_s is not None and not self.max_time_s > 0:
             raise ValueError(f"max_time_s must be > 0 s or None, got {self.max_time_s!r}")
 
@@ -153,7 +162,7 @@ class Solution:
     message: str                 # '' or the infeasibility reason
     convex_objective: float = float("nan")  # rigid lower bound (same objective), nan if none
     certified_optimal: bool = False  # objective within certify_rtol of the rigid lower bound
-    stopped_by: str = ""         # 'certified', 'converged', 'max_iter', 'time', 'no_search'
+    stopped_by: str = ""  # 'certified', 'converged', 'max_iter', 'time', 'no_search', 'rescued'
 
     @property
     def reason(self) -> str:
@@ -728,6 +737,15 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
             stopped_by = "converged"
         if best["fit"] < fit_before_cma and not out_of_time():
             refine(best["dq"].copy(), best["dx"].copy())
+    if (opts.rescue_fraction is not None and best["any_root"]
+            and best["fit"] >= BIG * obj_scale and not out_of_time()):
+        frac = opts.rescue_fraction
+        left = None if deadline is None else max(deadline - time.perf_counter(), 1e-3)
+        part = solve(problem, frac * w, rng, replace(opts, rescue_fraction=None, max_time_s=left))
+        if part.status == "optimal" and not out_of_time():
+            refine(part.dq / frac, part.dx / frac)
+            if best["fit"] < BIG * obj_scale:
+                stopped_by = "rescued"
     if timed_out["flag"]:
         stopped_by = "time"
     if best["fit"] < BIG * obj_scale:
