@@ -97,6 +97,141 @@ def grasp_set(path, *, seed: int = 2024, n_procedural: int = 14, ycb=DEFAULT_YCB
     return out
 
 
+# --- the test-split grasp set -----------------------------------------------------------------
+#: Version of the test-split grasp set's settings (a change regenerates cached files).
+TEST_SET_VERSION = 1
+
+
+def test_split_objects(n_procedural: int = 30, first_index: int | None = None) -> list:
+    """The objects of the test-split grasp set: all of ``split.YCB_TEST`` and ``n_procedural``
+    procedural objects of consecutive test-range indices from ``first_index`` (default: the
+    start of the test range). ValueError for any index outside the test range."""
+    from tmd_torque.data import split as sp
+
+    lo, hi = sp.PROCEDURAL_RANGE["test"]
+    first = lo if first_index is None else int(first_index)
+    if n_procedural < 0 or not (lo <= first and first + n_procedural <= hi):
+        raise ValueError(f"procedural test indices must lie in [{lo}, {hi}); got {n_procedural} "
+                         f"from {first}")
+    entries = [sp.ycb_entry(n) for n in sp.YCB_TEST]
+    entries += [sp.procedural_entry(k) for k in range(first, first + n_procedural)]
+    bad = [e.object_id for e in entries if e.split != "test"]
+    if bad:  # never evaluate on training or validation objects
+        raise ValueError(f"not test-split objects: {bad}")
+    return entries
+
+
+def sample_object_grasps(entry_dict: dict, settings: dict, k: int) -> dict:
+    """Grasps of one test-split object (the k-th of the set): ``sample_grasps`` with
+    ``default_rng([seed, crc32(object_id), 7, attempt])``, kept if ``min_contacts..max_contacts``
+    contacts; while fewer than ``min_grasps_per_object`` are kept, again with 4x the candidates
+    (up to ``max_candidates``; the last attempt's grasps count). Objects larger than the
+    dataset's limit are skipped with the reason. Returns {"object_id", "grasps": [grasp dicts],
+    "n_sampled", "n_candidates", "skipped", "wall_s"}."""
+    from tmd_torque.data.labels import MAX_OBJECT_EXTENT_M, object_seed
+    from tmd_torque.data.split import ObjectEntry
+    from tmd_torque.grasps.sampler import sample_grasps
+    from tmd_torque.objects import load_object
+
+    t0 = time.perf_counter()
+    e = ObjectEntry(**entry_dict)
+    res = {"object_id": e.object_id, "grasps": [], "n_sampled": 0, "skipped": None}
+    obj = load_object(e.spec)
+    ext = float(np.max(obj.extents_m))
+    if ext > MAX_OBJECT_EXTENT_M:
+        res.update(skipped=f"largest extent {ext:.3f} m > {MAX_OBJECT_EXTENT_M} m",
+                   wall_s=time.perf_counter() - t0)
+        return res
+    n_cand, attempt, oseed = int(settings["n_candidates"]), 0, object_seed(e.object_id)
+    while True:
+        rng = np.random.default_rng([settings["seed"], oseed, 7, attempt])
+        grasps = sample_grasps(obj, rng, n_cand)
+        kept = [g for g in grasps
+                if settings["min_contacts"] <= g.meta["n_contacts"] <= settings["max_contacts"]]
+        if len(kept) >= settings["min_grasps_per_object"] \
+                or 4 * n_cand > settings["max_candidates"]:
+            break
+        # few grasps (small objects: most candidates lack a stand-off or an opposition):
+        # a fresh stream with 4x the candidates
+        n_cand, attempt = 4 * n_cand, attempt + 1
+    for g in kept:
+        g.meta.update(grasp_set=settings, object_index=k, object_id=e.object_id, split=e.split,
+                      family=e.family, n_candidates_used=n_cand)
+    res.update(grasps=[g.to_dict() for g in kept], n_sampled=len(grasps), n_candidates=n_cand,
+               wall_s=time.perf_counter() - t0)
+    return res
+
+
+def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | None = None,
+                         seed: int = 0, n_candidates: int = 96, min_contacts: int = 5,
+                         max_contacts: int = 40, min_grasps_per_object: int = 8,
+                         max_candidates: int = 1536, regenerate: bool = False,
+                         workers: int | None = None, address: str | None = None,
+                         progress: bool = False) -> list[Grasp]:
+    """The grasp set on test-split objects only (``test_split_objects``), cached in the grasp
+    file ``path`` (regenerated when the recorded settings differ). Every grasp's meta has
+    object_id, split ("test"), family, object_index and the settings (``grasp_set``).
+
+    Sampling costs ~2-170 s per object (measured on 2 shared cores); ``workers`` /
+    ``address`` run one Ray task per object (``tmd_torque.sim.eval_ray``). Objects finished
+    so far are kept in ``<path>.partial.json`` so that an interrupted sampling resumes; it is
+    removed when the set is complete.
+    """
+    from tmd_torque.grasps.format import grasp_from_dict
+
+    if not (1 <= min_contacts <= max_contacts) or not (1 <= n_candidates <= max_candidates) \
+            or min_grasps_per_object < 0:
+        raise ValueError("need 1 <= min_contacts <= max_contacts, 1 <= n_candidates <= "
+                         "max_candidates and min_grasps_per_object >= 0")
+    entries = test_split_objects(n_procedural, first_index)
+    path = Path(path)
+    settings = {"kind": "test-split", "version": TEST_SET_VERSION, "seed": int(seed),
+                "objects": [e.object_id for e in entries], "n_candidates": int(n_candidates),
+                "min_contacts": int(min_contacts), "max_contacts": int(max_contacts),
+                "min_grasps_per_object": int(min_grasps_per_object),
+                "max_candidates": int(max_candidates)}
+    if path.is_file() and not regenerate:
+        grasps = load_grasps(path)
+        if grasps and all(g.meta.get("grasp_set") == settings for g in grasps):
+            return grasps
+        log.info("%s: recorded settings differ, regenerating", path)
+    partial_path = path.with_name(path.name + ".partial.json")
+    done: dict = {}
+    if partial_path.is_file() and not regenerate:
+        try:
+            part = json.loads(partial_path.read_text(encoding="utf-8"))
+            if part.get("settings") == settings:
+                done = part["objects"]
+        except (ValueError, KeyError) as exc:
+            log.warning("%s unreadable (%s); sampling again", partial_path, exc)
+    todo = [(e.to_dict(), settings, k) for k, e in enumerate(entries) if e.object_id not in done]
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def on_result(res: dict) -> None:
+        done[res["object_id"]] = res
+        _atomic_json(partial_path, {"settings": settings, "objects": done})
+        log.info("test grasp set: %s: %d of %d grasps kept (%d candidates)%s (%.0f s)",
+                 res["object_id"], len(res["grasps"]), res["n_sampled"],
+                 res.get("n_candidates", 0),
+                 f", skipped: {res['skipped']}" if res["skipped"] else "", res["wall_s"])
+
+    if todo:
+        if workers is not None or address is not None:
+            from tmd_torque.sim import eval_ray
+
+            eval_ray.map_tasks(sample_object_grasps, todo, on_result, workers=workers,
+                               address=address, progress=progress, desc="objects")
+        else:
+            for args in todo:
+                on_result(sample_object_grasps(*args))
+    out = [grasp_from_dict(d) for e in entries for d in done[e.object_id]["grasps"]]
+    if not out:
+        raise ValueError("the grasp sampler found no grasp on the test-split objects")
+    save_grasps(path, out)
+    partial_path.unlink(missing_ok=True)
+    return out
+
+
 # --- evaluation -----------------------------------------------------------------------------
 METHODS = ("optimizer", "baseline-constant", "baseline-scaled")
 RESULTS_NAME = "results.json"
@@ -171,6 +306,15 @@ def load_results(path) -> dict:
     return doc
 
 
+def object_fields(grasp: Grasp) -> dict:
+    """object_id, split and family of a grasp: from its meta (``test_grasp_set``), else the
+    spec (family = the spec's kind before ``:``, e.g. ``ycb``; object id = the spec)."""
+    spec = grasp.object_spec
+    return {"object_id": str(grasp.meta.get("object_id") or spec),
+            "split": grasp.meta.get("split"),
+            "family": str(grasp.meta.get("family") or spec.split(":", 1)[0].split(";", 1)[0])}
+
+
 def evaluate_grasp(grasp: Grasp, obj, index: int, cfg: EvalConfig, sources: dict) -> dict:
     """Steps 1-4 of the module docstring for one grasp; returns its JSON record."""
     from tmd_torque.optimizer.fg_max import fg_max
@@ -184,7 +328,8 @@ def evaluate_grasp(grasp: Grasp, obj, index: int, cfg: EvalConfig, sources: dict
     problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin)
     rng = np.random.default_rng([cfg.seed, index])
     fm = fg_max(problem, g_dir, rng, max_solves=cfg.fg_max_solves)
-    rec = {"index": index, "object_spec": grasp.object_spec, "n_contacts": problem.n_contacts,
+    rec = {"index": index, "object_spec": grasp.object_spec, **object_fields(grasp),
+           "n_contacts": problem.n_contacts,
            "n_sim_contacts": len(closed.contacts), "f_g_max_n": fm.f_g_max_n
            if math.isfinite(fm.f_g_max_n) else None, "f_g_max_unbounded":
            bool(math.isinf(fm.f_g_max_n)), "closed": closed.summary()}
@@ -222,61 +367,175 @@ def evaluate_grasp(grasp: Grasp, obj, index: int, cfg: EvalConfig, sources: dict
     return rec
 
 
-def evaluate(grasps: list[Grasp], out_dir, *, n_grasps: int = 100,
-             config: EvalConfig | None = None, max_wall_s: float | None = None,
-             log_every_s: float = 30.0) -> dict:
-    """Run the evaluation (module docstring) into ``out_dir``; returns the results document.
+def _config_key(d: dict) -> dict:
+    """A configuration for comparison: everything but the list of sources (sources can be
+    added to an existing results file; each grasp record then gets the missing ones)."""
+    d = json.loads(json.dumps(d))
+    d.pop("methods", None)
+    return d
 
-    Grasps are visited in ``round_robin`` order until ``n_grasps`` have been evaluated (skipped
-    ones do not count) or ``max_wall_s`` seconds passed (then it stops after the current grasp;
-    rerun to resume). A results file of a different configuration raises ``ValueError``.
-    """
-    from tmd_torque.objects import load_object
-    from tmd_torque.sim.torque_sources import get_torque_source
 
-    cfg = config or EvalConfig()
-    if n_grasps < 1:
-        raise ValueError(f"n_grasps must be >= 1, got {n_grasps}")
+def open_results(out_dir, cfg: EvalConfig) -> tuple[Path, dict]:
+    """(path, document) of the results file in ``out_dir`` for ``cfg``: the existing one (its
+    list of sources extended by ``cfg.methods``) or a new one. ValueError if the existing file
+    was made with other settings (F_g, force grid, seed, simulation)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / RESULTS_NAME
     if path.is_file():
         doc = load_results(path)
-        if doc.get("config") != json.loads(json.dumps(cfg.to_dict())):
+        if _config_key(doc.get("config", {})) != _config_key(cfg.to_dict()):
             raise ValueError(f"{path} was made with another configuration; use another --out")
+        have = list(doc["config"].get("methods", []))
+        doc["config"]["methods"] = have + [m for m in cfg.methods if m not in have]
     else:
         doc = {"format": RESULTS_FORMAT, "version": 1, "config": cfg.to_dict(), "grasps": {}}
-    sources = {name: get_torque_source(name) for name in cfg.methods}
+    doc.setdefault("runs", [])
+    return path, doc
+
+
+def missing_methods(rec: dict | None, methods) -> tuple[str, ...] | None:
+    """The sources of ``methods`` a grasp record still lacks (all of them for no record);
+    None if nothing is to do (every source present, or the grasp was skipped)."""
+    if rec is None:
+        return tuple(methods)
+    if rec.get("skipped"):
+        return None
+    miss = tuple(m for m in methods if m not in rec.get("methods", {}))
+    return miss or None
+
+
+def merge_record(old: dict | None, new: dict) -> dict:
+    """A grasp record with the sources of ``new`` added to ``old`` (same grasp, same seeds:
+    the closing, F_g^max and F_g are identical, so only the per-source parts are added)."""
+    if old is None or old.get("skipped") or new.get("skipped"):
+        return new
+    out = dict(old)
+    out["methods"] = {**old.get("methods", {}), **new.get("methods", {})}
+    out["warnings"] = list(dict.fromkeys(old.get("warnings", []) + new.get("warnings", [])))
+    out["wall_time_s"] = float(old.get("wall_time_s", 0.0)) + float(new.get("wall_time_s", 0.0))
+    return out
+
+
+def n_evaluated(doc: dict, methods) -> int:
+    """Grasps of ``doc`` evaluated (not skipped) with every source in ``methods``."""
+    return sum(1 for r in doc["grasps"].values()
+               if not r.get("skipped") and missing_methods(r, methods) is None)
+
+
+def check_sources(methods) -> dict:
+    """One instance per source name (raises ValueError naming a source that cannot be built,
+    e.g. ``network`` without shipped weights), before any grasp is run."""
+    from tmd_torque.sim.torque_sources import get_torque_source
+
+    return {name: get_torque_source(name) for name in methods}
+
+
+def evaluate(grasps: list[Grasp], out_dir, *, n_grasps: int = 100,
+             config: EvalConfig | None = None, max_wall_s: float | None = None,
+             log_every_s: float = 30.0, workers: int | None = None, address: str | None = None,
+             progress: bool = False) -> dict:
+    """Run the evaluation (module docstring) into ``out_dir``; returns the results document.
+
+    Grasps are visited in ``round_robin`` order until ``n_grasps`` have been evaluated (skipped
+    ones do not count) or ``max_wall_s`` seconds passed (then it stops after the grasps under
+    way; rerun to resume). A results file of a different configuration raises ``ValueError``;
+    one of the same configuration with fewer sources gets the missing sources added per grasp.
+
+    ``workers`` / ``address``: run the grasps as Ray tasks (``tmd_torque.sim.eval_ray``; a
+    local instance with ``workers`` CPUs, or the cluster at ``address``); the driver writes
+    each result into results.json as it arrives. Neither: serial, in this process. The results
+    of a grasp do not depend on the engine (seeds are per grasp index). Every call appends
+    ``{engine, workers, address, n_new, wall_s, ...}`` to ``doc["runs"]``.
+    """
+    cfg = config or EvalConfig()
+    if n_grasps < 1:
+        raise ValueError(f"n_grasps must be >= 1, got {n_grasps}")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    path, doc = open_results(out_dir, cfg)
+    sources = check_sources(cfg.methods)
+    if workers is not None or address is not None:
+        from tmd_torque.sim import eval_ray
+
+        return eval_ray.evaluate_ray(grasps, path, doc, cfg, n_grasps=n_grasps,
+                                     max_wall_s=max_wall_s, workers=workers, address=address,
+                                     progress=progress)
+    from tmd_torque.objects import load_object
+
+    run = start_run(doc, "serial", 1, None)
     objs: dict = {}
     t0 = t_log = time.monotonic()
-
-    def n_done():
-        return sum(1 for r in doc["grasps"].values() if not r.get("skipped"))
-
-    for i in round_robin(grasps):
-        if n_done() >= n_grasps:
-            break
-        if str(i) in doc["grasps"]:
-            continue
-        if max_wall_s is not None and time.monotonic() - t0 > max_wall_s:
-            log.info("evaluate: wall-time budget of %.0f s used, stopping (rerun to resume)",
-                     max_wall_s)
-            break
-        g = grasps[i]
-        if g.object_spec not in objs:
-            objs[g.object_spec] = load_object(g.object_spec)
-        doc["grasps"][str(i)] = evaluate_grasp(g, objs[g.object_spec], i, cfg, sources)
-        _atomic_json(path, doc)
-        now = time.monotonic()
-        if now - t_log > log_every_s:
-            t_log = now
-            log.info("evaluate: %d/%d grasps evaluated (%d visited), %.0f s", n_done(),
-                     n_grasps, len(doc["grasps"]), now - t0)
-    log.info("evaluate: %d grasps evaluated, %d skipped, %.0f s this run", n_done(),
-             len(doc["grasps"]) - n_done(), time.monotonic() - t0)
+    bar = _progress_bar(progress, n_grasps, n_evaluated(doc, cfg.methods))
+    try:
+        for i in round_robin(grasps):
+            if n_evaluated(doc, cfg.methods) >= n_grasps:
+                break
+            need = missing_methods(doc["grasps"].get(str(i)), cfg.methods)
+            if need is None:
+                continue
+            if max_wall_s is not None and time.monotonic() - t0 > max_wall_s:
+                log.info("evaluate: wall-time budget of %.0f s used, stopping (rerun to resume)",
+                         max_wall_s)
+                break
+            g = grasps[i]
+            if g.object_spec not in objs:
+                objs[g.object_spec] = load_object(g.object_spec)
+            rec = evaluate_grasp(g, objs[g.object_spec], i, cfg,
+                                 {m: sources[m] for m in need})
+            record_result(doc, path, i, rec, run, t0)
+            if bar is not None and not rec.get("skipped"):
+                bar.update(1)
+            now = time.monotonic()
+            if now - t_log > log_every_s:
+                t_log = now
+                log.info("evaluate: %d/%d grasps evaluated (%d visited), %.0f s",
+                         n_evaluated(doc, cfg.methods), n_grasps, len(doc["grasps"]), now - t0)
+    finally:
+        if bar is not None:
+            bar.close()
+    finish_run(doc, path, run, t0)
+    log.info("evaluate: %d grasps evaluated, %d skipped, %.0f s this run",
+             n_evaluated(doc, cfg.methods), sum(1 for r in doc["grasps"].values()
+                                                if r.get("skipped")), time.monotonic() - t0)
     return doc
 
 
+def _progress_bar(progress: bool, total: int, initial: int):
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=min(initial, total), unit="grasp", desc="evaluate",
+                dynamic_ncols=True)
+
+
+def start_run(doc: dict, engine: str, workers: int, address: str | None) -> dict:
+    """Append this run's record to ``doc["runs"]`` (wall time updated with every write)."""
+    run = {"engine": engine, "workers": int(workers), "address": address,
+           "methods": list(doc["config"]["methods"]),
+           "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+           "n_new": 0, "wall_s": 0.0, "finished": False}
+    doc.setdefault("runs", []).append(run)
+    return run
+
+
+def record_result(doc: dict, path: Path, index: int, rec: dict, run: dict, t0: float) -> None:
+    """Merge one grasp's record into the document and write results.json atomically."""
+    key = str(index)
+    doc["grasps"][key] = merge_record(doc["grasps"].get(key), rec)
+    run["n_new"] += 1
+    run["wall_s"] = time.monotonic() - t0
+    _atomic_json(path, doc)
+
+
+def finish_run(doc: dict, path: Path, run: dict, t0: float) -> None:
+    run["wall_s"] = time.monotonic() - t0
+    run["finished"] = True
+    _atomic_json(path, doc)
+
+
+# --- summary ----------------------------------------------------------------------------------
 def _q(values, qs=(10, 25, 50, 75, 90)) -> dict:
     v = np.asarray(values, dtype=float)
     if v.size == 0:
@@ -284,40 +543,145 @@ def _q(values, qs=(10, 25, 50, 75, 90)) -> dict:
     return {f"q{q}": float(np.percentile(v, q)) for q in qs}
 
 
+def source_stats(rows: list[dict]) -> dict:
+    """The statistics of one torque source over its per-grasp records ``rows``."""
+    ok = [m for m in rows if "error" not in m]
+    dev = np.array([m["f_prime_minus_f_g_n"] for m in ok], dtype=float)
+    hold = [m for m in ok if not m["broke_at_f_g"]]
+    tau = [float(np.mean(np.abs(m["tau_nm"]))) for m in ok]
+    return {
+        "n": len(ok), "n_error": len(rows) - len(ok),
+        "frac_hold_at_f_g": len(hold) / len(ok) if ok else None,
+        # errors (e.g. the optimizer finds no torques) counted as not holding
+        "frac_hold_at_f_g_incl_errors": len(hold) / len(rows) if rows else None,
+        "f_prime_minus_f_g_n": _q(dev),
+        "mean_abs_f_prime_minus_f_g_n": float(np.mean(np.abs(dev))) if dev.size else None,
+        "frac_within_1n": float(np.mean(np.abs(dev) <= 1.0)) if dev.size else None,
+        "frac_f_prime_ge_f_g": float(np.mean(dev >= 0.0)) if dev.size else None,
+        "frac_held_whole_interval": float(np.mean([m["held_whole_interval"] for m in ok]))
+        if ok else None,
+        "translation_mm": _q([m["translation_mm"] for m in hold], (50, 90)),
+        "rotation_deg": _q([m["rotation_deg"] for m in hold], (50, 90)),
+        "mean_abs_tau_nm": float(np.mean(tau)) if tau else None,
+    }
+
+
+def _evaluated(doc: dict) -> list[dict]:
+    return [r for r in doc["grasps"].values() if not r.get("skipped")]
+
+
+def _family_of(rec: dict) -> str:
+    return rec.get("family") or rec["object_spec"].split(":", 1)[0].split(";", 1)[0]
+
+
+def _object_of(rec: dict) -> str:
+    return rec.get("object_id") or rec["object_spec"]
+
+
+def sources_present(doc: dict) -> list[str]:
+    """The sources with at least one record in ``doc``, in the configuration's order."""
+    recs = _evaluated(doc)
+    return [m for m in doc["config"]["methods"] if any(m in r.get("methods", {}) for r in recs)]
+
+
+def _group_stats(recs: list[dict], methods) -> dict:
+    return {name: source_stats([r["methods"][name] for r in recs
+                                if name in r.get("methods", {})]) for name in methods}
+
+
 def summary(doc: dict) -> dict:
-    """Per method: F'_g - F_g quantiles (N), holds at F_g, deviation quantiles (mm, deg)."""
-    recs = [r for r in doc["grasps"].values() if not r.get("skipped")]
+    """Per source (``methods``): holding at F_g, F'_g - F_g quantiles (N) and share within
+    +-1 N, movement q50/q90 (mm, deg) over the grasps that hold at F_g, mean |tau| (N m);
+    the same per object family (``by_family``) and per object (``by_object``)."""
+    recs = _evaluated(doc)
+    methods = list(doc["config"]["methods"])
     out = {"n_grasps": len(recs), "n_skipped": len(doc["grasps"]) - len(recs),
-           "n_objects": len({r["object_spec"] for r in recs}), "methods": {}}
-    for name in doc["config"]["methods"]:
-        rows = [r["methods"][name] for r in recs if name in r.get("methods", {})]
-        ok = [m for m in rows if "error" not in m]
-        dev = [m["f_prime_minus_f_g_n"] for m in ok]
-        hold = [m for m in ok if not m["broke_at_f_g"]]
-        out["methods"][name] = {
-            "n": len(ok), "n_error": len(rows) - len(ok),
-            "f_prime_minus_f_g_n": _q(dev),
-            "mean_abs_f_prime_minus_f_g_n": float(np.mean(np.abs(dev))) if dev else None,
-            "frac_within_1n": float(np.mean(np.abs(dev) <= 1.0)) if dev else None,
-            "frac_f_prime_ge_f_g": float(np.mean(np.array(dev) >= 0.0)) if dev else None,
-            "frac_held_whole_interval": float(np.mean([m["held_whole_interval"] for m in ok]))
-            if ok else None,
-            "frac_hold_at_f_g": len(hold) / len(ok) if ok else None,
-            "translation_mm": _q([m["translation_mm"] for m in hold], (50, 90)),
-            "rotation_deg": _q([m["rotation_deg"] for m in hold], (50, 90)),
-        }
+           "n_objects": len({_object_of(r) for r in recs}), "methods": _group_stats(recs, methods),
+           "by_family": {}, "by_object": {}}
+    fams: dict[str, list] = collections.defaultdict(list)
+    objs: dict[str, list] = collections.defaultdict(list)
+    for r in recs:
+        fams[_family_of(r)].append(r)
+        objs[_object_of(r)].append(r)
+    for fam in sorted(fams):
+        rs = fams[fam]
+        out["by_family"][fam] = {"n_grasps": len(rs), "n_objects": len({_object_of(r) for r in rs}),
+                                 "methods": _group_stats(rs, methods)}
+    for oid in sorted(objs):
+        rs = objs[oid]
+        out["by_object"][oid] = {"family": _family_of(rs[0]), "object_spec": rs[0]["object_spec"],
+                                 "n_grasps": len(rs), "methods": _group_stats(rs, methods)}
+    runs = doc.get("runs", [])
+    out["runs"] = [{k: r.get(k) for k in ("engine", "workers", "n_new", "wall_s", "finished")}
+                   for r in runs]
     return out
 
 
+def _fmt(v, nd=2, pct=False) -> str:
+    if v is None:
+        return "-"
+    return f"{100 * v:.0f} %" if pct else f"{v:.{nd}f}"
+
+
+_MD_HEAD = ("| n | hold at F_g | F'-F within +-1 N | F'-F q10 / q50 / q90 (N) | "
+            "transl. q50 / q90 (mm) | rot. q50 / q90 (deg) | mean abs tau (N m) |")
+
+
+def _md_row(m: dict) -> str:
+    d, t, r = m["f_prime_minus_f_g_n"], m["translation_mm"], m["rotation_deg"]
+    n = f"{m['n']}" + (f" (+{m['n_error']} err)" if m["n_error"] else "")
+    return (f"| {n} | {_fmt(m['frac_hold_at_f_g'], pct=True)} | "
+            f"{_fmt(m['frac_within_1n'], pct=True)} | "
+            f"{_fmt(d['q10'], 1)} / {_fmt(d['q50'], 1)} / {_fmt(d['q90'], 1)} | "
+            f"{_fmt(t['q50'])} / {_fmt(t['q90'])} | {_fmt(r['q50'])} / {_fmt(r['q90'])} | "
+            f"{_fmt(m['mean_abs_tau_nm'], 3)} |")
+
+
+def summary_markdown(doc_or_summary: dict, *, per_object: bool = True) -> str:
+    """Markdown tables of ``summary``: all grasps per source, per family x source and (with
+    ``per_object``) per object x source. Accepts a results document or its summary."""
+    s = summary(doc_or_summary) if "grasps" in doc_or_summary else doc_or_summary
+    methods = [m for m, st in s["methods"].items() if st["n"] or st["n_error"]]
+    sep = "|" + "---|" * (_MD_HEAD.count("|") - 1)
+    lines = [f"{s['n_grasps']} grasps on {s['n_objects']} objects ({s['n_skipped']} skipped: "
+             "F_g^max < 0.1 N). Movement over the grasps that hold at F_g; errors: the source "
+             "gave no torques (counted in n, not in the shares).", "",
+             "| source " + _MD_HEAD, "|---" + sep]
+    lines += [f"| {m} " + _md_row(s["methods"][m]) for m in methods]
+    groups = [("family", s["by_family"])] + ([("object", s["by_object"])] if per_object else [])
+    for label, table in groups:
+        lines += ["", f"Per {label}:", "", f"| {label} | source " + _MD_HEAD, "|---|---" + sep]
+        for key, g in table.items():
+            for m in methods:
+                st = g["methods"].get(m)
+                if st and (st["n"] or st["n_error"]):
+                    lines.append(f"| {key} | {m} " + _md_row(st))
+    return "\n".join(lines) + "\n"
+
+
+# --- plots ------------------------------------------------------------------------------------
 def _density(ax, values, label, lo, hi):
+    """Kernel density of ``values`` on [lo, hi] (a vertical line for < 2 distinct values);
+    returns the line's colour."""
     from scipy.stats import gaussian_kde
 
     v = np.asarray(values, dtype=float)
     x = np.linspace(lo, hi, 400)
     if v.size >= 2 and np.ptp(v) > 0:
-        ax.plot(x, gaussian_kde(v)(x), label=f"{label} (n={v.size})")
-    elif v.size:
-        ax.axvline(v[0], label=f"{label} (n={v.size})")
+        (line,) = ax.plot(x, gaussian_kde(v)(x), label=f"{label} (n={v.size})")
+        return line.get_color()
+    if v.size:
+        return ax.axvline(v[0], label=f"{label} (n={v.size})").get_color()
+    return None
+
+
+def _new_figure(figsize):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _save_fig(fig, path: Path) -> Path:
@@ -325,43 +689,42 @@ def _save_fig(fig, path: Path) -> Path:
 
 
 def plots(doc: dict, out_dir) -> list[Path]:
-    """Fig. 5- and Fig. 7-like density plots (PNG, atomic) into ``out_dir``; their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """Fig. 5- and Fig. 7-like density plots (PNG, atomic) of every source present in the
+    results into ``out_dir``; their paths. Fig. 7 marks each source's q90 with a dashed line."""
     out = Path(out_dir)
-    recs = [r for r in doc["grasps"].values() if not r.get("skipped")]
+    recs = _evaluated(doc)
     extra = float(doc["config"]["extra_n"])
-    methods = doc["config"]["methods"]
+    methods = sources_present(doc)
 
     def ok(name):
         return [r["methods"][name] for r in recs
                 if name in r.get("methods", {}) and "error" not in r["methods"][name]]
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = _new_figure((7, 4))
+    ax = fig.add_subplot(1, 1, 1)
     for name in methods:
         _density(ax, [m["f_prime_minus_f_g_n"] for m in ok(name)], name, -extra - 2, extra + 2)
     ax.set_xlabel("F'_g - F_g (N); held the whole interval collected at +%g N" % extra)
     ax.set_ylabel("density")
     ax.set_title(f"Breaking-force deviation (paper Fig. 5), {len(recs)} grasps")
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     paths = [_save_fig(fig, out / "fig5_fprime_minus_fg.png")]
-    plt.close(fig)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig = _new_figure((11, 4))
+    axes = [fig.add_subplot(1, 2, k) for k in (1, 2)]
     for name in methods:
         hold = [m for m in ok(name) if not m["broke_at_f_g"]]
-        _density(axes[0], [m["translation_mm"] for m in hold], name, 0.0, 15.0)
-        _density(axes[1], [m["rotation_deg"] for m in hold], name, 0.0, 15.0)
-    axes[0].set_xlabel("translation (mm)")
-    axes[1].set_xlabel("rotation (deg)")
+        for ax, key, hi in ((axes[0], "translation_mm", 15.0), (axes[1], "rotation_deg", 15.0)):
+            v = [m[key] for m in hold]
+            colour = _density(ax, v, name, 0.0, hi)
+            if v:
+                ax.axvline(float(np.percentile(v, 90)), color=colour, linestyle="--", lw=1)
+    axes[0].set_xlabel("translation (mm); dashed: q90")
+    axes[1].set_xlabel("rotation (deg); dashed: q90")
     for a in axes:
         a.set_ylabel("density")
-        a.legend()
+        a.legend(fontsize=8)
     fig.suptitle("Object movement of grasps that hold at F_g (paper Fig. 7)")
     fig.tight_layout()
     paths.append(_save_fig(fig, out / "fig7_translation_rotation.png"))
-    plt.close(fig)
     return paths
