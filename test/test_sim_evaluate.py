@@ -449,3 +449,28 @@ def test_sampling_escalates_candidates_for_objects_with_few_grasps(monkeypatch):
     settings["min_grasps_per_object"] = 0
     ev.sample_object_grasps(sp.procedural_entry(2_000_003).to_dict(), settings, 3)
     assert [n for n, _ in asked] == [10]
+
+
+def test_f_g_does_not_depend_on_the_fg_max_search(monkeypatch, box):
+    """F_g^max runs without a wall-time budget and F_g has a generator of its own, so a grasp's
+    record does not depend on the load of the machine (how far the search got)."""
+    from tmd_torque.optimizer import fg_max as fm_mod
+
+    real, seen = fm_mod.fg_max, []
+
+    def spy(problem, g_dir, rng, burn=0, **kw):
+        seen.append(kw)
+        rng.random(spy.burn)               # a search that drew more or fewer numbers
+        return real(problem, g_dir, np.random.default_rng(0), **kw)
+
+    monkeypatch.setattr(fm_mod, "fg_max", spy)
+    cfg = ev.EvalConfig()
+    recs = []
+    for spy.burn in (0, 7):
+        recs.append(ev.evaluate_grasp(box_pinch_grasp(box), box, 3, cfg, {}))
+    assert all(kw["max_time_s"] is None for kw in seen)
+    assert recs[0]["f_g_n"] == recs[1]["f_g_n"]
+    expect = np.random.default_rng([0, 3, 1]).uniform(0.1, min(20.0, recs[0]["f_g_max_n"]))
+    assert recs[0]["f_g_n"] == pytest.approx(expect)
+    with pytest.raises(ValueError):
+        ev.EvalConfig(fg_max_time_s=0.0)

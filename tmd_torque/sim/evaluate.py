@@ -5,9 +5,10 @@ Evaluation (``evaluate``), per grasp i of the grasp set (round-robin over the ob
 1. Close the grasp in the MuJoCo protocol (``tmd_torque.sim.protocol.GraspSimulation.close``,
    object pose noise seed ``seed + i``).
 2. F_g^max of the CLOSED grasp: ``tmd_torque.optimizer.fg_max`` (the elastic optimizer, per-link
-   friction, gravity along -z of the object frame). Grasps with F_g^max < 0.1 N are skipped
-   (recorded as skipped; the paper's interval U(0.1 N, ...) is empty for them).
-3. F_g ~ U(0.1 N, min(20 N, F_g^max)) from ``default_rng([seed, i])`` (paper Sec. IV-B).
+   friction, gravity along -z of the object frame; generator ``default_rng([seed, i])``, no
+   wall-time budget by default, so that it does not depend on the machine's load). Grasps with
+   F_g^max < 0.1 N are skipped (recorded as skipped; the paper's U(0.1 N, ...) is empty).
+3. F_g ~ U(0.1 N, min(20 N, F_g^max)) from ``default_rng([seed, i, 1])`` (paper Sec. IV-B).
 4. For every method (torque source: ``optimizer``, ``baseline-constant``, ``baseline-scaled``):
    tau = source(closed, F_g); Eq. (8) set-points from the closed state; then
    * the hold at F_g: broke?, translation |c_1 - c_0| (mm), rotation angle(R_0^T R_1) (deg)
@@ -20,9 +21,12 @@ Evaluation (``evaluate``), per grasp i of the grasp set (round-robin over the ob
      +10 N (paper Fig. 5); a grasp that breaks even at F' = 0 gets F'_g - F_g = -F_g.
    An optimizer that finds no torques (``OptimizerInfeasibleError``) is recorded as such.
 5. Results go to ``results.json`` in the output folder after every grasp (atomic write); a rerun
-   skips the grasps already in it (resumable). ``summary`` gives the quantiles; ``plots`` writes
-   ``fig5_fprime_minus_fg.png`` (densities of F'_g - F_g per method, like Fig. 5) and
-   ``fig7_translation_rotation.png`` (densities of translation and rotation, like Fig. 7).
+   skips the grasps already in it (resumable) and adds sources a grasp lacks. Serial, or one
+   Ray task per grasp (``workers`` / ``address``, ``tmd_torque.sim.eval_ray``). ``summary``
+   gives the statistics per source, family and object (``summary_markdown``: the tables);
+   ``plots`` writes ``fig5_fprime_minus_fg.png`` (densities of F'_g - F_g per source, like
+   Fig. 5) and ``fig7_translation_rotation.png`` (densities of translation and rotation, q90
+   dashed, like Fig. 7).
 
 Grasp set (``grasp_set``): a fixed, deterministic set of sampled grasps
 -------------------------------------------------------------------------
@@ -249,6 +253,9 @@ class EvalConfig:
     step_n: float = 0.5
     extra_n: float = 10.0
     fg_max_solves: int = 10
+    #: wall-time budget of F_g^max (s); None (default): none, so that a grasp's F_g^max and F_g
+    #: do not depend on the machine's load (fg_max's own default is 5 s)
+    fg_max_time_s: float | None = None
     settings: SimSettings = field(default_factory=SimSettings)
 
     def __post_init__(self):
@@ -260,6 +267,8 @@ class EvalConfig:
                 raise ValueError(f"EvalConfig.{name} must be a positive number, got {v!r}")
         if self.f_g_cap_n <= self.f_g_min_n or self.fg_max_solves < 1:
             raise ValueError("need f_g_cap_n > f_g_min_n and fg_max_solves >= 1")
+        if self.fg_max_time_s is not None and not self.fg_max_time_s > 0:
+            raise ValueError("fg_max_time_s must be > 0 or None")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -326,8 +335,8 @@ def evaluate_grasp(grasp: Grasp, obj, index: int, cfg: EvalConfig, sources: dict
     closed = sim.close()
     kin = getattr(sources.get("optimizer"), "kin", None)
     problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin)
-    rng = np.random.default_rng([cfg.seed, index])
-    fm = fg_max(problem, g_dir, rng, max_solves=cfg.fg_max_solves)
+    fm = fg_max(problem, g_dir, np.random.default_rng([cfg.seed, index]),
+                max_solves=cfg.fg_max_solves, max_time_s=cfg.fg_max_time_s)
     rec = {"index": index, "object_spec": grasp.object_spec, **object_fields(grasp),
            "n_contacts": problem.n_contacts,
            "n_sim_contacts": len(closed.contacts), "f_g_max_n": fm.f_g_max_n
@@ -338,6 +347,8 @@ def evaluate_grasp(grasp: Grasp, obj, index: int, cfg: EvalConfig, sources: dict
                            f"({fm.message or 'torque limits'})",
                    wall_time_s=time.perf_counter() - t0)
         return rec
+    # a stream of its own: F_g does not depend on how many draws F_g^max's search made
+    rng = np.random.default_rng([cfg.seed, index, 1])
     f_g = float(rng.uniform(cfg.f_g_min_n, min(cfg.f_g_cap_n, fm.f_g_max_n)))
     forces = sweep_forces_n(f_g, cfg.step_n, cfg.extra_n)
     rec.update(f_g_n=f_g, skipped=None, methods={})
