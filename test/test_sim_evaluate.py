@@ -389,6 +389,7 @@ def test_summary_per_source_family_and_object():
         1 / 3)
     assert s2["translation_mm"] == {"q50": 7.0, "q90": 7.0}
     assert s["methods"]["s3"]["n"] == 0 and s["methods"]["s3"]["frac_within_1n"] is None
+    assert s1["compute_s"] == {"q50": None, "q99": None}
     assert set(s["by_family"]) == {"ycb", "box"} and set(s["by_object"]) == {"ycb-a", "proc-7"}
     fam = s["by_family"]["ycb"]
     assert fam["n_grasps"] == 2 and fam["n_objects"] == 1
@@ -474,3 +475,18 @@ def test_f_g_does_not_depend_on_the_fg_max_search(monkeypatch, box):
     assert recs[0]["f_g_n"] == pytest.approx(expect)
     with pytest.raises(ValueError):
         ev.EvalConfig(fg_max_time_s=0.0)
+
+
+def test_a_source_reporting_its_compute_time_is_recorded(box):
+    class Timed:
+        last_compute_s = float("nan")
+
+        def __call__(self, closed, f_g_n):
+            self.last_compute_s = 0.25
+            return np.zeros(12)
+
+    cfg = ev.EvalConfig(methods=("timed",), step_n=2.0, extra_n=2.0)
+    rec = ev.evaluate_grasp(box_pinch_grasp(box), box, 0, cfg, {"timed": Timed()})
+    assert rec["methods"]["timed"]["compute_s"] == 0.25
+    doc = {"format": ev.RESULTS_FORMAT, "config": {"methods": ["timed"]}, "grasps": {"0": rec}}
+    assert ev.summary(doc)["methods"]["timed"]["compute_s"] == {"q50": 0.25, "q99": 0.25}

@@ -373,6 +373,9 @@ def evaluate_grasp(grasp: Grasp, obj, index: int, cfg: EvalConfig, sources: dict
             "f_prime_minus_f_g_n": float(dev), "n_weight_phases": n_holds + 1,
             "wall_time_s": time.perf_counter() - t1,
         }
+        compute = getattr(source, "last_compute_s", None)  # the network's inference time
+        if isinstance(compute, float) and math.isfinite(compute):
+            rec["methods"][name]["compute_s"] = compute
     rec["warnings"] = list(sim.warnings)
     rec["wall_time_s"] = time.perf_counter() - t0
     return rec
@@ -574,6 +577,8 @@ def source_stats(rows: list[dict]) -> dict:
         "translation_mm": _q([m["translation_mm"] for m in hold], (50, 90)),
         "rotation_deg": _q([m["rotation_deg"] for m in hold], (50, 90)),
         "mean_abs_tau_nm": float(np.mean(tau)) if tau else None,
+        # inference time of sources that report it (the network), s
+        "compute_s": _q([m["compute_s"] for m in ok if "compute_s" in m], (50, 99)),
     }
 
 
