@@ -18,6 +18,7 @@ value outside it:
 - SDF grid: 1..``GRID_SIZE_MAX`` voxels per axis, at most ``GRID_VOXELS_MAX``, resolution
   ``GRID_RESOLUTION_M``, truncation ``GRID_TRUNCATION_M``, |origin_i| <= ``GRID_ORIGIN_MAX_M``:
   else rejected, before any array is built.
+- point cloud: at most ``POINT_CLOUD_POINTS_MAX`` points; else rejected.
 - serialised message ``MESSAGE_BYTES_MAX``: larger messages are not recorded or replayed.
 
 Joint range + margin: the hand description's limits (``tmd_torque.hand.description``) plus 0.35
@@ -80,6 +81,8 @@ GRID_VOXELS_MAX = 128**3
 GRID_RESOLUTION_M = Bound("grid resolution", 1e-4, 0.05, "m", "grid rejected")
 GRID_TRUNCATION_M = Bound("grid truncation", 1e-4, 1.0, "m", "grid rejected")
 GRID_ORIGIN_MAX_M = 2.0
+#: points in one point cloud (a 1280 x 800 depth image is 1 024 000)
+POINT_CLOUD_POINTS_MAX = 2**20
 #: largest serialised message the recorder and the replay accept (bytes): a 128^3 grid + headers
 MESSAGE_BYTES_MAX = 4 * GRID_VOXELS_MAX + 2**20
 
@@ -100,6 +103,7 @@ TABLE: tuple[Bound, ...] = (
     Bound("grid voxels", 1, GRID_VOXELS_MAX, "voxels", "grid rejected"),
     GRID_RESOLUTION_M, GRID_TRUNCATION_M,
     Bound("grid origin |o_i|", 0.0, GRID_ORIGIN_MAX_M, "m", "grid rejected"),
+    Bound("point cloud", 1, POINT_CLOUD_POINTS_MAX, "points", "cloud rejected"),
     Bound("message size", 0, MESSAGE_BYTES_MAX, "bytes", "message not recorded / replayed"),
 )
 

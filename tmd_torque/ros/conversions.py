@@ -293,7 +293,8 @@ def point_cloud2_xyz(msg: PointCloud2, drop_invalid: bool = False) -> np.ndarray
     """sensor_msgs/PointCloud2 with float32 fields x, y, z (any offsets, any extra fields,
     either endianness) -> (N, 3) float64, read through a numpy structured view of the buffer.
 
-    Raises for missing or non-float32 x/y/z fields, a buffer whose size does not match
+    Raises for more than ``bounds.POINT_CLOUD_POINTS_MAX`` points, missing or non-float32
+    x/y/z fields, a buffer whose size does not match
     height * row_step, row_step < width * point_step, a field beyond point_step, an empty cloud,
     and for NaN/inf points unless ``drop_invalid`` (then they are removed, as an organised cloud
     with is_dense = false marks pixels without a return).
@@ -312,6 +313,9 @@ def point_cloud2_xyz(msg: PointCloud2, drop_invalid: bool = False) -> np.ndarray
     n = int(msg.width) * int(msg.height)
     if n == 0:
         raise ConversionError("points: empty cloud (width * height = 0)")
+    if n > bounds.POINT_CLOUD_POINTS_MAX:
+        raise ConversionError(f"points: {n} points > {bounds.POINT_CLOUD_POINTS_MAX} "
+                              "(tmd_torque.bounds)")
     if msg.row_step < msg.width * msg.point_step:
         raise ConversionError(f"points: row_step {msg.row_step} < width {msg.width} * "
                               f"point_step {msg.point_step}")

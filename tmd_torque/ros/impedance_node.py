@@ -1,8 +1,12 @@
 """impedance_setpoint: torques -> joint position set-points (paper Eq. 8) + the gravity ramp (V-D).
 
 Subscribes
-    ``torques`` (tmd_torque_msgs/JointTorques, reliable, depth 1): the torques to apply.
-    ``joint_states`` (sensor_msgs/JointState, sensor-data QoS): measured joint positions q_m.
+    ``torques`` (tmd_torque_msgs/JointTorques, reliable, depth 50): the torques to apply.
+    ``joint_states`` (sensor_msgs/JointState, best effort, depth 50): measured joint positions
+        q_m. (Depth 50: a flood of invalid messages from another writer cannot push a valid
+        one out before it is taken; each callback also takes what else is waiting
+        (``node_main.subscribe_draining``), and rejections are logged through
+        ``node_main.ThrottledLog``, a clock check instead of rclpy's per-call caller lookup.)
     ``object_lifted`` (std_msgs/Bool): explicit lift signal for the ramp.
     ``lift_pose`` (geometry_msgs/PoseStamped): measured pose of the lifted body (object or hand);
         its rise in z since the ramp started is the measured lift.
@@ -67,11 +71,23 @@ from tmd_torque.control.gravity_ramp import GravityRamp, RampConfig, RampState
 from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD, setpoint_q_d
 from tmd_torque.hand import description as hand
 from tmd_torque.ros import conversions as conv
-from tmd_torque.ros.node_main import guarded, guarded_service, run_node
+from tmd_torque.ros.node_main import (
+    ThrottledLog,
+    guarded,
+    guarded_service,
+    run_node,
+    subscribe_draining,
+)
 from tmd_torque_msgs.msg import GravityRamp as GravityRampMsg
 from tmd_torque_msgs.msg import JointTorques
 
 COMMANDS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+#: the torques subscription keeps 50 samples (50 ms of a 1 kHz flood): with depth 1, a flood of
+#: invalid messages from another writer would overwrite the valid ones before they are taken
+TORQUES_IN_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+#: joint states: best effort like sensor data, 50 deep for the same reason
+JOINT_STATES_IN_QOS = QoSProfile(depth=50, reliability=qos_profile_sensor_data.reliability,
+                                 durability=qos_profile_sensor_data.durability)
 
 
 def effective_torque_limits(joint_names, tau_min_param, tau_max_param):
@@ -180,15 +196,17 @@ class ImpedanceSetpointNode(Node):
         self.hand_epoch = ""
         #: epoch changes seen (each dropped the latch and reset the ramp)
         self.hand_restarts = 0
+        #: rejection warnings, throttled cheaply (a flood must not cost more than its checks)
+        self.throttled = ThrottledLog(self.get_logger(), 1.0)
 
         self.cmd_pub = self.create_publisher(
             Float64MultiArray, "hand_position_controller/commands", COMMANDS_QOS)
         self.ramp_pub = self.create_publisher(GravityRampMsg, "gravity_ramp", COMMANDS_QOS)
-        self.create_subscription(JointTorques, "torques", self._on_torques, COMMANDS_QOS)
-        self.create_subscription(JointState, "joint_states", self._on_joint_state,
-                                 qos_profile_sensor_data)
+        subscribe_draining(self, JointTorques, "torques", self._on_torques, TORQUES_IN_QOS)
+        subscribe_draining(self, JointState, "joint_states", self._on_joint_state,
+                                 JOINT_STATES_IN_QOS)
         self.create_subscription(Bool, "object_lifted", self._on_lifted, COMMANDS_QOS)
-        self.create_subscription(PoseStamped, "lift_pose", self._on_lift_pose,
+        subscribe_draining(self, PoseStamped, "lift_pose", self._on_lift_pose,
                                  qos_profile_sensor_data)
         self.create_service(Trigger, "~/start_ramp", self._on_start_ramp)
         self.create_service(Trigger, "~/reset_ramp", self._on_reset_ramp)
@@ -206,7 +224,7 @@ class ImpedanceSetpointNode(Node):
 
     def _reject(self, reason: str, detail: str) -> None:
         self.rejections[reason] += 1
-        self.get_logger().warning(f"{detail}; no set-point published", throttle_duration_sec=1.0)
+        self.throttled.warning(reason, lambda: f"{detail}; no set-point published")
 
     # -- callbacks ------------------------------------------------------------------------
     @guarded
@@ -217,7 +235,7 @@ class ImpedanceSetpointNode(Node):
             q = conv.joint_state_positions(msg, self.joint_names)
         except conv.ConversionError as err:
             self.rejections["joint_state"] += 1
-            self.get_logger().warning(f"ignoring joint state: {err}", throttle_duration_sec=1.0)
+            self.throttled.warning("joint_state", f"ignoring joint state: {err}")
             return
         epoch = conv.joint_state_epoch(msg)
         if epoch and epoch != self.hand_epoch:
@@ -275,10 +293,10 @@ class ImpedanceSetpointNode(Node):
         if np.any(excess > 0.0):
             j = int(np.argmax(excess))
             self.clamped_count += 1
-            self.get_logger().warning(
+            self.throttled.warning("clamped", lambda: (
                 f"torques outside the limits clamped ({self.clamped_count} messages so far): "
                 f"{self.joint_names[j]} {tau[j]:.3f} N m not in [{self.tau_min[j]:.2f}, "
-                f"{self.tau_max[j]:.2f}] N m", throttle_duration_sec=1.0)
+                f"{self.tau_max[j]:.2f}] N m"))
         q_d = setpoint_q_d(tau, q_ref, self.k_p, self.tau_min, self.tau_max)
         # Safety: the impedance torque k_p (q_d - q) at the latest measured q stays within the
         # limits too (with a latched q_m a finger that moved far would otherwise see more).
@@ -286,10 +304,9 @@ class ImpedanceSetpointNode(Node):
                            self.q_m + self.tau_max / self.k_p)
         if np.any(q_d_safe != q_d):
             self.safety_clipped_count += 1
-            self.get_logger().warning(
+            self.throttled.warning("safety_clipped", lambda: (
                 "set-point limited so that k_p (q_d - q_m) stays within the torque limits at the "
-                f"measured joint angles ({self.safety_clipped_count} messages so far)",
-                throttle_duration_sec=1.0)
+                f"measured joint angles ({self.safety_clipped_count} messages so far)"))
             q_d = q_d_safe
         self.last_q_d = q_d
         self.cmd_pub.publish(conv.position_commands(q_d, self.joint_names))
@@ -303,8 +320,7 @@ class ImpedanceSetpointNode(Node):
         z = float(msg.pose.position.z)
         if not np.isfinite(z):
             self.rejections["lift_pose"] += 1
-            self.get_logger().warning("ignoring lift_pose with non-finite z",
-                                      throttle_duration_sec=1.0)
+            self.throttled.warning("lift_pose", "ignoring lift_pose with non-finite z")
             return
         if self.ramp.state == RampState.RAMPING and self.lift_z0_m is None:
             self.lift_z0_m = z

@@ -16,6 +16,7 @@ import inspect
 import os
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -41,6 +42,64 @@ def parent_gone() -> bool:
     died before ``die_with_parent`` was armed: the signal will never come)."""
     expected = os.environ.get(PARENT_PID_ENV, "")
     return expected.isdigit() and os.getppid() != int(expected)
+
+
+class ThrottledLog:
+    """Rate-limited warnings per key, checked before anything is formatted or handed to rclpy.
+
+    rclpy's ``throttle_duration_sec`` finds its caller with ``inspect`` on every call (about
+    0.4 ms here), which is what a flood of rejected messages costs most; this check is a dict
+    lookup and a clock read. ``text`` may be a callable, called only when the line is logged.
+    Suppressed lines are counted and the count is appended to the next line of that key."""
+
+    def __init__(self, logger, period_s: float = 1.0) -> None:
+        self._logger, self._period_s = logger, float(period_s)
+        self._next_s: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+
+    def warning(self, key: str, text) -> bool:
+        """Log ``text`` for ``key`` unless one was logged less than ``period_s`` ago; returns
+        whether it was logged."""
+        now = time.monotonic()
+        if now < self._next_s.get(key, 0.0):
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+            return False
+        self._next_s[key] = now + self._period_s
+        line = text() if callable(text) else str(text)
+        n = self._suppressed.pop(key, 0)
+        self._logger.warning(f"{line} ({n} more like it suppressed)" if n else line)
+        return True
+
+
+#: most messages one subscription callback takes in a batch (``subscribe_draining``)
+DRAIN_MAX = 100
+
+
+def subscribe_draining(node, msg_type, topic: str, handler, qos, max_batch: int = DRAIN_MAX,
+                       **kwargs):
+    """``node.create_subscription`` whose callback hands ``handler`` the message the executor
+    took and then every message already waiting in the subscription's queue (up to
+    ``max_batch``), taken directly from the rmw without a round trip through the executor.
+
+    Each executor dispatch costs rclpy a wait-set rebuild and a task (a few hundred
+    microseconds here, more than deserialising and rejecting an invalid message); under a
+    flood of invalid messages that overhead, not the checks, is what starves the valid inputs.
+    Messages are handled one by one, in arrival order, exactly as separate callbacks would
+    (``handler`` should be ``guarded``)."""
+    holder = []
+
+    def callback(msg):
+        handler(msg)
+        sub = holder[0]
+        for _ in range(max_batch):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            handler(taken[0])
+
+    holder.append(node.create_subscription(msg_type, topic, callback, qos, **kwargs))
+    return holder[0]
 
 
 def _count_internal_error(node, where: str, err: BaseException) -> str:

@@ -8,7 +8,7 @@ as its lifting force (Sec. V-D; the object rises only when the estimate exceeds 
 the grasp holds), and a simulated depth camera sees the object.
 
 Subscribes
-    ``hand_position_controller/commands`` (std_msgs/Float64MultiArray, reliable, depth 1):
+    ``hand_position_controller/commands`` (std_msgs/Float64MultiArray, reliable, depth 50):
         12 set-points q_d (rad), ACTUATED_JOINT_NAMES order (a ros2_control forward position
         controller's input). NaN/inf, a wrong length or a set-point more than
         ``tmd_torque.bounds.SETPOINT_REJECT_MARGIN_RAD`` outside the joint range: rejected,
@@ -16,7 +16,7 @@ Subscribes
         Within that, set-points are clamped into the joint range +- tau_max / k_p
         (``bounds.limit_setpoints``; counted in ``self.rejections['command_clamped']``), so
         MuJoCo never sees a huge control.
-    ``gravity_ramp`` (tmd_torque_msgs/GravityRamp, reliable, depth 1): ``f_g_estimate_n`` is
+    ``gravity_ramp`` (tmd_torque_msgs/GravityRamp, reliable, depth 50): ``f_g_estimate_n`` is
         the arm's lifting force while the state is RAMPING, LIFTED or SATURATED (else 0);
         outside ``bounds.FORCE_N``: rejected.
 Publishes
@@ -106,7 +106,7 @@ from tmd_torque.hand import description as hand
 from tmd_torque.objects import load_object
 from tmd_torque.objects.loader import parse_spec
 from tmd_torque.ros import conversions as conv
-from tmd_torque.ros.node_main import guarded, guarded_service, run_node
+from tmd_torque.ros.node_main import ThrottledLog, guarded, guarded_service, run_node
 from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays, with_mass
 from tmd_torque.sim.examples import box_pinch_grasp
 from tmd_torque.sim.settings import SimSettings
@@ -114,6 +114,7 @@ from tmd_torque_msgs.msg import GravityRamp
 from tmd_torque_msgs.srv import LoadScenario
 
 RELIABLE_1 = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+INPUT_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 #: as ros2_control's joint_state_broadcaster publishes (system default: reliable, volatile,
 #: depth 10); serves reliable and best-effort subscribers alike
 JOINT_STATES_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -285,6 +286,7 @@ class SimBridgeNode(Node):
 
         # state
         self.rejections: collections.Counter[str] = collections.Counter()
+        self.throttled = ThrottledLog(self.get_logger(), 1.0)
         self.overruns = 0
         self.n_periods = 0  # control periods stepped since the node started (the sim clock)
         self.hold_mode = True
@@ -313,9 +315,11 @@ class SimBridgeNode(Node):
         self.scenario_pub = self.create_publisher(String, "~/scenario", LATCHED)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", RELIABLE_1) \
             if self.publish_clock else None
+        # inputs keep 50 samples: with depth 1, a flood of invalid messages from another writer
+        # would overwrite the valid ones before they are taken (bench/bench_flood.py)
         self.create_subscription(Float64MultiArray, "hand_position_controller/commands",
-                                 self._on_command, RELIABLE_1)
-        self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, RELIABLE_1)
+                                 self._on_command, INPUT_QOS)
+        self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, INPUT_QOS)
         # the loading services in a group of their own: while one awaits its worker thread,
         # the default group (stepping timer, commands) keeps running; loads queue up
         loader_group = MutuallyExclusiveCallbackGroup()
@@ -396,15 +400,13 @@ class SimBridgeNode(Node):
             self.bridge.set_position_setpoints(q_d)
         except ValueError as err:
             self.rejections["command"] += 1
-            self.get_logger().warning(f"rejected set-point command: {err}",
-                                      throttle_duration_sec=1.0)
+            self.throttled.warning("command", f"rejected set-point command: {err}")
             return
         if clamped:
             self.rejections["command_clamped"] += 1
-            self.get_logger().warning(
+            self.throttled.warning("command_clamped", lambda: (
                 "set-points beyond the joint range +- tau_max / k_p clamped "
-                f"({self.rejections['command_clamped']} commands so far)",
-                throttle_duration_sec=1.0)
+                f"({self.rejections['command_clamped']} commands so far)"))
         self._last_cmd_s = self.now_s()
         if self.hold_mode:
             self._set_hold(False, "fresh set-points")
@@ -416,7 +418,7 @@ class SimBridgeNode(Node):
             bounds.check_force(f, "gravity_ramp.f_g_estimate_n")
         except bounds.BoundsError as err:
             self.rejections["gravity_ramp"] += 1
-            self.get_logger().warning(f"ignoring gravity_ramp: {err}", throttle_duration_sec=1.0)
+            self.throttled.warning("gravity_ramp", f"ignoring gravity_ramp: {err}")
             return
         self.bridge.set_lift_force(f if msg.state in LIFTING_RAMP_STATES else 0.0)
 

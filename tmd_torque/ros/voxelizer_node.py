@@ -64,7 +64,7 @@ from tmd_torque.hand import description as hand
 from tmd_torque.perception.completion import METHODS, CompletionConfig, complete_shape
 from tmd_torque.perception.sdf_grid import GridSpec, sdf_from_mesh, transform_points
 from tmd_torque.ros import conversions as conv
-from tmd_torque.ros.node_main import run_node
+from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node
 from tmd_torque_msgs.msg import GraspState, SdfGrid
 
 #: the latched grid: a late subscriber still receives the last one
@@ -184,6 +184,7 @@ class VoxelizerNode(Node):
         self.builds = 0
         self.last_build_s = float("nan")
         self.rejections: collections.Counter[str] = collections.Counter()
+        self.throttled = ThrottledLog(self.get_logger(), 1.0)
 
         self.grid_pub = self.create_publisher(SdfGrid, "sdf_grid", GRID_QOS)
         self.create_subscription(GraspState, "grasp_state", self._on_grasp_state, STATE_QOS)
@@ -222,7 +223,7 @@ class VoxelizerNode(Node):
 
     def _reject(self, reason: str, detail: str) -> None:
         self.rejections[reason] += 1
-        self.get_logger().warning(f"{detail}; no grid published", throttle_duration_sec=1.0)
+        self.throttled.warning(reason, lambda: f"{detail}; no grid published")
 
     def _check_header(self, header, max_age_s: float, what: str) -> None:
         if header.frame_id != self.world_frame:
@@ -238,6 +239,7 @@ class VoxelizerNode(Node):
             source=source))
 
     # -- callbacks ------------------------------------------------------------------------
+    @guarded
     def _on_grasp_state(self, msg: GraspState) -> None:
         try:
             self._check_header(msg.header, self.max_pose_age, "grasp_state")
@@ -249,6 +251,7 @@ class VoxelizerNode(Node):
         self.T_W_hand, self.grasp_stamp = T, msg.header.stamp
         self._maybe_rebuild()
 
+    @guarded
     def _on_hand_pose_world(self, msg: PoseStamped) -> None:
         try:
             self._check_header(msg.header, self.max_pose_age, "hand_pose_world")
@@ -259,6 +262,7 @@ class VoxelizerNode(Node):
         self.T_W_hand, self.grasp_stamp = T, msg.header.stamp
         self._maybe_rebuild()
 
+    @guarded
     def _on_object_pose(self, msg: PoseStamped) -> None:
         try:
             self._check_header(msg.header, self.max_pose_age, "object_pose")
@@ -269,6 +273,7 @@ class VoxelizerNode(Node):
         self.T_W_object, self.pose_stamp = T, msg.header.stamp
         self._maybe_rebuild()
 
+    @guarded
     def _on_points(self, msg: PointCloud2) -> None:
         try:
             self._check_header(msg.header, self.max_cloud_age, "points")
