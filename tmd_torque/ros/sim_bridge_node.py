@@ -106,7 +106,13 @@ from tmd_torque.hand import description as hand
 from tmd_torque.objects import load_object
 from tmd_torque.objects.loader import parse_spec
 from tmd_torque.ros import conversions as conv
-from tmd_torque.ros.node_main import ThrottledLog, guarded, guarded_service, run_node
+from tmd_torque.ros.node_main import (
+    ThrottledLog,
+    guarded,
+    guarded_service,
+    run_node,
+    subscribe_draining,
+)
 from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays, with_mass
 from tmd_torque.sim.examples import box_pinch_grasp
 from tmd_torque.sim.settings import SimSettings
@@ -317,8 +323,8 @@ class SimBridgeNode(Node):
             if self.publish_clock else None
         # inputs keep 50 samples: with depth 1, a flood of invalid messages from another writer
         # would overwrite the valid ones before they are taken (bench/bench_flood.py)
-        self.create_subscription(Float64MultiArray, "hand_position_controller/commands",
-                                 self._on_command, INPUT_QOS)
+        subscribe_draining(self, Float64MultiArray, "hand_position_controller/commands",
+                           self._on_command, INPUT_QOS)
         self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, INPUT_QOS)
         # the loading services in a group of their own: while one awaits its worker thread,
         # the default group (stepping timer, commands) keeps running; loads queue up
