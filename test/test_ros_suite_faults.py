@@ -376,8 +376,7 @@ def test_nan_torques_are_rejected_and_never_reach_the_hand(suite):
     m = _pump(obs, 0.5, lambda: obs.rogue_commands.publish(
         Float64MultiArray(data=[float("nan")] * 12)), period_s=0.02)
     t3 = time.monotonic()
-    # (the sim's command subscription keeps the latest sample only, depth 1, so on a loaded
-    # machine some NaN commands are superseded by the impedance node's before they are read)
+    # (the sim's command subscription keeps 50 samples and takes every one: all are counted)
     assert obs.wait_for(lambda: obs.last("status")[1]["rejections"].get("command", 0)
                         > rejected0, 2.0)
     assert obs.wait_log("sim_bridge", "rejected set-point command", t2)
@@ -387,7 +386,7 @@ def test_nan_torques_are_rejected_and_never_reach_the_hand(suite):
     print(f"\n[NaN torques] {n} rogue torque messages rejected, {len(commands)} set-points all "
           f"equal to the pre-fault one; {m} NaN commands sent straight at the hand (the sim "
           f"counted {obs.last('status')[1]['rejections'].get('command', 0) - rejected0} "
-          f"rejections, the rest superseded in its depth-1 queue); object "
+          f"rejections); object "
           f"shift/drop {shift:.2f}/{drop:.2f} mm")
 
 
@@ -406,7 +405,7 @@ def test_absurd_torques_are_clamped_to_the_limits(suite):
     assert obs.call("latch").success
     _, q_ref, _ = obs.last("js")
     signs = np.array([1, 1, 1, -1, 1, 1, 1, 1, -1, -1, 1, 1], dtype=float)
-    tau_rogue = 50.0 * signs
+    tau_rogue = 5.0 * signs  # up to 5 x the limits: clamped (10 x and more: rejected, below)
     t0 = time.monotonic()
     n = _pump(obs, 1.0, lambda: obs.publish_rogue_torques(tau_rogue))
     t1 = time.monotonic()
@@ -448,10 +447,61 @@ def test_absurd_torques_are_clamped_to_the_limits(suite):
     tau_meas = np.array([tau for _, _, tau in obs.since("js", t0, t1)])
     obs.assert_within_limits(t_test)
     assert obs.call("reset_ramp").success
-    print(f"\n[absurd torques] {n} rogue messages of |tau| = 50 N m -> {len(commands)} "
+    print(f"\n[absurd torques] {n} rogue messages of |tau| = 5 N m -> {len(commands)} "
           f"set-points (max |k_p (q_d - q)| at the measured q {np.abs(at_q).max():.3f} N m); "
           f"measured actuator torque max |tau| {np.abs(tau_meas).max():.3f} N m, per joint max "
           f"{np.round(np.abs(tau_meas).max(axis=0), 2).tolist()}")
+
+
+def test_torques_beyond_the_reject_bound_never_reach_the_hand(suite):
+    """|tau| = 1e30 N m (issue 12: clamped and applied, the object dropped 89 mm) is rejected,
+    not clamped: the set-points stay those of the real predictor's torques."""
+    procs, obs = suite
+    _revive(procs, obs)
+    t_test = time.monotonic()
+    _lift(obs)
+    _, q_d_before = obs.last("commands")
+    t0 = time.monotonic()
+    n = _pump(obs, 1.0, lambda: obs.publish_rogue_torques(np.full(12, 1e30)), period_s=0.01)
+    t1 = time.monotonic()
+    commands = obs.since("commands", t0, t1 + IN_FLIGHT_S)
+    assert len(commands) >= 20  # the real predictor's torques go on being applied
+    for _, q_d in commands:
+        np.testing.assert_allclose(q_d, q_d_before, atol=1e-12)
+    assert obs.wait_log("impedance_setpoint", "rejected, not clamped", t0)
+    shift, drop = _held(obs, t0, time.monotonic())
+    obs.assert_within_limits(t_test)
+    print(f"\n[1e30 torques] {n} rogue messages rejected; {len(commands)} set-points all equal "
+          f"to the pre-fault one; object shift/drop {shift:.2f}/{drop:.2f} mm")
+
+
+def test_sim_bridge_restart_drops_latch_and_ramp(suite):
+    """kill -9 of sim_bridge mid-hold, restarted (on its configured scenario): the new hand
+    epoch makes impedance_setpoint drop its latched q_m and reset the ramp to IDLE, saying so;
+    the old set-points are not applied to the new hand state (issue 12)."""
+    procs, obs = suite
+    _revive(procs, obs)
+    _lift(obs)
+    epoch_before = obs.last("status")[1]["epoch"]
+    procs.kill("sim_bridge")
+    time.sleep(0.5)
+    t_restart = time.monotonic()
+    procs.start("sim_bridge")
+    assert obs.wait_log("sim_bridge", "sim_bridge up", t_restart, 60.0), procs.tail()
+    assert obs.wait_log("impedance_setpoint", "hand restarted", t_restart, 10.0), procs.tail()
+    assert _wait_ramp(obs, GravityRamp.STATE_IDLE, 5.0), obs.ramp
+    assert "hand restarted" in obs.ramp.reason and epoch_before in obs.ramp.reason
+    assert obs.wait_for(lambda: obs.last("status")[1]["epoch"] != epoch_before, 5.0)
+    # the predictor stops with the ramp IDLE: after the torques in flight, no set-points
+    t_idle = time.monotonic()
+    time.sleep(MAX_RAMP_AGE_S + 1.0)
+    assert not obs.since("commands", t_idle + MAX_RAMP_AGE_S + IN_FLIGHT_S), \
+        "set-points driven into the restarted hand"
+    assert obs.wait_for(lambda: obs.mode() == "hold", 2.0)
+    assert obs.call("start_ramp").success  # the operator starts again, from the new state
+    assert _wait_ramp(obs, GravityRamp.STATE_RAMPING, 2.0)
+    assert obs.wait_log("impedance_setpoint", "latched q_m", t_idle, 5.0)
+    assert obs.call("reset_ramp").success
 
 
 # -- b. stale joint states (the sim stopped) ----------------------------------------------------
