@@ -53,6 +53,12 @@ def test_hand_export_to_a_directory(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_grasps_sample_to_a_directory_fails_before_sampling(tmp_path, capsys):
+    line = _one_line_error(capsys, ["grasps", "sample", "box:0.06,0.08,0.16", "-o",
+                                    str(tmp_path), "--candidates", "1"])
+    assert "is a directory" in line
+
+
 def test_grasps_info_on_a_directory(tmp_path, capsys):
     assert "is a directory" in _one_line_error(capsys, ["grasps", "info", str(tmp_path)])
 

@@ -43,6 +43,8 @@ def _cmd_sample(args: argparse.Namespace) -> int:
     from tmd_torque.objects import load_object
 
     out = Path(args.output)
+    if out.is_dir():
+        raise ValueError(f"{out} is a directory: give a file name, e.g. {out / 'grasps.json'}")
     if not out.parent.is_dir():
         raise FileNotFoundError(f"output folder {out.parent} does not exist")
     if args.candidates < 1:
