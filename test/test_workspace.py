@@ -134,3 +134,28 @@ def test_the_workspace_alone_runs_the_package(workspace, tmp_path):
          f'"{ws}/install/tmd_torque/lib/tmd_torque/tmd-torque" --help'],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert help_out.returncode == 0 and "usage" in help_out.stdout.lower(), help_out.stderr
+
+
+@pytest.mark.parametrize("own_prefix", [False, True])
+def test_tf2_msgs_builds_nothing_where_an_underlay_provides_it(tmp_path, own_prefix):
+    """third_party/tf2_msgs against an underlay that has tf2_msgs (this checkout's own build
+    stands in for /opt/ros/jazzy): configure reports it and nothing is installed. Its own
+    earlier install (a rebuild in a sourced workspace) does not count as an underlay."""
+    provided = ROOT / "install" / "tf2_msgs"
+    if not (provided / "share" / "tf2_msgs" / "cmake").is_dir() or shutil.which("cmake") is None:
+        pytest.skip("needs cmake and this checkout's install/tf2_msgs (scripts/setup.sh)")
+    prefix = provided if own_prefix else tmp_path / "install"
+    env = _underlay_env()
+    configure = subprocess.run(
+        ["cmake", "-S", str(ROOT / "third_party" / "tf2_msgs"), "-B", str(tmp_path / "build"),
+         f"-DCMAKE_INSTALL_PREFIX={prefix}", f"-DCMAKE_PREFIX_PATH={VENV};{provided}",
+         f"-DPython3_EXECUTABLE={sys.executable}", "-DBUILD_TESTING=OFF"],
+        env=env, capture_output=True, text=True, timeout=600)
+    assert configure.returncode == 0, configure.stdout[-3000:] + configure.stderr[-3000:]
+    skipped = "tf2_msgs is provided by" in configure.stdout
+    assert skipped is not own_prefix, configure.stdout[-3000:]
+    if not own_prefix:
+        install = subprocess.run(["cmake", "--install", str(tmp_path / "build")], env=env,
+                                 capture_output=True, text=True, timeout=300)
+        assert install.returncode == 0, install.stderr[-3000:]
+        assert not prefix.exists() or not any(prefix.rglob("*"))
