@@ -1,5 +1,5 @@
 # tmd_torque: the two README commands are `make demo` (set up + main job) and `make test`.
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test lint bench clean dataset observations train
 
 setup:
 	bash scripts/setup.sh
@@ -16,6 +16,21 @@ test: setup lint
 
 bench: setup
 	scripts/tmd python bench/bench_impedance_latency.py
+
+# The learned predictor's chain (README "The torque network"): labels on Ray (resumable: rerun
+# to continue), the SDF observations regenerated from them, training (resumable), shipping.
+DATASET ?= data/ds_v1
+OBJECTS ?= 900
+RUN ?= out/train_v1
+dataset: setup
+	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data generate --out $(DATASET) --objects $(OBJECTS) --seed 0
+
+observations: setup
+	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data observations $(DATASET)
+
+train: setup
+	scripts/tmd tmd-torque network train --data $(DATASET) --out $(RUN) --steps 4000
+	scripts/tmd tmd-torque network ship $(RUN)
 
 clean:
 	rm -rf build install log

@@ -28,6 +28,7 @@ in turn.
 Clocks: stamps and arrivals are the system clock (ROS time without sim time) of one machine.
 
     scripts/tmd python bench/bench_suite_latency.py [--repeats 3] [--ramp-s 5.5] [--n 200]
+        [--predictor network]
 """
 
 from __future__ import annotations
@@ -262,14 +263,19 @@ def main() -> int:
                         help="chain measurement per repeat (s); the scaled baseline's torques "
                              "stay below the limits up to F_g = 12.5 N, 6 s of the ramp")
     parser.add_argument("--n", type=int, default=200, help="service calls per client")
+    parser.add_argument("--predictor", default="",
+                        help="torque_predictor's predictor (default: its config), e.g. network")
     args = parser.parse_args()
+    extra = {"torque_predictor": ["-p", f"predictor:={args.predictor}"]} if args.predictor \
+        else {}
 
     with open(config_path(SHARED_CONFIG)) as f:
         k_p = np.broadcast_to(np.asarray(yaml.safe_load(f)["/**"]["ros__parameters"]
                                          ["k_p_nm_per_rad"], dtype=float), (12,))
     log = tempfile.NamedTemporaryFile("w", prefix="bench_suite_", suffix=".log", delete=False)
     procs = [subprocess.Popen([executable_path(exe), "--ros-args", "--params-file",
-                               config_path(SHARED_CONFIG), "--params-file", config_path(cfg)],
+                               config_path(SHARED_CONFIG), "--params-file", config_path(cfg),
+                               *extra.get(exe, [])],
                               stdout=log, stderr=subprocess.STDOUT)
              for exe, cfg in SUITE]
     procs.append(subprocess.Popen([sys.executable, "-c", BASELINE], stdout=log,

@@ -182,8 +182,8 @@ def test_quantisation_error_bound():
     code = quantise(d, t)
     assert code.dtype == np.uint8
     back = dequantise(code, t)
-    assert np.max(np.abs(back - np.clip(d, -t, t))) <= t / 255 / 2 * 1.0001
-    assert quantisation_error_mm(d, t) <= 1e3 * t / 255 / 2 * 1.0001
+    assert np.max(np.abs(back - np.clip(d, -t, t))) <= t / 255 * 1.0001
+    assert quantisation_error_mm(d, t) <= 1e3 * t / 255 * 1.0001
     assert dequantise(quantise(np.array([-t, 0.0, t]), t), t).tolist() == pytest.approx(
         [-t, 0.0, t], abs=1e-4)
 

@@ -159,9 +159,13 @@ def test_predictor_caches_the_encoder(weights):
     sdf = np.full((48, 48, 48), 0.03, np.float32)
     sdf[20:28, 20:28, 20:28] = -0.01
     a = net.predict(sdf, np.zeros(6), np.zeros(12), 3.0)
+    assert a.encoder_ran
     b = net.predict(sdf, np.zeros(6), np.zeros(12), 6.0)
-    assert a.encoder_ran and not b.encoder_ran
-    assert np.allclose(b.tau_nm, 2 * a.tau_nm, rtol=1e-4, atol=1e-7)  # same head input but F_g
+    assert not b.encoder_ran
+    with torch.no_grad():  # the cached encoding gives what the whole model gives
+        ref = net.model(torch.from_numpy(sdf[None, None] / 0.03),
+                        torch.from_numpy(make_x(np.zeros(6), np.zeros(12), [6.0]))).numpy()[0]
+    assert np.allclose(b.tau_nm, ref, atol=1e-5)
     sdf2 = sdf.copy()
     sdf2[0, 0, 0] = -0.02
     assert net.predict(sdf2, np.zeros(6), np.zeros(12), 3.0).encoder_ran

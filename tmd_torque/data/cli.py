@@ -25,7 +25,12 @@ def _cmd_info(args: argparse.Namespace) -> int:
     doc = read_manifest(args.dir)
     if doc is None:
         raise FileNotFoundError(f"{args.dir}: no dataset manifest")
-    print(json.dumps({"label_config": doc["label_config"], **card(doc)}, indent=1))
+    out = {"label_config": doc["label_config"], **card(doc)}
+    if args.stats:
+        from tmd_torque.data.generate import label_statistics
+
+        out["label_statistics"] = label_statistics(args.dir)
+    print(json.dumps(out, indent=1))
     return 0
 
 
@@ -66,6 +71,8 @@ def add_parser(subparsers) -> None:
     g.set_defaults(func=_cmd_generate)
     i = sub.add_parser("info", help="print the dataset card")
     i.add_argument("dir")
+    i.add_argument("--stats", action="store_true",
+                   help="also label statistics (reads every shard)")
     i.set_defaults(func=_cmd_info)
     o = sub.add_parser("observations", help="(re)build the SDF observations of a dataset")
     o.add_argument("dir")

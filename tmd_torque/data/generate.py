@@ -33,7 +33,6 @@ import hashlib
 import io
 import json
 import logging
-import os
 import time
 from pathlib import Path
 
@@ -41,6 +40,7 @@ import numpy as np
 
 from tmd_torque.atomic import atomic_write, atomic_write_text
 from tmd_torque.data import split as split_mod
+from tmd_torque.data.engine import start_ray
 from tmd_torque.data.labels import LABEL_FIELDS, LabelConfig, label_object, object_seed
 
 log = logging.getLogger(__name__)
@@ -190,17 +190,7 @@ def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = No
     if not todo:
         log.info("dataset %s complete: nothing to do", out)
         return doc
-    if address:
-        import tmd_torque
-
-        ray.init(address=address, runtime_env={"py_modules": [tmd_torque]},
-                 log_to_driver=False)
-    else:
-        # Ray renices its workers to 15 by default; the workers are the job here
-        os.environ.setdefault("RAY_worker_niceness", "0")
-        ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False,
-                 log_to_driver=False, object_store_memory=256 * 1024 * 1024,
-                 logging_level=logging.WARNING)
+    start_ray(workers, address, object_store_mb=256)
     try:
         return _run(ray, out, doc, todo, cfg_d, len(entries), n_done0, progress)
     finally:
@@ -270,6 +260,41 @@ def card(doc: dict) -> dict:
         **tot, "cpu_time_s": dict(times),
         "failures": collections.Counter(
             (r.get("reason") or "")[:60] for r in objs if r["status"] == "failed"),
+    }
+
+
+def label_statistics(out_dir) -> dict:
+    """Statistics of the labels of a dataset (for its card): per status, held share, the rigid-
+    bound ratio of the optimal labels, F_g and |tau| quantiles, label sources."""
+    import collections
+
+    t = label_table(out_dir)
+    ok = t["status"] == "optimal"
+    status = collections.Counter(
+        s.split(":")[0] for s in t["status"].tolist())
+    q = (0, 10, 50, 90, 100)
+
+    def qs(v):
+        v = np.asarray(v, dtype=float)
+        v = v[np.isfinite(v)]
+        return {f"q{k}": float(np.percentile(v, k)) for k in q} if len(v) else None
+
+    ratio = t["bound_ratio"][ok]
+    per_split = {}
+    for sp in sorted(set(t["split"].tolist())):
+        m = t["split"] == sp
+        per_split[sp] = {"labels": int(m.sum()), "optimal": int((ok & m).sum()),
+                         "held": int((t["held"] & m).sum()),
+                         "grasps": int(len(set(zip(t["object_id"][m].tolist(),
+                                                   t["grasp_index"][m].tolist(), strict=True))))}
+    return {
+        "labels": int(len(ok)), "per_status": dict(status),
+        "optimal_held_share": float(t["held"][ok].mean()) if ok.any() else None,
+        "at_rigid_bound_share": float(np.mean(ratio <= 1 + 1e-3)) if len(ratio) else None,
+        "rigid_bound_ratio": qs(ratio),
+        "f_g_n": qs(t["f_g_n"]), "max_abs_tau_nm": qs(np.abs(t["tau_nm"][ok]).max(axis=1)),
+        "sources": dict(collections.Counter(t["source"].tolist())),
+        "per_split": per_split,
     }
 
 

@@ -51,15 +51,18 @@ class LabelConfig:
     fg_max_solves: int = 8
     #: relative precision of F_g^max (it only bounds the F_g interval; 3 % is ample)
     fg_max_rtol: float = 0.03
-    #: wall-time budget of one grasp's labelling (s); beyond it its remaining labels are
-    #: recorded as 'timeout' (keeps a pathological grasp from stalling a worker)
-    grasp_budget_s: float = 30.0
+    #: wall-time budget of one grasp's labelling (s), None for none (the default: labels then
+    #: depend on (seed, object) alone, not on the machine's speed; the solver's and F_g^max's
+    #: iteration caps bound the work). Where it is set and reached, the remaining labels of the
+    #: grasp are recorded as 'timeout', and F_g^max gets the same cap.
+    grasp_budget_s: float | None = None
 
     def __post_init__(self):
         if self.labels_per_grasp < 1 or self.n_candidates < 1 or self.fg_max_solves < 1:
             raise ValueError("labels_per_grasp, n_candidates and fg_max_solves must be >= 1")
-        if not (0 < self.f_g_min_n < self.f_g_cap_n) or not self.grasp_budget_s > 0:
-            raise ValueError("need 0 < f_g_min_n < f_g_cap_n and grasp_budget_s > 0")
+        if not (0 < self.f_g_min_n < self.f_g_cap_n) or not (
+                self.grasp_budget_s is None or self.grasp_budget_s > 0):
+            raise ValueError("need 0 < f_g_min_n < f_g_cap_n and grasp_budget_s None or > 0")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -121,7 +124,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
             problem, g_dir = problem_from_grasp(gc, obj, kin)
             t = time.perf_counter()
             rng = np.random.default_rng([cfg.seed, oseed, 1, j])
-            fm = fg_max(problem, g_dir, rng, rtol=cfg.fg_max_rtol, max_solves=cfg.fg_max_solves)
+            fm = fg_max(problem, g_dir, rng, rtol=cfg.fg_max_rtol, max_solves=cfg.fg_max_solves,
+                        max_time_s=cfg.grasp_budget_s)
             times["fg_max_s"] += time.perf_counter() - t
             f_max = float(fm.f_g_max_n)
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
@@ -162,7 +166,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
         for k, f_g in enumerate(forces):
             l_rows["label_grasp"].append(len(g_rows["grasp_status"]) - 1)
             l_rows["f_g_n"].append(float(f_g))
-            if time.perf_counter() - tg > cfg.grasp_budget_s:
+            if cfg.grasp_budget_s is not None and time.perf_counter() - tg > cfg.grasp_budget_s:
                 _append_missing(l_rows, "timeout")
                 l_rows["source"].append("none")
                 continue

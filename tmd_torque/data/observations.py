@@ -19,7 +19,8 @@ camera 0.54 m from the object centre at azimuth ~ U(0, 360) deg and elevation ~ 
 kinds.
 
 Quantisation: d in [-t, t] (t = truncation, 30 mm) -> round((d / t + 1) 127.5) in 0..255; the
-error is at most t / 255 / 2 = 0.059 mm (``dequantise``; measured by ``quantisation_error_mm``).
+error is at most half a step, t / 255 = 0.118 mm (``dequantise``; ``quantisation_error_mm``),
+a fortieth of the 5 mm voxel.
 """
 
 from __future__ import annotations
@@ -29,13 +30,13 @@ import io
 import json
 import logging
 import math
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
 from tmd_torque.atomic import atomic_write, atomic_write_text
+from tmd_torque.data.engine import start_ray
 from tmd_torque.data.labels import object_seed
 
 log = logging.getLogger(__name__)
@@ -190,17 +191,7 @@ def build_observations(out_dir, *, workers: int | None = None, address: str | No
         todo.append((rec["spec"], oid, p, a["quat_xyzw_object_hand"]))
     mismatches: list[str] = []
     if todo:
-        if address:
-            import tmd_torque
-
-            ray.init(address=address, runtime_env={"py_modules": [tmd_torque]},
-                     log_to_driver=False)
-        else:
-            # Ray renices its workers to 15 by default; the workers are the job here
-            os.environ.setdefault("RAY_worker_niceness", "0")
-            ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False,
-                     log_to_driver=False, object_store_memory=512 * 1024 * 1024,
-                     logging_level=logging.WARNING)
+        start_ray(workers, address, object_store_mb=512)
         try:
             task = ray.remote(max_retries=3, num_cpus=1)(_obs_task)
             refs = [task.remote(*t) for t in todo]

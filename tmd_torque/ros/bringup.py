@@ -151,11 +151,15 @@ def main(argv=None) -> int:
                         help="also record the episode topics to this MCAP file")
     parser.add_argument("--demo-args", default="",
                         help="extra arguments for grasp_lift_demo, e.g. '--index 2'")
+    parser.add_argument("--predictor", default="",
+                        help="torque_predictor's predictor (overrides its config), e.g. network")
     args = parser.parse_args(argv)
     install_stop_signals()
 
     nodes = list(SUITE)
     extra: dict[str, list[str]] = {}
+    if args.predictor:
+        extra["torque_predictor"] = ["-p", f"predictor:={args.predictor}"]
     if args.record:
         nodes.append(("recorder", None))
         extra["recorder"] = ["-p", f"output:={os.path.abspath(args.record)}"]

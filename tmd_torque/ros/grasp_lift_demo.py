@@ -180,6 +180,12 @@ def _marker_scale() -> float:
                  ["marker_scale_m_per_n"])
 
 
+def _quantile_ms(torques, q: float):
+    """The q-th percentile of the predictor's compute time over the torque messages (ms)."""
+    t = [m.compute_time_s for m in torques]
+    return round(1e3 * float(np.percentile(t, q)), 3) if t else None
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="grasp_lift_demo", description=__doc__.splitlines()[0])
     parser.add_argument("--grasp-file", default=None,
@@ -248,6 +254,8 @@ def main(argv=None) -> int:
             **{k: v for k, v in outcome.to_dict().items() if k != "lifted"},
             "predictor": obs.torques[-1].predictor if obs.torques else None,
             "torque_messages": len(obs.torques),
+            "predictor_compute_p50_ms": _quantile_ms(obs.torques, 50),
+            "predictor_compute_p99_ms": _quantile_ms(obs.torques, 99),
             "max_abs_tau_nm": round(float(np.abs(tau).max()), 3) if len(tau) else None,
             "torques_within_limits": within,
             "picture": str(picture),

@@ -1,0 +1,115 @@
+"""torque_predictor with predictor: network over real DDS: the service serves the network's
+torques (equal to the core computed independently, clamped), rejects a grid of another geometry,
+and the node refuses to start on corrupt weights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("rclpy")
+from rclpy.parameter import Parameter  # noqa: E402
+from ros_harness import NodeHarness  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+from tmd_torque.hand import description as hand  # noqa: E402
+from tmd_torque.network.model import CONFIGS, TorqueNet, make_x, pose_features  # noqa: E402
+from tmd_torque.network.weights import WeightsError, save_weights  # noqa: E402
+from tmd_torque.perception.sdf_grid import DEFAULT_GRID, GridSpec  # noqa: E402
+from tmd_torque.ros import conversions as conv  # noqa: E402
+from tmd_torque.ros.torque_predictor_node import TorquePredictorNode  # noqa: E402
+from tmd_torque_msgs.srv import PredictTorques  # noqa: E402
+
+NAMES = list(hand.ACTUATED_JOINT_NAMES)
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    torch.manual_seed(3)
+    m = TorqueNet(CONFIGS["cpu"])
+    m.set_normalisation(np.zeros(19), np.full(19, 0.5))
+    base = tmp_path_factory.mktemp("w") / "net"
+    save_weights(m, base, {"note": "random test weights"})
+    return base, m.eval()
+
+
+class Harness(NodeHarness):
+    SPIN_TIMEOUT_S = 5.0
+
+    def __init__(self, ros, weights_base):
+        self.node = TorquePredictorNode(parameter_overrides=[
+            Parameter("predictor", value="network"),
+            Parameter("network_weights", value=str(weights_base)),
+            Parameter("f_g_source", value="parameter"), Parameter("f_g_n", value=3.0)])
+        self._start(self.node, ros.create_node("network_tester"))
+        self.client = self.tester.create_client(PredictTorques, "predict_torques")
+        assert self.client.wait_for_service(timeout_sec=5.0)
+
+    def call(self, request):
+        future = self.client.call_async(request)
+        assert self.spin_until(future.done)
+        return future.result()
+
+
+def _sphere_grid(spec: GridSpec) -> np.ndarray:
+    c = spec.voxel_centres_m()
+    d = np.linalg.norm(c - np.array([0.0, 0.0, 0.15]), axis=-1) - 0.035
+    return np.clip(d, -spec.truncation_m, spec.truncation_m).astype(np.float32)
+
+
+def _request(ros_node, grid, spec, q, p, quat, f_g):
+    req = PredictTorques.Request()
+    req.grasp_state.joint_names = NAMES
+    req.grasp_state.position_rad = [float(v) for v in q]
+    req.grasp_state.f_g_n = float(f_g)
+    hp = req.grasp_state.hand_pose
+    hp.position.x, hp.position.y, hp.position.z = (float(v) for v in p)
+    hp.orientation.x, hp.orientation.y, hp.orientation.z, hp.orientation.w = (
+        float(v) for v in quat)
+    req.use_grid = True
+    req.grid = conv.make_sdf_grid(grid, spec, stamp=ros_node.get_clock().now().to_msg(),
+                                  frame_id="palm")
+    return req
+
+
+def test_service_serves_the_network(ros, weights):
+    base, model = weights
+    h = Harness(ros, base)
+    try:
+        grid = _sphere_grid(DEFAULT_GRID)
+        q = np.linspace(0.1, 0.6, 12)
+        p = np.array([0.02, -0.01, 0.2])
+        quat = Rotation.from_euler("xyz", [2.9, 0.2, 0.4]).as_quat()
+        res = h.call(_request(h.tester, grid, DEFAULT_GRID, q, p, quat, 4.0))
+        assert res.success, res.message
+        with torch.no_grad():  # the core, computed apart from the node
+            x = make_x(pose_features(p, quat), q, [4.0])
+            ref = model(torch.from_numpy(grid[None, None] / DEFAULT_GRID.truncation_m),
+                        torch.from_numpy(x)).numpy()[0]
+        ref = np.clip(ref, hand.TAU_MIN_NM, hand.TAU_MAX_NM)
+        np.testing.assert_allclose(res.torques.effort_nm, ref, atol=1e-5)
+        assert res.torques.predictor == "network"
+        # a grid of another resolution is not what the network was trained on
+        other = GridSpec(resolution_m=0.004)
+        bad = h.call(_request(h.tester, _sphere_grid(other), other, q, p, quat, 4.0))
+        assert not bad.success and "trained on" in bad.message
+        # the node keeps serving afterwards
+        assert h.call(_request(h.tester, grid, DEFAULT_GRID, q, p, quat, 2.0)).success
+    finally:
+        h.close()
+
+
+def test_node_refuses_corrupt_weights(ros, weights, tmp_path):
+    import shutil
+
+    base, _ = weights
+    bad = tmp_path / "bad"
+    shutil.copyfile(base.with_suffix(".json"), bad.with_suffix(".json"))
+    data = bytearray(base.with_suffix(".safetensors").read_bytes())
+    data[-10] ^= 0xFF
+    bad.with_suffix(".safetensors").write_bytes(bytes(data))
+    with pytest.raises(WeightsError, match="SHA-256"):
+        TorquePredictorNode(parameter_overrides=[
+            Parameter("predictor", value="network"),
+            Parameter("network_weights", value=str(bad))])
