@@ -20,6 +20,9 @@ import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+RCLError = _rclpy.RCLError
 
 PR_SET_PDEATHSIG = 1
 
@@ -174,6 +177,11 @@ def run_node(node_class, args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # a signal's shutdown (rclpy's handler) landing while the executor builds its wait
+        # set reads as "context is not valid": the same clean stop; anything else is an error
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             close = getattr(node, "close", None)
