@@ -326,3 +326,19 @@ def test_hand_pose_world_sets_the_hand_pose(mesh_harness):
     bad.pose.orientation.w = 2.0
     pub.publish(bad)
     assert h.spin_until(lambda: h.node.rejections["hand_pose_world"] == 1)
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"object_spec": "box:0.06,0.08,0.16", "grid.size": [500, 500, 500]}, "sizes"),
+    ({"object_spec": "box:0.06,0.08,0.16", "grid.resolution_m": 1.0}, "resolution"),
+    ({"object_mesh": "BIG_MESH"}, "faces"),
+])
+def test_voxelizer_refuses_what_is_outside_the_bounds(ros, tmp_path, params, match):
+    import trimesh
+
+    if params.get("object_mesh") == "BIG_MESH":
+        big = tmp_path / "sphere327k.stl"  # 327 680 faces: rejected from the STL header
+        trimesh.creation.icosphere(subdivisions=7, radius=0.04).export(big)
+        params = {"object_mesh": str(big)}
+    with pytest.raises(ValueError, match=match):
+        VoxelizerNode(parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])

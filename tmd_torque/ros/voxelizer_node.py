@@ -60,6 +60,7 @@ from rclpy.qos import (
 from scipy.spatial import cKDTree
 from sensor_msgs.msg import PointCloud2
 
+from tmd_torque import bounds
 from tmd_torque.hand import description as hand
 from tmd_torque.perception.completion import METHODS, CompletionConfig, complete_shape
 from tmd_torque.perception.sdf_grid import GridSpec, sdf_from_mesh, transform_points
@@ -141,6 +142,8 @@ class VoxelizerNode(Node):
                              resolution_m=float(gp("grid.resolution_m").value),
                              centre_hand_m=tuple(gp("grid.centre_hand_m").value),
                              truncation_m=float(gp("grid.truncation_m").value))
+        bounds.check_grid_header(self.spec.shape, self.spec.resolution_m,  # the declared table
+                                 self.spec.truncation_m, self.spec.origin_m, what="grid")
         self.camera_pos = np.asarray(gp("camera.position_m").value, dtype=float)
         if self.camera_pos.shape != (3,) or not np.all(np.isfinite(self.camera_pos)):
             raise ValueError("camera.position_m needs 3 finite values")
@@ -208,6 +211,7 @@ class VoxelizerNode(Node):
         p = Path(path)
         if not p.is_file():
             raise FileNotFoundError(f"object_mesh {path!r} does not exist")
+        bounds.check_mesh_file(p)  # size (and a binary STL's face count) before parsing
         try:
             mesh = trimesh.load(p, force="mesh")
         except Exception as exc:  # trimesh raises many types for corrupt files
@@ -215,6 +219,9 @@ class VoxelizerNode(Node):
         tris = np.asarray(mesh.triangles, dtype=float)
         if tris.size == 0 or not np.all(np.isfinite(tris)):
             raise ValueError(f"object_mesh {path!r} has no finite triangles")
+        if len(tris) > bounds.MESH_FACES_MAX:
+            raise ValueError(f"object_mesh {path!r}: {len(tris)} faces, budget "
+                             f"{bounds.MESH_FACES_MAX} (tmd_torque.bounds)")
         return tris
 
     # -- helpers --------------------------------------------------------------------------
