@@ -184,8 +184,11 @@ def test_quantisation_error_bound():
     back = dequantise(code, t)
     assert np.max(np.abs(back - np.clip(d, -t, t))) <= t / 255 * 1.0001
     assert quantisation_error_mm(d, t) <= 1e3 * t / 255 * 1.0001
+    # the ends of the range are exact; 0 lies half a step from its code
     assert dequantise(quantise(np.array([-t, 0.0, t]), t), t).tolist() == pytest.approx(
-        [-t, 0.0, t], abs=1e-4)
+        [-t, 0.0, t], abs=t / 255 * 1.0001)
+    assert dequantise(quantise(np.array([-t, t]), t), t).tolist() == pytest.approx([-t, t],
+                                                                                   abs=1e-7)
 
 
 def test_observations_match_the_exact_sdf_and_hash(tiny_dataset):
@@ -208,5 +211,5 @@ def test_observations_match_the_exact_sdf_and_hash(tiny_dataset):
     T[:3, 3] = a["p_hand_object_m"][j]
     ref = sdf_for_object(load_object(rec["spec"]).mesh, np.linalg.inv(T), DEFAULT_GRID)
     got = dequantise(o["exact"][j], DEFAULT_GRID.truncation_m)
-    assert np.max(np.abs(got - ref)) < 1e-4
+    assert np.max(np.abs(got - ref)) <= DEFAULT_GRID.truncation_m / 255 * 1.001  # quantisation
     assert (got < 0).sum() > 0  # the object is in the grid
