@@ -145,3 +145,21 @@ def test_recover_every_truncation_of_a_flushed_bag(tmp_path):
         assert len(msgs) >= must and len(msgs) >= previous
         previous = len(msgs)
     assert previous == 40 and np.isfinite(previous)
+
+
+def test_recovered_bag_reads_with_rosbags(tmp_path):
+    """rosbags (a rosbag2 reader independent of mcap's) reads the recovered file."""
+    rosbag2 = pytest.importorskip("rosbags.rosbag2")
+    w = bag.BagWriter(tmp_path / "ep.mcap")
+    for i in range(7):
+        w.write("/torques", JointTorques(joint_names=["f1_j1"], effort_nm=[float(i)]), i + 1)
+    w.flush()
+    w.write("/torques", JointTorques(joint_names=["f1_j1"], effort_nm=[99.0]), 100)  # unflushed
+    w._file.close()  # the crash: no finish(), no rename
+    rep = bag.recover_bag(tmp_path / "ep.mcap.part")
+    assert rep.output == tmp_path / "ep.mcap" and rep.messages == 7
+    with rosbag2.Reader(rep.output) as reader:
+        assert [c.topic for c in reader.connections] == ["/torques"]
+        assert reader.message_count == 7
+        stamps = [t for _, t, _ in reader.messages()]
+    assert stamps == list(range(1, 8))
