@@ -253,7 +253,9 @@ def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite):
 
     # restart: a fresh ramp in IDLE; the predictor publishes nothing, the sim keeps holding
     t_restart = time.monotonic()
-    procs.start("impedance_setpoint", ["-p", f"ramp.f_g_start_n:={f_g!r}"])
+    # (node-qualified: a plain -p lands in the /** entry of config/shared.yaml, which the
+    # node's own file, given after it, overrides)
+    procs.start("impedance_setpoint", ["-p", f"impedance_setpoint:ramp.f_g_start_n:={f_g!r}"])
     # (the new process's start line and its IDLE ramp: the dead node's services may still
     # look ready to DDS, and a request sent to them would be lost)
     assert obs.wait_log("impedance_setpoint", "impedance_setpoint up", t_restart, 30.0), \
