@@ -71,7 +71,7 @@ class Suite:
             cmd = [executable_path(exe), "--ros-args", "--params-file", config_path(SHARED_CONFIG)]
             if config is not None:
                 cmd += ["--params-file", config_path(config)]
-            cmd += (extra_args or {}).get(exe, [])
+            cmd += node_qualified_params(exe, (extra_args or {}).get(exe, []))
             env = {**os.environ, PARENT_PID_ENV: str(os.getpid())}
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     text=True, bufsize=1, env=env)
@@ -83,6 +83,26 @@ class Suite:
 
     def stop(self, timeout_s: float = 5.0) -> None:
         stop_processes(self.procs.values(), timeout_s)
+
+
+def node_qualified_params(node_name: str, args: list[str]) -> list[str]:
+    """``-p name:=value`` -> ``-p <node_name>:name:=value`` (other arguments unchanged).
+
+    A plain ``-p`` joins the ``/**`` entry that config/shared.yaml opened, and rcl applies the
+    node's own entry (its config file) after it: a plain override of a parameter the node's
+    file sets would be silently ignored (measured: ``ramp.f_g_start_n``). Every suite node is
+    named like its executable."""
+    out, i = [], 0
+    while i < len(args):
+        a = args[i]
+        if a in ("-p", "--param") and i + 1 < len(args) and ":" not in \
+                args[i + 1].split(":=", 1)[0]:
+            out += [a, f"{node_name}:{args[i + 1]}"]
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
 
 
 def stop_processes(procs, timeout_s: float = 5.0) -> None:
