@@ -20,7 +20,7 @@ simulation uses ``SimSettings()`` (``--noslip-iterations`` overrides it). A resu
 another configuration needs another ``--out``.
 
     OMP_NUM_THREADS=1 python bench/bench_eval.py [--grasp-set test] [--n-grasps 100]
-        [--sources optimizer baseline-constant baseline-scaled network network-observed]
+        [--sources optimizer baseline_constant baseline_scaled network network_observed]
         [--workers 2 | --address auto] [--out out/eval] [--max-wall-s T]
 """
 
@@ -35,6 +35,7 @@ from pathlib import Path
 from tmd_torque.atomic import atomic_write_text
 from tmd_torque.sim import evaluate as ev
 from tmd_torque.sim.settings import SimSettings
+from tmd_torque.torques import results_key
 
 DATA = Path(__file__).resolve().parent / "data" / "grasp_set_v1.json"
 
@@ -58,7 +59,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sample-only", action="store_true", help="only build the grasp set")
     ap.add_argument("--n-grasps", type=int, default=100)
     ap.add_argument("--sources", "--methods", nargs="+", default=list(ev.METHODS),
-                    dest="sources", help="torque sources (tmd_torque.sim.torque_sources)")
+                    dest="sources", help="torque sources (tmd_torque.torques; either spelling, "
+                    "results keep the keys baseline-constant, baseline-scaled, network-observed)")
     ap.add_argument("--seed", type=int, default=0, help="seed of F_g and the pose noise")
     ap.add_argument("--out", type=Path, default=Path("out/eval"))
     ap.add_argument("--workers", type=int, default=None, help="local Ray instance with N CPUs")
@@ -79,7 +81,7 @@ def main(argv=None) -> int:
                                             else DATA), "n_grasps": len(grasps),
                           "n_objects": len(objs), "wall_s": t_set}, indent=1))
         return 0
-    cfg = ev.EvalConfig(methods=tuple(args.sources), seed=args.seed,
+    cfg = ev.EvalConfig(methods=tuple(results_key(m) for m in args.sources), seed=args.seed,
                         settings=SimSettings(noslip_iterations=args.noslip_iterations))
     t0 = time.perf_counter()
     doc = ev.evaluate(grasps, args.out, n_grasps=args.n_grasps, config=cfg,

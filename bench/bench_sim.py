@@ -28,7 +28,7 @@ from tmd_torque.objects.loader import load_object
 from tmd_torque.sim.examples import BOX_SIZE_M, box_pinch_grasp
 from tmd_torque.sim.protocol import GraspSimulation, run_grasp, sweep
 from tmd_torque.sim.settings import SimSettings
-from tmd_torque.sim.torque_sources import BaselineScaled
+from tmd_torque.torques import BaselineScaled
 
 
 def _bare_steps_per_s(grasp, obj, settings, n_steps: int) -> float:

@@ -28,12 +28,12 @@ import time
 
 import mujoco
 
-from tmd_torque.control.baselines import baseline_scaled_nm
 from tmd_torque.control.impedance import setpoint_q_d
 from tmd_torque.hand.description import TAU_MAX_NM, TAU_MIN_NM
 from tmd_torque.objects import load_object
 from tmd_torque.sim.bridge import BridgeSim
 from tmd_torque.sim.examples import BOX_SPEC, box_pinch_grasp
+from tmd_torque.torques.baselines import baseline_scaled_nm
 
 
 def _held_bridge() -> BridgeSim:

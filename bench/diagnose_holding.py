@@ -188,20 +188,20 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("out/diag.json"))
     ap.add_argument("--variant", choices=("default", "slow", "mjc"), default="default")
     ap.add_argument("--ramp-s", type=float, default=0.5)
-    ap.add_argument("--methods", default="optimizer,baseline-constant")
+    ap.add_argument("--methods", default="optimizer,baseline_constant")
     ap.add_argument("--max-wall-s", type=float, default=400.0)
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     logging.getLogger("tmd_torque.sim.protocol").setLevel(logging.ERROR)
     from tmd_torque.objects import load_object
-    from tmd_torque.sim.torque_sources import get_torque_source
+    from tmd_torque.torques import get_torque_source
 
     grasps = ev.grasp_set(DATA)
     cfg = ev.EvalConfig()
     sources = {}
     for name in args.methods.split(","):
         if name == "optimizer" and args.variant == "mjc":
-            from tmd_torque.optimizer.sim_source import OptimizerTorques
+            from tmd_torque.torques.optimizer import OptimizerTorques
             sources[name] = OptimizerTorques(contacts="mujoco")
         else:
             sources[name] = get_torque_source(name)

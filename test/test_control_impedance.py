@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from tmd_torque.control.baselines import baseline_constant_nm, baseline_scaled_nm
 from tmd_torque.control.gravity_ramp import GravityRamp, RampConfig, RampState
 from tmd_torque.control.impedance import clamp_torques, setpoint_q_d, torque_from_setpoint
 from tmd_torque.hand import description as hand
+from tmd_torque.torques.baselines import baseline_constant_nm, baseline_scaled_nm
 
 
 def test_setpoint_is_eq8_and_inverts_the_impedance_law():

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from tmd_torque.control import predictors
-from tmd_torque.control.baselines import baseline_constant_nm
+from tmd_torque import torques as predictors
 from tmd_torque.hand import description as hand
+from tmd_torque.torques.baselines import baseline_constant_nm
 
 
 def _inp(**kw):

@@ -54,8 +54,8 @@ from ament_index_python.packages import get_package_share_directory  # noqa: E40
 from std_msgs.msg import Bool, Float64MultiArray  # noqa: E402
 from suite_helpers import SuiteObserver, SuiteProcesses  # noqa: E402
 
-from tmd_torque.control.baselines import baseline_scaled_nm  # noqa: E402
 from tmd_torque.hand import description as hand  # noqa: E402
+from tmd_torque.torques.baselines import baseline_scaled_nm  # noqa: E402
 from tmd_torque_msgs.msg import GraspState, GravityRamp  # noqa: E402
 from tmd_torque_msgs.srv import LoadScenario, PredictTorques  # noqa: E402
 

@@ -12,9 +12,9 @@ from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from ros_harness import NodeHarness  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from tmd_torque.control.baselines import baseline_constant_nm  # noqa: E402
 from tmd_torque.hand import description as hand  # noqa: E402
 from tmd_torque.ros.torque_predictor_node import RELIABLE_1, TorquePredictorNode  # noqa: E402
+from tmd_torque.torques.baselines import baseline_constant_nm  # noqa: E402
 from tmd_torque_msgs.msg import GravityRamp, JointTorques  # noqa: E402
 from tmd_torque_msgs.srv import PredictTorques  # noqa: E402
 

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tmd_torque.control.baselines import baseline_constant_nm
 from tmd_torque.grasps.format import Grasp, save_grasps
 from tmd_torque.hand.description import ACTUATED_JOINT_NAMES, TAU_MAX_NM
 from tmd_torque.objects.loader import load_object
@@ -30,7 +29,7 @@ from tmd_torque.sim.protocol import (
 )
 from tmd_torque.sim.scene import build_scene
 from tmd_torque.sim.settings import SimSettings
-from tmd_torque.sim.torque_sources import (
+from tmd_torque.torques import (
     BaselineConstant,
     BaselineScaled,
     FixedTorques,
@@ -39,6 +38,7 @@ from tmd_torque.sim.torque_sources import (
     register_torque_source,
     torque_source_names,
 )
+from tmd_torque.torques.baselines import baseline_constant_nm
 
 BOX_X, BOX_Y, BOX_Z = BOX_SIZE_M
 
@@ -284,8 +284,8 @@ def test_bad_inputs_raise_value_error(box, box_grasp):
 
 
 def test_torque_source_registry():
-    assert {"baseline-constant", "baseline-scaled", "zero"} <= set(torque_source_names())
-    np.testing.assert_allclose(get_torque_source("baseline-scaled")(None, 5.0),
+    assert {"baseline_constant", "baseline_scaled", "zero"} <= set(torque_source_names())
+    np.testing.assert_allclose(get_torque_source("baseline_scaled")(None, 5.0),
                                0.5 * baseline_constant_nm())
     with pytest.raises(ValueError):
         get_torque_source("no-such-source")
@@ -314,6 +314,7 @@ def test_cli_run_and_sweep_print_json(tmp_path, box, box_grasp, capsys):
     assert args.func(args) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["broke"] is False and out["joint_names"] == list(ACTUATED_JOINT_NAMES)
+    assert out["torques"] == "baseline_constant"  # old spelling accepted, printed in the new
     assert len(out["closed"]["q_closed_rad"]) == 12
     args = parser.parse_args(["sim", "sweep", str(path), "--torques", "baseline-scaled",
                               "--f-g", "2", "--step", "4", "--json"])

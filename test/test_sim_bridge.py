@@ -14,7 +14,6 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from tmd_torque.bounds import setpoint_clamp_range
-from tmd_torque.control.baselines import baseline_scaled_nm
 from tmd_torque.control.impedance import setpoint_q_d
 from tmd_torque.hand.description import (
     ACTUATED_JOINT_NAMES,
@@ -32,6 +31,7 @@ from tmd_torque.sim.bridge import (
     with_mass,
 )
 from tmd_torque.sim.examples import BOX_SPEC, box_pinch_grasp
+from tmd_torque.torques.baselines import baseline_scaled_nm
 
 K_P, K_D = 5.0, 0.3  # SimSettings defaults (ARCHITECTURE.md)
 CAMERA = dict(camera_pos_m=[0.45, 0.0, 0.3], look_at_m=[0.0, 0.0, 0.05], width=120,

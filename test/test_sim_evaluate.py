@@ -16,13 +16,13 @@ from tmd_torque.grasps.format import save_grasps
 from tmd_torque.objects.loader import load_object
 from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.optimizer.model import gravity_wrench
-from tmd_torque.optimizer.sim_source import OptimizerInfeasibleError, OptimizerTorques
 from tmd_torque.optimizer.solver import solve
 from tmd_torque.sim import cli as sim_cli
 from tmd_torque.sim import evaluate as ev
 from tmd_torque.sim.examples import BOX_SPEC, box_pinch_grasp
 from tmd_torque.sim.protocol import GraspSimulation, sweep
-from tmd_torque.sim.torque_sources import BaselineScaled, get_torque_source
+from tmd_torque.torques import BaselineScaled, get_torque_source
+from tmd_torque.torques.optimizer import OptimizerInfeasibleError, OptimizerTorques
 
 
 @pytest.fixture(scope="module")
@@ -126,8 +126,8 @@ def test_round_robin_interleaves_objects():
 
 
 def test_optimizer_predictor(box, closed_sim):
-    from tmd_torque.control.predictors import PredictionInput, predict_safe
-    from tmd_torque.optimizer.predictor import optimizer_predictor
+    from tmd_torque.torques import PredictionInput, predict_safe
+    from tmd_torque.torques.optimizer import optimizer_predictor
 
     _, closed = closed_sim
     g = closed.grasp_closed()
@@ -166,7 +166,7 @@ def _fd_point_jacobian(kin, q12, link, p_hand_m, eps=1e-6):
 
 
 def test_optimizer_on_mujoco_contacts(closed_sim):
-    from tmd_torque.optimizer.sim_source import mujoco_contact_problem
+    from tmd_torque.torques.optimizer import mujoco_contact_problem
 
     sim, closed = closed_sim
     src = OptimizerTorques(contacts="mujoco")

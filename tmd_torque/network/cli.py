@@ -42,9 +42,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     from tmd_torque.grasps.format import load_grasps
     from tmd_torque.network.model import pose_features
     from tmd_torque.network.runtime import NetworkPredictor
-    from tmd_torque.network.sources import _T_hand_object
     from tmd_torque.objects import load_object
     from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+    from tmd_torque.torques.adapter import T_hand_object as _T_hand_object
 
     grasps = load_grasps(args.grasp_file)
     if not 0 <= args.index < len(grasps):

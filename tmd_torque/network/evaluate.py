@@ -19,7 +19,7 @@ import numpy as np
 
 
 def _baselines(f_g: np.ndarray) -> dict[str, np.ndarray]:
-    from tmd_torque.control.baselines import baseline_constant_nm, baseline_scaled_nm
+    from tmd_torque.torques.baselines import baseline_constant_nm, baseline_scaled_nm
 
     bc = baseline_constant_nm()
     return {"baseline_constant": np.tile(bc, (len(f_g), 1)),

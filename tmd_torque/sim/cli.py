@@ -11,8 +11,12 @@
     per grasp, F'_g - F_g and the object movement for the optimizer and both baselines;
     results.json (resumable) and the Fig. 5 / Fig. 7 plots in the output folder.
 
-``--torques`` names a registered torque source (``tmd_torque.sim.torque_sources``); the object
-is built from the grasp's ``object_spec``.
+``--torques`` names a registered torque source (``tmd_torque.torques.registry``: underscores,
+e.g. ``baseline_constant``; the old spellings ``baseline-constant``, ``baseline-scaled``,
+``network-observed`` are accepted and printed in the new one); the object is built from the
+grasp's ``object_spec``. ``evaluate --methods`` takes either spelling too; the results file
+keeps its method keys (``baseline-constant``...: ``tmd_torque.torques.registry.results_key``),
+so results written before and after the single registry resume into one another.
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ def _force(text: str) -> float:
 def _load(args):
     from tmd_torque.grasps.format import load_grasps
     from tmd_torque.objects.loader import load_object
-    from tmd_torque.sim.torque_sources import get_torque_source
+    from tmd_torque.torques import canonical_name, get_torque_source
 
     grasps = load_grasps(args.grasp_file)
     if not grasps:
@@ -47,6 +51,7 @@ def _load(args):
         raise ValueError(f"--index {args.index} outside 0..{len(grasps) - 1}")
     grasp = grasps[args.index]
     source = get_torque_source(args.torques)
+    args.torques = canonical_name(args.torques)
     obj = load_object(grasp.object_spec)
     return grasp, obj, source
 
@@ -114,7 +119,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         grasps = ev.grasp_set(out / "grasps.json")
     else:
         grasps = load_grasps(args.grasps)
-    cfg = ev.EvalConfig(methods=tuple(args.methods), seed=args.seed, step_n=args.step)
+    from tmd_torque.torques import results_key
+
+    cfg = ev.EvalConfig(methods=tuple(results_key(m) for m in args.methods), seed=args.seed,
+                        step_n=args.step)
     doc = ev.evaluate(grasps, out, n_grasps=args.n_grasps, config=cfg,
                       max_wall_s=args.max_wall_s)
     summ = ev.summary(doc)
@@ -145,8 +153,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_)
         p.add_argument("grasp_file", help="grasp file (tmd_torque/grasps JSON)")
         p.add_argument("--torques", required=True,
-                       help="torque source: baseline-constant, baseline-scaled, zero, "
-                            "optimizer, or any registered name")
+                       help="torque source: baseline_constant, baseline_scaled, zero, optimizer, "
+                            "network, network_observed, or any registered name (old spellings "
+                            "such as baseline-constant accepted)")
         p.add_argument("--f-g", type=_force, required=True, dest="f_g",
                        help="gravitational force magnitude F_g the torques are for (N)")
         p.add_argument("--index", type=int, default=0, help="grasp index in the file")
@@ -164,7 +173,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="grasp file (default: the fixed sampled set, cached as OUT/grasps.json)")
     e.add_argument("--out", default="out/eval", help="output folder (results.json, plots)")
     e.add_argument("--n-grasps", type=int, default=100, help="grasps to evaluate")
-    e.add_argument("--methods", nargs="+", default=list(METHODS), help="torque sources")
+    e.add_argument("--methods", nargs="+", default=list(METHODS),
+                   help="torque sources (either spelling; results keep the keys "
+                        "baseline-constant, baseline-scaled, network-observed)")
     e.add_argument("--seed", type=int, default=0, help="seed of F_g and the pose noise")
     e.add_argument("--step", type=_force, default=0.5, help="force step of the F' grid (N)")
     e.add_argument("--max-wall-s", type=float, default=None,

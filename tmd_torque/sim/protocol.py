@@ -696,7 +696,7 @@ def run_grasp(grasp: Grasp, obj: ObjectModel, torque_source, f_g_n: float, *, se
               settings: SimSettings = SimSettings()) -> RunResult:
     """One protocol run (module docstring): close, torques for F_g, remove the table, measure.
 
-    ``torque_source(closed, f_g_n) -> tau_nm (12,)`` (``tmd_torque.sim.torque_sources``).
+    ``torque_source(closed, f_g_n) -> tau_nm (12,)`` (``tmd_torque.torques``).
     Deterministic for a seed."""
     f_g = _check_force("f_g_n", f_g_n)
     t_wall = time.perf_counter()

@@ -1,0 +1,161 @@
+"""The one adapter from a predictor to the simulation's torque source (paper Sec. V-A).
+
+A torque source of the simulated protocol is any callable
+
+    source(closed: ClosedGrasp, f_g_n: float) -> tau_nm, shape (12,), ACTUATED_JOINT_NAMES order,
+
+called once per run after the fingers closed (``tmd_torque.sim.protocol``). ``PredictorSource``
+turns a ``Predictor`` (``tmd_torque.torques.protocol``) into one: for a closed grasp the inputs
+of Eq. (7) are what the robot would have at that moment,
+
+    q   = closed.q_closed_rad (measured after closing),
+    h   = closed.p_hand_object_m, closed.quat_xyzw_object_hand (actual pose at closing),
+    F_g = f_g_n,
+    obj = closed.obj (for predictors on a known object: the optimizer),
+    o   = the SDF in the hand frame (only for predictors that need a grid): of the object's
+          mesh (``sdf="exact"``) or of the voxelizer's completion of one synthetic depth view
+          (``sdf="observed"``: ``tmd_torque.data.observations.complete_object``, seeded by the
+          object, computed once per object).
+
+The raw prediction is returned (not clamped: the protocol validates and applies it). Predictors
+that ignore q (``needs_q=False``: the baselines, zero) also accept ``closed=None``.
+
+``closed`` is duck-typed (``tmd_torque.sim.protocol.ClosedGrasp``): this package sits below
+``tmd_torque.sim`` and does not import it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tmd_torque.hand.description import N_ACTUATED
+from tmd_torque.torques.baselines import baseline_constant_nm, baseline_scaled_nm
+from tmd_torque.torques.protocol import PredictionInput, Predictor
+
+SDF_MODES = (None, "exact", "observed")
+
+
+def T_hand_object(p_hand_object_m, quat_xyzw_object_hand) -> np.ndarray:  # noqa: N802
+    """4x4 pose of the object in the hand frame from the hand pose in the object frame."""
+    from scipy.spatial.transform import Rotation
+
+    T_oh = np.eye(4)
+    T_oh[:3, :3] = Rotation.from_quat(quat_xyzw_object_hand).as_matrix()
+    T_oh[:3, 3] = p_hand_object_m
+    return np.linalg.inv(T_oh)
+
+
+class PredictorSource:
+    """Torque source ``source(closed, f_g_n)`` of ``predictor`` (module docstring).
+
+    Args:
+        predictor: the node's predictor of the same registry entry.
+        sdf: where the grid comes from for predictors that need one: ``"exact"`` (the object's
+            mesh) or ``"observed"`` (completed single view); None for predictors without one.
+    """
+
+    def __init__(self, predictor: Predictor, sdf: str | None = None):
+        if sdf not in SDF_MODES:
+            raise ValueError(f"sdf must be one of {SDF_MODES}, got {sdf!r}")
+        if predictor.needs_grid and sdf is None:
+            raise ValueError(f"predictor {predictor.name} needs a grid: give sdf='exact' or "
+                             "'observed'")
+        self.predictor = predictor
+        self.name = predictor.name
+        self.sdf = sdf
+        self._completed: dict[str, object] = {}
+
+    def sdf_for(self, closed) -> np.ndarray:
+        """The SDF grid (DEFAULT_GRID, hand frame, m) of the closed grasp (``self.sdf``)."""
+        from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+
+        T = T_hand_object(closed.p_hand_object_m, closed.quat_xyzw_object_hand)
+        mesh = closed.obj.mesh
+        if self.sdf == "observed":
+            key = closed.obj.spec
+            if key not in self._completed:
+                from tmd_torque.data.observations import complete_object
+
+                oid = closed.grasp.meta.get("object_id") or key
+                self._completed[key] = complete_object(mesh, oid)[0]
+            mesh = self._completed[key]
+        return sdf_for_object(mesh, T, DEFAULT_GRID)
+
+    def prediction_input(self, closed, f_g_n: float) -> PredictionInput:
+        """The Eq. (7) inputs of the closed grasp (module docstring)."""
+        pred = self.predictor
+        if closed is None:
+            if pred.needs_q or pred.needs_hand_pose or pred.needs_grid or pred.needs_object:
+                raise ValueError(f"torque source {self.name} needs the closed grasp")
+            return PredictionInput(q_rad=np.zeros(N_ACTUATED), f_g_n=f_g_n)  # q is not read
+        return PredictionInput(
+            q_rad=closed.q_closed_rad, f_g_n=f_g_n, p_object_hand_m=closed.p_hand_object_m,
+            quat_xyzw_object_hand=closed.quat_xyzw_object_hand,
+            sdf=self.sdf_for(closed) if pred.needs_grid else None, obj=closed.obj)
+
+    def __call__(self, closed, f_g_n: float) -> np.ndarray:
+        return np.asarray(self.predictor.fn(self.prediction_input(closed, f_g_n)), dtype=float)
+
+
+def baseline_constant_predictor() -> Predictor:
+    return Predictor(
+        "baseline_constant", lambda inp: baseline_constant_nm(), needs_q=False,
+        description="paper Sec. V-A: 1.6 N m at each second joint, 0.8 N m at each coupled joint")
+
+
+def baseline_scaled_predictor() -> Predictor:
+    return Predictor(
+        "baseline_scaled", lambda inp: baseline_scaled_nm(inp.f_g_n), needs_q=False,
+        description="paper Sec. V-A: (F_g / 10 N) times the constant baseline")
+
+
+def zero_predictor() -> Predictor:
+    return Predictor("zero", lambda inp: np.zeros(N_ACTUATED), needs_q=False,
+                     description="tau = 0: the set-point equals the measured q (for tests)")
+
+
+class BaselineConstant(PredictorSource):
+    """tau_bc: 1.6 N m at each j1, 0.8 N m at each coupled j2, 0 at j0 (Sec. V-A)."""
+
+    def __init__(self):
+        super().__init__(baseline_constant_predictor())
+
+
+class BaselineScaled(PredictorSource):
+    """tau_bs = (F_g / 10 N) tau_bc (Sec. V-A)."""
+
+    def __init__(self):
+        super().__init__(baseline_scaled_predictor())
+
+
+class ZeroTorques(PredictorSource):
+    """tau = 0: the impedance set-point equals the measured closed q (Eq. 8 with tau = 0)."""
+
+    def __init__(self):
+        super().__init__(zero_predictor())
+
+
+def _finite_torques(tau_nm, what: str = "tau_nm") -> np.ndarray:
+    """``tmd_torque.sim.protocol.check_torques`` (this package does not import the sim)."""
+    try:
+        v = np.array(tau_nm, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} must be {N_ACTUATED} numbers (N m): {exc}") from exc
+    if v.shape != (N_ACTUATED,):
+        raise ValueError(f"{what} must have shape ({N_ACTUATED},), got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{what} contains NaN or inf: {v.tolist()}")
+    return v
+
+
+class FixedTorques:
+    """A fixed torque vector (12,), N m, whatever the grasp and F_g (e.g. stored predictions);
+    a source only (no predictor behind it)."""
+
+    name = "fixed"
+
+    def __init__(self, tau_nm):
+        self.tau_nm = _finite_torques(tau_nm)
+
+    def __call__(self, closed, f_g_n: float) -> np.ndarray:
+        return self.tau_nm.copy()

@@ -1,0 +1,68 @@
+"""The torque network of Sec. IV behind both faces (weights: ``tmd_torque.network.weights``).
+
+- Node face (``network_predictor``, registry name ``network``): the latest SdfGrid, the hand
+  pose in the object frame and q from the node's inputs; the encoder runs once per grid (keyed
+  by the grid's bytes), the head per request.
+- Simulation face (``NetworkTorques``, names ``network`` / ``network_observed``): the shared
+  adapter (``tmd_torque.torques.adapter``) gives q_closed, the actual hand pose at closing, F_g
+  and the SDF in the hand frame of the object's mesh (``network``: exact observation) or of the
+  voxelizer's completion of one synthetic depth view (``network_observed``). ``last_compute_s``
+  is the network's own compute time (encoder + head) of the latest prediction.
+
+torch / onnxruntime / openvino are imported when a predictor is built, not with the registry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tmd_torque.torques.adapter import PredictorSource
+from tmd_torque.torques.protocol import Predictor
+
+
+class _NetworkFn:
+    """``fn(inp) -> tau`` of the network; keeps the compute time of the latest prediction."""
+
+    def __init__(self, net):
+        self.net = net
+        self.last_compute_s = float("nan")
+
+    def __call__(self, inp) -> np.ndarray:
+        from tmd_torque.network.model import pose_features
+
+        pf = pose_features(inp.p_object_hand_m, inp.quat_xyzw_object_hand)
+        out = self.net.predict(inp.sdf, pf, inp.q_rad, inp.f_g_n)
+        self.last_compute_s = out.compute_s
+        return out.tau_nm
+
+
+def network_predictor(weights: str | None = None, runtime: str = "onnxruntime",
+                      threads: int = 1) -> Predictor:
+    """A ``Predictor`` named ``network`` (needs hand pose and grid); refuses missing, corrupt or
+    mismatched weights (``tmd_torque.network.weights``)."""
+    from tmd_torque.network.runtime import NetworkPredictor
+
+    net = NetworkPredictor(weights or None, runtime=runtime, threads=threads)
+    return Predictor("network", _NetworkFn(net), needs_hand_pose=True, needs_grid=True,
+                     description=f"torque network (Sec. IV), weights sha256 {net.sha256}, "
+                                 f"runtime {runtime}")
+
+
+class NetworkTorques(PredictorSource):
+    """Torque source ``network`` (exact SDF) / ``network_observed`` (completed single view)."""
+
+    def __init__(self, observed: bool = False, weights=None, runtime: str = "onnxruntime"):
+        super().__init__(network_predictor(weights, runtime=runtime),
+                         sdf="observed" if observed else "exact")
+        self.observed = bool(observed)
+        self.name = "network_observed" if observed else "network"
+        self.net = self.predictor.fn.net
+
+    @property
+    def last_compute_s(self) -> float:
+        """Compute time (s) of the latest prediction (encoder + head); NaN before the first."""
+        return self.predictor.fn.last_compute_s
+
+
+def network_observed_source() -> NetworkTorques:
+    return NetworkTorques(observed=True)

@@ -1,0 +1,252 @@
+"""The one adapter of the Sec. III optimizer to both faces (paper Sec. III, Sec. V-A "ground
+truth"; what the network of Sec. IV imitates).
+
+For the hand pose h in the object frame, the joint angles q and a known object:
+
+    grasp  = (T_object_hand from h; q),
+    tau*   = argmin sum_j tau_j^2  s.t. Eqs. (1)-(5),  w = [F_g R_object_hand^T (0, 0, -1); 0],
+
+contacts within 1 mm, their normals, the contact Jacobian and the per-link friction
+(``from_grasp.problem_from_grasp``); gravity acts along -z of the object frame at its centre of
+mass; ``solver.solve`` gives the minimal torques (``OptimizerSolver.solve_grasp``).
+
+- Node face (``optimizer_predictor(object_spec)``, registry name ``optimizer``): the object is
+  known by its spec (loaded once); needs the hand pose, no grid.
+- Simulation face (``OptimizerTorques``): the shared adapter (``tmd_torque.torques.adapter``)
+  gives q_closed, the actual hand pose at closing and the closed grasp's object. Option
+  ``contacts="mujoco"`` (diagnostic variant that genuinely needs the simulator state): MuJoCo's
+  own hand-object contacts of the closed grasp (``closed.contacts``: positions p_i and outward
+  normals n_i in the hand frame), the Jacobian of the point p_i rigidly attached to the link l
+  that carries it,
+
+      J_i = (J_v,l - [p_i - p_l]x J_w,l) C          (Pinocchio frame Jacobian of link l, 16 -> 12),
+
+  and the per-link friction x ``friction_factor``.
+
+An infeasible grasp (no contacts, wrench not resistible, torque limits) raises
+``OptimizerInfeasibleError`` (a ``ValueError``) naming the reason: no torques are invented.
+Pinocchio, clarabel and scipy are imported on first use, not with this module's callers'
+registry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+
+from tmd_torque.torques.adapter import PredictorSource
+from tmd_torque.torques.protocol import Predictor
+
+CONTACT_MODES = ("model", "mujoco")
+
+
+class OptimizerInfeasibleError(ValueError):
+    """The optimizer found no torques for the grasp and F_g; ``reason`` is the solver's."""
+
+    def __init__(self, message: str, reason: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+def _friction_safety_factor() -> float:
+    from tmd_torque.optimizer.from_grasp import FRICTION_SAFETY_FACTOR
+
+    return FRICTION_SAFETY_FACTOR
+
+
+def mujoco_contact_problem(closed, kin, *, mu: float | None = None,
+                           friction_factor: float | None = None,
+                           k_n_per_m: float | None = None):
+    """The elastic problem on MuJoCo's contacts of ``closed`` (module docstring).
+
+    Returns (problem, g_dir_hand = R_object_hand^T [0, 0, -1], link name of each contact).
+    ``friction_factor`` / ``k_n_per_m`` None: ``FRICTION_SAFETY_FACTOR`` / ``DEFAULT_K_N_PER_M``."""
+    from scipy.spatial.transform import Rotation
+
+    from tmd_torque.hand.description import TAU_MAX_NM, TAU_MIN_NM
+    from tmd_torque.optimizer.from_grasp import contact_mu
+    from tmd_torque.optimizer.model import DEFAULT_K_N_PER_M, GraspProblem
+
+    friction_factor = _friction_safety_factor() if friction_factor is None else friction_factor
+    k_n_per_m = DEFAULT_K_N_PER_M if k_n_per_m is None else k_n_per_m
+    cs = [c for c in closed.contacts if kin.has_link(c.body)]
+    p = np.array([c.p_hand_m for c in cs], dtype=float).reshape(-1, 3)
+    n = np.array([c.n_hand for c in cs], dtype=float).reshape(-1, 3)
+    if len(cs):
+        n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    J = kin.point_jacobian(closed.q_closed_rad, [c.body for c in cs], p)
+    R_oh = Rotation.from_quat(closed.quat_xyzw_object_hand).as_matrix()
+    com_hand = R_oh.T @ (np.asarray(closed.obj.com_object_m, dtype=float)
+                         - np.asarray(closed.p_hand_object_m, dtype=float))
+    links = [c.body for c in cs]
+    mu_c = contact_mu(links, kin.hand, friction_factor) if mu is None else float(mu)
+    problem = GraspProblem(p, n, J, com_hand, TAU_MIN_NM, TAU_MAX_NM, k_n_per_m, mu_c)
+    return problem, R_oh.T @ np.array([0.0, 0.0, -1.0]), links
+
+
+class OptimizerSolver:
+    """The optimizer's settings and the one path (grasp, object, F_g) -> solution.
+
+    Args:
+        options: ``solver.SolverOptions`` (default ``SolverOptions()``).
+        seed: seed of the solver's generator (a fresh ``default_rng(seed)`` per solve, so the
+            result is deterministic).
+        mu: one friction coefficient for all contacts; None: per-link friction x
+            ``friction_factor`` (``from_grasp``).
+        friction_factor: the conservative factor on the simulated friction (None: the default
+            ``from_grasp.FRICTION_SAFETY_FACTOR``).
+    """
+
+    def __init__(self, options=None, seed: int = 0, mu: float | None = None,
+                 friction_factor: float | None = None, kin=None, record_links: bool = False):
+        from tmd_torque.hand.kinematics import HandKinematics
+        from tmd_torque.optimizer.solver import SolverOptions
+
+        self.options = options or SolverOptions()
+        self.seed = int(seed)
+        self.mu = mu
+        self.friction_factor = float(_friction_safety_factor() if friction_factor is None
+                                     else friction_factor)
+        self.kin = kin if kin is not None else HandKinematics()
+        #: with ``record_links``, each solve of a grasp also finds the link of each contact
+        self.record_links = bool(record_links)
+        #: the solution of the latest solve (for reports) and the link of each of its contacts
+        self.last_solution = None
+        self.last_link_names: list[str] | None = None
+
+    def problem_grasp(self, grasp, obj):
+        """(problem, gravity direction (hand frame), link of each contact or None without
+        ``record_links``) of ``grasp``."""
+        from tmd_torque.optimizer.from_grasp import problem_from_grasp
+
+        problem, g_dir = problem_from_grasp(grasp, obj, self.kin, mu=self.mu,
+                                            friction_factor=self.friction_factor)
+        links = None
+        if self.record_links:
+            from tmd_torque.grasps.contacts import grasp_contacts
+
+            links = list(grasp_contacts(grasp, obj, self.kin).link_names)
+        return problem, g_dir, links
+
+    def solve_problem(self, problem, g_dir, links, f_g_n: float):
+        """The solver's ``Solution`` of ``problem`` for F_g (N), feasible or not."""
+        from tmd_torque.optimizer.model import gravity_wrench
+        from tmd_torque.optimizer.solver import solve
+
+        sol = solve(problem, gravity_wrench(f_g_n, g_dir), np.random.default_rng(self.seed),
+                    self.options)
+        self.last_solution, self.last_link_names = sol, None if links is None else list(links)
+        return sol
+
+    def solve_grasp(self, grasp, obj, f_g_n: float):
+        return self.solve_problem(*self.problem_grasp(grasp, obj), f_g_n)
+
+    @staticmethod
+    def torques(sol, f_g_n: float, obj_name: str) -> np.ndarray:
+        """tau* of a solution, or ``OptimizerInfeasibleError``."""
+        if sol.status != "optimal":
+            raise OptimizerInfeasibleError(
+                f"optimizer: no torques hold F_g = {float(f_g_n):g} N for this grasp of "
+                f"{obj_name} ({sol.reason}; {len(sol.f_contacts)} contacts within 1 mm)",
+                sol.reason)
+        return np.array(sol.tau_nm, dtype=float)
+
+    def grasp_of(self, inp, obj):
+        """The grasp of the Eq. (7) inputs: hand pose h and q on ``obj``."""
+        from scipy.spatial.transform import Rotation
+
+        from tmd_torque.grasps.format import Grasp
+
+        if inp.p_object_hand_m is None or inp.quat_xyzw_object_hand is None:
+            raise ValueError("the optimizer predictor needs the hand pose in the object frame")
+        R = Rotation.from_quat(inp.quat_xyzw_object_hand).as_matrix()  # noqa: N806
+        return Grasp(object_spec=obj.spec, p_hand_object_m=inp.p_object_hand_m,
+                     quat_xyzw_object_hand=inp.quat_xyzw_object_hand, q_rad=inp.q_rad,
+                     approach_dir_object=R[:, 2])
+
+    def as_predictor(self, obj=None, description: str = "") -> Predictor:
+        """The ``Predictor`` named ``optimizer``: on ``obj``, or (None) on the input's object."""
+
+        def fn(inp) -> np.ndarray:
+            o = obj if obj is not None else inp.obj
+            if o is None:
+                raise ValueError("the optimizer predictor needs the object")
+            sol = self.solve_grasp(self.grasp_of(inp, o), o, inp.f_g_n)
+            return self.torques(sol, inp.f_g_n, o.name)
+
+        return Predictor("optimizer", fn, needs_hand_pose=True, needs_grid=False,
+                         needs_object=obj is None, description=description or
+                         "paper Sec. III optimizer (Eqs. 1-6) on the known object: contacts "
+                         "within 1 mm, per-link friction, minimal torques")
+
+
+def _solver_options(solver_options: dict):
+    from tmd_torque.optimizer.solver import SolverOptions
+
+    known = {f.name for f in fields(SolverOptions)}
+    unknown = sorted(set(solver_options) - known)
+    if unknown:
+        raise ValueError(f"unknown solver option(s) {unknown}; known: {sorted(known)}")
+    return SolverOptions(**solver_options)
+
+
+def optimizer_predictor(object_spec: str, *, seed: int = 0, mu: float | None = None,
+                        friction_factor: float | None = None, **solver_options) -> Predictor:
+    """The node's ``Predictor`` named ``optimizer`` for the object ``object_spec``.
+
+    Args:
+        object_spec: the object (``tmd_torque.objects.load_object`` spec), loaded once here.
+        seed: seed of the solver's generator (a fresh ``default_rng(seed)`` per prediction).
+        mu, friction_factor: friction (``from_grasp.problem_from_grasp``).
+        **solver_options: fields of ``solver.SolverOptions`` (e.g. ``max_iter=0``).
+
+    Raises:
+        ValueError: unknown solver option or malformed spec; FileNotFoundError: missing mesh.
+    """
+    from tmd_torque.objects import load_object
+
+    if not isinstance(object_spec, str) or not object_spec.strip():
+        raise ValueError(f"object_spec must be a non-empty string, got {object_spec!r}")
+    options = _solver_options(solver_options)
+    obj = load_object(object_spec)
+    core = OptimizerSolver(options, seed=seed, mu=mu, friction_factor=friction_factor)
+    return core.as_predictor(obj, description=(
+        f"paper Sec. III optimizer (Eqs. 1-6) on known object {obj.spec}: "
+        "contacts within 1 mm, per-link friction, minimal torques"))
+
+
+class OptimizerTorques(OptimizerSolver, PredictorSource):
+    """Torque source ``optimizer``: the Sec. III optimum for the closed grasp and F_g.
+
+    Args: those of ``OptimizerSolver``, and ``contacts``: ``"model"`` (paper Sec. IV-B,
+    default: the hand's potential contact points within 1 mm, closest-point normals, through
+    the shared adapter) or ``"mujoco"`` (MuJoCo's contacts of the closed grasp; module
+    docstring).
+    """
+
+    def __init__(self, options=None, seed: int = 0, mu: float | None = None,
+                 friction_factor: float | None = None, contacts: str = "model"):
+        if contacts not in CONTACT_MODES:
+            raise ValueError(f"contacts must be one of {CONTACT_MODES}, got {contacts!r}")
+        OptimizerSolver.__init__(self, options, seed=seed, mu=mu,
+                                 friction_factor=friction_factor, record_links=True)
+        PredictorSource.__init__(self, self.as_predictor())
+        self.contacts = contacts
+
+    def problem_closed(self, closed):
+        """(problem, gravity direction (hand frame), link of each contact) of the closed grasp."""
+        if self.contacts == "model":
+            inp = self.prediction_input(closed, 0.0)
+            return self.problem_grasp(self.grasp_of(inp, closed.obj), closed.obj)
+        return mujoco_contact_problem(closed, self.kin, mu=self.mu,
+                                      friction_factor=self.friction_factor)
+
+    def solve_closed(self, closed, f_g_n: float):
+        """The solver's ``Solution`` for the closed grasp and F_g (N), feasible or not."""
+        return self.solve_problem(*self.problem_closed(closed), f_g_n)
+
+    def __call__(self, closed, f_g_n: float) -> np.ndarray:
+        if self.contacts == "model":
+            return PredictorSource.__call__(self, closed, f_g_n)
+        return self.torques(self.solve_closed(closed, f_g_n), f_g_n, closed.obj.name)

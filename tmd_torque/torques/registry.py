@@ -1,0 +1,196 @@
+"""ONE registry of torque predictors, ONE naming scheme, both faces per name.
+
+Names use underscores (the ROS parameter style):
+
+============================  ==============================================================
+``baseline_constant``         paper Sec. V-A: tau_bc = (0, 1.6, 0.8) N m per finger
+``baseline_scaled``           paper Sec. V-A: tau_bs = (F_g / 10 N) tau_bc
+``zero``                      tau = 0 (the fingers only keep their closed positions; tests)
+``optimizer``                 Sec. III optimizer (``tmd_torque.torques.optimizer``)
+``network``                   Sec. IV network on the exact SDF (``tmd_torque.torques.network``)
+``network_observed``          the same network; in the simulation on the completed single view
+============================  ==============================================================
+
+Each entry gives both faces:
+
+- the node's ``Predictor`` (``make_predictor(name, **options)``; ``PredictionInput -> tau``);
+- the simulation's torque source (``get_torque_source(name)``; ``source(closed, F_g) -> tau``),
+  built by the one adapter ``tmd_torque.torques.adapter.PredictorSource`` from the entry's
+  predictor (``sdf`` says where its grid comes from), or by the entry's explicit ``source``
+  factory: the built-in ones are ``PredictorSource`` subclasses (``OptimizerTorques`` adds the
+  ``contacts="mujoco"`` option that needs the simulator state; ``NetworkTorques`` reports its
+  compute time).
+
+In the node the grid is whatever ``sdf_grid`` carries, so ``network_observed`` predicts like
+``network`` there (its name says which observation it was evaluated on).
+
+**Old spellings.** ``baseline-constant``, ``baseline-scaled`` and ``network-observed`` (and any
+name with hyphens for underscores) are accepted as *input* by ``make_predictor``,
+``get_torque_source``, ``register*`` and the command line, normalised by ``canonical_name``.
+The evaluation's results files (``tmd_torque.sim.evaluate``) keep their method keys:
+``results_key(name)`` is the hyphenated spelling for the three names that had one, so that
+files written before and after this change stay resumable (the resume compares the keys).
+
+Factories may be lazy ``"module:attribute"`` strings, imported on first use: importing this
+registry imports neither torch, Pinocchio nor clarabel.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from tmd_torque.torques.adapter import SDF_MODES, PredictorSource
+from tmd_torque.torques.protocol import Predictor, TorqueSource
+
+_Lazy = Callable | str
+
+#: Results-file method keys of names that were hyphenated before the single registry.
+RESULTS_KEYS = {"baseline_constant": "baseline-constant", "baseline_scaled": "baseline-scaled",
+                "network_observed": "network-observed"}
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One registered name: ``predictor(**options) -> Predictor`` (node face; None: source
+    only), ``source() -> TorqueSource`` (simulation face; None: ``PredictorSource`` of
+    ``predictor()`` with ``sdf``)."""
+
+    name: str
+    predictor: _Lazy | None = None
+    source: _Lazy | None = None
+    sdf: str | None = None
+
+
+def canonical_name(name: str) -> str:
+    """The registry's spelling of ``name``: hyphens become underscores (old spellings such as
+    ``baseline-scaled`` are accepted as input only)."""
+    if not isinstance(name, str) or not name or name.strip() != name:
+        raise ValueError(f"torque source name must be a non-empty string, got {name!r}")
+    return name.replace("-", "_")
+
+
+def results_key(name: str) -> str:
+    """The evaluation results' method key of ``name`` (module docstring)."""
+    c = canonical_name(name)
+    return RESULTS_KEYS.get(c, c)
+
+
+def _check_factory(factory) -> None:
+    if isinstance(factory, str):
+        if factory.count(":") != 1 or not all(factory.split(":")):
+            raise ValueError(f"lazy factory must be 'module:attribute', got {factory!r}")
+    elif not callable(factory):
+        raise ValueError(f"factory must be callable or 'module:attribute', got {factory!r}")
+
+
+def _resolve(name: str, factory):
+    if not isinstance(factory, str):
+        return factory
+    mod_name, attr = factory.split(":")
+    try:
+        return getattr(importlib.import_module(mod_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"torque source {name!r}: cannot load {factory!r}: {exc}") from exc
+
+
+_REGISTRY: dict[str, Entry] = {}
+
+
+def register(name: str, predictor: _Lazy | None = None, *, source: _Lazy | None = None,
+             sdf: str | None = None, overwrite: bool = False) -> None:
+    """Register ``name`` (canonicalised) with its predictor factory and/or source factory."""
+    name = canonical_name(name)
+    if predictor is None and source is None:
+        raise ValueError(f"{name!r}: give a predictor factory, a source factory or both")
+    for f in (predictor, source):
+        if f is not None:
+            _check_factory(f)
+    if sdf not in SDF_MODES:
+        raise ValueError(f"sdf must be one of {SDF_MODES}, got {sdf!r}")
+    if name in _REGISTRY and not overwrite:
+        raise ValueError(f"torque source {name!r} is already registered")
+    _REGISTRY[name] = Entry(name, predictor, source, sdf)
+
+
+def register_torque_source(name: str, factory: _Lazy, *, overwrite: bool = False) -> None:
+    """Register a simulation-only source: ``factory() -> source`` or ``"module:attribute"``."""
+    register(name, source=factory, overwrite=overwrite)
+
+
+def _entry(name: str, what: str) -> Entry:
+    try:
+        c = canonical_name(name)
+    except ValueError:
+        c = name
+    if c not in _REGISTRY:
+        names = available() if what == "predictor" else list(torque_source_names())
+        raise ValueError(f"unknown {what} {name!r}; "
+                         f"{'available' if what == 'predictor' else 'known'}: {names}")
+    return _REGISTRY[c]
+
+
+def available() -> list[str]:
+    """Names with a node face (``make_predictor``)."""
+    return sorted(n for n, e in _REGISTRY.items() if e.predictor is not None)
+
+
+def torque_source_names() -> tuple[str, ...]:
+    """Names with a simulation face (``get_torque_source``): every registered name."""
+    return tuple(sorted(_REGISTRY))
+
+
+def make_predictor(name: str, **options) -> Predictor:
+    """The node's predictor ``name`` (old spellings accepted) built with ``options``."""
+    e = _entry(name, "predictor")
+    if e.predictor is None:
+        raise ValueError(f"{e.name!r} is a simulation-only torque source; predictors: "
+                         f"{available()}")
+    factory = _resolve(e.name, e.predictor)
+    try:
+        pred = factory(**options)
+    except TypeError as err:
+        raise ValueError(f"predictor {e.name!r} does not take the options {options}: {err}") \
+            from err
+    return pred if pred.name == e.name else replace(pred, name=e.name)
+
+
+def get_torque_source(name: str) -> TorqueSource:
+    """A new instance of the simulation's torque source ``name`` (old spellings accepted)."""
+    e = _entry(name, "torque source")
+    if e.source is not None:
+        source = _resolve(e.name, e.source)()
+    else:
+        source = PredictorSource(make_predictor(e.name), sdf=e.sdf)
+    if not callable(source):
+        raise ValueError(f"torque source {e.name!r}: factory returned a non-callable {source!r}")
+    return source
+
+
+def _optimizer_factory(**options) -> Predictor:
+    """The Sec. III optimizer on a known object: needs ``object_spec`` and the hand pose
+    (imported lazily: it pulls in Pinocchio and clarabel)."""
+    from tmd_torque.torques.optimizer import optimizer_predictor
+
+    return optimizer_predictor(**options)
+
+
+def _network_factory(**options) -> Predictor:
+    """The torque network (Sec. IV) from shipped or given weights (``weights``: base path;
+    ``runtime``: ``tmd_torque.network.runtime.RUNTIMES``); imported lazily (torch, onnxruntime)."""
+    from tmd_torque.torques.network import network_predictor
+
+    return network_predictor(**options)
+
+
+_A = "tmd_torque.torques.adapter"
+register("baseline_constant", f"{_A}:baseline_constant_predictor",
+         source=f"{_A}:BaselineConstant")
+register("baseline_scaled", f"{_A}:baseline_scaled_predictor", source=f"{_A}:BaselineScaled")
+register("zero", f"{_A}:zero_predictor", source=f"{_A}:ZeroTorques")
+register("optimizer", _optimizer_factory, source="tmd_torque.torques.optimizer:OptimizerTorques")
+register("network", _network_factory, source="tmd_torque.torques.network:NetworkTorques",
+         sdf="exact")
+register("network_observed", _network_factory,
+         source="tmd_torque.torques.network:network_observed_source", sdf="observed")
