@@ -266,8 +266,12 @@ def main() -> int:
     parser.add_argument("--predictor", default="",
                         help="torque_predictor's predictor (default: its config), e.g. network")
     args = parser.parse_args()
-    extra = {"torque_predictor": ["-p", f"predictor:={args.predictor}"]} if args.predictor \
-        else {}
+    # node-qualified: a plain -p would join the /** entry of config/shared.yaml, which the
+    # node's own file then overrides
+    # node-qualified: a plain -p joins the /** entry of config/shared.yaml, which the node's
+    # own file then overrides
+    extra = ({"torque_predictor": ["-p", f"torque_predictor:predictor:={args.predictor}"]}
+             if args.predictor else {})
 
     with open(config_path(SHARED_CONFIG)) as f:
         k_p = np.broadcast_to(np.asarray(yaml.safe_load(f)["/**"]["ros__parameters"]
