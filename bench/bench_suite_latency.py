@@ -266,8 +266,6 @@ def main() -> int:
     parser.add_argument("--predictor", default="",
                         help="torque_predictor's predictor (default: its config), e.g. network")
     args = parser.parse_args()
-    # node-qualified: a plain -p would join the /** entry of config/shared.yaml, which the
-    # node's own file then overrides
     # node-qualified: a plain -p joins the /** entry of config/shared.yaml, which the node's
     # own file then overrides
     extra = ({"torque_predictor": ["-p", f"torque_predictor:predictor:={args.predictor}"]}
