@@ -210,7 +210,8 @@ def test_kept_grasps_hold_weight_and_unfilled_groups_are_reported(box_set, kin):
     obj, grasps, report = box_set
     assert grasps and report.min_fg_max_n == 0.5
     for g in grasps:
-        assert g.meta["fg_max_n"] >= 0.5 and g.meta["fg_max_threshold_n"] == 0.5
+        assert g.meta["fg_verified_n"] >= 0.5 and g.meta["fg_max_threshold_n"] == 0.5
+        assert g.meta["fg_max_rigid_bound_n"] >= g.meta["fg_verified_n"] * (1 - 1e-9)
         pb, g_dir = problem_from_grasp(g, obj, kin)   # rebuilt from the saved grasp
         assert convex.solve_convex(pb, gravity_wrench(0.5, g_dir)).status == "optimal"
         sol = solve(pb, gravity_wrench(0.5, g_dir), np.random.default_rng(0))
@@ -226,7 +227,7 @@ def test_kept_grasps_hold_weight_and_unfilled_groups_are_reported(box_set, kin):
                           config=SamplerConfig(min_fg_max_n=0.0))
     weak = 0
     for g in plain:
-        assert "fg_max_n" not in g.meta
+        assert "fg_verified_n" not in g.meta
         pb, g_dir = problem_from_grasp(g, obj, kin)
         weak += convex.solve_convex(pb, gravity_wrench(0.5, g_dir)).status != "optimal"
     assert weak >= 1   # the grasp network's plain top 3 includes grasps that hold nothing

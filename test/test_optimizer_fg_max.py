@@ -157,9 +157,19 @@ def test_budget_caps(precision):
 
 def test_nothing_resistible():
     """A single frictionless contact holds no gravity at all: 0, said so, no elastic solve.
-    (Tests pass max_time_s=None: a wall-time budget makes results depend on the machine.)"""
+    (Tests pass max_time_s=None: a time budget makes results depend on the machine.)"""
     pb = GraspProblem(np.array([[0.0, 0.0, 0.05]]), np.array([[0.0, 0.0, 1.0]]),
                       np.zeros((3, 12)), np.zeros(3), -np.ones(12), np.ones(12), 1000.0, 0.0)
     res = fgm.fg_max(pb, np.array([1.0, 0.0, 0.0]), np.random.default_rng(0))
     assert res.f_g_max_n == 0.0 and res.message == "wrench_not_resistible"
     assert res.n_solves == 0 and res.solution is None
+
+
+def test_stop_at_a_threshold(precision):
+    """``stop_at_n`` (the sampler's check): it stops at the first verified load above it."""
+    pb, g = precision
+    full = fgm.fg_max(pb, g, np.random.default_rng(0), max_time_s=None)
+    res = fgm.fg_max(pb, g, np.random.default_rng(0), max_time_s=None, stop_at_n=0.5)
+    assert res.stopped_by == "reached" and 0.5 <= res.f_g_max_n <= full.f_g_max_n * (1 + 1e-9)
+    assert res.n_solves <= full.n_solves
+    assert_verified(pb, g, res)

@@ -49,10 +49,12 @@ model with the torque limits, gravity along the object's -z) is >= ``min_fg_max_
 measured on the grasp as sampled: the contacts after closing in this sampler's scene, with the
 planned friction of ``optimizer.from_grasp`` (0.8 x the simulated friction of each link). The
 search per candidate is capped by ``fg_max_solves`` and ``fg_max_time_s``; its generator is
-seeded from the sampler's generator and the candidate index. Accepted grasps carry
-``meta["fg_max_n"]`` and ``meta["fg_max_rigid_bound_n"]``. Groups with fewer than ``per_group``
-accepted grasps are reported (``sample_grasp_set``'s ``SamplingReport``, and a log line);
-``min_fg_max_n = 0`` switches the check off (the grasp network's plain top 3).
+seeded from the sampler's generator and the candidate index; it stops as soon as a load >= the
+threshold is verified. Checked grasps carry ``meta["fg_verified_n"]`` (that verified load: a
+lower bound of F_g^max, >= the threshold for accepted grasps) and
+``meta["fg_max_rigid_bound_n"]`` (the rigid F_g^max, an upper bound). Groups with fewer than
+``per_group`` accepted grasps are reported (``sample_grasp_set``'s ``SamplingReport``, and a log
+line); ``min_fg_max_n = 0`` switches the check off (the grasp network's plain top 3).
 """
 
 from __future__ import annotations
@@ -114,7 +116,7 @@ class SamplerConfig:
     hold_torque_nm: float = 0.05
     min_fg_max_n: float = 0.5
     fg_max_solves: int = 8
-    fg_max_time_s: float | None = 5.0
+    fg_max_time_s: float | None = 1.5
 
     def __post_init__(self) -> None:
         def pos(name, v):
@@ -518,9 +520,11 @@ def sample_candidates(
 
 
 def candidate_fg_max(obj: ObjectModel, cand: Candidate, hand: HandDescription,
-                     rng: np.random.Generator, cfg: SamplerConfig):
+                     rng: np.random.Generator, cfg: SamplerConfig,
+                     stop_at_n: float | None = None):
     """``optimizer.fg_max`` of a candidate as sampled (its contacts after closing, the planned
-    per-link friction, the hand's torque limits, gravity along the object's -z)."""
+    per-link friction, the hand's torque limits, gravity along the object's -z); with
+    ``stop_at_n`` it stops once a load >= stop_at_n is verified."""
     from tmd_torque.hand.description import TAU_MAX_NM, TAU_MIN_NM
     from tmd_torque.optimizer.fg_max import fg_max
     from tmd_torque.optimizer.from_grasp import contact_mu
@@ -530,7 +534,7 @@ def candidate_fg_max(obj: ObjectModel, cand: Candidate, hand: HandDescription,
     problem = GraspProblem(c.p_contact_hand_m, c.n_contact_hand, c.J_hand, c.com_hand_m,
                            TAU_MIN_NM, TAU_MAX_NM, mu=contact_mu(c.link_names, hand))
     return fg_max(problem, c.gravity_dir_hand, rng, max_solves=cfg.fg_max_solves,
-                  max_time_s=cfg.fg_max_time_s)
+                  max_time_s=cfg.fg_max_time_s, stop_at_n=stop_at_n)
 
 
 @dataclass
@@ -627,10 +631,12 @@ def sample_grasp_set(
 
         def accept(c: Candidate) -> bool:
             res = candidate_fg_max(obj, c, hand, np.random.default_rng(
-                [fg_seed, int(c.grasp.meta["candidate"])]), cfg)
+                [fg_seed, int(c.grasp.meta["candidate"])]), cfg, stop_at_n=cfg.min_fg_max_n)
             f = float(res.f_g_max_n)
-            c.grasp.meta["fg_max_n"] = f if math.isfinite(f) else None
-            c.grasp.meta["fg_max_unbounded"] = bool(math.isinf(f))
+            # a verified holdable load: F_g^max itself, or (search stopped once it passed the
+            # threshold) a lower bound of it
+            c.grasp.meta["fg_verified_n"] = f if math.isfinite(f) else None
+            c.grasp.meta["fg_verified_unbounded"] = bool(math.isinf(f))
             c.grasp.meta["fg_max_rigid_bound_n"] = (float(res.rigid_bound_n)
                                                     if math.isfinite(res.rigid_bound_n) else None)
             c.grasp.meta["fg_max_threshold_n"] = cfg.min_fg_max_n

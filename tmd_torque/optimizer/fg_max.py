@@ -27,7 +27,7 @@ Procedure (documented choice):
    started also from the best verified solution rescaled to f (so the solver's own
    ``rescue_fraction`` is switched off here); a success at f raises lo to
    max(f, f / rho(f)). Stop when hi - lo <= rtol hi, after ``max_solves`` elastic solves, or
-   after ``max_time_s`` (each solve gets the remaining time as its budget).
+   after ``max_time_s`` of CPU time (each solve gets the remaining time as its budget).
 The result is lo with its verified solution (the rescaled copy of the best solve, i.e. a valid
 equilibrium within the limits at exactly f_g_max_n, not necessarily the torque-minimal one):
 conservative, never optimistic. ``upper_bound_n`` is the final hi: an upper bound only as far
@@ -47,10 +47,11 @@ from tmd_torque.optimizer.solver import Solution, SolverOptions, solve, verify_p
 
 #: Unit loads (N) of step 2, tried in this order until one unlimited solve succeeds.
 UNIT_LOADS_N = (1.0, 0.5, 2.0)
-#: Default wall-time budget (s) of one ``fg_max`` call (the solves are cut to what is left). A
-#: safety cap on the worst case: where it is reached the result depends on the machine's speed
-#: (``stopped_by == 'time'``); pass None for results that depend on the seed alone.
-DEFAULT_MAX_TIME_S = 5.0
+#: Default CPU-time budget (s, ``time.process_time``) of one ``fg_max`` call (the solves are cut
+#: to what is left). A safety cap on the worst case: where it is reached the result depends on
+#: the machine's speed (``stopped_by == 'time'``); pass None for results that depend on the seed
+#: alone.
+DEFAULT_MAX_TIME_S = 1.5
 #: Relative safety margin of a rescaled solution below the torque limits.
 _SCALE_MARGIN = 1e-9
 
@@ -68,7 +69,8 @@ class FgMaxResult:
     n_solves: elastic solves used; wall_time_s: time (s); message: '' or why it stopped short.
     rigid_bound_n: the rigid F_g^max (N), an upper bound of the elastic one (``rigid_fg_max``).
     lower_from: which solve gave f_g_max_n ('unit 1 N', 'bisection 3.2 N', ...).
-    stopped_by: 'converged' (bracket within rtol), 'max_solves', 'time', or '' (no search).
+    stopped_by: 'converged' (bracket within rtol), 'max_solves', 'time', 'reached'
+        (``stop_at_n``), or '' (no search).
     """
 
     f_g_max_n: float
@@ -156,7 +158,8 @@ def _unlimited(problem: GraspProblem) -> GraspProblem:
 def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
            options: SolverOptions | None = None, rtol: float = 0.01,
            max_solves: int = 12, *, unit_loads_n=UNIT_LOADS_N,
-           max_time_s: float | None = DEFAULT_MAX_TIME_S) -> FgMaxResult:
+           max_time_s: float | None = DEFAULT_MAX_TIME_S,
+           stop_at_n: float | None = None) -> FgMaxResult:
     """F_g^max (N) of the grasp for gravity along ``g_dir_hand`` (hand frame); see module doc.
 
     Args:
@@ -166,8 +169,11 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
         rtol: relative width of the final bracket.
         max_solves: cap on elastic solves (unit loads included).
         unit_loads_n: loads (N) of the unlimited solves of step 2.
-        max_time_s: wall-time budget (s), None for none; a solve in progress gets what is left,
-            so the call overruns it by at most one verification.
+        max_time_s: CPU-time budget (s, this process), None for none; a solve in progress gets
+            what is left, so the call overruns it by at most one search step and verification.
+        stop_at_n: stop as soon as a load >= this (N) is verified (``stopped_by == 'reached'``;
+            f_g_max_n is then that verified load, a lower bound of F_g^max): for threshold
+            checks such as the sampler's.
     """
     t0 = time.perf_counter()
     if not 0 < rtol < 1 or max_solves < 1:
@@ -188,12 +194,13 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
         return FgMaxResult(0.0, 0.0, None, 0, time.perf_counter() - t0,
                            "wrench_not_resistible", 0.0)
     cap = min(rigid, convex.FG_CAP_N)
-    deadline = None if max_time_s is None else t0 + max_time_s
+    c0 = time.process_time()
+    deadline = None if max_time_s is None else c0 + max_time_s
     state = {"lo": 0.0, "sol": None, "from": "", "n": 0}
     failed: list[float] = []
 
     def time_left() -> float | None:
-        return None if deadline is None else deadline - time.perf_counter()
+        return None if deadline is None else deadline - time.process_time()
 
     def opts_now() -> SolverOptions:
         left = time_left()
@@ -248,6 +255,8 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
     while True:
         lo = state["lo"]
         hi = min([cap] + [f for f in failed if f > lo])
+        if stop_at_n is not None and state["sol"] is not None and lo >= stop_at_n:
+            return result("", "reached")
         if hi - lo <= rtol * hi:
             return result("", "converged")
         if state["n"] >= max_solves:

@@ -89,7 +89,8 @@ class SolverOptions:
     objective: name in ``model.OBJECTIVES``.
     certify, certify_rtol: stop as soon as the best point is within ``certify_rtol`` (relative)
         of the rigid lower bound; such a solution is reported ``certified_optimal``.
-    max_time_s: wall-time budget (s) of the search, None for none. It is checked between
+    max_time_s: CPU-time budget (s, ``time.process_time`` of this process, so that the load
+        of other processes does not cut it) of the search, None for none. It is checked between
         starts, local-search rounds and CMA-ES iterations, so a solve may overrun it by one
         such step (plus the final verification); the best verified point found so far is
         returned (``Solution.stopped_by == 'time'``).
@@ -645,11 +646,12 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
         sol = _package(problem, zero, w, opts, 1.0, np.zeros(6), 0, t0, 0.0)
         if sol is not None:
             return sol
-    deadline = None if opts.max_time_s is None else t0 + opts.max_time_s
+    c0 = time.process_time()
+    deadline = None if opts.max_time_s is None else c0 + opts.max_time_s
     timed_out = {"flag": False}
 
     def out_of_time() -> bool:
-        if deadline is not None and time.perf_counter() > deadline:
+        if deadline is not None and time.process_time() > deadline:
             timed_out["flag"] = True
         return timed_out["flag"]
 
@@ -740,7 +742,7 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
     if (opts.rescue_fraction is not None and best["any_root"]
             and best["fit"] >= BIG * obj_scale and not out_of_time()):
         frac = opts.rescue_fraction
-        left = None if deadline is None else max(deadline - time.perf_counter(), 1e-3)
+        left = None if deadline is None else max(deadline - time.process_time(), 1e-3)
         part = solve(problem, frac * w, rng, replace(opts, rescue_fraction=None, max_time_s=left))
         if part.status == "optimal" and not out_of_time():
             refine(part.dq / frac, part.dx / frac)
