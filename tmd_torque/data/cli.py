@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
@@ -12,9 +13,14 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
     cfg = LabelConfig(seed=args.seed, n_candidates=args.candidates,
                       labels_per_grasp=args.labels_per_grasp)
-    doc = generate(args.out, args.objects, args.seed, workers=args.workers,
-                   address=args.address, config=cfg, include_ycb=not args.no_ycb,
-                   retry_failed=args.retry_failed, max_objects_this_run=args.max_objects)
+    try:
+        doc = generate(args.out, args.objects, args.seed, workers=args.workers,
+                       address=args.address, config=cfg, include_ycb=not args.no_ycb,
+                       retry_failed=args.retry_failed, max_objects_this_run=args.max_objects)
+    except KeyboardInterrupt:
+        print(f"tmd-torque: interrupted; every finished object is saved in {args.out}: run the "
+              "same command again to continue", file=sys.stderr)
+        return 130
     print(json.dumps(card(doc), indent=1))
     return 0
 
