@@ -263,6 +263,27 @@ def card(doc: dict) -> dict:
     }
 
 
+def dataset_grasps(out_dir, splits=("test",)) -> list:
+    """The sampled grasps (nominal, as the sampler returned them) of the done objects of
+    ``splits``, with ``meta`` naming object_id, split and family: the grasp set of an evaluation
+    on the dataset's held-out objects (grasps with F_g^max < 0.1 N included; the evaluation
+    skips those itself)."""
+    from tmd_torque.grasps.format import grasps_from_json
+
+    doc = read_manifest(out_dir)
+    if doc is None:
+        raise ValueError(f"{out_dir}: no {MANIFEST}")
+    out = []
+    for oid, rec in sorted(doc["objects"].items()):
+        if rec["status"] != "done" or rec["split"] not in splits:
+            continue
+        a = load_shard(Path(out_dir) / rec["shard"])
+        for g in grasps_from_json(str(a["grasps_json"]), source=rec["shard"]):
+            g.meta.update(object_id=oid, split=rec["split"], family=rec["family"])
+            out.append(g)
+    return out
+
+
 def label_statistics(out_dir) -> dict:
     """Statistics of the labels of a dataset (for its card): per status, held share, the rigid-
     bound ratio of the optimal labels, F_g and |tau| quantiles, label sources."""
