@@ -23,7 +23,8 @@ infeasible grasps are not simulated (counted in ``solved``).
         --variant default --variant threshold_m=0.0005 --variant friction_factor=0.7 ...
 
 A variant is ``name`` or ``key=value[,key=value]`` with keys threshold_m, max_penetration_m,
-friction_factor, k_n_per_m, contacts (model|mujoco); ``default`` is the package's defaults.
+friction_factor, k_n_per_m, contacts (model | mujoco | sim_links: the model's points on the links
+that touch the object in MuJoCo's closed grasp only); ``default`` is the package's defaults.
 """
 
 from __future__ import annotations
@@ -88,6 +89,15 @@ def planned_problem(closed, obj, kin, v: dict):
         return mujoco_contact_problem(closed, kin, friction_factor=v["friction_factor"],
                                       k_n_per_m=v["k_n_per_m"])[:2]
     c = grasp_contacts(gc, obj, kin, v["threshold_m"], max_penetration_m=v["max_penetration_m"])
+    if v["contacts"] == "sim_links":  # only points on links that touch the object in MuJoCo
+        touching = {sc.body for sc in closed.contacts}
+        keep = np.array([n in touching for n in c.link_names], dtype=bool)
+        idx3 = np.repeat(keep, 3)
+        c = replace(c, point_indices=c.point_indices[keep],
+                    link_names=tuple(n for n, k in zip(c.link_names, keep, strict=True) if k),
+                    p_contact_hand_m=c.p_contact_hand_m[keep],
+                    n_contact_hand=c.n_contact_hand[keep], distance_m=c.distance_m[keep],
+                    J_hand=c.J_hand[idx3])
     pb = GraspProblem(c.p_contact_hand_m, c.n_contact_hand, c.J_hand, c.com_hand_m, TAU_MIN_NM,
                       TAU_MAX_NM, v["k_n_per_m"], contact_mu(c.link_names, kin.hand,
                                                               v["friction_factor"]))
