@@ -116,7 +116,7 @@ class SamplerConfig:
     hold_torque_nm: float = 0.05
     min_fg_max_n: float = 0.5
     fg_max_solves: int = 8
-    fg_max_time_s: float | None = 1.5
+    fg_max_time_s: float | None = None
 
     def __post_init__(self) -> None:
         def pos(name, v):

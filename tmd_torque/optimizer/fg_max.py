@@ -47,11 +47,12 @@ from tmd_torque.optimizer.solver import Solution, SolverOptions, solve, verify_p
 
 #: Unit loads (N) of step 2, tried in this order until one unlimited solve succeeds.
 UNIT_LOADS_N = (1.0, 0.5, 2.0)
-#: Default CPU-time budget (s, ``time.process_time``) of one ``fg_max`` call (the solves are cut
-#: to what is left). A safety cap on the worst case: where it is reached the result depends on
-#: the machine's speed (``stopped_by == 'time'``); pass None for results that depend on the seed
-#: alone.
-DEFAULT_MAX_TIME_S = 1.5
+#: Default CPU-time budget (s, ``time.process_time``) of one ``fg_max`` call: None, so that the
+#: result depends on the seed alone (ground truth must be reproducible); the work is bounded by
+#: ``max_solves``. A number (e.g. 1.5 s: worst label cost on the bench set 6.4 -> 3.5 CPU s,
+#: docs/GROUND_TRUTH.md) cuts the solves to what is left; where it is reached the result depends
+#: on the machine's speed (``stopped_by == 'time'``) and stays verified, only lower.
+DEFAULT_MAX_TIME_S: float | None = None
 #: Relative safety margin of a rescaled solution below the torque limits.
 _SCALE_MARGIN = 1e-9
 
