@@ -104,7 +104,7 @@ def _eval_task(grasp, index: int, cfg, methods: tuple[str, ...]) -> dict:
     """Body of one Ray task: ``evaluate_grasp`` with the worker's cached sources and objects."""
     from tmd_torque.objects import load_object
     from tmd_torque.sim.evaluate import evaluate_grasp
-    from tmd_torque.sim.torque_sources import get_torque_source
+    from tmd_torque.torques import get_torque_source
 
     logging.getLogger("tmd_torque").setLevel(logging.ERROR)
     for m in methods:

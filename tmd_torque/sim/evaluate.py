@@ -440,7 +440,7 @@ def n_evaluated(doc: dict, methods) -> int:
 def check_sources(methods) -> dict:
     """One instance per source name (raises ValueError naming a source that cannot be built,
     e.g. ``network`` without shipped weights), before any grasp is run."""
-    from tmd_torque.sim.torque_sources import get_torque_source
+    from tmd_torque.torques import get_torque_source
 
     return {name: get_torque_source(name) for name in methods}
 
