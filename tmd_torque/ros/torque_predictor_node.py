@@ -87,7 +87,8 @@ class TorquePredictorNode(Node):
         spec = gp("object_spec").value
         name = gp("predictor").value
         options = {"object_spec": spec} if spec else {}
-        if name == "network":  # refuses to start on missing, corrupt or mismatched weights
+        if name.replace("-", "_") in ("network", "network_observed"):
+            # the network's options; it refuses to start on missing, corrupt or mismatched weights
             options = {"weights": gp("network_weights").value or None,
                        "runtime": gp("network_runtime").value}
         self.predictor = predictors.make_predictor(name, **options)
