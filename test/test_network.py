@@ -254,3 +254,15 @@ def test_train_kill_9_then_resume_continues_from_the_checkpoint(tmp_path):
     assert steps == sorted(set(steps)) and steps[-1] == 400  # no step validated twice
     assert (run / "training_curve.png").stat().st_size > 1000
     load_weights(run / "best")  # the best weights load with their hash
+
+
+def test_float16_storage_halves_the_file_and_loads_as_float32(weights, tmp_path):
+    m, _ = load_weights(weights)
+    save_weights(m, tmp_path / "half", {"note": "fp16"}, dtype=torch.float16)
+    half, card = load_weights(tmp_path / "half")
+    assert card["stored_dtype"] == "torch.float16"
+    assert (tmp_path / "half.safetensors").stat().st_size < 0.55 * weights.with_suffix(
+        ".safetensors").stat().st_size
+    for (k, a), b in zip(m.state_dict().items(), half.state_dict().values(), strict=True):
+        assert b.dtype == torch.float32, k
+        assert torch.equal(b, a.half().float()), k  # exactly the float16 rounding

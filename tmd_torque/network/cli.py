@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 from pathlib import Path
 
 
@@ -25,16 +24,29 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_ship(args: argparse.Namespace) -> int:
-    from tmd_torque.network.weights import DEFAULT_NAME, WEIGHTS_DIR, load_weights, weights_paths
+    """The run's best weights, stored in float16 (half the size), as the package's weights."""
+    import torch
 
-    load_weights(Path(args.run) / "best")  # checks the hash before anything is copied
-    src_st, src_card = weights_paths(Path(args.run) / "best")
-    dst_st, dst_card = weights_paths(WEIGHTS_DIR / DEFAULT_NAME)
-    WEIGHTS_DIR.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(src_st, dst_st)
-    shutil.copyfile(src_card, dst_card)
-    _, card = load_weights()
-    print(json.dumps({"shipped": str(dst_st), "sha256": card["sha256"]}, indent=1))
+    from tmd_torque.network.weights import (
+        CARD_FORMAT,
+        DEFAULT_NAME,
+        WEIGHTS_DIR,
+        load_weights,
+        save_weights,
+    )
+
+    model, card = load_weights(Path(args.run) / "best")  # hash-checked before anything is written
+    keep = {k: v for k, v in card.items() if k not in (
+        "format", "version", "config", "x_mean", "x_std", "weights_file", "sha256",
+        "stored_dtype")}
+    keep["shipped_from"] = str(Path(args.run) / "best.safetensors")
+    save_weights(model, WEIGHTS_DIR / DEFAULT_NAME, keep, dtype=torch.float16)
+    shipped, card2 = load_weights()
+    assert card2["format"] == CARD_FORMAT
+    diff = max(float((a - b).abs().max()) for a, b in zip(
+        model.state_dict().values(), shipped.state_dict().values(), strict=True))
+    print(json.dumps({"shipped": str(WEIGHTS_DIR / DEFAULT_NAME), "sha256": card2["sha256"],
+                      "max_abs_weight_change_float16": diff}, indent=1))
     return 0
 
 

@@ -43,17 +43,23 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
-def save_weights(model: TorqueNet, path, card: dict) -> tuple[Path, Path]:
-    """Write the state dict (safetensors) and the card (with the file's SHA-256), atomically."""
+def save_weights(model: TorqueNet, path, card: dict, dtype=None) -> tuple[Path, Path]:
+    """Write the state dict (safetensors) and the card (with the file's SHA-256), atomically.
+
+    ``dtype`` (e.g. ``torch.float16``) stores the floating-point tensors in that type (the
+    shipped weights: half the size); ``load_weights`` always builds the float32 model."""
     from safetensors.torch import save_file
 
     st_path, card_path = weights_paths(path)
     st_path.parent.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
+    if dtype is not None:
+        state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()}
     atomic_write(st_path, lambda tmp: save_file(state, tmp), suffix=".safetensors")
     doc = {"format": CARD_FORMAT, "version": 1, **card, "config": model.cfg.to_dict(),
            "x_mean": model.head.x_mean.tolist(), "x_std": model.head.x_std.tolist(),
-           "weights_file": st_path.name, "sha256": sha256_file(st_path)}
+           "weights_file": st_path.name, "stored_dtype": str(dtype or "float32"),
+           "sha256": sha256_file(st_path)}
     atomic_write_text(card_path, json.dumps(doc, indent=1))
     return st_path, card_path
 
@@ -90,7 +96,8 @@ def load_weights(path=None) -> tuple[TorqueNet, dict]:
                            "corrupt or not the trained file")
     try:
         cfg = NetConfig.from_dict(card["config"])
-        state = load_file(str(st_path))
+        state = {k: v.float() if v.is_floating_point() else v
+                 for k, v in load_file(str(st_path)).items()}
         model = TorqueNet(cfg)
         model.load_state_dict(state, strict=True)
     except (SafetensorError, RuntimeError, TypeError, ValueError) as exc:
