@@ -30,6 +30,8 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=PYTHON_PACKAGES,
+    # the shipped torque-network weights (safetensors + card) travel with the Python package
+    package_data={"tmd_torque.network": ["weights/*.safetensors", "weights/*.json"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
