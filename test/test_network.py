@@ -266,3 +266,27 @@ def test_float16_storage_halves_the_file_and_loads_as_float32(weights, tmp_path)
     for (k, a), b in zip(m.state_dict().items(), half.state_dict().values(), strict=True):
         assert b.dtype == torch.float32, k
         assert torch.equal(b, a.half().float()), k  # exactly the float16 rounding
+
+
+def test_calibrated_output_scale_is_applied_and_bounded(weights, tmp_path):
+    import shutil
+
+    from tmd_torque.network.runtime import output_scale
+
+    base = tmp_path / "cal"
+    for suffix in (".safetensors", ".json"):
+        shutil.copyfile(weights.with_suffix(suffix), base.with_suffix(suffix))
+    sdf = np.full((48, 48, 48), 0.03, np.float32)
+    sdf[18:30, 18:30, 18:30] = -0.01
+    raw = NetworkPredictor(base).predict(sdf, np.zeros(6), np.zeros(12), 3.0).tau_nm
+    card = json.loads(base.with_suffix(".json").read_text())
+    card["calibration"] = {"output_scale": 1.25}
+    base.with_suffix(".json").write_text(json.dumps(card))
+    assert output_scale(card) == 1.25
+    cal = NetworkPredictor(base).predict(sdf, np.zeros(6), np.zeros(12), 3.0).tau_nm
+    np.testing.assert_allclose(cal, 1.25 * raw, rtol=1e-6)
+    for bad in (7.0, float("nan"), "x"):
+        card["calibration"] = {"output_scale": bad}
+        base.with_suffix(".json").write_text(json.dumps(card))
+        with pytest.raises(WeightsError):
+            NetworkPredictor(base)

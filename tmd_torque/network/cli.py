@@ -50,6 +50,31 @@ def _cmd_ship(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from tmd_torque.atomic import atomic_write_text
+    from tmd_torque.network.runtime import OUTPUT_SCALE_RANGE
+    from tmd_torque.network.train import load_data, predict
+    from tmd_torque.network.weights import load_weights, weights_paths
+
+    if not 0.5 <= args.quantile < 1.0:
+        raise ValueError(f"--quantile must be in [0.5, 1), got {args.quantile}")
+    model, card = load_weights(args.weights)
+    data = load_data(args.data, ("val",), held_only=True)
+    pred = predict(model, data, False)
+    r = np.linalg.norm(data.tau_nm, axis=1) / np.maximum(np.linalg.norm(pred, axis=1), 1e-9)
+    s = float(np.clip(np.quantile(r, args.quantile), *OUTPUT_SCALE_RANGE))
+    card["calibration"] = {"output_scale": s, "quantile": args.quantile, "split": "val",
+                           "n_labels": int(data.n), "ratio_q50": float(np.median(r)),
+                           "dataset_hash": data.dataset_hash}
+    _, card_path = weights_paths(args.weights)
+    atomic_write_text(card_path, json.dumps(card, indent=1))
+    load_weights(args.weights)  # still loads
+    print(json.dumps(card["calibration"], indent=1))
+    return 0
+
+
 def _cmd_predict(args: argparse.Namespace) -> int:
     from tmd_torque.grasps.format import load_grasps
     from tmd_torque.network.model import pose_features
@@ -129,6 +154,11 @@ def add_parser(subparsers) -> None:
     s = sub.add_parser("ship", help="copy a run's best weights to the package's weights/")
     s.add_argument("run")
     s.set_defaults(func=_cmd_ship)
+    c = sub.add_parser("calibrate", help="the output scale, from the validation split")
+    c.add_argument("--data", required=True)
+    c.add_argument("--weights", default=None, help="weights base path (default: shipped)")
+    c.add_argument("--quantile", type=float, default=0.75)
+    c.set_defaults(func=_cmd_calibrate)
     pr = sub.add_parser("predict", help="12 torques for a grasp of a grasp file")
     pr.add_argument("grasp_file")
     pr.add_argument("--index", type=int, default=0)

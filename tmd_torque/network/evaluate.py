@@ -35,6 +35,12 @@ def accuracy_table(ds_dir, split: str = "test", weights=None) -> dict:
     f_g = data.x_raw[:, -1].astype(float)
     preds = {"network_exact": predict(model, data, False),
              "network_observed": predict(model, data, True)}
+    from tmd_torque.network.runtime import output_scale
+
+    scale = output_scale(card)
+    if scale != 1.0:  # what the predictor serves: the calibrated output (runtime.output_scale)
+        preds["network_exact_calibrated"] = scale * preds["network_exact"]
+        preds["network_observed_calibrated"] = scale * preds["network_observed"]
     preds.update(_baselines(f_g))
     rows = {name: accuracy(p, data.tau_nm) for name, p in preds.items()}
     fam = {}

@@ -135,6 +135,32 @@ def grid_input(sdf_m: np.ndarray) -> np.ndarray:
     return (np.clip(g, -TRUNCATION_M, TRUNCATION_M) / TRUNCATION_M)[None, None]
 
 
+#: accepted range of the calibrated output scale (``network calibrate``)
+OUTPUT_SCALE_RANGE = (0.5, 3.0)
+
+
+def output_scale(card: dict) -> float:
+    """The card's calibrated output scale s (tau = s F_g H; 1.0 without a calibration).
+
+    Calibration (``tmd-torque network calibrate``): the network regresses the MINIMAL torques,
+    so about half of its predictions fall below what a grasp needs and the grasp slips; s is
+    the q-quantile (default 0.75) of ||tau_label|| / ||tau_pred|| over the VALIDATION split's
+    labels that held in the simulator: the scaled prediction covers the minimal torque's
+    magnitude on that share of unseen validation grasps (the test split is never used)."""
+    from tmd_torque.network.weights import WeightsError
+
+    cal = card.get("calibration")
+    if cal is None:
+        return 1.0
+    try:
+        s = float(cal["output_scale"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise WeightsError(f"weights card: bad calibration {cal!r}") from exc
+    if not OUTPUT_SCALE_RANGE[0] <= s <= OUTPUT_SCALE_RANGE[1]:
+        raise WeightsError(f"weights card: output_scale {s} outside {OUTPUT_SCALE_RANGE}")
+    return s
+
+
 @dataclass
 class NetworkOutput:
     tau_nm: np.ndarray
@@ -155,6 +181,7 @@ class NetworkPredictor:
         self.runtime_name = runtime
         self.rt = make_runtime(self.model, runtime, threads)
         self.sha256 = self.card["sha256"]
+        self.output_scale = output_scale(self.card)
         self._key = None
         self._z: np.ndarray | None = None
 
@@ -178,7 +205,7 @@ class NetworkPredictor:
         x = make_x(pose_feat, q_rad, [f_g_n])
         if not np.all(np.isfinite(x)):
             raise ValueError("network input (pose, q, F_g) contains NaN/inf")
-        tau = self.rt.run_head(self._z, x)[0].astype(float)
+        tau = self.output_scale * self.rt.run_head(self._z, x)[0].astype(float)
         if not np.all(np.isfinite(tau)):
             raise ValueError("network output contains NaN/inf")
         return NetworkOutput(tau, time.perf_counter() - t0, ran)
