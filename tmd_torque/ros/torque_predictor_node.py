@@ -104,6 +104,8 @@ class TorquePredictorNode(Node):
         self.hand_pose_stamp_s: float | None = None
         self.ramp: GravityRamp | None = None
         self.grid_msg: SdfGrid | None = None
+        self._grid_cache: tuple | None = None
+        self._grid_version = 0
         self.rejections: collections.Counter[str] = collections.Counter()
 
         self.torque_pub = self.create_publisher(JointTorques, "torques", RELIABLE_1)
@@ -155,6 +157,15 @@ class TorquePredictorNode(Node):
             self._warn("sdf_grid", f"ignoring sdf_grid: {err}")
             return
         self.grid_msg = msg
+        self._grid_cache = None  # converted on first use, once per received grid
+        self._grid_version += 1
+
+    def _topic_grid(self):
+        """(array, key) of the latest sdf_grid: converted and checked once per message; the key
+        (a version counter) lets a predictor cache its work per grid (the network's encoder)."""
+        if self._grid_cache is None:
+            self._grid_cache = (self._grid_array(self.grid_msg), ("topic", self._grid_version))
+        return self._grid_cache
 
     # -- prediction -----------------------------------------------------------------------
     def _f_g_now(self, now_s: float) -> float:
@@ -205,11 +216,12 @@ class TorquePredictorNode(Node):
                     raise ValueError("no fresh hand pose")
                 pose = self.hand_pose
             f_g = self._f_g_now(now)
+            grid, key = self._topic_grid() if self.predictor.needs_grid else (None, None)
             inp = predictors.PredictionInput(
                 q_rad=self.q, f_g_n=f_g,
                 p_object_hand_m=None if pose is None else pose[0],
                 quat_xyzw_object_hand=None if pose is None else pose[1],
-                sdf=self._grid_array(self.grid_msg))
+                sdf=grid, grid_key=key)
             prediction = predictors.predict_safe(self.predictor, inp)
         except (ValueError, conv.ConversionError) as err:
             self._warn("timer", f"no torques published: {err}")
@@ -221,9 +233,13 @@ class TorquePredictorNode(Node):
             q, f_g, p, quat = conv.grasp_state_arrays(request.grasp_state, self.joint_names)
             if request.use_grid:  # checked whether or not the predictor uses it
                 conv.validate_sdf_grid(request.grid)
-            grid = self._grid_array(request.grid if request.use_grid else self.grid_msg)
+            if request.use_grid or not self.predictor.needs_grid:
+                grid, key = self._grid_array(request.grid if request.use_grid else None), None
+            else:
+                grid, key = self._topic_grid()
             inp = predictors.PredictionInput(q_rad=q, f_g_n=f_g, p_object_hand_m=p,
-                                             quat_xyzw_object_hand=quat, sdf=grid)
+                                             quat_xyzw_object_hand=quat, sdf=grid,
+                                             grid_key=key)
             prediction = predictors.predict_safe(self.predictor, inp)
         except (ValueError, conv.ConversionError) as err:
             self.rejections["service"] += 1

@@ -31,7 +31,7 @@ class _NetworkFn:
         from tmd_torque.network.model import pose_features
 
         pf = pose_features(inp.p_object_hand_m, inp.quat_xyzw_object_hand)
-        out = self.net.predict(inp.sdf, pf, inp.q_rad, inp.f_g_n)
+        out = self.net.predict(inp.sdf, pf, inp.q_rad, inp.f_g_n, grid_key=inp.grid_key)
         self.last_compute_s = out.compute_s
         return out.tau_nm
 

@@ -36,6 +36,9 @@ class PredictionInput:
         obj: the known object (``tmd_torque.objects.ObjectModel``), or None; given by the
             simulation's adapter (the closed grasp's object) to predictors that need it
             (``Predictor.needs_object``); the node never sets it.
+        grid_key: identifies ``sdf`` (the node: a version counter of its latest grid), so that
+            a predictor can cache work per grid (the network's encoder); None: the predictor
+            identifies the grid by its content.
     """
 
     q_rad: np.ndarray
@@ -44,6 +47,7 @@ class PredictionInput:
     quat_xyzw_object_hand: np.ndarray | None = None
     sdf: np.ndarray | None = None
     obj: Any = None
+    grid_key: Any = None
 
     def __post_init__(self) -> None:
         q = np.asarray(self.q_rad, dtype=float)
