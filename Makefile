@@ -5,8 +5,10 @@ setup:
 	bash scripts/setup.sh
 
 # The main job: the node suite brought up with its config and the demo scenario run against it.
+# (the torque network on a test-split object: the YCB bleach cleanser, unseen in training)
+DEMO_GRASPS ?= grasps/ycb_021_bleach_cleanser.json
 demo: setup
-	scripts/tmd bringup --demo
+	scripts/tmd bringup --demo --predictor network --demo-args "--grasp-file $(DEMO_GRASPS)"
 
 lint: setup
 	scripts/tmd ruff check .
@@ -29,8 +31,9 @@ observations: setup
 	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data observations $(DATASET)
 
 train: setup
-	scripts/tmd tmd-torque network train --data $(DATASET) --out $(RUN) --steps 4000
+	scripts/tmd tmd-torque network train --data $(DATASET) --out $(RUN) --steps 2500 --eval-every 250 --threads 1
 	scripts/tmd tmd-torque network ship $(RUN)
+	scripts/tmd tmd-torque network calibrate --data $(DATASET)
 
 clean:
 	rm -rf build install log
