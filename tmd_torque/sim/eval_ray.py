@@ -46,16 +46,9 @@ def ray_session(workers: int | None = None, address: str | None = None):
     if ray.is_initialized():
         yield ray
         return
-    if address:
-        import tmd_torque
+    from tmd_torque.data.engine import start_ray  # the one Ray start of the long jobs
 
-        ray.init(address=address, runtime_env={"py_modules": [tmd_torque]}, log_to_driver=False)
-    else:
-        # Ray renices its workers to 15 by default; the workers are the job here
-        os.environ.setdefault("RAY_worker_niceness", "0")
-        ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False,
-                 log_to_driver=False, object_store_memory=OBJECT_STORE_BYTES,
-                 logging_level=logging.WARNING)
+    start_ray(workers, address, object_store_mb=OBJECT_STORE_BYTES // (1024 * 1024))
     try:
         yield ray
     finally:
