@@ -64,19 +64,25 @@ def shard_bytes(arrays: dict) -> bytes:
     return buf.getvalue()
 
 
-def load_shard(path) -> dict:
-    """The arrays of a label shard; ValueError naming the file if it is corrupt or incomplete."""
+def read_npz(path, what: str, required) -> dict:
+    """The arrays of an npz shard (no pickles); ValueError naming the file if it is corrupt or
+    misses one of the ``required`` fields."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except Exception as exc:  # zipfile / numpy raise many kinds for a damaged file
-        raise ValueError(f"{path}: not a readable label shard ({type(exc).__name__}: {exc})"
+        raise ValueError(f"{path}: not a readable {what} ({type(exc).__name__}: {exc})"
                          ) from exc
-    missing = [k for k in LABEL_FIELDS if k not in arrays]
+    missing = [k for k in required if k not in arrays]
     if missing:
-        raise ValueError(f"{path}: label shard misses fields {missing}")
+        raise ValueError(f"{path}: {what} misses fields {missing}")
     return arrays
+
+
+def load_shard(path) -> dict:
+    """The arrays of a label shard; ValueError naming the file if it is corrupt or incomplete."""
+    return read_npz(path, "label shard", LABEL_FIELDS)
 
 
 def _task(entry_dict: dict, cfg_dict: dict) -> dict:

@@ -26,7 +26,6 @@ a fortieth of the 5 mm voxel.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import logging
 import math
@@ -137,24 +136,17 @@ def _obs_task(spec: str, object_id: str, p, quat) -> dict:
     logging.getLogger("tmd_torque").setLevel(logging.ERROR)
     t0 = time.perf_counter()
     a = object_observations(spec, object_id, p, quat)
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **a)
-    return {"object_id": object_id, "data": buf.getvalue(), "grids_sha256": grids_sha256(a),
+    from tmd_torque.data.generate import shard_bytes
+
+    return {"object_id": object_id, "data": shard_bytes(a), "grids_sha256": grids_sha256(a),
             "wall_s": time.perf_counter() - t0}
 
 
 def load_observations(path) -> dict:
-    path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            a = {k: z[k] for k in z.files}
-    except Exception as exc:  # zipfile / numpy raise many kinds for a damaged file
-        raise ValueError(f"{path}: not a readable SDF shard ({type(exc).__name__}: {exc})"
-                         ) from exc
-    for k in ("exact", "observed", "has_observed"):
-        if k not in a:
-            raise ValueError(f"{path}: SDF shard misses {k!r}")
-    return a
+    """The arrays of an SDF shard; ValueError naming the file if it is corrupt or incomplete."""
+    from tmd_torque.data.generate import read_npz
+
+    return read_npz(path, "SDF shard", ("exact", "observed", "has_observed"))
 
 
 def build_observations(out_dir, *, workers: int | None = None, address: str | None = None,
