@@ -37,7 +37,7 @@ from tmd_torque import torques as predictors
 from tmd_torque.hand import description as hand
 from tmd_torque.perception.sdf_grid import DEFAULT_GRID
 from tmd_torque.ros import conversions as conv
-from tmd_torque.ros.node_main import run_node
+from tmd_torque.ros.node_main import guarded, run_node
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import PredictTorques
 
@@ -128,6 +128,7 @@ class TorquePredictorNode(Node):
         self.get_logger().warning(text, throttle_duration_sec=1.0)
 
     # -- inputs ---------------------------------------------------------------------------
+    @guarded
     def _on_joint_state(self, msg: JointState) -> None:
         try:
             conv.check_age(msg.header.stamp, self._now_s(), self.max_input_age_s, "joint_states")
@@ -136,6 +137,7 @@ class TorquePredictorNode(Node):
         except conv.ConversionError as err:
             self._warn("joint_state", f"ignoring joint state: {err}")
 
+    @guarded
     def _on_hand_pose(self, msg: PoseStamped) -> None:
         try:
             conv.check_age(msg.header.stamp, self._now_s(), self.max_input_age_s, "hand_pose")
@@ -144,12 +146,14 @@ class TorquePredictorNode(Node):
         except conv.ConversionError as err:
             self._warn("hand_pose", f"ignoring hand pose: {err}")
 
+    @guarded
     def _on_ramp(self, msg: GravityRamp) -> None:
         if not np.isfinite(msg.f_g_estimate_n) or msg.f_g_estimate_n < 0.0:
             self._warn("gravity_ramp", f"ignoring gravity_ramp with F_g {msg.f_g_estimate_n}")
             return
         self.ramp = msg
 
+    @guarded
     def _on_grid(self, msg: SdfGrid) -> None:
         try:
             conv.validate_sdf_grid(msg)  # sizes, resolution, NaN: tmd_torque.bounds
@@ -205,6 +209,7 @@ class TorquePredictorNode(Node):
             f_g_n=f_g_n, predictor=prediction.predictor,
             compute_time_s=prediction.compute_time_s, clamped=prediction.clamped)
 
+    @guarded
     def _on_timer(self) -> None:
         now = self._now_s()
         try:
