@@ -21,11 +21,15 @@ bench: setup
 
 # The learned predictor's chain (README "The torque network"): labels on Ray (resumable: rerun
 # to continue), the SDF observations regenerated from them, training (resumable), shipping.
+# data/ds_v1 is the committed dataset (made by an earlier label configuration, see
+# docs/DATASET.md); `make dataset` generates a new one with the current code into NEW_DATASET,
+# then `make observations train DATASET=data/ds_v2` trains on it.
 DATASET ?= data/ds_v1
+NEW_DATASET ?= data/ds_v2
 OBJECTS ?= 900
 RUN ?= out/train_v1
 dataset: setup
-	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data generate --out $(DATASET) --objects $(OBJECTS) --seed 0
+	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data generate --out $(NEW_DATASET) --objects $(OBJECTS) --seed 0
 
 observations: setup
 	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data observations $(DATASET)
