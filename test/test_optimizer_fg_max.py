@@ -150,7 +150,10 @@ def test_budget_caps(precision):
     assert_verified(pb, g, res)
     quick = fgm.fg_max(pb, g, np.random.default_rng(0), max_time_s=1e-4, rtol=1e-6)
     assert quick.n_solves <= 1 and quick.stopped_by == "time"
-    assert quick.f_g_max_n == 0.0 if quick.solution is None else assert_verified(pb, g, quick)
+    if quick.solution is None:  # nothing verified within the budget
+        assert quick.f_g_max_n == 0.0
+    else:  # a fast machine finished the first solve: what it returns is still verified
+        assert_verified(pb, g, quick)
     with pytest.raises(ValueError):
         fgm.fg_max(pb, g, np.random.default_rng(0), unit_loads_n=(0.0,))
 
