@@ -25,6 +25,8 @@ stale input publishes nothing and says so (throttled log, ``self.rejections``).
 from __future__ import annotations
 
 import collections
+import math
+import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -107,6 +109,7 @@ class TorquePredictorNode(Node):
         self._grid_cache: tuple | None = None
         self._grid_version = 0
         self.rejections: collections.Counter[str] = collections.Counter()
+        self._last_warn: dict[str, float] = {}
 
         self.torque_pub = self.create_publisher(JointTorques, "torques", RELIABLE_1)
         self.create_subscription(JointState, "joint_states", self._on_joint_state,
@@ -124,8 +127,13 @@ class TorquePredictorNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _warn(self, reason: str, text: str) -> None:
+        """Count the rejection and log it at most once a second PER REASON (rclpy's throttle is
+        per call site: one reason logging every second would hide every other one)."""
         self.rejections[reason] += 1
-        self.get_logger().warning(text, throttle_duration_sec=1.0)
+        now = time.monotonic()
+        if now - self._last_warn.get(reason, -math.inf) >= 1.0:
+            self._last_warn[reason] = now
+            self.get_logger().warning(text)
 
     # -- inputs ---------------------------------------------------------------------------
     @guarded
