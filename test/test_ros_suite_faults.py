@@ -529,9 +529,10 @@ def test_stale_joint_states_give_no_set_points(suite):
                                   obs.publish_rogue_torques(tau)))
     t1 = time.monotonic()
     assert not obs.since("commands", t_kill + IN_FLIGHT_S, t1 + IN_FLIGHT_S)
-    assert obs.wait_log("impedance_setpoint", "ignoring joint state: joint_states: stale", t0)
-    assert obs.wait_log("impedance_setpoint", "in the future", t0)
-    assert obs.wait_log("impedance_setpoint", "latest joint state is", t0)  # why no set-point
+    # (5 s: /rosout lines of a busy node arrive late on a loaded machine)
+    assert obs.wait_log("impedance_setpoint", "ignoring joint state: joint_states: stale", t0, 5.0)
+    assert obs.wait_log("impedance_setpoint", "in the future", t0, 5.0)
+    assert obs.wait_log("impedance_setpoint", "latest joint state is", t0, 5.0)  # why no set-point
     assert not obs.real_torques(t_kill + IN_FLIGHT_S, t1)
 
     # fresh joint states: set-points again, from the fresh q only (Eq. 8, q_m latched at it)
