@@ -25,8 +25,6 @@ stale input publishes nothing and says so (throttled log, ``self.rejections``).
 from __future__ import annotations
 
 import collections
-import math
-import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -39,7 +37,7 @@ from tmd_torque import torques as predictors
 from tmd_torque.hand import description as hand
 from tmd_torque.perception.sdf_grid import DEFAULT_GRID
 from tmd_torque.ros import conversions as conv
-from tmd_torque.ros.node_main import guarded, run_node
+from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import PredictTorques
 
@@ -109,7 +107,7 @@ class TorquePredictorNode(Node):
         self._grid_cache: tuple | None = None
         self._grid_version = 0
         self.rejections: collections.Counter[str] = collections.Counter()
-        self._last_warn: dict[str, float] = {}
+        self.throttled = ThrottledLog(self.get_logger(), 1.0)
 
         self.torque_pub = self.create_publisher(JointTorques, "torques", RELIABLE_1)
         self.create_subscription(JointState, "joint_states", self._on_joint_state,
@@ -130,10 +128,7 @@ class TorquePredictorNode(Node):
         """Count the rejection and log it at most once a second PER REASON (rclpy's throttle is
         per call site: one reason logging every second would hide every other one)."""
         self.rejections[reason] += 1
-        now = time.monotonic()
-        if now - self._last_warn.get(reason, -math.inf) >= 1.0:
-            self._last_warn[reason] = now
-            self.get_logger().warning(text)
+        self.throttled.warning(reason, text)
 
     # -- inputs ---------------------------------------------------------------------------
     @guarded
