@@ -188,4 +188,9 @@ def run_node(node_class, args=None) -> None:
             if callable(close):
                 close()
             node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except RCLError:
+            # rclpy's signal handler shut the context down between try_shutdown's check and
+            # its call ("rcl_shutdown already called"): the context is down, as wanted
+            pass
