@@ -286,3 +286,16 @@ __all__ = [name for name in dir() if name.isupper() or name in (
     "setpoint_clamp_range", "limit_setpoints", "check_torque_magnitude", "check_force",
     "check_grid_header", "check_object", "check_file_size", "check_mesh_file", "json_depth",
     "describe")]
+
+
+def finite_vector(value, n: int, what: str, unit: str = "") -> np.ndarray:
+    """``value`` as an (n,) array of finite floats, else ValueError naming ``what``."""
+    try:
+        v = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} must be {n} numbers{unit}: {exc}") from exc
+    if v.shape != (n,):
+        raise ValueError(f"{what} must have shape ({n},), got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{what} contains NaN or inf: {v.tolist()}")
+    return v

@@ -53,6 +53,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from tmd_torque.bounds import finite_vector  # noqa: F401 (re-exported: callers import it here)
 from tmd_torque.control.impedance import setpoint_q_d
 from tmd_torque.grasps.format import Grasp
 from tmd_torque.hand.description import (
@@ -298,19 +299,6 @@ def _check_force(name: str, f) -> float:
     if not math.isfinite(f) or f < 0.0:
         raise ValueError(f"{name} must be finite and >= 0 N, got {f!r}")
     return f
-
-
-def finite_vector(value, n: int, what: str, unit: str = "") -> np.ndarray:
-    """``value`` as an (n,) array of finite floats, else ValueError naming ``what``."""
-    try:
-        v = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{what} must be {n} numbers{unit}: {exc}") from exc
-    if v.shape != (n,):
-        raise ValueError(f"{what} must have shape ({n},), got {v.shape}")
-    if not np.all(np.isfinite(v)):
-        raise ValueError(f"{what} contains NaN or inf: {v.tolist()}")
-    return v
 
 
 def check_torques(tau_nm, what: str = "tau_nm") -> np.ndarray:

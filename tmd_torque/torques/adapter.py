@@ -137,15 +137,9 @@ class ZeroTorques(PredictorSource):
 
 def _finite_torques(tau_nm, what: str = "tau_nm") -> np.ndarray:
     """``tmd_torque.sim.protocol.check_torques`` (this package does not import the sim)."""
-    try:
-        v = np.array(tau_nm, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{what} must be {N_ACTUATED} numbers (N m): {exc}") from exc
-    if v.shape != (N_ACTUATED,):
-        raise ValueError(f"{what} must have shape ({N_ACTUATED},), got {v.shape}")
-    if not np.all(np.isfinite(v)):
-        raise ValueError(f"{what} contains NaN or inf: {v.tolist()}")
-    return v
+    from tmd_torque.bounds import finite_vector
+
+    return finite_vector(tau_nm, N_ACTUATED, what, " (N m)")
 
 
 class FixedTorques:
