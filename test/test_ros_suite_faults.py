@@ -40,6 +40,7 @@ the state it needs. Bounded: about 25 s on a 2-core machine.
 
 from __future__ import annotations
 
+import bisect
 import json
 import os
 import re
@@ -219,12 +220,22 @@ def _held(obs: SuiteObserver, t0: float, t1: float):
     (world -z relative to the hand) less than MAX_DROP_MM (a dropped object falls that far in
     35 ms; a slow creep of the grasp, up to 1.5 mm/s measured, passes also over the longer
     windows of a node restart on a loaded machine); returns (largest shift in the hand, drop)
-    over the whole window (mm)."""
-    t = t0
-    while t < t1 - 0.1:  # (hand_pose comes at 100 Hz)
-        shift_mm, drop_mm = obs.object_motion_mm(t, min(t1, t + DOWN_S))
-        assert drop_mm < MAX_DROP_MM, (t - t0, shift_mm, drop_mm)
-        t += DOWN_S
+    over the whole window (mm).
+
+    The windows start at received ``hand_pose`` samples and each ends DOWN_S later or at the
+    next sample, whichever is later, and the next starts at the last sample of the one before,
+    so every pair of consecutive samples is inside one window: the observer's best-effort
+    subscription can miss the 100 Hz stream for over a second on a loaded machine (seen once in
+    CI: no sample in a 1.5 s window), and a gap is then checked across, not failed."""
+    rows = obs.since("hand_pose", t0, t1)
+    assert rows and obs.R_world_hand is not None, "no hand_pose / hand_pose_world in the window"
+    times = [t for t, _ in rows]
+    i = 0
+    while i < len(times) - 1:
+        t_end = max(times[i] + DOWN_S, times[i + 1] + 1e-9)
+        shift_mm, drop_mm = obs.object_motion_mm(times[i], t_end)
+        assert drop_mm < MAX_DROP_MM, (times[i] - t0, t_end - times[i], shift_mm, drop_mm)
+        i = bisect.bisect_left(times, t_end) - 1  # the window's last sample (> i)
     return obs.object_motion_mm(t0, t1)
 
 
@@ -284,7 +295,13 @@ def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite):
     assert obs.wait_for(lambda: obs.mode() == "commanded", 3.0)
     obs.lifted_pub.publish(Bool(data=True))
     assert _wait_ramp(obs, GravityRamp.STATE_LIFTED, 3.0), obs.ramp
-    assert f_g <= obs.ramp.f_g_estimate_n < f_g + 0.2
+    t_lifted = time.monotonic()
+    # resumed from the old estimate, not from f_g_start: it ramps from f_g at rate_n_per_s from
+    # start_ramp until the lift signal, so it can have risen at most rate x (the time from the
+    # call to seeing LIFTED) (a fixed 0.2 N, i.e. 0.1 s at 2 N/s, failed once on a loaded
+    # machine: 3.83 N from 3.61 N)
+    rise_max_n = obs.ramp.rate_n_per_s * (t_lifted - t_start) + 1e-6
+    assert f_g <= obs.ramp.f_g_estimate_n <= f_g + rise_max_n, (f_g, rise_max_n, obs.ramp)
     time.sleep(0.5)
     t_end = time.monotonic()
     resumed = obs.since("commands", t_start, t_end)
