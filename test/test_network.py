@@ -290,3 +290,24 @@ def test_calibrated_output_scale_is_applied_and_bounded(weights, tmp_path):
         base.with_suffix(".json").write_text(json.dumps(card))
         with pytest.raises(WeightsError):
             NetworkPredictor(base)
+
+
+def test_several_datasets_are_concatenated_with_their_grids(tmp_path):
+    """load_data over [A, B]: A's samples then B's, every label still paired with its own grid
+    (B's grid indices offset by A's grid count); the hash is another one; an unknown split is
+    an error, not an empty set."""
+    from tmd_torque.network.train import load_data
+
+    a, b = tmp_path / "ds_a", tmp_path / "ds_b"
+    _write_tiny_dataset(a)
+    _write_tiny_dataset(b)
+    one = load_data(a, ("train",))
+    both = load_data([a, b], ("train",))
+    assert both.n == 2 * one.n and len(both.sdf_exact) == 2 * len(one.sdf_exact)
+    np.testing.assert_array_equal(both.tau_nm, np.concatenate([one.tau_nm, one.tau_nm]))
+    np.testing.assert_array_equal(both.sdf_exact[both.grasp], np.concatenate(
+        [one.sdf_exact[one.grasp], one.sdf_exact[one.grasp]]))
+    assert both.dataset_hash != one.dataset_hash
+    assert load_data([a], ("train",)).dataset_hash == one.dataset_hash
+    with pytest.raises(ValueError, match="no usable samples"):
+        load_data([a, b], ("test",))

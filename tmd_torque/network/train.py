@@ -99,7 +99,42 @@ def dataset_hash(records: list[tuple[str, str]]) -> str:
 
 def load_data(ds_dir, splits, *, held_only: bool = True, require_observed: bool = False,
               max_objects: int | None = None) -> TrainData:
-    """The samples of ``splits`` (module docstring); grasps without kept labels are dropped."""
+    """The samples of ``splits`` (module docstring); grasps without kept labels are dropped.
+
+    ``ds_dir`` is one dataset folder or a sequence of them (e.g. the committed ``data/ds_v1``
+    and a newer ``data/ds_v2``): their samples are concatenated (grid indices offset), and the
+    dataset hash is then the SHA-256 over the folders' names and their own hashes, in the order
+    given; a folder with no usable sample of ``splits`` is skipped with a warning, none at all
+    is an error. The split of an object is a function of its id (``tmd_torque.data.split``), so
+    it is the same object in the same split in every folder."""
+    if isinstance(ds_dir, (list, tuple)):
+        if not ds_dir:
+            raise ValueError("no dataset folder given")
+        if len(ds_dir) == 1:
+            return load_data(ds_dir[0], splits, held_only=held_only,
+                             require_observed=require_observed, max_objects=max_objects)
+        parts, h = [], hashlib.sha256()
+        for d in ds_dir:
+            try:
+                part = load_data(d, splits, held_only=held_only,
+                                 require_observed=require_observed, max_objects=max_objects)
+            except ValueError as e:
+                if "no usable samples" not in str(e):
+                    raise
+                log.warning("%s", e)
+                continue
+            parts.append(part)
+            h.update(f"{Path(d).name}:{part.dataset_hash}\n".encode())
+        if not parts:
+            raise ValueError(f"{[str(d) for d in ds_dir]}: no usable samples in splits "
+                             f"{list(splits)}")
+        offsets = np.cumsum([0] + [len(p.sdf_exact) for p in parts[:-1]])
+        cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+        return TrainData(cat("sdf_exact"), cat("sdf_observed"), cat("has_observed"),
+                         np.concatenate([p.grasp + o for p, o in zip(parts, offsets,
+                                                                     strict=True)]),
+                         cat("x_raw"), cat("tau_nm"), cat("object_id"), cat("family"),
+                         cat("held"), h.hexdigest())
     from tmd_torque.data.generate import load_shard, read_manifest
     from tmd_torque.data.observations import load_observations
 
@@ -151,6 +186,12 @@ def load_data(ds_dir, splits, *, held_only: bool = True, require_observed: bool 
                      np.concatenate(gi), np.concatenate(xs), np.concatenate(taus),
                      np.concatenate(oids), np.concatenate(fams), np.concatenate(helds),
                      dataset_hash(recs))
+
+
+def dataset_names(ds_dir) -> str:
+    """The folder name(s) of ``ds_dir`` (one path or a sequence), joined with '+'."""
+    dirs = ds_dir if isinstance(ds_dir, (list, tuple)) else [ds_dir]
+    return "+".join(Path(d).name for d in dirs)
 
 
 def grids_to_tensor(codes: np.ndarray) -> torch.Tensor:
@@ -254,7 +295,7 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
                         "lr": lr_at(cfg, max(0, step - 1)), "wall_s": time.perf_counter() - t0})
         if best is None or score < best["score"]:
             best = {"score": score, "step": step, "val_exact": ex, "val_observed": ob}
-            card = {"trained_on": {"dataset": str(Path(ds_dir).name),
+            card = {"trained_on": {"dataset": dataset_names(ds_dir),
                                    "dataset_hash": tr.dataset_hash, "n_train_samples": tr.n,
                                    "n_val_samples": va.n, "n_train_grids": len(tr.sdf_exact)},
                     "train_config": cfg.to_dict(), "best_step": step, "val_exact": ex,
