@@ -311,3 +311,27 @@ def test_several_datasets_are_concatenated_with_their_grids(tmp_path):
     assert load_data([a], ("train",)).dataset_hash == one.dataset_hash
     with pytest.raises(ValueError, match="no usable samples"):
         load_data([a, b], ("test",))
+
+
+def test_split_head_equals_the_head_graph(weights):
+    """runtime.SplitHead (first layer's grid term cached per grid) against model.head on the
+    same (z, x): several inputs per bound z, and a re-bind for another grid."""
+    from tmd_torque.network.runtime import SplitHead
+
+    m, _ = load_weights(weights)
+    sh = SplitHead(m)
+    with pytest.raises(RuntimeError, match="before bind"):
+        sh.run(np.zeros(19, np.float32))
+    rng = np.random.default_rng(1)
+    for _ in range(2):
+        z = np.maximum(rng.normal(size=(1, m.cfg.feature_dim)), 0).astype(np.float32)
+        sh.bind(z)
+        for _ in range(5):
+            x = make_x(rng.normal(size=(1, 6)), rng.normal(size=(1, 12)),
+                       [rng.uniform(0.1, 20)])
+            with torch.no_grad():
+                ref = m.head(torch.from_numpy(z), torch.from_numpy(x)).numpy()[0]
+            assert np.abs(ref).max() > 1e-4
+            np.testing.assert_allclose(sh.run(x[0]), ref, atol=1e-5)
+    with pytest.raises(ValueError, match="features"):
+        sh.bind(np.zeros(7, np.float32))

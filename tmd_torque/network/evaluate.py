@@ -73,7 +73,7 @@ def latency_table(weights=None, n: int = 300, repeats: int = 3, threads: int = 1
     import torch
 
     from tmd_torque.network.model import make_x
-    from tmd_torque.network.runtime import RUNTIMES, grid_input, make_runtime
+    from tmd_torque.network.runtime import RUNTIMES, SplitHead, grid_input, make_runtime
     from tmd_torque.network.weights import load_weights
 
     model, card = load_weights(weights)
@@ -108,8 +108,30 @@ def latency_table(weights=None, n: int = 300, repeats: int = 3, threads: int = 1
                       "head_p50_ms": float(np.median(head[:, 0])),
                       "head_p99_ms": float(np.median(head[:, 1])),
                       "max_abs_diff_vs_torch_nm": float(np.max(np.abs(out - ref)))}
+    # the predictor's default per-step head (runtime.SplitHead: first-layer grid term cached)
+    sh = SplitHead(model)
+    z = make_runtime(model, "torch", threads).encode(sdf)
+    sh.bind(z)
+    out = sh.run(x[0])
+    for _ in range(20):
+        sh.run(x[0])
+    head = []
+    for _ in range(repeats):
+        th = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            sh.run(x[0])
+            th.append(time.perf_counter() - t0)
+        head.append((np.percentile(th, 50), np.percentile(th, 99)))
+    head = np.asarray(head) * 1e3
+    split = {"head_p50_ms": float(np.median(head[:, 0])),
+             "head_p99_ms": float(np.median(head[:, 1])),
+             "head_p99_repeats_ms": [round(float(v), 4) for v in head[:, 1]],
+             "max_abs_diff_vs_torch_nm": float(np.max(np.abs(out - ref[0]))),
+             "head_p50_speedup_vs_torch_eager_head": rows["torch"]["head_p50_ms"] / float(
+                 np.median(head[:, 0]))}
     base = rows["torch"]["full_p50_ms"]
     for r in rows.values():
         r["speedup_p50_vs_torch_eager"] = base / r["full_p50_ms"]
     return {"weights_sha256": card["sha256"], "net": card["config"]["name"], "threads": threads,
-            "n": n, "repeats": repeats, "runtimes": rows}
+            "n": n, "repeats": repeats, "runtimes": rows, "split_head": split}

@@ -12,7 +12,8 @@ the cores with MuJoCo and the executors; ENVIRONMENT.md measured one thread as s
 The network is split in two graphs, encoder E (grid -> 512 features) and head H (features, raw
 inputs -> tau): ``NetworkPredictor`` runs E only when it is given a new grid (the voxelizer
 republishes only when the hand moved relative to the object) and H for every (h, q, F_g), so the
-per-step cost is the head's. The weights are loaded and hash-checked by
+per-step cost is the head's (by default ``SplitHead``: the head in numpy with its first layer's
+grid term also cached per grid). The weights are loaded and hash-checked by
 ``tmd_torque.network.weights``; the ONNX graphs are exported from them in memory at start-up.
 """
 
@@ -113,6 +114,54 @@ class _OpenVino:
         return np.array(self.head.infer({0: z, 1: x})[0], copy=True)
 
 
+class SplitHead:
+    """The head H evaluated per step with its first layer's grid term cached (numpy, float32).
+
+    H(z, x) = F_g W_L r(... r(W_1 [z; x_n] + b_1) ...) + F_g b_L with x_n = (x - mu) / sigma and
+    r = ReLU (``model.Head``). The first layer splits as W_1 [z; x_n] = W_1z z + W_1x x_n, and z
+    only changes with the grid, so ``bind(z)`` computes a_1 = W_1z z + b_1 once per grid and
+    ``run(x)`` only r(a_1 + W_1x x_n) and the remaining layers: with the cpu config (512
+    features, 19 inputs, 3 x 512) that is 0.28 M multiply-adds per step instead of 0.55 M, as
+    three BLAS matrix-vector products without a runtime's dispatch. The result equals the
+    runtime's head up to float32 rounding of the reassociated sum (a test checks <= 1e-5 N m).
+    """
+
+    def __init__(self, model: TorqueNet):
+        lins = [m for m in model.head.mlp if isinstance(m, torch.nn.Linear)]
+        acts = [m for m in model.head.mlp if not isinstance(m, torch.nn.Linear)]
+        if not all(isinstance(a, torch.nn.ReLU) for a in acts) or len(acts) != len(lins) - 1:
+            raise ValueError("SplitHead needs Linear-ReLU-...-Linear heads")
+
+        def f32(t):
+            return np.ascontiguousarray(t.detach().numpy(), np.float32)
+
+        w1 = f32(lins[0].weight)
+        self.n_z = w1.shape[1] - N_X
+        self.w1z, self.w1x, self.b1 = w1[:, :self.n_z].copy(), w1[:, self.n_z:].copy(), f32(
+            lins[0].bias)
+        self.rest = [(f32(m.weight), f32(m.bias)) for m in lins[1:]]
+        self.mean, self.std = f32(model.head.x_mean), f32(model.head.x_std)
+        self._a1: np.ndarray | None = None
+
+    def bind(self, z: np.ndarray) -> None:
+        """Cache a_1 = W_1z z + b_1 for a new grid's features z (1, n_z) or (n_z,)."""
+        z = np.asarray(z, np.float32).reshape(-1)
+        if z.shape != (self.n_z,):
+            raise ValueError(f"features must have {self.n_z} values, got {z.shape}")
+        self._a1 = self.w1z @ z + self.b1
+
+    def run(self, x_raw: np.ndarray) -> np.ndarray:
+        """tau (12,) N m for one raw input row x (19,) = [pose features, q, F_g]."""
+        if self._a1 is None:
+            raise RuntimeError("SplitHead.run before bind")
+        x = np.asarray(x_raw, np.float32).reshape(-1)
+        h = np.maximum(self._a1 + self.w1x @ ((x - self.mean) / self.std), 0.0)
+        for w, b in self.rest[:-1]:
+            h = np.maximum(w @ h + b, 0.0)
+        w, b = self.rest[-1]
+        return x[-1] * (w @ h + b)
+
+
 def make_runtime(model: TorqueNet, runtime: str = "onnxruntime", threads: int = 1):
     """An object with ``encode(sdf (B,1,48,48,48) f32) -> z`` and ``run_head(z, x) -> tau``."""
     if runtime not in RUNTIMES:
@@ -174,12 +223,16 @@ class NetworkPredictor:
     ``grid_key`` identifies the grid (e.g. the SdfGrid message stamp); without one the grid's
     bytes are hashed. The encoder runs only when the key changes."""
 
-    def __init__(self, weights=None, runtime: str = "onnxruntime", threads: int = 1):
+    def __init__(self, weights=None, runtime: str = "onnxruntime", threads: int = 1,
+                 split_head: bool = True):
         from tmd_torque.network.weights import load_weights
 
         self.model, self.card = load_weights(weights)
         self.runtime_name = runtime
         self.rt = make_runtime(self.model, runtime, threads)
+        #: the per-step head: ``SplitHead`` (first-layer grid term cached; the default) or,
+        #: with split_head=False, the runtime's head graph
+        self.split_head = SplitHead(self.model) if split_head else None
         self.sha256 = self.card["sha256"]
         self.output_scale = output_scale(self.card)
         self._key = None
@@ -196,6 +249,8 @@ class NetworkPredictor:
             return False
         z = self.rt.encode(grid_input(sdf_m))
         self._z, self._key = np.ascontiguousarray(z, np.float32), grid_key
+        if self.split_head is not None:
+            self.split_head.bind(self._z)
         return True
 
     def predict(self, sdf_m: np.ndarray, pose_feat, q_rad, f_g_n: float, grid_key=None
@@ -205,7 +260,9 @@ class NetworkPredictor:
         x = make_x(pose_feat, q_rad, [f_g_n])
         if not np.all(np.isfinite(x)):
             raise ValueError("network input (pose, q, F_g) contains NaN/inf")
-        tau = self.output_scale * self.rt.run_head(self._z, x)[0].astype(float)
+        head = (self.split_head.run(x[0]) if self.split_head is not None
+                else self.rt.run_head(self._z, x)[0])
+        tau = self.output_scale * head.astype(float)
         if not np.all(np.isfinite(tau)):
             raise ValueError("network output contains NaN/inf")
         return NetworkOutput(tau, time.perf_counter() - t0, ran)
