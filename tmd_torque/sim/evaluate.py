@@ -445,6 +445,39 @@ def check_sources(methods) -> dict:
     return {name: get_torque_source(name) for name in methods}
 
 
+def source_identity(source) -> str | None:
+    """What makes a source's results reproducible beyond its name, or None: the network's
+    weights hash and output scale (``NetworkTorques.identity``); None for the optimizer and
+    the baselines, whose torques are fixed by the code."""
+    ident = getattr(source, "identity", None)
+    return None if ident is None else str(ident)
+
+
+def refresh_changed_sources(doc: dict, sources: dict) -> list[str]:
+    """Drop the per-grasp results of every source whose identity (``source_identity``) differs
+    from the one recorded in ``doc["source_ids"]`` (or was never recorded), so that they are
+    recomputed: a results file evaluated with older network weights must not be summarised as
+    the new weights'. Records the current identities; returns the names dropped."""
+    ids = doc.setdefault("source_ids", {})
+    dropped = []
+    for name, src in sources.items():
+        cur = source_identity(src)
+        if cur is None or ids.get(name) == cur:
+            ids[name] = cur
+            continue
+        n = 0
+        for rec in doc["grasps"].values():
+            if name in rec.get("methods", {}):
+                del rec["methods"][name]
+                n += 1
+        if n:
+            log.warning("evaluate: %d results of %s were made by %s, not %s: recomputing them",
+                        n, name, ids.get(name), cur)
+            dropped.append(name)
+        ids[name] = cur
+    return dropped
+
+
 def evaluate(grasps: list[Grasp], out_dir, *, n_grasps: int = 100,
              config: EvalConfig | None = None, max_wall_s: float | None = None,
              log_every_s: float = 30.0, workers: int | None = None, address: str | None = None,
@@ -469,6 +502,7 @@ def evaluate(grasps: list[Grasp], out_dir, *, n_grasps: int = 100,
         raise ValueError(f"workers must be >= 1, got {workers}")
     path, doc = open_results(out_dir, cfg)
     sources = check_sources(cfg.methods)
+    refresh_changed_sources(doc, sources)
     if workers is not None or address is not None:
         from tmd_torque.sim import eval_ray
 

@@ -59,6 +59,12 @@ class NetworkTorques(PredictorSource):
         self.net = self.predictor.fn.net
 
     @property
+    def identity(self) -> str:
+        """What the results depend on beyond the name (``sim.evaluate.source_identity``): the
+        weights' SHA-256 and the calibrated output scale (a card change, not a weights one)."""
+        return f"weights sha256 {self.net.sha256}, output scale {self.net.output_scale!r}"
+
+    @property
     def last_compute_s(self) -> float:
         """Compute time (s) of the latest prediction (encoder + head); NaN before the first."""
         return self.predictor.fn.last_compute_s
