@@ -4,12 +4,13 @@ impedance_setpoint node (p50/p95/max, losses) while another process floods its i
 The node runs as its own process (as deployed). This script plays the predictor and the hand:
 per cycle (``--period-ms``, 20 ms = the predictor's 50 Hz) a fresh valid joint state, then a
 valid JointTorques message; the latency is from publishing the torques to receiving the
-set-point they cause (a cycle without a set-point within 0.25 s counts as lost). A flood process
-publishes invalid messages at ``--rate-hz`` per topic on ``torques`` (NaN efforts),
-``joint_states`` (q = 1e11 rad, far outside the range) and ``lift_pose`` (NaN z) from its own
-timer. Baseline: the same measurement in the same run without the flood (and again after it).
+set-point they cause (a cycle without a set-point within 0.25 s counts as lost). Flood processes
+(``--flooders``, sharing the rate) publish invalid messages at ``--rate-hz`` per topic in all on
+``torques`` (NaN efforts), ``joint_states`` (q = 1e11 rad, far outside the range) and
+``lift_pose`` (NaN z), each from its own timer. Baseline: the same measurement in the same run
+without the flood (and again after it).
 
-    scripts/tmd python bench/bench_flood.py [--n 300] [--rate-hz 1000] [--repeats 2]
+    scripts/tmd python bench/bench_flood.py [--n 300] [--rate-hz 1000] [--flooders 2] [--repeats 2]
 
 Prints per phase p50/p95/max (ms) of the delivered set-points, lost cycles, p95 with each lost
 cycle counted as 250 ms, the flood rate reached, and the ratio of the last p95 flood / baseline.
@@ -127,6 +128,9 @@ def main() -> int:
     parser.add_argument("--n", type=int, default=300, help="measured cycles per phase")
     parser.add_argument("--rate-hz", type=float, default=1000.0,
                         help="flood rate per topic (Hz)")
+    parser.add_argument("--flooders", type=int, default=2,
+                        help="flood processes sharing --rate-hz (one rclpy process reached "
+                             "660-900 Hz per topic on this 2-core machine, not 1 kHz)")
     parser.add_argument("--period-ms", type=float, default=20.0, help="valid cycle period")
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--node-log", default="", help="write the node's warnings here")
@@ -151,7 +155,9 @@ def main() -> int:
                              lambda m: got.append(time.perf_counter()), COMMANDS_QOS)
     tau_pub = node.create_publisher(JointTorques, "torques", COMMANDS_QOS)
     js_pub = node.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
-    flood = None
+    if args.flooders < 1:
+        parser.error("--flooders must be >= 1")
+    floods: list = []
     rows = []
     try:
         deadline = time.monotonic() + 30.0
@@ -163,17 +169,23 @@ def main() -> int:
             print(f"repeat {r}:", flush=True)
             base = summary("baseline", *measure(node, tau_pub, js_pub, got, args.n,
                                                 args.period_ms * 1e-3))
-            flood = subprocess.Popen([sys.executable, "-c", FLOOD, str(args.rate_hz)],
-                                     env=dict(os.environ), stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True)
+            floods = [subprocess.Popen(
+                [sys.executable, "-c", FLOOD, str(args.rate_hz / args.flooders)],
+                env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                text=True) for _ in range(args.flooders)]
             time.sleep(3.0)  # discovery and the flood at full rate
             fl = summary("flood", *measure(node, tau_pub, js_pub, got, args.n,
                                            args.period_ms * 1e-3))
-            flood.terminate()
-            out, _ = flood.communicate(timeout=10)
-            flood = None
-            rate = [ln for ln in out.splitlines() if ln.startswith("flood")]
-            print(f"  {rate[-1] if rate else 'flood rate unknown'}", flush=True)
+            reached = []
+            for proc in floods:
+                proc.terminate()
+                out, _ = proc.communicate(timeout=10)
+                lines = [ln for ln in out.splitlines() if ln.startswith("flood")]
+                reached.append(float(lines[-1].split()[1]) if lines else float("nan"))
+            floods = []
+            print(f"  flood reached {sum(reached):.0f} Hz per topic ({args.flooders} processes: "
+                  f"{', '.join(f'{r:.0f}' for r in reached)} Hz), asked {args.rate_hz:.0f} Hz",
+                  flush=True)
             rows.append((base[1], fl[1], fl[2]))
             print(f"  ratio p95 flood / baseline {fl[1] / base[1]:.2f}x", flush=True)
         med = np.median(np.array(rows), axis=0)
@@ -183,7 +195,7 @@ def main() -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-        for proc in (flood, node_proc):
+        for proc in (*floods, node_proc):
             if proc is not None and proc.poll() is None:
                 proc.terminate()
                 proc.wait(timeout=10)
