@@ -14,7 +14,6 @@ of the real predictor must lie in [TAU_MIN_NM, TAU_MAX_NM].
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -24,6 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import Log
 from rclpy.executors import SingleThreadedExecutor
@@ -31,12 +31,14 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from rclpy.time import Time
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Float64MultiArray, String
+from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from tmd_torque.hand import description as hand
+from tmd_torque.ros import diagnostics as diag
 from tmd_torque.ros.bringup import config_path, executable_path, stop_processes
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
+from tmd_torque.ros.sim_bridge_node import STATUS_TYPES, STATUS_WHAT
 from tmd_torque.ros.suite import SHARED_CONFIG
 from tmd_torque_msgs.msg import GravityRamp, JointTorques
 from tmd_torque_msgs.srv import LoadScenario, PredictTorques
@@ -119,7 +121,8 @@ class SuiteObserver:
         self.js: list[tuple[float, np.ndarray, np.ndarray]] = []  # (t, q12, tau_act12)
         self.torques: list[tuple[float, JointTorques]] = []
         self.commands: list[tuple[float, np.ndarray]] = []
-        self.status: list[tuple[float, dict]] = []
+        self.status: list[tuple[float, dict]] = []  # sim_bridge's, rebuilt from /diagnostics
+        self.status_levels: list[tuple[float, bytes, str]] = []  # (t, level, message)
         self.rosout: list[tuple[float, str, str]] = []  # (t, logger name, text)
         self.hand_pose: list[tuple[float, np.ndarray]] = []  # (t, T_hand_object)
         self.ramp: GravityRamp | None = None
@@ -132,7 +135,7 @@ class SuiteObserver:
         sub(Float64MultiArray, "hand_position_controller/commands", self._on_command,
             COMMANDS_QOS)
         sub(GravityRamp, "gravity_ramp", self._on_ramp, COMMANDS_QOS)
-        sub(String, "sim_bridge/status", self._on_status, COMMANDS_QOS)
+        sub(DiagnosticArray, diag.DIAGNOSTICS_TOPIC, self._on_diagnostics, diag.DIAGNOSTICS_QOS)
         sub(PoseStamped, "hand_pose", self._on_hand_pose, qos_profile_sensor_data)
         sub(PoseStamped, "hand_pose_world", self._on_hand_pose_world, qos_profile_sensor_data)
         self.R_world_hand: np.ndarray | None = None
@@ -205,9 +208,16 @@ class SuiteObserver:
     def _on_ramp(self, msg: GravityRamp) -> None:
         self.ramp = msg
 
-    def _on_status(self, msg: String) -> None:
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """sim_bridge's status: the same dict its key-values were made from."""
+        status = diag.find_status(msg, f"sim_bridge: {STATUS_WHAT}")
+        if status is None:
+            return
+        t = time.monotonic()
+        content = diag.diagnostic_to_dict(status, STATUS_TYPES)
         with self.lock:
-            self.status.append((time.monotonic(), json.loads(msg.data)))
+            self.status.append((t, content))
+            self.status_levels.append((t, status.level, status.message))
 
     def _on_hand_pose(self, msg: PoseStamped) -> None:
         with self.lock:

@@ -5,7 +5,6 @@ The node under test and a tester node run in one executor; messages travel throu
 (Fast DDS), not through Python calls.
 """
 
-import json
 import math
 import time
 from pathlib import Path
@@ -14,6 +13,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
@@ -21,7 +21,7 @@ from ros_harness import NodeHarness  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 from sensor_msgs.msg import JointState, PointCloud2, PointField  # noqa: E402
-from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
@@ -29,7 +29,14 @@ from tmd_torque import bounds  # noqa: E402
 from tmd_torque.hand import description as hand  # noqa: E402
 from tmd_torque.objects import signed_distance  # noqa: E402
 from tmd_torque.ros import conversions as conv  # noqa: E402
-from tmd_torque.ros.sim_bridge_node import RELIABLE_1, SimBridgeNode  # noqa: E402
+from tmd_torque.ros import diagnostics as diag  # noqa: E402
+from tmd_torque.ros.sim_bridge_node import (  # noqa: E402
+    HARDWARE_ID,
+    RELIABLE_1,
+    STATUS_TYPES,
+    STATUS_WHAT,
+    SimBridgeNode,
+)
 from tmd_torque_msgs.msg import GravityRamp  # noqa: E402
 from tmd_torque_msgs.srv import LoadScenario  # noqa: E402
 
@@ -47,12 +54,12 @@ class Harness(NodeHarness):
                                                        for k, v in params.items()])
         self._start(self.node, ros.create_node("sim_bridge_tester"))
         self.js, self.points, self.status, self.markers, self.clock = [], [], [], [], []
+        self.diagnostics = []  # the node's DiagnosticStatus messages; self.status: their dicts
         self.poses = {"object_pose": [], "lift_pose": [], "hand_pose": [], "hand_pose_world": []}
         sub = self.tester.create_subscription
         sub(JointState, "joint_states", self.js.append, qos_profile_sensor_data)
         sub(PointCloud2, "points", self.points.append, qos_profile_sensor_data)
-        sub(String, "sim_bridge/status", lambda m: self.status.append(json.loads(m.data)),
-            RELIABLE_1)
+        sub(DiagnosticArray, diag.DIAGNOSTICS_TOPIC, self._on_diagnostics, diag.DIAGNOSTICS_QOS)
         sub(MarkerArray, "contact_markers", self.markers.append, RELIABLE_1)
         sub(Clock, "/clock", self.clock.append,
             QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
@@ -65,6 +72,12 @@ class Harness(NodeHarness):
                                and self.ramp_pub.get_subscription_count() > 0
                                and self.node.js_pub.get_subscription_count() > 0
                                and len(self.js) > 0)
+
+    def _on_diagnostics(self, msg):
+        status = diag.find_status(msg, f"sim_bridge: {STATUS_WHAT}")
+        if status is not None:
+            self.diagnostics.append(status)
+            self.status.append(diag.diagnostic_to_dict(status, STATUS_TYPES))
 
     def command(self, q_d):
         """Publish a set-point and wait until the node took it (or rejected it)."""
@@ -154,8 +167,14 @@ def test_watchdog_holds_the_last_setpoint(harness):
     harness.command(q_d)
     assert not harness.node.hold_mode
     assert harness.spin_until(lambda: harness.status and harness.status[-1]["mode"] == "commanded")
+    last = harness.diagnostics[-1]  # OK (WARN only if this loaded machine made the sim lag)
+    assert last.level == diag.OK or (last.level == diag.WARN and "backlog" in last.message), last
     assert harness.spin_until(lambda: harness.node.hold_mode, 2.0)  # timeout 0.2 s
     assert harness.spin_until(lambda: harness.status[-1]["mode"] == "hold")
+    # a hold after commands is a fault (WARN; no lifting force, else ERROR), and says why
+    last = harness.diagnostics[-1]
+    assert last.level == diag.WARN and last.message.startswith("hold: no set-point for"), last
+    assert last.hardware_id == HARDWARE_ID
     np.testing.assert_array_equal(b.q_setpoint_rad, q_d)  # still the last valid one
     harness.command(q_d)
     assert not harness.node.hold_mode
@@ -173,6 +192,10 @@ def test_bad_commands_are_rejected(harness, bad):
     assert np.all(np.isfinite(b.data.ctrl)) and np.all(np.isfinite(b.data.qpos))
     assert harness.spin_until(
         lambda: harness.status and harness.status[-1]["rejections"].get("command") == 1)
+    # the report that first counted the rejection is a WARN and names it
+    first = next(d for d, s in zip(harness.diagnostics, harness.status, strict=True)
+                 if s["rejections"].get("command") == 1)
+    assert first.level == diag.WARN and "command +1" in first.message, first
 
 
 def test_load_scenario_services(harness, tmp_path):

@@ -9,7 +9,7 @@ In every test the suite must never command torques outside the hand's limits: ev
 message of the real predictor and every actuator torque the sim measures (tau_act = C^T effort16
 from ``joint_states``) lies in [TAU_MIN_NM, TAU_MAX_NM], and every set-point is finite. Each test
 also checks that the suite falls back or holds, and that it says so (``/rosout`` lines,
-``sim_bridge/status``, service responses).
+``/diagnostics``, service responses).
 
 Recovery after an impedance_setpoint crash (what a user must do). The restarted node has a
 fresh ramp in IDLE: the predictor publishes nothing while the ramp is idle ("gravity ramp is
@@ -56,6 +56,7 @@ from std_msgs.msg import Bool, Float64MultiArray  # noqa: E402
 from suite_helpers import SuiteObserver, SuiteProcesses  # noqa: E402
 
 from tmd_torque.hand import description as hand  # noqa: E402
+from tmd_torque.ros import diagnostics as diag  # noqa: E402
 from tmd_torque.torques.baselines import baseline_scaled_nm  # noqa: E402
 from tmd_torque_msgs.msg import GraspState, GravityRamp  # noqa: E402
 from tmd_torque_msgs.srv import LoadScenario, PredictTorques  # noqa: E402
@@ -127,6 +128,11 @@ def _lift(obs: SuiteObserver) -> None:
 def _first_hold(obs: SuiteObserver, t0: float):
     rows = [(t, s) for t, s in obs.since("status", t0) if s["mode"] == "hold"]
     return rows[0] if rows else (None, None)
+
+
+def _level_at(obs: SuiteObserver, t: float) -> tuple[bytes, str]:
+    """(level, message) of the sim_bridge status the observer received at ``t``."""
+    return next((lv, msg) for t_row, lv, msg in obs.since("status_levels", t) if t_row == t)
 
 
 def _check_hold(obs: SuiteObserver, t_kill: float, overruns_before: int):
@@ -252,6 +258,9 @@ def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite):
     t_kill = time.monotonic()
     procs.kill("impedance_setpoint")
     hold_s, reason = _check_hold(obs, t_kill, overruns)
+    # /diagnostics: ERROR, the arm still lifts (the dead node's last estimate) an uncommanded hand
+    level, message = _level_at(obs, _first_hold(obs, t_kill)[0])
+    assert level == diag.ERROR and "uncommanded hand" in message, message
     time.sleep(DOWN_S)
     t_down = time.monotonic()
     assert not obs.since("commands", t_kill + IN_FLIGHT_S, t_down)
@@ -285,6 +294,8 @@ def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite):
     while obs.last("status")[1]["lift_force_n"] != 0.0 and time.monotonic() < deadline:
         time.sleep(0.05)
     assert obs.last("status")[1]["lift_force_n"] == 0.0
+    # still the hold after a fault, no longer lifting: WARN
+    assert obs.last("status_levels")[1] == diag.WARN, obs.last("status_levels")
     idle = _held(obs, t_restart, t_idle_end)
 
     # resume from the last estimate (module docstring: restart, start_ramp, object_lifted)

@@ -42,9 +42,23 @@ Publishes
     ``~/scenario`` (std_msgs/String, latched): JSON of the loaded scenario (object spec, mass,
         seed, the grasp itself, q_closed), published on every load: recorded with an episode
         so that it can be replayed.
-    ``~/status`` (std_msgs/String, reliable, depth 1): a JSON object at ``status_rate_hz`` and
-        on every change of mode: ``mode`` (``commanded`` or ``hold``), ``reason``, times,
-        rejection counts, lift height and force, table state, the scenario.
+    ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 1, as ros2's
+        diagnostic_updater publishes; ``tmd_torque.ros.diagnostics``) at ``status_rate_hz``
+        (wall time) and on every change of mode: one DiagnosticStatus named
+        ``"<node name>: simulated hand"`` (``sim_bridge: simulated hand``), hardware_id
+        ``tmd_hand`` (the hand model's name), message ``"<mode>: <reason>"`` plus what raised
+        the level, and the status as key-values (``STATUS_TYPES``: ``epoch``, ``loading``,
+        ``mode`` (``commanded`` or ``hold``), ``reason``, times, ``rejections`` (JSON object of
+        counts since start), ``overruns``, lift force and height, table state, ``scenario``
+        (JSON)). Level (``status_level``):
+        ERROR  hold after a fault (a hold other than the one before a scenario's first
+               set-point) while the arm's lifting force is on: the object hangs in a hand
+               that no one commands; or a non-finite time, lift force or height;
+        WARN   hold after a fault (the watchdog fired); or a rejection count or ``overruns``
+               grew since the previous report (so a burst of bad messages shows for one
+               report; the counts themselves stay in the key-values);
+        OK     otherwise: commanded, or the hold before a scenario's first set-point
+               (``HOLD_NO_SETPOINT_YET``, ``HOLD_NEW_SCENARIO``), also while loading.
     ``/clock`` (rosgraph_msgs/Clock, reliable, depth 1) every step when ``publish_clock``.
 Services
     ``~/load_scenario`` (tmd_torque_msgs/LoadScenario): load (object, grasp file, index, mass,
@@ -65,7 +79,7 @@ monotonic across scenario reloads) when ``publish_clock`` is set, else the node'
 
 Epoch. Every start of the node and every (re)load of a scenario starts a new *epoch*
 ``<boot id>.<load count>`` (boot id: random per process start): a state that has nothing to do
-with the set-points computed before. It is in ``~/status``, ``~/scenario`` and in every
+with the set-points computed before. It is in ``/diagnostics``, ``~/scenario`` and in every
 joint state's ``header.frame_id`` (``epoch:<epoch>``, see ``conversions.joint_state_epoch``), so
 that impedance_setpoint notices a restarted hand and drops its latched q_m and its ramp.
 
@@ -74,12 +88,14 @@ success=false with the reason, and the node keeps serving.
 
 Watchdog. Without a fresh valid set-point within ``command_timeout_s`` the bridge is in *hold*
 mode: it keeps applying the last valid set-point (or, before the first one of a scenario, the
-closed grasp's light-touch set-point), warns (throttled) and says so on ``~/status``.
+closed grasp's light-touch set-point), warns (throttled) and says so on ``/diagnostics``
+(level WARN or ERROR, see above).
 """
 
 from __future__ import annotations
 
 import collections
+import functools
 import json
 import math
 import secrets
@@ -87,6 +103,7 @@ import threading
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -106,6 +123,7 @@ from tmd_torque.hand import description as hand
 from tmd_torque.objects import load_object
 from tmd_torque.objects.loader import parse_spec
 from tmd_torque.ros import conversions as conv
+from tmd_torque.ros import diagnostics as diag
 from tmd_torque.ros.node_main import (
     ThrottledLog,
     guarded,
@@ -131,6 +149,66 @@ LIFTING_RAMP_STATES = (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED,
                        GravityRamp.STATE_SATURATED)
 #: the physics step never exceeds the hand model's 2 ms (``tmd_torque.sim.settings``)
 MAX_TIMESTEP_S = 0.002
+
+#: the <what> of the node's DiagnosticStatus name ``"<node name>: <what>"``
+STATUS_WHAT = "simulated hand"
+#: the DiagnosticStatus hardware_id: the hand model's name (URDF robot, MJCF model)
+HARDWARE_ID = "tmd_hand"
+#: hold reasons that are no fault: the light-touch set-point before a scenario's first command
+HOLD_NO_SETPOINT_YET = "no set-point yet"
+HOLD_NEW_SCENARIO = "new scenario: light-touch set-point until the first command"
+EXPECTED_HOLDS = (HOLD_NO_SETPOINT_YET, HOLD_NEW_SCENARIO)
+#: the key-values of the node's DiagnosticStatus and their types, in publication order
+#: (``diagnostics.diagnostic_to_dict(status, STATUS_TYPES)`` rebuilds the status dict)
+STATUS_TYPES: dict[str, object] = {
+    "epoch": str,                # <boot id>.<load count> (module docstring)
+    "loading": str | None,       # what the loader thread is loading, None when idle
+    "mode": str,                 # "commanded" or "hold"
+    "reason": str,               # why that mode
+    "sim_clock_s": float,        # sim seconds since the node started (s)
+    "scenario_time_s": float,    # sim seconds since the scenario's closed grasp (s)
+    "real_time_factor": float,
+    "rejections": dict,          # counts since start: command, command_clamped, gravity_ramp
+    "overruns": int,             # sim time backlogs dropped since start
+    "lift_force_n": float,       # the arm's lifting force (N)
+    "object_weight_n": float,    # the object's true weight (N)
+    "lift_height_m": float,      # the hand's rise since the closed grasp (m)
+    "table_removed": bool,
+    "scenario": dict,            # Scenario.describe()
+}
+#: numbers in the status that are finite in any sane state
+_FINITE_FIELDS = ("sim_clock_s", "scenario_time_s", "lift_force_n", "lift_height_m")
+
+
+def status_level(status: dict, previous: dict | None = None) -> tuple[bytes, str]:
+    """The level and message of the node's status (the rule in the module docstring);
+    ``previous`` is the status of the previous report (None: the first, compared with zero
+    counts)."""
+    level, notes = diag.OK, []
+    bad = [k for k in _FINITE_FIELDS if not diag.is_finite_number(status.get(k))]
+    if bad:
+        level = diag.ERROR
+        notes.append(f"non-finite {', '.join(bad)}")
+    if status["mode"] == "hold" and status["reason"] not in EXPECTED_HOLDS:
+        lifting = diag.is_finite_number(status.get("lift_force_n")) and status["lift_force_n"] > 0
+        level = max(level, diag.ERROR if lifting else diag.WARN)
+        if lifting:
+            notes.append(f"lifting force {status['lift_force_n']:.3g} N on an uncommanded hand")
+    before = previous["rejections"] if previous else {}
+    grown = {k: n - before.get(k, 0) for k, n in status["rejections"].items()
+             if n > before.get(k, 0)}
+    if grown:
+        level = max(level, diag.WARN)
+        notes.append("rejected since the last report: "
+                     + ", ".join(f"{k} +{n}" for k, n in sorted(grown.items())))
+    overruns = status["overruns"] - (previous["overruns"] if previous else 0)
+    if overruns > 0:
+        level = max(level, diag.WARN)
+        notes.append(f"{overruns} sim time backlog(s) dropped since the last report")
+    message = f"{status['mode']}: {status['reason']}"
+    if status.get("loading"):
+        message += f"; loading {status['loading']}"
+    return level, "; ".join([message, *notes])
 
 
 def sim_settings_for(control_rate_hz: float, k_p: float, k_d: float) -> SimSettings:
@@ -232,7 +310,7 @@ class SimBridgeNode(Node):
                 non_negative)
         declare("marker_scale_m_per_n", 0.02, "arrow length per newton of contact force (m/N)",
                 positive)
-        declare("status_rate_hz", 2.0, "~/status rate, wall time (Hz)", positive)
+        declare("status_rate_hz", 2.0, "/diagnostics rate, wall time (Hz)", positive)
         declare("camera.position_m", [0.45, 0.0, 0.3],
                 "depth camera position, world (m); shared with the voxelizer")
         declare("camera.look_at_m", [0.0, 0.0, 0.05], "point the camera looks at, world (m)")
@@ -296,7 +374,8 @@ class SimBridgeNode(Node):
         self.overruns = 0
         self.n_periods = 0  # control periods stepped since the node started (the sim clock)
         self.hold_mode = True
-        self.hold_reason = "no set-point yet"
+        self.hold_reason = HOLD_NO_SETPOINT_YET
+        self._last_status: dict | None = None  # the previous report (status_level)
         self._last_cmd_s: float | None = None
         self.boot_id = secrets.token_hex(4)
         self.n_loads = 0
@@ -317,7 +396,8 @@ class SimBridgeNode(Node):
         self.hand_pose_world_pub = self.create_publisher(PoseStamped, "hand_pose_world", sensor)
         self.points_pub = self.create_publisher(PointCloud2, "points", sensor)
         self.markers_pub = self.create_publisher(MarkerArray, "contact_markers", RELIABLE_1)
-        self.status_pub = self.create_publisher(String, "~/status", RELIABLE_1)
+        self.diagnostics_pub = self.create_publisher(
+            DiagnosticArray, diag.DIAGNOSTICS_TOPIC, diag.DIAGNOSTICS_QOS)
         self.scenario_pub = self.create_publisher(String, "~/scenario", LATCHED)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", RELIABLE_1) \
             if self.publish_clock else None
@@ -373,7 +453,7 @@ class SimBridgeNode(Node):
         self.n_loads += 1
         self._publish_scenario()
         self._last_cmd_s = None
-        self._set_hold(True, "new scenario: light-touch set-point until the first command")
+        self._set_hold(True, HOLD_NEW_SCENARIO)
         self._anchor()
         self._publish_outputs(force_all=True)
 
@@ -576,6 +656,7 @@ class SimBridgeNode(Node):
 
     @guarded
     def _publish_status(self) -> None:
+        """The status on /diagnostics (module docstring; keys and types: STATUS_TYPES)."""
         b = self.bridge
         status = {
             "epoch": self.epoch,
@@ -593,7 +674,11 @@ class SimBridgeNode(Node):
             "table_removed": b.table_removed,
             "scenario": self.scenario.describe(),
         }
-        self.status_pub.publish(String(data=json.dumps(status)))
+        rule = functools.partial(status_level, previous=self._last_status)
+        self.diagnostics_pub.publish(diag.diagnostic_array([diag.status_to_diagnostic(
+            f"{self.get_name()}: {STATUS_WHAT}", HARDWARE_ID, status, rule)],
+            stamp=self._stamp()))
+        self._last_status = status
 
 
 def main(args=None) -> None:

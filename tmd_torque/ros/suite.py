@@ -29,5 +29,6 @@ EPISODE_TOPICS: dict[str, tuple[str, str]] = {
     "sdf_grid": ("tmd_torque_msgs/msg/SdfGrid", "latched"),
     "contact_markers": ("visualization_msgs/msg/MarkerArray", "sensor"),
     "sim_bridge/scenario": ("std_msgs/msg/String", "latched"),
-    "sim_bridge/status": ("std_msgs/msg/String", "reliable"),
+    # every node's status (sim_bridge's mode, rejections, lift; tmd_torque.ros.diagnostics)
+    "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", "reliable"),
 }
