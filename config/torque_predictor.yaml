@@ -1,8 +1,10 @@
 # torque_predictor: joint torques for the current grasp (paper Eq. 7), topic + PredictTorques service.
 torque_predictor:
   ros__parameters:
-    # baseline_constant | baseline_scaled (paper Sec. V-A); more register as they land.
-    predictor: baseline_scaled
+    # network (the shipped torque network of Sec. IV on the voxelizer's SdfGrid; the default
+    # since weights ship) | network_observed (same node face) | baseline_constant |
+    # baseline_scaled (paper Sec. V-A) | optimizer (needs object_spec): tmd_torque.torques registry.
+    predictor: network
     # gravity_ramp: F_g from the ramp estimate (unknown mass, Sec. V-D); parameter: f_g_n below.
     f_g_source: gravity_ramp
     f_g_n: 0.0

@@ -47,6 +47,10 @@ from tmd_torque_msgs.srv import LoadScenario, PredictTorques
 FAULT_SUITE = (("sim_bridge", "sim_bridge.yaml"),
                ("impedance_setpoint", "impedance_setpoint.yaml"),
                ("torque_predictor", "torque_predictor.yaml"))
+#: arguments every start of a node gets after its config: the fault tests run the scaled
+#: baseline (its torques are checked exactly and it needs no grid), not the config's default
+#: (the network, which needs the voxelizer's grid); node-qualified, see bringup
+BASE_ARGS = {"torque_predictor": ["-p", "torque_predictor:predictor:=baseline_scaled"]}
 #: predictor name the test's rogue torque messages carry (the observer ignores them in the checks)
 ROGUE = "rogue_fault_test"
 #: numerical slack of the limit checks (N m)
@@ -77,7 +81,8 @@ class SuiteProcesses:
         if exe in self.procs and self.procs[exe].poll() is None:
             raise RuntimeError(f"{exe} is still running")
         cmd = [executable_path(exe), "--ros-args", "--params-file", config_path(SHARED_CONFIG),
-               "--params-file", config_path(self.configs[exe]), *(extra_args or [])]
+               "--params-file", config_path(self.configs[exe]), *BASE_ARGS.get(exe, []),
+               *(extra_args or [])]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 bufsize=1, env=dict(os.environ))
         lines = self.output.setdefault(exe, [])
