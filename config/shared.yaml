@@ -15,6 +15,8 @@
       position_m: [0.45, 0.0, 0.3]
       look_at_m: [0.0, 0.0, 0.05]
     # Frame ids: the fixed world frame (sim_bridge's poses and cloud, the voxelizer's input,
-    # state_publisher's tf parent) and the hand frame (the palm, the URDF's root link).
+    # state_publisher's tf parent), the hand frame (the palm, the URDF's root link) and the
+    # object frame (sim_bridge's hand_pose is the hand in it; state_publisher's tf child).
     world_frame: world
     hand_frame: palm
+    object_frame: object

@@ -23,11 +23,12 @@ CONSUMERS = {
     "camera.look_at_m": {"sim_bridge"},
     "world_frame": {"sim_bridge", "voxelizer", "state_publisher"},
     "hand_frame": {"voxelizer", "state_publisher"},
+    "object_frame": {"sim_bridge", "state_publisher"},
 }
 #: values unlike every default, so that a node that reads its own default is caught
 CHANGED = {"k_p_nm_per_rad": 4.25, "k_d_nms_per_rad": 0.21,
            "camera.position_m": [0.5, 0.1, 0.35], "camera.look_at_m": [0.01, 0.02, 0.06],
-           "world_frame": "map", "hand_frame": "palm"}
+           "world_frame": "map", "hand_frame": "palm", "object_frame": "grasped_object"}
 
 
 def _flatten(tree: dict, prefix: str = "") -> dict:
@@ -75,7 +76,8 @@ def test_every_node_reads_the_shared_file(tmp_path):
     params["k_d_nms_per_rad"] = CHANGED["k_d_nms_per_rad"]
     params["camera"] = {"position_m": CHANGED["camera.position_m"],
                         "look_at_m": CHANGED["camera.look_at_m"]}
-    params["world_frame"], params["hand_frame"] = CHANGED["world_frame"], CHANGED["hand_frame"]
+    for name in ("world_frame", "hand_frame", "object_frame"):
+        params[name] = CHANGED[name]
     shared = tmp_path / SHARED_CONFIG
     shared.write_text(yaml.safe_dump(data))
     args = ["--ros-args", "--params-file", str(shared)]
@@ -101,6 +103,7 @@ def test_every_node_reads_the_shared_file(tmp_path):
                     assert node.settings.k_p_nm_per_rad == CHANGED["k_p_nm_per_rad"]
                     assert node.settings.k_d_nms_per_rad == CHANGED["k_d_nms_per_rad"]
                     np.testing.assert_array_equal(node.camera_pos_m, CHANGED["camera.position_m"])
+                    assert node.object_frame == CHANGED["object_frame"]  # hand_pose's frame_id
                 if exe == "impedance_setpoint":
                     np.testing.assert_array_equal(node.k_p, [CHANGED["k_p_nm_per_rad"]] * 12)
                 if exe == "voxelizer":

@@ -29,7 +29,7 @@ Publishes
         object frame in the world.
     ``lift_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``): the
         same pose; its rise in z is the measured lift of the impedance node's ramp.
-    ``hand_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``object``): the hand
+    ``hand_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``object_frame``): the hand
         (palm) in the object frame, T_object_hand (what the predictor needs).
     ``hand_pose_world`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``):
         the hand (palm) in the world (for the voxelizer's T_W_hand).
@@ -332,6 +332,7 @@ class SimBridgeNode(Node):
                 positive)
         declare("publish_clock", False, "publish /clock (sim time) and stamp with it")
         declare("world_frame", "world", "frame id of world-frame topics")
+        declare("object_frame", "object", "frame id of the object frame (hand_pose's frame)")
         declare("lift.speed_m_s", ArmLiftSettings().lift_speed_m_s,
                 "arm lift speed while the lifting force exceeds the object's weight (m/s)",
                 positive)
@@ -356,6 +357,7 @@ class SimBridgeNode(Node):
         self.rtf = float(gp("real_time_factor").value)
         self.publish_clock = bool(gp("publish_clock").value)
         self.world_frame = str(gp("world_frame").value)
+        self.object_frame = str(gp("object_frame").value)
         self.marker_scale = float(gp("marker_scale_m_per_n").value)
         self.max_lag_s = float(gp("max_lag_s").value)
         T = 1.0 / self.settings.control_hz  # noqa: N806
@@ -638,7 +640,7 @@ class SimBridgeNode(Node):
             self.lift_pose_pub.publish(pose)
             p_h, q_h = self.bridge.hand_pose_in_object()
             self.hand_pose_pub.publish(
-                conv.make_pose_stamped(p_h, q_h, frame_id="object", stamp=stamp))
+                conv.make_pose_stamped(p_h, q_h, frame_id=self.object_frame, stamp=stamp))
             p_h, q_h = self.bridge.hand_pose_world()
             self.hand_pose_world_pub.publish(
                 conv.make_pose_stamped(p_h, q_h, frame_id=self.world_frame, stamp=stamp))
