@@ -11,7 +11,7 @@ exits 0 after a stop by signal. The nodes never outlive bringup: each arms a par
 
     bringup                     # run the suite until Ctrl-C
     bringup --demo              # start the suite, run the grasp-and-lift demo against it, stop
-    bringup --demo --record out/episode.mcap   # ... and record the episode to MCAP
+    bringup --demo --record out/episode   # ... and record the episode (a rosbag2 bag)
 """
 
 from __future__ import annotations
@@ -168,7 +168,8 @@ def main(argv=None) -> int:
     parser.add_argument("--demo", action="store_true",
                         help="run the grasp-and-lift demo (grasp_lift_demo) against the suite")
     parser.add_argument("--record", default="",
-                        help="also record the episode topics to this MCAP file")
+                        help="also record the episode topics to this rosbag2 bag directory "
+                             "(MCAP storage; recorder)")
     parser.add_argument("--demo-args", default="",
                         help="extra arguments for grasp_lift_demo, e.g. '--index 2'")
     parser.add_argument("--predictor", default="",

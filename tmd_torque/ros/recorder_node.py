@@ -1,20 +1,25 @@
-"""recorder: record a grasp episode (the suite's topics) to an MCAP bag in the rosbag2 layout.
+"""recorder: record a grasp episode (the suite's topics) to a rosbag2 bag (MCAP storage).
 
-    recorder --ros-args -p output:=/tmp/episode.mcap [-p topics:="[joint_states, torques]"]
+    recorder --ros-args -p output:=/tmp/episode [-p topics:="[joint_states, torques]"]
              [-p scenario.object_spec:=ycb:006_mustard_bottle -p scenario.grasp_file:=... ]
 
+``output`` is the bag directory rosbag2 reads (``ros2 bag info`` / ``ros2 bag play``):
+``<output>/<name>_0.mcap`` and ``<output>/metadata.yaml`` (format: ``tmd_torque.ros.bag``).
 Subscribes raw (serialised CDR, no deserialisation) to every topic in ``topics`` (default: all of
 ``tmd_torque.ros.suite.EPISODE_TOPICS``) with the QoS of its role, and writes each message with its
-receive time. The ``scenario.*`` parameters are stored as the bag's ``scenario`` metadata (notes
-for the reader; ``replay`` takes the scenario from the recorded ``/sim_bridge/scenario`` topic).
-The file appears (atomic rename) when the node stops. Crash-safe: every ``flush_period_s``
-(default 1 s) the chunk in progress is written and fsynced to ``<output>.part``, so after a
-crash (kill -9) everything up to the last flush is recovered by ``tmd-torque bag recover
-<output>.part`` (writes ``<output>``; see ``tmd_torque.ros.bag``). Messages larger than
-``tmd_torque.bounds.MESSAGE_BYTES_MAX`` are not recorded (counted, warned). It is written in the
-layout rosbag2 reads
-(``ros2 bag info``); that tool is not on PyPI, so here the files are checked with mcap's reader
-and mcap_ros2's independent decoder instead.
+receive time. Each topic is recorded with the QoS its publishers offer, as rosbag2's recorder
+does: from the ROS graph (``get_publishers_info_by_topic``, one profile per publisher, and the
+publishers' type hash) when its first message arrives, else the suite's own publisher QoS
+(``OFFERED_QOS``); so ``ros2 bag play`` offers ``sdf_grid`` and the scenario latched again. The
+``scenario.*`` parameters are stored as the bag's ``custom_data`` (``scenario.<key>``: notes for
+the reader; ``replay`` takes the scenario from the recorded ``/sim_bridge/scenario`` topic).
+
+The bag is written to ``<output>.part/`` and appears (directory rename) when the node stops.
+Crash-safe: every ``flush_period_s`` (default 1 s) the chunk in progress is written and fsynced,
+so after a crash (kill -9) everything up to the last flush is recovered by ``tmd-torque bag
+recover <output>.part`` (writes ``<output>``). Messages larger than
+``tmd_torque.bounds.MESSAGE_BYTES_MAX`` are not recorded (counted, warned). rosbag2 is not on
+PyPI, so here the bags are checked with rosbags' reader and mcap_ros2's independent decoder.
 """
 
 from __future__ import annotations
@@ -25,9 +30,10 @@ import os
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from tmd_torque import bounds
-from tmd_torque.ros.bag import BagWriter, message_class
+from tmd_torque.ros.bag import BagWriter, message_class, type_description_hash
 from tmd_torque.ros.node_main import guarded, run_node
 from tmd_torque.ros.suite import EPISODE_TOPICS
 
@@ -38,14 +44,51 @@ QOS_BY_ROLE = {
     "latched": QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL),
 }
+#: What the suite's publishers offer, by the QoS role of the topic (``EPISODE_TOPICS``): the
+#: nodes' constants (sensor data; ``RELIABLE_1`` / ``COMMANDS_QOS``: reliable, keep last 1;
+#: ``LATCHED`` / ``GRID_QOS``: reliable, transient local, keep last 1).
+PUBLISHER_QOS_BY_ROLE = {
+    "sensor": qos_profile_sensor_data,
+    "reliable": QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+    "latched": QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL),
+}
+#: Topics whose publisher offers other than its role's: sim_bridge's ``JOINT_STATES_QOS``
+#: (reliable, depth 10, as ros2_control's joint_state_broadcaster) and ``RELIABLE_1``
+#: (contact_markers). test_ros_recorder checks all of these against the nodes' modules.
+OFFERED_QOS_OVERRIDES = {
+    "joint_states": QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+    "contact_markers": QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+}
 SCENARIO_KEYS = ("object_spec", "grasp_file", "grasp_index", "seed", "note")
+
+
+def suite_offered_qos(topic: str) -> QoSProfile:
+    """The QoS the suite's publisher of an episode topic (a key of ``EPISODE_TOPICS``) offers."""
+    if topic in OFFERED_QOS_OVERRIDES:
+        return OFFERED_QOS_OVERRIDES[topic]
+    return PUBLISHER_QOS_BY_ROLE[EPISODE_TOPICS[topic][1]]
+
+
+def offered_qos_and_hash(topic: str, type_name: str,
+                         publishers: list[TopicEndpointInfo]) -> tuple[list[QoSProfile], str]:
+    """What a topic is recorded with, as rosbag2's recorder does (recorder.cpp
+    ``offered_qos_profiles_for_topic`` / ``type_description_hash_for_topic``): the QoS profile
+    of every publisher in the graph and their type hash; without publishers in the graph, the
+    suite's publisher QoS and the installed type's hash."""
+    hashes = {str(p.topic_type_hash) for p in publishers if p.topic_type_hash.version > 0}
+    type_hash = hashes.pop() if len(hashes) == 1 else type_description_hash(type_name)
+    if publishers:
+        return [p.qos_profile for p in publishers], type_hash
+    return [suite_offered_qos(topic)], type_hash
 
 
 class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("recorder", **kwargs)
         self.declare_parameter("output", "", ParameterDescriptor(
-            description="path of the MCAP file to write (its folder must exist)", read_only=True))
+            description="the rosbag2 bag directory to write (must not exist; its parent must)",
+            read_only=True))
         self.declare_parameter("topics", list(EPISODE_TOPICS), ParameterDescriptor(
             description="topics to record (names from the suite's episode topics)",
             read_only=True))
@@ -58,35 +101,44 @@ class RecorderNode(Node):
                 description=f"scenario metadata stored in the bag: {key}", read_only=True))
         output = self.get_parameter("output").value
         if not output:
-            raise ValueError("parameter 'output' (the MCAP path) is required")
+            raise ValueError("parameter 'output' (the bag directory) is required")
         topics = list(self.get_parameter("topics").value)
         unknown = [t for t in topics if t not in EPISODE_TOPICS]
         if unknown:
             raise ValueError(f"unknown episode topics {unknown}; known: {list(EPISODE_TOPICS)}")
         self.rejections: collections.Counter[str] = collections.Counter()
         self.writer = BagWriter(os.path.abspath(output))
-        self.writer.add_metadata("scenario", {
-            k: self.get_parameter(f"scenario.{k}").value for k in SCENARIO_KEYS})
+        self.writer.set_custom_data({
+            f"scenario.{k}": self.get_parameter(f"scenario.{k}").value for k in SCENARIO_KEYS})
         for topic in topics:
             type_name, role = EPISODE_TOPICS[topic]
             resolved = self.resolve_topic_name(topic)
             self.create_subscription(
                 message_class(type_name), topic,
-                lambda data, t=resolved, ty=type_name: self._on_message(t, ty, data),
+                lambda data, t=topic, r=resolved, ty=type_name: self._on_message(t, r, ty, data),
                 QOS_BY_ROLE[role], raw=True)
         self.create_timer(float(self.get_parameter("flush_period_s").value), self._on_flush)
         self.get_logger().info(f"recorder up: {len(topics)} topics -> {output} (flushed every "
                                f"{self.get_parameter('flush_period_s').value} s)")
 
     @guarded
-    def _on_message(self, topic: str, type_name: str, data: bytes) -> None:
+    def _on_message(self, topic: str, resolved: str, type_name: str, data: bytes) -> None:
+        t_ns = self.get_clock().now().nanoseconds
         if len(data) > bounds.MESSAGE_BYTES_MAX:
             self.rejections["too_large"] += 1
             self.get_logger().warning(
-                f"not recording a {len(data)}-byte message on {topic} (> "
+                f"not recording a {len(data)}-byte message on {resolved} (> "
                 f"{bounds.MESSAGE_BYTES_MAX} bytes)", throttle_duration_sec=1.0)
             return
-        self.writer.write_serialized(topic, type_name, data, self.get_clock().now().nanoseconds)
+        if not self.writer.has_topic(resolved):
+            publishers = self.get_publishers_info_by_topic(resolved)
+            qos, type_hash = offered_qos_and_hash(topic, type_name, publishers)
+            self.writer.add_topic(resolved, type_name, qos, type_hash=type_hash)
+            self.get_logger().info(
+                f"recording {resolved} ({type_name}) offered as "
+                f"{[(q.reliability.name, q.durability.name) for q in qos]} by "
+                f"{len(publishers) or 'the suite (not in the graph)'} publisher(s)")
+        self.writer.write_serialized(resolved, type_name, data, t_ns)
 
     @guarded
     def _on_flush(self) -> None:

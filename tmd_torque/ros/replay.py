@@ -1,8 +1,9 @@
 """replay: replay a recorded grasp episode against the sim bridge and compare the outcomes.
 
-    replay episode.mcap [--use-running-bridge] [--speed 1.0] [--out result.json]
+    replay episode [--use-running-bridge] [--speed 1.0] [--out result.json]
 
-From the bag (written by ``recorder``, e.g. ``bringup --demo --record episode.mcap``) it takes
+From the bag (a rosbag2 directory written by ``recorder``, e.g. ``bringup --demo --record
+episode``, or a recovered one; the single ``.mcap`` files of earlier versions too) it takes
 the scenario (``/sim_bridge/scenario``: object, mass, seed and the grasp itself), the set-points
 the suite sent (``/hand_position_controller/commands``) and the gravity-ramp estimates
 (``/gravity_ramp``, the arm's lifting force), and the recorded object and hand poses.
@@ -191,7 +192,7 @@ def replay(episode: Episode, speed: float = 1.0, tail_s: float = 0.5) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
-    parser.add_argument("bag", help="MCAP episode written by the recorder")
+    parser.add_argument("bag", help="episode bag written by the recorder (rosbag2 directory)")
     parser.add_argument("--use-running-bridge", action="store_true",
                         help="replay into a sim_bridge that is already running")
     parser.add_argument("--speed", type=float, default=1.0, help="playback speed factor")
