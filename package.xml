@@ -37,6 +37,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-trimesh-pip</exec_depend>
   <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-onnxruntime-pip</exec_depend>
