@@ -12,7 +12,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     cfg = TrainConfig(net=args.net, steps=args.steps, batch=args.batch, lr=args.lr,
                       seed=args.seed, eval_every=args.eval_every, threads=args.threads,
-                      held_only=not args.all_labels)
+                      held_only=not args.all_labels, weight_decay=args.weight_decay,
+                      observed_fraction=args.observed_fraction)
     doc = train(args.data, args.out, cfg, max_wall_s=args.max_wall_s)
     best = doc["best"] or {}
     print(json.dumps({"step": doc["step"], "finished": doc["finished"], "n_train": doc["n_train"],
@@ -145,6 +146,9 @@ def add_parser(subparsers) -> None:
     t.add_argument("--batch", type=int, default=64)
     t.add_argument("--lr", type=float, default=1e-3)
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--weight-decay", type=float, default=0.0, help="Adam's L2 weight decay")
+    t.add_argument("--observed-fraction", type=float, default=0.5,
+                   help="probability of the observed SDF for a sample whose grasp has one")
     t.add_argument("--eval-every", type=int, default=500)
     t.add_argument("--threads", type=int, default=2)
     t.add_argument("--all-labels", action="store_true",

@@ -62,8 +62,10 @@ class TrainConfig:
             raise ValueError(f"net must be one of {sorted(CONFIGS)}, got {self.net!r}")
         if self.steps < 1 or self.batch < 1 or self.eval_every < 1 or self.threads < 1:
             raise ValueError("steps, batch, eval_every and threads must be >= 1")
-        if not (0 < self.lr_min <= self.lr) or not 0 <= self.observed_fraction <= 1:
-            raise ValueError("need 0 < lr_min <= lr and observed_fraction in [0, 1]")
+        if not (0 < self.lr_min <= self.lr) or not 0 <= self.observed_fraction <= 1 \
+                or not 0 <= self.weight_decay < 1:
+            raise ValueError("need 0 < lr_min <= lr, observed_fraction in [0, 1] and "
+                             "weight_decay in [0, 1)")
 
     def to_dict(self) -> dict:
         return asdict(self)
