@@ -2,6 +2,12 @@
 # gravity-estimate ramp (Sec. V-D). Floats are written as 1.0, never 1 (a double parameter).
 impedance_setpoint:
   ros__parameters:
+    # A managed (lifecycle) node. true: it configures and activates itself at start, so that
+    # anything starting it with this file and no lifecycle manager (ros2 launch with the
+    # package's launch file, `ros2 run ... --params-file`, the fault tests) gets a serving node
+    # as before; bringup, the suite's lifecycle manager, starts it with autostart:=false and
+    # drives configure/activate over /impedance_setpoint/change_state itself.
+    autostart: true
     joint_names: [f1_j0, f1_j1, f1_j2, f2_j0, f2_j1, f2_j2, f3_j0, f3_j1, f3_j2, f4_j0, f4_j1, f4_j2]
     # Joint stiffness k_p: config/shared.yaml (the authors' simulation of this hand used 3.69-5
     # N m/rad).

@@ -11,10 +11,16 @@ Arguments (defaults: the values in config/):
     object         sim_bridge's object spec (tmd_torque.objects); empty: the grasp's own object.
 
 Every node gets config/shared.yaml (k_p, k_d, camera pose, frame ids) and then its own file, as
-`bringup` passes them. Where robot_state_publisher is installed (apt ROS 2), it is started with
-the hand's URDF and publishes robot_description and the finger links' tf from joint_states;
-state_publisher then publishes only world -> palm and world -> object. Where it is not,
-state_publisher does all of it.
+`bringup` passes them. impedance_setpoint and torque_predictor are managed (lifecycle) nodes;
+this file starts them with ``autostart`` true (their default and config: they configure and
+activate themselves, no lifecycle manager is needed here); `ros2 lifecycle set <node>
+deactivate` etc. drive them afterwards. `bringup` instead starts them with ``autostart:=false``
+and drives the transitions itself.
+
+Where robot_state_publisher is installed (apt ROS 2), it is started with the hand's URDF and
+publishes robot_description and the finger links' tf from joint_states; state_publisher then
+publishes only world -> palm and world -> object. Where it is not, state_publisher does all of
+it.
 
 Where launch/launch_ros are not installed (the PyPI-wheel path), `ros2 run tmd_torque bringup`
 (or `scripts/tmd bringup`) starts the same nodes with the same configuration files.

@@ -95,6 +95,24 @@ def test_ramp_saturates_and_never_exceeds_max():
     assert all(b >= a for a, b in zip(values, values[1:], strict=False))  # monotone
 
 
+def test_ramp_skip_to_pauses_without_a_jump():
+    ramp = GravityRamp(RampConfig(f_g_start_n=0.5, f_g_max_n=20.0, rate_n_per_s=2.0))
+    ramp.start(0.0)
+    assert ramp.update(1.0) == pytest.approx(2.5)
+    ramp.skip_to(11.0)  # paused for 10 s: still 2.5 N, then the ramp goes on at its rate
+    assert ramp.update(11.0) == pytest.approx(2.5)
+    assert ramp.update(11.5) == pytest.approx(3.5)
+    with pytest.raises(ValueError):
+        ramp.skip_to(5.0)  # backwards
+    ramp.update(12.0, lifted=True)
+    ramp.skip_to(50.0)  # LIFTED holds its estimate with or without a pause
+    assert ramp.state == RampState.LIFTED and ramp.update(60.0) == pytest.approx(3.5)
+    idle = GravityRamp()
+    idle.skip_to(3.0)
+    idle.start(4.0)
+    assert idle.update(5.0) == pytest.approx(idle.config.f_g_start_n + idle.config.rate_n_per_s)
+
+
 def test_ramp_lift_signal_and_bad_times():
     ramp = GravityRamp()
     ramp.start(0.0)

@@ -1,6 +1,7 @@
 """torque_predictor with predictor: network over real DDS: the service serves the network's
 torques (equal to the core computed independently, clamped), rejects a grid of another geometry,
-and the node refuses to start on corrupt weights."""
+and corrupt weights fail the configure: the node stays unconfigured (managed) or does not start
+(autostart)."""
 
 from __future__ import annotations
 
@@ -100,16 +101,48 @@ def test_service_serves_the_network(ros, weights):
         h.close()
 
 
-def test_node_refuses_corrupt_weights(ros, weights, tmp_path):
+def _corrupt_copy(base, tmp_path):
     import shutil
 
-    base, _ = weights
     bad = tmp_path / "bad"
     shutil.copyfile(base.with_suffix(".json"), bad.with_suffix(".json"))
     data = bytearray(base.with_suffix(".safetensors").read_bytes())
     data[-10] ^= 0xFF
     bad.with_suffix(".safetensors").write_bytes(bytes(data))
+    return bad
+
+
+def test_node_refuses_corrupt_weights(ros, weights, tmp_path):
+    """With autostart (no lifecycle manager) the node does not start: the error is raised."""
+    base, _ = weights
+    bad = _corrupt_copy(base, tmp_path)
     with pytest.raises(WeightsError, match="SHA-256"):
         TorquePredictorNode(parameter_overrides=[
             Parameter("predictor", value="network"),
             Parameter("network_weights", value=str(bad))])
+
+
+def test_corrupt_weights_fail_the_configure_and_leave_the_node_unconfigured(ros, weights,
+                                                                             tmp_path):
+    """Managed (autostart false): configure answers FAILURE over change_state, the node stays
+    unconfigured without a torques publisher or predict_torques, and says why."""
+    from tmd_torque.ros.lifecycle import LifecycleClient, LifecycleError
+
+    base, _ = weights
+    h = NodeHarness()
+    h._start(TorquePredictorNode(parameter_overrides=[
+        Parameter("autostart", value=False), Parameter("predictor", value="network"),
+        Parameter("network_weights", value=str(_corrupt_copy(base, tmp_path)))]),
+        ros.create_node("network_lifecycle_tester"))
+    try:
+        lifecycle = LifecycleClient(h.tester, lambda future, t: h.spin_until(future.done, t))
+        with pytest.raises(LifecycleError, match="torque_predictor: configure failed"):
+            lifecycle.transition("torque_predictor", "configure")
+        assert lifecycle.get_state("torque_predictor") == "unconfigured"
+        assert isinstance(h.node.configure_error, WeightsError)
+        assert "SHA-256" in str(h.node.configure_error)
+        assert h.tester.count_publishers("torques") == 0
+        client = h.tester.create_client(PredictTorques, "predict_torques")
+        assert not h.spin_until(client.service_is_ready, 0.5)
+    finally:
+        h.close()

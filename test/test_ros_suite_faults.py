@@ -34,6 +34,13 @@ controller) still has, so that the node could latch q_m = q_d_held - clamp(tau) 
 A torque_predictor crash needs no action: the ramp state lives in impedance_setpoint, and the
 restarted predictor resumes with the same estimate and the same latched q_m.
 
+impedance_setpoint and torque_predictor are managed (lifecycle) nodes; started here with their
+installed configuration (``autostart: true``) they configure and activate themselves, so a
+restarted node is active again the same way, which the kill tests check over
+``/<node>/get_state``. A managed stop (deactivate impedance_setpoint mid-hold) does to the hand
+what the crash does (the sim holds the last set-point); reactivated, it latches q_m again at the
+held configuration, with the same caveat as the resume after a crash.
+
 The tests share one suite (module fixture) and run in file order; each brings the suite into
 the state it needs. Bounded: about 25 s on a 2-core machine.
 """
@@ -52,11 +59,13 @@ import pytest
 pytest.importorskip("rclpy")
 import rclpy  # noqa: E402
 from ament_index_python.packages import get_package_share_directory  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from std_msgs.msg import Bool, Float64MultiArray  # noqa: E402
 from suite_helpers import SuiteObserver, SuiteProcesses  # noqa: E402
 
 from tmd_torque.hand import description as hand  # noqa: E402
 from tmd_torque.ros import diagnostics as diag  # noqa: E402
+from tmd_torque.ros.lifecycle import LifecycleClient  # noqa: E402
 from tmd_torque.torques.baselines import baseline_scaled_nm  # noqa: E402
 from tmd_torque_msgs.msg import GraspState, GravityRamp  # noqa: E402
 from tmd_torque_msgs.srv import LoadScenario, PredictTorques  # noqa: E402
@@ -93,6 +102,21 @@ def suite():
         obs.close()
         procs.stop()
         rclpy.try_shutdown()
+
+
+@pytest.fixture(scope="module")
+def lifecycle(suite):
+    """ChangeState / GetState calls from a test-side node with its own executor (as bringup
+    makes them)."""
+    node = rclpy.create_node("fault_test_lifecycle")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        yield LifecycleClient(node, lambda future, timeout_s: executor.spin_until_future_complete(
+            future, timeout_sec=timeout_s))
+    finally:
+        executor.shutdown()
+        node.destroy_node()
 
 
 def _revive(procs: SuiteProcesses, obs: SuiteObserver) -> None:
@@ -245,7 +269,7 @@ def _held(obs: SuiteObserver, t0: float, t1: float):
     return obs.object_motion_mm(t0, t1)
 
 
-def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite):
+def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite, lifecycle):
     procs, obs = suite
     _revive(procs, obs)
     t_test = time.monotonic()
@@ -280,6 +304,7 @@ def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite):
     # look ready to DDS, and a request sent to them would be lost)
     assert obs.wait_log("impedance_setpoint", "impedance_setpoint up", t_restart, 30.0), \
         procs.tail()
+    assert lifecycle.get_state("impedance_setpoint") == "active"  # autostart, as at the start
     assert _wait_ramp(obs, GravityRamp.STATE_IDLE, 5.0)
     t_idle = time.monotonic()
     time.sleep(1.0)
@@ -337,7 +362,7 @@ def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite):
           f"tau: max |diff| {np.abs(tau_held - tau0).max():.3f} N m")
 
 
-def test_predictor_killed_mid_hold_sim_holds_and_restart_resumes(suite):
+def test_predictor_killed_mid_hold_sim_holds_and_restart_resumes(suite, lifecycle):
     procs, obs = suite
     _revive(procs, obs)
     t_test = time.monotonic()
@@ -362,6 +387,7 @@ def test_predictor_killed_mid_hold_sim_holds_and_restart_resumes(suite):
     t_restart = time.monotonic()
     procs.start("torque_predictor")
     assert obs.wait_for(lambda: obs.mode() == "commanded", 30.0), procs.tail()
+    assert lifecycle.get_state("torque_predictor") == "active"  # autostart, as at the start
     # (the observer may discover the new publisher a little later than impedance_setpoint)
     assert obs.wait_for(lambda: len(obs.real_torques(t_restart)) >= 10
                         and len(obs.since("commands", t_restart)) >= 10, 5.0), procs.tail()
@@ -379,6 +405,62 @@ def test_predictor_killed_mid_hold_sim_holds_and_restart_resumes(suite):
           f"('{reason}'); object shift/drop in the hand (mm): fault-free "
           f"{ref_rate:.2f} mm/s drop, down {DOWN_S} s {down[0]:.2f}/{down[1]:.2f}, restart "
           f"{t_end - t_restart:.1f} s {restart[0]:.2f}/{restart[1]:.2f}")
+
+
+# -- f. a managed stop: impedance_setpoint deactivated mid-hold and reactivated -------------------
+def test_impedance_deactivated_mid_hold_sim_holds_and_reactivation_relatches(suite, lifecycle):
+    procs, obs = suite
+    _revive(procs, obs)
+    t_test = time.monotonic()
+    assert lifecycle.get_state("impedance_setpoint") == "active"
+    assert lifecycle.get_state("torque_predictor") == "active"
+    _lift(obs)
+    f_g = float(obs.ramp.f_g_estimate_n)
+    _, q_d_before = obs.last("commands")
+
+    overruns = obs.last("status")[1]["overruns"]
+    t_off = time.monotonic()
+    assert lifecycle.transition("impedance_setpoint", "deactivate") == "inactive"
+    # the same hold as after a crash: the watchdog, and ERROR while the arm still lifts
+    hold_s, reason = _check_hold(obs, t_off, overruns)
+    level, message = _level_at(obs, _first_hold(obs, t_off)[0])
+    assert level == diag.ERROR and "uncommanded hand" in message, message
+    assert obs.wait_log("impedance_setpoint", "inactive: no set-points", t_off)
+    time.sleep(DOWN_S)
+    t_down = time.monotonic()
+    assert not obs.since("commands", t_off + IN_FLIGHT_S, t_down)
+    # no gravity_ramp from the inactive node either: the predictor's estimate goes stale
+    assert not obs.real_torques(t_off + MAX_RAMP_AGE_S + IN_FLIGHT_S, t_down)
+    assert obs.wait_log("torque_predictor", "gravity_ramp estimate is stale", t_off)
+    assert procs.alive("impedance_setpoint") and obs.mode() == "hold"
+    down = _held(obs, t_off, t_down)
+
+    # reactivated: the ramp as it was (LIFTED, same estimate), q_m latched again at the held
+    # configuration, set-points again
+    _, q_held, _ = obs.last("js")
+    t_on = time.monotonic()
+    assert lifecycle.transition("impedance_setpoint", "activate") == "active"
+    assert obs.wait_for(lambda: obs.mode() == "commanded", 5.0), procs.tail()
+    assert obs.wait_log("impedance_setpoint", "latched q_m", t_on, 5.0)
+    assert obs.ramp.state == GravityRamp.STATE_LIFTED
+    assert obs.ramp.f_g_estimate_n == pytest.approx(f_g, abs=1e-9)
+    time.sleep(0.5)
+    t_end = time.monotonic()
+    resumed = obs.since("commands", t_on, t_end)
+    torques = obs.real_torques(t_on, t_end)
+    assert len(resumed) >= 10 and torques
+    line = obs.logs("impedance_setpoint", "latched q_m", t_on)[-1]
+    q_m = np.array(json.loads(line.split("latched q_m = ", 1)[1]))
+    np.testing.assert_allclose(q_m, q_held, atol=2e-3)  # the hand holds still
+    tau = np.asarray(torques[-1][1].effort_nm)  # (LIFTED: one estimate, the same torques)
+    np.testing.assert_allclose(resumed[0][1], tau / K_P + q_m, atol=1e-4)  # (4 decimals)
+    step_nm = K_P * np.abs(resumed[0][1] - q_d_before)
+    after = obs.object_motion_mm(t_on, t_end)  # reported, not asserted (module docstring)
+    obs.assert_within_limits(t_test)
+    print(f"\n[impedance deactivated] F_g {f_g:.3f} N; hold {hold_s:.3f} s after the "
+          f"deactivation ('{reason}'); object shift/drop in the hand (mm): inactive {DOWN_S} s "
+          f"{down[0]:.2f}/{down[1]:.2f}, reactivated {after[0]:.2f}/{after[1]:.2f}; set-point "
+          f"step at reactivation k_p |dq_d| max {step_nm.max():.3f} N m")
 
 
 # -- c. NaN torques from a rogue publisher -------------------------------------------------------

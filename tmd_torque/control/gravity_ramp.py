@@ -12,7 +12,8 @@ With t_0 the start time, the estimate while ramping is
 frozen at its value when a lift is detected (state LIFTED), or at F_max if that is reached first
 (state SATURATED). A lift is detected either from an explicit signal (``lifted=True``) or from the
 measured lift height: h(t) >= h_lift. The estimate never exceeds F_max and never decreases while a
-ramp is active; ``reset`` returns to IDLE at F_start.
+ramp is active; ``reset`` returns to IDLE at F_start. ``skip_to`` pauses it: the time between
+the last update and t does not count, so the estimate never jumps after a pause.
 """
 
 from __future__ import annotations
@@ -122,6 +123,18 @@ class GravityRamp:
         else:
             self.f_g_estimate_n = max(self.f_g_estimate_n, estimate)
         return self.f_g_estimate_n
+
+    def skip_to(self, t_s: float) -> None:
+        """Move the ramp's clock to t_s (s) without ramping: the time since the last update
+        does not count. A RAMPING estimate continues from its value at the last update (t_0
+        moves by the gap), as if the ramp had been paused (impedance_setpoint while inactive);
+        the other states hold anyway. Time must not go backwards."""
+        t = self._check_time(t_s)
+        if self.t_last_s is not None and t < self.t_last_s:
+            raise ValueError(f"time went backwards: {t} < {self.t_last_s}")
+        if self.state == RampState.RAMPING and self.t_last_s is not None:
+            self.t_start_s += t - self.t_last_s
+        self.t_last_s = t
 
     @staticmethod
     def _check_time(t_s: float) -> float:

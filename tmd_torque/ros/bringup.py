@@ -9,6 +9,18 @@ stops all nodes: SIGINT, then SIGTERM, then SIGKILL for any that do not exit in 
 exits 0 after a stop by signal. The nodes never outlive bringup: each arms a parent-death signal
 (``node_main.run_node``), so even after kill -9 of bringup they shut down.
 
+Managed nodes. impedance_setpoint and torque_predictor are lifecycle nodes
+(``tmd_torque.ros.lifecycle``; ``suite.MANAGED_NODES``) and bringup is their lifecycle manager:
+it starts them with ``autostart:=false`` (unconfigured), waits for every node of the suite, then
+configures each managed node and then activates each over the standard ``/<node>/change_state``
+service (lifecycle_msgs/srv/ChangeState), checking every resulting state with
+``/<node>/get_state``. A transition that fails ends bringup with status 1 and a line naming the
+node and the state it is in (``bringup: torque_predictor: configure failed (the node is
+unconfigured, not inactive); its log says why``), after stopping the suite. "suite up" is
+printed once all managed nodes are active. When it stops (signal, ``--duration``, the demo's
+end) it first deactivates the managed nodes that are active, impedance_setpoint first (the hand
+then holds its last set-point, sim_bridge's watchdog), and then stops the processes.
+
     bringup                     # run the suite until Ctrl-C
     bringup --demo              # start the suite, run the grasp-and-lift demo against it, stop
     bringup --demo --record out/episode   # ... and record the episode (a rosbag2 bag)
@@ -27,7 +39,7 @@ import time
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
 from tmd_torque.ros.node_main import PARENT_PID_ENV
-from tmd_torque.ros.suite import SHARED_CONFIG, SUITE
+from tmd_torque.ros.suite import MANAGED_NODES, SHARED_CONFIG, SUITE
 
 PACKAGE = "tmd_torque"
 
@@ -161,6 +173,48 @@ def wait_for_nodes(names, timeout_s: float = 30.0) -> list[str]:
         rclpy.try_shutdown()
 
 
+class Manager:
+    """bringup's own rclpy node (``tmd_bringup``) in a private context, with its executor: it
+    waits for the suite's nodes and drives the managed ones (``lifecycle.LifecycleClient``).
+    A private context, so that the demo run in this process can init and shut down the
+    default one; no rclpy signal handlers (bringup handles the signals)."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        from tmd_torque.ros.lifecycle import LifecycleClient
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("tmd_bringup", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.lifecycle = LifecycleClient(
+            self.node, lambda future, timeout_s: self.executor.spin_until_future_complete(
+                future, timeout_sec=timeout_s))
+
+    def wait_for_nodes(self, names, timeout_s: float = 30.0) -> list[str]:
+        """Block until every node in ``names`` is in the ROS graph; returns the missing ones."""
+        deadline = time.monotonic() + timeout_s
+        missing = list(names)
+        while time.monotonic() < deadline:
+            present = set(self.node.get_node_names())
+            missing = [n for n in names if n not in present]
+            if not missing:
+                break
+            self.executor.spin_once(timeout_sec=0.2)
+        return missing
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="bringup", description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=0.0,
@@ -178,22 +232,34 @@ def main(argv=None) -> int:
     install_stop_signals()
 
     nodes = list(SUITE)
-    extra: dict[str, list[str]] = {}
+    # the managed nodes wait unconfigured: bringup drives their transitions (module docstring)
+    extra: dict[str, list[str]] = {name: ["-p", "autostart:=false"] for name in MANAGED_NODES}
     if args.predictor:
-        extra["torque_predictor"] = ["-p", f"predictor:={args.predictor}"]
+        extra["torque_predictor"] += ["-p", f"predictor:={args.predictor}"]
     if args.record:
         nodes.append(("recorder", None))
         extra["recorder"] = ["-p", f"output:={os.path.abspath(args.record)}"]
     status = 0
     suite = None
+    manager = None
     try:
         suite = Suite(nodes, extra)
-        missing = wait_for_nodes([exe for exe, _ in nodes])
+        manager = Manager()
+        missing = manager.wait_for_nodes([exe for exe, _ in nodes])
         if missing:
             print(f"bringup: nodes did not come up: {missing}; exited: {suite.dead()}",
                   file=sys.stderr)
             return 1
-        print(f"bringup: suite up: {', '.join(suite.procs)}", flush=True)
+        from tmd_torque.ros.lifecycle import LifecycleError
+
+        try:
+            states = manager.lifecycle.bring_up(
+                MANAGED_NODES, say=lambda line: print(f"bringup: {line}", flush=True))
+        except LifecycleError as err:
+            print(f"bringup: {err}; exited: {suite.dead()}", file=sys.stderr, flush=True)
+            return 1
+        print(f"bringup: suite up: {', '.join(suite.procs)} "
+              f"({', '.join(f'{n} {s}' for n, s in states.items())})", flush=True)
         if args.demo:
             import shlex
 
@@ -213,9 +279,28 @@ def main(argv=None) -> int:
         # a second signal while stopping must not leave nodes behind
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if manager is not None:
+            _wind_down(manager, suite)
+            manager.close()
         if suite is not None:
             suite.stop()
     return status
+
+
+def _wind_down(manager: Manager, suite: Suite | None) -> None:
+    """Deactivate the managed nodes that still run and are active, the set-point node first
+    (best effort: bringup stops the processes next anyway); say what happened."""
+    if suite is None:
+        return
+    running = [n for n in reversed(MANAGED_NODES)
+               if n in suite.procs and suite.procs[n].poll() is None]
+    try:
+        states = manager.lifecycle.wind_down(running, timeout_s=3.0)
+    except Exception as err:  # the context is gone (a signal in the demo's rclpy): stop anyway
+        states = {"all": f"{type(err).__name__}: {err}"}
+    if states:
+        print(f"bringup: before stopping: {', '.join(f'{n} {s}' for n, s in states.items())}",
+              flush=True)
 
 
 if __name__ == "__main__":

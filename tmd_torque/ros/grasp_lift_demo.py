@@ -3,6 +3,10 @@
 The main job (paper Sec. V-D, in simulation). Against sim_bridge, torque_predictor and
 impedance_setpoint (and the voxelizer, when it runs) it:
 
+0. makes sure the managed nodes (impedance_setpoint, torque_predictor: lifecycle nodes,
+   ``tmd_torque.ros.lifecycle``) are active: under bringup they already are; any that is
+   unconfigured or inactive (started with ``autostart:=false`` and no manager) it configures
+   and activates over ``/<node>/change_state`` (a failure ends the demo naming the node),
 1. loads the scenario into the simulated hand (``sim_bridge/load_scenario``: the object on the
    table, the hand approaching along the grasp's approach direction, fingers closing until they
    touch; paper Sec. V-A),
@@ -11,14 +15,22 @@ impedance_setpoint (and the voxelizer, when it runs) it:
    q_m latched at the closed grasp), and the arm lifts with the estimate as its lifting force,
 3. waits until the ramp detects the lift from the object's measured rise (or saturates), keeps
    holding while the arm lifts on for ``--hold-s``,
+   with ``--pause-s S`` it then deactivates impedance_setpoint for S seconds mid-hold (no
+   set-points: sim_bridge's watchdog holds the hand at the last one, as after a crash),
+   reactivates it (q_m latched again from the configuration held then: the set-point steps by
+   k_p (q_now - q_m before), see impedance_node) and holds for ``--hold-s`` again; the result's
+   ``pause`` says how many set-points came while inactive (0 expected), whether they resumed,
+   and how far the object moved in the hand during and after the pause,
 4. prints the outcome as JSON — lifted or not, final F_g estimate vs the true weight (which the
    suite never sees), the object's translation/rotation relative to the hand from the moment the
    torques were first applied to the end — and saves a picture of the grasp with the force of
    each finger (like the paper's Fig. 1), built from the suite's own topics: the object pose,
    the joint states (hand links by Pinocchio forward kinematics) and the contact-force markers.
 
-Exit status 0 if the object was lifted with the hand and every torque the suite sent (topic
-``torques``) and every effort the hand measured stayed within the torque limits.
+Exit status 0 if the object was lifted with the hand (at the end, after a pause too) and every
+torque the suite sent (topic ``torques``) and every effort the hand measured stayed within the
+torque limits (and, with ``--pause-s``, no set-point came while impedance_setpoint was inactive
+and set-points resumed after its reactivation).
 """
 
 from __future__ import annotations
@@ -37,6 +49,7 @@ from ament_index_python.packages import get_package_share_directory
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -46,6 +59,8 @@ from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
+from tmd_torque.ros.lifecycle import LifecycleClient
+from tmd_torque.ros.suite import MANAGED_NODES
 from tmd_torque.ros.torque_predictor_node import LATCHED
 from tmd_torque.sim.episode import EpisodeOutcome, episode_outcome
 from tmd_torque.sim.plots import FingerForce, save_grasp_figure
@@ -82,6 +97,11 @@ class Observer:
                                  qos_profile_sensor_data)
         self.grid: SdfGrid | None = None
         node.create_subscription(SdfGrid, "sdf_grid", self._on_grid, LATCHED)
+        #: arrival times (time.monotonic()) of impedance_setpoint's set-points
+        self.command_times: list[float] = []
+        node.create_subscription(Float64MultiArray, "hand_position_controller/commands",
+                                 lambda _: self.command_times.append(time.monotonic()),
+                                 COMMANDS_QOS)
 
     def _on_grid(self, msg):
         self.grid = msg
@@ -171,6 +191,47 @@ def _figure(obs: Observer, obj, path: Path, title: str) -> Path:
                              boxes_world_m=[palm_world])
 
 
+def _object_shift_in_hand_mm(obs: Observer, i0: int, i1: int | None = None) -> float | None:
+    """Largest translation (mm) of the object in the hand frame over the samples [i0, i1) of
+    the pose series, relative to the first (None: no samples)."""
+    n = min(len(obs.object_series), len(obs.hand_series))
+    rows = range(i0, n if i1 is None else min(i1, n))
+    if len(rows) < 1:
+        return None
+    p = [(np.linalg.inv(obs.hand_series[i][1]) @ obs.object_series[i][1])[:3, 3] for i in rows]
+    return round(1e3 * float(np.max(np.linalg.norm(np.array(p) - p[0], axis=1))), 2)
+
+
+#: set-points published before the deactivation completed may still be taken by this process
+#: this long after it (in flight, or queued while it was busy) (s)
+IN_FLIGHT_S = 0.3
+
+
+def _pause(node, obs: Observer, lifecycle: LifecycleClient, pause_s: float,
+           hold_s: float) -> dict:
+    """Deactivate impedance_setpoint for ``pause_s`` mid-hold, reactivate it, hold ``hold_s``
+    (module docstring, step 3)."""
+    n_series = len(obs.object_series)
+    t_off = time.monotonic()
+    lifecycle.transition("impedance_setpoint", "deactivate")
+    t_inactive = time.monotonic()  # the node answered: inactive from here
+    _spin_until(node, lambda: False, pause_s)
+    while_inactive = sum(1 for t in obs.command_times if t > t_inactive + IN_FLIGHT_S)
+    n_off = len(obs.object_series)
+    t_on = time.monotonic()
+    lifecycle.transition("impedance_setpoint", "activate")
+    resumed = _spin_until(node, lambda: any(t > t_on for t in obs.command_times), 10.0)
+    _spin_until(node, lambda: False, hold_s)
+    return {"inactive_s": round(t_on - t_off, 2),
+            "set_points_while_inactive": while_inactive,
+            "resumed": resumed,
+            "set_points_after_reactivation": sum(1 for t in obs.command_times if t > t_on),
+            "object_shift_in_hand_mm": {
+                "inactive": _object_shift_in_hand_mm(obs, n_series, n_off),
+                "after_reactivation": _object_shift_in_hand_mm(obs, n_off)},
+            "ok": bool(while_inactive == 0 and resumed)}
+
+
 def _marker_scale() -> float:
     """The sim bridge's marker scale (m per N), read from its installed configuration."""
     import yaml
@@ -194,6 +255,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--hold-s", type=float, default=2.0,
                         help="keep holding (and lifting) this long after the lift (s)")
+    parser.add_argument("--pause-s", type=float, default=0.0,
+                        help="after the hold, deactivate impedance_setpoint this long and "
+                             "reactivate it (0: no pause)")
     parser.add_argument("--timeout-s", type=float, default=40.0)
     parser.add_argument("--out", default="out", help="folder for the picture")
     args = parser.parse_args(argv)
@@ -210,7 +274,10 @@ def main(argv=None) -> int:
     obs = Observer(node)
     result: dict = {"ok": False, "object": obj.spec, "grasp_file": grasp_file,
                     "grasp_index": args.index}
+    lifecycle = LifecycleClient(node, lambda future, timeout_s: rclpy.spin_until_future_complete(
+        node, future, timeout_sec=timeout_s))
     try:
+        result["lifecycle"] = lifecycle.bring_up(MANAGED_NODES)
         req = LoadScenario.Request(grasp_file=os.path.abspath(grasp_file),
                                    grasp_index=args.index, seed=args.seed)
         res = _call(node, node.create_client(LoadScenario, "sim_bridge/load_scenario"), req, 60.0)
@@ -232,6 +299,8 @@ def main(argv=None) -> int:
             GravityRamp.STATE_LIFTED, GravityRamp.STATE_SATURATED), args.timeout_s)
         t_lift = time.monotonic() - t_start
         _spin_until(node, lambda: False, args.hold_s)
+        pause = _pause(node, obs, lifecycle, args.pause_s, args.hold_s) \
+            if args.pause_s > 0 else None
         outcome = obs.outcome(t0_s)
         # lifted: the ramp saw the lift, the arm rose, and the object came along with the hand
         lifted = bool(done and obs.ramp.state == GravityRamp.STATE_LIFTED and outcome.lifted)
@@ -243,7 +312,7 @@ def main(argv=None) -> int:
                           f"{obj.name}: F_g estimate {obs.ramp.f_g_estimate_n:.2f} N, "
                           f"true weight {obj.weight_n:.2f} N")
         result.update({
-            "ok": lifted and within,
+            "ok": lifted and within and (pause is None or pause["ok"]),
             "lifted": lifted,
             "ramp_state": {0: "idle", 1: "ramping", 2: "lifted", 3: "saturated"}[obs.ramp.state],
             "ramp_reason": obs.ramp.reason,
@@ -259,6 +328,7 @@ def main(argv=None) -> int:
             "max_abs_tau_nm": round(float(np.abs(tau).max()), 3) if len(tau) else None,
             "torques_within_limits": within,
             "picture": str(picture),
+            **({} if pause is None else {"pause": pause}),
             "sdf_grid": None if obs.grid is None else {
                 "source": obs.grid.source,
                 "size": [obs.grid.size_x, obs.grid.size_y, obs.grid.size_z],

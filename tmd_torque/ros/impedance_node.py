@@ -1,5 +1,35 @@
 """impedance_setpoint: torques -> joint position set-points (paper Eq. 8) + the gravity ramp (V-D).
 
+A managed (lifecycle) node, as ros2_control's controllers are (``tmd_torque.ros.lifecycle``:
+the states, ``autostart``, the ``~/change_state`` / ``~/get_state`` services):
+
+    unconfigured  parameters declared; no topic, no service of its own
+    configure     parameters read and checked (k_p, limits, q_m_mode, ramp; a bad one: FAILURE,
+                  logged, unconfigured), the ramp made (IDLE), publishers (lifecycle),
+                  subscriptions, ~/start_ramp, ~/reset_ramp, ~/latch and the ramp timer made
+    inactive      joint states are taken (the hand's epoch is tracked), torques are ignored
+                  (counted in ``inactive_torques``): no set-point and no ``gravity_ramp`` is
+                  published; the ramp is paused; ~/start_ramp answers success=false "not
+                  active", ~/reset_ramp and ~/latch work (they only clear state)
+    activate      q_m is latched afresh: from a joint state received after the activation, at
+                  the first accepted torques (q_m_mode latched; the latest one in latest mode);
+                  the ramp goes on from where it was paused (the inactive time does not count:
+                  ``GravityRamp.skip_to``), ``ramp.auto_start`` starts it at the first
+                  activation after configure
+    active        set-points for every accepted torque message, ``gravity_ramp`` at its rate
+    deactivate    hold: set-points and ``gravity_ramp`` stop; sim_bridge's watchdog then holds
+                  the hand at its last valid set-point after ``command_timeout_s`` and the arm
+                  keeps the last lifting force, exactly as after a crash of this node (its
+                  /diagnostics say hold, ERROR while lifting). Reactivated, the node latches q_m
+                  at the configuration the hand holds then, so the set-point steps by k_p
+                  (q_now - q_m before): the same caveat as a restart after a crash
+                  (test/test_ros_suite_faults.py reports the object's motion)
+    cleanup       releases everything configure made (back to unconfigured)
+
+With ``autostart`` (default true; config/impedance_setpoint.yaml) it configures and activates
+itself at start, as before it was managed; bringup starts it with ``autostart:=false`` and drives
+configure and activate itself.
+
 Subscribes
     ``torques`` (tmd_torque_msgs/JointTorques, reliable, depth 50): the torques to apply.
     ``joint_states`` (sensor_msgs/JointState, best effort, depth 50): measured joint positions
@@ -10,7 +40,7 @@ Subscribes
     ``object_lifted`` (std_msgs/Bool): explicit lift signal for the ramp.
     ``lift_pose`` (geometry_msgs/PoseStamped): measured pose of the lifted body (object or hand);
         its rise in z since the ramp started is the measured lift.
-Publishes
+Publishes (lifecycle publishers: only while active)
     ``hand_position_controller/commands`` (std_msgs/Float64MultiArray, reliable, depth 1):
         q_d = clamp(tau) / k_p + q_m, one value per joint in ``joint_names`` order, as a
         ros2_control forward position controller takes it.
@@ -23,9 +53,9 @@ Services
 A set-point is computed for every accepted torque message. Eq. (8) needs the measured joint angles
 q_m at the moment the torques are set; with ``q_m_mode: latched`` (default, as in the paper's
 protocol where q_m is the closed grasp) q_m is latched from the latest joint state at the first
-accepted torque message after start, after ``~/start_ramp``/``~/reset_ramp`` or after ``~/latch``,
-and kept for all later torque messages, so the controller keeps its stiffness about that
-configuration: a joint that moves by dq from it sees its torque change by -k_p dq.
+accepted torque message after activation, after ``~/start_ramp``/``~/reset_ramp`` or after
+``~/latch``, and kept for all later torque messages, so the controller keeps its stiffness about
+that configuration: a joint that moves by dq from it sees its torque change by -k_p dq.
 With ``q_m_mode: latest`` every message uses the latest joint state, which makes the controller a
 pure torque source (no impedance correction; offered for comparison).
 
@@ -60,7 +90,6 @@ import collections
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
@@ -71,6 +100,7 @@ from tmd_torque.control.gravity_ramp import GravityRamp, RampConfig, RampState
 from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD, setpoint_q_d
 from tmd_torque.hand import description as hand
 from tmd_torque.ros import conversions as conv
+from tmd_torque.ros.lifecycle import ManagedNode
 from tmd_torque.ros.node_main import (
     ThrottledLog,
     guarded,
@@ -110,7 +140,9 @@ def effective_torque_limits(joint_names, tau_min_param, tau_max_param):
     return lo, hi
 
 
-class ImpedanceSetpointNode(Node):
+class ImpedanceSetpointNode(ManagedNode):
+    """The managed impedance set-point node (module docstring: its states and transitions)."""
+
     def __init__(self, **kwargs) -> None:
         super().__init__("impedance_setpoint", **kwargs)
         positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
@@ -128,8 +160,8 @@ class ImpedanceSetpointNode(Node):
             description="upper torque limits (N m); can only tighten the hand's limits",
             read_only=True))
         self.declare_parameter("q_m_mode", "latched", ParameterDescriptor(
-            description="q_m of Eq. (8): latched (at the first torques after start/ramp "
-                        "start/~/latch) or latest (every message; pure torque control)",
+            description="q_m of Eq. (8): latched (at the first torques after activation, ramp "
+                        "start or ~/latch) or latest (every message; pure torque control)",
             read_only=True))
         self.declare_parameter("max_torque_age_s", 0.25, ParameterDescriptor(
             description="torque messages older than this are rejected (s)",
@@ -154,9 +186,18 @@ class ImpedanceSetpointNode(Node):
             self.declare_parameter(name, value, ParameterDescriptor(
                 description=desc, floating_point_range=[positive], read_only=True))
         self.declare_parameter("ramp.auto_start", False, ParameterDescriptor(
-            description="start the ramp when the node starts (else call ~/start_ramp)",
-            read_only=True))
+            description="start the ramp at the first activation after configure (else call "
+                        "~/start_ramp)", read_only=True))
+        self.start_up()
 
+    # -- lifecycle (module docstring) --------------------------------------------------------
+    def summary(self) -> str:
+        return (f"{len(self.joint_names)} joints, k_p {self.k_p.tolist()} N m/rad, tau in "
+                f"[{self.tau_min.min():.2f}, {self.tau_max.max():.2f}] N m")
+
+    def _configure(self) -> None:
+        """Read and check the parameters; make the ramp, the state, the topics, services and
+        the (cancelled) ramp timer."""
         gp = self.get_parameter
         self.joint_names = list(gp("joint_names").value)
         self.k_p = np.asarray(gp("k_p_nm_per_rad").value, dtype=float)
@@ -178,6 +219,8 @@ class ImpedanceSetpointNode(Node):
             f_g_max_n=float(gp("ramp.f_g_max_n").value),
             rate_n_per_s=float(gp("ramp.rate_n_per_s").value),
             lift_height_threshold_m=float(gp("ramp.lift_height_threshold_m").value)))
+        #: ramp.auto_start: start the ramp at the first activation after this configure
+        self._ramp_auto_start = bool(gp("ramp.auto_start").value)
 
         self.q_m: np.ndarray | None = None
         self.q_m_stamp_s: float | None = None
@@ -196,27 +239,58 @@ class ImpedanceSetpointNode(Node):
         self.hand_epoch = ""
         #: epoch changes seen (each dropped the latch and reset the ramp)
         self.hand_restarts = 0
+        #: torque messages that arrived while inactive (ignored: no set-point)
+        self.inactive_torques = 0
         #: rejection warnings, throttled cheaply (a flood must not cost more than its checks)
         self.throttled = ThrottledLog(self.get_logger(), 1.0)
 
-        self.cmd_pub = self.create_publisher(
-            Float64MultiArray, "hand_position_controller/commands", COMMANDS_QOS)
-        self.ramp_pub = self.create_publisher(GravityRampMsg, "gravity_ramp", COMMANDS_QOS)
-        subscribe_draining(self, JointTorques, "torques", self._on_torques, TORQUES_IN_QOS)
-        subscribe_draining(self, JointState, "joint_states", self._on_joint_state,
-                                 JOINT_STATES_IN_QOS)
-        self.create_subscription(Bool, "object_lifted", self._on_lifted, COMMANDS_QOS)
-        subscribe_draining(self, PoseStamped, "lift_pose", self._on_lift_pose,
-                                 qos_profile_sensor_data)
-        self.create_service(Trigger, "~/start_ramp", self._on_start_ramp)
-        self.create_service(Trigger, "~/reset_ramp", self._on_reset_ramp)
-        self.create_service(Trigger, "~/latch", self._on_latch)
-        self.create_timer(1.0 / float(gp("ramp.publish_rate_hz").value), self._on_ramp_timer)
-        if gp("ramp.auto_start").value:
-            self.ramp.start(self._now_s())
+        own = self.own
+        self.cmd_pub = own(self.create_lifecycle_publisher(
+            Float64MultiArray, "hand_position_controller/commands", COMMANDS_QOS))
+        self.ramp_pub = own(self.create_lifecycle_publisher(
+            GravityRampMsg, "gravity_ramp", COMMANDS_QOS))
+        own(subscribe_draining(self, JointTorques, "torques", self._on_torques, TORQUES_IN_QOS))
+        own(subscribe_draining(self, JointState, "joint_states", self._on_joint_state,
+                               JOINT_STATES_IN_QOS))
+        own(self.create_subscription(Bool, "object_lifted", self._on_lifted, COMMANDS_QOS))
+        own(subscribe_draining(self, PoseStamped, "lift_pose", self._on_lift_pose,
+                               qos_profile_sensor_data))
+        own(self.create_service(Trigger, "~/start_ramp", self._on_start_ramp))
+        own(self.create_service(Trigger, "~/reset_ramp", self._on_reset_ramp))
+        own(self.create_service(Trigger, "~/latch", self._on_latch))
+        self.ramp_timer = own(self.create_timer(
+            1.0 / float(gp("ramp.publish_rate_hz").value), self._on_ramp_timer))
+        self.ramp_timer.cancel()  # runs while active
+
+    def _activate(self) -> None:
+        """Serve: q_m is latched afresh from a joint state received from now on, the ramp
+        goes on from where it was (the inactive time does not count), its timer runs."""
+        now = self._now_s()
+        self.q_m = self.q_m_stamp_s = None
+        self.q_m_latched = None
+        self.last_q_d = None
+        if self.ramp.t_last_s is None or now >= self.ramp.t_last_s:
+            self.ramp.skip_to(now)
+        if self._ramp_auto_start and self.ramp.state == RampState.IDLE:
+            self.ramp.start(now)
+        self._ramp_auto_start = False
+        self.ramp_timer.reset()
         self.get_logger().info(
-            f"impedance_setpoint up: {len(self.joint_names)} joints, k_p {self.k_p.tolist()} "
-            f"N m/rad, tau in [{self.tau_min.min():.2f}, {self.tau_max.max():.2f}] N m")
+            f"active: set-points from the next torques, q_m latched from the next joint state; "
+            f"ramp {self.ramp.state.name} at {self.ramp.f_g_estimate_n:.3f} N")
+
+    def _deactivate(self) -> None:
+        """Hold: no set-point and no gravity_ramp from now on (sim_bridge's watchdog holds the
+        hand at the last valid set-point, as after a crash of this node); the ramp pauses."""
+        self.ramp_timer.cancel()
+        try:  # bring the ramp up to now: the pause starts here
+            self.ramp.update(self._now_s(), lifted=self.lifted_signal or None,
+                             lift_height_m=self.lift_height_m)
+        except ValueError as err:  # the clock went backwards: pause at the last update
+            self.get_logger().warning(f"ramp not updated at deactivation: {err}")
+        self.get_logger().info(
+            f"inactive: no set-points (the hand holds its last one); ramp "
+            f"{self.ramp.state.name} paused at {self.ramp.f_g_estimate_n:.3f} N")
 
     # -- helpers --------------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -260,6 +334,9 @@ class ImpedanceSetpointNode(Node):
 
     @guarded
     def _on_torques(self, msg: JointTorques) -> None:
+        if not self.is_active:
+            self.inactive_torques += 1
+            return
         now = self._now_s()
         try:
             conv.check_age(msg.header.stamp, now, self.max_torque_age_s, "torques")
@@ -335,6 +412,10 @@ class ImpedanceSetpointNode(Node):
 
     @guarded_service
     def _on_start_ramp(self, request, response):
+        if not self.is_active:
+            response.success = False
+            response.message = f"not active ({self.lifecycle_state}): activate impedance_setpoint"
+            return response
         try:
             self.ramp.start(self._now_s())
         except ValueError as err:

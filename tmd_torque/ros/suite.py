@@ -14,6 +14,12 @@ SUITE: tuple[tuple[str, str], ...] = (
     ("state_publisher", "state_publisher.yaml"),
 )
 
+#: The managed (lifecycle) nodes of the suite (``tmd_torque.ros.lifecycle``), in activation
+#: order: bringup starts them with ``autostart:=false``, configures all, then activates them in
+#: this order (the set-point node last, once its torque source serves) and deactivates them in
+#: the reverse order when it stops (the set-points first).
+MANAGED_NODES: tuple[str, ...] = ("torque_predictor", "impedance_setpoint")
+
 #: Topics of a grasp episode: name -> (message type ``pkg/msg/Type``, QoS role). Roles:
 #: ``sensor`` (best effort), ``reliable`` (reliable, depth 100 for recording), ``latched``
 #: (reliable + transient local).

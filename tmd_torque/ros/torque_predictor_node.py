@@ -1,5 +1,26 @@
 """torque_predictor: joint torques for the current grasp (paper Eq. 7), as a topic and a service.
 
+A managed (lifecycle) node (``tmd_torque.ros.lifecycle``: the states, ``autostart``, the
+``~/change_state`` / ``~/get_state`` services):
+
+    unconfigured  parameters declared; no topic, no service of its own
+    configure     parameters read and checked, the predictor made: the network loads and
+                  hash-checks its weights here (missing or corrupt weights, an unknown
+                  predictor, a bad ``f_g_source``: FAILURE with the reason logged, unconfigured);
+                  the subscriptions, the ``torques`` lifecycle publisher, ``predict_torques``
+                  and the (stopped) publishing timer made
+    inactive      inputs are taken and kept (checked as always), no torques are published;
+                  ``predict_torques`` answers success=false "not active (inactive) ..."
+    activate      the timer starts: torques at ``publish_rate_hz`` while the inputs are fresh,
+                  ``predict_torques`` serves
+    deactivate    the timer stops: no torques (impedance_setpoint then publishes no set-point
+                  and sim_bridge holds), ``predict_torques`` says not active
+    cleanup       releases everything configure made, the predictor (and its runtime) included
+
+With ``autostart`` (default true) it configures and activates itself at start, so that
+``ros2 run tmd_torque torque_predictor`` alone works as before and a failing configure ends the
+process with its error; bringup starts it with ``autostart:=false`` and drives the transitions.
+
 Subscribes
     ``joint_states`` (sensor_msgs/JointState, sensor-data QoS): measured joint angles q.
     ``hand_pose`` (geometry_msgs/PoseStamped): the hand (palm) pose in the object frame; only
@@ -9,13 +30,13 @@ Subscribes
     ``sdf_grid`` (tmd_torque_msgs/SdfGrid, transient local): the latest observation (kept as the
         message; only predictors that need a grid convert it).
 Publishes
-    ``torques`` (tmd_torque_msgs/JointTorques, reliable, depth 1) at ``publish_rate_hz`` while the
-    inputs are fresh; always clamped to the hand's torque limits, with the predictor's name and
-    its compute time.
+    ``torques`` (tmd_torque_msgs/JointTorques, reliable, depth 1) at ``publish_rate_hz`` while
+    active and the inputs are fresh; always clamped to the hand's torque limits, with the
+    predictor's name and its compute time.
 Services
     ``predict_torques`` (tmd_torque_msgs/PredictTorques): a prediction for the grasp state in the
-    request (and its grid, or the latest one on the topic). Bad requests get success=false and a
-    message saying why; nothing else changes.
+    request (and its grid, or the latest one on the topic), while active. Bad requests (and any
+    request while inactive) get success=false and a message saying why; nothing else changes.
 
 F_g comes from the gravity ramp (``f_g_source: gravity_ramp``, default; objects of unknown mass,
 Sec. V-D) or from the ``f_g_n`` parameter (``f_g_source: parameter``, known mass). A missing or
@@ -29,7 +50,6 @@ import collections
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
@@ -37,6 +57,7 @@ from tmd_torque import torques as predictors
 from tmd_torque.hand import description as hand
 from tmd_torque.perception.sdf_grid import DEFAULT_GRID
 from tmd_torque.ros import conversions as conv
+from tmd_torque.ros.lifecycle import ManagedNode
 from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import PredictTorques
@@ -50,7 +71,9 @@ ACTIVE_RAMP_STATES = (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED,
                       GravityRamp.STATE_SATURATED)
 
 
-class TorquePredictorNode(Node):
+class TorquePredictorNode(ManagedNode):
+    """The managed torque predictor (module docstring: its states and transitions)."""
+
     def __init__(self, **kwargs) -> None:
         super().__init__("torque_predictor", **kwargs)
         positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
@@ -82,21 +105,30 @@ class TorquePredictorNode(Node):
             description="a gravity_ramp estimate older than this is not used (s)",
             floating_point_range=[positive], read_only=True))
 
+        self.start_up()
+
+    # -- lifecycle (module docstring) --------------------------------------------------------
+    def summary(self) -> str:
+        return f"predictor {self.predictor.name}, F_g from {self.f_g_source}"
+
+    def _configure(self) -> None:
+        """Read and check the parameters, make the predictor (the network loads and checks its
+        weights here), the topics, the service and the (cancelled) publishing timer."""
         gp = self.get_parameter
         self.joint_names = list(hand.ACTUATED_JOINT_NAMES)
         spec = gp("object_spec").value
         name = gp("predictor").value
         options = {"object_spec": spec} if spec else {}
         if name.replace("-", "_") in ("network", "network_observed"):
-            # the network's options; it refuses to start on missing, corrupt or mismatched weights
+            # the network's options; missing, corrupt or mismatched weights fail the configure
             options = {"weights": gp("network_weights").value or None,
                        "runtime": gp("network_runtime").value}
-        self.predictor = predictors.make_predictor(name, **options)
         self.f_g_source = gp("f_g_source").value
         if self.f_g_source not in F_G_SOURCES:
             raise ValueError(f"f_g_source must be one of {F_G_SOURCES}, got {self.f_g_source!r}")
         self.max_input_age_s = float(gp("max_input_age_s").value)
         self.max_ramp_age_s = float(gp("max_ramp_age_s").value)
+        self.predictor = predictors.make_predictor(name, **options)
 
         self.q: np.ndarray | None = None
         self.q_stamp_s: float | None = None
@@ -109,17 +141,33 @@ class TorquePredictorNode(Node):
         self.rejections: collections.Counter[str] = collections.Counter()
         self.throttled = ThrottledLog(self.get_logger(), 1.0)
 
-        self.torque_pub = self.create_publisher(JointTorques, "torques", RELIABLE_1)
-        self.create_subscription(JointState, "joint_states", self._on_joint_state,
-                                 qos_profile_sensor_data)
-        self.create_subscription(PoseStamped, "hand_pose", self._on_hand_pose,
-                                 qos_profile_sensor_data)
-        self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, RELIABLE_1)
-        self.create_subscription(SdfGrid, "sdf_grid", self._on_grid, LATCHED)
-        self.create_service(PredictTorques, "predict_torques", self._on_predict)
-        self.create_timer(1.0 / float(gp("publish_rate_hz").value), self._on_timer)
-        self.get_logger().info(
-            f"torque_predictor up: predictor {self.predictor.name}, F_g from {self.f_g_source}")
+        own = self.own
+        self.torque_pub = own(self.create_lifecycle_publisher(JointTorques, "torques",
+                                                              RELIABLE_1))
+        own(self.create_subscription(JointState, "joint_states", self._on_joint_state,
+                                     qos_profile_sensor_data))
+        own(self.create_subscription(PoseStamped, "hand_pose", self._on_hand_pose,
+                                     qos_profile_sensor_data))
+        own(self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, RELIABLE_1))
+        own(self.create_subscription(SdfGrid, "sdf_grid", self._on_grid, LATCHED))
+        own(self.create_service(PredictTorques, "predict_torques", self._on_predict))
+        self.timer = own(self.create_timer(1.0 / float(gp("publish_rate_hz").value),
+                                           self._on_timer))
+        self.timer.cancel()  # runs while active
+
+    def _activate(self) -> None:
+        self.timer.reset()
+        self.get_logger().info(f"active: publishing torques ({self.predictor.name}) and "
+                               "answering predict_torques")
+
+    def _deactivate(self) -> None:
+        self.timer.cancel()
+        self.get_logger().info("inactive: no torques published; predict_torques answers "
+                               "success=false (not active)")
+
+    def _release(self) -> None:
+        super()._release()
+        self.predictor = None  # the network's runtime session goes with it
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -237,6 +285,12 @@ class TorquePredictorNode(Node):
         self.torque_pub.publish(self._publish(prediction, f_g))
 
     def _on_predict(self, request: PredictTorques.Request, response: PredictTorques.Response):
+        if not self.is_active:
+            self.rejections["inactive"] += 1
+            response.success = False
+            response.message = (f"not active ({self.lifecycle_state}): activate "
+                                f"{self.get_name()} over its change_state service")
+            return response
         try:
             q, f_g, p, quat = conv.grasp_state_arrays(request.grasp_state, self.joint_names)
             if request.use_grid:  # checked whether or not the predictor uses it
