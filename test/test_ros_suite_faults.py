@@ -76,6 +76,9 @@ NAMES = list(hand.ACTUATED_JOINT_NAMES)
 K_P = 5.0            # N m/rad, config/impedance_setpoint.yaml and config/sim_bridge.yaml
 COMMAND_TIMEOUT_S = 0.2  # config/sim_bridge.yaml command_timeout_s
 MAX_RAMP_AGE_S = 0.5     # config/torque_predictor.yaml max_ramp_age_s
+#: config/impedance_setpoint.yaml max_joint_state_age_s and config/torque_predictor.yaml
+#: max_input_age_s: the last joint state before a kill of the sim is used this long after it
+MAX_JS_AGE_S = 0.1
 MAX_DROP_MM = 6.0    # held: the object drops (world -z, relative to the hand) less than this
 DOWN_S = 1.5         # how long a killed node stays down
 IN_FLIGHT_S = 0.1    # messages sent before a kill may still arrive this long after it
@@ -638,12 +641,14 @@ def test_stale_joint_states_give_no_set_points(suite):
     n += _pump(obs, 1.2, lambda: (obs.publish_joint_state(q_bogus, stamp_offset_s=1.0),
                                   obs.publish_rogue_torques(tau)))
     t1 = time.monotonic()
-    assert not obs.since("commands", t_kill + IN_FLIGHT_S, t1 + IN_FLIGHT_S)
+    # (set-points and torques from the sim's last joint state are valid until it is
+    # MAX_JS_AGE_S old: a fixed IN_FLIGHT_S after the kill saw one of them, once in CI-like load)
+    assert not obs.since("commands", t_kill + MAX_JS_AGE_S + IN_FLIGHT_S, t1 + IN_FLIGHT_S)
     # (5 s: /rosout lines of a busy node arrive late on a loaded machine)
     assert obs.wait_log("impedance_setpoint", "ignoring joint state: joint_states: stale", t0, 5.0)
     assert obs.wait_log("impedance_setpoint", "in the future", t0, 5.0)
     assert obs.wait_log("impedance_setpoint", "latest joint state is", t0, 5.0)  # why no set-point
-    assert not obs.real_torques(t_kill + IN_FLIGHT_S, t1)
+    assert not obs.real_torques(t_kill + MAX_JS_AGE_S + IN_FLIGHT_S, t1)
 
     # fresh joint states: set-points again, from the fresh q only (Eq. 8, q_m latched at it)
     q_fresh = q_sim + 0.05
