@@ -146,3 +146,61 @@ def test_corrupt_weights_fail_the_configure_and_leave_the_node_unconfigured(ros,
         assert not h.spin_until(client.service_is_ready, 0.5)
     finally:
         h.close()
+
+
+def test_topic_path_runs_the_encoder_when_the_grid_arrives_and_checks_frames(ros, weights):
+    """On the topics: the encoder runs once when an sdf_grid arrives (the per-grid work), the
+    torques then equal the whole model on that grid (head on the cached features); a hand_pose
+    or a grid in another frame than object_frame / hand_frame is ignored with the reason, over
+    the service too."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    from tmd_torque.ros.torque_predictor_node import LATCHED
+    from tmd_torque_msgs.msg import JointTorques, SdfGrid
+
+    base, model = weights
+    h = Harness(ros, base)
+    try:
+        got = []
+        h.tester.create_subscription(JointTorques, "torques", got.append, 10)
+        grid_pub = h.tester.create_publisher(SdfGrid, "sdf_grid", LATCHED)
+        pose_pub = h.tester.create_publisher(PoseStamped, "hand_pose", qos_profile_sensor_data)
+        js_pub = h.tester.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
+        grid = _sphere_grid(DEFAULT_GRID)
+        q = np.linspace(0.1, 0.6, 12)
+        p, quat = np.array([0.02, -0.01, 0.2]), Rotation.from_euler("xyz", [2.9, 0.2, 0.4]
+                                                                      ).as_quat()
+
+        def feed(frame="object"):
+            stamp = h.tester.get_clock().now().to_msg()
+            js_pub.publish(conv.make_joint_state(NAMES, q, np.zeros(12), np.zeros(12),
+                                                 stamp=stamp))
+            pose_pub.publish(conv.make_pose_stamped(p, quat, frame_id=frame, stamp=stamp))
+
+        stamp = h.tester.get_clock().now().to_msg()
+        grid_pub.publish(conv.make_sdf_grid(grid, DEFAULT_GRID, stamp=stamp, frame_id="world"))
+        assert h.spin_until(lambda: h.node.rejections["sdf_grid"] > 0)
+        assert h.node.grid_msg is None and not h.node.prepare_times_s
+        grid_pub.publish(conv.make_sdf_grid(grid, DEFAULT_GRID, stamp=stamp, frame_id="palm"))
+        assert h.spin_until(lambda: len(h.node.prepare_times_s) == 1)  # the encoder ran once
+        n_pose = h.node.rejections["hand_pose"]
+        for _ in range(5):
+            feed(frame="world")
+            h.spin_for(0.02)
+        assert h.node.rejections["hand_pose"] > n_pose and not got
+        assert h.spin_until(lambda: (feed(), h.spin_for(0.02), len(got) >= 3)[-1], 10.0)
+        assert len(h.node.prepare_times_s) == 1  # not again for the same grid
+        with torch.no_grad():
+            x = make_x(pose_features(p, quat), q, [3.0])
+            ref = model(torch.from_numpy(grid[None, None] / DEFAULT_GRID.truncation_m),
+                        torch.from_numpy(x)).numpy()[0]
+        np.testing.assert_allclose(got[-1].effort_nm, np.clip(ref, hand.TAU_MIN_NM,
+                                                              hand.TAU_MAX_NM), atol=1e-5)
+        req = _request(h.tester, grid, DEFAULT_GRID, q, p, quat, 4.0)
+        req.grid.header.frame_id = "world"
+        bad = h.call(req)
+        assert not bad.success and "frame_id" in bad.message
+    finally:
+        h.close()

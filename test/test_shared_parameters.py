@@ -22,8 +22,8 @@ CONSUMERS = {
     "camera.position_m": {"sim_bridge", "voxelizer"},
     "camera.look_at_m": {"sim_bridge"},
     "world_frame": {"sim_bridge", "voxelizer", "state_publisher"},
-    "hand_frame": {"voxelizer", "state_publisher"},
-    "object_frame": {"sim_bridge", "state_publisher"},
+    "hand_frame": {"voxelizer", "state_publisher", "torque_predictor"},
+    "object_frame": {"sim_bridge", "state_publisher", "torque_predictor"},
 }
 #: values unlike every default, so that a node that reads its own default is caught
 CHANGED = {"k_p_nm_per_rad": 4.25, "k_d_nms_per_rad": 0.21,
@@ -106,6 +106,9 @@ def test_every_node_reads_the_shared_file(tmp_path):
                     assert node.object_frame == CHANGED["object_frame"]  # hand_pose's frame_id
                 if exe == "impedance_setpoint":
                     np.testing.assert_array_equal(node.k_p, [CHANGED["k_p_nm_per_rad"]] * 12)
+                if exe == "torque_predictor":  # the frames it checks its inputs against
+                    assert node.object_frame == CHANGED["object_frame"]
+                    assert node.hand_frame == CHANGED["hand_frame"]
                 if exe == "voxelizer":
                     np.testing.assert_array_equal(node.camera_pos, CHANGED["camera.position_m"])
             finally:

@@ -23,12 +23,15 @@ process with its error; bringup starts it with ``autostart:=false`` and drives t
 
 Subscribes
     ``joint_states`` (sensor_msgs/JointState, sensor-data QoS): measured joint angles q.
-    ``hand_pose`` (geometry_msgs/PoseStamped): the hand (palm) pose in the object frame; only
-        predictors that need it (optimizer, with ``object_spec``) wait for it.
+    ``hand_pose`` (geometry_msgs/PoseStamped, frame_id ``object_frame``): the hand (palm) pose
+        in the object frame; only predictors that need it (network, optimizer) wait for it.
     ``gravity_ramp`` (tmd_torque_msgs/GravityRamp): the F_g estimate, if ``f_g_source`` is
         ``gravity_ramp``.
-    ``sdf_grid`` (tmd_torque_msgs/SdfGrid, transient local): the latest observation (kept as the
-        message; only predictors that need a grid convert it).
+    ``sdf_grid`` (tmd_torque_msgs/SdfGrid, transient local, frame_id ``hand_frame``): the latest
+        observation (kept as the message; a predictor that needs a grid gets it converted once,
+        and its per-grid work, the network's encoder, runs here, when the grid arrives, so that
+        a torque message's compute time is the per-step part, the head).
+    A message in another frame than these parameters say is ignored with the reason.
 Publishes
     ``torques`` (tmd_torque_msgs/JointTorques, reliable, depth 1) at ``publish_rate_hz`` while
     active and the inputs are fresh; always clamped to the hand's torque limits, with the
@@ -46,6 +49,7 @@ stale input publishes nothing and says so (throttled log, ``self.rejections``).
 from __future__ import annotations
 
 import collections
+import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -77,7 +81,7 @@ class TorquePredictorNode(ManagedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__("torque_predictor", **kwargs)
         positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
-        self.declare_parameter("predictor", "baseline_scaled", ParameterDescriptor(
+        self.declare_parameter("predictor", "network", ParameterDescriptor(
             description=f"torque predictor: one of {predictors.available()}", read_only=True))
         self.declare_parameter("object_spec", "", ParameterDescriptor(
             description="the known object, for predictors that need it (optimizer): a "
@@ -104,6 +108,12 @@ class TorquePredictorNode(ManagedNode):
         self.declare_parameter("max_ramp_age_s", 0.5, ParameterDescriptor(
             description="a gravity_ramp estimate older than this is not used (s)",
             floating_point_range=[positive], read_only=True))
+        self.declare_parameter("object_frame", "object", ParameterDescriptor(
+            description="frame_id hand_pose must carry (the hand in the object frame)",
+            read_only=True))
+        self.declare_parameter("hand_frame", hand.PALM_NAME, ParameterDescriptor(
+            description="frame_id sdf_grid (topic and request) must carry (the hand frame)",
+            read_only=True))
 
         self.start_up()
 
@@ -128,6 +138,8 @@ class TorquePredictorNode(ManagedNode):
             raise ValueError(f"f_g_source must be one of {F_G_SOURCES}, got {self.f_g_source!r}")
         self.max_input_age_s = float(gp("max_input_age_s").value)
         self.max_ramp_age_s = float(gp("max_ramp_age_s").value)
+        self.object_frame = str(gp("object_frame").value)
+        self.hand_frame = str(gp("hand_frame").value)
         self.predictor = predictors.make_predictor(name, **options)
 
         self.q: np.ndarray | None = None
@@ -140,6 +152,8 @@ class TorquePredictorNode(ManagedNode):
         self._grid_version = 0
         self.rejections: collections.Counter[str] = collections.Counter()
         self.throttled = ThrottledLog(self.get_logger(), 1.0)
+        #: wall time (s) of the per-grid work (the network's encoder) on the latest grids
+        self.prepare_times_s: collections.deque[float] = collections.deque(maxlen=1000)
 
         own = self.own
         self.torque_pub = own(self.create_lifecycle_publisher(JointTorques, "torques",
@@ -191,6 +205,9 @@ class TorquePredictorNode(ManagedNode):
     @guarded
     def _on_hand_pose(self, msg: PoseStamped) -> None:
         try:
+            if msg.header.frame_id != self.object_frame:
+                raise conv.ConversionError(f"hand_pose: frame_id {msg.header.frame_id!r}, "
+                                           f"expected {self.object_frame!r}")
             conv.check_age(msg.header.stamp, self._now_s(), self.max_input_age_s, "hand_pose")
             self.hand_pose = conv.pose_to_arrays(msg.pose)
             self.hand_pose_stamp_s = conv.stamp_to_s(msg.header.stamp)
@@ -204,16 +221,32 @@ class TorquePredictorNode(ManagedNode):
             return
         self.ramp = msg
 
+    def _check_grid_frame(self, msg: SdfGrid) -> None:
+        if msg.header.frame_id != self.hand_frame:
+            raise conv.ConversionError(f"sdf_grid: frame_id {msg.header.frame_id!r}, expected "
+                                       f"{self.hand_frame!r}")
+
     @guarded
     def _on_grid(self, msg: SdfGrid) -> None:
         try:
             conv.validate_sdf_grid(msg)  # sizes, resolution, NaN: tmd_torque.bounds
+            self._check_grid_frame(msg)
         except conv.ConversionError as err:
             self._warn("sdf_grid", f"ignoring sdf_grid: {err}")
             return
         self.grid_msg = msg
-        self._grid_cache = None  # converted on first use, once per received grid
+        self._grid_cache = None  # converted once per received grid
         self._grid_version += 1
+        if self.predictor.needs_grid and self.predictor.prepare is not None:
+            # the per-grid work (the network's encoder) now, not in the next prediction: the
+            # torques' compute time is then the per-step part (the head)
+            try:
+                grid, key = self._topic_grid()
+                t0 = time.perf_counter()
+                self.predictor.prepare(grid, key)
+                self.prepare_times_s.append(time.perf_counter() - t0)
+            except (ValueError, conv.ConversionError) as err:
+                self._warn("sdf_grid", f"sdf_grid not usable: {err}")
 
     def _topic_grid(self):
         """(array, key) of the latest sdf_grid: converted and checked once per message; the key
@@ -295,6 +328,7 @@ class TorquePredictorNode(ManagedNode):
             q, f_g, p, quat = conv.grasp_state_arrays(request.grasp_state, self.joint_names)
             if request.use_grid:  # checked whether or not the predictor uses it
                 conv.validate_sdf_grid(request.grid)
+                self._check_grid_frame(request.grid)
             if request.use_grid or not self.predictor.needs_grid:
                 grid, key = self._grid_array(request.grid if request.use_grid else None), None
             else:

@@ -45,7 +45,7 @@ def network_predictor(weights: str | None = None, runtime: str = "onnxruntime",
     net = NetworkPredictor(weights or None, runtime=runtime, threads=threads)
     return Predictor("network", _NetworkFn(net), needs_hand_pose=True, needs_grid=True,
                      description=f"torque network (Sec. IV), weights sha256 {net.sha256}, "
-                                 f"runtime {runtime}")
+                                 f"runtime {runtime}", prepare=net.encode)
 
 
 class NetworkTorques(PredictorSource):

@@ -91,6 +91,11 @@ class Predictor:
     description: str = ""
     needs_q: bool = True
     needs_object: bool = False
+    #: ``prepare(sdf, grid_key) -> bool``, or None: the per-grid work done ahead of the
+    #: predictions on that grid (the network's encoder: ``runtime.NetworkPredictor.encode``);
+    #: True if it ran. The node calls it when a grid arrives, so a prediction on that grid
+    #: (same ``grid_key``) costs only the per-step part.
+    prepare: Callable[[np.ndarray, object], bool] | None = None
 
 
 @dataclass(frozen=True)
