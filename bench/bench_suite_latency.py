@@ -310,13 +310,22 @@ def main() -> int:
             chain = measure_chain(node, args.ramp_s, k_p, clients, relay_client)
             relay = chain["relay"]
             s_node, s_base = measure_services(node, services, args.n)
-            if len(chain["lat"]) < 50 or len(relay) < 50:
-                print(f"repeat {r}: too few samples (chain {len(chain['lat'])}, relay "
-                      f"{len(relay)}, unattributed {chain['unmatched']})")
+            if len(relay) < 50 or len(s_node) < 10 or len(s_base) < 10:
+                print(f"repeat {r}: too few samples (relay {len(relay)}, service "
+                      f"{len(s_node)} / {len(s_base)})")
                 return 1
-            c50, c99 = _ms(chain["lat"])
+            if len(chain["lat"]) < 50:
+                # the chain is attributed by distinct unclamped torques: a predictor whose
+                # torques on this 5 kg box clamp from the start (the network) gives none; the
+                # service and the compute times are still measured
+                print(f"repeat {r}: chain not measured: {len(chain['lat'])} attributable "
+                      f"set-points ({chain['n_torques']} torques, clamped from the start or "
+                      f"unattributed {chain['unmatched']})", flush=True)
+                c50 = c99 = float("nan")
+            else:
+                c50, c99 = _ms(chain["lat"])
             b50, b99 = _ms(relay)
-            p50, p99 = _ms(chain["compute"])
+            p50, p99 = _ms(chain["compute"]) if len(chain["compute"]) else (np.nan, np.nan)
             n50, n99 = _ms(s_node)
             q50, q99 = _ms(s_base)
             rows.append((c50, c99, b50, b99, p50, p99, n50, n99, q50, q99))
@@ -327,7 +336,8 @@ def main() -> int:
                   f"{p50 * 1e3:.1f} us p99 {p99 * 1e3:.1f} us | service p50 {n50:.3f} ms "
                   f"p99 {n99:.3f} ms vs bare p50 {q50:.3f} p99 {q99:.3f} ms, ratio p50 "
                   f"{n50 / q50:.2f}x p99 {n99 / q99:.2f}x", flush=True)
-        m = np.median(np.array(rows), axis=0)
+        m = np.nanmedian(np.array(rows), axis=0) if np.isfinite(np.array(rows)[:, 0]).any() \
+            else np.concatenate([[np.nan, np.nan], np.median(np.array(rows)[:, 2:], axis=0)])
         print(f"median of {args.repeats} repeats: chain p50 {m[0]:.3f} ms p99 {m[1]:.3f} ms vs "
               f"relay p50 {m[2]:.3f} ms p99 {m[3]:.3f} ms (ratio p50 {m[0] / m[2]:.2f}x, p99 "
               f"{m[1] / m[3]:.2f}x); predictor compute_time_s p50 {m[4] * 1e3:.1f} us p99 "

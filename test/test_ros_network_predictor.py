@@ -192,6 +192,7 @@ def test_topic_path_runs_the_encoder_when_the_grid_arrives_and_checks_frames(ros
         assert h.node.rejections["hand_pose"] > n_pose and not got
         assert h.spin_until(lambda: (feed(), h.spin_for(0.02), len(got) >= 3)[-1], 10.0)
         assert len(h.node.prepare_times_s) == 1  # not again for the same grid
+        assert h.node.predictor.fn.last_encoder_ran is False  # the torques ran the head only
         with torch.no_grad():
             x = make_x(pose_features(p, quat), q, [3.0])
             ref = model(torch.from_numpy(grid[None, None] / DEFAULT_GRID.truncation_m),

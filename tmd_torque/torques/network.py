@@ -26,6 +26,8 @@ class _NetworkFn:
     def __init__(self, net):
         self.net = net
         self.last_compute_s = float("nan")
+        #: whether the latest prediction had to run the encoder (a grid not prepared before)
+        self.last_encoder_ran: bool | None = None
 
     def __call__(self, inp) -> np.ndarray:
         from tmd_torque.network.model import pose_features
@@ -33,6 +35,7 @@ class _NetworkFn:
         pf = pose_features(inp.p_object_hand_m, inp.quat_xyzw_object_hand)
         out = self.net.predict(inp.sdf, pf, inp.q_rad, inp.f_g_n, grid_key=inp.grid_key)
         self.last_compute_s = out.compute_s
+        self.last_encoder_ran = out.encoder_ran
         return out.tau_nm
 
 
