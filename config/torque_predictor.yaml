@@ -5,6 +5,10 @@ torque_predictor:
     # since weights ship) | network_observed (same node face) | baseline_constant |
     # baseline_scaled (paper Sec. V-A) | optimizer (needs object_spec): tmd_torque.torques registry.
     predictor: network
+    # the network's encoder runtime (the head runs as runtime.SplitHead in numpy): openvino had
+    # the lowest full-forward p99 on this 2-core CPU in bench/bench_network.py (1.68 ms vs
+    # onnxruntime 2.85, torch traced 1.44 but deprecated tracing API, eager 6.14; README)
+    network_runtime: openvino
     # gravity_ramp: F_g from the ramp estimate (unknown mass, Sec. V-D); parameter: f_g_n below.
     f_g_source: gravity_ramp
     f_g_n: 0.0

@@ -90,7 +90,7 @@ class TorquePredictorNode(ManagedNode):
             description="predictor network: weights base path (.safetensors + .json card); "
                         "empty = the weights shipped in tmd_torque/network/weights",
             read_only=True))
-        self.declare_parameter("network_runtime", "onnxruntime", ParameterDescriptor(
+        self.declare_parameter("network_runtime", "openvino", ParameterDescriptor(
             description="predictor network: inference runtime (torch, torch_traced, "
                         "onnxruntime, openvino)", read_only=True))
         self.declare_parameter("f_g_source", "gravity_ramp", ParameterDescriptor(
