@@ -21,23 +21,24 @@ bench: setup
 
 # The learned predictor's chain (README "The torque network"): labels on Ray (resumable: rerun
 # to continue), the SDF observations regenerated from them, training (resumable), shipping.
-# data/ds_v1 is the committed dataset (made by an earlier label configuration, see
-# docs/DATASET.md); `make dataset` generates a new one with the current code into NEW_DATASET,
-# then `make observations train DATASET=data/ds_v2` trains on it.
-DATASET ?= data/ds_v1
+# data/ds_v1 and data/ds_v2 are the committed label sets (docs/DATASET.md; ds_v1 made by an
+# earlier label configuration, ds_v2 by the current code, stopped after 215 of 900 objects):
+# `make dataset` continues ds_v2 (resumable), `make observations` rebuilds the SDFs of both,
+# `make train` trains on both (as the shipped weights were), ships and calibrates.
+DATASETS ?= data/ds_v1 data/ds_v2
 NEW_DATASET ?= data/ds_v2
 OBJECTS ?= 900
-RUN ?= out/train_v1
+RUN ?= out/train_v4
 dataset: setup
 	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data generate --out $(NEW_DATASET) --objects $(OBJECTS) --seed 0
 
 observations: setup
-	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data observations $(DATASET)
+	for d in $(DATASETS); do OMP_NUM_THREADS=1 scripts/tmd tmd-torque data observations $$d || exit 1; done
 
 train: setup
-	scripts/tmd tmd-torque network train --data $(DATASET) --out $(RUN) --steps 2500 --eval-every 250 --threads 1
+	OMP_NUM_THREADS=1 scripts/tmd tmd-torque network train --data $(DATASETS) --out $(RUN) --steps 3000 --eval-every 250 --threads 1
 	scripts/tmd tmd-torque network ship $(RUN)
-	scripts/tmd tmd-torque network calibrate --data $(DATASET)
+	scripts/tmd tmd-torque network calibrate --data $(DATASETS)
 
 clean:
 	rm -rf build install log
