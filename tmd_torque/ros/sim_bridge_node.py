@@ -109,7 +109,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, PointCloud2
@@ -131,19 +131,17 @@ from tmd_torque.ros.node_main import (
     run_node,
     subscribe_draining,
 )
+from tmd_torque.ros.qos import LATCHED, RELIABLE_1
 from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays, with_mass
 from tmd_torque.sim.examples import box_pinch_grasp
 from tmd_torque.sim.settings import SimSettings
 from tmd_torque_msgs.msg import GravityRamp
 from tmd_torque_msgs.srv import LoadScenario
 
-RELIABLE_1 = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 INPUT_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 #: as ros2_control's joint_state_broadcaster publishes (system default: reliable, volatile,
 #: depth 10); serves reliable and best-effort subscribers alike
 JOINT_STATES_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: ramp states in which the estimate is the arm's lifting force
 LIFTING_RAMP_STATES = (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED,
                        GravityRamp.STATE_SATURATED)

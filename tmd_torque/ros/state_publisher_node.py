@@ -47,10 +47,10 @@ from tmd_torque.hand import tf_tree
 from tmd_torque.hand.urdf import hand_urdf
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.node_main import guarded, run_node
+from tmd_torque.ros.qos import LATCHED
 
 #: robot_state_publisher's robot_description and tf2_ros's StaticTransformBroadcaster QoS
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = LATCHED
 #: tf2_ros's TransformBroadcaster (DynamicBroadcasterQoS)
 TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)

@@ -54,7 +54,7 @@ import time
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from tmd_torque import torques as predictors
@@ -63,12 +63,10 @@ from tmd_torque.perception.sdf_grid import DEFAULT_GRID
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.lifecycle import ManagedNode
 from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node
+from tmd_torque.ros.qos import LATCHED, RELIABLE_1
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import PredictTorques
 
-RELIABLE_1 = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 F_G_SOURCES = ("gravity_ramp", "parameter")
 #: Ramp states whose estimate is meaningful for a prediction.
 ACTIVE_RAMP_STATES = (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED,

@@ -52,9 +52,6 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import (
-    DurabilityPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
     qos_profile_sensor_data,
 )
 from scipy.spatial import cKDTree
@@ -66,12 +63,12 @@ from tmd_torque.perception.completion import METHODS, CompletionConfig, complete
 from tmd_torque.perception.sdf_grid import GridSpec, sdf_from_mesh, transform_points
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node
+from tmd_torque.ros.qos import LATCHED, RELIABLE_1
 from tmd_torque_msgs.msg import GraspState, SdfGrid
 
 #: the latched grid: a late subscriber still receives the last one
-GRID_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+GRID_QOS = LATCHED
+STATE_QOS = RELIABLE_1
 
 
 def grid_displacement_m(spec: GridSpec, T_a, T_b) -> float:  # noqa: N803
