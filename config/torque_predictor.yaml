@@ -9,6 +9,10 @@ torque_predictor:
     # the lowest full-forward p99 on this 2-core CPU in bench/bench_network.py (1.68 ms vs
     # onnxruntime 2.85, torch traced 1.44 but deprecated tracing API, eager 6.14; README)
     network_runtime: openvino
+    # SCHED_FIFO priority of the executor thread (0: off), as ros2_control's controller manager:
+    # in the running suite on 2 shared cores the compute p99 fell from 5-10 ms to 1.2 ms with it;
+    # without the right (CAP_SYS_NICE / an rtprio limit) the node warns and runs normally
+    realtime_priority: 50
     # gravity_ramp: F_g from the ramp estimate (unknown mass, Sec. V-D); parameter: f_g_n below.
     f_g_source: gravity_ramp
     f_g_n: 0.0

@@ -47,6 +47,30 @@ def parent_gone() -> bool:
     return expected.isdigit() and os.getppid() != int(expected)
 
 
+def set_realtime_priority(priority: int) -> str:
+    """Run the calling thread (a node's executor thread; threads it starts later inherit it)
+    under SCHED_FIFO at ``priority`` (1-99), as ros2_control's controller manager does for its
+    control loop (realtime_tools.configure_sched_fifo); 0 leaves the scheduling as it is.
+    Returns what happened, for the node's log: without the right (root, CAP_SYS_NICE or an
+    rtprio limit) the node keeps the normal scheduler and says so; never raises for that.
+
+    Why: on a shared 2-core machine the predictor's compute time per message is set by
+    preemption (p99 5-10 ms in the running suite at p50 0.5-0.7 ms); under SCHED_FIFO 50 it
+    was 1.2 ms p99 (README)."""
+    import os
+
+    if priority == 0:
+        return "normal scheduling (realtime_priority 0)"
+    if not 1 <= priority <= 99:
+        raise ValueError(f"realtime_priority must be 0 (off) or in 1..99, got {priority}")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as err:
+        return (f"could not switch to SCHED_FIFO {priority} ({err}): normal scheduling (grant "
+                "CAP_SYS_NICE or an rtprio limit, e.g. /etc/security/limits.d)")
+    return f"SCHED_FIFO priority {priority}"
+
+
 class ThrottledLog:
     """Rate-limited warnings per key, checked before anything is formatted or handed to rclpy.
 

@@ -53,7 +53,7 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
@@ -62,7 +62,7 @@ from tmd_torque.hand import description as hand
 from tmd_torque.perception.sdf_grid import DEFAULT_GRID
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.lifecycle import ManagedNode
-from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node
+from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node, set_realtime_priority
 from tmd_torque.ros.qos import LATCHED, RELIABLE_1
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import PredictTorques
@@ -75,6 +75,10 @@ ACTIVE_RAMP_STATES = (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED,
 
 class TorquePredictorNode(ManagedNode):
     """The managed torque predictor (module docstring: its states and transitions)."""
+
+    #: set by ``main``: the node runs in its own process, so ``realtime_priority`` may change
+    #: the scheduling of its executor thread
+    own_process = False
 
     def __init__(self, **kwargs) -> None:
         super().__init__("torque_predictor", **kwargs)
@@ -106,6 +110,10 @@ class TorquePredictorNode(ManagedNode):
         self.declare_parameter("max_ramp_age_s", 0.5, ParameterDescriptor(
             description="a gravity_ramp estimate older than this is not used (s)",
             floating_point_range=[positive], read_only=True))
+        self.declare_parameter("realtime_priority", 0, ParameterDescriptor(
+            description="0: normal scheduling; 1-99: the executor thread runs SCHED_FIFO at "
+                        "this priority (needs CAP_SYS_NICE or an rtprio limit; else a warning)",
+            integer_range=[IntegerRange(from_value=0, to_value=99, step=1)], read_only=True))
         self.declare_parameter("object_frame", "object", ParameterDescriptor(
             description="frame_id hand_pose must carry (the hand in the object frame)",
             read_only=True))
@@ -168,6 +176,12 @@ class TorquePredictorNode(ManagedNode):
         self.timer.cancel()  # runs while active
 
     def _activate(self) -> None:
+        if self.own_process and not getattr(self, "_scheduling_set", False):
+            # once, from the executor thread (main() runs it in the main thread)
+            said = set_realtime_priority(int(self.get_parameter("realtime_priority").value))
+            (self.get_logger().warning if said.startswith("could not") else
+             self.get_logger().info)(f"scheduling: {said}")
+            self._scheduling_set = True
         self.timer.reset()
         self.get_logger().info(f"active: publishing torques ({self.predictor.name}) and "
                                "answering predict_torques")
@@ -352,6 +366,9 @@ class TorquePredictorNode(ManagedNode):
 
 
 def main(args=None) -> None:
+    # the node's own process: realtime_priority applies (a node made inside another process,
+    # e.g. a test, leaves that process's scheduling alone)
+    TorquePredictorNode.own_process = True
     run_node(TorquePredictorNode, args)
 
 
