@@ -1,12 +1,12 @@
 """Throughput of the label generator (issue 9): the same objects on 1 and then 2 Ray workers.
 
-Two fresh datasets of the first ``--objects`` objects of the fixed order (``tmd-torque data
-generate``'s, seed 0) are generated in one process, the first on a local Ray instance with one
-worker (the baseline of the ratio), the second with ``--workers`` workers. Printed per run: wall
-time, grasps/s, labelled grasps/s, labels/s, and the CPU time per stage summed over the objects
-(grasp sampling, closing, F_g^max, optimizer, simulator verdicts) with its share; last the
-speed-up of the wall time and the labels of the two runs compared (they must be identical: the
-labels depend on the seed and the object only).
+Two fresh datasets of the first ``--objects`` procedural objects (no YCB) of the fixed order
+(``tmd-torque data generate``'s, seed 0) are generated in one process, the first on a local Ray
+instance with one worker (the baseline of the ratio), the second with ``--workers`` workers.
+Printed per run: wall time, grasps/s, labelled grasps/s, labels/s, and the CPU time per stage
+summed over the objects (grasp sampling, closing, F_g^max, optimizer, simulator verdicts) with
+its share; last the speed-up of the wall time and the labels of the two runs compared (they must
+be identical: the labels depend on the seed and the object only).
 
     OMP_NUM_THREADS=1 scripts/tmd python bench/bench_datagen.py [--objects 6] [--workers 2]
         [--out out/bench_datagen]
@@ -33,7 +33,9 @@ def run(out: Path, n_objects: int, workers: int) -> dict:
     if out.exists():
         shutil.rmtree(out)
     t0 = time.perf_counter()
-    doc = generate(out, n_objects, 0, workers=workers, progress=False)
+    # the first n procedural objects of the fixed order (YCB left out: its meshes are larger
+    # than the procedural ones and would make the two short runs unequal)
+    doc = generate(out, n_objects, 0, workers=workers, include_ycb=False, progress=False)
     wall = time.perf_counter() - t0
     c = card(doc)
     done = {k: r for k, r in doc["objects"].items() if r["status"] == "done"}
