@@ -112,7 +112,8 @@ def test_launch_file_describes_the_suite():
 
 def test_bringup_demo_lifts_the_object_through_the_suite(tmp_path):
     """The multi-process integration test: the whole suite over DDS (sim_bridge, the predictor
-    with the scaled baseline, impedance_setpoint with the gravity ramp) lifts a YCB object of
+    with its config's default, the shipped network on the voxelizer's grid, impedance_setpoint
+    with the gravity ramp) lifts a YCB object of
     unknown mass, with every torque within the limits, and records the episode."""
     bag_path = tmp_path / "episode"
     out = subprocess.run([_exe("bringup"), "--demo", "--record", str(bag_path),
