@@ -31,7 +31,9 @@ setup(
     version="0.1.0",
     packages=PYTHON_PACKAGES,
     # the shipped torque-network weights (safetensors + card) travel with the Python package
-    package_data={"tmd_torque.network": ["weights/*.safetensors", "weights/*.json"]},
+    package_data={"tmd_torque.network": ["weights/*.safetensors", "weights/*.json"],
+                  # the Fast DDS profile every node process uses (ros/node_main.py)
+                  "tmd_torque.ros": ["fastdds_profiles.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

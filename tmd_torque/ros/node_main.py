@@ -6,6 +6,13 @@ for SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``); rclpy handles SI
 (a clean shutdown: ``close()``, ``destroy_node``, ``rclpy.try_shutdown``). So a bring-up killed
 with kill -9 leaves no orphaned node driving the hand. ``TMD_NO_PDEATHSIG=1`` turns it off for a
 node meant to outlive its starter.
+
+Memory (issue 12): before ``rclpy.init`` the process is pointed at the project's Fast DDS
+profile (``fastdds_profiles.xml`` beside this module: history memory DYNAMIC, so that the buffer
+of a received sample is freed once taken, instead of rmw_fastrtps's default that keeps each
+history's largest buffer: a rejected 400 MB request otherwise stays in the predictor's memory),
+unless the user set a Fast DDS profile or ``RMW_FASTRTPS_USE_QOS_FROM_XML`` of their own, runs
+another RMW, or sets ``TMD_DDS_PROFILES=0`` (``use_project_dds_profiles``).
 """
 
 from __future__ import annotations
@@ -25,6 +32,28 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 RCLError = _rclpy.RCLError
 
 PR_SET_PDEATHSIG = 1
+
+
+#: the project's Fast DDS profile (module docstring)
+DDS_PROFILES_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fastdds_profiles.xml")
+_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
+                 "RMW_FASTRTPS_USE_QOS_FROM_XML")
+
+
+def use_project_dds_profiles(environ=None) -> bool:
+    """Point this process's Fast DDS at ``DDS_PROFILES_FILE`` (module docstring) by setting
+    ``FASTRTPS_DEFAULT_PROFILES_FILE`` and ``RMW_FASTRTPS_USE_QOS_FROM_XML=1`` in ``environ``
+    (default ``os.environ``; read when rclpy.init creates the participant). Leaves everything
+    as it is, and returns False, where the user chose: a profile variable already set, an RMW
+    other than rmw_fastrtps, ``TMD_DDS_PROFILES=0``, or the file missing."""
+    env = os.environ if environ is None else environ
+    rmw = env.get("RMW_IMPLEMENTATION", "") or "rmw_fastrtps_cpp"
+    if (env.get("TMD_DDS_PROFILES") == "0" or not rmw.startswith("rmw_fastrtps")
+            or any(k in env for k in _PROFILE_VARS) or not os.path.isfile(DDS_PROFILES_FILE)):
+        return False
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = DDS_PROFILES_FILE
+    env["RMW_FASTRTPS_USE_QOS_FROM_XML"] = "1"
+    return True
 
 
 #: set by ``bringup`` for the nodes it starts: its pid (the parent the node must die with)
@@ -194,6 +223,7 @@ def run_node(node_class, args=None) -> None:
     # restore Python's handler so that rclpy's (installed by init, for SIGINT and SIGTERM)
     # chains to it and Ctrl-C / SIGINT always stops the node.
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    use_project_dds_profiles()
     rclpy.init(args=args)
     node = None
     try:
