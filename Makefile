@@ -25,8 +25,8 @@ bench: setup
 # earlier label configuration, ds_v2 by the current code, stopped after 215 of 900 objects):
 # `make dataset` continues ds_v2 (resumable), `make observations` rebuilds the SDFs of both,
 # `make train` trains on both (as the shipped weights were), ships and calibrates.
-DATASETS ?= data/ds_v1 data/ds_v2
-NEW_DATASET ?= data/ds_v2
+DATASETS ?= data/ds_v3
+NEW_DATASET ?= data/ds_v3
 OBJECTS ?= 900
 RUN ?= out/train_v4
 dataset: setup

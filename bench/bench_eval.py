@@ -55,7 +55,8 @@ def main(argv=None) -> int:
                     help="cache of the test-split grasp set")
     ap.add_argument("--n-procedural", type=int, default=40,
                     help="procedural test-range objects of the test set")
-    ap.add_argument("--n-candidates", type=int, default=96, help="sampler candidates per object")
+    ap.add_argument("--n-candidates", type=int, default=256,
+                    help="sampler candidates per object (as the dataset)")
     ap.add_argument("--sample-only", action="store_true", help="only build the grasp set")
     ap.add_argument("--n-grasps", type=int, default=100)
     ap.add_argument("--sources", "--methods", nargs="+", default=list(ev.METHODS),

@@ -213,3 +213,31 @@ def test_observations_match_the_exact_sdf_and_hash(tiny_dataset):
     got = dequantise(o["exact"][j], DEFAULT_GRID.truncation_m)
     assert np.max(np.abs(got - ref)) <= DEFAULT_GRID.truncation_m / 255 * 1.001  # quantisation
     assert (got < 0).sum() > 0  # the object is in the grid
+
+
+def test_contact_threshold_is_part_of_the_label_configuration(tmp_path):
+    """Datasets made before the threshold was a field (ds_v1, ds_v2: the paper's 1 mm) read as
+    1 mm; continuing one with the current default (0.25 mm) is refused, not mixed; the CLI
+    option gives the threshold in mm."""
+    from tmd_torque.data.cli import _cmd_generate  # noqa: F401  (the option's consumer)
+    from tmd_torque.data.generate import write_manifest
+    from tmd_torque.data.labels import LEGACY_CONTACT_THRESHOLD_M
+    from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M
+
+    legacy = {k: v for k, v in LabelConfig(seed=0).to_dict().items()
+              if k != "contact_threshold_m"}
+    assert LabelConfig.from_dict(legacy).contact_threshold_m == LEGACY_CONTACT_THRESHOLD_M
+    assert LabelConfig().contact_threshold_m == DEFAULT_THRESHOLD_M == 2.5e-4
+    from tmd_torque.data.generate import FORMAT
+
+    ds = tmp_path / "old"
+    ds.mkdir()
+    write_manifest(ds, {"format": FORMAT, "version": 1, "label_config": legacy,
+                        "n_objects": 1, "include_ycb": False, "objects": {}})
+    before = (ds / "manifest.json").read_bytes()
+    with pytest.raises(ValueError, match="another label configuration"):
+        generate(ds, 1, 0, workers=1, include_ycb=False, progress=False)
+    assert (ds / "manifest.json").read_bytes() == before   # nothing changed
+    for bad in (0.0, -1e-3, 0.05):
+        with pytest.raises(ValueError):
+            LabelConfig(contact_threshold_m=bad)

@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tmd_torque.grasps.contacts import contacts_at_pose, grasp_contacts
+from tmd_torque.grasps.contacts import (
+    DEFAULT_THRESHOLD_M,
+    PAPER_THRESHOLD_M,
+    contacts_at_pose,
+    grasp_contacts,
+)
 from tmd_torque.grasps.format import Grasp, load_grasps
 from tmd_torque.grasps.sampler import ClosingScene, SamplerConfig
 from tmd_torque.hand.kinematics import HandKinematics
@@ -39,19 +44,21 @@ def _pose_touching(kin, q, point, face_axis, face_sign, offset_m, R):
     return target - R @ p_hand[point]
 
 
-@pytest.mark.parametrize("offset_m", [0.0005, -0.0004])
-def test_box_contacts_within_threshold_and_complete(kin, offset_m):
+@pytest.mark.parametrize("threshold_m, offset_m", [
+    (PAPER_THRESHOLD_M, 0.0005), (PAPER_THRESHOLD_M, -0.0004),
+    (DEFAULT_THRESHOLD_M, 0.0002), (DEFAULT_THRESHOLD_M, -0.0004)])
+def test_box_contacts_within_threshold_and_complete(kin, threshold_m, offset_m):
     obj = load_object("box:0.06,0.10,0.18")
     q = np.zeros(12)
     tip = kin.contact_points.indices_of_link("f4_l3")[-1]  # a point on the thumb's hemisphere
     R = Rotation.random(random_state=1).as_matrix()
     p = _pose_touching(kin, q, tip, 0, 1.0, offset_m, R)
-    c = contacts_at_pose(obj, kin, p, R, q)
+    c = contacts_at_pose(obj, kin, p, R, q, threshold_m=threshold_m)
     assert tip in c.point_indices
     # independent check of every potential point with the closed-form box distance
     p_hand, _ = kin.contact_points_hand(q)
     d_all = _box_sd(p_hand @ R.T + p)
-    expected = np.flatnonzero((d_all < 1e-3) & (d_all >= -5e-3))
+    expected = np.flatnonzero((d_all < threshold_m) & (d_all >= -5e-3))
     np.testing.assert_array_equal(np.sort(c.point_indices), expected)
     np.testing.assert_allclose(c.distance_m, d_all[c.point_indices], atol=1e-12)
     k = list(c.point_indices).index(tip)
@@ -72,14 +79,14 @@ def test_sphere_normals_radial_and_jacobian_finite_differences(kin):
     p_hand, _ = kin.contact_points_hand(q)
     i = kin.contact_points.indices_of_link("f2_l3")[0]
     u = np.array([0.0, 0.6, 0.8])
-    p = centre + (0.04 + 0.0003) * u - R @ p_hand[i]
+    p = centre + (0.04 + 0.0002) * u - R @ p_hand[i]
     c = contacts_at_pose(obj, kin, p, R, q)
     assert len(c) >= 1 and i in c.point_indices
     p_obj = c.p_contact_hand_m @ R.T + p
     radial = (p_obj - centre) / np.linalg.norm(p_obj - centre, axis=1, keepdims=True)
     np.testing.assert_allclose(c.n_contact_hand @ R.T, radial, atol=1e-12)
     d_closed = np.linalg.norm(p_obj - centre, axis=1) - 0.04
-    assert np.all((d_closed < 1e-3) & (d_closed >= -5e-3))
+    assert np.all((d_closed < DEFAULT_THRESHOLD_M) & (d_closed >= -5e-3))
     np.testing.assert_allclose(c.distance_m, d_closed, atol=1e-12)
     # J_hand = d p_hand / d q by central differences
     h = 1e-6
@@ -110,14 +117,20 @@ def test_no_contacts_far_away_and_bad_inputs(kin):
 @pytest.mark.parametrize("name", ["grasps_box.json", "grasps_ycb_can.json"])
 def test_fixture_grasps_touch_their_object_in_mujoco(kin, name):
     """Every fixture grasp has thumb + finger contacts; MuJoCo's own collision detection agrees
-    that each finger with a contact point touches the object."""
+    that each finger with a contact point touches the object. At the paper's 1 mm, with which
+    these fixtures were sampled: at 0.25 mm a finger MuJoCo sees 0.4 mm deep can have no
+    potential point within the threshold (the points are a discrete set on the link surface),
+    so there the planned contacts are a subset of the touching fingers."""
     grasps = load_grasps(DATA / name)
     obj = load_object(grasps[0].object_spec)
     scene = ClosingScene(obj, SamplerConfig(), kin.hand)
     for g in grasps[:8]:
-        c = grasp_contacts(g, obj, kin)
+        c = grasp_contacts(g, obj, kin, threshold_m=PAPER_THRESHOLD_M)
         assert "f4" in c.fingers_in_contact and len(c.fingers_in_contact) >= 2
         assert np.all(c.distance_m < 1e-3) and np.all(c.distance_m >= -5e-3)
+        tight = grasp_contacts(g, obj, kin)  # the default threshold: a subset
+        assert set(tight.point_indices) <= set(c.point_indices)
+        assert np.all(tight.distance_m < DEFAULT_THRESHOLD_M)
         q16 = np.repeat(g.q_rad.reshape(4, 3), [1, 1, 2], axis=1).ravel()
         scene.set_state(g.p_hand_object_m, g.R_object_hand, q16)
         mj_dist = {}

@@ -55,6 +55,7 @@ def independent_rigid_fg_max(pb, g, rtol=1e-4):
 
 @pytest.fixture(scope="module")
 def regression():
+    from tmd_torque.grasps.contacts import PAPER_THRESHOLD_M
     from tmd_torque.grasps.format import load_grasps
     from tmd_torque.hand.kinematics import HandKinematics
     from tmd_torque.objects import load_object
@@ -63,7 +64,9 @@ def regression():
     kin = HandKinematics()
     out = []
     for gr in load_grasps(DATA):
-        out.append(problem_from_grasp(gr, load_object(gr.object_spec), kin))
+        # the regression was found with the paper's 1 mm contacts (before 0.25 mm was default)
+        out.append(problem_from_grasp(gr, load_object(gr.object_spec), kin,
+                                      threshold_m=PAPER_THRESHOLD_M))
     return out
 
 

@@ -17,6 +17,7 @@ from tmd_torque.objects.loader import load_object
 from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.optimizer.solver import solve
+from tmd_torque.optimizer.solver import verify_point as solve_verify
 from tmd_torque.sim import cli as sim_cli
 from tmd_torque.sim import evaluate as ev
 from tmd_torque.sim.examples import BOX_SPEC, box_pinch_grasp
@@ -52,8 +53,14 @@ def test_optimizer_source_is_registered_and_solves_the_closed_grasp(closed_sim):
     f = src.last_solution.f_contacts.ravel()
     np.testing.assert_allclose(pb.J_hand.T @ f, tau, atol=1e-9)
     np.testing.assert_allclose(pb.G @ f, -gravity_wrench(2.0, g_dir), atol=1e-6)
-    # homogeneity: half the weight, half the torques (no limit active at 1 N / 2 N)
-    np.testing.assert_allclose(src(closed, 1.0), 0.5 * tau, rtol=1e-4, atol=1e-7)
+    # homogeneity: half the 2 N solution holds 1 N (an exact equilibrium, independently
+    # verified); the search at 1 N finds one as good within 1 % (this grasp's optimum is not
+    # certified, so the two searches may end at different points of equal merit)
+    two = src.last_solution
+    assert solve_verify(pb, 0.5 * two.dq, 0.5 * two.dx, gravity_wrench(1.0, g_dir),
+                        tol_n=1e-9) is not None
+    half = src(closed, 1.0)
+    assert np.sum(half**2) <= 1.01 * np.sum((0.5 * tau) ** 2)
     with pytest.raises(OptimizerInfeasibleError) as err:
         src(closed, 500.0)
     assert err.value.reason == "torque_limits" and isinstance(err.value, ValueError)

@@ -11,9 +11,11 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     from tmd_torque.data.generate import card, generate
     from tmd_torque.data.labels import LabelConfig
 
-    cfg = LabelConfig(seed=args.seed, n_candidates=args.candidates,
-                      labels_per_grasp=args.labels_per_grasp)
     try:
+        extra = {} if args.candidates is None else {"n_candidates": args.candidates}
+        if args.contact_threshold_mm is not None:
+            extra["contact_threshold_m"] = 1e-3 * args.contact_threshold_mm
+        cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
                        address=args.address, config=cfg, include_ycb=not args.no_ycb,
                        retry_failed=args.retry_failed, max_objects_this_run=args.max_objects)
@@ -67,9 +69,12 @@ def add_parser(subparsers) -> None:
     g.add_argument("--workers", type=_positive, default=None,
                    help="local Ray CPUs (default: all cores)")
     g.add_argument("--address", default=None, help="Ray cluster address (auto | ray://...)")
-    g.add_argument("--candidates", type=_positive, default=96,
-                   help="grasp candidates per object")
+    g.add_argument("--candidates", type=_positive, default=None,
+                   help="sampler candidates per object (default: LabelConfig's, 256)")
     g.add_argument("--labels-per-grasp", type=_positive, default=4)
+    g.add_argument("--contact-threshold-mm", type=float, default=None,
+                   help="contact threshold of sampler and labels (mm; default 0.25; ds_v1 and "
+                        "ds_v2 were made with 1)")
     g.add_argument("--no-ycb", action="store_true", help="procedural objects only")
     g.add_argument("--retry-failed", action="store_true")
     g.add_argument("--max-objects", type=_positive, default=None,

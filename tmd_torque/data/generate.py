@@ -91,7 +91,7 @@ def _task(entry_dict: dict, cfg_dict: dict) -> dict:
     entry = split_mod.ObjectEntry(**entry_dict)
     t0 = time.perf_counter()
     try:
-        arrays, summary = label_object(entry, LabelConfig(**cfg_dict))
+        arrays, summary = label_object(entry, LabelConfig.from_dict(cfg_dict))
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         return {"object_id": entry.object_id, "ok": False,
                 "reason": f"{type(exc).__name__}: {exc}"[:300],
@@ -176,7 +176,8 @@ def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = No
                          "procedural_seed": split_mod.PROCEDURAL_SEED,
                          "procedural_ranges": split_mod.PROCEDURAL_RANGE},
                "objects": {}}
-    elif doc["label_config"] != json.loads(json.dumps(cfg_d)):
+    elif (LabelConfig.from_dict(doc["label_config"]).to_dict()
+          != json.loads(json.dumps(cfg_d))):
         raise ValueError(f"{out / MANIFEST} was made with another label configuration "
                          f"{doc['label_config']}; use another --out")
     doc["n_objects"] = max(int(doc.get("n_objects", 0)), n_objects)

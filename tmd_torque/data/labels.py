@@ -8,9 +8,10 @@ produced them:
    ``n_candidates`` candidates.
 2. Per grasp j: the Sec. V-A protocol closes it in MuJoCo (``GraspSimulation.close``, object
    pose noise seed j); the CLOSED grasp (measured q, actual hand pose relative to the object) is
-   what the network sees and what is labelled: contacts = potential points within 1 mm
-   (``problem_from_grasp``), F_g^max by ``tmd_torque.optimizer.fg_max`` (gravity along the
-   object's -z).
+   what the network sees and what is labelled: contacts = potential points within
+   ``contact_threshold_m`` (0.25 mm by default, ``tmd_torque.grasps.contacts``; the sampler
+   plans with the same threshold; ``problem_from_grasp``), F_g^max by
+   ``tmd_torque.optimizer.fg_max`` (gravity along the object's -z).
 3. Per grasp, K values F_g,jk ~ U(0.1 N, min(20 N, F_g^max)) (paper: one; K >= 4 here), each
    with the optimizer's minimal torques tau_jk (Eq. 6; status, objective, residuals, rigid-bound
    ratio) and its verdict in the simulation: tau_jk applied through Eq. (8) from the closed
@@ -34,6 +35,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from tmd_torque.data.split import ObjectEntry
+from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M
+
+#: the contact threshold of label configurations recorded before it was a field (ds_v1, ds_v2)
+LEGACY_CONTACT_THRESHOLD_M = 1e-3
 
 #: Objects larger than this (largest extent, m) cannot be grasped by the hand: rejected.
 MAX_OBJECT_EXTENT_M = 0.30
@@ -44,7 +49,10 @@ class LabelConfig:
     """Settings of the labelling (module docstring). Forces in N."""
 
     seed: int = 0
-    n_candidates: int = 96
+    #: sampler candidates per object: 256 since the 0.25 mm threshold (fewer candidates have
+    #: the thumb and a finger within it; 96 gave 4-14 grasps per object, 256 gave 6-24, each
+    #: object labelled in 4-17 s: docs/GROUND_TRUTH.md section 7)
+    n_candidates: int = 256
     labels_per_grasp: int = 4
     f_g_min_n: float = 0.1
     f_g_cap_n: float = 20.0
@@ -56,16 +64,27 @@ class LabelConfig:
     #: iteration caps bound the work). Where it is set and reached, the remaining labels of the
     #: grasp are recorded as 'timeout', and F_g^max gets the same cap.
     grasp_budget_s: float | None = None
+    #: contact threshold (m) of the sampler and of the labels (``tmd_torque.grasps.contacts``)
+    contact_threshold_m: float = DEFAULT_THRESHOLD_M
 
     def __post_init__(self):
         if self.labels_per_grasp < 1 or self.n_candidates < 1 or self.fg_max_solves < 1:
             raise ValueError("labels_per_grasp, n_candidates and fg_max_solves must be >= 1")
+        if not (isinstance(self.contact_threshold_m, (int, float))
+                and 0 < self.contact_threshold_m <= 0.01):
+            raise ValueError("contact_threshold_m must lie in (0, 0.01] m")
         if not (0 < self.f_g_min_n < self.f_g_cap_n) or not (
                 self.grasp_budget_s is None or self.grasp_budget_s > 0):
             raise ValueError("need 0 < f_g_min_n < f_g_cap_n and grasp_budget_s None or > 0")
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LabelConfig":
+        """The configuration a manifest recorded; one without ``contact_threshold_m`` (made
+        before it was a field) used ``LEGACY_CONTACT_THRESHOLD_M``."""
+        return cls(**{"contact_threshold_m": LEGACY_CONTACT_THRESHOLD_M, **d})
 
 
 def object_seed(object_id: str) -> int:
@@ -77,7 +96,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
     """(arrays, summary) of one object; raises ValueError for an object that cannot be used
     (unreadable mesh, too big for the hand), with the reason."""
     from tmd_torque.grasps.format import grasps_to_json
-    from tmd_torque.grasps.sampler import sample_grasps
+    from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
     from tmd_torque.hand.kinematics import HandKinematics
     from tmd_torque.objects import load_object
     from tmd_torque.optimizer.fg_max import fg_max, limit_utilisation
@@ -101,7 +120,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
     kin = HandKinematics()
     t = time.perf_counter()
     grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
-                           kin=kin)
+                           kin=kin, config=SamplerConfig(
+                               contact_threshold_m=cfg.contact_threshold_m))
     times["sampling_s"] = time.perf_counter() - t
     settings = SimSettings()
     scene = build_scene(obj, settings) if grasps else None
@@ -121,7 +141,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
             closed = sim.close()
             times["closing_s"] += time.perf_counter() - tg
             gc = closed.grasp_closed()
-            problem, g_dir = problem_from_grasp(gc, obj, kin)
+            problem, g_dir = problem_from_grasp(gc, obj, kin,
+                                                threshold_m=cfg.contact_threshold_m)
             t = time.perf_counter()
             rng = np.random.default_rng([cfg.seed, oseed, 1, j])
             fm = fg_max(problem, g_dir, rng, rtol=cfg.fg_max_rtol, max_solves=cfg.fg_max_solves,

@@ -10,7 +10,17 @@ where its signed distance d_i to the object's collision surface and the object's
 n_i^obj at the closest surface point are evaluated (``tmd_torque.objects.geometry``). Point i is a
 contact when
 
-    -max_penetration_m <= d_i < threshold_m        (default threshold 1 mm, Sec. IV-B).
+    -max_penetration_m <= d_i < threshold_m        (default threshold 0.25 mm; paper: 1 mm).
+
+Decision on the threshold (issue 8, docs/GROUND_TRUTH.md section 5): the paper's 1 mm
+(``PAPER_THRESHOLD_M``) plans force on 8-9 points per grasp where MuJoCo, after closing, loads
+3-4; its optimal torques held at F_g on only 64-71 % of grasps in the simulation (rotation q90
+10-17 deg). Measured on the bench set and on fresh YCB grasps, 0.25 mm held 90-96 % (F'_g - F_g
+q10 -0.15 / -0.03 N, translation q90 1.4-2.7 mm) at the price of grasps whose planned contacts
+lack force closure; the sampler's F_g^max check under the same threshold removes those, so
+every sampled grasp can be labelled. Hence ``DEFAULT_THRESHOLD_M`` = 0.25 mm everywhere the
+project plans contacts (sampler, labels, evaluation, the optimizer predictor); datasets record
+the threshold they were made with (``LabelConfig.contact_threshold_m``).
 
 Decision on penetration: points slightly *inside* the object count. After closing the fingers in
 MuJoCo the soft contacts (silicone tips: solimp width 3 mm) penetrate by a few tenths of a
@@ -38,7 +48,10 @@ from tmd_torque.grasps.format import Grasp
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import ObjectModel, closest_point_and_normal, load_object
 
-DEFAULT_THRESHOLD_M = 1e-3
+#: the paper's contact threshold (Sec. IV-B), kept for comparison
+PAPER_THRESHOLD_M = 1e-3
+#: the project's contact threshold (module docstring: chosen by measurement, issue 8)
+DEFAULT_THRESHOLD_M = 2.5e-4
 DEFAULT_MAX_PENETRATION_M = 5e-3
 
 
@@ -147,7 +160,8 @@ def grasp_contacts(
         obj: its object; loaded from ``grasp.object_spec`` when None.
         kin: hand kinematics; a default ``HandKinematics()`` when None (build one and pass it
             when calling this in a loop).
-        threshold_m: contact threshold on the signed distance (m), 1 mm in the paper.
+        threshold_m: contact threshold on the signed distance (m); default 0.25 mm
+            (module docstring), 1 mm in the paper.
         max_penetration_m: deepest penetration still counted as a contact (m).
     """
     if not isinstance(grasp, Grasp):

@@ -23,7 +23,8 @@ Per candidate k (all randomness from the injected generator):
    fully closed within ``close_time_s``; a finger's targets freeze at its measured angles plus
    ``hold_torque_nm / kp`` as soon as its contact normal force on the object (or the table)
    exceeds ``stop_force_n``. After ``settle_time_s`` the measured q is the grasp's q.
-6. Contacts: ``grasp_contacts`` (hand potential points within 1 mm). A candidate is kept when
+6. Contacts: ``grasp_contacts`` (hand potential points within ``contact_threshold_m``, the
+   contacts module's 0.25 mm by default). A candidate is kept when
    the thumb and at least one other finger touch the object (fingers resting on the table are
    listed in ``meta["fingers_on_table"]``).
 
@@ -69,7 +70,7 @@ import mujoco
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from tmd_torque.grasps.contacts import GraspContacts, contacts_at_pose
+from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M, GraspContacts, contacts_at_pose
 from tmd_torque.grasps.format import N_GROUPS, Grasp
 from tmd_torque.hand.description import (
     ACTUATED_JOINT_NAMES,
@@ -117,6 +118,7 @@ class SamplerConfig:
     min_fg_max_n: float = 0.5
     fg_max_solves: int = 8
     fg_max_time_s: float | None = None
+    contact_threshold_m: float = DEFAULT_THRESHOLD_M
 
     def __post_init__(self) -> None:
         def pos(name, v):
@@ -130,7 +132,7 @@ class SamplerConfig:
         if not (-1.0 < self.max_approach_z <= 1.0):
             raise ValueError("max_approach_z must lie in (-1, 1]")
         for name in ("close_time_s", "settle_time_s", "kp_nm_per_rad", "stop_force_n",
-                     "lateral_offset_m", "finger_clearance_m"):
+                     "lateral_offset_m", "finger_clearance_m", "contact_threshold_m"):
             pos(name, getattr(self, name))
         if not (isinstance(self.min_fg_max_n, (int, float)) and math.isfinite(self.min_fg_max_n)
                 and self.min_fg_max_n >= 0):
@@ -472,7 +474,8 @@ def sample_candidates(
         p_hand = base - s * a
         scene.set_state(p_hand, R, q16)
         q12, on_table = scene.close(q0)
-        contacts = contacts_at_pose(obj, kin, p_hand, R, q12)
+        contacts = contacts_at_pose(obj, kin, p_hand, R, q12,
+                                    threshold_m=cfg.contact_threshold_m)
         fingers = contacts.fingers_in_contact
         if THUMB_NAME not in fingers or len(fingers) < 2:
             rejected["no_opposition"] += 1

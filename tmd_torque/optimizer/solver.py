@@ -34,6 +34,19 @@ Strategy.
    reference of the benchmark.
 4. Every returned solution is re-solved at a tight tolerance and verified against the full
    non-linear model (residuals, limits) before it is reported 'optimal'.
+5. Scale (issue 8 item 3): Eqs. (1)-(5) are positively homogeneous, (s dq, s dx) holds s w
+   with forces s f and torques s tau, so  solve(w, tau_lim) = W solve(w / W, tau_lim / W)
+   exactly (W the wrench magnitude). ``normalize`` (default) searches at |w| = 1 N with the
+   limits scaled by 1 / W and scales the result back, verified again at the real load
+   (``normalize_loads`` may add further reference loads, tried while none is certified).
+   Measured on 72 problems (sampler grasps of a box, a cylinder and an ellipsoid plus the
+   example grasp, at 0.1-0.9 x their rigid F_g^max): the same 71 feasible and 60 certified as
+   the search at the real load, at the same CPU time (6.1 vs 6.7 s), better on 2 and worse on
+   4 of the 11 uncertified; unlimited-first and a second reference load (4 N) were
+   tried: better on 9 / 4 but 4 x / 2 x the time. Measured (box:0.06,0.08,0.16, sampler
+   seed 7, grasp 5, rigid bound 3.09 N): directly the search said 'wrench_not_resistible' at
+   0.5 N and 3.0 N and stopped at 4.4 x the rigid bound at 0.3 N (it certified 0.7-2 N);
+   normalized it certified all of them.
 
 Infeasible reasons: 'no_contacts' (N = 0), 'wrench_not_resistible' (no candidate had an
 equilibrium, or the rigid problem without limits is infeasible), 'torque_limits' (equilibria exist
@@ -99,6 +112,10 @@ class SolverOptions:
         its solution rescaled to the full load (homogeneity: s dq holds s w with torques
         s tau) under the limits; None switches it off. Issue 8 item 3: a search at 0.90 N
         failed where twice the 0.45 N solution holds within the limits.
+    normalize, normalize_loads: solve at a reference load and scale back (module docstring,
+        item 5): the problem with wrench w and limits tau_lim is the one with w c / W and
+        tau_lim c / W scaled by W / c (W = ``_wrench_scale``), for each reference magnitude c
+        in ``normalize_loads`` (N) in turn until one is certified, the best kept.
     """
 
     popsize: int = 12
@@ -120,6 +137,8 @@ class SolverOptions:
     objective: str = "tau_sq"
     max_time_s: float | None = None
     rescue_fraction: float | None = 0.5
+    normalize: bool = True
+    normalize_loads: tuple[float, ...] = (1.0,)
 
     def __post_init__(self):
         if self.popsize < 2 or self.max_iter < 0 or self.patience < 1:
@@ -556,6 +575,49 @@ def _is_certified(objective: float, conv_obj: float, rtol: float, obj_scale: flo
                 + 1e-14 * obj_scale)
 
 
+def _solve_homogeneous(problem: GraspProblem, w: np.ndarray, scale_w: float,
+                       rng: np.random.Generator, opts: SolverOptions, hints) -> Solution | None:
+    """``solve`` by homogeneity (module docstring, item 5): the search with the limits at each
+    reference load of ``normalize_loads`` in turn (limits scaled with the load) until one is
+    certified; the best verified solution, or an infeasible answer; None if no answer could be
+    verified at the real load."""
+    best = None
+    for ref in opts.normalize_loads:
+        sol = _solve_normalized(problem, w, scale_w / ref, rng, opts, hints)
+        if sol is None:
+            continue
+        if best is None or (sol.status == "optimal" and (
+                best.status != "optimal" or sol.objective < best.objective)):
+            best = sol
+        if best.certified_optimal:
+            break
+    return best
+
+
+def _solve_normalized(problem: GraspProblem, w: np.ndarray, scale_w: float,
+                      rng: np.random.Generator, opts: SolverOptions, hints) -> Solution | None:
+    """``solve`` at the unit load w / W with limits / W, scaled back by W (module docstring,
+    item 5; both objectives are squared norms: objective x W^2). An infeasible answer is
+    returned as it is; a solution is re-verified at the real load (None if that fails)."""
+    unit_problem = GraspProblem(problem.p_contact_hand_m, problem.n_contact_hand, problem.J_hand,
+                                problem.com_hand_m, problem.tau_min_nm / scale_w,
+                                problem.tau_max_nm / scale_w, problem.k_n_per_m, problem.mu)
+    unit = solve(unit_problem, w / scale_w, rng, replace(opts, normalize=False),
+                 initial_dq=[h / scale_w for h in hints])
+    s, s2 = scale_w, scale_w * scale_w
+    if unit.status != "optimal":
+        return replace(unit, convex_objective=unit.convex_objective * s2)
+    sol = verify_point(problem, s * unit.dq, s * unit.dx, w,
+                       tol_n=max(s, 1.0) * opts.final_tol_n * (1.0 + 1e-6),
+                       objective=opts.objective, convex_objective=unit.convex_objective * s2,
+                       certify_rtol=opts.certify_rtol)
+    if sol is None:
+        return None
+    # the unit search's certificate and history carry over (the problems are the same)
+    return replace(sol, iterations=unit.iterations, certified_optimal=unit.certified_optimal,
+                   stopped_by=unit.stopped_by)
+
+
 def _package(problem, dq, w, opts, obj_scale, dx0, iters, t0, conv_obj,
              stopped_by="") -> Solution | None:
     """Tight re-solve and full verification of one candidate; None if it fails."""
@@ -641,6 +703,11 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
     if problem.n_contacts == 0:
         return _infeasible(problem, "no_contacts", t0)
     scale_w = _wrench_scale(problem, w)
+    if opts.normalize and scale_w > 0.0:
+        sol = _solve_homogeneous(problem, w, scale_w, rng, opts, hints)
+        if sol is not None:
+            return replace(sol, wall_time_s=time.perf_counter() - t0)
+        opts = replace(opts, normalize=False)  # none verified at the real load: search there
     if scale_w == 0.0:
         zero = np.zeros(n_j)
         sol = _package(problem, zero, w, opts, 1.0, np.zeros(6), 0, t0, 0.0)

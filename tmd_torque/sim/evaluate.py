@@ -103,7 +103,10 @@ def grasp_set(path, *, seed: int = 2024, n_procedural: int = 14, ycb=DEFAULT_YCB
 
 # --- the test-split grasp set -----------------------------------------------------------------
 #: Version of the test-split grasp set's settings (a change regenerates cached files).
-TEST_SET_VERSION = 1
+#: 2: sampled with the 0.25 mm contacts (``grasps.contacts.DEFAULT_THRESHOLD_M``, recorded as
+#: ``contact_threshold_m``), 256 candidates as the dataset, no contact-count filter (the
+#: sampler's F_g^max >= 0.5 N check is the filter; at 0.25 mm a grasp plans 3-5 contacts)
+TEST_SET_VERSION = 2
 
 
 def test_split_objects(n_procedural: int = 30, first_index: int | None = None) -> list:
@@ -167,7 +170,7 @@ def sample_object_grasps(entry_dict: dict, settings: dict, k: int) -> dict:
 
 
 def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | None = None,
-                         seed: int = 0, n_candidates: int = 96, min_contacts: int = 5,
+                         seed: int = 0, n_candidates: int = 256, min_contacts: int = 1,
                          max_contacts: int = 40, min_grasps_per_object: int = 8,
                          max_candidates: int = 1536, regenerate: bool = False,
                          workers: int | None = None, address: str | None = None,
@@ -189,7 +192,10 @@ def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | Non
                          "max_candidates and min_grasps_per_object >= 0")
     entries = test_split_objects(n_procedural, first_index)
     path = Path(path)
+    from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M
+
     settings = {"kind": "test-split", "version": TEST_SET_VERSION, "seed": int(seed),
+                "contact_threshold_m": DEFAULT_THRESHOLD_M,
                 "objects": [e.object_id for e in entries], "n_candidates": int(n_candidates),
                 "min_contacts": int(min_contacts), "max_contacts": int(max_contacts),
                 "min_grasps_per_object": int(min_grasps_per_object),

@@ -8,6 +8,12 @@ fingers 1-3 and (0, 0.4, 0) rad at the thumb the middle/ring tip centres lie nea
 (0, +-0.02, 0.25) m and the thumb tip centre near (0.066, 0, 0.25) m, i.e. 6.8 cm apart = the
 4 cm box plus two 14 mm fingertip radii. ``offset_hand_m`` moves the box in the hand frame
 (e.g. away from the hand, for a grasp that misses).
+
+The thumb is at (0, 0.3, 0.1) rad (was (0, 0.4, 0)): closed in MuJoCo, the earlier thumb pose
+touched the box between its fingertip's potential contact points (nearest point 0.77 mm off
+the face while the capsule pressed 0.67 mm in), so under the 0.25 mm contact threshold
+(``grasps.contacts``) the planner saw no thumb contact and no force closure; with this pose a
+thumb point lies on the face: 7 planned contacts on all four fingers, F_g^max 8.3 N.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ BOX_SPEC = f"box:{BOX_SIZE_M[0]},{BOX_SIZE_M[1]},{BOX_SIZE_M[2]};mass={BOX_MASS_
 #: centre of the box in the hand frame at the grasp (m)
 BOX_CENTRE_HAND_M = (0.032, 0.0, 0.248)
 Q_FINGER_RAD = (0.0, 0.0, 0.8)
-Q_THUMB_RAD = (0.0, 0.4, 0.0)
+Q_THUMB_RAD = (0.0, 0.3, 0.1)
 
 
 def box_pinch_grasp(obj: ObjectModel | None = None, offset_hand_m=(0.0, 0.0, 0.0)) -> Grasp:
