@@ -48,6 +48,7 @@ def main() -> int:
     from rclpy.node import Node
 
     from tmd_torque.hand import description as hand
+    from tmd_torque.ros.bringup import stop_processes
     from tmd_torque_msgs.srv import PredictTorques
 
     env = dict(os.environ)
@@ -107,11 +108,7 @@ def main() -> int:
             call(True, f"grid {args.size}^3 ({4 * args.size ** 3 / 1e6:.0f} MB) #{k + 1}")
         call(False, "valid")
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_processes([proc])
         node.destroy_node()
         rclpy.shutdown()
     base = rows[0]["rss_mb"]

@@ -8,7 +8,7 @@ times; it prints the largest gap between two joint-state messages during each lo
 baseline in the same run, during a quiet window of at least as long after it (ratio = load /
 quiet).
 
-    scripts/tmd python bench/bench_scenario_load.py [--grasp-file grasps/ycb_021_bleach_cleanser.json]
+    scripts/tmd python bench/bench_scenario_load.py [--grasp-file FILE] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ def main() -> int:
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
+    from tmd_torque.ros.bringup import stop_processes
     from tmd_torque.ros.sim_bridge_node import JOINT_STATES_QOS
     from tmd_torque_msgs.srv import LoadScenario
 
@@ -54,7 +55,7 @@ def main() -> int:
 
     def max_gap(t0: float, t1: float) -> float:
         ts = [t for t in arrivals if t0 <= t <= t1]
-        return max((b - a for a, b in zip(ts, ts[1:])), default=float("inf"))
+        return max((b - a for a, b in zip(ts, ts[1:], strict=False)), default=float("inf"))
 
     try:
         if not client.wait_for_service(timeout_sec=30.0):
@@ -83,11 +84,7 @@ def main() -> int:
                                           / rows[-1]["max_gap_quiet_s"], 2)
                 print(json.dumps(rows[-1]), flush=True)
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_processes([proc])
         node.destroy_node()
         rclpy.shutdown()
     gaps = [r["max_gap_loading_s"] for r in rows]
