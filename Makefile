@@ -21,14 +21,14 @@ bench: setup
 
 # The learned predictor's chain (README "The torque network"): labels on Ray (resumable: rerun
 # to continue), the SDF observations regenerated from them, training (resumable), shipping.
-# data/ds_v1 and data/ds_v2 are the committed label sets (docs/DATASET.md; ds_v1 made by an
-# earlier label configuration, ds_v2 by the current code, stopped after 215 of 900 objects):
-# `make dataset` continues ds_v2 (resumable), `make observations` rebuilds the SDFs of both,
-# `make train` trains on both (as the shipped weights were), ships and calibrates.
+# data/ds_v3 is the label set of the current code (0.25 mm contacts; docs/DATASET.md), ds_v1 and
+# ds_v2 the earlier ones (1 mm contacts: kept for comparison, not mixed with ds_v3):
+# `make dataset` continues ds_v3 (resumable), `make observations` rebuilds its SDFs,
+# `make train` trains on ds_v3 (as the shipped weights were: out/train_v6), ships and calibrates.
 DATASETS ?= data/ds_v3
 NEW_DATASET ?= data/ds_v3
 OBJECTS ?= 900
-RUN ?= out/train_v4
+RUN ?= out/train_v6
 dataset: setup
 	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data generate --out $(NEW_DATASET) --objects $(OBJECTS) --seed 0
 
@@ -36,7 +36,7 @@ observations: setup
 	for d in $(DATASETS); do OMP_NUM_THREADS=1 scripts/tmd tmd-torque data observations $$d || exit 1; done
 
 train: setup
-	OMP_NUM_THREADS=1 scripts/tmd tmd-torque network train --data $(DATASETS) --out $(RUN) --steps 3000 --eval-every 250 --threads 1
+	OMP_NUM_THREADS=1 scripts/tmd tmd-torque network train --data $(DATASETS) --out $(RUN) --steps 1500 --eval-every 150 --threads 1
 	scripts/tmd tmd-torque network ship $(RUN)
 	scripts/tmd tmd-torque network calibrate --data $(DATASETS)
 
