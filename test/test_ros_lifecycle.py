@@ -304,3 +304,22 @@ def test_inputs_taken_while_inactive_are_checked_for_age_when_active(ros):
     finally:
         h.close()
 
+
+
+def test_client_without_a_server_is_renewed_then_the_call_fails(ros, monkeypatch):
+    """A lifecycle client that does not see its service is made afresh every RENEW_CLIENT_S
+    (new DDS endpoints) until the timeout; then LifecycleError names the service."""
+    from tmd_torque.ros import lifecycle
+
+    monkeypatch.setattr(lifecycle, "RENEW_CLIENT_S", 0.3)
+    node = ros.create_node("lifecycle_renew_tester")
+    try:
+        lc = LifecycleClient(node)
+        first = lc._client("no_such_node", lifecycle.GetState, "get_state")
+        with pytest.raises(LifecycleError, match="/no_such_node/get_state not available"):
+            lc.get_state("no_such_node", timeout_s=1.0)
+        now = lc._clients[("no_such_node", "get_state")]
+        assert now is not first and now.srv_name == "/no_such_node/get_state"
+        assert first not in node.clients and now in node.clients
+    finally:
+        node.destroy_node()

@@ -224,6 +224,10 @@ class ManagedNode(LifecycleNode):
             self._release_quietly()  # (no log line: /rosout is gone with the context)
 
 
+#: how long a lifecycle client waits for its service before it is made afresh (s)
+RENEW_CLIENT_S = 5.0
+
+
 class LifecycleError(RuntimeError):
     """A transition of a managed node failed or did not reach its state; the message names
     the node."""
@@ -246,14 +250,27 @@ class LifecycleClient:
             self._clients[key] = self.node.create_client(srv_type, f"/{name}/{service}")
         return self._clients[key]
 
+    def _renew(self, client: Client) -> Client:
+        """Destroy ``client`` and make a new one for the same service (same cache key)."""
+        key = next(k for k, c in self._clients.items() if c is client)
+        self.node.destroy_client(client)
+        self._clients[key] = self.node.create_client(client.srv_type, client.srv_name)
+        return self._clients[key]
+
     def _call(self, client: Client, request, timeout_s: float, attempt_s: float | None = None):
         """Call and wait for the answer. ``attempt_s``: send the request again after this long
         without an answer (for idempotent requests only): a node restarted after a crash is
         announced before DDS drops the dead one, whose endpoints can still count as the
         server, so a first request can go to the dead process and be lost."""
         deadline = time.monotonic() + timeout_s
-        if not client.wait_for_service(timeout_sec=timeout_s):
-            raise LifecycleError(f"{client.srv_name} not available after {timeout_s:.0f} s")
+        # wait in slices; after each, a fresh client (new DDS endpoints): in about one CI run
+        # of ten, a client created right after another one of the same node never saw the
+        # service within 30 s while the node's other service answered
+        while not client.wait_for_service(
+                timeout_sec=min(RENEW_CLIENT_S, max(0.05, deadline - time.monotonic()))):
+            if time.monotonic() >= deadline:
+                raise LifecycleError(f"{client.srv_name} not available after {timeout_s:.0f} s")
+            client = self._renew(client)
         while True:
             future = client.call_async(request)
             t_give_up = deadline if attempt_s is None else min(deadline,
