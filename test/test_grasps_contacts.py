@@ -1,4 +1,4 @@
-"""Grasp contacts (Sec. IV-B): points within 1 mm, analytic normals, Jacobian, gravity, com."""
+"""Grasp contacts (Sec. IV-B): points within the threshold, normals, Jacobian, gravity, com."""
 
 from __future__ import annotations
 

@@ -80,7 +80,7 @@ def precision():
 def test_unit_load_failure_regression(regression):
     """The grasp whose 1 N unit solve fails still gets its verified F_g^max near the rigid bound."""
     pb, g = regression[0]
-    unit = fgm.solve(fgm._unlimited(pb), gravity_wrench(1.0, g), np.random.default_rng(0),
+    unit = fgm.solve(pb.with_limits(), gravity_wrench(1.0, g), np.random.default_rng(0),
                      rescue_fraction=None)   # as fg_max runs it (and the solver did before)
     assert unit.status == "infeasible"   # the failure the old single-solve procedure gave up on
     res = fgm.fg_max(pb, g, np.random.default_rng(0), max_time_s=None)
@@ -137,7 +137,7 @@ def test_solution_inside_the_limits_is_used(monkeypatch, precision):
     flaky = FlakySolve(lambda f, unl, k: not unl)
     monkeypatch.setattr(fgm, "solve", flaky)
     res = fgm.fg_max(pb, g, np.random.default_rng(0), max_time_s=None)
-    unit = REAL_SOLVE(fgm._unlimited(pb), gravity_wrench(1.0, g), np.random.default_rng(0),
+    unit = REAL_SOLVE(pb.with_limits(), gravity_wrench(1.0, g), np.random.default_rng(0),
                       rescue_fraction=None)
     rho = fgm.limit_utilisation(unit.tau_nm, pb.tau_min_nm, pb.tau_max_nm)
     assert res.f_g_max_n == pytest.approx(1.0 / rho, rel=1e-8)

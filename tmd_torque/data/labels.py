@@ -176,7 +176,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
         # the unit-load optimum without limits: by homogeneity (module docstring) it gives the
         # exact optimum F tau_1 for every F whose scaled torques stay within the limits
         t = time.perf_counter()
-        unit = solve(_unlimited(problem), gravity_wrench(1.0, g_dir),
+        unit = solve(problem.with_limits(), gravity_wrench(1.0, g_dir),
                      np.random.default_rng([cfg.seed, oseed, 4, j]))
         times["optimizer_s"] += time.perf_counter() - t
         if unit.status == "optimal":
@@ -226,14 +226,6 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
     arrays["summary_json"] = np.array(json.dumps(summary))
     arrays["grasps_json"] = np.array(grasps_to_json(grasps) if grasps else "[]")
     return arrays, summary
-
-
-def _unlimited(problem):
-    from tmd_torque.optimizer.model import GraspProblem
-
-    big = np.full(problem.n_joints, 1e9)
-    return GraspProblem(problem.p_contact_hand_m, problem.n_contact_hand, problem.J_hand,
-                        problem.com_hand_m, -big, big, problem.k_n_per_m, problem.mu)
 
 
 def _scaled(unit, f_g_n: float):

@@ -1,8 +1,8 @@
-"""Grasps (paper Sec. IV-B): the grasp file format, grasp contacts (< 1 mm), the grasp sampler.
+"""Grasps (paper Sec. IV-B): the grasp file format, grasp contacts (< 0.25 mm), the sampler.
 
 - ``format``: ``Grasp`` (pose T_object_hand, q, approach direction, group, score) and the
   versioned JSON file (``save_grasps`` / ``load_grasps``, docs/GRASP_FORMAT.md).
-- ``contacts``: ``grasp_contacts``: the hand's potential contact points within 1 mm of the
+- ``contacts``: ``grasp_contacts``: the hand's potential contact points within 0.25 mm of the
   object, with the object's outward normals, the contact Jacobian and gravity in the hand frame.
 - ``sampler``: ``sample_grasps``, a stand-in for the paper's grasp network (MuJoCo closing).
 """

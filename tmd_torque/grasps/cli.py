@@ -5,7 +5,7 @@
 writes them atomically to FILE (docs/GRASP_FORMAT.md). On a terminal, with tqdm installed, a
 progress bar over the candidates shows the rate and the time left (``--no-progress``: off).
 ``tmd-torque grasps info FILE`` validates a grasp file and prints one line per grasp with its
-contacts (points within 1 mm, Sec. IV-B).
+contacts (points within 0.25 mm; Sec. IV-B: 1 mm).
 """
 
 from __future__ import annotations

@@ -107,10 +107,7 @@ def _solved(status: str) -> bool:
 
 def _infeasible_reason(problem: GraspProblem, wrench: np.ndarray, method: str) -> str:
     """'wrench_not_resistible' if even unlimited torques cannot hold w, else 'torque_limits'."""
-    unlimited = GraspProblem(problem.p_contact_hand_m, problem.n_contact_hand, problem.J_hand,
-                             problem.com_hand_m, np.full(problem.n_joints, -1e9),
-                             np.full(problem.n_joints, 1e9), problem.k_n_per_m, problem.mu)
-    sol = solve_convex(unlimited, wrench, method=method, classify=False)
+    sol = solve_convex(problem.with_limits(), wrench, method=method, classify=False)
     return "torque_limits" if sol.status == "optimal" else "wrench_not_resistible"
 
 

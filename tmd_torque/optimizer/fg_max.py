@@ -150,12 +150,6 @@ def rigid_fg_max(problem: GraspProblem, g_dir_hand, rtol: float = 1e-3,
     return float(lo)
 
 
-def _unlimited(problem: GraspProblem) -> GraspProblem:
-    big = np.full(problem.n_joints, 1e9)
-    return GraspProblem(problem.p_contact_hand_m, problem.n_contact_hand, problem.J_hand,
-                        problem.com_hand_m, -big, big, problem.k_n_per_m, problem.mu)
-
-
 def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
            options: SolverOptions | None = None, rtol: float = 0.01,
            max_solves: int = 12, *, unit_loads_n=UNIT_LOADS_N,
@@ -239,7 +233,7 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
                            stopped_by)
 
     # step 2: unit loads, without limits (feasibility there does not depend on the load)
-    unlimited = _unlimited(problem)
+    unlimited = problem.with_limits()
     for f_u in loads:
         if state["n"] >= max_solves or (time_left() is not None and time_left() <= 0):
             break

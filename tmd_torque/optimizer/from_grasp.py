@@ -1,4 +1,4 @@
-"""Build the optimizer's ``GraspProblem`` from a grasp (Sec. IV-B: contacts within 1 mm).
+"""Build the optimizer's ``GraspProblem`` from a grasp (Sec. IV-B: contacts within the threshold).
 
 The contacts, their outward normals, the 3N x 12 contact Jacobian, the object's centre of mass and
 the gravity direction, all in the hand frame, come from ``tmd_torque.grasps.contacts``; the torque
@@ -55,7 +55,8 @@ def problem_from_grasp(grasp, obj=None, kin=None, k_n_per_m: float = DEFAULT_K_N
         k_n_per_m: contact stiffness (N/m).
         mu: one friction coefficient for all contacts; None (default): per contact,
             ``friction_factor`` x the simulated friction of its link (module docstring).
-        threshold_m: contact distance threshold (m), the contacts module's default (1 mm) if None.
+        threshold_m: contact distance threshold (m); None: the contacts module's default
+            (0.25 mm).
         friction_factor: the conservative factor in (0, 1] of the per-link friction.
     """
     from tmd_torque.grasps.contacts import grasp_contacts

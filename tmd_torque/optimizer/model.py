@@ -45,7 +45,7 @@ Everything is vectorised over a batch (population) of B candidates: dq (B, L), d
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -154,6 +154,14 @@ class GraspProblem:
                           ("com_hand_m", com), ("tau_min_nm", lo), ("tau_max_nm", hi),
                           ("k_n_per_m", k), ("mu", mu)):
             object.__setattr__(self, name, val)
+
+    def with_limits(self, tau_min_nm=None, tau_max_nm=None) -> "GraspProblem":
+        """The same grasp with other torque limits (N m); both None: +-1e9 N m, i.e. none in
+        effect."""
+        if tau_min_nm is None and tau_max_nm is None:
+            tau_max_nm = np.full(self.n_joints, 1e9)
+            tau_min_nm = -tau_max_nm
+        return replace(self, tau_min_nm=tau_min_nm, tau_max_nm=tau_max_nm)
 
     @property
     def n_contacts(self) -> int:

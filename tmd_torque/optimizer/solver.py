@@ -37,8 +37,7 @@ Strategy.
 5. Scale (issue 8 item 3): Eqs. (1)-(5) are positively homogeneous, (s dq, s dx) holds s w
    with forces s f and torques s tau, so  solve(w, tau_lim) = W solve(w / W, tau_lim / W)
    exactly (W the wrench magnitude). ``normalize`` (default) searches at |w| = 1 N with the
-   limits scaled by 1 / W and scales the result back, verified again at the real load
-   (``normalize_loads`` may add further reference loads, tried while none is certified).
+   limits scaled by 1 / W and scales the result back, verified again at the real load.
    Measured on 72 problems (sampler grasps of a box, a cylinder and an ellipsoid plus the
    example grasp, at 0.1-0.9 x their rigid F_g^max): the same 71 feasible and 60 certified as
    the search at the real load, at the same CPU time (6.1 vs 6.7 s), better on 2 and worse on
@@ -112,10 +111,9 @@ class SolverOptions:
         its solution rescaled to the full load (homogeneity: s dq holds s w with torques
         s tau) under the limits; None switches it off. Issue 8 item 3: a search at 0.90 N
         failed where twice the 0.45 N solution holds within the limits.
-    normalize, normalize_loads: solve at a reference load and scale back (module docstring,
-        item 5): the problem with wrench w and limits tau_lim is the one with w c / W and
-        tau_lim c / W scaled by W / c (W = ``_wrench_scale``), for each reference magnitude c
-        in ``normalize_loads`` (N) in turn until one is certified, the best kept.
+    normalize: solve at the unit load and scale back (module docstring, item 5): the problem
+        with wrench w and limits tau_lim is the one with w / W and tau_lim / W scaled by W
+        (W = ``_wrench_scale``).
     """
 
     popsize: int = 12
@@ -138,7 +136,6 @@ class SolverOptions:
     max_time_s: float | None = None
     rescue_fraction: float | None = 0.5
     normalize: bool = True
-    normalize_loads: tuple[float, ...] = (1.0,)
 
     def __post_init__(self):
         if self.popsize < 2 or self.max_iter < 0 or self.patience < 1:
@@ -575,33 +572,12 @@ def _is_certified(objective: float, conv_obj: float, rtol: float, obj_scale: flo
                 + 1e-14 * obj_scale)
 
 
-def _solve_homogeneous(problem: GraspProblem, w: np.ndarray, scale_w: float,
-                       rng: np.random.Generator, opts: SolverOptions, hints) -> Solution | None:
-    """``solve`` by homogeneity (module docstring, item 5): the search with the limits at each
-    reference load of ``normalize_loads`` in turn (limits scaled with the load) until one is
-    certified; the best verified solution, or an infeasible answer; None if no answer could be
-    verified at the real load."""
-    best = None
-    for ref in opts.normalize_loads:
-        sol = _solve_normalized(problem, w, scale_w / ref, rng, opts, hints)
-        if sol is None:
-            continue
-        if best is None or (sol.status == "optimal" and (
-                best.status != "optimal" or sol.objective < best.objective)):
-            best = sol
-        if best.certified_optimal:
-            break
-    return best
-
-
 def _solve_normalized(problem: GraspProblem, w: np.ndarray, scale_w: float,
                       rng: np.random.Generator, opts: SolverOptions, hints) -> Solution | None:
     """``solve`` at the unit load w / W with limits / W, scaled back by W (module docstring,
     item 5; both objectives are squared norms: objective x W^2). An infeasible answer is
     returned as it is; a solution is re-verified at the real load (None if that fails)."""
-    unit_problem = GraspProblem(problem.p_contact_hand_m, problem.n_contact_hand, problem.J_hand,
-                                problem.com_hand_m, problem.tau_min_nm / scale_w,
-                                problem.tau_max_nm / scale_w, problem.k_n_per_m, problem.mu)
+    unit_problem = problem.with_limits(problem.tau_min_nm / scale_w, problem.tau_max_nm / scale_w)
     unit = solve(unit_problem, w / scale_w, rng, replace(opts, normalize=False),
                  initial_dq=[h / scale_w for h in hints])
     s, s2 = scale_w, scale_w * scale_w
@@ -704,10 +680,10 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
         return _infeasible(problem, "no_contacts", t0)
     scale_w = _wrench_scale(problem, w)
     if opts.normalize and scale_w > 0.0:
-        sol = _solve_homogeneous(problem, w, scale_w, rng, opts, hints)
+        sol = _solve_normalized(problem, w, scale_w, rng, opts, hints)
         if sol is not None:
             return replace(sol, wall_time_s=time.perf_counter() - t0)
-        opts = replace(opts, normalize=False)  # none verified at the real load: search there
+        opts = replace(opts, normalize=False)  # not verified at the real load: search there
     if scale_w == 0.0:
         zero = np.zeros(n_j)
         sol = _package(problem, zero, w, opts, 1.0, np.zeros(6), 0, t0, 0.0)

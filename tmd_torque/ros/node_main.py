@@ -86,8 +86,6 @@ def set_realtime_priority(priority: int) -> str:
     Why: on a shared 2-core machine the predictor's compute time per message is set by
     preemption (p99 5-10 ms in the running suite at p50 0.5-0.7 ms); under SCHED_FIFO 50 it
     was 1.2 ms p99 (README)."""
-    import os
-
     if priority == 0:
         return "normal scheduling (realtime_priority 0)"
     if not 1 <= priority <= 99:

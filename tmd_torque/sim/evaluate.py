@@ -33,7 +33,7 @@ Grasp set (``grasp_set``): a fixed, deterministic set of sampled grasps
 Objects: ``n_procedural`` specs from ``tmd_torque.objects.procedural_family(default_rng(seed))``
 plus the YCB objects ``ycb``; per object k the grasp sampler (``tmd_torque.grasps.sampler``,
 ``n_candidates`` candidates, generator ``default_rng([seed, k])``) and only grasps with
-``min_contacts``..``max_contacts`` contacts (1 mm contacts of Sec. IV-B) are kept. Sampling costs
+``min_contacts``..``max_contacts`` contacts (``grasps.contacts``) are kept. Sampling costs
 about 1-3 s per object (64 candidates); the set is cached in a grasp file and regenerated when
 the file's recorded settings differ (``meta["grasp_set"]`` of every grasp).
 """

@@ -6,7 +6,8 @@ For the hand pose h in the object frame, the joint angles q and a known object:
     grasp  = (T_object_hand from h; q),
     tau*   = argmin sum_j tau_j^2  s.t. Eqs. (1)-(5),  w = [F_g R_object_hand^T (0, 0, -1); 0],
 
-contacts within 1 mm, their normals, the contact Jacobian and the per-link friction
+contacts within 0.25 mm (``grasps.contacts.DEFAULT_THRESHOLD_M``; paper: 1 mm), their normals,
+the contact Jacobian and the per-link friction
 (``from_grasp.problem_from_grasp``); gravity acts along -z of the object frame at its centre of
 mass; ``solver.solve`` gives the minimal torques (``OptimizerSolver.solve_grasp``).
 
@@ -148,7 +149,7 @@ class OptimizerSolver:
         if sol.status != "optimal":
             raise OptimizerInfeasibleError(
                 f"optimizer: no torques hold F_g = {float(f_g_n):g} N for this grasp of "
-                f"{obj_name} ({sol.reason}; {len(sol.f_contacts)} contacts within 1 mm)",
+                f"{obj_name} ({sol.reason}; {len(sol.f_contacts)} planned contacts)",
                 sol.reason)
         return np.array(sol.tau_nm, dtype=float)
 
@@ -178,7 +179,7 @@ class OptimizerSolver:
         return Predictor("optimizer", fn, needs_hand_pose=True, needs_grid=False,
                          needs_object=obj is None, description=description or
                          "paper Sec. III optimizer (Eqs. 1-6) on the known object: contacts "
-                         "within 1 mm, per-link friction, minimal torques")
+                         "within 0.25 mm, per-link friction, minimal torques")
 
 
 def _solver_options(solver_options: dict):
@@ -213,14 +214,14 @@ def optimizer_predictor(object_spec: str, *, seed: int = 0, mu: float | None = N
     core = OptimizerSolver(options, seed=seed, mu=mu, friction_factor=friction_factor)
     return core.as_predictor(obj, description=(
         f"paper Sec. III optimizer (Eqs. 1-6) on known object {obj.spec}: "
-        "contacts within 1 mm, per-link friction, minimal torques"))
+        "contacts within 0.25 mm, per-link friction, minimal torques"))
 
 
 class OptimizerTorques(OptimizerSolver, PredictorSource):
     """Torque source ``optimizer``: the Sec. III optimum for the closed grasp and F_g.
 
     Args: those of ``OptimizerSolver``, and ``contacts``: ``"model"`` (paper Sec. IV-B,
-    default: the hand's potential contact points within 1 mm, closest-point normals, through
+    default: the hand's potential contact points within 0.25 mm, closest-point normals, through
     the shared adapter) or ``"mujoco"`` (MuJoCo's contacts of the closed grasp; module
     docstring).
     """
