@@ -37,6 +37,14 @@ def test_profile_is_set_only_where_the_user_did_not_choose():
         assert env == own  # left exactly as the user set it
 
 
+def test_missing_profile_file_is_said_and_changes_nothing(monkeypatch, capsys):
+    monkeypatch.setattr(node_main, "DDS_PROFILES_FILE", "/nonexistent/fastdds_profiles.xml")
+    env = {}
+    assert not node_main.use_project_dds_profiles(env)
+    assert env == {}
+    assert "fastdds_profiles.xml is missing" in capsys.readouterr().err
+
+
 def _measure(*env):
     cmd = [sys.executable, str(BENCH), "--size", "300", "--repeats", "2", "--settle-s", "0.5"]
     for kv in env:

@@ -49,7 +49,11 @@ def use_project_dds_profiles(environ=None) -> bool:
     env = os.environ if environ is None else environ
     rmw = env.get("RMW_IMPLEMENTATION", "") or "rmw_fastrtps_cpp"
     if (env.get("TMD_DDS_PROFILES") == "0" or not rmw.startswith("rmw_fastrtps")
-            or any(k in env for k in _PROFILE_VARS) or not os.path.isfile(DDS_PROFILES_FILE)):
+            or any(k in env for k in _PROFILE_VARS)):
+        return False
+    if not os.path.isfile(DDS_PROFILES_FILE):  # a broken install: say so, run without it
+        print(f"tmd_torque: warning: {DDS_PROFILES_FILE} is missing: Fast DDS keeps its default "
+              "history memory (large rejected messages stay in memory)", file=sys.stderr)
         return False
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = DDS_PROFILES_FILE
     env["RMW_FASTRTPS_USE_QOS_FROM_XML"] = "1"
