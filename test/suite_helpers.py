@@ -124,6 +124,9 @@ class SuiteObserver:
         self.node = rclpy.create_node("fault_test_observer")
         self.lock = threading.Lock()
         self.js: list[tuple[float, np.ndarray, np.ndarray]] = []  # (t, q12, tau_act12)
+        self.js_stamps: list[tuple[float, float]] = []  # (t, header stamp (s))
+        #: time.time() - time.monotonic(): a wall-clock stamp -> this observer's time axis
+        self.wall_minus_mono_s = time.time() - time.monotonic()
         self.torques: list[tuple[float, JointTorques]] = []
         self.commands: list[tuple[float, np.ndarray]] = []
         self.status: list[tuple[float, dict]] = []  # sim_bridge's, rebuilt from /diagnostics
@@ -184,8 +187,10 @@ class SuiteObserver:
         tau_act = C_16x12.T @ np.asarray(msg.effort, dtype=float)
         q12 = q16[[hand.JOINT_NAMES.index(n) for n in hand.ACTUATED_JOINT_NAMES]]
         excess = float(np.max(np.maximum(tau_act - hand.TAU_MAX_NM, hand.TAU_MIN_NM - tau_act)))
+        stamp_s = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         with self.lock:
             self.js.append((t, q12, tau_act))
+            self.js_stamps.append((t, stamp_s))
             if not np.all(np.isfinite(tau_act)) or excess > TOL_NM:
                 self.effort_violations.append((t, excess))
 
@@ -266,6 +271,30 @@ class SuiteObserver:
         """A /rosout line of ``node_name`` containing ``contains`` since t0 (waits: the nodes'
         warnings are throttled to one a second per call site)."""
         return self.wait_for(lambda: bool(self.logs(node_name, contains, t0)), timeout_s)
+
+    def drained(self, t: float, timeout_s: float = 3.0) -> float:
+        """When this observer had received what the suite published up to time ``t``: the
+        receipt time of the first joint state stamped after ``t`` (sim_bridge stamps them with
+        the wall clock when it publishes them). On a loaded machine the observer's executor
+        lags: torques published before a kill were seen received a second after it. Waits up
+        to ``timeout_s`` for such a joint state; ``t`` itself if none comes (sim_bridge down,
+        or stamped with the sim clock)."""
+        t_wall = t + self.wall_minus_mono_s
+
+        def first():
+            with self.lock:
+                return next((tr for tr, ts in self.js_stamps
+                             if ts > t_wall and abs(ts - (tr + self.wall_minus_mono_s)) < 60.0),
+                            None)
+        self.wait_for(lambda: first() is not None, timeout_s)
+        return max(t, first() or t)
+
+    def torques_published(self, t0: float, t1: float = float("inf")) -> list[JointTorques]:
+        """The suite's torque messages by their header stamp (the predictor's wall-clock
+        publishing time) in [t0, t1) on this observer's time axis, whenever they arrived."""
+        return [m for _, m in self.real_torques(-float("inf"))
+                if t0 <= m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                - self.wall_minus_mono_s < t1]
 
     def real_torques(self, t0: float, t1: float = float("inf")) -> list[tuple[float, JointTorques]]:
         return [(t, m) for t, m in self.since("torques", t0, t1) if m.predictor != ROGUE]

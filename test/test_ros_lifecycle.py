@@ -323,3 +323,24 @@ def test_client_without_a_server_is_renewed_then_the_call_fails(ros, monkeypatch
         assert first not in node.clients and now in node.clients
     finally:
         node.destroy_node()
+
+
+def test_service_unseen_by_the_client_but_in_the_graph_is_called_anyway(ros, monkeypatch):
+    """The CI flake: a client's ``wait_for_service`` false for 30 s while the node serves.
+    With a server in the graph the request is sent anyway after each RENEW_CLIENT_S slice, and
+    the transitions go through; without one (the renewal test above) the call still fails."""
+    from rclpy.client import Client
+
+    from tmd_torque.ros import lifecycle
+
+    monkeypatch.setattr(lifecycle, "RENEW_CLIENT_S", 0.2)
+    h = Impedance(ros)
+    try:
+        monkeypatch.setattr(Client, "wait_for_service", lambda self, timeout_sec=None: False)
+        assert h.spin_until(lambda: h.tester.count_services("/impedance_setpoint/get_state") > 0)
+        assert h.state() == "unconfigured"
+        assert h.lifecycle.transition("impedance_setpoint", "configure") == "inactive"
+        assert h.lifecycle.transition("impedance_setpoint", "activate") == "active"
+        assert h.lifecycle.transition("impedance_setpoint", "deactivate") == "inactive"
+    finally:
+        h.close()

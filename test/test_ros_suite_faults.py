@@ -290,9 +290,11 @@ def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite, lifecycl
     assert level == diag.ERROR and "uncommanded hand" in message, message
     time.sleep(DOWN_S)
     t_down = time.monotonic()
-    assert not obs.since("commands", t_kill + IN_FLIGHT_S, t_down)
+    # windows from when the observer had received what was published before the kill
+    t_seen = obs.drained(t_kill)
+    assert not obs.since("commands", t_seen + IN_FLIGHT_S, t_down)
     # the predictor stops once the ramp estimate is stale, and says why
-    assert not obs.real_torques(t_kill + MAX_RAMP_AGE_S + IN_FLIGHT_S, t_down)
+    assert not obs.torques_published(t_kill + MAX_RAMP_AGE_S + IN_FLIGHT_S, t_down)
     assert obs.wait_log("torque_predictor", "gravity_ramp estimate is stale", t_kill)
     assert obs.wait_log("sim_bridge", "holding the last valid one", t_kill)
     assert obs.mode() == "hold"
@@ -313,8 +315,8 @@ def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite, lifecycl
     time.sleep(1.0)
     assert obs.wait_log("torque_predictor", "gravity ramp is idle", t_idle)
     t_idle_end = time.monotonic()
-    assert not obs.real_torques(t_idle + IN_FLIGHT_S, t_idle_end)
-    assert not obs.since("commands", t_kill + IN_FLIGHT_S, t_idle_end)
+    assert not obs.torques_published(t_idle + IN_FLIGHT_S, t_idle_end)
+    assert not obs.since("commands", t_seen + IN_FLIGHT_S, t_idle_end)
     assert obs.mode() == "hold"
     # the arm stops lifting (never pushes down) once the IDLE ramp reaches the sim; the status
     # comes at 2 Hz and a loaded machine delays it, so wait for it
@@ -380,9 +382,11 @@ def test_predictor_killed_mid_hold_sim_holds_and_restart_resumes(suite, lifecycl
     hold_s, reason = _check_hold(obs, t_kill, overruns)
     time.sleep(DOWN_S)
     t_down = time.monotonic()
-    # no torques -> impedance_setpoint publishes nothing -> the sim holds
-    assert not obs.real_torques(t_kill + IN_FLIGHT_S, t_down)
-    assert not obs.since("commands", t_kill + IN_FLIGHT_S, t_down)
+    # no torques -> impedance_setpoint publishes nothing -> the sim holds. Judged by the
+    # torques' stamps, and for the set-points from when the observer had received what was
+    # published before the kill (CI: a torque message of before the kill received 1.0 s after)
+    assert not obs.torques_published(t_kill + IN_FLIGHT_S, t_down)
+    assert not obs.since("commands", obs.drained(t_kill) + IN_FLIGHT_S, t_down)
     assert obs.wait_log("sim_bridge", "holding the last valid one", t_kill)
     assert obs.ramp.state == GravityRamp.STATE_LIFTED
     down = _held(obs, t_kill, t_down)

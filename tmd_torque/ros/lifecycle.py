@@ -258,33 +258,68 @@ class LifecycleClient:
         return self._clients[key]
 
     def _call(self, client: Client, request, timeout_s: float, attempt_s: float | None = None):
-        """Call and wait for the answer. ``attempt_s``: send the request again after this long
-        without an answer (for idempotent requests only): a node restarted after a crash is
-        announced before DDS drops the dead one, whose endpoints can still count as the
-        server, so a first request can go to the dead process and be lost."""
+        """Call and wait for the answer (see ``_call_counted``)."""
+        return self._call_counted(client, request, timeout_s, attempt_s)[0]
+
+    def _graph(self, srv_name: str) -> str:
+        """What the graph says about ``srv_name``, for an error message."""
+        try:
+            nodes = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in
+                           self.node.get_node_names_and_namespaces())
+            return (f"(the graph shows {self.node.count_services(srv_name)} server(s), "
+                    f"nodes {nodes})")
+        except Exception as err:  # a diagnosis must not mask the error it explains
+            return f"(graph unreadable: {type(err).__name__})"
+
+    def _call_counted(self, client: Client, request, timeout_s: float,
+                      attempt_s: float | None = None):
+        """Call and wait for the answer; returns (answer, requests sent).
+
+        ``attempt_s``: send the request again after this long without an answer (for
+        idempotent requests only): a node restarted after a crash is announced before DDS drops
+        the dead one, whose endpoints can still count as the server, so a first request can go
+        to the dead process and be lost.
+
+        The client waits for its service in slices of RENEW_CLIENT_S. Where a slice ends with
+        the service unseen by this client (``wait_for_service`` false) while the graph lists a
+        server, the request is sent anyway and waited for one slice: in about one CI run of ten
+        a client that had already called the service (or one created right after another
+        client of the same node) reported it unavailable for 30 s while the node answered its
+        other services; Fast DDS's availability test also wants the graph's counts of request
+        readers and reply writers to agree, and a request to a matched server is delivered
+        regardless. A slice that ends without a server in the graph, or without an answer,
+        makes the client afresh (new DDS endpoints). A non-idempotent request can so be sent
+        more than once, but only after an unanswered one; the count lets the caller check."""
         deadline = time.monotonic() + timeout_s
-        # wait in slices; after each, a fresh client (new DDS endpoints): in about one CI run
-        # of ten, a client created right after another one of the same node never saw the
-        # service within 30 s while the node's other service answered
-        while not client.wait_for_service(
-                timeout_sec=min(RENEW_CLIENT_S, max(0.05, deadline - time.monotonic()))):
-            if time.monotonic() >= deadline:
-                raise LifecycleError(f"{client.srv_name} not available after {timeout_s:.0f} s")
-            client = self._renew(client)
+        sent = 0
         while True:
-            future = client.call_async(request)
-            t_give_up = deadline if attempt_s is None else min(deadline,
-                                                               time.monotonic() + attempt_s)
-            while not future.done() and time.monotonic() < t_give_up:
-                if self.spin is not None:
-                    self.spin(future, max(0.01, t_give_up - time.monotonic()))
-                else:
-                    time.sleep(0.005)
-            if future.done():
-                return future.result()
-            client.remove_pending_request(future)
-            if time.monotonic() >= deadline:
-                raise LifecycleError(f"{client.srv_name} did not answer in {timeout_s:.0f} s")
+            ready = client.wait_for_service(
+                timeout_sec=min(RENEW_CLIENT_S, max(0.05, deadline - time.monotonic())))
+            if ready or self.node.count_services(client.srv_name) > 0:
+                slice_end = deadline if ready else min(deadline,
+                                                       time.monotonic() + RENEW_CLIENT_S)
+                while True:
+                    future = client.call_async(request)
+                    sent += 1
+                    t_give_up = slice_end if attempt_s is None else min(
+                        slice_end, time.monotonic() + attempt_s)
+                    while not future.done() and time.monotonic() < t_give_up:
+                        if self.spin is not None:
+                            self.spin(future, max(0.01, t_give_up - time.monotonic()))
+                        else:
+                            time.sleep(0.005)
+                    if future.done():
+                        return future.result(), sent
+                    client.remove_pending_request(future)
+                    if time.monotonic() >= slice_end:
+                        break
+                if time.monotonic() >= deadline:
+                    raise LifecycleError(f"{client.srv_name} did not answer in {timeout_s:.0f} s "
+                                         + self._graph(client.srv_name))
+            elif time.monotonic() >= deadline:
+                raise LifecycleError(f"{client.srv_name} not available after {timeout_s:.0f} s "
+                                     + self._graph(client.srv_name))
+            client = self._renew(client)
 
     def get_state(self, name: str, timeout_s: float = 10.0) -> str:
         """The node's current state label (``unconfigured``, ``inactive``, ``active``, ...);
@@ -297,8 +332,13 @@ class LifecycleClient:
         """Request ``transition`` (a key of ``TRANSITIONS``); returns the node's success flag."""
         request = ChangeState.Request()
         request.transition.id = TRANSITIONS[transition][0]
-        return bool(self._call(self._client(name, ChangeState, "change_state"), request,
-                               timeout_s).success)
+        res, sent = self._call_counted(self._client(name, ChangeState, "change_state"), request,
+                                       timeout_s)
+        if not res.success and sent > 1:
+            # an unanswered request may have been carried out: then the one answered was
+            # refused because the node had already made the transition
+            return self.get_state(name, timeout_s) == TRANSITIONS[transition][1]
+        return bool(res.success)
 
     def transition(self, name: str, transition: str, timeout_s: float = 30.0) -> str:
         """``change_state`` and check with ``get_state`` that the node is in the transition's
