@@ -9,6 +9,10 @@ the two PNG plots into ``--out``.
 Grasp sets (``--grasp-set``):
 * ``v1`` (default): the fixed benchmark set ``bench/data/grasp_set_v1.json`` (procedural
   objects of ``procedural_family(seed 2024)`` and 4 YCB objects; NOT the dataset's test split);
+* ``val``: the sampled grasps of the validation-split objects of ``--dataset`` (for choosing
+  the network's output scale by simulated outcome: ``--sources optimizer network_x1.00
+  network_x1.15 ...``, then ``tmd-torque network calibrate --from-eval DIR``; never the test
+  split);
 * ``test``: only test-split objects of the dataset (``tmd_torque.data.split``): all 24
   ``YCB_TEST`` objects and ``--n-procedural`` procedural test-range objects (indices from
   2 000 000), ``evaluate.grasp_set_test_split``, cached in ``--grasp-file`` (default
@@ -43,6 +47,13 @@ DATA = Path(__file__).resolve().parent / "data" / "grasp_set_v1.json"
 def load_set(args) -> list:
     if args.grasp_set == "v1":
         return ev.grasp_set(DATA)
+    if args.grasp_set == "val":
+        from tmd_torque.data.generate import dataset_grasps
+
+        grasps = [g for d in args.dataset for g in dataset_grasps(d, ("val",))]
+        if not grasps:
+            raise SystemExit(f"no validation-split grasps in {args.dataset}")
+        return grasps
     return ev.grasp_set_test_split(args.grasp_file, n_procedural=args.n_procedural,
                                    n_candidates=args.n_candidates, workers=args.workers,
                                    address=args.address, progress=not args.no_progress)
@@ -50,7 +61,9 @@ def load_set(args) -> list:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--grasp-set", choices=("v1", "test"), default="v1")
+    ap.add_argument("--grasp-set", choices=("v1", "test", "val"), default="v1")
+    ap.add_argument("--dataset", nargs="+", type=Path, default=[Path("data/ds_v3")],
+                    help="--grasp-set val: the dataset(s) whose validation-split grasps to use")
     ap.add_argument("--grasp-file", type=Path, default=Path("out/grasp_set_test.json"),
                     help="cache of the test-split grasp set")
     ap.add_argument("--n-procedural", type=int, default=40,

@@ -241,3 +241,22 @@ def test_contact_threshold_is_part_of_the_label_configuration(tmp_path):
     for bad in (0.0, -1e-3, 0.05):
         with pytest.raises(ValueError):
             LabelConfig(contact_threshold_m=bad)
+
+
+def test_dataset_grasps_of_the_committed_dataset_skip_objects_without_grasps():
+    """``dataset_grasps`` (the validation grasp set of the output-scale calibration) over the
+    committed ds_v3 labels: every sampled grasp of the split's done objects, objects without
+    grasps (stored as '[]') skipped, each grasp naming its object and split."""
+    import json
+    from pathlib import Path
+
+    from tmd_torque.data.generate import dataset_grasps
+
+    root = Path(__file__).resolve().parents[1] / "data" / "ds_v3"
+    objs = json.loads((root / "manifest.json").read_text())["objects"]
+    val = {k: r for k, r in objs.items() if r["status"] == "done" and r["split"] == "val"}
+    assert any(r["n_grasps"] == 0 for r in objs.values() if r["status"] == "done")
+    grasps = dataset_grasps(root, ("val",))
+    assert len(grasps) == sum(r["n_grasps"] for r in val.values()) > 0
+    assert {g.meta["split"] for g in grasps} == {"val"}
+    assert {g.meta["object_id"] for g in grasps} == {k for k, r in val.items() if r["n_grasps"]}

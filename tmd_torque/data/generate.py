@@ -285,7 +285,10 @@ def dataset_grasps(out_dir, splits=("test",)) -> list:
         if rec["status"] != "done" or rec["split"] not in splits:
             continue
         a = load_shard(Path(out_dir) / rec["shard"])
-        for g in grasps_from_json(str(a["grasps_json"]), source=rec["shard"]):
+        text = str(a["grasps_json"])
+        if text == "[]":  # an object without grasps (``labels._to_arrays``)
+            continue
+        for g in grasps_from_json(text, source=rec["shard"]):
             g.meta.update(object_id=oid, split=rec["split"], family=rec["family"])
             out.append(g)
     return out

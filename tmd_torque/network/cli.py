@@ -51,6 +51,56 @@ def _cmd_ship(args: argparse.Namespace) -> int:
     return 0
 
 
+def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
+    """The output scale chosen from a simulated evaluation on the VALIDATION split
+    (``bench/bench_eval.py --grasp-set val --sources optimizer network_x<s> ...``):
+
+        s* = argmax_s  share(|F'_g - F_g| <= 1 N)   subject to   hold(s) >= hold(optimizer) - m
+
+    over the ``network_x<s>`` sources of ``summary`` (``sim.evaluate.summary`` of the results,
+    with ``source_ids`` of the results file under ``"source_ids"``), the smallest s on ties;
+    m = ``hold_margin`` (0.05: half of the issue's 10-point allowance, for the step from the
+    validation to unseen objects). If no scale holds that often, the one that holds most.
+    ValueError if the evaluation lacks the optimizer or scaled sources, or was made with
+    other weights than ``sha256``."""
+    from tmd_torque.torques.registry import SCALED_NETWORK
+
+    methods = summary["methods"]
+    if "optimizer" not in methods or not methods["optimizer"]["n"]:
+        raise ValueError("the evaluation has no optimizer results (the reference hold rate)")
+    ids = summary.get("source_ids", {})
+    rows = []
+    for name, st in methods.items():
+        m = SCALED_NETWORK.match(name)
+        if m is None or m.group(1) != "network" or not st["n"]:
+            continue
+        if sha256 not in str(ids.get(name, "")):
+            raise ValueError(f"{name} was evaluated with other weights ({ids.get(name)}), "
+                             f"not sha256 {sha256}")
+        rows.append({"source": name, "output_scale": float(m.group(2)), "n": st["n"],
+                     "hold": st["frac_hold_at_f_g"], "within_1n": st["frac_within_1n"],
+                     "f_prime_minus_f_g_q50_n": st["f_prime_minus_f_g_n"]["q50"]
+                     if st["f_prime_minus_f_g_n"] else None,
+                     "translation_q90_mm": (st["translation_mm"] or {}).get("q90"),
+                     "rotation_q90_deg": (st["rotation_deg"] or {}).get("q90")})
+    if not rows:
+        raise ValueError("the evaluation has no network_x<s> sources")
+    if len({r["n"] for r in rows} | {methods["optimizer"]["n"]}) != 1:
+        raise ValueError("the sources were evaluated on different numbers of grasps: finish "
+                         "the evaluation first")
+    ref = methods["optimizer"]["frac_hold_at_f_g"]
+    ok = [r for r in rows if r["hold"] >= ref - hold_margin]
+    if ok:
+        best = min(ok, key=lambda r: (-r["within_1n"], r["output_scale"]))
+        rule = f"max share within +-1 N with hold >= optimizer {ref:.3f} - {hold_margin}"
+    else:
+        best = min(rows, key=lambda r: (-r["hold"], r["output_scale"]))
+        rule = f"no scale holds >= optimizer {ref:.3f} - {hold_margin}: the one holding most"
+    return {"output_scale": best["output_scale"], "method": "simulated", "split": "val",
+            "rule": rule, "optimizer_hold": ref, "hold_margin": hold_margin,
+            "n_grasps": best["n"], "candidates": sorted(rows, key=lambda r: r["output_scale"])}
+
+
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -59,6 +109,22 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from tmd_torque.network.train import load_data, predict
     from tmd_torque.network.weights import load_weights, weights_paths
 
+    if args.from_eval is not None:
+        from tmd_torque.sim import evaluate as ev
+
+        model, card = load_weights(args.weights)
+        doc = ev.load_results(Path(args.from_eval) / ev.RESULTS_NAME)
+        summ = ev.summary(doc)
+        summ["source_ids"] = doc.get("source_ids", {})
+        card["calibration"] = {**choose_scale(summ, card["sha256"], args.hold_margin),
+                               "eval": str(args.from_eval)}
+        _, card_path = weights_paths(args.weights)
+        atomic_write_text(card_path, json.dumps(card, indent=1))
+        load_weights(args.weights)  # still loads
+        print(json.dumps(card["calibration"], indent=1))
+        return 0
+    if args.data is None:
+        raise ValueError("give --data (quantile calibration) or --from-eval")
     if not 0.5 <= args.quantile < 1.0:
         raise ValueError(f"--quantile must be in [0.5, 1), got {args.quantile}")
     model, card = load_weights(args.weights)
@@ -160,9 +226,14 @@ def add_parser(subparsers) -> None:
     s.add_argument("run")
     s.set_defaults(func=_cmd_ship)
     c = sub.add_parser("calibrate", help="the output scale, from the validation split")
-    c.add_argument("--data", required=True, nargs="+", help="dataset folder(s)")
+    c.add_argument("--data", nargs="+", help="dataset folder(s): the quantile calibration")
     c.add_argument("--weights", default=None, help="weights base path (default: shipped)")
     c.add_argument("--quantile", type=float, default=0.75)
+    c.add_argument("--from-eval", default=None,
+                   help="instead: choose among the network_x<s> sources of this simulated "
+                        "evaluation folder of the validation split (choose_scale)")
+    c.add_argument("--hold-margin", type=float, default=0.05,
+                   help="--from-eval: hold at least the optimizer's share minus this")
     c.set_defaults(func=_cmd_calibrate)
     pr = sub.add_parser("predict", help="12 torques for a grasp of a grasp file")
     pr.add_argument("grasp_file")

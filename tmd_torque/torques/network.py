@@ -54,12 +54,22 @@ def network_predictor(weights: str | None = None, runtime: str = "onnxruntime",
 class NetworkTorques(PredictorSource):
     """Torque source ``network`` (exact SDF) / ``network_observed`` (completed single view)."""
 
-    def __init__(self, observed: bool = False, weights=None, runtime: str = "onnxruntime"):
+    def __init__(self, observed: bool = False, weights=None, runtime: str = "onnxruntime",
+                 output_scale: float | None = None, name: str | None = None):
+        """``output_scale``: instead of the card's calibrated one (the registry's
+        ``network_x<s>`` sources; within ``runtime.OUTPUT_SCALE_RANGE``)."""
         super().__init__(network_predictor(weights, runtime=runtime),
                          sdf="observed" if observed else "exact")
         self.observed = bool(observed)
-        self.name = "network_observed" if observed else "network"
+        self.name = name or ("network_observed" if observed else "network")
         self.net = self.predictor.fn.net
+        if output_scale is not None:
+            from tmd_torque.network.runtime import OUTPUT_SCALE_RANGE
+
+            s = float(output_scale)
+            if not OUTPUT_SCALE_RANGE[0] <= s <= OUTPUT_SCALE_RANGE[1]:
+                raise ValueError(f"output_scale {s} outside {OUTPUT_SCALE_RANGE}")
+            self.net.output_scale = s
 
     @property
     def identity(self) -> str:

@@ -9,6 +9,8 @@ Names use underscores (the ROS parameter style):
 ``optimizer``                 Sec. III optimizer (``tmd_torque.torques.optimizer``)
 ``network``                   Sec. IV network on the exact SDF (``tmd_torque.torques.network``)
 ``network_observed``          the same network; in the simulation on the completed single view
+``network_x<s>``              simulation only: ``network`` with its output scale set to s
+``network_observed_x<s>``     (e.g. ``network_x1.15``), to choose the scale by simulated outcome
 ============================  ==============================================================
 
 Each entry gives both faces:
@@ -38,6 +40,7 @@ registry imports neither torch, Pinocchio nor clarabel.
 from __future__ import annotations
 
 import importlib
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -119,11 +122,44 @@ def register_torque_source(name: str, factory: _Lazy, *, overwrite: bool = False
     register(name, source=factory, overwrite=overwrite)
 
 
+#: ``network_x<s>`` / ``network_observed_x<s>``: the network with its output scale set to s
+#: (simulation-only; the calibration by simulated outcome, ``network calibrate --from-eval``)
+SCALED_NETWORK = re.compile(r"^(network|network_observed)_x([0-9]+(?:\.[0-9]+)?)$")
+
+
+def scaled_network_name(name: str, scale: float) -> str:
+    """The source name of network ``name`` (``network`` or ``network_observed``) at ``scale``."""
+    return f"{canonical_name(name)}_x{scale:.2f}"
+
+
+def _scaled_network_entry(name: str) -> Entry | None:
+    m = SCALED_NETWORK.match(name)
+    if m is None:
+        return None
+    from tmd_torque.network.runtime import OUTPUT_SCALE_RANGE
+
+    scale = float(m.group(2))
+    if not OUTPUT_SCALE_RANGE[0] <= scale <= OUTPUT_SCALE_RANGE[1]:
+        raise ValueError(f"torque source {name!r}: output scale {scale} outside "
+                         f"{OUTPUT_SCALE_RANGE}")
+    observed = m.group(1) == "network_observed"
+
+    def factory():
+        from tmd_torque.torques.network import NetworkTorques
+
+        return NetworkTorques(observed=observed, output_scale=scale, name=name)
+    return Entry(name, source=factory)
+
+
 def _entry(name: str, what: str) -> Entry:
     try:
         c = canonical_name(name)
     except ValueError:
         c = name
+    if c not in _REGISTRY and what == "torque source":
+        scaled = _scaled_network_entry(c)
+        if scaled is not None:
+            return scaled
     if c not in _REGISTRY:
         names = available() if what == "predictor" else list(torque_source_names())
         raise ValueError(f"unknown {what} {name!r}; "
