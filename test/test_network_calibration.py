@@ -65,7 +65,8 @@ def test_scaled_source_names():
     assert scaled_network_name("network-observed", 1.0) == "network_observed_x1.00"
     m = SCALED_NETWORK.match("network_observed_x1.25")
     assert m and m.group(1) == "network_observed" and float(m.group(2)) == 1.25
-    assert SCALED_NETWORK.match("network_x") is None and SCALED_NETWORK.match("optimizer_x1") is None
+    assert SCALED_NETWORK.match("network_x") is None
+    assert SCALED_NETWORK.match("optimizer_x1") is None
 
 
 def test_scaled_network_source_serves_the_scale():
