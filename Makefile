@@ -1,5 +1,5 @@
 # tmd_torque: the two README commands are `make demo` (set up + main job) and `make test`.
-.PHONY: setup demo test lint bench clean dataset observations train
+.PHONY: setup demo test lint bench clean dataset observations train calibrate
 
 setup:
 	bash scripts/setup.sh
@@ -24,7 +24,7 @@ bench: setup
 # data/ds_v3 is the label set of the current code (0.25 mm contacts; docs/DATASET.md), ds_v1 and
 # ds_v2 the earlier ones (1 mm contacts: kept for comparison, not mixed with ds_v3):
 # `make dataset` continues ds_v3 (resumable), `make observations` rebuilds its SDFs,
-# `make train` trains on ds_v3 (as the shipped weights were: out/train_v6), ships and calibrates.
+# `make train` trains on ds_v3 (as the shipped weights were: RUN), ships and calibrates.
 DATASETS ?= data/ds_v3
 NEW_DATASET ?= data/ds_v3
 OBJECTS ?= 900
@@ -35,10 +35,23 @@ dataset: setup
 observations: setup
 	for d in $(DATASETS); do OMP_NUM_THREADS=1 scripts/tmd tmd-torque data observations $$d || exit 1; done
 
+STEPS ?= 3000
 train: setup
-	OMP_NUM_THREADS=1 scripts/tmd tmd-torque network train --data $(DATASETS) --out $(RUN) --steps 1500 --eval-every 150 --threads 1
+	OMP_NUM_THREADS=1 scripts/tmd tmd-torque network train --data $(DATASETS) --out $(RUN) --steps $(STEPS) --eval-every 250 --threads 1
 	scripts/tmd tmd-torque network ship $(RUN)
-	scripts/tmd tmd-torque network calibrate --data $(DATASETS)
+	$(MAKE) calibrate
+
+# The shipped weights' output scale, chosen by simulated outcome on the VALIDATION split's grasps
+# (docs/EVALUATION.md): the optimizer and the network at each scale through the paper's protocol,
+# then the scale with the largest share within +-1 N among those holding within 5 points of the
+# optimizer (tmd_torque.network.cli.choose_scale). Resumable (the results file).
+VAL_GRASPS ?= 160
+SCALES ?= 1.00 1.10 1.20 1.30 1.45
+VAL_EVAL ?= out/eval_val_$(notdir $(RUN))
+calibrate: setup
+	OMP_NUM_THREADS=1 scripts/tmd python bench/bench_eval.py --grasp-set val --dataset $(DATASETS) --workers 2 --n-grasps $(VAL_GRASPS) \
+	  --sources optimizer $(foreach s,$(SCALES),network_x$(s)) --out $(VAL_EVAL) --no-progress
+	scripts/tmd tmd-torque network calibrate --from-eval $(VAL_EVAL)
 
 clean:
 	rm -rf build install log
