@@ -56,6 +56,10 @@ def test_refuses_other_weights_missing_optimizer_or_unfinished():
     summ["methods"]["network_x1.20"]["n"] = 40
     with pytest.raises(ValueError, match="different numbers"):
         choose_scale(summ, SHA)
+    # errors are records: the optimizer's 2 grasps without torques are the same 100 grasps
+    summ["methods"]["network_x1.20"]["n"] = 100
+    summ["methods"]["optimizer"].update(n=98, n_error=2)
+    assert choose_scale(summ, SHA)["output_scale"] == pytest.approx(1.0)
     with pytest.raises(ValueError, match="no network_x"):
         choose_scale({"methods": {"optimizer": _stats(10, 0.9, 0.5)}}, SHA)
 
