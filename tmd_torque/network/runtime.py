@@ -192,10 +192,12 @@ def output_scale(card: dict) -> float:
     """The card's calibrated output scale s (tau = s F_g H; 1.0 without a calibration).
 
     Calibration (``tmd-torque network calibrate``): the network regresses the MINIMAL torques,
-    so about half of its predictions fall below what a grasp needs and the grasp slips; s is
-    the q-quantile (default 0.75) of ||tau_label|| / ||tau_pred|| over the VALIDATION split's
-    labels that held in the simulator: the scaled prediction covers the minimal torque's
-    magnitude on that share of unseen validation grasps (the test split is never used)."""
+    so about half of its predictions fall below what a grasp needs and the grasp slips. Two
+    ways, both on the VALIDATION split only (the test split is never used): ``--from-eval``
+    (the shipped card, ``make calibrate``) picks s among simulated scales by outcome
+    (``network.cli.choose_scale``: the largest share of |F'_g - F_g| <= 1 N among the scales
+    holding within a margin of the optimizer); ``--data`` sets s to the q-quantile (default
+    0.75) of ||tau_label|| / ||tau_pred|| over the split's labels that held in the simulator."""
     from tmd_torque.network.weights import WeightsError
 
     cal = card.get("calibration")
