@@ -58,18 +58,19 @@ class NetworkTorques(PredictorSource):
                  output_scale: float | None = None, name: str | None = None):
         """``output_scale``: instead of the card's calibrated one (the registry's
         ``network_x<s>`` sources; within ``runtime.OUTPUT_SCALE_RANGE``)."""
+        if output_scale is not None:
+            from tmd_torque.network.runtime import OUTPUT_SCALE_RANGE
+
+            output_scale = float(output_scale)
+            if not OUTPUT_SCALE_RANGE[0] <= output_scale <= OUTPUT_SCALE_RANGE[1]:
+                raise ValueError(f"output_scale {output_scale} outside {OUTPUT_SCALE_RANGE}")
         super().__init__(network_predictor(weights, runtime=runtime),
                          sdf="observed" if observed else "exact")
         self.observed = bool(observed)
         self.name = name or ("network_observed" if observed else "network")
         self.net = self.predictor.fn.net
         if output_scale is not None:
-            from tmd_torque.network.runtime import OUTPUT_SCALE_RANGE
-
-            s = float(output_scale)
-            if not OUTPUT_SCALE_RANGE[0] <= s <= OUTPUT_SCALE_RANGE[1]:
-                raise ValueError(f"output_scale {s} outside {OUTPUT_SCALE_RANGE}")
-            self.net.output_scale = s
+            self.net.output_scale = output_scale
 
     @property
     def identity(self) -> str:

@@ -136,12 +136,7 @@ def _scaled_network_entry(name: str) -> Entry | None:
     m = SCALED_NETWORK.match(name)
     if m is None:
         return None
-    from tmd_torque.network.runtime import OUTPUT_SCALE_RANGE
-
-    scale = float(m.group(2))
-    if not OUTPUT_SCALE_RANGE[0] <= scale <= OUTPUT_SCALE_RANGE[1]:
-        raise ValueError(f"torque source {name!r}: output scale {scale} outside "
-                         f"{OUTPUT_SCALE_RANGE}")
+    scale = float(m.group(2))  # range-checked by NetworkTorques before the weights load
     observed = m.group(1) == "network_observed"
 
     def factory():
