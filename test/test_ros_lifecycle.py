@@ -109,7 +109,8 @@ class Impedance(Harness):
 
 
 def test_impedance_states_and_what_each_publishes(ros):
-    h = Impedance(ros)
+    # a slow ramp (0.5 N/s: 39 s to f_g_max_n) keeps it RAMPING through seconds-long transitions
+    h = Impedance(ros, **{"ramp.rate_n_per_s": 0.5, "ramp.f_g_max_n": 20.0})
     try:
         tau = np.full(12, 0.5)
         # unconfigured: none of its topics or services exist
@@ -141,20 +142,24 @@ def test_impedance_states_and_what_each_publishes(ros):
 
         # deactivated: set-points and gravity_ramp stop
         assert h.lifecycle.transition("impedance_setpoint", "deactivate") == "inactive"
+        t_off_s = h.node._now_s()
         h.spin_for(SETTLE_S)
         n_ramps = len(h.ramps)
         assert h.feed(q2, tau) == []
         assert len(h.ramps) == n_ramps
 
         # reactivated: q_m latched again, at the configuration now (q3), not the old q2
+        t_start_paused_s = h.node.ramp.t_start_s
+        t_on_s = h.node._now_s()
         assert h.lifecycle.transition("impedance_setpoint", "activate") == "active"
         q3 = np.full(12, 0.3)
         out = h.feed(q3, tau)
         assert out
         np.testing.assert_allclose(out[0], tau / K_P + q3)
-        # the ramp went on from where it was paused: no jump by the inactive time
+        # gravity_ramp again, going on from where it was paused (the check in ramp time is in
+        # test_ramp_paused_while_inactive_does_not_jump)
         assert h.spin_until(lambda: len(h.ramps) > n_ramps + 2)
-        assert h.ramps[-1].state == GravityRamp.STATE_RAMPING
+        assert h.node.ramp.t_start_s - t_start_paused_s >= t_on_s - t_off_s
 
         # cleanup: back to unconfigured, its topics and services gone; configure works again
         assert h.lifecycle.transition("impedance_setpoint", "deactivate") == "inactive"
@@ -168,20 +173,32 @@ def test_impedance_states_and_what_each_publishes(ros):
 
 
 def test_ramp_paused_while_inactive_does_not_jump(ros):
-    h = Impedance(ros, **{"ramp.rate_n_per_s": 2.0, "ramp.f_g_max_n": 20.0})
+    h = Impedance(ros, **{"ramp.rate_n_per_s": 0.5, "ramp.f_g_max_n": 20.0})
     try:
         h.lifecycle.bring_up(["impedance_setpoint"])
         assert h.call(h.start_ramp, Trigger.Request()).success
         assert h.spin_until(lambda: h.ramps and h.ramps[-1].state == GravityRamp.STATE_RAMPING)
         h.spin_for(0.3)
-        h.lifecycle.transition("impedance_setpoint", "deactivate")
-        paused = h.node.ramp.f_g_estimate_n
-        h.spin_for(1.5)  # 3 N of ramp if the pause counted
+        assert h.lifecycle.transition("impedance_setpoint", "deactivate") == "inactive"
+        t_off_s = h.node._now_s()
+        paused, t_start_s = h.node.ramp.f_g_estimate_n, h.node.ramp.t_start_s
+        h.spin_for(1.5)  # 0.75 N of ramp if the pause counted
         n = len(h.ramps)
-        h.lifecycle.transition("impedance_setpoint", "activate")
+        t_on_s = h.node._now_s()
+        assert h.lifecycle.transition("impedance_setpoint", "activate") == "active"
         assert h.spin_until(lambda: len(h.ramps) > n)
-        # the first estimate after the pause: within the 2 N/s of the time since activating
-        assert paused <= h.ramps[n].f_g_estimate_n < paused + 0.5, (paused, h.ramps[n])
+        # the ramp's start moved by the time inactive (at least the gap seen here; the
+        # transitions' own time on top, which a slow service round trip makes seconds) ...
+        t_start_on_s = h.node.ramp.t_start_s
+        assert t_start_on_s - t_start_s >= t_on_s - t_off_s
+        # ... so every estimate published after it is F_start + rate (t - t_0) from the moved
+        # start, stamped after its update, and none is below the paused value
+        cfg = h.node.ramp.config
+        for msg in h.ramps[n:]:
+            t_msg_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            f_ramp = cfg.f_g_start_n + cfg.rate_n_per_s * (t_msg_s - t_start_on_s)
+            assert paused <= msg.f_g_estimate_n <= min(f_ramp, cfg.f_g_max_n) + 1e-6, (
+                paused, f_ramp, msg)
     finally:
         h.close()
 

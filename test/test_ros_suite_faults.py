@@ -168,7 +168,9 @@ def _check_hold(obs: SuiteObserver, t_kill: float, overruns_before: int):
     tick (4 ms), so it is late only when the sim process itself stalled, which it counts as an
     overrun (the slack of 0.3 s is for scheduling on a loaded machine). Returns (latency of the
     hold status after the kill (s), its reason)."""
-    assert obs.wait_for(lambda: obs.mode() == "hold", 5.0)
+    # a hold status received after the kill (the last status may be an older hold: on a loaded
+    # machine a stall of the set-point chain before the kill can trip the watchdog too)
+    assert obs.wait_for(lambda: _first_hold(obs, t_kill)[1] is not None, 5.0), obs.last("status")
     t_hold, status = _first_hold(obs, t_kill)
     m = re.search(r"no set-point for ([0-9.]+) s", status["reason"])
     assert m, f"hold reason does not say why: {status['reason']!r}"
@@ -425,49 +427,54 @@ def test_impedance_deactivated_mid_hold_sim_holds_and_reactivation_relatches(sui
     f_g = float(obs.ramp.f_g_estimate_n)
     _, q_d_before = obs.last("commands")
 
-    overruns = obs.last("status")[1]["overruns"]
-    t_off = time.monotonic()
-    assert lifecycle.transition("impedance_setpoint", "deactivate") == "inactive"
-    # the same hold as after a crash: the watchdog, and ERROR while the arm still lifts
-    hold_s, reason = _check_hold(obs, t_off, overruns)
-    level, message = _level_at(obs, _first_hold(obs, t_off)[0])
-    assert level == diag.ERROR and "uncommanded hand" in message, message
-    assert obs.wait_log("impedance_setpoint", "inactive: no set-points", t_off)
-    time.sleep(DOWN_S)
-    t_down = time.monotonic()
-    assert not obs.since("commands", t_off + IN_FLIGHT_S, t_down)
-    # no gravity_ramp from the inactive node either: the predictor's estimate goes stale
-    assert not obs.real_torques(t_off + MAX_RAMP_AGE_S + IN_FLIGHT_S, t_down)
-    assert obs.wait_log("torque_predictor", "gravity_ramp estimate is stale", t_off)
-    assert procs.alive("impedance_setpoint") and obs.mode() == "hold"
-    down = _held(obs, t_off, t_down)
+    try:
+        overruns = obs.last("status")[1]["overruns"]
+        t_off = time.monotonic()
+        assert lifecycle.transition("impedance_setpoint", "deactivate") == "inactive"
+        # the same hold as after a crash: the watchdog, and ERROR while the arm still lifts
+        hold_s, reason = _check_hold(obs, t_off, overruns)
+        level, message = _level_at(obs, _first_hold(obs, t_off)[0])
+        assert level == diag.ERROR and "uncommanded hand" in message, message
+        assert obs.wait_log("impedance_setpoint", "inactive: no set-points", t_off)
+        time.sleep(DOWN_S)
+        t_down = time.monotonic()
+        assert not obs.since("commands", t_off + IN_FLIGHT_S, t_down)
+        # no gravity_ramp from the inactive node either: the predictor's estimate goes stale
+        assert not obs.real_torques(t_off + MAX_RAMP_AGE_S + IN_FLIGHT_S, t_down)
+        assert obs.wait_log("torque_predictor", "gravity_ramp estimate is stale", t_off)
+        assert procs.alive("impedance_setpoint") and obs.mode() == "hold"
+        down = _held(obs, t_off, t_down)
 
-    # reactivated: the ramp as it was (LIFTED, same estimate), q_m latched again at the held
-    # configuration, set-points again
-    _, q_held, _ = obs.last("js")
-    t_on = time.monotonic()
-    assert lifecycle.transition("impedance_setpoint", "activate") == "active"
-    assert obs.wait_for(lambda: obs.mode() == "commanded", 5.0), procs.tail()
-    assert obs.wait_log("impedance_setpoint", "latched q_m", t_on, 5.0)
-    assert obs.ramp.state == GravityRamp.STATE_LIFTED
-    assert obs.ramp.f_g_estimate_n == pytest.approx(f_g, abs=1e-9)
-    time.sleep(0.5)
-    t_end = time.monotonic()
-    resumed = obs.since("commands", t_on, t_end)
-    torques = obs.real_torques(t_on, t_end)
-    assert len(resumed) >= 10 and torques
-    line = obs.logs("impedance_setpoint", "latched q_m", t_on)[-1]
-    q_m = np.array(json.loads(line.split("latched q_m = ", 1)[1]))
-    np.testing.assert_allclose(q_m, q_held, atol=2e-3)  # the hand holds still
-    tau = np.asarray(torques[-1][1].effort_nm)  # (LIFTED: one estimate, the same torques)
-    np.testing.assert_allclose(resumed[0][1], tau / K_P + q_m, atol=1e-4)  # (4 decimals)
-    step_nm = K_P * np.abs(resumed[0][1] - q_d_before)
-    after = obs.object_motion_mm(t_on, t_end)  # reported, not asserted (module docstring)
-    obs.assert_within_limits(t_test)
-    print(f"\n[impedance deactivated] F_g {f_g:.3f} N; hold {hold_s:.3f} s after the "
-          f"deactivation ('{reason}'); object shift/drop in the hand (mm): inactive {DOWN_S} s "
-          f"{down[0]:.2f}/{down[1]:.2f}, reactivated {after[0]:.2f}/{after[1]:.2f}; set-point "
-          f"step at reactivation k_p |dq_d| max {step_nm.max():.3f} N m")
+        # reactivated: the ramp as it was (LIFTED, same estimate), q_m latched again at the held
+        # configuration, set-points again
+        _, q_held, _ = obs.last("js")
+        t_on = time.monotonic()
+        assert lifecycle.transition("impedance_setpoint", "activate") == "active"
+        assert obs.wait_for(lambda: obs.mode() == "commanded", 5.0), procs.tail()
+        assert obs.wait_log("impedance_setpoint", "latched q_m", t_on, 5.0)
+        assert obs.ramp.state == GravityRamp.STATE_LIFTED
+        assert obs.ramp.f_g_estimate_n == pytest.approx(f_g, abs=1e-9)
+        time.sleep(0.5)
+        t_end = time.monotonic()
+        resumed = obs.since("commands", t_on, t_end)
+        torques = obs.real_torques(t_on, t_end)
+        assert len(resumed) >= 10 and torques
+        line = obs.logs("impedance_setpoint", "latched q_m", t_on)[-1]
+        q_m = np.array(json.loads(line.split("latched q_m = ", 1)[1]))
+        np.testing.assert_allclose(q_m, q_held, atol=2e-3)  # the hand holds still
+        tau = np.asarray(torques[-1][1].effort_nm)  # (LIFTED: one estimate, the same torques)
+        np.testing.assert_allclose(resumed[0][1], tau / K_P + q_m, atol=1e-4)  # (4 decimals)
+        step_nm = K_P * np.abs(resumed[0][1] - q_d_before)
+        after = obs.object_motion_mm(t_on, t_end)  # reported, not asserted (module docstring)
+        obs.assert_within_limits(t_test)
+        print(f"\n[impedance deactivated] F_g {f_g:.3f} N; hold {hold_s:.3f} s after the "
+              f"deactivation ('{reason}'); object shift/drop in the hand (mm): inactive {DOWN_S} s "
+              f"{down[0]:.2f}/{down[1]:.2f}, reactivated {after[0]:.2f}/{after[1]:.2f}; set-point "
+              f"step at reactivation k_p |dq_d| max {step_nm.max():.3f} N m")
+    finally:  # the next tests want the whole suite active, whatever failed here
+        if procs.alive("impedance_setpoint") and \
+                lifecycle.get_state("impedance_setpoint") == "inactive":
+            lifecycle.transition("impedance_setpoint", "activate")
 
 
 # -- c. NaN torques from a rogue publisher -------------------------------------------------------
