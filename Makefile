@@ -28,7 +28,7 @@ bench: setup
 DATASETS ?= data/ds_v3
 NEW_DATASET ?= data/ds_v3
 OBJECTS ?= 900
-RUN ?= out/train_v6
+RUN ?= out/train_v8
 dataset: setup
 	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data generate --out $(NEW_DATASET) --objects $(OBJECTS) --seed 0
 
