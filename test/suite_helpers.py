@@ -329,17 +329,34 @@ class SuiteObserver:
             assert self.since("js", t0), "no joint states from the sim since t0"
 
     # -- actions ---------------------------------------------------------------------------
+    #: services whose request may be sent twice with the effect of once (a Trigger that only
+    #: resets or latches, a prediction): ``call`` resends them every RESEND_S without an answer.
+    #: After a server restarts, the client's availability check can pass while the server's
+    #: reply writer has not yet matched the client's reader; that reply is then lost for good
+    #: (seen once under heavy load: reset_ramp unanswered for 30 s).
+    IDEMPOTENT = frozenset({"reset_ramp", "latch", "predict_torques"})
+    RESEND_S = 5.0
+
     def call(self, name: str, request=None, timeout_s: float = 30.0):
         client = self.clients[name]
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise AssertionError(f"service {client.srv_name} not available")
-        future = client.call_async(request if request is not None else Trigger.Request())
+        request = request if request is not None else Trigger.Request()
         deadline = time.monotonic() + timeout_s
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.005)
-        if not future.done():
-            raise AssertionError(f"service {client.srv_name} did not answer in {timeout_s} s")
-        return future.result()
+        sent = 0
+        while True:
+            future = client.call_async(request)
+            sent += 1
+            resend_at = time.monotonic() + (self.RESEND_S if name in self.IDEMPOTENT
+                                            else timeout_s)
+            while not future.done() and time.monotonic() < min(deadline, resend_at):
+                time.sleep(0.005)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+            if time.monotonic() >= deadline:
+                raise AssertionError(f"service {client.srv_name} did not answer in {timeout_s} s "
+                                     f"({sent} request(s) sent)")
 
     def stamp(self, offset_s: float = 0.0):
         t_ns = self.node.get_clock().now().nanoseconds + int(offset_s * 1e9)

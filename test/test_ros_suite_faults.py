@@ -506,7 +506,11 @@ def test_nan_torques_are_rejected_and_never_reach_the_hand(suite):
     assert obs.wait_for(lambda: obs.last("status")[1]["rejections"].get("command", 0)
                         > rejected0, 2.0)
     assert obs.wait_log("sim_bridge", "rejected set-point command", t2)
-    assert obs.mode() == "commanded"
+    # the real chain still commands the hand: a stall of it on a loaded machine may trip the
+    # 0.2 s watchdog for a moment (then commanded again), the rejected commands never do
+    assert obs.wait_for(lambda: obs.mode() == "commanded", 2.0), obs.last("status")
+    holds = [st["reason"] for _, st in obs.since("status", t2) if st["mode"] == "hold"]
+    assert all(r.startswith("no set-point for") for r in holds), holds
     shift, drop = _held(obs, t0, time.monotonic())
     obs.assert_within_limits(t_test, rogue_commands=(t2, t3 + IN_FLIGHT_S))
     print(f"\n[NaN torques] {n} rogue torque messages rejected, {len(commands)} set-points all "
