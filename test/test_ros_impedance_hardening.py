@@ -88,6 +88,7 @@ def test_reject_factor_is_a_parameter(ros):
         h.expect_no_command()
         assert h.node.rejections["absurd_torques"] == 1
         tau[0] = 1.9
+        h.send_joint_state(Q_MID)  # fresh (the first may have aged past 0.5 s under load)
         h.send_torques(tau)
         h.expect_command()
     finally:

@@ -147,7 +147,9 @@ def test_bad_torques_publish_nothing(harness, case):
     harness.send_torques(tau, names=names, stamp=stamp, f_g_n=f_g)
     harness.expect_no_command()
     assert sum(harness.node.rejections.values()) == before + 1
-    # the pipe itself works: a good message right after produces a set-point
+    # the pipe itself works: a good message right after produces a set-point (with a fresh
+    # joint state: on a loaded machine the first may be older than max_joint_state_age_s by now)
+    harness.send_joint_state(np.zeros(12))
     harness.send_torques(np.full(12, 0.5))
     harness.expect_command()
 
