@@ -65,6 +65,10 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
     other weights than ``sha256``."""
     from tmd_torque.torques.registry import SCALED_NETWORK
 
+    def records(st: dict) -> int:
+        """A source's records of the evaluated grasps: its errors (no torques) count too."""
+        return st["n"] + st.get("n_error", 0)
+
     methods = summary["methods"]
     if "optimizer" not in methods or not methods["optimizer"]["n"]:
         raise ValueError("the evaluation has no optimizer results (the reference hold rate)")
@@ -78,7 +82,7 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
             raise ValueError(f"{name} was evaluated with other weights ({ids.get(name)}), "
                              f"not sha256 {sha256}")
         rows.append({"source": name, "output_scale": float(m.group(2)),
-                     "n": st["n"] + st.get("n_error", 0),
+                     "n": records(st),
                      "hold": st["frac_hold_at_f_g"], "within_1n": st["frac_within_1n"],
                      "f_prime_minus_f_g_q50_n": st["f_prime_minus_f_g_n"]["q50"]
                      if st["f_prime_minus_f_g_n"] else None,
@@ -86,10 +90,7 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
                      "rotation_q90_deg": (st["rotation_deg"] or {}).get("q90")})
     if not rows:
         raise ValueError("the evaluation has no network_x<s> sources")
-    # the same grasps: records per source (a source's errors, e.g. the optimizer finding no
-    # torques, are records too)
-    opt_n = methods["optimizer"]["n"] + methods["optimizer"].get("n_error", 0)
-    if len({r["n"] for r in rows} | {opt_n}) != 1:
+    if len({r["n"] for r in rows} | {records(methods["optimizer"])}) != 1:  # the same grasps
         raise ValueError("the sources were evaluated on different numbers of grasps: finish "
                          "the evaluation first")
     ref = methods["optimizer"]["frac_hold_at_f_g"]
