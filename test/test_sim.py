@@ -22,6 +22,7 @@ from tmd_torque.sim.examples import BOX_SIZE_M, BOX_SPEC, box_pinch_grasp
 from tmd_torque.sim.protocol import (
     GraspSimulation,
     check_torques,
+    quat_wxyz_to_matrix,
     rotation_angle_deg,
     run_grasp,
     sweep,
@@ -245,6 +246,18 @@ def test_rotation_angle_against_axis_angle():
         R0 = Rotation.random(random_state=2).as_matrix()
         R1 = R0 @ Rotation.from_rotvec(ang * axis).as_matrix()
         assert rotation_angle_deg(R0, R1) == pytest.approx(np.degrees(ang), abs=1e-6)
+
+
+def test_quaternion_matrix_is_scipys_to_the_bit():
+    """quat_wxyz_to_matrix (the weight phase's) against Rotation.from_quat(...).as_matrix()
+    on random unit and non-unit quaternions: the same numbers, bit for bit."""
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(3000, 4))
+    q[:1000] /= np.linalg.norm(q[:1000], axis=1, keepdims=True)
+    q[1000:1010] = np.eye(4)[np.arange(10) % 4]   # the axes, incl. identity
+    for wxyz in q:
+        ref = Rotation.from_quat([wxyz[1], wxyz[2], wxyz[3], wxyz[0]]).as_matrix()
+        np.testing.assert_array_equal(quat_wxyz_to_matrix(wxyz), ref)
 
 
 def test_sweep_forces_follow_the_paper_grid():

@@ -271,7 +271,24 @@ class ContactState:
 
 
 def contact_forces(problem: GraspProblem, d: np.ndarray, jacobian: bool = False) -> ContactState:
-    """Contact forces on the object from the spring displacements, Eqs. (4)-(5).
+    """Contact forces on the object from the spring displacements, Eqs. (4)-(5) (the formulas of
+    ``contact_forces_reference``), computed by the compiled ``kernels.contact_forces``."""
+    from tmd_torque.optimizer import kernels
+
+    if kernels.REFERENCE:
+        return contact_forces_reference(problem, d, jacobian)
+    d = np.ascontiguousarray(d, dtype=float)
+    if d.ndim != 3 or d.shape[1:] != (problem.n_contacts, 3):
+        raise ValueError(f"d must have shape (B, {problem.n_contacts}, 3), got {d.shape}")
+    f, in_contact, sliding, delta, dfdd = kernels.contact_forces(
+        d, problem.n_contact_hand, problem.mu_contacts, float(problem.k_n_per_m), bool(jacobian))
+    return ContactState(f, in_contact, sliding, delta, dfdd if jacobian else None)
+
+
+def contact_forces_reference(problem: GraspProblem, d: np.ndarray,
+                             jacobian: bool = False) -> ContactState:
+    """Contact forces on the object from the spring displacements, Eqs. (4)-(5), in numpy (the
+    reference the compiled kernel is tested against; ``contact_forces`` is the one to call).
 
     f_i = -k d_i                                   if delta_i > 0, ||d_t,i|| <= mu delta_i
     f_i = -k (delta_i n_i + mu delta_i u_i)        if delta_i > 0, ||d_t,i|| >  mu delta_i
@@ -339,13 +356,34 @@ def objective_force_sq(tau_nm: np.ndarray, f: np.ndarray) -> np.ndarray:
 OBJECTIVES = {"tau_sq": objective_tau_sq, "force_sq": objective_force_sq}
 
 
+#: contraction orders of ``np.einsum(..., optimize=True)`` by (subscripts, operand shapes): the
+#: order depends on the shapes alone, so it is computed once per shape (``np.einsum_path``, the
+#: search ``optimize=True`` runs on every call) and reused: the same contractions, the same
+#: numbers, without the search's cost (it was 10 % of the solver's time)
+_EINSUM_PATHS: dict = {}
+
+
+def _einsum_greedy(subscripts: str, *operands) -> np.ndarray:
+    from tmd_torque.optimizer import kernels
+
+    if kernels.REFERENCE:
+        return np.einsum(subscripts, *operands, optimize=True)
+    key = (subscripts,) + tuple(op.shape for op in operands)
+    path = _EINSUM_PATHS.get(key)
+    if path is None:
+        if len(_EINSUM_PATHS) > 4096:
+            _EINSUM_PATHS.clear()
+        path = np.einsum_path(subscripts, *operands, optimize="greedy")[0]
+        _EINSUM_PATHS[key] = path
+    return np.einsum(subscripts, *operands, optimize=path)
+
+
 def residual_jacobian_dx(problem: GraspProblem, dfdd: np.ndarray) -> np.ndarray:
     """d(w + G f)/d dx = sum_i G_i (df_i/dd_i) G_i^T, shape (B, 6, 6)."""
     gb = problem.G_blocks
-    return np.einsum("iac,bicd,ied->bae", gb, dfdd, gb, optimize=True)
+    return _einsum_greedy("iac,bicd,ied->bae", gb, dfdd, gb)
 
 
 def residual_jacobian_dq(problem: GraspProblem, dfdd: np.ndarray) -> np.ndarray:
     """d(w + G f)/d dq = -sum_i G_i (df_i/dd_i) J_i, shape (B, 6, L)."""
-    return -np.einsum("iac,bicd,idl->bal", problem.G_blocks, dfdd, problem.J_blocks,
-                      optimize=True)
+    return -_einsum_greedy("iac,bicd,idl->bal", problem.G_blocks, dfdd, problem.J_blocks)

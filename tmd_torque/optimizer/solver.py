@@ -63,7 +63,7 @@ from dataclasses import dataclass, replace
 import cma
 import numpy as np
 
-from tmd_torque.optimizer import convex
+from tmd_torque.optimizer import convex, kernels
 from tmd_torque.optimizer.model import (
     OBJECTIVES,
     GraspProblem,
@@ -369,7 +369,7 @@ def warm_start_dq(problem: GraspProblem, f_target: np.ndarray) -> np.ndarray:
 
 def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0: np.ndarray,
                  objective: str = "tau_sq", max_iter: int = 200,
-                 margin_nm: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
+                 margin_nm: float = 1e-7, direct: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Local refinement of (dq, dx) by SLSQP on the joint problem, returns (dq, dx).
 
     min_{dq, dx} objective(tau(d))  s.t.  w + G f(d) = 0,  tau_min + m <= tau <= tau_max - m,
@@ -377,49 +377,118 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
     result is only a candidate: the caller re-solves dx for its dq with the Newton root finder
     and verifies it against the full model. Where the cut-offs make the gradient vanish SLSQP
     stops; the evolutionary search around it is what escapes such points (Sec. III-B).
+    ``direct`` drives SciPy's SLSQP routine without ``minimize``'s wrappers (``slsqp_direct``:
+    the same iterates, faster); False calls ``scipy.optimize.minimize``.
     """
     import scipy.optimize
 
     k = problem.k_n_per_m
     s = _scales(problem)
     w_scale = max(_wrench_scale(problem, wrench), 1e-12)
-    n_j, n_c = problem.n_joints, problem.n_contacts
+    n_j = problem.n_joints
     a_mat = np.hstack([-problem.J_hand, problem.G.T * s[None, :]])  # d = A [dq; dx / s]
-    a_blocks = a_mat.reshape(n_c, 3, n_j + 6)
     conv = w_scale / k   # z = v / conv is scale free
     cache: dict = {}
 
+    args = (np.ascontiguousarray(a_mat), np.ascontiguousarray(problem.n_contact_hand),
+            np.ascontiguousarray(problem.mu_contacts), float(k),
+            np.ascontiguousarray(problem.J_hand), np.ascontiguousarray(problem.G), s,
+            np.ascontiguousarray(wrench, dtype=float), float(w_scale), float(conv),
+            objective == "tau_sq")
+
     def ev(z):
+        # the compiled kernel (kernels.polish_eval) does what the docstring says in one call
         key = z.tobytes()
         if key not in cache:
-            v = z * conv
-            d = (a_mat @ v).reshape(1, n_c, 3)
-            st = contact_forces(problem, d, jacobian=True)
-            f = st.f_n.reshape(-1)
-            dfdz = np.einsum("nij,njk->nik", st.dfdd[0], a_blocks).reshape(3 * n_c, -1) * conv
-            tau = problem.J_hand.T @ f
-            dtau = problem.J_hand.T @ dfdz
-            res = s * (wrench + problem.G @ f) / w_scale
-            dres = s[:, None] * (problem.G @ dfdz) / w_scale
-            if objective == "tau_sq":
-                obj, dobj = tau @ tau, 2.0 * tau @ dtau
-            else:
-                obj, dobj = f @ f, 2.0 * f @ dfdz
             cache.clear()
-            cache[key] = (obj / w_scale**2, dobj / w_scale**2, res, dres, tau, dtau)
+            fn = kernels.polish_eval_numpy if kernels.REFERENCE else kernels.polish_eval
+            cache[key] = fn(np.ascontiguousarray(z, dtype=float) * conv, *args)
         return cache[key]
 
     hi = problem.tau_max_nm - margin_nm
     lo = problem.tau_min_nm + margin_nm
+    # both torque limits as one inequality block [hi - tau; tau - lo] (one call per evaluation)
     cons = [{"type": "eq", "fun": lambda z: ev(z)[2], "jac": lambda z: ev(z)[3]},
-            {"type": "ineq", "fun": lambda z: hi - ev(z)[4], "jac": lambda z: -ev(z)[5]},
-            {"type": "ineq", "fun": lambda z: ev(z)[4] - lo, "jac": lambda z: ev(z)[5]}]
+            {"type": "ineq", "fun": lambda z: np.concatenate([hi - ev(z)[4], ev(z)[4] - lo]),
+             "jac": lambda z: np.vstack([-ev(z)[5], ev(z)[5]])}]
     z0 = np.concatenate([dq0, dx0 / s]) / conv
-    res = scipy.optimize.minimize(lambda z: ev(z)[0], z0, jac=lambda z: ev(z)[1],
-                                  constraints=cons, method="SLSQP",
-                                  options={"maxiter": max_iter, "ftol": 1e-12})
-    v = res.x * conv
+    direct = direct and not kernels.REFERENCE
+    z = None if not direct else slsqp_direct(ev, z0, 6, 2 * n_j, (lo, hi), max_iter, 1e-12)
+    if z is None:
+        res = scipy.optimize.minimize(lambda z: ev(z)[0], z0, jac=lambda z: ev(z)[1],
+                                      constraints=cons, method="SLSQP",
+                                      options={"maxiter": max_iter, "ftol": 1e-12})
+        z = res.x
+    v = z * conv
     return v[:n_j], v[n_j:] * s
+
+
+def slsqp_direct(ev, z0: np.ndarray, m_eq: int, m_ineq: int, limits, max_iter: int,
+                 ftol: float) -> np.ndarray | None:
+    """SciPy's SLSQP routine driven without ``scipy.optimize.minimize``'s per-call wrappers.
+
+    ``minimize(method='SLSQP')`` runs the compiled routine ``scipy.optimize._slsqplib.slsqp``
+    in a reverse-communication loop (it returns asking for function or gradient values). This is
+    that loop for ``polish_slsqp``'s problem (no bounds, equality rows = the residual,
+    inequality rows = [hi - tau; tau - lo]), with the same state, buffers and calls as SciPy
+    1.16-1.17 (``_minimize_slsqp``), so the iterates are the same numbers; what it saves is the
+    wrappers' Python overhead (profiled: 2/3 of the polish time). Returns the final z, or None
+    where the private routine is absent (another SciPy), and the caller uses ``minimize``.
+    ``test_optimizer_kernels`` checks it against ``minimize`` on recorded problems.
+    """
+    try:
+        from scipy.optimize._slsqplib import slsqp
+    except ImportError:  # pragma: no cover - SciPy without the 1.16+ routine
+        return None
+    lo, hi = limits
+    x = np.array(z0, dtype=float)
+    n = x.size
+    m, meq = m_eq + m_ineq, m_eq
+    nan = np.full(n, np.nan)
+    xl, xu = nan.copy(), nan.copy()
+    state = {"acc": ftol, "alpha": 0.0, "f0": 0.0, "gs": 0.0, "h1": 0.0, "h2": 0.0, "h3": 0.0,
+             "h4": 0.0, "t": 0.0, "t0": 0.0, "tol": 10.0 * ftol, "exact": 0, "inconsistent": 0,
+             "reset": 0, "iter": 0, "itermax": int(max_iter), "line": 0, "m": m, "meq": meq,
+             "mode": 0, "n": n}
+    indices = np.zeros([max(m + 2 * n + 2, 1)], dtype=np.int32)
+    size = (n * (n + 1) // 2 + 3 * m * n - (m + 5 * n + 7) * meq + 9 * m + 8 * n * n + 35 * n
+            + meq * meq + 28)
+    if m_ineq == 0:
+        size += 2 * n * (n + 1)
+    buffer = np.zeros(max(size, 1), dtype=np.float64)
+    mult = np.zeros([max(1, m + 2 * n + 2)], dtype=np.float64)
+    c_mat = np.zeros([max(1, m), n], dtype=np.float64, order="F")
+    d_vec = np.zeros([max(1, m)], dtype=np.float64)
+
+    def values(e):
+        d_vec[:meq] = e[2]
+        d_vec[meq:meq + n_lim] = hi - e[4]
+        d_vec[meq + n_lim:m] = e[4] - lo
+
+    def normals(e):
+        c_mat[:meq, :] = e[3]
+        c_mat[meq:meq + n_lim, :] = -e[5]
+        c_mat[meq + n_lim:m, :] = e[5]
+
+    n_lim = m_ineq // 2
+    e = ev(x)
+    fx = float(e[0])
+    g = np.array(e[1], dtype=float)
+    normals(e)
+    values(e)
+    while True:
+        slsqp(state, fx, g, c_mat, d_vec, x, mult, xl, xu, buffer, indices)
+        if state["mode"] == 1:
+            e = ev(x)
+            fx = float(e[0])
+            values(e)
+        if state["mode"] == -1:
+            e = ev(x)
+            g = np.array(e[1], dtype=float)
+            normals(e)
+        if abs(state["mode"]) != 1:
+            break
+    return x
 
 
 def contact_modes(problem: GraspProblem, dq: np.ndarray, dx: np.ndarray

@@ -83,6 +83,23 @@ def _quat_wxyz_to_xyzw(q) -> np.ndarray:
     return np.array([q[1], q[2], q[3], q[0]])
 
 
+def quat_wxyz_to_matrix(q) -> np.ndarray:
+    """Rotation matrix of a MuJoCo quaternion (w, x, y, z), normalised first.
+
+    The arithmetic of ``scipy.spatial.transform.Rotation.from_quat(xyzw).as_matrix()`` term by
+    term (the same numbers: test_sim_protocol checks bit equality on random quaternions), on
+    scalars: the weight phase calls it after every control step, where SciPy's array
+    machinery cost 34 us a call (5 % of a dataset's labelling time)."""
+    w, x, y, z = (float(v) for v in q)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    return np.array([[x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)],
+                     [2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)],
+                     [2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2]])
+
+
 def _quat_xyzw_to_wxyz(q) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     return np.array([q[3], q[0], q[1], q[2]])
@@ -367,7 +384,7 @@ class GraspSimulation:
     def _object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         a = self.scene.object_qpos_adr
         p = self.data.qpos[a:a + 3].copy()
-        R = Rotation.from_quat(_quat_wxyz_to_xyzw(self.data.qpos[a + 3:a + 7])).as_matrix()
+        R = quat_wxyz_to_matrix(self.data.qpos[a + 3:a + 7])
         return p, R
 
     def _object_speed_m_s(self) -> float:
@@ -650,7 +667,7 @@ class GraspSimulation:
             k = min(chunk, n_total - n_done)
             self._step(k)
             n_done += k
-            R = Rotation.from_quat(_quat_wxyz_to_xyzw(d.qpos[a + 3:a + 7])).as_matrix()
+            R = quat_wxyz_to_matrix(d.qpos[a + 3:a + 7])
             drop = z0 - float((d.qpos[a:a + 3] + R @ com_off)[2])
             max_drop = max(max_drop, drop)
             if t_break is None and drop > st.break_drop_m:

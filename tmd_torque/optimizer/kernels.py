@@ -1,0 +1,196 @@
+"""Compiled inner loops of the Sec. III-B solver (issue 9: the label rate).
+
+The same equations as ``model`` (Eqs. 3-5 and the residual Jacobian of Eq. 1), written as
+explicit loops over contacts and compiled with numba (``@njit``): the solver calls them tens of
+thousands of times per object on a handful of contacts (N ~ 2-12), where numpy's per-call
+overhead (einsum dispatch, temporaries, ``np.where`` on (B, N, 3, 3) arrays) costs more than the
+arithmetic. Nothing here is a new model; ``test/test_optimizer_kernels.py`` checks every kernel
+against the numpy formulation (``model.contact_forces_reference`` and the einsum expressions)
+on random and on degenerate inputs.
+
+Why numba and not a C extension: it compiles these few loops from Python source at first use
+(cached on disk, ``cache=True``), needs no compiler on the user's machine, and is the field's
+well-kept JIT for numpy code; the contact law stays readable next to its equations.
+
+Kernels
+-------
+``contact_forces``: f_i and df_i/dd_i of Eqs. (4)-(5) for a batch (B, N, 3) of displacements.
+``polish_eval``: everything SLSQP needs at one point z of ``solver.polish_slsqp`` (objective,
+    residual rows, torques and their derivatives in z), one call instead of ~30 numpy calls.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+# numba caches compiled kernels next to this file (__pycache__); a read-only install falls back
+# to compiling at first use in every process (a few seconds), which is still correct
+os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache",
+                                                      "tmd_torque", "numba"))
+
+import contextlib  # noqa: E402
+
+import numba  # noqa: E402
+
+_JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+#: When True the solver runs its numpy formulation everywhere instead (the reference: numpy
+#: contact forces, ``polish_eval_numpy``, ``scipy.optimize.minimize``, einsum path search on
+#: every call): the same numbers, 2-3 x slower. Set it with ``reference_implementation()``.
+REFERENCE = False
+
+
+@contextlib.contextmanager
+def reference_implementation(on: bool = True):
+    """Run the solver on its numpy reference formulation inside the block (benchmarks, tests)."""
+    global REFERENCE
+    before = REFERENCE
+    REFERENCE = bool(on)
+    try:
+        yield
+    finally:
+        REFERENCE = before
+
+
+@numba.njit(**_JIT)
+def contact_forces(d, n, mu, k, want_jac):
+    """Eqs. (4)-(5) for d (B, N, 3) m; n (N, 3) outward normals; mu (N,); k N/m.
+
+    Returns f (B, N, 3) N, in_contact (B, N), sliding (B, N), delta (B, N) m and, if
+    ``want_jac``, df/dd (B, N, 3, 3) N/m (else an empty (0, 0, 3, 3) array):
+        delta = n . d, d_t = d - delta n, t = |d_t|
+        stick (delta > 0, t <= mu delta): f = -k d,                    df/dd = -k I
+        slide (delta > 0, t >  mu delta): f = -k (delta n + mu delta u), u = d_t / t,
+                                           df/dd = -k [n n^T + mu (u n^T + delta/t (P - u u^T))]
+        open  (delta <= 0):               f = 0,                       df/dd = 0
+    with P = I - n n^T.
+    """
+    n_b, n_c = d.shape[0], d.shape[1]
+    f = np.zeros((n_b, n_c, 3))
+    in_contact = np.zeros((n_b, n_c), dtype=np.bool_)
+    sliding = np.zeros((n_b, n_c), dtype=np.bool_)
+    delta_out = np.zeros((n_b, n_c))
+    if want_jac:
+        jac = np.zeros((n_b, n_c, 3, 3))
+    else:
+        jac = np.zeros((0, 0, 3, 3))
+    dt = np.empty(3)
+    u = np.empty(3)
+    for b in range(n_b):
+        for i in range(n_c):
+            n0, n1, n2 = n[i, 0], n[i, 1], n[i, 2]
+            d0, d1, d2 = d[b, i, 0], d[b, i, 1], d[b, i, 2]
+            # (x0 y0 + x2 y2) + x1 y1: the order numpy's einsum sums three products in on
+            # x86-64 (measured), so that this kernel and the numpy formulation agree to the bit
+            delta = (d0 * n0 + d2 * n2) + d1 * n1
+            delta_out[b, i] = delta
+            if not delta > 0.0:
+                continue
+            in_contact[b, i] = True
+            dt[0] = d0 - delta * n0
+            dt[1] = d1 - delta * n1
+            dt[2] = d2 - delta * n2
+            t = np.sqrt((dt[0] * dt[0] + dt[2] * dt[2]) + dt[1] * dt[1])
+            m = mu[i]
+            if t <= m * delta:
+                f[b, i, 0] = -k * d0
+                f[b, i, 1] = -k * d1
+                f[b, i, 2] = -k * d2
+                if want_jac:
+                    for a in range(3):
+                        jac[b, i, a, a] = -k
+                continue
+            sliding[b, i] = True
+            for a in range(3):
+                u[a] = dt[a] / t
+            md = m * delta
+            f[b, i, 0] = -k * (delta * n0 + md * u[0])
+            f[b, i, 1] = -k * (delta * n1 + md * u[1])
+            f[b, i, 2] = -k * (delta * n2 + md * u[2])
+            if want_jac:
+                sc = delta / t
+                for a in range(3):
+                    na = n[i, a]
+                    for c in range(3):
+                        nc = n[i, c]
+                        p_ac = (1.0 if a == c else 0.0) - na * nc
+                        jac[b, i, a, c] = -k * (na * nc + m * (u[a] * nc + sc * (p_ac
+                                                                               - u[a] * u[c])))
+    return f, in_contact, sliding, delta_out, jac
+
+
+@numba.njit(**_JIT)
+def polish_eval(v, a_mat, n, mu, k, j_hand, g_mat, s, wrench, w_scale, conv, tau_objective):
+    """One point of ``solver.polish_slsqp`` (its docstring has the problem).
+
+    v = z conv = [dq; dx / s] (n_v,); d = A v (Eq. 3 with the scaled dx); f, df/dd from Eqs.
+    (4)-(5); df/dz = (df/dd) A conv. Returns (obj, dobj, res, dres, tau, dtau):
+        tau = J^T f,  res = s (w + G f) / W,  obj = |tau|^2 / W^2 (or |f|^2 / W^2)
+    and their derivatives in z, W = ``w_scale``.
+    """
+    n_c = n.shape[0]
+    n_v = v.shape[0]
+    d = (a_mat @ v).reshape(1, n_c, 3)
+    f3, _ic, _sl, _de, jac = contact_forces(d, n, mu, k, True)
+    f = f3.reshape(3 * n_c)
+    dfdz = np.zeros((3 * n_c, n_v))
+    for i in range(n_c):
+        for a in range(3):
+            row = 3 * i + a
+            for e in range(n_v):
+                acc = 0.0
+                for c in range(3):
+                    acc += jac[0, i, a, c] * a_mat[3 * i + c, e]
+                dfdz[row, e] = acc * conv
+    # the operations and their order as in numpy's formulation (BLAS for the products), so that
+    # both give the same numbers
+    jt = j_hand.T
+    tau = jt @ f
+    dtau = jt @ dfdz
+    gf = g_mat @ f
+    res = np.empty(6)
+    for a in range(6):
+        res[a] = s[a] * (wrench[a] + gf[a]) / w_scale
+    dres = g_mat @ dfdz
+    for a in range(6):
+        for e in range(n_v):
+            dres[a, e] = s[a] * dres[a, e] / w_scale
+    w2 = w_scale * w_scale
+    if tau_objective:
+        obj = np.dot(tau, tau)
+        dobj = (2.0 * tau) @ dtau
+    else:
+        obj = np.dot(f, f)
+        dobj = (2.0 * f) @ dfdz
+    return obj / w2, dobj / w2, res, dres, tau, dtau
+
+
+def polish_eval_numpy(v, a_mat, n, mu, k, j_hand, g_mat, s, wrench, w_scale, conv, tau_objective):
+    """``polish_eval`` in numpy (the reference; the formulation the solver had before the
+    kernel): the same inputs and outputs."""
+    from tmd_torque.optimizer.model import contact_forces_reference
+
+    n_c = n.shape[0]
+    d = (a_mat @ v).reshape(1, n_c, 3)
+    st = contact_forces_reference(_NumpyProblem(n, mu, k), d, jacobian=True)
+    f = st.f_n.reshape(-1)
+    a_blocks = a_mat.reshape(n_c, 3, a_mat.shape[1])
+    dfdz = np.einsum("nij,njk->nik", st.dfdd[0], a_blocks).reshape(3 * n_c, -1) * conv
+    tau = j_hand.T @ f
+    dtau = j_hand.T @ dfdz
+    res = s * (wrench + g_mat @ f) / w_scale
+    dres = s[:, None] * (g_mat @ dfdz) / w_scale
+    if tau_objective:
+        obj, dobj = tau @ tau, 2.0 * tau @ dtau
+    else:
+        obj, dobj = f @ f, 2.0 * f @ dfdz
+    return obj / w_scale**2, dobj / w_scale**2, res, dres, tau, dtau
+
+
+class _NumpyProblem:
+    """The three fields ``model.contact_forces_reference`` reads."""
+
+    def __init__(self, n, mu, k):
+        self.n_contact_hand, self.mu_contacts, self.k_n_per_m = n, mu, k
