@@ -13,6 +13,7 @@ from tmd_torque.grasps import cli
 from tmd_torque.grasps.contacts import grasp_contacts
 from tmd_torque.grasps.format import load_grasps
 from tmd_torque.grasps.sampler import (
+    ClosingScene,
     SamplerConfig,
     epsilon_quality,
     hand_rotation,
@@ -47,6 +48,57 @@ def box_set(kin):
 @pytest.fixture(scope="module")
 def box_grasps(box_set):
     return box_set[0], box_set[1]
+
+
+def _finger_forces_per_contact(scene):
+    """finger_forces_n written contact by contact (MuJoCo's contact structs): the reference."""
+    import mujoco
+
+    f_obj, f_table = np.zeros(4), np.zeros(4)
+    force = np.zeros(6)
+    for i in range(scene.data.ncon):
+        c = scene.data.contact[i]
+        g1, g2 = int(c.geom1), int(c.geom2)
+        hg = g1 if g1 in scene.geom_finger else (g2 if g2 in scene.geom_finger else None)
+        if hg is None or scene.geom_finger[hg] < 0:
+            continue
+        og = g2 if hg == g1 else g1
+        out = f_table if og == scene.table_geom else (f_obj if og in scene.obj_geoms else None)
+        if out is not None:
+            mujoco.mj_contactForce(scene.model, scene.data, i, force)
+            out[scene.geom_finger[hg]] += abs(force[0])
+    return f_obj, f_table
+
+
+def test_finger_forces_match_a_per_contact_sum(box_grasps, kin):
+    """The closing's stop test reads finger_forces_n every step; it must equal the plain sum
+    over MuJoCo's contacts (on the object and on the table) at every step of a closing."""
+    obj, grasps = box_grasps
+    scene = ClosingScene(obj, CFG, kin.hand)
+    checked = {"steps": 0, "touching": 0}
+    fast = scene.finger_forces_n
+
+    def compared():
+        a, b = fast()
+        ra, rb = _finger_forces_per_contact(scene)
+        np.testing.assert_array_equal(a, ra)
+        np.testing.assert_array_equal(b, rb)
+        checked["steps"] += 1
+        checked["touching"] += bool(a.any())
+        return a, b
+
+    scene.finger_forces_n = compared
+    for g in grasps[:3]:
+        R = Rotation.from_quat(g.quat_xyzw_object_hand).as_matrix()
+        q0 = np.asarray(g.q_rad, dtype=float).copy()
+        q0[1::3] -= 0.3  # opened: the closing ramps it onto the object again
+        q0[2::3] -= 0.3
+        q0 = np.clip(q0, Q_MIN_RAD, Q_MAX_RAD)
+        q16 = np.concatenate([[q0[3 * f], q0[3 * f + 1], q0[3 * f + 2], q0[3 * f + 2]]
+                              for f in range(4)])
+        scene.set_state(np.asarray(g.p_hand_object_m), R, q16)
+        scene.close(q0)
+    assert checked["steps"] > 100 and checked["touching"] > 10
 
 
 def test_approach_dirs_and_rotation():

@@ -287,6 +287,12 @@ class ClosingScene:
         self.palm_geoms = [g for g in self.hand_geoms if self.geom_finger[g] == -1]
         self.finger_geoms = [g for g in self.hand_geoms if self.geom_finger[g] >= 0]
         self._force = np.zeros(6)
+        # per geom: its finger (0..3), the palm (-1) or not the hand (-2); object geom or not
+        self._finger_of_geom = np.full(m.ngeom, -2, dtype=int)
+        for g, fi in self.geom_finger.items():
+            self._finger_of_geom[g] = fi
+        self._is_object_geom = np.zeros(m.ngeom, dtype=bool)
+        self._is_object_geom[self.obj_geoms] = True
 
     def set_state(self, p_hand_m, R_hand, q16) -> None:  # noqa: N803
         d = self.data
@@ -306,25 +312,27 @@ class ClosingScene:
         return best
 
     def finger_forces_n(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per finger total contact normal force (N) on the object and on the table."""
+        """Per finger total contact normal force (N) on the object and on the table.
+
+        A contact counts for the finger of its hand geom (the first geom if both are the
+        hand's) when the other geom is the table or the object; the contacts are selected with
+        array lookups and summed in MuJoCo's contact order."""
         m, d = self.model, self.data
         f_obj = np.zeros(len(self.hand.fingers))
         f_table = np.zeros(len(self.hand.fingers))
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            hg = g1 if g1 in self.geom_finger else (g2 if g2 in self.geom_finger else None)
-            if hg is None or self.geom_finger[hg] < 0:
-                continue
-            og = g2 if hg == g1 else g1
-            if og == self.table_geom:
-                out = f_table
-            elif og in self.obj_geoms:
-                out = f_obj
-            else:
-                continue
-            mujoco.mj_contactForce(m, d, i, self._force)
-            out[self.geom_finger[hg]] += abs(self._force[0])
+        n = d.ncon
+        if n == 0:
+            return f_obj, f_table
+        g = d.contact.geom[:n]
+        fo = self._finger_of_geom[g]                   # (n, 2)
+        first = fo[:, 0] != -2                         # the hand geom is geom1
+        finger = np.where(first, fo[:, 0], fo[:, 1])
+        other = np.where(first, g[:, 1], g[:, 0])
+        table = other == self.table_geom
+        use = (finger >= 0) & (table | self._is_object_geom[other])
+        for i in np.flatnonzero(use):
+            mujoco.mj_contactForce(m, d, int(i), self._force)
+            (f_table if table[i] else f_obj)[finger[i]] += abs(self._force[0])
         return f_obj, f_table
 
     def close(self, q0_12: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
