@@ -27,7 +27,7 @@ bench: setup
 # `make train` trains on ds_v3 (as the shipped weights were: RUN), ships and calibrates.
 DATASETS ?= data/ds_v3
 NEW_DATASET ?= data/ds_v3
-OBJECTS ?= 900
+OBJECTS ?= 1500
 RUN ?= out/train_v8
 dataset: setup
 	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data generate --out $(NEW_DATASET) --objects $(OBJECTS) --seed 0
