@@ -33,6 +33,7 @@
   <!-- Python libraries with rosdep keys in ros/rosdistro (rosdep/python.yaml) or a ROS package -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>

@@ -21,6 +21,7 @@ SOURCES = [*sorted((ROOT / "tmd_torque").rglob("*.py")), *sorted((ROOT / "launch
 IMPORT_KEYS = {
     "numpy": "python3-numpy",
     "scipy": "python3-scipy",
+    "numba": "python3-numba",
     "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib",
     "mpl_toolkits": "python3-matplotlib",
@@ -40,7 +41,7 @@ IMPORT_KEYS = {
     "safetensors": "python3-safetensors-pip",
 }
 #: Keys of ros/rosdistro (rosdep/python.yaml) used above.
-UPSTREAM_KEYS = {"python3-numpy", "python3-scipy", "python3-yaml", "python3-matplotlib",
+UPSTREAM_KEYS = {"python3-numpy", "python3-scipy", "python3-numba", "python3-yaml", "python3-matplotlib",
                  "python3-tqdm", "python3-torch", "python3-onnxruntime-pip",
                  "python3-rosbags-pip", "python3-trimesh-pip", "python3-mujoco-pip"}
 #: ROS 2 Jazzy packages (jazzy/distribution.yaml) that the PyPI wheels do not provide.
