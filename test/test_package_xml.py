@@ -41,8 +41,8 @@ IMPORT_KEYS = {
     "safetensors": "python3-safetensors-pip",
 }
 #: Keys of ros/rosdistro (rosdep/python.yaml) used above.
-UPSTREAM_KEYS = {"python3-numpy", "python3-scipy", "python3-numba", "python3-yaml", "python3-matplotlib",
-                 "python3-tqdm", "python3-torch", "python3-onnxruntime-pip",
+UPSTREAM_KEYS = {"python3-numpy", "python3-scipy", "python3-numba", "python3-yaml",
+                 "python3-matplotlib", "python3-tqdm", "python3-torch", "python3-onnxruntime-pip",
                  "python3-rosbags-pip", "python3-trimesh-pip", "python3-mujoco-pip"}
 #: ROS 2 Jazzy packages (jazzy/distribution.yaml) that the PyPI wheels do not provide.
 ROS_PACKAGES_NOT_ON_PYPI = {"launch", "launch_ros", "pinocchio", "robot_state_publisher",
