@@ -25,8 +25,8 @@ import os
 
 import numpy as np
 
-# numba caches compiled kernels next to this file (__pycache__); a read-only install falls back
-# to compiling at first use in every process (a few seconds), which is still correct
+# numba's on-disk cache of the compiled kernels: ~/.cache/tmd_torque/numba unless the user set
+# NUMBA_CACHE_DIR (not next to this file, which may be a read-only install)
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache",
                                                       "tmd_torque", "numba"))
 

@@ -407,14 +407,15 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
 
     hi = problem.tau_max_nm - margin_nm
     lo = problem.tau_min_nm + margin_nm
-    # both torque limits as one inequality block [hi - tau; tau - lo] (one call per evaluation)
-    cons = [{"type": "eq", "fun": lambda z: ev(z)[2], "jac": lambda z: ev(z)[3]},
-            {"type": "ineq", "fun": lambda z: np.concatenate([hi - ev(z)[4], ev(z)[4] - lo]),
-             "jac": lambda z: np.vstack([-ev(z)[5], ev(z)[5]])}]
     z0 = np.concatenate([dq0, dx0 / s]) / conv
     direct = direct and not kernels.REFERENCE
-    z = None if not direct else slsqp_direct(ev, z0, 6, 2 * n_j, (lo, hi), max_iter, 1e-12)
+    z = None if not direct else slsqp_direct(ev, z0, lo, hi, max_iter, 1e-12)
     if z is None:
+        # the same rows as slsqp_direct: the residual, then both torque limits as one
+        # inequality block [hi - tau; tau - lo]
+        cons = [{"type": "eq", "fun": lambda z: ev(z)[2], "jac": lambda z: ev(z)[3]},
+                {"type": "ineq", "fun": lambda z: np.concatenate([hi - ev(z)[4], ev(z)[4] - lo]),
+                 "jac": lambda z: np.vstack([-ev(z)[5], ev(z)[5]])}]
         res = scipy.optimize.minimize(lambda z: ev(z)[0], z0, jac=lambda z: ev(z)[1],
                                       constraints=cons, method="SLSQP",
                                       options={"maxiter": max_iter, "ftol": 1e-12})
@@ -423,7 +424,7 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
     return v[:n_j], v[n_j:] * s
 
 
-def slsqp_direct(ev, z0: np.ndarray, m_eq: int, m_ineq: int, limits, max_iter: int,
+def slsqp_direct(ev, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int,
                  ftol: float) -> np.ndarray | None:
     """SciPy's SLSQP routine driven without ``scipy.optimize.minimize``'s per-call wrappers.
 
@@ -440,10 +441,12 @@ def slsqp_direct(ev, z0: np.ndarray, m_eq: int, m_ineq: int, limits, max_iter: i
         from scipy.optimize._slsqplib import slsqp
     except ImportError:  # pragma: no cover - SciPy without the 1.16+ routine
         return None
-    lo, hi = limits
     x = np.array(z0, dtype=float)
     n = x.size
-    m, meq = m_eq + m_ineq, m_eq
+    e = ev(x)
+    meq, n_lim = len(e[2]), len(lo)    # residual rows; torque limits (each bound a row)
+    m_ineq = 2 * n_lim
+    m = meq + m_ineq
     nan = np.full(n, np.nan)
     xl, xu = nan.copy(), nan.copy()
     state = {"acc": ftol, "alpha": 0.0, "f0": 0.0, "gs": 0.0, "h1": 0.0, "h2": 0.0, "h3": 0.0,
@@ -470,8 +473,6 @@ def slsqp_direct(ev, z0: np.ndarray, m_eq: int, m_ineq: int, limits, max_iter: i
         c_mat[meq:meq + n_lim, :] = -e[5]
         c_mat[meq + n_lim:m, :] = e[5]
 
-    n_lim = m_ineq // 2
-    e = ev(x)
     fx = float(e[0])
     g = np.array(e[1], dtype=float)
     normals(e)

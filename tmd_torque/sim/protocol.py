@@ -78,16 +78,11 @@ _ABD = np.array([i for i, n in enumerate(ACTUATED_JOINT_NAMES) if n.endswith("_j
 _ACT_FINGER = np.array([FINGER_NAMES.index(n.split("_")[0]) for n in ACTUATED_JOINT_NAMES])
 
 
-def _quat_wxyz_to_xyzw(q) -> np.ndarray:
-    q = np.asarray(q, dtype=float)
-    return np.array([q[1], q[2], q[3], q[0]])
-
-
 def quat_wxyz_to_matrix(q) -> np.ndarray:
     """Rotation matrix of a MuJoCo quaternion (w, x, y, z), normalised first.
 
     The arithmetic of ``scipy.spatial.transform.Rotation.from_quat(xyzw).as_matrix()`` term by
-    term (the same numbers: test_sim_protocol checks bit equality on random quaternions), on
+    term (the same numbers: test/test_sim.py checks bit equality on random quaternions), on
     scalars: the weight phase calls it after every control step, where SciPy's array
     machinery cost 34 us a call (5 % of a dataset's labelling time)."""
     w, x, y, z = (float(v) for v in q)
@@ -573,7 +568,7 @@ class GraspSimulation:
         q_closed = self.q_measured_rad()
         p_o, R_o = self._object_pose()
         p_h = d.mocap_pos[sc.palm_mocap_id].copy()
-        R_h = Rotation.from_quat(_quat_wxyz_to_xyzw(d.mocap_quat[sc.palm_mocap_id])).as_matrix()
+        R_h = quat_wxyz_to_matrix(d.mocap_quat[sc.palm_mocap_id])
         R_oh = R_o.T @ R_h
         p_oh = R_o.T @ (p_h - p_o)
         contacts = self._contacts_hand_frame(p_h, R_h)
