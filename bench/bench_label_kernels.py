@@ -33,7 +33,8 @@ _TIMING_KEYS = ("summary_json",)
 def _same(a: dict, b: dict) -> tuple[bool, list[str]]:
     keys = sorted((set(a) | set(b)) - set(_TIMING_KEYS))
     diff = [k for k in keys if k not in a or k not in b
-            or not np.array_equal(np.asarray(a[k]), np.asarray(b[k]))]
+            or not np.array_equal(np.asarray(a[k]), np.asarray(b[k]),
+                                  equal_nan=np.asarray(a[k]).dtype.kind == "f")]
     return not diff, diff
 
 
@@ -60,7 +61,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from tmd_torque.data import split as split_mod
-    from tmd_torque.data.generate import read_manifest
+    from tmd_torque.data.generate import load_shard, read_manifest
     from tmd_torque.data.labels import LabelConfig, label_object
     from tmd_torque.optimizer import kernels
     from tmd_torque.optimizer.model import gravity_wrench
@@ -92,8 +93,7 @@ def main(argv=None) -> int:
         new, s_new = label_object(entry, cfg)
         t_new = time.process_time() - t
         same, diff = _same(ref, new)
-        with np.load(ds / doc["objects"][oid]["shard"], allow_pickle=False) as z:
-            committed = {k: z[k] for k in z.files}
+        committed = load_shard(ds / doc["objects"][oid]["shard"])  # shard version 1 or 2
         same_c, diff_c = _same(committed, new)
         row = {"object": oid, "family": doc["objects"][oid]["family"],
                "n_grasps": s_new["n_grasps"], "n_labels": s_new["n_labels"],

@@ -260,3 +260,118 @@ def test_dataset_grasps_of_the_committed_dataset_skip_objects_without_grasps():
     assert len(grasps) == sum(r["n_grasps"] for r in val.values()) > 0
     assert {g.meta["split"] for g in grasps} == {"val"}
     assert {g.meta["object_id"] for g in grasps} == {k for k, r in val.items() if r["n_grasps"]}
+
+
+def _v1_copy(src: Path, dst: Path) -> None:
+    """A copy of dataset ``src`` with every label shard written in the version-1 layout (each
+    field its own npz member, as ds_v1..ds_v3 were written before version 2)."""
+    import shutil
+
+    from tmd_torque.data.generate import shard_bytes, write_manifest
+
+    shutil.copytree(src, dst)
+    doc = read_manifest(dst)
+    for rec in doc["objects"].values():
+        if rec["status"] == "done":
+            data = shard_bytes(load_shard(dst / rec["shard"]))
+            (dst / rec["shard"]).write_bytes(data)
+            rec["sha256"] = hashlib.sha256(data).hexdigest()
+    write_manifest(dst, doc)
+
+
+def _same_arrays(a: dict, b: dict) -> None:
+    assert sorted(a) == sorted(b)
+    for k in a:
+        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+        assert a[k].tobytes() == b[k].tobytes(), k
+
+
+def test_shard_v2_holds_the_same_arrays_bit_for_bit(tiny_dataset):
+    """pack/unpack against the arrays themselves: every field's dtype (the '<U200' statuses
+    included), shape and bytes (NaN torques of infeasible labels, empty arrays, 0-d text)."""
+    import io
+
+    from tmd_torque.data.generate import (
+        label_shard_bytes,
+        read_npz,
+        shard_bytes,
+        unpack_label_shard,
+    )
+
+    doc = read_manifest(tiny_dataset)
+    for rec in doc["objects"].values():
+        a = load_shard(tiny_dataset / rec["shard"])
+        b = unpack_label_shard(read_npz(io.BytesIO(label_shard_bytes(a)), "shard", ()))
+        _same_arrays(a, b)
+        assert len(label_shard_bytes(a)) < 0.85 * len(shard_bytes(a))
+    # fields the real shards may lack: empty string arrays, big-endian and 0-d numbers
+    odd = {"e": np.zeros(0, "<U1"), "be": np.arange(5, dtype=">f8"), "s": np.array(3.5),
+           "t": np.array("ü-Ω"), "m": np.array([[np.nan, -0.0], [np.inf, 1e-310]])}
+    _same_arrays(odd, unpack_label_shard(read_npz(io.BytesIO(label_shard_bytes(odd)), "s", ())))
+
+
+def test_corrupt_shard_v2_meta_is_a_clear_error(tmp_path):
+    from tmd_torque.data.generate import pack_label_shard, shard_bytes
+
+    m = pack_label_shard({"x": np.arange(4.0), "object_id": np.array("a")})
+    bad = dict(m, meta=np.frombuffer(b'{"version": 2, "text": {', dtype=np.uint8))
+    (tmp_path / "a.npz").write_bytes(shard_bytes(bad))
+    with pytest.raises(ValueError, match="corrupt label shard meta"):
+        load_shard(tmp_path / "a.npz")
+    meta = json.loads(m["meta"].tobytes())
+    meta["numeric"]["x"]["offset"] = 2  # points past the end of data_f8
+    bad = dict(m, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8))
+    (tmp_path / "b.npz").write_bytes(shard_bytes(bad))
+    with pytest.raises(ValueError, match="outside data_f8"):
+        load_shard(tmp_path / "b.npz")
+    (tmp_path / "c.npz").write_bytes(shard_bytes(m))
+    with pytest.raises(ValueError, match="misses fields"):  # a valid v2 npz, not a label shard
+        load_shard(tmp_path / "c.npz")
+
+
+def test_migrate_v1_to_v2_keeps_labels_and_survives_interruption(tiny_dataset, tmp_path,
+                                                                  monkeypatch):
+    """``data migrate``: the labels hash stays, every shard becomes version 2 and smaller, the
+    manifest hashes match the files; interrupted after one shard was replaced, the dataset is
+    still complete for ``generate`` (reconcile accepts old and new files) and a rerun finishes."""
+    from tmd_torque.data import generate as gen
+
+    ds = tmp_path / "v1"
+    _v1_copy(tiny_dataset, ds)
+    h0 = _labels_hash(ds)
+    assert h0 == _labels_hash(tiny_dataset)
+    recs = [r for r in read_manifest(ds)["objects"].values() if r["status"] == "done"]
+    assert {gen.shard_version(ds / r["shard"]) for r in recs} == {1}
+    n_before = sum((ds / r["shard"]).stat().st_size for r in recs)
+
+    real, calls = gen.atomic_write, []
+
+    def crash_after_one(path, write, *a, **k):
+        if str(path).endswith(".npz") and calls:
+            raise KeyboardInterrupt("simulated crash")
+        calls.append(path)
+        return real(path, write, *a, **k)
+
+    monkeypatch.setattr(gen, "atomic_write", crash_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        gen.migrate(ds, progress=False)
+    monkeypatch.setattr(gen, "atomic_write", real)
+    versions = sorted(gen.shard_version(ds / r["shard"]) for r in recs)
+    assert versions == [1] * (len(recs) - 1) + [2]
+    doc = gen.reconcile(ds, read_manifest(ds))
+    assert all(r["status"] == "done" and "sha256_next" not in r for r in doc["objects"].values())
+    assert _labels_hash(ds) == h0
+
+    res = gen.migrate(ds, progress=False)
+    assert res["shards"] == len(recs) and res["already_v2"] == 1
+    assert res["migrated"] == len(recs) - 1
+    doc = read_manifest(ds)
+    for r in doc["objects"].values():
+        assert gen.shard_version(ds / r["shard"]) == 2 and "sha256_next" not in r
+        assert hashlib.sha256((ds / r["shard"]).read_bytes()).hexdigest() == r["sha256"]
+    assert sum((ds / r["shard"]).stat().st_size for r in recs) < 0.85 * n_before
+    assert _labels_hash(ds) == h0
+    before = (ds / "manifest.json").read_bytes()
+    generate(ds, 3, 0, workers=1, config=LabelConfig(seed=0, **TINY), include_ycb=False,
+             progress=False)  # complete: nothing relabelled, nothing changed
+    assert (ds / "manifest.json").read_bytes() == before

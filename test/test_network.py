@@ -19,13 +19,44 @@ from scipy.spatial.transform import Rotation
 from tmd_torque.network import cli as net_cli
 from tmd_torque.network.model import CONFIGS, NetConfig, TorqueNet, make_x, pose_features
 from tmd_torque.network.runtime import RUNTIMES, NetworkPredictor, make_runtime
-from tmd_torque.network.train import TrainData, accuracy, predict
+from tmd_torque.network.train import LOSSES, TrainConfig, TrainData, accuracy, make_loss, predict
 from tmd_torque.network.weights import WeightsError, load_weights, save_weights
 
 
 def test_cli_choices_match_the_code():
     assert net_cli.NETS == tuple(sorted(CONFIGS))
     assert net_cli.RUNTIME_CHOICES == RUNTIMES
+    assert net_cli.LOSS_CHOICES == LOSSES
+
+
+def test_losses_against_an_independent_computation():
+    """``tau``: the mean over labels and joints of (tau_hat - tau)^2; ``unit`` / ``linear``: the
+    same divided by F_g^2 / F_g, times the training loads' mean F_g^2 / F_g (loops, float64)."""
+    rng = np.random.default_rng(3)
+    pred, tau = rng.normal(0, 1, (7, 12)), rng.normal(0, 1, (7, 12))
+    f_g = rng.uniform(0.1, 20, 7)
+    f_train = rng.uniform(0.1, 20, 50)
+    t = lambda a: torch.tensor(a, dtype=torch.float64)  # noqa: E731
+    for kind, p in (("tau", 0), ("linear", 1), ("unit", 2)):
+        scale = sum(f ** p for f in f_train) / len(f_train)
+        want = scale * sum((pred[i, j] - tau[i, j]) ** 2 / f_g[i] ** p
+                           for i in range(7) for j in range(12)) / 84
+        got = float(make_loss(kind, f_train)(t(pred), t(tau), t(f_g)))
+        assert got == pytest.approx(want, rel=1e-12), kind
+    # a grasp's labels at two loads with one unit-load target: under ``unit`` each weighs the
+    # same, under ``tau`` by F_g^2
+    u_hat, u = rng.normal(0, 1, 12), rng.normal(0, 1, 12)
+    f = np.array([0.5, 10.0])
+    per = {k: float(make_loss(k, [1.0])(t(f[:, None] * u_hat[None]), t(f[:, None] * u[None]),
+                                        t(f))) for k in LOSSES}
+    e = float(np.mean((u_hat - u) ** 2))
+    assert per["unit"] == pytest.approx(e) and per["tau"] == pytest.approx(e * (0.25 + 100) / 2)
+    assert per["linear"] == pytest.approx(e * (0.5 + 10) / 2)
+    with pytest.raises(ValueError):
+        TrainConfig(loss="l1")
+    for bad in ([], [0.0, 1.0], [np.nan]):
+        with pytest.raises(ValueError):
+            make_loss("unit", bad)
 
 
 def test_pose_features_are_sign_and_yaw_invariant_and_match_an_independent_computation():

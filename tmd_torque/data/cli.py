@@ -51,6 +51,13 @@ def _cmd_observations(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_migrate(args: argparse.Namespace) -> int:
+    from tmd_torque.data.generate import migrate
+
+    print(json.dumps(migrate(args.dir), indent=1))
+    return 0
+
+
 def _positive(v: str) -> int:
     n = int(v)
     if n < 1:
@@ -92,3 +99,7 @@ def add_parser(subparsers) -> None:
     o.add_argument("--check", action="store_true",
                    help="verify regenerated grids against the recorded hashes")
     o.set_defaults(func=_cmd_observations)
+    m = sub.add_parser("migrate", help="rewrite version-1 label shards as version 2 (same "
+                       "arrays, checked bit for bit; about 30 %% smaller)")
+    m.add_argument("dir")
+    m.set_defaults(func=_cmd_migrate)

@@ -7,6 +7,17 @@ Layout of a dataset folder DIR::
                                 sha256, n_grasps, n_labels, n_optimal, n_held, times}
     DIR/labels/<object_id>.npz one compressed label shard per object (``labels.LABEL_FIELDS``)
 
+Label shard format (``pack_label_shard`` / ``load_shard``). Version 2 (written since the seventh
+session) is an npz of a few members: ``meta`` (UTF-8 JSON: the version, every text field, and
+for each numeric field its dtype, shape and offset), and one flat array per numeric dtype
+(``data_f8``, ``data_i4``, ``data_b1``) holding those fields concatenated. Version 1 (ds_v1, ds_v2
+and ds_v3 until ``data migrate``) stored every field as its own npz member, text as numpy's
+UTF-32 strings: 29 members each paying a zip and npy header, and four bytes per character of
+the sampler's grasps as JSON. Version 2 holds the same arrays (``load_shard`` returns them with
+the same dtypes, shapes and values, bit for bit) in 69 % of the bytes (measured over 131 ds_v3
+shards: 3.46 -> 2.38 MB; byte-shuffling the floats before deflate gained only 0.6 % more, so
+it is not done). Reading accepts both versions.
+
 Engine: Ray core. ``ray.init()`` starts a local instance with ``workers`` CPUs (default: all
 cores); ``address`` ("auto" or "ray://host:port") joins an existing cluster unchanged (the
 package is shipped to the workers with ``runtime_env={"py_modules": [tmd_torque]}``). One task =
@@ -67,7 +78,7 @@ def shard_bytes(arrays: dict) -> bytes:
 def read_npz(path, what: str, required) -> dict:
     """The arrays of an npz shard (no pickles); ValueError naming the file if it is corrupt or
     misses one of the ``required`` fields."""
-    path = Path(path)
+    path = path if hasattr(path, "read") else Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -80,9 +91,86 @@ def read_npz(path, what: str, required) -> dict:
     return arrays
 
 
+SHARD_VERSION = 2
+
+
+def pack_label_shard(arrays: dict) -> dict:
+    """The npz members of a version-2 label shard holding ``arrays`` (module docstring)."""
+    meta: dict = {"version": SHARD_VERSION, "text": {}, "text_arrays": {}, "numeric": {}}
+    blocks: dict[str, list] = {}
+    for name in sorted(arrays):
+        v = np.asarray(arrays[name])
+        if v.dtype.kind == "U":
+            if v.ndim == 0:
+                meta["text"][name] = {"dtype": v.dtype.str, "value": str(v)}
+            else:
+                meta["text_arrays"][name] = {"dtype": v.dtype.str, "shape": list(v.shape),
+                                             "values": v.ravel().tolist()}
+        elif v.dtype.kind in "fiub":
+            key = f"data_{v.dtype.kind}{v.dtype.itemsize}"
+            parts = blocks.setdefault(key, [])
+            meta["numeric"][name] = {"dtype": v.dtype.str, "shape": list(v.shape),
+                                     "member": key, "offset": int(sum(x.size for x in parts))}
+            parts.append(v.ravel().astype(v.dtype.newbyteorder("<"), copy=False))
+        else:
+            raise ValueError(f"label field {name!r}: dtype {v.dtype} cannot be stored")
+    out = {"meta": np.frombuffer(json.dumps(meta, separators=(",", ":"), allow_nan=False)
+                                 .encode("utf-8"), dtype=np.uint8)}
+    for key, parts in blocks.items():
+        out[key] = np.concatenate(parts)
+    return out
+
+
+def unpack_label_shard(members: dict, source="label shard") -> dict:
+    """The arrays of a label shard from its npz members (version 1 or 2); ValueError if the
+    members do not form a valid shard."""
+    if "meta" not in members:
+        return dict(members)  # version 1: the fields are the members
+    try:
+        meta = json.loads(members["meta"].tobytes().decode("utf-8"))
+        if meta.get("version") != SHARD_VERSION:
+            raise ValueError(f"unsupported shard version {meta.get('version')!r}")
+        out = {}
+        for name, t in meta["text"].items():
+            out[name] = np.array(t["value"], dtype=t["dtype"])
+        for name, t in meta["text_arrays"].items():
+            out[name] = np.array(t["values"], dtype=t["dtype"]).reshape(t["shape"])
+        for name, t in meta["numeric"].items():
+            flat = members[t["member"]]
+            n = int(np.prod(t["shape"], dtype=np.int64))
+            off = int(t["offset"])
+            if off < 0 or off + n > flat.size or flat.ndim != 1:
+                raise ValueError(f"field {name!r} lies outside {t['member']}")
+            out[name] = flat[off:off + n].astype(t["dtype"], copy=True).reshape(t["shape"])
+    except (KeyError, TypeError, AttributeError, UnicodeDecodeError,
+            json.JSONDecodeError) as exc:
+        raise ValueError(f"{source}: corrupt label shard meta ({type(exc).__name__}: {exc})"
+                         ) from exc
+    except ValueError as exc:
+        raise ValueError(f"{source}: {exc}") from exc
+    return out
+
+
+def label_shard_bytes(arrays: dict) -> bytes:
+    """The bytes of a version-2 label shard of ``arrays``."""
+    return shard_bytes(pack_label_shard(arrays))
+
+
+def shard_version(path) -> int:
+    """1 or 2: the format of the label shard at ``path`` (ValueError if unreadable)."""
+    members = read_npz(path, "label shard", ())
+    return SHARD_VERSION if "meta" in members else 1
+
+
 def load_shard(path) -> dict:
-    """The arrays of a label shard; ValueError naming the file if it is corrupt or incomplete."""
-    return read_npz(path, "label shard", LABEL_FIELDS)
+    """The arrays of a label shard (version 1 or 2, module docstring); ValueError naming the
+    file if it is corrupt or incomplete."""
+    path = Path(path)
+    arrays = unpack_label_shard(read_npz(path, "label shard", ()), source=path)
+    missing = [k for k in LABEL_FIELDS if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: label shard misses fields {missing}")
+    return arrays
 
 
 def _task(entry_dict: dict, cfg_dict: dict) -> dict:
@@ -96,7 +184,7 @@ def _task(entry_dict: dict, cfg_dict: dict) -> dict:
         return {"object_id": entry.object_id, "ok": False,
                 "reason": f"{type(exc).__name__}: {exc}"[:300],
                 "wall_s": time.perf_counter() - t0}
-    return {"object_id": entry.object_id, "ok": True, "data": shard_bytes(arrays),
+    return {"object_id": entry.object_id, "ok": True, "data": label_shard_bytes(arrays),
             "summary": summary, "wall_s": time.perf_counter() - t0}
 
 
@@ -129,7 +217,11 @@ def reconcile(out_dir, doc: dict) -> dict:
     for oid, rec in list(objects.items()):
         if rec.get("status") == "done":
             p = out / rec["shard"]
-            if not p.is_file() or sha256_file(p) != rec.get("sha256"):
+            sha = sha256_file(p) if p.is_file() else None
+            nxt = rec.pop("sha256_next", None)  # an interrupted ``migrate``: old or new file
+            if nxt is not None and sha == nxt:
+                rec["sha256"] = nxt
+            elif sha is None or sha != rec.get("sha256"):
                 log.warning("%s: shard missing or changed; it will be regenerated", oid)
                 rec.update(status="pending", sha256=None)
     for p in sorted(labels.glob("*.npz")):
@@ -146,6 +238,73 @@ def reconcile(out_dir, doc: dict) -> dict:
         summary = json.loads(str(arrays["summary_json"]))
         rec.update(_done_record(p.relative_to(out), sha256_file(p), summary))
     return doc
+
+
+def _arrays_equal(a: dict, b: dict) -> bool:
+    """Same field names, dtypes, shapes and values (NaN equal to NaN), bit for bit."""
+    if sorted(a) != sorted(b):
+        return False
+    for k in a:
+        x, y = np.asarray(a[k]), np.asarray(b[k])
+        if x.dtype != y.dtype or x.shape != y.shape:
+            return False
+        if x.dtype.kind in "fc":
+            if x.view(np.uint8).tobytes() != y.view(np.uint8).tobytes():
+                return False
+        elif not np.array_equal(x, y):
+            return False
+    return True
+
+
+def migrate(out_dir, progress: bool = True) -> dict:
+    """Rewrite the version-1 label shards of a dataset as version 2 (module docstring).
+
+    Every new shard is read back and compared with the old one field by field, bit for bit,
+    before it replaces it; the labels do not change, only their bytes (so the shard hashes in
+    the manifest, and a dataset hash made of them, change). Crash-safe: the new hashes are
+    first recorded as ``sha256_next`` beside the old ones, then the shards are replaced one by
+    one (atomically), then the manifest is rewritten with the new hashes; ``reconcile`` (and a
+    rerun of ``migrate``) accepts a shard matching either hash. Returns counts and bytes."""
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    doc = read_manifest(out)
+    if doc is None:
+        raise ValueError(f"{out}: no {MANIFEST}")
+    doc = reconcile(out, doc)
+    todo = []
+    res = {"shards": 0, "migrated": 0, "already_v2": 0, "bytes_before": 0, "bytes_after": 0}
+    done = [(oid, rec) for oid, rec in sorted(doc["objects"].items())
+            if rec["status"] == "done"]
+    for oid, rec in tqdm(done, desc="check", unit="shard", disable=not progress):
+        p = out / rec["shard"]
+        res["shards"] += 1
+        res["bytes_before"] += p.stat().st_size
+        old = load_shard(p)
+        if shard_version(p) == SHARD_VERSION:
+            res["already_v2"] += 1
+            res["bytes_after"] += p.stat().st_size
+            continue
+        data = label_shard_bytes(old)
+        new = unpack_label_shard(read_npz(io.BytesIO(data), "label shard", ()))
+        if not _arrays_equal(old, new):
+            raise RuntimeError(f"{p}: the version-2 shard would not hold the same arrays; "
+                               "nothing was changed")
+        rec["sha256_next"] = hashlib.sha256(data).hexdigest()
+        todo.append((p, data))
+        res["bytes_after"] += len(data)
+    if not todo:
+        write_manifest(out, doc)
+        return res
+    write_manifest(out, doc)  # both hashes recorded: any file state below is recognised
+    for p, data in tqdm(todo, desc="rewrite", unit="shard", disable=not progress):
+        atomic_write(p, lambda tmp, d=data: Path(tmp).write_bytes(d))
+    for _, rec in done:
+        if "sha256_next" in rec:
+            rec["sha256"] = rec.pop("sha256_next")
+    write_manifest(out, doc)
+    res["migrated"] = len(todo)
+    return res
 
 
 def _done_record(shard_rel, sha: str, summary: dict) -> dict:

@@ -13,7 +13,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(net=args.net, steps=args.steps, batch=args.batch, lr=args.lr,
                       seed=args.seed, eval_every=args.eval_every, threads=args.threads,
                       held_only=not args.all_labels, weight_decay=args.weight_decay,
-                      observed_fraction=args.observed_fraction)
+                      observed_fraction=args.observed_fraction, loss=args.loss)
     doc = train(args.data, args.out, cfg, max_wall_s=args.max_wall_s)
     best = doc["best"] or {}
     print(json.dumps({"step": doc["step"], "finished": doc["finished"], "n_train": doc["n_train"],
@@ -203,6 +203,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 #: (a test checks them against ``model.CONFIGS`` and ``runtime.RUNTIMES``)
 NETS = ("cpu", "paper")
 RUNTIME_CHOICES = ("torch", "torch_traced", "onnxruntime", "openvino")
+LOSS_CHOICES = ("tau", "linear", "unit")
 
 
 def add_parser(subparsers) -> None:
@@ -218,6 +219,9 @@ def add_parser(subparsers) -> None:
     t.add_argument("--lr", type=float, default=1e-3)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--weight-decay", type=float, default=0.0, help="Adam's L2 weight decay")
+    t.add_argument("--loss", choices=LOSS_CHOICES, default="tau",
+                   help="L2 on tau (the paper's), on tau / F_g (unit: every label weighted alike) "
+                        "or between them (linear: weight 1 / F_g)")
     t.add_argument("--observed-fraction", type=float, default=0.5,
                    help="probability of the observed SDF for a sample whose grasp has one")
     t.add_argument("--eval-every", type=int, default=500)

@@ -8,7 +8,16 @@ optimizer labels; here the simulator's verdict removes labels whose minimal torq
 wrong side of the friction edge in the simulator that judges them). Train/val are the dataset's
 object splits (the test split is never loaded here).
 
-Loss: L2 on tau (N m), the paper's. Optimiser: Adam. Schedule (documented choice): the paper's
+Loss (``loss``): ``tau``, L2 on tau (N m), the paper's; ``unit``, L2 on the unit-load torque
+tau / F_g that the head predicts (Eq. 7 as written in ``model``); ``linear`` between the two:
+``mean(||tau_hat - tau||^2 / F_g^p) * mean_train(F_g^p)`` with p = 0, 2, 1 (the constant keeps
+the loss's scale comparable). Why offer them: 98 % of the labels are the unit-load solution
+scaled by F_g (``labels``, source ``scaled_unit``), so the four labels of a grasp share one
+target tau / F_g, and L2 on tau weights a grasp by the F_g^2 its labels drew (F_g ~ U(0.1,
+min(20, F_g^max))): the strong grasps (high F_g^max) dominate, and a weak grasp, which only
+draws small loads, weighs 1/400 at 0.5 N of a strong one at 10 N. ``unit`` weights every label
+alike in the quantity the network predicts; ``linear`` keeps some of the emphasis on the loads
+where an error of the same relative size moves the object more. Optimiser: Adam. Schedule (documented choice): the paper's
 lr 1e-4 over 100k iterations does not fit this CPU's budget (~8k steps of batch 64 in ~30 min for
 the ``cpu`` net), so lr 1e-3 with a 200-step warm-up and cosine decay to 1e-5 over ``steps``;
 the weights of the best validation MAE are kept.
@@ -39,6 +48,8 @@ from tmd_torque.network.model import CONFIGS, N_X, TorqueNet, make_x, pose_featu
 log = logging.getLogger(__name__)
 
 CKPT = "checkpoint.pt"
+#: training losses (module docstring)
+LOSSES = ("tau", "linear", "unit")
 
 
 @dataclass(frozen=True)
@@ -50,6 +61,7 @@ class TrainConfig:
     lr_min: float = 1e-5
     warmup_steps: int = 200
     weight_decay: float = 0.0
+    loss: str = "tau"
     observed_fraction: float = 0.5
     held_only: bool = True
     seed: int = 0
@@ -60,6 +72,8 @@ class TrainConfig:
     def __post_init__(self):
         if self.net not in CONFIGS:
             raise ValueError(f"net must be one of {sorted(CONFIGS)}, got {self.net!r}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
         if self.steps < 1 or self.batch < 1 or self.eval_every < 1 or self.threads < 1:
             raise ValueError("steps, batch, eval_every and threads must be >= 1")
         if not (0 < self.lr_min <= self.lr) or not 0 <= self.observed_fraction <= 1 \
@@ -237,6 +251,21 @@ def accuracy(pred: np.ndarray, tau: np.ndarray) -> dict:
             "n": int(len(tau))}
 
 
+def make_loss(kind: str, f_g_train):
+    """The training loss ``(tau_hat, tau, F_g) -> scalar`` of ``kind`` (module docstring);
+    ``f_g_train``: the training samples' F_g (N), for the scale mean_train(F_g^p)."""
+    p = {"tau": 0, "linear": 1, "unit": 2}.get(kind)
+    if p is None:
+        raise ValueError(f"loss must be one of {LOSSES}, got {kind!r}")
+    if p == 0:
+        return lambda pred, tau, f_g: torch.mean((pred - tau) ** 2)
+    f = np.asarray(f_g_train, dtype=np.float64)
+    if f.size == 0 or not np.all(np.isfinite(f)) or not np.all(f > 0):
+        raise ValueError("the weighted losses need positive, finite training loads F_g")
+    scale = float(np.mean(f ** p))
+    return lambda pred, tau, f_g: torch.mean((pred - tau) ** 2 / f_g[:, None] ** p) * scale
+
+
 def _save_ckpt(path: Path, payload: dict) -> None:
     atomic_write(path, lambda tmp: torch.save(payload, tmp), suffix=".pt")
 
@@ -261,6 +290,7 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
     mean, std = tr.x_raw.mean(axis=0), tr.x_raw.std(axis=0)
     model.set_normalisation(mean, std)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    loss_fn = make_loss(cfg.loss, tr.x_raw[:, -1])
     rng = np.random.default_rng(cfg.seed)
     step, history, best = 0, [], None
     ckpt_path = out / CKPT
@@ -321,7 +351,8 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
             for g in opt.param_groups:
                 g["lr"] = lr_at(cfg, step)
             pred = model(batch_grids(tr, idx, obs), torch.from_numpy(tr.x_raw[idx]))
-            loss = torch.mean((pred - torch.from_numpy(tr.tau_nm[idx])) ** 2)
+            loss = loss_fn(pred, torch.from_numpy(tr.tau_nm[idx]),
+                           torch.from_numpy(tr.x_raw[idx, -1]))
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
