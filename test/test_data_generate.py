@@ -375,3 +375,24 @@ def test_migrate_v1_to_v2_keeps_labels_and_survives_interruption(tiny_dataset, t
     generate(ds, 3, 0, workers=1, config=LabelConfig(seed=0, **TINY), include_ycb=False,
              progress=False)  # complete: nothing relabelled, nothing changed
     assert (ds / "manifest.json").read_bytes() == before
+
+
+def test_committed_label_shards_are_version_2_and_within_the_size_bound():
+    """The committed labels of the current dataset (issue: compressed, <= 30 MB) are all
+    version-2 shards, listed with their hashes."""
+    import zipfile
+
+    root = Path(__file__).resolve().parents[1] / "data" / "ds_v3"
+    doc = read_manifest(root)
+    done = [r for r in doc["objects"].values() if r["status"] == "done"]
+    total = 0
+    for r in done:
+        p = root / r["shard"]
+        with zipfile.ZipFile(p) as z:  # the members only: no need to inflate 1500 shards
+            assert "meta.npy" in z.namelist(), r["shard"]
+        data = p.read_bytes()
+        assert hashlib.sha256(data).hexdigest() == r["sha256"], r["shard"]
+        total += len(data)
+    assert sorted(p.name for p in (root / "labels").glob("*.npz")) == sorted(
+        Path(r["shard"]).name for r in done)
+    assert total <= 30e6, f"{total / 1e6:.1f} MB of label shards"
