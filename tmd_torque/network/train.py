@@ -17,7 +17,14 @@ target tau / F_g, and L2 on tau weights a grasp by the F_g^2 its labels drew (F_
 min(20, F_g^max))): the strong grasps (high F_g^max) dominate, and a weak grasp, which only
 draws small loads, weighs 1/400 at 0.5 N of a strong one at 10 N. ``unit`` weights every label
 alike in the quantity the network predicts; ``linear`` keeps some of the emphasis on the loads
-where an error of the same relative size moves the object more. Optimiser: Adam. Schedule (documented choice): the paper's
+where an error of the same relative size moves the object more. Measured on ds_v3 (1496
+objects, 4000 steps, docs/EVALUATION.md): the effective sample size of the ``tau`` weights is
+28 % of the held training labels (``linear`` 57 %), yet ``tau`` is the best of the three on the
+validation labels (MAE 0.113 N m; ``linear`` 0.124, and worse in relative error too: median
+0.44 vs 0.39; ``unit`` 0.18-0.20 and unstable, stopped at step 1250): the unit-load torque
+max|tau| / F_g spans two orders of magnitude (q50 0.18, q99 3.9, max 17 N m per N: weak grasps
+need many N m per newton), and the weighted losses are dominated by those few grasps. So
+``tau`` stays the default. Optimiser: Adam. Schedule (documented choice): the paper's
 lr 1e-4 over 100k iterations does not fit this CPU's budget (~8k steps of batch 64 in ~30 min for
 the ``cpu`` net), so lr 1e-3 with a 200-step warm-up and cosine decay to 1e-5 over ``steps``;
 the weights of the best validation MAE are kept.
