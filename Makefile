@@ -28,14 +28,14 @@ bench: setup
 DATASETS ?= data/ds_v3
 NEW_DATASET ?= data/ds_v3
 OBJECTS ?= 1500
-RUN ?= out/train_v9
+RUN ?= out/train_v10
 dataset: setup
 	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data generate --out $(NEW_DATASET) --objects $(OBJECTS) --seed 0
 
 observations: setup
 	for d in $(DATASETS); do OMP_NUM_THREADS=1 scripts/tmd tmd-torque data observations $$d || exit 1; done
 
-STEPS ?= 3500
+STEPS ?= 4000
 train: setup
 	OMP_NUM_THREADS=2 scripts/tmd tmd-torque network train --data $(DATASETS) --out $(RUN) --steps $(STEPS) --eval-every 250 --threads 2
 	scripts/tmd tmd-torque network ship $(RUN)

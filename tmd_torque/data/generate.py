@@ -14,9 +14,9 @@ for each numeric field its dtype, shape and offset), and one flat array per nume
 and ds_v3 until ``data migrate``) stored every field as its own npz member, text as numpy's
 UTF-32 strings: 29 members each paying a zip and npy header, and four bytes per character of
 the sampler's grasps as JSON. Version 2 holds the same arrays (``load_shard`` returns them with
-the same dtypes, shapes and values, bit for bit) in 69 % of the bytes (measured over 131 ds_v3
-shards: 3.46 -> 2.38 MB; byte-shuffling the floats before deflate gained only 0.6 % more, so
-it is not done). Reading accepts both versions.
+the same dtypes, shapes and values, bit for bit) in 69 % of the bytes (ds_v3's 1496 shards:
+38.3 -> 26.3 MB; byte-shuffling the floats before deflate gained only 0.6 % more on 131 shards,
+so it is not done). Reading accepts both versions; ``migrate`` rewrites version 1 as 2.
 
 Engine: Ray core. ``ray.init()`` starts a local instance with ``workers`` CPUs (default: all
 cores); ``address`` ("auto" or "ray://host:port") joins an existing cluster unchanged (the
