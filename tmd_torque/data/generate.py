@@ -276,7 +276,7 @@ def migrate(out_dir, progress: bool = True) -> dict:
     res = {"shards": 0, "migrated": 0, "already_v2": 0, "bytes_before": 0, "bytes_after": 0}
     done = [(oid, rec) for oid, rec in sorted(doc["objects"].items())
             if rec["status"] == "done"]
-    for oid, rec in tqdm(done, desc="check", unit="shard", disable=not progress):
+    for _oid, rec in tqdm(done, desc="check", unit="shard", disable=not progress):
         p = out / rec["shard"]
         res["shards"] += 1
         res["bytes_before"] += p.stat().st_size
