@@ -166,7 +166,12 @@ def load_shard(path) -> dict:
     """The arrays of a label shard (version 1 or 2, module docstring); ValueError naming the
     file if it is corrupt or incomplete."""
     path = Path(path)
-    arrays = unpack_label_shard(read_npz(path, "label shard", ()), source=path)
+    return _shard_arrays(read_npz(path, "label shard", ()), path)
+
+
+def _shard_arrays(members: dict, path) -> dict:
+    """The label arrays of a shard's npz ``members`` (read from ``path``), fields checked."""
+    arrays = unpack_label_shard(members, source=path)
     missing = [k for k in LABEL_FIELDS if k not in arrays]
     if missing:
         raise ValueError(f"{path}: label shard misses fields {missing}")
@@ -246,12 +251,7 @@ def _arrays_equal(a: dict, b: dict) -> bool:
         return False
     for k in a:
         x, y = np.asarray(a[k]), np.asarray(b[k])
-        if x.dtype != y.dtype or x.shape != y.shape:
-            return False
-        if x.dtype.kind in "fc":
-            if x.view(np.uint8).tobytes() != y.view(np.uint8).tobytes():
-                return False
-        elif not np.array_equal(x, y):
+        if x.dtype != y.dtype or x.shape != y.shape or x.tobytes() != y.tobytes():
             return False
     return True
 
@@ -274,14 +274,14 @@ def migrate(out_dir, progress: bool = True) -> dict:
     doc = reconcile(out, doc)
     todo = []
     res = {"shards": 0, "migrated": 0, "already_v2": 0, "bytes_before": 0, "bytes_after": 0}
-    done = [(oid, rec) for oid, rec in sorted(doc["objects"].items())
-            if rec["status"] == "done"]
-    for _oid, rec in tqdm(done, desc="check", unit="shard", disable=not progress):
+    done = [rec for _, rec in sorted(doc["objects"].items()) if rec["status"] == "done"]
+    for rec in tqdm(done, desc="check", unit="shard", disable=not progress):
         p = out / rec["shard"]
         res["shards"] += 1
         res["bytes_before"] += p.stat().st_size
-        old = load_shard(p)
-        if shard_version(p) == SHARD_VERSION:
+        members = read_npz(p, "label shard", ())
+        old = _shard_arrays(members, p)
+        if "meta" in members:  # already version 2
             res["already_v2"] += 1
             res["bytes_after"] += p.stat().st_size
             continue
@@ -293,13 +293,12 @@ def migrate(out_dir, progress: bool = True) -> dict:
         rec["sha256_next"] = hashlib.sha256(data).hexdigest()
         todo.append((p, data))
         res["bytes_after"] += len(data)
-    if not todo:
-        write_manifest(out, doc)
-        return res
     write_manifest(out, doc)  # both hashes recorded: any file state below is recognised
+    if not todo:
+        return res
     for p, data in tqdm(todo, desc="rewrite", unit="shard", disable=not progress):
         atomic_write(p, lambda tmp, d=data: Path(tmp).write_bytes(d))
-    for _, rec in done:
+    for rec in done:
         if "sha256_next" in rec:
             rec["sha256"] = rec.pop("sha256_next")
     write_manifest(out, doc)

@@ -55,8 +55,9 @@ from tmd_torque.network.model import CONFIGS, N_X, TorqueNet, make_x, pose_featu
 log = logging.getLogger(__name__)
 
 CKPT = "checkpoint.pt"
-#: training losses (module docstring)
-LOSSES = ("tau", "linear", "unit")
+#: training losses and the exponent p of their weight 1 / F_g^p (module docstring)
+LOSS_EXPONENTS = {"tau": 0, "linear": 1, "unit": 2}
+LOSSES = tuple(LOSS_EXPONENTS)
 
 
 @dataclass(frozen=True)
@@ -261,7 +262,7 @@ def accuracy(pred: np.ndarray, tau: np.ndarray) -> dict:
 def make_loss(kind: str, f_g_train):
     """The training loss ``(tau_hat, tau, F_g) -> scalar`` of ``kind`` (module docstring);
     ``f_g_train``: the training samples' F_g (N), for the scale mean_train(F_g^p)."""
-    p = {"tau": 0, "linear": 1, "unit": 2}.get(kind)
+    p = LOSS_EXPONENTS.get(kind)
     if p is None:
         raise ValueError(f"loss must be one of {LOSSES}, got {kind!r}")
     if p == 0:
@@ -357,9 +358,9 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
             obs = (rng.random(cfg.batch) < cfg.observed_fraction) & tr.has_observed[tr.grasp[idx]]
             for g in opt.param_groups:
                 g["lr"] = lr_at(cfg, step)
-            pred = model(batch_grids(tr, idx, obs), torch.from_numpy(tr.x_raw[idx]))
-            loss = loss_fn(pred, torch.from_numpy(tr.tau_nm[idx]),
-                           torch.from_numpy(tr.x_raw[idx, -1]))
+            x_raw = torch.from_numpy(tr.x_raw[idx])
+            pred = model(batch_grids(tr, idx, obs), x_raw)
+            loss = loss_fn(pred, torch.from_numpy(tr.tau_nm[idx]), x_raw[:, -1])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
