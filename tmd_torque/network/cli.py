@@ -201,7 +201,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 #: choices of --net and --runtime, spelled out so that building the parser needs no torch import
 #: (a test checks them against ``model.CONFIGS`` and ``runtime.RUNTIMES``)
-NETS = ("cpu", "paper")
+NETS = ("cpu", "cpu-contact", "cpu-contact-force", "paper")
 RUNTIME_CHOICES = ("torch", "torch_traced", "onnxruntime", "openvino")
 LOSS_CHOICES = ("tau", "linear", "unit")
 

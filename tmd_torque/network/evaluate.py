@@ -32,6 +32,10 @@ def accuracy_table(ds_dir, split: str = "test", weights=None) -> dict:
 
     model, card = load_weights(weights)
     data = load_data(ds_dir, (split,), held_only=False)
+    if model.uses_contacts:
+        from tmd_torque.network.train import attach_contact_features
+
+        attach_contact_features(data, progress=False)
     f_g = data.x_raw[:, -1].astype(float)
     preds = {"network_exact": predict(model, data, False),
              "network_observed": predict(model, data, True)}
@@ -78,24 +82,38 @@ def latency_table(weights=None, n: int = 300, repeats: int = 3, threads: int = 1
 
     model, card = load_weights(weights)
     sdf = grid_input(_sphere_sdf())
-    x = make_x([[0.0, 0.0, -1.0, 0.0, 0.0, 0.12]], np.zeros((1, 12)) + 0.4, [5.0])
+    q = np.zeros(12) + 0.4
+    x = make_x([[0.0, 0.0, -1.0, 0.0, 0.0, 0.12]], q[None], [5.0])
+    # with contact features the per-step cost includes phi(o, q) (it depends on q): timed
+    # inside every head call below, and alone in ``contact_features``
+    featurizer = None
+    if model.uses_contacts:
+        from tmd_torque.network.contact_features import ContactFeaturizer
+
+        featurizer = ContactFeaturizer()
+
+    def phi_of():
+        return None if featurizer is None else featurizer(sdf[0, 0], q)[None]
+
+    phi0 = phi_of()
     with torch.no_grad():
-        ref = model(torch.from_numpy(sdf), torch.from_numpy(x)).numpy()
+        ref = model(torch.from_numpy(sdf), torch.from_numpy(x),
+                    None if phi0 is None else torch.from_numpy(phi0)).numpy()
     rows = {}
     for name in RUNTIMES:
         rt = make_runtime(model, name, threads)
         z = rt.encode(sdf)
-        out = rt.run_head(z, x)
+        out = rt.run_head(z, x, phi0)
         for _ in range(20):
-            rt.run_head(rt.encode(sdf), x)
+            rt.run_head(rt.encode(sdf), x, phi_of())
         full, head = [], []
         for _ in range(repeats):
             tf, th = [], []
             for _ in range(n):
                 t0 = time.perf_counter()
-                rt.run_head(rt.encode(sdf), x)
+                rt.run_head(rt.encode(sdf), x, phi_of())
                 t1 = time.perf_counter()
-                rt.run_head(z, x)
+                rt.run_head(z, x, phi_of())
                 t2 = time.perf_counter()
                 tf.append(t1 - t0)
                 th.append(t2 - t1)
@@ -112,24 +130,36 @@ def latency_table(weights=None, n: int = 300, repeats: int = 3, threads: int = 1
     sh = SplitHead(model)
     z = make_runtime(model, "torch", threads).encode(sdf)
     sh.bind(z)
-    out = sh.run(x[0])
+
+    def step():
+        phi = phi_of()
+        return sh.run(x[0], None if phi is None else phi[0])
+
+    out = step()
     for _ in range(20):
-        sh.run(x[0])
-    head = []
+        step()
+    head, feat = [], []
     for _ in range(repeats):
-        th = []
+        th, tc = [], []
         for _ in range(n):
             t0 = time.perf_counter()
-            sh.run(x[0])
-            th.append(time.perf_counter() - t0)
+            step()
+            t1 = time.perf_counter()
+            phi_of()
+            tc.append(time.perf_counter() - t1)
+            th.append(t1 - t0)
         head.append((np.percentile(th, 50), np.percentile(th, 99)))
-    head = np.asarray(head) * 1e3
+        feat.append((np.percentile(tc, 50), np.percentile(tc, 99)))
+    head, feat = np.asarray(head) * 1e3, np.asarray(feat) * 1e3
     split = {"head_p50_ms": float(np.median(head[:, 0])),
              "head_p99_ms": float(np.median(head[:, 1])),
              "head_p99_repeats_ms": [round(float(v), 4) for v in head[:, 1]],
              "max_abs_diff_vs_torch_nm": float(np.max(np.abs(out - ref[0]))),
              "head_p50_speedup_vs_torch_eager_head": rows["torch"]["head_p50_ms"] / float(
                  np.median(head[:, 0]))}
+    if featurizer is not None:
+        split["contact_features_p50_ms"] = float(np.median(feat[:, 0]))
+        split["contact_features_p99_ms"] = float(np.median(feat[:, 1]))
     base = rows["torch"]["full_p50_ms"]
     for r in rows.values():
         r["speedup_p50_vs_torch_eager"] = base / r["full_p50_ms"]

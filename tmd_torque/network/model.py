@@ -28,6 +28,16 @@ Configurations (``CONFIGS``)
 * ``cpu``: the same depth with strided convolutions instead of convolution + pooling (the stride
   does the pooling: 64x fewer multiply-adds in the first layer), 512 features, head 3 x 512. Shaped
   for the < 2 ms budget of the 2-core CPU; the accuracy/latency comparison is in the README.
+* ``cpu-contact``: ``cpu`` plus the contact features phi(o, q) (``contact_features``: the grid
+  sampled at the hand's 1027 potential contact points placed by forward kinematics, per-link
+  summaries and the links' contact Jacobians), which enter the head through a 256-wide layer.
+  phi is a fixed function of the same inputs o and q, so the network is still F(o, h, q, F_g)
+  of Eq. (7); it spares the network learning the hand's kinematics and the contact test from
+  data (docs/EVALUATION.md: the measured effect).
+* ``cpu-contact-force``: ``cpu-contact`` whose head also predicts a force f_l (3 numbers,
+  per unit load) for each of the 13 links and adds their statics sum_l J_l^T f_l to its 12
+  outputs (J_l: the link's contact Jacobian from phi, 0 for a link far from the object), i.e.
+  tau / F_g = r + sum_l J_l^T f_l: the torques are mostly those of forces at the contacts.
 
 The split ``encoder`` / ``head`` lets the node run the encoder once per grid and only the head
 per (h, q, F_g) (``tmd_torque.network.runtime``).
@@ -48,6 +58,11 @@ TRUNCATION_M = 0.030
 N_POSE = 6
 N_JOINTS = 12
 N_X = N_POSE + N_JOINTS + 1
+#: width of the contact features phi (5 numbers x 1027 potential contact points + 19 x 13
+#: links, ``contact_features``; a test checks it against the hand's point set)
+N_CONTACT = 5 * 1027 + 19 * 13 + 36 * 13
+#: links with potential contact points (palm + 4 x 3 phalanges)
+N_LINKS = 13
 
 
 @dataclass(frozen=True)
@@ -61,6 +76,11 @@ class NetConfig:
     feature_dim: int = 512
     head_width: int = 512
     head_layers: int = 3
+    #: width of the contact-feature layer C (0: no contact features, the paper's inputs only)
+    contact_dim: int = 0
+    #: with contact features: the head predicts, besides tau / F_g, a force f_l per link and
+    #: adds sum_l J_l^T f_l (``contact_features``: the gated link Jacobians in phi)
+    force_head: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "channels", tuple(int(c) for c in self.channels))
@@ -70,6 +90,10 @@ class NetConfig:
             raise ValueError("use stride-2 convolutions or stride-1 convolutions with pooling")
         if self.feature_dim < 1 or self.head_width < 1 or self.head_layers < 1:
             raise ValueError("feature_dim, head_width and head_layers must be >= 1")
+        if self.contact_dim < 0:
+            raise ValueError("contact_dim must be >= 0")
+        if self.force_head and not self.contact_dim:
+            raise ValueError("force_head needs contact features (contact_dim > 0)")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -84,6 +108,8 @@ class NetConfig:
 CONFIGS = {
     "cpu": NetConfig(),
     "paper": NetConfig(name="paper", conv_stride=1, pool=True, head_width=1024, head_layers=4),
+    "cpu-contact": NetConfig(name="cpu-contact", contact_dim=256),
+    "cpu-contact-force": NetConfig(name="cpu-contact-force", contact_dim=256, force_head=True),
 }
 
 
@@ -120,28 +146,46 @@ class Encoder(nn.Module):
 
 
 class Head(nn.Module):
-    """H: ([z, x_raw]) -> tau (N m); standardises x inside (buffers) and multiplies by F_g."""
+    """H: ([z, x_raw] or [z, x_raw, C(phi)]) -> tau (N m); standardises x inside (buffers) and
+    multiplies by F_g. With ``contact_dim`` > 0 the contact features phi (5 P,
+    ``contact_features``) enter through C = ReLU(W_c phi + b_c), ``contact_dim`` wide."""
 
     def __init__(self, cfg: NetConfig):
         super().__init__()
         self.register_buffer("x_mean", torch.zeros(N_X))
         self.register_buffer("x_std", torch.ones(N_X))
+        self.contact: nn.Module | None = None
+        if cfg.contact_dim:
+            self.contact = nn.Sequential(nn.Linear(N_CONTACT, cfg.contact_dim), nn.ReLU())
         layers: list[nn.Module] = []
-        w_in = cfg.feature_dim + N_X
+        w_in = cfg.feature_dim + N_X + cfg.contact_dim
         for _ in range(cfg.head_layers):
             layers += [nn.Linear(w_in, cfg.head_width), nn.ReLU()]
             w_in = cfg.head_width
-        layers.append(nn.Linear(w_in, N_JOINTS))
+        self.force_head = bool(cfg.force_head)
+        layers.append(nn.Linear(w_in, N_JOINTS + (3 * N_LINKS if self.force_head else 0)))
         self.mlp = nn.Sequential(*layers)
 
-    def forward(self, z: torch.Tensor, x_raw: torch.Tensor) -> torch.Tensor:
+    def forward(self, z: torch.Tensor, x_raw: torch.Tensor,
+                phi: torch.Tensor | None = None) -> torch.Tensor:
         x = (x_raw - self.x_mean) / self.x_std
         f_g = x_raw[:, -1:]
-        return f_g * self.mlp(torch.cat([z, x], dim=1))
+        parts = [z, x]
+        if self.contact is not None:
+            if phi is None:
+                raise ValueError("this head needs the contact features phi")
+            parts.append(self.contact(phi))
+        out = self.mlp(torch.cat(parts, dim=1))
+        if not self.force_head:
+            return f_g * out
+        f = out[:, N_JOINTS:].reshape(-1, N_LINKS, 3, 1)
+        jac = phi[:, N_CONTACT - 36 * N_LINKS:].reshape(-1, N_LINKS, 3, N_JOINTS)
+        return f_g * (out[:, :N_JOINTS] + (f * jac).sum(dim=(1, 2)))
 
 
 class TorqueNet(nn.Module):
-    """Encoder + head; ``forward(sdf, x_raw)`` with x_raw = [pose_features, q, F_g] (B, 19)."""
+    """Encoder + head; ``forward(sdf, x_raw[, phi])`` with x_raw = [pose_features, q, F_g]
+    (B, 19) and, for ``contact_dim`` > 0, phi the contact features (B, 5 P)."""
 
     def __init__(self, cfg: NetConfig):
         super().__init__()
@@ -149,8 +193,13 @@ class TorqueNet(nn.Module):
         self.encoder = Encoder(cfg)
         self.head = Head(cfg)
 
-    def forward(self, sdf: torch.Tensor, x_raw: torch.Tensor) -> torch.Tensor:
-        return self.head(self.encoder(sdf), x_raw)
+    @property
+    def uses_contacts(self) -> bool:
+        return self.cfg.contact_dim > 0
+
+    def forward(self, sdf: torch.Tensor, x_raw: torch.Tensor,
+                phi: torch.Tensor | None = None) -> torch.Tensor:
+        return self.head(self.encoder(sdf), x_raw, phi)
 
     def set_normalisation(self, mean, std) -> None:
         std = np.maximum(np.asarray(std, dtype=np.float64), 1e-6)

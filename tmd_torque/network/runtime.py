@@ -26,13 +26,15 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from tmd_torque.network.model import GRID_SHAPE, N_X, TRUNCATION_M, TorqueNet, make_x
+from tmd_torque.network.model import (GRID_SHAPE, N_CONTACT, N_LINKS, N_X, TRUNCATION_M,
+                                      TorqueNet, make_x)
 
 RUNTIMES = ("torch", "torch_traced", "onnxruntime", "openvino")
 
 
 def export_onnx(model: TorqueNet) -> tuple[bytes, bytes]:
-    """(encoder, head) ONNX graphs of the model, batch dimension dynamic."""
+    """(encoder, head) ONNX graphs of the model, batch dimension dynamic (the head's inputs: z,
+    x and, for a model with contact features, phi)."""
     import warnings
 
     model.eval()
@@ -40,15 +42,18 @@ def export_onnx(model: TorqueNet) -> tuple[bytes, bytes]:
     z = torch.zeros(1, model.cfg.feature_dim)
     x = torch.zeros(1, N_X)
     x[0, -1] = 1.0
+    args, names = (z, x), ["z", "x"]
+    if model.uses_contacts:
+        args, names = (z, x, torch.zeros(1, N_CONTACT)), ["z", "x", "phi"]
     enc, head = io.BytesIO(), io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         torch.onnx.export(model.encoder, (sdf,), enc, dynamo=False, input_names=["sdf"],
                           output_names=["z"], dynamic_axes={"sdf": {0: "b"}, "z": {0: "b"}},
                           opset_version=17)
-        torch.onnx.export(model.head, (z, x), head, dynamo=False, input_names=["z", "x"],
+        torch.onnx.export(model.head, args, head, dynamo=False, input_names=names,
                           output_names=["tau"],
-                          dynamic_axes={"z": {0: "b"}, "x": {0: "b"}, "tau": {0: "b"}},
+                          dynamic_axes={**{n: {0: "b"} for n in names}, "tau": {0: "b"}},
                           opset_version=17)
     return enc.getvalue(), head.getvalue()
 
@@ -62,18 +67,22 @@ class _Torch:
                 sdf = torch.zeros(1, 1, *GRID_SHAPE)
                 x = torch.zeros(1, N_X)
                 z = model.encoder(sdf)
+                args = (z, x, torch.zeros(1, N_CONTACT)) if model.uses_contacts else (z, x)
                 self.enc = torch.jit.optimize_for_inference(
                     torch.jit.trace(model.encoder, (sdf,)))
-                self.head = torch.jit.optimize_for_inference(
-                    torch.jit.trace(model.head, (z, x)))
+                self.head = torch.jit.optimize_for_inference(torch.jit.trace(model.head, args))
 
     def encode(self, sdf: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             return self.enc(torch.from_numpy(sdf)).numpy()
 
-    def run_head(self, z: np.ndarray, x: np.ndarray) -> np.ndarray:
+    def run_head(self, z: np.ndarray, x: np.ndarray, phi: np.ndarray | None = None
+                 ) -> np.ndarray:
+        args = [torch.from_numpy(z), torch.from_numpy(x)]
+        if phi is not None:
+            args.append(torch.from_numpy(phi))
         with torch.no_grad():
-            return self.head(torch.from_numpy(z), torch.from_numpy(x)).numpy()
+            return self.head(*args).numpy()
 
 
 class _Ort:
@@ -92,8 +101,10 @@ class _Ort:
     def encode(self, sdf: np.ndarray) -> np.ndarray:
         return self.enc.run(None, {"sdf": sdf})[0]
 
-    def run_head(self, z: np.ndarray, x: np.ndarray) -> np.ndarray:
-        return self.head.run(None, {"z": z, "x": x})[0]
+    def run_head(self, z: np.ndarray, x: np.ndarray, phi: np.ndarray | None = None
+                 ) -> np.ndarray:
+        feed = {"z": z, "x": x} if phi is None else {"z": z, "x": x, "phi": phi}
+        return self.head.run(None, feed)[0]
 
 
 class _OpenVino:
@@ -110,8 +121,10 @@ class _OpenVino:
     def encode(self, sdf: np.ndarray) -> np.ndarray:
         return np.array(self.enc.infer({0: sdf})[0], copy=True)
 
-    def run_head(self, z: np.ndarray, x: np.ndarray) -> np.ndarray:
-        return np.array(self.head.infer({0: z, 1: x})[0], copy=True)
+    def run_head(self, z: np.ndarray, x: np.ndarray, phi: np.ndarray | None = None
+                 ) -> np.ndarray:
+        feed = {0: z, 1: x} if phi is None else {0: z, 1: x, 2: phi}
+        return np.array(self.head.infer(feed)[0], copy=True)
 
 
 class SplitHead:
@@ -122,8 +135,10 @@ class SplitHead:
     only changes with the grid, so ``bind(z)`` computes a_1 = W_1z z + b_1 once per grid and
     ``run(x)`` only r(a_1 + W_1x x_n) and the remaining layers: with the cpu config (512
     features, 19 inputs, 3 x 512) that is 0.28 M multiply-adds per step instead of 0.55 M, as
-    three BLAS matrix-vector products without a runtime's dispatch. The result equals the
-    runtime's head up to float32 rounding of the reassociated sum (a test checks <= 1e-5 N m).
+    three BLAS matrix-vector products without a runtime's dispatch. With contact features
+    (``contact_dim`` > 0) the first layer has a third block, W_1c r(W_c phi + b_c), computed per
+    step from phi (it depends on q). The result equals the runtime's head up to float32
+    rounding of the reassociated sum (a test checks <= 1e-5 N m).
     """
 
     def __init__(self, model: TorqueNet):
@@ -136,11 +151,18 @@ class SplitHead:
             return np.ascontiguousarray(t.detach().numpy(), np.float32)
 
         w1 = f32(lins[0].weight)
-        self.n_z = w1.shape[1] - N_X
-        self.w1z, self.w1x, self.b1 = w1[:, :self.n_z].copy(), w1[:, self.n_z:].copy(), f32(
-            lins[0].bias)
+        n_c = model.cfg.contact_dim
+        self.n_z = w1.shape[1] - N_X - n_c
+        self.w1z = w1[:, :self.n_z].copy()
+        self.w1x = w1[:, self.n_z:self.n_z + N_X].copy()
+        self.b1 = f32(lins[0].bias)
+        self.contact = None
+        if n_c:
+            wc, bc = model.head.contact[0].weight, model.head.contact[0].bias
+            self.contact = (f32(wc), f32(bc), w1[:, self.n_z + N_X:].copy())
         self.rest = [(f32(m.weight), f32(m.bias)) for m in lins[1:]]
         self.mean, self.std = f32(model.head.x_mean), f32(model.head.x_std)
+        self.force_head = bool(model.cfg.force_head)
         self._a1: np.ndarray | None = None
 
     def bind(self, z: np.ndarray) -> None:
@@ -150,20 +172,33 @@ class SplitHead:
             raise ValueError(f"features must have {self.n_z} values, got {z.shape}")
         self._a1 = self.w1z @ z + self.b1
 
-    def run(self, x_raw: np.ndarray) -> np.ndarray:
-        """tau (12,) N m for one raw input row x (19,) = [pose features, q, F_g]."""
+    def run(self, x_raw: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
+        """tau (12,) N m for one raw input row x (19,) = [pose features, q, F_g] (and, with
+        contact features, phi (5 P,))."""
         if self._a1 is None:
             raise RuntimeError("SplitHead.run before bind")
         x = np.asarray(x_raw, np.float32).reshape(-1)
-        h = np.maximum(self._a1 + self.w1x @ ((x - self.mean) / self.std), 0.0)
+        a = self._a1 + self.w1x @ ((x - self.mean) / self.std)
+        if self.contact is not None:
+            if phi is None:
+                raise ValueError("this head needs the contact features phi")
+            wc, bc, w1c = self.contact
+            a = a + w1c @ np.maximum(wc @ np.asarray(phi, np.float32).reshape(-1) + bc, 0.0)
+        h = np.maximum(a, 0.0)
         for w, b in self.rest[:-1]:
             h = np.maximum(w @ h + b, 0.0)
         w, b = self.rest[-1]
-        return x[-1] * (w @ h + b)
+        out = w @ h + b
+        if not self.force_head:
+            return x[-1] * out
+        jac = np.asarray(phi, np.float32).reshape(-1)[N_CONTACT - 36 * N_LINKS:].reshape(
+            N_LINKS * 3, 12)
+        return x[-1] * (out[:12] + out[12:] @ jac)
 
 
 def make_runtime(model: TorqueNet, runtime: str = "onnxruntime", threads: int = 1):
-    """An object with ``encode(sdf (B,1,48,48,48) f32) -> z`` and ``run_head(z, x) -> tau``."""
+    """An object with ``encode(sdf (B,1,48,48,48) f32) -> z`` and ``run_head(z, x[, phi]) ->
+    tau``."""
     if runtime not in RUNTIMES:
         raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
     if runtime in ("torch", "torch_traced"):
@@ -223,7 +258,9 @@ class NetworkPredictor:
     """Eq. (7) with a cached encoder: ``predict(sdf, pose features, q, F_g)``.
 
     ``grid_key`` identifies the grid (e.g. the SdfGrid message stamp); without one the grid's
-    bytes are hashed. The encoder runs only when the key changes."""
+    bytes are hashed. The encoder runs only when the key changes. Weights with contact features
+    (``model.NetConfig.contact_dim``) also get phi(o, q) (``contact_features``) per call, from
+    the cached grid of the key and the call's q."""
 
     def __init__(self, weights=None, runtime: str = "onnxruntime", threads: int = 1,
                  split_head: bool = True):
@@ -239,6 +276,12 @@ class NetworkPredictor:
         self.output_scale = output_scale(self.card)
         self._key = None
         self._z: np.ndarray | None = None
+        self._grid_n: np.ndarray | None = None
+        self.featurizer = None
+        if self.model.uses_contacts:
+            from tmd_torque.network.contact_features import ContactFeaturizer
+
+            self.featurizer = ContactFeaturizer()
 
     def encode(self, sdf_m: np.ndarray, grid_key=None) -> bool:
         """Run the encoder if the grid changed; True if it ran."""
@@ -249,8 +292,9 @@ class NetworkPredictor:
                                     ).hexdigest()
         if self._z is not None and grid_key == self._key:
             return False
-        z = self.rt.encode(grid_input(sdf_m))
-        self._z, self._key = np.ascontiguousarray(z, np.float32), grid_key
+        g = grid_input(sdf_m)
+        z = self.rt.encode(g)
+        self._z, self._key, self._grid_n = np.ascontiguousarray(z, np.float32), grid_key, g[0, 0]
         if self.split_head is not None:
             self.split_head.bind(self._z)
         return True
@@ -262,8 +306,12 @@ class NetworkPredictor:
         x = make_x(pose_feat, q_rad, [f_g_n])
         if not np.all(np.isfinite(x)):
             raise ValueError("network input (pose, q, F_g) contains NaN/inf")
-        head = (self.split_head.run(x[0]) if self.split_head is not None
-                else self.rt.run_head(self._z, x)[0])
+        phi = (None if self.featurizer is None
+               else self.featurizer(self._grid_n, x[0, 6:18].astype(np.float64)))
+        if self.split_head is not None:
+            head = self.split_head.run(x[0], phi)
+        else:
+            head = self.rt.run_head(self._z, x, None if phi is None else phi[None])[0]
         tau = self.output_scale * head.astype(float)
         if not np.all(np.isfinite(tau)):
             raise ValueError("network output contains NaN/inf")

@@ -107,10 +107,40 @@ class TrainData:
     family: np.ndarray          # (L,)
     held: np.ndarray            # (L,) bool (sim verdict of the label)
     dataset_hash: str
+    #: contact features phi per grid (G, 5 P) float16, set by ``attach_contact_features``
+    phi_exact: np.ndarray | None = None
+    phi_observed: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         return len(self.grasp)
+
+
+def grasp_q(data: TrainData) -> np.ndarray:
+    """(G, 12) joint angles of each grid's grasp (all labels of a grasp share them)."""
+    q = np.full((len(data.sdf_exact), 12), np.nan)
+    q[data.grasp] = data.x_raw[:, 6:18]
+    if not np.all(np.isfinite(q)):
+        raise ValueError("a grid has no label (no joint angles)")
+    return q
+
+
+def attach_contact_features(data: TrainData, *, progress: bool = True) -> TrainData:
+    """Compute phi (``contact_features``) of every exact and observed grid of ``data``; the
+    observed ones only where the grasp has an observation (elsewhere the exact grid is used,
+    as in ``batch_grids``)."""
+    from tmd_torque.network.contact_features import features_for_grids
+
+    q = grasp_q(data)
+    t0 = time.perf_counter()
+    data.phi_exact = features_for_grids(data.sdf_exact, q, progress=progress)
+    data.phi_observed = data.phi_exact.copy()
+    has = np.flatnonzero(data.has_observed)
+    if len(has):
+        data.phi_observed[has] = features_for_grids(data.sdf_observed[has], q[has],
+                                                    progress=progress)
+    log.info("contact features of %d grids in %.0f s", len(q), time.perf_counter() - t0)
+    return data
 
 
 def dataset_hash(records: list[tuple[str, str]]) -> str:
@@ -230,6 +260,15 @@ def batch_grids(data: TrainData, idx: np.ndarray, observed: np.ndarray) -> torch
     return grids_to_tensor(codes)
 
 
+def batch_phi(data: TrainData, idx: np.ndarray, observed: np.ndarray) -> torch.Tensor | None:
+    """(B, 5 P) float32 contact features of samples ``idx`` (None without features)."""
+    if data.phi_exact is None:
+        return None
+    g = data.grasp[idx]
+    phi = np.where(observed[:, None], data.phi_observed[g], data.phi_exact[g])
+    return torch.from_numpy(phi.astype(np.float32))
+
+
 def lr_at(cfg: TrainConfig, step: int) -> float:
     if step < cfg.warmup_steps:
         return cfg.lr * (step + 1) / cfg.warmup_steps
@@ -245,7 +284,8 @@ def predict(model: TorqueNet, data: TrainData, observed: bool, batch: int = 256)
     for s in range(0, data.n, batch):
         idx = np.arange(s, min(data.n, s + batch))
         obs = np.full(len(idx), observed) & data.has_observed[data.grasp[idx]]
-        out[idx] = model(batch_grids(data, idx, obs), torch.from_numpy(data.x_raw[idx])).numpy()
+        out[idx] = model(batch_grids(data, idx, obs), torch.from_numpy(data.x_raw[idx]),
+                         batch_phi(data, idx, obs)).numpy()
     return out
 
 
@@ -295,6 +335,9 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
              len(tr.sdf_exact), va.n, time.perf_counter() - t_load)
     torch.manual_seed(cfg.seed)
     model = TorqueNet(CONFIGS[cfg.net])
+    if model.uses_contacts:
+        attach_contact_features(tr, progress=progress)
+        attach_contact_features(va, progress=progress)
     mean, std = tr.x_raw.mean(axis=0), tr.x_raw.std(axis=0)
     model.set_normalisation(mean, std)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -359,7 +402,7 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
             for g in opt.param_groups:
                 g["lr"] = lr_at(cfg, step)
             x_raw = torch.from_numpy(tr.x_raw[idx])
-            pred = model(batch_grids(tr, idx, obs), x_raw)
+            pred = model(batch_grids(tr, idx, obs), x_raw, batch_phi(tr, idx, obs))
             loss = loss_fn(pred, torch.from_numpy(tr.tau_nm[idx]), x_raw[:, -1])
             opt.zero_grad(set_to_none=True)
             loss.backward()

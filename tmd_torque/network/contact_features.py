@@ -1,0 +1,207 @@
+"""Contact features phi(o, q): the SDF as seen from the hand's potential contact points.
+
+A deterministic function of two inputs the network already has (the grid o and the joint angles
+q of Eq. (7)), fed to the head beside the encoder's features (``model.NetConfig.contact_dim``):
+
+    p_i(q), i = 1..P       the potential contact points of Fig. 2 (``hand.contact_points``,
+                           P = 1027) placed in the hand frame by forward kinematics (Pinocchio)
+    d_i   = o(p_i)         trilinear interpolation of the grid, o = d / truncation in [-1, 1]
+    n_i   = grad o(p_i) / ||grad o(p_i)||
+                           the object's outward normal at the point's nearest surface (hand
+                           frame), central differences of the interpolated field with a step of
+                           one voxel; 0 where the field is flat (saturated, far from the object)
+    w_i   = clip(1 - max(d_i, 0) T / delta, 0, 1)
+                           proximity: 1 on or inside the surface, 0 beyond delta = 10 mm
+    phi_i = [d_i, w_i, w_i n_i]   (5 numbers per point; points outside the grid: [1, 0, 0, 0, 0])
+
+and per link l of the L = 13 links that carry points (palm, 4 x 3 phalanges), with
+W_l = sum_{i in l} w_i and the contact Jacobian J_i = d p_i / d q_12 (3 x 12, Eq. (J), coupling
+folded in; ``HandKinematics.contact_jacobian``):
+
+    psi_l = [log(1 + W_l),
+             sum_i w_i J_i^T (-n_i) / (max(W_l, 1) ell),     the joint torques (per unit force)
+                                                             of pressing the link onto the
+                                                             surface there, ell = 0.1 m
+             sum_i w_i (p_i - c) / (max(W_l, 1) r),          where (grid centre c, r = 0.12 m)
+             sum_i w_i n_i / max(W_l, 1)]                    and with what normal
+                                  (19 numbers per link)
+
+and per link the Jacobian at its contact centroid c_l = sum_i w_i p_i / W_l, gated:
+
+    J_l = min(W_l, 1) J(c_l) / ell        (3 x 12; 0 for a link with W_l = 0)
+
+(``model.Head`` with ``force_head`` maps forces f_l it predicts through them: tau = sum_l
+J_l^T f_l, the statics of the grasp).
+
+phi = [phi_1 .. phi_P, psi_1 .. psi_L, J_1 .. J_L], 5 P + 19 L + 36 L = 5850 numbers
+(``N_CONTACT``); the last 36 L are ``jacobian_block``.
+
+Why: the minimal torques are set by where the links touch the object and with what normal (the
+contacts, Sec. III-A: points closer than 1 mm to the surface), i.e. by the SDF AT the finger
+links. The paper's network must find that product of "where is the surface" (the grid, through a
+global 512-feature code that does not know q) and "where are the links" (q, through the head's
+MLP, which would have to learn the hand's forward kinematics) from data; phi hands it over
+directly. It adds no information the network did not have: phi is computed from o and q alone,
+the same way in training (from the stored grids, ``features_for_grids``) and on the robot (from
+the voxelizer's grid, ``ContactFeaturizer``), so exact and observed SDFs are treated alike.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tmd_torque.perception.sdf_grid import DEFAULT_GRID, GridSpec
+
+#: numbers per potential contact point (module docstring)
+N_PER_POINT = 5
+#: proximity range delta (m) of w_i
+PROXIMITY_M = 0.010
+#: numbers per link of psi_l, and its length / position scales ell, r (m) (module docstring)
+N_PER_LINK = 19
+LEVER_SCALE_M = 0.1
+POSITION_SCALE_M = 0.12
+#: numbers per link of the Jacobian block
+N_JAC_PER_LINK = 36
+
+
+def trilinear(grid: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Trilinear interpolation of ``grid`` at voxel coordinates u (N, 3), each clamped to
+    [0, n - 1]: the values of ``scipy.ndimage.map_coordinates(grid, u.T, order=1,
+    mode='nearest')`` (a test checks it). Written out because map_coordinates' generic
+    transform costs ~0.5 ms for the ~1000 points of one call, and this runs at every control
+    step: eight gathers by flat index are several times faster."""
+    n = np.asarray(grid.shape)
+    u = np.clip(u, 0.0, n - 1.0)
+    i0 = np.minimum(np.floor(u).astype(np.int64), n - 2)
+    t = u - i0
+    flat = grid.reshape(-1)
+    sx, sy = n[1] * n[2], n[2]
+    base = i0[:, 0] * sx + i0[:, 1] * sy + i0[:, 2]
+    tx, ty, tz = t[:, 0], t[:, 1], t[:, 2]
+    out = np.zeros(len(u))
+    for dx, wx in ((0, 1.0 - tx), (1, tx)):
+        for dy, wy in ((0, 1.0 - ty), (1, ty)):
+            wxy = wx * wy
+            b = base + dx * sx + dy * sy
+            out += wxy * ((1.0 - tz) * flat[b] + tz * flat[b + 1])
+    return out
+
+
+def sample_points(grid_n: np.ndarray, p_hand_m: np.ndarray, spec: GridSpec = DEFAULT_GRID
+                  ) -> np.ndarray:
+    """(P, 5) phi of points ``p_hand_m`` (P, 3) in the normalised grid ``grid_n`` (48^3, d/T).
+
+    Trilinear interpolation (``trilinear``) in voxel index coordinates u = (p - origin) /
+    resolution; the normal from the six samples p +- h e_k, h = one voxel, computed only where
+    w > 0 (elsewhere w n = 0)."""
+    g = np.asarray(grid_n, dtype=np.float32)
+    if g.shape != spec.shape:
+        raise ValueError(f"grid must have shape {spec.shape}, got {g.shape}")
+    p = np.asarray(p_hand_m, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must be (P, 3), got {p.shape}")
+    u = (p - spec.origin_m) / spec.resolution_m                      # (P, 3) voxel coords
+    hi = np.asarray(spec.shape, dtype=float) - 1.0
+    inside = np.all((u >= 0.0) & (u <= hi), axis=1)
+    d = trilinear(g, u)
+    w = np.clip(1.0 - np.maximum(d, 0.0) * spec.truncation_m / PROXIMITY_M, 0.0, 1.0)
+    w[~inside] = 0.0
+    n = np.zeros((len(p), 3))
+    near = np.flatnonzero(w > 0.0)
+    if near.size:
+        offs = np.concatenate([np.eye(3), -np.eye(3)])                # +e_k, -e_k
+        v = trilinear(g, (u[near][None] + offs[:, None]).reshape(-1, 3)).reshape(6, -1)
+        grad = 0.5 * (v[:3] - v[3:]).T                                # (N, 3) per voxel
+        norm = np.linalg.norm(grad, axis=1)
+        n[near] = np.where(norm[:, None] > 1e-6, grad / np.maximum(norm, 1e-12)[:, None], 0.0)
+    out = np.concatenate([d[:, None], w[:, None], w[:, None] * n], axis=1)
+    out[~inside] = (1.0, 0.0, 0.0, 0.0, 0.0)
+    return out.astype(np.float32)
+
+
+class ContactFeaturizer:
+    """phi(o, q) (module docstring) for one grid at a time; ``__call__(grid_n, q12)`` -> (dim,).
+
+    Holds one ``HandKinematics`` (Pinocchio data), so one instance per thread."""
+
+    def __init__(self, spec: GridSpec = DEFAULT_GRID):
+        from tmd_torque.hand.kinematics import HandKinematics
+
+        self.spec = spec
+        self.kin = HandKinematics()
+        cp = self.kin.contact_points
+        self.n_points = len(cp)
+        self.n_links = len(cp.link_names)
+        self._membership = (cp.link_index[None, :] == np.arange(self.n_links)[:, None]
+                            ).astype(np.float64)
+        self._centre = np.asarray(spec.centre_hand_m)
+
+    @property
+    def dim(self) -> int:
+        return N_PER_POINT * self.n_points + (N_PER_LINK + N_JAC_PER_LINK) * self.n_links
+
+    @staticmethod
+    def _check_q(q12) -> np.ndarray:
+        q = np.asarray(q12, dtype=np.float64)
+        if q.shape != (12,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be 12 finite joint angles, got shape {q.shape}")
+        return q
+
+    def points(self, q12) -> np.ndarray:
+        """(P, 3) potential contact points in the hand frame at q (m)."""
+        return self.kin.contact_points_hand(self._check_q(q12))[0]
+
+    def __call__(self, grid_n: np.ndarray, q12) -> np.ndarray:
+        q = self._check_q(q12)
+        p = self.kin.contact_points_hand(q)[0]
+        per = sample_points(grid_n, p, self.spec)                  # (P, 5)
+        w, wn = per[:, 1].astype(np.float64), per[:, 2:].astype(np.float64)
+        L, M = self.n_links, self._membership                     # M: (L, P) 0/1
+        sums = M @ np.concatenate([w[:, None], w[:, None] * p, wn], axis=1)   # (L, 7)
+        W = sums[:, 0]
+        den = np.maximum(W, 1.0)
+        psi = np.zeros((L, N_PER_LINK))
+        psi[:, 0] = np.log1p(W)
+        near = np.flatnonzero(w > 0.0)
+        if near.size:
+            J = self.kin.contact_jacobian(q, near).reshape(-1, 3, 12)
+            psi[:, 1:13] = M[:, near] @ -np.einsum("kij,ki->kj", J, wn[near])  # w J^T (-n)
+        psi[:, 1:13] /= den[:, None] * LEVER_SCALE_M
+        psi[:, 13:16] = (sums[:, 1:4] - W[:, None] * self._centre) / (den[:, None]
+                                                                       * POSITION_SCALE_M)
+        psi[:, 16:19] = sums[:, 4:7] / den[:, None]
+        jac = np.zeros((L, 3, 12))
+        on = np.flatnonzero(W > 0.0)
+        if on.size:
+            c = sums[on, 1:4] / W[on, None]
+            names = [self.kin.contact_points.link_names[k] for k in on]
+            Jc = self.kin.point_jacobian(q, names, c).reshape(-1, 3, 12)
+            jac[on] = np.minimum(W[on], 1.0)[:, None, None] * Jc / LEVER_SCALE_M
+        return np.concatenate([per.reshape(-1), psi.reshape(-1).astype(np.float32),
+                               jac.reshape(-1).astype(np.float32)])
+
+
+def jacobian_block(phi, n_links: int = 13):
+    """The (..., L, 3, 12) gated link Jacobians J_l at the end of phi (module docstring)."""
+    return phi[..., phi.shape[-1] - N_JAC_PER_LINK * n_links:].reshape(
+        *phi.shape[:-1], n_links, 3, 12)
+
+
+def features_for_grids(codes: np.ndarray, q12: np.ndarray, *, progress: bool = False
+                       ) -> np.ndarray:
+    """(G, 5 P) float16 phi of G stored grids (uint8 codes, ``training.grids_to_tensor``'s
+    encoding o = code / 127.5 - 1) at their grasps' joint angles q12 (G, 12)."""
+    from tqdm import tqdm
+
+    codes = np.asarray(codes)
+    q12 = np.asarray(q12, dtype=np.float64)
+    if codes.ndim != 4 or q12.shape != (len(codes), 12):
+        raise ValueError(f"need (G, 48, 48, 48) codes and (G, 12) q, got {codes.shape}, "
+                         f"{q12.shape}")
+    f = ContactFeaturizer()
+    out = np.empty((len(codes), f.dim), np.float16)
+    for k in tqdm(range(len(codes)), desc="contact features", disable=not progress,
+                  mininterval=5.0):
+        grid = codes[k].astype(np.float32) / 127.5 - 1.0
+        out[k] = f(grid, q12[k])
+    return out
