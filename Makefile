@@ -28,7 +28,7 @@ bench: setup
 DATASETS ?= data/ds_v3
 NEW_DATASET ?= data/ds_v3
 OBJECTS ?= 1500
-RUN ?= out/train_v10
+RUN ?= out/train_v11
 dataset: setup
 	OMP_NUM_THREADS=1 scripts/tmd tmd-torque data generate --out $(NEW_DATASET) --objects $(OBJECTS) --seed 0
 
@@ -36,8 +36,9 @@ observations: setup
 	for d in $(DATASETS); do OMP_NUM_THREADS=1 scripts/tmd tmd-torque data observations $$d || exit 1; done
 
 STEPS ?= 4000
+NET ?= cpu-contact
 train: setup
-	OMP_NUM_THREADS=2 scripts/tmd tmd-torque network train --data $(DATASETS) --out $(RUN) --steps $(STEPS) --eval-every 250 --threads 2
+	OMP_NUM_THREADS=2 scripts/tmd tmd-torque network train --net $(NET) --data $(DATASETS) --out $(RUN) --steps $(STEPS) --eval-every 250 --threads 2
 	scripts/tmd tmd-torque network ship $(RUN)
 	$(MAKE) calibrate
 
@@ -46,7 +47,7 @@ train: setup
 # then the scale with the largest share within +-1 N among those holding within 5 points of the
 # optimizer (tmd_torque.network.cli.choose_scale). Resumable (the results file).
 VAL_GRASPS ?= 160
-SCALES ?= 1.00 1.10 1.20 1.30 1.45
+SCALES ?= 1.00 1.05 1.10 1.20 1.30
 VAL_EVAL ?= out/eval_val_$(notdir $(RUN))
 calibrate: setup
 	OMP_NUM_THREADS=1 scripts/tmd python bench/bench_eval.py --grasp-set val --dataset $(DATASETS) --workers 2 --n-grasps $(VAL_GRASPS) \

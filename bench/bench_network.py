@@ -1,9 +1,10 @@
 """Latency of the torque network (Sec. IV, goal: < 2 ms batch-1 forward on this CPU).
 
-For the shipped weights (``cpu`` config) and for the ``paper`` config (same inputs; its latency
+For the shipped weights (their config, e.g. ``cpu-contact``) and for the ``paper`` config (same inputs; its latency
 does not depend on the weight values, so a seeded random initialisation is timed when no trained
 paper weights are given): batch-1 p50/p99 of the full forward pass (encoder + head) and of the
-head alone (the per-step cost with the cached encoder), for eager torch (the baseline of the
+head alone (the per-step cost with the cached encoder; with contact features it includes
+computing phi(o, q), which depends on q), for eager torch (the baseline of the
 ratio), traced torch, onnxruntime and OpenVINO, all float32 and one intra-op thread; the max
 |tau| difference of each runtime to eager torch on the same inputs (must be <= 1e-3 N m).
 
@@ -26,7 +27,8 @@ import numpy as np
 import torch
 
 from tmd_torque.network.evaluate import latency_table
-from tmd_torque.network.model import CONFIGS, TorqueNet, flops_encoder, n_parameters
+from tmd_torque.network.model import (CONFIGS, N_CONTACT, TorqueNet, flops_encoder,
+                                      n_parameters)
 from tmd_torque.network.weights import save_weights
 
 
@@ -50,8 +52,10 @@ def main(argv=None) -> int:
             m.set_normalisation(np.zeros(19), np.ones(19))
             paper = str(Path(tmp) / "paper")
             save_weights(m, paper, {"note": "random init, for timing only"})
-        for name, w in (("cpu (shipped)", args.weights), ("paper", paper)):
+        for name, w in (("shipped", args.weights), ("paper", paper)):
             doc = latency_table(w, n=args.n, repeats=args.repeats, threads=args.threads)
+            if name == "shipped":
+                name = f"{doc['net']} (shipped)"
             cfg = CONFIGS[doc["net"]]
             doc["parameters"] = n_parameters(TorqueNet(cfg))
             doc["encoder_gflop"] = flops_encoder(cfg) / 1e9
@@ -63,22 +67,30 @@ def main(argv=None) -> int:
             print(f"{name:14s} {rt:13s} {r['full_p50_ms']:8.3f}ms {r['full_p99_ms']:8.3f}ms "
                   f"{r['head_p50_ms']:8.3f}ms {r['head_p99_ms']:8.3f}ms "
                   f"{r['speedup_p50_vs_torch_eager']:7.2f}x {r['max_abs_diff_vs_torch_nm']:10.2e}")
+        sh = doc["split_head"]
+        extra = (f", of which contact features p50 {sh['contact_features_p50_ms']:.3f} ms / p99 "
+                 f"{sh['contact_features_p99_ms']:.3f} ms" if "contact_features_p50_ms" in sh
+                 else "")
+        print(f"{name:14s} per-step head (SplitHead, the predictor's default): p50 "
+              f"{sh['head_p50_ms']:.3f} ms / p99 {sh['head_p99_ms']:.3f} ms{extra}")
     # training cost per Adam step at the paper's batch 64 (what bounds the steps in the budget)
     torch.set_num_threads(args.train_threads)
-    for name in ("cpu", "paper"):
+    shipped_key = next(iter(out))
+    for key in (shipped_key, "paper"):
+        name = out[key]["net"]
         torch.manual_seed(0)
         m = TorqueNet(CONFIGS[name])
         opt = torch.optim.Adam(m.parameters(), 1e-3)
         sdf, x, y = torch.randn(64, 1, 48, 48, 48), torch.randn(64, 19), torch.randn(64, 12)
+        phi = torch.rand(64, N_CONTACT) if m.uses_contacts else None
         ts = []
         for _ in range(args.train_steps + 1):
             t0 = time.perf_counter()
-            loss = torch.mean((m(sdf, x) - y) ** 2)
+            loss = torch.mean((m(sdf, x, phi) - y) ** 2)
             opt.zero_grad()
             loss.backward()
             opt.step()
             ts.append(time.perf_counter() - t0)
-        key = "cpu (shipped)" if name == "cpu" else "paper"
         out[key]["train_step_batch64_s"] = float(np.median(ts[1:]))
         print(f"{name:6s} Adam step, batch 64, {args.train_threads} threads: "
               f"median {np.median(ts[1:]):.3f} s")
