@@ -1,12 +1,13 @@
 """Latency of the torque network (Sec. IV, goal: < 2 ms batch-1 forward on this CPU).
 
-For the shipped weights (their config, e.g. ``cpu-contact``) and for the ``paper`` config (same inputs; its latency
-does not depend on the weight values, so a seeded random initialisation is timed when no trained
-paper weights are given): batch-1 p50/p99 of the full forward pass (encoder + head) and of the
-head alone (the per-step cost with the cached encoder; with contact features it includes
-computing phi(o, q), which depends on q), for eager torch (the baseline of the
-ratio), traced torch, onnxruntime and OpenVINO, all float32 and one intra-op thread; the max
-|tau| difference of each runtime to eager torch on the same inputs (must be <= 1e-3 N m).
+For the shipped weights (their config, e.g. ``cpu-contact``) and for the ``paper`` config
+(same inputs; its latency does not depend on the weight values, so a seeded random
+initialisation is timed when no trained paper weights are given): batch-1 p50/p99 of the full
+forward pass (encoder + head) and of the head alone (the per-step cost with the cached
+encoder; with contact features it includes computing phi(o, q), which depends on q), for eager
+torch (the baseline of the ratio), traced torch, onnxruntime and OpenVINO, all float32 and one
+intra-op thread; the max |tau| difference of each runtime to eager torch on the same inputs
+(must be <= 1e-3 N m).
 
     OMP_NUM_THREADS=1 python bench/bench_network.py [--weights BASE] [--paper-weights BASE]
         [-n 300] [--repeats 3] [--threads 1] [--train-steps 5] [--train-threads 2]
@@ -27,8 +28,7 @@ import numpy as np
 import torch
 
 from tmd_torque.network.evaluate import latency_table
-from tmd_torque.network.model import (CONFIGS, N_CONTACT, TorqueNet, flops_encoder,
-                                      n_parameters)
+from tmd_torque.network.model import CONFIGS, N_CONTACT, TorqueNet, flops_encoder, n_parameters
 from tmd_torque.network.weights import save_weights
 
 

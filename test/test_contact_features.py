@@ -9,8 +9,12 @@ import torch
 
 from tmd_torque.hand.contact_points import potential_contact_points
 from tmd_torque.hand.kinematics import HandKinematics
-from tmd_torque.network.contact_features import (PROXIMITY_M, ContactFeaturizer,
-                                                 features_for_grids, sample_points)
+from tmd_torque.network.contact_features import (
+    PROXIMITY_M,
+    ContactFeaturizer,
+    features_for_grids,
+    sample_points,
+)
 from tmd_torque.network.model import CONFIGS, N_CONTACT, N_LINKS, NetConfig, TorqueNet, make_x
 from tmd_torque.perception.sdf_grid import DEFAULT_GRID
 
@@ -35,8 +39,7 @@ def test_width_matches_the_hands_point_set():
 def test_per_link_block_against_a_loop_over_points():
     """psi_l (module docstring) recomputed point by point with each point's own Jacobian
     (HandKinematics.contact_jacobian of that point alone), float64 loops."""
-    from tmd_torque.network.contact_features import (LEVER_SCALE_M, N_PER_LINK,
-                                                     POSITION_SCALE_M)
+    from tmd_torque.network.contact_features import LEVER_SCALE_M, N_PER_LINK, POSITION_SCALE_M
 
     f, kin = ContactFeaturizer(), HandKinematics()
     grid = _sphere_grid()
@@ -117,7 +120,7 @@ def test_featurizer_places_the_points_by_forward_kinematics():
     q = rng.uniform(0.0, 0.6, (3, 12))
     for qk in q:
         want = sample_points(grid, kin.contact_points_hand(qk)[0]).reshape(-1)
-        np.testing.assert_array_equal(f(grid, qk)[:5 * f.n_points], want)
+        np.testing.assert_allclose(f(grid, qk)[:5 * f.n_points], want, atol=2e-6)
     assert not np.allclose(f(grid, q[0]), f(grid, q[1]))
     codes = np.round((grid + 1.0) * 127.5).astype(np.uint8)
     decoded = codes.astype(np.float32) / 127.5 - 1.0
@@ -291,3 +294,45 @@ def test_trilinear_equals_scipy_map_coordinates():
     u = np.concatenate([rng.uniform(-3, 50, (500, 3)), [[0, 0, 0], [47, 47, 47], [47, 0, 23.5]]])
     want = map_coordinates(g, u.T, order=1, mode="nearest")
     np.testing.assert_allclose(trilinear(g, u), want, atol=1e-6)
+
+
+def test_field_gradient_equals_the_six_sample_central_difference():
+    """field_of's interpolated central differences against (o~(u + e_k) - o~(u - e_k)) / 2 of
+    the interpolated field (scipy map_coordinates, clamped), inside and at the grid's faces."""
+    from scipy.ndimage import map_coordinates
+
+    from tmd_torque.network.contact_features import field_of, trilinear
+
+    rng = np.random.default_rng(8)
+    g = rng.uniform(-1, 1, (48, 48, 48)).astype(np.float32)
+    u = np.concatenate([rng.uniform(0, 47, (400, 3)), [[0, 0, 0], [47, 47, 47], [0.3, 46.6, 47]]])
+    got = trilinear(field_of(g), u)
+    np.testing.assert_allclose(got[:, 0], map_coordinates(g, u.T, order=1, mode="nearest"),
+                               atol=1e-6)
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = 1.0
+        want = 0.5 * (map_coordinates(g, (u + e).T, order=1, mode="nearest")
+                      - map_coordinates(g, (u - e).T, order=1, mode="nearest"))
+        np.testing.assert_allclose(got[:, 1 + k], want, atol=1e-5)
+    f = ContactFeaturizer()
+    with pytest.raises(RuntimeError, match="before bind"):
+        f.features(np.zeros(12))
+
+
+def test_compiled_sampling_equals_the_numpy_version():
+    """contact_kernels.sample_field_kernel (the per-step path) against sample_field (numpy) on
+    real-looking and random fields, points inside, on the faces and outside the grid."""
+    from tmd_torque.network.contact_features import field_of, sample_field
+    from tmd_torque.network.contact_kernels import sample_field_kernel
+
+    rng = np.random.default_rng(9)
+    lo, hi = DEFAULT_GRID.bounds_m()
+    p = np.concatenate([rng.uniform(lo - 0.01, hi + 0.01, (600, 3)),
+                        CENTRE + (RADIUS + rng.uniform(-0.004, 0.012, (300, 1)))
+                        * rng.normal(size=(300, 3)) / 1.7])
+    for g in (_sphere_grid(), rng.uniform(-1, 1, (48, 48, 48)).astype(np.float32)):
+        field = field_of(g)
+        u = (p - DEFAULT_GRID.origin_m) / DEFAULT_GRID.resolution_m
+        got = sample_field_kernel(field, u, T / PROXIMITY_M)
+        np.testing.assert_allclose(got, sample_field(field, p), atol=2e-6)

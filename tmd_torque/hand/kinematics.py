@@ -161,6 +161,20 @@ class HandKinematics:
         return J.reshape(-1, self.C.shape[1])
 
 
+    def contact_link_jacobians(self, q12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One Pinocchio pass for the links that carry contact points (``contact_points.
+        link_names`` order): (R_hand_link (L, 3, 3), p_hand_link_m (L, 3), J6 (L, 6, 12)) with
+        J6 the frame Jacobian (LOCAL_WORLD_ALIGNED, linear rows first, coupling folded in). A
+        point p rigidly on link l has J = J6[l, :3] - [p - p_l]x J6[l, 3:] (Eq. (J), as
+        ``contact_jacobian``)."""
+        pin.computeJointJacobians(self.model, self.data, self._q_pin(q12))
+        pin.updateFramePlacements(self.model, self.data)
+        ids = self._cp_frame_ids
+        J6 = np.stack([pin.getFrameJacobian(self.model, self.data, f, pin.LOCAL_WORLD_ALIGNED)
+                       for f in ids]) @ self._C_pin
+        R, p = self._cp_link_frames()
+        return R, p, J6
+
     def has_link(self, name: str) -> bool:
         """Whether ``name`` is a link frame of the model (palm, f{i}_l{k}, f{i}_tip)."""
         return name in self._frame_id

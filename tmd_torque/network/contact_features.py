@@ -64,63 +64,90 @@ POSITION_SCALE_M = 0.12
 N_JAC_PER_LINK = 36
 
 
-def trilinear(grid: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Trilinear interpolation of ``grid`` at voxel coordinates u (N, 3), each clamped to
-    [0, n - 1]: the values of ``scipy.ndimage.map_coordinates(grid, u.T, order=1,
-    mode='nearest')`` (a test checks it). Written out because map_coordinates' generic
-    transform costs ~0.5 ms for the ~1000 points of one call, and this runs at every control
-    step: eight gathers by flat index are several times faster."""
-    n = np.asarray(grid.shape)
+def _corner_weights(u: np.ndarray, shape) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices (N, 8) of the eight cell corners of voxel coordinates u (N, 3), each
+    clamped to [0, n - 1] (``map_coordinates``' mode 'nearest'), and their trilinear weights."""
+    n = np.asarray(shape)
     u = np.clip(u, 0.0, n - 1.0)
-    i0 = np.minimum(np.floor(u).astype(np.int64), n - 2)
+    i0 = np.minimum(u.astype(np.int64), n - 2)          # floor: u >= 0 after the clip
     t = u - i0
-    flat = grid.reshape(-1)
     sx, sy = n[1] * n[2], n[2]
-    base = i0[:, 0] * sx + i0[:, 1] * sy + i0[:, 2]
-    tx, ty, tz = t[:, 0], t[:, 1], t[:, 2]
-    out = np.zeros(len(u))
-    for dx, wx in ((0, 1.0 - tx), (1, tx)):
-        for dy, wy in ((0, 1.0 - ty), (1, ty)):
-            wxy = wx * wy
-            b = base + dx * sx + dy * sy
-            out += wxy * ((1.0 - tz) * flat[b] + tz * flat[b + 1])
-    return out
+    corners = np.array([dx * sx + dy * sy + dz for dx in (0, 1) for dy in (0, 1)
+                        for dz in (0, 1)])
+    idx = (i0 @ np.array([sx, sy, 1]))[:, None] + corners
+    tx, ty, tz = t[:, 0:1], t[:, 1:2], t[:, 2:3]
+    wx = np.concatenate([1.0 - tx, tx], axis=1)
+    wy = np.concatenate([1.0 - ty, ty], axis=1)
+    wz = np.concatenate([1.0 - tz, tz], axis=1)
+    w = (wx[:, :, None, None] * wy[:, None, :, None] * wz[:, None, None, :]).reshape(-1, 8)
+    return idx, w
 
 
-def sample_points(grid_n: np.ndarray, p_hand_m: np.ndarray, spec: GridSpec = DEFAULT_GRID
-                  ) -> np.ndarray:
-    """(P, 5) phi of points ``p_hand_m`` (P, 3) in the normalised grid ``grid_n`` (48^3, d/T).
+def trilinear(grid: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Trilinear interpolation of ``grid`` (nx, ny, nz) or of a stack of fields (nx, ny, nz,
+    K) at voxel coordinates u (N, 3), each clamped to [0, n - 1]: the values of
+    ``scipy.ndimage.map_coordinates(grid, u.T, order=1, mode='nearest')`` (a test checks it).
+    Written out because map_coordinates' generic transform costs ~0.5 ms for the ~1000 points
+    of one call, and this runs at every control step: one gather of the eight corners."""
+    idx, w = _corner_weights(u, grid.shape[:3])
+    k = grid.shape[3] if grid.ndim == 4 else 1
+    vals = grid.reshape(-1, k)[idx]                                  # (N, 8, K)
+    out = np.einsum("nc,nck->nk", w, vals)
+    return out if grid.ndim == 4 else out[:, 0]
 
-    Trilinear interpolation (``trilinear``) in voxel index coordinates u = (p - origin) /
-    resolution; the normal from the six samples p +- h e_k, h = one voxel, computed only where
-    w > 0 (elsewhere w n = 0)."""
+
+def field_of(grid_n: np.ndarray, spec: GridSpec = DEFAULT_GRID) -> np.ndarray:
+    """(nx, ny, nz, 4) float32 [o, D_x o, D_y o, D_z o] of a normalised grid, with the central
+    difference D_k o[i] = (o[min(i + 1, n - 1)] - o[max(i - 1, 0)]) / 2 (per voxel).
+
+    Trilinear interpolation is linear in the grid values and a shift by one voxel only shifts
+    the corner indices, so trilinear(D_k o, u) = (o~(u + e_k) - o~(u - e_k)) / 2 with o~ the
+    interpolated field and clamped coordinates: the normal's central difference of the module
+    docstring, from ONE gather per point (a test checks it against the six samples)."""
     g = np.asarray(grid_n, dtype=np.float32)
     if g.shape != spec.shape:
         raise ValueError(f"grid must have shape {spec.shape}, got {g.shape}")
+    out = np.empty(g.shape + (4,), np.float32)
+    out[..., 0] = g
+    pad = np.pad(g, 1, mode="edge")
+    c = (slice(1, -1),) * 3
+    for k in range(3):
+        hi, lo = list(c), list(c)
+        hi[k], lo[k] = slice(2, None), slice(None, -2)
+        out[..., 1 + k] = 0.5 * (pad[tuple(hi)] - pad[tuple(lo)])
+    return out
+
+
+def sample_field(field: np.ndarray, p_hand_m: np.ndarray, spec: GridSpec = DEFAULT_GRID
+                 ) -> np.ndarray:
+    """(P, 5) phi of points ``p_hand_m`` (P, 3) in a grid's ``field_of`` (module docstring)."""
     p = np.asarray(p_hand_m, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"points must be (P, 3), got {p.shape}")
     u = (p - spec.origin_m) / spec.resolution_m                      # (P, 3) voxel coords
     hi = np.asarray(spec.shape, dtype=float) - 1.0
     inside = np.all((u >= 0.0) & (u <= hi), axis=1)
-    d = trilinear(g, u)
+    v = trilinear(field, u)                                          # (P, 4)
+    d, grad = v[:, 0], v[:, 1:]
     w = np.clip(1.0 - np.maximum(d, 0.0) * spec.truncation_m / PROXIMITY_M, 0.0, 1.0)
     w[~inside] = 0.0
-    n = np.zeros((len(p), 3))
-    near = np.flatnonzero(w > 0.0)
-    if near.size:
-        offs = np.concatenate([np.eye(3), -np.eye(3)])                # +e_k, -e_k
-        v = trilinear(g, (u[near][None] + offs[:, None]).reshape(-1, 3)).reshape(6, -1)
-        grad = 0.5 * (v[:3] - v[3:]).T                                # (N, 3) per voxel
-        norm = np.linalg.norm(grad, axis=1)
-        n[near] = np.where(norm[:, None] > 1e-6, grad / np.maximum(norm, 1e-12)[:, None], 0.0)
+    norm = np.linalg.norm(grad, axis=1)
+    n = np.where((norm > 1e-6)[:, None], grad / np.maximum(norm, 1e-12)[:, None], 0.0)
     out = np.concatenate([d[:, None], w[:, None], w[:, None] * n], axis=1)
     out[~inside] = (1.0, 0.0, 0.0, 0.0, 0.0)
     return out.astype(np.float32)
 
 
+def sample_points(grid_n: np.ndarray, p_hand_m: np.ndarray, spec: GridSpec = DEFAULT_GRID
+                  ) -> np.ndarray:
+    """(P, 5) phi of points ``p_hand_m`` (P, 3) in the normalised grid ``grid_n`` (48^3, d/T):
+    ``sample_field(field_of(grid_n), ...)``."""
+    return sample_field(field_of(grid_n, spec), p_hand_m, spec)
+
+
 class ContactFeaturizer:
-    """phi(o, q) (module docstring) for one grid at a time; ``__call__(grid_n, q12)`` -> (dim,).
+    """phi(o, q) (module docstring): ``bind(grid_n)`` once per grid (its ``field_of``), then
+    ``features(q12)`` -> (dim,) per step; ``__call__(grid_n, q12)`` does both.
 
     Holds one ``HandKinematics`` (Pinocchio data), so one instance per thread."""
 
@@ -132,9 +159,20 @@ class ContactFeaturizer:
         cp = self.kin.contact_points
         self.n_points = len(cp)
         self.n_links = len(cp.link_names)
+        self._link_index = cp.link_index
         self._membership = (cp.link_index[None, :] == np.arange(self.n_links)[:, None]
                             ).astype(np.float64)
         self._centre = np.asarray(spec.centre_hand_m)
+        self._field: np.ndarray | None = None
+        from tmd_torque.network.contact_kernels import points_and_sums_kernel
+
+        self._kernel = points_and_sums_kernel
+        self._origin = np.asarray(spec.origin_m, dtype=np.float64)
+        self._p_link = np.ascontiguousarray(cp.p_link_m, dtype=np.float64)
+        # compile (or load from numba's cache) now, not in the first control step
+        self.bind(np.ones(spec.shape, np.float32))
+        self.features(np.zeros(12))
+        self._field = None
 
     @property
     def dim(self) -> int:
@@ -151,34 +189,56 @@ class ContactFeaturizer:
         """(P, 3) potential contact points in the hand frame at q (m)."""
         return self.kin.contact_points_hand(self._check_q(q12))[0]
 
+    def bind(self, grid_n: np.ndarray) -> None:
+        """Precompute the field (value + central differences) of a new grid."""
+        self._field = field_of(grid_n, self.spec)
+
     def __call__(self, grid_n: np.ndarray, q12) -> np.ndarray:
+        self._check_q(q12)
+        self.bind(grid_n)
+        return self.features(q12)
+
+    def features(self, q12) -> np.ndarray:
+        """phi (dim,) float32 at q for the bound grid."""
+        if self._field is None:
+            raise RuntimeError("ContactFeaturizer.features before bind")
         q = self._check_q(q12)
-        p = self.kin.contact_points_hand(q)[0]
-        per = sample_points(grid_n, p, self.spec)                  # (P, 5)
-        w, wn = per[:, 1].astype(np.float64), per[:, 2:].astype(np.float64)
-        L, M = self.n_links, self._membership                     # M: (L, P) 0/1
-        sums = M @ np.concatenate([w[:, None], w[:, None] * p, wn], axis=1)   # (L, 7)
+        R, t, J6 = self.kin.contact_link_jacobians(q)               # one Pinocchio pass
+        # compiled (contact_kernels): the points by Eq. (FK), their phi_i (= sample_field) and
+        # the per-link sums of w, w p, w n and w (p - p_l) x n
+        per, sums, p = self._kernel(self._field, np.ascontiguousarray(R),
+                                    np.ascontiguousarray(t), self._link_index, self._p_link,
+                                    self._origin, 1.0 / self.spec.resolution_m,
+                                    self.spec.truncation_m / PROXIMITY_M)
+        L = self.n_links
         W = sums[:, 0]
         den = np.maximum(W, 1.0)
+        Jv, Jw = J6[:, :3], J6[:, 3:]
         psi = np.zeros((L, N_PER_LINK))
         psi[:, 0] = np.log1p(W)
-        near = np.flatnonzero(w > 0.0)
-        if near.size:
-            J = self.kin.contact_jacobian(q, near).reshape(-1, 3, 12)
-            psi[:, 1:13] = M[:, near] @ -np.einsum("kij,ki->kj", J, wn[near])  # w J^T (-n)
-        psi[:, 1:13] /= den[:, None] * LEVER_SCALE_M
+        # sum_i w_i J_i^T (-n_i) with J_i = Jv_l - [r_i]x Jw_l: -Jv_l^T S_n - Jw_l^T S_m
+        torque = -np.einsum("lkj,lk->lj", Jv, sums[:, 4:7]) - np.einsum("lkj,lk->lj", Jw,
+                                                                        sums[:, 7:10])
+        psi[:, 1:13] = torque / (den[:, None] * LEVER_SCALE_M)
         psi[:, 13:16] = (sums[:, 1:4] - W[:, None] * self._centre) / (den[:, None]
                                                                        * POSITION_SCALE_M)
         psi[:, 16:19] = sums[:, 4:7] / den[:, None]
         jac = np.zeros((L, 3, 12))
-        on = np.flatnonzero(W > 0.0)
-        if on.size:
-            c = sums[on, 1:4] / W[on, None]
-            names = [self.kin.contact_points.link_names[k] for k in on]
-            Jc = self.kin.point_jacobian(q, names, c).reshape(-1, 3, 12)
+        on = W > 0.0
+        if on.any():
+            r = sums[on, 1:4] / W[on, None] - t[on]                # centroid - link origin
+            Jc = Jv[on] - np.einsum("lab,lbj->laj", _skew(r), Jw[on])
             jac[on] = np.minimum(W[on], 1.0)[:, None, None] * Jc / LEVER_SCALE_M
         return np.concatenate([per.reshape(-1), psi.reshape(-1).astype(np.float32),
                                jac.reshape(-1).astype(np.float32)])
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) cross-product matrices [v]x of (N, 3) vectors."""
+    z = np.zeros(len(v))
+    x, y, w = v[:, 0], v[:, 1], v[:, 2]
+    return np.stack([np.stack([z, -w, y], 1), np.stack([w, z, -x], 1),
+                     np.stack([-y, x, z], 1)], 1)
 
 
 def jacobian_block(phi, n_links: int = 13):

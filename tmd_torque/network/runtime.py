@@ -26,8 +26,15 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from tmd_torque.network.model import (GRID_SHAPE, N_CONTACT, N_LINKS, N_X, TRUNCATION_M,
-                                      TorqueNet, make_x)
+from tmd_torque.network.model import (
+    GRID_SHAPE,
+    N_CONTACT,
+    N_LINKS,
+    N_X,
+    TRUNCATION_M,
+    TorqueNet,
+    make_x,
+)
 
 RUNTIMES = ("torch", "torch_traced", "onnxruntime", "openvino")
 
@@ -276,7 +283,6 @@ class NetworkPredictor:
         self.output_scale = output_scale(self.card)
         self._key = None
         self._z: np.ndarray | None = None
-        self._grid_n: np.ndarray | None = None
         self.featurizer = None
         if self.model.uses_contacts:
             from tmd_torque.network.contact_features import ContactFeaturizer
@@ -294,7 +300,9 @@ class NetworkPredictor:
             return False
         g = grid_input(sdf_m)
         z = self.rt.encode(g)
-        self._z, self._key, self._grid_n = np.ascontiguousarray(z, np.float32), grid_key, g[0, 0]
+        self._z, self._key = np.ascontiguousarray(z, np.float32), grid_key
+        if self.featurizer is not None:
+            self.featurizer.bind(g[0, 0])
         if self.split_head is not None:
             self.split_head.bind(self._z)
         return True
@@ -307,7 +315,7 @@ class NetworkPredictor:
         if not np.all(np.isfinite(x)):
             raise ValueError("network input (pose, q, F_g) contains NaN/inf")
         phi = (None if self.featurizer is None
-               else self.featurizer(self._grid_n, x[0, 6:18].astype(np.float64)))
+               else self.featurizer.features(x[0, 6:18].astype(np.float64)))
         if self.split_head is not None:
             head = self.split_head.run(x[0], phi)
         else:

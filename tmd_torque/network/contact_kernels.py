@@ -1,0 +1,96 @@
+"""Compiled per-step part of the contact features (``contact_features.sample_field``).
+
+``sample_field`` in numpy is ~30 array operations on ~1000 points, 0.3-0.4 ms of interpreter
+and allocation overhead per control step; this loop over the points does the same arithmetic
+(clamp, the eight corners, the trilinear weights, value + central-difference gradient, the
+proximity w and the normal) in one pass. Same numbers up to float rounding of the sums' order
+(test_contact_features compares it with the numpy version). numba as in
+``tmd_torque.optimizer.kernels`` (same on-disk cache location), imported only when a network
+with contact features is loaded.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache",
+                                                      "tmd_torque", "numba"))
+
+import numba  # noqa: E402
+
+
+@numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def _sample_one(field, u0, u1, u2, trunc_over_delta, out, i):  # pragma: no cover - compiled
+    nx, ny, nz = field.shape[0], field.shape[1], field.shape[2]
+    if (u0 < 0.0 or u0 > nx - 1.0 or u1 < 0.0 or u1 > ny - 1.0 or u2 < 0.0
+            or u2 > nz - 1.0):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4] = 1.0, 0.0, 0.0, 0.0, 0.0
+        return
+    j0, j1, j2 = min(int(u0), nx - 2), min(int(u1), ny - 2), min(int(u2), nz - 2)
+    c0, c1, c2 = u0 - j0, u1 - j1, u2 - j2
+    a0 = a1 = a2 = a3 = 0.0
+    for dx in range(2):
+        wx = c0 if dx else 1.0 - c0
+        for dy in range(2):
+            wy = c1 if dy else 1.0 - c1
+            for dz in range(2):
+                w = wx * wy * (c2 if dz else 1.0 - c2)
+                a0 += w * field[j0 + dx, j1 + dy, j2 + dz, 0]
+                a1 += w * field[j0 + dx, j1 + dy, j2 + dz, 1]
+                a2 += w * field[j0 + dx, j1 + dy, j2 + dz, 2]
+                a3 += w * field[j0 + dx, j1 + dy, j2 + dz, 3]
+    prox = min(max(1.0 - max(a0, 0.0) * trunc_over_delta, 0.0), 1.0)
+    norm = np.sqrt(a1 * a1 + a2 * a2 + a3 * a3)
+    s = prox / norm if norm > 1e-6 else 0.0
+    out[i, 0], out[i, 1] = a0, prox
+    out[i, 2], out[i, 3], out[i, 4] = s * a1, s * a2, s * a3
+
+
+@numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def sample_field_kernel(field, u, trunc_over_delta):  # pragma: no cover - compiled
+    """(P, 5) float32 phi of voxel coordinates u (P, 3) in ``field`` (nx, ny, nz, 4) float32
+    (``contact_features.sample_field``)."""
+    P = u.shape[0]
+    out = np.empty((P, 5), np.float32)
+    for i in range(P):
+        _sample_one(field, u[i, 0], u[i, 1], u[i, 2], trunc_over_delta, out, i)
+    return out
+
+
+@numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def points_and_sums_kernel(field, R, t, link_index, p_link, origin, inv_res,
+                           trunc_over_delta):  # pragma: no cover - compiled
+    """The per-point part of ``ContactFeaturizer.features`` in one pass over the P points:
+    p_i = R_l p_link_i + t_l (Eq. (FK), l = link_index[i]), phi_i = sample_field at p_i, and
+    per link the sums [sum w, sum w p (3), sum w n (3), sum w (p - t_l) x n (3)] -> (P, 5)
+    float32, (L, 10) float64, (P, 3) float64 points."""
+    P, L = p_link.shape[0], R.shape[0]
+    out = np.empty((P, 5), np.float32)
+    sums = np.zeros((L, 10))
+    pts = np.empty((P, 3))
+    for i in range(P):
+        lk = link_index[i]
+        x0 = R[lk, 0, 0] * p_link[i, 0] + R[lk, 0, 1] * p_link[i, 1] + R[lk, 0, 2] * p_link[i, 2]
+        x1 = R[lk, 1, 0] * p_link[i, 0] + R[lk, 1, 1] * p_link[i, 1] + R[lk, 1, 2] * p_link[i, 2]
+        x2 = R[lk, 2, 0] * p_link[i, 0] + R[lk, 2, 1] * p_link[i, 1] + R[lk, 2, 2] * p_link[i, 2]
+        p0, p1, p2 = x0 + t[lk, 0], x1 + t[lk, 1], x2 + t[lk, 2]
+        pts[i, 0], pts[i, 1], pts[i, 2] = p0, p1, p2
+        _sample_one(field, (p0 - origin[0]) * inv_res, (p1 - origin[1]) * inv_res,
+                    (p2 - origin[2]) * inv_res, trunc_over_delta, out, i)
+        w = np.float64(out[i, 1])
+        if w > 0.0:
+            n0, n1, n2 = np.float64(out[i, 2]), np.float64(out[i, 3]), np.float64(out[i, 4])
+            r0, r1, r2 = p0 - t[lk, 0], p1 - t[lk, 1], p2 - t[lk, 2]
+            sums[lk, 0] += w
+            sums[lk, 1] += w * p0
+            sums[lk, 2] += w * p1
+            sums[lk, 3] += w * p2
+            sums[lk, 4] += n0
+            sums[lk, 5] += n1
+            sums[lk, 6] += n2
+            sums[lk, 7] += r1 * n2 - r2 * n1
+            sums[lk, 8] += r2 * n0 - r0 * n2
+            sums[lk, 9] += r0 * n1 - r1 * n0
+    return out, sums, pts
