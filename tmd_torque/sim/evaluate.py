@@ -693,6 +693,45 @@ def _md_row(m: dict) -> str:
             f"{_fmt(m['mean_abs_tau_nm'], 3)} |")
 
 
+#: F_g bins (N) of ``by_load``: light loads finely, where the +-1 N share is won or lost
+LOAD_EDGES_N = (0.0, 1.0, 2.0, 4.0, 7.0, 10.0, 20.0)
+
+
+def by_load(doc: dict, edges=LOAD_EDGES_N) -> list[dict]:
+    """``source_stats`` of every source over the evaluated grasps with F_g in [lo, hi) per bin
+    of ``edges`` (N; the last bin includes its upper edge)."""
+    recs, methods = _evaluated(doc), sources_present(doc)
+    out = []
+    for k, (lo, hi) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+        last = k == len(edges) - 2
+        sel = [r for r in recs if lo <= r["f_g_n"] < hi or (last and r["f_g_n"] == hi)]
+        out.append({"f_g_lo_n": lo, "f_g_hi_n": hi, "n_grasps": len(sel),
+                    "sources": _group_stats(sel, methods)})
+    return out
+
+
+def by_load_markdown(doc: dict, edges=LOAD_EDGES_N) -> str:
+    """One row per F_g bin, one column per source: share within +-1 N / share holding at F_g /
+    rotation q90 (deg) over the holding grasps."""
+    rows = by_load(doc, edges)
+    methods = sources_present(doc)
+    lines = ["| F_g (N) | grasps | " + " | ".join(methods) + " |",
+             "|---|---|" + "---|" * len(methods)]
+    for b in rows:
+        cells = []
+        for m in methods:
+            st = b["sources"][m]
+            if not st["n"]:
+                cells.append("-")
+                continue
+            rot = st["rotation_deg"]["q90"]
+            cells.append(f"{100 * st['frac_within_1n']:.0f} % / {100 * st['frac_hold_at_f_g']:.0f}"
+                         f" % / {'-' if rot is None else f'{rot:.1f}'}")
+        lines.append(f"| {b['f_g_lo_n']:g}-{b['f_g_hi_n']:g} | {b['n_grasps']} | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def summary_markdown(doc_or_summary: dict, *, per_object: bool = True) -> str:
     """Markdown tables of ``summary``: all grasps per source, per family x source and (with
     ``per_object``) per object x source. Accepts a results document or its summary."""
