@@ -331,8 +331,11 @@ def test_compiled_sampling_equals_the_numpy_version():
     p = np.concatenate([rng.uniform(lo - 0.01, hi + 0.01, (600, 3)),
                         CENTRE + (RADIUS + rng.uniform(-0.004, 0.012, (300, 1)))
                         * rng.normal(size=(300, 3)) / 1.7])
+    from tmd_torque.network.contact_kernels import field_kernel
+
     for g in (_sphere_grid(), rng.uniform(-1, 1, (48, 48, 48)).astype(np.float32)):
         field = field_of(g)
+        np.testing.assert_allclose(field_kernel(g), field, atol=1e-7)
         u = (p - DEFAULT_GRID.origin_m) / DEFAULT_GRID.resolution_m
         got = sample_field_kernel(field, u, T / PROXIMITY_M)
         np.testing.assert_allclose(got, sample_field(field, p), atol=2e-6)

@@ -164,9 +164,9 @@ class ContactFeaturizer:
                             ).astype(np.float64)
         self._centre = np.asarray(spec.centre_hand_m)
         self._field: np.ndarray | None = None
-        from tmd_torque.network.contact_kernels import points_and_sums_kernel
+        from tmd_torque.network.contact_kernels import field_kernel, points_and_sums_kernel
 
-        self._kernel = points_and_sums_kernel
+        self._kernel, self._field_kernel = points_and_sums_kernel, field_kernel
         self._origin = np.asarray(spec.origin_m, dtype=np.float64)
         self._p_link = np.ascontiguousarray(cp.p_link_m, dtype=np.float64)
         # compile (or load from numba's cache) now, not in the first control step
@@ -190,8 +190,12 @@ class ContactFeaturizer:
         return self.kin.contact_points_hand(self._check_q(q12))[0]
 
     def bind(self, grid_n: np.ndarray) -> None:
-        """Precompute the field (value + central differences) of a new grid."""
-        self._field = field_of(grid_n, self.spec)
+        """Precompute the field (value + central differences, ``field_of``; compiled) of a new
+        grid."""
+        g = np.ascontiguousarray(grid_n, dtype=np.float32)
+        if g.shape != self.spec.shape:
+            raise ValueError(f"grid must have shape {self.spec.shape}, got {g.shape}")
+        self._field = self._field_kernel(g)
 
     def __call__(self, grid_n: np.ndarray, q12) -> np.ndarray:
         self._check_q(q12)

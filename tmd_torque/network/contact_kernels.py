@@ -94,3 +94,22 @@ def points_and_sums_kernel(field, R, t, link_index, p_link, origin, inv_res,
             sums[lk, 8] += r2 * n0 - r0 * n2
             sums[lk, 9] += r0 * n1 - r1 * n0
     return out, sums, pts
+
+
+@numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def field_kernel(g):  # pragma: no cover - compiled
+    """(nx, ny, nz, 4) float32 [o, D_x o, D_y o, D_z o] of a grid g (``contact_features.
+    field_of``: central differences (o[min(i + 1, n - 1)] - o[max(i - 1, 0)]) / 2)."""
+    nx, ny, nz = g.shape
+    out = np.empty((nx, ny, nz, 4), np.float32)
+    for i in range(nx):
+        ip, im = min(i + 1, nx - 1), max(i - 1, 0)
+        for j in range(ny):
+            jp, jm = min(j + 1, ny - 1), max(j - 1, 0)
+            for k in range(nz):
+                kp, km = min(k + 1, nz - 1), max(k - 1, 0)
+                out[i, j, k, 0] = g[i, j, k]
+                out[i, j, k, 1] = np.float32(0.5) * (g[ip, j, k] - g[im, j, k])
+                out[i, j, k, 2] = np.float32(0.5) * (g[i, jp, k] - g[i, jm, k])
+                out[i, j, k, 3] = np.float32(0.5) * (g[i, j, kp] - g[i, j, km])
+    return out

@@ -84,16 +84,22 @@ def latency_table(weights=None, n: int = 300, repeats: int = 3, threads: int = 1
     sdf = grid_input(_sphere_sdf())
     q = np.zeros(12) + 0.4
     x = make_x([[0.0, 0.0, -1.0, 0.0, 0.0, 0.12]], q[None], [5.0])
-    # with contact features the per-step cost includes phi(o, q) (it depends on q): timed
-    # inside every head call below, and alone in ``contact_features``
+    # with contact features the per-step cost includes phi(o, q) (it depends on q; the grid's
+    # field is bound once per grid, as in NetworkPredictor): timed inside every head call below
+    # and alone in ``contact_features``; a full pass (a new grid) also binds the grid
     featurizer = None
     if model.uses_contacts:
         from tmd_torque.network.contact_features import ContactFeaturizer
 
         featurizer = ContactFeaturizer()
+        featurizer.bind(sdf[0, 0])
 
-    def phi_of():
-        return None if featurizer is None else featurizer(sdf[0, 0], q)[None]
+    def phi_of(new_grid: bool = False):
+        if featurizer is None:
+            return None
+        if new_grid:
+            featurizer.bind(sdf[0, 0])
+        return featurizer.features(q)[None]
 
     phi0 = phi_of()
     with torch.no_grad():
@@ -105,13 +111,13 @@ def latency_table(weights=None, n: int = 300, repeats: int = 3, threads: int = 1
         z = rt.encode(sdf)
         out = rt.run_head(z, x, phi0)
         for _ in range(20):
-            rt.run_head(rt.encode(sdf), x, phi_of())
+            rt.run_head(rt.encode(sdf), x, phi_of(True))
         full, head = [], []
         for _ in range(repeats):
             tf, th = [], []
             for _ in range(n):
                 t0 = time.perf_counter()
-                rt.run_head(rt.encode(sdf), x, phi_of())
+                rt.run_head(rt.encode(sdf), x, phi_of(True))
                 t1 = time.perf_counter()
                 rt.run_head(z, x, phi_of())
                 t2 = time.perf_counter()
