@@ -167,13 +167,16 @@ class HandKinematics:
         J6 the frame Jacobian (LOCAL_WORLD_ALIGNED, linear rows first, coupling folded in). A
         point p rigidly on link l has J = J6[l, :3] - [p - p_l]x J6[l, 3:] (Eq. (J), as
         ``contact_jacobian``)."""
-        pin.computeJointJacobians(self.model, self.data, self._q_pin(q12))
-        pin.updateFramePlacements(self.model, self.data)
-        ids = self._cp_frame_ids
-        J6 = np.stack([pin.getFrameJacobian(self.model, self.data, f, pin.LOCAL_WORLD_ALIGNED)
-                       for f in ids]) @ self._C_pin
-        R, p = self._cp_link_frames()
-        return R, p, J6
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, self._q_pin(q12))
+        pin.updateFramePlacements(model, data)
+        L = len(self._cp_frame_ids)
+        R, p, J = np.empty((L, 3, 3)), np.empty((L, 3)), np.empty((L, 6, model.nv))
+        for k, f in enumerate(self._cp_frame_ids):
+            M = data.oMf[f]
+            R[k], p[k] = M.rotation, M.translation
+            J[k] = pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)
+        return R, p, J @ self._C_pin
 
     def has_link(self, name: str) -> bool:
         """Whether ``name`` is a link frame of the model (palm, f{i}_l{k}, f{i}_tip)."""

@@ -164,9 +164,14 @@ class ContactFeaturizer:
                             ).astype(np.float64)
         self._centre = np.asarray(spec.centre_hand_m)
         self._field: np.ndarray | None = None
-        from tmd_torque.network.contact_kernels import field_kernel, points_and_sums_kernel
+        from tmd_torque.network.contact_kernels import (
+            field_kernel,
+            link_features_kernel,
+            points_and_sums_kernel,
+        )
 
         self._kernel, self._field_kernel = points_and_sums_kernel, field_kernel
+        self._link_kernel = link_features_kernel
         self._origin = np.asarray(spec.origin_m, dtype=np.float64)
         self._p_link = np.ascontiguousarray(cp.p_link_m, dtype=np.float64)
         # compile (or load from numba's cache) now, not in the first control step
@@ -214,35 +219,10 @@ class ContactFeaturizer:
                                     np.ascontiguousarray(t), self._link_index, self._p_link,
                                     self._origin, 1.0 / self.spec.resolution_m,
                                     self.spec.truncation_m / PROXIMITY_M)
-        L = self.n_links
-        W = sums[:, 0]
-        den = np.maximum(W, 1.0)
-        Jv, Jw = J6[:, :3], J6[:, 3:]
-        psi = np.zeros((L, N_PER_LINK))
-        psi[:, 0] = np.log1p(W)
-        # sum_i w_i J_i^T (-n_i) with J_i = Jv_l - [r_i]x Jw_l: -Jv_l^T S_n - Jw_l^T S_m
-        torque = -np.einsum("lkj,lk->lj", Jv, sums[:, 4:7]) - np.einsum("lkj,lk->lj", Jw,
-                                                                        sums[:, 7:10])
-        psi[:, 1:13] = torque / (den[:, None] * LEVER_SCALE_M)
-        psi[:, 13:16] = (sums[:, 1:4] - W[:, None] * self._centre) / (den[:, None]
-                                                                       * POSITION_SCALE_M)
-        psi[:, 16:19] = sums[:, 4:7] / den[:, None]
-        jac = np.zeros((L, 3, 12))
-        on = W > 0.0
-        if on.any():
-            r = sums[on, 1:4] / W[on, None] - t[on]                # centroid - link origin
-            Jc = Jv[on] - np.einsum("lab,lbj->laj", _skew(r), Jw[on])
-            jac[on] = np.minimum(W[on], 1.0)[:, None, None] * Jc / LEVER_SCALE_M
+        psi, jac = self._link_kernel(sums, np.ascontiguousarray(t), np.ascontiguousarray(J6),
+                                     self._centre, LEVER_SCALE_M, POSITION_SCALE_M)
         return np.concatenate([per.reshape(-1), psi.reshape(-1).astype(np.float32),
                                jac.reshape(-1).astype(np.float32)])
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) cross-product matrices [v]x of (N, 3) vectors."""
-    z = np.zeros(len(v))
-    x, y, w = v[:, 0], v[:, 1], v[:, 2]
-    return np.stack([np.stack([z, -w, y], 1), np.stack([w, z, -x], 1),
-                     np.stack([-y, x, z], 1)], 1)
 
 
 def jacobian_block(phi, n_links: int = 13):

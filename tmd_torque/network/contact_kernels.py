@@ -113,3 +113,39 @@ def field_kernel(g):  # pragma: no cover - compiled
                 out[i, j, k, 2] = np.float32(0.5) * (g[i, jp, k] - g[i, jm, k])
                 out[i, j, k, 3] = np.float32(0.5) * (g[i, j, kp] - g[i, j, km])
     return out
+
+
+@numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def link_features_kernel(sums, t, J6, centre, lever_m, position_m):  # pragma: no cover
+    """psi (L, 19) and the gated link Jacobians (L, 3, 12) of ``ContactFeaturizer.features``
+    from the per-link sums of ``points_and_sums_kernel`` and the link frames' origins t (L, 3)
+    and Jacobians J6 (L, 6, 12) (linear rows first): psi_l = [log(1 + W), -(Jv^T S_n + Jw^T
+    S_m) / (max(W, 1) ell), (S_p - W c) / (max(W, 1) r), S_n / max(W, 1)], J_l = min(W, 1)
+    (Jv - [c_l - t_l]x Jw) / ell with c_l = S_p / W (0 where W = 0)."""
+    L = sums.shape[0]
+    psi = np.zeros((L, 19))
+    jac = np.zeros((L, 3, 12))
+    for lk in range(L):
+        W = sums[lk, 0]
+        den = max(W, 1.0)
+        psi[lk, 0] = np.log1p(W)
+        for j in range(12):
+            acc = 0.0
+            for k in range(3):
+                acc += J6[lk, k, j] * sums[lk, 4 + k] + J6[lk, 3 + k, j] * sums[lk, 7 + k]
+            psi[lk, 1 + j] = -acc / (den * lever_m)
+        for k in range(3):
+            psi[lk, 13 + k] = (sums[lk, 1 + k] - W * centre[k]) / (den * position_m)
+            psi[lk, 16 + k] = sums[lk, 4 + k] / den
+        if W > 0.0:
+            r0 = sums[lk, 1] / W - t[lk, 0]
+            r1 = sums[lk, 2] / W - t[lk, 1]
+            r2 = sums[lk, 3] / W - t[lk, 2]
+            g = min(W, 1.0) / lever_m
+            for j in range(12):
+                w0, w1, w2 = J6[lk, 3, j], J6[lk, 4, j], J6[lk, 5, j]
+                # J = Jv - [r]x Jw, [r]x w = r x w
+                jac[lk, 0, j] = g * (J6[lk, 0, j] - (r1 * w2 - r2 * w1))
+                jac[lk, 1, j] = g * (J6[lk, 1, j] - (r2 * w0 - r0 * w2))
+                jac[lk, 2, j] = g * (J6[lk, 2, j] - (r0 * w1 - r1 * w0))
+    return psi, jac
