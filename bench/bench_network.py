@@ -73,6 +73,34 @@ def main(argv=None) -> int:
                  else "")
         print(f"{name:14s} per-step head (SplitHead, the predictor's default): p50 "
               f"{sh['head_p50_ms']:.3f} ms / p99 {sh['head_p99_ms']:.3f} ms{extra}")
+    # the node's path (runtime.NetworkPredictor, as torque_predictor builds it): a step that
+    # meets a new grid (encoder + the grid's contact field + the per-step part) and a step on
+    # the cached grid (contact features of q + SplitHead), OpenVINO (the node's default)
+    from tmd_torque.network.evaluate import _sphere_sdf
+    from tmd_torque.network.runtime import NetworkPredictor
+
+    net = NetworkPredictor(args.weights, runtime="openvino", threads=args.threads)
+    sdf, pf, q = _sphere_sdf(), np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.12]), np.full(12, 0.4)
+    for i in range(20):
+        net.predict(sdf, pf, q, 5.0, grid_key=("warm", i))
+    new, same = [], []
+    for rep in range(args.repeats):
+        tn, ts = [], []
+        for i in range(args.n):
+            t0 = time.perf_counter()
+            net.predict(sdf, pf, q, 5.0, grid_key=(rep, i))
+            t1 = time.perf_counter()
+            net.predict(sdf, pf, q, 5.0, grid_key=(rep, i))
+            tn.append(t1 - t0)
+            ts.append(time.perf_counter() - t1)
+        new.append(np.percentile(tn, [50, 99]) * 1e3)
+        same.append(np.percentile(ts, [50, 99]) * 1e3)
+    new, same = np.median(new, axis=0), np.median(same, axis=0)
+    key = next(iter(out))
+    out[key]["predictor_openvino_new_grid_ms"] = {"p50": float(new[0]), "p99": float(new[1])}
+    out[key]["predictor_openvino_cached_grid_ms"] = {"p50": float(same[0]), "p99": float(same[1])}
+    print(f"{key}: predictor (node path, openvino) step with a new grid p50 {new[0]:.3f} / p99 "
+          f"{new[1]:.3f} ms; step on the cached grid p50 {same[0]:.3f} / p99 {same[1]:.3f} ms")
     # training cost per Adam step at the paper's batch 64 (what bounds the steps in the budget)
     torch.set_num_threads(args.train_threads)
     shipped_key = next(iter(out))

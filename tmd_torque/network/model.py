@@ -61,6 +61,8 @@ N_X = N_POSE + N_JOINTS + 1
 #: width of the contact features phi (5 numbers x 1027 potential contact points + 19 x 13
 #: links, ``contact_features``; a test checks it against the hand's point set)
 N_CONTACT = 5 * 1027 + 19 * 13 + 36 * 13
+#: the per-point part of phi (5 numbers x 1027 points), first in phi
+N_PER_POINT_ALL = 5 * 1027
 #: links with potential contact points (palm + 4 x 3 phalanges)
 N_LINKS = 13
 

@@ -30,6 +30,7 @@ from tmd_torque.network.model import (
     GRID_SHAPE,
     N_CONTACT,
     N_LINKS,
+    N_PER_POINT_ALL,
     N_X,
     TRUNCATION_M,
     TorqueNet,
@@ -165,8 +166,15 @@ class SplitHead:
         self.b1 = f32(lins[0].bias)
         self.contact = None
         if n_c:
-            wc, bc = model.head.contact[0].weight, model.head.contact[0].bias
-            self.contact = (f32(wc), f32(bc), w1[:, self.n_z + N_X:].copy())
+            wc, bc = f32(model.head.contact[0].weight), f32(model.head.contact[0].bias)
+            # W_c phi by blocks of phi (contact_features): the distances d_i (every point),
+            # [w_i, w_i n_i] (zero unless w_i > 0: gathered per step for the near points only)
+            # and the per-link block
+            pp = wc[:, :N_PER_POINT_ALL].reshape(len(bc), -1, 5)
+            self.contact = (np.ascontiguousarray(pp[:, :, 0]),
+                            np.ascontiguousarray(pp[:, :, 1:].transpose(1, 2, 0)),
+                            np.ascontiguousarray(wc[:, N_PER_POINT_ALL:]), bc,
+                            w1[:, self.n_z + N_X:].copy())
         self.rest = [(f32(m.weight), f32(m.bias)) for m in lins[1:]]
         self.mean, self.std = f32(model.head.x_mean), f32(model.head.x_std)
         self.force_head = bool(model.cfg.force_head)
@@ -189,8 +197,14 @@ class SplitHead:
         if self.contact is not None:
             if phi is None:
                 raise ValueError("this head needs the contact features phi")
-            wc, bc, w1c = self.contact
-            a = a + w1c @ np.maximum(wc @ np.asarray(phi, np.float32).reshape(-1) + bc, 0.0)
+            wd, wnear, wlink, bc, w1c = self.contact
+            phi = np.asarray(phi, np.float32).reshape(-1)
+            pp = phi[:N_PER_POINT_ALL].reshape(-1, 5)
+            c = wd @ pp[:, 0] + wlink @ phi[N_PER_POINT_ALL:] + bc
+            near = np.flatnonzero(pp[:, 1] > 0.0)
+            if near.size:
+                c += wnear[near].reshape(-1, len(bc)).T @ pp[near, 1:].reshape(-1)
+            a = a + w1c @ np.maximum(c, 0.0)
         h = np.maximum(a, 0.0)
         for w, b in self.rest[:-1]:
             h = np.maximum(w @ h + b, 0.0)
