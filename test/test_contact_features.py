@@ -339,3 +339,44 @@ def test_compiled_sampling_equals_the_numpy_version():
         u = (p - DEFAULT_GRID.origin_m) / DEFAULT_GRID.resolution_m
         got = sample_field_kernel(field, u, T / PROXIMITY_M)
         np.testing.assert_allclose(got, sample_field(field, p), atol=2e-6)
+
+
+def test_a_small_contact_net_trains_through_phi():
+    """A few Adam steps on labels that depend on where a blob touches the fingers: the loss
+    falls and the contact layer's weights move (the gradient reaches phi's layer)."""
+    from tmd_torque.network.train import TrainData, attach_contact_features, batch_grids, batch_phi
+
+    rng = np.random.default_rng(11)
+    G = 12
+    centres = CENTRE + rng.uniform(-0.03, 0.03, (G, 3))
+    grids = []
+    for c in centres:
+        d = np.linalg.norm(DEFAULT_GRID.voxel_centres_m() - c, axis=-1) - RADIUS
+        grids.append(np.round((np.clip(d, -T, T) / T + 1.0) * 127.5).astype(np.uint8))
+    ex = np.stack(grids)
+    q = rng.uniform(0.0, 0.6, (G, 12))
+    gi = np.repeat(np.arange(G), 2)
+    f = rng.uniform(1.0, 5.0, len(gi))
+    x = make_x(np.zeros((len(gi), 6)), q[gi], f)
+    tau = (f[:, None] * 0.2 * np.tile((centres[gi] - CENTRE) / 0.03, 4)).astype(np.float32)
+    d = TrainData(ex, ex.copy(), np.zeros(G, bool), gi, x, tau, np.array(["o"] * len(gi)),
+                  np.full(len(gi), "sphere"), np.ones(len(gi), bool), "h")
+    attach_contact_features(d, progress=False)
+    m = _contact_net(12).train()
+    m.set_normalisation(x.mean(0), x.std(0) + 1e-3)
+    w0 = m.head.contact[0].weight.detach().clone()
+    opt = torch.optim.Adam(m.parameters(), 3e-3)
+    idx, obs = np.arange(len(gi)), np.zeros(len(gi), bool)
+
+    def loss():
+        return torch.mean((m(batch_grids(d, idx, obs), torch.from_numpy(x), batch_phi(d, idx, obs))
+                           - torch.from_numpy(tau)) ** 2)
+
+    first = float(loss())
+    for _ in range(60):
+        opt.zero_grad()
+        v = loss()
+        v.backward()
+        opt.step()
+    assert float(loss()) < 0.5 * first
+    assert (m.head.contact[0].weight.detach() - w0).abs().max() > 1e-3

@@ -233,7 +233,7 @@ def jacobian_block(phi, n_links: int = 13):
 
 def features_for_grids(codes: np.ndarray, q12: np.ndarray, *, progress: bool = False
                        ) -> np.ndarray:
-    """(G, 5 P) float16 phi of G stored grids (uint8 codes, ``training.grids_to_tensor``'s
+    """(G, N_CONTACT) float16 phi of G stored grids (uint8 codes, ``training.grids_to_tensor``'s
     encoding o = code / 127.5 - 1) at their grasps' joint angles q12 (G, 12)."""
     from tqdm import tqdm
 

@@ -29,6 +29,10 @@ lr 1e-4 over 100k iterations does not fit this CPU's budget (~8k steps of batch 
 the ``cpu`` net), so lr 1e-3 with a 200-step warm-up and cosine decay to 1e-5 over ``steps``;
 the weights of the best validation MAE are kept.
 
+Contact features: for a net with ``contact_dim`` > 0 (``cpu-contact``) phi(o, q) of every exact
+and observed grid is computed once before the first step (``attach_contact_features``, ~40 s for
+ds_v3's 15 500 training and validation grasps) and drawn with the grid of the same kind.
+
 Reliability: a checkpoint (model, optimiser, step, RNG states, config, normalisation, dataset
 hash, history) is written atomically every ``checkpoint_every_s`` seconds and at every
 validation; the same command resumes from it after a crash (``kill -9``), bit-identically
@@ -107,7 +111,7 @@ class TrainData:
     family: np.ndarray          # (L,)
     held: np.ndarray            # (L,) bool (sim verdict of the label)
     dataset_hash: str
-    #: contact features phi per grid (G, 5 P) float16, set by ``attach_contact_features``
+    #: contact features phi per grid (G, N_CONTACT) float16, set by ``attach_contact_features``
     phi_exact: np.ndarray | None = None
     phi_observed: np.ndarray | None = None
 
