@@ -321,23 +321,24 @@ def test_field_gradient_equals_the_six_sample_central_difference():
 
 
 def test_compiled_sampling_equals_the_numpy_version():
-    """contact_kernels.sample_field_kernel (the per-step path) against sample_field (numpy) on
-    real-looking and random fields, points inside, on the faces and outside the grid."""
+    """contact_kernels (the per-step path) against the numpy versions on real-looking and
+    random fields: field_kernel vs field_of, and the points pass of points_and_sums_kernel
+    (identity link frames, so the points are given in the hand frame) vs sample_field, points
+    inside, on the faces and outside the grid."""
     from tmd_torque.network.contact_features import field_of, sample_field
-    from tmd_torque.network.contact_kernels import sample_field_kernel
+    from tmd_torque.network.contact_kernels import field_kernel, points_and_sums_kernel
 
     rng = np.random.default_rng(9)
     lo, hi = DEFAULT_GRID.bounds_m()
     p = np.concatenate([rng.uniform(lo - 0.01, hi + 0.01, (600, 3)),
                         CENTRE + (RADIUS + rng.uniform(-0.004, 0.012, (300, 1)))
                         * rng.normal(size=(300, 3)) / 1.7])
-    from tmd_torque.network.contact_kernels import field_kernel
-
+    R, t, li = np.eye(3)[None], np.zeros((1, 3)), np.zeros(len(p), np.int64)
     for g in (_sphere_grid(), rng.uniform(-1, 1, (48, 48, 48)).astype(np.float32)):
         field = field_of(g)
         np.testing.assert_allclose(field_kernel(g), field, atol=1e-7)
-        u = (p - DEFAULT_GRID.origin_m) / DEFAULT_GRID.resolution_m
-        got = sample_field_kernel(field, u, T / PROXIMITY_M)
+        got, _ = points_and_sums_kernel(field, R, t, li, p, np.asarray(DEFAULT_GRID.origin_m),
+                                        1.0 / DEFAULT_GRID.resolution_m, T / PROXIMITY_M)
         np.testing.assert_allclose(got, sample_field(field, p), atol=2e-6)
 
 

@@ -87,8 +87,8 @@ def trilinear(grid: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Trilinear interpolation of ``grid`` (nx, ny, nz) or of a stack of fields (nx, ny, nz,
     K) at voxel coordinates u (N, 3), each clamped to [0, n - 1]: the values of
     ``scipy.ndimage.map_coordinates(grid, u.T, order=1, mode='nearest')`` (a test checks it).
-    Written out because map_coordinates' generic transform costs ~0.5 ms for the ~1000 points
-    of one call, and this runs at every control step: one gather of the eight corners."""
+    The numpy reference of the compiled per-step pass (``contact_kernels``), which does the
+    same arithmetic per point."""
     idx, w = _corner_weights(u, grid.shape[:3])
     k = grid.shape[3] if grid.ndim == 4 else 1
     vals = grid.reshape(-1, k)[idx]                                  # (N, 8, K)
@@ -160,8 +160,6 @@ class ContactFeaturizer:
         self.n_points = len(cp)
         self.n_links = len(cp.link_names)
         self._link_index = cp.link_index
-        self._membership = (cp.link_index[None, :] == np.arange(self.n_links)[:, None]
-                            ).astype(np.float64)
         self._centre = np.asarray(spec.centre_hand_m)
         self._field: np.ndarray | None = None
         from tmd_torque.network.contact_kernels import (
@@ -190,10 +188,6 @@ class ContactFeaturizer:
             raise ValueError(f"q must be 12 finite joint angles, got shape {q.shape}")
         return q
 
-    def points(self, q12) -> np.ndarray:
-        """(P, 3) potential contact points in the hand frame at q (m)."""
-        return self.kin.contact_points_hand(self._check_q(q12))[0]
-
     def bind(self, grid_n: np.ndarray) -> None:
         """Precompute the field (value + central differences, ``field_of``; compiled) of a new
         grid."""
@@ -215,7 +209,7 @@ class ContactFeaturizer:
         R, t, J6 = self.kin.contact_link_jacobians(q)               # one Pinocchio pass
         # compiled (contact_kernels): the points by Eq. (FK), their phi_i (= sample_field) and
         # the per-link sums of w, w p, w n and w (p - p_l) x n
-        per, sums, p = self._kernel(self._field, np.ascontiguousarray(R),
+        per, sums = self._kernel(self._field, np.ascontiguousarray(R),
                                     np.ascontiguousarray(t), self._link_index, self._p_link,
                                     self._origin, 1.0 / self.spec.resolution_m,
                                     self.spec.truncation_m / PROXIMITY_M)
@@ -226,7 +220,8 @@ class ContactFeaturizer:
 
 
 def jacobian_block(phi, n_links: int = 13):
-    """The (..., L, 3, 12) gated link Jacobians J_l at the end of phi (module docstring)."""
+    """The (..., L, 3, 12) gated link Jacobians J_l at the end of phi (module docstring; the
+    same slice as ``model.Head``'s force head)."""
     return phi[..., phi.shape[-1] - N_JAC_PER_LINK * n_links:].reshape(
         *phi.shape[:-1], n_links, 3, 12)
 

@@ -1,10 +1,12 @@
-"""Compiled per-step part of the contact features (``contact_features.sample_field``).
+"""Compiled parts of the contact features (``contact_features``): the grid's field once per
+grid (``field_kernel`` = ``field_of``), and per control step the pass over the points
+(``points_and_sums_kernel``: forward kinematics of the points, ``sample_field`` at each, the
+per-link sums) and the per-link block (``link_features_kernel``).
 
-``sample_field`` in numpy is ~30 array operations on ~1000 points, 0.3-0.4 ms of interpreter
-and allocation overhead per control step; this loop over the points does the same arithmetic
-(clamp, the eight corners, the trilinear weights, value + central-difference gradient, the
-proximity w and the normal) in one pass. Same numbers up to float rounding of the sums' order
-(test_contact_features compares it with the numpy version). numba as in
+In numpy the per-step part is ~30 array operations on ~1000 points, 0.3-0.4 ms of interpreter
+and allocation overhead per control step; these loops do the same arithmetic in one pass each.
+Same numbers up to float rounding of the sums' order (test_contact_features compares them with
+the numpy versions and with loops). numba as in
 ``tmd_torque.optimizer.kernels`` (same on-disk cache location), imported only when a network
 with contact features is loaded.
 """
@@ -49,34 +51,21 @@ def _sample_one(field, u0, u1, u2, trunc_over_delta, out, i):  # pragma: no cove
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
-def sample_field_kernel(field, u, trunc_over_delta):  # pragma: no cover - compiled
-    """(P, 5) float32 phi of voxel coordinates u (P, 3) in ``field`` (nx, ny, nz, 4) float32
-    (``contact_features.sample_field``)."""
-    P = u.shape[0]
-    out = np.empty((P, 5), np.float32)
-    for i in range(P):
-        _sample_one(field, u[i, 0], u[i, 1], u[i, 2], trunc_over_delta, out, i)
-    return out
-
-
-@numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 def points_and_sums_kernel(field, R, t, link_index, p_link, origin, inv_res,
                            trunc_over_delta):  # pragma: no cover - compiled
     """The per-point part of ``ContactFeaturizer.features`` in one pass over the P points:
     p_i = R_l p_link_i + t_l (Eq. (FK), l = link_index[i]), phi_i = sample_field at p_i, and
     per link the sums [sum w, sum w p (3), sum w n (3), sum w (p - t_l) x n (3)] -> (P, 5)
-    float32, (L, 10) float64, (P, 3) float64 points."""
+    float32, (L, 10) float64."""
     P, L = p_link.shape[0], R.shape[0]
     out = np.empty((P, 5), np.float32)
     sums = np.zeros((L, 10))
-    pts = np.empty((P, 3))
     for i in range(P):
         lk = link_index[i]
         x0 = R[lk, 0, 0] * p_link[i, 0] + R[lk, 0, 1] * p_link[i, 1] + R[lk, 0, 2] * p_link[i, 2]
         x1 = R[lk, 1, 0] * p_link[i, 0] + R[lk, 1, 1] * p_link[i, 1] + R[lk, 1, 2] * p_link[i, 2]
         x2 = R[lk, 2, 0] * p_link[i, 0] + R[lk, 2, 1] * p_link[i, 1] + R[lk, 2, 2] * p_link[i, 2]
         p0, p1, p2 = x0 + t[lk, 0], x1 + t[lk, 1], x2 + t[lk, 2]
-        pts[i, 0], pts[i, 1], pts[i, 2] = p0, p1, p2
         _sample_one(field, (p0 - origin[0]) * inv_res, (p1 - origin[1]) * inv_res,
                     (p2 - origin[2]) * inv_res, trunc_over_delta, out, i)
         w = np.float64(out[i, 1])
@@ -93,7 +82,7 @@ def points_and_sums_kernel(field, R, t, link_index, p_link, origin, inv_res,
             sums[lk, 7] += r1 * n2 - r2 * n1
             sums[lk, 8] += r2 * n0 - r0 * n2
             sums[lk, 9] += r0 * n1 - r1 * n0
-    return out, sums, pts
+    return out, sums
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")

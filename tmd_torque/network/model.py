@@ -65,6 +65,9 @@ N_CONTACT = 5 * 1027 + 19 * 13 + 36 * 13
 N_PER_POINT_ALL = 5 * 1027
 #: links with potential contact points (palm + 4 x 3 phalanges)
 N_LINKS = 13
+#: start of the gated link Jacobians (L x 3 x 12), last in phi (``contact_features.
+#: jacobian_block``)
+JAC_START = N_CONTACT - 36 * N_LINKS
 
 
 @dataclass(frozen=True)
@@ -149,7 +152,7 @@ class Encoder(nn.Module):
 
 class Head(nn.Module):
     """H: ([z, x_raw] or [z, x_raw, C(phi)]) -> tau (N m); standardises x inside (buffers) and
-    multiplies by F_g. With ``contact_dim`` > 0 the contact features phi (5 P,
+    multiplies by F_g. With ``contact_dim`` > 0 the contact features phi (N_CONTACT,
     ``contact_features``) enter through C = ReLU(W_c phi + b_c), ``contact_dim`` wide."""
 
     def __init__(self, cfg: NetConfig):
@@ -181,13 +184,13 @@ class Head(nn.Module):
         if not self.force_head:
             return f_g * out
         f = out[:, N_JOINTS:].reshape(-1, N_LINKS, 3, 1)
-        jac = phi[:, N_CONTACT - 36 * N_LINKS:].reshape(-1, N_LINKS, 3, N_JOINTS)
+        jac = phi[:, JAC_START:].reshape(-1, N_LINKS, 3, N_JOINTS)
         return f_g * (out[:, :N_JOINTS] + (f * jac).sum(dim=(1, 2)))
 
 
 class TorqueNet(nn.Module):
     """Encoder + head; ``forward(sdf, x_raw[, phi])`` with x_raw = [pose_features, q, F_g]
-    (B, 19) and, for ``contact_dim`` > 0, phi the contact features (B, 5 P)."""
+    (B, 19) and, for ``contact_dim`` > 0, phi the contact features (B, N_CONTACT)."""
 
     def __init__(self, cfg: NetConfig):
         super().__init__()

@@ -28,6 +28,7 @@ import torch
 
 from tmd_torque.network.model import (
     GRID_SHAPE,
+    JAC_START,
     N_CONTACT,
     N_LINKS,
     N_PER_POINT_ALL,
@@ -189,7 +190,7 @@ class SplitHead:
 
     def run(self, x_raw: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
         """tau (12,) N m for one raw input row x (19,) = [pose features, q, F_g] (and, with
-        contact features, phi (5 P,))."""
+        contact features, phi (N_CONTACT,))."""
         if self._a1 is None:
             raise RuntimeError("SplitHead.run before bind")
         x = np.asarray(x_raw, np.float32).reshape(-1)
@@ -212,8 +213,7 @@ class SplitHead:
         out = w @ h + b
         if not self.force_head:
             return x[-1] * out
-        jac = np.asarray(phi, np.float32).reshape(-1)[N_CONTACT - 36 * N_LINKS:].reshape(
-            N_LINKS * 3, 12)
+        jac = phi[JAC_START:].reshape(N_LINKS * 3, 12)
         return x[-1] * (out[:12] + out[12:] @ jac)
 
 

@@ -714,7 +714,7 @@ def by_load_markdown(doc: dict, edges=LOAD_EDGES_N) -> str:
     """One row per F_g bin, one column per source: share within +-1 N / share holding at F_g /
     rotation q90 (deg) over the holding grasps."""
     rows = by_load(doc, edges)
-    methods = sources_present(doc)
+    methods = list(rows[0]["sources"]) if rows else sources_present(doc)
     lines = ["| F_g (N) | grasps | " + " | ".join(methods) + " |",
              "|---|---|" + "---|" * len(methods)]
     for b in rows:
