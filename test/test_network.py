@@ -366,3 +366,65 @@ def test_split_head_equals_the_head_graph(weights):
             np.testing.assert_allclose(sh.run(x[0]), ref, atol=1e-5)
     with pytest.raises(ValueError, match="features"):
         sh.bind(np.zeros(7, np.float32))
+
+
+def test_dropout_is_training_only_and_old_cards_build_the_same_net():
+    """Dropout modules act in train mode only: in eval mode the net equals the SplitHead's
+    Linear-ReLU evaluation; a config without ``dropout`` (cards written before it) builds the
+    net without them, with the same parameter names."""
+    from dataclasses import replace
+
+    from tmd_torque.network.runtime import SplitHead
+
+    base = CONFIGS["cpu"]
+    d = base.to_dict()
+    d.pop("dropout")
+    assert NetConfig.from_dict(d) == base
+    assert not any(isinstance(m, torch.nn.Dropout) for m in TorqueNet(base).modules())
+    with pytest.raises(ValueError):
+        replace(base, dropout=1.0)
+    torch.manual_seed(4)
+    m = TorqueNet(replace(base, dropout=0.3))
+    assert sum(isinstance(k, torch.nn.Dropout) for k in m.modules()) == base.head_layers
+    m.set_normalisation(np.zeros(19), np.ones(19))
+    sdf = torch.rand(2, 1, 48, 48, 48) * 2 - 1
+    x = torch.from_numpy(make_x(np.ones((2, 6)), np.full((2, 12), 0.3), [2.0, 5.0]))
+    with torch.no_grad():
+        m.eval()
+        ref = m(sdf, x).numpy()
+        z = m.encoder(sdf).numpy()
+        m.train()
+        noisy = m(sdf, x).numpy()
+    assert np.abs(noisy - ref).max() > 1e-4
+    h = SplitHead(m)
+    for i in range(2):
+        h.bind(z[i])
+        np.testing.assert_allclose(h.run(x[i].numpy()), ref[i], atol=1e-5)
+
+
+def test_ema_run_keeps_the_averaged_weights_and_resumes_bit_identically(tmp_path):
+    """With ``ema`` the kept weights are the average (one update per step), not the last
+    weights; a run stopped by its wall-time budget and rerun ends with the same model and average,
+    bit for bit, as one uninterrupted run (dropout's random draws included)."""
+    from tmd_torque.network.train import CKPT, train
+
+    ds = tmp_path / "ds"
+    _write_tiny_dataset(ds)
+    cfg = TrainConfig(net="cpu", steps=60, batch=8, eval_every=60, threads=1, dropout=0.2,
+                      ema=0.9)
+    train(ds, tmp_path / "a", cfg, progress=False)
+    a = torch.load(tmp_path / "a" / CKPT, weights_only=True)
+    assert int(a["ema"]["n_averaged"]) == 60
+    best, card = load_weights(tmp_path / "a" / "best")
+    assert card["train_config"]["ema"] == 0.9 and card["config"]["dropout"] == 0.2
+    for k, v in best.state_dict().items():
+        torch.testing.assert_close(v, a["ema"]["module." + k], rtol=0, atol=0)
+    assert any(not torch.equal(v, a["model"][k]) for k, v in best.state_dict().items())
+    doc = train(ds, tmp_path / "b", cfg, progress=False, max_wall_s=0.05)
+    assert 1 <= doc["step"] < 60 and not doc["finished"]
+    assert int(torch.load(tmp_path / "b" / CKPT, weights_only=True)["step"]) == doc["step"]
+    assert train(ds, tmp_path / "b", cfg, progress=False)["finished"]
+    b = torch.load(tmp_path / "b" / CKPT, weights_only=True)
+    for part in ("model", "ema"):
+        for k, v in a[part].items():
+            assert torch.equal(v, b[part][k]), (part, k)

@@ -13,7 +13,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(net=args.net, steps=args.steps, batch=args.batch, lr=args.lr,
                       seed=args.seed, eval_every=args.eval_every, threads=args.threads,
                       held_only=not args.all_labels, weight_decay=args.weight_decay,
-                      observed_fraction=args.observed_fraction, loss=args.loss)
+                      observed_fraction=args.observed_fraction, loss=args.loss,
+                      dropout=args.dropout, ema=args.ema)
     doc = train(args.data, args.out, cfg, max_wall_s=args.max_wall_s)
     best = doc["best"] or {}
     print(json.dumps({"step": doc["step"], "finished": doc["finished"], "n_train": doc["n_train"],
@@ -219,6 +220,11 @@ def add_parser(subparsers) -> None:
     t.add_argument("--lr", type=float, default=1e-3)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--weight-decay", type=float, default=0.0, help="Adam's L2 weight decay")
+    t.add_argument("--dropout", type=float, default=0.0,
+                   help="dropout after the head's hidden layers (training only)")
+    t.add_argument("--ema", type=float, default=0.0,
+                   help="decay of an exponential moving average of the weights, which are then "
+                        "the ones validated and kept (0: none)")
     t.add_argument("--loss", choices=LOSS_CHOICES, default="tau",
                    help="L2 on tau (the paper's), on tau / F_g (unit: every label weighted alike) "
                         "or between them (linear: weight 1 / F_g)")

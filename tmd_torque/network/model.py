@@ -86,6 +86,9 @@ class NetConfig:
     #: with contact features: the head predicts, besides tau / F_g, a force f_l per link and
     #: adds sum_l J_l^T f_l (``contact_features``: the gated link Jacobians in phi)
     force_head: bool = False
+    #: dropout probability after each hidden ReLU of the head (and after C); a training-time
+    #: regulariser only: identity in eval mode, so inference is unchanged and 0 builds no module
+    dropout: float = 0.0
 
     def __post_init__(self):
         object.__setattr__(self, "channels", tuple(int(c) for c in self.channels))
@@ -97,6 +100,8 @@ class NetConfig:
             raise ValueError("feature_dim, head_width and head_layers must be >= 1")
         if self.contact_dim < 0:
             raise ValueError("contact_dim must be >= 0")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError("dropout must be in [0, 1)")
         if self.force_head and not self.contact_dim:
             raise ValueError("force_head needs contact features (contact_dim > 0)")
 
@@ -160,12 +165,14 @@ class Head(nn.Module):
         self.register_buffer("x_mean", torch.zeros(N_X))
         self.register_buffer("x_std", torch.ones(N_X))
         self.contact: nn.Module | None = None
+        drop = [nn.Dropout(cfg.dropout)] if cfg.dropout > 0 else []
         if cfg.contact_dim:
-            self.contact = nn.Sequential(nn.Linear(N_CONTACT, cfg.contact_dim), nn.ReLU())
+            self.contact = nn.Sequential(nn.Linear(N_CONTACT, cfg.contact_dim), nn.ReLU(), *drop)
         layers: list[nn.Module] = []
         w_in = cfg.feature_dim + N_X + cfg.contact_dim
         for _ in range(cfg.head_layers):
-            layers += [nn.Linear(w_in, cfg.head_width), nn.ReLU()]
+            layers += [nn.Linear(w_in, cfg.head_width), nn.ReLU(),
+                       *([nn.Dropout(cfg.dropout)] if drop else [])]
             w_in = cfg.head_width
         self.force_head = bool(cfg.force_head)
         layers.append(nn.Linear(w_in, N_JOINTS + (3 * N_LINKS if self.force_head else 0)))

@@ -151,8 +151,10 @@ class SplitHead:
     """
 
     def __init__(self, model: TorqueNet):
-        lins = [m for m in model.head.mlp if isinstance(m, torch.nn.Linear)]
-        acts = [m for m in model.head.mlp if not isinstance(m, torch.nn.Linear)]
+        # Dropout (a training-time regulariser) is the identity at inference: skipped
+        mods = [m for m in model.head.mlp if not isinstance(m, torch.nn.Dropout)]
+        lins = [m for m in mods if isinstance(m, torch.nn.Linear)]
+        acts = [m for m in mods if not isinstance(m, torch.nn.Linear)]
         if not all(isinstance(a, torch.nn.ReLU) for a in acts) or len(acts) != len(lins) - 1:
             raise ValueError("SplitHead needs Linear-ReLU-...-Linear heads")
 

@@ -27,7 +27,12 @@ need many N m per newton), and the weighted losses are dominated by those few gr
 ``tau`` stays the default. Optimiser: Adam. Schedule (documented choice): the paper's
 lr 1e-4 over 100k iterations does not fit this CPU's budget (~8k steps of batch 64 in ~30 min for
 the ``cpu`` net), so lr 1e-3 with a 200-step warm-up and cosine decay to 1e-5 over ``steps``;
-the weights of the best validation MAE are kept.
+the weights of the best validation MAE are kept. Regularisers (off by default): ``dropout`` in
+the head (``NetConfig.dropout``, identity at inference, so every runtime is unchanged) and
+``ema``, an exponential moving average of the weights (``torch.optim.swa_utils.AveragedModel``,
+updated after every step, in the checkpoint); with it the average is what is validated and
+kept. Subnormal floats are flushed to zero (``torch.set_flush_denormal``): weights decaying
+towards 0 made the steps 10x slower in a weight-decay run.
 
 Contact features: for a net with ``contact_dim`` > 0 (``cpu-contact``) phi(o, q) of every exact
 and observed grid is computed once before the first step (``attach_contact_features``, ~40 s for
@@ -80,6 +85,11 @@ class TrainConfig:
     eval_every: int = 500
     checkpoint_every_s: float = 60.0
     threads: int = 2
+    #: dropout in the head (``NetConfig.dropout``; 0: the net's own)
+    dropout: float = 0.0
+    #: decay of an exponential moving average of the weights (0: none); with it the averaged
+    #: weights are the ones validated and kept
+    ema: float = 0.0
 
     def __post_init__(self):
         if self.net not in CONFIGS:
@@ -89,9 +99,17 @@ class TrainConfig:
         if self.steps < 1 or self.batch < 1 or self.eval_every < 1 or self.threads < 1:
             raise ValueError("steps, batch, eval_every and threads must be >= 1")
         if not (0 < self.lr_min <= self.lr) or not 0 <= self.observed_fraction <= 1 \
-                or not 0 <= self.weight_decay < 1:
+                or not 0 <= self.weight_decay < 1 or not 0 <= self.dropout < 1 \
+                or not 0 <= self.ema < 1:
             raise ValueError("need 0 < lr_min <= lr, observed_fraction in [0, 1] and "
-                             "weight_decay in [0, 1)")
+                             "weight_decay, dropout and ema in [0, 1)")
+
+    def net_config(self):
+        """The architecture trained: ``CONFIGS[net]`` with this run's dropout, if any."""
+        from dataclasses import replace
+
+        base = CONFIGS[self.net]
+        return replace(base, dropout=self.dropout) if self.dropout > 0 else base
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -330,6 +348,9 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
     from tmd_torque.network.weights import save_weights
 
     torch.set_num_threads(cfg.threads)
+    # weights that decay towards 0 (weight decay, EMA) can turn subnormal, which the CPU
+    # computes ~100x slower (seen: steps 10x slower after ~1000 steps with weight decay)
+    torch.set_flush_denormal(True)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t_load = time.perf_counter()
@@ -338,20 +359,25 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
     log.info("train: %d samples on %d grids, val: %d samples (%.0f s to load)", tr.n,
              len(tr.sdf_exact), va.n, time.perf_counter() - t_load)
     torch.manual_seed(cfg.seed)
-    model = TorqueNet(CONFIGS[cfg.net])
+    model = TorqueNet(cfg.net_config())
     if model.uses_contacts:
         attach_contact_features(tr, progress=progress)
         attach_contact_features(va, progress=progress)
     mean, std = tr.x_raw.mean(axis=0), tr.x_raw.std(axis=0)
     model.set_normalisation(mean, std)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    ema = None
+    if cfg.ema > 0:
+        from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+        ema = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(cfg.ema), use_buffers=True)
     loss_fn = make_loss(cfg.loss, tr.x_raw[:, -1])
     rng = np.random.default_rng(cfg.seed)
     step, history, best = 0, [], None
     ckpt_path = out / CKPT
     if ckpt_path.is_file():
         ck = torch.load(ckpt_path, weights_only=True)
-        if ck["config"] != cfg.to_dict():
+        if {**TrainConfig().to_dict(), **ck["config"]} != cfg.to_dict():
             raise ValueError(f"{ckpt_path} was made with another training configuration "
                              f"{ck['config']}; use another --out")
         if ck["dataset_hash"] != tr.dataset_hash:
@@ -359,6 +385,8 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
                              f"({ck['dataset_hash'][:12]} vs {tr.dataset_hash[:12]})")
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optim"])
+        if ema is not None:
+            ema.load_state_dict(ck["ema"])
         rng.bit_generator.state = json.loads(ck["np_rng"])
         torch.set_rng_state(ck["torch_rng"])
         step, history, best = int(ck["step"]), json.loads(ck["history"]), json.loads(ck["best"])
@@ -370,12 +398,14 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
                                "np_rng": json.dumps(rng.bit_generator.state),
                                "torch_rng": torch.get_rng_state(),
                                "dataset_hash": tr.dataset_hash, "history": json.dumps(history),
-                               "best": json.dumps(best)})
+                               "best": json.dumps(best),
+                               **({"ema": ema.state_dict()} if ema is not None else {})})
 
     def validate():
         nonlocal best
-        ex = accuracy(predict(model, va, False), va.tau_nm)
-        ob = accuracy(predict(model, va, True), va.tau_nm)
+        m = model if ema is None else ema.module
+        ex = accuracy(predict(m, va, False), va.tau_nm)
+        ob = accuracy(predict(m, va, True), va.tau_nm)
         score = 0.5 * (ex["mae_nm"] + ob["mae_nm"])
         history.append({"step": step, "train_loss": float(np.mean(losses)) if losses else None,
                         "val_mae_exact_nm": ex["mae_nm"], "val_mae_observed_nm": ob["mae_nm"],
@@ -387,7 +417,7 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
                                    "n_val_samples": va.n, "n_train_grids": len(tr.sdf_exact)},
                     "train_config": cfg.to_dict(), "best_step": step, "val_exact": ex,
                     "val_observed": ob}
-            save_weights(model, out / "best", card)
+            save_weights(m, out / "best", card)
         model.train()
 
     t0 = time.perf_counter()
@@ -400,6 +430,7 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
         while step < cfg.steps:
             if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
                 log.info("train: wall-time budget used at step %d (rerun to resume)", step)
+                checkpoint()  # the steps since the last checkpoint are kept
                 break
             idx = rng.integers(0, tr.n, cfg.batch)
             obs = (rng.random(cfg.batch) < cfg.observed_fraction) & tr.has_observed[tr.grasp[idx]]
@@ -411,7 +442,9 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            losses.append(float(loss))
+            if ema is not None:
+                ema.update_parameters(model)
+            losses.append(float(loss.detach()))
             losses = losses[-200:]
             step += 1
             bar.update(1)
