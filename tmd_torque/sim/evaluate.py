@@ -732,6 +732,105 @@ def by_load_markdown(doc: dict, edges=LOAD_EDGES_N) -> str:
     return "\n".join(lines)
 
 
+#: the goal metrics of ``bootstrap``: name -> (source_stats key, sub-key or None)
+BOOTSTRAP_METRICS = {"hold": ("frac_hold_at_f_g", None), "within_1n": ("frac_within_1n", None),
+                     "transl_q90_mm": ("translation_mm", "q90"),
+                     "rot_q90_deg": ("rotation_deg", "q90")}
+
+
+def _metric(st: dict, name: str):
+    key, sub = BOOTSTRAP_METRICS[name]
+    return st[key] if sub is None else st[key][sub]
+
+
+def bootstrap(doc: dict, *, n_boot: int = 2000, seed: int = 0, level: float = 0.9,
+              reference: str | None = "baseline-scaled") -> dict:
+    """How sure the goal numbers are: an object-cluster bootstrap of the evaluation.
+
+    The grasps of one object are not independent (same shape, often similar grasps), so a
+    replicate draws the n_obj OBJECTS with replacement (``default_rng(seed).integers(0, n_obj,
+    (n_boot, n_obj))``, objects in sorted order) and takes all their grasps; every metric of
+    ``BOOTSTRAP_METRICS`` is then ``source_stats`` of that multiset, for every source on the
+    same replicate (paired: the sources ran the same grasps). Per source and metric: the point
+    estimate (all grasps, = ``summary``), the central ``level`` interval of the replicates, and,
+    for the sources other than ``reference``, the same for the difference source - reference
+    with the share of replicates in which the source is better (larger for the shares, smaller
+    for the movement q90s)."""
+    if not 0.0 < level < 1.0 or n_boot < 1:
+        raise ValueError("need 0 < level < 1 and n_boot >= 1")
+    recs, methods = _evaluated(doc), sources_present(doc)
+    if reference is not None and reference not in methods:
+        reference = None
+    objs = sorted({_object_of(r) for r in recs})
+    by_obj = collections.defaultdict(list)
+    for r in recs:
+        by_obj[_object_of(r)].append(r)
+    draws = np.random.default_rng(seed).integers(0, len(objs), (n_boot, len(objs)))
+
+    def stats_of(sel):
+        return {m: {k: _metric(st, k) for k in BOOTSTRAP_METRICS}
+                for m, st in _group_stats(sel, methods).items()}
+
+    point = stats_of(recs)
+    reps = [stats_of([r for j in row for r in by_obj[objs[j]]]) for row in draws]
+    lo_q, hi_q = 100 * (1 - level) / 2, 100 * (1 + level) / 2
+
+    def interval(vals):
+        v = np.array([np.nan if x is None else x for x in vals], dtype=float)
+        v = v[np.isfinite(v)]
+        return [float(np.percentile(v, lo_q)), float(np.percentile(v, hi_q))] if v.size else None
+
+    out = {"n_boot": n_boot, "seed": seed, "level": level, "n_objects": len(objs),
+           "n_grasps": len(recs), "reference": reference, "sources": {}}
+    for m in methods:
+        row = {}
+        for k in BOOTSTRAP_METRICS:
+            row[k] = {"point": point[m][k], "interval": interval([r[m][k] for r in reps])}
+            if reference is not None and m != reference:
+                d = [None if r[m][k] is None or r[reference][k] is None
+                     else r[m][k] - r[reference][k] for r in reps]
+                dv = np.array([x for x in d if x is not None], dtype=float)
+                sign = 1.0 if k in ("hold", "within_1n") else -1.0
+                row[k]["minus_reference"] = {
+                    "point": None if point[m][k] is None or point[reference][k] is None
+                    else point[m][k] - point[reference][k],
+                    "interval": interval(d),
+                    "p_better": float(np.mean(sign * dv > 0)) if dv.size else None}
+        out["sources"][m] = row
+    return out
+
+
+def bootstrap_markdown(b: dict) -> str:
+    """A table of ``bootstrap``: per source and metric the point and its interval, and the
+    difference to the reference with the share of replicates in which the source is better."""
+    pct = {"hold", "within_1n"}
+
+    def f(k, v):
+        return "-" if v is None else (f"{100 * v:.1f}" if k in pct else f"{v:.2f}")
+
+    names = {"hold": "hold at F_g (%)", "within_1n": "within +-1 N (%)",
+             "transl_q90_mm": "transl. q90 (mm)", "rot_q90_deg": "rot. q90 (deg)"}
+    lines = [f"Object-cluster bootstrap: {b['n_boot']} replicates of the {b['n_objects']} objects "
+             f"({b['n_grasps']} grasps), central {100 * b['level']:.0f} % intervals"
+             + (f"; difference to {b['reference']} with the share of replicates in which the "
+                "source is better" if b["reference"] else "") + ".", "",
+             "| source | " + " | ".join(names.values()) + " |", "|---|" + "---|" * len(names)]
+    for m, row in b["sources"].items():
+        cells = []
+        for k in names:
+            c = row[k]
+            iv = c["interval"]
+            lo, hi = (f(k, iv[0]), f(k, iv[1])) if iv else ("-", "-")
+            cell = f"{f(k, c['point'])} [{lo}, {hi}]"
+            d = c.get("minus_reference")
+            if d is not None and d["point"] is not None:
+                cell += f"; {'+' if d['point'] >= 0 else ''}{f(k, d['point'])}, better in " \
+                        f"{100 * d['p_better']:.0f} %"
+            cells.append(cell)
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def summary_markdown(doc_or_summary: dict, *, per_object: bool = True) -> str:
     """Markdown tables of ``summary``: all grasps per source, per family x source and (with
     ``per_object``) per object x source. Accepts a results document or its summary."""
