@@ -14,7 +14,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                       seed=args.seed, eval_every=args.eval_every, threads=args.threads,
                       held_only=not args.all_labels, weight_decay=args.weight_decay,
                       observed_fraction=args.observed_fraction, loss=args.loss,
-                      dropout=args.dropout, ema=args.ema)
+                      dropout=args.dropout, ema=args.ema, train_fraction=args.train_fraction)
     doc = train(args.data, args.out, cfg, max_wall_s=args.max_wall_s)
     best = doc["best"] or {}
     print(json.dumps({"step": doc["step"], "finished": doc["finished"], "n_train": doc["n_train"],
@@ -220,6 +220,9 @@ def add_parser(subparsers) -> None:
     t.add_argument("--lr", type=float, default=1e-3)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--weight-decay", type=float, default=0.0, help="Adam's L2 weight decay")
+    t.add_argument("--train-fraction", type=float, default=1.0,
+                   help="train on this share of the training objects (a fixed subset by the "
+                        "hash of the object id; for learning curves)")
     t.add_argument("--dropout", type=float, default=0.0,
                    help="dropout after the head's hidden layers (training only)")
     t.add_argument("--ema", type=float, default=0.0,

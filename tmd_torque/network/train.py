@@ -87,6 +87,8 @@ class TrainConfig:
     threads: int = 2
     #: dropout in the head (``NetConfig.dropout``; 0: the net's own)
     dropout: float = 0.0
+    #: share of the training objects trained on (``in_fraction``; validation always whole)
+    train_fraction: float = 1.0
     #: decay of an exponential moving average of the weights (0: none); with it the averaged
     #: weights are the ones validated and kept
     ema: float = 0.0
@@ -100,9 +102,9 @@ class TrainConfig:
             raise ValueError("steps, batch, eval_every and threads must be >= 1")
         if not (0 < self.lr_min <= self.lr) or not 0 <= self.observed_fraction <= 1 \
                 or not 0 <= self.weight_decay < 1 or not 0 <= self.dropout < 1 \
-                or not 0 <= self.ema < 1:
+                or not 0 <= self.ema < 1 or not 0 < self.train_fraction <= 1:
             raise ValueError("need 0 < lr_min <= lr, observed_fraction in [0, 1] and "
-                             "weight_decay, dropout and ema in [0, 1)")
+                             "weight_decay, dropout and ema in [0, 1), train_fraction in (0, 1]")
 
     def net_config(self):
         """The architecture trained: ``CONFIGS[net]`` with this run's dropout, if any."""
@@ -173,8 +175,16 @@ def dataset_hash(records: list[tuple[str, str]]) -> str:
     return h.hexdigest()
 
 
+def in_fraction(object_id: str, fraction: float) -> bool:
+    """Whether an object is in the deterministic ``fraction`` subset of objects: the first 8
+    bytes of SHA-256(id) as a number in [0, 1) below ``fraction`` (nested: a smaller
+    fraction's objects are in every larger one; independent of family and of id order)."""
+    h = int.from_bytes(hashlib.sha256(object_id.encode()).digest()[:8], "big")
+    return h / 2.0 ** 64 < fraction
+
+
 def load_data(ds_dir, splits, *, held_only: bool = True, require_observed: bool = False,
-              max_objects: int | None = None) -> TrainData:
+              max_objects: int | None = None, object_fraction: float = 1.0) -> TrainData:
     """The samples of ``splits`` (module docstring); grasps without kept labels are dropped.
 
     ``ds_dir`` is one dataset folder or a sequence of them (e.g. the committed ``data/ds_v1``
@@ -182,18 +192,23 @@ def load_data(ds_dir, splits, *, held_only: bool = True, require_observed: bool 
     dataset hash is then the SHA-256 over the folders' names and their own hashes, in the order
     given; a folder with no usable sample of ``splits`` is skipped with a warning, none at all
     is an error. The split of an object is a function of its id (``tmd_torque.data.split``), so
-    it is the same object in the same split in every folder."""
+    it is the same object in the same split in every folder. ``object_fraction`` < 1 keeps
+    only the objects ``in_fraction`` (learning curves on a share of the objects)."""
+    if not 0.0 < object_fraction <= 1.0:
+        raise ValueError(f"object_fraction must be in (0, 1], got {object_fraction}")
     if isinstance(ds_dir, (list, tuple)):
         if not ds_dir:
             raise ValueError("no dataset folder given")
         if len(ds_dir) == 1:
             return load_data(ds_dir[0], splits, held_only=held_only,
-                             require_observed=require_observed, max_objects=max_objects)
+                             require_observed=require_observed, max_objects=max_objects,
+                             object_fraction=object_fraction)
         parts, h = [], hashlib.sha256()
         for d in ds_dir:
             try:
                 part = load_data(d, splits, held_only=held_only,
-                                 require_observed=require_observed, max_objects=max_objects)
+                                 require_observed=require_observed, max_objects=max_objects,
+                                 object_fraction=object_fraction)
             except ValueError as e:
                 if "no usable samples" not in str(e):
                     raise
@@ -222,6 +237,8 @@ def load_data(ds_dir, splits, *, held_only: bool = True, require_observed: bool 
     n_g = 0
     for oid, rec in sorted(doc["objects"].items()):
         if rec["status"] != "done" or rec["split"] not in splits:
+            continue
+        if object_fraction < 1.0 and not in_fraction(oid, object_fraction):
             continue
         if max_objects is not None and len(recs) >= max_objects:
             break
@@ -354,7 +371,8 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t_load = time.perf_counter()
-    tr = load_data(ds_dir, ("train",), held_only=cfg.held_only)
+    tr = load_data(ds_dir, ("train",), held_only=cfg.held_only,
+                   object_fraction=cfg.train_fraction)
     va = load_data(ds_dir, ("val",), held_only=cfg.held_only)
     log.info("train: %d samples on %d grids, val: %d samples (%.0f s to load)", tr.n,
              len(tr.sdf_exact), va.n, time.perf_counter() - t_load)
