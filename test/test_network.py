@@ -428,3 +428,29 @@ def test_ema_run_keeps_the_averaged_weights_and_resumes_bit_identically(tmp_path
     for part in ("model", "ema"):
         for k, v in a[part].items():
             assert torch.equal(v, b[part][k]), (part, k)
+
+
+def test_train_fraction_is_a_nested_hash_subset_of_the_objects(tmp_path):
+    """``in_fraction`` against SHA-256 computed here; nested; about the asked share; load_data
+    keeps exactly those objects' samples."""
+    import hashlib
+
+    from tmd_torque.network.train import in_fraction, load_data
+
+    ids = [f"proc-{k:05d}" for k in range(3000)]
+    for f in (0.25, 0.5):
+        want = {i for i in ids if int(hashlib.sha256(i.encode()).hexdigest()[:16], 16)
+                < f * 2 ** 64}
+        got = {i for i in ids if in_fraction(i, f)}
+        assert got == want and abs(len(got) / len(ids) - f) < 0.03
+    assert {i for i in ids if in_fraction(i, 0.25)} <= {i for i in ids if in_fraction(i, 0.5)}
+    ds = tmp_path / "ds"
+    _write_tiny_dataset(ds)
+    full = load_data(ds, ("train",))
+    half = load_data(ds, ("train",), object_fraction=0.5)
+    keep = {o for o in set(full.object_id) if in_fraction(o, 0.5)}
+    assert set(half.object_id) == keep and half.n == int(np.isin(full.object_id, list(keep)).sum())
+    with pytest.raises(ValueError):
+        load_data(ds, ("train",), object_fraction=0.0)
+    with pytest.raises(ValueError):
+        TrainConfig(train_fraction=1.5)
