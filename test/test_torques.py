@@ -243,3 +243,33 @@ def test_cli_evaluate_writes_the_results_keys_for_either_spelling(monkeypatch, t
         args.func(args)
     assert seen["config"].methods == ("baseline-constant", "baseline-scaled", "optimizer",
                                       "network-observed")
+
+
+def test_error_scaled_what_if_source_is_the_optimizer_plus_a_times_the_network_error():
+    """``network_err<a>``: tau_opt + a (tau_net - tau_opt) on the same closed grasp and F_g
+    (a = 0: the optimizer, a = 1: the network), simulation-only, range-checked, and its
+    identity (which resumable results compare) names the weights and a."""
+    from tmd_torque.torques.network import NetworkErrorScaled
+
+    rng = np.random.default_rng(0)
+    t_opt, t_net = rng.uniform(-1, 1, 12), rng.uniform(-1, 1, 12)
+    seen = []
+    for a in (0.0, 0.5, 1.0):
+        src = torques.get_torque_source(f"network_err{a:.2f}")
+        assert isinstance(src, NetworkErrorScaled) and src.name == f"network_err{a:.2f}"
+        assert f"error factor {a!r}" in src.identity and src.network.net.sha256 in src.identity
+
+        def opt(closed, f, rec=seen):
+            rec.append(("opt", closed, f))
+            return t_opt
+
+        def net(closed, f, rec=seen):
+            rec.append(("net", closed, f))
+            return t_net
+        src.optimizer, src.network = opt, net
+        np.testing.assert_allclose(src("closed", 3.0), t_opt + a * (t_net - t_opt), atol=1e-15)
+    assert seen[-2:] == [("opt", "closed", 3.0), ("net", "closed", 3.0)]
+    with pytest.raises(ValueError, match="outside"):
+        torques.get_torque_source("network_err2.50")
+    with pytest.raises(ValueError):
+        torques.make_predictor("network_err0.50")  # no node face

@@ -86,3 +86,41 @@ class NetworkTorques(PredictorSource):
 
 def network_observed_source() -> NetworkTorques:
     return NetworkTorques(observed=True)
+
+
+#: error factors a of the what-if sources ``network_err<a>``
+ERROR_FACTOR_RANGE = (0.0, 2.0)
+
+
+class NetworkErrorScaled:
+    """Simulation-only what-if ``network_err<a>``: how good must the regression be?
+
+        tau_a = tau_opt + a (tau_net - tau_opt)
+
+    with tau_opt the optimizer's torques (the labels' ground truth, ``optimizer`` source) and
+    tau_net the shipped network's on the exact SDF (``network`` source, its calibrated output
+    scale), on the same closed grasp and F_g. a = 1 is the network, a = 0 the optimizer; a = 0.5
+    is a network whose every torque error is halved (same direction). It answers how the
+    simulated goal numbers move with the size of the network's error, without training a
+    better network. Both endpoints are within the torque limits, so every tau_a with
+    0 <= a <= 1 is too (the limits are a box); the simulation clamps the others."""
+
+    def __init__(self, factor: float, name: str | None = None):
+        factor = float(factor)
+        if not ERROR_FACTOR_RANGE[0] <= factor <= ERROR_FACTOR_RANGE[1]:
+            raise ValueError(f"error factor {factor} outside {ERROR_FACTOR_RANGE}")
+        from tmd_torque.torques.optimizer import OptimizerTorques
+
+        self.factor = factor
+        self.name = name or f"network_err{factor:.2f}"
+        self.optimizer = OptimizerTorques()
+        self.network = NetworkTorques()
+
+    @property
+    def identity(self) -> str:
+        return f"{self.network.identity}, error factor {self.factor!r}"
+
+    def __call__(self, closed, f_g_n: float) -> np.ndarray:
+        tau_opt = np.asarray(self.optimizer(closed, f_g_n), dtype=float)
+        tau_net = np.asarray(self.network(closed, f_g_n), dtype=float)
+        return tau_opt + self.factor * (tau_net - tau_opt)

@@ -11,6 +11,7 @@ Names use underscores (the ROS parameter style):
 ``network_observed``          the same network; in the simulation on the completed single view
 ``network_x<s>``              simulation only: ``network`` with its output scale set to s
 ``network_observed_x<s>``     (e.g. ``network_x1.15``), to choose the scale by simulated outcome
+``network_err<a>``            simulation only, a what-if: optimizer + a (network - optimizer)
 ============================  ==============================================================
 
 Each entry gives both faces:
@@ -146,13 +147,30 @@ def _scaled_network_entry(name: str) -> Entry | None:
     return Entry(name, source=factory)
 
 
+#: ``network_err<a>``: the optimizer's torques plus a times the network's error (what-if)
+ERROR_SCALED_NETWORK = re.compile(r"^network_err([0-9]+(?:\.[0-9]+)?)$")
+
+
+def _error_scaled_entry(name: str) -> Entry | None:
+    m = ERROR_SCALED_NETWORK.match(name)
+    if m is None:
+        return None
+    factor = float(m.group(1))  # range-checked by NetworkErrorScaled
+
+    def factory():
+        from tmd_torque.torques.network import NetworkErrorScaled
+
+        return NetworkErrorScaled(factor, name=name)
+    return Entry(name, source=factory)
+
+
 def _entry(name: str, what: str) -> Entry:
     try:
         c = canonical_name(name)
     except ValueError:
         c = name
     if c not in _REGISTRY and what == "torque source":
-        scaled = _scaled_network_entry(c)
+        scaled = _scaled_network_entry(c) or _error_scaled_entry(c)
         if scaled is not None:
             return scaled
     if c not in _REGISTRY:
