@@ -322,11 +322,11 @@ def test_field_gradient_equals_the_six_sample_central_difference():
 
 def test_compiled_sampling_equals_the_numpy_version():
     """contact_kernels (the per-step path) against the numpy versions on real-looking and
-    random fields: field_kernel vs field_of, and the points pass of points_and_sums_kernel
-    (identity link frames, so the points are given in the hand frame) vs sample_field, points
-    inside, on the faces and outside the grid."""
+    random grids: the points pass of points_and_sums_kernel, which reads the grid itself
+    (identity link frames, so the points are given in the hand frame), vs sample_field of the
+    precomputed field_of, points inside, on the faces and outside the grid."""
     from tmd_torque.network.contact_features import field_of, sample_field
-    from tmd_torque.network.contact_kernels import field_kernel, points_and_sums_kernel
+    from tmd_torque.network.contact_kernels import points_and_sums_kernel
 
     rng = np.random.default_rng(9)
     lo, hi = DEFAULT_GRID.bounds_m()
@@ -335,11 +335,11 @@ def test_compiled_sampling_equals_the_numpy_version():
                         * rng.normal(size=(300, 3)) / 1.7])
     R, t, li = np.eye(3)[None], np.zeros((1, 3)), np.zeros(len(p), np.int64)
     for g in (_sphere_grid(), rng.uniform(-1, 1, (48, 48, 48)).astype(np.float32)):
-        field = field_of(g)
-        np.testing.assert_allclose(field_kernel(g), field, atol=1e-7)
-        got, _ = points_and_sums_kernel(field, R, t, li, p, np.asarray(DEFAULT_GRID.origin_m),
+        got, _ = points_and_sums_kernel(g, R, t, li, p, np.asarray(DEFAULT_GRID.origin_m),
                                         1.0 / DEFAULT_GRID.resolution_m, T / PROXIMITY_M)
-        np.testing.assert_allclose(got, sample_field(field, p), atol=2e-6)
+        want = sample_field(field_of(g), p)
+        np.testing.assert_allclose(got, want, atol=2e-6)
+        assert (want[:, 1] > 0).sum() > 50 and (want[:, 1] == 0).sum() > 50  # near and far
 
 
 def test_a_small_contact_net_trains_through_phi():

@@ -146,7 +146,7 @@ def sample_points(grid_n: np.ndarray, p_hand_m: np.ndarray, spec: GridSpec = DEF
 
 
 class ContactFeaturizer:
-    """phi(o, q) (module docstring): ``bind(grid_n)`` once per grid (its ``field_of``), then
+    """phi(o, q) (module docstring): ``bind(grid_n)`` once per grid (keeps a copy), then
     ``features(q12)`` -> (dim,) per step; ``__call__(grid_n, q12)`` does both.
 
     Holds one ``HandKinematics`` (Pinocchio data), so one instance per thread."""
@@ -161,21 +161,20 @@ class ContactFeaturizer:
         self.n_links = len(cp.link_names)
         self._link_index = cp.link_index
         self._centre = np.asarray(spec.centre_hand_m)
-        self._field: np.ndarray | None = None
+        self._grid: np.ndarray | None = None
         from tmd_torque.network.contact_kernels import (
-            field_kernel,
             link_features_kernel,
             points_and_sums_kernel,
         )
 
-        self._kernel, self._field_kernel = points_and_sums_kernel, field_kernel
+        self._kernel = points_and_sums_kernel
         self._link_kernel = link_features_kernel
         self._origin = np.asarray(spec.origin_m, dtype=np.float64)
         self._p_link = np.ascontiguousarray(cp.p_link_m, dtype=np.float64)
         # compile (or load from numba's cache) now, not in the first control step
         self.bind(np.ones(spec.shape, np.float32))
         self.features(np.zeros(12))
-        self._field = None
+        self._grid = None
 
     @property
     def dim(self) -> int:
@@ -189,12 +188,12 @@ class ContactFeaturizer:
         return q
 
     def bind(self, grid_n: np.ndarray) -> None:
-        """Precompute the field (value + central differences, ``field_of``; compiled) of a new
-        grid."""
-        g = np.ascontiguousarray(grid_n, dtype=np.float32)
+        """Keep (a copy of) a new grid; ``features`` reads its values and, at the near points,
+        its central differences (``field_of``) from it."""
+        g = np.array(grid_n, dtype=np.float32, order="C", copy=True)
         if g.shape != self.spec.shape:
             raise ValueError(f"grid must have shape {self.spec.shape}, got {g.shape}")
-        self._field = self._field_kernel(g)
+        self._grid = g
 
     def __call__(self, grid_n: np.ndarray, q12) -> np.ndarray:
         self._check_q(q12)
@@ -203,13 +202,13 @@ class ContactFeaturizer:
 
     def features(self, q12) -> np.ndarray:
         """phi (dim,) float32 at q for the bound grid."""
-        if self._field is None:
+        if self._grid is None:
             raise RuntimeError("ContactFeaturizer.features before bind")
         q = self._check_q(q12)
         R, t, J6 = self.kin.contact_link_jacobians(q)               # one Pinocchio pass
         # compiled (contact_kernels): the points by Eq. (FK), their phi_i (= sample_field) and
         # the per-link sums of w, w p, w n and w (p - p_l) x n
-        per, sums = self._kernel(self._field, np.ascontiguousarray(R),
+        per, sums = self._kernel(self._grid, np.ascontiguousarray(R),
                                     np.ascontiguousarray(t), self._link_index, self._p_link,
                                     self._origin, 1.0 / self.spec.resolution_m,
                                     self.spec.truncation_m / PROXIMITY_M)

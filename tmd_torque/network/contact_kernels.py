@@ -1,7 +1,8 @@
-"""Compiled parts of the contact features (``contact_features``): the grid's field once per
-grid (``field_kernel`` = ``field_of``), and per control step the pass over the points
-(``points_and_sums_kernel``: forward kinematics of the points, ``sample_field`` at each, the
-per-link sums) and the per-link block (``link_features_kernel``).
+"""Compiled parts of the contact features (``contact_features``), per control step: the pass
+over the points (``points_and_sums_kernel``: forward kinematics of the points, ``sample_field``
+of ``field_of(grid)`` at each, read from the grid itself, with the central differences only
+at the near points, and the per-link sums) and the per-link block (``link_features_kernel``).
+Nothing is precomputed per grid (a precomputed field cost 0.3 ms of each new grid).
 
 In numpy the per-step part is ~30 array operations on ~1000 points, 0.3-0.4 ms of interpreter
 and allocation overhead per control step; these loops do the same arithmetic in one pass each.
@@ -24,37 +25,64 @@ import numba  # noqa: E402
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
-def _sample_one(field, u0, u1, u2, trunc_over_delta, out, i):  # pragma: no cover - compiled
-    nx, ny, nz = field.shape[0], field.shape[1], field.shape[2]
+def _d(g, i, j, k, axis):  # pragma: no cover - compiled
+    """The central difference D_axis o at voxel (i, j, k) (``contact_features.field_of``:
+    (o[min(i + 1, n - 1)] - o[max(i - 1, 0)]) / 2 in float32)."""
+    n = g.shape[axis]
+    if axis == 0:
+        return np.float32(0.5) * (g[min(i + 1, n - 1), j, k] - g[max(i - 1, 0), j, k])
+    if axis == 1:
+        return np.float32(0.5) * (g[i, min(j + 1, n - 1), k] - g[i, max(j - 1, 0), k])
+    return np.float32(0.5) * (g[i, j, min(k + 1, n - 1)] - g[i, j, max(k - 1, 0)])
+
+
+@numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def _sample_one(g, u0, u1, u2, trunc_over_delta, out, i):  # pragma: no cover - compiled
+    """``sample_field(field_of(g), p)`` for one point at grid coordinates u, from the grid g
+    itself: the value by trilinear interpolation; only where the proximity w > 0 (the normal
+    is multiplied by w) the central differences at the cell's 8 corners, interpolated with the
+    same weights in the same order, so the numbers equal those of the precomputed field."""
+    nx, ny, nz = g.shape[0], g.shape[1], g.shape[2]
     if (u0 < 0.0 or u0 > nx - 1.0 or u1 < 0.0 or u1 > ny - 1.0 or u2 < 0.0
             or u2 > nz - 1.0):
         out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4] = 1.0, 0.0, 0.0, 0.0, 0.0
         return
     j0, j1, j2 = min(int(u0), nx - 2), min(int(u1), ny - 2), min(int(u2), nz - 2)
     c0, c1, c2 = u0 - j0, u1 - j1, u2 - j2
-    a0 = a1 = a2 = a3 = 0.0
+    a0 = 0.0
+    for dx in range(2):
+        wx = c0 if dx else 1.0 - c0
+        for dy in range(2):
+            wy = c1 if dy else 1.0 - c1
+            for dz in range(2):
+                a0 += wx * wy * (c2 if dz else 1.0 - c2) * g[j0 + dx, j1 + dy, j2 + dz]
+    prox = min(max(1.0 - max(a0, 0.0) * trunc_over_delta, 0.0), 1.0)
+    out[i, 0], out[i, 1] = a0, prox
+    if prox <= 0.0:
+        out[i, 2], out[i, 3], out[i, 4] = 0.0, 0.0, 0.0
+        return
+    a1 = a2 = a3 = 0.0
     for dx in range(2):
         wx = c0 if dx else 1.0 - c0
         for dy in range(2):
             wy = c1 if dy else 1.0 - c1
             for dz in range(2):
                 w = wx * wy * (c2 if dz else 1.0 - c2)
-                a0 += w * field[j0 + dx, j1 + dy, j2 + dz, 0]
-                a1 += w * field[j0 + dx, j1 + dy, j2 + dz, 1]
-                a2 += w * field[j0 + dx, j1 + dy, j2 + dz, 2]
-                a3 += w * field[j0 + dx, j1 + dy, j2 + dz, 3]
-    prox = min(max(1.0 - max(a0, 0.0) * trunc_over_delta, 0.0), 1.0)
+                x, y, z = j0 + dx, j1 + dy, j2 + dz
+                a1 += w * _d(g, x, y, z, 0)
+                a2 += w * _d(g, x, y, z, 1)
+                a3 += w * _d(g, x, y, z, 2)
     norm = np.sqrt(a1 * a1 + a2 * a2 + a3 * a3)
     s = prox / norm if norm > 1e-6 else 0.0
-    out[i, 0], out[i, 1] = a0, prox
     out[i, 2], out[i, 3], out[i, 4] = s * a1, s * a2, s * a3
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
-def points_and_sums_kernel(field, R, t, link_index, p_link, origin, inv_res,
+def points_and_sums_kernel(g, R, t, link_index, p_link, origin, inv_res,
                            trunc_over_delta):  # pragma: no cover - compiled
-    """The per-point part of ``ContactFeaturizer.features`` in one pass over the P points:
-    p_i = R_l p_link_i + t_l (Eq. (FK), l = link_index[i]), phi_i = sample_field at p_i, and
+    """The per-point part of ``ContactFeaturizer.features`` in one pass over the P points of
+    the grid g: p_i = R_l p_link_i + t_l (Eq. (FK), l = link_index[i]), phi_i =
+    sample_field(field_of(g)) at p_i (``_sample_one``), and
     per link the sums [sum w, sum w p (3), sum w n (3), sum w (p - t_l) x n (3)] -> (P, 5)
     float32, (L, 10) float64."""
     P, L = p_link.shape[0], R.shape[0]
@@ -66,7 +94,7 @@ def points_and_sums_kernel(field, R, t, link_index, p_link, origin, inv_res,
         x1 = R[lk, 1, 0] * p_link[i, 0] + R[lk, 1, 1] * p_link[i, 1] + R[lk, 1, 2] * p_link[i, 2]
         x2 = R[lk, 2, 0] * p_link[i, 0] + R[lk, 2, 1] * p_link[i, 1] + R[lk, 2, 2] * p_link[i, 2]
         p0, p1, p2 = x0 + t[lk, 0], x1 + t[lk, 1], x2 + t[lk, 2]
-        _sample_one(field, (p0 - origin[0]) * inv_res, (p1 - origin[1]) * inv_res,
+        _sample_one(g, (p0 - origin[0]) * inv_res, (p1 - origin[1]) * inv_res,
                     (p2 - origin[2]) * inv_res, trunc_over_delta, out, i)
         w = np.float64(out[i, 1])
         if w > 0.0:
@@ -83,25 +111,6 @@ def points_and_sums_kernel(field, R, t, link_index, p_link, origin, inv_res,
             sums[lk, 8] += r2 * n0 - r0 * n2
             sums[lk, 9] += r0 * n1 - r1 * n0
     return out, sums
-
-
-@numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
-def field_kernel(g):  # pragma: no cover - compiled
-    """(nx, ny, nz, 4) float32 [o, D_x o, D_y o, D_z o] of a grid g (``contact_features.
-    field_of``: central differences (o[min(i + 1, n - 1)] - o[max(i - 1, 0)]) / 2)."""
-    nx, ny, nz = g.shape
-    out = np.empty((nx, ny, nz, 4), np.float32)
-    for i in range(nx):
-        ip, im = min(i + 1, nx - 1), max(i - 1, 0)
-        for j in range(ny):
-            jp, jm = min(j + 1, ny - 1), max(j - 1, 0)
-            for k in range(nz):
-                kp, km = min(k + 1, nz - 1), max(k - 1, 0)
-                out[i, j, k, 0] = g[i, j, k]
-                out[i, j, k, 1] = np.float32(0.5) * (g[ip, j, k] - g[im, j, k])
-                out[i, j, k, 2] = np.float32(0.5) * (g[i, jp, k] - g[i, jm, k])
-                out[i, j, k, 3] = np.float32(0.5) * (g[i, j, kp] - g[i, j, km])
-    return out
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
