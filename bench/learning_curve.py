@@ -1,6 +1,6 @@
 """How the network's error falls with the amount of training data: a learning curve.
 
-    python bench/learning_curve.py out/train_c9 out/train_v11 ... [--plot docs/figures/learning_curve.png]
+    python bench/learning_curve.py out/train_c9 out/train_v11 ... [--plot FILE.png]
 
 Each run folder's ``best.json`` (``tmd-torque network train``; the runs differ only in
 ``--train-fraction``, a fixed hash subset of the training objects) gives the number of training
