@@ -32,7 +32,7 @@ the head (``NetConfig.dropout``, identity at inference, so every runtime is unch
 ``ema``, an exponential moving average of the weights (``torch.optim.swa_utils.AveragedModel``,
 updated after every step, in the checkpoint); with it the average is what is validated and
 kept. Subnormal floats are flushed to zero (``torch.set_flush_denormal``): weights decaying
-towards 0 made the steps 10x slower in a weight-decay run.
+towards 0 are the likely (not verified) cause of the 10x slower steps of a weight-decay run.
 
 Contact features: for a net with ``contact_dim`` > 0 (``cpu-contact``) phi(o, q) of every exact
 and observed grid is computed once before the first step (``attach_contact_features``, ~40 s for
@@ -365,8 +365,8 @@ def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
     from tmd_torque.network.weights import save_weights
 
     torch.set_num_threads(cfg.threads)
-    # weights that decay towards 0 (weight decay, EMA) can turn subnormal, which the CPU
-    # computes ~100x slower (seen: steps 10x slower after ~1000 steps with weight decay)
+    # weights that decay towards 0 (weight decay) can turn subnormal, which the CPU computes
+    # many times slower (the likely cause of a weight-decay run's 10x slower steps)
     torch.set_flush_denormal(True)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
