@@ -84,8 +84,8 @@ def latency_table(weights=None, n: int = 300, repeats: int = 3, threads: int = 1
     sdf = grid_input(_sphere_sdf())
     q = np.zeros(12) + 0.4
     x = make_x([[0.0, 0.0, -1.0, 0.0, 0.0, 0.12]], q[None], [5.0])
-    # with contact features the per-step cost includes phi(o, q) (it depends on q; the grid's
-    # field is bound once per grid, as in NetworkPredictor): timed inside every head call below
+    # with contact features the per-step cost includes phi(o, q) (it depends on q; the grid
+    # is bound once per grid, as in NetworkPredictor): timed inside every head call below
     # and alone in ``contact_features``; a full pass (a new grid) also binds the grid
     featurizer = None
     if model.uses_contacts:
