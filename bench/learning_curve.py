@@ -76,9 +76,10 @@ def main(argv=None) -> int:
         ax = fig.add_subplot(1, 1, 1)
         grid = np.geomspace(min(n) / 1.5, max(n) * 20, 50)
         for kind, mark in (("exact", "o"), ("observed", "s")):
-            ax.plot(n, [x[kind] for x in rows], mark, label=f"val MAE, {kind} SDF")
+            (pts,) = ax.plot(n, [x[kind] for x in rows], mark, label=f"val MAE, {kind} SDF")
             a, b = out[kind]["a"], out[kind]["b"]
-            ax.plot(grid, a * grid ** -b, "--", lw=1, label=f"fit {a:.3g} n^-{b:.3f}")
+            ax.plot(grid, a * grid ** -b, "--", lw=1, color=pts.get_color(),
+                    label=f"fit {a:.3g} n^-{b:.3f}")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("training grasps n")
