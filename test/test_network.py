@@ -413,6 +413,8 @@ def test_ema_run_keeps_the_averaged_weights_and_resumes_bit_identically(tmp_path
     cfg = TrainConfig(net="cpu", steps=60, batch=8, eval_every=60, threads=1, dropout=0.2,
                       ema=0.9)
     train(ds, tmp_path / "a", cfg, progress=False)
+    # the subnormal flush of the training is not left on in the process
+    assert float(torch.tensor([1e-40]) * 1.0) > 0.0
     a = torch.load(tmp_path / "a" / CKPT, weights_only=True)
     assert int(a["ema"]["n_averaged"]) == 60
     best, card = load_weights(tmp_path / "a" / "best")

@@ -359,15 +359,26 @@ def _save_ckpt(path: Path, payload: dict) -> None:
 
 def train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool = True,
           max_wall_s: float | None = None) -> dict:
-    """Train (or resume) into ``out_dir``; returns the metrics document (also metrics.json)."""
+    """Train (or resume) into ``out_dir``; returns the metrics document (also metrics.json).
+
+    Subnormal floats are flushed to zero while it runs (module docstring) and the process's
+    default (not flushed) is restored when it returns: the setting is process-wide, and left on
+    it broke other numerical code in the same process (a scipy cKDTree query segfaulted in a
+    test that ran after a training)."""
+    torch.set_flush_denormal(True)
+    try:
+        return _train(ds_dir, out_dir, cfg, progress=progress, max_wall_s=max_wall_s)
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def _train(ds_dir, out_dir, cfg: TrainConfig, *, progress: bool, max_wall_s: float | None
+           ) -> dict:
     from tqdm import tqdm
 
     from tmd_torque.network.weights import save_weights
 
     torch.set_num_threads(cfg.threads)
-    # weights that decay towards 0 (weight decay) can turn subnormal, which the CPU computes
-    # many times slower (the likely cause of a weight-decay run's 10x slower steps)
-    torch.set_flush_denormal(True)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t_load = time.perf_counter()
