@@ -62,6 +62,14 @@ LEVER_SCALE_M = 0.1
 POSITION_SCALE_M = 0.12
 #: numbers per link of the Jacobian block
 N_JAC_PER_LINK = 36
+#: the layout of phi, the one place it is written (``model`` and the runtimes import it; a test
+#: checks the counts against the hand's point set): P potential contact points, L links that
+#: carry them (palm + 4 x 3 phalanges), the per-point part first, the link Jacobians last
+N_POINTS = 1027
+N_LINKS = 13
+N_PER_POINT_ALL = N_PER_POINT * N_POINTS
+N_CONTACT = N_PER_POINT_ALL + (N_PER_LINK + N_JAC_PER_LINK) * N_LINKS
+JAC_START = N_CONTACT - N_JAC_PER_LINK * N_LINKS
 
 
 def _corner_weights(u: np.ndarray, shape) -> tuple[np.ndarray, np.ndarray]:
@@ -218,11 +226,10 @@ class ContactFeaturizer:
                                jac.reshape(-1).astype(np.float32)])
 
 
-def jacobian_block(phi, n_links: int = 13):
+def jacobian_block(phi):
     """The (..., L, 3, 12) gated link Jacobians J_l at the end of phi (module docstring; the
     same slice as ``model.Head``'s force head)."""
-    return phi[..., phi.shape[-1] - N_JAC_PER_LINK * n_links:].reshape(
-        *phi.shape[:-1], n_links, 3, 12)
+    return phi[..., JAC_START:].reshape(*phi.shape[:-1], N_LINKS, 3, 12)
 
 
 def features_for_grids(codes: np.ndarray, q12: np.ndarray, *, progress: bool = False

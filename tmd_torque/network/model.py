@@ -51,6 +51,10 @@ import numpy as np
 import torch
 from torch import nn
 
+# the width of the contact features phi, the links that carry contact points and where the gated
+# link Jacobians start in phi (``contact_features``: the layout is written there)
+from tmd_torque.network.contact_features import JAC_START, N_CONTACT, N_LINKS
+
 #: grid shape and truncation (m) the network is built for (DEFAULT_GRID)
 GRID_SHAPE = (48, 48, 48)
 TRUNCATION_M = 0.030
@@ -58,16 +62,6 @@ TRUNCATION_M = 0.030
 N_POSE = 6
 N_JOINTS = 12
 N_X = N_POSE + N_JOINTS + 1
-#: width of the contact features phi (5 numbers x 1027 potential contact points + 19 x 13
-#: links, ``contact_features``; a test checks it against the hand's point set)
-N_CONTACT = 5 * 1027 + 19 * 13 + 36 * 13
-#: the per-point part of phi (5 numbers x 1027 points), first in phi
-N_PER_POINT_ALL = 5 * 1027
-#: links with potential contact points (palm + 4 x 3 phalanges)
-N_LINKS = 13
-#: start of the gated link Jacobians (L x 3 x 12), last in phi (``contact_features.
-#: jacobian_block``)
-JAC_START = N_CONTACT - 36 * N_LINKS
 
 
 @dataclass(frozen=True)
@@ -165,14 +159,16 @@ class Head(nn.Module):
         self.register_buffer("x_mean", torch.zeros(N_X))
         self.register_buffer("x_std", torch.ones(N_X))
         self.contact: nn.Module | None = None
-        drop = [nn.Dropout(cfg.dropout)] if cfg.dropout > 0 else []
+        def drop() -> list[nn.Module]:  # after each hidden ReLU; none for dropout 0
+            return [nn.Dropout(cfg.dropout)] if cfg.dropout > 0 else []
+
         if cfg.contact_dim:
-            self.contact = nn.Sequential(nn.Linear(N_CONTACT, cfg.contact_dim), nn.ReLU(), *drop)
+            self.contact = nn.Sequential(nn.Linear(N_CONTACT, cfg.contact_dim), nn.ReLU(),
+                                         *drop())
         layers: list[nn.Module] = []
         w_in = cfg.feature_dim + N_X + cfg.contact_dim
         for _ in range(cfg.head_layers):
-            layers += [nn.Linear(w_in, cfg.head_width), nn.ReLU(),
-                       *([nn.Dropout(cfg.dropout)] if drop else [])]
+            layers += [nn.Linear(w_in, cfg.head_width), nn.ReLU(), *drop()]
             w_in = cfg.head_width
         self.force_head = bool(cfg.force_head)
         layers.append(nn.Linear(w_in, N_JOINTS + (3 * N_LINKS if self.force_head else 0)))

@@ -26,17 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from tmd_torque.network.model import (
-    GRID_SHAPE,
-    JAC_START,
-    N_CONTACT,
-    N_LINKS,
-    N_PER_POINT_ALL,
-    N_X,
-    TRUNCATION_M,
-    TorqueNet,
-    make_x,
-)
+from tmd_torque.network.contact_features import JAC_START, N_CONTACT, N_LINKS, N_PER_POINT_ALL
+from tmd_torque.network.model import GRID_SHAPE, N_X, TRUNCATION_M, TorqueNet, make_x
 
 RUNTIMES = ("torch", "torch_traced", "onnxruntime", "openvino")
 

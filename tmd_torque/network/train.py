@@ -300,7 +300,7 @@ def batch_grids(data: TrainData, idx: np.ndarray, observed: np.ndarray) -> torch
 
 
 def batch_phi(data: TrainData, idx: np.ndarray, observed: np.ndarray) -> torch.Tensor | None:
-    """(B, 5 P) float32 contact features of samples ``idx`` (None without features)."""
+    """(B, N_CONTACT) float32 contact features of samples ``idx`` (None without features)."""
     if data.phi_exact is None:
         return None
     g = data.grasp[idx]

@@ -732,15 +732,25 @@ def by_load_markdown(doc: dict, edges=LOAD_EDGES_N) -> str:
     return "\n".join(lines)
 
 
-#: the goal metrics of ``bootstrap``: name -> (source_stats key, sub-key or None)
-BOOTSTRAP_METRICS = {"hold": ("frac_hold_at_f_g", None), "within_1n": ("frac_within_1n", None),
-                     "transl_q90_mm": ("translation_mm", "q90"),
-                     "rot_q90_deg": ("rotation_deg", "q90")}
+@dataclass(frozen=True)
+class GoalMetric:
+    """One goal number of ``bootstrap``: its ``source_stats`` entry, its table label, and
+    whether larger is better (the shares) or smaller (the movement q90s)."""
+
+    key: str
+    sub: str | None
+    label: str
+    share: bool
+
+    def of(self, st: dict):
+        return st[self.key] if self.sub is None else st[self.key][self.sub]
 
 
-def _metric(st: dict, name: str):
-    key, sub = BOOTSTRAP_METRICS[name]
-    return st[key] if sub is None else st[key][sub]
+BOOTSTRAP_METRICS = {
+    "hold": GoalMetric("frac_hold_at_f_g", None, "hold at F_g (%)", True),
+    "within_1n": GoalMetric("frac_within_1n", None, "within +-1 N (%)", True),
+    "transl_q90_mm": GoalMetric("translation_mm", "q90", "transl. q90 (mm)", False),
+    "rot_q90_deg": GoalMetric("rotation_deg", "q90", "rot. q90 (deg)", False)}
 
 
 def bootstrap(doc: dict, *, n_boot: int = 2000, seed: int = 0, level: float = 0.9,
@@ -768,7 +778,7 @@ def bootstrap(doc: dict, *, n_boot: int = 2000, seed: int = 0, level: float = 0.
     draws = np.random.default_rng(seed).integers(0, len(objs), (n_boot, len(objs)))
 
     def stats_of(sel):
-        return {m: {k: _metric(st, k) for k in BOOTSTRAP_METRICS}
+        return {m: {k: g.of(st) for k, g in BOOTSTRAP_METRICS.items()}
                 for m, st in _group_stats(sel, methods).items()}
 
     point = stats_of(recs)
@@ -790,7 +800,7 @@ def bootstrap(doc: dict, *, n_boot: int = 2000, seed: int = 0, level: float = 0.
                 d = [None if r[m][k] is None or r[reference][k] is None
                      else r[m][k] - r[reference][k] for r in reps]
                 dv = np.array([x for x in d if x is not None], dtype=float)
-                sign = 1.0 if k in ("hold", "within_1n") else -1.0
+                sign = 1.0 if BOOTSTRAP_METRICS[k].share else -1.0
                 row[k]["minus_reference"] = {
                     "point": None if point[m][k] is None or point[reference][k] is None
                     else point[m][k] - point[reference][k],
@@ -803,13 +813,11 @@ def bootstrap(doc: dict, *, n_boot: int = 2000, seed: int = 0, level: float = 0.
 def bootstrap_markdown(b: dict) -> str:
     """A table of ``bootstrap``: per source and metric the point and its interval, and the
     difference to the reference with the share of replicates in which the source is better."""
-    pct = {"hold", "within_1n"}
-
     def f(k, v):
-        return "-" if v is None else (f"{100 * v:.1f}" if k in pct else f"{v:.2f}")
+        return "-" if v is None else (f"{100 * v:.1f}" if BOOTSTRAP_METRICS[k].share
+                                      else f"{v:.2f}")
 
-    names = {"hold": "hold at F_g (%)", "within_1n": "within +-1 N (%)",
-             "transl_q90_mm": "transl. q90 (mm)", "rot_q90_deg": "rot. q90 (deg)"}
+    names = {k: g.label for k, g in BOOTSTRAP_METRICS.items()}
     lines = [f"Object-cluster bootstrap: {b['n_boot']} replicates of the {b['n_objects']} objects "
              f"({b['n_grasps']} grasps), central {100 * b['level']:.0f} % intervals"
              + (f"; difference to {b['reference']} with the share of replicates in which the "
