@@ -1,5 +1,5 @@
 # tmd_torque: the two README commands are `make demo` (set up + main job) and `make test`.
-.PHONY: setup demo test lint bench clean dataset observations train calibrate
+.PHONY: setup demo test test-fast colcon-test lint bench clean dataset observations train calibrate
 
 setup:
 	bash scripts/setup.sh
@@ -15,6 +15,22 @@ lint: setup
 
 test: setup lint
 	scripts/tmd python -m pytest
+
+# The tests that start no DDS (not marked `ros`; test/conftest.py marks every test that uses the
+# `ros` fixture or imports rclpy or the DDS helpers) and are not `slow`. TMD_TEST_NO_DDS=1 makes
+# rclpy.init refuse in the test process and every Python process it starts, so a DDS test
+# left unmarked fails here instead of passing slowly.
+test-fast: setup
+	TMD_TEST_NO_DDS=1 scripts/tmd python -m pytest -m "not ros and not slow"
+
+# `colcon test` + `colcon test-result --verbose` (what a build farm or industrial_ci runs): colcon
+# runs pytest in ros_package/, whose pytest.ini declares the subset: the same tests as test-fast
+# (`make test` runs all). Fails on any failing test (test-result's exit status).
+colcon-test: setup
+	status=0; TMD_TEST_NO_DDS=1 scripts/tmd colcon test --packages-select tmd_torque \
+	  --event-handlers console_direct+ --return-code-on-test-failure || status=$$?; \
+	scripts/tmd colcon test-result --verbose --test-result-base build/tmd_torque || status=$$?; \
+	exit $$status
 
 bench: setup
 	scripts/tmd python bench/bench_impedance_latency.py

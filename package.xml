@@ -44,7 +44,7 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-onnxruntime-pip</exec_depend>
   <!-- pip-only libraries without a rosdep key upstream: the keys are defined in
-       docs/rosdep.yaml (add it to rosdep's sources, see docs/ROSDEP.md) -->
+       docs/rosdep.yaml (add it to rosdep's sources, see docs/ROS.md) -->
   <exec_depend>python3-cma-pip</exec_depend>
   <exec_depend>python3-clarabel-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
@@ -52,6 +52,11 @@
   <exec_depend>python3-ray-pip</exec_depend>
   <exec_depend>python3-openvino-pip</exec_depend>
   <exec_depend>python3-safetensors-pip</exec_depend>
+  <!-- used through other libraries, never imported by name here (test_package_xml's runtime
+       check finds them): onnx by torch.onnx.export (the ONNX export of the network runtimes at
+       configure), rtree by trimesh.proximity (closest-point queries of the object surface) -->
+  <exec_depend>python3-onnx-pip</exec_depend>
+  <exec_depend>python3-rtree-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

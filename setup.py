@@ -42,6 +42,9 @@ setup(
         (f"share/{PACKAGE}/grasps", glob("grasps/*.json")),
     ],
     install_requires=["setuptools"],
+    # colcon test runs pytest for an ament_python package that declares it as a test dependency
+    # (ros_package/pytest.ini: which tests)
+    extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="tmd_torque maintainers",
     maintainer_email="maintainers@tmd-torque.dev",

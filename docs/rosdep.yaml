@@ -1,4 +1,5 @@
-# rosdep keys for the pip-only Python libraries tmd_torque imports that have no key in
+# rosdep keys for the pip-only Python libraries tmd_torque uses (imports, or loads through another
+# library: onnx through torch.onnx, rtree through trimesh.proximity) that have no key in
 # ros/rosdistro's rosdep/python.yaml (the others in package.xml are upstream keys). To let
 # `rosdep install --from-paths src --ignore-src -y` resolve them, add this file to rosdep's sources:
 #
@@ -58,3 +59,17 @@ python3-safetensors-pip:
   ubuntu:
     pip:
       packages: [safetensors]
+python3-onnx-pip:
+  debian:
+    pip:
+      packages: [onnx]
+  ubuntu:
+    pip:
+      packages: [onnx]
+python3-rtree-pip:
+  debian:
+    pip:
+      packages: [rtree]
+  ubuntu:
+    pip:
+      packages: [rtree]
