@@ -4,7 +4,10 @@ _tmd_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 _tmd_venv="${TMD_VENV:-$_tmd_root/.venv}"
 # shellcheck disable=SC1091
 source "$_tmd_venv/bin/activate"
-export AMENT_PREFIX_PATH="$_tmd_venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+case ":${AMENT_PREFIX_PATH:-}:" in  # bin/activate may have added it (scripts/venv_hook.sh)
+  *":$_tmd_venv:"*) ;;
+  *) export AMENT_PREFIX_PATH="$_tmd_venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}" ;;
+esac
 # shellcheck disable=SC1091
 source "$_tmd_root/install/setup.bash"
 # The package's executables (what `ros2 run tmd_torque <exe>` runs) on PATH for convenience.

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up tmd_torque on a fresh clone (PyPI-wheel path, no system ROS needed):
 #   1. a virtual environment in .venv with the pinned requirements (ROS 2 Jazzy wheels, torch CPU,
-#      MuJoCo, Pinocchio, ...),
+#      MuJoCo, Pinocchio, ...), whose bin/activate also makes it the ament and CMake prefix
+#      (scripts/venv_hook.sh: activating it is then enough for `colcon build` in a workspace),
 #   2. colcon build of the interface packages (msg_defs/: tmd_torque_msgs; third_party/tf2_msgs:
 #      tf2_msgs, which has no wheel; rosidl C + Python typesupport) and of the ament_python
 #      package tmd_torque (ros_package/) into install/ (the packages: colcon_defaults.yaml).
@@ -32,6 +33,8 @@ if [ "$(cat "$VENV/.tmd_requirements.sha256" 2>/dev/null)" != "$req_hash" ]; the
 else
   log "requirements up to date"
 fi
+# activating the venv sets AMENT_PREFIX_PATH and CMAKE_PREFIX_PATH (a workspace build needs both)
+bash "$ROOT/scripts/venv_hook.sh" "$VENV"
 
 # -- 2. colcon build (interfaces + package) --------------------------------------------------
 src_hash="$(cd "$ROOT" && { find msg_defs third_party ros_package colcon.pkg colcon_defaults.yaml setup.py setup.cfg \

@@ -396,3 +396,23 @@ def test_committed_label_shards_are_version_2_and_within_the_size_bound():
     assert sorted(p.name for p in (root / "labels").glob("*.npz")) == sorted(
         Path(r["shard"]).name for r in done)
     assert total <= 30e6, f"{total / 1e6:.1f} MB of label shards"
+
+
+def test_objects_means_objects_in_total(tmp_path):
+    """--objects N is the dataset's size: N procedural objects with --ycb none, all YCB objects
+    plus procedural ones up to N with --ycb all, and fewer than the YCB set is refused with one
+    line (nothing created)."""
+    from tmd_torque.data.split import dataset_objects
+    from tmd_torque.objects.loader import ycb_names
+
+    n_ycb = len(ycb_names())
+    assert len(dataset_objects(5, 0, include_ycb=False)) == 5
+    assert len(dataset_objects(n_ycb + 3, 0, include_ycb=True)) == n_ycb + 3
+    ds = tmp_path / "two"
+    out = subprocess.run([sys.executable, "-m", "tmd_torque.cli", "data", "generate", "--out",
+                          str(ds), "--objects", "2"], capture_output=True, text=True, timeout=120)
+    assert out.returncode != 0 and not ds.exists()
+    assert len(out.stderr.strip().splitlines()) == 1 and "--ycb none" in out.stderr, out.stderr
+    with pytest.raises(ValueError, match=f"fewer than the {n_ycb} YCB"):
+        generate(ds, 2, 0, include_ycb=True, progress=False)
+    assert not ds.exists()

@@ -5,6 +5,7 @@ independent of the writer (rosbags' reader and type system, mcap with mcap_ros2'
 atomic writes, corrupt bags, the single-file bags of earlier versions."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -135,7 +136,7 @@ def test_round_trip_and_rosbag2_metadata(tmp_path):
     assert info["files"] == [{"path": "episode_0.mcap", "message_count": 4,
                               "starting_time": {"nanoseconds_since_epoch": 1000},
                               "duration": {"nanoseconds": 3}}]
-    assert isinstance(info["ros_distro"], str)
+    assert info["ros_distro"] == bag.ROS_DISTRO == (os.environ.get("ROS_DISTRO") or "jazzy")
     topics = {}
     for entry in info["topics_with_message_count"]:
         meta = entry["topic_metadata"]

@@ -127,6 +127,7 @@ def test_bringup_demo_lifts_the_object_through_the_suite(tmp_path):
     topics = {m.topic for m in bag.read_bag(bag_path)}
     assert {"/joint_states", "/torques", "/hand_position_controller/commands",
             "/gravity_ramp", "/object_pose", "/sim_bridge/scenario"} <= topics
+    _check_bag_shows_the_hand_moving(bag_path)
     # replay the recorded episode against a fresh sim bridge: the same outcome
     out = subprocess.run([_exe("replay"), str(bag_path), "--out", str(tmp_path / "r.json")],
                          capture_output=True, text=True, timeout=180)
@@ -137,3 +138,66 @@ def test_bringup_demo_lifts_the_object_through_the_suite(tmp_path):
     assert result["recorded"]["lifted"] and result["replayed"]["lifted"]
     assert result["set_points"] > 50
     assert abs(result["difference"]["object_rise_mm"]) < 20.0
+
+
+def _check_bag_shows_the_hand_moving(bag_path: Path) -> None:
+    """What a viewer needs, read with an independent decoder (mcap + mcap_ros2, the schema text
+    of the bag itself) and the URDF parsed with xml.etree: /tf, /tf_static and
+    robot_description are in the bag and decode; over the run the fingers move in /tf, each
+    revolute joint's child link turning by exactly the joint's change in /joint_states (the
+    same stamps); the scenario metadata is filled and ros_distro is jazzy."""
+    import math
+    import xml.etree.ElementTree as ET
+
+    import yaml
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    (storage,) = bag_path.glob("*.mcap")
+    msgs: dict[str, list] = {}
+    with open(storage, "rb") as f:
+        for _, channel, message, decoded in make_reader(
+                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/tf", "/tf_static", "/robot_description", "/joint_states"]):
+            msgs.setdefault(channel.topic, []).append((message.log_time, decoded))
+    assert {"/tf", "/tf_static", "/robot_description", "/joint_states"} <= set(msgs), set(msgs)
+    urdf = ET.fromstring(msgs["/robot_description"][-1][1].data)
+    links = {link.get("name") for link in urdf.iter("link")}
+    joints = {j.get("name"): j for j in urdf.iter("joint")}
+    static_children = {t.child_frame_id for _, m in msgs["/tf_static"] for t in m.transforms}
+    fixed = {j.find("child").get("link") for j in joints.values() if j.get("type") == "fixed"}
+    assert fixed and fixed <= static_children <= links
+    revolute = {name: j.find("child").get("link") for name, j in joints.items()
+                if j.get("type") == "revolute" and j.find("mimic") is None}
+    assert len(revolute) == 12, sorted(revolute)
+    # joint positions and link rotations at the same stamps
+    q_by_stamp = {}
+    for _, js in msgs["/joint_states"]:
+        stamp = (js.header.stamp.sec, js.header.stamp.nanosec)
+        q_by_stamp[stamp] = dict(zip(js.name, js.position, strict=True))
+    rot: dict[str, list] = {}
+    for _, m in msgs["/tf"]:
+        for t in m.transforms:
+            stamp = (t.header.stamp.sec, t.header.stamp.nanosec)
+            if t.child_frame_id in revolute.values() and stamp in q_by_stamp:
+                r = t.transform.rotation
+                rot.setdefault(t.child_frame_id, []).append((stamp, (r.x, r.y, r.z, r.w)))
+    moved = {}
+    for joint, child in revolute.items():
+        (s0, quat0), (s1, quat1) = rot[child][0], rot[child][-1]
+        angle = 2.0 * math.acos(min(1.0, abs(sum(a * b for a, b in zip(quat0, quat1,
+                                                                       strict=True)))))
+        dq = abs(q_by_stamp[s1][joint] - q_by_stamp[s0][joint])
+        assert angle == pytest.approx(dq, abs=1e-6), (joint, angle, dq)
+        moved[joint] = dq
+    assert max(moved.values()) > 1e-3, f"the fingers do not move in /tf: {moved}"
+    info = yaml.safe_load((bag_path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["ros_distro"] == "jazzy"
+    custom = info["custom_data"]
+    assert custom["scenario.object_spec"] and custom["scenario.grasp_file"], custom
+    assert float(custom["scenario.f_g_estimate_n"]) > 0.0 and float(custom["scenario.weight_n"]) > 0
+    qos = {e["topic_metadata"]["name"]: e["topic_metadata"]["offered_qos_profiles"]
+           for e in info["topics_with_message_count"]}
+    for topic in ("/tf_static", "/robot_description"):
+        assert {q["durability"] for q in qos[topic]} == {"transient_local"}, (topic, qos[topic])
+    assert {q["durability"] for q in qos["/tf"]} == {"volatile"}

@@ -107,6 +107,7 @@ def test_suite_offered_qos_is_the_nodes():
     from tmd_torque.ros import (
         impedance_node,
         sim_bridge_node,
+        state_publisher_node,
         torque_predictor_node,
         voxelizer_node,
     )
@@ -123,6 +124,9 @@ def test_suite_offered_qos_is_the_nodes():
         "hand_position_controller/commands": impedance_node.COMMANDS_QOS,
         "gravity_ramp": impedance_node.COMMANDS_QOS,
         "sdf_grid": voxelizer_node.GRID_QOS,
+        "/tf": state_publisher_node.TF_QOS,
+        "/tf_static": state_publisher_node.LATCHED_QOS,
+        "robot_description": state_publisher_node.LATCHED_QOS,
     }
     for topic, qos in expected.items():
         assert suite_offered_qos(topic) == qos, topic

@@ -17,7 +17,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             extra["contact_threshold_m"] = 1e-3 * args.contact_threshold_mm
         cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
-                       address=args.address, config=cfg, include_ycb=not args.no_ycb,
+                       address=args.address, config=cfg, include_ycb=args.ycb == "all",
                        retry_failed=args.retry_failed, max_objects_this_run=args.max_objects)
     except KeyboardInterrupt:
         print(f"tmd-torque: interrupted; every finished object is saved in {args.out}: run the "
@@ -71,7 +71,9 @@ def add_parser(subparsers) -> None:
     g = sub.add_parser("generate", help="label objects x grasps x F_g on Ray (resumable)")
     g.add_argument("--out", required=True, help="dataset folder (created; rerun to resume)")
     g.add_argument("--objects", type=_positive, required=True,
-                   help="objects in the dataset (all 78 YCB objects + procedural ones)")
+                   help="objects in the dataset, in total: with --ycb all the 78 YCB objects "
+                        "and procedural ones for the rest (so at least 78), with --ycb none "
+                        "procedural ones only")
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--workers", type=_positive, default=None,
                    help="local Ray CPUs (default: all cores)")
@@ -82,7 +84,11 @@ def add_parser(subparsers) -> None:
     g.add_argument("--contact-threshold-mm", type=float, default=None,
                    help="contact threshold of sampler and labels (mm; default 0.25; ds_v1 and "
                         "ds_v2 were made with 1)")
-    g.add_argument("--no-ycb", action="store_true", help="procedural objects only")
+    g.add_argument("--ycb", choices=("all", "none"), default="all",
+                   help="all: every YCB object is in the dataset (default; ds_v1-ds_v3); "
+                        "none: procedural objects only")
+    g.add_argument("--no-ycb", dest="ycb", action="store_const", const="none",
+                   help="the same as --ycb none")
     g.add_argument("--retry-failed", action="store_true")
     g.add_argument("--max-objects", type=_positive, default=None,
                    help="stop after this many objects in this run (rerun to continue)")

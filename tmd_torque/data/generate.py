@@ -316,9 +316,21 @@ def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = No
              address: str | None = None, config: LabelConfig | None = None,
              include_ycb: bool = True, retry_failed: bool = False,
              max_objects_this_run: int | None = None, progress: bool = True) -> dict:
-    """Generate (or finish) the dataset in ``out_dir``; returns the manifest document."""
+    """Generate (or finish) the dataset in ``out_dir``; returns the manifest document.
+
+    ``n_objects`` is the number of objects in total: with ``include_ycb`` all YCB objects and
+    procedural ones for the rest (so at least as many as there are YCB objects), else
+    procedural ones only. Raises ValueError for fewer objects than the YCB set."""
     import ray
 
+    if include_ycb:
+        from tmd_torque.objects.loader import ycb_names
+
+        n_ycb = len(ycb_names())
+        if n_objects < n_ycb:
+            raise ValueError(f"{n_objects} objects in total are fewer than the {n_ycb} YCB "
+                             f"objects a dataset with YCB holds (all of them): ask for at least "
+                             f"{n_ycb}, or procedural objects only (--ycb none)")
     cfg = config or LabelConfig(seed=seed)
     if cfg.seed != seed:
         raise ValueError("config.seed must equal seed")

@@ -24,7 +24,7 @@ LocalMessageDefinitionSource, ``rosbag2_storage`` yaml.hpp / qos.cpp / metadata_
 ``sim_bridge/scenario``: reliable, transient local) stay latched for late subscribers.
 
 Writing is rosbags' (``rosbags.rosbag2.Writer``, version 9, storage MCAP; pure Python, pinned in
-requirements). Where rosbags 0.11.9 differs from rosbag2, three small extensions close the gap
+requirements). Where rosbags 0.11.9 differs from rosbag2, four small extensions close the gap
 (``_McapStorage``, ``_Rosbag2Writer``):
 
 1. rosbags gives each channel only ``offered_qos_profiles``; rosbag2 also writes
@@ -34,9 +34,11 @@ requirements). Where rosbags 0.11.9 differs from rosbag2, three small extensions
    while writing: ``_Rosbag2Writer.open`` renames the open file.
 3. rosbags has no flush: ``BagWriter.flush`` ends the chunk in progress with rosbags' own
    ``close_chunk`` and fsyncs.
+4. rosbags writes ``ros_distro: rosbags``; rosbag2 writes ``$ROS_DISTRO``: ``ROS_DISTRO``
+   (``$ROS_DISTRO``, else ``jazzy``, the distribution this package targets) in ``metadata.yaml``
+   and in the MCAP's ``rosbag2`` metadata record.
 
-What stays rosbags': ``ros_distro: rosbags`` in the metadata (rosbag2 writes ``$ROS_DISTRO``;
-readers only show it), no ``rosbag2`` metadata record at the start (rosbag2 writes one at open and
+What stays rosbags': no ``rosbag2`` metadata record at the start (rosbag2 writes one at open and
 one at close; MCAPStorage::read_metadata keeps the last), the MCAP library string
 ``rosbags-<version>``, publish time = log time (rosbag2: the send time where known), and topics
 appear once they have a message (rosbag2 lists subscribed topics without messages too).
@@ -107,6 +109,14 @@ _MSG_FIELD_TYPE_RE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+"
 _PACKAGE_TYPENAME_RE = re.compile(r"^([a-zA-Z0-9_]+)/(?:msg/|srv/)?([a-zA-Z0-9_]+)$")
 _DELIMITER = "=" * 80 + "\n"
 _MAX_RECURSION_DEPTH = 50  # ROSBAG2_CPP_LOCAL_MESSAGE_DEFINITION_SOURCE_MAX_RECURSION_DEPTH
+#: what rosbag2 writes as ros_distro (``$ROS_DISTRO``; the PyPI wheels set none: Jazzy's)
+ROS_DISTRO = os.environ.get("ROS_DISTRO") or "jazzy"
+_ROS_DISTRO_LINE = re.compile(r"^(\s*ros_distro:) rosbags$", re.MULTILINE)
+
+
+def _with_ros_distro(metadata_yaml: str) -> str:
+    """rosbags' metadata YAML with rosbag2's ros_distro (extension 4)."""
+    return _ROS_DISTRO_LINE.sub(lambda m: f"{m.group(1)} {ROS_DISTRO}", metadata_yaml, count=1)
 
 
 class BagError(ValueError):
@@ -223,6 +233,9 @@ class _McapStorage(McapWriter):
         self.channel_stats[connection.id] = 0
         write_channel(self.chunk.bio, self.channels[-1], self.schemas)
 
+    def close(self, version: int, metadata: str) -> None:
+        super().close(version, _with_ros_distro(metadata))
+
     def flush(self) -> None:
         """Write the chunk in progress (if it holds messages) and fsync (extension 3)."""
         if self.chunk.msgs:
@@ -246,6 +259,12 @@ class _Rosbag2Writer(Writer):
         target = self.path / self.storage_file_name
         self.storage.path.rename(target)  # the open file keeps its handle
         self.storage.path = target
+
+    def close(self) -> None:
+        super().close()
+        tmp = self.metapath.with_suffix(".yaml.distro")
+        tmp.write_text(_with_ros_distro(self.metapath.read_text()), "utf8")
+        tmp.replace(self.metapath)
 
 
 def _fsync_path(path: Path) -> None:

@@ -1,18 +1,24 @@
 """recorder: record a grasp episode (the suite's topics) to a rosbag2 bag (MCAP storage).
 
-    recorder --ros-args -p output:=/tmp/episode [-p topics:="[joint_states, torques]"]
+    recorder --ros-args -p output:=/tmp/episode [-p topics:="[joint_states, /tf, /tf_static]"]
              [-p scenario.object_spec:=ycb:006_mustard_bottle -p scenario.grasp_file:=... ]
 
 ``output`` is the bag directory rosbag2 reads (``ros2 bag info`` / ``ros2 bag play``):
 ``<output>/<name>_0.mcap`` and ``<output>/metadata.yaml`` (format: ``tmd_torque.ros.bag``).
-Subscribes raw (serialised CDR, no deserialisation) to every topic in ``topics`` (default: all of
-``tmd_torque.ros.suite.EPISODE_TOPICS``) with the QoS of its role, and writes each message with its
-receive time. Each topic is recorded with the QoS its publishers offer, as rosbag2's recorder
-does: from the ROS graph (``get_publishers_info_by_topic``, one profile per publisher, and the
-publishers' type hash) when its first message arrives, else the suite's own publisher QoS
+Subscribes raw (serialised CDR; only the scenario and the gravity ramp are also decoded, for the
+notes below) to every topic in ``topics`` (default: all of ``tmd_torque.ros.suite.EPISODE_TOPICS``,
+``/tf``, ``/tf_static`` and ``robot_description`` included, so that a viewer shows the hand moving
+in the bag) with the QoS of its role, and writes each message with its receive time. Each topic
+is recorded with the QoS its publishers offer, as rosbag2's recorder does: from the ROS graph
+(``get_publishers_info_by_topic``, one profile per publisher, and the publishers' type hash) when
+its first message arrives, else the suite's own publisher QoS
 (``OFFERED_QOS``); so ``ros2 bag play`` offers ``sdf_grid`` and the scenario latched again. The
 ``scenario.*`` parameters are stored as the bag's ``custom_data`` (``scenario.<key>``: notes for
-the reader; ``replay`` takes the scenario from the recorded ``/sim_bridge/scenario`` topic).
+the reader; ``replay`` takes the scenario from the recorded ``/sim_bridge/scenario`` topic). A
+parameter left empty is filled from what the suite published while recording: object, mass,
+grasp file and index, seed and epoch from the last ``/sim_bridge/scenario``
+(``SCENARIO_FROM_SIM``), and, at the end, the gravity ramp's last state (``scenario.f_g_*``:
+``GRAVITY_RAMP_FIELDS``, the F_g estimate and its ramp) and the true weight m g.
 
 The bag is written to ``<output>.part/`` and appears (directory rename) when the node stops.
 Crash-safe: every ``flush_period_s`` (default 1 s) the chunk in progress is written and fsynced,
@@ -25,11 +31,13 @@ PyPI, so here the bags are checked with rosbags' reader and mcap_ros2's independ
 from __future__ import annotations
 
 import collections
+import json
 import os
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from tmd_torque import bounds
@@ -54,13 +62,31 @@ PUBLISHER_QOS_BY_ROLE = {
                           durability=DurabilityPolicy.TRANSIENT_LOCAL),
 }
 #: Topics whose publisher offers other than its role's: sim_bridge's ``JOINT_STATES_QOS``
-#: (reliable, depth 10, as ros2_control's joint_state_broadcaster) and ``RELIABLE_1``
-#: (contact_markers). test_ros_recorder checks all of these against the nodes' modules.
+#: (reliable, depth 10, as ros2_control's joint_state_broadcaster), ``RELIABLE_1``
+#: (contact_markers) and state_publisher's ``TF_QOS`` (tf2_ros's dynamic broadcaster: reliable,
+#: volatile, depth 100). test_ros_recorder checks all of these against the nodes' modules.
 OFFERED_QOS_OVERRIDES = {
     "joint_states": QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
     "contact_markers": QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+    "/tf": QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE),
+}
+#: the recorder's own subscription QoS where its role's differs: /tf_static has one latched
+#: publisher per static broadcaster, each delivering its sample late (tf2_ros's listener: 100)
+RECORD_QOS_OVERRIDES = {
+    "/tf_static": QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL),
 }
 SCENARIO_KEYS = ("object_spec", "grasp_file", "grasp_index", "seed", "note")
+#: custom_data key -> key of sim_bridge's ``~/scenario`` JSON (sim_bridge_node.Scenario.describe)
+SCENARIO_FROM_SIM = {"object_spec": "object_spec", "grasp_file": "grasp_file",
+                     "grasp_index": "grasp_index", "seed": "seed", "mass_kg": "mass_kg",
+                     "epoch": "epoch"}
+#: custom_data ``scenario.<key>`` <- the last tmd_torque_msgs/GravityRamp's field
+GRAVITY_RAMP_FIELDS = {"f_g_estimate_n": "f_g_estimate_n", "f_g_start_n": "f_g_start_n",
+                       "f_g_max_n": "f_g_max_n", "f_g_rate_n_per_s": "rate_n_per_s",
+                       "lift_height_m": "lift_height_m"}
+STANDARD_GRAVITY_M_S2 = 9.80665
 
 
 def suite_offered_qos(topic: str) -> QoSProfile:
@@ -108,15 +134,19 @@ class RecorderNode(Node):
             raise ValueError(f"unknown episode topics {unknown}; known: {list(EPISODE_TOPICS)}")
         self.rejections: collections.Counter[str] = collections.Counter()
         self.writer = BagWriter(os.path.abspath(output))
-        self.writer.set_custom_data({
-            f"scenario.{k}": self.get_parameter(f"scenario.{k}").value for k in SCENARIO_KEYS})
+        #: the scenario.* parameters given (they win over what the suite publishes)
+        self.scenario_given = {k: str(self.get_parameter(f"scenario.{k}").value)
+                               for k in SCENARIO_KEYS}
+        self.scenario = dict(self.scenario_given)
+        self._last_ramp: bytes | None = None
+        self.writer.set_custom_data({f"scenario.{k}": v for k, v in self.scenario.items()})
         for topic in topics:
             type_name, role = EPISODE_TOPICS[topic]
             resolved = self.resolve_topic_name(topic)
             self.create_subscription(
                 message_class(type_name), topic,
                 lambda data, t=topic, r=resolved, ty=type_name: self._on_message(t, r, ty, data),
-                QOS_BY_ROLE[role], raw=True)
+                RECORD_QOS_OVERRIDES.get(topic, QOS_BY_ROLE[role]), raw=True)
         self.create_timer(float(self.get_parameter("flush_period_s").value), self._on_flush)
         self.get_logger().info(f"recorder up: {len(topics)} topics -> {output} (flushed every "
                                f"{self.get_parameter('flush_period_s').value} s)")
@@ -139,12 +169,49 @@ class RecorderNode(Node):
                 f"{[(q.reliability.name, q.durability.name) for q in qos]} by "
                 f"{len(publishers) or 'the suite (not in the graph)'} publisher(s)")
         self.writer.write_serialized(resolved, type_name, data, t_ns)
+        if topic == "sim_bridge/scenario":
+            self._note_scenario(data)
+        elif topic == "gravity_ramp":
+            self._last_ramp = bytes(data)
+
+    def _fill(self, values: dict) -> None:
+        """Set the ``scenario.*`` custom data from the suite where no parameter gave it."""
+        for key, value in values.items():
+            if not self.scenario_given.get(key):
+                self.scenario[key] = str(value)
+        self.writer.set_custom_data({f"scenario.{k}": v for k, v in self.scenario.items()})
+
+    def _note_scenario(self, data: bytes) -> None:
+        from std_msgs.msg import String
+
+        try:
+            sc = json.loads(deserialize_message(data, String).data)
+        except (ValueError, TypeError) as err:
+            self.get_logger().warning(f"sim_bridge/scenario is not JSON ({err}); recorded, "
+                                      f"not noted in the metadata")
+            return
+        values = {k: sc[src] for k, src in SCENARIO_FROM_SIM.items() if src in sc}
+        if "mass_kg" in sc:
+            values["weight_n"] = float(sc["mass_kg"]) * STANDARD_GRAVITY_M_S2
+        self._fill(values)
+
+    def _note_ramp(self) -> None:
+        if self._last_ramp is None:
+            return
+        from tmd_torque_msgs.msg import GravityRamp
+
+        ramp = deserialize_message(self._last_ramp, GravityRamp)
+        self._fill({k: getattr(ramp, f) for k, f in GRAVITY_RAMP_FIELDS.items()})
 
     @guarded
     def _on_flush(self) -> None:
         self.writer.flush()
 
     def close(self) -> None:
+        try:
+            self._note_ramp()
+        except Exception as err:  # noqa: BLE001 - the bag matters more than the note
+            self.get_logger().warning(f"gravity_ramp not noted in the metadata: {err}")
         self.writer.close()
         self.get_logger().info(f"recorder wrote {self.writer.count} messages to "
                                f"{self.writer.path}")

@@ -37,4 +37,10 @@ EPISODE_TOPICS: dict[str, tuple[str, str]] = {
     "sim_bridge/scenario": ("std_msgs/msg/String", "latched"),
     # every node's status (sim_bridge's mode, rejections, lift; tmd_torque.ros.diagnostics)
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", "reliable"),
+    # what a viewer (Foxglove, RViz) needs to show the hand move in a bag: the links' and poses'
+    # transforms (tf2_ros's dynamic broadcaster: reliable, volatile), the fixed ones and the
+    # URDF (latched: reliable + transient local, as tf2_ros and robot_state_publisher offer them)
+    "/tf": ("tf2_msgs/msg/TFMessage", "reliable"),
+    "/tf_static": ("tf2_msgs/msg/TFMessage", "latched"),
+    "robot_description": ("std_msgs/msg/String", "latched"),
 }
