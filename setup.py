@@ -40,6 +40,9 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/grasps", glob("grasps/*.json")),
+        # the hand's URDF (tmd_torque.hand.urdf.hand_urdf, no frame prefix; test_ros_package
+        # checks it is the generated one), where ROS tools look: share/<pkg>/urdf/
+        (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
     ],
     install_requires=["setuptools"],
     # colcon test runs pytest for an ament_python package that declares it as a test dependency

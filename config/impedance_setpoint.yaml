@@ -1,6 +1,6 @@
 # impedance_setpoint: torques -> position set-points q_d = tau / k_p + q_m (paper Eq. 8) and the
 # gravity-estimate ramp (Sec. V-D). Floats are written as 1.0, never 1 (a double parameter).
-impedance_setpoint:
+/**/impedance_setpoint:
   ros__parameters:
     # A managed (lifecycle) node. true: it configures and activates itself at start, so that
     # anything starting it with this file and no lifecycle manager (ros2 launch with the

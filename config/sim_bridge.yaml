@@ -2,7 +2,7 @@
 # protocol of paper Sec. V-A up to the closed grasp, then live joint impedance control (Eq. 8
 # set-points from impedance_setpoint), the arm lifting with the gravity ramp's estimate (Sec.
 # V-D) and a ray-cast depth camera. Floats are written as 1.0, never 1 (a double parameter).
-sim_bridge:
+/**/sim_bridge:
   ros__parameters:
     # Scenario. grasp_file empty: the built-in example (tmd_torque.sim.examples.box_pinch_grasp,
     # a 4 x 10 x 10 cm box of 0.2 kg); object_spec empty: the grasp's own object;

@@ -1,6 +1,6 @@
 # state_publisher: robot_description (the hand's URDF, latched) and /tf for RViz: world -> palm
 # and world -> object from sim_bridge's poses, the hand's links from joint_states.
-state_publisher:
+/**/state_publisher:
   ros__parameters:
     # world_frame, hand_frame (the URDF's root link) and object_frame: config/shared.yaml
     # robot_state_publisher's two jobs, done here where it is not installed (the PyPI-wheel

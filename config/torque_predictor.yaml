@@ -1,5 +1,5 @@
 # torque_predictor: joint torques for the current grasp (paper Eq. 7), topic + PredictTorques service.
-torque_predictor:
+/**/torque_predictor:
   ros__parameters:
     # network (the shipped torque network of Sec. IV on the voxelizer's SdfGrid; the default
     # since weights ship) | network_observed (same node face) | baseline_constant |

@@ -1,7 +1,7 @@
 # voxelizer: the object observation of paper Eq. (7) / Sec. IV-A, a 48^3 signed distance grid in
 # the hand frame, from a depth point cloud (completed) or from a known object mesh.
 # Floats are written as 1.0, never 1 (a double parameter).
-voxelizer:
+/**/voxelizer:
   ros__parameters:
     # world_frame (W: points, grasp_state.hand_pose, object_pose), hand_frame (the grid's frame)
     # and the camera pose: config/shared.yaml.

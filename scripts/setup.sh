@@ -38,7 +38,7 @@ bash "$ROOT/scripts/venv_hook.sh" "$VENV"
 
 # -- 2. colcon build (interfaces + package) --------------------------------------------------
 src_hash="$(cd "$ROOT" && { find msg_defs third_party ros_package colcon.pkg colcon_defaults.yaml setup.py setup.cfg \
-  package.xml resource config launch grasps \
+  package.xml resource config launch grasps urdf \
   -type f -print0 | sort -z | xargs -0 sha256sum; } | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$ROOT/install/.tmd_build.sha256" 2>/dev/null)" != "$src_hash" ] \
     || [ ! -f "$ROOT/install/setup.bash" ]; then

@@ -17,7 +17,7 @@ import yaml
 ament = pytest.importorskip("ament_index_python.packages")
 
 from tmd_torque.hand.urdf import hand_urdf  # noqa: E402
-from tmd_torque.ros.suite import SHARED_CONFIG, SUITE  # noqa: E402
+from tmd_torque.ros.suite import SHARED_CONFIG, SUITE, node_section  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = ROOT / "launch" / "tmd_torque.launch.py"
@@ -43,8 +43,24 @@ class Node:
                  parameters=None, remappings=None, ros_arguments=None, arguments=None,
                  output="log", **kwargs):
         self.executable, self.package, self.name = executable, package, name
+        self.namespace = namespace
         self.parameters = list(parameters or [])
         self.remappings = remappings
+
+
+class OpaqueFunction:
+    def __init__(self, *, function, args=None, kwargs=None):
+        self.function, self.args, self.kwargs = function, list(args or []), dict(kwargs or {})
+
+
+class LaunchContext:
+    """What an OpaqueFunction's function gets: substitutions performed with the arguments."""
+
+    def __init__(self, args):
+        self.args = args
+
+    def perform_substitution(self, substitution):
+        return _resolve_text(substitution, self.args)
 
 
 class ParameterValue:
@@ -58,6 +74,7 @@ def _stub_modules() -> dict:
         "launch_ros.parameter_descriptions")}
     mods["launch"].LaunchDescription = LaunchDescription
     mods["launch.actions"].DeclareLaunchArgument = DeclareLaunchArgument
+    mods["launch.actions"].OpaqueFunction = OpaqueFunction
     mods["launch.substitutions"].LaunchConfiguration = LaunchConfiguration
     mods["launch_ros.actions"].Node = Node
     mods["launch_ros.parameter_descriptions"].ParameterValue = ParameterValue
@@ -100,7 +117,20 @@ def _resolve_text(value, args):
     if isinstance(value, LaunchConfiguration):
         assert value.variable_name in args, f"undeclared launch argument {value.variable_name}"
         return args[value.variable_name]
+    if isinstance(value, list):  # a list of substitutions is their concatenated text
+        return "".join(_resolve_text(v, args) for v in value)
     return value
+
+
+def _nodes(ld, args):
+    """The launch's Nodes, OpaqueFunctions executed (as launch does, with the arguments)."""
+    out = []
+    for e in ld.entities:
+        if isinstance(e, OpaqueFunction):
+            out += e.function(LaunchContext(args), *e.args, **e.kwargs)
+        elif isinstance(e, Node):
+            out.append(e)
+    return out
 
 
 def _node_parameters(node, args):
@@ -110,7 +140,7 @@ def _node_parameters(node, args):
             out.update({k: _resolve(v, args) for k, v in entry.items()})
             continue
         data = yaml.safe_load(Path(entry).read_text())
-        for section in ("/**", node.name):
+        for section in ("/**", node_section(node.name)):
             out.update(_flatten(data.get(section, {}).get("ros__parameters", {})))
     return out
 
@@ -125,21 +155,29 @@ def _flatten(tree, prefix=""):
     return out
 
 
-def _resolved(ld, **given):
+def _args(ld, **given):
     args = {name: a.default_value for name, a in _arguments(ld).items()}
     assert set(given) <= set(args)
     args.update(given)
-    return {n.name: _node_parameters(n, args) for n in ld.entities if isinstance(n, Node)}
+    return args
+
+
+def _resolved(ld, **given):
+    args = _args(ld, **given)
+    return {n.name: _node_parameters(n, args) for n in _nodes(ld, args)}
 
 
 def _config(exe):
     configs = dict(SUITE)
-    return yaml.safe_load((ROOT / "config" / configs[exe]).read_text())[exe]["ros__parameters"]
+    return yaml.safe_load((ROOT / "config" / configs[exe]).read_text())[
+        node_section(exe)]["ros__parameters"]
 
 
 def test_arguments_and_their_defaults(monkeypatch):
     args = _arguments(_load(monkeypatch, robot_state_publisher=False))
-    assert set(args) == {"use_sim_time", "predictor", "grasp_file", "object"}
+    assert set(args) == {"use_sim_time", "predictor", "grasp_file", "object", "namespace",
+                         "frame_prefix"}
+    assert args["namespace"].default_value == "" and args["frame_prefix"].default_value == ""
     assert args["use_sim_time"].default_value == "false"
     assert args["predictor"].default_value == _config("torque_predictor")["predictor"]
     assert args["grasp_file"].default_value == _config("sim_bridge")["grasp_file"]
@@ -189,7 +227,7 @@ def test_arguments_reach_their_nodes(monkeypatch):
 
 def test_robot_state_publisher_takes_over_where_installed(monkeypatch):
     ld = _load(monkeypatch, robot_state_publisher=True)
-    nodes = {n.name: n for n in ld.entities if isinstance(n, Node)}
+    nodes = {n.name: n for n in _nodes(ld, _args(ld))}
     rsp = nodes["robot_state_publisher"]
     assert (rsp.package, rsp.executable) == ("robot_state_publisher", "robot_state_publisher")
     params = _resolved(ld, use_sim_time="true")
@@ -200,3 +238,29 @@ def test_robot_state_publisher_takes_over_where_installed(monkeypatch):
     without = _resolved(_load(monkeypatch, robot_state_publisher=False))
     assert "robot_state_publisher" not in without
     assert without["state_publisher"]["publish_robot_description"] is True
+
+
+@pytest.mark.parametrize("robot_state_publisher", [False, True])
+def test_namespace_and_frame_prefix(monkeypatch, robot_state_publisher):
+    """Every node in the namespace; the hand's frames prefixed in every node that names them and
+    in the URDF (state_publisher's frame_prefix, or robot_state_publisher's robot_description);
+    the world frame shared."""
+    ld = _load(monkeypatch, robot_state_publisher=robot_state_publisher)
+    args = _args(ld, namespace="left", frame_prefix="left/")
+    nodes = _nodes(ld, args)
+    assert {_resolve_text(n.namespace, args) for n in nodes} == {"left"}
+    params = {n.name: _node_parameters(n, args) for n in nodes}
+    for name in (exe for exe, _ in SUITE):
+        assert params[name]["hand_frame"] == "left/palm", name
+        assert params[name]["object_frame"] == "left/object", name
+        assert params[name].get("world_frame", "world") == "world"
+    assert params["state_publisher"]["frame_prefix"] == "left/"
+    if robot_state_publisher:
+        assert params["robot_state_publisher"]["robot_description"] == \
+            hand_urdf(frame_prefix="left/")
+        assert "frame_prefix" not in params["robot_state_publisher"]  # the links carry it
+    default = _resolved(ld)
+    assert default["state_publisher"]["hand_frame"] == "palm"
+    assert default["state_publisher"]["frame_prefix"] == ""
+    with pytest.raises(ValueError, match="frame_prefix"):
+        _resolved(_load(monkeypatch, robot_state_publisher=True), frame_prefix="/left")

@@ -6,14 +6,33 @@ import time
 import pytest
 
 pytest.importorskip("rclpy")
-from tmd_torque.ros.bringup import Suite, node_qualified_params  # noqa: E402
+import yaml  # noqa: E402
+
+from tmd_torque.ros.bringup import (  # noqa: E402
+    Suite,
+    check_namespace,
+    override_params_file,
+    split_params,
+)
 from tmd_torque.ros.impedance_node import COMMANDS_QOS  # noqa: E402
 from tmd_torque_msgs.msg import GravityRamp  # noqa: E402
 
 
-def test_qualification_leaves_other_arguments_alone():
-    assert node_qualified_params("n", ["-p", "a:=1", "-p", "m:b:=2", "-r", "x:=y"]) == \
-        ["-p", "n:a:=1", "-p", "m:b:=2", "-r", "x:=y"]
+def test_params_go_to_the_override_file_and_other_arguments_stay(tmp_path):
+    params, rest = split_params(["-p", "a:=1", "-p", "m:b:=2", "-r", "x:=y", "-p", "c:=left/",
+                                 "-p", "d:=[1.0, 2.0]", "-p", "e:="])
+    assert params == {"a": 1, "c": "left/", "d": [1.0, 2.0], "e": ""}
+    assert rest == ["-p", "m:b:=2", "-r", "x:=y"]
+    path = override_params_file(str(tmp_path), "n", params)
+    assert yaml.safe_load(open(path)) == {"/**/n": {"ros__parameters": params}}
+
+
+def test_namespaces_are_checked():
+    assert check_namespace("left") == check_namespace("/left") == "/left"
+    assert check_namespace("robots/left") == "/robots/left" and check_namespace("") == ""
+    for bad in ("1left", "le-ft", "a//b"):
+        with pytest.raises(ValueError, match="namespace"):
+            check_namespace(bad)
 
 
 def test_override_of_a_parameter_the_node_file_sets(ros):

@@ -39,6 +39,16 @@ def test_every_console_script_is_where_ros2_run_looks():
         assert os.access(path, os.X_OK), f"{name} not executable at {path}"
 
 
+def test_the_urdf_is_installed_where_ros_tools_look():
+    """share/tmd_torque/urdf/tmd_hand.urdf is the generated URDF (urdf/ in the repository is
+    ``tmd-torque hand export --format urdf -o urdf/tmd_hand.urdf``: regenerate it if this fails)."""
+    from tmd_torque.hand.urdf import hand_urdf
+
+    installed = Path(ament.get_package_share_directory("tmd_torque")) / "urdf" / "tmd_hand.urdf"
+    assert installed.is_file()
+    assert installed.read_text() == (ROOT / "urdf" / "tmd_hand.urdf").read_text() == hand_urdf()
+
+
 @pytest.mark.parametrize("name", ["tmd-torque", "bringup", "grasp_lift_demo", "replay"])
 def test_tools_start(name):
     out = subprocess.run([_exe(name), "--help"], capture_output=True, text=True, timeout=60)

@@ -11,7 +11,7 @@ import yaml
 
 rclpy = pytest.importorskip("rclpy")
 
-from tmd_torque.ros.suite import SHARED_CONFIG, SUITE  # noqa: E402
+from tmd_torque.ros.suite import SHARED_CONFIG, SUITE, node_section  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
@@ -51,7 +51,8 @@ def test_shared_names_appear_in_no_node_config():
     shared = _shared()
     assert set(shared) == set(CONSUMERS)
     for exe, config in SUITE:
-        own = _flatten(yaml.safe_load((CONFIG / config).read_text())[exe]["ros__parameters"])
+        own = _flatten(yaml.safe_load((CONFIG / config).read_text())[node_section(exe)]
+                       ["ros__parameters"])
         assert not set(own) & set(shared), f"{config} repeats shared parameters"
 
 

@@ -1,8 +1,9 @@
 """``tmd-torque hand ...``: export the hand model.
 
-``tmd-torque hand export --format urdf|mjcf -o FILE [--fixed-base] [--kp 5.0] [--kd 0.3]``
-writes the URDF (Pinocchio / ROS) or the standalone MJCF (MuJoCo) of ``default_hand()``,
-atomically (temporary file in the target folder, then ``os.replace``).
+``tmd-torque hand export --format urdf|mjcf -o FILE [--fixed-base] [--kp 5.0] [--kd 0.3]
+[--frame-prefix left/]`` writes the URDF (Pinocchio / ROS; link names after ``--frame-prefix``)
+or the standalone MJCF (MuJoCo) of ``default_hand()``, atomically (temporary file in the target
+folder, then ``os.replace``).
 """
 
 from __future__ import annotations
@@ -27,13 +28,17 @@ def write_text_atomic(path: Path, text: str) -> None:
     atomic_write_text(path, text)
 
 
-def export_model(fmt: str, *, fixed_base: bool = False, kp: float = 5.0, kd: float = 0.3) -> str:
-    """The model text of ``default_hand()`` in format ``urdf`` or ``mjcf``."""
+def export_model(fmt: str, *, fixed_base: bool = False, kp: float = 5.0, kd: float = 0.3,
+                 frame_prefix: str = "") -> str:
+    """The model text of ``default_hand()`` in format ``urdf`` (links named after
+    ``frame_prefix``) or ``mjcf``."""
     hand = default_hand()
     if fmt == "urdf":
         from tmd_torque.hand.urdf import hand_urdf
 
-        return hand_urdf(hand)
+        return hand_urdf(hand, frame_prefix=frame_prefix)
+    if frame_prefix:
+        raise ValueError("--frame-prefix applies to the URDF only")
     if fmt == "mjcf":
         from tmd_torque.hand.mjcf import hand_mjcf
 
@@ -42,7 +47,8 @@ def export_model(fmt: str, *, fixed_base: bool = False, kp: float = 5.0, kd: flo
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    text = export_model(args.format, fixed_base=args.fixed_base, kp=args.kp, kd=args.kd)
+    text = export_model(args.format, fixed_base=args.fixed_base, kp=args.kp, kd=args.kd,
+                        frame_prefix=args.frame_prefix)
     write_text_atomic(Path(args.output), text)
     LOG.info("wrote %s hand model to %s (%d bytes)", args.format, args.output, len(text))
     return 0
@@ -59,5 +65,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                      help="MJCF: palm fixed in the world instead of a mocap body")
     exp.add_argument("--kp", type=float, default=5.0, help="MJCF joint stiffness, N m/rad")
     exp.add_argument("--kd", type=float, default=0.3, help="MJCF joint damping, N m s/rad")
+    exp.add_argument("--frame-prefix", default="",
+                     help="URDF: put this before every link name (tf frames), e.g. left/")
     exp.set_defaults(func=_cmd_export)
     return hand

@@ -18,6 +18,7 @@ limit of ``f{i}_j2`` (the pair has one actuator; see description.py). ``velocity
 from __future__ import annotations
 
 import math
+import re
 from xml.sax.saxutils import quoteattr
 
 from tmd_torque.hand.description import HandDescription, LinkSpec, default_hand
@@ -57,14 +58,32 @@ def _capsule_geoms(link: LinkSpec) -> list[str]:
     return out
 
 
-def hand_urdf(hand: HandDescription | None = None) -> str:
-    """The URDF text of ``hand`` (default: ``default_hand()``); loadable by Pinocchio."""
+_FRAME_PREFIX_RE = re.compile(r"^(?:[A-Za-z][A-Za-z0-9_]*/)*$")
+
+
+def check_frame_prefix(frame_prefix: str) -> str:
+    """``frame_prefix`` if it is empty or tf name segments each ending in ``/`` (``left/``,
+    ``hands/left/``); ValueError otherwise (tf2 frame ids have no leading ``/``)."""
+    if not isinstance(frame_prefix, str) or not _FRAME_PREFIX_RE.match(frame_prefix):
+        raise ValueError(f"frame_prefix must be empty or name segments ending in '/' (e.g. "
+                         f"'left/'), got {frame_prefix!r}")
+    return frame_prefix
+
+
+def hand_urdf(hand: HandDescription | None = None, *, frame_prefix: str = "") -> str:
+    """The URDF text of ``hand`` (default: ``default_hand()``); loadable by Pinocchio.
+
+    ``frame_prefix`` is put before every link name (the tf frames: ``left/palm``, REP 105 style
+    for several hands in one tf tree); joint names stay as they are (the names in
+    ``joint_states``), as robot_state_publisher's ``frame_prefix`` leaves them."""
     hand = default_hand() if hand is None else hand
     if not isinstance(hand, HandDescription):
         raise ValueError(f"hand must be a HandDescription, got {type(hand).__name__}")
+    check_frame_prefix(frame_prefix)
     palm = hand.palm
+    fp = frame_prefix
     lines = ['<?xml version="1.0"?>', '<robot name="tmd_hand">']
-    lines.append(f"  <link name={quoteattr(palm.name)}>")
+    lines.append(f"  <link name={quoteattr(fp + palm.name)}>")
     lines.append(_inertial(palm.mass_kg, palm.box_centre_m, palm.inertia_kgm2))
     box = (
         f'<origin xyz="{_v(palm.box_centre_m)}" rpy="0 0 0"/>'
@@ -75,14 +94,14 @@ def hand_urdf(hand: HandDescription | None = None) -> str:
     lines.append("  </link>")
     for finger in hand.fingers:
         for k, (joint, link) in enumerate(zip(finger.joints, finger.links, strict=True)):
-            parent = palm.name if k == 0 else finger.links[k - 1].name
+            parent = fp + (palm.name if k == 0 else finger.links[k - 1].name)
             xyz = finger.base_xyz_m if k == 0 else joint.origin_xyz_m
             rpy = finger.base_rpy_rad if k == 0 else joint.origin_rpy_rad
             effort = joint.tau_max_nm
             if effort is None:  # the coupled j3 repeats the pair limit of j2
                 effort = finger.joints[2].tau_max_nm
             lines.append(f'  <joint name="{joint.name}" type="revolute">')
-            lines.append(f'    <parent link="{parent}"/><child link="{link.name}"/>')
+            lines.append(f'    <parent link="{parent}"/><child link="{fp}{link.name}"/>')
             lines.append(f'    <origin xyz="{_v(xyz)}" rpy="{_v(rpy)}"/>')
             lines.append(f'    <axis xyz="{_v(joint.axis)}"/>')
             lines.append(
@@ -92,16 +111,16 @@ def hand_urdf(hand: HandDescription | None = None) -> str:
             if joint.mimic_of is not None:
                 lines.append(f'    <mimic joint="{joint.mimic_of}" multiplier="1" offset="0"/>')
             lines.append("  </joint>")
-            lines.append(f'  <link name="{link.name}">')
+            lines.append(f'  <link name="{fp}{link.name}">')
             lines.append(_inertial(link.mass_kg, link.com_m, link.inertia_kgm2))
             if link.collision_radius_m > 0.0:
                 lines.extend(_capsule_geoms(link))
             lines.append("  </link>")
         lines.append(f'  <joint name="{finger.tip_name}_joint" type="fixed">')
-        lines.append(f'    <parent link="{finger.links[-1].name}"/>')
-        lines.append(f'    <child link="{finger.tip_name}"/>')
+        lines.append(f'    <parent link="{fp}{finger.links[-1].name}"/>')
+        lines.append(f'    <child link="{fp}{finger.tip_name}"/>')
         lines.append(f'    <origin xyz="{_f(finger.tip_offset_m)} 0 0" rpy="0 0 0"/>')
         lines.append("  </joint>")
-        lines.append(f'  <link name="{finger.tip_name}"/>')
+        lines.append(f'  <link name="{fp}{finger.tip_name}"/>')
     lines.append("</robot>")
     return "\n".join(lines) + "\n"

@@ -24,22 +24,42 @@ then holds its last set-point, sim_bridge's watchdog), and then stops the proces
     bringup                     # run the suite until Ctrl-C
     bringup --demo              # start the suite, run the grasp-and-lift demo against it, stop
     bringup --demo --record out/episode   # ... and record the episode (a rosbag2 bag)
+    bringup --namespace left --frame-prefix left/ --ros-args --log-level warn
+
+Several hands in one graph. ``--namespace NS`` starts every node (and the demo, the recorder and
+bringup's own node) in ``/NS``: the suite's topics and services are ``/NS/...``; ``/tf``,
+``/tf_static`` and ``/diagnostics`` stay global, as tf2 and the diagnostic aggregator expect.
+``--frame-prefix P`` (REP 105 style, e.g. ``left/``) names the hand's frames ``P<link>`` in tf
+and in robot_description (state_publisher's ``frame_prefix``) and sets every node's
+``hand_frame`` and ``object_frame`` to ``Ppalm`` and ``Pobject``; ``world_frame`` stays the
+common fixed frame. Everything after ``--ros-args`` is passed to every node; a ``-p`` there (and
+every parameter bringup sets itself) is written to a parameter file given last under
+``/**/<node>``, so it overrides the configuration files in any namespace (a plain ``-p`` would
+lose to the node's own file, and a node-qualified ``-p node:name`` reaches only ``/node``).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
 from tmd_torque.ros.node_main import PARENT_PID_ENV
-from tmd_torque.ros.suite import MANAGED_NODES, SHARED_CONFIG, SUITE
+from tmd_torque.ros.suite import (
+    MANAGED_NODES,
+    PREFIXED_FRAMES,
+    SHARED_CONFIG,
+    SUITE,
+    node_section,
+)
 
 PACKAGE = "tmd_torque"
 
@@ -68,10 +88,14 @@ def _pump(name: str, stream) -> None:
 class Suite:
     """The running node processes."""
 
-    def __init__(self, nodes=SUITE, extra_args: dict[str, list[str]] | None = None) -> None:
-        """Start ``nodes`` ((executable, config file or None)); ``extra_args[exe]`` are appended
-        after ``--ros-args``."""
+    def __init__(self, nodes=SUITE, extra_args: dict[str, list[str]] | None = None, *,
+                 namespace: str = "") -> None:
+        """Start ``nodes`` ((executable, config file or None)) in ``namespace`` (empty: the root
+        one); ``extra_args[exe]`` are ROS arguments for that node: its ``-p name:=value`` go to
+        its override file (``override_params_file``), the others after ``--ros-args``."""
         self.procs: dict[str, subprocess.Popen] = {}
+        self.namespace = check_namespace(namespace)
+        self._tmp = tempfile.mkdtemp(prefix="tmd_bringup_")
         try:
             self._start(nodes, extra_args)
         except BaseException:  # a failed start or a signal midway: stop what runs already
@@ -83,7 +107,12 @@ class Suite:
             cmd = [executable_path(exe), "--ros-args", "--params-file", config_path(SHARED_CONFIG)]
             if config is not None:
                 cmd += ["--params-file", config_path(config)]
-            cmd += node_qualified_params(exe, (extra_args or {}).get(exe, []))
+            params, rest = split_params((extra_args or {}).get(exe, []))
+            if params:
+                cmd += ["--params-file", override_params_file(self._tmp, exe, params)]
+            if self.namespace:
+                cmd += ["-r", f"__ns:={self.namespace}"]
+            cmd += rest
             env = {**os.environ, PARENT_PID_ENV: str(os.getpid())}
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     text=True, bufsize=1, env=env)
@@ -95,26 +124,55 @@ class Suite:
 
     def stop(self, timeout_s: float = 5.0) -> None:
         stop_processes(self.procs.values(), timeout_s)
+        shutil.rmtree(self._tmp, ignore_errors=True)
 
 
-def node_qualified_params(node_name: str, args: list[str]) -> list[str]:
-    """``-p name:=value`` -> ``-p <node_name>:name:=value`` (other arguments unchanged).
+def check_namespace(namespace: str) -> str:
+    """``left`` or ``/left`` -> ``/left``; empty stays empty (the root namespace). ValueError
+    for what rcl would refuse (segments of letters, digits and ``_``, not starting with a
+    digit)."""
+    import re
 
-    A plain ``-p`` joins the ``/**`` entry that config/shared.yaml opened, and rcl applies the
-    node's own entry (its config file) after it: a plain override of a parameter the node's
-    file sets would be silently ignored (measured: ``ramp.f_g_start_n``). Every suite node is
-    named like its executable."""
-    out, i = [], 0
+    ns = namespace.strip("/")
+    if ns and not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*", ns):
+        raise ValueError(f"namespace {namespace!r}: use name segments of letters, digits and _ "
+                         f"separated by /, e.g. left or robots/left")
+    return f"/{ns}" if ns else ""
+
+
+def split_params(args: list[str]) -> tuple[dict[str, object], list[str]]:
+    """ROS arguments -> (the ``-p name:=value`` overrides, as YAML values the way rcl reads
+    them; the other arguments, unchanged). A node-qualified ``-p other:name:=value`` stays
+    with the other arguments."""
+    import yaml
+
+    params: dict[str, object] = {}
+    rest, i = [], 0
     while i < len(args):
         a = args[i]
-        if a in ("-p", "--param") and i + 1 < len(args) and ":" not in \
-                args[i + 1].split(":=", 1)[0]:
-            out += [a, f"{node_name}:{args[i + 1]}"]
+        if a in ("-p", "--param") and i + 1 < len(args) and ":=" in args[i + 1] and \
+                ":" not in args[i + 1].split(":=", 1)[0]:
+            name, value = args[i + 1].split(":=", 1)
+            params[name] = yaml.safe_load(value) if value else ""
             i += 2
             continue
-        out.append(a)
+        rest.append(a)
         i += 1
-    return out
+    return params, rest
+
+
+def override_params_file(folder: str, node_name: str, params: dict[str, object]) -> str:
+    """Write ``params`` as a parameter file with one section, ``/**/<node_name>`` (the node in
+    any namespace), and return its path. Given after the configuration files, its values win:
+    rcl applies a node's own section after ``/**`` (config/shared.yaml), and a later file's
+    value over an earlier one's (a plain ``-p`` would join ``/**`` and lose to the node's file:
+    measured with ``ramp.f_g_start_n``)."""
+    import yaml
+
+    path = os.path.join(folder, f"{node_name}.overrides.yaml")
+    with open(path, "w", encoding="utf-8") as f:
+        yaml.safe_dump({node_section(node_name): {"ros__parameters": params}}, f)
+    return path
 
 
 def stop_processes(procs, timeout_s: float = 5.0) -> None:
@@ -179,7 +237,7 @@ class Manager:
     A private context, so that the demo run in this process can init and shut down the
     default one; no rclpy signal handlers (bringup handles the signals)."""
 
-    def __init__(self) -> None:
+    def __init__(self, namespace: str = "") -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
@@ -188,7 +246,10 @@ class Manager:
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("tmd_bringup", context=self.context)
+        # in the suite's namespace: the lifecycle services are <node>/change_state relative to it
+        self.namespace = namespace
+        self.node = rclpy.create_node("tmd_bringup", context=self.context,
+                                      namespace=namespace or None)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.lifecycle = LifecycleClient(
@@ -196,11 +257,13 @@ class Manager:
                 future, timeout_sec=timeout_s))
 
     def wait_for_nodes(self, names, timeout_s: float = 30.0) -> list[str]:
-        """Block until every node in ``names`` is in the ROS graph; returns the missing ones."""
+        """Block until every node in ``names`` is in the ROS graph in this namespace; returns
+        the missing ones."""
         deadline = time.monotonic() + timeout_s
         missing = list(names)
+        ns = self.namespace or "/"
         while time.monotonic() < deadline:
-            present = set(self.node.get_node_names())
+            present = {n for n, n_ns in self.node.get_node_names_and_namespaces() if n_ns == ns}
             missing = [n for n in names if n not in present]
             if not missing:
                 break
@@ -228,23 +291,52 @@ def main(argv=None) -> int:
                         help="extra arguments for grasp_lift_demo, e.g. '--index 2'")
     parser.add_argument("--predictor", default="",
                         help="torque_predictor's predictor (overrides its config), e.g. network")
+    parser.add_argument("--namespace", default="",
+                        help="start the suite in this namespace, e.g. left (topics /left/...)")
+    parser.add_argument("--frame-prefix", default="",
+                        help="prefix of the hand's tf frames and URDF links, e.g. left/")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []  # everything after --ros-args goes to every node (module docstring)
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i + 1:]
     args = parser.parse_args(argv)
+    try:
+        from tmd_torque.hand.urdf import check_frame_prefix
+
+        namespace = check_namespace(args.namespace)
+        check_frame_prefix(args.frame_prefix)
+    except ValueError as err:
+        print(f"bringup: {err}", file=sys.stderr)
+        return 2
     install_stop_signals()
 
     nodes = list(SUITE)
+    if args.record:
+        nodes.append(("recorder", None))
+    extra: dict[str, list[str]] = {exe: list(ros_args) for exe, _ in nodes}
     # the managed nodes wait unconfigured: bringup drives their transitions (module docstring)
-    extra: dict[str, list[str]] = {name: ["-p", "autostart:=false"] for name in MANAGED_NODES}
+    for name in MANAGED_NODES:
+        extra[name] += ["-p", "autostart:=false"]
     if args.predictor:
         extra["torque_predictor"] += ["-p", f"predictor:={args.predictor}"]
     if args.record:
-        nodes.append(("recorder", None))
-        extra["recorder"] = ["-p", f"output:={os.path.abspath(args.record)}"]
+        extra["recorder"] += ["-p", f"output:={os.path.abspath(args.record)}"]
+    if args.frame_prefix:
+        import yaml
+
+        with open(config_path(SHARED_CONFIG)) as f:
+            shared = yaml.safe_load(f)["/**"]["ros__parameters"]
+        for exe, _ in nodes:
+            extra[exe] += [a for frame in PREFIXED_FRAMES
+                           for a in ("-p", f"{frame}:={args.frame_prefix}{shared[frame]}")]
+        extra["state_publisher"] += ["-p", f"frame_prefix:={args.frame_prefix}"]
     status = 0
     suite = None
     manager = None
     try:
-        suite = Suite(nodes, extra)
-        manager = Manager()
+        suite = Suite(nodes, extra, namespace=namespace)
+        manager = Manager(namespace)
         missing = manager.wait_for_nodes([exe for exe, _ in nodes])
         if missing:
             print(f"bringup: nodes did not come up: {missing}; exited: {suite.dead()}",
@@ -265,7 +357,10 @@ def main(argv=None) -> int:
 
             from tmd_torque.ros import grasp_lift_demo
 
-            status = grasp_lift_demo.main(shlex.split(args.demo_args))
+            demo_args = shlex.split(args.demo_args)
+            if namespace:
+                demo_args += ["--ros-args", "-r", f"__ns:={namespace}"]
+            status = grasp_lift_demo.main(demo_args)
         else:
             t_end = time.monotonic() + args.duration if args.duration > 0 else float("inf")
             while time.monotonic() < t_end:

@@ -236,8 +236,10 @@ def _marker_scale() -> float:
     """The sim bridge's marker scale (m per N), read from its installed configuration."""
     import yaml
 
+    from tmd_torque.ros.suite import node_section
+
     cfg = Path(get_package_share_directory("tmd_torque")) / "config" / "sim_bridge.yaml"
-    return float(yaml.safe_load(cfg.read_text())["sim_bridge"]["ros__parameters"]
+    return float(yaml.safe_load(cfg.read_text())[node_section("sim_bridge")]["ros__parameters"]
                  ["marker_scale_m_per_n"])
 
 
@@ -260,7 +262,10 @@ def main(argv=None) -> int:
                              "reactivate it (0: no pause)")
     parser.add_argument("--timeout-s", type=float, default=40.0)
     parser.add_argument("--out", default="out", help="folder for the picture")
-    args = parser.parse_args(argv)
+    # ROS arguments last (``--ros-args -r __ns:=/left``: the demo in the suite's namespace)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    args = parser.parse_args(argv[:len(argv) - len(ros_args)])
 
     grasp_file = args.grasp_file or os.path.join(
         get_package_share_directory("tmd_torque"), "grasps", DEFAULT_GRASPS)
@@ -269,7 +274,7 @@ def main(argv=None) -> int:
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
 
-    rclpy.init()
+    rclpy.init(args=["grasp_lift_demo", *ros_args])
     node = rclpy.create_node("tmd_grasp_lift_demo")
     obs = Observer(node)
     result: dict = {"ok": False, "object": obj.spec, "grasp_file": grasp_file,

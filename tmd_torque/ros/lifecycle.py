@@ -247,7 +247,8 @@ class LifecycleClient:
     def _client(self, name: str, srv_type, service: str) -> Client:
         key = (name, service)
         if key not in self._clients:
-            self._clients[key] = self.node.create_client(srv_type, f"/{name}/{service}")
+            # relative: <node>/<service> in the calling node's namespace (bringup --namespace)
+            self._clients[key] = self.node.create_client(srv_type, f"{name}/{service}")
         return self._clients[key]
 
     def _renew(self, client: Client) -> Client:

@@ -45,7 +45,8 @@ Publishes
     ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, depth 1, as ros2's
         diagnostic_updater publishes; ``tmd_torque.ros.diagnostics``) at ``status_rate_hz``
         (wall time) and on every change of mode: one DiagnosticStatus named
-        ``"<node name>: simulated hand"`` (``sim_bridge: simulated hand``), hardware_id
+        ``"<node name>: simulated hand"`` (``sim_bridge: simulated hand``; in a namespace the
+        name with it, ``left/sim_bridge: simulated hand``, so that two hands differ), hardware_id
         ``tmd_hand`` (the hand model's name), message ``"<mode>: <reason>"`` plus what raised
         the level, and the status as key-values (``STATUS_TYPES``: ``epoch``, ``loading``,
         ``mode`` (``commanded`` or ``hold``), ``reason``, times, ``rejections`` (JSON object of
@@ -676,7 +677,8 @@ class SimBridgeNode(Node):
         }
         rule = functools.partial(status_level, previous=self._last_status)
         self.diagnostics_pub.publish(diag.diagnostic_array([diag.status_to_diagnostic(
-            f"{self.get_name()}: {STATUS_WHAT}", HARDWARE_ID, status, rule)],
+            f"{self.get_fully_qualified_name().lstrip('/')}: {STATUS_WHAT}", HARDWARE_ID,
+            status, rule)],
             stamp=self._stamp()))
         self._last_status = status
 

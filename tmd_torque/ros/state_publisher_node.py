@@ -20,9 +20,12 @@ Subscribes
     ``joint_states`` (sensor_msgs/JointState, best effort, depth 1: only the latest matters).
 
 Frame ids are parameters; ``hand_frame`` must be the URDF's root link (the palm), so that the
-links of ``robot_description`` hang below it. A pose in another frame than ``world_frame``,
-NaN/inf values, a non-unit quaternion, a missing or NaN joint position are rejected (counted in
-``self.rejections``, logged throttled) and publish nothing.
+links of ``robot_description`` hang below it. ``frame_prefix`` (e.g. ``left/``: several hands in
+one tf tree, REP 105 style) is put before every link name of the URDF, so robot_description and
+the link transforms carry it, and ``hand_frame`` must then be ``<frame_prefix>palm`` (bringup and
+the launch file set both from their ``frame_prefix`` argument). A pose in another frame than
+``world_frame``, NaN/inf values, a non-unit quaternion, a missing or NaN joint position are
+rejected (counted in ``self.rejections``, logged throttled) and publish nothing.
 """
 
 from __future__ import annotations
@@ -83,6 +86,8 @@ class StatePublisherNode(Node):
         declare("world_frame", "world", "fixed frame: parent of the hand and object frames")
         declare("hand_frame", "palm", "frame of the hand (palm); the URDF's root link")
         declare("object_frame", "object", "frame of the grasped object")
+        declare("frame_prefix", "", "put before every URDF link name (tf frames and "
+                "robot_description), e.g. left/; hand_frame is then <frame_prefix>palm")
         declare("publish_robot_description", True,
                 "publish the URDF on robot_description (robot_state_publisher's job; false "
                 "where it runs)")
@@ -99,7 +104,7 @@ class StatePublisherNode(Node):
         if not all(frames) or len(set(frames)) != 3:
             raise ValueError(f"world, hand and object frames must be distinct ids, got {frames}")
 
-        self.urdf = hand_urdf()
+        self.urdf = hand_urdf(frame_prefix=str(gp("frame_prefix").value))
         self.joints = tf_tree.parse_urdf_joints(self.urdf)
         root = tf_tree.root_link(self.joints)
         if self.hand_frame != root:

@@ -1,6 +1,13 @@
 """The node suite: one list used by the bring-up command and by the launch file, and the topics
 of a grasp episode (what the recorder writes and the replay reads)."""
 
+#: A node's section in its configuration file: ``/**/<node>``, the node in any namespace (a plain
+#: ``<node>`` key matches only ``/<node>``: a node started in a namespace, ``bringup
+#: --namespace`` or the launch file's ``namespace``, would silently get none of its file).
+def node_section(node: str) -> str:
+    return f"/**/{node}"
+
+
 #: The parameters several nodes share (``/**:``; k_p, k_d, the camera pose, frame ids), in
 #: share/tmd_torque/config/: given to every node before its own configuration file.
 SHARED_CONFIG = "shared.yaml"
@@ -13,6 +20,11 @@ SUITE: tuple[tuple[str, str], ...] = (
     ("voxelizer", "voxelizer.yaml"),
     ("state_publisher", "state_publisher.yaml"),
 )
+
+#: The frame-id parameters of config/shared.yaml that name the hand's own frames: with a frame
+#: prefix (bringup --frame-prefix, the launch file's frame_prefix) each becomes
+#: ``<prefix><value>``; ``world_frame`` is the fixed frame several hands share.
+PREFIXED_FRAMES: tuple[str, ...] = ("hand_frame", "object_frame")
 
 #: The managed (lifecycle) nodes of the suite (``tmd_torque.ros.lifecycle``), in activation
 #: order: bringup starts them with ``autostart:=false``, configures all, then activates them in

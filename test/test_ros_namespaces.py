@@ -1,0 +1,98 @@
+"""Two hands in one ROS graph: two suites started by bringup under /left and /right with frame
+prefixes left/ and right/, each running the grasp-and-lift demo at the same time. They must not
+collide: every suite topic and node is in its namespace (nothing of the suite in the root one),
+the global /tf and /tf_static carry both hands' frames, each under its prefix and hanging from
+the shared world frame, each robot_description names its own prefixed links, and both hands
+lift their object."""
+
+import os
+import subprocess
+import threading
+import time
+import xml.etree.ElementTree as ET
+
+import pytest
+
+pytest.importorskip("rclpy")
+from ament_index_python.packages import get_package_prefix  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from tf2_msgs.msg import TFMessage  # noqa: E402
+
+pytestmark = [pytest.mark.slow, pytest.mark.ros]
+
+HANDS = {"left": "left/", "right": "right/"}
+LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _bringup(ns: str, prefix: str, out_dir) -> subprocess.Popen:
+    exe = os.path.join(get_package_prefix("tmd_torque"), "lib", "tmd_torque", "bringup")
+    return subprocess.Popen([exe, "--demo", "--namespace", ns, "--frame-prefix", prefix,
+                             "--demo-args", f"--out {out_dir}"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def test_two_suites_in_two_namespaces_do_not_collide(ros, tmp_path):
+    node = ros.create_node("namespaces_observer")
+    seen = {"tf": [], "tf_static": [], "description": {}, "topics": set(), "nodes": set()}
+    node.create_subscription(TFMessage, "/tf", lambda m: seen["tf"].extend(m.transforms), TF_QOS)
+    node.create_subscription(TFMessage, "/tf_static",
+                             lambda m: seen["tf_static"].extend(m.transforms), LATCHED)
+    for ns in HANDS:
+        node.create_subscription(String, f"/{ns}/robot_description",
+                                 lambda m, ns=ns: seen["description"].__setitem__(ns, m.data),
+                                 LATCHED)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    procs = {ns: _bringup(ns, prefix, tmp_path / ns) for ns, prefix in HANDS.items()}
+    outputs = {}
+    try:
+        deadline = time.monotonic() + 600
+        while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
+            seen["topics"] |= {name for name, _ in node.get_topic_names_and_types()}
+            seen["nodes"] |= set(node.get_node_names_and_namespaces())
+            time.sleep(0.5)
+        for ns, proc in procs.items():
+            if proc.poll() is None:
+                proc.kill()
+            outputs[ns] = proc.communicate(timeout=30)[0]
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+        executor.shutdown()
+        node.destroy_node()
+
+    for ns, out in outputs.items():
+        assert procs[ns].returncode == 0, f"{ns}:\n{out[-4000:]}"
+        assert '"lifted": true' in out and '"torques_within_limits": true' in out, out[-3000:]
+    # the graph: each suite's nodes and topics in its namespace, none in the root one
+    for ns in HANDS:
+        for exe in ("sim_bridge", "impedance_setpoint", "torque_predictor", "voxelizer",
+                    "state_publisher"):
+            assert (exe, f"/{ns}") in seen["nodes"], (exe, ns, sorted(seen["nodes"]))
+        for topic in ("joint_states", "torques", "hand_position_controller/commands",
+                      "gravity_ramp", "sdf_grid", "robot_description"):
+            assert f"/{ns}/{topic}" in seen["topics"], (ns, topic)
+    assert not {("sim_bridge", "/"), ("state_publisher", "/")} & seen["nodes"]
+    assert not {"/joint_states", "/torques", "/robot_description"} & seen["topics"]
+    # robot_description: each hand's links under its own prefix
+    for ns, prefix in HANDS.items():
+        links = {link.get("name") for link in ET.fromstring(seen["description"][ns]).iter("link")}
+        assert len(links) > 10 and all(name.startswith(prefix) for name in links), links
+    # tf: both hands' frames, each under its prefix, the palms hanging from the shared world
+    frames = {(t.header.frame_id, t.child_frame_id) for t in seen["tf"] + seen["tf_static"]}
+    for prefix in HANDS.values():
+        assert ("world", f"{prefix}palm") in frames and ("world", f"{prefix}object") in frames
+        children = {c for _, c in frames if c.startswith(prefix)}
+        assert len(children) > 15, children
+    for parent, child in frames:
+        assert parent == "world" or parent.split("/")[0] == child.split("/")[0] in HANDS, \
+            (parent, child)
+        assert child.split("/")[0] in HANDS, child
+    static = {t.child_frame_id for t in seen["tf_static"]}
+    assert {c.split("/")[0] for c in static} == set(HANDS)
