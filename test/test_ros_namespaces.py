@@ -1,5 +1,7 @@
 """Two hands in one ROS graph: two suites started by bringup under /left and /right with frame
-prefixes left/ and right/, each running the grasp-and-lift demo at the same time. They must not
+prefixes left/ and right/, each running the grasp-and-lift demo (the right one started once the
+left one is up, so that the two network configurations do not compete for the CPU; the left hand
+keeps holding its lifted object until the right one has lifted its own). They must not
 collide: every suite topic and node is in its namespace (nothing of the suite in the root one),
 the global /tf and /tf_static carry both hands' frames, each under its prefix and hanging from
 the shared world frame, each robot_description names its own prefixed links, and both hands
@@ -28,11 +30,17 @@ LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def _bringup(ns: str, prefix: str, out_dir) -> subprocess.Popen:
+def _bringup(ns: str, prefix: str, out_dir, hold_s: float) -> tuple[subprocess.Popen, list]:
     exe = os.path.join(get_package_prefix("tmd_torque"), "lib", "tmd_torque", "bringup")
-    return subprocess.Popen([exe, "--demo", "--namespace", ns, "--frame-prefix", prefix,
-                             "--demo-args", f"--out {out_dir}"],
+    # generous timeouts: a shared CPU
+    proc = subprocess.Popen([exe, "--demo", "--namespace", ns, "--frame-prefix", prefix,
+                             "--wait-s", "240", "--demo-args",
+                             f"--out {out_dir} --timeout-s 120 --hold-s {hold_s}"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")),
+                     daemon=True).start()
+    return proc, lines
 
 
 def test_two_suites_in_two_namespaces_do_not_collide(ros, tmp_path):
@@ -48,18 +56,25 @@ def test_two_suites_in_two_namespaces_do_not_collide(ros, tmp_path):
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     threading.Thread(target=executor.spin, daemon=True).start()
-    procs = {ns: _bringup(ns, prefix, tmp_path / ns) for ns, prefix in HANDS.items()}
-    outputs = {}
-    try:
-        deadline = time.monotonic() + 600
-        while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
+    procs, lines, exited = {}, {}, {}
+
+    def watch_until(cond, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not cond() and time.monotonic() < deadline:
             seen["topics"] |= {name for name, _ in node.get_topic_names_and_types()}
             seen["nodes"] |= set(node.get_node_names_and_namespaces())
+            for ns, proc in procs.items():
+                if proc.poll() is not None:
+                    exited.setdefault(ns, time.monotonic())
             time.sleep(0.5)
-        for ns, proc in procs.items():
-            if proc.poll() is None:
-                proc.kill()
-            outputs[ns] = proc.communicate(timeout=30)[0]
+
+    try:
+        procs["left"], lines["left"] = _bringup("left", HANDS["left"], tmp_path / "left", 150.0)
+        watch_until(lambda: any("bringup: suite up" in ln for ln in lines["left"])
+                    or procs["left"].poll() is not None, 400)
+        procs["right"], lines["right"] = _bringup("right", HANDS["right"], tmp_path / "right",
+                                                  2.0)
+        watch_until(lambda: all(p.poll() is not None for p in procs.values()), 600)
     finally:
         for proc in procs.values():
             if proc.poll() is None:
@@ -67,9 +82,13 @@ def test_two_suites_in_two_namespaces_do_not_collide(ros, tmp_path):
         executor.shutdown()
         node.destroy_node()
 
+    outputs = {ns: "".join(lines[ns]) for ns in procs}
     for ns, out in outputs.items():
-        assert procs[ns].returncode == 0, f"{ns}:\n{out[-4000:]}"
+        said = "".join(line for line in out.splitlines(True) if line.startswith("bringup:"))
+        assert procs[ns].returncode == 0, f"{ns}:\n{said}\n{out[-3000:]}"
         assert '"lifted": true' in out and '"torques_within_limits": true' in out, out[-3000:]
+    # both held at once: the left hand (holding 150 s after its lift) outlived the right's demo
+    assert exited["left"] > exited["right"], exited
     # the graph: each suite's nodes and topics in its namespace, none in the root one
     for ns in HANDS:
         for exe in ("sim_bridge", "impedance_setpoint", "torque_predictor", "voxelizer",

@@ -56,6 +56,7 @@ def test_tools_start(name):
     assert "usage" in out.stdout.lower()
 
 
+@pytest.mark.ros  # starts the node process (DDS)
 @pytest.mark.parametrize("name", NODES)
 def test_node_starts_with_its_config_and_stops_cleanly(name):
     config = os.path.join(ament.get_package_share_directory("tmd_torque"), "config",
@@ -120,6 +121,8 @@ def test_launch_file_describes_the_suite():
     assert sorted(e.node_executable for e in ours) == sorted(NODES)
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_bringup_demo_lifts_the_object_through_the_suite(tmp_path):
     """The multi-process integration test: the whole suite over DDS (sim_bridge, the predictor
     with its config's default, the shipped network on the voxelizer's grid, impedance_setpoint

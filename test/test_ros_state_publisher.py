@@ -168,3 +168,34 @@ def test_where_robot_state_publisher_runs_only_the_world_transforms(ros):
         assert h.js_pub.get_subscription_count() == 0
     finally:
         h.close()
+
+
+def test_frame_prefix_names_every_frame_of_the_hand(ros):
+    """frame_prefix left/: robot_description's links, the fixed and the moving link transforms
+    and the world -> palm transform all carry it; joint names (joint_states) do not; a hand_frame
+    without the prefix is refused (it is no longer the URDF's root)."""
+    h = Harness(ros, frame_prefix="left/", hand_frame="left/palm", object_frame="left/object")
+    try:
+        got = []
+        h.tester.create_subscription(String, "robot_description", got.append, LATCHED_QOS)
+
+        def published_and_seen():
+            h.js_pub.publish(JointState(name=list(JOINT_NAMES), position=[0.1] * 16))
+            h.hand_pub.publish(h.pose((0.0, 0.0, 0.3), (0.0, 0.0, 0.0, 1.0)))
+            return got and h.tf_static and ("world", "left/palm") in h.transforms() \
+                and len(h.transforms()) > 5
+
+        assert h.spin_until(published_and_seen)
+        assert got[0].data == hand_urdf(frame_prefix="left/")
+        frames = set(h.transforms()) | {(t.header.frame_id, t.child_frame_id)
+                                        for m in h.tf_static for t in m.transforms}
+        unprefixed = [(p, c) for p, c in frames if not c.startswith("left/")
+                      or (p != "world" and not p.startswith("left/"))]
+        assert not unprefixed, unprefixed
+        assert ("left/f1_l3", "left/f1_tip") in frames
+    finally:
+        h.close()
+    with pytest.raises(ValueError, match="root link"):
+        StatePublisherNode(parameter_overrides=[Parameter("frame_prefix", value="left/")])
+    with pytest.raises(ValueError, match="frame_prefix"):
+        StatePublisherNode(parameter_overrides=[Parameter("frame_prefix", value="/left")])

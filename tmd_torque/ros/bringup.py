@@ -295,6 +295,8 @@ def main(argv=None) -> int:
                         help="start the suite in this namespace, e.g. left (topics /left/...)")
     parser.add_argument("--frame-prefix", default="",
                         help="prefix of the hand's tf frames and URDF links, e.g. left/")
+    parser.add_argument("--wait-s", type=float, default=30.0,
+                        help="how long to wait for every node to appear in the graph (s)")
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args: list[str] = []  # everything after --ros-args goes to every node (module docstring)
     if "--ros-args" in argv:
@@ -337,7 +339,7 @@ def main(argv=None) -> int:
     try:
         suite = Suite(nodes, extra, namespace=namespace)
         manager = Manager(namespace)
-        missing = manager.wait_for_nodes([exe for exe, _ in nodes])
+        missing = manager.wait_for_nodes([exe for exe, _ in nodes], timeout_s=args.wait_s)
         if missing:
             print(f"bringup: nodes did not come up: {missing}; exited: {suite.dead()}",
                   file=sys.stderr)
