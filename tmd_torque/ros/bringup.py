@@ -296,7 +296,8 @@ def main(argv=None) -> int:
     parser.add_argument("--frame-prefix", default="",
                         help="prefix of the hand's tf frames and URDF links, e.g. left/")
     parser.add_argument("--wait-s", type=float, default=30.0,
-                        help="how long to wait for every node to appear in the graph (s)")
+                        help="how long to wait for every node to appear in the graph (s); "
+                             "each lifecycle transition may take this long too, at least 60 s")
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args: list[str] = []  # everything after --ros-args goes to every node (module docstring)
     if "--ros-args" in argv:
@@ -348,7 +349,8 @@ def main(argv=None) -> int:
 
         try:
             states = manager.lifecycle.bring_up(
-                MANAGED_NODES, say=lambda line: print(f"bringup: {line}", flush=True))
+                MANAGED_NODES, timeout_s=max(60.0, args.wait_s),
+                say=lambda line: print(f"bringup: {line}", flush=True))
         except LifecycleError as err:
             print(f"bringup: {err}; exited: {suite.dead()}", file=sys.stderr, flush=True)
             return 1
