@@ -58,15 +58,19 @@ def test_two_suites_in_two_namespaces_do_not_collide(ros, tmp_path):
     threading.Thread(target=executor.spin, daemon=True).start()
     procs, lines, exited = {}, {}, {}
 
+    def note_exits() -> None:
+        for ns, proc in procs.items():
+            if proc.poll() is not None:
+                exited.setdefault(ns, time.monotonic())
+
     def watch_until(cond, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
         while not cond() and time.monotonic() < deadline:
             seen["topics"] |= {name for name, _ in node.get_topic_names_and_types()}
             seen["nodes"] |= set(node.get_node_names_and_namespaces())
-            for ns, proc in procs.items():
-                if proc.poll() is not None:
-                    exited.setdefault(ns, time.monotonic())
+            note_exits()
             time.sleep(0.5)
+        note_exits()
 
     try:
         procs["left"], lines["left"] = _bringup("left", HANDS["left"], tmp_path / "left", 150.0)
