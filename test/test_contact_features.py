@@ -342,6 +342,7 @@ def test_compiled_sampling_equals_the_numpy_version():
         assert (want[:, 1] > 0).sum() > 50 and (want[:, 1] == 0).sum() > 50  # near and far
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_a_small_contact_net_trains_through_phi():
     """A few Adam steps on labels that depend on where a blob touches the fingers: the loss
     falls and the contact layer's weights move (the gradient reaches phi's layer)."""

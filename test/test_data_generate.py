@@ -82,6 +82,7 @@ def tiny_dataset(tmp_path_factory):
     return ds
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_tiny_dataset_labels(tiny_dataset):
     doc = read_manifest(tiny_dataset)
     recs = list(doc["objects"].values())
@@ -111,6 +112,7 @@ def test_tiny_dataset_labels(tiny_dataset):
     assert len(t["f_g_n"]) == c["n_labels"]
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_rerun_is_a_no_op_and_a_damaged_shard_is_regenerated(tiny_dataset, tmp_path):
     import shutil
 
@@ -128,6 +130,7 @@ def test_rerun_is_a_no_op_and_a_damaged_shard_is_regenerated(tiny_dataset, tmp_p
                  include_ycb=False, progress=False)
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_same_labels_on_two_workers(tiny_dataset, tmp_path):
     ds = tmp_path / "two"
     generate(ds, 3, 0, workers=2, config=LabelConfig(seed=0, **TINY), include_ycb=False,
@@ -140,6 +143,7 @@ def _cli(ds: Path, n: int) -> list[str]:
             "--objects", str(n), "--no-ycb", "--workers", "1", "--candidates", "12"]
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_kill_9_of_the_driver_then_resume(tmp_path):
     """kill -9 of the driver mid-run, then the same command: complete, nothing lost or doubled,
     no half-written shard (labels_per_grasp and fg_max solves at their CLI defaults)."""
@@ -191,6 +195,7 @@ def test_quantisation_error_bound():
                                                                                    abs=1e-7)
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_observations_match_the_exact_sdf_and_hash(tiny_dataset):
     from scipy.spatial.transform import Rotation
 
@@ -286,6 +291,7 @@ def _same_arrays(a: dict, b: dict) -> None:
         assert a[k].tobytes() == b[k].tobytes(), k
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_shard_v2_holds_the_same_arrays_bit_for_bit(tiny_dataset):
     """pack/unpack against the arrays themselves: every field's dtype (the '<U200' statuses
     included), shape and bytes (NaN torques of infeasible labels, empty arrays, 0-d text)."""
@@ -329,6 +335,7 @@ def test_corrupt_shard_v2_meta_is_a_clear_error(tmp_path):
         load_shard(tmp_path / "c.npz")
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_migrate_v1_to_v2_keeps_labels_and_survives_interruption(tiny_dataset, tmp_path,
                                                                   monkeypatch):
     """``data migrate``: the labels hash stays, every shard becomes version 2 and smaller, the

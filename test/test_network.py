@@ -113,6 +113,7 @@ def _synthetic_data(n_grids=24, per_grid=4, seed=0) -> TrainData:
                      np.array([f"o{g}" for g in gi]), np.full(n, "box"), np.ones(n, bool), "h")
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_small_training_lowers_the_loss():
     torch.manual_seed(0)
     data = _synthetic_data()
@@ -252,6 +253,7 @@ def _train_cmd(ds: Path, run: Path, steps: int) -> list[str]:
             "--batch", "8"]
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_train_kill_9_then_resume_continues_from_the_checkpoint(tmp_path):
     ds, run = tmp_path / "ds", tmp_path / "run"
     _write_tiny_dataset(ds)
@@ -402,6 +404,7 @@ def test_dropout_is_training_only_and_old_cards_build_the_same_net():
         np.testing.assert_allclose(h.run(x[i].numpy()), ref[i], atol=1e-5)
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_ema_run_keeps_the_averaged_weights_and_resumes_bit_identically(tmp_path):
     """With ``ema`` the kept weights are the average (one update per step), not the last
     weights; a run stopped by its wall-time budget and rerun ends with the same model and average,

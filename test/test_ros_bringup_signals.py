@@ -10,6 +10,7 @@ import time
 import pytest
 
 pytest.importorskip("rclpy")
+pytestmark = [pytest.mark.ros, pytest.mark.slow]  # the suite's processes, real signals
 from tmd_torque.ros.bringup import executable_path  # noqa: E402
 from tmd_torque.ros.suite import SUITE  # noqa: E402
 

@@ -59,6 +59,8 @@ def _measure(*env):
     return summary
 
 
+@pytest.mark.ros  # a torque_predictor process and a client over DDS (the bench)
+@pytest.mark.slow
 def test_rejected_oversized_grid_is_not_kept_in_memory():
     grid_mb = 4 * 300**3 / 1e6   # 108 MB
     with_profile = _measure()
