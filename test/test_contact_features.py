@@ -160,6 +160,7 @@ def test_the_head_uses_phi_and_needs_it():
         NetConfig(contact_dim=-1)
 
 
+@pytest.mark.slow  # make test-fast leaves it to make test
 @pytest.mark.parametrize("force_head", [False, True])
 def test_runtimes_split_head_and_predictor_agree_with_torch(tmp_path, force_head):
     """Every runtime's head graph and SplitHead with phi against eager torch; the predictor

@@ -70,6 +70,7 @@ def _finger_forces_per_contact(scene):
     return f_obj, f_table
 
 
+@pytest.mark.slow  # make test-fast leaves it to make test
 def test_finger_forces_match_a_per_contact_sum(box_grasps, kin):
     """The closing's stop test reads finger_forces_n every step; it must equal the plain sum
     over MuJoCo's contacts (on the object and on the table) at every step of a closing."""
@@ -174,6 +175,7 @@ def test_box_grasps_touch_the_object(box_grasps, kin):
         assert s == sorted(s, reverse=True)
 
 
+@pytest.mark.slow  # make test-fast leaves it to make test
 def test_sampler_deterministic_for_a_seed(box_grasps, kin):
     obj, grasps = box_grasps
     again = sample_grasps(obj, np.random.default_rng(7), n_candidates=80, kin=kin, config=CFG)

@@ -321,8 +321,6 @@ def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = No
     ``n_objects`` is the number of objects in total: with ``include_ycb`` all YCB objects and
     procedural ones for the rest (so at least as many as there are YCB objects), else
     procedural ones only. Raises ValueError for fewer objects than the YCB set."""
-    import ray
-
     if include_ycb:
         from tmd_torque.objects.loader import ycb_names
 
@@ -331,6 +329,7 @@ def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = No
             raise ValueError(f"{n_objects} objects in total are fewer than the {n_ycb} YCB "
                              f"objects a dataset with YCB holds (all of them): ask for at least "
                              f"{n_ycb}, or procedural objects only (--ycb none)")
+    import ray
     cfg = config or LabelConfig(seed=seed)
     if cfg.seed != seed:
         raise ValueError("config.seed must equal seed")
