@@ -247,8 +247,9 @@ class LifecycleClient:
     def _client(self, name: str, srv_type, service: str) -> Client:
         key = (name, service)
         if key not in self._clients:
-            # relative: <node>/<service> in the calling node's namespace (bringup --namespace)
-            self._clients[key] = self.node.create_client(srv_type, f"{name}/{service}")
+            # <node>/<service> in the calling node's namespace (bringup --namespace), resolved
+            self._clients[key] = self.node.create_client(
+                srv_type, self.node.resolve_service_name(f"{name}/{service}"))
         return self._clients[key]
 
     def _renew(self, client: Client) -> Client:
