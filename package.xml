@@ -52,6 +52,8 @@
   <exec_depend>python3-ray-pip</exec_depend>
   <exec_depend>python3-openvino-pip</exec_depend>
   <exec_depend>python3-safetensors-pip</exec_depend>
+  <exec_depend>python3-manifold3d-pip</exec_depend>
+  <exec_depend>python3-coacd-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

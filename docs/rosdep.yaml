@@ -58,3 +58,17 @@ python3-safetensors-pip:
   ubuntu:
     pip:
       packages: [safetensors]
+python3-coacd-pip:
+  debian:
+    pip:
+      packages: [coacd]
+  ubuntu:
+    pip:
+      packages: [coacd]
+python3-manifold3d-pip:
+  debian:
+    pip:
+      packages: [manifold3d]
+  ubuntu:
+    pip:
+      packages: [manifold3d]

@@ -179,29 +179,35 @@ def procedural_family(rng: np.random.Generator, n: int) -> list[str]:
     out = []
     for _ in range(n):
         fam = names[int(rng.integers(len(names)))]
-        u = rng.uniform
-        if fam == "box":
-            p = [u(0.035, 0.10), u(0.05, 0.14), u(0.05, 0.22)]
-        elif fam == "cylinder":
-            p = [u(0.02, 0.045), u(0.05, 0.22)]
-        elif fam == "sphere":
-            p = [u(0.025, 0.06)]
-        elif fam == "ellipsoid":
-            p = [u(0.02, 0.06), u(0.025, 0.07), u(0.025, 0.10)]
-        elif fam == "superquadric":
-            p = [u(0.02, 0.05), u(0.025, 0.06), u(0.03, 0.10), u(0.3, 1.5), u(0.3, 1.5)]
-        elif fam == "bottle":
-            big_r = u(0.025, 0.045)
-            p = [big_r, u(0.08, 0.16), u(0.012, 0.8 * big_r), u(0.02, 0.05)]
-        elif fam == "cup":
-            rb = u(0.025, 0.04)
-            p = [rb, rb + u(0.0, 0.015), u(0.07, 0.12)]
-        elif fam == "can":
-            p = [u(0.025, 0.045), u(0.05, 0.16)]
-        else:
-            p = [int(rng.integers(0, 2**31 - 1))]
-        if fam == "hull":
-            out.append(f"hull:{p[0]}")
-        else:
-            out.append(f"{fam}:" + ",".join(f"{v:.4f}" for v in p))
+        out.append(draw_family_spec(rng, fam))
     return out
+
+
+def draw_family_spec(rng: np.random.Generator, fam: str) -> str:
+    """One random spec of the family ``fam`` (the sizes ``procedural_family`` draws)."""
+    if fam not in FAMILIES:
+        raise ValueError(f"unknown object family {fam!r}; known: {sorted(FAMILIES)}")
+    u = rng.uniform
+    if fam == "box":
+        p = [u(0.035, 0.10), u(0.05, 0.14), u(0.05, 0.22)]
+    elif fam == "cylinder":
+        p = [u(0.02, 0.045), u(0.05, 0.22)]
+    elif fam == "sphere":
+        p = [u(0.025, 0.06)]
+    elif fam == "ellipsoid":
+        p = [u(0.02, 0.06), u(0.025, 0.07), u(0.025, 0.10)]
+    elif fam == "superquadric":
+        p = [u(0.02, 0.05), u(0.025, 0.06), u(0.03, 0.10), u(0.3, 1.5), u(0.3, 1.5)]
+    elif fam == "bottle":
+        big_r = u(0.025, 0.045)
+        p = [big_r, u(0.08, 0.16), u(0.012, 0.8 * big_r), u(0.02, 0.05)]
+    elif fam == "cup":
+        rb = u(0.025, 0.04)
+        p = [rb, rb + u(0.0, 0.015), u(0.07, 0.12)]
+    elif fam == "can":
+        p = [u(0.025, 0.045), u(0.05, 0.16)]
+    else:
+        p = [int(rng.integers(0, 2**31 - 1))]
+    if fam == "hull":
+        return f"hull:{p[0]}"
+    return f"{fam}:" + ",".join(f"{v:.4f}" for v in p)
