@@ -1,0 +1,272 @@
+"""Continuity of the ground-truth labels per object family: do the optimal torques jump when the
+grasp moves by less than a real hand's sensing noise?
+
+For every family (the household sequence ``hh-<k>`` of ``tmd_torque.data.split``: the first
+``--objects-per-family`` indices of the family), through the data generator's own label path
+(``tmd_torque.data.labels``):
+
+1. the sampler (``grasps.sampler.sample_grasps``, ``--candidates`` candidates, the labels'
+   contact threshold): its yield = grasps kept per object;
+2. per kept grasp (up to ``--grasps-per-object``): the protocol's closing (``GraspSimulation``,
+   pose noise seed j), the closed grasp's problem (``optimizer.from_grasp.problem_from_grasp``),
+   F_g^max (``optimizer.fg_max``); skipped when F_g^max < 0.1 N (the label path records no labels
+   for it);
+3. the base label tau_0 = ``solve`` at F_g = ``--load-fraction`` x F_g^max (0.5), then per draw
+   d = 1..``--draws`` two perturbed labels at the same F_g:
+     joints: q' = q + e, e ~ N(0, (0.2 deg)^2 I_12);
+     pose:   the object moved relative to the hand by dp ~ N(0, (0.3 mm)^2 I_3) and a rotation
+             of angle ~ N(0, (0.2 deg)^2) about a uniform random axis (p' = p + dp,
+             R'_object_hand = R_d R_object_hand; gravity follows the object's -z);
+   each re-solved from its own problem (contacts re-found), and
+     r = |tau' - tau_0| / |tau_0|   (Euclidean norms over the 12 joints)
+   for draws that stay optimal; a draw whose problem has no contacts or whose solve is not
+   optimal counts as infeasible.
+
+Reported per family: objects, grasps kept per object (yield: mean, min), share of kept grasps
+skipped (F_g^max < 0.1 N), the median and q90 of r and the infeasible share, for each
+perturbation. Writes ``--out`` (JSON, rewritten atomically after every object; a rerun with the
+same settings resumes from it) and ``--out-md`` (markdown table).
+
+    OMP_NUM_THREADS=1 python bench/bench_label_continuity.py --objects-per-family 2 \
+        [--candidates 64] [--grasps-per-object 3] [--draws 4] [--families mug bowl ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from tmd_torque.atomic import atomic_write_text
+from tmd_torque.data import split as sp
+from tmd_torque.data.labels import LabelConfig, object_seed
+from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
+from tmd_torque.hand.kinematics import HandKinematics
+from tmd_torque.objects import load_object
+from tmd_torque.objects.household import HOUSEHOLD_FAMILIES
+from tmd_torque.optimizer.fg_max import fg_max
+from tmd_torque.optimizer.from_grasp import problem_from_grasp
+from tmd_torque.optimizer.model import gravity_wrench
+from tmd_torque.optimizer.solver import solve
+from tmd_torque.sim.protocol import GraspSimulation
+from tmd_torque.sim.scene import build_scene
+from tmd_torque.sim.settings import SimSettings
+
+JOINT_SIGMA_RAD = np.deg2rad(0.2)
+POS_SIGMA_M = 0.3e-3
+ROT_SIGMA_RAD = np.deg2rad(0.2)
+MAX_INDEX_SCAN = 5000
+
+
+def family_objects(family: str, n: int) -> list[sp.ObjectEntry]:
+    out = []
+    for k in range(MAX_INDEX_SCAN):
+        e = sp.household_entry(k)
+        if e.family == family:
+            out.append(e)
+            if len(out) == n:
+                return out
+    raise ValueError(f"fewer than {n} objects of family {family!r} among the first "
+                     f"{MAX_INDEX_SCAN} household indices")
+
+
+def perturb_joints(grasp, rng):
+    return replace(grasp, q_rad=grasp.q_rad + rng.normal(0.0, JOINT_SIGMA_RAD, 12))
+
+
+def perturb_pose(grasp, rng):
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    r_d = Rotation.from_rotvec(axis * rng.normal(0.0, ROT_SIGMA_RAD))
+    r = r_d * Rotation.from_quat(grasp.quat_xyzw_object_hand)
+    return replace(grasp, p_hand_object_m=grasp.p_hand_object_m + rng.normal(0.0, POS_SIGMA_M, 3),
+                   quat_xyzw_object_hand=r.as_quat())
+
+
+def relabel(grasp, obj, kin, threshold, f_g, rng):
+    """(tau or None, n_contacts) of a grasp at F_g through the label path's problem and solve."""
+    try:
+        problem, g_dir = problem_from_grasp(grasp, obj, kin, threshold_m=threshold)
+    except ValueError:
+        return None, 0
+    if problem.n_contacts == 0:
+        return None, 0
+    sol = solve(problem, gravity_wrench(float(f_g), g_dir), rng)
+    return (np.asarray(sol.tau_nm, float) if sol.status == "optimal" else None), problem.n_contacts
+
+
+def bench_object(entry, args, kin) -> dict:
+    cfg = LabelConfig(seed=args.seed, n_candidates=args.candidates)
+    t0 = time.perf_counter()
+    obj = load_object(entry.spec)
+    t_load = time.perf_counter() - t0
+    oseed = object_seed(entry.object_id)
+    t = time.perf_counter()
+    grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
+                           kin=kin, config=SamplerConfig(
+                               contact_threshold_m=cfg.contact_threshold_m))
+    t_sample = time.perf_counter() - t
+    rec = {"object_id": entry.object_id, "spec": entry.spec, "family": entry.family,
+           "collision": obj.meta.get("collision"), "n_pieces": len(obj.collision_meshes),
+           "load_s": round(t_load, 2), "sampling_s": round(t_sample, 2),
+           "n_kept": len(grasps), "grasps": []}
+    settings = SimSettings()
+    scene = build_scene(obj, settings) if grasps else None
+    for j, grasp in enumerate(grasps[: args.grasps_per_object]):
+        g = {"group": int(grasp.group)}
+        try:
+            sim = GraspSimulation(grasp, obj, seed=j, settings=settings, scene=scene)
+            gc = sim.close().grasp_closed()
+            problem, g_dir = problem_from_grasp(gc, obj, kin, threshold_m=cfg.contact_threshold_m)
+            fm = fg_max(problem, g_dir, np.random.default_rng([cfg.seed, oseed, 1, j]),
+                        rtol=cfg.fg_max_rtol, max_solves=cfg.fg_max_solves)
+        except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+            g["status"] = f"error: {type(exc).__name__}: {exc}"[:160]
+            rec["grasps"].append(g)
+            continue
+        f_max = float(fm.f_g_max_n)
+        f_max = min(f_max, cfg.f_g_cap_n) if np.isfinite(f_max) else cfg.f_g_cap_n
+        g.update(f_g_max_n=round(f_max, 3), n_contacts=int(problem.n_contacts))
+        if not f_max >= cfg.f_g_min_n:
+            g["status"] = "skipped"
+            rec["grasps"].append(g)
+            continue
+        f_g = args.load_fraction * f_max
+        rng = np.random.default_rng([args.seed, oseed, 7, j])
+        tau0, _ = relabel(gc, obj, kin, cfg.contact_threshold_m, f_g, rng)
+        if tau0 is None:
+            g["status"] = "base infeasible"
+            rec["grasps"].append(g)
+            continue
+        g["status"] = "ok"
+        g["tau0_norm_nm"] = round(float(np.linalg.norm(tau0)), 5)
+        for kind, fn in (("joints", perturb_joints), ("pose", perturb_pose)):
+            rel, infeasible, counts = [], 0, []
+            for d in range(args.draws):
+                prng = np.random.default_rng([args.seed, oseed, 8, j, d, kind == "pose"])
+                tau, n_c = relabel(fn(gc, prng), obj, kin, cfg.contact_threshold_m, f_g,
+                                   np.random.default_rng([args.seed, oseed, 9, j, d]))
+                counts.append(n_c)
+                if tau is None:
+                    infeasible += 1
+                else:
+                    rel.append(float(np.linalg.norm(tau - tau0) / np.linalg.norm(tau0)))
+            g[kind] = {"rel": [round(v, 5) for v in rel], "infeasible": infeasible,
+                       "n_contacts": counts}
+        rec["grasps"].append(g)
+    rec["total_s"] = round(time.perf_counter() - t0, 2)
+    return rec
+
+
+def summarise(records: list[dict], families: list[str]) -> list[dict]:
+    rows = []
+    for fam in families:
+        recs = [r for r in records if r["family"] == fam]
+        if not recs:
+            continue
+        kept = [r["n_kept"] for r in recs]
+        gs = [g for r in recs for g in r["grasps"]]
+        closed = [g for g in gs if "f_g_max_n" in g]
+        row = {"family": fam, "new": fam in HOUSEHOLD_FAMILIES, "objects": len(recs),
+               "collision": sorted({str(r["collision"]) for r in recs}),
+               "yield_mean": float(np.mean(kept)), "yield_min": int(min(kept)),
+               "grasps": len(gs), "skipped": sum(g.get("status") == "skipped" for g in gs),
+               "errors": sum(str(g.get("status", "")).startswith("error") for g in gs),
+               "skip_share": (sum(g.get("status") == "skipped" for g in closed) / len(closed)
+                              if closed else float("nan")),
+               "s_per_object": float(np.mean([r["total_s"] for r in recs]))}
+        for kind in ("joints", "pose"):
+            rel = [v for g in gs if kind in g for v in g[kind]["rel"]]
+            inf = sum(g[kind]["infeasible"] for g in gs if kind in g)
+            n = len(rel) + inf
+            row[kind] = {"draws": n,
+                         "median": float(np.median(rel)) if rel else float("nan"),
+                         "q90": float(np.percentile(rel, 90)) if rel else float("nan"),
+                         "infeasible_share": inf / n if n else float("nan")}
+        rows.append(row)
+    return rows
+
+
+def markdown(rows: list[dict], args) -> str:
+    def pct(v):
+        return "n/a" if not np.isfinite(v) else f"{100 * v:.1f}"
+
+    lines = [
+        f"Settings: {args.objects_per_family} objects per family (household sequence), "
+        f"{args.candidates} sampler candidates, up to {args.grasps_per_object} grasps per object, "
+        f"{args.draws} draws per perturbation, F_g = {args.load_fraction} F_g^max; joints "
+        "N(0, 0.2 deg), pose N(0, 0.3 mm) + N(0, 0.2 deg). r = |tau' - tau| / |tau| (%).",
+        "",
+        "| family | new | objects | kept/object (mean, min) | grasps | skipped (F_g^max < 0.1 N) "
+        "| joints: r median | r q90 | infeasible | pose: r median | r q90 | infeasible "
+        "| s/object |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        j, p = r["joints"], r["pose"]
+        lines.append(
+            f"| {r['family']} | {'yes' if r['new'] else ''} | {r['objects']} | "
+            f"{r['yield_mean']:.1f}, {r['yield_min']} | {r['grasps']} | "
+            f"{r['skipped']} ({pct(r['skip_share'])} %) | {pct(j['median'])} | {pct(j['q90'])} | "
+            f"{pct(j['infeasible_share'])} % of {j['draws']} | {pct(p['median'])} | "
+            f"{pct(p['q90'])} | {pct(p['infeasible_share'])} % of {p['draws']} | "
+            f"{r['s_per_object']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--objects-per-family", type=int, default=2)
+    ap.add_argument("--candidates", type=int, default=64)
+    ap.add_argument("--grasps-per-object", type=int, default=3)
+    ap.add_argument("--draws", type=int, default=4)
+    ap.add_argument("--load-fraction", type=float, default=0.5)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--families", nargs="*", default=None,
+                    help="default: every family of the household sequence")
+    ap.add_argument("--out", type=Path, default=Path("bench/data/label_continuity.json"))
+    ap.add_argument("--out-md", type=Path, default=Path("bench/data/label_continuity.md"))
+    args = ap.parse_args(argv)
+    families = args.families or list(sp._families_v2())
+    unknown = set(families) - set(sp._families_v2())
+    if unknown:
+        ap.error(f"unknown families {sorted(unknown)}")
+    if args.objects_per_family < 1 or args.draws < 1 or not 0 < args.load_fraction <= 1:
+        ap.error("need --objects-per-family >= 1, --draws >= 1, 0 < --load-fraction <= 1")
+    settings = {k: getattr(args, k) for k in ("candidates", "grasps_per_object", "draws",
+                                              "load_fraction", "seed")}
+    records: list[dict] = []
+    if args.out.is_file():
+        old = json.loads(args.out.read_text())
+        if old.get("settings") == settings:
+            records = old["objects"]
+    done = {r["object_id"] for r in records}
+    kin = HandKinematics()
+    for fam in families:
+        for e in family_objects(fam, args.objects_per_family):
+            if e.object_id in done:
+                continue
+            rec = bench_object(e, args, kin)
+            records.append(rec)
+            print(f"{fam:12s} {e.object_id:10s} kept {rec['n_kept']:2d} "
+                  f"{[g.get('status') for g in rec['grasps']]} {rec['total_s']:.0f} s", flush=True)
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(args.out, json.dumps(
+                {"settings": settings, "objects": records,
+                 "families": summarise(records, families)}, indent=1))
+    rows = summarise(records, families)
+    atomic_write_text(args.out, json.dumps({"settings": settings, "objects": records,
+                                            "families": rows}, indent=1))
+    md = markdown(rows, args)
+    atomic_write_text(args.out_md, md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
