@@ -39,6 +39,7 @@ IMPORT_KEYS = {
     "ray": "python3-ray-pip",
     "openvino": "python3-openvino-pip",
     "safetensors": "python3-safetensors-pip",
+    "coacd": "python3-coacd-pip",
 }
 #: Keys of ros/rosdistro (rosdep/python.yaml) used above.
 UPSTREAM_KEYS = {"python3-numpy", "python3-scipy", "python3-numba", "python3-yaml",
@@ -48,7 +49,9 @@ UPSTREAM_KEYS = {"python3-numpy", "python3-scipy", "python3-numba", "python3-yam
 ROS_PACKAGES_NOT_ON_PYPI = {"launch", "launch_ros", "pinocchio", "robot_state_publisher",
                             "tf2_msgs"}
 #: exec_depends that are run, not imported, with the reason.
-NOT_IMPORTED = {"robot_state_publisher": "started by launch/tmd_torque.launch.py"}
+NOT_IMPORTED = {"robot_state_publisher": "started by launch/tmd_torque.launch.py",
+                "python3-manifold3d-pip": "trimesh.boolean's engine='manifold' imports it "
+                                          "(tmd_torque.objects.household)"}
 
 
 def _imports(path: Path) -> set[str]:
