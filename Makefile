@@ -50,7 +50,7 @@ VAL_GRASPS ?= 160
 SCALES ?= 1.00 1.05 1.10 1.20 1.30
 VAL_EVAL ?= out/eval_val_$(notdir $(RUN))
 calibrate: setup
-	OMP_NUM_THREADS=1 scripts/tmd python bench/bench_eval.py --grasp-set val --dataset $(DATASETS) --workers 2 --n-grasps $(VAL_GRASPS) \
+	OMP_NUM_THREADS=1 scripts/tmd tmd-torque sim evaluate --grasp-set val --dataset $(DATASETS) --workers 2 --n-grasps $(VAL_GRASPS) \
 	  --sources optimizer $(foreach s,$(SCALES),network_x$(s)) --out $(VAL_EVAL) --no-progress
 	scripts/tmd tmd-torque network calibrate --from-eval $(VAL_EVAL)
 

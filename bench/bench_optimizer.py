@@ -1,6 +1,6 @@
 """Benchmark of the Sec. III torque optimizer on real sampled grasps: default vs paper setting.
 
-Grasps: the fixed grasp set of ``tmd_torque.sim.evaluate.grasp_set`` (14 procedural objects of
+Grasps: the fixed grasp set of ``tmd_torque.data.grasp_sets.grasp_set`` (14 procedural objects of
 ``procedural_family(default_rng(2024))`` + 4 YCB objects, grasp sampler with 64 candidates per
 object, 5-40 contacts; cached in ``bench/data/grasp_set_v1.json``, regenerated deterministically
 if missing). Per object the grasps whose rigid F_g^max (``convex.convex_fg_max``, per-contact
@@ -35,12 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
+from tmd_torque.data.grasp_sets import grasp_set
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.optimizer import convex, solver
 from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.optimizer.model import gravity_wrench
-from tmd_torque.sim.evaluate import grasp_set
 
 PAPER_SECONDS_PER_GRASP = 300.0
 DATA = Path(__file__).resolve().parent / "data" / "grasp_set_v1.json"

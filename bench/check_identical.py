@@ -119,8 +119,16 @@ def evaluation_part(workers: int | None = None, address: str | None = None) -> d
     grasps = load_grasps(GRASP_SET_V1)
     cfg = ev.EvalConfig(methods=EVAL_SOURCES, **EVAL_CONFIG)
     with tempfile.TemporaryDirectory() as tmp:
-        kw = {} if workers is None and address is None else {"workers": workers,
-                                                              "address": address}
+        kw = {}
+        if workers is not None or address is not None:
+            import inspect
+
+            if "executor" in inspect.signature(ev.evaluate).parameters:  # one runner
+                from tmd_torque.parallel import RayExecutor
+
+                kw = {"executor": RayExecutor(workers, address)}
+            else:  # the base code's runner
+                kw = {"workers": workers, "address": address}
         doc = ev.evaluate(grasps, tmp, n_grasps=EVAL_GRASPS, config=cfg, **kw)
         on_disk = json.loads((Path(tmp) / "results.json").read_text(encoding="utf-8"))
     if on_disk["grasps"] != json.loads(json.dumps(doc["grasps"])):

@@ -34,6 +34,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from tmd_torque.data.grasp_sets import grasp_set
 from tmd_torque.sim import evaluate as ev
 
 DATA = Path(__file__).resolve().parent / "data" / "grasp_set_v1.json"
@@ -118,18 +119,18 @@ def per_finger(vals: dict) -> dict:
 
 def diagnose_grasp(grasp, obj, index: int, cfg, sources: dict, ramp_s: float) -> dict:
     from tmd_torque.grasps.contacts import grasp_contacts
-    from tmd_torque.optimizer.fg_max import fg_max
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
-    from tmd_torque.sim.protocol import GraspSimulation
+    from tmd_torque.sim.protocol import close_and_bound
 
-    sim = GraspSimulation(grasp, obj, seed=cfg.seed + index, settings=cfg.settings)
-    closed = sim.close()
     opt = sources.get("optimizer")
     kin = getattr(opt, "kin", None)
+    # the evaluation's step and seeds (``evaluate.evaluate_grasp``)
+    b = close_and_bound(grasp, obj, seed=cfg.seed + index, settings=cfg.settings, kin=kin,
+                        fg_max_rng=np.random.default_rng([cfg.seed, index]),
+                        f_g_rng=np.random.default_rng([cfg.seed, index, 1]),
+                        f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n,
+                        fg_max_solves=cfg.fg_max_solves, fg_max_time_s=cfg.fg_max_time_s)
+    sim, closed, fm = b.sim, b.closed, b.fg_max
     gc = grasp_contacts(closed.grasp_closed(), obj, kin)
-    problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin)
-    rng = np.random.default_rng([cfg.seed, index])
-    fm = fg_max(problem, g_dir, rng, max_solves=cfg.fg_max_solves)
     rec = {"index": index, "object": grasp.object_spec, "score": grasp.score,
            "f_g_max_n": fm.f_g_max_n if math.isfinite(fm.f_g_max_n) else None,
            "model_links": list(gc.link_names),
@@ -146,10 +147,10 @@ def diagnose_grasp(grasp, obj, index: int, cfg, sources: dict, ramp_s: float) ->
         cosang = nm @ ns / (np.linalg.norm(nm) * np.linalg.norm(ns) + 1e-12)
         ang[f] = float(np.degrees(np.arccos(np.clip(cosang, -1, 1))))
     rec["normal_angle_deg_per_finger"] = ang
-    if not fm.f_g_max_n >= cfg.f_g_min_n:
+    if b.f_g_n is None:
         rec["skipped"] = True
         return rec
-    f_g = float(rng.uniform(cfg.f_g_min_n, min(cfg.f_g_cap_n, fm.f_g_max_n)))
+    f_g = b.f_g_n
     rec.update(f_g_n=f_g, skipped=False, methods={})
     R_wh = closed.quat_world_hand_xyzw
     from scipy.spatial.transform import Rotation
@@ -196,7 +197,7 @@ def main(argv=None) -> int:
     from tmd_torque.objects import load_object
     from tmd_torque.torques import get_torque_source
 
-    grasps = ev.grasp_set(DATA)
+    grasps = grasp_set(DATA)
     cfg = ev.EvalConfig()
     sources = {}
     for name in args.methods.split(","):

@@ -18,8 +18,10 @@ from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.optimizer.solver import solve
 from tmd_torque.optimizer.solver import verify_point as solve_verify
+from tmd_torque.parallel import RayExecutor
 from tmd_torque.sim import cli as sim_cli
 from tmd_torque.sim import evaluate as ev
+from tmd_torque.sim import figures, report, results
 from tmd_torque.sim.examples import BOX_SPEC, box_pinch_grasp
 from tmd_torque.sim.protocol import GraspSimulation, sweep
 from tmd_torque.torques import BaselineScaled, get_torque_source
@@ -111,16 +113,16 @@ def test_evaluate_is_resumable_and_summarised(tmp_path, box):
     # resumable: a second run finds the grasp done and changes nothing
     again = ev.evaluate(grasps, tmp_path, n_grasps=1, config=cfg)
     assert again["grasps"]["0"] == rec
-    assert ev.load_results(tmp_path / ev.RESULTS_NAME)["grasps"]["0"] == rec
+    assert results.load_results(tmp_path / results.RESULTS_NAME)["grasps"]["0"] == rec
     with pytest.raises(ValueError):
         ev.evaluate(grasps, tmp_path, n_grasps=1, config=ev.EvalConfig(step_n=0.5))
-    s = ev.summary(again)
+    s = report.summary(again)
     assert s["n_grasps"] == 1 and set(s["methods"]) == set(ev.METHODS)
-    paths = ev.plots(again, tmp_path)
+    paths = figures.evaluation_plots(again, tmp_path)
     assert all(p.is_file() and p.read_bytes()[:4] == b"\x89PNG" for p in paths)
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(ValueError):
-        ev.load_results(tmp_path / "bad.json")
+        results.load_results(tmp_path / "bad.json")
 
 
 def test_round_robin_interleaves_objects():
@@ -260,64 +262,6 @@ def test_noslip_reduces_the_drop_of_a_held_grasp(box):
     assert drops[10] < drops[0]
 
 
-# --- the test-split grasp set, the Ray engine, the summary tables --------------------------------
-def test_test_split_objects_are_only_test_objects():
-    from tmd_torque.data import split as sp
-
-    es = ev.test_split_objects(5)
-    assert len(es) == len(sp.YCB_TEST) + 5 >= 20 + 5
-    assert all(e.split == "test" for e in es)
-    assert [e.object_id for e in es[-5:]] == [f"proc-{k}" for k in range(2_000_000, 2_000_005)]
-    assert {e.object_id for e in es[:len(sp.YCB_TEST)]} == {f"ycb-{n}" for n in sp.YCB_TEST}
-    assert not {e.object_id for e in es} & {f"ycb-{n}" for n in sp.YCB_VAL}
-    for bad in ((3, 1_999_999), (2, 2_999_999), (-1, None)):  # val range, past the end
-        with pytest.raises(ValueError):
-            ev.test_split_objects(*bad)
-
-
-def test_test_split_grasp_set_is_cached_resumable_and_labelled(tmp_path, monkeypatch):
-    """Two objects (the YCB list patched to one sponge-sized entry is too slow; two procedural
-    test objects, few candidates): meta, order, cache, resume from the partial file."""
-    from tmd_torque.data import split as sp
-    from tmd_torque.grasps.format import load_grasps
-
-    monkeypatch.setattr(sp, "YCB_TEST", ())
-    path = tmp_path / "set.json"
-    calls = []
-    real = ev.sample_object_grasps
-
-    def fake(entry, settings, k):  # a real sampling of the first object, a cheap second one
-        calls.append(entry["object_id"])
-        if k == 1:
-            return {"object_id": entry["object_id"], "grasps": [], "n_sampled": 0,
-                    "skipped": "test", "wall_s": 0.0}
-        return real(entry, settings, k)
-
-    monkeypatch.setattr(ev, "sample_object_grasps", fake)
-    grasps = ev.grasp_set_test_split(path, n_procedural=2, n_candidates=24, min_contacts=1,
-                                   min_grasps_per_object=0)
-    assert calls == ["proc-2000000", "proc-2000001"] and grasps
-    for g in grasps:
-        assert g.meta["object_id"] == "proc-2000000" and g.meta["split"] == "test"
-        assert g.meta["family"] == "ellipsoid" and g.meta["object_index"] == 0
-        assert g.object_spec == sp.procedural_entry(2_000_000).spec
-    assert not (tmp_path / "set.json.partial.json").exists()
-    assert [g.to_dict() for g in load_grasps(path)] == [g.to_dict() for g in grasps]
-    again = ev.grasp_set_test_split(path, n_procedural=2, n_candidates=24, min_contacts=1,
-                                   min_grasps_per_object=0)
-    assert len(calls) == 2 and [g.to_dict() for g in again] == [g.to_dict() for g in grasps]
-    # an interrupted sampling resumes: a partial file with the first object done
-    path2 = tmp_path / "set2.json"
-    settings = grasps[0].meta["grasp_set"]
-    (tmp_path / "set2.json.partial.json").write_text(json.dumps(
-        {"settings": settings, "objects": {"proc-2000000": {
-            "object_id": "proc-2000000", "grasps": [grasps[0].to_dict()], "n_sampled": 1,
-            "skipped": None, "wall_s": 0.0}}}))
-    part = ev.grasp_set_test_split(path2, n_procedural=2, n_candidates=24, min_contacts=1,
-                                   min_grasps_per_object=0)
-    assert calls[2:] == ["proc-2000001"] and len(part) == 1
-
-
 def _strip_times(rec):
     out = {k: v for k, v in rec.items() if k != "wall_time_s"}
     out["methods"] = {m: {k: v for k, v in d.items() if k != "wall_time_s"}
@@ -333,10 +277,10 @@ def test_ray_path_equals_serial_and_sources_can_be_added(tmp_path, box):
                                                                                   **base))
     assert len(serial["grasps"]) == 2 and serial["runs"][-1]["engine"] == "serial"
     # Ray, 1 worker: the first source only, then the second added to the same folder
-    one = ev.evaluate(grasps, tmp_path / "r", n_grasps=2, workers=1,
+    one = ev.evaluate(grasps, tmp_path / "r", n_grasps=2, executor=RayExecutor(1),
                       config=ev.EvalConfig(methods=both[:1], **base))
     assert set(one["grasps"]["0"]["methods"]) == {"baseline-constant"}
-    doc = ev.evaluate(grasps, tmp_path / "r", n_grasps=2, workers=1,
+    doc = ev.evaluate(grasps, tmp_path / "r", n_grasps=2, executor=RayExecutor(1),
                       config=ev.EvalConfig(methods=both[::-1], **base))
     assert doc["config"]["methods"] == ["baseline-constant", "baseline-scaled"]
     assert [r["engine"] for r in doc["runs"]] == ["ray", "ray"]
@@ -344,119 +288,16 @@ def test_ray_path_equals_serial_and_sources_can_be_added(tmp_path, box):
     assert all(r["wall_s"] > 0 for r in doc["runs"])
     for k in ("0", "1"):
         assert _strip_times(doc["grasps"][k]) == _strip_times(serial["grasps"][k])
-    assert ev.load_results(tmp_path / "r" / ev.RESULTS_NAME)["grasps"] == doc["grasps"]
+    assert results.load_results(tmp_path / "r" / results.RESULTS_NAME)["grasps"] == doc["grasps"]
     # a rerun has nothing to do; another force grid is another configuration
     again = ev.evaluate(grasps, tmp_path / "r", n_grasps=2, config=ev.EvalConfig(methods=both,
                                                                                  **base))
     assert again["runs"][-1]["n_new"] == 0 and again["grasps"] == doc["grasps"]
     with pytest.raises(ValueError, match="another configuration"):
-        ev.evaluate(grasps, tmp_path / "r", n_grasps=2, workers=1,
+        ev.evaluate(grasps, tmp_path / "r", n_grasps=2, executor=RayExecutor(1),
                     config=ev.EvalConfig(methods=both, step_n=0.5, extra_n=2.0))
     with pytest.raises(ValueError, match="unknown torque source"):
         ev.evaluate(grasps, tmp_path / "x", n_grasps=1, config=ev.EvalConfig(methods=("nope",)))
-
-
-def _m(dev, broke, tr, rot, tau, held_all=False):
-    return {"f_prime_minus_f_g_n": dev, "broke_at_f_g": broke, "translation_mm": tr,
-            "rotation_deg": rot, "tau_nm": tau, "held_whole_interval": held_all}
-
-
-def _synthetic_doc():
-    recs = {
-        "0": {"object_spec": "ycb:a", "object_id": "ycb-a", "family": "ycb", "skipped": None,
-              "methods": {"s1": _m(0.5, False, 1.0, 2.0, [1.0, -1.0]),
-                          "s2": _m(-3.0, True, 9.0, 9.0, [2.0, 2.0])}},
-        "1": {"object_spec": "ycb:a", "object_id": "ycb-a", "family": "ycb", "skipped": None,
-              "methods": {"s1": _m(-2.0, False, 3.0, 4.0, [0.0, 2.0]),
-                          "s2": {"error": "no torques hold"}}},
-        "2": {"object_spec": "box:1", "object_id": "proc-7", "family": "box", "skipped": None,
-              "methods": {"s1": _m(1.0, False, 5.0, 6.0, [3.0, 3.0], True),
-                          "s2": _m(0.0, False, 7.0, 8.0, [4.0, 0.0])}},
-        "3": {"object_spec": "box:1", "object_id": "proc-7", "family": "box",
-              "skipped": "F_g^max < 0.1 N"},
-    }
-    return {"format": ev.RESULTS_FORMAT, "config": {"methods": ["s1", "s2", "s3"],
-                                                    "extra_n": 10.0}, "grasps": recs}
-
-
-def test_summary_per_source_family_and_object():
-    s = ev.summary(_synthetic_doc())
-    assert (s["n_grasps"], s["n_skipped"], s["n_objects"]) == (3, 1, 2)
-    s1, s2 = s["methods"]["s1"], s["methods"]["s2"]
-    assert s1["n"] == 3 and s1["frac_hold_at_f_g"] == 1.0
-    assert s1["frac_within_1n"] == pytest.approx(2 / 3)
-    assert s1["f_prime_minus_f_g_n"]["q50"] == pytest.approx(0.5)
-    assert s1["translation_mm"]["q50"] == pytest.approx(3.0)
-    assert s1["translation_mm"]["q90"] == pytest.approx(np.percentile([1, 3, 5], 90))
-    assert s1["mean_abs_tau_nm"] == pytest.approx((1 + 1 + 3) / 3)
-    assert s1["frac_held_whole_interval"] == pytest.approx(1 / 3)
-    # s2: one error, one break: holding over the answered grasps, movement of the holding one
-    assert (s2["n"], s2["n_error"]) == (2, 1)
-    assert s2["frac_hold_at_f_g"] == 0.5 and s2["frac_hold_at_f_g_incl_errors"] == pytest.approx(
-        1 / 3)
-    assert s2["translation_mm"] == {"q50": 7.0, "q90": 7.0}
-    assert s["methods"]["s3"]["n"] == 0 and s["methods"]["s3"]["frac_within_1n"] is None
-    assert s1["compute_s"] == {"q50": None, "q99": None}
-    assert set(s["by_family"]) == {"ycb", "box"} and set(s["by_object"]) == {"ycb-a", "proc-7"}
-    fam = s["by_family"]["ycb"]
-    assert fam["n_grasps"] == 2 and fam["n_objects"] == 1
-    assert fam["methods"]["s1"]["f_prime_minus_f_g_n"]["q50"] == pytest.approx(-0.75)
-    assert s["by_object"]["proc-7"]["methods"]["s2"]["translation_mm"]["q90"] == 7.0
-    assert s["by_object"]["proc-7"]["family"] == "box"
-    md = ev.summary_markdown(_synthetic_doc())
-    assert md == ev.summary_markdown(s)
-    lines = md.splitlines()
-    assert "| s1 | 3 | 100 % | 67 % | " in md and "| s2 | 2 (+1 err) | 50 % |" in md
-    assert "| proc-7 | s2 | 1 | 100 % | 100 % |" in md and "| ycb | s1 | 2 |" in md
-    assert not any(line.startswith("| s3 ") for line in lines)   # no records: no row
-    assert "proc-7" not in ev.summary_markdown(s, per_object=False)
-    assert ev.sources_present(_synthetic_doc()) == ["s1", "s2"]
-
-
-def test_plots_show_every_source_present(tmp_path):
-    from matplotlib.figure import Figure
-
-    saved = []
-    real = ev._save_fig
-
-    def spy(fig, path):
-        saved.append([t.get_text() for ax in fig.axes for t in ax.get_legend().get_texts()])
-        assert isinstance(fig, Figure)
-        return real(fig, path)
-
-    doc = _synthetic_doc()
-    try:
-        ev._save_fig = spy
-        paths = ev.plots(doc, tmp_path)
-    finally:
-        ev._save_fig = real
-    assert [p.name for p in paths] == ["fig5_fprime_minus_fg.png", "fig7_translation_rotation.png"]
-    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
-    assert saved[0] == ["s1 (n=3)", "s2 (n=2)"]
-    assert saved[1] == ["s1 (n=3)", "s2 (n=1)", "s1 (n=3)", "s2 (n=1)"]
-
-
-def test_sampling_escalates_candidates_for_objects_with_few_grasps(monkeypatch):
-    from tmd_torque.data import split as sp
-    from tmd_torque.grasps import sampler
-
-    asked = []
-
-    def stub(obj, rng, n_candidates, **kw):
-        asked.append((n_candidates, int(rng.integers(1 << 30))))
-        return []
-
-    monkeypatch.setattr(sampler, "sample_grasps", stub)
-    settings = {"seed": 0, "n_candidates": 10, "min_contacts": 1, "max_contacts": 40,
-                "min_grasps_per_object": 1, "max_candidates": 200}
-    res = ev.sample_object_grasps(sp.procedural_entry(2_000_003).to_dict(), settings, 3)
-    assert [n for n, _ in asked] == [10, 40, 160] and res["n_candidates"] == 160
-    assert len({r for _, r in asked}) == 3          # a fresh stream per attempt
-    assert res["grasps"] == [] and res["skipped"] is None
-    asked.clear()
-    settings["min_grasps_per_object"] = 0
-    ev.sample_object_grasps(sp.procedural_entry(2_000_003).to_dict(), settings, 3)
-    assert [n for n, _ in asked] == [10]
 
 
 def test_f_g_does_not_depend_on_the_fg_max_search(monkeypatch, box):
@@ -495,32 +336,24 @@ def test_a_source_reporting_its_compute_time_is_recorded(box):
     cfg = ev.EvalConfig(methods=("timed",), step_n=2.0, extra_n=2.0)
     rec = ev.evaluate_grasp(box_pinch_grasp(box), box, 0, cfg, {"timed": Timed()})
     assert rec["methods"]["timed"]["compute_s"] == 0.25
-    doc = {"format": ev.RESULTS_FORMAT, "config": {"methods": ["timed"]}, "grasps": {"0": rec}}
-    assert ev.summary(doc)["methods"]["timed"]["compute_s"] == {"q50": 0.25, "q99": 0.25}
+    doc = {"format": results.RESULTS_FORMAT, "config": {"methods": ["timed"]}, "grasps": {"0": rec}}
+    assert report.summary(doc)["methods"]["timed"]["compute_s"] == {"q50": 0.25, "q99": 0.25}
 
 
-def test_results_of_a_source_whose_weights_changed_are_recomputed():
-    """A results file holds the network's results of the weights it was run with: reopened
-    with other weights (another identity), those results are dropped (so the grasps get the
-    source again) and the fixed sources' results are kept."""
-    class Net:
-        def __init__(self, ident):
-            self.identity = ident
+def test_cli_evaluate_sample_only_reads_the_committed_benchmark_set(capsys):
+    from tmd_torque.data.grasp_sets import V1_GRASP_FILE
+    from tmd_torque.grasps.format import load_grasps
 
-    def rec():
-        return {"skipped": None, "methods": {"net": {"held_at_f_g": True},
-                                             "optimizer": {"held_at_f_g": True}}}
-
-    doc = {"grasps": {"0": rec(), "1": rec()}}
-    # results without a recorded identity: unknown weights, recomputed
-    assert ev.refresh_changed_sources(doc, {"net": Net("a"), "optimizer": object()}) == ["net"]
-    assert all("net" not in r["methods"] and "optimizer" in r["methods"]
-               for r in doc["grasps"].values())
-    assert doc["source_ids"] == {"net": "a", "optimizer": None}
-    for r in doc["grasps"].values():
-        r["methods"]["net"] = {"held_at_f_g": False}
-    assert ev.refresh_changed_sources(doc, {"net": Net("a"), "optimizer": object()}) == []
-    assert ev.missing_methods(doc["grasps"]["0"], ("net", "optimizer")) is None
-    assert ev.refresh_changed_sources(doc, {"net": Net("b")}) == ["net"]
-    assert ev.missing_methods(doc["grasps"]["1"], ("net", "optimizer")) == ("net",)
-    assert doc["source_ids"]["net"] == "b"
+    parser = argparse.ArgumentParser()
+    sim_cli.add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["sim", "evaluate", "--sample-only", "--no-progress"])
+    assert (args.grasp_set, args.workers, args.address, args.sources) == (
+        "v1", None, None, list(ev.METHODS))
+    assert args.func(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    grasps = load_grasps(V1_GRASP_FILE)
+    assert out["grasp_file"] == str(V1_GRASP_FILE) and out["n_grasps"] == len(grasps)
+    assert out["n_objects"] == len({g.object_spec for g in grasps})
+    args = parser.parse_args(["sim", "evaluate", "--workers", "0"])
+    with pytest.raises(ValueError, match="--workers must be >= 1"):
+        args.func(args)

@@ -13,7 +13,8 @@ value outside it:
 - forces (F_g estimate, lifting force): ``FORCE_N``; outside: rejected.
 - object mass ``OBJECT_MASS_KG``, largest extent ``OBJECT_EXTENT_M``, mesh faces
   ``MESH_FACES_MAX``, mesh file ``MESH_FILE_BYTES_MAX``: outside, the scenario is not loaded
-  (file sizes are checked before anything is parsed).
+  (file sizes are checked before anything is parsed). The dataset and the grasp sets keep
+  only objects the hand can grasp, largest extent <= ``GRASPABLE_EXTENT_M`` (0.30 m).
 - grasp file ``GRASP_FILE_BYTES_MAX``, JSON nesting ``JSON_DEPTH_MAX``: the file is rejected.
 - SDF grid: 1..``GRID_SIZE_MAX`` voxels per axis, at most ``GRID_VOXELS_MAX``, resolution
   ``GRID_RESOLUTION_M``, truncation ``GRID_TRUNCATION_M``, |origin_i| <= ``GRID_ORIGIN_MAX_M``:
@@ -70,6 +71,12 @@ TORQUE_REJECT_FACTOR = 10.0
 
 OBJECT_MASS_KG = Bound("object mass", 1e-3, 20.0, "kg", "scenario not loaded")
 OBJECT_EXTENT_M = Bound("object extent", 0.005, 0.5, "m", "scenario not loaded")
+#: largest extent (m) of an object the hand can grasp: the dataset's labels
+#: (``data.labels.label_object`` rejects a larger object) and the test-split grasp set
+#: (``data.grasp_sets.sample_object_grasps`` skips it). Tighter than ``OBJECT_EXTENT_M``,
+#: which bounds what a scenario may load (the nodes accept an object up to 0.5 m that the hand
+#: cannot grasp; the dataset never contains one).
+GRASPABLE_EXTENT_M = 0.30
 FORCE_N = Bound("force (F_g estimate, lifting force)", 0.0, 1000.0, "N", "rejected")
 MESH_FACES_MAX = 100_000
 MESH_FILE_BYTES_MAX = 50 * 2**20

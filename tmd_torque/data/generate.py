@@ -18,9 +18,9 @@ the same dtypes, shapes and values, bit for bit) in 69 % of the bytes (ds_v3's 1
 38.3 -> 26.3 MB; byte-shuffling the floats before deflate gained only 0.6 % more on 131 shards,
 so it is not done). Reading accepts both versions; ``migrate`` rewrites version 1 as 2.
 
-Engine: Ray core. ``ray.init()`` starts a local instance with ``workers`` CPUs (default: all
-cores); ``address`` ("auto" or "ray://host:port") joins an existing cluster unchanged (the
-package is shipped to the workers with ``runtime_env={"py_modules": [tmd_torque]}``). One task =
+Engine: Ray core (``tmd_torque.parallel.RayExecutor``): a local instance with ``workers`` CPUs
+(default: all cores), or ``address`` ("auto" or "ray://host:port") joins an existing cluster
+unchanged (the package is shipped to the workers). One task =
 one object (``labels.label_object``), retried by Ray if its worker dies (``max_retries``); the
 task returns the shard's bytes and only the driver writes files, so workers need no shared file
 system.
@@ -49,9 +49,9 @@ from pathlib import Path
 
 import numpy as np
 
+from tmd_torque import parallel
 from tmd_torque.atomic import atomic_write, atomic_write_text
 from tmd_torque.data import split as split_mod
-from tmd_torque.data.engine import start_ray
 from tmd_torque.data.labels import LABEL_FIELDS, LabelConfig, label_object, object_seed
 
 log = logging.getLogger(__name__)
@@ -180,7 +180,6 @@ def _shard_arrays(members: dict, path) -> dict:
 
 def _task(entry_dict: dict, cfg_dict: dict) -> dict:
     """Body of one Ray task: label one object; never raises for a bad object."""
-    logging.getLogger("tmd_torque").setLevel(logging.ERROR)
     entry = split_mod.ObjectEntry(**entry_dict)
     t0 = time.perf_counter()
     try:
@@ -317,8 +316,6 @@ def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = No
              include_ycb: bool = True, retry_failed: bool = False,
              max_objects_this_run: int | None = None, progress: bool = True) -> dict:
     """Generate (or finish) the dataset in ``out_dir``; returns the manifest document."""
-    import ray
-
     cfg = config or LabelConfig(seed=seed)
     if cfg.seed != seed:
         raise ValueError("config.seed must equal seed")
@@ -355,52 +352,35 @@ def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = No
     if not todo:
         log.info("dataset %s complete: nothing to do", out)
         return doc
-    start_ray(workers, address, object_store_mb=256)
-    try:
-        return _run(ray, out, doc, todo, cfg_d, len(entries), n_done0, progress)
-    finally:
-        ray.shutdown()
+    return _run(parallel.RayExecutor(workers, address, object_store_mb=256), out, doc, todo,
+                cfg_d, len(entries), n_done0, progress)
 
 
-def _run(ray, out: Path, doc: dict, todo, cfg_d, n_total: int, n_done0: int,
+def _run(executor, out: Path, doc: dict, todo, cfg_d, n_total: int, n_done0: int,
          progress: bool) -> dict:
-    from tqdm import tqdm
-
-    task = ray.remote(max_retries=3, num_cpus=1)(_task)
-    n_slots = max(1, int(ray.cluster_resources().get("CPU", 1))) * 2
-    pending = list(todo)
-    inflight = {}
     samples = sum(int(r.get("n_labels", 0)) for r in doc["objects"].values()
                   if r["status"] == "done")
     t0 = time.monotonic()
     s0 = samples
-    bar = tqdm(total=n_total, initial=n_done0, unit="obj", disable=not progress,
-               desc="objects", dynamic_ncols=True)
-    try:
-        while pending or inflight:
-            while pending and len(inflight) < n_slots:
-                e = pending.pop(0)
-                inflight[task.remote(e.to_dict(), cfg_d)] = e
-            ready, _ = ray.wait(list(inflight), num_returns=1)
-            for ref in ready:
-                e = inflight.pop(ref)
-                res = ray.get(ref)
-                rec = doc["objects"][e.object_id]
-                if res["ok"]:
-                    rel = Path("labels") / f"{e.object_id}.npz"
-                    data = res["data"]
-                    atomic_write(out / rel, lambda tmp, d=data: Path(tmp).write_bytes(d))
-                    rec.update(_done_record(rel, hashlib.sha256(data).hexdigest(),
-                                            res["summary"]))
-                    samples += res["summary"]["n_labels"]
-                else:
-                    rec.update(status="failed", reason=res["reason"])
-                write_manifest(out, doc)
-                bar.update(1)
-                rate = (samples - s0) / max(1e-9, time.monotonic() - t0)
-                bar.set_postfix(samples=samples, samples_per_s=f"{rate:.2f}")
-    finally:
-        bar.close()
+
+    def on_result(res: dict) -> dict:
+        nonlocal samples
+        rec = doc["objects"][res["object_id"]]
+        if res["ok"]:
+            rel = Path("labels") / f"{res['object_id']}.npz"
+            data = res["data"]
+            atomic_write(out / rel, lambda tmp, d=data: Path(tmp).write_bytes(d))
+            rec.update(_done_record(rel, hashlib.sha256(data).hexdigest(), res["summary"]))
+            samples += res["summary"]["n_labels"]
+        else:
+            rec.update(status="failed", reason=res["reason"])
+        write_manifest(out, doc)
+        rate = (samples - s0) / max(1e-9, time.monotonic() - t0)
+        return {"samples": samples, "samples_per_s": f"{rate:.2f}"}
+
+    parallel.map_tasks(_task, [(e.to_dict(), cfg_d) for e in todo], on_result,
+                       executor=executor, progress=progress, desc="objects", total=n_total,
+                       initial=n_done0, unit="obj")
     return doc
 
 

@@ -34,15 +34,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from tmd_torque.bounds import GRASPABLE_EXTENT_M
 from tmd_torque.data.split import ObjectEntry
 from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M
 
 #: the contact threshold of label configurations recorded before it was a field (ds_v1, ds_v2)
 LEGACY_CONTACT_THRESHOLD_M = 1e-3
-
-#: Objects larger than this (largest extent, m) cannot be grasped by the hand: rejected.
-MAX_OBJECT_EXTENT_M = 0.30
-
 
 @dataclass(frozen=True)
 class LabelConfig:
@@ -99,11 +96,10 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
     from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
     from tmd_torque.hand.kinematics import HandKinematics
     from tmd_torque.objects import load_object
-    from tmd_torque.optimizer.fg_max import fg_max, limit_utilisation
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
+    from tmd_torque.optimizer.fg_max import limit_utilisation
     from tmd_torque.optimizer.model import gravity_wrench
     from tmd_torque.optimizer.solver import solve
-    from tmd_torque.sim.protocol import GraspSimulation
+    from tmd_torque.sim.protocol import close_and_bound
     from tmd_torque.sim.scene import build_scene
     from tmd_torque.sim.settings import SimSettings
 
@@ -112,8 +108,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
              "optimizer_s": 0.0, "sim_verdict_s": 0.0}
     obj = load_object(entry.spec)
     ext = float(np.max(obj.extents_m))
-    if ext > MAX_OBJECT_EXTENT_M:
-        raise ValueError(f"largest extent {ext:.3f} m > {MAX_OBJECT_EXTENT_M} m: too big for "
+    if ext > GRASPABLE_EXTENT_M:
+        raise ValueError(f"largest extent {ext:.3f} m > {GRASPABLE_EXTENT_M} m: too big for "
                          "the hand")
     times["load_s"] = time.perf_counter() - t0
     oseed = object_seed(entry.object_id)
@@ -137,18 +133,17 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
         tg = time.perf_counter()
         status = "ok"
         try:
-            sim = GraspSimulation(grasp, obj, seed=j, settings=settings, scene=scene)
-            closed = sim.close()
-            times["closing_s"] += time.perf_counter() - tg
-            gc = closed.grasp_closed()
-            problem, g_dir = problem_from_grasp(gc, obj, kin,
-                                                threshold_m=cfg.contact_threshold_m)
-            t = time.perf_counter()
-            rng = np.random.default_rng([cfg.seed, oseed, 1, j])
-            fm = fg_max(problem, g_dir, rng, rtol=cfg.fg_max_rtol, max_solves=cfg.fg_max_solves,
-                        max_time_s=cfg.grasp_budget_s)
-            times["fg_max_s"] += time.perf_counter() - t
-            f_max = float(fm.f_g_max_n)
+            b = close_and_bound(
+                grasp, obj, seed=j, settings=settings, scene=scene, kin=kin,
+                threshold_m=cfg.contact_threshold_m,
+                fg_max_rng=np.random.default_rng([cfg.seed, oseed, 1, j]),
+                f_g_rng=np.random.default_rng([cfg.seed, oseed, 2, j]), n_loads=K,
+                f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n, fg_max_rtol=cfg.fg_max_rtol,
+                fg_max_solves=cfg.fg_max_solves, fg_max_time_s=cfg.grasp_budget_s)
+            times["closing_s"] += b.closing_s
+            times["fg_max_s"] += b.fg_max_s
+            sim, closed, problem, g_dir, fm = b.sim, b.closed, b.problem, b.g_dir_hand, b.fg_max
+            f_max = b.f_g_max_n
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
             # a grasp the protocol or the optimizer cannot handle: recorded, never fatal
             g_rows["q_closed_rad"].append(np.full(12, np.nan))
@@ -172,7 +167,6 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
                 f"f_g_max {f_max:.3g} N < {cfg.f_g_min_n} N ({fm.message or 'limits'})")
             continue
         g_rows["grasp_status"].append(status)
-        hi = min(cfg.f_g_cap_n, f_max)
         # the unit-load optimum without limits: by homogeneity (module docstring) it gives the
         # exact optimum F tau_1 for every F whose scaled torques stay within the limits
         t = time.perf_counter()
@@ -183,8 +177,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
             rho_unit = limit_utilisation(unit.tau_nm, problem.tau_min_nm, problem.tau_max_nm)
         else:
             unit, rho_unit = None, math.inf
-        forces = np.random.default_rng([cfg.seed, oseed, 2, j]).uniform(cfg.f_g_min_n, hi, K)
-        for k, f_g in enumerate(forces):
+        for k, f_g in enumerate(b.f_g_n):
             l_rows["label_grasp"].append(len(g_rows["grasp_status"]) - 1)
             l_rows["f_g_n"].append(float(f_g))
             if cfg.grasp_budget_s is not None and time.perf_counter() - tg > cfg.grasp_budget_s:

@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tmd_torque import parallel
 from tmd_torque.atomic import atomic_write, atomic_write_text
-from tmd_torque.data.engine import start_ray
 from tmd_torque.data.labels import object_seed
 
 log = logging.getLogger(__name__)
@@ -154,9 +154,6 @@ def build_observations(out_dir, *, workers: int | None = None, address: str | No
     """Build the missing SDF shards of every done label shard (Ray, one task per object).
 
     With ``check``, every shard is rebuilt and its grid hash compared with the recorded one."""
-    import ray
-    from tqdm import tqdm
-
     from tmd_torque.data.generate import load_shard, read_manifest
 
     out = Path(out_dir)
@@ -183,26 +180,19 @@ def build_observations(out_dir, *, workers: int | None = None, address: str | No
         todo.append((rec["spec"], oid, p, a["quat_xyzw_object_hand"]))
     mismatches: list[str] = []
     if todo:
-        start_ray(workers, address, object_store_mb=512)
-        try:
-            task = ray.remote(max_retries=3, num_cpus=1)(_obs_task)
-            refs = [task.remote(*t) for t in todo]
-            remaining = list(refs)
-            with tqdm(total=len(refs), unit="obj", desc="SDF", disable=not progress) as bar:
-                while remaining:
-                    ready, remaining = ray.wait(remaining, num_returns=1)
-                    res = ray.get(ready[0])
-                    oid = res["object_id"]
-                    known = sdf_doc["objects"].get(oid)
-                    if check and known and known["grids_sha256"] != res["grids_sha256"]:
-                        mismatches.append(oid)
-                    atomic_write(out / "sdf" / f"{oid}.npz",
-                                 lambda tmp, d=res["data"]: Path(tmp).write_bytes(d))
-                    sdf_doc["objects"][oid] = {"grids_sha256": res["grids_sha256"],
-                                               "wall_s": res["wall_s"]}
-                    atomic_write_text(mp, json.dumps(sdf_doc, indent=1, sort_keys=True))
-                    bar.update(1)
-        finally:
-            ray.shutdown()
+        def on_result(res: dict) -> None:
+            oid = res["object_id"]
+            known = sdf_doc["objects"].get(oid)
+            if check and known and known["grids_sha256"] != res["grids_sha256"]:
+                mismatches.append(oid)
+            atomic_write(out / "sdf" / f"{oid}.npz",
+                         lambda tmp, d=res["data"]: Path(tmp).write_bytes(d))
+            sdf_doc["objects"][oid] = {"grids_sha256": res["grids_sha256"],
+                                       "wall_s": res["wall_s"]}
+            atomic_write_text(mp, json.dumps(sdf_doc, indent=1, sort_keys=True))
+
+        parallel.map_tasks(_obs_task, todo, on_result,
+                           executor=parallel.RayExecutor(workers, address, object_store_mb=512),
+                           progress=progress, desc="SDF", unit="obj")
     return {"built": len(todo), "objects": len(sdf_doc["objects"]),
             "checked": check, "hash_mismatches": mismatches}

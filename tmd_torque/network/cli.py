@@ -54,11 +54,11 @@ def _cmd_ship(args: argparse.Namespace) -> int:
 
 def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
     """The output scale chosen from a simulated evaluation on the VALIDATION split
-    (``bench/bench_eval.py --grasp-set val --sources optimizer network_x<s> ...``):
+    (``tmd-torque sim evaluate --grasp-set val --sources optimizer network_x<s> ...``):
 
         s* = argmax_s  share(|F'_g - F_g| <= 1 N)   subject to   hold(s) >= hold(optimizer) - m
 
-    over the ``network_x<s>`` sources of ``summary`` (``sim.evaluate.summary`` of the results,
+    over the ``network_x<s>`` sources of ``summary`` (``sim.report.summary`` of the results,
     with ``source_ids`` of the results file under ``"source_ids"``), the smallest s on ties;
     m = ``hold_margin`` (0.05: half of the issue's 10-point allowance, for the step from the
     validation to unseen objects). If no scale holds that often, the one that holds most.
@@ -116,11 +116,12 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from tmd_torque.network.weights import load_weights, weights_paths
 
     if args.from_eval is not None:
-        from tmd_torque.sim import evaluate as ev
+        from tmd_torque.sim.report import summary
+        from tmd_torque.sim.results import RESULTS_NAME, load_results
 
         model, card = load_weights(args.weights)
-        doc = ev.load_results(Path(args.from_eval) / ev.RESULTS_NAME)
-        summ = ev.summary(doc)
+        doc = load_results(Path(args.from_eval) / RESULTS_NAME)
+        summ = summary(doc)
         summ["source_ids"] = doc.get("source_ids", {})
         card["calibration"] = {**choose_scale(summ, card["sha256"], args.hold_margin),
                                "eval": str(args.from_eval)}

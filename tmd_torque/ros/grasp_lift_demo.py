@@ -63,7 +63,7 @@ from tmd_torque.ros.lifecycle import LifecycleClient
 from tmd_torque.ros.suite import MANAGED_NODES
 from tmd_torque.ros.torque_predictor_node import LATCHED
 from tmd_torque.sim.episode import EpisodeOutcome, episode_outcome
-from tmd_torque.sim.plots import FingerForce, save_grasp_figure
+from tmd_torque.sim.figures import FingerForce, save_grasp_figure
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import LoadScenario
 

@@ -6,17 +6,32 @@
 ``tmd-torque sim sweep GRASP_FILE --torques NAME --f-g N [--index I] [--step 0.5] [--json]``
     the F'_g sweep: the largest tested F' in [0, F_g + 10 N] the grasp holds.
 
-``tmd-torque sim evaluate [--grasps FILE] [--out out/eval] [--n-grasps 100] [--max-wall-s T]``
+``tmd-torque sim evaluate [--grasp-set v1|test|val | --grasps FILE] [--sources S ...]
+[--n-grasps 100] [--workers N | --address A] [--out out/eval] [--max-wall-s T] [--no-progress]``
     the validation of Sec. V-B/V-C (``tmd_torque.sim.evaluate``): F_g ~ U(0.1, min(20, F_g^max))
-    per grasp, F'_g - F_g and the object movement for the optimizer and both baselines;
-    results.json (resumable) and the Fig. 5 / Fig. 7 plots in the output folder.
+    per grasp, F'_g - F_g and the object movement per torque source; results.json
+    (resumable; sources can be added to an existing folder later), summary.json, summary.md and
+    the Fig. 5 / Fig. 7 plots in the output folder. Grasp sets (``tmd_torque.data.grasp_sets``):
+    ``v1`` the fixed benchmark set ``bench/data/grasp_set_v1.json`` (NOT the test split);
+    ``test`` test-split objects only (``--n-procedural`` procedural test-range objects and the
+    YCB test objects, cached in ``--grasp-file``; ``--sample-only`` only builds it); ``val`` the
+    sampled grasps of the validation-split objects of ``--dataset`` (for the network's output
+    scale: ``--sources optimizer network_x1.00 network_x1.15 ...``, then ``tmd-torque network
+    calibrate --from-eval DIR``). ``--workers`` / ``--address``: the grasps (and the test set's
+    sampling) as Ray tasks; neither: serial. A results file of another configuration needs
+    another ``--out``.
+``tmd-torque sim report EVAL_DIR [summary|by-load|bootstrap|all] [--json FILE]``
+    the tables of an evaluation (``tmd_torque.sim.report``): the summary per source, family
+    (``--per-object``: and object); the goal numbers per F_g bin (``--edges``); the
+    object-cluster bootstrap (``--n-boot``, ``--reference``).
 
 ``--torques`` names a registered torque source (``tmd_torque.torques.registry``: underscores,
 e.g. ``baseline_constant``; the old spellings ``baseline-constant``, ``baseline-scaled``,
 ``network-observed`` are accepted and printed in the new one); the object is built from the
-grasp's ``object_spec``. ``evaluate --methods`` takes either spelling too; the results file
-keeps its method keys (``baseline-constant``...: ``tmd_torque.torques.registry.results_key``),
-so results written before and after the single registry resume into one another.
+grasp's ``object_spec``. ``evaluate --sources`` (or ``--methods``) takes either spelling too;
+the results file keeps its method keys (``baseline-constant``...:
+``tmd_torque.torques.registry.results_key``), so results written before and after the single
+registry resume into one another.
 """
 
 from __future__ import annotations
@@ -107,40 +122,112 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_evaluate(args: argparse.Namespace) -> int:
+def _grasps_for(args):
+    """(grasps, grasp file) of ``evaluate``: ``--grasps FILE``, else the ``--grasp-set``."""
     from pathlib import Path
 
+    from tmd_torque.data import grasp_sets
     from tmd_torque.grasps.format import load_grasps
-    from tmd_torque.sim import evaluate as ev
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    if args.grasps is None:
-        grasps = ev.grasp_set(out / "grasps.json")
-    else:
-        grasps = load_grasps(args.grasps)
+    if args.grasps is not None:
+        return load_grasps(args.grasps), Path(args.grasps)
+    v1 = grasp_sets.V1_GRASP_FILE if grasp_sets.V1_GRASP_FILE.is_file() \
+        else Path(args.out) / "grasps.json"  # outside a source checkout: cached in OUT
+    return grasp_sets.load_grasp_set(
+        args.grasp_set, v1_file=v1, datasets=args.dataset, test_file=args.grasp_file,
+        n_procedural=args.n_procedural, n_candidates=args.n_candidates, workers=args.workers,
+        address=args.address, progress=not args.no_progress)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import time
+    from dataclasses import replace
+    from pathlib import Path
+
+    from tmd_torque import parallel
+    from tmd_torque.atomic import atomic_write_text
+    from tmd_torque.sim import evaluate as ev
+    from tmd_torque.sim import figures, report
+    from tmd_torque.sim.results import RESULTS_NAME
+    from tmd_torque.sim.settings import SimSettings
     from tmd_torque.torques import results_key
 
-    cfg = ev.EvalConfig(methods=tuple(results_key(m) for m in args.methods), seed=args.seed,
-                        step_n=args.step)
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if args.n_grasps < 1:
+        raise ValueError(f"--n-grasps must be >= 1, got {args.n_grasps}")
+    logging.getLogger("tmd_torque.sim.protocol").setLevel(logging.ERROR)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    grasps, grasp_file = _grasps_for(args)
+    t_set = time.perf_counter() - t0
+    if args.sample_only:
+        objs = {g.meta.get("object_id", g.object_spec) for g in grasps}
+        print(json.dumps({"grasp_file": None if grasp_file is None else str(grasp_file),
+                          "n_grasps": len(grasps), "n_objects": len(objs), "wall_s": t_set},
+                         indent=1))
+        return 0
+    settings = SimSettings()
+    if args.noslip_iterations is not None:
+        settings = replace(settings, noslip_iterations=args.noslip_iterations)
+    cfg = ev.EvalConfig(methods=tuple(results_key(m) for m in args.sources), seed=args.seed,
+                        step_n=args.step, settings=settings)
+    t0 = time.perf_counter()
     doc = ev.evaluate(grasps, out, n_grasps=args.n_grasps, config=cfg,
-                      max_wall_s=args.max_wall_s)
-    summ = ev.summary(doc)
-    paths = ev.plots(doc, out) if summ["n_grasps"] else []
-    summ["plots"] = [str(p) for p in paths]
-    summ["results"] = str(out / ev.RESULTS_NAME)
+                      max_wall_s=args.max_wall_s,
+                      executor=parallel.executor_for(args.workers, args.address),
+                      progress=not args.no_progress)
+    wall = time.perf_counter() - t0
+    summ = report.summary(doc)
+    summ["plots"] = ([str(p) for p in figures.evaluation_plots(doc, out)]
+                     if summ["n_grasps"] else [])
+    summ["results"] = str(out / RESULTS_NAME)
+    recs = report.evaluated_records(doc)
+    summ["grasp_set"] = "file" if args.grasps is not None else args.grasp_set
+    summ["wall_s_grasp_set"] = t_set
+    summ["wall_s_this_run"] = wall
+    summ["wall_s_per_grasp_recorded"] = (sum(r["wall_time_s"] for r in recs) / len(recs)
+                                         if recs else None)
+    atomic_write_text(out / "summary.json", json.dumps(summ, indent=1))
+    atomic_write_text(out / "summary.md", report.summary_markdown(summ))
     if args.json:
         print(json.dumps(summ, indent=1))
-    else:
-        print(f"{summ['n_grasps']} grasps on {summ['n_objects']} objects "
-              f"({summ['n_skipped']} skipped: F_g^max < 0.1 N)")
-        for name, m in summ["methods"].items():
-            d = m["f_prime_minus_f_g_n"]
-            fmt = {k: (None if v is None else round(v, 2)) for k, v in d.items()}
-            print(f"  {name}: F'_g - F_g quantiles {fmt}; hold at F_g {m['frac_hold_at_f_g']}; "
-                  f"translation q90 {m['translation_mm']['q90']} mm, rotation q90 "
-                  f"{m['rotation_deg']['q90']} deg")
-        print("plots:", ", ".join(summ["plots"]))
+        return 0
+    brief = {k: summ[k] for k in ("n_grasps", "n_skipped", "n_objects", "methods", "runs",
+                                  "plots", "wall_s_this_run", "wall_s_per_grasp_recorded")}
+    print(json.dumps(brief, indent=1))
+    print(report.summary_markdown(summ, per_object=False))
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tmd_torque.atomic import atomic_write_text
+    from tmd_torque.sim import report
+    from tmd_torque.sim.results import RESULTS_NAME, load_results
+
+    doc = load_results(Path(args.eval_dir) / RESULTS_NAME)
+    numbers: dict = {}
+    parts = []
+    if args.what in ("summary", "all"):
+        numbers["summary"] = report.summary(doc)
+        parts.append(report.summary_markdown(numbers["summary"],
+                                             per_object=args.per_object).rstrip("\n"))
+    if args.what in ("by-load", "all"):
+        edges = tuple(args.edges)
+        if len(edges) < 2 or any(b <= a for a, b in zip(edges[:-1], edges[1:], strict=True)):
+            raise ValueError("--edges must be at least two increasing forces (N)")
+        numbers["by_load"] = report.by_load(doc, edges)
+        parts.append(report.by_load_markdown(doc, edges))
+    if args.what in ("bootstrap", "all"):
+        numbers["bootstrap"] = report.bootstrap(doc, n_boot=args.n_boot, seed=args.seed,
+                                                level=args.level, reference=args.reference)
+        parts.append(report.bootstrap_markdown(numbers["bootstrap"]))
+    print("\n\n".join(parts))
+    if args.json is not None:
+        atomic_write_text(Path(args.json), json.dumps(
+            numbers if args.what == "all" else next(iter(numbers.values())), indent=1))
     return 0
 
 
@@ -166,20 +253,58 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         if name == "sweep":
             p.add_argument("--step", type=_force, default=0.5, help="force step (N)")
         p.set_defaults(func=func)
+    from tmd_torque.data.grasp_sets import GRASP_SETS
     from tmd_torque.sim.evaluate import METHODS
+    from tmd_torque.sim.report import LOAD_EDGES_N
 
     e = sub.add_parser("evaluate", help="validation over many grasps (Sec. V-B Fig. 5, V-C Fig. 7)")
+    e.add_argument("--grasp-set", choices=GRASP_SETS, default="v1",
+                   help="v1: the fixed benchmark set (bench/data/grasp_set_v1.json); test: "
+                        "test-split objects only (cached in --grasp-file); val: the sampled "
+                        "grasps of the validation-split objects of --dataset")
     e.add_argument("--grasps", default=None,
-                   help="grasp file (default: the fixed sampled set, cached as OUT/grasps.json)")
-    e.add_argument("--out", default="out/eval", help="output folder (results.json, plots)")
+                   help="a grasp file to evaluate instead of --grasp-set")
+    e.add_argument("--dataset", nargs="+", default=["data/ds_v3"],
+                   help="--grasp-set val: the dataset(s) whose validation-split grasps to use")
+    e.add_argument("--grasp-file", default="out/grasp_set_test.json",
+                   help="--grasp-set test: cache of the test-split grasp set")
+    e.add_argument("--n-procedural", type=int, default=40,
+                   help="--grasp-set test: procedural test-range objects")
+    e.add_argument("--n-candidates", type=int, default=256,
+                   help="--grasp-set test: sampler candidates per object (as the dataset)")
+    e.add_argument("--sample-only", action="store_true", help="only build the grasp set")
+    e.add_argument("--out", default="out/eval",
+                   help="output folder (results.json, summary.json, summary.md, plots)")
     e.add_argument("--n-grasps", type=int, default=100, help="grasps to evaluate")
-    e.add_argument("--methods", nargs="+", default=list(METHODS),
+    e.add_argument("--sources", "--methods", nargs="+", default=list(METHODS), dest="sources",
                    help="torque sources (either spelling; results keep the keys "
                         "baseline-constant, baseline-scaled, network-observed)")
     e.add_argument("--seed", type=int, default=0, help="seed of F_g and the pose noise")
     e.add_argument("--step", type=_force, default=0.5, help="force step of the F' grid (N)")
+    e.add_argument("--noslip-iterations", type=int, default=None,
+                   help="MuJoCo noslip iterations (default: SimSettings')")
+    e.add_argument("--workers", type=int, default=None,
+                   help="run the grasps (and the test set's sampling) as Ray tasks on a local "
+                        "instance with N CPUs")
+    e.add_argument("--address", default=None, help="Ray cluster address (e.g. auto)")
     e.add_argument("--max-wall-s", type=float, default=None,
                    help="stop after this many seconds (resume by running again)")
-    e.add_argument("--json", action="store_true", help="print the summary as JSON")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.add_argument("--json", action="store_true", help="print the whole summary as JSON")
     e.set_defaults(func=_cmd_evaluate)
+    r = sub.add_parser("report", help="tables of an evaluation's results.json: summary, "
+                                      "by load, object-cluster bootstrap")
+    r.add_argument("eval_dir", help="output folder of sim evaluate (holds results.json)")
+    r.add_argument("what", nargs="?", choices=("summary", "by-load", "bootstrap", "all"),
+                   default="summary")
+    r.add_argument("--per-object", action="store_true", help="summary: per-object rows too")
+    r.add_argument("--edges", type=float, nargs="+", default=list(LOAD_EDGES_N),
+                   help="by-load: F_g bin edges (N)")
+    r.add_argument("--n-boot", type=int, default=2000, help="bootstrap: replicates")
+    r.add_argument("--seed", type=int, default=0, help="bootstrap: seed of the redraws")
+    r.add_argument("--level", type=float, default=0.9, help="bootstrap: interval level")
+    r.add_argument("--reference", default="baseline-scaled",
+                   help="bootstrap: the source the others are compared with")
+    r.add_argument("--json", default=None, help="also write the numbers to this file")
+    r.set_defaults(func=_cmd_report)
     return sim

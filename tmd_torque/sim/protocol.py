@@ -765,3 +765,68 @@ __all__ = [
     "ClosedGrasp", "GraspSimulation", "HoldResult", "RunResult", "SimContact", "SweepResult",
     "check_torques", "rotation_angle_deg", "run_grasp", "sweep", "sweep_forces_n",
 ]
+
+
+@dataclass
+class BoundedGrasp:
+    """A grasp closed in the protocol with the F_g^max of its closed state
+    (``close_and_bound``); ``f_g_n`` the drawn load(s), None where F_g^max < F_g,min."""
+
+    sim: GraspSimulation
+    closed: ClosedGrasp
+    problem: object        # tmd_torque.optimizer.model.GraspProblem of the closed grasp
+    g_dir_hand: np.ndarray  # (3,) unit gravity direction, hand frame (object's -z)
+    fg_max: object         # tmd_torque.optimizer.fg_max.FgMaxResult
+    f_g_n: float | np.ndarray | None
+    closing_s: float       # wall time of the closing (s)
+    fg_max_s: float        # wall time of F_g^max (s)
+
+    @property
+    def f_g_max_n(self) -> float:
+        return float(self.fg_max.f_g_max_n)
+
+
+def draw_f_g_n(rng: np.random.Generator, f_g_min_n: float, f_g_cap_n: float,
+               f_g_max_n: float, size: int | None = None):
+    """F_g ~ U(F_g,min, min(F_g,cap, F_g^max)) (paper Sec. IV-B): one float (``size`` None)
+    or ``size`` draws, all from ``rng``."""
+    hi = min(f_g_cap_n, f_g_max_n)
+    if size is None:
+        return float(rng.uniform(f_g_min_n, hi))
+    return rng.uniform(f_g_min_n, hi, size)
+
+
+def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimSettings,
+                    fg_max_rng: np.random.Generator, f_g_rng: np.random.Generator,
+                    f_g_min_n: float, f_g_cap_n: float, n_loads: int | None = None,
+                    scene: Scene | None = None, kin=None, threshold_m: float | None = None,
+                    fg_max_rtol: float | None = None, fg_max_solves: int = 12,
+                    fg_max_time_s: float | None = None) -> BoundedGrasp:
+    """The step shared by the label generator and the evaluation (paper Sec. IV-B, V-B):
+
+    1. close the grasp in the protocol (``GraspSimulation(grasp, obj, seed).close()``, steps
+       1-3 of the module docstring);
+    2. the problem of the CLOSED grasp (measured q, actual hand pose; contacts within
+       ``threshold_m``, ``problem_from_grasp``) and its F_g^max (``optimizer.fg_max`` with
+       ``fg_max_rng``, gravity along the object's -z);
+    3. if F_g^max >= ``f_g_min_n``: F_g ~ U(F_g,min, min(F_g,cap, F_g^max)) from ``f_g_rng``
+       (``draw_f_g_n``; ``n_loads`` draws, or one float for None), else ``f_g_n`` None.
+
+    Errors of the closing or the optimizer (ValueError, RuntimeError, LinAlgError) propagate.
+    """
+    from tmd_torque.optimizer.fg_max import fg_max
+    from tmd_torque.optimizer.from_grasp import problem_from_grasp
+
+    t = time.perf_counter()
+    sim = GraspSimulation(grasp, obj, seed=seed, settings=settings, scene=scene)
+    closed = sim.close()
+    closing_s = time.perf_counter() - t
+    problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin, threshold_m=threshold_m)
+    t = time.perf_counter()
+    kw = {} if fg_max_rtol is None else {"rtol": fg_max_rtol}
+    fm = fg_max(problem, g_dir, fg_max_rng, max_solves=fg_max_solves, max_time_s=fg_max_time_s,
+                **kw)
+    fg_max_s = time.perf_counter() - t
+    f_g = (draw_f_g_n(f_g_rng, f_g_min_n, f_g_cap_n, fm.f_g_max_n, n_loads)
+           if fm.f_g_max_n >= f_g_min_n else None)
+    return BoundedGrasp(sim, closed, problem, g_dir, fm, f_g, closing_s, fg_max_s)

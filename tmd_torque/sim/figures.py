@@ -1,10 +1,15 @@
-"""Pictures of simulated grasps: the object, the hand's links and the force each finger applies,
-like the paper's Fig. 1 (forces drawn as coloured lines in the negative force direction).
+"""The pictures of the simulation: grasps (paper Fig. 1) and an evaluation's densities (Fig. 5, 7).
 
 Rendering is matplotlib on its own Agg canvas (``Figure`` + ``FigureCanvasAgg``: no display,
-no pyplot, and the process's backend is left alone): a 3-D view of the object's triangles, the
-hand's link capsules as thick segments, and per finger one arrow from its mean contact point along
-the force it exerts on the object, scaled by ``m_per_n``.
+no pyplot, and the process's backend is left alone); every PNG is written atomically (temp file
++ rename).
+
+* ``save_grasp_figure``: a 3-D view of the object's triangles, the hand's link capsules as thick
+  segments, and per finger one arrow from its mean contact point along the force it exerts on
+  the object, scaled by ``m_per_n`` (forces drawn in the negative force direction, like Fig. 1).
+* ``evaluation_plots``: ``fig5_fprime_minus_fg.png`` (kernel densities of F'_g - F_g per torque
+  source, like Fig. 5) and ``fig7_translation_rotation.png`` (densities of the translation and
+  rotation of the grasps that hold at F_g, each source's q90 dashed, like Fig. 7).
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from tmd_torque.atomic import atomic_write
+from tmd_torque.sim import report
 
 FINGER_COLOURS = {"f1": "tab:red", "f2": "tab:green", "f3": "tab:blue", "f4": "tab:orange",
                   "palm": "tab:purple"}
@@ -95,3 +101,74 @@ def save_grasp_figure(path: str | os.PathLike, *, vertices_world_m: np.ndarray,
                   title=f"finger forces (lines: -F, {m_per_n * 100:.1f} cm/N)")
     return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight"),
                         suffix=".png")
+
+
+# --- the evaluation's densities ---------------------------------------------------------------
+def _density(ax, values, label, lo, hi):
+    """Kernel density of ``values`` on [lo, hi] (a vertical line for < 2 distinct values);
+    returns the line's colour."""
+    from scipy.stats import gaussian_kde
+
+    v = np.asarray(values, dtype=float)
+    x = np.linspace(lo, hi, 400)
+    if v.size >= 2 and np.ptp(v) > 0:
+        (line,) = ax.plot(x, gaussian_kde(v)(x), label=f"{label} (n={v.size})")
+        return line.get_color()
+    if v.size:
+        return ax.axvline(v[0], label=f"{label} (n={v.size})").get_color()
+    return None
+
+
+def _new_figure(figsize):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save_fig(fig, path: Path) -> Path:
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120), suffix=".png")
+
+
+def evaluation_plots(doc: dict, out_dir) -> list[Path]:
+    """Fig. 5- and Fig. 7-like density plots (PNG, atomic) of every source present in the
+    results into ``out_dir``; their paths. Fig. 7 marks each source's q90 with a dashed line."""
+    out = Path(out_dir)
+    recs = report.evaluated_records(doc)
+    extra = float(doc["config"]["extra_n"])
+    methods = report.sources_present(doc)
+
+    def ok(name):
+        return [r["methods"][name] for r in recs
+                if name in r.get("methods", {}) and "error" not in r["methods"][name]]
+
+    fig = _new_figure((7, 4))
+    ax = fig.add_subplot(1, 1, 1)
+    for name in methods:
+        _density(ax, [m["f_prime_minus_f_g_n"] for m in ok(name)], name, -extra - 2, extra + 2)
+    ax.set_xlabel("F'_g - F_g (N); held the whole interval collected at +%g N" % extra)
+    ax.set_ylabel("density")
+    ax.set_title(f"Breaking-force deviation (paper Fig. 5), {len(recs)} grasps")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths = [_save_fig(fig, out / "fig5_fprime_minus_fg.png")]
+    fig = _new_figure((11, 4))
+    axes = [fig.add_subplot(1, 2, k) for k in (1, 2)]
+    for name in methods:
+        hold = [m for m in ok(name) if not m["broke_at_f_g"]]
+        for ax, key, hi in ((axes[0], "translation_mm", 15.0), (axes[1], "rotation_deg", 15.0)):
+            v = [m[key] for m in hold]
+            colour = _density(ax, v, name, 0.0, hi)
+            if v:
+                ax.axvline(float(np.percentile(v, 90)), color=colour, linestyle="--", lw=1)
+    axes[0].set_xlabel("translation (mm); dashed: q90")
+    axes[1].set_xlabel("rotation (deg); dashed: q90")
+    for a in axes:
+        a.set_ylabel("density")
+        a.legend(fontsize=8)
+    fig.suptitle("Object movement of grasps that hold at F_g (paper Fig. 7)")
+    fig.tight_layout()
+    paths.append(_save_fig(fig, out / "fig7_translation_rotation.png"))
+    return paths

@@ -1,12 +1,15 @@
-"""tmd_torque.sim.evaluate.by_load and .bootstrap: the evaluation's statistics per F_g bin, and
-its object-cluster bootstrap, against direct computations on a synthetic results document."""
+"""tmd_torque.sim.report: the summary per source, family and object and its tables, the
+statistics per F_g bin and the object-cluster bootstrap, against direct computations on
+synthetic results documents; and ``tmd-torque sim report``."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from eval_docs import synthetic_doc
 
-from tmd_torque.sim.evaluate import (
+from tmd_torque.sim import report as rp
+from tmd_torque.sim.report import (
     bootstrap,
     bootstrap_markdown,
     by_load,
@@ -99,3 +102,67 @@ def test_bootstrap_redraws_objects_and_matches_a_direct_loop():
     assert bootstrap_markdown(b).count("\n| ") == 1 + 3
     with pytest.raises(ValueError):
         bootstrap(doc, level=1.0)
+
+
+def test_summary_per_source_family_and_object():
+    s = rp.summary(synthetic_doc())
+    assert (s["n_grasps"], s["n_skipped"], s["n_objects"]) == (3, 1, 2)
+    s1, s2 = s["methods"]["s1"], s["methods"]["s2"]
+    assert s1["n"] == 3 and s1["frac_hold_at_f_g"] == 1.0
+    assert s1["frac_within_1n"] == pytest.approx(2 / 3)
+    assert s1["f_prime_minus_f_g_n"]["q50"] == pytest.approx(0.5)
+    assert s1["translation_mm"]["q50"] == pytest.approx(3.0)
+    assert s1["translation_mm"]["q90"] == pytest.approx(np.percentile([1, 3, 5], 90))
+    assert s1["mean_abs_tau_nm"] == pytest.approx((1 + 1 + 3) / 3)
+    assert s1["frac_held_whole_interval"] == pytest.approx(1 / 3)
+    # s2: one error, one break: holding over the answered grasps, movement of the holding one
+    assert (s2["n"], s2["n_error"]) == (2, 1)
+    assert s2["frac_hold_at_f_g"] == 0.5 and s2["frac_hold_at_f_g_incl_errors"] == pytest.approx(
+        1 / 3)
+    assert s2["translation_mm"] == {"q50": 7.0, "q90": 7.0}
+    assert s["methods"]["s3"]["n"] == 0 and s["methods"]["s3"]["frac_within_1n"] is None
+    assert s1["compute_s"] == {"q50": None, "q99": None}
+    assert set(s["by_family"]) == {"ycb", "box"} and set(s["by_object"]) == {"ycb-a", "proc-7"}
+    fam = s["by_family"]["ycb"]
+    assert fam["n_grasps"] == 2 and fam["n_objects"] == 1
+    assert fam["methods"]["s1"]["f_prime_minus_f_g_n"]["q50"] == pytest.approx(-0.75)
+    assert s["by_object"]["proc-7"]["methods"]["s2"]["translation_mm"]["q90"] == 7.0
+    assert s["by_object"]["proc-7"]["family"] == "box"
+    md = rp.summary_markdown(synthetic_doc())
+    assert md == rp.summary_markdown(s)
+    lines = md.splitlines()
+    assert "| s1 | 3 | 100 % | 67 % | " in md and "| s2 | 2 (+1 err) | 50 % |" in md
+    assert "| proc-7 | s2 | 1 | 100 % | 100 % |" in md and "| ycb | s1 | 2 |" in md
+    assert not any(line.startswith("| s3 ") for line in lines)   # no records: no row
+    assert "proc-7" not in rp.summary_markdown(s, per_object=False)
+    assert rp.sources_present(synthetic_doc()) == ["s1", "s2"]
+
+
+def test_cli_sim_report_prints_and_writes_the_tables(tmp_path, capsys):
+    import argparse
+    import json
+
+    from tmd_torque.sim import cli as sim_cli
+    from tmd_torque.sim.results import RESULTS_NAME
+
+    doc = _doc(np.random.default_rng(3), n=40, n_objects=4)
+    doc["config"] = {"methods": ["a", "b"], "extra_n": 10.0}
+    doc["format"] = "tmd_torque/sim-evaluate"
+    (tmp_path / RESULTS_NAME).write_text(json.dumps(doc))
+    parser = argparse.ArgumentParser()
+    sim_cli.add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["sim", "report", str(tmp_path), "all", "--n-boot", "50",
+                              "--reference", "a", "--json", str(tmp_path / "n.json")])
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert by_load_markdown(doc) in out and rp.summary_markdown(doc, per_object=False) in out
+    b = bootstrap(doc, n_boot=50, reference="a")
+    assert bootstrap_markdown(b) in out
+    numbers = json.loads((tmp_path / "n.json").read_text())
+    assert numbers["bootstrap"] == json.loads(json.dumps(b))
+    args = parser.parse_args(["sim", "report", str(tmp_path), "by-load", "--edges", "2", "1"])
+    with pytest.raises(ValueError, match="increasing"):
+        args.func(args)
+    args = parser.parse_args(["sim", "report", str(tmp_path / "none")])
+    with pytest.raises(FileNotFoundError):
+        args.func(args)

@@ -1,0 +1,90 @@
+"""tmd_torque.data.grasp_sets: the test-split objects, the test-split grasp set (cached,
+resumable, labelled) and the per-object sampling's escalation of candidates."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tmd_torque.data import grasp_sets as gs
+
+
+def test_test_split_objects_are_only_test_objects():
+    from tmd_torque.data import split as sp
+
+    es = gs.test_split_objects(5)
+    assert len(es) == len(sp.YCB_TEST) + 5 >= 20 + 5
+    assert all(e.split == "test" for e in es)
+    assert [e.object_id for e in es[-5:]] == [f"proc-{k}" for k in range(2_000_000, 2_000_005)]
+    assert {e.object_id for e in es[:len(sp.YCB_TEST)]} == {f"ycb-{n}" for n in sp.YCB_TEST}
+    assert not {e.object_id for e in es} & {f"ycb-{n}" for n in sp.YCB_VAL}
+    for bad in ((3, 1_999_999), (2, 2_999_999), (-1, None)):  # val range, past the end
+        with pytest.raises(ValueError):
+            gs.test_split_objects(*bad)
+
+
+def test_test_split_grasp_set_is_cached_resumable_and_labelled(tmp_path, monkeypatch):
+    """Two objects (the YCB list patched to one sponge-sized entry is too slow; two procedural
+    test objects, few candidates): meta, order, cache, resume from the partial file."""
+    from tmd_torque.data import split as sp
+    from tmd_torque.grasps.format import load_grasps
+
+    monkeypatch.setattr(sp, "YCB_TEST", ())
+    path = tmp_path / "set.json"
+    calls = []
+    real = gs.sample_object_grasps
+
+    def fake(entry, settings, k):  # a real sampling of the first object, a cheap second one
+        calls.append(entry["object_id"])
+        if k == 1:
+            return {"object_id": entry["object_id"], "grasps": [], "n_sampled": 0,
+                    "skipped": "test", "wall_s": 0.0}
+        return real(entry, settings, k)
+
+    monkeypatch.setattr(gs, "sample_object_grasps", fake)
+    grasps = gs.grasp_set_test_split(path, n_procedural=2, n_candidates=24, min_contacts=1,
+                                   min_grasps_per_object=0)
+    assert calls == ["proc-2000000", "proc-2000001"] and grasps
+    for g in grasps:
+        assert g.meta["object_id"] == "proc-2000000" and g.meta["split"] == "test"
+        assert g.meta["family"] == "ellipsoid" and g.meta["object_index"] == 0
+        assert g.object_spec == sp.procedural_entry(2_000_000).spec
+    assert not (tmp_path / "set.json.partial.json").exists()
+    assert [g.to_dict() for g in load_grasps(path)] == [g.to_dict() for g in grasps]
+    again = gs.grasp_set_test_split(path, n_procedural=2, n_candidates=24, min_contacts=1,
+                                   min_grasps_per_object=0)
+    assert len(calls) == 2 and [g.to_dict() for g in again] == [g.to_dict() for g in grasps]
+    # an interrupted sampling resumes: a partial file with the first object done
+    path2 = tmp_path / "set2.json"
+    settings = grasps[0].meta["grasp_set"]
+    (tmp_path / "set2.json.partial.json").write_text(json.dumps(
+        {"settings": settings, "objects": {"proc-2000000": {
+            "object_id": "proc-2000000", "grasps": [grasps[0].to_dict()], "n_sampled": 1,
+            "skipped": None, "wall_s": 0.0}}}))
+    part = gs.grasp_set_test_split(path2, n_procedural=2, n_candidates=24, min_contacts=1,
+                                   min_grasps_per_object=0)
+    assert calls[2:] == ["proc-2000001"] and len(part) == 1
+
+
+def test_sampling_escalates_candidates_for_objects_with_few_grasps(monkeypatch):
+    from tmd_torque.data import split as sp
+    from tmd_torque.grasps import sampler
+
+    asked = []
+
+    def stub(obj, rng, n_candidates, **kw):
+        asked.append((n_candidates, int(rng.integers(1 << 30))))
+        return []
+
+    monkeypatch.setattr(sampler, "sample_grasps", stub)
+    settings = {"seed": 0, "n_candidates": 10, "min_contacts": 1, "max_contacts": 40,
+                "min_grasps_per_object": 1, "max_candidates": 200}
+    res = gs.sample_object_grasps(sp.procedural_entry(2_000_003).to_dict(), settings, 3)
+    assert [n for n, _ in asked] == [10, 40, 160] and res["n_candidates"] == 160
+    assert len({r for _, r in asked}) == 3          # a fresh stream per attempt
+    assert res["grasps"] == [] and res["skipped"] is None
+    asked.clear()
+    settings["min_grasps_per_object"] = 0
+    gs.sample_object_grasps(sp.procedural_entry(2_000_003).to_dict(), settings, 3)
+    assert [n for n, _ in asked] == [10]

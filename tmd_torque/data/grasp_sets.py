@@ -1,0 +1,256 @@
+"""The grasp sets of the simulated evaluation (``tmd_torque.sim.evaluate``).
+
+``v1``: a fixed, deterministic set of sampled grasps (``grasp_set``)
+---------------------------------------------------------------------
+Objects: ``n_procedural`` specs from ``tmd_torque.objects.procedural_family(default_rng(seed))``
+plus the YCB objects ``ycb``; per object k the grasp sampler (``tmd_torque.grasps.sampler``,
+``n_candidates`` candidates, generator ``default_rng([seed, k])``) and only grasps with
+``min_contacts``..``max_contacts`` contacts (``grasps.contacts``) are kept. Sampling costs
+about 1-3 s per object (64 candidates); the set is cached in a grasp file and regenerated when
+the file's recorded settings differ (``meta["grasp_set"]`` of every grasp). The benchmark's
+copy is committed as ``bench/data/grasp_set_v1.json`` (``V1_GRASP_FILE``). NOT the dataset's
+test split.
+
+``test``: test-split objects only (``grasp_set_test_split``)
+-------------------------------------------------------------
+All of ``split.YCB_TEST`` and ``n_procedural`` procedural test-range objects
+(``test_split_objects``); per object ``sample_object_grasps`` (seeded by the object id), objects
+larger than ``bounds.GRASPABLE_EXTENT_M`` skipped; cached in a grasp file, resumable.
+
+``val``: the sampled grasps of the validation-split objects of datasets (``val_grasp_set``)
+-------------------------------------------------------------------------------------------
+For choosing the network's output scale by simulated outcome (never the test split).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tmd_torque import parallel
+from tmd_torque.atomic import atomic_write_text
+from tmd_torque.bounds import GRASPABLE_EXTENT_M
+from tmd_torque.data import split
+from tmd_torque.data.labels import object_seed
+from tmd_torque.data.split import ObjectEntry
+from tmd_torque.grasps.format import Grasp, load_grasps, save_grasps
+
+log = logging.getLogger(__name__)
+
+#: the benchmark's committed copy of the ``v1`` set (present in a source checkout)
+V1_GRASP_FILE = Path(__file__).resolve().parents[2] / "bench" / "data" / "grasp_set_v1.json"
+GRASP_SETS = ("v1", "test", "val")
+
+#: YCB objects of the default grasp set (graspable sizes for the hand).
+DEFAULT_YCB = ("005_tomato_soup_can", "006_mustard_bottle", "010_potted_meat_can", "013_apple")
+
+
+def grasp_set(path, *, seed: int = 2024, n_procedural: int = 14, ycb=DEFAULT_YCB,
+              n_candidates: int = 64, min_contacts: int = 5, max_contacts: int = 40,
+              regenerate: bool = False) -> list[Grasp]:
+    """The fixed grasp set of the module docstring, cached in the grasp file ``path``."""
+    from tmd_torque.grasps.sampler import sample_grasps
+    from tmd_torque.hand.kinematics import HandKinematics
+    from tmd_torque.objects import load_object, procedural_family
+
+    if not (1 <= min_contacts <= max_contacts) or n_candidates < 1 or n_procedural < 0:
+        raise ValueError("need 1 <= min_contacts <= max_contacts, n_candidates >= 1, "
+                         "n_procedural >= 0")
+    path = Path(path)
+    settings = {"seed": int(seed), "n_procedural": int(n_procedural), "ycb": list(ycb),
+                "n_candidates": int(n_candidates), "min_contacts": int(min_contacts),
+                "max_contacts": int(max_contacts)}
+    if path.is_file() and not regenerate:
+        grasps = load_grasps(path)
+        if grasps and all(g.meta.get("grasp_set") == settings for g in grasps):
+            return grasps
+        log.info("%s: recorded settings differ, regenerating", path)
+    specs = procedural_family(np.random.default_rng(seed), n_procedural)
+    specs += [f"ycb:{name}" for name in ycb]
+    kin = HandKinematics()
+    out: list[Grasp] = []
+    t0 = time.monotonic()
+    for k, spec in enumerate(specs):
+        obj = load_object(spec)
+        grasps = sample_grasps(obj, np.random.default_rng([seed, k]), n_candidates, kin=kin)
+        kept = [g for g in grasps if min_contacts <= g.meta["n_contacts"] <= max_contacts]
+        for g in kept:
+            g.meta["grasp_set"] = settings
+            g.meta["object_index"] = k
+        out += kept
+        log.info("grasp set: object %d/%d %s: %d of %d grasps kept (%.0f s)", k + 1, len(specs),
+                 spec, len(kept), len(grasps), time.monotonic() - t0)
+    if not out:
+        raise ValueError("the grasp sampler found no grasp with the requested contact counts")
+    save_grasps(path, out)
+    return out
+
+
+# --- the test-split grasp set -----------------------------------------------------------------
+#: Version of the test-split grasp set's settings (a change regenerates cached files).
+#: 2: sampled with the 0.25 mm contacts (``grasps.contacts.DEFAULT_THRESHOLD_M``, recorded as
+#: ``contact_threshold_m``), 256 candidates as the dataset, no contact-count filter (the
+#: sampler's F_g^max >= 0.5 N check is the filter; at 0.25 mm a grasp plans 3-5 contacts)
+TEST_SET_VERSION = 2
+
+
+def test_split_objects(n_procedural: int = 30, first_index: int | None = None) -> list:
+    """The objects of the test-split grasp set: all of ``split.YCB_TEST`` and ``n_procedural``
+    procedural objects of consecutive test-range indices from ``first_index`` (default: the
+    start of the test range). ValueError for any index outside the test range."""
+    lo, hi = split.PROCEDURAL_RANGE["test"]
+    first = lo if first_index is None else int(first_index)
+    if n_procedural < 0 or not (lo <= first and first + n_procedural <= hi):
+        raise ValueError(f"procedural test indices must lie in [{lo}, {hi}); got {n_procedural} "
+                         f"from {first}")
+    entries = [split.ycb_entry(n) for n in split.YCB_TEST]
+    entries += [split.procedural_entry(k) for k in range(first, first + n_procedural)]
+    bad = [e.object_id for e in entries if e.split != "test"]
+    if bad:  # never evaluate on training or validation objects
+        raise ValueError(f"not test-split objects: {bad}")
+    return entries
+
+
+def sample_object_grasps(entry_dict: dict, settings: dict, k: int) -> dict:
+    """Grasps of one test-split object (the k-th of the set): ``sample_grasps`` with
+    ``default_rng([seed, crc32(object_id), 7, attempt])``, kept if ``min_contacts..max_contacts``
+    contacts; while fewer than ``min_grasps_per_object`` are kept, again with 4x the candidates
+    (up to ``max_candidates``; the last attempt's grasps count). Objects larger than the
+    dataset's limit are skipped with the reason. Returns {"object_id", "grasps": [grasp dicts],
+    "n_sampled", "n_candidates", "skipped", "wall_s"}."""
+    from tmd_torque.grasps.sampler import sample_grasps
+    from tmd_torque.objects import load_object
+
+    t0 = time.perf_counter()
+    e = ObjectEntry(**entry_dict)
+    res = {"object_id": e.object_id, "grasps": [], "n_sampled": 0, "skipped": None}
+    obj = load_object(e.spec)
+    ext = float(np.max(obj.extents_m))
+    if ext > GRASPABLE_EXTENT_M:
+        res.update(skipped=f"largest extent {ext:.3f} m > {GRASPABLE_EXTENT_M} m",
+                   wall_s=time.perf_counter() - t0)
+        return res
+    n_cand, attempt, oseed = int(settings["n_candidates"]), 0, object_seed(e.object_id)
+    while True:
+        rng = np.random.default_rng([settings["seed"], oseed, 7, attempt])
+        grasps = sample_grasps(obj, rng, n_cand)
+        kept = [g for g in grasps
+                if settings["min_contacts"] <= g.meta["n_contacts"] <= settings["max_contacts"]]
+        if len(kept) >= settings["min_grasps_per_object"] \
+                or 4 * n_cand > settings["max_candidates"]:
+            break
+        # few grasps (small objects: most candidates lack a stand-off or an opposition):
+        # a fresh stream with 4x the candidates
+        n_cand, attempt = 4 * n_cand, attempt + 1
+    for g in kept:
+        g.meta.update(grasp_set=settings, object_index=k, object_id=e.object_id, split=e.split,
+                      family=e.family, n_candidates_used=n_cand)
+    res.update(grasps=[g.to_dict() for g in kept], n_sampled=len(grasps), n_candidates=n_cand,
+               wall_s=time.perf_counter() - t0)
+    return res
+
+
+def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | None = None,
+                         seed: int = 0, n_candidates: int = 256, min_contacts: int = 1,
+                         max_contacts: int = 40, min_grasps_per_object: int = 8,
+                         max_candidates: int = 1536, regenerate: bool = False,
+                         workers: int | None = None, address: str | None = None,
+                         progress: bool = False) -> list[Grasp]:
+    """The grasp set on test-split objects only (``test_split_objects``), cached in the grasp
+    file ``path`` (regenerated when the recorded settings differ). Every grasp's meta has
+    object_id, split ("test"), family, object_index and the settings (``grasp_set``).
+
+    Sampling costs ~2-170 s per object (measured on 2 shared cores); ``workers`` /
+    ``address`` run one Ray task per object (``tmd_torque.parallel``). Objects finished
+    so far are kept in ``<path>.partial.json`` so that an interrupted sampling resumes; it is
+    removed when the set is complete.
+    """
+    from tmd_torque.grasps.format import grasp_from_dict
+
+    if not (1 <= min_contacts <= max_contacts) or not (1 <= n_candidates <= max_candidates) \
+            or min_grasps_per_object < 0:
+        raise ValueError("need 1 <= min_contacts <= max_contacts, 1 <= n_candidates <= "
+                         "max_candidates and min_grasps_per_object >= 0")
+    entries = test_split_objects(n_procedural, first_index)
+    path = Path(path)
+    from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M
+
+    settings = {"kind": "test-split", "version": TEST_SET_VERSION, "seed": int(seed),
+                "contact_threshold_m": DEFAULT_THRESHOLD_M,
+                "objects": [e.object_id for e in entries], "n_candidates": int(n_candidates),
+                "min_contacts": int(min_contacts), "max_contacts": int(max_contacts),
+                "min_grasps_per_object": int(min_grasps_per_object),
+                "max_candidates": int(max_candidates)}
+    if path.is_file() and not regenerate:
+        grasps = load_grasps(path)
+        if grasps and all(g.meta.get("grasp_set") == settings for g in grasps):
+            return grasps
+        log.info("%s: recorded settings differ, regenerating", path)
+    partial_path = path.with_name(path.name + ".partial.json")
+    done: dict = {}
+    if partial_path.is_file() and not regenerate:
+        try:
+            part = json.loads(partial_path.read_text(encoding="utf-8"))
+            if part.get("settings") == settings:
+                done = part["objects"]
+        except (ValueError, KeyError) as exc:
+            log.warning("%s unreadable (%s); sampling again", partial_path, exc)
+    todo = [(e.to_dict(), settings, k) for k, e in enumerate(entries) if e.object_id not in done]
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def on_result(res: dict) -> None:
+        done[res["object_id"]] = res
+        atomic_write_text(partial_path, json.dumps({"settings": settings, "objects": done},
+                                                   indent=1, allow_nan=False))
+        log.info("test grasp set: %s: %d of %d grasps kept (%d candidates)%s (%.0f s)",
+                 res["object_id"], len(res["grasps"]), res["n_sampled"],
+                 res.get("n_candidates", 0),
+                 f", skipped: {res['skipped']}" if res["skipped"] else "", res["wall_s"])
+
+    if todo:
+        parallel.map_tasks(sample_object_grasps, todo, on_result,
+                           executor=parallel.executor_for(workers, address), progress=progress,
+                           desc="objects")
+    out = [grasp_from_dict(d) for e in entries for d in done[e.object_id]["grasps"]]
+    if not out:
+        raise ValueError("the grasp sampler found no grasp on the test-split objects")
+    save_grasps(path, out)
+    partial_path.unlink(missing_ok=True)
+    return out
+
+
+def val_grasp_set(datasets) -> list[Grasp]:
+    """The sampled grasps of the validation-split objects of the ``datasets``
+    (``data.generate.dataset_grasps``); ValueError if there are none."""
+    from tmd_torque.data.generate import dataset_grasps
+
+    datasets = [datasets] if isinstance(datasets, (str, Path)) else list(datasets)
+    grasps = [g for d in datasets for g in dataset_grasps(d, ("val",))]
+    if not grasps:
+        raise ValueError(f"no validation-split grasps in {[str(d) for d in datasets]}")
+    return grasps
+
+
+def load_grasp_set(kind: str, *, v1_file=None, datasets=(), test_file=None,
+                   n_procedural: int = 40, n_candidates: int = 256,
+                   workers: int | None = None, address: str | None = None,
+                   progress: bool = False) -> tuple[list[Grasp], Path | None]:
+    """(grasps, cache file) of the set ``kind`` (module docstring): ``v1`` from ``v1_file``
+    (default ``V1_GRASP_FILE``), ``test`` cached in ``test_file`` (sampled on ``workers`` /
+    ``address`` if given), ``val`` from ``datasets`` (no cache file)."""
+    if kind == "v1":
+        path = Path(v1_file) if v1_file is not None else V1_GRASP_FILE
+        return grasp_set(path), path
+    if kind == "val":
+        return val_grasp_set(datasets), None
+    if kind == "test":
+        if test_file is None:
+            raise ValueError("the test grasp set needs a cache file")
+        return grasp_set_test_split(test_file, n_procedural=n_procedural,
+                                    n_candidates=n_candidates, workers=workers,
+                                    address=address, progress=progress), Path(test_file)
+    raise ValueError(f"unknown grasp set {kind!r}; one of {', '.join(GRASP_SETS)}")
