@@ -34,7 +34,7 @@ the break, contacts at f_t = 0.8-1.0 mu f_n; a 0.5 s weight ramp only delayed th
 paper's model is Coulomb friction (Eq. 5), which sticks below the limit. MuJoCo's noslip
 post-processing
 (``mjOption.noslip_iterations``: a PGS pass on the friction rows after the main solver) removes
-this drift. On the 100-grasp evaluation (``bench/bench_eval.py``) 10 iterations moved the
+this drift. On the 100-grasp evaluation (``tmd-torque sim evaluate``) 10 iterations moved the
 optimizer's median F'_g - F_g from -0.57 N to +0.03 N and its holds at F_g from 36 % to 67 %
 (translation q90 5.9 -> 3.0 mm, rotation q90 12.9 -> 5.9 deg); 30 iterations gave the same
 within noise (median -0.03 N, 62 %). It costs about 3x per step (23 -> 73 us on the example box

@@ -74,7 +74,7 @@ class NetworkTorques(PredictorSource):
 
     @property
     def identity(self) -> str:
-        """What the results depend on beyond the name (``sim.evaluate.source_identity``): the
+        """What the results depend on beyond the name (``sim.results.source_identity``): the
         weights' SHA-256 and the calibrated output scale (a card change, not a weights one)."""
         return f"weights sha256 {self.net.sha256}, output scale {self.net.output_scale!r}"
 
