@@ -23,6 +23,7 @@ import numpy as np
 
 from tmd_torque.grasps.format import load_grasps
 from tmd_torque.objects import load_object
+from tmd_torque.sim.evaluate import round_robin
 from tmd_torque.sim.protocol import GraspSimulation
 from tmd_torque.sim.scene import build_scene
 from tmd_torque.sim.settings import SimSettings
@@ -45,15 +46,6 @@ def parse_set(items: list[str]) -> dict:
         else:
             out[key] = float(val)
     return out
-
-
-def round_robin(grasps) -> list[int]:
-    """Indices interleaved over the objects (as ``tmd_torque.sim.evaluate.round_robin``)."""
-    by_obj: dict[str, list[int]] = {}
-    for i, g in enumerate(grasps):
-        by_obj.setdefault(g.object_spec, []).append(i)
-    lists = list(by_obj.values())
-    return [v[k] for k in range(max(map(len, lists), default=0)) for v in lists if k < len(v)]
 
 
 def q(values, ps=(50, 90, 100)) -> dict:

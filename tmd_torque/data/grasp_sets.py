@@ -120,8 +120,8 @@ def sample_object_grasps(entry_dict: dict, settings: dict, k: int) -> dict:
     ``default_rng([seed, crc32(object_id), 7, attempt])``, kept if ``min_contacts..max_contacts``
     contacts; while fewer than ``min_grasps_per_object`` are kept, again with 4x the candidates
     (up to ``max_candidates``; the last attempt's grasps count). Objects larger than
-    ``bounds.GRASPABLE_EXTENT_M`` are skipped with the reason. Returns {"object_id", "grasps": [grasp dicts],
-    "n_sampled", "n_candidates", "skipped", "wall_s"}."""
+    ``bounds.GRASPABLE_EXTENT_M`` are skipped with the reason. Returns {"object_id",
+    "grasps": [grasp dicts], "n_sampled", "n_candidates", "skipped", "wall_s"}."""
     from tmd_torque.grasps.sampler import sample_grasps
     from tmd_torque.objects import load_object
 
