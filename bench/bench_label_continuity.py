@@ -7,10 +7,11 @@ For every family (the household sequence ``hh-<k>`` of ``tmd_torque.data.split``
 
 1. the sampler (``grasps.sampler.sample_grasps``, ``--candidates`` candidates, the labels'
    contact threshold): its yield = grasps kept per object;
-2. per kept grasp (up to ``--grasps-per-object``): the protocol's closing (``GraspSimulation``,
-   pose noise seed j), the closed grasp's problem (``optimizer.from_grasp.problem_from_grasp``),
-   F_g^max (``optimizer.fg_max``); skipped when F_g^max < 0.1 N (the label path records no labels
-   for it);
+2. per kept grasp (up to ``--grasps-per-object``): ``sim.protocol.close_and_bound``, the step
+   the label generator uses (the protocol's closing with pose noise seed j, the closed grasp's
+   problem from ``optimizer.from_grasp.problem_from_grasp``, F_g^max by ``optimizer.fg_max``,
+   the generator's seeds and settings); skipped when F_g^max < 0.1 N (the label path records no
+   labels for it);
 3. the base label tau_0 = ``solve`` at F_g = ``--load-fraction`` x F_g^max (0.5), then per draw
    d = 1..``--draws`` two perturbed labels at the same F_g:
      joints: q' = q + e, e ~ N(0, (0.2 deg)^2 I_12);
@@ -49,11 +50,10 @@ from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.objects.household import HOUSEHOLD_FAMILIES
-from tmd_torque.optimizer.fg_max import fg_max
 from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.optimizer.solver import solve
-from tmd_torque.sim.protocol import GraspSimulation
+from tmd_torque.sim.protocol import close_and_bound
 from tmd_torque.sim.scene import build_scene
 from tmd_torque.sim.settings import SimSettings
 
@@ -120,11 +120,17 @@ def bench_object(entry, args, kin) -> dict:
     for j, grasp in enumerate(grasps[: args.grasps_per_object]):
         g = {"group": int(grasp.group)}
         try:
-            sim = GraspSimulation(grasp, obj, seed=j, settings=settings, scene=scene)
-            gc = sim.close().grasp_closed()
-            problem, g_dir = problem_from_grasp(gc, obj, kin, threshold_m=cfg.contact_threshold_m)
-            fm = fg_max(problem, g_dir, np.random.default_rng([cfg.seed, oseed, 1, j]),
-                        rtol=cfg.fg_max_rtol, max_solves=cfg.fg_max_solves)
+            # the label generator's step (data/labels.py): close in the protocol, problem of the
+            # closed grasp, F_g^max, with the generator's seeds and settings
+            bg = close_and_bound(
+                grasp, obj, seed=j, settings=settings, scene=scene, kin=kin,
+                threshold_m=cfg.contact_threshold_m,
+                fg_max_rng=np.random.default_rng([cfg.seed, oseed, 1, j]),
+                f_g_rng=np.random.default_rng([cfg.seed, oseed, 2, j]),
+                n_loads=cfg.labels_per_grasp, f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n,
+                fg_max_rtol=cfg.fg_max_rtol, fg_max_solves=cfg.fg_max_solves,
+                fg_max_time_s=cfg.grasp_budget_s)
+            gc, problem, fm = bg.closed.grasp_closed(), bg.problem, bg.fg_max
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
             g["status"] = f"error: {type(exc).__name__}: {exc}"[:160]
             rec["grasps"].append(g)
