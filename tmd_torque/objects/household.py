@@ -60,7 +60,7 @@ F_g = m g stays within the paper's 20 N):
     tool     hr 0.01..0.018, hl 0.12..0.22, hx 0.025..0.04,         500..1500
              hy 0.06..0.11, hz 0.02..0.035
     tshape   l1, l2 0.08..0.20, w 0.02..0.035, t 0.01..0.025       400..1200
-    small    largest extent 0.03..0.05, aspect 0.6..1, e 0.5..1.4,  600..1100
+    small    largest extent 0.03..0.05, aspect 0.65..1, e 0.5..1.4, 700..1200
              amp 0.05..0.2
 
 (masses of the draw: 4 g (a thin pen) .. ~1.5 kg (a large book or rock).)
@@ -432,8 +432,8 @@ def draw_household(rng: np.random.Generator, family: str) -> tuple[str, float]:
     else:  # small
         ext, amp = u(0.03, 0.05), u(0.05, 0.2)
         a = ext / 2 / (1.0 + amp)
-        p = [a, a * u(0.6, 1.0), a * u(0.6, 1.0), u(0.5, 1.4), amp, seed()]
-        rho = u(600, 1100)
+        p = [a, a * u(0.65, 1.0), a * u(0.65, 1.0), u(0.5, 1.4), amp, seed()]
+        rho = u(700, 1200)
     body = f"{family}:" + ",".join(
         str(int(v)) if float(v).is_integer() and v >= 1 else f"{v:.4f}" for v in p
     )
