@@ -52,9 +52,12 @@
   <exec_depend>python3-ray-pip</exec_depend>
   <exec_depend>python3-openvino-pip</exec_depend>
   <exec_depend>python3-safetensors-pip</exec_depend>
+  <exec_depend>python3-manifold3d-pip</exec_depend>
+  <exec_depend>python3-coacd-pip</exec_depend>
   <!-- used through other libraries, never imported by name here (test_package_xml's runtime
-       check finds them): onnx by torch.onnx.export (the ONNX export of the network runtimes at
-       configure), rtree by trimesh.proximity (closest-point queries of the object surface) -->
+       check finds them; manifold3d above is one too, trimesh.boolean's engine): onnx by
+       torch.onnx.export (the ONNX export of the network runtimes at configure), rtree by
+       trimesh.proximity (closest-point queries of the object surface) -->
   <exec_depend>python3-onnx-pip</exec_depend>
   <exec_depend>python3-rtree-pip</exec_depend>
 

@@ -52,6 +52,7 @@ IMPORT_KEYS = {
     "ray": "python3-ray-pip",
     "openvino": "python3-openvino-pip",
     "safetensors": "python3-safetensors-pip",
+    "coacd": "python3-coacd-pip",
 }
 #: Keys of ros/rosdistro (rosdep/python.yaml) used above.
 UPSTREAM_KEYS = {"python3-numpy", "python3-scipy", "python3-numba", "python3-yaml",
@@ -61,7 +62,9 @@ UPSTREAM_KEYS = {"python3-numpy", "python3-scipy", "python3-numba", "python3-yam
 ROS_PACKAGES_NOT_ON_PYPI = {"launch", "launch_ros", "pinocchio", "robot_state_publisher",
                             "tf2_msgs"}
 #: exec_depends that are run, not imported, with the reason.
-NOT_IMPORTED = {"robot_state_publisher": "started by launch/tmd_torque.launch.py"}
+NOT_IMPORTED = {"robot_state_publisher": "started by launch/tmd_torque.launch.py",
+                "python3-manifold3d-pip": "trimesh.boolean's engine='manifold' imports it "
+                                          "(tmd_torque.objects.household)"}
 #: The PyPI distribution of each upstream key (the pip keys' are in docs/rosdep.yaml; a ROS 2
 #: package ``name`` is the wheel ``ros-<name with - for _>``).
 UPSTREAM_DISTRIBUTIONS = {
@@ -70,13 +73,6 @@ UPSTREAM_DISTRIBUTIONS = {
     "python3-torch": "torch", "python3-onnxruntime-pip": "onnxruntime",
     "python3-rosbags-pip": "rosbags", "python3-trimesh-pip": "trimesh",
     "python3-mujoco-pip": "mujoco", "pinocchio": "pin",
-}
-#: Modules a library imports at its own import only if present (an optional backend), which no
-#: code path of tmd_torque uses, with the reason.
-PROBED_NOT_USED = {
-    "manifold3d": "trimesh.boolean tries it at import (boolean and polygon-triangulation "
-                  "backend); tmd_torque makes no boolean or extrusion call (trimesh.creation: "
-                  "revolve, icosphere, box, cylinder only)",
 }
 #: Interface packages this repository builds itself (no distribution; in the ament index).
 BUILT_HERE = {"tmd_torque_msgs", "tf2_msgs"}
@@ -257,7 +253,6 @@ def test_every_module_loaded_at_run_time_is_declared(runtime_modules):
     for module, dists in _module_distributions(runtime_modules).items():
         file = runtime_modules[module]
         if (module in sys.stdlib_module_names or module in {"tmd_torque"} | BUILT_HERE
-                or module in PROBED_NOT_USED
                 or file is None or Path(file).resolve().is_relative_to(stdlib)):
             continue  # nothing to install: the interpreter's own, or this repository's
         if not dists:
