@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/JointTorques.msg"
   "msg/GraspState.msg"
   "msg/GravityRamp.msg"
+  "msg/HandEpoch.msg"
   "srv/PredictTorques.srv"
   "srv/LoadScenario.srv"
   DEPENDENCIES std_msgs geometry_msgs

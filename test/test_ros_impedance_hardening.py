@@ -12,7 +12,9 @@ from test_ros_impedance_node import K_P, NAMES, Harness  # noqa: E402
 
 from tmd_torque import bounds  # noqa: E402
 from tmd_torque.hand import description as hand  # noqa: E402
-from tmd_torque_msgs.msg import GravityRamp  # noqa: E402
+from tmd_torque.ros import conversions as conv  # noqa: E402
+from tmd_torque.ros.qos import LATCHED  # noqa: E402
+from tmd_torque_msgs.msg import GravityRamp, HandEpoch  # noqa: E402
 
 Q_MID = 0.5 * (hand.Q_MIN_RAD + hand.Q_MAX_RAD)
 
@@ -96,14 +98,13 @@ def test_reject_factor_is_a_parameter(ros):
 
 
 def _send_epoch_state(h, q, epoch):
-    msg = JointState()
-    msg.header.stamp = h.now()
-    msg.header.frame_id = f"epoch:{epoch}"
-    msg.name = list(NAMES)
-    msg.position = [float(v) for v in q]
-    h.js_pub.publish(msg)
-    assert h.spin_until(lambda: h.node.hand_epoch == epoch
-                        and np.array_equal(h.node.q_m, np.asarray(q, dtype=float)))
+    """The hand's epoch on hand_epoch (as sim_bridge publishes it), then a joint state."""
+    if not hasattr(h, "epoch_pub"):
+        h.epoch_pub = h.tester.create_publisher(HandEpoch, "hand_epoch", LATCHED)
+    h.epoch_pub.publish(conv.make_hand_epoch(epoch, stamp=h.now()))
+    assert h.spin_until(lambda: h.node.hand_epoch == epoch)
+    h.send_joint_state(q)
+    np.testing.assert_array_equal(h.node.q_m, np.asarray(q, dtype=float))
 
 
 def test_hand_restart_drops_latch_and_ramp(harness):
@@ -129,9 +130,27 @@ def test_hand_restart_drops_latch_and_ramp(harness):
     assert harness.node.hand_restarts == 1
 
 
-def test_joint_states_without_an_epoch_never_count_as_restarts(harness):
+def test_joint_states_never_count_as_restarts(harness):
+    """The restart id has its own topic: an epoch-like frame_id in a joint state (the old
+    convention, which a forger could use) changes nothing."""
     _send_epoch_state(harness, Q_MID, "aaaa.0")
-    harness.send_joint_state(Q_MID + 0.05)  # a driver that does not number its epochs
+    msg = JointState()
+    msg.header.stamp = harness.now()
+    msg.header.frame_id = "epoch:rogue.0"
+    msg.name = list(NAMES)
+    msg.position = [float(v) for v in Q_MID + 0.05]
+    harness.js_pub.publish(msg)
+    assert harness.spin_until(lambda: np.allclose(harness.node.q_m, Q_MID + 0.05))
+    assert harness.node.hand_restarts == 0 and harness.node.hand_epoch == "aaaa.0"
+
+
+def test_a_malformed_hand_epoch_is_rejected(harness):
+    _send_epoch_state(harness, Q_MID, "aaaa.0")
+    msg = HandEpoch()
+    msg.header.stamp = harness.now()
+    msg.epoch = "x" * 1000
+    harness.epoch_pub.publish(msg)
+    assert harness.spin_until(lambda: harness.node.rejections["hand_epoch"] == 1)
     assert harness.node.hand_restarts == 0 and harness.node.hand_epoch == "aaaa.0"
 
 

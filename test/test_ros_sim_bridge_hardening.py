@@ -16,7 +16,8 @@ from test_ros_sim_bridge import GRASPS_BOX, Harness  # noqa: E402
 
 from tmd_torque import bounds  # noqa: E402
 from tmd_torque.ros import conversions as conv  # noqa: E402
-from tmd_torque_msgs.msg import GravityRamp  # noqa: E402
+from tmd_torque.ros.qos import LATCHED  # noqa: E402
+from tmd_torque_msgs.msg import GravityRamp, HandEpoch  # noqa: E402
 from tmd_torque_msgs.srv import LoadScenario  # noqa: E402
 
 
@@ -27,8 +28,13 @@ def harness(ros):
     h.close()
 
 
-def _epoch_of(js):
-    return conv.joint_state_epoch(js)
+def _epochs(harness):
+    """The hand_epoch messages the tester received (subscribed at the first call; latched)."""
+    if not hasattr(harness, "epochs"):
+        harness.epochs = []
+        harness.tester.create_subscription(HandEpoch, "hand_epoch",
+                                           lambda m: harness.epochs.append(m.epoch), LATCHED)
+    return harness.epochs
 
 
 @pytest.mark.parametrize("q_bad", [1e11, -1e11, 100.0])
@@ -101,28 +107,31 @@ def test_loading_runs_off_the_simulation_loop(harness):
     assert harness.node.n_periods > periods
 
 
-def test_loads_requested_while_loading_wait_their_turn(harness):
+def test_a_load_requested_while_loading_answers_busy_at_once(harness):
     client = harness.tester.create_client(LoadScenario, "sim_bridge/load_scenario")
     assert client.wait_for_service(timeout_sec=5.0)
     epoch = harness.node.epoch
-    first = client.call_async(LoadScenario.Request(grasp_file=str(GRASPS_BOX)))
+    first = client.call_async(LoadScenario.Request(grasp_file=str(GRASPS_BOX), seed=2))
     assert harness.spin_until(lambda: harness.node._loading is not None, 5.0)
     second = client.call_async(LoadScenario.Request(grasp_file=str(GRASPS_BOX), seed=3))
-    assert harness.spin_until(lambda: first.done() and second.done(), 30.0)
-    assert first.result().success and second.result().success
-    assert harness.node.scenario.seed == 3  # the second one was loaded last
-    assert harness.node.n_loads == int(epoch.split(".")[1]) + 2
+    assert harness.spin_until(second.done, 30.0)
+    assert not second.result().success and "busy" in second.result().message
+    assert harness.node._loading is not None or first.done()  # answered during the first
+    assert harness.spin_until(first.done, 30.0) and first.result().success
+    assert harness.node.scenario.seed == 2  # the busy one changed nothing
+    assert harness.node.n_loads == int(epoch.split(".")[1]) + 1
 
 
-def test_epoch_in_status_scenario_and_joint_states(harness):
+def test_epoch_in_status_scenario_and_hand_epoch(harness):
     node = harness.node
     epoch0 = node.epoch
-    assert _epoch_of(harness.latest_js()) == epoch0
+    assert harness.spin_until(lambda: _epochs(harness) and _epochs(harness)[-1] == epoch0)
+    assert harness.latest_js().header.frame_id == ""  # joint states name no tf frame
     assert harness.spin_until(lambda: harness.status and harness.status[-1]["epoch"] == epoch0)
     assert harness.call(Trigger, "reset", Trigger.Request()).success
     epoch1 = node.epoch
     assert epoch1 != epoch0 and epoch1.split(".")[0] == epoch0.split(".")[0]
-    assert harness.spin_until(lambda: _epoch_of(harness.js[-1]) == epoch1)
+    assert harness.spin_until(lambda: _epochs(harness)[-1] == epoch1)
     assert harness.spin_until(lambda: harness.status[-1]["epoch"] == epoch1)
     res = harness.call(LoadScenario, "load_scenario",
                        LoadScenario.Request(grasp_file=str(GRASPS_BOX), object_mass_kg=1e300))

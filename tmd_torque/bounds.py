@@ -10,14 +10,19 @@ value outside it:
   outside the range: the command is rejected and the last valid one held.
 - torque tau: |tau| <= ``TORQUE_REJECT_FACTOR`` x tau_max (a parameter) is clamped to the
   limits as before; above: rejected (only a bug upstream produces it).
-- forces (F_g estimate, lifting force): ``FORCE_N``; outside: rejected.
+- forces (F_g estimate, lifting force, every CLI force argument): ``FORCE_N``; outside:
+  rejected (a CLI refuses with one line: ``force_arg``).
+- position of a pose (the hand in the object frame or in the world, the object in the world):
+  |p| <= ``WORKSPACE_RADIUS_M`` (an arm's reach around the world origin or the object, with
+  room); beyond: rejected.
 - object mass ``OBJECT_MASS_KG``, largest extent ``OBJECT_EXTENT_M``, mesh faces
   ``MESH_FACES_MAX``, mesh file ``MESH_FILE_BYTES_MAX``: outside, the scenario is not loaded
   (file sizes are checked before anything is parsed).
 - grasp file ``GRASP_FILE_BYTES_MAX``, JSON nesting ``JSON_DEPTH_MAX``: the file is rejected.
 - SDF grid: 1..``GRID_SIZE_MAX`` voxels per axis, at most ``GRID_VOXELS_MAX``, resolution
   ``GRID_RESOLUTION_M``, truncation ``GRID_TRUNCATION_M``, |origin_i| <= ``GRID_ORIGIN_MAX_M``:
-  else rejected, before any array is built.
+  else rejected, before any array is built; every value within the truncation,
+  |d| <= truncation (1 + ``SDF_TRUNCATION_SLACK``) (a truncated SDF holds nothing beyond it).
 - point cloud: at most ``POINT_CLOUD_POINTS_MAX`` points; else rejected.
 - serialised message ``MESSAGE_BYTES_MAX``: larger messages are not recorded or replayed.
 
@@ -81,6 +86,10 @@ GRID_VOXELS_MAX = 128**3
 GRID_RESOLUTION_M = Bound("grid resolution", 1e-4, 0.05, "m", "grid rejected")
 GRID_TRUNCATION_M = Bound("grid truncation", 1e-4, 1.0, "m", "grid rejected")
 GRID_ORIGIN_MAX_M = 2.0
+#: relative slack of the SDF values' bound |d| <= truncation (float32 rounding)
+SDF_TRUNCATION_SLACK = 1e-3
+#: largest |p| of a pose the suite takes (m)
+WORKSPACE_RADIUS_M = 2.0
 #: points in one point cloud (a 1280 x 800 depth image is 1 024 000)
 POINT_CLOUD_POINTS_MAX = 2**20
 #: largest serialised message the recorder and the replay accept (bytes): a 128^3 grid + headers
@@ -103,6 +112,9 @@ TABLE: tuple[Bound, ...] = (
     Bound("grid voxels", 1, GRID_VOXELS_MAX, "voxels", "grid rejected"),
     GRID_RESOLUTION_M, GRID_TRUNCATION_M,
     Bound("grid origin |o_i|", 0.0, GRID_ORIGIN_MAX_M, "m", "grid rejected"),
+    Bound("SDF value |d|", 0.0, 1.0 + SDF_TRUNCATION_SLACK, "x the grid's truncation",
+          "grid rejected"),
+    Bound("pose position |p|", 0.0, WORKSPACE_RADIUS_M, "m", "pose rejected"),
     Bound("point cloud", 1, POINT_CLOUD_POINTS_MAX, "points", "cloud rejected"),
     Bound("message size", 0, MESSAGE_BYTES_MAX, "bytes", "message not recorded / replayed"),
 )
@@ -228,6 +240,45 @@ def check_grid_header(shape, resolution_m: float, truncation_m: float, origin_m,
                           f"+-{GRID_ORIGIN_MAX_M} m")
 
 
+def check_sdf_values(values, truncation_m: float, what: str = "sdf_grid") -> None:
+    """Every SDF value within |d| <= truncation (1 + SDF_TRUNCATION_SLACK) (finite values
+    assumed, checked by the caller); BoundsError naming the largest."""
+    v = np.asarray(values)
+    if v.size == 0:
+        return
+    worst = float(np.max(np.abs(v)))
+    limit = float(truncation_m) * (1.0 + SDF_TRUNCATION_SLACK)
+    if not worst <= limit:
+        raise BoundsError(f"{what}: value |d| = {worst:.6g} m beyond the truncation "
+                          f"{float(truncation_m):g} m (a truncated SDF holds none)")
+
+
+def check_position(p_m, what: str = "pose") -> np.ndarray:
+    """A finite (3,) position (m) with |p| <= WORKSPACE_RADIUS_M; BoundsError otherwise."""
+    p = np.asarray(p_m, dtype=float).reshape(-1)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise BoundsError(f"{what}: position must be 3 finite numbers (m), got {p.tolist()}")
+    norm = float(np.linalg.norm(p))
+    if norm > WORKSPACE_RADIUS_M:
+        raise BoundsError(f"{what}: position |p| = {norm:.6g} m beyond the workspace "
+                          f"({WORKSPACE_RADIUS_M:g} m)")
+    return p
+
+
+def force_arg(text: str) -> float:
+    """argparse ``type=`` for a force argument (N): a number within ``FORCE_N``, else
+    ``argparse.ArgumentTypeError`` (argparse prints one line and exits 2)."""
+    import argparse
+    try:
+        v = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
+    try:
+        return check_force(v, "force")
+    except BoundsError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
 def check_object(mass_kg: float, extents_m, n_faces: int, what: str = "object") -> None:
     """An object's mass, largest extent and mesh face count within the table."""
     check_scalar(mass_kg, OBJECT_MASS_KG, f"{what} mass")
@@ -284,7 +335,8 @@ def json_depth(value) -> int:
 __all__ = [name for name in dir() if name.isupper() or name in (
     "Bound", "BoundsError", "check_scalar", "joint_range", "check_joint_positions",
     "setpoint_clamp_range", "limit_setpoints", "check_torque_magnitude", "check_force",
-    "check_grid_header", "check_object", "check_file_size", "check_mesh_file", "json_depth",
+    "check_grid_header", "check_sdf_values", "check_position", "force_arg", "check_object",
+    "check_file_size", "check_mesh_file", "json_depth",
     "describe")]
 
 

@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from tmd_torque.bounds import force_arg
+
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from tmd_torque.network.train import TrainConfig, train
@@ -256,7 +258,7 @@ def add_parser(subparsers) -> None:
     pr = sub.add_parser("predict", help="12 torques for a grasp of a grasp file")
     pr.add_argument("grasp_file")
     pr.add_argument("--index", type=int, default=0)
-    pr.add_argument("--f-g", type=float, required=True, help="gravity magnitude (N)")
+    pr.add_argument("--f-g", type=force_arg, required=True, help="gravity magnitude (N)")
     pr.add_argument("--sdf", choices=("exact", "observed"), default="exact")
     pr.add_argument("--weights", default=None, help="weights base path (default: shipped)")
     pr.add_argument("--runtime", choices=RUNTIME_CHOICES, default="onnxruntime")

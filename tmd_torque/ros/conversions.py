@@ -21,7 +21,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from tmd_torque import bounds
 from tmd_torque.perception.sdf_grid import GridSpec, pose_matrix
-from tmd_torque_msgs.msg import GraspState, GravityRamp, JointTorques, SdfGrid
+from tmd_torque_msgs.msg import GraspState, GravityRamp, HandEpoch, JointTorques, SdfGrid
 
 
 class ConversionError(ValueError):
@@ -162,13 +162,15 @@ def _unit_quaternion(quat: np.ndarray, what: str) -> np.ndarray:
 
 
 def pose_to_arrays(pose) -> tuple[np.ndarray, np.ndarray]:
-    """geometry_msgs/Pose -> (position (3,) m, quaternion (4,) x y z w), validated: finite values
-    and a unit quaternion (|q| within 1e-3 of 1; normalised on return)."""
+    """geometry_msgs/Pose -> (position (3,) m, quaternion (4,) x y z w), validated: finite values,
+    |p| within the workspace (``bounds.WORKSPACE_RADIUS_M``) and a unit quaternion (|q| within
+    1e-3 of 1; normalised on return)."""
     p = np.array([pose.position.x, pose.position.y, pose.position.z], dtype=float)
     quat = np.array([pose.orientation.x, pose.orientation.y, pose.orientation.z,
                      pose.orientation.w], dtype=float)
     if not (np.all(np.isfinite(p)) and np.all(np.isfinite(quat))):
         raise ConversionError("pose contains NaN or inf")
+    _bounded(bounds.check_position, p, "pose")
     return p, _unit_quaternion(quat, "pose orientation")
 
 
@@ -193,19 +195,14 @@ def grasp_state_arrays(msg: GraspState, joint_names: Sequence[str]):
 # Messages of the sim_bridge node (tmd_torque.ros.sim_bridge_node); its point cloud uses
 # ``make_point_cloud2`` below.
 
-EPOCH_PREFIX = "epoch:"
-
-
 def make_joint_state(joint_names: Sequence[str], q_rad, qdot_rad_s, effort_nm, *,
-                     stamp: TimeMsg, epoch: str = "") -> JointState:
-    """Positions (rad), velocities (rad/s), efforts (N m) -> sensor_msgs/JointState; a non-empty
-    ``epoch`` (the sim bridge's scenario epoch) goes into ``header.frame_id`` as
-    ``epoch:<epoch>`` (read back by ``joint_state_epoch``)."""
+                     stamp: TimeMsg) -> JointState:
+    """Positions (rad), velocities (rad/s), efforts (N m) -> sensor_msgs/JointState (no
+    ``header.frame_id``: joint states name no tf frame; the hand's restart id has its own
+    topic, ``make_hand_epoch``)."""
     n = len(joint_names)
     msg = JointState()
     msg.header.stamp = stamp
-    if epoch:
-        msg.header.frame_id = EPOCH_PREFIX + epoch
     msg.name = list(joint_names)
     msg.position = _finite_array(q_rad, n, "q_rad").tolist()
     msg.velocity = _finite_array(qdot_rad_s, n, "qdot_rad_s").tolist()
@@ -213,11 +210,27 @@ def make_joint_state(joint_names: Sequence[str], q_rad, qdot_rad_s, effort_nm, *
     return msg
 
 
-def joint_state_epoch(msg: JointState) -> str:
-    """The hand's epoch from a joint state's ``header.frame_id`` (``make_joint_state``); "" if
-    the publisher gives none (a hand driver that does not number its epochs)."""
-    frame = msg.header.frame_id
-    return frame[len(EPOCH_PREFIX):] if frame.startswith(EPOCH_PREFIX) else ""
+#: longest epoch text a HandEpoch may carry (``<8 hex>.<load count>`` is about 20)
+EPOCH_MAX_CHARS = 64
+
+
+def make_hand_epoch(epoch: str, *, stamp: TimeMsg) -> HandEpoch:
+    """The hand's restart id -> tmd_torque_msgs/HandEpoch (``hand_epoch_text`` reads it)."""
+    msg = HandEpoch()
+    msg.header.stamp = stamp
+    msg.epoch = hand_epoch_text(epoch)
+    return msg
+
+
+def hand_epoch_text(msg_or_text) -> str:
+    """The epoch of a HandEpoch (or a text): non-empty, printable ASCII, at most
+    EPOCH_MAX_CHARS characters; ConversionError otherwise."""
+    text = msg_or_text.epoch if isinstance(msg_or_text, HandEpoch) else msg_or_text
+    if not isinstance(text, str) or not text or len(text) > EPOCH_MAX_CHARS \
+            or not all(" " < c <= "~" for c in text):
+        raise ConversionError(f"hand_epoch: epoch must be 1-{EPOCH_MAX_CHARS} printable ASCII "
+                              f"characters, got {str(text)[:80]!r}")
+    return text
 
 
 def make_pose_stamped(p_m, quat_xyzw, *, frame_id: str, stamp: TimeMsg):
@@ -405,6 +418,7 @@ def sdf_grid_array(msg: SdfGrid):
         raise ConversionError(f"sdf_grid: {data.size} values, expected {shape}")
     if not np.all(np.isfinite(data)):
         raise ConversionError("sdf_grid: data contains NaN or inf")
+    _bounded(bounds.check_sdf_values, data, msg.truncation_m, "sdf_grid")
     origin = np.array([msg.origin_m.x, msg.origin_m.y, msg.origin_m.z], dtype=float)
     res, trunc = float(msg.resolution_m), float(msg.truncation_m)
     if not (np.all(np.isfinite(origin)) and math.isfinite(res) and res > 0

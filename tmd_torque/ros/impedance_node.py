@@ -37,6 +37,7 @@ Subscribes
         one out before it is taken; each callback also takes what else is waiting
         (``node_main.subscribe_draining``), and rejections are logged through
         ``node_main.ThrottledLog``, a clock check instead of rclpy's per-call caller lookup.)
+    ``hand_epoch`` (tmd_torque_msgs/HandEpoch, latched): the hand's restart id (below).
     ``object_lifted`` (std_msgs/Bool): explicit lift signal for the ramp.
     ``lift_pose`` (geometry_msgs/PoseStamped): measured pose of the lifted body (object or hand);
         its rise in z since the ramp started is the measured lift.
@@ -68,10 +69,21 @@ Joint states with a position outside the joint range + margin are rejected
 (``tmd_torque.bounds``).
 
 Hand restarts. The sim bridge numbers its epochs (a new one at every start and scenario load)
-in each joint state's ``header.frame_id`` (``conversions.joint_state_epoch``). When the epoch
-changes, the latched q_m belongs to a hand state that no longer exists: the node drops the latch
-and resets the ramp to IDLE (reason ``hand restarted ...``, logged as a warning, counted in
-``hand_restarts``); the suite then waits for ``~/start_ramp`` like after a fresh start.
+on the latched ``hand_epoch`` topic (tmd_torque_msgs/HandEpoch) that only it publishes. When the
+epoch changes, the latched q_m belongs to a hand state that no longer exists: the node drops the
+latch and resets the ramp to IDLE (reason ``hand restarted ...``, logged as a warning, counted
+in ``hand_restarts``); the suite then waits for ``~/start_ramp`` like after a fresh start.
+
+Pinned inputs (``tmd_torque.ros.pinning``; parameter ``pin_publishers``, default true):
+``torques``, ``joint_states``, ``hand_epoch`` and ``lift_pose`` are taken only from the
+publisher pinned on each topic (pinned afresh at every activation). When a second publisher
+appears on one of them (or a foreign one replaces the pinned one), the node goes to its safe
+state: no set-point (sim_bridge holds the last valid one), the ramp pauses (no
+``gravity_ramp``), the latest q_m is forgotten (a fresh one from the pinned publisher is needed
+after), and it reports ERROR on ``/diagnostics`` (status ``impedance_setpoint: input
+publishers``); a forged ``hand_epoch`` so never resets a held grasp. It leaves the safe state
+when the pinned publisher is alone again, with the latched q_m it had. ``object_lifted`` is the
+operator's explicit signal and is not pinned.
 
 Every callback catches everything (``node_main.guarded``): a service answers success=false with
 the reason. With a latched q_m, a joint that has moved far from it would see an impedance torque
@@ -106,10 +118,11 @@ from tmd_torque.ros.node_main import (
     guarded,
     guarded_service,
     run_node,
-    subscribe_draining,
 )
+from tmd_torque.ros.pinning import PublisherPins
+from tmd_torque.ros.qos import LATCHED
 from tmd_torque_msgs.msg import GravityRamp as GravityRampMsg
-from tmd_torque_msgs.msg import JointTorques
+from tmd_torque_msgs.msg import HandEpoch, JointTorques
 
 COMMANDS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 #: the torques subscription keeps 50 samples (50 ms of a 1 kHz flood): with depth 1, a flood of
@@ -188,6 +201,10 @@ class ImpedanceSetpointNode(ManagedNode):
         self.declare_parameter("ramp.auto_start", False, ParameterDescriptor(
             description="start the ramp at the first activation after configure (else call "
                         "~/start_ramp)", read_only=True))
+        self.declare_parameter("pin_publishers", True, ParameterDescriptor(
+            description="take torques, joint_states, hand_epoch and lift_pose only from the "
+                        "publisher pinned on each topic (tmd_torque.ros.pinning)",
+            read_only=True))
         self.start_up()
 
     # -- lifecycle (module docstring) --------------------------------------------------------
@@ -249,18 +266,25 @@ class ImpedanceSetpointNode(ManagedNode):
             Float64MultiArray, "hand_position_controller/commands", COMMANDS_QOS))
         self.ramp_pub = own(self.create_lifecycle_publisher(
             GravityRampMsg, "gravity_ramp", COMMANDS_QOS))
-        own(subscribe_draining(self, JointTorques, "torques", self._on_torques, TORQUES_IN_QOS))
-        own(subscribe_draining(self, JointState, "joint_states", self._on_joint_state,
-                               JOINT_STATES_IN_QOS))
+        pins = self.pins = PublisherPins(self, bool(gp("pin_publishers").value),
+                                         on_change=self._on_pins_changed)
+        own(pins.subscribe(JointTorques, "torques", self._on_torques, TORQUES_IN_QOS,
+                           draining=True))
+        own(pins.subscribe(JointState, "joint_states", self._on_joint_state,
+                           JOINT_STATES_IN_QOS, draining=True))
+        own(pins.subscribe(HandEpoch, "hand_epoch", self._on_hand_epoch, LATCHED))
         own(self.create_subscription(Bool, "object_lifted", self._on_lifted, COMMANDS_QOS))
-        own(subscribe_draining(self, PoseStamped, "lift_pose", self._on_lift_pose,
-                               qos_profile_sensor_data))
+        own(pins.subscribe(PoseStamped, "lift_pose", self._on_lift_pose,
+                           qos_profile_sensor_data, draining=True))
+        for entity in pins.make_monitor():
+            own(entity)
         own(self.create_service(Trigger, "~/start_ramp", self._on_start_ramp))
         own(self.create_service(Trigger, "~/reset_ramp", self._on_reset_ramp))
         own(self.create_service(Trigger, "~/latch", self._on_latch))
         self.ramp_timer = own(self.create_timer(
             1.0 / float(gp("ramp.publish_rate_hz").value), self._on_ramp_timer))
         self.ramp_timer.cancel()  # runs while active
+        pins.check(force_report=True)
 
     def _activate(self) -> None:
         """Serve: q_m is latched afresh from a joint state received from now on, the ramp
@@ -275,6 +299,7 @@ class ImpedanceSetpointNode(ManagedNode):
             self.ramp.start(now)
         self._ramp_auto_start = False
         self.ramp_timer.reset()
+        self.pins.repin()  # the publishers of now are the ones to follow
         self.get_logger().info(
             f"active: set-points from the next torques, q_m latched from the next joint state; "
             f"ramp {self.ramp.state.name} at {self.ramp.f_g_estimate_n:.3f} N")
@@ -301,6 +326,14 @@ class ImpedanceSetpointNode(ManagedNode):
         self.throttled.warning(reason, lambda: f"{detail}; no set-point published")
 
     # -- callbacks ------------------------------------------------------------------------
+    def _on_pins_changed(self, pins: PublisherPins) -> None:
+        """Enter the safe state (module docstring) while an input is unsafe."""
+        if pins.unsafe:
+            self.q_m = self.q_m_stamp_s = None  # a fresh one from the pinned publisher after
+            self.get_logger().error(
+                f"safe state: no set-points, ramp paused: {pins.unsafe_reason()}",
+                throttle_duration_sec=1.0)
+
     @guarded
     def _on_joint_state(self, msg: JointState) -> None:
         try:
@@ -311,13 +344,21 @@ class ImpedanceSetpointNode(ManagedNode):
             self.rejections["joint_state"] += 1
             self.throttled.warning("joint_state", f"ignoring joint state: {err}")
             return
-        epoch = conv.joint_state_epoch(msg)
-        if epoch and epoch != self.hand_epoch:
+        self.q_m = q
+        self.q_m_stamp_s = conv.stamp_to_s(msg.header.stamp)
+
+    @guarded
+    def _on_hand_epoch(self, msg: HandEpoch) -> None:
+        try:
+            epoch = conv.hand_epoch_text(msg)
+        except conv.ConversionError as err:
+            self.rejections["hand_epoch"] += 1
+            self.throttled.warning("hand_epoch", f"ignoring hand_epoch: {err}")
+            return
+        if epoch != self.hand_epoch:
             if self.hand_epoch:
                 self._on_hand_restart(self.hand_epoch, epoch)
             self.hand_epoch = epoch
-        self.q_m = q
-        self.q_m_stamp_s = conv.stamp_to_s(msg.header.stamp)
 
     def _on_hand_restart(self, old: str, new: str) -> None:
         """A new hand epoch (module docstring): drop the latch, ramp to IDLE, say so."""
@@ -349,6 +390,9 @@ class ImpedanceSetpointNode(ManagedNode):
                                           self.torque_reject_factor, self.joint_names)
         except bounds.BoundsError as err:
             self._reject("absurd_torques", str(err))
+            return
+        if self.pins.unsafe:
+            self._reject("input_publishers", f"safe state: {self.pins.unsafe_reason()}")
             return
         if self.q_m is None:
             self._reject("no_joint_state", "no joint state received yet")
@@ -406,6 +450,9 @@ class ImpedanceSetpointNode(ManagedNode):
 
     @guarded
     def _on_ramp_timer(self) -> None:
+        if self.pins.unsafe:  # safe state: the ramp pauses (as while inactive)
+            self.ramp.skip_to(self._now_s())
+            return
         self.ramp.update(self._now_s(), lifted=self.lifted_signal or None,
                          lift_height_m=self.lift_height_m)
         self.ramp_pub.publish(conv.make_gravity_ramp(self.ramp, self.get_clock().now().to_msg()))

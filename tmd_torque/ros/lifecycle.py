@@ -21,6 +21,12 @@ released whatever it had made), activate (inactive -> active), deactivate (activ
 inactive), cleanup (inactive -> unconfigured: releases what configure made), shutdown (any ->
 finalized; ``run_node`` triggers it when the process stops: ``ManagedNode.close``).
 
+An invalid transition request (e.g. activate while active, or an unknown id or label) on the
+raw ``~/change_state`` service answers success=false with a warning, and the node lives on:
+Jazzy's rclpy raises RCLError from the service callback for it, which ends the process
+(ros2/rclpy#1209, fixed after Jazzy); ``ManagedNode`` wraps the callback
+(``_checked_change_state``).
+
 ``autostart`` (bool parameter, default true): the node configures and activates itself in its
 constructor, so that ``ros2 run tmd_torque <node>`` (or the launch file, which has no lifecycle
 manager) works without one; a configure that fails then raises its error and the process exits
@@ -38,6 +44,7 @@ from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.client import Client
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import LifecycleNode, LifecyclePublisher, TransitionCallbackReturn
 from rclpy.publisher import Publisher
 from rclpy.service import Service
@@ -85,6 +92,34 @@ class ManagedNode(LifecycleNode):
         self._owned: list = []
         #: why the last configure failed (None after a successful one)
         self.configure_error: BaseException | None = None
+        #: change_state requests refused as not valid from the current state
+        self.invalid_transitions = 0
+        service = getattr(self, "_service_change_state", None)
+        if service is not None:  # rclpy#1209 (module docstring)
+            service.callback = self._checked_change_state(service.callback)
+
+    def _checked_change_state(self, callback):
+        """``callback`` (rclpy's change_state handler) behind a check that the requested
+        transition (id, or label if given) is available from the current state; an invalid
+        one answers success=false instead of raising RCLError out of the executor."""
+        def checked(request, response):
+            available = self._state_machine.available_transitions  # (id, label, ...)
+            wanted = request.transition.label or request.transition.id
+            ok = any(t[1] == wanted if request.transition.label else t[0] == wanted
+                     for t in available)
+            if ok:
+                try:
+                    return callback(request, response)
+                except _rclpy.RCLError as err:  # raced: refused by rcl all the same
+                    reason = str(err).splitlines()[0]
+            else:
+                reason = (f"not available from {self.lifecycle_state} (available: "
+                          f"{', '.join(t[1] for t in available) or 'none'})")
+            self.invalid_transitions += 1
+            self.get_logger().warning(f"change_state {wanted!r} refused: {reason}")
+            response.success = False
+            return response
+        return checked
 
     # -- for subclasses ------------------------------------------------------------------------
     def own(self, entity):

@@ -24,7 +24,9 @@ Publishes
         publishes) at ``joint_state_rate_hz``: the 16 JOINT_NAMES with position (rad), velocity
         (rad/s), effort (N m: the actuator torque
         at the 12 actuated joints, 0 at the coupled distal joints f{i}_j3, see
-        ``tmd_torque.sim.bridge``). ``header.frame_id`` carries the hand's epoch (below).
+        ``tmd_torque.sim.bridge``).
+    ``hand_epoch`` (tmd_torque_msgs/HandEpoch, latched): the hand's epoch (below), published at
+        start and at every (re)load.
     ``object_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``): the
         object frame in the world.
     ``lift_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``): the
@@ -65,7 +67,7 @@ Services
         seed); on failure success=false and the current scenario runs on unchanged. Mass,
         object size, mesh faces and file sizes are checked against ``tmd_torque.bounds``. The
         loading (files, the protocol's approach and closing) runs in a worker thread while the
-        simulation keeps stepping; one load at a time (requests meanwhile wait their turn).
+        simulation keeps stepping; one load at a time (a request meanwhile answers "busy").
     ``~/reset`` (std_srvs/Trigger): reload the current scenario (same grasp, object, seed).
     ``~/remove_table`` (std_srvs/Trigger): move the table away (protocol step 5).
 
@@ -79,9 +81,20 @@ monotonic across scenario reloads) when ``publish_clock`` is set, else the node'
 
 Epoch. Every start of the node and every (re)load of a scenario starts a new *epoch*
 ``<boot id>.<load count>`` (boot id: random per process start): a state that has nothing to do
-with the set-points computed before. It is in ``/diagnostics``, ``~/scenario`` and in every
-joint state's ``header.frame_id`` (``epoch:<epoch>``, see ``conversions.joint_state_epoch``), so
-that impedance_setpoint notices a restarted hand and drops its latched q_m and its ramp.
+with the set-points computed before. It is in ``/diagnostics``, ``~/scenario`` and on the
+latched ``hand_epoch`` topic that only this node publishes, so that impedance_setpoint (which
+pins its publisher, ``tmd_torque.ros.pinning``) notices a restarted hand and drops its latched
+q_m and its ramp.
+
+Pinned inputs (``tmd_torque.ros.pinning``; parameter ``pin_publishers``, default true): the
+set-points and ``gravity_ramp`` are taken only from the one publisher pinned on each topic. When
+a second one appears (or a foreign one replaces the pinned one), the bridge holds the last valid
+set-point and the last lifting force (hold reason ``input publishers: ...``) and reports ERROR
+on ``/diagnostics`` (status ``sim_bridge: input publishers``) until the pinned one is alone
+again.
+
+Loading answers at once: a ``~/load_scenario`` or ``~/reset`` while a load is under way answers
+success=false ``busy: still loading ...`` immediately (it is not queued).
 
 Every subscription, timer and service callback catches everything: a failing service answers
 success=false with the reason, and the node keeps serving.
@@ -106,7 +119,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -129,13 +142,13 @@ from tmd_torque.ros.node_main import (
     guarded,
     guarded_service,
     run_node,
-    subscribe_draining,
 )
-from tmd_torque.ros.qos import LATCHED, RELIABLE_1
+from tmd_torque.ros.pinning import PublisherPins
+from tmd_torque.ros.qos import LATCHED, RELIABLE_1, deep_service_qos
 from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays, with_mass
 from tmd_torque.sim.examples import box_pinch_grasp
 from tmd_torque.sim.settings import SimSettings
-from tmd_torque_msgs.msg import GravityRamp
+from tmd_torque_msgs.msg import GravityRamp, HandEpoch
 from tmd_torque_msgs.srv import LoadScenario
 
 INPUT_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -336,6 +349,8 @@ class SimBridgeNode(Node):
                 positive)
         declare("lift.max_height_m", ArmLiftSettings().max_lift_height_m,
                 "the arm stops after this rise (m)", positive)
+        declare("pin_publishers", True, "take set-points and gravity_ramp only from the one "
+                "publisher pinned on each topic (tmd_torque.ros.pinning)")
 
         gp = self.get_parameter
         self.settings = sim_settings_for(float(gp("control_rate_hz").value),
@@ -399,19 +414,25 @@ class SimBridgeNode(Node):
         self.diagnostics_pub = self.create_publisher(
             DiagnosticArray, diag.DIAGNOSTICS_TOPIC, diag.DIAGNOSTICS_QOS)
         self.scenario_pub = self.create_publisher(String, "~/scenario", LATCHED)
+        self.epoch_pub = self.create_publisher(HandEpoch, "hand_epoch", LATCHED)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", RELIABLE_1) \
             if self.publish_clock else None
         # inputs keep 50 samples: with depth 1, a flood of invalid messages from another writer
         # would overwrite the valid ones before they are taken (bench/bench_flood.py)
-        subscribe_draining(self, Float64MultiArray, "hand_position_controller/commands",
-                           self._on_command, INPUT_QOS)
-        self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, INPUT_QOS)
-        # the loading services in a group of their own: while one awaits its worker thread,
-        # the default group (stepping timer, commands) keeps running; loads queue up
-        loader_group = MutuallyExclusiveCallbackGroup()
+        self.pins = PublisherPins(self, bool(gp("pin_publishers").value),
+                                  on_change=self._on_pins_changed)
+        self.pins.subscribe(Float64MultiArray, "hand_position_controller/commands",
+                            self._on_command, INPUT_QOS, draining=True)
+        self.pins.subscribe(GravityRamp, "gravity_ramp", self._on_ramp, INPUT_QOS)
+        self.pins.make_monitor()
+        # the loading services in a reentrant group of their own: while one awaits its worker
+        # thread, the default group (stepping timer, commands) keeps running, and a request
+        # meanwhile is answered at once ("busy") instead of waiting unanswered in the queue
+        loader_group = ReentrantCallbackGroup()
         self.create_service(LoadScenario, "~/load_scenario", self._on_load_scenario,
-                            callback_group=loader_group)
-        self.create_service(Trigger, "~/reset", self._on_reset, callback_group=loader_group)
+                            callback_group=loader_group, qos_profile=deep_service_qos(100))
+        self.create_service(Trigger, "~/reset", self._on_reset, callback_group=loader_group,
+                            qos_profile=deep_service_qos(100))
         self.create_service(Trigger, "~/remove_table", self._on_remove_table)
         self.k_p_nm_per_rad = float(gp("k_p_nm_per_rad").value)
 
@@ -423,6 +444,7 @@ class SimBridgeNode(Node):
                           clock=steady)
         self._publish_outputs(force_all=True)
         self._publish_scenario()
+        self.pins.check(force_report=True)
         self.get_logger().info(
             f"sim_bridge up: {self.scenario.describe()}, q_closed "
             f"{np.round(self.bridge.closed.q_closed_rad, 3).tolist()} rad, fingers in contact "
@@ -442,6 +464,7 @@ class SimBridgeNode(Node):
             **sc.describe(), "object_spec": sc.obj.spec, "grasp": sc.grasp.to_dict(),
             "q_closed_rad": self.bridge.closed.q_closed_rad.tolist(),
             "sim_clock_s": self.sim_clock_s, "epoch": self.epoch})))
+        self.epoch_pub.publish(conv.make_hand_epoch(self.epoch, stamp=self._stamp()))
 
     @property
     def epoch(self) -> str:
@@ -478,6 +501,15 @@ class SimBridgeNode(Node):
         self._anchor_periods = self.n_periods
 
     # -- callbacks ---------------------------------------------------------------------
+    def _on_pins_changed(self, pins: PublisherPins) -> None:
+        """Safe state while an input has a second (or a foreign) publisher: hold the last
+        valid set-point (and the last lifting force: gravity_ramp is refused too)."""
+        if pins.unsafe:
+            self._set_hold(True, f"input publishers: {pins.unsafe_reason()}")
+            self.get_logger().error(
+                f"holding the last valid set-point: {pins.unsafe_reason()}",
+                throttle_duration_sec=1.0)
+
     @guarded
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:
@@ -630,8 +662,7 @@ class SimBridgeNode(Node):
         if due(self.js_every):
             stamp = self._stamp()
             q, qd, eff = self.bridge.joint_state()
-            self.js_pub.publish(conv.make_joint_state(hand.JOINT_NAMES, q, qd, eff, stamp=stamp,
-                                                      epoch=self.epoch))
+            self.js_pub.publish(conv.make_joint_state(hand.JOINT_NAMES, q, qd, eff, stamp=stamp))
             p_o, q_o = self.bridge.object_pose_world()
             pose = conv.make_pose_stamped(p_o, q_o, frame_id=self.world_frame, stamp=stamp)
             self.object_pose_pub.publish(pose)

@@ -41,6 +41,20 @@ Services
     request (and its grid, or the latest one on the topic), while active. Bad requests (and any
     request while inactive) get success=false and a message saying why; nothing else changes.
 
+Pinned inputs (``tmd_torque.ros.pinning``; parameter ``pin_publishers``, default true):
+``joint_states``, ``hand_pose``, ``gravity_ramp`` and ``sdf_grid`` are taken only from the
+publisher pinned on each topic (afresh at every activation). While one of them has a second (or
+a foreign) publisher the node is in its safe state: no torques are published (impedance_setpoint
+then sends no set-point and sim_bridge holds), its fresh inputs are forgotten,
+``predict_torques`` on the topic's grid answers success=false, and it reports ERROR on
+``/diagnostics`` (status ``torque_predictor: input publishers``).
+
+Every request is answered. ``predict_torques`` keeps SERVICE_DEPTH requests (the rclpy default
+of 10 dropped all but about 20 of a burst of 500 without an answer); the predictions it computes
+may take at most ``service_time_share`` of the wall time (a budget refilled at that rate, at
+most one publishing period's share: the torques topic keeps its rate), and a request that finds
+the budget spent answers success=false "busy" at once.
+
 F_g comes from the gravity ramp (``f_g_source: gravity_ramp``, default; objects of unknown mass,
 Sec. V-D) or from the ``f_g_n`` parameter (``f_g_source: parameter``, known mass). A missing or
 stale input publishes nothing and says so (throttled log, ``self.rejections``).
@@ -63,7 +77,8 @@ from tmd_torque.perception.sdf_grid import DEFAULT_GRID
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.lifecycle import ManagedNode
 from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node, set_realtime_priority
-from tmd_torque.ros.qos import LATCHED, RELIABLE_1
+from tmd_torque.ros.pinning import PublisherPins
+from tmd_torque.ros.qos import LATCHED, RELIABLE_1, SERVICE_DEPTH, deep_service_qos
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import PredictTorques
 
@@ -120,6 +135,15 @@ class TorquePredictorNode(ManagedNode):
         self.declare_parameter("hand_frame", hand.PALM_NAME, ParameterDescriptor(
             description="frame_id sdf_grid (topic and request) must carry (the hand frame)",
             read_only=True))
+        self.declare_parameter("pin_publishers", True, ParameterDescriptor(
+            description="take joint_states, hand_pose, gravity_ramp and sdf_grid only from the "
+                        "publisher pinned on each topic (tmd_torque.ros.pinning)",
+            read_only=True))
+        self.declare_parameter("service_time_share", 0.5, ParameterDescriptor(
+            description="share of the wall time predict_torques may compute; a request over "
+                        "this budget answers success=false busy at once",
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=1.0)],
+            read_only=True))
 
         self.start_up()
 
@@ -164,16 +188,30 @@ class TorquePredictorNode(ManagedNode):
         own = self.own
         self.torque_pub = own(self.create_lifecycle_publisher(JointTorques, "torques",
                                                               RELIABLE_1))
-        own(self.create_subscription(JointState, "joint_states", self._on_joint_state,
-                                     qos_profile_sensor_data))
-        own(self.create_subscription(PoseStamped, "hand_pose", self._on_hand_pose,
-                                     qos_profile_sensor_data))
-        own(self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, RELIABLE_1))
-        own(self.create_subscription(SdfGrid, "sdf_grid", self._on_grid, LATCHED))
-        own(self.create_service(PredictTorques, "predict_torques", self._on_predict))
-        self.timer = own(self.create_timer(1.0 / float(gp("publish_rate_hz").value),
-                                           self._on_timer))
+        pins = self.pins = PublisherPins(self, bool(gp("pin_publishers").value),
+                                         on_change=self._on_pins_changed)
+        own(pins.subscribe(JointState, "joint_states", self._on_joint_state,
+                           qos_profile_sensor_data))
+        own(pins.subscribe(PoseStamped, "hand_pose", self._on_hand_pose,
+                           qos_profile_sensor_data))
+        own(pins.subscribe(GravityRamp, "gravity_ramp", self._on_ramp, RELIABLE_1))
+        own(pins.subscribe(SdfGrid, "sdf_grid", self._on_grid, LATCHED))
+        for entity in pins.make_monitor():
+            own(entity)
+        period_s = 1.0 / float(gp("publish_rate_hz").value)
+        #: predict_torques' compute budget (s): refilled at service_time_share s per s, at most
+        #: one publishing period's share (module docstring)
+        self.service_share = float(gp("service_time_share").value)
+        self.service_budget_cap_s = self.service_share * period_s
+        self.service_budget_s = self.service_budget_cap_s
+        self._service_budget_t = time.monotonic()
+        #: predict_torques answered busy (over the budget)
+        self.service_busy = 0
+        own(self.create_service(PredictTorques, "predict_torques", self._on_predict,
+                                qos_profile=deep_service_qos(SERVICE_DEPTH)))
+        self.timer = own(self.create_timer(period_s, self._on_timer))
         self.timer.cancel()  # runs while active
+        pins.check(force_report=True)
 
     def _activate(self) -> None:
         if self.own_process and not getattr(self, "_scheduling_set", False):
@@ -183,6 +221,7 @@ class TorquePredictorNode(ManagedNode):
              self.get_logger().info)(f"scheduling: {said}")
             self._scheduling_set = True
         self.timer.reset()
+        self.pins.repin()  # the publishers of now are the ones to follow
         self.get_logger().info(f"active: publishing torques ({self.predictor.name}) and "
                                "answering predict_torques")
 
@@ -205,6 +244,14 @@ class TorquePredictorNode(ManagedNode):
         self.throttled.warning(reason, text)
 
     # -- inputs ---------------------------------------------------------------------------
+    def _on_pins_changed(self, pins: PublisherPins) -> None:
+        """Enter the safe state (module docstring): forget the fresh inputs, say so."""
+        if pins.unsafe:
+            self.q = self.q_stamp_s = None
+            self.hand_pose = self.hand_pose_stamp_s = None
+            self.get_logger().error(f"safe state: no torques published: "
+                                    f"{pins.unsafe_reason()}", throttle_duration_sec=1.0)
+
     @guarded
     def _on_joint_state(self, msg: JointState) -> None:
         try:
@@ -309,6 +356,8 @@ class TorquePredictorNode(ManagedNode):
     def _on_timer(self) -> None:
         now = self._now_s()
         try:
+            if self.pins.unsafe:
+                raise ValueError(f"safe state: {self.pins.unsafe_reason()}")
             if self.q is None or now - self.q_stamp_s > self.max_input_age_s:
                 raise ValueError("no fresh joint state")
             pose = None
@@ -336,6 +385,22 @@ class TorquePredictorNode(ManagedNode):
             response.message = (f"not active ({self.lifecycle_state}): activate "
                                 f"{self.get_name()} over its change_state service")
             return response
+        t_now = time.monotonic()
+        self.service_budget_s = min(self.service_budget_cap_s, self.service_budget_s
+                                    + self.service_share * (t_now - self._service_budget_t))
+        self._service_budget_t = t_now
+        if self.service_budget_s <= 0.0:
+            self.service_busy += 1
+            response.success = False
+            response.message = (f"busy: the compute budget of predict_torques "
+                                f"({self.service_share:.0%} of the time) is spent; try again")
+            return response
+        try:
+            return self._predict(request, response)
+        finally:
+            self.service_budget_s -= time.monotonic() - t_now
+
+    def _predict(self, request: PredictTorques.Request, response: PredictTorques.Response):
         try:
             q, f_g, p, quat = conv.grasp_state_arrays(request.grasp_state, self.joint_names)
             if request.use_grid:  # checked whether or not the predictor uses it
@@ -343,6 +408,9 @@ class TorquePredictorNode(ManagedNode):
                 self._check_grid_frame(request.grid)
             if request.use_grid or not self.predictor.needs_grid:
                 grid, key = self._grid_array(request.grid if request.use_grid else None), None
+            elif self.pins.enabled and self.pins.pins["sdf_grid"].unsafe:
+                raise ValueError(f"safe state, the topic's grid is not used: "
+                                 f"{self.pins.unsafe_reason()}")
             else:
                 grid, key = self._topic_grid()
             inp = predictors.PredictionInput(q_rad=q, f_g_n=f_g, p_object_hand_m=p,

@@ -24,19 +24,14 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 
 LOG = logging.getLogger(__name__)
 
 
 def _force(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
-    if not math.isfinite(v) or v < 0.0:
-        raise argparse.ArgumentTypeError(f"must be finite and >= 0 N, got {text!r}")
-    return v
+    """A force argument (N) within ``tmd_torque.bounds.FORCE_N`` (one line otherwise)."""
+    from tmd_torque.bounds import force_arg
+    return force_arg(text)
 
 
 def _load(args):
