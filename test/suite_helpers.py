@@ -51,6 +51,11 @@ FAULT_SUITE = (("sim_bridge", "sim_bridge.yaml"),
 #: baseline (its torques are checked exactly and it needs no grid), not the config's default
 #: (the network, which needs the voxelizer's grid); node-qualified, see bringup
 BASE_ARGS = {"torque_predictor": ["-p", "torque_predictor:predictor:=baseline_scaled"]}
+#: the fault tests' rogue publishers (``SuiteObserver(rogues=True)``) test the value checks
+#: *behind* the pin (what a pinned but faulty sender's messages meet): there the nodes run with
+#: pinning off; test_ros_suite_pinning.py runs the suite pinned and tests the pin itself
+UNPINNED_ARGS = {exe: ["-p", f"{exe}:pin_publishers:=false"]
+                 for exe in ("sim_bridge", "impedance_setpoint", "torque_predictor")}
 #: predictor name the test's rogue torque messages carry (the observer ignores them in the checks)
 ROGUE = "rogue_fault_test"
 #: numerical slack of the limit checks (N m)
@@ -70,8 +75,9 @@ def _collect(stream, lines: list[str]) -> None:
 class SuiteProcesses:
     """The node processes, started as `ros2 run tmd_torque <exe> --ros-args --params-file ...`."""
 
-    def __init__(self, nodes=FAULT_SUITE) -> None:
+    def __init__(self, nodes=FAULT_SUITE, pinned: bool = False) -> None:
         self.configs = dict(nodes)
+        self.pinned = pinned
         self.procs: dict[str, subprocess.Popen] = {}
         self.output: dict[str, list[str]] = {}
         for exe in self.configs:
@@ -82,7 +88,7 @@ class SuiteProcesses:
             raise RuntimeError(f"{exe} is still running")
         cmd = [executable_path(exe), "--ros-args", "--params-file", config_path(SHARED_CONFIG),
                "--params-file", config_path(self.configs[exe]), *BASE_ARGS.get(exe, []),
-               *(extra_args or [])]
+               *([] if self.pinned else UNPINNED_ARGS.get(exe, [])), *(extra_args or [])]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 bufsize=1, env=dict(os.environ))
         lines = self.output.setdefault(exe, [])
@@ -120,7 +126,7 @@ def T_hand_object(msg: PoseStamped) -> np.ndarray:
 class SuiteObserver:
     """Test-side node (own thread) recording the suite's topics; times are time.monotonic()."""
 
-    def __init__(self) -> None:
+    def __init__(self, rogues: bool = True) -> None:
         self.node = rclpy.create_node("fault_test_observer")
         self.lock = threading.Lock()
         self.js: list[tuple[float, np.ndarray, np.ndarray]] = []  # (t, q12, tau_act12)
@@ -137,6 +143,8 @@ class SuiteObserver:
         self.effort_violations: list[tuple[float, float]] = []  # (t, excess N m)
         self.torque_violations: list[tuple[float, float]] = []
         self.bad_commands: list[tuple[float, str]] = []
+        #: every node's pin status (tmd_torque.ros.pinning): (t, status name, level, message)
+        self.pin_status: list[tuple[float, str, bytes, str]] = []
         sub = self.node.create_subscription
         sub(JointState, "joint_states", self._on_js, qos_profile_sensor_data)
         sub(JointTorques, "torques", self._on_torques, COMMANDS_QOS)
@@ -150,10 +158,11 @@ class SuiteObserver:
         sub(Log, "/rosout", self._on_log, ROSOUT_QOS)
         # rogue publishers and the clients, created before the executor thread starts
         pub = self.node.create_publisher
-        self.rogue_torques = pub(JointTorques, "torques", COMMANDS_QOS)
-        self.rogue_js = pub(JointState, "joint_states", qos_profile_sensor_data)
-        self.rogue_commands = pub(Float64MultiArray, "hand_position_controller/commands",
-                                  COMMANDS_QOS)
+        if rogues:
+            self.rogue_torques = pub(JointTorques, "torques", COMMANDS_QOS)
+            self.rogue_js = pub(JointState, "joint_states", qos_profile_sensor_data)
+            self.rogue_commands = pub(Float64MultiArray, "hand_position_controller/commands",
+                                      COMMANDS_QOS)
         self.lifted_pub = pub(Bool, "object_lifted", COMMANDS_QOS)
         cli = self.node.create_client
         self.clients = {
@@ -219,7 +228,12 @@ class SuiteObserver:
         self.ramp = msg
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        """sim_bridge's status: the same dict its key-values were made from."""
+        """sim_bridge's status: the same dict its key-values were made from; every node's pin
+        status."""
+        for st in msg.status:
+            if st.name.endswith(": input publishers"):
+                with self.lock:
+                    self.pin_status.append((time.monotonic(), st.name, st.level, st.message))
         status = diag.find_status(msg, f"sim_bridge: {STATUS_WHAT}")
         if status is None:
             return

@@ -15,7 +15,6 @@ from std_srvs.srv import Trigger  # noqa: E402
 from test_ros_sim_bridge import GRASPS_BOX, Harness  # noqa: E402
 
 from tmd_torque import bounds  # noqa: E402
-from tmd_torque.ros import conversions as conv  # noqa: E402
 from tmd_torque.ros.qos import LATCHED  # noqa: E402
 from tmd_torque_msgs.msg import GravityRamp, HandEpoch  # noqa: E402
 from tmd_torque_msgs.srv import LoadScenario  # noqa: E402
