@@ -145,6 +145,7 @@ from tmd_torque.ros.node_main import (
 )
 from tmd_torque.ros.pinning import PublisherPins
 from tmd_torque.ros.qos import LATCHED, RELIABLE_1, deep_service_qos
+from tmd_torque.ros.services import serve_draining
 from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays, with_mass
 from tmd_torque.sim.examples import box_pinch_grasp
 from tmd_torque.sim.settings import SimSettings
@@ -395,6 +396,7 @@ class SimBridgeNode(Node):
         self.boot_id = secrets.token_hex(4)
         self.n_loads = 0
         self._loading: str | None = None  # what the worker thread is loading, if anything
+        self.busy_answers = 0  # load requests answered busy (another load under way)
 
         self.scenario = make_scenario(
             str(gp("object_spec").value), str(gp("grasp_file").value),
@@ -429,8 +431,8 @@ class SimBridgeNode(Node):
         # thread, the default group (stepping timer, commands) keeps running, and a request
         # meanwhile is answered at once ("busy") instead of waiting unanswered in the queue
         loader_group = ReentrantCallbackGroup()
-        self.create_service(LoadScenario, "~/load_scenario", self._on_load_scenario,
-                            callback_group=loader_group, qos_profile=deep_service_qos(100))
+        serve_draining(self, LoadScenario, "~/load_scenario", self._on_load_scenario,
+                       drained=self._busy_load, depth=100, callback_group=loader_group)
         self.create_service(Trigger, "~/reset", self._on_reset, callback_group=loader_group,
                             qos_profile=deep_service_qos(100))
         self.create_service(Trigger, "~/remove_table", self._on_remove_table)
@@ -560,6 +562,14 @@ class SimBridgeNode(Node):
             return await done
         finally:
             self._loading = None
+
+    def _busy_load(self, request, response):
+        """The answer to a load request taken while another one is handled (serve_draining)."""
+        self.busy_answers += 1
+        what = self._loading or "the scenario requested before"
+        response.success = False
+        response.message = f"busy: still loading {what}; scenario not loaded"
+        return response
 
     @guarded_service
     async def _on_load_scenario(self, request, response):

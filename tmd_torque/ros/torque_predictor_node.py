@@ -49,11 +49,12 @@ then sends no set-point and sim_bridge holds), its fresh inputs are forgotten,
 ``predict_torques`` on the topic's grid answers success=false, and it reports ERROR on
 ``/diagnostics`` (status ``torque_predictor: input publishers``).
 
-Every request is answered. ``predict_torques`` keeps SERVICE_DEPTH requests (the rclpy default
-of 10 dropped all but about 20 of a burst of 500 without an answer); the predictions it computes
-may take at most ``service_time_share`` of the wall time (a budget refilled at that rate, at
-most one publishing period's share: the torques topic keeps its rate), and a request that finds
-the budget spent answers success=false "busy" at once.
+Every request is answered. ``predict_torques`` keeps ``qos.SERVICE_DEPTH`` requests (the rclpy
+default of 10 dropped all but about 20 of a burst of 500 without an answer) and answers the ones
+waiting in the same executor turn (``services.serve_draining``); the predictions it computes may
+take at most ``service_time_share`` of the wall time (a budget refilled at that rate, at most
+one publishing period's share: the torques topic keeps its rate), and a request that finds the
+budget spent answers success=false "busy" at once.
 
 F_g comes from the gravity ramp (``f_g_source: gravity_ramp``, default; objects of unknown mass,
 Sec. V-D) or from the ``f_g_n`` parameter (``f_g_source: parameter``, known mass). A missing or
@@ -78,7 +79,8 @@ from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.lifecycle import ManagedNode
 from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node, set_realtime_priority
 from tmd_torque.ros.pinning import PublisherPins
-from tmd_torque.ros.qos import LATCHED, RELIABLE_1, SERVICE_DEPTH, deep_service_qos
+from tmd_torque.ros.qos import LATCHED, RELIABLE_1
+from tmd_torque.ros.services import serve_draining
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import PredictTorques
 
@@ -207,8 +209,7 @@ class TorquePredictorNode(ManagedNode):
         self._service_budget_t = time.monotonic()
         #: predict_torques answered busy (over the budget)
         self.service_busy = 0
-        own(self.create_service(PredictTorques, "predict_torques", self._on_predict,
-                                qos_profile=deep_service_qos(SERVICE_DEPTH)))
+        own(serve_draining(self, PredictTorques, "predict_torques", self._on_predict))
         self.timer = own(self.create_timer(period_s, self._on_timer))
         self.timer.cancel()  # runs while active
         pins.check(force_report=True)
