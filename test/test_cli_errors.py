@@ -3,6 +3,8 @@ never a traceback (issue 12): grasp files whose ``meta`` nests 50 000 lists, a d
 a file is expected."""
 
 import json
+import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -77,3 +79,26 @@ def test_the_installed_command_prints_no_traceback(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_hand_export_to_a_fifo_is_a_one_line_error_and_keeps_the_fifo(tmp_path, capsys):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    line = _one_line_error(capsys, ["hand", "export", "--format", "urdf", "-o", str(fifo)])
+    assert "FIFO, not a regular file" in line
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert [x.name for x in tmp_path.iterdir()] == ["pipe"]
+
+
+@pytest.mark.parametrize("argv", [
+    ["sim", "run", str(GRASPS_BOX), "--torques", "baseline_scaled", "--f-g", "1e300"],
+    ["sim", "sweep", str(GRASPS_BOX), "--torques", "baseline_scaled", "--f-g", "5",
+     "--step", "1e300"],
+    ["network", "predict", str(GRASPS_BOX), "--f-g", "1e300"],
+])
+def test_a_force_outside_the_bounds_is_a_one_line_refusal(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code != 0
+    err = [ln for ln in capsys.readouterr().err.strip().splitlines() if "error" in ln]
+    assert len(err) == 1 and "outside [0, 1000] N" in err[0], err
