@@ -21,6 +21,12 @@ printed once all managed nodes are active. When it stops (signal, ``--duration``
 end) it first deactivates the managed nodes that are active, impedance_setpoint first (the hand
 then holds its last set-point, sim_bridge's watchdog), and then stops the processes.
 
+Dead nodes. No node is restarted (the declared policy: a dead control node, or a recorder whose
+bag would lose the rest of the episode, needs the operator). A node or the recorder that exits
+while the suite runs, the demo included, is reported at once on stderr (``bringup: recorder
+exited with -9 while the suite ran; no restart (policy)``, ``DeathWatch``), and bringup then
+exits with status 1 (after the demo, or at once without it), never 0.
+
     bringup                     # run the suite until Ctrl-C
     bringup --demo              # start the suite, run the grasp-and-lift demo against it, stop
     bringup --demo --record out/episode   # ... and record the episode (a rosbag2 bag)
@@ -95,6 +101,54 @@ class Suite:
 
     def stop(self, timeout_s: float = 5.0) -> None:
         stop_processes(self.procs.values(), timeout_s)
+
+
+class DeathWatch:
+    """Reports every process of ``procs`` ({name: Popen}) that exits while the watch runs: one
+    line on stderr (polled every ``period_s``; reported ``grace_s`` after it was seen dead, so
+    that the nodes' own end on a Ctrl-C, which reaches the whole process group, is not
+    reported as a death when bringup stops), and in ``died`` ({name: exit code}). ``stop()``
+    before stopping the processes on purpose."""
+
+    def __init__(self, procs: dict[str, subprocess.Popen], period_s: float = 0.2,
+                 grace_s: float = 1.0) -> None:
+        self.procs, self.period_s, self.grace_s = procs, float(period_s), float(grace_s)
+        self.died: dict[str, int] = {}
+        self._seen: dict[str, float] = {}  # name -> when it was first seen dead
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="death-watch", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.poll()
+            self._stop.wait(self.period_s)
+
+    def poll(self, grace_s: float | None = None) -> dict[str, int]:
+        """Look now (report what has been dead for ``grace_s``, default the watch's); returns
+        the processes reported dead so far."""
+        grace = self.grace_s if grace_s is None else grace_s
+        now = time.monotonic()
+        with self._lock:
+            for name, proc in list(self.procs.items()):
+                rc = proc.poll()
+                if rc is None or name in self.died:
+                    continue
+                t_seen = self._seen.setdefault(name, now)
+                if now - t_seen >= grace:
+                    self.died[name] = rc
+                    print(f"bringup: {name} exited with {rc} while the suite ran; no restart "
+                          "(policy): bringup will exit 1", file=sys.stderr, flush=True)
+            return dict(self.died)
+
+    def stop(self, by_signal: bool = False) -> dict[str, int]:
+        """End the watch (the suite is being stopped): report every process dead by now
+        (``by_signal``: only those reported already, the rest ended with the signal); returns
+        ``died``."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        return self.died.copy() if by_signal else self.poll(grace_s=0.0)
 
 
 def node_qualified_params(node_name: str, args: list[str]) -> list[str]:
@@ -242,8 +296,11 @@ def main(argv=None) -> int:
     status = 0
     suite = None
     manager = None
+    watch = None
+    signalled = False
     try:
         suite = Suite(nodes, extra)
+        watch = DeathWatch(suite.procs)
         manager = Manager()
         missing = manager.wait_for_nodes([exe for exe, _ in nodes])
         if missing:
@@ -266,6 +323,10 @@ def main(argv=None) -> int:
             from tmd_torque.ros import grasp_lift_demo
 
             status = grasp_lift_demo.main(shlex.split(args.demo_args))
+            if watch.poll(grace_s=0.0):
+                print(f"bringup: the demo ran with dead processes: {watch.died}",
+                      file=sys.stderr, flush=True)
+                status = 1
         else:
             t_end = time.monotonic() + args.duration if args.duration > 0 else float("inf")
             while time.monotonic() < t_end:
@@ -274,11 +335,14 @@ def main(argv=None) -> int:
                     return 1
                 time.sleep(0.2)
     except (KeyboardInterrupt, Stopped) as why:
+        signalled = True
         print(f"bringup: stopping the suite ({why or 'SIGINT'})", file=sys.stderr, flush=True)
     finally:
         # a second signal while stopping must not leave nodes behind
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if watch is not None and watch.stop(by_signal=signalled) and status == 0:
+            status = 1  # a process died before the stop (reported when it did)
         if manager is not None:
             _wind_down(manager, suite)
             manager.close()
