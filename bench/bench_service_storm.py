@@ -74,8 +74,11 @@ def main() -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     from tmd_torque.hand import description as hand
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID
+    from tmd_torque.ros import conversions as conv
     from tmd_torque.ros.bringup import config_path, executable_path, stop_processes
-    from tmd_torque_msgs.msg import GraspState
+    from tmd_torque.ros.qos import LATCHED
+    from tmd_torque_msgs.msg import GraspState, SdfGrid
     from tmd_torque_msgs.srv import LoadScenario, PredictTorques
 
     procs = [subprocess.Popen([executable_path("torque_predictor"), "--ros-args",
@@ -96,9 +99,18 @@ def main() -> int:
         state.f_g_n = 3.0
         state.hand_pose.orientation.w = 1.0
         state.hand_pose.position.z = 0.1
+        # the predictor's grid (a network needs one): free space, latched on sdf_grid
+        grid_pub = node.create_publisher(SdfGrid, "sdf_grid", LATCHED)
+        grid_pub.publish(conv.make_sdf_grid(
+            np.full(DEFAULT_GRID.shape, DEFAULT_GRID.truncation_m, dtype=np.float32),
+            DEFAULT_GRID, stamp=node.get_clock().now().to_msg(), frame_id=hand.PALM_NAME))
         # one request first: the server is up and its first (slow) prediction is done
-        storm(node, executor, PredictTorques, "predict_torques",
-              [PredictTorques.Request(grasp_state=state)], 120.0)
+        for _ in range(100):  # until the grid has arrived
+            (_, first), = storm(node, executor, PredictTorques, "predict_torques",
+                                [PredictTorques.Request(grasp_state=state)], 120.0)
+            if first is not None and first.success:
+                break
+            time.sleep(0.2)
         t0 = time.monotonic()
         rows = storm(node, executor, PredictTorques, "predict_torques",
                      [PredictTorques.Request(grasp_state=state) for _ in range(args.requests)],
