@@ -37,9 +37,11 @@ def storm(node, executor, srv_type, name, requests, timeout_s):
     if not client.wait_for_service(timeout_sec=120.0):
         raise SystemExit(f"{name} not available")
     sent, futures = [], []
+    wall0 = time.time() - time.monotonic()  # monotonic -> wall clock (the server's stamps)
     for req in requests:
         sent.append(time.monotonic())
         futures.append(client.call_async(req))
+    storm.sent_wall = [t + wall0 for t in sent]
     done = [None] * len(futures)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and any(t is None for t in done):
@@ -53,13 +55,22 @@ def storm(node, executor, srv_type, name, requests, timeout_s):
             for t, t0, f in zip(done, sent, futures, strict=True)]
 
 
-def summarize(rows, ok_word: str) -> dict:
+def summarize(rows, ok_word: str, sent_wall=None) -> dict:
     answered = [(lat, r) for lat, r in rows if r is not None]
+    server = []
+    if sent_wall is not None:  # computed answers carry the server's stamp: send -> computed
+        for (_, r), t_wall in zip(rows, sent_wall, strict=True):
+            if r is not None and r.success:
+                st = r.torques.header.stamp
+                server.append(st.sec + 1e-9 * st.nanosec - t_wall)
     ok = [lat for lat, r in answered if r.success]
     busy = [lat for lat, r in answered if not r.success and "busy" in r.message]
     other = [r.message for _, r in answered if not r.success and "busy" not in r.message]
-    return {"sent": len(rows), "answered": len(answered), ok_word: _stats(ok),
-            "busy": _stats(busy), "other_refusals": other[:3]}
+    out = {"sent": len(rows), "answered": len(answered), ok_word: _stats(ok),
+           "busy": _stats(busy), "other_refusals": other[:3]}
+    if server:
+        out["computed_at_server_after_send"] = _stats(server)
+    return out
 
 
 def main() -> int:
@@ -115,7 +126,7 @@ def main() -> int:
         rows = storm(node, executor, PredictTorques, "predict_torques",
                      [PredictTorques.Request(grasp_state=state) for _ in range(args.requests)],
                      300.0)
-        out["predict_torques"] = {**summarize(rows, "computed"),
+        out["predict_torques"] = {**summarize(rows, "computed", storm.sent_wall),
                                   "wall_s": round(time.monotonic() - t0, 2)}
         if args.loads:
             t0 = time.monotonic()

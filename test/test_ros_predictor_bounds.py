@@ -70,3 +70,40 @@ def test_bad_grid_on_the_topic_is_not_kept(fixed_f_g):
     assert fixed_f_g.node.grid_msg is None
     pub.publish(_grid())
     assert fixed_f_g.spin_until(lambda: fixed_f_g.node.grid_msg is not None)
+
+
+@pytest.mark.parametrize("x", [1e6, 1e3, -2.5])
+def test_a_hand_position_beyond_the_workspace_is_rejected(fixed_f_g, x):
+    req = _request()
+    req.grasp_state.hand_pose.position.x = x
+    res = fixed_f_g.call(req)
+    assert not res.success and "beyond the workspace" in res.message, res.message
+    assert fixed_f_g.call(_request()).success  # still serving
+
+
+@pytest.mark.parametrize("value", [1e30, -1e30, 0.5])
+def test_grid_values_beyond_the_truncation_are_rejected(fixed_f_g, value):
+    data = np.zeros(SPEC.shape, dtype=np.float32)
+    data[3, 4, 5] = value  # SPEC's truncation: 0.03 m
+    res = fixed_f_g.call(_with_grid(conv.make_sdf_grid(data, SPEC, stamp=conv.s_to_stamp(1.0),
+                                                       frame_id="palm")))
+    assert not res.success and "beyond the truncation" in res.message, res.message
+
+
+def test_a_hand_pose_of_1e3_m_on_the_topic_is_not_used(fixed_f_g):
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import qos_profile_sensor_data
+    pub = fixed_f_g.tester.create_publisher(PoseStamped, "hand_pose", qos_profile_sensor_data)
+    msg = PoseStamped()
+    msg.header.frame_id = "object"
+    msg.pose.position.z = 1e3
+    msg.pose.orientation.w = 1.0
+    node = fixed_f_g.node
+
+    def sent():
+        msg.header.stamp = fixed_f_g.tester.get_clock().now().to_msg()
+        pub.publish(msg)
+        return node.rejections["hand_pose"] >= 1
+
+    assert fixed_f_g.spin_until(sent, 10.0)
+    assert node.hand_pose is None
