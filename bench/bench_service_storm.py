@@ -43,13 +43,11 @@ def storm(node, executor, srv_type, name, requests, timeout_s):
         futures.append(client.call_async(req))
     storm.sent_wall = [t + wall0 for t in sent]
     done = [None] * len(futures)
+    for i, f in enumerate(futures):  # the receipt time, when the executor hands the answer
+        f.add_done_callback(lambda _f, i=i: done.__setitem__(i, time.monotonic()))
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and any(t is None for t in done):
+    while time.monotonic() < deadline and not all(f.done() for f in futures):
         executor.spin_once(timeout_sec=0.005)
-        now = time.monotonic()
-        for i, f in enumerate(futures):
-            if done[i] is None and f.done():
-                done[i] = now
     node.destroy_client(client)
     return [(None, None) if t is None else (t - t0, f.result())
             for t, t0, f in zip(done, sent, futures, strict=True)]

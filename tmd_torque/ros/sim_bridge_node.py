@@ -67,7 +67,9 @@ Services
         seed); on failure success=false and the current scenario runs on unchanged. Mass,
         object size, mesh faces and file sizes are checked against ``tmd_torque.bounds``. The
         loading (files, the protocol's approach and closing) runs in a worker thread while the
-        simulation keeps stepping; one load at a time (a request meanwhile answers "busy").
+        simulation keeps stepping (a grasp file over ``GRASP_FILE_CHILD_BYTES`` is parsed in
+        a child process: its JSON parse would hold the GIL for seconds); one load at a time
+        (a request meanwhile answers "busy").
     ``~/reset`` (std_srvs/Trigger): reload the current scenario (same grasp, object, seed).
     ``~/remove_table`` (std_srvs/Trigger): move the table away (protocol step 5).
 
@@ -112,6 +114,8 @@ import functools
 import json
 import math
 import secrets
+import subprocess
+import sys
 import threading
 import time
 
@@ -131,7 +135,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from tmd_torque import bounds
-from tmd_torque.grasps.format import load_grasps
+from tmd_torque.grasps.format import grasp_from_dict, load_grasps
 from tmd_torque.hand import description as hand
 from tmd_torque.objects import load_object
 from tmd_torque.objects.loader import parse_spec
@@ -260,12 +264,11 @@ def make_scenario(object_spec: str, grasp_file: str, grasp_index: int, object_ma
     if object_spec:
         _check_mesh_file(object_spec)
     if grasp_file:
-        bounds.check_file_size(grasp_file, bounds.GRASP_FILE_BYTES_MAX, "grasp file")
-        grasps = load_grasps(grasp_file)
-        if not 0 <= grasp_index < len(grasps):
-            raise ValueError(f"grasp_index {grasp_index} out of range: {grasp_file} holds "
-                             f"{len(grasps)} grasps")
-        grasp = grasps[grasp_index]
+        size = bounds.check_file_size(grasp_file, bounds.GRASP_FILE_BYTES_MAX, "grasp file")
+        if size > GRASP_FILE_CHILD_BYTES:
+            grasp = _load_grasp_in_child(grasp_file, grasp_index)
+        else:
+            grasp = _load_grasp(grasp_file, grasp_index)
         if not object_spec:
             _check_mesh_file(grasp.object_spec)
         obj = load_object(object_spec or grasp.object_spec)
@@ -279,6 +282,60 @@ def make_scenario(object_spec: str, grasp_file: str, grasp_index: int, object_ma
         obj = with_mass(obj, object_mass_kg)
     bounds.check_object(obj.mass_kg, obj.extents_m, len(obj.mesh.faces), f"object {obj.spec}")
     return Scenario(grasp, obj, seed, grasp_file, grasp_index)
+
+
+#: grasp files larger than this are parsed in a child process (``_load_grasp_in_child``)
+GRASP_FILE_CHILD_BYTES = 2 * 2**20
+#: the child's time limit (s)
+GRASP_CHILD_TIMEOUT_S = 120.0
+
+
+def _load_grasp(grasp_file: str, grasp_index: int):
+    """Grasp ``grasp_index`` of a grasp file (``load_grasps``); ValueError if out of range."""
+    grasps = load_grasps(grasp_file)
+    if not 0 <= grasp_index < len(grasps):
+        raise ValueError(f"grasp_index {grasp_index} out of range: {grasp_file} holds "
+                         f"{len(grasps)} grasps")
+    return grasps[grasp_index]
+
+
+_CHILD_CODE = """
+import json, sys
+from tmd_torque.ros.sim_bridge_node import _load_grasp
+try:
+    grasp = _load_grasp(sys.argv[1], int(sys.argv[2]))
+except (ValueError, FileNotFoundError, OSError, RecursionError) as err:
+    print(json.dumps({"error": type(err).__name__, "message": str(err)}))
+else:
+    print(json.dumps({"grasp": grasp.to_dict()}))
+"""
+
+
+def _load_grasp_in_child(grasp_file: str, grasp_index: int):
+    """``_load_grasp`` in a child Python process, which sends back only the one grasp (JSON).
+
+    Why: the JSON parse of a big file is one C call that holds the GIL throughout (a 20 MB
+    file: ``json.loads`` 3 s on a loaded machine), so in the loader thread it stopped the
+    executor's stepping and joint_states for that long; the child's parse holds only its own
+    GIL, and the one grasp that comes back parses in well under a millisecond. A plain child
+    process (not multiprocessing's fork, unsafe with DDS threads, nor its spawn, which imports
+    the parent's main module). Its ValueError / FileNotFoundError is raised here as it was."""
+    try:
+        done = subprocess.run([sys.executable, "-c", _CHILD_CODE, str(grasp_file),
+                               str(int(grasp_index))], capture_output=True, text=True,
+                              timeout=GRASP_CHILD_TIMEOUT_S, check=False)
+    except subprocess.TimeoutExpired as err:
+        raise ValueError(f"grasp file {grasp_file}: not parsed within "
+                         f"{GRASP_CHILD_TIMEOUT_S:.0f} s") from err
+    try:
+        answer = json.loads(done.stdout.strip().splitlines()[-1])
+    except (IndexError, ValueError) as err:
+        raise ValueError(f"grasp file {grasp_file}: the parsing process failed "
+                         f"(exit {done.returncode}): {done.stderr.strip()[-300:]}") from err
+    if "error" in answer:
+        raise (FileNotFoundError if answer["error"] == "FileNotFoundError" else ValueError)(
+            answer["message"])
+    return grasp_from_dict(answer["grasp"], grasp_index)
 
 
 def _check_mesh_file(object_spec: str) -> None:
