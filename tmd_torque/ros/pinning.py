@@ -38,6 +38,11 @@ shows the pinned publisher alone again (the other process stopped). ``entered_un
 the entries. A managed node forgets its pins at deactivation and pins afresh at activation; a
 plain node pins at the first look that shows one publisher.
 
+A node restarted after a crash (SIGKILL: no clean goodbye) shows in the graph next to its dead
+endpoints until DDS drops them (the participant's lease; Fast DDS's default lease duration is
+20 s): the topic has two publishers for that long and its consumers hold their safe state; a
+clean restart (the node's endpoints removed at its exit) is re-pinned at once.
+
 What this protects against: a second process publishing on an input topic (a test script, a
 replayed bag, a second driver started by mistake, a rogue publisher): the node refuses to
 follow either and says so. What it cannot protect against (needs SROS2's authentication): a

@@ -34,6 +34,11 @@ Rebuild rule (the grid is only rebuilt when what it shows can have changed):
 A hand pose that moved less than the threshold, or a cloud of the same object from the same
 view, publishes nothing new: the latched grid stays valid.
 
+Pinned inputs (``tmd_torque.ros.pinning``; parameter ``pin_publishers``, default true): the
+subscribed topics are taken only from the publisher pinned on each; while one has a second (or
+a foreign) publisher no grid is published (the latched one stays) and the node reports ERROR on
+``/diagnostics`` (status ``voxelizer: input publishers``).
+
 Bad input is logged (throttled), counted in ``self.rejections`` and publishes nothing: wrong
 frame_id, unstamped/stale/future stamps (``max_cloud_age_s``, ``max_pose_age_s``), NaN/inf
 poses or a non-unit quaternion, unknown/missing joints or NaN joint angles in grasp_state, clouds
@@ -63,6 +68,7 @@ from tmd_torque.perception.completion import METHODS, CompletionConfig, complete
 from tmd_torque.perception.sdf_grid import GridSpec, sdf_from_mesh, transform_points
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node
+from tmd_torque.ros.pinning import PublisherPins
 from tmd_torque.ros.qos import LATCHED, RELIABLE_1
 from tmd_torque_msgs.msg import GraspState, SdfGrid
 
@@ -131,6 +137,8 @@ class VoxelizerNode(Node):
                 floating_point_range=[positive])
         declare("max_pose_age_s", 0.5, "older grasp states / object poses are rejected (s)",
                 floating_point_range=[positive])
+        declare("pin_publishers", True, "take grasp_state, hand_pose_world, object_pose and "
+                "points only from the publisher pinned on each topic (tmd_torque.ros.pinning)")
 
         gp = self.get_parameter
         self.world_frame = str(gp("world_frame").value)
@@ -187,15 +195,17 @@ class VoxelizerNode(Node):
         self.throttled = ThrottledLog(self.get_logger(), 1.0)
 
         self.grid_pub = self.create_publisher(SdfGrid, "sdf_grid", GRID_QOS)
-        self.create_subscription(GraspState, "grasp_state", self._on_grasp_state, STATE_QOS)
-        self.create_subscription(PoseStamped, "hand_pose_world", self._on_hand_pose_world,
-                                 qos_profile_sensor_data)
+        self.pins = PublisherPins(self, bool(gp("pin_publishers").value))
+        self.pins.subscribe(GraspState, "grasp_state", self._on_grasp_state, STATE_QOS)
+        self.pins.subscribe(PoseStamped, "hand_pose_world", self._on_hand_pose_world,
+                            qos_profile_sensor_data)
         if self.mesh_mode:
-            self.create_subscription(PoseStamped, "object_pose", self._on_object_pose,
-                                     qos_profile_sensor_data)
+            self.pins.subscribe(PoseStamped, "object_pose", self._on_object_pose,
+                                qos_profile_sensor_data)
         else:
-            self.create_subscription(PointCloud2, "points", self._on_points,
-                                     qos_profile_sensor_data)
+            self.pins.subscribe(PointCloud2, "points", self._on_points, qos_profile_sensor_data)
+        self.pins.make_monitor()
+        self.pins.check(force_report=True)
         self.get_logger().info(
             f"voxelizer up: {'mesh ' + self.object_id if self.mesh_mode else 'point-cloud'} "
             f"mode, grid {self.spec.shape} x {self.spec.resolution_m * 1e3:.1f} mm at "
@@ -236,6 +246,11 @@ class VoxelizerNode(Node):
         conv.check_age(header.stamp, self._now_s(), max_age_s, what)
 
     def _publish(self, grid: np.ndarray, stamp, source: str) -> None:
+        if self.pins.unsafe:  # safe state: the latched grid stays the last safe one
+            self.rejections["input_publishers"] += 1
+            self.throttled.warning("input_publishers", lambda: (
+                f"no grid published (safe state): {self.pins.unsafe_reason()}"))
+            return
         self.last_grid = grid
         self.builds += 1
         self.grid_pub.publish(conv.make_sdf_grid(
