@@ -1,6 +1,9 @@
 """Floods of invalid messages over real DDS (issue 12): a valid message is never lost behind
 invalid ones from another writer on the same topic (the inputs keep 50 samples, rejection is
-cheap), and every rejection is counted. No wall-clock assertions: the benchmark
+cheap), and every rejection is counted. The nodes run with pinning off (pin_publishers false):
+these are the checks behind the pin, what the messages of a pinned but faulty sender meet (with
+pinning on, a second writer puts the node in its safe state: test_ros_pinning.py). No
+wall-clock assertions: the benchmark
 (bench/bench_flood.py) measures latency; here each valid cycle must produce its set-point."""
 
 import numpy as np
@@ -26,7 +29,7 @@ CYCLES = 30
 
 
 def test_valid_torques_and_joint_states_survive_a_burst_of_invalid_ones(ros):
-    h = ImpedanceHarness(ros)
+    h = ImpedanceHarness(ros, pin_publishers=False)  # the checks behind the pin
     try:
         # a second writer on the same topics, as a rogue or broken node would be
         rogue = ros.create_node("rogue")
@@ -70,7 +73,7 @@ def test_valid_torques_and_joint_states_survive_a_burst_of_invalid_ones(ros):
 
 
 def test_valid_setpoint_survives_a_burst_of_invalid_commands(ros):
-    h = BridgeHarness(ros)
+    h = BridgeHarness(ros, pin_publishers=False)  # the checks behind the pin
     try:
         rogue = ros.create_node("rogue_cmd")
         bad = rogue.create_publisher(Float64MultiArray, "hand_position_controller/commands",

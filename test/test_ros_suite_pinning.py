@@ -118,8 +118,9 @@ def test_a_rogue_joint_state_process_does_not_drop_the_held_object(suite):
     n_cmd_before = len(obs.since("commands", 0.0))
     out = _run_rogue("joint_states", "100", "1.5", "0.0")
     t_rogue_end = time.monotonic()
-    assert ERROR_SEEN(obs, "impedance_setpoint", t0), obs.since("pin_status", t0)
-    assert ERROR_SEEN(obs, "torque_predictor", t0)
+    assert _safe_state_seen(obs, "impedance_setpoint", "/joint_states", t0), \
+        obs.since("pin_status", t0)
+    assert _safe_state_seen(obs, "torque_predictor", "/joint_states", t0)
     # the fake q_m = 0 never became a set-point: every set-point since is near the held one
     cmds = obs.since("commands", t0)
     if cmds:
@@ -141,15 +142,20 @@ def test_a_rogue_joint_state_process_does_not_drop_the_held_object(suite):
     assert all(procs.alive(exe) for exe in procs.configs)
 
 
-def ERROR_SEEN(obs, name: str, t0: float) -> bool:  # noqa: N802
-    return obs.wait_for(lambda: diag.ERROR in _pin_levels(obs, name, t0), 5.0)
+def _safe_state_seen(obs, name: str, topic: str, t0: float) -> bool:
+    """The node said it entered its safe state for ``topic``: its pin status at ERROR, or its
+    /rosout error line (the observer's /diagnostics reader keeps one sample for all writers:
+    a short ERROR can be overwritten by another node's status before it is taken)."""
+    return obs.wait_for(lambda: diag.ERROR in _pin_levels(obs, name, t0)
+                        or bool(obs.logs(name, f"{topic}: second publisher", t0)), 10.0)
 
 
 def test_a_forged_restart_from_another_process_resets_nothing(suite):
     procs, obs = suite
     t0 = time.monotonic()
     out = _run_rogue("hand_epoch", "20", "1.5", "rogue.0")
-    assert ERROR_SEEN(obs, "impedance_setpoint", t0)
+    assert _safe_state_seen(obs, "impedance_setpoint", "/hand_epoch", t0), \
+        (obs.since("pin_status", t0), procs.tail(8))
     time.sleep(0.5)
     assert not obs.logs("impedance_setpoint", "hand restarted", t0)
     assert obs.ramp.state == GravityRamp.STATE_LIFTED

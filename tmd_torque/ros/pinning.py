@@ -216,8 +216,8 @@ def status_level(pins: Iterable[TopicPin]) -> tuple[bytes, str]:
 class PublisherPins:
     """The node glue: pinned subscriptions of one node, the pin timer and the status.
 
-    ``enabled`` false (parameter ``pin_publishers``): every message is taken as before, the
-    status says pinning is off. ``on_change(pins)`` is called after a look that changed a
+    ``enabled`` false (parameter ``pin_publishers``): every message is taken as before, no
+    status is published. ``on_change(pins)`` is called after a look that changed a
     state (the node enters or leaves its safe state there)."""
 
     def __init__(self, node, enabled: bool = True,
@@ -252,7 +252,9 @@ class PublisherPins:
 
     def make_monitor(self) -> list:
         """The /diagnostics publisher and the pin timer (CHECK_PERIOD_S: look at the graph,
-        publish the status); returns them, for a managed node to own."""
+        publish the status); returns them, for a managed node to own (none while disabled)."""
+        if not self.enabled:  # pinning off: no look at the graph, no status
+            return []
         from tmd_torque.ros import diagnostics as diag
         self._status_pub = self.node.create_publisher(
             diag.DiagnosticArray, diag.DIAGNOSTICS_TOPIC, diag.DIAGNOSTICS_QOS)
@@ -345,10 +347,9 @@ class PublisherPins:
         if self._status_pub is None:
             return
         from tmd_torque.ros import diagnostics as diag
-        if self.enabled:
-            rule = lambda _content: status_level(self.pins.values())  # noqa: E731
-        else:
-            rule = lambda _content: (diag.OK, "pinning off (pin_publishers false)")  # noqa: E731
+        def rule(_content):
+            return status_level(self.pins.values())
+
         status = diag.status_to_diagnostic(f"{self.node.get_name()}: {STATUS_WHAT}",
                                            self.node.get_name(), self.status_content(), rule)
         self._status_pub.publish(diag.diagnostic_array(
