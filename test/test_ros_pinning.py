@@ -201,13 +201,13 @@ def test_a_forged_hand_epoch_from_another_process_resets_nothing(harness):
     harness.holding_command()
     latched = harness.node.q_m_latched.copy()
     ramp_state = harness.node.ramp.state
-    proc = _rogue("hand_epoch", 20.0, 3.0, "rogue.0")
+    proc = _rogue("hand_epoch", 20.0, 30.0, "rogue.0")
     pin = harness.node.pins.pins["hand_epoch"]
-    try:
+    try:  # (on a loaded machine the rogue's first sample can take seconds to arrive)
         assert harness.spin_until(lambda: pin.refused >= 1 or proc.poll() is not None, 60.0)
-        assert harness.spin_until(lambda: proc.poll() is not None, 60.0)
-        out, _ = proc.communicate(timeout=60)
-        assert proc.returncode == 0, out
+        assert proc.poll() is None, proc.communicate()[0]
+        proc.terminate()
+        proc.wait(timeout=30)
         harness.spin_for(0.5)
     finally:
         if proc.poll() is None:

@@ -6,7 +6,8 @@ while the node steps, publishes and computes, and with rclpy's default history (
 most of it was overwritten before it was taken: never answered, never refused.
 ``serve_draining`` makes the service with a deep history (``qos.deep_service_qos``) and, after
 each request the executor hands it, takes the requests already waiting (up to ``max_batch``)
-and answers each at once through ``drained(request, response)``: the node's cheap answer (a
+and answers each at once (for at most ``max_batch_s`` per call, so that the node's timers
+keep their rate) through ``drained(request, response)``: the node's cheap answer (a
 "busy" refusal, or the budgeted handler itself, which refuses when its budget is spent). So a
 burst costs one executor turn per ``max_batch`` requests and every request gets an answer.
 """
@@ -14,17 +15,22 @@ burst costs one executor turn per ``max_batch`` requests and every request gets 
 from __future__ import annotations
 
 import inspect
+import time
 from collections.abc import Callable
 
 from tmd_torque.ros.qos import SERVICE_DEPTH, deep_service_qos
 
 #: most waiting requests one handler call answers besides its own
 DRAIN_MAX = 100
+#: longest time one handler call spends answering waiting requests (s): the node's timers and
+#: subscriptions get their turn in between (the rest are answered in the next turns)
+DRAIN_MAX_S = 0.005
 
 
 def serve_draining(node, srv_type, name: str, callback, *,
                    drained: Callable | None = None, depth: int = SERVICE_DEPTH,
-                   max_batch: int = DRAIN_MAX, callback_group=None):
+                   max_batch: int = DRAIN_MAX, max_batch_s: float = DRAIN_MAX_S,
+                   callback_group=None):
     """``node.create_service`` with a ``depth``-deep history whose handler answers the waiting
     requests with ``drained(request, response)`` (default ``callback``, which must then be
     plain): after a plain ``callback``, before an ``async`` one (the requests waiting came
@@ -37,7 +43,10 @@ def serve_draining(node, srv_type, name: str, callback, *,
 
     def drain() -> int:
         srv, n = holder[0], 0
+        t_end = time.monotonic() + max_batch_s
         for _ in range(max_batch):
+            if time.monotonic() > t_end:
+                break
             with srv.handle:
                 taken = srv.handle.service_take_request(srv.srv_type.Request)
             if taken is None or taken[1] is None:
