@@ -48,6 +48,9 @@ def storm(node, executor, srv_type, name, requests, timeout_s):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and not all(f.done() for f in futures):
         executor.spin_once(timeout_sec=0.005)
+    for i, f in enumerate(futures):  # a callback of a future done last may not have run yet
+        if done[i] is None and f.done():
+            done[i] = time.monotonic()
     node.destroy_client(client)
     return [(None, None) if t is None else (t - t0, f.result())
             for t, t0, f in zip(done, sent, futures, strict=True)]
