@@ -227,10 +227,16 @@ def test_500_concurrent_predict_torques_are_all_answered_while_the_object_stays_
         if r.success:
             tau = np.asarray(r.torques.effort_nm)
             assert np.all(tau >= hand.TAU_MIN_NM - 1e-9) and np.all(tau <= hand.TAU_MAX_NM + 1e-9)
+    # the suite commands the hand again (on a loaded 2-core machine the storm can delay the
+    # torques past the sim's 0.2 s watchdog: the hand then holds its last set-point meanwhile)
+    assert obs.wait_for(lambda: obs.mode() == "commanded", 10.0), obs.last("status")
     time.sleep(0.5)
+    holds = [s for _t, s in obs.since("status", t0) if s["mode"] == "hold"]
     _, drop_mm = obs.object_motion_mm(t0, time.monotonic())
+    print(f"[500 predict_torques] object drop {drop_mm:.2f} mm; sim_bridge hold reports during "
+          f"the storm: {len(holds)}")
     assert drop_mm < MAX_DROP_MM
-    assert obs.ramp.state == GravityRamp.STATE_LIFTED and obs.mode() == "commanded"
+    assert obs.ramp.state == GravityRamp.STATE_LIFTED
     obs.assert_within_limits(t0)
 
 
