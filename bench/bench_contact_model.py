@@ -45,10 +45,10 @@ from tmd_torque.grasps.contacts import (
 )
 from tmd_torque.grasps.format import load_grasps
 from tmd_torque.hand.description import TAU_MAX_NM, TAU_MIN_NM
+from tmd_torque.hand.friction import FRICTION_SAFETY_FACTOR, contact_mu
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.optimizer.fg_max import fg_max
-from tmd_torque.optimizer.from_grasp import FRICTION_SAFETY_FACTOR, contact_mu
 from tmd_torque.optimizer.model import DEFAULT_K_N_PER_M, GraspProblem, gravity_wrench
 from tmd_torque.optimizer.solver import solve
 from tmd_torque.sim.protocol import GraspSimulation, sweep_forces_n
@@ -84,7 +84,7 @@ def round_robin(grasps) -> list[int]:
 def planned_problem(closed, obj, kin, v: dict):
     gc = closed.grasp_closed()
     if v["contacts"] == "mujoco":
-        from tmd_torque.optimizer.sim_source import mujoco_contact_problem
+        from tmd_torque.torques.optimizer import mujoco_contact_problem
 
         return mujoco_contact_problem(closed, kin, friction_factor=v["friction_factor"],
                                       k_n_per_m=v["k_n_per_m"])[:2]

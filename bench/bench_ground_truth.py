@@ -2,7 +2,7 @@
 per grasp, as the data generator computes them.
 
 Per grasp (round-robin over the objects of ``--grasps``, default ``bench/data/grasp_set_v1.json``;
-the grasps as stored, planned contacts of ``optimizer.from_grasp``):
+the grasps as stored, planned contacts of ``grasps.problem``):
 1. ``fg_max`` (default settings: unit loads 1, 0.5, 2 N, verified bracket, 5 s cap) and the
    independent rigid bound ``rigid_fg_max``; ratio = F_g^max / rigid bound.
 2. F_g ~ U(0.1 N, min(20 N, F_g^max)) (seed [seed, index]) and ``solver.solve`` at F_g:
@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from tmd_torque.grasps.format import load_grasps
+from tmd_torque.grasps.problem import problem_from_grasp
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.optimizer.fg_max import fg_max, rigid_fg_max
-from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.optimizer.solver import solve
 

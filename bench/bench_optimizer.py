@@ -35,10 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
+from tmd_torque.grasps.problem import problem_from_grasp
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.optimizer import convex, solver
-from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.sim.evaluate import grasp_set
 

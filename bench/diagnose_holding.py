@@ -118,8 +118,8 @@ def per_finger(vals: dict) -> dict:
 
 def diagnose_grasp(grasp, obj, index: int, cfg, sources: dict, ramp_s: float) -> dict:
     from tmd_torque.grasps.contacts import grasp_contacts
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.optimizer.fg_max import fg_max
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
     from tmd_torque.sim.protocol import GraspSimulation
 
     sim = GraspSimulation(grasp, obj, seed=cfg.seed + index, settings=cfg.settings)

@@ -63,7 +63,7 @@ def test_optimizer_predictor_matches_the_optimizer_on_the_grasp():
     from pathlib import Path
 
     from tmd_torque.grasps.format import load_grasps
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.optimizer.model import gravity_wrench
     from tmd_torque.optimizer.solver import solve
 

@@ -233,8 +233,8 @@ def test_fg_max_score_ranks_by_the_optimizers_holdable_weight(tmp_path):
     independently from the saved grasp; within a group the scores are sorted."""
     from tmd_torque.cli import main as cli_main
     from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.optimizer.fg_max import fg_max
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
 
     out = tmp_path / "g.json"
     assert cli_main(["grasps", "sample", "box:0.05,0.07,0.12", "-o", str(out), "--seed", "1",
@@ -254,8 +254,8 @@ def test_kept_grasps_hold_weight_and_unfilled_groups_are_reported(box_set, kin):
     """Issue 8 item 5: every returned grasp holds >= 0.5 N (verified F_g^max, the grasp as
     sampled); without the check the same seed returns grasps that hold less; groups with fewer
     than 3 accepted grasps are reported."""
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.optimizer import convex
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
     from tmd_torque.optimizer.model import gravity_wrench
     from tmd_torque.optimizer.solver import solve
 

@@ -35,8 +35,8 @@ def run(argv):
 def test_problem_from_grasp_matches_contacts(grasp_file):
     from tmd_torque.grasps.contacts import grasp_contacts
     from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.hand.description import TAU_MAX_NM
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
 
     g = load_grasps(grasp_file[0])[0]
     pb, g_dir = problem_from_grasp(g)
@@ -81,8 +81,9 @@ def test_problem_from_grasp_friction_is_the_simulated_one_times_the_factor(grasp
 
     from tmd_torque.grasps.contacts import grasp_contacts
     from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.grasps.problem import problem_from_grasp
+    from tmd_torque.hand.friction import FRICTION_SAFETY_FACTOR
     from tmd_torque.hand.mjcf import hand_mjcf
-    from tmd_torque.optimizer.from_grasp import FRICTION_SAFETY_FACTOR, problem_from_grasp
 
     model = mujoco.MjModel.from_xml_string(hand_mjcf(mocap_base=False))
     kinds = set()

@@ -57,9 +57,9 @@ def independent_rigid_fg_max(pb, g, rtol=1e-4):
 def regression():
     from tmd_torque.grasps.contacts import PAPER_THRESHOLD_M
     from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.hand.kinematics import HandKinematics
     from tmd_torque.objects import load_object
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
 
     kin = HandKinematics()
     out = []

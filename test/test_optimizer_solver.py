@@ -302,9 +302,9 @@ def test_rescue_from_a_fraction_of_the_load():
 
     from tmd_torque.grasps.contacts import PAPER_THRESHOLD_M
     from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.objects import load_object
     from tmd_torque.optimizer.fg_max import rigid_fg_max
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
 
     g = load_grasps(Path(__file__).parent / "data" / "grasps_solver_regression.json")[0]
     # found with the paper's 1 mm contacts, and before the unit-load normalization (off here)
@@ -332,8 +332,8 @@ def test_unit_load_normalization_regression():
     from pathlib import Path
 
     from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.objects import load_object
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
 
     g = load_grasps(Path(__file__).parent / "data" / "grasps_solver_scale_regression.json")[0]
     pb, g_dir = problem_from_grasp(g, load_object(g.object_spec))

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from tmd_torque.grasps.format import save_grasps
+from tmd_torque.grasps.problem import problem_from_grasp
 from tmd_torque.objects.loader import load_object
-from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.optimizer.solver import solve
 from tmd_torque.optimizer.solver import verify_point as solve_verify

@@ -96,11 +96,11 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
     """(arrays, summary) of one object; raises ValueError for an object that cannot be used
     (unreadable mesh, too big for the hand), with the reason."""
     from tmd_torque.grasps.format import grasps_to_json
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
     from tmd_torque.hand.kinematics import HandKinematics
     from tmd_torque.objects import load_object
     from tmd_torque.optimizer.fg_max import fg_max, limit_utilisation
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
     from tmd_torque.optimizer.model import gravity_wrench
     from tmd_torque.optimizer.solver import solve
     from tmd_torque.sim.protocol import GraspSimulation

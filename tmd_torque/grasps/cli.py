@@ -55,7 +55,7 @@ def _cmd_sample(args: argparse.Namespace) -> int:
              np.round(obj.extents_m, 3), obj.mesh_status)
     score = {}
     if args.score == "fg-max":
-        from tmd_torque.optimizer.fg_max import fg_max_score_fn
+        from tmd_torque.grasps.problem import fg_max_score_fn
 
         score = {"score_fn": fg_max_score_fn(args.seed), "score_kind": "fg_max_n"}
     progress, bar = candidate_progress(args.candidates, args.progress)

@@ -48,7 +48,7 @@ Holding check (issue 8): a grasp is returned only if it can hold weight. Going d
 score order, a candidate is accepted when its verified F_g^max (``optimizer.fg_max``, the elastic
 model with the torque limits, gravity along the object's -z) is >= ``min_fg_max_n`` (0.5 N),
 measured on the grasp as sampled: the contacts after closing in this sampler's scene, with the
-planned friction of ``optimizer.from_grasp`` (0.8 x the simulated friction of each link). The
+planned friction of ``hand.friction`` (0.8 x the simulated friction of each link). The
 search per candidate is capped by ``fg_max_solves`` and ``fg_max_time_s``; its generator is
 seeded from the sampler's generator and the candidate index; it stops as soon as a load >= the
 threshold is verified. Checked grasps carry ``meta["fg_verified_n"]`` (that verified load: a
@@ -72,6 +72,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M, GraspContacts, contacts_at_pose
 from tmd_torque.grasps.format import N_GROUPS, Grasp
+from tmd_torque.grasps.problem import problem_from_contacts
 from tmd_torque.hand.description import (
     ACTUATED_JOINT_NAMES,
     FINGER_NAMES,
@@ -82,6 +83,7 @@ from tmd_torque.hand.description import (
     HandDescription,
     default_hand,
 )
+from tmd_torque.hand.friction import contact_friction
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.hand.mjcf import hand_mjcf_parts
 from tmd_torque.objects import ObjectModel
@@ -213,13 +215,6 @@ def epsilon_quality(
     if np.any(offsets >= 0.0):
         return 0.0
     return float(np.min(-offsets))
-
-
-def contact_friction(hand: HandDescription, link_names) -> np.ndarray:
-    """Friction coefficient per contact: fingertip links ``tip_friction``, others
-    ``link_friction`` (the hand MJCF's values)."""
-    tips = {lk.name for lk in hand.links if lk.is_fingertip}
-    return np.array([hand.tip_friction if n in tips else hand.link_friction for n in link_names])
 
 
 def _default_score(obj: ObjectModel, contacts: GraspContacts, hand: HandDescription,
@@ -536,14 +531,10 @@ def candidate_fg_max(obj: ObjectModel, cand: Candidate, hand: HandDescription,
     """``optimizer.fg_max`` of a candidate as sampled (its contacts after closing, the planned
     per-link friction, the hand's torque limits, gravity along the object's -z); with
     ``stop_at_n`` it stops once a load >= stop_at_n is verified."""
-    from tmd_torque.hand.description import TAU_MAX_NM, TAU_MIN_NM
     from tmd_torque.optimizer.fg_max import fg_max
-    from tmd_torque.optimizer.from_grasp import contact_mu
-    from tmd_torque.optimizer.model import GraspProblem
 
     c = cand.contacts
-    problem = GraspProblem(c.p_contact_hand_m, c.n_contact_hand, c.J_hand, c.com_hand_m,
-                           TAU_MIN_NM, TAU_MAX_NM, mu=contact_mu(c.link_names, hand))
+    problem = problem_from_contacts(c, hand)
     return fg_max(problem, c.gravity_dir_hand, rng, max_solves=cfg.fg_max_solves,
                   max_time_s=cfg.fg_max_time_s, stop_at_n=stop_at_n)
 

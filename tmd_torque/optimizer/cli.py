@@ -16,12 +16,12 @@ import json
 
 import numpy as np
 
-from tmd_torque.optimizer.from_grasp import FRICTION_SAFETY_FACTOR
+from tmd_torque.hand.friction import FRICTION_SAFETY_FACTOR
 
 
 def _load(args):
     from tmd_torque.grasps.format import load_grasps
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
+    from tmd_torque.grasps.problem import problem_from_grasp
 
     grasps = load_grasps(args.grasp_file)
     if not 0 <= args.index < len(grasps):

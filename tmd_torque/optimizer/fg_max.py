@@ -272,16 +272,3 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
         else:
             failed.append(f_try)
 
-
-def fg_max_score_fn(seed: int = 0):
-    """A grasp-sampler score (``tmd_torque.grasps.sampler``, ``score_fn(obj, contacts, grasp)``):
-    the verified F_g^max (N) of the grasp, the largest weight it can hold within the torque
-    limits, with gravity along the object's -z. Higher is better; 0 for grasps that hold nothing.
-    """
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
-
-    def score(obj, contacts, grasp) -> float:
-        problem, g_dir = problem_from_grasp(grasp, obj)
-        return fg_max(problem, g_dir, np.random.default_rng(seed)).f_g_max_n
-
-    return score

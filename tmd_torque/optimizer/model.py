@@ -100,7 +100,7 @@ class GraspProblem:
         k_n_per_m: contact spring stiffness k (N/m), > 0.
         mu: Coulomb friction coefficient(s), >= 0: one scalar for all contacts or one per
             contact, shape (N,) (e.g. silicone fingertips vs. hard links, see
-            ``from_grasp.problem_from_grasp``). ``mu_contacts`` is always the (N,) vector.
+            ``grasps.problem.problem_from_grasp``). ``mu_contacts`` is always the (N,) vector.
 
     N = 0 is allowed (the solver then reports status 'infeasible', reason 'no_contacts').
     Arrays are copied and made read-only; bad input raises ``ValueError``.

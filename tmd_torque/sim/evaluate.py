@@ -332,8 +332,8 @@ def object_fields(grasp: Grasp) -> dict:
 
 def evaluate_grasp(grasp: Grasp, obj, index: int, cfg: EvalConfig, sources: dict) -> dict:
     """Steps 1-4 of the module docstring for one grasp; returns its JSON record."""
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.optimizer.fg_max import fg_max
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
     from tmd_torque.sim.protocol import GraspSimulation, sweep_forces_n
 
     t0 = time.perf_counter()

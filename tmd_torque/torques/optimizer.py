@@ -8,7 +8,7 @@ For the hand pose h in the object frame, the joint angles q and a known object:
 
 contacts within 0.25 mm (``grasps.contacts.DEFAULT_THRESHOLD_M``; paper: 1 mm), their normals,
 the contact Jacobian and the per-link friction
-(``from_grasp.problem_from_grasp``); gravity acts along -z of the object frame at its centre of
+(``grasps.problem.problem_from_grasp``); gravity acts along -z of the object frame at its centre of
 mass; ``solver.solve`` gives the minimal torques (``OptimizerSolver.solve_grasp``).
 
 - Node face (``optimizer_predictor(object_spec)``, registry name ``optimizer``): the object is
@@ -51,7 +51,7 @@ class OptimizerInfeasibleError(ValueError):
 
 
 def _friction_safety_factor() -> float:
-    from tmd_torque.optimizer.from_grasp import FRICTION_SAFETY_FACTOR
+    from tmd_torque.hand.friction import FRICTION_SAFETY_FACTOR
 
     return FRICTION_SAFETY_FACTOR
 
@@ -66,7 +66,7 @@ def mujoco_contact_problem(closed, kin, *, mu: float | None = None,
     from scipy.spatial.transform import Rotation
 
     from tmd_torque.hand.description import TAU_MAX_NM, TAU_MIN_NM
-    from tmd_torque.optimizer.from_grasp import contact_mu
+    from tmd_torque.hand.friction import contact_mu
     from tmd_torque.optimizer.model import DEFAULT_K_N_PER_M, GraspProblem
 
     friction_factor = _friction_safety_factor() if friction_factor is None else friction_factor
@@ -94,9 +94,9 @@ class OptimizerSolver:
         seed: seed of the solver's generator (a fresh ``default_rng(seed)`` per solve, so the
             result is deterministic).
         mu: one friction coefficient for all contacts; None: per-link friction x
-            ``friction_factor`` (``from_grasp``).
+            ``friction_factor`` (``hand.friction``).
         friction_factor: the conservative factor on the simulated friction (None: the default
-            ``from_grasp.FRICTION_SAFETY_FACTOR``).
+            ``hand.friction.FRICTION_SAFETY_FACTOR``).
     """
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
@@ -119,7 +119,7 @@ class OptimizerSolver:
     def problem_grasp(self, grasp, obj):
         """(problem, gravity direction (hand frame), link of each contact or None without
         ``record_links``) of ``grasp``."""
-        from tmd_torque.optimizer.from_grasp import problem_from_grasp
+        from tmd_torque.grasps.problem import problem_from_grasp
 
         problem, g_dir = problem_from_grasp(grasp, obj, self.kin, mu=self.mu,
                                             friction_factor=self.friction_factor)
@@ -199,7 +199,7 @@ def optimizer_predictor(object_spec: str, *, seed: int = 0, mu: float | None = N
     Args:
         object_spec: the object (``tmd_torque.objects.load_object`` spec), loaded once here.
         seed: seed of the solver's generator (a fresh ``default_rng(seed)`` per prediction).
-        mu, friction_factor: friction (``from_grasp.problem_from_grasp``).
+        mu, friction_factor: friction (``grasps.problem.problem_from_grasp``).
         **solver_options: fields of ``solver.SolverOptions`` (e.g. ``max_iter=0``).
 
     Raises:
