@@ -3,7 +3,7 @@
 For each object (default: the first ``--n`` training objects of the dataset's manifest taken
 round-robin over the families), ``label_object`` runs twice in this process with the dataset's
 recorded label configuration: first on the numpy reference formulation
-(``kernels.reference_implementation()``: numpy contact forces, ``scipy.optimize.minimize``,
+(``SolverOptions(reference=True)``: numpy contact forces, ``scipy.optimize.minimize``,
 einsum path search on every call; the baseline of the ratio), then on the compiled kernels (the
 default). Printed per object: CPU seconds (``time.process_time``, one thread) of both, their
 ratio, labelled grasps per CPU second, and whether the two label sets are identical array by
@@ -63,7 +63,6 @@ def main(argv=None) -> int:
     from tmd_torque.data import split as split_mod
     from tmd_torque.data.generate import load_shard, read_manifest
     from tmd_torque.data.labels import LabelConfig, label_object
-    from tmd_torque.optimizer import kernels
     from tmd_torque.optimizer.model import gravity_wrench
     from tmd_torque.optimizer.solver import SolverOptions, solve
     from tmd_torque.optimizer.synthetic import object_set, synthetic_grasp
@@ -85,10 +84,9 @@ def main(argv=None) -> int:
     rows = []
     for oid in ids:
         entry = split_mod.entry_from_id(oid)
-        with kernels.reference_implementation():
-            t = time.process_time()
-            ref, s_ref = label_object(entry, cfg)
-            t_ref = time.process_time() - t
+        t = time.process_time()
+        ref, s_ref = label_object(entry, cfg, SolverOptions(reference=True))
+        t_ref = time.process_time() - t
         t = time.process_time()
         new, s_new = label_object(entry, cfg)
         t_new = time.process_time() - t

@@ -1,12 +1,14 @@
 """The compiled solver kernels (``tmd_torque.optimizer.kernels``) against the numpy formulation.
 
 Each kernel is compared with the numpy expressions it replaces (``model.contact_forces_reference``,
-``kernels.polish_eval_numpy``, ``scipy.optimize.minimize``, ``np.einsum(optimize=True)``), on
+``solver.polish_eval_numpy``, ``scipy.optimize.minimize``, ``np.einsum(optimize=True)``), on
 random and on degenerate inputs (contact exactly at the boundary, pure normal pushes, mu = 0),
 and the whole solver on both implementations must give the same solutions.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -116,7 +118,7 @@ def test_polish_eval_matches_numpy(tau_objective):
         for _ in range(10):
             v = rng.normal(scale=1e-3, size=pb.n_joints + 6)
             new = kernels.polish_eval(v, *args, tau_objective)
-            ref = kernels.polish_eval_numpy(v, *args, tau_objective)
+            ref = solver.polish_eval_numpy(v, *args, tau_objective)
             for a, b in zip(new, ref, strict=True):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.max(np.abs(b)))
         # the derivatives are those of the values (central differences)
@@ -176,10 +178,7 @@ def test_solver_gives_the_same_solutions_on_both_implementations():
     for i, pb in enumerate(_problems(6, seed=11)):
         w = gravity_wrench(1.0 + i, g)
         new = solver.solve(pb, w, np.random.default_rng(i), opts)
-        with kernels.reference_implementation():
-            assert kernels.REFERENCE
-            ref = solver.solve(pb, w, np.random.default_rng(i), opts)
-        assert not kernels.REFERENCE
+        ref = solver.solve(pb, w, np.random.default_rng(i), replace(opts, reference=True))
         assert new.status == ref.status
         if new.status == "optimal":
             n_opt += 1
@@ -189,8 +188,30 @@ def test_solver_gives_the_same_solutions_on_both_implementations():
     assert n_opt >= 3
 
 
-def test_reference_switch_is_restored_after_an_error():
-    with pytest.raises(RuntimeError):
-        with kernels.reference_implementation():
-            raise RuntimeError("boom")
-    assert kernels.REFERENCE is False
+
+def test_reference_option_runs_no_compiled_kernel(monkeypatch):
+    """``SolverOptions(reference=True)`` reaches every kernel call of a solve and of F_g^max:
+    with the kernels made to fail, the reference solve still succeeds, the default one fails."""
+    from tmd_torque.optimizer.fg_max import fg_max
+
+    pb = _problems(1, seed=5)[0]
+    g = np.array([0.0, 0.0, -1.0])
+    want = solver.solve(pb, gravity_wrench(1.0, g), np.random.default_rng(0),
+                        solver.SolverOptions(max_iter=5))
+    want_fm = fg_max(pb, g, np.random.default_rng(0), solver.SolverOptions(max_iter=5),
+                     max_solves=3)
+
+    def boom(*args, **kwargs):
+        raise AssertionError("compiled kernel called")
+
+    monkeypatch.setattr(kernels, "contact_forces", boom)
+    monkeypatch.setattr(kernels, "polish_eval", boom)
+    ref_opts = solver.SolverOptions(max_iter=5, reference=True)
+    got = solver.solve(pb, gravity_wrench(1.0, g), np.random.default_rng(0), ref_opts)
+    assert got.status == want.status
+    np.testing.assert_allclose(got.tau_nm, want.tau_nm, rtol=1e-7, atol=1e-9)
+    got_fm = fg_max(pb, g, np.random.default_rng(0), ref_opts, max_solves=3)
+    assert got_fm.f_g_max_n == pytest.approx(want_fm.f_g_max_n, rel=1e-7)
+    with pytest.raises(AssertionError, match="compiled kernel called"):
+        solver.solve(pb, gravity_wrench(1.0, g), np.random.default_rng(0),
+                     solver.SolverOptions(max_iter=5))

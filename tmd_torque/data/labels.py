@@ -92,9 +92,12 @@ def object_seed(object_id: str) -> int:
     return zlib.crc32(object_id.encode("utf-8"))
 
 
-def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
+def label_object(entry: ObjectEntry, cfg: LabelConfig,
+                 solver_options=None) -> tuple[dict, dict]:
     """(arrays, summary) of one object; raises ValueError for an object that cannot be used
-    (unreadable mesh, too big for the hand), with the reason."""
+    (unreadable mesh, too big for the hand), with the reason. ``solver_options``: the
+    ``SolverOptions`` of every solve (None: the defaults; ``reference=True``: the numpy
+    formulation, the same labels)."""
     from tmd_torque.grasps.format import grasps_to_json
     from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
@@ -121,7 +124,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
     t = time.perf_counter()
     grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
                            kin=kin, config=SamplerConfig(
-                               contact_threshold_m=cfg.contact_threshold_m))
+                               contact_threshold_m=cfg.contact_threshold_m,
+                               solver_options=solver_options))
     times["sampling_s"] = time.perf_counter() - t
     settings = SimSettings()
     scene = build_scene(obj, settings) if grasps else None
@@ -145,7 +149,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
                                                 threshold_m=cfg.contact_threshold_m)
             t = time.perf_counter()
             rng = np.random.default_rng([cfg.seed, oseed, 1, j])
-            fm = fg_max(problem, g_dir, rng, rtol=cfg.fg_max_rtol, max_solves=cfg.fg_max_solves,
+            fm = fg_max(problem, g_dir, rng, solver_options, rtol=cfg.fg_max_rtol,
+                        max_solves=cfg.fg_max_solves,
                         max_time_s=cfg.grasp_budget_s)
             times["fg_max_s"] += time.perf_counter() - t
             f_max = float(fm.f_g_max_n)
@@ -177,7 +182,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
         # exact optimum F tau_1 for every F whose scaled torques stay within the limits
         t = time.perf_counter()
         unit = solve(problem.with_limits(), gravity_wrench(1.0, g_dir),
-                     np.random.default_rng([cfg.seed, oseed, 4, j]))
+                     np.random.default_rng([cfg.seed, oseed, 4, j]), solver_options)
         times["optimizer_s"] += time.perf_counter() - t
         if unit.status == "optimal":
             rho_unit = limit_utilisation(unit.tau_nm, problem.tau_min_nm, problem.tau_max_nm)
@@ -196,7 +201,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
                 sol = _scaled(unit, float(f_g))
             else:
                 sol = solve(problem, gravity_wrench(float(f_g), g_dir),
-                            np.random.default_rng([cfg.seed, oseed, 3, j, k]))
+                            np.random.default_rng([cfg.seed, oseed, 3, j, k]), solver_options)
             times["optimizer_s"] += time.perf_counter() - t
             l_rows["source"].append("scaled_unit" if sol is not None and unit is not None
                                     and f_g * rho_unit <= 1.0 else "solved")

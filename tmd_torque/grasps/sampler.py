@@ -120,6 +120,8 @@ class SamplerConfig:
     min_fg_max_n: float = 0.5
     fg_max_solves: int = 8
     fg_max_time_s: float | None = None
+    #: ``optimizer.solver.SolverOptions`` of the F_g^max check (None: the defaults)
+    solver_options: object = None
     contact_threshold_m: float = DEFAULT_THRESHOLD_M
 
     def __post_init__(self) -> None:
@@ -535,7 +537,8 @@ def candidate_fg_max(obj: ObjectModel, cand: Candidate, hand: HandDescription,
 
     c = cand.contacts
     problem = problem_from_contacts(c, hand)
-    return fg_max(problem, c.gravity_dir_hand, rng, max_solves=cfg.fg_max_solves,
+    return fg_max(problem, c.gravity_dir_hand, rng, cfg.solver_options,
+                  max_solves=cfg.fg_max_solves,
                   max_time_s=cfg.fg_max_time_s, stop_at_n=stop_at_n)
 
 

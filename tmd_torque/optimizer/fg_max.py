@@ -214,7 +214,7 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
             ver = verify_point(problem, s * sol.dq, s * sol.dx, gravity_wrench(f_ver, g),
                                tol_n=base.final_tol_n * max(1.0, s), objective=base.objective,
                                convex_objective=sol.convex_objective * s * s,
-                               certify_rtol=base.certify_rtol)
+                               certify_rtol=base.certify_rtol, reference=base.reference)
             if ver is not None:
                 state.update(lo=f_ver, sol=ver, **{"from": label})
                 break

@@ -1,12 +1,14 @@
-"""Compiled inner loops of the Sec. III-B solver (issue 9: the label rate).
+"""Compiled inner loops of the Sec. III-B solver (the rate of the labels).
 
 The same equations as ``model`` (Eqs. 3-5 and the residual Jacobian of Eq. 1), written as
 explicit loops over contacts and compiled with numba (``@njit``): the solver calls them tens of
 thousands of times per object on a handful of contacts (N ~ 2-12), where numpy's per-call
 overhead (einsum dispatch, temporaries, ``np.where`` on (B, N, 3, 3) arrays) costs more than the
-arithmetic. Nothing here is a new model; ``test/test_optimizer_kernels.py`` checks every kernel
-against the numpy formulation (``model.contact_forces_reference`` and the einsum expressions)
-on random and on degenerate inputs.
+arithmetic. Nothing here is a new model, and this module imports nothing of the project: the
+numpy formulation stays beside the model (``model.contact_forces_reference``,
+``solver.polish_eval_numpy``; ``SolverOptions(reference=True)`` runs the solver on it), and
+``test/test_optimizer_kernels.py`` checks every kernel against it on random and on degenerate
+inputs.
 
 Why numba and not a C extension: it compiles these few loops from Python source at first use
 (cached on disk, ``cache=True``), needs no compiler on the user's machine, and is the field's
@@ -30,28 +32,9 @@ import numpy as np
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache",
                                                       "tmd_torque", "numba"))
 
-import contextlib  # noqa: E402
-
 import numba  # noqa: E402
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
-
-#: When True the solver runs its numpy formulation everywhere instead (the reference: numpy
-#: contact forces, ``polish_eval_numpy``, ``scipy.optimize.minimize``, einsum path search on
-#: every call): the same numbers, 2-3 x slower. Set it with ``reference_implementation()``.
-REFERENCE = False
-
-
-@contextlib.contextmanager
-def reference_implementation(on: bool = True):
-    """Run the solver on its numpy reference formulation inside the block (benchmarks, tests)."""
-    global REFERENCE
-    before = REFERENCE
-    REFERENCE = bool(on)
-    try:
-        yield
-    finally:
-        REFERENCE = before
 
 
 @numba.njit(**_JIT)
@@ -166,31 +149,3 @@ def polish_eval(v, a_mat, n, mu, k, j_hand, g_mat, s, wrench, w_scale, conv, tau
         dobj = (2.0 * f) @ dfdz
     return obj / w2, dobj / w2, res, dres, tau, dtau
 
-
-def polish_eval_numpy(v, a_mat, n, mu, k, j_hand, g_mat, s, wrench, w_scale, conv, tau_objective):
-    """``polish_eval`` in numpy (the reference; the formulation the solver had before the
-    kernel): the same inputs and outputs."""
-    from tmd_torque.optimizer.model import contact_forces_reference
-
-    n_c = n.shape[0]
-    d = (a_mat @ v).reshape(1, n_c, 3)
-    st = contact_forces_reference(_NumpyProblem(n, mu, k), d, jacobian=True)
-    f = st.f_n.reshape(-1)
-    a_blocks = a_mat.reshape(n_c, 3, a_mat.shape[1])
-    dfdz = np.einsum("nij,njk->nik", st.dfdd[0], a_blocks).reshape(3 * n_c, -1) * conv
-    tau = j_hand.T @ f
-    dtau = j_hand.T @ dfdz
-    res = s * (wrench + g_mat @ f) / w_scale
-    dres = s[:, None] * (g_mat @ dfdz) / w_scale
-    if tau_objective:
-        obj, dobj = tau @ tau, 2.0 * tau @ dtau
-    else:
-        obj, dobj = f @ f, 2.0 * f @ dfdz
-    return obj / w_scale**2, dobj / w_scale**2, res, dres, tau, dtau
-
-
-class _NumpyProblem:
-    """The three fields ``model.contact_forces_reference`` reads."""
-
-    def __init__(self, n, mu, k):
-        self.n_contact_hand, self.mu_contacts, self.k_n_per_m = n, mu, k

@@ -270,12 +270,14 @@ class ContactState:
     dfdd: np.ndarray | None  # (B, N, 3, 3) Jacobian df_i/dd_i (N/m), if requested
 
 
-def contact_forces(problem: GraspProblem, d: np.ndarray, jacobian: bool = False) -> ContactState:
+def contact_forces(problem: GraspProblem, d: np.ndarray, jacobian: bool = False, *,
+                   reference: bool = False) -> ContactState:
     """Contact forces on the object from the spring displacements, Eqs. (4)-(5) (the formulas of
-    ``contact_forces_reference``), computed by the compiled ``kernels.contact_forces``."""
+    ``contact_forces_reference``), computed by the compiled ``kernels.contact_forces``;
+    ``reference``: by ``contact_forces_reference`` (numpy) instead, the same numbers."""
     from tmd_torque.optimizer import kernels
 
-    if kernels.REFERENCE:
+    if reference:
         return contact_forces_reference(problem, d, jacobian)
     d = np.ascontiguousarray(d, dtype=float)
     if d.ndim != 3 or d.shape[1:] != (problem.n_contacts, 3):
@@ -363,10 +365,10 @@ OBJECTIVES = {"tau_sq": objective_tau_sq, "force_sq": objective_force_sq}
 _EINSUM_PATHS: dict = {}
 
 
-def _einsum_greedy(subscripts: str, *operands) -> np.ndarray:
-    from tmd_torque.optimizer import kernels
-
-    if kernels.REFERENCE:
+def _einsum_greedy(subscripts: str, *operands, reference: bool = False) -> np.ndarray:
+    """``np.einsum(subscripts, *operands, optimize=True)`` with the contraction order cached per
+    shape; ``reference``: the plain call (the path searched on every call)."""
+    if reference:
         return np.einsum(subscripts, *operands, optimize=True)
     key = (subscripts,) + tuple(op.shape for op in operands)
     path = _EINSUM_PATHS.get(key)
@@ -378,12 +380,15 @@ def _einsum_greedy(subscripts: str, *operands) -> np.ndarray:
     return np.einsum(subscripts, *operands, optimize=path)
 
 
-def residual_jacobian_dx(problem: GraspProblem, dfdd: np.ndarray) -> np.ndarray:
+def residual_jacobian_dx(problem: GraspProblem, dfdd: np.ndarray, *,
+                         reference: bool = False) -> np.ndarray:
     """d(w + G f)/d dx = sum_i G_i (df_i/dd_i) G_i^T, shape (B, 6, 6)."""
     gb = problem.G_blocks
-    return _einsum_greedy("iac,bicd,ied->bae", gb, dfdd, gb)
+    return _einsum_greedy("iac,bicd,ied->bae", gb, dfdd, gb, reference=reference)
 
 
-def residual_jacobian_dq(problem: GraspProblem, dfdd: np.ndarray) -> np.ndarray:
+def residual_jacobian_dq(problem: GraspProblem, dfdd: np.ndarray, *,
+                         reference: bool = False) -> np.ndarray:
     """d(w + G f)/d dq = -sum_i G_i (df_i/dd_i) J_i, shape (B, 6, L)."""
-    return -_einsum_greedy("iac,bicd,idl->bal", problem.G_blocks, dfdd, problem.J_blocks)
+    return -_einsum_greedy("iac,bicd,idl->bal", problem.G_blocks, dfdd, problem.J_blocks,
+                           reference=reference)

@@ -69,6 +69,7 @@ from tmd_torque.optimizer.model import (
     GraspProblem,
     _displacements,
     contact_forces,
+    contact_forces_reference,
     equilibrium_residual,
     joint_torques,
     residual_jacobian_dx,
@@ -114,6 +115,10 @@ class SolverOptions:
     normalize: solve at the unit load and scale back (module docstring, item 5): the problem
         with wrench w and limits tau_lim is the one with w / W and tau_lim / W scaled by W
         (W = ``_wrench_scale``).
+    reference: run the numpy formulation everywhere instead of the compiled kernels
+        (``model.contact_forces_reference``, ``polish_eval_numpy``, ``scipy.optimize.minimize``,
+        the einsum path searched on every call): the same numbers, 2-3 x slower; the baseline
+        of benchmarks and tests of the kernels.
     """
 
     popsize: int = 12
@@ -136,6 +141,7 @@ class SolverOptions:
     max_time_s: float | None = None
     rescue_fraction: float | None = 0.5
     normalize: bool = True
+    reference: bool = False
 
     def __post_init__(self):
         if self.popsize < 2 or self.max_iter < 0 or self.patience < 1:
@@ -215,9 +221,9 @@ def _scales(problem: GraspProblem) -> np.ndarray:
     return np.array([1.0, 1.0, 1.0, 1.0 / lev, 1.0 / lev, 1.0 / lev])
 
 
-def _residual(problem, dq, dx, w, jacobian):
+def _residual(problem, dq, dx, w, jacobian, reference=False):
     d = _displacements(problem, dq, dx)
-    st = contact_forces(problem, d, jacobian=jacobian)
+    st = contact_forces(problem, d, jacobian=jacobian, reference=reference)
     return equilibrium_residual(problem, st.f_n, w), st
 
 
@@ -234,7 +240,7 @@ def all_stick_dx(problem: GraspProblem, dq: np.ndarray, wrench: np.ndarray) -> n
 
 def solve_equilibrium(problem: GraspProblem, dq, wrench, dx0=None, tol_n: float = 1e-9,
                       max_iter: int = 40, ghost: float = 1e-3, max_halvings: int = 16,
-                      max_slow: int = 4) -> EquilibriumResult:
+                      max_slow: int = 4, reference: bool = False) -> EquilibriumResult:
     """Batched semi-smooth Newton for dx with w + G f(G^T dx - J dq) = 0 (Eq. 1, module doc).
 
     Args:
@@ -249,6 +255,7 @@ def solve_equilibrium(problem: GraspProblem, dq, wrench, dx0=None, tol_n: float 
         max_slow: iterations with less than 10 % merit decrease before it counts as stuck
             (semi-smooth Newton converges superlinearly near a root, so a stall means the
             merit ||S R||^2 sits at a positive local minimum).
+        reference: the numpy formulation (``SolverOptions.reference``).
     """
     w = validate_wrench(wrench)
     dq = np.atleast_2d(np.asarray(dq, dtype=float))
@@ -260,7 +267,7 @@ def solve_equilibrium(problem: GraspProblem, dq, wrench, dx0=None, tol_n: float 
     dx = all_stick_dx(problem, dq, w) if dx0 is None else np.array(dx0, dtype=float)
     if dx.shape != (n_b, 6):
         raise ValueError(f"dx0 must have shape ({n_b}, 6)")
-    res, st = _residual(problem, dq, dx, w, True)
+    res, st = _residual(problem, dq, dx, w, True, reference)
     merit = np.sum((s * res) ** 2, axis=1)
     tol2 = tol_n**2
     active = merit > tol2
@@ -277,7 +284,7 @@ def solve_equilibrium(problem: GraspProblem, dq, wrench, dx0=None, tol_n: float 
             it -= 1
             break
         kk = dfdd[idx] - ghost * k * open_mask[idx][..., None, None] * nn[None]
-        jac = residual_jacobian_dx(problem, kk)
+        jac = residual_jacobian_dx(problem, kk, reference=reference)
         js = s[None, :, None] * jac * s[None, None, :]
         r_s = s * res[idx]
         jtj = np.einsum("bki,bkj->bij", js, js)
@@ -286,7 +293,7 @@ def solve_equilibrium(problem: GraspProblem, dq, wrench, dx0=None, tol_n: float 
         step = step[..., 0] * s
         # line search: full step for all first, then all halvings of the rest in one batch
         cand = dx[idx] + step
-        r_t, _st = _residual(problem, dq[idx], cand, w, False)
+        r_t, _st = _residual(problem, dq[idx], cand, w, False, reference)
         m_t = np.sum((s * r_t) ** 2, axis=1)
         ok = m_t <= (1.0 - 1e-4) * merit[idx]
         dx[idx[ok]] = cand[ok]
@@ -297,7 +304,8 @@ def solve_equilibrium(problem: GraspProblem, dq, wrench, dx0=None, tol_n: float 
             n_p, n_a = pend.size, alphas.size
             cand = (dx[idx[pend]][:, None, :] + alphas[None, :, None] * step[pend][:, None, :])
             cand = cand.reshape(n_p * n_a, 6)
-            r_t, _st = _residual(problem, np.repeat(dq[idx[pend]], n_a, axis=0), cand, w, False)
+            r_t, _st = _residual(problem, np.repeat(dq[idx[pend]], n_a, axis=0), cand, w, False,
+                                 reference)
             m_t = np.sum((s * r_t) ** 2, axis=1).reshape(n_p, n_a)
             ok_a = m_t <= (1.0 - 1e-4 * alphas[None, :]) * merit[idx[pend]][:, None]
             has = ok_a.any(axis=1)
@@ -310,7 +318,7 @@ def solve_equilibrium(problem: GraspProblem, dq, wrench, dx0=None, tol_n: float 
         failed[idx[pend]] = True
         upd = idx[np.isin(np.arange(idx.size), pend, invert=True)]
         if upd.size:
-            res_u, st_u = _residual(problem, dq[upd], dx[upd], w, True)
+            res_u, st_u = _residual(problem, dq[upd], dx[upd], w, True, reference)
             res[upd] = res_u
             dfdd[upd] = st_u.dfdd
             open_mask[upd] = ~st_u.in_contact
@@ -335,9 +343,9 @@ class _Eval:
 
 def _evaluate(problem, dq, w, opts, obj_scale, dx0=None, tol_n=None) -> _Eval:
     eq = solve_equilibrium(problem, dq, w, dx0=dx0, tol_n=tol_n or opts.newton_tol_n,
-                           max_iter=opts.newton_max_iter)
+                           max_iter=opts.newton_max_iter, reference=opts.reference)
     d = _displacements(problem, dq, eq.dx)
-    st = contact_forces(problem, d)
+    st = contact_forces(problem, d, reference=opts.reference)
     tau = joint_torques(problem, st.f_n)
     obj = OBJECTIVES[opts.objective](tau, st.f_n)
     viol = np.sum(np.maximum(tau - problem.tau_max_nm, 0) + np.maximum(problem.tau_min_nm - tau,
@@ -369,7 +377,8 @@ def warm_start_dq(problem: GraspProblem, f_target: np.ndarray) -> np.ndarray:
 
 def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0: np.ndarray,
                  objective: str = "tau_sq", max_iter: int = 200,
-                 margin_nm: float = 1e-7, direct: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                 margin_nm: float = 1e-7, direct: bool = True, reference: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """Local refinement of (dq, dx) by SLSQP on the joint problem, returns (dq, dx).
 
     min_{dq, dx} objective(tau(d))  s.t.  w + G f(d) = 0,  tau_min + m <= tau <= tau_max - m,
@@ -378,7 +387,8 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
     and verifies it against the full model. Where the cut-offs make the gradient vanish SLSQP
     stops; the evolutionary search around it is what escapes such points (Sec. III-B).
     ``direct`` drives SciPy's SLSQP routine without ``minimize``'s wrappers (``slsqp_direct``:
-    the same iterates, faster); False calls ``scipy.optimize.minimize``.
+    the same iterates, faster); False calls ``scipy.optimize.minimize``. ``reference``: the
+    numpy evaluation (``polish_eval_numpy``) and ``minimize`` (``SolverOptions.reference``).
     """
     import scipy.optimize
 
@@ -401,14 +411,14 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
         key = z.tobytes()
         if key not in cache:
             cache.clear()
-            fn = kernels.polish_eval_numpy if kernels.REFERENCE else kernels.polish_eval
+            fn = polish_eval_numpy if reference else kernels.polish_eval
             cache[key] = fn(np.ascontiguousarray(z, dtype=float) * conv, *args)
         return cache[key]
 
     hi = problem.tau_max_nm - margin_nm
     lo = problem.tau_min_nm + margin_nm
     z0 = np.concatenate([dq0, dx0 / s]) / conv
-    direct = direct and not kernels.REFERENCE
+    direct = direct and not reference
     z = None if not direct else slsqp_direct(ev, z0, lo, hi, max_iter, 1e-12)
     if z is None:
         # the same rows as slsqp_direct: the residual, then both torque limits as one
@@ -422,6 +432,33 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
         z = res.x
     v = z * conv
     return v[:n_j], v[n_j:] * s
+
+
+def polish_eval_numpy(v, a_mat, n, mu, k, j_hand, g_mat, s, wrench, w_scale, conv, tau_objective):
+    """``kernels.polish_eval`` in numpy (the reference formulation of the compiled kernel,
+    ``SolverOptions.reference``): the same inputs and outputs."""
+    n_c = n.shape[0]
+    d = (a_mat @ v).reshape(1, n_c, 3)
+    st = contact_forces_reference(_NumpyProblem(n, mu, k), d, jacobian=True)
+    f = st.f_n.reshape(-1)
+    a_blocks = a_mat.reshape(n_c, 3, a_mat.shape[1])
+    dfdz = np.einsum("nij,njk->nik", st.dfdd[0], a_blocks).reshape(3 * n_c, -1) * conv
+    tau = j_hand.T @ f
+    dtau = j_hand.T @ dfdz
+    res = s * (wrench + g_mat @ f) / w_scale
+    dres = s[:, None] * (g_mat @ dfdz) / w_scale
+    if tau_objective:
+        obj, dobj = tau @ tau, 2.0 * tau @ dtau
+    else:
+        obj, dobj = f @ f, 2.0 * f @ dfdz
+    return obj / w_scale**2, dobj / w_scale**2, res, dres, tau, dtau
+
+
+class _NumpyProblem:
+    """The three fields ``model.contact_forces_reference`` reads."""
+
+    def __init__(self, n, mu, k):
+        self.n_contact_hand, self.mu_contacts, self.k_n_per_m = n, mu, k
 
 
 def slsqp_direct(ev, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int,
@@ -492,11 +529,11 @@ def slsqp_direct(ev, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: i
     return x
 
 
-def contact_modes(problem: GraspProblem, dq: np.ndarray, dx: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def contact_modes(problem: GraspProblem, dq: np.ndarray, dx: np.ndarray, *,
+                  reference: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Modes (N,) (convex.MODE_OPEN/_STICK/_SLIDE) and unit slip directions (N, 3) at (dq, dx)."""
     d = _displacements(problem, dq[None], dx[None])
-    st = contact_forces(problem, d)
+    st = contact_forces(problem, d, reference=reference)
     modes = np.where(st.in_contact[0], np.where(st.sliding[0], convex.MODE_SLIDE,
                                                 convex.MODE_STICK), convex.MODE_OPEN)
     d_t = d[0] - st.penetration_m[0][:, None] * problem.n_contact_hand
@@ -594,14 +631,14 @@ def local_search(problem: GraspProblem, wrench: np.ndarray, opts: SolverOptions,
         feasible = point[0] < BIG * obj_scale
         dx_start = point[2] if feasible else all_stick_dx(problem, point[1][None], w)[0]
         dq_p, dx_p = polish_slsqp(problem, w, point[1], dx_start, opts.objective,
-                                  opts.polish_max_iter)
+                                  opts.polish_max_iter, reference=opts.reference)
         if np.all(np.isfinite(dq_p)) and np.all(np.isfinite(dx_p)):
             ev = consider(dq_p[None], dx_p[None])
             if better(ev, 0, point):
                 point = (float(ev.fitness[0]), dq_p, ev.dx[0])
         if point[0] >= BIG * obj_scale or stop():
             break
-        modes, u = contact_modes(problem, point[1], point[2])
+        modes, u = contact_modes(problem, point[1], point[2], reference=opts.reference)
         ms = convex.mode_socp_duals(problem, w, modes, u, opts.objective)
         if ms is not None:
             ev = consider(ms.dq[None], ms.dx[None])
@@ -656,7 +693,7 @@ def _solve_normalized(problem: GraspProblem, w: np.ndarray, scale_w: float,
     sol = verify_point(problem, s * unit.dq, s * unit.dx, w,
                        tol_n=max(s, 1.0) * opts.final_tol_n * (1.0 + 1e-6),
                        objective=opts.objective, convex_objective=unit.convex_objective * s2,
-                       certify_rtol=opts.certify_rtol)
+                       certify_rtol=opts.certify_rtol, reference=opts.reference)
     if sol is None:
         return None
     # the unit search's certificate and history carry over (the problems are the same)
@@ -673,7 +710,7 @@ def _package(problem, dq, w, opts, obj_scale, dx0, iters, t0, conv_obj,
     if not ev.converged[0] or ev.violation[0] > 0:
         return None
     d = _displacements(problem, dq[None], ev.dx)
-    st = contact_forces(problem, d)
+    st = contact_forces(problem, d, reference=opts.reference)
     res = equilibrium_residual(problem, st.f_n, w)[0]
     tau = ev.tau[0]
     margin = float(np.min(np.minimum(problem.tau_max_nm - tau, tau - problem.tau_min_nm)))
@@ -688,13 +725,14 @@ def _package(problem, dq, w, opts, obj_scale, dx0, iters, t0, conv_obj,
 
 def verify_point(problem: GraspProblem, dq, dx, wrench, tol_n: float = 1e-9,
                  objective: str = "tau_sq", convex_objective: float = float("nan"),
-                 certify_rtol: float = 1e-6) -> Solution | None:
+                 certify_rtol: float = 1e-6, reference: bool = False) -> Solution | None:
     """The point (dq, dx) as a ``Solution`` if it satisfies Eqs. (1)-(5) and the torque limits
     (no root finding: the residual of Eq. 1 at exactly this dx must be below ``tol_n``, N, with
     torque rows divided by the lever as in ``solve_equilibrium``); None otherwise.
 
     Used to carry a verified solution to another load: the force law is positively homogeneous
-    (``model``), so (s dq, s dx) holds s w with torques s tau, up to round-off."""
+    (``model``), so (s dq, s dx) holds s w with torques s tau, up to round-off. ``reference``:
+    the numpy contact forces (``SolverOptions.reference``)."""
     w = validate_wrench(wrench)
     dq = np.asarray(dq, dtype=float).reshape(-1)
     dx = np.asarray(dx, dtype=float).reshape(-1)
@@ -702,7 +740,7 @@ def verify_point(problem: GraspProblem, dq, dx, wrench, tol_n: float = 1e-9,
             np.all(np.isfinite(dq)) and np.all(np.isfinite(dx))):
         return None
     d = _displacements(problem, dq[None], dx[None])
-    st = contact_forces(problem, d)
+    st = contact_forces(problem, d, reference=reference)
     res = equilibrium_residual(problem, st.f_n, w)[0]
     if not np.sum((_scales(problem) * res) ** 2) <= tol_n**2:
         return None
