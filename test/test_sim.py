@@ -308,7 +308,7 @@ def test_torque_source_registry():
         register_torque_source("bad-lazy", "no_colon")
     register_torque_source("test-fixed", lambda: FixedTorques(np.full(12, 0.1)), overwrite=True)
     np.testing.assert_allclose(get_torque_source("test-fixed")(None, 1.0), np.full(12, 0.1))
-    register_torque_source("test-lazy", "tmd_torque.sim.torque_sources:ZeroTorques",
+    register_torque_source("test-lazy", "tmd_torque.torques.adapter:ZeroTorques",
                            overwrite=True)
     assert isinstance(get_torque_source("test-lazy"), ZeroTorques)
     register_torque_source("test-missing", "tmd_torque.no_such_module:X", overwrite=True)

@@ -120,32 +120,10 @@ def test_baseline_faces_agree(f_g):
             np.testing.assert_array_equal(node.tau_nm, ref)
 
 
-def test_compatibility_modules_re_export_the_one_registry():
-    from tmd_torque.control import baselines as old_bl
-    from tmd_torque.control import predictors as old_pred
-    from tmd_torque.network import sources as old_net
-    from tmd_torque.optimizer import predictor as old_opt_pred
-    from tmd_torque.optimizer import sim_source as old_opt_src
-    from tmd_torque.sim import torque_sources as old_src
-    from tmd_torque.torques import network, optimizer
-
-    assert old_pred.make_predictor is torques.make_predictor
-    assert old_pred.PredictionInput is torques.PredictionInput
-    assert old_pred.predict_safe is torques.predict_safe
-    assert old_src.get_torque_source is torques.get_torque_source
-    assert old_src.BaselineScaled is torques.BaselineScaled
-    assert old_bl.baseline_scaled_nm is baseline_scaled_nm
-    assert old_opt_pred.optimizer_predictor is optimizer.optimizer_predictor
-    assert old_opt_src.OptimizerTorques is optimizer.OptimizerTorques
-    assert old_opt_src.OptimizerInfeasibleError is optimizer.OptimizerInfeasibleError
-    assert old_net.NetworkTorques is network.NetworkTorques
-    assert old_net.network_predictor is network.network_predictor
-
-
 def test_importing_the_registry_stays_light():
-    code = ("import sys, tmd_torque.torques, tmd_torque.sim.torque_sources, "
-            "tmd_torque.control.predictors, tmd_torque.optimizer.sim_source, "
-            "tmd_torque.network.sources as s; "
+    code = ("import sys, tmd_torque.torques, tmd_torque.torques.registry, "
+            "tmd_torque.torques.adapter, tmd_torque.torques.optimizer, "
+            "tmd_torque.torques.network as s; "
             "heavy = [m for m in ('torch', 'pinocchio', 'clarabel', 'onnxruntime', 'mujoco') "
             "if m in sys.modules]; print(heavy); sys.exit(bool(heavy))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

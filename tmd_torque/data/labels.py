@@ -29,13 +29,13 @@ from __future__ import annotations
 import json
 import math
 import time
-import zlib
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from tmd_torque.data.split import ObjectEntry
 from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M
+from tmd_torque.seeding import object_seed
 
 #: the contact threshold of label configurations recorded before it was a field (ds_v1, ds_v2)
 LEGACY_CONTACT_THRESHOLD_M = 1e-3
@@ -85,11 +85,6 @@ class LabelConfig:
         """The configuration a manifest recorded; one without ``contact_threshold_m`` (made
         before it was a field) used ``LEGACY_CONTACT_THRESHOLD_M``."""
         return cls(**{"contact_threshold_m": LEGACY_CONTACT_THRESHOLD_M, **d})
-
-
-def object_seed(object_id: str) -> int:
-    """A stable 32-bit integer of an object id (crc32), for seeding."""
-    return zlib.crc32(object_id.encode("utf-8"))
 
 
 def label_object(entry: ObjectEntry, cfg: LabelConfig,

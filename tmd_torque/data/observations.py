@@ -12,11 +12,9 @@ object meshes and the closed grasps' poses, one shard per object::
 
 Grids are built for the grasps that have labels; the others (F_g^max < 0.1 N, failed) stay
 zero. Kinds (flag per sample): ``exact`` = ``sdf_for_object(mesh, T_hand_object)``;
-``observed`` = the same for the completed shape (``perception.completion.complete_shape``, the
-voxelizer node's completion) of one depth view of the object resting upright on the table,
-camera 0.54 m from the object centre at azimuth ~ U(0, 360) deg and elevation ~ U(13, 36) deg
-(the two views of ``bench/bench_voxelizer.py``), seeded by the object id. Every grasp has both
-kinds.
+``observed`` = the same for the completed shape of one depth view of the object resting
+upright on the table, seeded by the object id (``perception.single_view.complete_object``).
+Every grasp has both kinds.
 
 Quantisation: d in [-t, t] (t = truncation, 30 mm) -> round((d / t + 1) 127.5) in 0..255; the
 error is at most half a step, t / 255 = 0.118 mm (``dequantise``; ``quantisation_error_mm``),
@@ -28,7 +26,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import math
 import time
 from pathlib import Path
 
@@ -36,13 +33,11 @@ import numpy as np
 
 from tmd_torque.atomic import atomic_write, atomic_write_text
 from tmd_torque.data.engine import start_ray
-from tmd_torque.data.labels import object_seed
+from tmd_torque.perception.single_view import complete_object
 
 log = logging.getLogger(__name__)
 
 SDF_MANIFEST = "sdf_manifest.json"
-CAMERA_DISTANCE_M = 0.54
-ELEVATION_RANGE_DEG = (13.0, 36.0)
 
 
 def quantise(sdf_m: np.ndarray, truncation_m: float) -> np.ndarray:
@@ -60,33 +55,6 @@ def quantisation_error_mm(sdf_m: np.ndarray, truncation_m: float) -> float:
     """Largest |dequantise(quantise(d)) - clip(d)| (mm) over a grid."""
     d = np.clip(sdf_m, -truncation_m, truncation_m)
     return 1e3 * float(np.max(np.abs(dequantise(quantise(d, truncation_m), truncation_m) - d)))
-
-
-def observed_view(mesh_object, object_id: str):
-    """(camera position, look-at) of the object's synthetic view (module docstring), object
-    resting with its frame at the world origin."""
-    rng = np.random.default_rng([object_seed(object_id), 7])
-    az = rng.uniform(0.0, 2 * math.pi)
-    el = math.radians(rng.uniform(*ELEVATION_RANGE_DEG))
-    look = np.array([0.0, 0.0, float(mesh_object.bounds[1, 2]) / 2])
-    cam = look + CAMERA_DISTANCE_M * np.array([math.cos(el) * math.cos(az),
-                                               math.cos(el) * math.sin(az), math.sin(el)])
-    return cam, look
-
-
-def complete_object(mesh_object, object_id: str):
-    """(completed mesh in the object frame, view info) of the object's synthetic view."""
-    from tmd_torque.perception.completion import complete_shape
-    from tmd_torque.perception.depth_view import render_point_cloud
-
-    cam, look = observed_view(mesh_object, object_id)
-    view = render_point_cloud(mesh_object, cam, look, 160, 120, 40.0, table_z_m=0.0)
-    free = view.points_world_m[view.on_table]
-    res = complete_shape(view.object_points_world_m, cam, free_points_world_m=free)
-    info = {"camera_m": [float(v) for v in cam], "n_points": int((~view.on_table).sum()),
-            "plane": None if res.plane_normal is None else [float(v) for v in res.plane_normal],
-            "fallback": getattr(res, "fallback_reason", None)}
-    return res.mesh_world, info
 
 
 def object_observations(spec: str, object_id: str, p_hand_object_m: np.ndarray,

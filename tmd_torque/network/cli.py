@@ -165,7 +165,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     obj = load_object(g.object_spec)
     mesh = obj.mesh
     if args.sdf == "observed":
-        from tmd_torque.data.observations import complete_object
+        from tmd_torque.perception.single_view import complete_object
 
         mesh = complete_object(obj.mesh, obj.spec)[0]
     sdf = sdf_for_object(mesh, _T_hand_object(g.p_hand_object_m, g.quat_xyzw_object_hand),

@@ -14,7 +14,7 @@ of Eq. (7) are what the robot would have at that moment,
     obj = closed.obj (for predictors on a known object: the optimizer),
     o   = the SDF in the hand frame (only for predictors that need a grid): of the object's
           mesh (``sdf="exact"``) or of the voxelizer's completion of one synthetic depth view
-          (``sdf="observed"``: ``tmd_torque.data.observations.complete_object``, seeded by the
+          (``sdf="observed"``: ``tmd_torque.perception.single_view.complete_object``, seeded by the
           object, computed once per object).
 
 The raw prediction is returned (not clamped: the protocol validates and applies it). Predictors
@@ -74,7 +74,7 @@ class PredictorSource:
         if self.sdf == "observed":
             key = closed.obj.spec
             if key not in self._completed:
-                from tmd_torque.data.observations import complete_object
+                from tmd_torque.perception.single_view import complete_object
 
                 oid = closed.grasp.meta.get("object_id") or key
                 self._completed[key] = complete_object(mesh, oid)[0]
