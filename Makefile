@@ -19,7 +19,7 @@ test: setup lint
 bench: setup
 	scripts/tmd python bench/bench_impedance_latency.py
 
-# The learned predictor's chain (README "The torque network"): labels on Ray (resumable: rerun
+# The learned predictor's chain (docs/NETWORK.md): labels on Ray (resumable: rerun
 # to continue), the SDF observations regenerated from them, training (resumable), shipping.
 # data/ds_v3 is the label set of the current code (0.25 mm contacts; docs/DATASET.md), ds_v1 and
 # ds_v2 the earlier ones (1 mm contacts: kept for comparison, not mixed with ds_v3):

@@ -5,9 +5,12 @@ torque_predictor:
     # since weights ship) | network_observed (same node face) | baseline_constant |
     # baseline_scaled (paper Sec. V-A) | optimizer (needs object_spec): tmd_torque.torques registry.
     predictor: network
-    # the network's encoder runtime (the head runs as runtime.SplitHead in numpy): openvino had
-    # the lowest full-forward p99 on this 2-core CPU in bench/bench_network.py (1.68 ms vs
-    # onnxruntime 2.85, torch traced 1.44 but deprecated tracing API, eager 6.14; README)
+    # the network's encoder runtime (the head runs as runtime.SplitHead in numpy). Measured with
+    # bench/bench_network.py on the shipped cpu-contact net (one thread; docs/EVALUATION.md,
+    # "Latency"), openvino is NOT the fastest: full-forward p99 2.43 ms against onnxruntime
+    # 1.99, torch traced 1.79 (deprecated tracing API) and eager 2.96; the node's path with it
+    # (encoder once per grid) is 1.50 / 1.77 ms p50 / p99 for a step that meets a new grid and
+    # 0.41 / 0.56 ms on the cached grid. onnxruntime is the faster choice for the encoder.
     network_runtime: openvino
     # SCHED_FIFO priority of the executor thread (0: off), as ros2_control's controller manager:
     # in the running suite on 2 shared cores the compute p99 fell from 5-10 ms to 1.2 ms with it;

@@ -1,5 +1,5 @@
 """The standard ROS 2 workspace: this repository cloned as ws/src/tmd_torque and built with a plain
-`colcon build` from ws/ (README, install path 2), here with the PyPI-wheel toolchain as the
+`colcon build` from ws/ (docs/INSTALL.md, install path 2), here with the PyPI-wheel toolchain as the
 underlay (the venv is the ament prefix, as /opt/ros/jazzy is with apt). colcon must find all
 three packages of the repository (colcon.pkg keeps it from stopping at the root package.xml),
 build them, and the result must work from the workspace alone: the messages serialize, the

@@ -7,8 +7,8 @@ Layout of a dataset folder DIR::
                                 sha256, n_grasps, n_labels, n_optimal, n_held, times}
     DIR/labels/<object_id>.npz one compressed label shard per object (``labels.LABEL_FIELDS``)
 
-Label shard format (``pack_label_shard`` / ``load_shard``). Version 2 (written since the seventh
-session) is an npz of a few members: ``meta`` (UTF-8 JSON: the version, every text field, and
+Label shard format (``pack_label_shard`` / ``load_shard``). Version 2 (what ``pack_label_shard``
+writes) is an npz of a few members: ``meta`` (UTF-8 JSON: the version, every text field, and
 for each numeric field its dtype, shape and offset), and one flat array per numeric dtype
 (``data_f8``, ``data_i4``, ``data_b1``) holding those fields concatenated. Version 1 (ds_v1, ds_v2
 and ds_v3 until ``data migrate``) stored every field as its own npz member, text as numpy's

@@ -12,7 +12,7 @@ contact when
 
     -max_penetration_m <= d_i < threshold_m        (default threshold 0.25 mm; paper: 1 mm).
 
-Decision on the threshold (issue 8, docs/GROUND_TRUTH.md section 5): the paper's 1 mm
+Decision on the threshold (docs/GROUND_TRUTH.md section 5): the paper's 1 mm
 (``PAPER_THRESHOLD_M``) plans force on 8-9 points per grasp where MuJoCo, after closing, loads
 3-4; its optimal torques held at F_g on only 64-71 % of grasps in the simulation (rotation q90
 10-17 deg). Measured on the bench set and on fresh YCB grasps, 0.25 mm held 90-96 % (F'_g - F_g
@@ -50,7 +50,7 @@ from tmd_torque.objects import ObjectModel, closest_point_and_normal, load_objec
 
 #: the paper's contact threshold (Sec. IV-B), kept for comparison
 PAPER_THRESHOLD_M = 1e-3
-#: the project's contact threshold (module docstring: chosen by measurement, issue 8)
+#: the project's contact threshold (module docstring: chosen by measurement)
 DEFAULT_THRESHOLD_M = 2.5e-4
 DEFAULT_MAX_PENETRATION_M = 5e-3
 

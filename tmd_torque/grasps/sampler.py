@@ -44,7 +44,7 @@ spherical k-means (k-means++ seeding from the generator, cosine similarity), gro
 decreasing downward component -a_z of their mean direction (group 0 ~ top grasps); the best
 ``per_group`` (3) of each group are returned: 24 grasps per object when every group has enough.
 
-Holding check (issue 8): a grasp is returned only if it can hold weight. Going down each group in
+Holding check: a grasp is returned only if it can hold weight. Going down each group in
 score order, a candidate is accepted when its verified F_g^max (``optimizer.fg_max``, the elastic
 model with the torque limits, gravity along the object's -z) is >= ``min_fg_max_n`` (0.5 N),
 measured on the grasp as sampled: the contacts after closing in this sampler's scene, with the

@@ -60,7 +60,7 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
 
     over the ``network_x<s>`` sources of ``summary`` (``sim.evaluate.summary`` of the results,
     with ``source_ids`` of the results file under ``"source_ids"``), the smallest s on ties;
-    m = ``hold_margin`` (0.05: half of the issue's 10-point allowance, for the step from the
+    m = ``hold_margin`` (0.05: half of the goal's 10-point allowance, for the step from the
     validation to unseen objects). If no scale holds that often, the one that holds most.
     ValueError if the evaluation lacks the optimizer or scaled sources, or was made with
     other weights than ``sha256``."""

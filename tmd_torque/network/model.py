@@ -27,7 +27,8 @@ Configurations (``CONFIGS``)
   of 1024 (the paper's Fig. 3 with the channel widths that ENVIRONMENT.md measured).
 * ``cpu``: the same depth with strided convolutions instead of convolution + pooling (the stride
   does the pooling: 64x fewer multiply-adds in the first layer), 512 features, head 3 x 512. Shaped
-  for the < 2 ms budget of the 2-core CPU; the accuracy/latency comparison is in the README.
+  for the < 2 ms budget of the 2-core CPU; the accuracy/latency comparison is in
+  docs/EVALUATION.md ("Latency").
 * ``cpu-contact``: ``cpu`` plus the contact features phi(o, q) (``contact_features``: the grid
   sampled at the hand's 1027 potential contact points placed by forward kinematics, per-link
   summaries and the links' contact Jacobians), which enter the head through a 256-wide layer.

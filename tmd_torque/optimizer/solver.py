@@ -34,7 +34,7 @@ Strategy.
    reference of the benchmark.
 4. Every returned solution is re-solved at a tight tolerance and verified against the full
    non-linear model (residuals, limits) before it is reported 'optimal'.
-5. Scale (issue 8 item 3): Eqs. (1)-(5) are positively homogeneous, (s dq, s dx) holds s w
+5. Scale: Eqs. (1)-(5) are positively homogeneous, (s dq, s dx) holds s w
    with forces s f and torques s tau, so  solve(w, tau_lim) = W solve(w / W, tau_lim / W)
    exactly (W the wrench magnitude). ``normalize`` (default) searches at |w| = 1 N with the
    limits scaled by 1 / W and scales the result back, verified again at the real load.
@@ -110,8 +110,8 @@ class SolverOptions:
     rescue_fraction: when the search ends with equilibria but none within the limits
         ('torque_limits'), solve the load times this fraction (no rescue there) and refine
         its solution rescaled to the full load (homogeneity: s dq holds s w with torques
-        s tau) under the limits; None switches it off. Issue 8 item 3: a search at 0.90 N
-        failed where twice the 0.45 N solution holds within the limits.
+        s tau) under the limits; None switches it off. Why: a search at 0.90 N failed where
+        twice the 0.45 N solution holds within the limits.
     normalize: solve at the unit load and scale back (module docstring, item 5): the problem
         with wrench w and limits tau_lim is the one with w / W and tau_lim / W scaled by W
         (W = ``_wrench_scale``).

@@ -41,8 +41,8 @@ within noise (median -0.03 N, 62 %). It costs about 3x per step (23 -> 73 us on 
 grasp). 0 restores MuJoCo's default soft friction. ``GraspSimulation`` sets it on the compiled
 model.
 
-Settling and guarded closing (issue 8 item 6)
----------------------------------------------
+Settling and guarded closing
+----------------------------
 The object settles for at least ``settle_on_table_s`` and on, in 50 ms steps up to
 ``settle_on_table_max_s``, until its centre of mass moves slower than ``settle_speed_m_s``; the
 hand's start and grasp poses then follow the object's settling motion (translation and yaw,
