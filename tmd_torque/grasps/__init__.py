@@ -4,6 +4,7 @@
   versioned JSON file (``save_grasps`` / ``load_grasps``, docs/GRASP_FORMAT.md).
 - ``contacts``: ``grasp_contacts``: the hand's potential contact points within 0.25 mm of the
   object, with the object's outward normals, the contact Jacobian and gravity in the hand frame.
+- ``problem``: the optimizer's ``GraspProblem`` of a grasp or of its contacts.
 - ``sampler``: ``sample_grasps``, a stand-in for the paper's grasp network (MuJoCo closing).
 """
 

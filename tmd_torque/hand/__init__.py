@@ -5,4 +5,5 @@
 - ``urdf``: the URDF (Pinocchio's model), ``mjcf``: the MuJoCo model, both from the description.
 - ``contact_points``: the fixed set of potential contact points of Fig. 2.
 - ``kinematics``: Pinocchio forward kinematics, contact Jacobians, the grasp matrix G.
+- ``friction``: the simulated friction per link and the planned (conservative) friction per contact.
 """

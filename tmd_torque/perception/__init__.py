@@ -3,6 +3,7 @@
 ``sdf_grid``: the 48^3 signed distance grid in the hand frame, from a mesh or a completed point set.
 ``depth_view``: synthetic single-view depth point clouds (pinhole camera, exact ray casting).
 ``completion``: geometric completion of the unseen side of a single-view point cloud.
+``single_view``: the observed shape of an object: one seeded synthetic view, completed.
 """
 
 from tmd_torque.perception.completion import CompletionConfig, CompletionResult, complete_shape
