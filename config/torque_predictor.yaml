@@ -10,7 +10,8 @@ torque_predictor:
     # "Latency"), openvino is NOT the fastest: full-forward p99 2.43 ms against onnxruntime
     # 1.99, torch traced 1.79 (deprecated tracing API) and eager 2.96; the node's path with it
     # (encoder once per grid) is 1.50 / 1.77 ms p50 / p99 for a step that meets a new grid and
-    # 0.41 / 0.56 ms on the cached grid. onnxruntime is the faster choice for the encoder.
+    # 0.41 / 0.56 ms on the cached grid. By the full-forward numbers onnxruntime would be faster;
+    # the encoder alone was not timed per runtime, so the default stays.
     network_runtime: openvino
     # SCHED_FIFO priority of the executor thread (0: off), as ros2_control's controller manager:
     # in the running suite on 2 shared cores the compute p99 fell from 5-10 ms to 1.2 ms with it;
