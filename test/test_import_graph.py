@@ -10,7 +10,8 @@ connected component of more than one module).
 
 Besides: no module outside ``tmd_torque/ros`` (the core) imports rclpy, a ROS package or
 ``tmd_torque.ros``; ``tmd_torque.optimizer`` (but its command line, ``optimizer.cli``) imports
-nothing of the project outside ``optimizer``, and ``optimizer.kernels`` nothing of it at all;
+nothing of the project outside ``optimizer``; ``optimizer.kernels``, ``parallel``, ``atomic`` and
+``seeding`` import nothing of it at all;
 ``perception`` imports nothing of ``data``, ``torques``, ``sim`` or ``network``, and ``torques``
 nothing of ``data``.
 """
@@ -21,10 +22,6 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-
-#: the one known circle, until the evaluation's re-layering (branch h1: one runner over a
-#: serial or Ray executor) is merged; the lead removes this entry after merging h1
-KNOWN_CYCLES = [frozenset({"tmd_torque.sim.eval_ray", "tmd_torque.sim.evaluate"})]
 
 #: top-level names of ROS 2 Python packages the core must not import
 ROS_PREFIXES = ("rclpy", "rosidl", "rosbag2", "ament_index", "launch", "builtin_interfaces",
@@ -168,7 +165,7 @@ def test_the_rule_finds_circles_module_level_and_lazy(tmp_path):
 def test_the_package_import_graph_has_no_circles():
     graph = import_graph(ROOT)
     assert len(graph) > 80 and "tmd_torque.optimizer.solver" in graph
-    found = [c for c in cycles(graph) if c not in KNOWN_CYCLES]
+    found = cycles(graph)
     assert not found, "import circles: " + " | ".join(_describe(graph, c) for c in found)
 
 
@@ -198,8 +195,12 @@ def test_layers_of_the_core():
             if (under(mod, "optimizer") and mod != "tmd_torque.optimizer.cli"
                     and not under(target, "optimizer")):
                 bad.append(f"{mod}:{line} -> {target} (the optimizer is maths on a GraspProblem)")
-            if mod == "tmd_torque.optimizer.kernels":
-                bad.append(f"{mod}:{line} -> {target} (the kernels import nothing of the project)")
+            # the package root itself (``import tmd_torque``, e.g. to ship it to Ray workers)
+            # is allowed while it imports nothing
+            if mod in ("tmd_torque.optimizer.kernels", "tmd_torque.parallel", "tmd_torque.atomic",
+                       "tmd_torque.seeding") and not (target == "tmd_torque"
+                                                      and not graph["tmd_torque"]):
+                bad.append(f"{mod}:{line} -> {target} (it imports nothing of the project)")
             if under(mod, "perception") and any(under(target, p) for p in (
                     "data", "torques", "sim", "network")):
                 bad.append(f"{mod}:{line} -> {target} (perception sits below them)")
