@@ -139,7 +139,7 @@ def grasps(obj, oid, args, kin) -> dict:
         n_c.append(len(c.point_indices))
         if len(c.point_indices):
             r = Rotation.from_quat(gc.quat_xyzw_object_hand).as_matrix()
-            p_obj = c.p_contact_hand_m @ r.T + gc.p_hand_object_m
+            p_obj = c.p_contact_hand_m @ r.T + gc.p_object_hand_m
             off += int(np.sum(signed_distance(obj, p_obj, surface="mesh") > 1e-3))
     total = int(sum(n_c))
     return {"kept": len(gs), "closed": n_closed, "skipped": skipped,

@@ -84,7 +84,7 @@ def perturb_pose(grasp, rng):
     axis /= np.linalg.norm(axis)
     r_d = Rotation.from_rotvec(axis * rng.normal(0.0, ROT_SIGMA_RAD))
     r = r_d * Rotation.from_quat(grasp.quat_xyzw_object_hand)
-    return replace(grasp, p_hand_object_m=grasp.p_hand_object_m + rng.normal(0.0, POS_SIGMA_M, 3),
+    return replace(grasp, p_object_hand_m=grasp.p_object_hand_m + rng.normal(0.0, POS_SIGMA_M, 3),
                    quat_xyzw_object_hand=r.as_quat())
 
 

@@ -152,7 +152,7 @@ def diagnose_grasp(grasp, obj, index: int, cfg, sources: dict, ramp_s: float) ->
         return rec
     f_g = b.f_g_n
     rec.update(f_g_n=f_g, skipped=False, methods={})
-    R_wh = closed.quat_world_hand_xyzw
+    R_wh = closed.quat_xyzw_world_hand
     from scipy.spatial.transform import Rotation
     R_wh = Rotation.from_quat(R_wh).as_matrix()
     for name, source in sources.items():

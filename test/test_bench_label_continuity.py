@@ -16,7 +16,7 @@ from tmd_torque.grasps.format import Grasp  # noqa: E402
 
 
 def _grasp() -> Grasp:
-    return Grasp(object_spec="box:0.06,0.08,0.12", p_hand_object_m=np.array([0.0, -0.1, 0.06]),
+    return Grasp(object_spec="box:0.06,0.08,0.12", p_object_hand_m=np.array([0.0, -0.1, 0.06]),
                  quat_xyzw_object_hand=Rotation.from_euler("xyz", [0.3, -0.2, 1.0]).as_quat(),
                  q_rad=np.linspace(0.1, 0.8, 12), approach_dir_object=np.array([0.0, 1.0, 0.0]))
 
@@ -30,7 +30,7 @@ def test_perturbations_have_the_stated_spread():
     r0 = Rotation.from_quat(g.quat_xyzw_object_hand)
     for _ in range(2000):
         h = blc.perturb_pose(g, rng)
-        dp.append(h.p_hand_object_m - g.p_hand_object_m)
+        dp.append(h.p_object_hand_m - g.p_object_hand_m)
         ang.append((Rotation.from_quat(h.quat_xyzw_object_hand) * r0.inv()).magnitude())
         assert abs(np.linalg.norm(h.quat_xyzw_object_hand) - 1) < 1e-12
         assert np.array_equal(h.q_rad, g.q_rad)

@@ -70,7 +70,7 @@ def test_optimizer_predictor_matches_the_optimizer_on_the_grasp():
     grasp = load_grasps(Path(__file__).parent / "data" / "grasps_box.json")[2]
     pred = predictors.make_predictor("optimizer", object_spec=grasp.object_spec)
     assert pred.needs_hand_pose
-    inp = _inp(q_rad=grasp.q_rad, f_g_n=1.0, p_object_hand_m=grasp.p_hand_object_m,
+    inp = _inp(q_rad=grasp.q_rad, f_g_n=1.0, p_object_hand_m=grasp.p_object_hand_m,
                quat_xyzw_object_hand=grasp.quat_xyzw_object_hand)
     out = predictors.predict_safe(pred, inp)
     problem, g_dir = problem_from_grasp(grasp)

@@ -132,7 +132,7 @@ def test_fixture_grasps_touch_their_object_in_mujoco(kin, name):
         assert set(tight.point_indices) <= set(c.point_indices)
         assert np.all(tight.distance_m < DEFAULT_THRESHOLD_M)
         q16 = np.repeat(g.q_rad.reshape(4, 3), [1, 1, 2], axis=1).ravel()
-        scene.set_state(g.p_hand_object_m, g.R_object_hand, q16)
+        scene.set_state(g.p_object_hand_m, g.R_object_hand, q16)
         mj_dist = {}
         for fi, f in enumerate(kin.hand.fingers):
             geoms = [gg for gg in scene.finger_geoms if scene.geom_finger[gg] == fi]

@@ -24,7 +24,7 @@ def _grasp(rng, spec="box:0.06,0.10,0.18") -> Grasp:
     a = rng.normal(size=3)
     return Grasp(
         object_spec=spec,
-        p_hand_object_m=rng.uniform(-0.2, 0.2, size=3),
+        p_object_hand_m=rng.uniform(-0.2, 0.2, size=3),
         quat_xyzw_object_hand=Rotation.random(random_state=int(rng.integers(1 << 30))).as_quat(),
         q_rad=rng.uniform(Q_MIN_RAD, Q_MAX_RAD),
         approach_dir_object=a / np.linalg.norm(a),
@@ -42,14 +42,14 @@ def test_round_trip(tmp_path):
     back = load_grasps(path)
     assert len(back) == 5
     for g, h in zip(grasps, back, strict=True):
-        for name in ("p_hand_object_m", "quat_xyzw_object_hand", "q_rad", "approach_dir_object"):
+        for name in ("p_object_hand_m", "quat_xyzw_object_hand", "q_rad", "approach_dir_object"):
             np.testing.assert_allclose(getattr(h, name), getattr(g, name), rtol=0, atol=1e-15)
         assert (h.group, h.score, h.score_kind, h.meta, h.object_spec, h.joint_names) == (
             g.group, g.score, g.score_kind, g.meta, g.object_spec, tuple(ACTUATED_JOINT_NAMES))
         # the stored pose is the transform hand -> object
         p_hand = np.array([0.01, -0.02, 0.03])
         np.testing.assert_allclose(h.T_object_hand @ np.r_[p_hand, 1.0],
-                                   np.r_[h.R_object_hand @ p_hand + h.p_hand_object_m, 1.0])
+                                   np.r_[h.R_object_hand @ p_hand + h.p_object_hand_m, 1.0])
     doc = json.loads(path.read_text())
     assert doc["format"] == FORMAT_NAME and doc["version"] == 1
     assert [f for f in os.listdir(tmp_path)] == ["g.json"]  # no temporary file left

@@ -96,7 +96,7 @@ def test_finger_forces_match_a_per_contact_sum(box_grasps, kin):
         q0 = np.clip(q0, Q_MIN_RAD, Q_MAX_RAD)
         q16 = np.concatenate([[q0[3 * f], q0[3 * f + 1], q0[3 * f + 2], q0[3 * f + 2]]
                               for f in range(4)])
-        scene.set_state(np.asarray(g.p_hand_object_m), R, q16)
+        scene.set_state(np.asarray(g.p_object_hand_m), R, q16)
         scene.close(q0)
     assert checked["steps"] > 100 and checked["touching"] > 10
 
@@ -166,7 +166,7 @@ def test_box_grasps_touch_the_object(box_grasps, kin):
         np.testing.assert_allclose(g.R_object_hand[:, 2], g.approach_dir_object, atol=1e-9)
         assert g.score >= 0 and g.score_kind == "epsilon_gws"
         # no part of the hand's contact points lies deep inside the table
-        p_obj = kin.contact_points_hand(g.q_rad)[0] @ g.R_object_hand.T + g.p_hand_object_m
+        p_obj = kin.contact_points_hand(g.q_rad)[0] @ g.R_object_hand.T + g.p_object_hand_m
         assert p_obj[:, 2].min() > -0.005
     # within a group, grasps are sorted by score
     for k in set(groups):
@@ -180,10 +180,10 @@ def test_sampler_deterministic_for_a_seed(box_grasps, kin):
     assert len(again) == len(grasps)
     for g, h in zip(grasps, again, strict=True):
         np.testing.assert_array_equal(g.q_rad, h.q_rad)
-        np.testing.assert_array_equal(g.p_hand_object_m, h.p_hand_object_m)
+        np.testing.assert_array_equal(g.p_object_hand_m, h.p_object_hand_m)
         assert g.group == h.group and g.score == h.score
     other = sample_grasps(obj, np.random.default_rng(8), n_candidates=80, kin=kin, config=CFG)
-    assert not np.allclose(other[0].p_hand_object_m, grasps[0].p_hand_object_m)
+    assert not np.allclose(other[0].p_object_hand_m, grasps[0].p_object_hand_m)
 
 
 def test_score_fn_hook(kin):

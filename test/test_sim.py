@@ -149,7 +149,7 @@ def test_closing_touches_the_box_with_thumb_and_fingers(box, box_grasp):
         # MuJoCo's contacts at the fingertips take the hand's fingertip friction and condim
         assert c.body.endswith("_l3")
         # the point lies on the box surface and the normal is the face's outward normal
-        p_obj = R_oh @ c.p_hand_m + closed.p_hand_object_m
+        p_obj = R_oh @ c.p_hand_m + closed.p_object_hand_m
         n_obj = R_oh @ c.n_hand
         assert abs(abs(p_obj[0]) - 0.5 * BOX_X) < 2e-3 or abs(abs(p_obj[1]) - 0.5 * BOX_Y) < 2e-3
         face = np.argmax(np.abs(n_obj))

@@ -80,7 +80,7 @@ def test_load_starts_at_the_closed_grasp(sim):
     assert sim.time_s == 0.0 and sim.lift_height_m == 0.0 and not sim.table_removed
     # the hand pose in the object frame is the protocol's own record of the closed grasp
     p, quat = sim.hand_pose_in_object()
-    np.testing.assert_allclose(p, c.p_hand_object_m, atol=1e-12)
+    np.testing.assert_allclose(p, c.p_object_hand_m, atol=1e-12)
     assert abs(abs(np.dot(quat, c.quat_xyzw_object_hand)) - 1.0) < 1e-12
 
 
@@ -191,7 +191,7 @@ def test_failed_load_keeps_the_scenario(sim, box, grasp):
     sim.step(0.05)
     t, q = sim.time_s, sim.joint_state()[0]
     bad = box_pinch_grasp(box)
-    bad.p_hand_object_m = np.array([np.nan, 0.0, 0.0])
+    bad.p_object_hand_m = np.array([np.nan, 0.0, 0.0])
     with pytest.raises(ValueError):
         sim.load(bad, box, seed=0)
     assert sim.time_s == t and sim.grasp is grasp

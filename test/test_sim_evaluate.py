@@ -142,7 +142,7 @@ def test_optimizer_predictor(box, closed_sim):
     g = closed.grasp_closed()
     pred = optimizer_predictor(BOX_SPEC)
     assert pred.name == "optimizer" and pred.needs_hand_pose and not pred.needs_grid
-    inp = PredictionInput(q_rad=g.q_rad, f_g_n=2.0, p_object_hand_m=g.p_hand_object_m,
+    inp = PredictionInput(q_rad=g.q_rad, f_g_n=2.0, p_object_hand_m=g.p_object_hand_m,
                           quat_xyzw_object_hand=g.quat_xyzw_object_hand)
     out = predict_safe(pred, inp)
     pb, g_dir = problem_from_grasp(g, box)
@@ -153,7 +153,7 @@ def test_optimizer_predictor(box, closed_sim):
         predict_safe(pred, PredictionInput(q_rad=g.q_rad, f_g_n=2.0))      # no hand pose
     with pytest.raises(ValueError):
         predict_safe(pred, PredictionInput(q_rad=g.q_rad, f_g_n=500.0,
-                                           p_object_hand_m=g.p_hand_object_m,
+                                           p_object_hand_m=g.p_object_hand_m,
                                            quat_xyzw_object_hand=g.quat_xyzw_object_hand))
     with pytest.raises(ValueError):
         optimizer_predictor(BOX_SPEC, no_such_option=1)

@@ -76,7 +76,7 @@ def test_registration_canonicalises_and_refuses_duplicates():
 def _fake_closed():
     rng = np.random.default_rng(0)
     quat = rng.normal(size=4)
-    return SimpleNamespace(q_closed_rad=rng.uniform(0, 1, 12), p_hand_object_m=rng.normal(size=3),
+    return SimpleNamespace(q_closed_rad=rng.uniform(0, 1, 12), p_object_hand_m=rng.normal(size=3),
                            quat_xyzw_object_hand=quat / np.linalg.norm(quat), obj="the object",
                            grasp=SimpleNamespace(meta={}))
 
@@ -90,7 +90,7 @@ def test_the_adapter_gives_the_closed_grasp_to_the_predictor():
     np.testing.assert_array_equal(tau, np.arange(12.0))
     inp = seen[-1]
     np.testing.assert_array_equal(inp.q_rad, closed.q_closed_rad)
-    np.testing.assert_array_equal(inp.p_object_hand_m, closed.p_hand_object_m)
+    np.testing.assert_array_equal(inp.p_object_hand_m, closed.p_object_hand_m)
     np.testing.assert_allclose(inp.quat_xyzw_object_hand, closed.quat_xyzw_object_hand,
                                atol=1e-15)
     assert inp.f_g_n == 3.0 and inp.obj == "the object" and inp.sdf is None
@@ -177,11 +177,11 @@ def test_network_faces_agree_on_a_closed_grasp(tmp_path):
     assert src.name == "network" and not np.isfinite(src.last_compute_s)
     tau = src(closed, 3.0)
     assert src.last_compute_s > 0
-    sdf = sdf_for_object(box.mesh, T_hand_object(closed.p_hand_object_m,
+    sdf = sdf_for_object(box.mesh, T_hand_object(closed.p_object_hand_m,
                                                  closed.quat_xyzw_object_hand), DEFAULT_GRID)
     node = torques.make_predictor("network", weights=str(base), runtime="torch")
     inp = torques.PredictionInput(
-        q_rad=closed.q_closed_rad, f_g_n=3.0, p_object_hand_m=closed.p_hand_object_m,
+        q_rad=closed.q_closed_rad, f_g_n=3.0, p_object_hand_m=closed.p_object_hand_m,
         quat_xyzw_object_hand=closed.quat_xyzw_object_hand, sdf=sdf)
     np.testing.assert_array_equal(tau, node.fn(inp))  # the source returns the raw prediction
     out = torques.predict_safe(node, inp)  # the node's face clamps it

@@ -155,7 +155,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
             g_rows["grasp_status"].append(f"error: {type(exc).__name__}: {exc}"[:200])
             continue
         g_rows["q_closed_rad"].append(np.asarray(closed.q_closed_rad, float))
-        g_rows["p_hand_object_m"].append(np.asarray(closed.p_hand_object_m, float))
+        g_rows["p_hand_object_m"].append(np.asarray(closed.p_object_hand_m, float))
         g_rows["quat_xyzw_object_hand"].append(np.asarray(closed.quat_xyzw_object_hand, float))
         g_rows["f_g_max_n"].append(f_max if math.isfinite(f_max) else cfg.f_g_cap_n)
         g_rows["n_contacts"].append(problem.n_contacts)

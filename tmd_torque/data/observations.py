@@ -57,7 +57,7 @@ def quantisation_error_mm(sdf_m: np.ndarray, truncation_m: float) -> float:
     return 1e3 * float(np.max(np.abs(dequantise(quantise(d, truncation_m), truncation_m) - d)))
 
 
-def object_observations(spec: str, object_id: str, p_hand_object_m: np.ndarray,
+def object_observations(spec: str, object_id: str, p_object_hand_m: np.ndarray,
                         quat_xyzw_object_hand: np.ndarray) -> dict:
     """Both SDF kinds (uint8) for the G closed grasps of one object (module docstring)."""
     from scipy.spatial.transform import Rotation
@@ -67,7 +67,7 @@ def object_observations(spec: str, object_id: str, p_hand_object_m: np.ndarray,
 
     obj = load_object(spec)
     spec_grid = DEFAULT_GRID
-    G = len(p_hand_object_m)
+    G = len(p_object_hand_m)
     exact = np.zeros((G, *spec_grid.shape), np.uint8)
     observed = np.zeros_like(exact)
     completed, info = (None, {"error": "no grasps"}) if G == 0 else (None, {})
@@ -78,11 +78,11 @@ def object_observations(spec: str, object_id: str, p_hand_object_m: np.ndarray,
             info = {"error": str(exc)}
     has_obs = completed is not None
     for j in range(G):
-        if not np.all(np.isfinite(p_hand_object_m[j])):
+        if not np.all(np.isfinite(p_object_hand_m[j])):
             continue
         T_oh = np.eye(4)
         T_oh[:3, :3] = Rotation.from_quat(quat_xyzw_object_hand[j]).as_matrix()
-        T_oh[:3, 3] = p_hand_object_m[j]
+        T_oh[:3, 3] = p_object_hand_m[j]
         T_ho = np.linalg.inv(T_oh)
         exact[j] = quantise(sdf_for_object(obj.mesh, T_ho, spec_grid), spec_grid.truncation_m)
         if has_obs:

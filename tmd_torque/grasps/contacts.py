@@ -101,7 +101,7 @@ def _check_threshold(threshold_m: float, max_penetration_m: float) -> None:
 def contacts_at_pose(
     obj: ObjectModel,
     kin: HandKinematics,
-    p_hand_object_m,
+    p_object_hand_m,
     R_object_hand,  # noqa: N803
     q_rad,
     *,
@@ -110,11 +110,11 @@ def contacts_at_pose(
 ) -> GraspContacts:
     """``grasp_contacts`` for an explicit hand pose (p, R) in the object frame and q (12,)."""
     _check_threshold(threshold_m, max_penetration_m)
-    t = np.asarray(p_hand_object_m, dtype=float)
+    t = np.asarray(p_object_hand_m, dtype=float)
     R = np.asarray(R_object_hand, dtype=float)
     if t.shape != (3,) or R.shape != (3, 3) or not (np.all(np.isfinite(t)) and
                                                      np.all(np.isfinite(R))):
-        raise ValueError("p_hand_object_m must be (3,) and R_object_hand (3, 3), finite")
+        raise ValueError("p_object_hand_m must be (3,) and R_object_hand (3, 3), finite")
     if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
         raise ValueError("R_object_hand is not a rotation matrix")
     p_hand_all, _ = kin.contact_points_hand(q_rad)
@@ -169,6 +169,6 @@ def grasp_contacts(
     obj = load_object(grasp.object_spec) if obj is None else obj
     kin = HandKinematics() if kin is None else kin
     return contacts_at_pose(
-        obj, kin, grasp.p_hand_object_m, grasp.R_object_hand, grasp.q_rad,
+        obj, kin, grasp.p_object_hand_m, grasp.R_object_hand, grasp.q_rad,
         threshold_m=threshold_m, max_penetration_m=max_penetration_m,
     )

@@ -3,7 +3,7 @@
 A grasp is a 6-D hand pose h and a joint configuration q in R^12 (Sec. III-A). The pose is
 stored as T_object_hand (ARCHITECTURE.md): the palm frame expressed in the object frame,
 
-    p_object = R_object_hand p_hand + p_hand_object_m,   R_object_hand = R(quat_xyzw_object_hand),
+    p_object = R_object_hand p_hand + p_object_hand_m,   R_object_hand = R(quat_xyzw_object_hand),
 
 quaternion in ROS order (x, y, z, w). The file layout is documented in docs/GRASP_FORMAT.md::
 
@@ -56,7 +56,8 @@ class Grasp:
 
     Attributes:
         object_spec: the object's spec string (``tmd_torque.objects.load_object``).
-        p_hand_object_m: (3,) palm origin in the object frame (m).
+        p_object_hand_m: (3,) palm origin in the object frame (m); the file key is
+            ``p_hand_object_m`` (docs/GRASP_FORMAT.md).
         quat_xyzw_object_hand: (4,) unit quaternion of R_object_hand, order x y z w.
         joint_names: the 12 actuated joints, ACTUATED_JOINT_NAMES order.
         q_rad: (12,) actuated joint angles (rad) at contact.
@@ -68,7 +69,7 @@ class Grasp:
     """
 
     object_spec: str
-    p_hand_object_m: np.ndarray
+    p_object_hand_m: np.ndarray
     quat_xyzw_object_hand: np.ndarray
     q_rad: np.ndarray
     approach_dir_object: np.ndarray
@@ -79,7 +80,7 @@ class Grasp:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.p_hand_object_m = np.asarray(self.p_hand_object_m, dtype=float)
+        self.p_object_hand_m = np.asarray(self.p_object_hand_m, dtype=float)
         self.quat_xyzw_object_hand = np.asarray(self.quat_xyzw_object_hand, dtype=float)
         self.q_rad = np.asarray(self.q_rad, dtype=float)
         self.approach_dir_object = np.asarray(self.approach_dir_object, dtype=float)
@@ -95,14 +96,14 @@ class Grasp:
         """(4, 4) homogeneous transform hand -> object (m)."""
         T = np.eye(4)
         T[:3, :3] = self.R_object_hand
-        T[:3, 3] = self.p_hand_object_m
+        T[:3, 3] = self.p_object_hand_m
         return T
 
     def to_dict(self) -> dict:
         """The JSON object of this grasp (validated)."""
         d = {
             "object_spec": self.object_spec,
-            "p_hand_object_m": [float(v) for v in self.p_hand_object_m],
+            "p_hand_object_m": [float(v) for v in self.p_object_hand_m],
             "quat_xyzw_object_hand": [float(v) for v in self.quat_xyzw_object_hand],
             "joint_names": list(self.joint_names),
             "q_rad": [float(v) for v in self.q_rad],
@@ -183,7 +184,7 @@ def grasp_from_dict(d: dict, index: int | None = None) -> Grasp:
         raise ValueError(f"{where}: meta nests {depth} levels deep (at most {JSON_DEPTH_MAX})")
     return Grasp(
         object_spec=spec,
-        p_hand_object_m=p,
+        p_object_hand_m=p,
         quat_xyzw_object_hand=quat / qn,
         q_rad=q,
         approach_dir_object=a / an,

@@ -490,7 +490,7 @@ def sample_candidates(
         quat_wxyz = _mat_to_quat_wxyz(R)
         g = Grasp(
             object_spec=obj.spec,
-            p_hand_object_m=p_hand,
+            p_object_hand_m=p_hand,
             quat_xyzw_object_hand=np.array([*quat_wxyz[1:], quat_wxyz[0]]),
             q_rad=q12,
             approach_dir_object=a,

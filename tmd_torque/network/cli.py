@@ -169,10 +169,10 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         from tmd_torque.perception.single_view import complete_object
 
         mesh = complete_object(obj.mesh, obj.spec)[0]
-    sdf = sdf_for_object(mesh, _T_hand_object(g.p_hand_object_m, g.quat_xyzw_object_hand),
+    sdf = sdf_for_object(mesh, _T_hand_object(g.p_object_hand_m, g.quat_xyzw_object_hand),
                          DEFAULT_GRID)
     net = NetworkPredictor(args.weights, runtime=args.runtime)
-    out = net.predict(sdf, pose_features(g.p_hand_object_m, g.quat_xyzw_object_hand), g.q_rad,
+    out = net.predict(sdf, pose_features(g.p_object_hand_m, g.quat_xyzw_object_hand), g.q_rad,
                       args.f_g)
     doc = {"tau_nm": [float(v) for v in out.tau_nm], "f_g_n": args.f_g, "sdf": args.sdf,
            "compute_time_s": out.compute_s, "runtime": args.runtime, "weights_sha256": net.sha256}

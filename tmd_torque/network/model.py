@@ -118,11 +118,11 @@ CONFIGS = {
 }
 
 
-def pose_features(p_hand_object_m, quat_xyzw_object_hand) -> np.ndarray:
+def pose_features(p_object_hand_m, quat_xyzw_object_hand) -> np.ndarray:
     """(..., 6) [g_hand, p_O_hand] of hand poses in the object frame (module docstring)."""
     from scipy.spatial.transform import Rotation
 
-    p = np.asarray(p_hand_object_m, dtype=np.float64)
+    p = np.asarray(p_object_hand_m, dtype=np.float64)
     R = Rotation.from_quat(np.asarray(quat_xyzw_object_hand, dtype=np.float64)).as_matrix()
     Rt = np.swapaxes(R, -1, -2)
     g = Rt @ np.array([0.0, 0.0, -1.0])

@@ -347,7 +347,7 @@ class BridgeSim:
         return self.data.actuator_force[self.scene.actuator_ids].copy()
 
     def object_pose_world(self) -> tuple[np.ndarray, np.ndarray]:
-        """(p_world_object_m (3,), quat_world_object_xyzw (4,)): the object frame in the world."""
+        """(p_world_object_m (3,), quat_xyzw_world_object (4,)): the object frame in the world."""
         self._need()
         a = self.scene.object_qpos_adr
         q = self.data.qpos[a + 3:a + 7]
@@ -361,7 +361,7 @@ class BridgeSim:
         return p
 
     def hand_pose_world(self) -> tuple[np.ndarray, np.ndarray]:
-        """(p_world_hand_m, quat_world_hand_xyzw): the palm (hand frame) in the world."""
+        """(p_world_hand_m, quat_xyzw_world_hand): the palm (hand frame) in the world."""
         self._need()
         i = self.scene.palm_mocap_id
         q = self.data.mocap_quat[i]
@@ -369,7 +369,7 @@ class BridgeSim:
         return self._to_world(self.data.mocap_pos[i]), quat / np.linalg.norm(quat)
 
     def hand_pose_in_object(self) -> tuple[np.ndarray, np.ndarray]:
-        """T_object_hand = T_world_object^-1 T_world_hand: (p_hand_object_m, quat_xyzw_object_hand)
+        """T_object_hand = T_world_object^-1 T_world_hand: (p_object_hand_m, quat_xyzw_object_hand)
         (the palm origin and orientation in the object frame, like ``Grasp``):
         p = R_wo^T (p_wh - p_wo), R = R_wo^T R_wh."""
         p_o, q_o = self.object_pose_world()

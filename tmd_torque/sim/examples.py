@@ -48,7 +48,7 @@ def box_pinch_grasp(obj: ObjectModel | None = None, offset_hand_m=(0.0, 0.0, 0.0
     p_oh = np.array([0.0, 0.0, 0.5 * height]) - R_oh.apply(c_hand)
     return Grasp(
         object_spec=spec,
-        p_hand_object_m=p_oh,
+        p_object_hand_m=p_oh,
         quat_xyzw_object_hand=R_oh.as_quat(),
         q_rad=np.array(Q_FINGER_RAD * 3 + Q_THUMB_RAD),
         approach_dir_object=R_oh.apply([0.0, 0.0, 1.0]),

@@ -141,7 +141,7 @@ class SimContact:
 class ClosedGrasp:
     """The grasp after the fingers closed on the object (protocol step 3).
 
-    Poses: ``p_*_m`` positions (m), ``quat_*_xyzw`` quaternions (ROS order). ``T_object_hand``
+    Poses: ``p_*_m`` positions (m), ``quat_xyzw_*`` quaternions (ROS order). ``T_object_hand``
     here is the *actual* relative pose at closing (the object may have been nudged by the
     fingers); ``grasp`` is the nominal input grasp."""
 
@@ -150,10 +150,10 @@ class ClosedGrasp:
     q_closed_rad: np.ndarray  # (12,) ACTUATED_JOINT_NAMES
     q_closed_full_rad: np.ndarray  # (16,) JOINT_NAMES
     p_world_object_m: np.ndarray
-    quat_world_object_xyzw: np.ndarray
+    quat_xyzw_world_object: np.ndarray
     p_world_hand_m: np.ndarray
-    quat_world_hand_xyzw: np.ndarray
-    p_hand_object_m: np.ndarray  # palm origin in the object frame (like Grasp.p_hand_object_m)
+    quat_xyzw_world_hand: np.ndarray
+    p_object_hand_m: np.ndarray  # palm origin in the object frame (like Grasp.p_object_hand_m)
     quat_xyzw_object_hand: np.ndarray
     contacts: list[SimContact]
     fingers_touched: tuple[str, ...]  # fingers that stopped closing on contact
@@ -179,7 +179,7 @@ class ClosedGrasp:
         g = replace(self.grasp, q_rad=np.array(self.q_closed_rad, dtype=float),
                     meta=dict(self.grasp.meta))
         if actual_pose:
-            g = replace(g, p_hand_object_m=np.array(self.p_hand_object_m),
+            g = replace(g, p_object_hand_m=np.array(self.p_object_hand_m),
                         quat_xyzw_object_hand=np.array(self.quat_xyzw_object_hand))
         return g
 
@@ -194,7 +194,7 @@ class ClosedGrasp:
             "object_shift_closing_mm": 1e3 * float(self.object_shift_closing_m),
             "object_settle_time_s": float(self.object_settle_time_s),
             "object_settle_tilt_deg": float(self.object_settle_tilt_deg),
-            "p_hand_object_m": [float(v) for v in self.p_hand_object_m],
+            "p_hand_object_m": [float(v) for v in self.p_object_hand_m],
             "quat_xyzw_object_hand": [float(v) for v in self.quat_xyzw_object_hand],
         }
 
@@ -321,7 +321,7 @@ def check_torques(tau_nm, what: str = "tau_nm") -> np.ndarray:
 def _check_grasp(grasp: Grasp) -> None:
     if not isinstance(grasp, Grasp):
         raise ValueError(f"grasp must be a tmd_torque.grasps Grasp, got {type(grasp).__name__}")
-    for name, n in (("p_hand_object_m", 3), ("quat_xyzw_object_hand", 4), ("q_rad", 12),
+    for name, n in (("p_object_hand_m", 3), ("quat_xyzw_object_hand", 4), ("q_rad", 12),
                     ("approach_dir_object", 3)):
         v = np.asarray(getattr(grasp, name), dtype=float)
         if v.shape != (n,) or not np.all(np.isfinite(v)):
@@ -469,7 +469,7 @@ class GraspSimulation:
 
         # nominal hand pose in the world: T_world_object(rest) * T_object_hand
         p_wo = sc.object_rest_pos_world_m
-        p_grasp = p_wo + self.grasp.p_hand_object_m
+        p_grasp = p_wo + self.grasp.p_object_hand_m
         R_wh = Rotation.from_quat(self.grasp.quat_xyzw_object_hand)
         quat_wh = _quat_xyzw_to_wxyz(R_wh.as_quat())
         a_world = np.asarray(self.grasp.approach_dir_object, dtype=float)
@@ -578,10 +578,10 @@ class GraspSimulation:
             q_closed_rad=q_closed,
             q_closed_full_rad=d.qpos[sc.full_qpos_adr].copy(),
             p_world_object_m=p_o,
-            quat_world_object_xyzw=Rotation.from_matrix(R_o).as_quat(),
+            quat_xyzw_world_object=Rotation.from_matrix(R_o).as_quat(),
             p_world_hand_m=p_h,
-            quat_world_hand_xyzw=Rotation.from_matrix(R_h).as_quat(),
-            p_hand_object_m=p_oh,
+            quat_xyzw_world_hand=Rotation.from_matrix(R_h).as_quat(),
+            p_object_hand_m=p_oh,
             quat_xyzw_object_hand=Rotation.from_matrix(R_oh).as_quat(),
             contacts=contacts,
             fingers_touched=tuple(FINGER_NAMES[i] for i in np.flatnonzero(frozen)),

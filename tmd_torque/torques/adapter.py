@@ -9,7 +9,7 @@ turns a ``Predictor`` (``tmd_torque.torques.protocol``) into one: for a closed g
 of Eq. (7) are what the robot would have at that moment,
 
     q   = closed.q_closed_rad (measured after closing),
-    h   = closed.p_hand_object_m, closed.quat_xyzw_object_hand (actual pose at closing),
+    h   = closed.p_object_hand_m, closed.quat_xyzw_object_hand (actual pose at closing),
     F_g = f_g_n,
     obj = closed.obj (for predictors on a known object: the optimizer),
     o   = the SDF in the hand frame (only for predictors that need a grid): of the object's
@@ -35,13 +35,13 @@ from tmd_torque.torques.protocol import PredictionInput, Predictor
 SDF_MODES = (None, "exact", "observed")
 
 
-def T_hand_object(p_hand_object_m, quat_xyzw_object_hand) -> np.ndarray:  # noqa: N802
+def T_hand_object(p_object_hand_m, quat_xyzw_object_hand) -> np.ndarray:  # noqa: N802
     """4x4 pose of the object in the hand frame from the hand pose in the object frame."""
     from scipy.spatial.transform import Rotation
 
     T_oh = np.eye(4)
     T_oh[:3, :3] = Rotation.from_quat(quat_xyzw_object_hand).as_matrix()
-    T_oh[:3, 3] = p_hand_object_m
+    T_oh[:3, 3] = p_object_hand_m
     return np.linalg.inv(T_oh)
 
 
@@ -69,7 +69,7 @@ class PredictorSource:
         """The SDF grid (DEFAULT_GRID, hand frame, m) of the closed grasp (``self.sdf``)."""
         from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
 
-        T = T_hand_object(closed.p_hand_object_m, closed.quat_xyzw_object_hand)
+        T = T_hand_object(closed.p_object_hand_m, closed.quat_xyzw_object_hand)
         mesh = closed.obj.mesh
         if self.sdf == "observed":
             key = closed.obj.spec
@@ -89,7 +89,7 @@ class PredictorSource:
                 raise ValueError(f"torque source {self.name} needs the closed grasp")
             return PredictionInput(q_rad=np.zeros(N_ACTUATED), f_g_n=f_g_n)  # q is not read
         return PredictionInput(
-            q_rad=closed.q_closed_rad, f_g_n=f_g_n, p_object_hand_m=closed.p_hand_object_m,
+            q_rad=closed.q_closed_rad, f_g_n=f_g_n, p_object_hand_m=closed.p_object_hand_m,
             quat_xyzw_object_hand=closed.quat_xyzw_object_hand,
             sdf=self.sdf_for(closed) if pred.needs_grid else None, obj=closed.obj)
 

@@ -79,7 +79,7 @@ def mujoco_contact_problem(closed, kin, *, mu: float | None = None,
     J = kin.point_jacobian(closed.q_closed_rad, [c.body for c in cs], p)
     R_oh = Rotation.from_quat(closed.quat_xyzw_object_hand).as_matrix()
     com_hand = R_oh.T @ (np.asarray(closed.obj.com_object_m, dtype=float)
-                         - np.asarray(closed.p_hand_object_m, dtype=float))
+                         - np.asarray(closed.p_object_hand_m, dtype=float))
     links = [c.body for c in cs]
     mu_c = contact_mu(links, kin.hand, friction_factor) if mu is None else float(mu)
     problem = GraspProblem(p, n, J, com_hand, TAU_MIN_NM, TAU_MAX_NM, k_n_per_m, mu_c)
@@ -162,7 +162,7 @@ class OptimizerSolver:
         if inp.p_object_hand_m is None or inp.quat_xyzw_object_hand is None:
             raise ValueError("the optimizer predictor needs the hand pose in the object frame")
         R = Rotation.from_quat(inp.quat_xyzw_object_hand).as_matrix()  # noqa: N806
-        return Grasp(object_spec=obj.spec, p_hand_object_m=inp.p_object_hand_m,
+        return Grasp(object_spec=obj.spec, p_object_hand_m=inp.p_object_hand_m,
                      quat_xyzw_object_hand=inp.quat_xyzw_object_hand, q_rad=inp.q_rad,
                      approach_dir_object=R[:, 2])
 
