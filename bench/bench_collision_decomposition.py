@@ -36,13 +36,13 @@ from scipy.spatial.transform import Rotation
 from tmd_torque.atomic import atomic_write_text
 from tmd_torque.data.labels import LabelConfig, object_seed
 from tmd_torque.grasps.contacts import grasp_contacts
+from tmd_torque.grasps.problem import problem_from_grasp
 from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import decomposition as dec
 from tmd_torque.objects import load_object, signed_distance
 from tmd_torque.objects.mjcf import object_mjcf_parts
 from tmd_torque.optimizer.fg_max import fg_max
-from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.sim.protocol import GraspSimulation
 from tmd_torque.sim.scene import build_scene
 from tmd_torque.sim.settings import SimSettings

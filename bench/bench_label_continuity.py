@@ -9,7 +9,7 @@ For every family (the household sequence ``hh-<k>`` of ``tmd_torque.data.split``
    contact threshold): its yield = grasps kept per object;
 2. per kept grasp (up to ``--grasps-per-object``): ``sim.protocol.close_and_bound``, the step
    the label generator uses (the protocol's closing with pose noise seed j, the closed grasp's
-   problem from ``optimizer.from_grasp.problem_from_grasp``, F_g^max by ``optimizer.fg_max``,
+   problem from ``grasps.problem.problem_from_grasp``, F_g^max by ``optimizer.fg_max``,
    the generator's seeds and settings); skipped when F_g^max < 0.1 N (the label path records no
    labels for it);
 3. the base label tau_0 = ``solve`` at F_g = ``--load-fraction`` x F_g^max (0.5), then per draw
@@ -46,11 +46,11 @@ from scipy.spatial.transform import Rotation
 from tmd_torque.atomic import atomic_write_text
 from tmd_torque.data import split as sp
 from tmd_torque.data.labels import LabelConfig, object_seed
+from tmd_torque.grasps.problem import problem_from_grasp
 from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.objects.household import HOUSEHOLD_FAMILIES
-from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.optimizer.solver import solve
 from tmd_torque.sim.protocol import close_and_bound
