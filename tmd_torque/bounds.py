@@ -86,6 +86,59 @@ POINT_CLOUD_POINTS_MAX = 2**20
 #: largest serialised message the recorder and the replay accept (bytes): a 128^3 grid + headers
 MESSAGE_BYTES_MAX = 4 * GRID_VOXELS_MAX + 2**20
 
+# -- node parameters: the ranges the parameter schemas (tmd_torque/ros/params/) name --------
+#: joint stiffness k_p of the hand's impedance controller (the authors' simulation of this hand
+#: used 3.69-5 N m/rad; below 0.1 a set-point q_d = tau / k_p + q_m leaves the joint range)
+K_P_NM_PER_RAD = Bound("joint stiffness k_p", 0.1, 100.0, "N m/rad", "parameter refused")
+#: joint damping k_d of the impedance controller
+K_D_NMS_PER_RAD = Bound("joint damping k_d", 0.0, 10.0, "N m s/rad", "parameter refused")
+#: a torque limit parameter (the hand's own limits are at most 2 N m; a parameter only tightens)
+TORQUE_LIMIT_NM = Bound("torque limit", -10.0, 10.0, "N m", "parameter refused")
+#: the reject factor of torques (``TORQUE_REJECT_FACTOR``): 1 (reject all beyond the limit)..100
+TORQUE_REJECT_FACTOR_RANGE = Bound("torque reject factor", 1.0, 100.0, "x the limit",
+                                   "parameter refused")
+#: gravity-ramp forces (first estimate, maximum): within ``FORCE_N`` and above zero
+RAMP_FORCE_N = Bound("gravity ramp force", 0.01, FORCE_N.hi, "N", "parameter refused")
+RAMP_RATE_N_PER_S = Bound("gravity ramp rate", 0.01, 100.0, "N/s", "parameter refused")
+#: a rise or displacement threshold (lift detection, grid rebuild, cloud change, table tolerance)
+THRESHOLD_M = Bound("distance threshold", 1e-4, 0.1, "m", "parameter refused")
+#: the age limit of an input (a message older than this is not used)
+INPUT_AGE_S = Bound("input age limit", 1e-3, 10.0, "s", "parameter refused")
+#: rates of timers and publications (Hz); ``OPTIONAL_RATE_HZ``: 0 switches the output off
+RATE_HZ = Bound("rate", 0.1, 1000.0, "Hz", "parameter refused")
+OPTIONAL_RATE_HZ = Bound("rate (0: off)", 0.0, 1000.0, "Hz", "parameter refused")
+#: the simulated hand's control rate (its period is a whole number of physics steps <= 2 ms)
+CONTROL_RATE_HZ = Bound("control rate", 50.0, 5000.0, "Hz", "parameter refused")
+#: sim seconds per wall second (0: as fast as possible)
+REAL_TIME_FACTOR = Bound("real time factor", 0.0, 100.0, "", "parameter refused")
+#: a position in the world or hand frame (camera, look-at point, grid centre, table height)
+POSITION_M = Bound("position coordinate", -GRID_ORIGIN_MAX_M, GRID_ORIGIN_MAX_M, "m",
+                   "parameter refused")
+#: the arm's lift: speed and travel
+LIFT_SPEED_M_S = Bound("lift speed", 1e-3, 1.0, "m/s", "parameter refused")
+LIFT_HEIGHT_M = Bound("lift height", 1e-3, 1.0, "m", "parameter refused")
+#: the depth camera: image side, vertical field of view, range
+CAMERA_PIXELS = Bound("camera image side", 1, 4096, "pixels", "parameter refused")
+CAMERA_FOV_DEG = Bound("camera field of view", 1.0, 170.0, "deg", "parameter refused")
+CAMERA_RANGE_M = Bound("camera range", 0.01, 20.0, "m", "parameter refused")
+#: contact-marker arrow length per newton
+MARKER_SCALE_M_PER_N = Bound("marker scale", 1e-4, 1.0, "m/N", "parameter refused")
+#: what a recording crash can lose
+FLUSH_PERIOD_S = Bound("flush period", 0.05, 60.0, "s", "parameter refused")
+#: SCHED_FIFO priority (0: normal scheduling)
+REALTIME_PRIORITY = Bound("realtime priority", 0, 99, "", "parameter refused")
+#: a random seed, an index into a grasp file (int32 range of a ROS integer that is safe)
+SEED = Bound("seed", 0, 2**31 - 1, "", "parameter refused")
+GRASP_INDEX = Bound("grasp index", 0, 1_000_000, "", "parameter refused")
+#: points of an object cloud that make a usable observation
+OBJECT_POINTS = Bound("object points", 4, POINT_CLOUD_POINTS_MAX, "points", "parameter refused")
+#: the margin around the grid cube within which cloud points are used
+CROP_MARGIN_M = Bound("crop margin", 0.0, 1.0, "m", "parameter refused")
+#: a parameter given as a force the predictor uses (F_g when f_g_source is parameter)
+PARAMETER_FORCE_N = FORCE_N
+#: a seconds-long timeout (the simulated hand's watchdog, the sim's backlog limit)
+TIMEOUT_S = Bound("timeout", 1e-3, 10.0, "s", "parameter refused")
+
 #: the table, for documentation and ``describe()``
 TABLE: tuple[Bound, ...] = (
     Bound("joint angle q (measured)", -JOINT_RANGE_MARGIN_RAD, JOINT_RANGE_MARGIN_RAD,

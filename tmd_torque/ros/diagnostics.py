@@ -24,6 +24,7 @@ Published reliable, volatile, keep-last depth 1, as ros2's diagnostic_updater do
 
 from __future__ import annotations
 
+import collections
 import json
 import math
 import re
@@ -185,3 +186,96 @@ def level_name(level: bytes) -> str:
 def is_finite_number(value: Any) -> bool:
     """A real number that is neither NaN nor infinite (bools are not numbers here)."""
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+# -- the status every node publishes (diagnostic_updater's role; no Jazzy wheel of it on PyPI) --
+class LatencyWindow:
+    """The last ``maxlen`` durations of one kind of work (s), summarised as the median and the
+    99th percentile in milliseconds (``numpy.percentile``, linear interpolation)."""
+
+    def __init__(self, maxlen: int = 1000) -> None:
+        self._s: collections.deque[float] = collections.deque(maxlen=maxlen)
+        self.count = 0
+
+    def add(self, duration_s: float) -> None:
+        self._s.append(float(duration_s))
+        self.count += 1
+
+    def summary(self) -> dict[str, Any]:
+        """``{"n": all added, "p50_ms": .., "p99_ms": ..}`` (None while empty)."""
+        if not self._s:
+            return {"n": self.count, "p50_ms": None, "p99_ms": None}
+        p50, p99 = np.percentile(np.fromiter(self._s, float), [50.0, 99.0])
+        return {"n": self.count, "p50_ms": round(float(p50) * 1e3, 4),
+                "p99_ms": round(float(p99) * 1e3, 4)}
+
+
+def age_s(now_s: float, stamp_s: float | None) -> float | None:
+    """How old an input is (s), rounded to 0.1 ms; None if none was received."""
+    return None if stamp_s is None else round(now_s - stamp_s, 4)
+
+
+def grown_counts(now: Mapping[str, int], before: Mapping[str, int] | None) -> dict[str, int]:
+    """Counts that grew since ``before`` (None: since zero), with their increase."""
+    before = before or {}
+    return {k: n - before.get(k, 0) for k, n in now.items() if n > before.get(k, 0)}
+
+
+def node_level(content: Mapping[str, Any], previous: Mapping[str, Any] | None = None,
+               problems: Iterable[tuple[bytes, str]] = ()) -> tuple[bytes, str]:
+    """The level rule of the suite's nodes: WARN while a rejection count (``rejections``) grew
+    since the previous report, the worst of ``problems`` (level, text) the node found, else OK:
+    an idle or inactive node is in a normal state. The message starts with ``content['state']``."""
+    level, notes = OK, []
+    for lvl, text in problems:
+        level = max(level, lvl)
+        notes.append(text)
+    grown = grown_counts(content.get("rejections") or {},
+                         (previous or {}).get("rejections") if previous else None)
+    if grown:
+        level = max(level, WARN)
+        notes.append("rejected since the last report: "
+                     + ", ".join(f"{k} +{n}" for k, n in sorted(grown.items())))
+    return level, "; ".join([str(content.get("state", "")), *notes])
+
+
+class NodeDiagnostics:
+    """``node``'s DiagnosticStatus ``"<node name>: <what>"`` on /diagnostics every ``period_s``
+    (wall time, steady clock, in every lifecycle state) and on ``publish()``.
+
+    ``content()`` gives the status dict; ``level(content, previous)`` its level and message
+    (default ``node_level``). A failing ``content`` is logged and publishes an ERROR status
+    saying so: the report never kills the node."""
+
+    def __init__(self, node, what: str, content: Callable[[], dict], *,
+                 level: Callable[[Mapping[str, Any], Mapping[str, Any] | None],
+                                 tuple[bytes, str]] | None = None,
+                 hardware_id: str = "tmd_hand", period_s: float = 1.0) -> None:
+        from rclpy.clock import Clock, ClockType
+
+        self.node, self.name, self.hardware_id = node, f"{node.get_name()}: {what}", hardware_id
+        self.content, self.level = content, level or node_level
+        self.previous: dict | None = None
+        self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
+        self._clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timer = node.create_timer(period_s, self.publish, clock=self._clock)
+
+    def set_period(self, period_s: float) -> None:
+        self.node.destroy_timer(self.timer)
+        self.timer = self.node.create_timer(period_s, self.publish, clock=self._clock)
+
+    def publish(self) -> None:
+        try:
+            content = self.content()
+            status = status_to_diagnostic(
+                self.name, self.hardware_id, content,
+                lambda c: self.level(c, self.previous))
+        except Exception as err:  # a report never kills the node
+            self.node.get_logger().error(f"diagnostics: {type(err).__name__}: {err}",
+                                         throttle_duration_sec=5.0)
+            status = DiagnosticStatus(level=ERROR, name=self.name, hardware_id=self.hardware_id,
+                                      message=f"status unavailable: {type(err).__name__}: {err}")
+            content = None
+        self.pub.publish(diagnostic_array([status], self.node.get_clock().now().to_msg()))
+        if content is not None:
+            self.previous = content

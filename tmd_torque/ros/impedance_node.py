@@ -86,10 +86,11 @@ length, or names unknown/missing joints, nor when the latest joint state is olde
 from __future__ import annotations
 
 import collections
+import dataclasses
+import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
@@ -97,9 +98,10 @@ from std_srvs.srv import Trigger
 
 from tmd_torque import bounds
 from tmd_torque.control.gravity_ramp import GravityRamp, RampConfig, RampState
-from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD, setpoint_q_d
+from tmd_torque.control.impedance import setpoint_q_d
 from tmd_torque.hand import description as hand
 from tmd_torque.ros import conversions as conv
+from tmd_torque.ros import diagnostics as diag
 from tmd_torque.ros.lifecycle import ManagedNode
 from tmd_torque.ros.node_main import (
     ThrottledLog,
@@ -108,9 +110,12 @@ from tmd_torque.ros.node_main import (
     run_node,
     subscribe_draining,
 )
+from tmd_torque.ros.parameters import NodeParameters
 from tmd_torque_msgs.msg import GravityRamp as GravityRampMsg
 from tmd_torque_msgs.msg import JointTorques
 
+#: the <what> of the node's DiagnosticStatus name ``"impedance_setpoint: <what>"``
+STATUS_WHAT = "set-points and gravity ramp"
 COMMANDS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 #: the torques subscription keeps 50 samples (50 ms of a 1 kHz flood): with depth 1, a flood of
 #: invalid messages from another writer would overwrite the valid ones before they are taken
@@ -145,50 +150,74 @@ class ImpedanceSetpointNode(ManagedNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("impedance_setpoint", **kwargs)
-        positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
-        self.declare_parameter("joint_names", list(hand.ACTUATED_JOINT_NAMES), ParameterDescriptor(
-            description="actuated joints, in the order of the position controller", read_only=True))
-        self.declare_parameter("k_p_nm_per_rad", DEFAULT_K_P_NM_PER_RAD, ParameterDescriptor(
-            description="joint stiffness k_p of the impedance controller (N m/rad): one value "
-                        "for every joint (config/shared.yaml, shared with sim_bridge) or a list "
-                        "per joint; the authors' simulation of this hand used 3.69-5",
-            read_only=True, dynamic_typing=True))
-        self.declare_parameter("tau_min_nm", hand.TAU_MIN_NM.tolist(), ParameterDescriptor(
-            description="lower torque limits (N m); can only tighten the hand's limits",
-            read_only=True))
-        self.declare_parameter("tau_max_nm", hand.TAU_MAX_NM.tolist(), ParameterDescriptor(
-            description="upper torque limits (N m); can only tighten the hand's limits",
-            read_only=True))
-        self.declare_parameter("q_m_mode", "latched", ParameterDescriptor(
-            description="q_m of Eq. (8): latched (at the first torques after activation, ramp "
-                        "start or ~/latch) or latest (every message; pure torque control)",
-            read_only=True))
-        self.declare_parameter("max_torque_age_s", 0.25, ParameterDescriptor(
-            description="torque messages older than this are rejected (s)",
-            floating_point_range=[positive], read_only=True))
-        self.declare_parameter("max_joint_state_age_s", 0.1, ParameterDescriptor(
-            description="no set-point while the latest joint state is older than this (s)",
-            floating_point_range=[positive], read_only=True))
-        self.declare_parameter("torque_reject_factor", bounds.TORQUE_REJECT_FACTOR,
-                               ParameterDescriptor(
-            description="torques above this multiple of their limit are rejected, not clamped",
-            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1e6)],
-            read_only=True))
-        defaults = RampConfig()
-        for name, value, desc in (
-            ("ramp.f_g_start_n", defaults.f_g_start_n, "first gravity estimate (N)"),
-            ("ramp.f_g_max_n", defaults.f_g_max_n, "the estimate never exceeds this (N)"),
-            ("ramp.rate_n_per_s", defaults.rate_n_per_s, "ramp rate (N/s)"),
-            ("ramp.lift_height_threshold_m", defaults.lift_height_threshold_m,
-             "measured rise that counts as lifted (m)"),
-            ("ramp.publish_rate_hz", 50.0, "rate of the ramp update and gravity_ramp topic (Hz)"),
-        ):
-            self.declare_parameter(name, value, ParameterDescriptor(
-                description=desc, floating_point_range=[positive], read_only=True))
-        self.declare_parameter("ramp.auto_start", False, ParameterDescriptor(
-            description="start the ramp at the first activation after configure (else call "
-                        "~/start_ramp)", read_only=True))
+        #: the parameters (tmd_torque/ros/params/impedance_setpoint.yaml)
+        self.params = NodeParameters(self, "impedance_setpoint", on_change=self._on_params)
+        self.diagnostics = diag.NodeDiagnostics(self, STATUS_WHAT, self.status,
+                                                level=self.status_level)
         self.start_up()
+
+    # -- parameters and status ----------------------------------------------------------------
+    def _on_params(self, names: list[str]) -> None:
+        """Apply the dynamic parameters that changed (the schema lets only those change while
+        active; the others are read at the next configure)."""
+        if not hasattr(self, "ramp_timer") or self.lifecycle_state == "unconfigured":
+            return
+        gp = self.get_parameter
+        self.max_torque_age_s = float(gp("max_torque_age_s").value)
+        self.max_joint_state_age_s = float(gp("max_joint_state_age_s").value)
+        self.torque_reject_factor = float(gp("torque_reject_factor").value)
+        self.ramp.config = dataclasses.replace(
+            self.ramp.config, rate_n_per_s=float(gp("ramp.rate_n_per_s").value),
+            lift_height_threshold_m=float(gp("ramp.lift_height_threshold_m").value))
+        if "ramp.publish_rate_hz" in names:
+            was_running = not self.ramp_timer.is_canceled()
+            self._owned.remove(self.ramp_timer)
+            self.destroy_timer(self.ramp_timer)
+            self.ramp_timer = self.own(self.create_timer(
+                1.0 / float(gp("ramp.publish_rate_hz").value), self._on_ramp_timer))
+            if not was_running:
+                self.ramp_timer.cancel()
+        self.get_logger().info(f"parameters changed: {', '.join(names)}")
+
+    def status(self) -> dict:
+        """The node's /diagnostics content (``STATUS_WHAT``): lifecycle and ramp state, the
+        age of the latest joint state and torques, the set-point latency (torque message in
+        -> command out, wall time), counts and rejections per reason."""
+        state = self.lifecycle_state
+        content = {"state": state}
+        if state == "unconfigured" or not hasattr(self, "ramp"):
+            return content
+        now = self._now_s()
+        content.update({
+            "ramp_state": self.ramp.state.name,
+            "f_g_estimate_n": float(self.ramp.f_g_estimate_n),
+            "q_m_mode": self.q_m_mode,
+            "q_m_latched": self.q_m_latched is not None,
+            "joint_state_age_s": diag.age_s(now, self.q_m_stamp_s),
+            "torques_age_s": diag.age_s(now, self.torques_stamp_s),
+            "setpoint_latency": self.setpoint_latency.summary(),
+            "setpoints": self.setpoints,
+            "clamped": self.clamped_count,
+            "safety_clipped": self.safety_clipped_count,
+            "hand_restarts": self.hand_restarts,
+            "inactive_torques": self.inactive_torques,
+            "rejections": dict(self.rejections),
+        })
+        return content
+
+    def status_level(self, content, previous) -> tuple[bytes, str]:
+        """OK while idle or inactive (normal states); WARN while rejections grow, or while the
+        ramp runs (RAMPING) and no fresh joint state arrives (no set-point can be made)."""
+        problems = []
+        age = content.get("joint_state_age_s")
+        if content.get("state") == "active" and content.get("ramp_state") == "RAMPING" and (
+                age is None or age > self.max_joint_state_age_s):
+            problems.append((diag.WARN, "ramp running without a fresh joint state"))
+        level, message = diag.node_level(content, previous, problems)
+        if "ramp_state" in content:
+            message = message.replace(content["state"], f"{content['state']}, ramp "
+                                      f"{content['ramp_state']}", 1)
+        return level, message
 
     # -- lifecycle (module docstring) --------------------------------------------------------
     def summary(self) -> str:
@@ -200,17 +229,11 @@ class ImpedanceSetpointNode(ManagedNode):
         the (cancelled) ramp timer."""
         gp = self.get_parameter
         self.joint_names = list(gp("joint_names").value)
-        self.k_p = np.asarray(gp("k_p_nm_per_rad").value, dtype=float)
-        if self.k_p.ndim == 0:
-            self.k_p = np.full(len(self.joint_names), float(self.k_p))
-        if self.k_p.shape != (len(self.joint_names),) or np.any(~np.isfinite(self.k_p)) \
-                or np.any(self.k_p <= 0):
-            raise ValueError("k_p_nm_per_rad needs one finite value > 0 per joint")
+        # one stiffness for every joint, within bounds.K_P_NM_PER_RAD (the schema checks)
+        self.k_p = np.full(len(self.joint_names), float(gp("k_p_nm_per_rad").value))
         self.tau_min, self.tau_max = effective_torque_limits(
             self.joint_names, gp("tau_min_nm").value, gp("tau_max_nm").value)
-        self.q_m_mode = gp("q_m_mode").value
-        if self.q_m_mode not in ("latched", "latest"):
-            raise ValueError(f"q_m_mode must be latched or latest, got {self.q_m_mode!r}")
+        self.q_m_mode = gp("q_m_mode").value  # latched or latest (the schema checks)
         self.max_torque_age_s = float(gp("max_torque_age_s").value)
         self.max_joint_state_age_s = float(gp("max_joint_state_age_s").value)
         self.torque_reject_factor = float(gp("torque_reject_factor").value)
@@ -241,6 +264,11 @@ class ImpedanceSetpointNode(ManagedNode):
         self.hand_restarts = 0
         #: torque messages that arrived while inactive (ignored: no set-point)
         self.inactive_torques = 0
+        #: set-points published, the stamp of the latest accepted torques, and the wall time
+        #: from a torque message's callback to its command
+        self.setpoints = 0
+        self.torques_stamp_s: float | None = None
+        self.setpoint_latency = diag.LatencyWindow()
         #: rejection warnings, throttled cheaply (a flood must not cost more than its checks)
         self.throttled = ThrottledLog(self.get_logger(), 1.0)
 
@@ -334,6 +362,7 @@ class ImpedanceSetpointNode(ManagedNode):
 
     @guarded
     def _on_torques(self, msg: JointTorques) -> None:
+        t0 = time.perf_counter()
         if not self.is_active:
             self.inactive_torques += 1
             return
@@ -387,6 +416,9 @@ class ImpedanceSetpointNode(ManagedNode):
             q_d = q_d_safe
         self.last_q_d = q_d
         self.cmd_pub.publish(conv.position_commands(q_d, self.joint_names))
+        self.setpoints += 1
+        self.torques_stamp_s = conv.stamp_to_s(msg.header.stamp)
+        self.setpoint_latency.add(time.perf_counter() - t0)
 
     @guarded
     def _on_lifted(self, msg: Bool) -> None:

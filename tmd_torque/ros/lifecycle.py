@@ -36,7 +36,6 @@ from collections.abc import Callable, Iterable
 
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.client import Client
 from rclpy.lifecycle import LifecycleNode, LifecyclePublisher, TransitionCallbackReturn
 from rclpy.publisher import Publisher
@@ -63,8 +62,9 @@ TRANSITIONS = {"configure": (Transition.TRANSITION_CONFIGURE, INACTIVE),
 class ManagedNode(LifecycleNode):
     """An rclpy lifecycle node with the states of the module docstring.
 
-    A subclass declares its parameters in its constructor, then calls ``start_up()`` last, and
-    implements:
+    A subclass declares its parameters in its constructor (``tmd_torque.ros.parameters.
+    NodeParameters``: its schema plus ``autostart``; while active only the dynamic ones may
+    change), then calls ``start_up()`` last, and implements:
 
     ``_configure()``  read and check the parameters, load what it needs, create its entities
                       (each through ``own()``, publishers with ``create_lifecycle_publisher``,
@@ -78,10 +78,6 @@ class ManagedNode(LifecycleNode):
 
     def __init__(self, node_name: str, **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        self.declare_parameter("autostart", True, ParameterDescriptor(
-            description="configure and activate at start (no lifecycle manager); bringup "
-                        "sets it false and drives the transitions over ~/change_state",
-            read_only=True))
         self._owned: list = []
         #: why the last configure failed (None after a successful one)
         self.configure_error: BaseException | None = None

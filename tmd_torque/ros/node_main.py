@@ -211,12 +211,24 @@ def guarded_service(method):
     return wrapper
 
 
+#: what a node's constructor raises for a configuration it cannot run with (``run_node`` prints
+#: it as one line and exits with status 2)
+CONFIGURATION_ERRORS = (ValueError, FileNotFoundError, NotADirectoryError, FileExistsError,
+                        PermissionError)
+
+
+def _executable() -> str:
+    return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "tmd_torque"
+
+
 def run_node(node_class, args=None) -> None:
     """rclpy.init, construct ``node_class()``, spin until Ctrl-C, SIGTERM or an external
     shutdown, then ``node.close()`` if the node has one (e.g. to finish a file),
-    ``destroy_node`` and ``rclpy.try_shutdown``. A node whose constructor raises (bad
-    parameters) ends the process with that error. The process dies with its parent (module
-    docstring)."""
+    ``destroy_node`` and ``rclpy.try_shutdown``. A node whose constructor raises a
+    configuration error (``CONFIGURATION_ERRORS``: a bad parameter, a missing file) ends the
+    process with status 2 and the error as one line on stderr (``<executable>: error: ...``),
+    no traceback; any other error ends it with its traceback. The process dies with its
+    parent (module docstring)."""
     if os.environ.get("TMD_NO_PDEATHSIG") != "1":
         die_with_parent()
         if parent_gone():
@@ -229,7 +241,12 @@ def run_node(node_class, args=None) -> None:
     rclpy.init(args=args)
     node = None
     try:
-        node = node_class()
+        try:
+            node = node_class()
+        except CONFIGURATION_ERRORS as err:
+            # a configuration error (a bad parameter, a missing file): one line, no traceback
+            print(f"{_executable()}: error: {err}", file=sys.stderr)
+            raise SystemExit(2) from None
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -26,15 +26,17 @@ from __future__ import annotations
 
 import collections
 import os
+import time
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from tmd_torque import bounds
+from tmd_torque.ros import diagnostics as diag
 from tmd_torque.ros.bag import BagWriter, message_class, type_description_hash
 from tmd_torque.ros.node_main import guarded, run_node
+from tmd_torque.ros.parameters import NodeParameters
 from tmd_torque.ros.suite import EPISODE_TOPICS
 
 QOS_BY_ROLE = {
@@ -60,6 +62,8 @@ OFFERED_QOS_OVERRIDES = {
     "joint_states": QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
     "contact_markers": QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
 }
+#: the <what> of the node's DiagnosticStatus name ``"recorder: <what>"``
+STATUS_WHAT = "episode recording"
 SCENARIO_KEYS = ("object_spec", "grasp_file", "grasp_index", "seed", "note")
 
 
@@ -86,27 +90,14 @@ def offered_qos_and_hash(topic: str, type_name: str,
 class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("recorder", **kwargs)
-        self.declare_parameter("output", "", ParameterDescriptor(
-            description="the rosbag2 bag directory to write (must not exist; its parent must)",
-            read_only=True))
-        self.declare_parameter("topics", list(EPISODE_TOPICS), ParameterDescriptor(
-            description="topics to record (names from the suite's episode topics)",
-            read_only=True))
-        self.declare_parameter("flush_period_s", 1.0, ParameterDescriptor(
-            description="write and fsync the recording this often (s): what a crash can lose",
-            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)],
-            read_only=True))
-        for key in SCENARIO_KEYS:
-            self.declare_parameter(f"scenario.{key}", "", ParameterDescriptor(
-                description=f"scenario metadata stored in the bag: {key}", read_only=True))
+        #: the parameters (tmd_torque/ros/params/recorder.yaml; topics: EPISODE_TOPICS names)
+        self.params = NodeParameters(self, "recorder")
         output = self.get_parameter("output").value
         if not output:
             raise ValueError("parameter 'output' (the bag directory) is required")
-        topics = list(self.get_parameter("topics").value)
-        unknown = [t for t in topics if t not in EPISODE_TOPICS]
-        if unknown:
-            raise ValueError(f"unknown episode topics {unknown}; known: {list(EPISODE_TOPICS)}")
+        topics = list(self.get_parameter("topics").value)  # episode topics (the schema checks)
         self.rejections: collections.Counter[str] = collections.Counter()
+        self.flush_latency = diag.LatencyWindow()
         self.writer = BagWriter(os.path.abspath(output))
         self.writer.set_custom_data({
             f"scenario.{k}": self.get_parameter(f"scenario.{k}").value for k in SCENARIO_KEYS})
@@ -118,6 +109,8 @@ class RecorderNode(Node):
                 lambda data, t=topic, r=resolved, ty=type_name: self._on_message(t, r, ty, data),
                 QOS_BY_ROLE[role], raw=True)
         self.create_timer(float(self.get_parameter("flush_period_s").value), self._on_flush)
+        self.topics = topics
+        self.diagnostics = diag.NodeDiagnostics(self, STATUS_WHAT, self.status)
         self.get_logger().info(f"recorder up: {len(topics)} topics -> {output} (flushed every "
                                f"{self.get_parameter('flush_period_s').value} s)")
 
@@ -142,7 +135,23 @@ class RecorderNode(Node):
 
     @guarded
     def _on_flush(self) -> None:
+        t0 = time.perf_counter()
         self.writer.flush()
+        self.flush_latency.add(time.perf_counter() - t0)
+
+    def status(self) -> dict:
+        """The node's /diagnostics content (``STATUS_WHAT``): the bag, messages written, topics
+        seen of those subscribed, the flush time (p50 / p99, ms), rejections per reason."""
+        seen = [t for t in self.topics if self.writer.has_topic(self.resolve_topic_name(t))]
+        return {
+            "state": f"recording {self.writer.count} message(s)",
+            "bag": str(self.writer.path),
+            "messages": self.writer.count,
+            "topics_seen": len(seen),
+            "topics": len(self.topics),
+            "flush_latency": self.flush_latency.summary(),
+            "rejections": dict(self.rejections),
+        }
 
     def close(self) -> None:
         self.writer.close()

@@ -50,15 +50,19 @@ Publishes
         the level, and the status as key-values (``STATUS_TYPES``: ``epoch``, ``loading``,
         ``mode`` (``commanded`` or ``hold``), ``reason``, times, ``rejections`` (JSON object of
         counts since start), ``overruns``, lift force and height, table state, ``scenario``
-        (JSON)). Level (``status_level``):
+        (JSON), ``ramp_state``, ``command_age_s`` (input freshness), ``tick_latency`` (p50 /
+        p99 of a stepping tick, ms)). Level (``status_level``):
         ERROR  hold after a fault (a hold other than the one before a scenario's first
                set-point) while the arm's lifting force is on: the object hangs in a hand
                that no one commands; or a non-finite time, lift force or height;
-        WARN   hold after a fault (the watchdog fired); or a rejection count or ``overruns``
+        WARN   hold after a fault (the watchdog fired while a gravity ramp runs, or with a
+               lifting force on); or a rejection count or ``overruns``
                grew since the previous report (so a burst of bad messages shows for one
                report; the counts themselves stay in the key-values);
-        OK     otherwise: commanded, or the hold before a scenario's first set-point
-               (``HOLD_NO_SETPOINT_YET``, ``HOLD_NEW_SCENARIO``), also while loading.
+        OK     otherwise: commanded, the hold before a scenario's first set-point
+               (``HOLD_NO_SETPOINT_YET``, ``HOLD_NEW_SCENARIO``), also while loading, and the
+               idle hold: no set-points while the latest gravity_ramp is IDLE (or none came)
+               and no lifting force is on, the normal state between episodes.
     ``/clock`` (rosgraph_msgs/Clock, reliable, depth 1) every step when ``publish_clock``.
 Services
     ``~/load_scenario`` (tmd_torque_msgs/LoadScenario): load (object, grasp file, index, mass,
@@ -97,7 +101,6 @@ from __future__ import annotations
 import collections
 import functools
 import json
-import math
 import secrets
 import threading
 import time
@@ -105,7 +108,6 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -118,10 +120,8 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from tmd_torque import bounds
-from tmd_torque.grasps.format import load_grasps
+from tmd_torque.control.pacing import Pacer
 from tmd_torque.hand import description as hand
-from tmd_torque.objects import load_object
-from tmd_torque.objects.loader import parse_spec
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros import diagnostics as diag
 from tmd_torque.ros.node_main import (
@@ -131,10 +131,10 @@ from tmd_torque.ros.node_main import (
     run_node,
     subscribe_draining,
 )
+from tmd_torque.ros.parameters import NodeParameters
 from tmd_torque.ros.qos import LATCHED, RELIABLE_1
-from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays, with_mass
-from tmd_torque.sim.examples import box_pinch_grasp
-from tmd_torque.sim.settings import SimSettings
+from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays
+from tmd_torque.sim.scenario import Scenario, make_scenario, sim_settings_for  # noqa: F401
 from tmd_torque_msgs.msg import GravityRamp
 from tmd_torque_msgs.srv import LoadScenario
 
@@ -145,8 +145,6 @@ JOINT_STATES_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: ramp states in which the estimate is the arm's lifting force
 LIFTING_RAMP_STATES = (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED,
                        GravityRamp.STATE_SATURATED)
-#: the physics step never exceeds the hand model's 2 ms (``tmd_torque.sim.settings``)
-MAX_TIMESTEP_S = 0.002
 
 #: the <what> of the node's DiagnosticStatus name ``"<node name>: <what>"``
 STATUS_WHAT = "simulated hand"
@@ -173,7 +171,15 @@ STATUS_TYPES: dict[str, object] = {
     "lift_height_m": float,      # the hand's rise since the closed grasp (m)
     "table_removed": bool,
     "scenario": dict,            # Scenario.describe()
+    "ramp_state": str,           # the latest gravity_ramp's state (IDLE, RAMPING, ...; none)
+    "command_age_s": float | None,  # age of the latest valid set-point (s; sim clock)
+    "tick_latency": dict,        # wall time of a stepping tick: n, p50_ms, p99_ms
 }
+#: GravityRamp state -> name
+RAMP_STATE_NAMES = {GravityRamp.STATE_IDLE: "IDLE", GravityRamp.STATE_RAMPING: "RAMPING",
+                    GravityRamp.STATE_LIFTED: "LIFTED", GravityRamp.STATE_SATURATED: "SATURATED"}
+#: ramp states in which no one is expected to command the hand: a hold is then idle, not a fault
+IDLE_RAMP_STATES = ("IDLE", "none")
 #: numbers in the status that are finite in any sane state
 _FINITE_FIELDS = ("sim_clock_s", "scenario_time_s", "lift_force_n", "lift_height_m")
 
@@ -187,7 +193,9 @@ def status_level(status: dict, previous: dict | None = None) -> tuple[bytes, str
     if bad:
         level = diag.ERROR
         notes.append(f"non-finite {', '.join(bad)}")
-    if status["mode"] == "hold" and status["reason"] not in EXPECTED_HOLDS:
+    idle = status.get("ramp_state", "none") in IDLE_RAMP_STATES and not (
+        diag.is_finite_number(status.get("lift_force_n")) and status["lift_force_n"] > 0)
+    if status["mode"] == "hold" and status["reason"] not in EXPECTED_HOLDS and not idle:
         lifting = diag.is_finite_number(status.get("lift_force_n")) and status["lift_force_n"] > 0
         level = max(level, diag.ERROR if lifting else diag.WARN)
         if lifting:
@@ -204,138 +212,18 @@ def status_level(status: dict, previous: dict | None = None) -> tuple[bytes, str
         level = max(level, diag.WARN)
         notes.append(f"{overruns} sim time backlog(s) dropped since the last report")
     message = f"{status['mode']}: {status['reason']}"
+    if status["mode"] == "hold" and idle and status["reason"] not in EXPECTED_HOLDS:
+        message += " (idle: no gravity ramp running)"
     if status.get("loading"):
         message += f"; loading {status['loading']}"
     return level, "; ".join([message, *notes])
 
 
-def sim_settings_for(control_rate_hz: float, k_p: float, k_d: float) -> SimSettings:
-    """SimSettings with the control rate (timestep min(2 ms, 1 / rate); the period must be a
-    whole number of steps) and the joint impedance gains (N m/rad, N m s/rad)."""
-    return SimSettings(timestep_s=min(MAX_TIMESTEP_S, 1.0 / control_rate_hz),
-                       control_hz=control_rate_hz, k_p_nm_per_rad=k_p, k_d_nms_per_rad=k_d)
-
-
-class Scenario:
-    """What a scenario is made of (kept so that ``~/reset`` reloads exactly the same)."""
-
-    def __init__(self, grasp, obj, seed: int, grasp_file: str, grasp_index: int):
-        self.grasp, self.obj, self.seed = grasp, obj, int(seed)
-        self.grasp_file, self.grasp_index = grasp_file, int(grasp_index)
-
-    def describe(self) -> dict:
-        return {"object": self.obj.spec, "mass_kg": float(self.obj.mass_kg),
-                "grasp_file": self.grasp_file or "<built-in box_pinch_grasp>",
-                "grasp_index": self.grasp_index, "seed": self.seed}
-
-
-def make_scenario(object_spec: str, grasp_file: str, grasp_index: int, object_mass_kg: float,
-                  seed: int) -> Scenario:
-    """Read grasp file + object. ``grasp_file`` empty: the built-in example grasp
-    (``tmd_torque.sim.examples.box_pinch_grasp``, index must be 0); ``object_spec`` empty: the
-    grasp's own object; ``object_mass_kg`` > 0 overrides the mass. Bounds
-    (``tmd_torque.bounds``): the mass, the object's largest extent and its mesh face count,
-    the sizes of the grasp file and of a mesh file (checked before they are read). Raises
-    ValueError or FileNotFoundError."""
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    if not math.isfinite(object_mass_kg) or object_mass_kg < 0.0:
-        raise ValueError(f"object_mass_kg must be finite and >= 0, got {object_mass_kg!r}")
-    if object_mass_kg > 0.0:
-        bounds.check_scalar(object_mass_kg, bounds.OBJECT_MASS_KG, "object_mass_kg")
-    if object_spec:
-        _check_mesh_file(object_spec)
-    if grasp_file:
-        bounds.check_file_size(grasp_file, bounds.GRASP_FILE_BYTES_MAX, "grasp file")
-        grasps = load_grasps(grasp_file)
-        if not 0 <= grasp_index < len(grasps):
-            raise ValueError(f"grasp_index {grasp_index} out of range: {grasp_file} holds "
-                             f"{len(grasps)} grasps")
-        grasp = grasps[grasp_index]
-        if not object_spec:
-            _check_mesh_file(grasp.object_spec)
-        obj = load_object(object_spec or grasp.object_spec)
-    else:
-        if grasp_index != 0:
-            raise ValueError("without a grasp_file only grasp_index 0 (the built-in grasp) exists")
-        obj = load_object(object_spec) if object_spec else None
-        grasp = box_pinch_grasp(obj)
-        obj = obj if obj is not None else load_object(grasp.object_spec)
-    if object_mass_kg > 0.0:
-        obj = with_mass(obj, object_mass_kg)
-    bounds.check_object(obj.mass_kg, obj.extents_m, len(obj.mesh.faces), f"object {obj.spec}")
-    return Scenario(grasp, obj, seed, grasp_file, grasp_index)
-
-
-def _check_mesh_file(object_spec: str) -> None:
-    """A mesh-file spec's file within the bounds (``bounds.check_mesh_file``: size, and the face
-    count of a binary STL from its header), before it is parsed."""
-    kind, arg, _ = parse_spec(object_spec)
-    if kind == "mesh":
-        bounds.check_mesh_file(arg)
-
-
 class SimBridgeNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("sim_bridge", **kwargs)
-        positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
-        non_negative = FloatingPointRange(from_value=0.0, to_value=1e6)
-
-        def declare(name, value, description, fp_range=None, int_range=None):
-            self.declare_parameter(name, value, ParameterDescriptor(
-                description=description, read_only=True,
-                floating_point_range=[fp_range] if fp_range else [],
-                integer_range=[int_range] if int_range else []))
-
-        declare("object_spec", "", "object spec (tmd_torque.objects); empty: the grasp's object")
-        declare("grasp_file", "", "grasp file (JSON); empty: the built-in box_pinch_grasp")
-        declare("grasp_index", 0, "which grasp of the file (0-based)",
-                int_range=IntegerRange(from_value=0, to_value=1_000_000, step=1))
-        declare("object_mass_kg", 0.0, "> 0: override the object's mass (kg)", non_negative)
-        declare("seed", 0, "seed of the object pose noise",
-                int_range=IntegerRange(from_value=0, to_value=2**31 - 1, step=1))
-        declare("control_rate_hz", 500.0, "control rate: set-points act per period (Hz)",
-                positive)
-        declare("k_p_nm_per_rad", 5.0, "joint stiffness of the impedance actuators (N m/rad); "
-                "shared with impedance_setpoint (config/shared.yaml)", positive)
-        declare("k_d_nms_per_rad", 0.3, "joint damping of the impedance actuators (N m s/rad)",
-                non_negative)
-        declare("joint_state_rate_hz", 100.0, "joint_states and pose topics rate, sim time (Hz)",
-                positive)
-        declare("point_cloud_rate_hz", 1.0, "points topic rate, sim time (Hz); 0: off",
-                non_negative)
-        declare("markers_rate_hz", 10.0, "contact_markers rate, sim time (Hz); 0: off",
-                non_negative)
-        declare("marker_scale_m_per_n", 0.02, "arrow length per newton of contact force (m/N)",
-                positive)
-        declare("status_rate_hz", 2.0, "/diagnostics rate, wall time (Hz)", positive)
-        declare("camera.position_m", [0.45, 0.0, 0.3],
-                "depth camera position, world (m); shared with the voxelizer")
-        declare("camera.look_at_m", [0.0, 0.0, 0.05], "point the camera looks at, world (m)")
-        declare("camera.width", 160, "image width (pixels)",
-                int_range=IntegerRange(from_value=1, to_value=4096, step=1))
-        declare("camera.height", 120, "image height (pixels)",
-                int_range=IntegerRange(from_value=1, to_value=4096, step=1))
-        declare("camera.fov_deg", 45.0, "vertical field of view (deg)",
-                FloatingPointRange(from_value=1.0, to_value=170.0))
-        declare("camera.max_range_m", 3.0, "depth range (m)", positive)
-        declare("camera.include_table", False, "points: also the table-top hits (else the "
-                "object's only; the hand's never)")
-        declare("command_timeout_s", 0.2, "hold mode without a fresh set-point for this long (s)",
-                positive)
-        declare("real_time_factor", 1.0, "sim seconds per wall second; 0: as fast as possible",
-                FloatingPointRange(from_value=0.0, to_value=1000.0))
-        declare("tick_rate_hz", 250.0, "rate of the stepping timer, wall time (Hz)", positive)
-        declare("max_lag_s", 0.1, "sim time backlog that is dropped instead of caught up (s)",
-                positive)
-        declare("publish_clock", False, "publish /clock (sim time) and stamp with it")
-        declare("world_frame", "world", "frame id of world-frame topics")
-        declare("object_frame", "object", "frame id of the object frame (hand_pose's frame)")
-        declare("lift.speed_m_s", ArmLiftSettings().lift_speed_m_s,
-                "arm lift speed while the lifting force exceeds the object's weight (m/s)",
-                positive)
-        declare("lift.max_height_m", ArmLiftSettings().max_lift_height_m,
-                "the arm stops after this rise (m)", positive)
+        #: the parameters (tmd_torque/ros/params/sim_bridge.yaml)
+        self.params = NodeParameters(self, "sim_bridge", on_change=self._on_params)
 
         gp = self.get_parameter
         self.settings = sim_settings_for(float(gp("control_rate_hz").value),
@@ -361,17 +249,20 @@ class SimBridgeNode(Node):
         T = 1.0 / self.settings.control_hz  # noqa: N806
         self.period_s = T
 
-        def every(rate_hz: float) -> int:  # control periods between publications (0: off)
-            return 0 if rate_hz <= 0.0 else max(1, round(1.0 / (rate_hz * T)))
-
-        self.js_every = every(float(gp("joint_state_rate_hz").value))
-        self.pc_every = every(float(gp("point_cloud_rate_hz").value))
-        self.mk_every = every(float(gp("markers_rate_hz").value))
+        self.js_every = self._every(float(gp("joint_state_rate_hz").value))
+        self.pc_every = self._every(float(gp("point_cloud_rate_hz").value))
+        self.mk_every = self._every(float(gp("markers_rate_hz").value))
 
         # state
         self.rejections: collections.Counter[str] = collections.Counter()
         self.throttled = ThrottledLog(self.get_logger(), 1.0)
-        self.overruns = 0
+        self.pacer = Pacer(self.period_s, self.rtf, self.max_lag_s,
+                           fixed_periods=self.js_every or 1)
+        #: wall time of a stepping tick (steps and publications)
+        self.tick_latency = diag.LatencyWindow()
+        #: the state of the latest gravity_ramp (None before one): no ramp running means no
+        #: one drives the hand, and a hold is the idle state, not a fault
+        self.ramp_state: int | None = None
         self.n_periods = 0  # control periods stepped since the node started (the sim clock)
         self.hold_mode = True
         self.hold_reason = HOLD_NO_SETPOINT_YET
@@ -419,14 +310,33 @@ class SimBridgeNode(Node):
         tick = 1e-4 if self.rtf == 0.0 else 1.0 / float(gp("tick_rate_hz").value)
         self._anchor()
         self.create_timer(tick, self._on_tick, clock=steady)
-        self.create_timer(1.0 / float(gp("status_rate_hz").value), self._publish_status,
-                          clock=steady)
+        self._steady = steady
+        self.status_timer = self.create_timer(1.0 / float(gp("status_rate_hz").value),
+                                              self._publish_status, clock=steady)
         self._publish_outputs(force_all=True)
         self._publish_scenario()
         self.get_logger().info(
             f"sim_bridge up: {self.scenario.describe()}, q_closed "
             f"{np.round(self.bridge.closed.q_closed_rad, 3).tolist()} rad, fingers in contact "
             f"{list(self.bridge.closed.fingers_in_contact)}, real_time_factor {self.rtf}")
+
+    def _on_params(self, names: list[str]) -> None:
+        """Apply the dynamic parameters that changed (the schema allows no other change)."""
+        gp = self.get_parameter
+        self.command_timeout_s = float(gp("command_timeout_s").value)
+        self.marker_scale = float(gp("marker_scale_m_per_n").value)
+        self.max_lag_s = self.pacer.max_lag_s = float(gp("max_lag_s").value)
+        self.pc_every = self._every(float(gp("point_cloud_rate_hz").value))
+        self.mk_every = self._every(float(gp("markers_rate_hz").value))
+        if "status_rate_hz" in names:
+            self.destroy_timer(self.status_timer)
+            self.status_timer = self.create_timer(1.0 / float(gp("status_rate_hz").value),
+                                                  self._publish_status, clock=self._steady)
+        self.get_logger().info(f"parameters changed: {', '.join(names)}")
+
+    def _every(self, rate_hz: float) -> int:
+        """Control periods between publications at ``rate_hz`` (sim time; 0: off)."""
+        return 0 if rate_hz <= 0.0 else max(1, round(1.0 / (rate_hz * self.period_s)))
 
     # -- scenario ----------------------------------------------------------------------
     def _new_bridge(self, scenario: Scenario) -> BridgeSim:
@@ -474,8 +384,12 @@ class SimBridgeNode(Node):
         return self.get_clock().now().to_msg()
 
     def _anchor(self) -> None:
-        self._anchor_wall_s = time.monotonic()
-        self._anchor_periods = self.n_periods
+        self.pacer.anchor(time.monotonic(), self.n_periods)
+
+    @property
+    def overruns(self) -> int:
+        """Sim time backlogs dropped since start (``control.pacing.Pacer``)."""
+        return self.pacer.overruns
 
     # -- callbacks ---------------------------------------------------------------------
     @guarded
@@ -507,6 +421,7 @@ class SimBridgeNode(Node):
             self.throttled.warning("gravity_ramp", f"ignoring gravity_ramp: {err}")
             return
         self.bridge.set_lift_force(f if msg.state in LIFTING_RAMP_STATES else 0.0)
+        self.ramp_state = int(msg.state)
 
     async def _load_off_loop(self, what: str, build):
         """Run ``build()`` (files, protocol approach and closing: seconds for a big mesh) in a
@@ -575,21 +490,12 @@ class SimBridgeNode(Node):
     # -- stepping ----------------------------------------------------------------------
     @guarded
     def _on_tick(self) -> None:
-        if self.rtf == 0.0:
-            n = self.js_every or 1
-        else:
-            target = self._anchor_periods + self.rtf * (time.monotonic() - self._anchor_wall_s) \
-                / self.period_s
-            n = int(math.floor(target - self.n_periods + 1e-9))
-            lag_max = max(1, round(self.max_lag_s / self.period_s))
-            if n > lag_max:
-                self.overruns += 1
-                self.get_logger().warning(
-                    f"simulation cannot keep real_time_factor {self.rtf}: dropping "
-                    f"{(n - lag_max) * self.period_s:.3f} s of sim time", throttle_duration_sec=5.0)
-                n = lag_max
-                self._anchor_wall_s = time.monotonic()
-                self._anchor_periods = self.n_periods + n
+        t0 = time.perf_counter()
+        n, dropped = self.pacer.due(time.monotonic(), self.n_periods)
+        if dropped:
+            self.get_logger().warning(
+                f"simulation cannot keep real_time_factor {self.rtf}: dropping "
+                f"{dropped * self.period_s:.3f} s of sim time", throttle_duration_sec=5.0)
         if n <= 0:
             return
         self._check_watchdog()
@@ -602,6 +508,7 @@ class SimBridgeNode(Node):
             self._publish_outputs()
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=self._stamp()))
+        self.tick_latency.add(time.perf_counter() - t0)
 
     def _check_watchdog(self) -> None:
         now = self.now_s()
@@ -673,6 +580,9 @@ class SimBridgeNode(Node):
             "lift_height_m": b.lift_height_m,
             "table_removed": b.table_removed,
             "scenario": self.scenario.describe(),
+            "ramp_state": RAMP_STATE_NAMES.get(self.ramp_state, "none"),
+            "command_age_s": diag.age_s(self.now_s(), self._last_cmd_s),
+            "tick_latency": self.tick_latency.summary(),
         }
         rule = functools.partial(status_level, previous=self._last_status)
         self.diagnostics_pub.publish(diag.diagnostic_array([diag.status_to_diagnostic(

@@ -30,7 +30,6 @@ from __future__ import annotations
 import collections
 
 from geometry_msgs.msg import PoseStamped, TransformStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -46,11 +45,15 @@ from tf2_msgs.msg import TFMessage
 from tmd_torque.hand import tf_tree
 from tmd_torque.hand.urdf import hand_urdf
 from tmd_torque.ros import conversions as conv
+from tmd_torque.ros import diagnostics as diag
 from tmd_torque.ros.node_main import guarded, run_node
+from tmd_torque.ros.parameters import NodeParameters
 from tmd_torque.ros.qos import LATCHED
 
 #: robot_state_publisher's robot_description and tf2_ros's StaticTransformBroadcaster QoS
 LATCHED_QOS = LATCHED
+#: the <what> of the node's DiagnosticStatus name ``"state_publisher: <what>"``
+STATUS_WHAT = "robot state"
 #: tf2_ros's TransformBroadcaster (DynamicBroadcasterQoS)
 TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
@@ -76,19 +79,8 @@ class StatePublisherNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("state_publisher", **kwargs)
 
-        def declare(name, value, desc):
-            self.declare_parameter(name, value, ParameterDescriptor(
-                description=desc, read_only=True))
-
-        declare("world_frame", "world", "fixed frame: parent of the hand and object frames")
-        declare("hand_frame", "palm", "frame of the hand (palm); the URDF's root link")
-        declare("object_frame", "object", "frame of the grasped object")
-        declare("publish_robot_description", True,
-                "publish the URDF on robot_description (robot_state_publisher's job; false "
-                "where it runs)")
-        declare("publish_link_transforms", True,
-                "publish the URDF's link transforms from joint_states (robot_state_publisher's "
-                "job; false where it runs)")
+        #: the parameters (tmd_torque/ros/params/state_publisher.yaml)
+        self.params = NodeParameters(self, "state_publisher")
         gp = self.get_parameter
         self.world_frame = str(gp("world_frame").value)
         self.hand_frame = str(gp("hand_frame").value)
@@ -107,6 +99,9 @@ class StatePublisherNode(Node):
                              f"{root!r} (the links of robot_description hang below it)")
         self.rejections: collections.Counter[str] = collections.Counter()
         self.published = collections.Counter()
+        #: receive time (s, node clock) of the latest input of each kind
+        self.received_s: dict[str, float] = {}
+        self.diagnostics = diag.NodeDiagnostics(self, STATUS_WHAT, self.status)
 
         self.description_pub = self.create_publisher(String, "robot_description", LATCHED_QOS)
         self.tf_pub = self.create_publisher(TFMessage, "/tf", TF_QOS)
@@ -129,6 +124,22 @@ class StatePublisherNode(Node):
         self.get_logger().info(
             f"state_publisher up: {described}/tf {self.world_frame} -> {self.hand_frame}, "
             f"{self.object_frame}{' and the hand links' if self.publish_links else ''}")
+
+    def status(self) -> dict:
+        """The node's /diagnostics content (``STATUS_WHAT``): transforms published per kind,
+        the inputs' ages (since received), rejections per reason; OK while waiting."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        return {
+            "state": "publishing" if self.published else "waiting for poses",
+            "robot_description": self.publish_description,
+            "published": dict(self.published),
+            **{f"{k}_age_s": diag.age_s(now, self.received_s.get(k))
+               for k in ("hand_pose", "object_pose", "joint_states")},
+            "rejections": dict(self.rejections),
+        }
+
+    def _received(self, what: str) -> None:
+        self.received_s[what] = self.get_clock().now().nanoseconds * 1e-9
 
     def _reject(self, reason: str, detail: str) -> None:
         self.rejections[reason] += 1
@@ -156,6 +167,7 @@ class StatePublisherNode(Node):
 
     @guarded
     def _on_hand_pose(self, msg: PoseStamped) -> None:
+        self._received("hand_pose")
         tf = self._pose_transform(msg, self.hand_frame, "hand_pose_world")
         if tf is not None:
             self.tf_pub.publish(TFMessage(transforms=[tf]))
@@ -163,6 +175,7 @@ class StatePublisherNode(Node):
 
     @guarded
     def _on_object_pose(self, msg: PoseStamped) -> None:
+        self._received("object_pose")
         tf = self._pose_transform(msg, self.object_frame, "object_pose")
         if tf is not None:
             self.tf_pub.publish(TFMessage(transforms=[tf]))
@@ -170,6 +183,7 @@ class StatePublisherNode(Node):
 
     @guarded
     def _on_joint_states(self, msg: JointState) -> None:
+        self._received("joint_states")
         if len(msg.position) != len(msg.name) or len(set(msg.name)) != len(msg.name):
             self._reject("invalid_joint_state",
                          f"joint_states: {len(msg.name)} names ({len(set(msg.name))} distinct), "

@@ -53,21 +53,27 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from tmd_torque import torques as predictors
 from tmd_torque.hand import description as hand
-from tmd_torque.perception.sdf_grid import DEFAULT_GRID
 from tmd_torque.ros import conversions as conv
+from tmd_torque.ros import diagnostics as diag
 from tmd_torque.ros.lifecycle import ManagedNode
 from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node, set_realtime_priority
+from tmd_torque.ros.parameters import NodeParameters
 from tmd_torque.ros.qos import LATCHED, RELIABLE_1
+from tmd_torque.torques.options import check_trained_grid, predictor_options
 from tmd_torque_msgs.msg import GravityRamp, JointTorques, SdfGrid
 from tmd_torque_msgs.srv import PredictTorques
 
 F_G_SOURCES = ("gravity_ramp", "parameter")
+#: the <what> of the node's DiagnosticStatus name ``"torque_predictor: <what>"``
+STATUS_WHAT = "torque prediction"
+#: why no torques are published that is the normal idle state (the ramp waits to start)
+IDLE_REASONS = ("no gravity_ramp estimate received yet",
+                "gravity ramp is idle (call impedance_setpoint/start_ramp)")
 #: Ramp states whose estimate is meaningful for a prediction.
 ACTIVE_RAMP_STATES = (GravityRamp.STATE_RAMPING, GravityRamp.STATE_LIFTED,
                       GravityRamp.STATE_SATURATED)
@@ -82,46 +88,72 @@ class TorquePredictorNode(ManagedNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("torque_predictor", **kwargs)
-        positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
-        self.declare_parameter("predictor", "network", ParameterDescriptor(
-            description=f"torque predictor: one of {predictors.available()}", read_only=True))
-        self.declare_parameter("object_spec", "", ParameterDescriptor(
-            description="the known object, for predictors that need it (optimizer): a "
-                        "tmd_torque.objects spec, e.g. ycb:006_mustard_bottle", read_only=True))
-        self.declare_parameter("network_weights", "", ParameterDescriptor(
-            description="predictor network: weights base path (.safetensors + .json card); "
-                        "empty = the weights shipped in tmd_torque/network/weights",
-            read_only=True))
-        self.declare_parameter("network_runtime", "openvino", ParameterDescriptor(
-            description="predictor network: inference runtime (torch, torch_traced, "
-                        "onnxruntime, openvino)", read_only=True))
-        self.declare_parameter("f_g_source", "gravity_ramp", ParameterDescriptor(
-            description="where F_g comes from: gravity_ramp (estimate topic) or parameter",
-            read_only=True))
-        self.declare_parameter("f_g_n", 0.0, ParameterDescriptor(
-            description="F_g (N) when f_g_source is parameter",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e3)]))
-        self.declare_parameter("publish_rate_hz", 50.0, ParameterDescriptor(
-            description="rate of the torques topic (Hz)", floating_point_range=[positive],
-            read_only=True))
-        self.declare_parameter("max_input_age_s", 0.1, ParameterDescriptor(
-            description="joint states and hand poses older than this are not used (s)",
-            floating_point_range=[positive], read_only=True))
-        self.declare_parameter("max_ramp_age_s", 0.5, ParameterDescriptor(
-            description="a gravity_ramp estimate older than this is not used (s)",
-            floating_point_range=[positive], read_only=True))
-        self.declare_parameter("realtime_priority", 0, ParameterDescriptor(
-            description="0: normal scheduling; 1-99: the executor thread runs SCHED_FIFO at "
-                        "this priority (needs CAP_SYS_NICE or an rtprio limit; else a warning)",
-            integer_range=[IntegerRange(from_value=0, to_value=99, step=1)], read_only=True))
-        self.declare_parameter("object_frame", "object", ParameterDescriptor(
-            description="frame_id hand_pose must carry (the hand in the object frame)",
-            read_only=True))
-        self.declare_parameter("hand_frame", hand.PALM_NAME, ParameterDescriptor(
-            description="frame_id sdf_grid (topic and request) must carry (the hand frame)",
-            read_only=True))
-
+        #: the parameters (tmd_torque/ros/params/torque_predictor.yaml)
+        self.params = NodeParameters(self, "torque_predictor", on_change=self._on_params)
+        self.diagnostics = diag.NodeDiagnostics(self, STATUS_WHAT, self.status,
+                                                level=self.status_level)
         self.start_up()
+
+    # -- parameters and status ----------------------------------------------------------------
+    def _on_params(self, names: list[str]) -> None:
+        """Apply the dynamic parameters that changed (f_g_n is read at every prediction)."""
+        if not hasattr(self, "timer") or self.lifecycle_state == "unconfigured":
+            return
+        gp = self.get_parameter
+        self.max_input_age_s = float(gp("max_input_age_s").value)
+        self.max_ramp_age_s = float(gp("max_ramp_age_s").value)
+        if "publish_rate_hz" in names:
+            was_running = not self.timer.is_canceled()
+            self._owned.remove(self.timer)
+            self.destroy_timer(self.timer)
+            self.timer = self.own(self.create_timer(1.0 / float(gp("publish_rate_hz").value),
+                                                    self._on_timer))
+            if not was_running:
+                self.timer.cancel()
+        self.get_logger().info(f"parameters changed: {', '.join(names)}")
+
+    def status(self) -> dict:
+        """The node's /diagnostics content (``STATUS_WHAT``): lifecycle state, the predictor,
+        why no torques are published (None while they are), the inputs' ages, the compute
+        time per torque message and per grid (p50 / p99, ms), rejections per reason."""
+        state = self.lifecycle_state
+        content = {"state": state}
+        if state == "unconfigured" or getattr(self, "predictor", None) is None:
+            return content
+        now = self._now_s()
+        ramp_s = None if self.ramp is None else conv.stamp_to_s(self.ramp.header.stamp)
+        grid_s = None if self.grid_msg is None else conv.stamp_to_s(self.grid_msg.header.stamp)
+        content.update({
+            "predictor": self.predictor.name,
+            "f_g_source": self.f_g_source,
+            "waiting_for": self.waiting_for,
+            "joint_state_age_s": diag.age_s(now, self.q_stamp_s),
+            "hand_pose_age_s": diag.age_s(now, self.hand_pose_stamp_s),
+            "gravity_ramp_age_s": diag.age_s(now, ramp_s),
+            "sdf_grid_age_s": diag.age_s(now, grid_s),
+            "compute_latency": self.compute_latency.summary(),
+            "grid_latency": self.grid_latency.summary(),
+            "torques": self.published,
+            "rejections": dict(self.rejections),
+        })
+        return content
+
+    def status_level(self, content, previous) -> tuple[bytes, str]:
+        """OK while publishing, inactive, or waiting for the ramp to start (the idle state);
+        WARN while an input is missing or stale although the ramp runs, or while rejections
+        (of messages and requests: not the waiting) grow."""
+        problems = []
+        waiting = content.get("waiting_for")
+        if content.get("state") == "active" and waiting and waiting not in IDLE_REASONS:
+            problems.append((diag.WARN, f"no torques: {waiting}"))
+        counted = {k: v for k, v in (content.get("rejections") or {}).items() if k != "timer"}
+        before = {k: v for k, v in ((previous or {}).get("rejections") or {}).items()
+                  if k != "timer"}
+        level, message = diag.node_level({**content, "rejections": counted},
+                                         {"rejections": before} if previous else None, problems)
+        if content.get("state") == "active" and waiting in IDLE_REASONS:
+            message += "; idle: waiting for the gravity ramp"
+        return level, message
 
     # -- lifecycle (module docstring) --------------------------------------------------------
     def summary(self) -> str:
@@ -132,16 +164,12 @@ class TorquePredictorNode(ManagedNode):
         weights here), the topics, the service and the (cancelled) publishing timer."""
         gp = self.get_parameter
         self.joint_names = list(hand.ACTUATED_JOINT_NAMES)
-        spec = gp("object_spec").value
         name = gp("predictor").value
-        options = {"object_spec": spec} if spec else {}
-        if name.replace("-", "_") in ("network", "network_observed"):
-            # the network's options; missing, corrupt or mismatched weights fail the configure
-            options = {"weights": gp("network_weights").value or None,
-                       "runtime": gp("network_runtime").value}
-        self.f_g_source = gp("f_g_source").value
-        if self.f_g_source not in F_G_SOURCES:
-            raise ValueError(f"f_g_source must be one of {F_G_SOURCES}, got {self.f_g_source!r}")
+        # missing, corrupt or mismatched network weights fail the configure
+        options = predictor_options(name, object_spec=gp("object_spec").value,
+                                    network_weights=gp("network_weights").value,
+                                    network_runtime=gp("network_runtime").value)
+        self.f_g_source = gp("f_g_source").value  # one of F_G_SOURCES (the schema checks)
         self.max_input_age_s = float(gp("max_input_age_s").value)
         self.max_ramp_age_s = float(gp("max_ramp_age_s").value)
         self.object_frame = str(gp("object_frame").value)
@@ -160,6 +188,13 @@ class TorquePredictorNode(ManagedNode):
         self.throttled = ThrottledLog(self.get_logger(), 1.0)
         #: wall time (s) of the per-grid work (the network's encoder) on the latest grids
         self.prepare_times_s: collections.deque[float] = collections.deque(maxlen=1000)
+        #: the predictor's compute time per torque message, and the per-grid work
+        self.compute_latency = diag.LatencyWindow()
+        self.grid_latency = diag.LatencyWindow()
+        #: why the latest timer tick published nothing (None: it published)
+        self.waiting_for: str | None = "not active yet"
+        #: torque messages published
+        self.published = 0
 
         own = self.own
         self.torque_pub = own(self.create_lifecycle_publisher(JointTorques, "torques",
@@ -257,6 +292,7 @@ class TorquePredictorNode(ManagedNode):
                 t0 = time.perf_counter()
                 self.predictor.prepare(grid, key)
                 self.prepare_times_s.append(time.perf_counter() - t0)
+                self.grid_latency.add(self.prepare_times_s[-1])
             except (ValueError, conv.ConversionError) as err:
                 self._warn("sdf_grid", f"sdf_grid not usable: {err}")
 
@@ -286,17 +322,7 @@ class TorquePredictorNode(ManagedNode):
         if msg is None:
             raise ValueError("no SDF grid received yet")
         grid, spec = conv.sdf_grid_array(msg)
-        if spec.shape != DEFAULT_GRID.shape or any(
-                abs(a - b) > 1e-6 for a, b in zip(
-                    (spec.resolution_m, spec.truncation_m, *spec.centre_hand_m),
-                    (DEFAULT_GRID.resolution_m, DEFAULT_GRID.truncation_m,
-                     *DEFAULT_GRID.centre_hand_m), strict=True)):
-            raise ValueError(
-                f"sdf_grid is not the grid the predictor was trained on: shape {spec.shape}, "
-                f"resolution {spec.resolution_m} m, truncation {spec.truncation_m} m, centre "
-                f"{tuple(round(v, 4) for v in spec.centre_hand_m)} m; expected "
-                f"{DEFAULT_GRID.shape}, {DEFAULT_GRID.resolution_m}, "
-                f"{DEFAULT_GRID.truncation_m}, {DEFAULT_GRID.centre_hand_m}")
+        check_trained_grid(spec)
         return grid
 
     def _publish(self, prediction: predictors.Prediction, f_g_n: float) -> JointTorques:
@@ -325,8 +351,12 @@ class TorquePredictorNode(ManagedNode):
                 sdf=grid, grid_key=key)
             prediction = predictors.predict_safe(self.predictor, inp)
         except (ValueError, conv.ConversionError) as err:
+            self.waiting_for = str(err)
             self._warn("timer", f"no torques published: {err}")
             return
+        self.waiting_for = None
+        self.compute_latency.add(prediction.compute_time_s)
+        self.published += 1
         self.torque_pub.publish(self._publish(prediction, f_g))
 
     def _on_predict(self, request: PredictTorques.Request, response: PredictTorques.Response):

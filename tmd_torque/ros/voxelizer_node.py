@@ -49,7 +49,6 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import (
     qos_profile_sensor_data,
@@ -59,16 +58,20 @@ from sensor_msgs.msg import PointCloud2
 
 from tmd_torque import bounds
 from tmd_torque.hand import description as hand
-from tmd_torque.perception.completion import METHODS, CompletionConfig, complete_shape
+from tmd_torque.perception.completion import CompletionConfig, complete_shape
 from tmd_torque.perception.sdf_grid import GridSpec, sdf_from_mesh, transform_points
 from tmd_torque.ros import conversions as conv
+from tmd_torque.ros import diagnostics as diag
 from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node
+from tmd_torque.ros.parameters import NodeParameters
 from tmd_torque.ros.qos import LATCHED, RELIABLE_1
 from tmd_torque_msgs.msg import GraspState, SdfGrid
 
 #: the latched grid: a late subscriber still receives the last one
 GRID_QOS = LATCHED
 STATE_QOS = RELIABLE_1
+#: the <what> of the node's DiagnosticStatus name ``"voxelizer: <what>"``
+STATUS_WHAT = "object observation"
 
 
 def grid_displacement_m(spec: GridSpec, T_a, T_b) -> float:  # noqa: N803
@@ -88,49 +91,8 @@ def cloud_change_m(tree_old: cKDTree, pts_old: np.ndarray, pts_new: np.ndarray) 
 class VoxelizerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("voxelizer", **kwargs)
-        positive = FloatingPointRange(from_value=1e-6, to_value=1e3)
-        d = GridSpec()
-
-        def declare(name, value, desc, **extra):
-            self.declare_parameter(name, value, ParameterDescriptor(
-                description=desc, read_only=True, **extra))
-
-        declare("world_frame", "world", "frame W of points, grasp_state and object_pose")
-        declare("hand_frame", hand.PALM_NAME, "frame_id of the published grid (the hand frame)")
-        declare("grid.size", list(d.shape), "voxels along x, y, z (paper: 48^3)",
-                integer_range=[IntegerRange(from_value=1, to_value=512, step=1)])
-        declare("grid.resolution_m", d.resolution_m, "voxel edge (m)",
-                floating_point_range=[positive])
-        declare("grid.centre_hand_m", list(d.centre_hand_m),
-                "centre of the grid cube in the hand frame (m)")
-        declare("grid.truncation_m", d.truncation_m, "distances clipped to +- this (m)",
-                floating_point_range=[positive])
-        declare("object_spec", "", "mesh mode: tmd_torque.objects spec, e.g. ycb:025_mug")
-        declare("object_mesh", "", "mesh mode: mesh file (.stl/.obj/.ply, m, its own frame)")
-        declare("object_id", "", "object_id of the published grid (default: spec or file stem)")
-        declare("camera.position_m", [0.45, 0.0, 0.3],
-                "point-cloud mode: camera centre in W (m), for the completion; shared with "
-                "sim_bridge (config/shared.yaml)")
-        declare("table_z_m", 0.0, "height of the table plane in W (m)")
-        declare("table_tol_m", 0.003, "points within this of the table are table (m)",
-                floating_point_range=[positive])
-        declare("crop_margin_m", 0.05, "points farther than this outside the grid are ignored (m)",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)])
-        declare("min_object_points", 30, "fewer object points than this: the cloud is rejected",
-                integer_range=[IntegerRange(from_value=4, to_value=10**7, step=1)])
-        declare("drop_invalid_points", False,
-                "drop NaN/inf points (organised clouds, is_dense false) instead of rejecting")
-        declare("completion.method", "mirror_hull", f"shape completion, one of {METHODS}")
-        declare("rebuild_displacement_m", 0.0025,
-                "rebuild when the grid corners moved more than this relative to the object (m)",
-                floating_point_range=[positive])
-        declare("cloud_change_m", 0.003,
-                "re-complete when a new cloud's object points differ by more than this (m)",
-                floating_point_range=[positive])
-        declare("max_cloud_age_s", 1.0, "older clouds are rejected (s)",
-                floating_point_range=[positive])
-        declare("max_pose_age_s", 0.5, "older grasp states / object poses are rejected (s)",
-                floating_point_range=[positive])
+        #: the parameters (tmd_torque/ros/params/voxelizer.yaml)
+        self.params = NodeParameters(self, "voxelizer", on_change=self._on_params)
 
         gp = self.get_parameter
         self.world_frame = str(gp("world_frame").value)
@@ -141,9 +103,7 @@ class VoxelizerNode(Node):
                              truncation_m=float(gp("grid.truncation_m").value))
         bounds.check_grid_header(self.spec.shape, self.spec.resolution_m,  # the declared table
                                  self.spec.truncation_m, self.spec.origin_m, what="grid")
-        self.camera_pos = np.asarray(gp("camera.position_m").value, dtype=float)
-        if self.camera_pos.shape != (3,) or not np.all(np.isfinite(self.camera_pos)):
-            raise ValueError("camera.position_m needs 3 finite values")
+        self.camera_pos = np.asarray(gp("camera.position_m").value, dtype=float)  # 3, bounded
         self.table_z = float(gp("table_z_m").value)
         self.table_tol = float(gp("table_tol_m").value)
         self.crop_margin = float(gp("crop_margin_m").value)
@@ -185,6 +145,10 @@ class VoxelizerNode(Node):
         self.last_build_s = float("nan")
         self.rejections: collections.Counter[str] = collections.Counter()
         self.throttled = ThrottledLog(self.get_logger(), 1.0)
+        #: wall time of a grid build (and of a completion, point-cloud mode)
+        self.build_latency = diag.LatencyWindow()
+        self.completion_latency = diag.LatencyWindow()
+        self.diagnostics = diag.NodeDiagnostics(self, STATUS_WHAT, self.status)
 
         self.grid_pub = self.create_publisher(SdfGrid, "sdf_grid", GRID_QOS)
         self.create_subscription(GraspState, "grasp_state", self._on_grasp_state, STATE_QOS)
@@ -200,6 +164,44 @@ class VoxelizerNode(Node):
             f"voxelizer up: {'mesh ' + self.object_id if self.mesh_mode else 'point-cloud'} "
             f"mode, grid {self.spec.shape} x {self.spec.resolution_m * 1e3:.1f} mm at "
             f"{self.spec.centre_hand_m} in {self.hand_frame}")
+
+    def _on_params(self, names: list[str]) -> None:
+        """Apply the dynamic parameters that changed (the schema allows no other change)."""
+        gp = self.get_parameter
+        self.crop_margin = float(gp("crop_margin_m").value)
+        self.min_object_points = int(gp("min_object_points").value)
+        self.drop_invalid = bool(gp("drop_invalid_points").value)
+        self.rebuild_displacement = float(gp("rebuild_displacement_m").value)
+        self.cloud_change = float(gp("cloud_change_m").value)
+        self.max_cloud_age = float(gp("max_cloud_age_s").value)
+        self.max_pose_age = float(gp("max_pose_age_s").value)
+        self.get_logger().info(f"parameters changed: {', '.join(names)}")
+
+    def status(self) -> dict:
+        """The node's /diagnostics content (``STATUS_WHAT``): mode, grids built, the inputs'
+        ages, build and completion times (p50 / p99, ms), rejections per reason. OK while
+        waiting for inputs (the idle state); WARN while rejections grow."""
+        now = self._now_s()
+
+        def age(stamp):
+            return diag.age_s(now, None if stamp is None else conv.stamp_to_s(stamp))
+
+        waiting = None if self.last_grid is not None else (
+            "a hand pose" if self.T_W_hand is None else
+            "an object pose" if self.mesh_mode else "a point cloud")
+        return {
+            "state": f"{'mesh' if self.mesh_mode else 'point-cloud'} mode, "
+                     + (f"{self.builds} grid(s) built" if waiting is None
+                        else f"waiting for {waiting}"),
+            "object_id": self.object_id,
+            "grids": self.builds,
+            "hand_pose_age_s": age(self.grasp_stamp),
+            "object_pose_age_s": age(self.pose_stamp),
+            "cloud_age_s": age(self.completed_stamp),
+            "build_latency": self.build_latency.summary(),
+            "completion_latency": self.completion_latency.summary(),
+            "rejections": dict(self.rejections),
+        }
 
     @staticmethod
     def _load_mesh_file(path: str) -> np.ndarray:
@@ -306,12 +308,14 @@ class VoxelizerNode(Node):
             ratio = len(obj) / max(len(vis), 1)
             if change <= self.cloud_change and 0.7 <= ratio <= 1.0 / 0.7:
                 return self._maybe_rebuild()
+        t0 = time.perf_counter()
         try:
             result = complete_shape(obj, self.camera_pos, table_z_m=self.table_z,
                                     free_points_world_m=free, config=self.completion)
         except ValueError as err:
             self._reject("completion", f"completion failed: {err}")
             return
+        self.completion_latency.add(time.perf_counter() - t0)
         self.completed = result
         self.completed_tree = cKDTree(result.visible_world_m)
         self.completed_stamp = msg.header.stamp
@@ -346,6 +350,7 @@ class VoxelizerNode(Node):
             source = "point_cloud_completed"
         grid = sdf_from_mesh(tris, self.spec)
         self.last_build_s = time.perf_counter() - t0
+        self.build_latency.add(self.last_build_s)
         self.built_pose, self.built_completion = pose, self.completed
         self._publish(grid, stamp, source)
 
