@@ -1,7 +1,9 @@
-# Parameters shared by the nodes of the suite: one source for each. bringup and the launch file
-# pass this file to every node before the node's own config/<node>.yaml; `/**` matches every
-# node, and a node that does not declare a name ignores it. Do not repeat these names in the
-# nodes' own files (test/test_shared_parameters.py checks that, and that every node reads them).
+# The values of the parameters several nodes share (declared once, with ranges and
+# descriptions, in tmd_torque/ros/params/shared.yaml): this deployment's hand and camera, set here
+# once for every node. bringup and the launch file pass this file to every node before the
+# node's own config/<node>.yaml; `/**` matches every node, and a node that does not declare a
+# name ignores it. Do not repeat these names in the nodes' own files
+# (test/test_shared_parameters.py checks that, and that every node reads them).
 /**:
   ros__parameters:
     # The hand's joint impedance tau = k_p (q_d - q) - k_d qdot: sim_bridge's actuators simulate

@@ -40,6 +40,9 @@ def _status(**changes) -> dict:
         "table_removed": True,
         "scenario": {"object": "box:0.05,0.05,0.1", "mass_kg": 0.4,
                      "grasp_file": "<built-in box_pinch_grasp>", "grasp_index": 0, "seed": 7},
+        "ramp_state": "RAMPING",
+        "command_age_s": 0.012,
+        "tick_latency": {"n": 40, "p50_ms": 0.5, "p99_ms": 1.25},
     }
     status.update(changes)
     return status
@@ -152,6 +155,18 @@ def test_level_warn_on_a_hold_after_a_fault():
     assert level == diag.WARN and message == f"hold: {reason}"
 
 
+def test_level_ok_on_the_idle_hold():
+    """No set-points while no gravity ramp runs (IDLE, or none received) and no lifting force:
+    the normal state between episodes, OK; with a lifting force on it is still an ERROR."""
+    reason = "no set-point for 0.204 s > 0.2 s"
+    for ramp in ("IDLE", "none"):
+        level, message = status_level(_status(mode="hold", reason=reason, lift_force_n=0.0,
+                                              ramp_state=ramp, command_age_s=None), _status())
+        assert level == diag.OK and message == f"hold: {reason} (idle: no gravity ramp running)"
+    assert status_level(_status(mode="hold", reason=reason, lift_force_n=3.0,
+                                ramp_state="IDLE"), _status())[0] == diag.ERROR
+
+
 def test_level_error_on_a_hold_after_a_fault_while_lifting():
     level, message = status_level(
         _status(mode="hold", reason="no set-point for 0.2 s > 0.2 s", lift_force_n=4.2),
@@ -189,3 +204,29 @@ def test_the_published_status_carries_the_rule():
     assert msg.level == DiagnosticStatus.WARN
     assert msg.message == "hold: no set-point for 0.3 s > 0.2 s"
     assert KeyValue(key="mode", value="hold") in msg.values
+
+
+# -- the status every node publishes (diagnostics.NodeDiagnostics) ------------------------------
+def test_latency_window_percentiles_against_numpy():
+    w = diag.LatencyWindow(maxlen=100)
+    assert w.summary() == {"n": 0, "p50_ms": None, "p99_ms": None}
+    values = [0.001 * (i % 17) + 0.0005 for i in range(150)]
+    for v in values:
+        w.add(v)
+    kept = np.array(values[-100:])
+    s = w.summary()
+    assert s["n"] == 150
+    assert s["p50_ms"] == pytest.approx(np.median(kept) * 1e3, abs=1e-4)
+    assert s["p99_ms"] == pytest.approx(np.percentile(kept, 99) * 1e3, abs=1e-4)
+
+
+def test_node_level_ok_idle_warn_on_new_rejections_and_problems():
+    assert diag.node_level({"state": "inactive"}) == (diag.OK, "inactive")
+    assert diag.node_level({"state": "a", "rejections": {}})[0] == diag.OK
+    now = {"state": "active", "rejections": {"torques": 3, "joint_state": 1}}
+    level, message = diag.node_level(now, {"rejections": {"torques": 1, "joint_state": 1}})
+    assert level == diag.WARN and message == "active; rejected since the last report: torques +2"
+    assert diag.node_level(now, now)[0] == diag.OK
+    level, message = diag.node_level({"state": "s"}, None, [(diag.ERROR, "broken")])
+    assert (level, message) == (diag.ERROR, "s; broken")
+    assert diag.age_s(10.5, 10.25) == 0.25 and diag.age_s(1.0, None) is None

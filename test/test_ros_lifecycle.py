@@ -204,12 +204,13 @@ def test_ramp_paused_while_inactive_does_not_jump(ros):
 
 
 def test_impedance_configure_failure_leaves_it_unconfigured(ros):
-    h = Impedance(ros, q_m_mode="bogus")
+    # each value within its range (the schema), together not a ramp: the configure fails
+    h = Impedance(ros, **{"ramp.f_g_start_n": 25.0})
     try:
         assert not h.lifecycle.change_state("impedance_setpoint", "configure")
         assert h.state() == "unconfigured"
         assert isinstance(h.node.configure_error, ValueError)
-        assert "q_m_mode" in str(h.node.configure_error)
+        assert "f_g_start_n must not exceed f_g_max_n" in str(h.node.configure_error)
         assert h.publishers(COMMANDS) == 0 and not h.service_ready(h.start_ramp, 0.5)
         # what bringup does with it: an error naming the node
         with pytest.raises(LifecycleError, match="impedance_setpoint: configure failed"):
@@ -290,10 +291,23 @@ def test_predictor_states_and_what_each_publishes(ros):
         h.close()
 
 
-@pytest.mark.parametrize("bad", [dict(predictor="no_such_predictor"),
-                                 dict(f_g_source="bogus")])
-def test_predictor_configure_failure_leaves_it_unconfigured(ros, bad):
-    h = Predictor(ros, **bad)
+@pytest.mark.parametrize("bad,why", [
+    (dict(predictor="no_such_predictor"), "predictor: 'no_such_predictor' is not one of"),
+    (dict(f_g_source="bogus"), "f_g_source: 'bogus' is not one of ['gravity_ramp', 'parameter']"),
+    (dict(publish_rate_hz=0.0), "publish_rate_hz"),
+])
+def test_predictor_with_a_bad_parameter_is_not_made(ros, bad, why):
+    """A value outside the schema (unknown name, range) refuses the node at once, one line."""
+    from tmd_torque.ros.parameters import ParameterError
+
+    with pytest.raises(ParameterError) as err:
+        Predictor(ros, **bad)
+    assert why in str(err.value) and "\n" not in str(err.value)
+
+
+def test_predictor_configure_failure_leaves_it_unconfigured(ros):
+    # a valid name, but the optimizer needs object_spec: the configure fails
+    h = Predictor(ros, predictor="optimizer")
     try:
         with pytest.raises(LifecycleError, match="torque_predictor: configure failed"):
             h.lifecycle.transition("torque_predictor", "configure")

@@ -298,7 +298,11 @@ class NodeParameters:
         for name, spec in self.specs.items():
             try:
                 node.declare_parameter(name, spec.default, spec.descriptor(self.managed))
-            except (InvalidParameterValueException, InvalidParameterTypeException) as err:
+            except InvalidParameterTypeException as err:
+                hint = " (write floats as 1.0, not 1)" if spec.element_type == "double" else ""
+                raise ParameterError(f"{schema}: {name}: expected {spec.type}{hint}: "
+                                     f"{_one_line(err)}") from None
+            except InvalidParameterValueException as err:
                 raise ParameterError(f"{schema}: {_one_line(err)}") from None
             try:
                 spec.check(node.get_parameter(name).value)
