@@ -20,6 +20,14 @@ that happens to look like a number.
 
 Published reliable, volatile, keep-last depth 1, as ros2's diagnostic_updater does
 (``create_publisher(DiagnosticArray, '/diagnostics', 1)``).
+
+Every node reports (``NodeDiagnostics``, diagnostic_updater's role: there is no Jazzy wheel of
+diagnostic_updater on PyPI): once a second (steady clock, in every lifecycle state) its status
+dict, with latencies as ``LatencyWindow.summary()`` (``{"n", "p50_ms", "p99_ms"}``), input
+freshness as ages in seconds (``age_s``; None before the first input) and ``rejections`` (counts
+per reason since start). The default level rule ``node_level``: OK (an idle or inactive node is
+in a normal state), WARN while a rejection count grew since the previous report, or the worst of
+the problems the node names.
 """
 
 from __future__ import annotations

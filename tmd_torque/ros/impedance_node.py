@@ -26,7 +26,14 @@ the states, ``autostart``, the ``~/change_state`` / ``~/get_state`` services):
                   (test/test_ros_suite_faults.py reports the object's motion)
     cleanup       releases everything configure made (back to unconfigured)
 
-With ``autostart`` (default true; config/impedance_setpoint.yaml) it configures and activates
+Parameters: tmd_torque/ros/params/impedance_setpoint.yaml (``tmd_torque.ros.parameters``):
+writable while unconfigured or inactive, read at configure; while active only the dynamic ones
+(the input ages, ``torque_reject_factor``, ``ramp.rate_n_per_s``,
+``ramp.lift_height_threshold_m``, ``ramp.publish_rate_hz``) change, validated and applied at
+once; the others are refused with the reason. ``k_p_nm_per_rad`` is not dynamic: it must equal
+the hand's own stiffness.
+
+With ``autostart`` (default true) it configures and activates
 itself at start, as before it was managed; bringup starts it with ``autostart:=false`` and drives
 configure and activate itself.
 
@@ -46,6 +53,12 @@ Publishes (lifecycle publishers: only while active)
         ros2_control forward position controller takes it.
     ``gravity_ramp`` (tmd_torque_msgs/GravityRamp): estimate and state of the ramp, for the torque
         predictor and the arm's lifting force.
+    ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, every second in every state;
+        ``diagnostics.NodeDiagnostics``): ``impedance_setpoint: set-points and gravity ramp``
+        with the lifecycle and ramp state, the F_g estimate, q_m mode and latch, the ages of
+        the latest joint state and torques, the set-point latency (p50 / p99, ms), counts and
+        rejections per reason. OK while idle or inactive; WARN while rejections grow or the
+        ramp runs without fresh joint states.
 Services
     ``~/start_ramp``, ``~/reset_ramp`` (std_srvs/Trigger; both also re-latch q_m),
     ``~/latch`` (std_srvs/Trigger): latch q_m again at the next torque message.
@@ -229,8 +242,13 @@ class ImpedanceSetpointNode(ManagedNode):
         the (cancelled) ramp timer."""
         gp = self.get_parameter
         self.joint_names = list(gp("joint_names").value)
-        # one stiffness for every joint, within bounds.K_P_NM_PER_RAD (the schema checks)
-        self.k_p = np.full(len(self.joint_names), float(gp("k_p_nm_per_rad").value))
+        # one value for every joint or one per joint, each within bounds.K_P_NM_PER_RAD
+        self.k_p = np.asarray(gp("k_p_nm_per_rad").value, dtype=float)
+        if self.k_p.ndim == 0:
+            self.k_p = np.full(len(self.joint_names), float(self.k_p))
+        if self.k_p.shape != (len(self.joint_names),):
+            raise ValueError(f"k_p_nm_per_rad needs one value or {len(self.joint_names)} "
+                             f"(one per joint), got {self.k_p.size}")
         self.tau_min, self.tau_max = effective_torque_limits(
             self.joint_names, gp("tau_min_nm").value, gp("tau_max_nm").value)
         self.q_m_mode = gp("q_m_mode").value  # latched or latest (the schema checks)

@@ -6,7 +6,8 @@ of generate_parameter_library (ros2_controllers): a tree whose leaves are parame
     <node>:
       ramp:
         rate_n_per_s:
-          type: double                    # bool int double string, <type>_array
+          type: double                    # bool int double string, <type>_array,
+                                          # double_or_double_array
           default_value: 2.0
           description: ramp rate (N/s)
           validation:
@@ -60,7 +61,10 @@ SHARED_SCHEMA = "shared"
 MANAGED_SCHEMA = "managed"
 
 SCALAR_TYPES = ("bool", "int", "double", "string")
-TYPES = SCALAR_TYPES + tuple(f"{t}_array" for t in SCALAR_TYPES)
+#: ``double_or_double_array``: one value for all, or one per element (impedance_setpoint's
+#: k_p: one stiffness, or one per joint); declared with dynamic typing
+EITHER = "double_or_double_array"
+TYPES = SCALAR_TYPES + tuple(f"{t}_array" for t in SCALAR_TYPES) + (EITHER,)
 READ_ONLY, CONFIGURE, DYNAMIC = "read_only", "configure", "dynamic"
 _LEAF_KEYS = {"type", "default_value", "default_from", "description", "validation",
               "read_only", "dynamic"}
@@ -91,10 +95,12 @@ class ParamSpec:
 
     @property
     def is_array(self) -> bool:
-        return self.type.endswith("_array")
+        return self.type.endswith("_array") and self.type != EITHER
 
     @property
     def element_type(self) -> str:
+        if self.type == EITHER:
+            return "double"
         return self.type[:-len("_array")] if self.is_array else self.type
 
     def choices(self) -> tuple | None:
@@ -105,8 +111,9 @@ class ParamSpec:
 
     def check(self, value: Any) -> Any:
         """``value`` (converted: arrays as lists) if the schema allows it, else ParameterError."""
-        elems = list(value) if self.is_array else [value]
-        if self.is_array and isinstance(value, (str, bytes)):
+        sequence = self.is_array or (self.type == EITHER and not isinstance(value, float))
+        elems = list(value) if sequence and hasattr(value, "__iter__") else [value]
+        if sequence and isinstance(value, (str, bytes)):
             raise ParameterError(f"{self.name}: expected a {self.type}, got {value!r}")
         for v in elems:
             _check_type(self, v)
@@ -125,7 +132,7 @@ class ParamSpec:
             for v in elems:
                 if v not in choices:
                     raise ParameterError(f"{self.name}: {v!r} is not one of {list(choices)}")
-        return elems if self.is_array else value
+        return elems if sequence else value
 
     def descriptor(self, managed: bool):
         """The rcl_interfaces ParameterDescriptor (ranges for scalars: rclpy applies them to
@@ -143,7 +150,8 @@ class ParamSpec:
             text += f"; one of {list(choices)}"
         d = ParameterDescriptor(description=f"{text}; {what[self.mutability]}",
                                 read_only=self.mutability == READ_ONLY
-                                or (self.mutability == CONFIGURE and not managed))
+                                or (self.mutability == CONFIGURE and not managed),
+                                dynamic_typing=self.type == EITHER)
         if self.lo is not None and self.type == "double":
             d.floating_point_range = [FloatingPointRange(from_value=float(self.lo),
                                                          to_value=float(self.hi))]
@@ -191,12 +199,17 @@ def _leaf(name: str, leaf: dict, where: str, shared: dict[str, ParamSpec] | None
     if leaf.get("shared"):
         if shared is None or name not in shared:
             raise ParameterError(f"{where}: {name} is not a parameter of {SHARED_SCHEMA}.yaml")
-        extra = set(leaf) - {"shared", "read_only", "dynamic"}
+        extra = set(leaf) - {"shared", "read_only", "dynamic", "type"}
         if extra:
             raise ParameterError(f"{where}: {name}: a shared parameter takes only its "
-                                 f"mutability, not {sorted(extra)}")
+                                 f"mutability (and a double the type {EITHER}), not "
+                                 f"{sorted(extra)}")
         base = shared[name]
-        return ParamSpec(**{**base.__dict__, "mutability": _mutability(name, leaf, where)})
+        t = leaf.get("type", base.type)
+        if t != base.type and not (base.type == "double" and t == EITHER):
+            raise ParameterError(f"{where}: {name}: a shared {base.type} cannot become {t}")
+        return ParamSpec(**{**base.__dict__, "type": t,
+                            "mutability": _mutability(name, leaf, where)})
     unknown = set(leaf) - _LEAF_KEYS
     if unknown:
         raise ParameterError(f"{where}: {name}: unknown keys {sorted(unknown)}")
@@ -314,7 +327,8 @@ class NodeParameters:
 
     def __getitem__(self, name: str) -> Any:
         value = self.node.get_parameter(name).value
-        return list(value) if self.specs[name].is_array else value
+        return list(value) if self.specs[name].is_array or (
+            self.specs[name].type == EITHER and not isinstance(value, float)) else value
 
     def _on_set(self, params):
         from rcl_interfaces.msg import SetParametersResult

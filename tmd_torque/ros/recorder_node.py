@@ -15,6 +15,10 @@ publishers' type hash) when its first message arrives, else the suite's own publ
 the reader; ``replay`` takes the scenario from the recorded ``/sim_bridge/scenario`` topic).
 
 The bag is written to ``<output>.part/`` and appears (directory rename) when the node stops.
+Parameters: tmd_torque/ros/params/recorder.yaml (read at start). ``/diagnostics`` (every
+second): ``recorder: episode recording``, messages written, topics seen, flush time (p50 / p99,
+ms), rejections per reason.
+
 Crash-safe: every ``flush_period_s`` (default 1 s) the chunk in progress is written and fsynced,
 so after a crash (kill -9) everything up to the last flush is recovered by ``tmd-torque bag
 recover <output>.part`` (writes ``<output>``). Messages larger than

@@ -14,6 +14,8 @@ Publishes
         robot_state_publisher itself).
     ``/tf_static`` (TFMessage, reliable + transient local, depth 1): the fixed joints (fingertip
         frames), once, with ``publish_link_transforms``.
+    ``/diagnostics`` (every second): ``state_publisher: robot state``, transforms published,
+        the inputs' ages, rejections per reason.
 Subscribes
     ``hand_pose_world``, ``object_pose`` (geometry_msgs/PoseStamped, sensor-data QoS): poses in
         ``world_frame``.

@@ -36,10 +36,20 @@ Publishes
     ``torques`` (tmd_torque_msgs/JointTorques, reliable, depth 1) at ``publish_rate_hz`` while
     active and the inputs are fresh; always clamped to the hand's torque limits, with the
     predictor's name and its compute time.
+    ``/diagnostics`` (every second in every state): ``torque_predictor: torque prediction``
+        with the lifecycle state, the predictor, why no torques are published
+        (``waiting_for``), the inputs' ages, the compute time per torque message and per grid
+        (p50 / p99, ms), rejections per reason. OK while publishing, inactive, or waiting for
+        the gravity ramp to start (the idle state); WARN while an input is missing or stale
+        although the ramp runs, or while rejections grow.
 Services
     ``predict_torques`` (tmd_torque_msgs/PredictTorques): a prediction for the grasp state in the
     request (and its grid, or the latest one on the topic), while active. Bad requests (and any
     request while inactive) get success=false and a message saying why; nothing else changes.
+
+Parameters: tmd_torque/ros/params/torque_predictor.yaml: writable while unconfigured or
+inactive, read at configure; dynamic while active: ``f_g_n``, ``publish_rate_hz``,
+``max_input_age_s``, ``max_ramp_age_s``. The predictor's options: ``torques.options``.
 
 F_g comes from the gravity ramp (``f_g_source: gravity_ramp``, default; objects of unknown mass,
 Sec. V-D) or from the ``f_g_n`` parameter (``f_g_source: parameter``, known mass). A missing or

@@ -13,6 +13,9 @@ Publishes
     ``sdf_grid`` (tmd_torque_msgs/SdfGrid, reliable, transient local, depth 1: latched): the grid
         ``GridSpec`` (``grid.*`` parameters) in the hand frame ``hand_frame``; source ``mesh`` or
         ``point_cloud_completed``.
+    ``/diagnostics`` (every second): ``voxelizer: object observation`` with the mode, what it
+        waits for, grids built, the inputs' ages, build and completion times (p50 / p99, ms),
+        rejections per reason; OK while waiting, WARN while rejections grow.
 
 Modes. Mesh mode when ``object_spec`` (a ``tmd_torque.objects.load_object`` spec, e.g.
 ``ycb:006_mustard_bottle``) or ``object_mesh`` (a mesh file, its own frame is the object frame)
@@ -33,6 +36,9 @@ Rebuild rule (the grid is only rebuilt when what it shows can have changed):
   a point count changed by more than 30 %; then the completion is redone too.
 A hand pose that moved less than the threshold, or a cloud of the same object from the same
 view, publishes nothing new: the latched grid stays valid.
+
+Parameters: tmd_torque/ros/params/voxelizer.yaml; read-only (the grid, the mode, the object,
+the completion) or dynamic (thresholds and input ages, used from the next message).
 
 Bad input is logged (throttled), counted in ``self.rejections`` and publishes nothing: wrong
 frame_id, unstamped/stale/future stamps (``max_cloud_age_s``, ``max_pose_age_s``), NaN/inf

@@ -12,7 +12,8 @@ impedance_setpoint:
       not_empty<>: true
   # not dynamic: it must equal the hand's own stiffness (sim_bridge builds its actuators with
   # it); changed on this side alone every applied torque would scale by k_p_hand / k_p
-  k_p_nm_per_rad: {shared: true}
+  # one value for every joint (config/shared.yaml, as sim_bridge) or a list per joint
+  k_p_nm_per_rad: {shared: true, type: double_or_double_array}
   tau_min_nm:
     type: double_array
     default_value: [-1.0, -2.0, -1.2, -1.0, -2.0, -1.2, -1.0, -2.0, -1.2, -1.0, -2.0, -1.2]
