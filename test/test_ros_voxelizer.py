@@ -329,7 +329,8 @@ def test_hand_pose_world_sets_the_hand_pose(mesh_harness):
 
 
 @pytest.mark.parametrize("params, match", [
-    ({"object_spec": "box:0.06,0.08,0.16", "grid.size": [500, 500, 500]}, "sizes"),
+    ({"object_spec": "box:0.06,0.08,0.16", "grid.size": [500, 500, 500]},
+     r"grid.size: 500 outside \[1, 128\]"),  # the schema: bounds.GRID_SIZE_MAX
     ({"object_spec": "box:0.06,0.08,0.16", "grid.resolution_m": 1.0}, "resolution"),
     ({"object_mesh": "BIG_MESH"}, "faces"),
 ])
