@@ -156,13 +156,15 @@ def test_level_warn_on_a_hold_after_a_fault():
 
 
 def test_level_ok_on_the_idle_hold():
-    """No set-points while no gravity ramp runs (IDLE, or none received) and no lifting force:
-    the normal state between episodes, OK; with a lifting force on it is still an ERROR."""
+    """No set-points while the gravity ramp is IDLE and no lifting force: the normal state
+    between episodes, OK; with a lifting force on it is still an ERROR, and without any
+    gravity_ramp (none) a hold after commands stays a fault."""
     reason = "no set-point for 0.204 s > 0.2 s"
-    for ramp in ("IDLE", "none"):
-        level, message = status_level(_status(mode="hold", reason=reason, lift_force_n=0.0,
-                                              ramp_state=ramp, command_age_s=None), _status())
-        assert level == diag.OK and message == f"hold: {reason} (idle: no gravity ramp running)"
+    level, message = status_level(_status(mode="hold", reason=reason, lift_force_n=0.0,
+                                          ramp_state="IDLE", command_age_s=None), _status())
+    assert level == diag.OK and message == f"hold: {reason} (idle: no gravity ramp running)"
+    assert status_level(_status(mode="hold", reason=reason, lift_force_n=0.0,
+                                ramp_state="none"), _status())[0] == diag.WARN
     assert status_level(_status(mode="hold", reason=reason, lift_force_n=3.0,
                                 ramp_state="IDLE"), _status())[0] == diag.ERROR
 

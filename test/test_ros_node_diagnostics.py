@@ -13,11 +13,16 @@ pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
 from tmd_torque.ros import diagnostics as diag  # noqa: E402
 from tmd_torque.ros.impedance_node import TORQUES_IN_QOS  # noqa: E402
 from tmd_torque_msgs.msg import JointTorques  # noqa: E402
 
+#: reliable like the publishers, but deep: six publishers share the topic, and a depth-1 reader
+#: keeps only the latest array of whichever node published last (as diagnostic_aggregator, a
+#: reader of /diagnostics needs room for every publisher's report)
+READER_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 #: the status names, "<node>: <what>"
 NAMES = {
     "sim_bridge": "sim_bridge: simulated hand",
@@ -39,8 +44,10 @@ def _nodes(tmp_path):
 
     p = Parameter
     return [
-        SimBridgeNode(parameter_overrides=[p("point_cloud_rate_hz", value=0.0)]),
-        ImpedanceSetpointNode(),
+        # a sim that lags on this shared CPU catches up instead of dropping (an overrun WARNs)
+        SimBridgeNode(parameter_overrides=[p("point_cloud_rate_hz", value=0.0),
+                                           p("max_lag_s", value=10.0)]),
+        ImpedanceSetpointNode(parameter_overrides=[p("max_joint_state_age_s", value=2.0)]),
         # baseline_scaled: a predictor without a grid or weights; F_g from the (idle) ramp; the
         # input age generous: six nodes share one executor on a shared CPU here
         TorquePredictorNode(parameter_overrides=[p("predictor", value="baseline_scaled"),
@@ -58,7 +65,7 @@ def test_every_node_reports_ok_while_the_suite_is_idle(ros, tmp_path):
     latest: dict[str, object] = {}
     tester.create_subscription(
         DiagnosticArray, diag.DIAGNOSTICS_TOPIC,
-        lambda a: latest.update({s.name: s for s in a.status}), diag.DIAGNOSTICS_QOS)
+        lambda a: latest.update({s.name: s for s in a.status}), READER_QOS)
     tau_pub = tester.create_publisher(JointTorques, "torques", TORQUES_IN_QOS)
     ex = SingleThreadedExecutor()
     for n in [*nodes, tester]:
@@ -80,7 +87,7 @@ def test_every_node_reports_ok_while_the_suite_is_idle(ros, tmp_path):
             for s in a.status:
                 seen[s.name] = s
         sub = tester.create_subscription(DiagnosticArray, diag.DIAGNOSTICS_TOPIC, cb,
-                                         diag.DIAGNOSTICS_QOS)
+                                         READER_QOS)
         try:
             assert spin_until(lambda: set(NAMES.values()) <= set(seen)), sorted(seen)
         finally:
@@ -122,11 +129,12 @@ def test_every_node_reports_ok_while_the_suite_is_idle(ros, tmp_path):
         for _ in range(5):
             tau_pub.publish(bad)
         name = NAMES["impedance_setpoint"]
-        assert spin_until(lambda: name in latest and latest[name].level == diag.WARN), \
-            (latest[name].message, diag.diagnostic_to_dict(latest[name]))
-        assert "rejected since the last report: torques +" in latest[name].message
-        # and the next report, without new rejections, is OK again
+        assert spin_until(lambda: latest[name].level == diag.WARN
+                          and "rejected since the last report: torques +5" in latest[name].message
+                          ), (latest[name].message, diag.diagnostic_to_dict(latest[name]))
+        # and a later report, without new rejections, is OK again
         assert spin_until(lambda: latest[name].level == diag.OK)
+        assert diag.diagnostic_to_dict(latest[name])["rejections"]["torques"] == 5
     finally:
         ex.shutdown()
         for n in nodes:

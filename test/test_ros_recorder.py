@@ -97,7 +97,7 @@ def test_recorder_refuses_unknown_topics_and_missing_output(tmp_path):
         out = subprocess.run([exe, "--ros-args", *args], capture_output=True, text=True,
                              timeout=30)
         assert out.returncode != 0
-        assert "unknown episode topics" in out.stderr + out.stdout or \
+        assert "topics: 'nope' is not one of" in out.stderr + out.stdout or \
             "'output'" in out.stderr + out.stdout
 
 

@@ -61,8 +61,8 @@ Publishes
                report; the counts themselves stay in the key-values);
         OK     otherwise: commanded, the hold before a scenario's first set-point
                (``HOLD_NO_SETPOINT_YET``, ``HOLD_NEW_SCENARIO``), also while loading, and the
-               idle hold: no set-points while the latest gravity_ramp is IDLE (or none came)
-               and no lifting force is on, the normal state between episodes.
+               idle hold: no set-points while the latest gravity_ramp is IDLE and no lifting
+               force is on, the normal state between episodes.
     ``/clock`` (rosgraph_msgs/Clock, reliable, depth 1) every step when ``publish_clock``.
 Services
     ``~/load_scenario`` (tmd_torque_msgs/LoadScenario): load (object, grasp file, index, mass,
@@ -179,7 +179,8 @@ STATUS_TYPES: dict[str, object] = {
 RAMP_STATE_NAMES = {GravityRamp.STATE_IDLE: "IDLE", GravityRamp.STATE_RAMPING: "RAMPING",
                     GravityRamp.STATE_LIFTED: "LIFTED", GravityRamp.STATE_SATURATED: "SATURATED"}
 #: ramp states in which no one is expected to command the hand: a hold is then idle, not a fault
-IDLE_RAMP_STATES = ("IDLE", "none")
+#: (without any gravity_ramp, "none", a hold after commands stays a fault)
+IDLE_RAMP_STATES = ("IDLE",)
 #: numbers in the status that are finite in any sane state
 _FINITE_FIELDS = ("sim_clock_s", "scenario_time_s", "lift_force_n", "lift_height_m")
 
@@ -193,7 +194,7 @@ def status_level(status: dict, previous: dict | None = None) -> tuple[bytes, str
     if bad:
         level = diag.ERROR
         notes.append(f"non-finite {', '.join(bad)}")
-    idle = status.get("ramp_state", "none") in IDLE_RAMP_STATES and not (
+    idle = status.get("ramp_state") in IDLE_RAMP_STATES and not (
         diag.is_finite_number(status.get("lift_force_n")) and status["lift_force_n"] > 0)
     if status["mode"] == "hold" and status["reason"] not in EXPECTED_HOLDS and not idle:
         lifting = diag.is_finite_number(status.get("lift_force_n")) and status["lift_force_n"] > 0
