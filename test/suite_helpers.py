@@ -143,7 +143,8 @@ class SuiteObserver:
         sub(Float64MultiArray, "hand_position_controller/commands", self._on_command,
             COMMANDS_QOS)
         sub(GravityRamp, "gravity_ramp", self._on_ramp, COMMANDS_QOS)
-        sub(DiagnosticArray, diag.DIAGNOSTICS_TOPIC, self._on_diagnostics, diag.DIAGNOSTICS_QOS)
+        sub(DiagnosticArray, diag.DIAGNOSTICS_TOPIC, self._on_diagnostics,
+            diag.DIAGNOSTICS_READER_QOS)
         sub(PoseStamped, "hand_pose", self._on_hand_pose, qos_profile_sensor_data)
         sub(PoseStamped, "hand_pose_world", self._on_hand_pose_world, qos_profile_sensor_data)
         self.R_world_hand: np.ndarray | None = None

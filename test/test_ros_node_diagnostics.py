@@ -13,16 +13,13 @@ pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
 from tmd_torque.ros import diagnostics as diag  # noqa: E402
 from tmd_torque.ros.impedance_node import TORQUES_IN_QOS  # noqa: E402
 from tmd_torque_msgs.msg import JointTorques  # noqa: E402
 
-#: reliable like the publishers, but deep: six publishers share the topic, and a depth-1 reader
-#: keeps only the latest array of whichever node published last (as diagnostic_aggregator, a
-#: reader of /diagnostics needs room for every publisher's report)
-READER_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+#: reliable like the publishers, but deep: six publishers share the topic
+READER_QOS = diag.DIAGNOSTICS_READER_QOS
 #: the status names, "<node>: <what>"
 NAMES = {
     "sim_bridge": "sim_bridge: simulated hand",

@@ -50,6 +50,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: reliable, volatile, depth 1 (diagnostic_updater's publisher)
 DIAGNOSTICS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+#: a reader of /diagnostics: every node publishes there, and a depth-1 reader keeps only the
+#: array of whichever node published last before it was taken
+DIAGNOSTICS_READER_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
 #: DiagnosticStatus levels (``bytes`` of length 1 in rclpy; they compare in severity order)
 OK: bytes = DiagnosticStatus.OK
