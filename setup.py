@@ -33,7 +33,9 @@ setup(
     # the shipped torque-network weights (safetensors + card) travel with the Python package
     package_data={"tmd_torque.network": ["weights/*.safetensors", "weights/*.json"],
                   # the Fast DDS profile every node process uses (ros/node_main.py)
-                  "tmd_torque.ros": ["fastdds_profiles.xml"]},
+                  "tmd_torque.ros": ["fastdds_profiles.xml"],
+                  # the nodes' parameter schemas (ros/parameters.py)
+                  "tmd_torque.ros.params": ["*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
