@@ -110,7 +110,8 @@ def test_every_key_resolves():
 
 def test_the_check_sees_imports():
     """The import scan is not vacuous: known imports of known files are found."""
-    assert {"rclpy", "rcl_interfaces", "tmd_torque_msgs"} <= _imports(
+    assert {"rclpy", "tmd_torque_msgs"} <= _imports(
         ROOT / "tmd_torque" / "ros" / "impedance_node.py")
+    assert "rcl_interfaces" in _imports(ROOT / "tmd_torque" / "ros" / "parameters.py")
     assert {"launch", "launch_ros"} <= _imports(ROOT / "launch" / "tmd_torque.launch.py")
     assert "pinocchio" in _imports(ROOT / "tmd_torque" / "hand" / "kinematics.py")
