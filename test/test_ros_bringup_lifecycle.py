@@ -90,7 +90,9 @@ def test_bringup_brings_the_managed_nodes_to_active_and_deactivates_them_at_the_
 
 
 def test_bringup_fails_loudly_naming_the_node_whose_configure_failed():
-    b = Bringup("--predictor", "no_such_predictor")
+    # a known predictor (the schema takes it) that cannot be made: the optimizer needs the
+    # object (object_spec); an unknown name is refused at the node's start instead (below)
+    b = Bringup("--predictor", "optimizer")
     try:
         rc = b.proc.wait(UP_TIMEOUT_S + 30.0)
         time.sleep(0.2)  # the reader thread takes the last lines
@@ -101,5 +103,21 @@ def test_bringup_fails_loudly_naming_the_node_whose_configure_failed():
         assert "[torque_predictor]" in text and "configure failed, torque_predictor stays " \
             "unconfigured" in text, text  # the node's own line says why
         assert "suite up" not in text
+    finally:
+        b.cleanup()
+
+
+def test_bringup_names_the_node_refused_at_start():
+    """A value outside the node's schema: the node exits at start with its one-line error, and
+    bringup stops the suite naming it."""
+    b = Bringup("--predictor", "no_such_predictor")
+    try:
+        rc = b.proc.wait(UP_TIMEOUT_S + 30.0)
+        time.sleep(0.2)
+        assert rc == 1, b.text()
+        text = b.text(10_000)
+        assert "[torque_predictor] torque_predictor: error: torque_predictor: predictor: " \
+            "'no_such_predictor' is not one of [" in text, text
+        assert "Traceback" not in text and "suite up" not in text, text
     finally:
         b.cleanup()
