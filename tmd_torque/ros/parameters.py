@@ -322,8 +322,7 @@ class NodeParameters:
             except ParameterError as err:
                 raise ParameterError(f"{schema}: {err}") from None
         node.add_on_set_parameters_callback(self._on_set)
-        if on_change is not None:
-            node.add_post_set_parameters_callback(self._on_post_set)
+        node.add_post_set_parameters_callback(self._on_post_set)
 
     def __getitem__(self, name: str) -> Any:
         value = self.node.get_parameter(name).value
@@ -357,7 +356,11 @@ class NodeParameters:
 
     def _on_post_set(self, params) -> None:
         names = [p.name for p in params if p.name in self.specs]
-        if names:
+        later = [n for n in names if self.specs[n].mutability == CONFIGURE]
+        if later and self.managed and self.node.lifecycle_state == "inactive":
+            self.node.get_logger().info(
+                f"{', '.join(later)} set: read at the next configure (cleanup, then configure)")
+        if names and self.on_change is not None:
             self.on_change(names)
 
 
