@@ -167,3 +167,18 @@ def test_plain_node_read_only_and_dynamic(ros):
         assert h.node.min_object_points == 50
     finally:
         h.close()
+
+
+def test_a_misspelt_override_is_named(ros):
+    """rclpy ignores an override nobody declares; the node names it (a config typo), but not
+    the shared parameters every node receives through /**."""
+    from tmd_torque.ros.voxelizer_node import VoxelizerNode
+
+    node = VoxelizerNode(parameter_overrides=[
+        Parameter("max_pose_age_sec", value=0.3), Parameter("k_p_nm_per_rad", value=5.0),
+        Parameter("min_object_points", value=40)])
+    try:
+        assert node.params.unknown_overrides() == ["max_pose_age_sec"]
+        assert node.min_object_points == 40
+    finally:
+        node.destroy_node()

@@ -71,6 +71,10 @@ _LEAF_KEYS = {"type", "default_value", "default_from", "description", "validatio
 _VALIDATORS = {"bounds<>", "one_of<>", "fixed_size<>", "not_empty<>"}
 
 
+#: parameters rclpy itself declares or reads
+_RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
 class ParameterError(ValueError):
     """A parameter value the schema does not allow, or a schema that is malformed; the message
     is one line naming the parameter."""
@@ -323,6 +327,18 @@ class NodeParameters:
                 raise ParameterError(f"{schema}: {err}") from None
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._on_post_set)
+        unknown = self.unknown_overrides()
+        if unknown:  # a typo in a config file would otherwise go unnoticed (rclpy ignores it)
+            node.get_logger().warning(
+                f"ignoring parameters {schema} does not declare: {unknown} (its schema: "
+                f"tmd_torque/ros/params/{schema}.yaml)")
+
+    def unknown_overrides(self) -> list[str]:
+        """Overrides given to the node (parameter files, ``-p``) that neither its schema nor
+        the shared one declares (the shared ones reach every node through ``/**``)."""
+        known = set(self.specs) | set(load_schema(SHARED_SCHEMA)) | set(_RCLPY_PARAMETERS)
+        return sorted(n for n in getattr(self.node, "_parameter_overrides", {})
+                      if n not in known and not n.startswith("qos_overrides."))
 
     def __getitem__(self, name: str) -> Any:
         value = self.node.get_parameter(name).value
