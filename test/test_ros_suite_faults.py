@@ -326,8 +326,16 @@ def test_impedance_killed_mid_hold_sim_holds_and_restart_resumes(suite, lifecycl
     while obs.last("status")[1]["lift_force_n"] != 0.0 and time.monotonic() < deadline:
         time.sleep(0.05)
     assert obs.last("status")[1]["lift_force_n"] == 0.0
-    # still the hold after a fault, no longer lifting: WARN
-    assert obs.last("status_levels")[1] == diag.WARN, obs.last("status_levels")
+    # the hold after the fault, no longer lifting, with the restarted node's ramp IDLE: the idle
+    # state (waiting for ~/start_ramp, as between episodes), OK and saying so; the fault itself
+    # was the ERROR above
+    deadline = time.monotonic() + 5.0
+    while "idle" not in obs.last("status_levels")[2] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    _, level, message = obs.last("status_levels")
+    assert "(idle: no gravity ramp running)" in message, message
+    # OK (WARN only if this loaded machine made the sim lag, as the report then says)
+    assert level == diag.OK or (level == diag.WARN and "backlog" in message), message
     idle = _held(obs, t_restart, t_idle_end)
 
     # resume from the last estimate (module docstring: restart, start_ramp, object_lifted)
