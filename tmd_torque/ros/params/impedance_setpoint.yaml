@@ -94,3 +94,9 @@ impedance_setpoint:
       type: bool
       default_value: false
       description: start the ramp at the first activation after configure (else ~/start_ramp)
+  pin_publishers:
+    type: bool
+    default_value: true
+    description: >-
+      take torques, joint_states, hand_epoch and lift_pose only from the publisher pinned on
+      each topic (tmd_torque.ros.pinning; the pins are made at configure)

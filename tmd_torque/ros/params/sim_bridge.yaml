@@ -167,3 +167,10 @@ sim_bridge:
       validation:
         bounds<>: LIFT_HEIGHT_M
       read_only: true
+  pin_publishers:
+    type: bool
+    default_value: true
+    description: >-
+      take set-points and gravity_ramp only from the one publisher pinned on each topic
+      (tmd_torque.ros.pinning)
+    read_only: true

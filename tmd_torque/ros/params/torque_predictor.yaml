@@ -79,3 +79,17 @@ torque_predictor:
     read_only: true
   object_frame: {shared: true}
   hand_frame: {shared: true}
+  pin_publishers:
+    type: bool
+    default_value: true
+    description: >-
+      take joint_states, hand_pose, gravity_ramp and sdf_grid only from the publisher pinned on
+      each topic (tmd_torque.ros.pinning; the pins are made at configure)
+  service_time_share:
+    type: double
+    default_value: 0.5
+    description: >-
+      share of the wall time predict_torques may compute; a request over this budget answers
+      success=false busy at once (read at configure)
+    validation:
+      bounds<>: SERVICE_TIME_SHARE

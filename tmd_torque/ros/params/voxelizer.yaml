@@ -125,3 +125,10 @@ voxelizer:
     validation:
       bounds<>: INPUT_AGE_S
     dynamic: true
+  pin_publishers:
+    type: bool
+    default_value: true
+    description: >-
+      take grasp_state, hand_pose_world, object_pose and points only from the publisher pinned
+      on each topic (tmd_torque.ros.pinning)
+    read_only: true
