@@ -44,7 +44,10 @@ def _nodes(tmp_path):
         # a sim that lags on this shared CPU catches up instead of dropping (an overrun WARNs)
         SimBridgeNode(parameter_overrides=[p("point_cloud_rate_hz", value=0.0),
                                            p("max_lag_s", value=10.0)]),
-        ImpedanceSetpointNode(parameter_overrides=[p("max_joint_state_age_s", value=2.0)]),
+        # (pinning off: the tester's bad torques below come from a second publisher beside the
+        # predictor, which pinning would answer with its safe state instead of the checks)
+        ImpedanceSetpointNode(parameter_overrides=[p("max_joint_state_age_s", value=2.0),
+                                                   p("pin_publishers", value=False)]),
         # baseline_scaled: a predictor without a grid or weights; F_g from the (idle) ramp; the
         # input age generous: six nodes share one executor on a shared CPU here
         TorquePredictorNode(parameter_overrides=[p("predictor", value="baseline_scaled"),
