@@ -95,6 +95,8 @@ def test_hand_export_to_a_fifo_is_a_one_line_error_and_keeps_the_fifo(tmp_path, 
     ["sim", "sweep", str(GRASPS_BOX), "--torques", "baseline_scaled", "--f-g", "5",
      "--step", "1e300"],
     ["network", "predict", str(GRASPS_BOX), "--f-g", "1e300"],
+    ["optimize", str(GRASPS_BOX), "--f-g", "1e300"],
+    ["optimize", str(GRASPS_BOX), "--f-g", "5", "--wrench", "0", "0", "2e3", "0", "0", "0"],
 ])
 def test_a_force_outside_the_bounds_is_a_one_line_refusal(argv, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -102,3 +104,9 @@ def test_a_force_outside_the_bounds_is_a_one_line_refusal(argv, capsys):
     assert exc.value.code != 0
     err = [ln for ln in capsys.readouterr().err.strip().splitlines() if "error" in ln]
     assert len(err) == 1 and "outside [0, 1000] N" in err[0], err
+
+
+def test_an_external_torque_beyond_its_bound_is_a_one_line_refusal(capsys):
+    line = _one_line_error(capsys, ["optimize", str(GRASPS_BOX), "--f-g", "5",
+                                    "--wrench", "0", "0", "0", "300", "0", "0"])
+    assert "wrench torque |tau|" in line and "outside [0, 250] N m" in line

@@ -83,6 +83,9 @@ OBJECT_EXTENT_M = Bound("object extent", 0.005, 0.5, "m", "scenario not loaded")
 #: cannot grasp; the dataset never contains one).
 GRASPABLE_EXTENT_M = 0.30
 FORCE_N = Bound("force (F_g estimate, lifting force)", 0.0, 1000.0, "N", "rejected")
+#: an external torque about the object's centre of mass (the optimizer CLI's ``--wrench``):
+#: 1000 N at the largest object radius (``OBJECT_EXTENT_M`` / 2)
+WRENCH_TORQUE_NM = Bound("external torque about the com", 0.0, 250.0, "N m", "rejected")
 MESH_FACES_MAX = 100_000
 MESH_FILE_BYTES_MAX = 50 * 2**20
 GRASP_FILE_BYTES_MAX = 20 * 2**20
@@ -339,6 +342,33 @@ def force_arg(text: str) -> float:
         return check_force(v, "force")
     except BoundsError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def wrench_component_arg(text: str) -> float:
+    """argparse ``type=`` for one component of an external wrench [fx fy fz tx ty tz]: a finite
+    number whose magnitude is within ``FORCE_N`` (the force components; a torque component is
+    checked against ``WRENCH_TORQUE_NM`` by ``check_wrench`` once all six are read)."""
+    import argparse
+    try:
+        v = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
+    try:
+        check_scalar(abs(v), FORCE_N, "wrench component")
+    except BoundsError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+    return v
+
+
+def check_wrench(wrench) -> np.ndarray:
+    """A 6-vector [fx fy fz tx ty tz] (N, N m) whose force norm is within ``FORCE_N`` and
+    torque norm within ``WRENCH_TORQUE_NM``; ``BoundsError`` otherwise."""
+    w = np.asarray(wrench, dtype=float)
+    if w.shape != (6,) or not np.all(np.isfinite(w)):
+        raise BoundsError(f"wrench must be a finite 6-vector [f; tau], got {wrench}")
+    check_scalar(float(np.linalg.norm(w[:3])), FORCE_N, "wrench force |f|")
+    check_scalar(float(np.linalg.norm(w[3:])), WRENCH_TORQUE_NM, "wrench torque |tau|")
+    return w.copy()
 
 
 def check_object(mass_kg: float, extents_m, n_faces: int, what: str = "object") -> None:

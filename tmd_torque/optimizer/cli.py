@@ -16,6 +16,7 @@ import json
 
 import numpy as np
 
+from tmd_torque.bounds import check_wrench, force_arg, wrench_component_arg
 from tmd_torque.hand.friction import FRICTION_SAFETY_FACTOR
 
 
@@ -41,7 +42,8 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
 
     if not (np.isfinite(args.f_g) and args.f_g >= 0):
         raise ValueError(f"--f-g must be >= 0 N, got {args.f_g}")
-    extra = validate_wrench(args.wrench if args.wrench is not None else np.zeros(6))
+    extra = validate_wrench(check_wrench(args.wrench if args.wrench is not None
+                                         else np.zeros(6)))
     problem, g_dir = _load(args)
     w = gravity_wrench(args.f_g, g_dir) + extra
     sol = solve(problem, w, np.random.default_rng(args.seed))
@@ -97,8 +99,9 @@ def add_parser(subparsers) -> None:
     """Register ``optimize`` and ``fg-max`` on the top-level subparsers."""
     p = subparsers.add_parser("optimize", help="minimal torques for a grasp (Sec. III)")
     _common(p)
-    p.add_argument("--f-g", type=float, required=True, help="gravity magnitude F_g (N)")
-    p.add_argument("--wrench", type=float, nargs=6, metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
+    p.add_argument("--f-g", type=force_arg, required=True,
+                   help="gravity magnitude F_g (N), within bounds.FORCE_N")
+    p.add_argument("--wrench", type=wrench_component_arg, nargs=6, metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
                    help="extra external wrench (N, N m) about the com, hand frame")
     p.set_defaults(func=_cmd_optimize)
     q = subparsers.add_parser("fg-max", help="largest holdable gravity magnitude (Sec. IV-B)")
