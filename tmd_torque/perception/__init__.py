@@ -1,6 +1,7 @@
 """Perception for torque prediction (paper Sec. IV-A): the object observation o of Eq. (7).
 
-``sdf_grid``: the 48^3 signed distance grid in the hand frame, from a mesh or a completed point set.
+``sdf_grid``: the 48^3 signed distance grid in the hand frame, from a mesh or a completed point set
+(``ObjectSdf``: one object-frame SDF per object, resampled per pose: the fast path).
 ``depth_view``: synthetic single-view depth point clouds (pinhole camera, exact ray casting).
 ``completion``: geometric completion of the unseen side of a single-view point cloud.
 """
@@ -10,6 +11,7 @@ from tmd_torque.perception.depth_view import DepthView, render_point_cloud
 from tmd_torque.perception.sdf_grid import (
     DEFAULT_GRID,
     GridSpec,
+    ObjectSdf,
     inside_mask,
     pose_matrix,
     sdf_for_object,
@@ -24,6 +26,7 @@ __all__ = [
     "CompletionResult",
     "DepthView",
     "GridSpec",
+    "ObjectSdf",
     "complete_shape",
     "inside_mask",
     "pose_matrix",

@@ -541,3 +541,69 @@ def sdf_from_points(points_hand_m, spec: GridSpec = DEFAULT_GRID, *, normals_han
         inside = np.sum(w * np.sign(side), axis=1) < 0.0
     dist = np.minimum(dist, spec.truncation_m)
     return np.where(inside, -dist, dist).reshape(spec.shape).astype(np.float32)
+
+
+# -- fast path: one object-frame SDF per object, resampled per pose ------------------------------
+class ObjectSdf:
+    """The signed distance of one object sampled once in its own frame, resampled per pose.
+
+    Build (once per object): ``sdf_from_mesh`` of the mesh in the object frame on a lattice of
+    spacing h (default: half the hand grid's voxel, 2.5 mm) covering the mesh's bounding box
+    plus a margin m = truncation + 2 h on every side, with the truncation raised to
+    t_f = truncation + 2 h (so that no interpolation stencil near |d| = truncation straddles a
+    clipped value).
+
+    Resample (per pose, ``grid``): every hand-grid voxel centre p_hand is taken to the object
+    frame, p_object = R^T (p_hand - t) for T_hand_object = [R t; 0 1], and its distance is the
+    trilinear interpolation of the object lattice at p_object (scipy.ndimage.map_coordinates,
+    order 1), clipped to +-truncation. A point outside the object lattice lies at least m >
+    truncation from the bounding box, hence from the surface: its value is +truncation, exactly.
+
+    Error against ``sdf_for_object`` (the reference): trilinear interpolation reproduces an
+    affine field exactly, so it is exact near flat faces; near an edge, a corner, a curved
+    patch of radius r or the medial surface it is O(h^2 / r) plus the reference's own band
+    error at the lattice nodes (both paths' values are distances to true surface points);
+    measured by ``bench/bench_voxelizer.py`` and bounded in the tests. Why this and not a
+    library: the per-grasp cost is one affine map and one trilinear gather of 48^3 points
+    (about 5 ms on one core), independent of the mesh's size, with no new dependency; ray
+    casting libraries (embree through trimesh, Open3D's RaycastingScene, point-cloud-utils)
+    still pay a closest-point query per voxel and per grasp, and the dataset's observations
+    use the same mesh (or the same completed view) for every grasp of an object.
+    """
+
+    def __init__(self, mesh_object, spec: GridSpec = DEFAULT_GRID, *,
+                 resolution_m: float | None = None):
+        tris = _triangles(mesh_object)
+        h = 0.5 * spec.resolution_m if resolution_m is None else float(resolution_m)
+        if not (math.isfinite(h) and h > 0):
+            raise ValueError(f"resolution_m must be finite and > 0, got {resolution_m}")
+        self.truncation_m = spec.truncation_m
+        t_f = spec.truncation_m + 2.0 * h
+        lo, hi = tris.reshape(-1, 3).min(axis=0), tris.reshape(-1, 3).max(axis=0)
+        n = np.ceil((hi - lo + 2.0 * t_f) / h).astype(int) + 1
+        if np.any(n > 512):
+            raise ValueError(f"object lattice of {tuple(n)} nodes at {h * 1e3:.2f} mm exceeds "
+                             "512 per axis; use a coarser resolution_m")
+        self.lattice = GridSpec(shape=tuple(int(v) for v in n), resolution_m=h,
+                                centre_hand_m=tuple(0.5 * (lo + hi)), truncation_m=t_f)
+        self.values_m = sdf_from_mesh(tris, self.lattice)
+
+    def grid(self, T_hand_object, spec: GridSpec = DEFAULT_GRID) -> np.ndarray:  # noqa: N803
+        """The SDF grid (spec.shape, float32, m) of the object at pose T_hand_object."""
+        T = _check_transform(T_hand_object)
+        if spec.truncation_m > self.truncation_m + 1e-12:
+            raise ValueError(f"grid truncation {spec.truncation_m} m exceeds the object "
+                             f"lattice's {self.truncation_m} m")
+        R, t = T[:3, :3], T[:3, 3]
+        lat = self.lattice
+        # index coordinates of the object lattice, separably: x_obj = R^T (p_hand - t)
+        axes = [spec.axis_m(a) for a in range(3)]
+        Rt = R.T / lat.resolution_m  # noqa: N806
+        off = (-(R.T @ t) - lat.origin_m) / lat.resolution_m
+        coords = np.empty((3, *spec.shape))
+        for i in range(3):
+            coords[i] = (Rt[i, 0] * axes[0][:, None, None] + Rt[i, 1] * axes[1][None, :, None]
+                         + Rt[i, 2] * axes[2][None, None, :] + off[i])
+        d = ndimage.map_coordinates(self.values_m, coords, order=1, mode="constant",
+                                    cval=lat.truncation_m, prefilter=False)
+        return np.clip(d, -spec.truncation_m, spec.truncation_m).astype(np.float32)
