@@ -26,9 +26,12 @@ task returns the shard's bytes and only the driver writes files, so workers need
 system.
 
 Reliability:
-* every shard is written atomically (temp file + rename, ``tmd_torque.atomic``) and the manifest
-  is rewritten atomically after every shard, so a ``kill -9`` of the driver loses at most the
-  objects in flight;
+* every shard is written atomically (temp file + rename, ``tmd_torque.atomic``) as it arrives;
+  the manifest is rewritten atomically at most every ``MANIFEST_INTERVAL_S`` seconds and at the
+  end (at paper scale it is ~15 MB, and rewriting it after every shard would make the driver
+  the bottleneck of a cluster); a ``kill -9`` of the driver loses at most the objects in flight
+  (and the failures recorded since the last rewrite, which are tried again): the shards
+  written since then are listed by ``reconcile`` on the next start;
 * on start the driver reconciles the folder: shards listed with a matching hash are done; a
   shard present but not yet listed (killed between the two writes) is validated by loading it
   and then listed; stray temp files are removed; everything else is submitted again;
@@ -57,6 +60,8 @@ from tmd_torque.data.labels import LABEL_FIELDS, LabelConfig, label_object, obje
 log = logging.getLogger(__name__)
 
 MANIFEST = "manifest.json"
+#: the driver rewrites the manifest at most this often while results arrive (module docstring)
+MANIFEST_INTERVAL_S = 5.0
 FORMAT = "tmd_torque/dataset-labels"
 VERSION = 1
 
@@ -362,9 +367,10 @@ def _run(executor, out: Path, doc: dict, todo, cfg_d, n_total: int, n_done0: int
                   if r["status"] == "done")
     t0 = time.monotonic()
     s0 = samples
+    written = -float("inf")
 
     def on_result(res: dict) -> dict:
-        nonlocal samples
+        nonlocal samples, written
         rec = doc["objects"][res["object_id"]]
         if res["ok"]:
             rel = Path("labels") / f"{res['object_id']}.npz"
@@ -374,13 +380,18 @@ def _run(executor, out: Path, doc: dict, todo, cfg_d, n_total: int, n_done0: int
             samples += res["summary"]["n_labels"]
         else:
             rec.update(status="failed", reason=res["reason"])
-        write_manifest(out, doc)
+        if time.monotonic() - written >= MANIFEST_INTERVAL_S:
+            write_manifest(out, doc)
+            written = time.monotonic()
         rate = (samples - s0) / max(1e-9, time.monotonic() - t0)
         return {"samples": samples, "samples_per_s": f"{rate:.2f}"}
 
-    parallel.map_tasks(_task, [(e.to_dict(), cfg_d) for e in todo], on_result,
-                       executor=executor, progress=progress, desc="objects", total=n_total,
-                       initial=n_done0, unit="obj")
+    try:
+        parallel.map_tasks(_task, [(e.to_dict(), cfg_d) for e in todo], on_result,
+                           executor=executor, progress=progress, desc="objects", total=n_total,
+                           initial=n_done0, unit="obj")
+    finally:  # also on an interrupt or a task error: what arrived is listed
+        write_manifest(out, doc)
     return doc
 
 
