@@ -215,6 +215,41 @@ def test_observations_match_the_exact_sdf_and_hash(tiny_dataset):
     assert (got < 0).sum() > 0  # the object is in the grid
 
 
+def test_fast_observations_are_within_the_tolerance_and_the_method_is_kept(tiny_dataset,
+                                                                          tmp_path):
+    import shutil
+
+    from scipy.spatial.transform import Rotation
+
+    from tmd_torque.objects import load_object
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+
+    ds = tmp_path / "fast"
+    ds.mkdir()
+    shutil.copy(tiny_dataset / "manifest.json", ds / "manifest.json")
+    shutil.copytree(tiny_dataset / "labels", ds / "labels")
+    res = build_observations(ds, workers=1, progress=False, sdf_method="fast")
+    assert res["sdf_method"] == "fast" and res["objects"] == 3
+    again = build_observations(ds, workers=1, check=True, progress=False)  # keeps "fast"
+    assert again["hash_mismatches"] == [] and again["sdf_method"] == "fast"
+    with pytest.raises(ValueError, match="sdf_method"):
+        build_observations(ds, workers=1, progress=False, sdf_method="exact")
+    doc = read_manifest(ds)
+    oid, rec = next((k, r) for k, r in sorted(doc["objects"].items()) if r["n_labels"])
+    a = load_shard(ds / rec["shard"])
+    o = load_observations(ds / "sdf" / f"{oid}.npz")
+    j = int(a["label_grasp"][0])
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(a["quat_xyzw_object_hand"][j]).as_matrix()
+    T[:3, 3] = a["p_hand_object_m"][j]
+    ref = sdf_for_object(load_object(rec["spec"]).mesh, np.linalg.inv(T), DEFAULT_GRID)
+    got = dequantise(o["exact"][j], DEFAULT_GRID.truncation_m)
+    e = np.abs(got - ref)
+    band = np.abs(ref) < DEFAULT_GRID.truncation_m
+    assert e.max() <= 4e-3 + DEFAULT_GRID.truncation_m / 255  # ObjectSdf's tolerance
+    assert e[band].mean() <= 0.4e-3
+
+
 def test_contact_threshold_is_part_of_the_label_configuration(tmp_path):
     """Datasets made before the threshold was a field (ds_v1, ds_v2: the paper's 1 mm) read as
     1 mm; continuing one with the current default (0.25 mm) is refused, not mixed; the CLI

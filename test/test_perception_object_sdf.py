@@ -57,7 +57,7 @@ def test_fast_grid_of_a_sphere_equals_the_analytic_distance():
     got = fast.grid(T)
     band = np.abs(d) < spec.truncation_m - 1e-3
     # the icosphere's facets lie within ~0.05 mm inside the sphere; the lattice nodes carry the
-    # band error of sdf_from_mesh at 2.5 mm (half the reference's, whose own max error on this
+    # band error of sdf_from_mesh at 3.33 mm (finer than the reference, whose own max error on this
     # sphere is ~2.3 mm, mean ~0.3 mm) and trilinear interpolation adds O(h^2 / r)
     e = np.abs(got - d)[band]
     assert e.max() < 1.0e-3 and e.mean() < 0.2e-3

@@ -46,7 +46,7 @@ def _cmd_observations(args: argparse.Namespace) -> int:
     from tmd_torque.data.observations import build_observations
 
     res = build_observations(args.dir, workers=args.workers, address=args.address,
-                             check=args.check)
+                             check=args.check, sdf_method=args.sdf_method)
     print(json.dumps(res, indent=1))
     return 0
 
@@ -98,6 +98,8 @@ def add_parser(subparsers) -> None:
     o.add_argument("--address", default=None)
     o.add_argument("--check", action="store_true",
                    help="verify regenerated grids against the recorded hashes")
+    o.add_argument("--sdf-method", choices=("exact", "fast"), default=None,
+                   help="grid method (default: the folder's, else exact; docs/DATASET.md)")
     o.set_defaults(func=_cmd_observations)
     m = sub.add_parser("migrate", help="rewrite version-1 label shards as version 2 (same "
                        "arrays, checked bit for bit; about 30 %% smaller)")

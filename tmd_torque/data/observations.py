@@ -18,6 +18,12 @@ camera 0.54 m from the object centre at azimuth ~ U(0, 360) deg and elevation ~ 
 (the two views of ``bench/bench_voxelizer.py``), seeded by the object id. Every grasp has both
 kinds.
 
+Grid method (``sdf_method``, recorded in ``sdf_manifest.json``): ``exact`` (default, the grids
+the shipped network was trained on) computes every grid with ``sdf_for_object``; ``fast``
+builds one object-frame SDF per object (``perception.sdf_grid.ObjectSdf``) for the mesh and one
+for the completed view, and resamples both per grasp (within ``ObjectSdf``'s stated tolerance
+of ``exact``; docs/DATASET.md). A folder's grids are all of one method.
+
 Quantisation: d in [-t, t] (t = truncation, 30 mm) -> round((d / t + 1) 127.5) in 0..255; the
 error is at most half a step, t / 255 = 0.118 mm (``dequantise``; ``quantisation_error_mm``),
 a fortieth of the 5 mm voxel.
@@ -89,13 +95,19 @@ def complete_object(mesh_object, object_id: str):
     return res.mesh_world, info
 
 
+SDF_METHODS = ("exact", "fast")
+
+
 def object_observations(spec: str, object_id: str, p_hand_object_m: np.ndarray,
-                        quat_xyzw_object_hand: np.ndarray) -> dict:
+                        quat_xyzw_object_hand: np.ndarray, sdf_method: str = "exact") -> dict:
     """Both SDF kinds (uint8) for the G closed grasps of one object (module docstring)."""
     from scipy.spatial.transform import Rotation
 
     from tmd_torque.objects import load_object
-    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, ObjectSdf, sdf_for_object
+
+    if sdf_method not in SDF_METHODS:
+        raise ValueError(f"sdf_method must be one of {SDF_METHODS}, got {sdf_method!r}")
 
     obj = load_object(spec)
     spec_grid = DEFAULT_GRID
@@ -109,6 +121,21 @@ def object_observations(spec: str, object_id: str, p_hand_object_m: np.ndarray,
         except ValueError as exc:  # too few visible points: the observed kind is absent
             info = {"error": str(exc)}
     has_obs = completed is not None
+    if sdf_method == "fast" and G:
+        fast_exact = ObjectSdf(obj.mesh, spec_grid)
+        fast_obs = ObjectSdf(completed, spec_grid) if has_obs else None
+
+        def grid_exact(T):
+            return fast_exact.grid(T, spec_grid)
+
+        def grid_obs(T):
+            return fast_obs.grid(T, spec_grid)
+    else:
+        def grid_exact(T):
+            return sdf_for_object(obj.mesh, T, spec_grid)
+
+        def grid_obs(T):
+            return sdf_for_object(completed, T, spec_grid)
     for j in range(G):
         if not np.all(np.isfinite(p_hand_object_m[j])):
             continue
@@ -116,10 +143,9 @@ def object_observations(spec: str, object_id: str, p_hand_object_m: np.ndarray,
         T_oh[:3, :3] = Rotation.from_quat(quat_xyzw_object_hand[j]).as_matrix()
         T_oh[:3, 3] = p_hand_object_m[j]
         T_ho = np.linalg.inv(T_oh)
-        exact[j] = quantise(sdf_for_object(obj.mesh, T_ho, spec_grid), spec_grid.truncation_m)
+        exact[j] = quantise(grid_exact(T_ho), spec_grid.truncation_m)
         if has_obs:
-            observed[j] = quantise(sdf_for_object(completed, T_ho, spec_grid),
-                                   spec_grid.truncation_m)
+            observed[j] = quantise(grid_obs(T_ho), spec_grid.truncation_m)
     return {"exact": exact, "observed": observed, "has_observed": np.array(has_obs),
             "view_json": np.array(json.dumps(info)),
             "truncation_m": np.array(spec_grid.truncation_m)}
@@ -132,10 +158,10 @@ def grids_sha256(arrays: dict) -> str:
     return h.hexdigest()
 
 
-def _obs_task(spec: str, object_id: str, p, quat) -> dict:
+def _obs_task(spec: str, object_id: str, p, quat, sdf_method: str = "exact") -> dict:
     logging.getLogger("tmd_torque").setLevel(logging.ERROR)
     t0 = time.perf_counter()
-    a = object_observations(spec, object_id, p, quat)
+    a = object_observations(spec, object_id, p, quat, sdf_method)
     from tmd_torque.data.generate import shard_bytes
 
     return {"object_id": object_id, "data": shard_bytes(a), "grids_sha256": grids_sha256(a),
@@ -150,10 +176,14 @@ def load_observations(path) -> dict:
 
 
 def build_observations(out_dir, *, workers: int | None = None, address: str | None = None,
-                       check: bool = False, progress: bool = True) -> dict:
+                       check: bool = False, progress: bool = True,
+                       sdf_method: str | None = None) -> dict:
     """Build the missing SDF shards of every done label shard (Ray, one task per object).
 
-    With ``check``, every shard is rebuilt and its grid hash compared with the recorded one."""
+    With ``check``, every shard is rebuilt and its grid hash compared with the recorded one.
+    ``sdf_method`` (module docstring): None keeps the folder's recorded method ("exact" for a
+    new folder or one made before the method was recorded); another than the recorded one is
+    refused (move ``sdf/`` and the SDF manifest away to rebuild with it)."""
     from tmd_torque.data.generate import load_shard, read_manifest
 
     out = Path(out_dir)
@@ -165,6 +195,14 @@ def build_observations(out_dir, *, workers: int | None = None, address: str | No
         tmp.unlink()
     mp = out / SDF_MANIFEST
     sdf_doc = json.loads(mp.read_text()) if mp.is_file() else {"objects": {}}
+    recorded = sdf_doc.get("sdf_method", "exact")
+    if sdf_method is not None and sdf_method not in SDF_METHODS:
+        raise ValueError(f"sdf_method must be one of {SDF_METHODS}, got {sdf_method!r}")
+    if sdf_method is not None and sdf_doc["objects"] and sdf_method != recorded:
+        raise ValueError(f"{mp}: its grids were built with sdf_method {recorded!r}, not "
+                         f"{sdf_method!r}; move {out / 'sdf'} and {mp} away to rebuild")
+    method = sdf_method or recorded
+    sdf_doc["sdf_method"] = method
     todo = []
     for oid, rec in sorted(doc["objects"].items()):
         if rec["status"] != "done":
@@ -177,7 +215,7 @@ def build_observations(out_dir, *, workers: int | None = None, address: str | No
         # grids only for grasps with labels (the others have F_g^max < 0.1 N or failed)
         p = a["p_hand_object_m"].copy()
         p[~np.isin(np.arange(len(p)), a["label_grasp"])] = np.nan
-        todo.append((rec["spec"], oid, p, a["quat_xyzw_object_hand"]))
+        todo.append((rec["spec"], oid, p, a["quat_xyzw_object_hand"], method))
     mismatches: list[str] = []
     if todo:
         def on_result(res: dict) -> None:
@@ -194,5 +232,5 @@ def build_observations(out_dir, *, workers: int | None = None, address: str | No
         parallel.map_tasks(_obs_task, todo, on_result,
                            executor=parallel.RayExecutor(workers, address, object_store_mb=512),
                            progress=progress, desc="SDF", unit="obj")
-    return {"built": len(todo), "objects": len(sdf_doc["objects"]),
+    return {"built": len(todo), "objects": len(sdf_doc["objects"]), "sdf_method": method,
             "checked": check, "hash_mismatches": mismatches}
