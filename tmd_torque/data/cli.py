@@ -15,7 +15,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         extra = {} if args.candidates is None else {"n_candidates": args.candidates}
         if args.contact_threshold_mm is not None:
             extra["contact_threshold_m"] = 1e-3 * args.contact_threshold_mm
-        cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp, **extra)
+        cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp,
+                          wrench_labels_per_grasp=args.wrench_labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
                        address=args.address, config=cfg, include_ycb=not args.no_ycb,
                        retry_failed=args.retry_failed, max_objects_this_run=args.max_objects)
@@ -82,6 +83,9 @@ def add_parser(subparsers) -> None:
     g.add_argument("--contact-threshold-mm", type=float, default=None,
                    help="contact threshold of sampler and labels (mm; default 0.25; ds_v1 and "
                         "ds_v2 were made with 1)")
+    g.add_argument("--wrench-labels-per-grasp", type=int, default=0,
+                   help="labels per grasp for a random external wrench (|F| <= 10 N, |T| <= "
+                        "0.3 N m about the com; default 0: none, docs/DATASET.md)")
     g.add_argument("--no-ycb", action="store_true", help="procedural objects only")
     g.add_argument("--retry-failed", action="store_true")
     g.add_argument("--max-objects", type=_positive, default=None,

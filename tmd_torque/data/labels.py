@@ -19,6 +19,17 @@ produced them:
    translation (mm), rotation (deg).
    Grasps with F_g^max < 0.1 N keep their record with zero labels; infeasible labels keep
    their status with NaN torques (never dropped; a training filter excludes them).
+4. Optionally (``wrench_labels_per_grasp`` W > 0; off by default, and a configuration with
+   W = 0 records and produces exactly what it did before the option existed), per labelled
+   grasp W labels for a random external wrench on the object instead of a weight: in the hand
+   frame, force F = f u, u uniform on the unit sphere, f ~ U(0, ``wrench_force_max_n`` = 10 N);
+   torque about the centre of mass T = t v, v uniform on the sphere, t ~ U(0,
+   ``wrench_torque_max_nm`` = 0.3 N m: a 10 N push 3 cm from the com). Each with the
+   optimizer's minimal torques for w = [F; T] (Eq. 6, the same solver as the gravity labels)
+   and the protocol's verdict under that wrench (``GraspSimulation.hold_wrench``: the object's
+   weight cancelled, w applied to the object body at its com in the world frame, R_world_hand
+   w; held = the com moved <= 6 mm in any direction). Stored as the ``wrench_*`` fields
+   (``WRENCH_FIELDS``).
 
 The result is a dict of numpy arrays (``LABEL_FIELDS``), written as one compressed npz shard by
 ``tmd_torque.data.generate``; strings are stored as fixed-width unicode (no pickles).
@@ -63,6 +74,12 @@ class LabelConfig:
     grasp_budget_s: float | None = None
     #: contact threshold (m) of the sampler and of the labels (``tmd_torque.grasps.contacts``)
     contact_threshold_m: float = DEFAULT_THRESHOLD_M
+    #: external-wrench labels per labelled grasp (module docstring, step 4); 0: none
+    wrench_labels_per_grasp: int = 0
+    #: largest |F| of a random external wrench (N)
+    wrench_force_max_n: float = 10.0
+    #: largest |T| about the com of a random external wrench (N m)
+    wrench_torque_max_nm: float = 0.3
 
     def __post_init__(self):
         if self.labels_per_grasp < 1 or self.n_candidates < 1 or self.fg_max_solves < 1:
@@ -73,15 +90,39 @@ class LabelConfig:
         if not (0 < self.f_g_min_n < self.f_g_cap_n) or not (
                 self.grasp_budget_s is None or self.grasp_budget_s > 0):
             raise ValueError("need 0 < f_g_min_n < f_g_cap_n and grasp_budget_s None or > 0")
+        if self.wrench_labels_per_grasp < 0 or not (
+                self.wrench_force_max_n > 0 and self.wrench_torque_max_nm >= 0):
+            raise ValueError("need wrench_labels_per_grasp >= 0, wrench_force_max_n > 0 and "
+                             "wrench_torque_max_nm >= 0")
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The fields; without the wrench ones while wrench labels are off, so that such a
+        configuration (and every shard and manifest it makes) is recorded as before they
+        existed."""
+        d = asdict(self)
+        if self.wrench_labels_per_grasp == 0:
+            for k in _WRENCH_CONFIG:
+                d.pop(k)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "LabelConfig":
         """The configuration a manifest recorded; one without ``contact_threshold_m`` (made
         before it was a field) used ``LEGACY_CONTACT_THRESHOLD_M``."""
         return cls(**{"contact_threshold_m": LEGACY_CONTACT_THRESHOLD_M, **d})
+
+
+_WRENCH_CONFIG = ("wrench_labels_per_grasp", "wrench_force_max_n", "wrench_torque_max_nm")
+
+
+def random_wrench(rng: np.random.Generator, force_max_n: float, torque_max_nm: float
+                  ) -> np.ndarray:
+    """[F; T] (6,): directions uniform on the sphere, magnitudes U(0, max) (module doc)."""
+    u = rng.normal(size=3)
+    v = rng.normal(size=3)
+    f = force_max_n * rng.uniform()
+    t = torque_max_nm * rng.uniform()
+    return np.concatenate([f * u / np.linalg.norm(u), t * v / np.linalg.norm(v)])
 
 
 def object_seed(object_id: str) -> int:
@@ -129,6 +170,10 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
         "label_grasp", "f_g_n", "tau_nm", "status", "objective", "bound_ratio",
         "residual_force_n", "residual_torque_nm", "held", "translation_mm", "rotation_deg",
         "sim_verified", "source")}
+    W = cfg.wrench_labels_per_grasp  # noqa: N806
+    w_rows: dict[str, list] = {k: [] for k in WRENCH_FIELDS}
+    if W:
+        times["wrench_s"] = 0.0
     for j, grasp in enumerate(grasps):
         tg = time.perf_counter()
         status = "ok"
@@ -211,14 +256,71 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig) -> tuple[dict, dict]:
             l_rows["translation_mm"].append(float(h.translation_mm))
             l_rows["rotation_deg"].append(float(h.rotation_deg))
             l_rows["sim_verified"].append(True)
+        if W:
+            t = time.perf_counter()
+            _wrench_labels(w_rows, len(g_rows["grasp_status"]) - 1, W, cfg, problem, sim,
+                           closed, np.random.default_rng([cfg.seed, oseed, 5, j]),
+                           [cfg.seed, oseed, 6, j], solve)
+            times["wrench_s"] += time.perf_counter() - t
     arrays = _to_arrays(entry, cfg, grasps, g_rows, l_rows)
+    if W:
+        arrays.update(_wrench_arrays(w_rows))
     times["total_s"] = time.perf_counter() - t0
     summary = {"n_grasps": len(grasps), "n_labels": len(l_rows["f_g_n"]),
                "n_optimal": int(sum(s == "optimal" for s in l_rows["status"])),
                "n_held": int(sum(bool(v) for v in l_rows["held"])), "times": times}
+    if W:
+        summary["n_wrench_labels"] = len(w_rows["wrench_grasp"])
+        summary["n_wrench_held"] = int(sum(w_rows["wrench_held"]))
     arrays["summary_json"] = np.array(json.dumps(summary))
     arrays["grasps_json"] = np.array(grasps_to_json(grasps) if grasps else "[]")
     return arrays, summary
+
+
+def _wrench_labels(w_rows: dict, grasp_index: int, n: int, cfg: LabelConfig, problem, sim,
+                   closed, rng: np.random.Generator, seed_prefix: list, solve) -> None:
+    """``n`` external-wrench labels of one closed grasp (module docstring, step 4)."""
+    from scipy.spatial.transform import Rotation
+
+    R_wh = Rotation.from_quat(closed.quat_world_hand_xyzw).as_matrix()  # noqa: N806
+    for k in range(n):
+        w = random_wrench(rng, cfg.wrench_force_max_n, cfg.wrench_torque_max_nm)
+        w_rows["wrench_grasp"].append(grasp_index)
+        w_rows["wrench_hand"].append(w)
+        sol = solve(problem, w, np.random.default_rng([*seed_prefix, k]))
+        if sol.status != "optimal":
+            w_rows["wrench_tau_nm"].append(np.full(12, np.nan))
+            w_rows["wrench_status"].append(f"infeasible: {sol.reason}"[:120])
+            for key in ("wrench_objective", "wrench_translation_mm", "wrench_rotation_deg"):
+                w_rows[key].append(np.nan)
+            w_rows["wrench_held"].append(False)
+            w_rows["wrench_sim_verified"].append(False)
+            continue
+        sim.apply_torques(sol.tau_nm)
+        h = sim.hold_wrench(R_wh @ w[:3], R_wh @ w[3:])
+        w_rows["wrench_tau_nm"].append(np.asarray(sol.tau_nm, float))
+        w_rows["wrench_status"].append("optimal")
+        w_rows["wrench_objective"].append(float(sol.objective))
+        w_rows["wrench_held"].append(not h.broke)
+        w_rows["wrench_translation_mm"].append(float(h.translation_mm))
+        w_rows["wrench_rotation_deg"].append(float(h.rotation_deg))
+        w_rows["wrench_sim_verified"].append(True)
+
+
+def _wrench_arrays(w_rows: dict) -> dict:
+    n = len(w_rows["wrench_grasp"])
+    return {
+        "wrench_grasp": np.asarray(w_rows["wrench_grasp"], dtype=np.int32),
+        "wrench_hand": np.asarray(w_rows["wrench_hand"], dtype=np.float64).reshape(n, 6),
+        "wrench_tau_nm": np.asarray(w_rows["wrench_tau_nm"], dtype=np.float64).reshape(n, 12),
+        "wrench_status": (np.asarray(w_rows["wrench_status"], dtype="<U200") if n
+                          else np.zeros(0, "<U1")),
+        "wrench_objective": np.asarray(w_rows["wrench_objective"], dtype=np.float64),
+        "wrench_held": np.asarray(w_rows["wrench_held"], dtype=bool),
+        "wrench_translation_mm": np.asarray(w_rows["wrench_translation_mm"], dtype=np.float64),
+        "wrench_rotation_deg": np.asarray(w_rows["wrench_rotation_deg"], dtype=np.float64),
+        "wrench_sim_verified": np.asarray(w_rows["wrench_sim_verified"], dtype=bool),
+    }
 
 
 def _scaled(unit, f_g_n: float):
@@ -271,4 +373,12 @@ LABEL_FIELDS = (
     "closing_shift_mm", "grasp_group", "grasp_status", "label_grasp", "f_g_n", "tau_nm",
     "status", "objective", "bound_ratio", "residual_force_n", "residual_torque_nm", "held",
     "translation_mm", "rotation_deg", "sim_verified", "source", "summary_json", "grasps_json",
+)
+
+#: Fields a shard made with ``wrench_labels_per_grasp`` > 0 has besides ``LABEL_FIELDS`` (one
+#: row per wrench label; ``wrench_grasp`` indexes the grasp fields, ``wrench_hand`` is [F; T]
+#: in the hand frame, N and N m about the com).
+WRENCH_FIELDS = (
+    "wrench_grasp", "wrench_hand", "wrench_tau_nm", "wrench_status", "wrench_objective",
+    "wrench_held", "wrench_translation_mm", "wrench_rotation_deg", "wrench_sim_verified",
 )

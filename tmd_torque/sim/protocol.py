@@ -685,6 +685,62 @@ class GraspSimulation:
             n_contacts_end=len(idx),
         )
 
+    def hold_wrench(self, force_world_n, torque_world_nm) -> HoldResult:
+        """Protocol step 5 under an arbitrary external wrench instead of a net weight.
+
+        From the state after ``apply_torques``, the table lowered as in ``hold``; the object's
+        own weight is cancelled and the wrench (F, T) (world frame, N and N m about the
+        centre of mass: MuJoCo applies ``xfrc_applied`` at the body's com) acts for the hold
+        time: xfrc = [F + m g e_z, T]. Broken when the com has moved more than
+        ``break_drop_m`` from where it was closed, in any direction (the weight test measures
+        the drop along gravity; a general wrench pushes anywhere). ``f_test_n`` = |F|,
+        ``max_drop_mm`` the largest com displacement."""
+        F = np.asarray(force_world_n, dtype=float)  # noqa: N806
+        T = np.asarray(torque_world_nm, dtype=float)  # noqa: N806
+        if F.shape != (3,) or T.shape != (3,) or not (np.all(np.isfinite(F))
+                                                       and np.all(np.isfinite(T))):
+            raise ValueError("force_world_n and torque_world_nm must be finite 3-vectors")
+        if self._state_torqued is None:
+            raise ValueError("call apply_torques() before hold_wrench()")
+        st, sc, m, d = self.settings, self.scene, self.model, self.data
+        self._set_state(self._state_torqued)
+        d.mocap_pos[sc.table_mocap_id, 2] -= st.table_drop_m
+        mass = self.scene.object_mass_kg
+        d.xfrc_applied[sc.object_body_id] = [F[0], F[1], F[2] + mass * st.gravity_m_s2,
+                                             T[0], T[1], T[2]]
+        n_total = max(1, round(st.hold_time_s / st.timestep_s))
+        com_off = np.asarray(self.obj.com_object_m, dtype=float)
+        a = sc.object_qpos_adr
+        max_move, t_break = 0.0, None
+        chunk = max(1, st.control_steps)
+        n_done = 0
+        while n_done < n_total:
+            k = min(chunk, n_total - n_done)
+            self._step(k)
+            n_done += k
+            R = quat_wxyz_to_matrix(d.qpos[a + 3:a + 7])
+            move = float(np.linalg.norm(d.qpos[a:a + 3] + R @ com_off - self._com0_world_m))
+            max_move = max(max_move, move)
+            if t_break is None and move > st.break_drop_m:
+                t_break = n_done * st.timestep_s
+                if st.stop_at_break:
+                    break
+        mujoco.mj_forward(m, d)
+        self._check_warnings("wrench phase")
+        p1, R1 = self._object_pose()
+        com1 = p1 + R1 @ com_off
+        idx, _ = self._hand_object_contacts()
+        return HoldResult(
+            f_test_n=float(np.linalg.norm(F)),
+            broke=t_break is not None,
+            max_drop_mm=1e3 * max_move,
+            translation_mm=1e3 * float(np.linalg.norm(com1 - self._com0_world_m)),
+            rotation_deg=rotation_angle_deg(self._R0_world_object, R1),
+            t_break_s=t_break,
+            t_hold_s=n_done * st.timestep_s,
+            n_contacts_end=len(idx),
+        )
+
 
 def _torques_for(torque_source, closed: ClosedGrasp, f_g_n: float) -> np.ndarray:
     if not callable(torque_source):
