@@ -55,6 +55,10 @@ exact; for an open mesh (holes in a scan) a hole corrupts only the lines through
 2-of-3 vote repairs voxels where only one axis is wrong. Cost: O(lines crossing each triangle),
 no per-voxel ray casts.
 
+Fast path (``ObjectSdf``): the object's SDF computed once in its own frame on a finer
+lattice (by ``sdf_from_mesh``), each pose's grid resampled from it by trilinear interpolation;
+within a stated tolerance of the exact path, which stays the reference (class docstring).
+
 ``sdf_from_points``: unsigned distance to the nearest point of an already completed, dense surface
 point set (error <= half the point spacing) with the sign from its outward normals (inverse
 distance weighted vote of sign((p - x_i) . n_i) over the k nearest points) or from a given
