@@ -24,7 +24,9 @@ Publishes
         publishes) at ``joint_state_rate_hz``: the 16 JOINT_NAMES with position (rad), velocity
         (rad/s), effort (N m: the actuator torque
         at the 12 actuated joints, 0 at the coupled distal joints f{i}_j3, see
-        ``tmd_torque.sim.bridge``). ``header.frame_id`` carries the hand's epoch (below).
+        ``tmd_torque.sim.bridge``).
+    ``hand_epoch`` (tmd_torque_msgs/HandEpoch, latched): the hand's epoch (below), published at
+        start and at every (re)load.
     ``object_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``): the
         object frame in the world.
     ``lift_pose`` (geometry_msgs/PoseStamped, sensor-data QoS, frame ``world_frame``): the
@@ -65,7 +67,9 @@ Services
         seed); on failure success=false and the current scenario runs on unchanged. Mass,
         object size, mesh faces and file sizes are checked against ``tmd_torque.bounds``. The
         loading (files, the protocol's approach and closing) runs in a worker thread while the
-        simulation keeps stepping; one load at a time (requests meanwhile wait their turn).
+        simulation keeps stepping (a grasp file over ``GRASP_FILE_CHILD_BYTES`` is parsed in
+        a child process: its JSON parse would hold the GIL for seconds); one load at a time
+        (a request meanwhile answers "busy").
     ``~/reset`` (std_srvs/Trigger): reload the current scenario (same grasp, object, seed).
     ``~/remove_table`` (std_srvs/Trigger): move the table away (protocol step 5).
 
@@ -79,9 +83,20 @@ monotonic across scenario reloads) when ``publish_clock`` is set, else the node'
 
 Epoch. Every start of the node and every (re)load of a scenario starts a new *epoch*
 ``<boot id>.<load count>`` (boot id: random per process start): a state that has nothing to do
-with the set-points computed before. It is in ``/diagnostics``, ``~/scenario`` and in every
-joint state's ``header.frame_id`` (``epoch:<epoch>``, see ``conversions.joint_state_epoch``), so
-that impedance_setpoint notices a restarted hand and drops its latched q_m and its ramp.
+with the set-points computed before. It is in ``/diagnostics``, ``~/scenario`` and on the
+latched ``hand_epoch`` topic that only this node publishes, so that impedance_setpoint (which
+pins its publisher, ``tmd_torque.ros.pinning``) notices a restarted hand and drops its latched
+q_m and its ramp.
+
+Pinned inputs (``tmd_torque.ros.pinning``; parameter ``pin_publishers``, default true): the
+set-points and ``gravity_ramp`` are taken only from the one publisher pinned on each topic. When
+a second one appears (or a foreign one replaces the pinned one), the bridge holds the last valid
+set-point and the last lifting force (hold reason ``input publishers: ...``) and reports ERROR
+on ``/diagnostics`` (status ``sim_bridge: input publishers``) until the pinned one is alone
+again.
+
+Loading answers at once: a ``~/load_scenario`` or ``~/reset`` while a load is under way answers
+success=false ``busy: still loading ...`` immediately (it is not queued).
 
 Every subscription, timer and service callback catches everything: a failing service answers
 success=false with the reason, and the node keeps serving.
@@ -99,6 +114,8 @@ import functools
 import json
 import math
 import secrets
+import subprocess
+import sys
 import threading
 import time
 
@@ -106,7 +123,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -118,7 +135,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from tmd_torque import bounds
-from tmd_torque.grasps.format import load_grasps
+from tmd_torque.grasps.format import grasp_from_dict, load_grasps
 from tmd_torque.hand import description as hand
 from tmd_torque.objects import load_object
 from tmd_torque.objects.loader import parse_spec
@@ -129,13 +146,14 @@ from tmd_torque.ros.node_main import (
     guarded,
     guarded_service,
     run_node,
-    subscribe_draining,
 )
-from tmd_torque.ros.qos import LATCHED, RELIABLE_1
+from tmd_torque.ros.pinning import PublisherPins
+from tmd_torque.ros.qos import LATCHED, RELIABLE_1, deep_service_qos
+from tmd_torque.ros.services import serve_draining
 from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays, with_mass
 from tmd_torque.sim.examples import box_pinch_grasp
 from tmd_torque.sim.settings import SimSettings
-from tmd_torque_msgs.msg import GravityRamp
+from tmd_torque_msgs.msg import GravityRamp, HandEpoch
 from tmd_torque_msgs.srv import LoadScenario
 
 INPUT_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -246,12 +264,11 @@ def make_scenario(object_spec: str, grasp_file: str, grasp_index: int, object_ma
     if object_spec:
         _check_mesh_file(object_spec)
     if grasp_file:
-        bounds.check_file_size(grasp_file, bounds.GRASP_FILE_BYTES_MAX, "grasp file")
-        grasps = load_grasps(grasp_file)
-        if not 0 <= grasp_index < len(grasps):
-            raise ValueError(f"grasp_index {grasp_index} out of range: {grasp_file} holds "
-                             f"{len(grasps)} grasps")
-        grasp = grasps[grasp_index]
+        size = bounds.check_file_size(grasp_file, bounds.GRASP_FILE_BYTES_MAX, "grasp file")
+        if size > GRASP_FILE_CHILD_BYTES:
+            grasp = _load_grasp_in_child(grasp_file, grasp_index)
+        else:
+            grasp = _load_grasp(grasp_file, grasp_index)
         if not object_spec:
             _check_mesh_file(grasp.object_spec)
         obj = load_object(object_spec or grasp.object_spec)
@@ -265,6 +282,60 @@ def make_scenario(object_spec: str, grasp_file: str, grasp_index: int, object_ma
         obj = with_mass(obj, object_mass_kg)
     bounds.check_object(obj.mass_kg, obj.extents_m, len(obj.mesh.faces), f"object {obj.spec}")
     return Scenario(grasp, obj, seed, grasp_file, grasp_index)
+
+
+#: grasp files larger than this are parsed in a child process (``_load_grasp_in_child``)
+GRASP_FILE_CHILD_BYTES = 2 * 2**20
+#: the child's time limit (s)
+GRASP_CHILD_TIMEOUT_S = 120.0
+
+
+def _load_grasp(grasp_file: str, grasp_index: int):
+    """Grasp ``grasp_index`` of a grasp file (``load_grasps``); ValueError if out of range."""
+    grasps = load_grasps(grasp_file)
+    if not 0 <= grasp_index < len(grasps):
+        raise ValueError(f"grasp_index {grasp_index} out of range: {grasp_file} holds "
+                         f"{len(grasps)} grasps")
+    return grasps[grasp_index]
+
+
+_CHILD_CODE = """
+import json, sys
+from tmd_torque.ros.sim_bridge_node import _load_grasp
+try:
+    grasp = _load_grasp(sys.argv[1], int(sys.argv[2]))
+except (ValueError, FileNotFoundError, OSError, RecursionError) as err:
+    print(json.dumps({"error": type(err).__name__, "message": str(err)}))
+else:
+    print(json.dumps({"grasp": grasp.to_dict()}))
+"""
+
+
+def _load_grasp_in_child(grasp_file: str, grasp_index: int):
+    """``_load_grasp`` in a child Python process, which sends back only the one grasp (JSON).
+
+    Why: the JSON parse of a big file is one C call that holds the GIL throughout (a 20 MB
+    file: ``json.loads`` 3 s on a loaded machine), so in the loader thread it stopped the
+    executor's stepping and joint_states for that long; the child's parse holds only its own
+    GIL, and the one grasp that comes back parses in well under a millisecond. A plain child
+    process (not multiprocessing's fork, unsafe with DDS threads, nor its spawn, which imports
+    the parent's main module). Its ValueError / FileNotFoundError is raised here as it was."""
+    try:
+        done = subprocess.run([sys.executable, "-c", _CHILD_CODE, str(grasp_file),
+                               str(int(grasp_index))], capture_output=True, text=True,
+                              timeout=GRASP_CHILD_TIMEOUT_S, check=False)
+    except subprocess.TimeoutExpired as err:
+        raise ValueError(f"grasp file {grasp_file}: not parsed within "
+                         f"{GRASP_CHILD_TIMEOUT_S:.0f} s") from err
+    try:
+        answer = json.loads(done.stdout.strip().splitlines()[-1])
+    except (IndexError, ValueError) as err:
+        raise ValueError(f"grasp file {grasp_file}: the parsing process failed "
+                         f"(exit {done.returncode}): {done.stderr.strip()[-300:]}") from err
+    if "error" in answer:
+        raise (FileNotFoundError if answer["error"] == "FileNotFoundError" else ValueError)(
+            answer["message"])
+    return grasp_from_dict(answer["grasp"], grasp_index)
 
 
 def _check_mesh_file(object_spec: str) -> None:
@@ -336,6 +407,8 @@ class SimBridgeNode(Node):
                 positive)
         declare("lift.max_height_m", ArmLiftSettings().max_lift_height_m,
                 "the arm stops after this rise (m)", positive)
+        declare("pin_publishers", True, "take set-points and gravity_ramp only from the one "
+                "publisher pinned on each topic (tmd_torque.ros.pinning)")
 
         gp = self.get_parameter
         self.settings = sim_settings_for(float(gp("control_rate_hz").value),
@@ -380,6 +453,7 @@ class SimBridgeNode(Node):
         self.boot_id = secrets.token_hex(4)
         self.n_loads = 0
         self._loading: str | None = None  # what the worker thread is loading, if anything
+        self.busy_answers = 0  # load requests answered busy (another load under way)
 
         self.scenario = make_scenario(
             str(gp("object_spec").value), str(gp("grasp_file").value),
@@ -399,19 +473,25 @@ class SimBridgeNode(Node):
         self.diagnostics_pub = self.create_publisher(
             DiagnosticArray, diag.DIAGNOSTICS_TOPIC, diag.DIAGNOSTICS_QOS)
         self.scenario_pub = self.create_publisher(String, "~/scenario", LATCHED)
+        self.epoch_pub = self.create_publisher(HandEpoch, "hand_epoch", LATCHED)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", RELIABLE_1) \
             if self.publish_clock else None
         # inputs keep 50 samples: with depth 1, a flood of invalid messages from another writer
         # would overwrite the valid ones before they are taken (bench/bench_flood.py)
-        subscribe_draining(self, Float64MultiArray, "hand_position_controller/commands",
-                           self._on_command, INPUT_QOS)
-        self.create_subscription(GravityRamp, "gravity_ramp", self._on_ramp, INPUT_QOS)
-        # the loading services in a group of their own: while one awaits its worker thread,
-        # the default group (stepping timer, commands) keeps running; loads queue up
-        loader_group = MutuallyExclusiveCallbackGroup()
-        self.create_service(LoadScenario, "~/load_scenario", self._on_load_scenario,
-                            callback_group=loader_group)
-        self.create_service(Trigger, "~/reset", self._on_reset, callback_group=loader_group)
+        self.pins = PublisherPins(self, bool(gp("pin_publishers").value),
+                                  on_change=self._on_pins_changed)
+        self.pins.subscribe(Float64MultiArray, "hand_position_controller/commands",
+                            self._on_command, INPUT_QOS, draining=True)
+        self.pins.subscribe(GravityRamp, "gravity_ramp", self._on_ramp, INPUT_QOS)
+        self.pins.make_monitor()
+        # the loading services in a reentrant group of their own: while one awaits its worker
+        # thread, the default group (stepping timer, commands) keeps running, and a request
+        # meanwhile is answered at once ("busy") instead of waiting unanswered in the queue
+        loader_group = ReentrantCallbackGroup()
+        serve_draining(self, LoadScenario, "~/load_scenario", self._on_load_scenario,
+                       drained=self._busy_load, depth=100, callback_group=loader_group)
+        self.create_service(Trigger, "~/reset", self._on_reset, callback_group=loader_group,
+                            qos_profile=deep_service_qos(100))
         self.create_service(Trigger, "~/remove_table", self._on_remove_table)
         self.k_p_nm_per_rad = float(gp("k_p_nm_per_rad").value)
 
@@ -423,6 +503,7 @@ class SimBridgeNode(Node):
                           clock=steady)
         self._publish_outputs(force_all=True)
         self._publish_scenario()
+        self.pins.check(force_report=True)
         self.get_logger().info(
             f"sim_bridge up: {self.scenario.describe()}, q_closed "
             f"{np.round(self.bridge.closed.q_closed_rad, 3).tolist()} rad, fingers in contact "
@@ -442,6 +523,7 @@ class SimBridgeNode(Node):
             **sc.describe(), "object_spec": sc.obj.spec, "grasp": sc.grasp.to_dict(),
             "q_closed_rad": self.bridge.closed.q_closed_rad.tolist(),
             "sim_clock_s": self.sim_clock_s, "epoch": self.epoch})))
+        self.epoch_pub.publish(conv.make_hand_epoch(self.epoch, stamp=self._stamp()))
 
     @property
     def epoch(self) -> str:
@@ -478,6 +560,15 @@ class SimBridgeNode(Node):
         self._anchor_periods = self.n_periods
 
     # -- callbacks ---------------------------------------------------------------------
+    def _on_pins_changed(self, pins: PublisherPins) -> None:
+        """Safe state while an input has a second (or a foreign) publisher: hold the last
+        valid set-point (and the last lifting force: gravity_ramp is refused too)."""
+        if pins.unsafe:
+            self._set_hold(True, f"input publishers: {pins.unsafe_reason()}")
+            self.get_logger().error(
+                f"holding the last valid set-point: {pins.unsafe_reason()}",
+                throttle_duration_sec=1.0)
+
     @guarded
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:
@@ -528,6 +619,14 @@ class SimBridgeNode(Node):
             return await done
         finally:
             self._loading = None
+
+    def _busy_load(self, request, response):
+        """The answer to a load request taken while another one is handled (serve_draining)."""
+        self.busy_answers += 1
+        what = self._loading or "the scenario requested before"
+        response.success = False
+        response.message = f"busy: still loading {what}; scenario not loaded"
+        return response
 
     @guarded_service
     async def _on_load_scenario(self, request, response):
@@ -630,8 +729,7 @@ class SimBridgeNode(Node):
         if due(self.js_every):
             stamp = self._stamp()
             q, qd, eff = self.bridge.joint_state()
-            self.js_pub.publish(conv.make_joint_state(hand.JOINT_NAMES, q, qd, eff, stamp=stamp,
-                                                      epoch=self.epoch))
+            self.js_pub.publish(conv.make_joint_state(hand.JOINT_NAMES, q, qd, eff, stamp=stamp))
             p_o, q_o = self.bridge.object_pose_world()
             pose = conv.make_pose_stamped(p_o, q_o, frame_id=self.world_frame, stamp=stamp)
             self.object_pose_pub.publish(pose)
