@@ -101,7 +101,8 @@ def add_parser(subparsers) -> None:
     _common(p)
     p.add_argument("--f-g", type=force_arg, required=True,
                    help="gravity magnitude F_g (N), within bounds.FORCE_N")
-    p.add_argument("--wrench", type=wrench_component_arg, nargs=6, metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
+    p.add_argument("--wrench", type=wrench_component_arg, nargs=6,
+                   metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"),
                    help="extra external wrench (N, N m) about the com, hand frame")
     p.set_defaults(func=_cmd_optimize)
     q = subparsers.add_parser("fg-max", help="largest holdable gravity magnitude (Sec. IV-B)")
