@@ -36,13 +36,13 @@ from scipy.spatial.transform import Rotation
 from tmd_torque.atomic import atomic_write_text
 from tmd_torque.data.labels import LabelConfig, object_seed
 from tmd_torque.grasps.contacts import grasp_contacts
+from tmd_torque.grasps.problem import problem_from_grasp
 from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import decomposition as dec
 from tmd_torque.objects import load_object, signed_distance
 from tmd_torque.objects.mjcf import object_mjcf_parts
 from tmd_torque.optimizer.fg_max import fg_max
-from tmd_torque.optimizer.from_grasp import problem_from_grasp
 from tmd_torque.sim.protocol import GraspSimulation
 from tmd_torque.sim.scene import build_scene
 from tmd_torque.sim.settings import SimSettings
@@ -139,7 +139,7 @@ def grasps(obj, oid, args, kin) -> dict:
         n_c.append(len(c.point_indices))
         if len(c.point_indices):
             r = Rotation.from_quat(gc.quat_xyzw_object_hand).as_matrix()
-            p_obj = c.p_contact_hand_m @ r.T + gc.p_hand_object_m
+            p_obj = c.p_contact_hand_m @ r.T + gc.p_object_hand_m
             off += int(np.sum(signed_distance(obj, p_obj, surface="mesh") > 1e-3))
     total = int(sum(n_c))
     return {"kept": len(gs), "closed": n_closed, "skipped": skipped,

@@ -97,7 +97,7 @@ def test_finger_forces_match_a_per_contact_sum(box_grasps, kin):
         q0 = np.clip(q0, Q_MIN_RAD, Q_MAX_RAD)
         q16 = np.concatenate([[q0[3 * f], q0[3 * f + 1], q0[3 * f + 2], q0[3 * f + 2]]
                               for f in range(4)])
-        scene.set_state(np.asarray(g.p_hand_object_m), R, q16)
+        scene.set_state(np.asarray(g.p_object_hand_m), R, q16)
         scene.close(q0)
     assert checked["steps"] > 100 and checked["touching"] > 10
 
@@ -167,7 +167,7 @@ def test_box_grasps_touch_the_object(box_grasps, kin):
         np.testing.assert_allclose(g.R_object_hand[:, 2], g.approach_dir_object, atol=1e-9)
         assert g.score >= 0 and g.score_kind == "epsilon_gws"
         # no part of the hand's contact points lies deep inside the table
-        p_obj = kin.contact_points_hand(g.q_rad)[0] @ g.R_object_hand.T + g.p_hand_object_m
+        p_obj = kin.contact_points_hand(g.q_rad)[0] @ g.R_object_hand.T + g.p_object_hand_m
         assert p_obj[:, 2].min() > -0.005
     # within a group, grasps are sorted by score
     for k in set(groups):
@@ -182,10 +182,10 @@ def test_sampler_deterministic_for_a_seed(box_grasps, kin):
     assert len(again) == len(grasps)
     for g, h in zip(grasps, again, strict=True):
         np.testing.assert_array_equal(g.q_rad, h.q_rad)
-        np.testing.assert_array_equal(g.p_hand_object_m, h.p_hand_object_m)
+        np.testing.assert_array_equal(g.p_object_hand_m, h.p_object_hand_m)
         assert g.group == h.group and g.score == h.score
     other = sample_grasps(obj, np.random.default_rng(8), n_candidates=80, kin=kin, config=CFG)
-    assert not np.allclose(other[0].p_hand_object_m, grasps[0].p_hand_object_m)
+    assert not np.allclose(other[0].p_object_hand_m, grasps[0].p_object_hand_m)
 
 
 def test_score_fn_hook(kin):
@@ -235,8 +235,8 @@ def test_fg_max_score_ranks_by_the_optimizers_holdable_weight(tmp_path):
     independently from the saved grasp; within a group the scores are sorted."""
     from tmd_torque.cli import main as cli_main
     from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.optimizer.fg_max import fg_max
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
 
     out = tmp_path / "g.json"
     assert cli_main(["grasps", "sample", "box:0.05,0.07,0.12", "-o", str(out), "--seed", "1",
@@ -256,8 +256,8 @@ def test_kept_grasps_hold_weight_and_unfilled_groups_are_reported(box_set, kin):
     """Issue 8 item 5: every returned grasp holds >= 0.5 N (verified F_g^max, the grasp as
     sampled); without the check the same seed returns grasps that hold less; groups with fewer
     than 3 accepted grasps are reported."""
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.optimizer import convex
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
     from tmd_torque.optimizer.model import gravity_wrench
     from tmd_torque.optimizer.solver import solve
 

@@ -76,7 +76,7 @@ def test_registration_canonicalises_and_refuses_duplicates():
 def _fake_closed():
     rng = np.random.default_rng(0)
     quat = rng.normal(size=4)
-    return SimpleNamespace(q_closed_rad=rng.uniform(0, 1, 12), p_hand_object_m=rng.normal(size=3),
+    return SimpleNamespace(q_closed_rad=rng.uniform(0, 1, 12), p_object_hand_m=rng.normal(size=3),
                            quat_xyzw_object_hand=quat / np.linalg.norm(quat), obj="the object",
                            grasp=SimpleNamespace(meta={}))
 
@@ -90,7 +90,7 @@ def test_the_adapter_gives_the_closed_grasp_to_the_predictor():
     np.testing.assert_array_equal(tau, np.arange(12.0))
     inp = seen[-1]
     np.testing.assert_array_equal(inp.q_rad, closed.q_closed_rad)
-    np.testing.assert_array_equal(inp.p_object_hand_m, closed.p_hand_object_m)
+    np.testing.assert_array_equal(inp.p_object_hand_m, closed.p_object_hand_m)
     np.testing.assert_allclose(inp.quat_xyzw_object_hand, closed.quat_xyzw_object_hand,
                                atol=1e-15)
     assert inp.f_g_n == 3.0 and inp.obj == "the object" and inp.sdf is None
@@ -120,32 +120,10 @@ def test_baseline_faces_agree(f_g):
             np.testing.assert_array_equal(node.tau_nm, ref)
 
 
-def test_compatibility_modules_re_export_the_one_registry():
-    from tmd_torque.control import baselines as old_bl
-    from tmd_torque.control import predictors as old_pred
-    from tmd_torque.network import sources as old_net
-    from tmd_torque.optimizer import predictor as old_opt_pred
-    from tmd_torque.optimizer import sim_source as old_opt_src
-    from tmd_torque.sim import torque_sources as old_src
-    from tmd_torque.torques import network, optimizer
-
-    assert old_pred.make_predictor is torques.make_predictor
-    assert old_pred.PredictionInput is torques.PredictionInput
-    assert old_pred.predict_safe is torques.predict_safe
-    assert old_src.get_torque_source is torques.get_torque_source
-    assert old_src.BaselineScaled is torques.BaselineScaled
-    assert old_bl.baseline_scaled_nm is baseline_scaled_nm
-    assert old_opt_pred.optimizer_predictor is optimizer.optimizer_predictor
-    assert old_opt_src.OptimizerTorques is optimizer.OptimizerTorques
-    assert old_opt_src.OptimizerInfeasibleError is optimizer.OptimizerInfeasibleError
-    assert old_net.NetworkTorques is network.NetworkTorques
-    assert old_net.network_predictor is network.network_predictor
-
-
 def test_importing_the_registry_stays_light():
-    code = ("import sys, tmd_torque.torques, tmd_torque.sim.torque_sources, "
-            "tmd_torque.control.predictors, tmd_torque.optimizer.sim_source, "
-            "tmd_torque.network.sources as s; "
+    code = ("import sys, tmd_torque.torques, tmd_torque.torques.registry, "
+            "tmd_torque.torques.adapter, tmd_torque.torques.optimizer, "
+            "tmd_torque.torques.network as s; "
             "heavy = [m for m in ('torch', 'pinocchio', 'clarabel', 'onnxruntime', 'mujoco') "
             "if m in sys.modules]; print(heavy); sys.exit(bool(heavy))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -199,11 +177,11 @@ def test_network_faces_agree_on_a_closed_grasp(tmp_path):
     assert src.name == "network" and not np.isfinite(src.last_compute_s)
     tau = src(closed, 3.0)
     assert src.last_compute_s > 0
-    sdf = sdf_for_object(box.mesh, T_hand_object(closed.p_hand_object_m,
+    sdf = sdf_for_object(box.mesh, T_hand_object(closed.p_object_hand_m,
                                                  closed.quat_xyzw_object_hand), DEFAULT_GRID)
     node = torques.make_predictor("network", weights=str(base), runtime="torch")
     inp = torques.PredictionInput(
-        q_rad=closed.q_closed_rad, f_g_n=3.0, p_object_hand_m=closed.p_hand_object_m,
+        q_rad=closed.q_closed_rad, f_g_n=3.0, p_object_hand_m=closed.p_object_hand_m,
         quat_xyzw_object_hand=closed.quat_xyzw_object_hand, sdf=sdf)
     np.testing.assert_array_equal(tau, node.fn(inp))  # the source returns the raw prediction
     out = torques.predict_safe(node, inp)  # the node's face clamps it

@@ -12,11 +12,15 @@ object meshes and the closed grasps' poses, one shard per object::
 
 Grids are built for the grasps that have labels; the others (F_g^max < 0.1 N, failed) stay
 zero. Kinds (flag per sample): ``exact`` = ``sdf_for_object(mesh, T_hand_object)``;
-``observed`` = the same for the completed shape (``perception.completion.complete_shape``, the
-voxelizer node's completion) of one depth view of the object resting upright on the table,
-camera 0.54 m from the object centre at azimuth ~ U(0, 360) deg and elevation ~ U(13, 36) deg
-(the two views of ``bench/bench_voxelizer.py``), seeded by the object id. Every grasp has both
-kinds.
+``observed`` = the same for the completed shape of one depth view of the object resting
+upright on the table, seeded by the object id (``perception.single_view.complete_object``).
+Every grasp has both kinds.
+
+Grid method (``sdf_method``, recorded in ``sdf_manifest.json``): ``exact`` (default, the grids
+the shipped network was trained on) computes every grid with ``sdf_for_object``; ``fast``
+builds one object-frame SDF per object (``perception.sdf_grid.ObjectSdf``) for the mesh and one
+for the completed view, and resamples both per grasp (within ``ObjectSdf``'s stated tolerance
+of ``exact``; docs/DATASET.md). A folder's grids are all of one method.
 
 Quantisation: d in [-t, t] (t = truncation, 30 mm) -> round((d / t + 1) 127.5) in 0..255; the
 error is at most half a step, t / 255 = 0.118 mm (``dequantise``; ``quantisation_error_mm``),
@@ -28,7 +32,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import math
 import time
 from pathlib import Path
 
@@ -36,13 +39,11 @@ import numpy as np
 
 from tmd_torque import parallel
 from tmd_torque.atomic import atomic_write, atomic_write_text
-from tmd_torque.data.labels import object_seed
+from tmd_torque.perception.single_view import complete_object
 
 log = logging.getLogger(__name__)
 
 SDF_MANIFEST = "sdf_manifest.json"
-CAMERA_DISTANCE_M = 0.54
-ELEVATION_RANGE_DEG = (13.0, 36.0)
 
 
 def quantise(sdf_m: np.ndarray, truncation_m: float) -> np.ndarray:
@@ -62,44 +63,23 @@ def quantisation_error_mm(sdf_m: np.ndarray, truncation_m: float) -> float:
     return 1e3 * float(np.max(np.abs(dequantise(quantise(d, truncation_m), truncation_m) - d)))
 
 
-def observed_view(mesh_object, object_id: str):
-    """(camera position, look-at) of the object's synthetic view (module docstring), object
-    resting with its frame at the world origin."""
-    rng = np.random.default_rng([object_seed(object_id), 7])
-    az = rng.uniform(0.0, 2 * math.pi)
-    el = math.radians(rng.uniform(*ELEVATION_RANGE_DEG))
-    look = np.array([0.0, 0.0, float(mesh_object.bounds[1, 2]) / 2])
-    cam = look + CAMERA_DISTANCE_M * np.array([math.cos(el) * math.cos(az),
-                                               math.cos(el) * math.sin(az), math.sin(el)])
-    return cam, look
+SDF_METHODS = ("exact", "fast")
 
 
-def complete_object(mesh_object, object_id: str):
-    """(completed mesh in the object frame, view info) of the object's synthetic view."""
-    from tmd_torque.perception.completion import complete_shape
-    from tmd_torque.perception.depth_view import render_point_cloud
-
-    cam, look = observed_view(mesh_object, object_id)
-    view = render_point_cloud(mesh_object, cam, look, 160, 120, 40.0, table_z_m=0.0)
-    free = view.points_world_m[view.on_table]
-    res = complete_shape(view.object_points_world_m, cam, free_points_world_m=free)
-    info = {"camera_m": [float(v) for v in cam], "n_points": int((~view.on_table).sum()),
-            "plane": None if res.plane_normal is None else [float(v) for v in res.plane_normal],
-            "fallback": getattr(res, "fallback_reason", None)}
-    return res.mesh_world, info
-
-
-def object_observations(spec: str, object_id: str, p_hand_object_m: np.ndarray,
-                        quat_xyzw_object_hand: np.ndarray) -> dict:
+def object_observations(spec: str, object_id: str, p_object_hand_m: np.ndarray,
+                        quat_xyzw_object_hand: np.ndarray, sdf_method: str = "exact") -> dict:
     """Both SDF kinds (uint8) for the G closed grasps of one object (module docstring)."""
     from scipy.spatial.transform import Rotation
 
     from tmd_torque.objects import load_object
-    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, ObjectSdf, sdf_for_object
+
+    if sdf_method not in SDF_METHODS:
+        raise ValueError(f"sdf_method must be one of {SDF_METHODS}, got {sdf_method!r}")
 
     obj = load_object(spec)
     spec_grid = DEFAULT_GRID
-    G = len(p_hand_object_m)
+    G = len(p_object_hand_m)
     exact = np.zeros((G, *spec_grid.shape), np.uint8)
     observed = np.zeros_like(exact)
     completed, info = (None, {"error": "no grasps"}) if G == 0 else (None, {})
@@ -109,17 +89,31 @@ def object_observations(spec: str, object_id: str, p_hand_object_m: np.ndarray,
         except ValueError as exc:  # too few visible points: the observed kind is absent
             info = {"error": str(exc)}
     has_obs = completed is not None
+    if sdf_method == "fast" and G:
+        fast_exact = ObjectSdf(obj.mesh, spec_grid)
+        fast_obs = ObjectSdf(completed, spec_grid) if has_obs else None
+
+        def grid_exact(T):
+            return fast_exact.grid(T, spec_grid)
+
+        def grid_obs(T):
+            return fast_obs.grid(T, spec_grid)
+    else:
+        def grid_exact(T):
+            return sdf_for_object(obj.mesh, T, spec_grid)
+
+        def grid_obs(T):
+            return sdf_for_object(completed, T, spec_grid)
     for j in range(G):
-        if not np.all(np.isfinite(p_hand_object_m[j])):
+        if not np.all(np.isfinite(p_object_hand_m[j])):
             continue
         T_oh = np.eye(4)
         T_oh[:3, :3] = Rotation.from_quat(quat_xyzw_object_hand[j]).as_matrix()
-        T_oh[:3, 3] = p_hand_object_m[j]
+        T_oh[:3, 3] = p_object_hand_m[j]
         T_ho = np.linalg.inv(T_oh)
-        exact[j] = quantise(sdf_for_object(obj.mesh, T_ho, spec_grid), spec_grid.truncation_m)
+        exact[j] = quantise(grid_exact(T_ho), spec_grid.truncation_m)
         if has_obs:
-            observed[j] = quantise(sdf_for_object(completed, T_ho, spec_grid),
-                                   spec_grid.truncation_m)
+            observed[j] = quantise(grid_obs(T_ho), spec_grid.truncation_m)
     return {"exact": exact, "observed": observed, "has_observed": np.array(has_obs),
             "view_json": np.array(json.dumps(info)),
             "truncation_m": np.array(spec_grid.truncation_m)}
@@ -132,10 +126,10 @@ def grids_sha256(arrays: dict) -> str:
     return h.hexdigest()
 
 
-def _obs_task(spec: str, object_id: str, p, quat) -> dict:
+def _obs_task(spec: str, object_id: str, p, quat, sdf_method: str = "exact") -> dict:
     logging.getLogger("tmd_torque").setLevel(logging.ERROR)
     t0 = time.perf_counter()
-    a = object_observations(spec, object_id, p, quat)
+    a = object_observations(spec, object_id, p, quat, sdf_method)
     from tmd_torque.data.generate import shard_bytes
 
     return {"object_id": object_id, "data": shard_bytes(a), "grids_sha256": grids_sha256(a),
@@ -150,10 +144,14 @@ def load_observations(path) -> dict:
 
 
 def build_observations(out_dir, *, workers: int | None = None, address: str | None = None,
-                       check: bool = False, progress: bool = True) -> dict:
+                       check: bool = False, progress: bool = True,
+                       sdf_method: str | None = None) -> dict:
     """Build the missing SDF shards of every done label shard (Ray, one task per object).
 
-    With ``check``, every shard is rebuilt and its grid hash compared with the recorded one."""
+    With ``check``, every shard is rebuilt and its grid hash compared with the recorded one.
+    ``sdf_method`` (module docstring): None keeps the folder's recorded method ("exact" for a
+    new folder or one made before the method was recorded); another than the recorded one is
+    refused (move ``sdf/`` and the SDF manifest away to rebuild with it)."""
     from tmd_torque.data.generate import load_shard, read_manifest
 
     out = Path(out_dir)
@@ -165,6 +163,14 @@ def build_observations(out_dir, *, workers: int | None = None, address: str | No
         tmp.unlink()
     mp = out / SDF_MANIFEST
     sdf_doc = json.loads(mp.read_text()) if mp.is_file() else {"objects": {}}
+    recorded = sdf_doc.get("sdf_method", "exact")
+    if sdf_method is not None and sdf_method not in SDF_METHODS:
+        raise ValueError(f"sdf_method must be one of {SDF_METHODS}, got {sdf_method!r}")
+    if sdf_method is not None and sdf_doc["objects"] and sdf_method != recorded:
+        raise ValueError(f"{mp}: its grids were built with sdf_method {recorded!r}, not "
+                         f"{sdf_method!r}; move {out / 'sdf'} and {mp} away to rebuild")
+    method = sdf_method or recorded
+    sdf_doc["sdf_method"] = method
     todo = []
     for oid, rec in sorted(doc["objects"].items()):
         if rec["status"] != "done":
@@ -177,7 +183,7 @@ def build_observations(out_dir, *, workers: int | None = None, address: str | No
         # grids only for grasps with labels (the others have F_g^max < 0.1 N or failed)
         p = a["p_hand_object_m"].copy()
         p[~np.isin(np.arange(len(p)), a["label_grasp"])] = np.nan
-        todo.append((rec["spec"], oid, p, a["quat_xyzw_object_hand"]))
+        todo.append((rec["spec"], oid, p, a["quat_xyzw_object_hand"], method))
     mismatches: list[str] = []
     if todo:
         def on_result(res: dict) -> None:
@@ -194,5 +200,5 @@ def build_observations(out_dir, *, workers: int | None = None, address: str | No
         parallel.map_tasks(_obs_task, todo, on_result,
                            executor=parallel.RayExecutor(workers, address, object_store_mb=512),
                            progress=progress, desc="SDF", unit="obj")
-    return {"built": len(todo), "objects": len(sdf_doc["objects"]),
+    return {"built": len(todo), "objects": len(sdf_doc["objects"]), "sdf_method": method,
             "checked": check, "hash_mismatches": mismatches}

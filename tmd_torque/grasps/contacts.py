@@ -12,7 +12,7 @@ contact when
 
     -max_penetration_m <= d_i < threshold_m        (default threshold 0.25 mm; paper: 1 mm).
 
-Decision on the threshold (issue 8, docs/GROUND_TRUTH.md section 5): the paper's 1 mm
+Decision on the threshold (docs/GROUND_TRUTH.md section 5): the paper's 1 mm
 (``PAPER_THRESHOLD_M``) plans force on 8-9 points per grasp where MuJoCo, after closing, loads
 3-4; its optimal torques held at F_g on only 64-71 % of grasps in the simulation (rotation q90
 10-17 deg). Measured on the bench set and on fresh YCB grasps, 0.25 mm held 90-96 % (F'_g - F_g
@@ -50,7 +50,7 @@ from tmd_torque.objects import ObjectModel, closest_point_and_normal, load_objec
 
 #: the paper's contact threshold (Sec. IV-B), kept for comparison
 PAPER_THRESHOLD_M = 1e-3
-#: the project's contact threshold (module docstring: chosen by measurement, issue 8)
+#: the project's contact threshold (module docstring: chosen by measurement)
 DEFAULT_THRESHOLD_M = 2.5e-4
 DEFAULT_MAX_PENETRATION_M = 5e-3
 
@@ -101,7 +101,7 @@ def _check_threshold(threshold_m: float, max_penetration_m: float) -> None:
 def contacts_at_pose(
     obj: ObjectModel,
     kin: HandKinematics,
-    p_hand_object_m,
+    p_object_hand_m,
     R_object_hand,  # noqa: N803
     q_rad,
     *,
@@ -110,11 +110,11 @@ def contacts_at_pose(
 ) -> GraspContacts:
     """``grasp_contacts`` for an explicit hand pose (p, R) in the object frame and q (12,)."""
     _check_threshold(threshold_m, max_penetration_m)
-    t = np.asarray(p_hand_object_m, dtype=float)
+    t = np.asarray(p_object_hand_m, dtype=float)
     R = np.asarray(R_object_hand, dtype=float)
     if t.shape != (3,) or R.shape != (3, 3) or not (np.all(np.isfinite(t)) and
                                                      np.all(np.isfinite(R))):
-        raise ValueError("p_hand_object_m must be (3,) and R_object_hand (3, 3), finite")
+        raise ValueError("p_object_hand_m must be (3,) and R_object_hand (3, 3), finite")
     if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
         raise ValueError("R_object_hand is not a rotation matrix")
     p_hand_all, _ = kin.contact_points_hand(q_rad)
@@ -169,6 +169,6 @@ def grasp_contacts(
     obj = load_object(grasp.object_spec) if obj is None else obj
     kin = HandKinematics() if kin is None else kin
     return contacts_at_pose(
-        obj, kin, grasp.p_hand_object_m, grasp.R_object_hand, grasp.q_rad,
+        obj, kin, grasp.p_object_hand_m, grasp.R_object_hand, grasp.q_rad,
         threshold_m=threshold_m, max_penetration_m=max_penetration_m,
     )

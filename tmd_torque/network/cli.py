@@ -62,7 +62,7 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
 
     over the ``network_x<s>`` sources of ``summary`` (``sim.report.summary`` of the results,
     with ``source_ids`` of the results file under ``"source_ids"``), the smallest s on ties;
-    m = ``hold_margin`` (0.05: half of the issue's 10-point allowance, for the step from the
+    m = ``hold_margin`` (0.05: half of the goal's 10-point allowance, for the step from the
     validation to unseen objects). If no scale holds that often, the one that holds most.
     ValueError if the evaluation lacks the optimizer or scaled sources, or was made with
     other weights than ``sha256``."""
@@ -168,13 +168,13 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     obj = load_object(g.object_spec)
     mesh = obj.mesh
     if args.sdf == "observed":
-        from tmd_torque.data.observations import complete_object
+        from tmd_torque.perception.single_view import complete_object
 
         mesh = complete_object(obj.mesh, obj.spec)[0]
-    sdf = sdf_for_object(mesh, _T_hand_object(g.p_hand_object_m, g.quat_xyzw_object_hand),
+    sdf = sdf_for_object(mesh, _T_hand_object(g.p_object_hand_m, g.quat_xyzw_object_hand),
                          DEFAULT_GRID)
     net = NetworkPredictor(args.weights, runtime=args.runtime)
-    out = net.predict(sdf, pose_features(g.p_hand_object_m, g.quat_xyzw_object_hand), g.q_rad,
+    out = net.predict(sdf, pose_features(g.p_object_hand_m, g.quat_xyzw_object_hand), g.q_rad,
                       args.f_g)
     doc = {"tau_nm": [float(v) for v in out.tau_nm], "f_g_n": args.f_g, "sdf": args.sdf,
            "compute_time_s": out.compute_s, "runtime": args.runtime, "weights_sha256": net.sha256}

@@ -27,7 +27,8 @@ Configurations (``CONFIGS``)
   of 1024 (the paper's Fig. 3 with the channel widths that ENVIRONMENT.md measured).
 * ``cpu``: the same depth with strided convolutions instead of convolution + pooling (the stride
   does the pooling: 64x fewer multiply-adds in the first layer), 512 features, head 3 x 512. Shaped
-  for the < 2 ms budget of the 2-core CPU; the accuracy/latency comparison is in the README.
+  for the < 2 ms budget of the 2-core CPU; the accuracy/latency comparison is in
+  docs/EVALUATION.md ("Latency").
 * ``cpu-contact``: ``cpu`` plus the contact features phi(o, q) (``contact_features``: the grid
   sampled at the hand's 1027 potential contact points placed by forward kinematics, per-link
   summaries and the links' contact Jacobians), which enter the head through a 256-wide layer.
@@ -117,11 +118,11 @@ CONFIGS = {
 }
 
 
-def pose_features(p_hand_object_m, quat_xyzw_object_hand) -> np.ndarray:
+def pose_features(p_object_hand_m, quat_xyzw_object_hand) -> np.ndarray:
     """(..., 6) [g_hand, p_O_hand] of hand poses in the object frame (module docstring)."""
     from scipy.spatial.transform import Rotation
 
-    p = np.asarray(p_hand_object_m, dtype=np.float64)
+    p = np.asarray(p_object_hand_m, dtype=np.float64)
     R = Rotation.from_quat(np.asarray(quat_xyzw_object_hand, dtype=np.float64)).as_matrix()
     Rt = np.swapaxes(R, -1, -2)
     g = Rt @ np.array([0.0, 0.0, -1.0])

@@ -9,8 +9,8 @@
   (``tmd_torque.parallel``); ``results``: its resumable results store; ``report``: statistics,
   by-load table, object-cluster bootstrap, markdown tables; ``figures``: the grasp picture
   (Fig. 1) and the Fig. 5 / Fig. 7 densities.
-- ``torque_sources``: compatibility re-export of ``tmd_torque.torques`` (``source(closed, F_g)
-  -> tau (12,)``: the one registry of torque sources, the adapter, the baselines).
+- torque sources (``source(closed, F_g) -> tau (12,)``): the one registry is
+  ``tmd_torque.torques``.
 - ``examples``: a hand-made box grasp for tests and benchmarks.
 - ``cli``: ``tmd-torque sim run|sweep|evaluate|report``.
 """

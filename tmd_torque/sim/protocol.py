@@ -141,7 +141,7 @@ class SimContact:
 class ClosedGrasp:
     """The grasp after the fingers closed on the object (protocol step 3).
 
-    Poses: ``p_*_m`` positions (m), ``quat_*_xyzw`` quaternions (ROS order). ``T_object_hand``
+    Poses: ``p_*_m`` positions (m), ``quat_xyzw_*`` quaternions (ROS order). ``T_object_hand``
     here is the *actual* relative pose at closing (the object may have been nudged by the
     fingers); ``grasp`` is the nominal input grasp."""
 
@@ -150,10 +150,10 @@ class ClosedGrasp:
     q_closed_rad: np.ndarray  # (12,) ACTUATED_JOINT_NAMES
     q_closed_full_rad: np.ndarray  # (16,) JOINT_NAMES
     p_world_object_m: np.ndarray
-    quat_world_object_xyzw: np.ndarray
+    quat_xyzw_world_object: np.ndarray
     p_world_hand_m: np.ndarray
-    quat_world_hand_xyzw: np.ndarray
-    p_hand_object_m: np.ndarray  # palm origin in the object frame (like Grasp.p_hand_object_m)
+    quat_xyzw_world_hand: np.ndarray
+    p_object_hand_m: np.ndarray  # palm origin in the object frame (like Grasp.p_object_hand_m)
     quat_xyzw_object_hand: np.ndarray
     contacts: list[SimContact]
     fingers_touched: tuple[str, ...]  # fingers that stopped closing on contact
@@ -179,7 +179,7 @@ class ClosedGrasp:
         g = replace(self.grasp, q_rad=np.array(self.q_closed_rad, dtype=float),
                     meta=dict(self.grasp.meta))
         if actual_pose:
-            g = replace(g, p_hand_object_m=np.array(self.p_hand_object_m),
+            g = replace(g, p_object_hand_m=np.array(self.p_object_hand_m),
                         quat_xyzw_object_hand=np.array(self.quat_xyzw_object_hand))
         return g
 
@@ -194,7 +194,7 @@ class ClosedGrasp:
             "object_shift_closing_mm": 1e3 * float(self.object_shift_closing_m),
             "object_settle_time_s": float(self.object_settle_time_s),
             "object_settle_tilt_deg": float(self.object_settle_tilt_deg),
-            "p_hand_object_m": [float(v) for v in self.p_hand_object_m],
+            "p_hand_object_m": [float(v) for v in self.p_object_hand_m],
             "quat_xyzw_object_hand": [float(v) for v in self.quat_xyzw_object_hand],
         }
 
@@ -321,7 +321,7 @@ def check_torques(tau_nm, what: str = "tau_nm") -> np.ndarray:
 def _check_grasp(grasp: Grasp) -> None:
     if not isinstance(grasp, Grasp):
         raise ValueError(f"grasp must be a tmd_torque.grasps Grasp, got {type(grasp).__name__}")
-    for name, n in (("p_hand_object_m", 3), ("quat_xyzw_object_hand", 4), ("q_rad", 12),
+    for name, n in (("p_object_hand_m", 3), ("quat_xyzw_object_hand", 4), ("q_rad", 12),
                     ("approach_dir_object", 3)):
         v = np.asarray(getattr(grasp, name), dtype=float)
         if v.shape != (n,) or not np.all(np.isfinite(v)):
@@ -469,7 +469,7 @@ class GraspSimulation:
 
         # nominal hand pose in the world: T_world_object(rest) * T_object_hand
         p_wo = sc.object_rest_pos_world_m
-        p_grasp = p_wo + self.grasp.p_hand_object_m
+        p_grasp = p_wo + self.grasp.p_object_hand_m
         R_wh = Rotation.from_quat(self.grasp.quat_xyzw_object_hand)
         quat_wh = _quat_xyzw_to_wxyz(R_wh.as_quat())
         a_world = np.asarray(self.grasp.approach_dir_object, dtype=float)
@@ -578,10 +578,10 @@ class GraspSimulation:
             q_closed_rad=q_closed,
             q_closed_full_rad=d.qpos[sc.full_qpos_adr].copy(),
             p_world_object_m=p_o,
-            quat_world_object_xyzw=Rotation.from_matrix(R_o).as_quat(),
+            quat_xyzw_world_object=Rotation.from_matrix(R_o).as_quat(),
             p_world_hand_m=p_h,
-            quat_world_hand_xyzw=Rotation.from_matrix(R_h).as_quat(),
-            p_hand_object_m=p_oh,
+            quat_xyzw_world_hand=Rotation.from_matrix(R_h).as_quat(),
+            p_object_hand_m=p_oh,
             quat_xyzw_object_hand=Rotation.from_matrix(R_oh).as_quat(),
             contacts=contacts,
             fingers_touched=tuple(FINGER_NAMES[i] for i in np.flatnonzero(frozen)),
@@ -678,6 +678,62 @@ class GraspSimulation:
             f_test_n=f,
             broke=t_break is not None,
             max_drop_mm=1e3 * max_drop,
+            translation_mm=1e3 * float(np.linalg.norm(com1 - self._com0_world_m)),
+            rotation_deg=rotation_angle_deg(self._R0_world_object, R1),
+            t_break_s=t_break,
+            t_hold_s=n_done * st.timestep_s,
+            n_contacts_end=len(idx),
+        )
+
+    def hold_wrench(self, force_world_n, torque_world_nm) -> HoldResult:
+        """Protocol step 5 under an arbitrary external wrench instead of a net weight.
+
+        From the state after ``apply_torques``, the table lowered as in ``hold``; the object's
+        own weight is cancelled and the wrench (F, T) (world frame, N and N m about the
+        centre of mass: MuJoCo applies ``xfrc_applied`` at the body's com) acts for the hold
+        time: xfrc = [F + m g e_z, T]. Broken when the com has moved more than
+        ``break_drop_m`` from where it was closed, in any direction (the weight test measures
+        the drop along gravity; a general wrench pushes anywhere). ``f_test_n`` = |F|,
+        ``max_drop_mm`` the largest com displacement."""
+        F = np.asarray(force_world_n, dtype=float)  # noqa: N806
+        T = np.asarray(torque_world_nm, dtype=float)  # noqa: N806
+        if F.shape != (3,) or T.shape != (3,) or not (np.all(np.isfinite(F))
+                                                       and np.all(np.isfinite(T))):
+            raise ValueError("force_world_n and torque_world_nm must be finite 3-vectors")
+        if self._state_torqued is None:
+            raise ValueError("call apply_torques() before hold_wrench()")
+        st, sc, m, d = self.settings, self.scene, self.model, self.data
+        self._set_state(self._state_torqued)
+        d.mocap_pos[sc.table_mocap_id, 2] -= st.table_drop_m
+        mass = self.scene.object_mass_kg
+        d.xfrc_applied[sc.object_body_id] = [F[0], F[1], F[2] + mass * st.gravity_m_s2,
+                                             T[0], T[1], T[2]]
+        n_total = max(1, round(st.hold_time_s / st.timestep_s))
+        com_off = np.asarray(self.obj.com_object_m, dtype=float)
+        a = sc.object_qpos_adr
+        max_move, t_break = 0.0, None
+        chunk = max(1, st.control_steps)
+        n_done = 0
+        while n_done < n_total:
+            k = min(chunk, n_total - n_done)
+            self._step(k)
+            n_done += k
+            R = quat_wxyz_to_matrix(d.qpos[a + 3:a + 7])
+            move = float(np.linalg.norm(d.qpos[a:a + 3] + R @ com_off - self._com0_world_m))
+            max_move = max(max_move, move)
+            if t_break is None and move > st.break_drop_m:
+                t_break = n_done * st.timestep_s
+                if st.stop_at_break:
+                    break
+        mujoco.mj_forward(m, d)
+        self._check_warnings("wrench phase")
+        p1, R1 = self._object_pose()
+        com1 = p1 + R1 @ com_off
+        idx, _ = self._hand_object_contacts()
+        return HoldResult(
+            f_test_n=float(np.linalg.norm(F)),
+            broke=t_break is not None,
+            max_drop_mm=1e3 * max_move,
             translation_mm=1e3 * float(np.linalg.norm(com1 - self._com0_world_m)),
             rotation_deg=rotation_angle_deg(self._R0_world_object, R1),
             t_break_s=t_break,
@@ -801,21 +857,22 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
                     f_g_min_n: float, f_g_cap_n: float, n_loads: int | None = None,
                     scene: Scene | None = None, kin=None, threshold_m: float | None = None,
                     fg_max_rtol: float | None = None, fg_max_solves: int = 12,
-                    fg_max_time_s: float | None = None) -> BoundedGrasp:
+                    fg_max_time_s: float | None = None, solver_options=None) -> BoundedGrasp:
     """The step shared by the label generator and the evaluation (paper Sec. IV-B, V-B):
 
     1. close the grasp in the protocol (``GraspSimulation(grasp, obj, seed).close()``, steps
        1-3 of the module docstring);
     2. the problem of the CLOSED grasp (measured q, actual hand pose; contacts within
        ``threshold_m``, ``problem_from_grasp``) and its F_g^max (``optimizer.fg_max`` with
-       ``fg_max_rng``, gravity along the object's -z);
+       ``fg_max_rng``, gravity along the object's -z, the solver's ``solver_options``: None for
+       the defaults);
     3. if F_g^max >= ``f_g_min_n``: F_g ~ U(F_g,min, min(F_g,cap, F_g^max)) from ``f_g_rng``
        (``draw_f_g_n``; ``n_loads`` draws, or one float for None), else ``f_g_n`` None.
 
     Errors of the closing or the optimizer (ValueError, RuntimeError, LinAlgError) propagate.
     """
+    from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.optimizer.fg_max import fg_max
-    from tmd_torque.optimizer.from_grasp import problem_from_grasp
 
     t = time.perf_counter()
     sim = GraspSimulation(grasp, obj, seed=seed, settings=settings, scene=scene)
@@ -824,8 +881,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin, threshold_m=threshold_m)
     t = time.perf_counter()
     kw = {} if fg_max_rtol is None else {"rtol": fg_max_rtol}
-    fm = fg_max(problem, g_dir, fg_max_rng, max_solves=fg_max_solves, max_time_s=fg_max_time_s,
-                **kw)
+    fm = fg_max(problem, g_dir, fg_max_rng, solver_options, max_solves=fg_max_solves,
+                max_time_s=fg_max_time_s, **kw)
     fg_max_s = time.perf_counter() - t
     f_g = (draw_f_g_n(f_g_rng, f_g_min_n, f_g_cap_n, fm.f_g_max_n, n_loads)
            if fm.f_g_max_n >= f_g_min_n else None)
