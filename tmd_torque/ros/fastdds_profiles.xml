@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- Fast DDS profile of every tmd_torque node process (tmd_torque/ros/node_main.py,
-     use_project_dds_profiles; issue 12). Only the two settings rmw_fastrtps takes from XML
+     use_project_dds_profiles). Only the two settings rmw_fastrtps takes from XML
      under RMW_FASTRTPS_USE_QOS_FROM_XML=1 are set; every ROS QoS (reliability, durability,
      depth) still comes from the code.
      - historyMemoryPolicy DYNAMIC: a received sample's buffer is allocated for it and freed

@@ -7,7 +7,7 @@ for SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``); rclpy handles SI
 with kill -9 leaves no orphaned node driving the hand. ``TMD_NO_PDEATHSIG=1`` turns it off for a
 node meant to outlive its starter.
 
-Memory (issue 12): before ``rclpy.init`` the process is pointed at the project's Fast DDS
+Memory: before ``rclpy.init`` the process is pointed at the project's Fast DDS
 profile (``fastdds_profiles.xml`` beside this module: history memory DYNAMIC, so that the buffer
 of a received sample is freed once taken, instead of rmw_fastrtps's default that keeps each
 history's largest buffer: a rejected 400 MB request otherwise stays in the predictor's memory),
@@ -89,7 +89,7 @@ def set_realtime_priority(priority: int) -> str:
 
     Why: on a shared 2-core machine the predictor's compute time per message is set by
     preemption (p99 5-10 ms in the running suite at p50 0.5-0.7 ms); under SCHED_FIFO 50 it
-    was 1.2 ms p99 (README)."""
+    was 1.2 ms p99 (docs/EVALUATION.md, "Latency")."""
     if priority == 0:
         return "normal scheduling (realtime_priority 0)"
     if not 1 <= priority <= 99:
