@@ -71,7 +71,7 @@ def test_bad_input(grasp_file, tmp_path):
         run(["optimize", str(tmp_path / "missing.json"), "--f-g", "1"])
     with pytest.raises(ValueError):
         run(["optimize", str(grasp_file[0]), "--f-g", "1", "--index", "999"])
-    with pytest.raises(ValueError):
+    with pytest.raises(SystemExit):  # refused by argparse (bounds.force_arg): one line, exit 2
         run(["optimize", str(grasp_file[0]), "--f-g", "-1"])
 
 
