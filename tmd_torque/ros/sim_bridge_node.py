@@ -100,6 +100,11 @@ set-point and the last lifting force (hold reason ``input publishers: ...``) and
 on ``/diagnostics`` (status ``sim_bridge: input publishers``) until the pinned one is alone
 again.
 
+Memory per load is constant: after a switch the previous scenario is freed at once
+(``tmd_torque.sim.scenario.reclaim_memory``: its trimesh meshes sit in reference cycles, which
+the cyclic collector would reach only rarely; then the heap is trimmed), and ``main`` freezes
+the imported modules' objects (``gc.freeze``) so that this collection takes milliseconds.
+
 Loading answers at once: a ``~/load_scenario`` or ``~/reset`` while a load is under way answers
 success=false ``busy: still loading ...`` immediately (it is not queued).
 
@@ -116,6 +121,7 @@ from __future__ import annotations
 
 import collections
 import functools
+import gc
 import json
 import secrets
 import threading
@@ -151,7 +157,12 @@ from tmd_torque.ros.pinning import PublisherPins
 from tmd_torque.ros.qos import LATCHED, RELIABLE_1, deep_service_qos
 from tmd_torque.ros.services import serve_draining
 from tmd_torque.sim.bridge import ArmLiftSettings, BridgeSim, camera_rays
-from tmd_torque.sim.scenario import Scenario, make_scenario, sim_settings_for  # noqa: F401
+from tmd_torque.sim.scenario import (  # noqa: F401
+    Scenario,
+    make_scenario,
+    reclaim_memory,
+    sim_settings_for,
+)
 from tmd_torque_msgs.msg import GravityRamp, HandEpoch
 from tmd_torque_msgs.srv import LoadScenario
 
@@ -387,6 +398,7 @@ class SimBridgeNode(Node):
 
     def _switch_to(self, scenario: Scenario, bridge: BridgeSim) -> None:
         self.scenario, self.bridge = scenario, bridge
+        reclaim_memory()   # the previous scenario's meshes, now unreachable (module docstring)
         self.n_loads += 1
         self._publish_scenario()
         self._last_cmd_s = None
@@ -635,6 +647,10 @@ class SimBridgeNode(Node):
 
 
 def main(args=None) -> None:
+    # everything imported so far lives as long as the process: out of the cyclic collector's
+    # sight, so that reclaim_memory's gc.collect after a load takes milliseconds, not ~70 ms
+    gc.collect()
+    gc.freeze()
     run_node(SimBridgeNode, args)
 
 

@@ -4,6 +4,8 @@ against ``tmd_torque.bounds``, and the simulation settings of a control rate and
 
 from __future__ import annotations
 
+import ctypes
+import gc
 import json
 import math
 import subprocess
@@ -138,3 +140,32 @@ def check_mesh_file(object_spec: str) -> None:
     kind, arg, _ = parse_spec(object_spec)
     if kind == "mesh":
         bounds.check_mesh_file(arg)
+
+
+def _libc_malloc_trim():
+    """glibc's ``malloc_trim`` (None where the C library has none: musl, macOS)."""
+    try:
+        return ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+_MALLOC_TRIM = _libc_malloc_trim()
+
+
+def reclaim_memory() -> tuple[int, bool]:
+    """Free what a dropped scenario leaves behind; returns (objects collected, trimmed).
+
+    Why both steps. A scenario's meshes are ``trimesh.Trimesh`` objects, and each one is in
+    reference cycles of its own making (its ``ray``, ``nearest``, ``permutate`` and ``visual``
+    helpers point back at the mesh; the file loader's ``Scene`` holds the open file), so
+    dropping a scenario frees its vertex, face and cache arrays (about 1.6 MB for a YCB
+    mesh) only when the cyclic garbage collector's oldest generation next runs, which in a
+    process with a large long-lived heap is rare: the memory grew with every load.
+    ``gc.collect()`` frees them at once (its cost is proportional to the objects it tracks:
+    ``gc.freeze()`` at process start keeps it to milliseconds). Then ``malloc_trim(0)``
+    (glibc) hands the freed heap pages back to the system; without it the resident size
+    still creeps up by the heap's fragmentation (~0.1 MB per load) though nothing leaks."""
+    n = gc.collect()
+    trimmed = bool(_MALLOC_TRIM(0)) if _MALLOC_TRIM is not None else False
+    return n, trimmed
