@@ -6,15 +6,26 @@ worker thread while the node's executor keeps stepping the simulation and publis
 listens to ``joint_states``, and for each ``--grasp-file`` loads that scenario ``--repeats``
 times; it prints the largest gap between two joint-state messages during each load and, as the
 baseline in the same run, during a quiet window of at least as long after it (ratio = load /
-quiet).
+quiet), and the node process's resident size after each load (``rss_mb``, /proc/PID/statm).
+
+``--memory N``: instead, memory per scenario load in this process, without ROS: the scenario
+(``make_scenario`` + ``BridgeSim.load``, what sim_bridge holds) loaded N times over, each
+time replacing the one before, once the old way (``before``: no ``reclaim_memory``) and once
+as sim_bridge does now (``after``: ``reclaim_memory`` after each switch), each in a fresh
+child process; per load (least-squares slope over the second half): the resident-size growth
+(MB, everything; tracemalloc's own bookkeeping taken off) and tracemalloc's traced growth (MB,
+Python objects and numpy arrays), so native = RSS - traced.
 
     scripts/tmd python bench/bench_scenario_load.py [--grasp-file FILE] [--repeats 3]
+    scripts/tmd python bench/bench_scenario_load.py --memory 30 [--grasp-file FILE]
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
+import os
 import subprocess
 import sys
 import time
@@ -22,12 +33,76 @@ import time
 DEFAULT_GRASPS = ["grasps/ycb_021_bleach_cleanser.json", "grasps/ycb_002_master_chef_can.json"]
 
 
+def rss_mb(pid: str | int = "self") -> float:
+    """Resident set size of a process (MB), from /proc/PID/statm."""
+    with open(f"/proc/{pid}/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def memory_per_load(grasp_file: str, n: int, reclaim: bool) -> dict:
+    """Load the scenario of ``grasp_file`` n times (module docstring); growth per load over the
+    second half, RSS and traced (MB per load)."""
+    import tracemalloc
+
+    from tmd_torque.sim.bridge import BridgeSim
+    from tmd_torque.sim.scenario import make_scenario, reclaim_memory
+
+    if reclaim:   # as sim_bridge's main does
+        gc.collect()
+        gc.freeze()
+    tracemalloc.start()
+    held, rss, traced, reclaim_ms = None, [], [], []
+    for k in range(n):
+        scenario = make_scenario("", grasp_file, 0, 0.0, k % 3)
+        bridge = BridgeSim()
+        bridge.load(scenario.grasp, scenario.obj, scenario.seed)
+        held = (scenario, bridge)
+        del scenario, bridge
+        if reclaim:
+            t0 = time.perf_counter()
+            reclaim_memory()
+            reclaim_ms.append(1e3 * (time.perf_counter() - t0))
+        rss.append(rss_mb() - tracemalloc.get_tracemalloc_memory() / 2**20)  # less its own
+        traced.append(tracemalloc.get_traced_memory()[0] / 2**20)
+    del held
+    import numpy as np
+
+    def slope(ys: list[float]) -> float:   # least-squares MB per load over the second half
+        h = len(ys) // 2
+        return round(float(np.polyfit(np.arange(len(ys) - h), ys[h:], 1)[0]), 4)
+
+    return {"mode": "after" if reclaim else "before", "grasp_file": grasp_file, "loads": n,
+            "rss_mb_first": round(rss[0], 1), "rss_mb_last": round(rss[-1], 1),
+            "rss_mb_per_load": slope(rss), "traced_mb_per_load": slope(traced),
+            "reclaim_ms_max": round(max(reclaim_ms[1:]), 1) if reclaim else None}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--grasp-file", action="append", default=None)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--memory", type=int, default=0, metavar="N",
+                    help="memory per load over N in-process loads, before/after (no ROS)")
+    ap.add_argument("--memory-mode", choices=("before", "after"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     files = args.grasp_file or DEFAULT_GRASPS
+    if args.memory_mode:   # one child of --memory
+        print(json.dumps(memory_per_load(files[0], args.memory, args.memory_mode == "after")))
+        return 0
+    if args.memory:
+        if args.memory < 4:
+            print("--memory needs at least 4 loads", file=sys.stderr)
+            return 1
+        for path in files:
+            for mode in ("before", "after"):
+                done = subprocess.run([sys.executable, __file__, "--memory", str(args.memory),
+                                       "--memory-mode", mode, "--grasp-file", path],
+                                      capture_output=True, text=True, check=False)
+                if done.returncode != 0:
+                    print(done.stderr.strip()[-500:], file=sys.stderr)
+                    return 1
+                print(done.stdout.strip().splitlines()[-1], flush=True)
+        return 0
 
     import rclpy
     from rclpy.node import Node
@@ -77,7 +152,7 @@ def main() -> int:
                 spin_for(max(1.0, t1 - t0))   # a quiet window, at least as long as the load
                 t2 = time.monotonic()
                 rows.append({"grasp_file": path, "success": bool(res and res.success),
-                             "load_s": round(t1 - t0, 3),
+                             "load_s": round(t1 - t0, 3), "rss_mb": round(rss_mb(proc.pid), 1),
                              "max_gap_loading_s": round(max_gap(t0, t1), 3),
                              "max_gap_quiet_s": round(max_gap(tq, t2), 3)})
                 rows[-1]["ratio"] = round(rows[-1]["max_gap_loading_s"]
@@ -89,7 +164,11 @@ def main() -> int:
         rclpy.shutdown()
     gaps = [r["max_gap_loading_s"] for r in rows]
     quiet = [r["max_gap_quiet_s"] for r in rows]
+    rss = [r["rss_mb"] for r in rows]
+    h = len(rss) // 2
     print(json.dumps({"loads": len(rows), "max_gap_loading_s": max(gaps),
+                      "node_rss_mb_per_load_2nd_half": round((rss[-1] - rss[h])
+                                                             / max(1, len(rss) - 1 - h), 3),
                       "max_gap_quiet_s": max(quiet), "ratio": round(max(gaps) / max(quiet), 2)}))
     return 0
 
