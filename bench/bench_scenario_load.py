@@ -39,6 +39,14 @@ def rss_mb(pid: str | int = "self") -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+def _slope(ys: list[float]) -> float | None:
+    """Least-squares growth per step of a series (MB per load); None below 2 points."""
+    if len(ys) < 2:
+        return None
+    import numpy as np
+    return round(float(np.polyfit(np.arange(len(ys)), ys, 1)[0]), 4)
+
+
 def memory_per_load(grasp_file: str, n: int, reclaim: bool) -> dict:
     """Load the scenario of ``grasp_file`` n times (module docstring); growth per load over the
     second half, RSS and traced (MB per load)."""
@@ -65,15 +73,9 @@ def memory_per_load(grasp_file: str, n: int, reclaim: bool) -> dict:
         rss.append(rss_mb() - tracemalloc.get_tracemalloc_memory() / 2**20)  # less its own
         traced.append(tracemalloc.get_traced_memory()[0] / 2**20)
     del held
-    import numpy as np
-
-    def slope(ys: list[float]) -> float:   # least-squares MB per load over the second half
-        h = len(ys) // 2
-        return round(float(np.polyfit(np.arange(len(ys) - h), ys[h:], 1)[0]), 4)
-
     return {"mode": "after" if reclaim else "before", "grasp_file": grasp_file, "loads": n,
             "rss_mb_first": round(rss[0], 1), "rss_mb_last": round(rss[-1], 1),
-            "rss_mb_per_load": slope(rss), "traced_mb_per_load": slope(traced),
+            "rss_mb_per_load": _slope(rss[n // 2:]), "traced_mb_per_load": _slope(traced[n // 2:]),
             "reclaim_ms_max": round(max(reclaim_ms[1:]), 1) if reclaim else None}
 
 
@@ -164,11 +166,10 @@ def main() -> int:
         rclpy.shutdown()
     gaps = [r["max_gap_loading_s"] for r in rows]
     quiet = [r["max_gap_quiet_s"] for r in rows]
-    rss = [r["rss_mb"] for r in rows]
-    h = len(rss) // 2
+    rss = [r["rss_mb"] for r in rows][1:]   # after the first load (warm-up)
     print(json.dumps({"loads": len(rows), "max_gap_loading_s": max(gaps),
-                      "node_rss_mb_per_load_2nd_half": round((rss[-1] - rss[h])
-                                                             / max(1, len(rss) - 1 - h), 3),
+                      "node_rss_mb_first_last": [rss[0], rss[-1]] if rss else None,
+                      "node_rss_mb_per_load": _slope(rss),
                       "max_gap_quiet_s": max(quiet), "ratio": round(max(gaps) / max(quiet), 2)}))
     return 0
 

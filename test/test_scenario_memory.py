@@ -4,12 +4,13 @@ sim_bridge keeps one scenario (``make_scenario`` + ``BridgeSim.load``) and on ea
 ``~/load_scenario`` replaces it, then calls ``reclaim_memory`` (``SimBridgeNode._switch_to``).
 Checked here by loading the same scenario many times in this process, as the node does, and
 reading what the operating system says (resident set size from /proc/self/statm) and what
-tracemalloc traces. A real mesh (the YCB mustard bottle of ``grasps/``): the built-in box's
-12-face mesh is too small for its cycles to show. Measured on the dev machine (30 loads): without
-the collection the resident size grew ~1.7 MB per load (the dropped scenario's trimesh arrays,
-held by reference cycles), with ``gc.collect`` but no ``malloc_trim`` ~0.07-0.1 MB per load
-(heap fragmentation), with both ~0.001 MB per load; tracemalloc's traced memory ~1 KB per load.
-The bounds below are 50x (RSS) and 16x (traced) those residues, and far below the fault.
+tracemalloc traces, with a real mesh (the YCB mustard bottle of ``grasps/``): the built-in
+box's 12-face mesh is too small for its cycles to show. Measured on the dev machine (24-30
+loads): without the collection the resident size grew 1.7-2.8 MB per load (the dropped
+scenario's trimesh arrays, held by reference cycles) and the traced memory ~3.7 MB per load;
+with ``gc.collect`` but no ``malloc_trim`` 0.05-0.1 MB per load (heap fragmentation, at the
+bound); with both ~0.001-0.008 MB per load and traced ~1 KB per load. The bounds are 6x-50x
+(RSS) and 16x (traced) those residues and far below the fault.
 """
 
 import gc
