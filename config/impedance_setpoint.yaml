@@ -2,7 +2,7 @@
 # gravity-estimate ramp (Sec. V-D). The parameters, their defaults, ranges and which may change
 # while the node is active: tmd_torque/ros/params/impedance_setpoint.yaml; k_p:
 # config/shared.yaml. This file only overrides (floats as 1.0, never 1).
-impedance_setpoint:
+/**/impedance_setpoint:
   # nothing overridden: the schema's defaults are this deployment's values, e.g.
   # q_m_mode: latest
   ros__parameters: {}

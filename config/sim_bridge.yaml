@@ -2,7 +2,7 @@
 # The parameters, their defaults, ranges and which may change at run time:
 # tmd_torque/ros/params/sim_bridge.yaml; k_p, k_d, the camera pose and frames:
 # config/shared.yaml. This file only overrides (floats as 1.0, never 1).
-sim_bridge:
+/**/sim_bridge:
   ros__parameters:
     # the scenario (the launch file's `grasp_file` and `object` arguments read these): empty,
     # the built-in example grasp on its own object

@@ -1,7 +1,7 @@
 # torque_predictor: joint torques for the current grasp (paper Eq. 7), topic + PredictTorques
 # service. The parameters, their defaults, ranges and which may change while the node is
 # active: tmd_torque/ros/params/torque_predictor.yaml. This file only overrides.
-torque_predictor:
+/**/torque_predictor:
   ros__parameters:
     # the shipped torque network of Sec. IV (the launch file's `predictor` argument reads it)
     predictor: network

@@ -3,7 +3,7 @@
 # parameters, their defaults, ranges and which may change at run time:
 # tmd_torque/ros/params/voxelizer.yaml; the frames and camera pose: config/shared.yaml. This file
 # only overrides (floats as 1.0, never 1).
-voxelizer:
+/**/voxelizer:
   # nothing overridden: the schema's defaults are this deployment's values, e.g.
   # completion:
   #   method: visible_hull

@@ -160,6 +160,7 @@ def test_the_head_uses_phi_and_needs_it():
         NetConfig(contact_dim=-1)
 
 
+@pytest.mark.slow  # make test-fast leaves it to make test
 @pytest.mark.parametrize("force_head", [False, True])
 def test_runtimes_split_head_and_predictor_agree_with_torch(tmp_path, force_head):
     """Every runtime's head graph and SplitHead with phi against eager torch; the predictor
@@ -342,6 +343,7 @@ def test_compiled_sampling_equals_the_numpy_version():
         assert (want[:, 1] > 0).sum() > 50 and (want[:, 1] == 0).sum() > 50  # near and far
 
 
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
 def test_a_small_contact_net_trains_through_phi():
     """A few Adam steps on labels that depend on where a blob touches the fingers: the loss
     falls and the contact layer's weights move (the gradient reaches phi's layer)."""

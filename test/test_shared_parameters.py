@@ -13,7 +13,7 @@ import yaml
 
 from tmd_torque import bounds
 from tmd_torque.ros import parameters as P
-from tmd_torque.ros.suite import SHARED_CONFIG, SUITE
+from tmd_torque.ros.suite import SHARED_CONFIG, SUITE, node_section
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
@@ -49,8 +49,9 @@ def _shared_config() -> dict:
 
 def _node_config(exe: str, config: str) -> dict:
     data = yaml.safe_load((CONFIG / config).read_text())
-    assert set(data) == {exe} and set(data[exe]) == {"ros__parameters"}, config
-    return _flatten(data[exe]["ros__parameters"] or {})
+    section = node_section(exe)
+    assert set(data) == {section} and set(data[section]) == {"ros__parameters"}, config
+    return _flatten(data[section]["ros__parameters"] or {})
 
 
 def _schema(exe: str) -> dict:

@@ -1,6 +1,13 @@
 """The node suite: one list used by the bring-up command and by the launch file, and the topics
 of a grasp episode (what the recorder writes and the replay reads)."""
 
+#: A node's section in its configuration file: ``/**/<node>``, the node in any namespace (a plain
+#: ``<node>`` key matches only ``/<node>``: a node started in a namespace, ``bringup
+#: --namespace`` or the launch file's ``namespace``, would silently get none of its file).
+def node_section(node: str) -> str:
+    return f"/**/{node}"
+
+
 #: The parameters several nodes share (``/**:``; k_p, k_d, the camera pose, frame ids), in
 #: share/tmd_torque/config/: given to every node before its own configuration file.
 SHARED_CONFIG = "shared.yaml"
@@ -13,6 +20,11 @@ SUITE: tuple[tuple[str, str], ...] = (
     ("voxelizer", "voxelizer.yaml"),
     ("state_publisher", "state_publisher.yaml"),
 )
+
+#: The frame-id parameters of config/shared.yaml that name the hand's own frames: with a frame
+#: prefix (bringup --frame-prefix, the launch file's frame_prefix) each becomes
+#: ``<prefix><value>``; ``world_frame`` is the fixed frame several hands share.
+PREFIXED_FRAMES: tuple[str, ...] = ("hand_frame", "object_frame")
 
 #: The managed (lifecycle) nodes of the suite (``tmd_torque.ros.lifecycle``), in activation
 #: order: bringup starts them with ``autostart:=false``, configures all, then activates them in
@@ -37,4 +49,10 @@ EPISODE_TOPICS: dict[str, tuple[str, str]] = {
     "sim_bridge/scenario": ("std_msgs/msg/String", "latched"),
     # every node's status (sim_bridge's mode, rejections, lift; tmd_torque.ros.diagnostics)
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", "reliable"),
+    # what a viewer (Foxglove, RViz) needs to show the hand move in a bag: the links' and poses'
+    # transforms (tf2_ros's dynamic broadcaster: reliable, volatile), the fixed ones and the
+    # URDF (latched: reliable + transient local, as tf2_ros and robot_state_publisher offer them)
+    "/tf": ("tf2_msgs/msg/TFMessage", "reliable"),
+    "/tf_static": ("tf2_msgs/msg/TFMessage", "latched"),
+    "robot_description": ("std_msgs/msg/String", "latched"),
 }

@@ -4,6 +4,13 @@ state_publisher:
   world_frame: {shared: true, read_only: true}
   hand_frame: {shared: true, read_only: true}
   object_frame: {shared: true, read_only: true}
+  frame_prefix:
+    type: string
+    default_value: ""
+    description: >-
+      put before every URDF link name (tf frames and robot_description), e.g. left/; hand_frame
+      is then <frame_prefix>palm (bringup and the launch file set both from their frame_prefix)
+    read_only: true
   publish_robot_description:
     type: bool
     default_value: true
