@@ -458,3 +458,27 @@ def test_objects_means_objects_in_total(tmp_path):
     with pytest.raises(ValueError, match=f"fewer than the {n_ycb} YCB"):
         generate(ds, 2, 0, include_ycb=True, progress=False)
     assert not ds.exists()
+
+
+def test_the_household_sequence_is_recorded_and_fixed_for_the_folder(tmp_path):
+    """--sequence hh: the manifest's objects are the household draws (with the held-out
+    families in family_test) and record the sequence; the folder refuses the other sequence;
+    a proc manifest stays without the key (ds_v1-ds_v3 unchanged)."""
+    from tmd_torque.data.split import HELD_OUT_FAMILIES, dataset_objects
+
+    ds = tmp_path / "hh"
+    doc = generate(ds, 40, 0, include_ycb=False, max_objects_this_run=0, progress=False,
+                   sequence="hh")
+    assert doc["sequence"] == "hh"
+    want = {e.object_id for e in dataset_objects(40, 0, include_ycb=False, sequence="hh")}
+    assert set(doc["objects"]) == want
+    held = [r for r in doc["objects"].values() if r["spec"].split(":")[0] in HELD_OUT_FAMILIES]
+    assert held and all(r["split"] == "family_test" for r in held)
+    with pytest.raises(ValueError, match="'hh' object sequence"):
+        generate(ds, 40, 0, include_ycb=False, max_objects_this_run=0, progress=False)
+    proc = generate(tmp_path / "proc", 5, 0, include_ycb=False, max_objects_this_run=0,
+                    progress=False)
+    assert "sequence" not in proc
+    with pytest.raises(ValueError, match="'proc' object sequence"):
+        generate(tmp_path / "proc", 5, 0, include_ycb=False, max_objects_this_run=0,
+                 progress=False, sequence="hh")

@@ -19,7 +19,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
                           wrench_labels_per_grasp=args.wrench_labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
                        address=args.address, config=cfg, include_ycb=args.ycb == "all",
-                       retry_failed=args.retry_failed, max_objects_this_run=args.max_objects)
+                       retry_failed=args.retry_failed, max_objects_this_run=args.max_objects,
+                       sequence=args.sequence)
     except KeyboardInterrupt:
         print(f"tmd-torque: interrupted; every finished object is saved in {args.out}: run the "
               "same command again to continue", file=sys.stderr)
@@ -90,6 +91,10 @@ def add_parser(subparsers) -> None:
                         "none: procedural objects only")
     g.add_argument("--no-ycb", dest="ycb", action="store_const", const="none",
                    help="the same as --ycb none")
+    g.add_argument("--sequence", choices=("proc", "hh"), default="proc",
+                   help="procedural objects: proc, the original families (default; ds_v1-ds_v3) "
+                        "or hh, the household families (docs/OBJECTS.md; rock, tool and bowl "
+                        "held out in family_test)")
     g.add_argument("--wrench-labels-per-grasp", type=int, default=0,
                    help="labels per grasp for a random external wrench (|F| <= 10 N, |T| <= "
                         "0.3 N m about the com; default 0: none, docs/DATASET.md)")

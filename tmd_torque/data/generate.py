@@ -319,8 +319,14 @@ def _done_record(shard_rel, sha: str, summary: dict) -> dict:
 def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = None,
              address: str | None = None, config: LabelConfig | None = None,
              include_ycb: bool = True, retry_failed: bool = False,
-             max_objects_this_run: int | None = None, progress: bool = True) -> dict:
+             max_objects_this_run: int | None = None, progress: bool = True,
+             sequence: str = "proc") -> dict:
     """Generate (or finish) the dataset in ``out_dir``; returns the manifest document.
+
+    ``sequence``: the procedural objects, ``proc`` (the original families, ds_v1-ds_v3) or
+    ``hh`` (the household families, ``data.split.household_entry``, with the held-out families
+    in the ``family_test`` split); recorded in the manifest (absent: ``proc``) and fixed for
+    the folder.
 
     ``n_objects`` is the number of objects in total: with ``include_ycb`` all YCB objects and
     procedural ones for the rest (so at least as many as there are YCB objects), else
@@ -338,7 +344,8 @@ def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = No
         raise ValueError("config.seed must equal seed")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    entries = split_mod.dataset_objects(n_objects, seed, include_ycb=include_ycb)
+    entries = split_mod.dataset_objects(n_objects, seed, include_ycb=include_ycb,
+                                        sequence=sequence)
     doc = read_manifest(out)
     cfg_d = cfg.to_dict()
     if doc is None:
@@ -348,6 +355,11 @@ def generate(out_dir, n_objects: int, seed: int = 0, *, workers: int | None = No
                          "procedural_seed": split_mod.PROCEDURAL_SEED,
                          "procedural_ranges": split_mod.PROCEDURAL_RANGE},
                "objects": {}}
+        if sequence != "proc":  # a proc manifest stays as ds_v1-ds_v3 wrote it
+            doc["sequence"] = sequence
+    elif doc.get("sequence", "proc") != sequence:
+        raise ValueError(f"{out / MANIFEST} holds the {doc.get('sequence', 'proc')!r} object "
+                         f"sequence, not {sequence!r}; use another --out")
     elif (LabelConfig.from_dict(doc["label_config"]).to_dict()
           != json.loads(json.dumps(cfg_d))):
         raise ValueError(f"{out / MANIFEST} was made with another label configuration "
