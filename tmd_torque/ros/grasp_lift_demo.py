@@ -233,14 +233,18 @@ def _pause(node, obs: Observer, lifecycle: LifecycleClient, pause_s: float,
 
 
 def _marker_scale() -> float:
-    """The sim bridge's marker scale (m per N), read from its installed configuration."""
+    """The sim bridge's marker scale (m per N): its installed configuration's override if it
+    sets one, else the default of its parameter schema (``ros/params/sim_bridge.yaml``)."""
     import yaml
 
+    from tmd_torque.ros.parameters import load_schema
     from tmd_torque.ros.suite import node_section
 
+    name = "marker_scale_m_per_n"
     cfg = Path(get_package_share_directory("tmd_torque")) / "config" / "sim_bridge.yaml"
-    return float(yaml.safe_load(cfg.read_text())[node_section("sim_bridge")]["ros__parameters"]
-                 ["marker_scale_m_per_n"])
+    own = (yaml.safe_load(cfg.read_text()) or {}).get(node_section("sim_bridge"), {})
+    value = (own.get("ros__parameters") or {}).get(name)
+    return float(load_schema("sim_bridge")[name].default if value is None else value)
 
 
 def _quantile_ms(torques, q: float):
