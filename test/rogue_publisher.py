@@ -6,7 +6,8 @@
     python rogue_publisher.py hand_epoch RATE_HZ DURATION_S [EPOCH]
         tmd_torque_msgs/HandEpoch with EPOCH (default rogue.0), latched
 
-Prints ``rogue up`` once its publisher exists and ``rogue sent N`` at the end; exits 0.
+Prints ``rogue up`` once its publisher is matched by the graph's subscriptions (at most 10 s)
+and ``rogue sent N`` at the end; exits 0.
 """
 
 import sys
@@ -45,7 +46,16 @@ def main() -> int:
             return msg
     else:
         raise SystemExit(f"unknown topic {topic!r}")
-    print("rogue up", flush=True)
+    # Publish only once every subscription of the graph is matched (at most 10 s): on a busy
+    # machine discovery can take longer than the rogue's whole run otherwise, and a node that
+    # never matched it could not have reacted to it.
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        known = len(node.get_subscriptions_info_by_topic(pub.topic_name))
+        if pub.get_subscription_count() >= max(1, known):
+            break
+    print(f"rogue up ({pub.get_subscription_count()} subscriptions matched)", flush=True)
     n, t_end = 0, time.monotonic() + duration_s
     while time.monotonic() < t_end:
         pub.publish(make())
