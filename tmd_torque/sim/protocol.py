@@ -646,44 +646,10 @@ class GraspSimulation:
         f = _check_force("f_test_n", f_test_n)
         if self._state_torqued is None:
             raise ValueError("call apply_torques() before hold()")
-        st, sc, m, d = self.settings, self.scene, self.model, self.data
-        self._set_state(self._state_torqued)
-        d.mocap_pos[sc.table_mocap_id, 2] -= st.table_drop_m
-        mass = self.scene.object_mass_kg
-        d.xfrc_applied[sc.object_body_id] = [0.0, 0.0, mass * st.gravity_m_s2 - f, 0.0, 0.0, 0.0]
-        n_total = max(1, round(st.hold_time_s / st.timestep_s))
         z0 = float(self._com0_world_m[2])
-        com_off = np.asarray(self.obj.com_object_m, dtype=float)
-        a = sc.object_qpos_adr
-        max_drop, t_break = 0.0, None
-        chunk = max(1, st.control_steps)
-        n_done = 0
-        while n_done < n_total:
-            k = min(chunk, n_total - n_done)
-            self._step(k)
-            n_done += k
-            R = quat_wxyz_to_matrix(d.qpos[a + 3:a + 7])
-            drop = z0 - float((d.qpos[a:a + 3] + R @ com_off)[2])
-            max_drop = max(max_drop, drop)
-            if t_break is None and drop > st.break_drop_m:
-                t_break = n_done * st.timestep_s
-                if st.stop_at_break:
-                    break
-        mujoco.mj_forward(m, d)
-        self._check_warnings("weight phase")
-        p1, R1 = self._object_pose()
-        com1 = p1 + R1 @ com_off
-        idx, _ = self._hand_object_contacts()
-        return HoldResult(
-            f_test_n=f,
-            broke=t_break is not None,
-            max_drop_mm=1e3 * max_drop,
-            translation_mm=1e3 * float(np.linalg.norm(com1 - self._com0_world_m)),
-            rotation_deg=rotation_angle_deg(self._R0_world_object, R1),
-            t_break_s=t_break,
-            t_hold_s=n_done * st.timestep_s,
-            n_contacts_end=len(idx),
-        )
+        g = self.scene.object_mass_kg * self.settings.gravity_m_s2
+        return self._hold_phase([0.0, 0.0, g - f, 0.0, 0.0, 0.0],
+                                lambda com: z0 - float(com[2]), f, "weight phase")
 
     def hold_wrench(self, force_world_n, torque_world_nm) -> HoldResult:
         """Protocol step 5 under an arbitrary external wrench instead of a net weight.
@@ -702,12 +668,20 @@ class GraspSimulation:
             raise ValueError("force_world_n and torque_world_nm must be finite 3-vectors")
         if self._state_torqued is None:
             raise ValueError("call apply_torques() before hold_wrench()")
+        g = self.scene.object_mass_kg * self.settings.gravity_m_s2
+        com0 = self._com0_world_m
+        return self._hold_phase([F[0], F[1], F[2] + g, T[0], T[1], T[2]],
+                                lambda com: float(np.linalg.norm(com - com0)),
+                                float(np.linalg.norm(F)), "wrench phase")
+
+    def _hold_phase(self, xfrc, displacement, f_test_n: float, phase: str) -> HoldResult:
+        """The common body of step 5: from the torqued state, the table lowered, ``xfrc`` (6,)
+        on the object body for the hold time; ``displacement(com_world_m)`` (m) of the com is
+        tracked each control step, and the grasp breaks when it exceeds ``break_drop_m``."""
         st, sc, m, d = self.settings, self.scene, self.model, self.data
         self._set_state(self._state_torqued)
         d.mocap_pos[sc.table_mocap_id, 2] -= st.table_drop_m
-        mass = self.scene.object_mass_kg
-        d.xfrc_applied[sc.object_body_id] = [F[0], F[1], F[2] + mass * st.gravity_m_s2,
-                                             T[0], T[1], T[2]]
+        d.xfrc_applied[sc.object_body_id] = xfrc
         n_total = max(1, round(st.hold_time_s / st.timestep_s))
         com_off = np.asarray(self.obj.com_object_m, dtype=float)
         a = sc.object_qpos_adr
@@ -719,19 +693,19 @@ class GraspSimulation:
             self._step(k)
             n_done += k
             R = quat_wxyz_to_matrix(d.qpos[a + 3:a + 7])
-            move = float(np.linalg.norm(d.qpos[a:a + 3] + R @ com_off - self._com0_world_m))
+            move = displacement(d.qpos[a:a + 3] + R @ com_off)
             max_move = max(max_move, move)
             if t_break is None and move > st.break_drop_m:
                 t_break = n_done * st.timestep_s
                 if st.stop_at_break:
                     break
         mujoco.mj_forward(m, d)
-        self._check_warnings("wrench phase")
+        self._check_warnings(phase)
         p1, R1 = self._object_pose()
         com1 = p1 + R1 @ com_off
         idx, _ = self._hand_object_contacts()
         return HoldResult(
-            f_test_n=float(np.linalg.norm(F)),
+            f_test_n=f_test_n,
             broke=t_break is not None,
             max_drop_mm=1e3 * max_move,
             translation_mm=1e3 * float(np.linalg.norm(com1 - self._com0_world_m)),
