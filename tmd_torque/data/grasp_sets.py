@@ -49,6 +49,17 @@ GRASP_SETS = ("v1", "test", "val")
 DEFAULT_YCB = ("005_tomato_soup_can", "006_mustard_bottle", "010_potted_meat_can", "013_apple")
 
 
+def _cached_grasp_set(path: Path, settings: dict):
+    """The grasps of the file ``path`` when it exists and every grasp records ``settings``
+    (``meta["grasp_set"]``), else None (the set is then built again)."""
+    if not path.is_file():
+        return None
+    grasps = load_grasps(path)
+    if grasps and all(g.meta.get("grasp_set") == settings for g in grasps):
+        return grasps
+    log.info("%s: recorded settings differ, regenerating", path)
+    return None
+
 def grasp_set(path, *, seed: int = 2024, n_procedural: int = 14, ycb=DEFAULT_YCB,
               n_candidates: int = 64, min_contacts: int = 5, max_contacts: int = 40,
               regenerate: bool = False) -> list[Grasp]:
@@ -64,11 +75,9 @@ def grasp_set(path, *, seed: int = 2024, n_procedural: int = 14, ycb=DEFAULT_YCB
     settings = {"seed": int(seed), "n_procedural": int(n_procedural), "ycb": list(ycb),
                 "n_candidates": int(n_candidates), "min_contacts": int(min_contacts),
                 "max_contacts": int(max_contacts)}
-    if path.is_file() and not regenerate:
-        grasps = load_grasps(path)
-        if grasps and all(g.meta.get("grasp_set") == settings for g in grasps):
-            return grasps
-        log.info("%s: recorded settings differ, regenerating", path)
+    cached = None if regenerate else _cached_grasp_set(path, settings)
+    if cached is not None:
+        return cached
     specs = procedural_family(np.random.default_rng(seed), n_procedural)
     specs += [f"ycb:{name}" for name in ycb]
     kin = HandKinematics()
@@ -185,11 +194,9 @@ def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | Non
                 "min_contacts": int(min_contacts), "max_contacts": int(max_contacts),
                 "min_grasps_per_object": int(min_grasps_per_object),
                 "max_candidates": int(max_candidates)}
-    if path.is_file() and not regenerate:
-        grasps = load_grasps(path)
-        if grasps and all(g.meta.get("grasp_set") == settings for g in grasps):
-            return grasps
-        log.info("%s: recorded settings differ, regenerating", path)
+    cached = None if regenerate else _cached_grasp_set(path, settings)
+    if cached is not None:
+        return cached
     partial_path = path.with_name(path.name + ".partial.json")
     done: dict = {}
     if partial_path.is_file() and not regenerate:
