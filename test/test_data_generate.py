@@ -195,27 +195,35 @@ def test_quantisation_error_bound():
                                                                                    abs=1e-7)
 
 
-@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
-def test_observations_match_the_exact_sdf_and_hash(tiny_dataset):
+def _first_label_grid(ds):
+    """(stored exact grid, reference sdf_for_object) in m of the first labelled grasp of the
+    first object with labels of dataset ``ds`` (its observations built)."""
     from scipy.spatial.transform import Rotation
 
     from tmd_torque.objects import load_object
     from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
 
-    res = build_observations(tiny_dataset, workers=1, progress=False)
-    assert res["objects"] == 3
-    again = build_observations(tiny_dataset, workers=1, check=True, progress=False)
-    assert again["hash_mismatches"] == [] and again["built"] == 3
-    doc = read_manifest(tiny_dataset)
+    doc = read_manifest(ds)
     oid, rec = next((k, r) for k, r in sorted(doc["objects"].items()) if r["n_labels"])
-    a = load_shard(tiny_dataset / rec["shard"])
-    o = load_observations(tiny_dataset / "sdf" / f"{oid}.npz")
+    a = load_shard(ds / rec["shard"])
+    o = load_observations(ds / "sdf" / f"{oid}.npz")
     j = int(a["label_grasp"][0])
     T = np.eye(4)
     T[:3, :3] = Rotation.from_quat(a["quat_xyzw_object_hand"][j]).as_matrix()
     T[:3, 3] = a["p_hand_object_m"][j]
     ref = sdf_for_object(load_object(rec["spec"]).mesh, np.linalg.inv(T), DEFAULT_GRID)
-    got = dequantise(o["exact"][j], DEFAULT_GRID.truncation_m)
+    return dequantise(o["exact"][j], DEFAULT_GRID.truncation_m), ref
+
+
+@pytest.mark.slow  # Ray / training: make test-fast leaves it to make test
+def test_observations_match_the_exact_sdf_and_hash(tiny_dataset):
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID
+
+    res = build_observations(tiny_dataset, workers=1, progress=False)
+    assert res["objects"] == 3
+    again = build_observations(tiny_dataset, workers=1, check=True, progress=False)
+    assert again["hash_mismatches"] == [] and again["built"] == 3
+    got, ref = _first_label_grid(tiny_dataset)
     assert np.max(np.abs(got - ref)) <= DEFAULT_GRID.truncation_m / 255 * 1.001  # quantisation
     assert (got < 0).sum() > 0  # the object is in the grid
 
@@ -224,10 +232,7 @@ def test_fast_observations_are_within_the_tolerance_and_the_method_is_kept(tiny_
                                                                           tmp_path):
     import shutil
 
-    from scipy.spatial.transform import Rotation
-
-    from tmd_torque.objects import load_object
-    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID
 
     ds = tmp_path / "fast"
     ds.mkdir()
@@ -239,16 +244,7 @@ def test_fast_observations_are_within_the_tolerance_and_the_method_is_kept(tiny_
     assert again["hash_mismatches"] == [] and again["sdf_method"] == "fast"
     with pytest.raises(ValueError, match="sdf_method"):
         build_observations(ds, workers=1, progress=False, sdf_method="exact")
-    doc = read_manifest(ds)
-    oid, rec = next((k, r) for k, r in sorted(doc["objects"].items()) if r["n_labels"])
-    a = load_shard(ds / rec["shard"])
-    o = load_observations(ds / "sdf" / f"{oid}.npz")
-    j = int(a["label_grasp"][0])
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(a["quat_xyzw_object_hand"][j]).as_matrix()
-    T[:3, 3] = a["p_hand_object_m"][j]
-    ref = sdf_for_object(load_object(rec["spec"]).mesh, np.linalg.inv(T), DEFAULT_GRID)
-    got = dequantise(o["exact"][j], DEFAULT_GRID.truncation_m)
+    got, ref = _first_label_grid(ds)
     e = np.abs(got - ref)
     band = np.abs(ref) < DEFAULT_GRID.truncation_m
     assert e.max() <= 4e-3 + DEFAULT_GRID.truncation_m / 255  # ObjectSdf's tolerance
