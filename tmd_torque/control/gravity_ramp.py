@@ -11,13 +11,29 @@ With t_0 the start time, the estimate while ramping is
 
 frozen at its value when a lift is detected (state LIFTED), or at F_max if that is reached first
 (state SATURATED). A lift is detected either from an explicit signal (``lifted=True``) or from the
-measured lift height: h(t) >= h_lift. The estimate never exceeds F_max and never decreases while a
-ramp is active; ``reset`` returns to IDLE at F_start. ``skip_to`` pauses it: the time between
-the last update and t does not count, so the estimate never jumps after a pause.
+measured lift height: h(t) >= h_lift. The estimate never exceeds F_max and never decreases while
+RAMPING; ``reset`` returns to IDLE at F_start. ``skip_to`` pauses it: the time between the last
+update and t does not count, so the estimate never jumps after a pause.
+
+Detection at the measurement's time (``observe_lift_height``). A lift height h_k measured at
+t_k (the measurement's own stamp, on the ramp's clock) reaches the ramp some latency after t_k,
+when the ramp may already have risen further. If h_k >= h_lift the estimate freezes at its value
+at the measurement's time,
+
+    F_g = F(t_k),   F(t) linear between the ramp's updates (t_i, F_i) <= t_k <= (t_i+1, F_i+1),
+
+(advanced first if t_k lies after the last update; clamped to the oldest update kept), so that
+the frozen estimate does not depend on how long the measurement took to arrive and be processed
+(message latency, a busy machine): only on the ramp's and the measurement's shared clock. It is
+at most the latest estimate, by the ramp's rate times that latency. The clock must be the one
+of the process that moves the object (the simulation's, ``use_sim_time``, in the simulated
+suite): a ramp paced by wall time while the simulation runs slower than real time rises faster
+per simulated second, and its estimate at the lift grows with the machine's load.
 """
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 from enum import IntEnum
@@ -57,6 +73,11 @@ class RampConfig:
             raise ValueError("f_g_start_n must not exceed f_g_max_n")
 
 
+#: updates (t, F) kept for ``observe_lift_height``: 20 s of a 50 Hz ramp (a measurement older than
+#: the oldest counts at the oldest)
+HISTORY_LEN = 1024
+
+
 class GravityRamp:
     """The ramp as a small state machine driven by explicit times (s); no clock of its own."""
 
@@ -72,6 +93,11 @@ class GravityRamp:
         self.t_last_s: float | None = None
         self.lift_height_m = math.nan
         self.reason = str(reason)
+        #: (t_s, F_g) at every update while RAMPING (module docstring: observe_lift_height)
+        self.history: collections.deque[tuple[float, float]] = collections.deque(
+            maxlen=HISTORY_LEN)
+        #: the measurement time at which a lift was detected (None: not by a measurement)
+        self.t_lift_s: float | None = None
 
     def start(self, t_s: float) -> None:
         """Start ramping from F_start at time t_s (s). Only from IDLE."""
@@ -83,6 +109,9 @@ class GravityRamp:
         self.t_last_s = t
         self.f_g_estimate_n = self.config.f_g_start_n
         self.reason = "started"
+        self.history.clear()
+        self.history.append((t, self.f_g_estimate_n))
+        self.t_lift_s = None
 
     def update(self, t_s: float, *, lifted: bool | None = None,
                lift_height_m: float | None = None) -> float:
@@ -122,7 +151,55 @@ class GravityRamp:
             self.reason = f"reached f_g_max_n = {cfg.f_g_max_n} N without a lift"
         else:
             self.f_g_estimate_n = max(self.f_g_estimate_n, estimate)
+        self.history.append((t, self.f_g_estimate_n))
         return self.f_g_estimate_n
+
+    def observe_lift_height(self, t_meas_s: float, lift_height_m: float) -> bool:
+        """A lift height (m) measured at t_meas_s (s, the measurement's own time on the ramp's
+        clock; it may lie before the last update). While RAMPING and h >= h_lift the ramp
+        freezes at its estimate at t_meas_s (module docstring) and goes to LIFTED. Returns
+        True if this measurement detected the lift. NaN: unknown (ignored)."""
+        t = self._check_time(t_meas_s)
+        h = float(lift_height_m)
+        if math.isinf(h):
+            raise ValueError("lift_height_m must be finite or NaN")
+        if self.state != RampState.RAMPING or math.isnan(h):
+            return False
+        self.lift_height_m = h
+        if h < self.config.lift_height_threshold_m:
+            return False
+        if t > self.t_last_s:
+            self.update(t)
+            if self.state != RampState.RAMPING:  # saturated at t
+                return False
+        self.f_g_estimate_n = min(self.f_g_estimate_n, self.estimate_at(t))
+        self.state = RampState.LIFTED
+        self.t_lift_s = t
+        self.reason = (f"lift height {h * 1e3:.1f} mm >= "
+                       f"{self.config.lift_height_threshold_m * 1e3:.1f} mm")
+        return True
+
+    def estimate_at(self, t_s: float) -> float:
+        """F(t) (N) of the current ramp at a past time t_s: linear between the kept updates,
+        clamped to the oldest and the latest (module docstring)."""
+        t = self._check_time(t_s)
+        points = self.history
+        if not points:
+            return self.f_g_estimate_n
+        if t <= points[0][0]:
+            return points[0][1]
+        if t >= points[-1][0]:
+            return points[-1][1]
+        # the last update at or before t (bisection over the deque's time order)
+        lo, hi = 0, len(points) - 1
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if points[mid][0] <= t:
+                lo = mid
+            else:
+                hi = mid
+        (t0, f0), (t1, f1) = points[lo], points[hi]
+        return f0 if t1 <= t0 else f0 + (f1 - f0) * (t - t0) / (t1 - t0)
 
     def skip_to(self, t_s: float) -> None:
         """Move the ramp's clock to t_s (s) without ramping: the time since the last update
@@ -134,6 +211,7 @@ class GravityRamp:
             raise ValueError(f"time went backwards: {t} < {self.t_last_s}")
         if self.state == RampState.RAMPING and self.t_last_s is not None:
             self.t_start_s += t - self.t_last_s
+            self.history.append((t, self.f_g_estimate_n))  # flat over the pause
         self.t_last_s = t
 
     @staticmethod

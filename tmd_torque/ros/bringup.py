@@ -32,6 +32,15 @@ exits with status 1 (after the demo, or at once without it), never 0.
     bringup --demo --record out/episode   # ... and record the episode (a rosbag2 bag)
     bringup --namespace left --frame-prefix left/ --ros-args --log-level warn
 
+Clock. The suite's hand is the simulation, so by default the suite runs on the simulation's
+clock, the ROS way (as with Gazebo): sim_bridge publishes ``/clock`` (``publish_clock:=true``)
+and stamps with it, and every other node of the suite runs on it (``use_sim_time:=true``): the
+gravity ramp, the watchdogs and the input ages advance with simulated time, so a simulation that
+runs slower than real time on a busy machine slows them alike (a ramp paced by wall time would
+outrun the lift there). ``--wall-clock`` runs every node on its system clock instead. The
+recorder keeps the system clock for its receive times (``ros2 bag record``'s default); the
+messages' own stamps are the simulation's.
+
 Several hands in one graph. ``--namespace NS`` starts every node (and the demo, the recorder and
 bringup's own node) in ``/NS``: the suite's topics and services are ``/NS/...``; ``/tf``,
 ``/tf_static`` and ``/diagnostics`` stay global, as tf2 and the diagnostic aggregator expect.
@@ -349,6 +358,9 @@ def main(argv=None) -> int:
                         help="start the suite in this namespace, e.g. left (topics /left/...)")
     parser.add_argument("--frame-prefix", default="",
                         help="prefix of the hand's tf frames and URDF links, e.g. left/")
+    parser.add_argument("--wall-clock", action="store_true",
+                        help="run every node on its system clock (default: the simulation's "
+                             "/clock, use_sim_time; module docstring)")
     parser.add_argument("--wait-s", type=float, default=30.0,
                         help="how long to wait for every node to appear in the graph (s); "
                              "each lifecycle transition may take this long too, at least 60 s")
@@ -375,6 +387,10 @@ def main(argv=None) -> int:
     # the managed nodes wait unconfigured: bringup drives their transitions (module docstring)
     for name in MANAGED_NODES:
         extra[name] += ["-p", "autostart:=false"]
+    if not args.wall_clock:  # the simulation's clock (module docstring)
+        for exe, _ in SUITE:
+            extra[exe] += ["-p", "publish_clock:=true" if exe == "sim_bridge"
+                           else "use_sim_time:=true"]
     if args.predictor:
         extra["torque_predictor"] += ["-p", f"predictor:={args.predictor}"]
     if args.record:

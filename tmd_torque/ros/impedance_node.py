@@ -47,7 +47,11 @@ Subscribes
     ``hand_epoch`` (tmd_torque_msgs/HandEpoch, latched): the hand's restart id (below).
     ``object_lifted`` (std_msgs/Bool): explicit lift signal for the ramp.
     ``lift_pose`` (geometry_msgs/PoseStamped): measured pose of the lifted body (object or hand);
-        its rise in z since the ramp started is the measured lift.
+        its rise in z since the ramp started is the measured lift. A rise to the ramp's
+        threshold freezes the estimate at its value at the pose's stamp
+        (``GravityRamp.observe_lift_height``), not at the time the message is processed; a
+        stamp more than ``max_joint_state_age_s`` off the node's clock counts at now (counted in
+        ``rejections['lift_pose_stamp']``).
 Publishes (lifecycle publishers: only while active)
     ``hand_position_controller/commands`` (std_msgs/Float64MultiArray, reliable, depth 1):
         q_d = clamp(tau) / k_p + q_m, one value per joint in ``joint_names`` order, as a
@@ -491,8 +495,24 @@ class ImpedanceSetpointNode(ManagedNode):
             return
         if self.ramp.state == RampState.RAMPING and self.lift_z0_m is None:
             self.lift_z0_m = z
-        if self.lift_z0_m is not None:
-            self.lift_height_m = z - self.lift_z0_m
+        if self.lift_z0_m is None:
+            return
+        self.lift_height_m = z - self.lift_z0_m
+        if self.ramp.state != RampState.RAMPING or not self.is_active or self.pins.unsafe:
+            return  # paused (inactive, safe state): the ramp's timer takes it up when resumed
+        # the lift counts at the pose's own time (GravityRamp.observe_lift_height), not at
+        # whenever this callback runs; a stamp off the node's clock counts at now
+        now = self._now_s()
+        try:
+            conv.check_age(msg.header.stamp, now, self.max_joint_state_age_s, "lift_pose")
+            t_meas = conv.stamp_to_s(msg.header.stamp)
+        except conv.ConversionError as err:
+            self.rejections["lift_pose_stamp"] += 1
+            self.throttled.warning("lift_pose_stamp", f"lift_pose counted at now: {err}")
+            t_meas = now
+        if self.ramp.observe_lift_height(t_meas, self.lift_height_m):
+            self.ramp_pub.publish(conv.make_gravity_ramp(self.ramp,
+                                                         self.get_clock().now().to_msg()))
 
     @guarded
     def _on_ramp_timer(self) -> None:

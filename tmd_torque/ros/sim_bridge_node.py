@@ -66,7 +66,9 @@ Publishes
                (``HOLD_NO_SETPOINT_YET``, ``HOLD_NEW_SCENARIO``), also while loading, and the
                idle hold: no set-points while the latest gravity_ramp is IDLE and no lifting
                force is on, the normal state between episodes.
-    ``/clock`` (rosgraph_msgs/Clock, reliable, depth 1) every step when ``publish_clock``.
+    ``/clock`` (rosgraph_msgs/Clock, reliable, depth 1) when ``publish_clock``: after every
+        stepped chunk of a tick and before the outputs stamped with it, so that no message is
+        stamped ahead of the clock its subscribers run on (``use_sim_time``).
 Services
     ``~/load_scenario`` (tmd_torque_msgs/LoadScenario): load (object, grasp file, index, mass,
         seed); on failure success=false and the current scenario runs on unchanged. Mass,
@@ -83,7 +85,11 @@ Timing. A wall-clock timer (steady clock, ``tick_rate_hz``) advances the simulat
 control periods T = 1 / ``control_rate_hz`` so that sim time follows ``real_time_factor`` x wall
 time (0: as fast as possible, one joint-state period per tick); if it falls behind by more than
 ``max_lag_s`` of sim time it drops the backlog (counted in ``self.overruns``, logged). One
-single-threaded executor: commands received between ticks act from the next control period.
+single-threaded executor: commands received between ticks act from the next control period; a
+tick steps in chunks up to the next joint-state publication and takes the set-points and
+``gravity_ramp`` messages that arrived meanwhile between its chunks, so an input waits at most
+one joint-state period of sim time even while the simulation runs behind real time (both inputs
+drain their queues: the latest message wins, never a backlog of old lifting forces).
 Stamps and the watchdog use the bridge's *sim clock* (sim seconds since the node started,
 monotonic across scenario reloads) when ``publish_clock`` is set, else the node's ROS clock.
 
@@ -328,9 +334,12 @@ class SimBridgeNode(Node):
         # would overwrite the valid ones before they are taken (bench/bench_flood.py)
         self.pins = PublisherPins(self, bool(gp("pin_publishers").value),
                                   on_change=self._on_pins_changed)
-        self.pins.subscribe(Float64MultiArray, "hand_position_controller/commands",
-                            self._on_command, INPUT_QOS, draining=True)
-        self.pins.subscribe(GravityRamp, "gravity_ramp", self._on_ramp, INPUT_QOS)
+        #: the inputs, also taken between the chunks of a tick (``_take_inputs``)
+        self._input_subs = (
+            self.pins.subscribe(Float64MultiArray, "hand_position_controller/commands",
+                                self._on_command, INPUT_QOS, draining=True),
+            self.pins.subscribe(GravityRamp, "gravity_ramp", self._on_ramp, INPUT_QOS,
+                                draining=True))
         self.pins.make_monitor()
         # the loading services in a reentrant group of their own: while one awaits its worker
         # thread, the default group (stepping timer, commands) keeps running, and a request
@@ -562,10 +571,23 @@ class SimBridgeNode(Node):
             self.bridge.step_periods(k)
             self.n_periods += k
             n -= k
+            if self.clock_pub is not None:  # the clock first: no output stamped ahead of it
+                self.clock_pub.publish(ClockMsg(clock=self._stamp()))
             self._publish_outputs()
-        if self.clock_pub is not None:
-            self.clock_pub.publish(ClockMsg(clock=self._stamp()))
+            if n > 0:
+                self._take_inputs()
         self.tick_latency.add(time.perf_counter() - t0)
+
+    def _take_inputs(self) -> None:
+        """Hand the set-points and gravity_ramp messages waiting now to their callbacks (the
+        draining subscriptions take all that wait), between the chunks of a tick: a tick that
+        steps a backlog (up to ``max_lag_s``) applies the inputs that arrived meanwhile from the
+        next joint-state period on, not only after the whole tick."""
+        for sub in self._input_subs:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is not None:
+                sub.callback(taken[0])
 
     def _check_watchdog(self) -> None:
         now = self.now_s()
