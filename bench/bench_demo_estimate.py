@@ -79,7 +79,7 @@ def run_once(condition: str, grasp_file: str, bringup_args: list[str], timeout_s
             os.makedirs(env[var])
     demo_args = f"--grasp-file {shlex.quote(grasp_file)} --out {shlex.quote(tmp)}"
     cmd = [str(root / "scripts" / "tmd"), "bringup", "--demo", "--predictor", "network",
-           "--wait-s", "120",
+           "--wait-s", "300",
            "--demo-args", demo_args, *bringup_args]
     load_before = os.getloadavg()[0]
     busy = busy_loop() if condition == "busy" else None
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
     parser.add_argument("--workspace", default=str(ROOT),
                         help="the checkout whose suite runs (set up with scripts/setup.sh; "
                              "default this one), e.g. a worktree of an earlier commit")
-    parser.add_argument("--timeout-s", type=float, default=300.0, help="per run (s)")
+    parser.add_argument("--timeout-s", type=float, default=900.0, help="per run (s)")
     parser.add_argument("--goal-n", type=float, default=0.5)
     parser.add_argument("--out", default="out/bench_demo_estimate.json")
     args = parser.parse_args(argv)

@@ -12,9 +12,11 @@ from tmd_torque.ros.bringup import (  # noqa: E402
     Suite,
     check_namespace,
     override_params_file,
+    sim_clock_args,
     split_params,
 )
 from tmd_torque.ros.impedance_node import COMMANDS_QOS  # noqa: E402
+from tmd_torque.ros.suite import SUITE  # noqa: E402
 from tmd_torque_msgs.msg import GravityRamp  # noqa: E402
 
 
@@ -25,6 +27,16 @@ def test_params_go_to_the_override_file_and_other_arguments_stay(tmp_path):
     assert rest == ["-p", "m:b:=2", "-r", "x:=y"]
     path = override_params_file(str(tmp_path), "n", params)
     assert yaml.safe_load(open(path)) == {"/**/n": {"ros__parameters": params}}
+
+
+def test_the_suite_runs_on_the_simulations_clock():
+    """bringup's default: sim_bridge publishes /clock, every other node of the suite runs on
+    it; the parameters reach the nodes through the override file like any other -p."""
+    for exe, _ in SUITE:
+        params, rest = split_params(sim_clock_args(exe))
+        assert rest == []
+        assert params == ({"publish_clock": True} if exe == "sim_bridge"
+                          else {"use_sim_time": True})
 
 
 def test_namespaces_are_checked():

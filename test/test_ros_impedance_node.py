@@ -207,6 +207,44 @@ def test_ramp_rises_stops_on_measured_lift(harness):
     assert harness.ramps[-1].state == GravityRamp.STATE_LIFTED
 
 
+def test_lift_freezes_the_ramp_at_the_poses_stamp(harness):
+    """A lift pose that arrives late freezes the estimate at its own stamp (the measurement's
+    time), not at the time it is processed: the estimate then is the ramp's at that stamp."""
+    assert _call(harness, "start_ramp").success
+    pose = PoseStamped()
+    pose.header.stamp = harness.now()
+    harness.pose_pub.publish(pose)  # z0 = 0
+    harness.spin_for(0.6)
+    pose.header.stamp = harness.now(-0.3)  # measured 0.3 s ago, within the ramp
+    pose.pose.position.z = 0.01
+    harness.pose_pub.publish(pose)
+    assert harness.spin_until(lambda: harness.ramps[-1].state == GravityRamp.STATE_LIFTED)
+    rising = [(r.header.stamp.sec + 1e-9 * r.header.stamp.nanosec, r.f_g_estimate_n)
+              for r in harness.ramps if r.state == GravityRamp.STATE_RAMPING]
+    t_pose = pose.header.stamp.sec + 1e-9 * pose.header.stamp.nanosec
+    expected = float(np.interp(t_pose, *zip(*rising, strict=True)))
+    frozen = harness.ramps[-1].f_g_estimate_n
+    # the ramp's messages are stamped as it updates: 4 N/s x a few ms between the two
+    assert frozen == pytest.approx(expected, abs=0.05)
+    assert frozen < rising[-1][1] - 0.5  # 0.3 s x 4 N/s below the latest rising estimate
+    assert harness.node.rejections["lift_pose_stamp"] == 0
+
+
+def test_lift_pose_stamped_before_the_ramp_counts_at_now(harness):
+    assert _call(harness, "start_ramp").success
+    pose = PoseStamped()
+    pose.header.stamp = harness.now()
+    harness.pose_pub.publish(pose)
+    harness.spin_for(0.3)
+    pose.header.stamp = harness.now(-5.0)  # another clock, or long before the ramp started
+    pose.pose.position.z = 0.01
+    harness.pose_pub.publish(pose)
+    assert harness.spin_until(lambda: harness.ramps[-1].state == GravityRamp.STATE_LIFTED)
+    rising = [r.f_g_estimate_n for r in harness.ramps if r.state == GravityRamp.STATE_RAMPING]
+    assert harness.ramps[-1].f_g_estimate_n >= rising[-1]  # at now, not at the ramp's start
+    assert harness.node.rejections["lift_pose_stamp"] == 1
+
+
 def test_ramp_never_exceeds_its_maximum(harness):
     assert _call(harness, "start_ramp").success
     harness.spin_until(lambda: harness.ramps and

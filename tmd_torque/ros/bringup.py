@@ -190,6 +190,12 @@ class DeathWatch:
         return self.died.copy() if by_signal else self.poll(grace_s=0.0)
 
 
+def sim_clock_args(exe: str) -> list[str]:
+    """The parameters that put the suite's node ``exe`` on the simulation's clock (module
+    docstring): sim_bridge publishes /clock, every other node runs on it."""
+    return ["-p", "publish_clock:=true" if exe == "sim_bridge" else "use_sim_time:=true"]
+
+
 def check_namespace(namespace: str) -> str:
     """``left`` or ``/left`` -> ``/left``; empty stays empty (the root namespace). ValueError
     for what rcl would refuse (segments of letters, digits and ``_``, not starting with a
@@ -389,8 +395,7 @@ def main(argv=None) -> int:
         extra[name] += ["-p", "autostart:=false"]
     if not args.wall_clock:  # the simulation's clock (module docstring)
         for exe, _ in SUITE:
-            extra[exe] += ["-p", "publish_clock:=true" if exe == "sim_bridge"
-                           else "use_sim_time:=true"]
+            extra[exe] += sim_clock_args(exe)
     if args.predictor:
         extra["torque_predictor"] += ["-p", f"predictor:={args.predictor}"]
     if args.record:

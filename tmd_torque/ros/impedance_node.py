@@ -50,7 +50,8 @@ Subscribes
         its rise in z since the ramp started is the measured lift. A rise to the ramp's
         threshold freezes the estimate at its value at the pose's stamp
         (``GravityRamp.observe_lift_height``), not at the time the message is processed; a
-        stamp more than ``max_joint_state_age_s`` off the node's clock counts at now (counted in
+        stamp before the ramp's start or more than ``max_joint_state_age_s`` ahead of the node's
+        clock (unstamped, another clock) counts at now (counted in
         ``rejections['lift_pose_stamp']``).
 Publishes (lifecycle publishers: only while active)
     ``hand_position_controller/commands`` (std_msgs/Float64MultiArray, reliable, depth 1):
@@ -67,6 +68,13 @@ Publishes (lifecycle publishers: only while active)
 Services
     ``~/start_ramp``, ``~/reset_ramp`` (std_srvs/Trigger; both also re-latch q_m),
     ``~/latch`` (std_srvs/Trigger): latch q_m again at the next torque message.
+
+Clock. The ramp (F_g(t) of ``tmd_torque.control.gravity_ramp``), its timer and the input ages
+run on the node's ROS clock: with ``use_sim_time`` (bringup's default, sim_bridge publishing
+``/clock``) the simulation's, so that F_g rises per simulated second and the estimate at the lift
+is the same whatever the simulation's real-time factor (a busy machine); on the system clock a
+simulation that runs slower than real time lifts the object later in wall time, and the ramp
+overshoots by its rate times the difference.
 
 A set-point is computed for every accepted torque message. Eq. (8) needs the measured joint angles
 q_m at the moment the torques are set; with ``q_m_mode: latched`` (default, as in the paper's
@@ -503,12 +511,13 @@ class ImpedanceSetpointNode(ManagedNode):
         # the lift counts at the pose's own time (GravityRamp.observe_lift_height), not at
         # whenever this callback runs; a stamp off the node's clock counts at now
         now = self._now_s()
-        try:
-            conv.check_age(msg.header.stamp, now, self.max_joint_state_age_s, "lift_pose")
-            t_meas = conv.stamp_to_s(msg.header.stamp)
-        except conv.ConversionError as err:
+        t_meas = conv.stamp_to_s(msg.header.stamp)
+        t_first = self.ramp.history[0][0] if self.ramp.history else now
+        if not t_first <= t_meas <= now + self.max_joint_state_age_s:
             self.rejections["lift_pose_stamp"] += 1
-            self.throttled.warning("lift_pose_stamp", f"lift_pose counted at now: {err}")
+            self.throttled.warning("lift_pose_stamp", lambda: (
+                f"lift_pose stamped {t_meas:.3f} s, outside the ramp's time [{t_first:.3f}, "
+                f"{now:.3f}] s (unstamped, or another clock?): counted at now"))
             t_meas = now
         if self.ramp.observe_lift_height(t_meas, self.lift_height_m):
             self.ramp_pub.publish(conv.make_gravity_ramp(self.ramp,
