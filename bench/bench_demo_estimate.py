@@ -22,8 +22,10 @@ busy   a busy loop (``python -c "while True: pass"``) started by the bench befor
 
 Every run's suite is on a DDS domain of its own (``ROS_DOMAIN_ID`` from the environment, else
 1 + pid % 100, localhost discovery, as test/conftest.py): other suites on the machine must not
-join it. Results go to ``--out`` (JSON, rewritten atomically after every run; a rerun with the
-same file skips the runs it already holds: resumable). Exit status 0 if every run lifted its
+join it. A run whose suite does not come up (no demo result: on a loaded machine a cold start
+can exceed bringup's ``--wait-s`` 600) is recorded and tried once more. Results go to ``--out``
+(JSON, rewritten atomically after every run; a rerun with the same file skips the runs it
+already holds: resumable). Exit status 0 if every run lifted its
 object and stayed within ``--goal-n`` (default 0.5 N).
 """
 
@@ -79,7 +81,7 @@ def run_once(condition: str, grasp_file: str, bringup_args: list[str], timeout_s
             os.makedirs(env[var])
     demo_args = f"--grasp-file {shlex.quote(grasp_file)} --out {shlex.quote(tmp)}"
     cmd = [str(root / "scripts" / "tmd"), "bringup", "--demo", "--predictor", "network",
-           "--wait-s", "300",
+           "--wait-s", "600",
            "--demo-args", demo_args, *bringup_args]
     load_before = os.getloadavg()[0]
     busy = busy_loop() if condition == "busy" else None
@@ -129,7 +131,7 @@ def main(argv=None) -> int:
     parser.add_argument("--workspace", default=str(ROOT),
                         help="the checkout whose suite runs (set up with scripts/setup.sh; "
                              "default this one), e.g. a worktree of an earlier commit")
-    parser.add_argument("--timeout-s", type=float, default=900.0, help="per run (s)")
+    parser.add_argument("--timeout-s", type=float, default=1200.0, help="per run (s)")
     parser.add_argument("--goal-n", type=float, default=0.5)
     parser.add_argument("--out", default="out/bench_demo_estimate.json")
     args = parser.parse_args(argv)
@@ -146,9 +148,11 @@ def main(argv=None) -> int:
     for k in range(args.runs):
         for grasp_file in args.grasp_file:
             for condition in args.conditions:
-                done = [r for r in rows if r["condition"] == condition
-                        and r["grasp_file"] == grasp_file]
-                if len(done) > k:
+                tried = [r for r in rows if r["condition"] == condition
+                         and r["grasp_file"] == grasp_file]
+                done = [r for r in tried if "f_g_estimate_n" in r]
+                # a run whose suite did not come up (no result) is tried once more
+                if len(done) > k or len(tried) - len(done) >= 2:
                     continue
                 row = run_once(condition, grasp_file, bringup_args, args.timeout_s,
                                Path(args.workspace).resolve())
@@ -166,14 +170,18 @@ def main(argv=None) -> int:
     for grasp_file in args.grasp_file:
         for condition in args.conditions:
             sel = [r for r in rows if r["condition"] == condition
-                   and r["grasp_file"] == grasp_file][:args.runs]
+                   and r["grasp_file"] == grasp_file and "f_g_estimate_n" in r][:args.runs]
+            failed = sum(1 for r in rows if r["condition"] == condition
+                         and r["grasp_file"] == grasp_file and "f_g_estimate_n" not in r)
             errs = [r.get("abs_error_n") for r in sel]
             worst = None if None in errs or not errs else max(errs)
             load = sum(r["load_1min_before"] for r in sel) / max(1, len(sel))
             ok &= worst is not None and worst <= args.goal_n and all(
                 r.get("lifted") for r in sel)
             print(f"{condition:9s}  {Path(grasp_file).stem:28s}  {len(sel):4d}  "
-                  f"{worst if worst is not None else 'failed':>27}  {load:9.2f}")
+                  f"{worst if worst is not None else 'none':>27}  {load:9.2f}"
+                  + (f"  ({failed} run(s) without a result: the suite did not come up)"
+                     if failed else ""))
     return 0 if ok else 1
 
 
