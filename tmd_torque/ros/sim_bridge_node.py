@@ -18,7 +18,8 @@ Subscribes
         MuJoCo never sees a huge control.
     ``gravity_ramp`` (tmd_torque_msgs/GravityRamp, reliable, depth 50): ``f_g_estimate_n`` is
         the arm's lifting force while the state is RAMPING, LIFTED or SATURATED (else 0);
-        outside ``bounds.FORCE_N``: rejected.
+        outside ``bounds.FORCE_N``: rejected. Every callback takes all messages waiting (the
+        latest wins), also between the chunks of a tick (Timing, below).
 Publishes
     ``joint_states`` (sensor_msgs/JointState, reliable, depth 10, as joint_state_broadcaster
         publishes) at ``joint_state_rate_hz``: the 16 JOINT_NAMES with position (rad), velocity
