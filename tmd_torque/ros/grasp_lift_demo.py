@@ -77,6 +77,8 @@ class Observer:
     def __init__(self, node) -> None:
         self.node = node
         self.ramp: GravityRamp | None = None
+        #: stamp of the first gravity_ramp that says LIFTED or SATURATED (the suite's clock)
+        self.ramp_done_stamp_s: float | None = None
         self.object_pose: PoseStamped | None = None
         self.hand_pose_world: PoseStamped | None = None
         self.joint_state: JointState | None = None
@@ -108,6 +110,9 @@ class Observer:
 
     def _on_ramp(self, msg):
         self.ramp = msg
+        if self.ramp_done_stamp_s is None and msg.state in (GravityRamp.STATE_LIFTED,
+                                                            GravityRamp.STATE_SATURATED):
+            self.ramp_done_stamp_s = conv.stamp_to_s(msg.header.stamp)
 
     def _on_object(self, msg):
         self.object_pose = msg
@@ -326,6 +331,9 @@ def main(argv=None) -> int:
             "ramp_state": {0: "idle", 1: "ramping", 2: "lifted", 3: "saturated"}[obs.ramp.state],
             "ramp_reason": obs.ramp.reason,
             "time_to_lift_s": round(t_lift, 2),
+            # the same on the suite's clock (the simulation's under bringup: use_sim_time)
+            "time_to_lift_clock_s": None if obs.ramp_done_stamp_s is None
+            else round(obs.ramp_done_stamp_s - t0_s, 3),
             "f_g_estimate_n": round(obs.ramp.f_g_estimate_n, 3),
             "true_weight_n": round(obj.weight_n, 3),
             "estimate_minus_weight_n": round(obs.ramp.f_g_estimate_n - obj.weight_n, 3),
