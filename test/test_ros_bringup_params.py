@@ -37,6 +37,9 @@ def test_the_suite_runs_on_the_simulations_clock():
         assert rest == []
         assert params == ({"publish_clock": True} if exe == "sim_bridge"
                           else {"use_sim_time": True})
+        # in a namespace, each hand's suite on its own simulation's clock
+        params_ns, rest_ns = split_params(sim_clock_args(exe, "left"))
+        assert params_ns == params and rest_ns == ["-r", "/clock:=/left/clock"]
 
 
 def test_namespaces_are_checked():

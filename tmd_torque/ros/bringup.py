@@ -37,7 +37,9 @@ clock, the ROS way (as with Gazebo): sim_bridge publishes ``/clock`` (``publish_
 and stamps with it, and every other node of the suite runs on it (``use_sim_time:=true``): the
 gravity ramp, the watchdogs and the input ages advance with simulated time, so a simulation that
 runs slower than real time on a busy machine slows them alike (a ramp paced by wall time would
-outrun the lift there). ``--wall-clock`` runs every node on its system clock instead. The
+outrun the lift there). ``--wall-clock`` runs every node on its system clock instead. With
+``--namespace NS`` the suite's clock is ``/NS/clock`` (``-r /clock:=/NS/clock`` for each of its
+nodes): two hands' simulations in one graph do not share one clock. The
 recorder keeps the system clock for its receive times (``ros2 bag record``'s default); the
 messages' own stamps are the simulation's.
 
@@ -190,10 +192,13 @@ class DeathWatch:
         return self.died.copy() if by_signal else self.poll(grace_s=0.0)
 
 
-def sim_clock_args(exe: str) -> list[str]:
-    """The parameters that put the suite's node ``exe`` on the simulation's clock (module
-    docstring): sim_bridge publishes /clock, every other node runs on it."""
-    return ["-p", "publish_clock:=true" if exe == "sim_bridge" else "use_sim_time:=true"]
+def sim_clock_args(exe: str, namespace: str = "") -> list[str]:
+    """The ROS arguments that put the suite's node ``exe`` on the simulation's clock (module
+    docstring): sim_bridge publishes /clock, every other node runs on it; in a namespace the
+    clock is ``<namespace>/clock`` (each hand's suite on its own simulation's clock)."""
+    args = ["-p", "publish_clock:=true" if exe == "sim_bridge" else "use_sim_time:=true"]
+    ns = check_namespace(namespace)
+    return args + (["-r", f"/clock:={ns}/clock"] if ns else [])
 
 
 def check_namespace(namespace: str) -> str:
@@ -395,7 +400,7 @@ def main(argv=None) -> int:
         extra[name] += ["-p", "autostart:=false"]
     if not args.wall_clock:  # the simulation's clock (module docstring)
         for exe, _ in SUITE:
-            extra[exe] += sim_clock_args(exe)
+            extra[exe] += sim_clock_args(exe, namespace)
     if args.predictor:
         extra["torque_predictor"] += ["-p", f"predictor:={args.predictor}"]
     if args.record:
