@@ -103,7 +103,8 @@ def run_once(condition: str, grasp_file: str, bringup_args: list[str], timeout_s
            "wall_s": round(wall_s, 1), "load_1min_before": round(load_before, 2),
            "load_1min_after": round(os.getloadavg()[0], 2)}
     for key in ("ok", "lifted", "f_g_estimate_n", "true_weight_n", "estimate_minus_weight_n",
-                "time_to_lift_s", "time_to_lift_clock_s", "ramp_reason", "error"):
+                "time_to_lift_s", "time_to_lift_clock_s", "ramp_reason", "hand_rise_mm",
+                "object_rise_mm", "error"):
         if key in res:
             row[key] = res[key]
     if "estimate_minus_weight_n" in res:

@@ -14,7 +14,8 @@ impedance_setpoint (and the voxelizer, when it runs) it:
    and rises; torque_predictor turns it into torques, impedance_setpoint into set-points (Eq. 8,
    q_m latched at the closed grasp), and the arm lifts with the estimate as its lifting force,
 3. waits until the ramp detects the lift from the object's measured rise (or saturates), keeps
-   holding while the arm lifts on for ``--hold-s``,
+   holding while the arm lifts on for ``--hold-s`` on the suite's clock (the object poses'
+   stamps: simulated seconds under bringup, whatever the simulation's real-time factor),
    with ``--pause-s S`` it then deactivates impedance_setpoint for S seconds mid-hold (no
    set-points: sim_bridge's watchdog holds the hand at the last one, as after a crash),
    reactivates it (q_m latched again from the configuration held then: the set-point steps by
@@ -265,7 +266,8 @@ def main(argv=None) -> int:
     parser.add_argument("--index", type=int, default=0, help="grasp index in the file")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--hold-s", type=float, default=2.0,
-                        help="keep holding (and lifting) this long after the lift (s)")
+                        help="keep holding (and lifting) this long after the lift (s, on the "
+                             "suite's clock: simulated seconds under bringup)")
     parser.add_argument("--pause-s", type=float, default=0.0,
                         help="after the hold, deactivate impedance_setpoint this long and "
                              "reactivate it (0: no pause)")
@@ -312,7 +314,12 @@ def main(argv=None) -> int:
         done = _spin_until(node, lambda: obs.ramp is not None and obs.ramp.state in (
             GravityRamp.STATE_LIFTED, GravityRamp.STATE_SATURATED), args.timeout_s)
         t_lift = time.monotonic() - t_start
-        _spin_until(node, lambda: False, args.hold_s)
+        # hold on the suite's clock (the simulation's under bringup): hold_s of simulated
+        # lift, however slowly the simulation runs on this machine
+        t_hold_end = (obs.ramp_done_stamp_s if obs.ramp_done_stamp_s is not None
+                      else t0_s) + args.hold_s
+        _spin_until(node, lambda: obs.object_series[-1][0] >= t_hold_end,
+                    max(args.timeout_s, 20.0 * args.hold_s))
         pause = _pause(node, obs, lifecycle, args.pause_s, args.hold_s) \
             if args.pause_s > 0 else None
         outcome = obs.outcome(t0_s)
