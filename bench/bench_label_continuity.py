@@ -25,7 +25,12 @@ For every family (the household sequence ``hh-<k>`` of ``tmd_torque.data.split``
 
 Reported per family: objects, grasps kept per object (yield: mean, min), share of kept grasps
 skipped (F_g^max < 0.1 N), the median and q90 of r and the infeasible share, for each
-perturbation. Writes ``--out`` (JSON, rewritten atomically after every object; a rerun with the
+perturbation, and the sampler's cost: usable grasps (kept and not skipped) and the sampler's
+CPU time (this process, ``time.process_time``) per usable grasp; with
+``--other-seed-offset K`` also the skip share when grasp j is closed with pose-noise seed j + K
+(the evaluation's seeds are not the labels'). ``--no-continuity`` stops
+after step 2 (yield, skip share and cost only; use ``--grasps-per-object 24`` to close every
+kept grasp). Writes ``--out`` (JSON, rewritten atomically after every object; a rerun with the
 same settings resumes from it) and ``--out-md`` (markdown table).
 
     OMP_NUM_THREADS=1 python bench/bench_label_continuity.py --objects-per-family 2 \
@@ -106,14 +111,15 @@ def bench_object(entry, args, kin) -> dict:
     obj = load_object(entry.spec)
     t_load = time.perf_counter() - t0
     oseed = object_seed(entry.object_id)
-    t = time.perf_counter()
+    t, t_cpu = time.perf_counter(), time.process_time()
     grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
                            kin=kin, config=SamplerConfig(
                                contact_threshold_m=cfg.contact_threshold_m))
-    t_sample = time.perf_counter() - t
+    t_sample, cpu_sample = time.perf_counter() - t, time.process_time() - t_cpu
     rec = {"object_id": entry.object_id, "spec": entry.spec, "family": entry.family,
            "collision": obj.meta.get("collision"), "n_pieces": len(obj.collision_meshes),
            "load_s": round(t_load, 2), "sampling_s": round(t_sample, 2),
+           "sampling_cpu_s": round(cpu_sample, 2),
            "n_kept": len(grasps), "grasps": []}
     settings = SimSettings()
     scene = build_scene(obj, settings) if grasps else None
@@ -138,8 +144,26 @@ def bench_object(entry, args, kin) -> dict:
         f_max = float(fm.f_g_max_n)
         f_max = min(f_max, cfg.f_g_cap_n) if np.isfinite(f_max) else cfg.f_g_cap_n
         g.update(f_g_max_n=round(f_max, 3), n_contacts=int(problem.n_contacts))
+        if args.other_seed_offset is not None:
+            # the evaluation closes grasp i with pose-noise seed (seed + i), not the label
+            # generator's j: the same grasp closed with another seed
+            try:
+                bo = close_and_bound(
+                    grasp, obj, seed=j + args.other_seed_offset, settings=settings,
+                    scene=scene, kin=kin, threshold_m=cfg.contact_threshold_m,
+                    fg_max_rng=np.random.default_rng([cfg.seed, oseed, 1, j]), f_g_rng=None,
+                    f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n,
+                    fg_max_rtol=cfg.fg_max_rtol, fg_max_solves=cfg.fg_max_solves,
+                    fg_max_time_s=cfg.grasp_budget_s)
+                g["other_seed_skipped"] = not bo.f_g_max_n >= cfg.f_g_min_n
+            except (ValueError, RuntimeError, np.linalg.LinAlgError):
+                g["other_seed_skipped"] = True
         if not f_max >= cfg.f_g_min_n:
             g["status"] = "skipped"
+            rec["grasps"].append(g)
+            continue
+        if args.no_continuity:
+            g["status"] = "usable"
             rec["grasps"].append(g)
             continue
         f_g = args.load_fraction * f_max
@@ -178,6 +202,7 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
         kept = [r["n_kept"] for r in recs]
         gs = [g for r in recs for g in r["grasps"]]
         closed = [g for g in gs if "f_g_max_n" in g]
+        usable = len(closed) - sum(g.get("status") == "skipped" for g in closed)
         row = {"family": fam, "new": fam in HOUSEHOLD_FAMILIES, "objects": len(recs),
                "collision": sorted({str(r["collision"]) for r in recs}),
                "yield_mean": float(np.mean(kept)), "yield_min": int(min(kept)),
@@ -185,7 +210,14 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
                "errors": sum(str(g.get("status", "")).startswith("error") for g in gs),
                "skip_share": (sum(g.get("status") == "skipped" for g in closed) / len(closed)
                               if closed else float("nan")),
-               "s_per_object": float(np.mean([r["total_s"] for r in recs]))}
+               "s_per_object": float(np.mean([r["total_s"] for r in recs])),
+               "usable": usable,
+               "other_seed_skip_share": (
+                   sum(g["other_seed_skipped"] for g in closed) / len(closed)
+                   if closed and all("other_seed_skipped" in g for g in closed)
+                   else float("nan")),
+               "sampling_cpu_s_per_usable": (sum(r["sampling_cpu_s"] for r in recs) / usable
+                                             if usable else float("nan"))}
         for kind in ("joints", "pose"):
             rel = [v for g in gs if kind in g for v in g[kind]["rel"]]
             inf = sum(g[kind]["infeasible"] for g in gs if kind in g)
@@ -210,8 +242,8 @@ def markdown(rows: list[dict], args) -> str:
         "",
         "| family | new | objects | kept/object (mean, min) | grasps | skipped (F_g^max < 0.1 N) "
         "| joints: r median | r q90 | infeasible | pose: r median | r q90 | infeasible "
-        "| s/object |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| s/object | usable | sampling CPU s/usable | skipped, other seed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         j, p = r["joints"], r["pose"]
@@ -221,7 +253,8 @@ def markdown(rows: list[dict], args) -> str:
             f"{r['skipped']} ({pct(r['skip_share'])} %) | {pct(j['median'])} | {pct(j['q90'])} | "
             f"{pct(j['infeasible_share'])} % of {j['draws']} | {pct(p['median'])} | "
             f"{pct(p['q90'])} | {pct(p['infeasible_share'])} % of {p['draws']} | "
-            f"{r['s_per_object']:.0f} |")
+            f"{r['s_per_object']:.0f} | {r['usable']} | {r['sampling_cpu_s_per_usable']:.1f} | "
+            f"{pct(r['other_seed_skip_share'])} % |")
     return "\n".join(lines) + "\n"
 
 
@@ -235,6 +268,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--families", nargs="*", default=None,
                     help="default: every family of the household sequence")
+    ap.add_argument("--no-continuity", action="store_true",
+                    help="only yield and skip share: no perturbed labels (steps 3)")
+    ap.add_argument("--other-seed-offset", type=int, default=None,
+                    help="also close each kept grasp j with pose-noise seed j + this (as the "
+                         "evaluation's seeds differ from the labels'); reports its skip share")
     ap.add_argument("--out", type=Path, default=Path("bench/data/label_continuity.json"))
     ap.add_argument("--out-md", type=Path, default=Path("bench/data/label_continuity.md"))
     args = ap.parse_args(argv)
@@ -245,7 +283,8 @@ def main(argv=None) -> int:
     if args.objects_per_family < 1 or args.draws < 1 or not 0 < args.load_fraction <= 1:
         ap.error("need --objects-per-family >= 1, --draws >= 1, 0 < --load-fraction <= 1")
     settings = {k: getattr(args, k) for k in ("candidates", "grasps_per_object", "draws",
-                                              "load_fraction", "seed")}
+                                              "load_fraction", "seed", "no_continuity",
+                                              "other_seed_offset")}
     records: list[dict] = []
     if args.out.is_file():
         old = json.loads(args.out.read_text())

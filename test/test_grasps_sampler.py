@@ -252,21 +252,34 @@ def test_fg_max_score_ranks_by_the_optimizers_holdable_weight(tmp_path):
         assert scores == sorted(scores, reverse=True)
 
 
-def test_kept_grasps_hold_weight_and_unfilled_groups_are_reported(box_set, kin):
-    """Issue 8 item 5: every returned grasp holds >= 0.5 N (verified F_g^max, the grasp as
-    sampled); without the check the same seed returns grasps that hold less; groups with fewer
-    than 3 accepted grasps are reported."""
+def _protocol_problem(g, obj, kin, seed):
+    """The label generator's view of a grasp (data.labels): closed in the protocol with pose
+    noise ``seed``, the problem of the CLOSED grasp (measured q, actual pose)."""
     from tmd_torque.grasps.problem import problem_from_grasp
+    from tmd_torque.sim.protocol import GraspSimulation
+
+    closed = GraspSimulation(g, obj, seed=seed).close()
+    return problem_from_grasp(closed.grasp_closed(), obj, kin)
+
+
+def test_kept_grasps_hold_weight_after_the_protocols_closing(box_set, kin):
+    """A kept grasp is a usable grasp: closed by the evaluation protocol (GraspSimulation, the
+    default SimSettings, pose-noise seed = its index in the set, the label generator's seed),
+    the closed grasp holds >= 0.5 N, checked here by the convex solver and the elastic solve at
+    0.5 N (not by F_g^max's search); without the check the same seed returns grasps whose
+    protocol closing holds less; groups with fewer than 3 accepted grasps are reported."""
     from tmd_torque.optimizer import convex
     from tmd_torque.optimizer.model import gravity_wrench
     from tmd_torque.optimizer.solver import solve
 
     obj, grasps, report = box_set
     assert grasps and report.min_fg_max_n == 0.5
-    for g in grasps:
+    for j, g in enumerate(grasps):
+        assert g.meta["protocol_seed"] == j
         assert g.meta["fg_verified_n"] >= 0.5 and g.meta["fg_max_threshold_n"] == 0.5
         assert g.meta["fg_max_rigid_bound_n"] >= g.meta["fg_verified_n"] * (1 - 1e-9)
-        pb, g_dir = problem_from_grasp(g, obj, kin)   # rebuilt from the saved grasp
+        pb, g_dir = _protocol_problem(g, obj, kin, j)
+        assert pb.n_contacts == g.meta["protocol_n_contacts"]
         assert convex.solve_convex(pb, gravity_wrench(0.5, g_dir)).status == "optimal"
         sol = solve(pb, gravity_wrench(0.5, g_dir), np.random.default_rng(0))
         assert sol.status == "optimal" and sol.torque_margin_nm >= 0
@@ -280,10 +293,13 @@ def test_kept_grasps_hold_weight_and_unfilled_groups_are_reported(box_set, kin):
     plain = sample_grasps(obj, np.random.default_rng(7), n_candidates=80, kin=kin,
                           config=SamplerConfig(min_fg_max_n=0.0))
     weak = 0
-    for g in plain:
-        assert "fg_verified_n" not in g.meta
-        pb, g_dir = problem_from_grasp(g, obj, kin)
-        weak += convex.solve_convex(pb, gravity_wrench(0.5, g_dir)).status != "optimal"
+    for j, g in enumerate(plain):
+        assert "fg_verified_n" not in g.meta and "protocol_seed" not in g.meta
+        pb, g_dir = _protocol_problem(g, obj, kin, j)
+        weak += (pb.n_contacts == 0 or convex.solve_convex(
+            pb, gravity_wrench(0.5, g_dir)).status != "optimal")
     assert weak >= 1   # the grasp network's plain top 3 includes grasps that hold nothing
     with pytest.raises(ValueError):
         SamplerConfig(min_fg_max_n=-1.0)
+    with pytest.raises(ValueError):
+        SamplerConfig(sim_settings={"timestep_s": 0.002})

@@ -18,11 +18,15 @@ Per candidate k (all randomness from the injected generator):
    D(s) = min(d_palm(s) - gap, d_fingers(s) - 2 mm, d_table(s) - 2 mm), d from MuJoCo's
    ``mj_geomDistance``, by sphere tracing s <- s - D(s) (|dD/ds| <= 1, so it never passes the
    root). Candidates whose hand starts inside the table (low side approaches) are rejected.
-5. Closing: in a small MuJoCo scene (hand on a mocap base, object fixed, table plane at z = 0,
-   no gravity) the position targets of j1 and j2 of all fingers ramp simultaneously from q0 to
-   fully closed within ``close_time_s``; a finger's targets freeze at its measured angles plus
+5. Proposal closing: in a small MuJoCo scene (hand on a mocap base, object fixed, table plane
+   at z = 0, no gravity; ``ClosingScene``, which also serves the approach of step 4) the
+   position targets of j1 and j2 of all fingers ramp simultaneously from q0 to fully closed
+   within ``close_time_s``; a finger's targets freeze at its measured angles plus
    ``hold_torque_nm / kp`` as soon as its contact normal force on the object (or the table)
-   exceeds ``stop_force_n``. After ``settle_time_s`` the measured q is the grasp's q.
+   exceeds ``stop_force_n``. After ``settle_time_s`` the measured q is the grasp's q, the
+   nominal closed hand that the evaluation protocol closes towards (``sim.protocol``, step 3:
+   from q opened by ``open_offset_rad``). This closing only proposes; whether the grasp holds
+   is decided by the protocol's own closing (holding check below).
 6. Contacts: ``grasp_contacts`` (hand potential points within ``contact_threshold_m``, the
    contacts module's 0.25 mm by default). A candidate is kept when
    the thumb and at least one other finger touch the object (fingers resting on the table are
@@ -44,18 +48,28 @@ spherical k-means (k-means++ seeding from the generator, cosine similarity), gro
 decreasing downward component -a_z of their mean direction (group 0 ~ top grasps); the best
 ``per_group`` (3) of each group are returned: 24 grasps per object when every group has enough.
 
-Holding check: a grasp is returned only if it can hold weight. Going down each group in
-score order, a candidate is accepted when its verified F_g^max (``optimizer.fg_max``, the elastic
-model with the torque limits, gravity along the object's -z) is >= ``min_fg_max_n`` (0.5 N),
-measured on the grasp as sampled: the contacts after closing in this sampler's scene, with the
-planned friction of ``hand.friction`` (0.8 x the simulated friction of each link). The
-search per candidate is capped by ``fg_max_solves`` and ``fg_max_time_s``; its generator is
-seeded from the sampler's generator and the candidate index; it stops as soon as a load >= the
-threshold is verified. Checked grasps carry ``meta["fg_verified_n"]`` (that verified load: a
-lower bound of F_g^max, >= the threshold for accepted grasps) and
-``meta["fg_max_rigid_bound_n"]`` (the rigid F_g^max, an upper bound). Groups with fewer than
-``per_group`` accepted grasps are reported (``sample_grasp_set``'s ``SamplingReport``, and a log
-line); ``min_fg_max_n = 0`` switches the check off (the grasp network's plain top 3).
+Holding check: a grasp is returned only if it can hold weight after the closing that the label
+generator and the evaluation will run. Going down each group in score order, a candidate is
+accepted when ``protocol_check`` passes: the grasp is closed by the evaluation protocol itself
+(``sim.protocol.close_and_bound``: ``GraspSimulation.close`` in ``sim.scene.build_scene``'s
+scene, table, object pose noise and settling of ``sim_settings``, the defaults of
+``sim.settings.SimSettings`` unless given), and the verified F_g^max (``optimizer.fg_max``, the
+elastic model with the torque limits, the planned friction of ``hand.friction`` (0.8 x the
+simulated friction of each link), gravity along the object's -z) of the CLOSED grasp (measured
+q, actual hand pose, contacts within ``contact_threshold_m``) is >= ``min_fg_max_n`` (0.5 N).
+The pose-noise seed of that closing is the index the grasp takes in the returned list, the seed
+with which ``data.labels`` closes grasp j (the groups are filled in order, so the index is known
+when the candidate is checked): the label generator's closing of a returned grasp is the checked
+one, bit for bit. The stored grasp is the one that was checked (the proposal's pose and q, the
+protocol's nominal input), not the closed result. The F_g^max search is capped by
+``fg_max_solves`` and ``fg_max_time_s``; its generator is seeded from the sampler's generator
+and the candidate index; it stops as soon as a load >= the threshold is verified. Checked
+grasps carry ``meta["protocol_seed"]``, ``meta["fg_verified_n"]`` (that verified load: a lower
+bound of F_g^max, >= the threshold for accepted grasps), ``meta["fg_max_rigid_bound_n"]`` (the
+rigid F_g^max, an upper bound) and the closed grasp's ``meta["protocol_n_contacts"]`` and
+``meta["protocol_fingers_in_contact"]``. Groups with fewer than ``per_group`` accepted grasps
+are reported (``sample_grasp_set``'s ``SamplingReport``, and a log line); ``min_fg_max_n = 0``
+switches the check off (the grasp network's plain top 3).
 """
 
 from __future__ import annotations
@@ -72,7 +86,6 @@ from scipy.spatial import ConvexHull, QhullError
 
 from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M, GraspContacts, contacts_at_pose
 from tmd_torque.grasps.format import N_GROUPS, Grasp
-from tmd_torque.grasps.problem import problem_from_contacts
 from tmd_torque.hand.description import (
     ACTUATED_JOINT_NAMES,
     FINGER_NAMES,
@@ -88,6 +101,7 @@ from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.hand.mjcf import hand_mjcf_parts
 from tmd_torque.objects import ObjectModel
 from tmd_torque.objects.mjcf import object_mjcf_parts
+from tmd_torque.sim.settings import SimSettings
 
 log = logging.getLogger(__name__)
 
@@ -123,6 +137,9 @@ class SamplerConfig:
     #: ``optimizer.solver.SolverOptions`` of the F_g^max check (None: the defaults)
     solver_options: object = None
     contact_threshold_m: float = DEFAULT_THRESHOLD_M
+    #: ``sim.settings.SimSettings`` of the protocol closing of the F_g^max check (None: the
+    #: defaults, those of the label generator and the evaluation)
+    sim_settings: object = None
 
     def __post_init__(self) -> None:
         def pos(name, v):
@@ -145,6 +162,9 @@ class SamplerConfig:
             raise ValueError(f"fg_max_solves must be an integer >= 1, got {self.fg_max_solves!r}")
         if self.fg_max_time_s is not None:
             pos("fg_max_time_s", self.fg_max_time_s)
+        if self.sim_settings is not None and not isinstance(self.sim_settings, SimSettings):
+            raise ValueError("SamplerConfig.sim_settings must be SimSettings or None, got "
+                             f"{type(self.sim_settings).__name__}")
         lo, hi = self.palm_gap_range_m
         if not (0 < lo <= hi < 0.2):
             raise ValueError(f"palm_gap_range_m must satisfy 0 < lo <= hi < 0.2, got {lo, hi}")
@@ -228,7 +248,8 @@ def _default_score(obj: ObjectModel, contacts: GraspContacts, hand: HandDescript
 
 # --- the closing scene --------------------------------------------------------------------------
 class ClosingScene:
-    """Hand (mocap base) + fixed object + table plane, no gravity: closes fingers to contact."""
+    """Hand (mocap base) + fixed object + table plane, no gravity: the approach's distances
+    (step 4) and the proposal closing to contact (step 5); never the holding check."""
 
     def __init__(self, obj: ObjectModel, cfg: SamplerConfig, hand: HandDescription):
         self.obj, self.cfg, self.hand = obj, cfg, hand
@@ -527,19 +548,25 @@ def sample_candidates(
     return kept
 
 
-def candidate_fg_max(obj: ObjectModel, cand: Candidate, hand: HandDescription,
-                     rng: np.random.Generator, cfg: SamplerConfig,
-                     stop_at_n: float | None = None):
-    """``optimizer.fg_max`` of a candidate as sampled (its contacts after closing, the planned
-    per-link friction, the hand's torque limits, gravity along the object's -z); with
-    ``stop_at_n`` it stops once a load >= stop_at_n is verified."""
-    from tmd_torque.optimizer.fg_max import fg_max
+def protocol_check(obj: ObjectModel, grasp: Grasp, seed: int, cfg: SamplerConfig,
+                   fg_max_rng: np.random.Generator, *, scene=None, kin=None):
+    """The holding check of a candidate through the evaluation protocol's own step
+    (``sim.protocol.close_and_bound``, the one the label generator and the evaluation run):
+    ``grasp`` closed by ``GraspSimulation(grasp, obj, seed).close()`` in the protocol's scene
+    (``sim.scene.build_scene``; table, pose noise ``seed``, settling; ``cfg.sim_settings``),
+    then ``optimizer.fg_max`` of the CLOSED grasp (contacts within ``cfg.contact_threshold_m``,
+    the planned per-link friction, gravity along the object's -z), stopping once a load >=
+    ``cfg.min_fg_max_n`` is verified. Returns the ``BoundedGrasp``; errors of the closing or the
+    optimizer (ValueError, RuntimeError, LinAlgError) propagate."""
+    from tmd_torque.sim.protocol import close_and_bound
 
-    c = cand.contacts
-    problem = problem_from_contacts(c, hand)
-    return fg_max(problem, c.gravity_dir_hand, rng, cfg.solver_options,
-                  max_solves=cfg.fg_max_solves,
-                  max_time_s=cfg.fg_max_time_s, stop_at_n=stop_at_n)
+    settings = cfg.sim_settings or SimSettings()
+    return close_and_bound(
+        grasp, obj, seed=seed, settings=settings, scene=scene, kin=kin,
+        threshold_m=cfg.contact_threshold_m, fg_max_rng=fg_max_rng, f_g_rng=None,
+        f_g_min_n=cfg.min_fg_max_n, f_g_cap_n=math.inf, fg_max_solves=cfg.fg_max_solves,
+        fg_max_time_s=cfg.fg_max_time_s, solver_options=cfg.solver_options,
+        fg_max_stop_at_n=cfg.min_fg_max_n)
 
 
 @dataclass
@@ -562,13 +589,14 @@ class SamplingReport:
 
 def select_grasps(
     cands: list[Candidate], rng: np.random.Generator, n_groups: int = N_GROUPS, per_group: int = 3,
-    accept: Callable[[Candidate], bool] | None = None, groups_out: list | None = None,
+    accept: Callable[[Candidate, int], bool] | None = None, groups_out: list | None = None,
 ) -> list[Grasp]:
     """Group by approach direction (spherical k-means) and keep the best ``per_group`` each.
 
-    ``accept(candidate) -> bool``: a candidate is kept only if accepted (checked in score order,
-    until the group has per_group). ``groups_out``: a list that receives one dict per group
-    (``SamplingReport.groups``)."""
+    ``accept(candidate, index) -> bool``: a candidate is kept only if accepted (checked in
+    score order, until the group has per_group); ``index`` is the position the candidate's
+    grasp takes in the returned list if accepted (the groups are filled in order).
+    ``groups_out``: a list that receives one dict per group (``SamplingReport.groups``)."""
     if not cands:
         if groups_out is not None:
             groups_out.extend({"group": j, "n_candidates": 0, "n_checked": 0,
@@ -587,7 +615,7 @@ def select_grasps(
             if n_acc >= per_group:
                 break
             n_checked += 1
-            if accept is not None and not accept(c):
+            if accept is not None and not accept(c, len(out)):
                 continue
             n_acc += 1
             c.grasp.group = rank[int(j)]
@@ -632,19 +660,35 @@ def sample_grasp_set(
                               progress=progress)
     accept = None
     if cfg.min_fg_max_n > 0:
-        fg_seed = int(rng.integers(2**63))
+        from tmd_torque.sim.scene import build_scene
 
-        def accept(c: Candidate) -> bool:
-            res = candidate_fg_max(obj, c, hand, np.random.default_rng(
-                [fg_seed, int(c.grasp.meta["candidate"])]), cfg, stop_at_n=cfg.min_fg_max_n)
+        fg_seed = int(rng.integers(2**63))
+        scene = build_scene(obj, cfg.sim_settings or SimSettings(), hand) if cands else None
+
+        def accept(c: Candidate, index: int) -> bool:
+            # pose-noise seed = the grasp's index in the set: the label generator's seed
+            # (data.labels closes grasp j with seed j), so its closing is this one
+            meta = c.grasp.meta
+            meta["protocol_seed"] = index
+            meta["fg_max_threshold_n"] = cfg.min_fg_max_n
+            try:
+                b = protocol_check(obj, c.grasp, index, cfg, np.random.default_rng(
+                    [fg_seed, int(meta["candidate"])]), scene=scene, kin=kin)
+            except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+                log.debug("candidate %d: protocol check failed: %s", meta["candidate"], exc)
+                meta.update(fg_verified_n=None, fg_verified_unbounded=False,
+                            fg_max_rigid_bound_n=None)
+                return False
+            res = b.fg_max
             f = float(res.f_g_max_n)
-            # a verified holdable load: F_g^max itself, or (search stopped once it passed the
-            # threshold) a lower bound of it
-            c.grasp.meta["fg_verified_n"] = f if math.isfinite(f) else None
-            c.grasp.meta["fg_verified_unbounded"] = bool(math.isinf(f))
-            c.grasp.meta["fg_max_rigid_bound_n"] = (float(res.rigid_bound_n)
-                                                    if math.isfinite(res.rigid_bound_n) else None)
-            c.grasp.meta["fg_max_threshold_n"] = cfg.min_fg_max_n
+            # a verified holdable load of the protocol-closed grasp: F_g^max itself, or (the
+            # search stopped once it passed the threshold) a lower bound of it
+            meta["fg_verified_n"] = f if math.isfinite(f) else None
+            meta["fg_verified_unbounded"] = bool(math.isinf(f))
+            meta["fg_max_rigid_bound_n"] = (float(res.rigid_bound_n)
+                                            if math.isfinite(res.rigid_bound_n) else None)
+            meta["protocol_n_contacts"] = int(b.problem.n_contacts)
+            meta["protocol_fingers_in_contact"] = list(b.closed.fingers_in_contact)
             return f >= cfg.min_fg_max_n
 
     groups: list[dict] = []

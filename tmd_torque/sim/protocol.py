@@ -800,7 +800,8 @@ __all__ = [
 @dataclass
 class BoundedGrasp:
     """A grasp closed in the protocol with the F_g^max of its closed state
-    (``close_and_bound``); ``f_g_n`` the drawn load(s), None where F_g^max < F_g,min."""
+    (``close_and_bound``); ``f_g_n`` the drawn load(s), None where F_g^max < F_g,min (or no
+    load was drawn)."""
 
     sim: GraspSimulation
     closed: ClosedGrasp
@@ -827,11 +828,12 @@ def draw_f_g_n(rng: np.random.Generator, f_g_min_n: float, f_g_cap_n: float,
 
 
 def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimSettings,
-                    fg_max_rng: np.random.Generator, f_g_rng: np.random.Generator,
+                    fg_max_rng: np.random.Generator, f_g_rng: np.random.Generator | None,
                     f_g_min_n: float, f_g_cap_n: float, n_loads: int | None = None,
                     scene: Scene | None = None, kin=None, threshold_m: float | None = None,
                     fg_max_rtol: float | None = None, fg_max_solves: int = 12,
-                    fg_max_time_s: float | None = None, solver_options=None) -> BoundedGrasp:
+                    fg_max_time_s: float | None = None, solver_options=None,
+                    fg_max_stop_at_n: float | None = None) -> BoundedGrasp:
     """The step shared by the label generator and the evaluation (paper Sec. IV-B, V-B):
 
     1. close the grasp in the protocol (``GraspSimulation(grasp, obj, seed).close()``, steps
@@ -842,6 +844,11 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
        the defaults);
     3. if F_g^max >= ``f_g_min_n``: F_g ~ U(F_g,min, min(F_g,cap, F_g^max)) from ``f_g_rng``
        (``draw_f_g_n``; ``n_loads`` draws, or one float for None), else ``f_g_n`` None.
+
+    The grasp sampler's acceptance check runs the same step (``tmd_torque.grasps.sampler``):
+    with ``fg_max_stop_at_n`` the F_g^max search stops as soon as a load >= it is verified
+    (``fg_max``'s ``stop_at_n``; F_g^max is then that lower bound), and with ``f_g_rng`` None
+    no load is drawn (``f_g_n`` None).
 
     Errors of the closing or the optimizer (ValueError, RuntimeError, LinAlgError) propagate.
     """
@@ -856,8 +863,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     t = time.perf_counter()
     kw = {} if fg_max_rtol is None else {"rtol": fg_max_rtol}
     fm = fg_max(problem, g_dir, fg_max_rng, solver_options, max_solves=fg_max_solves,
-                max_time_s=fg_max_time_s, **kw)
+                max_time_s=fg_max_time_s, stop_at_n=fg_max_stop_at_n, **kw)
     fg_max_s = time.perf_counter() - t
     f_g = (draw_f_g_n(f_g_rng, f_g_min_n, f_g_cap_n, fm.f_g_max_n, n_loads)
-           if fm.f_g_max_n >= f_g_min_n else None)
+           if f_g_rng is not None and fm.f_g_max_n >= f_g_min_n else None)
     return BoundedGrasp(sim, closed, problem, g_dir, fm, f_g, closing_s, fg_max_s)
