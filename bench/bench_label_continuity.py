@@ -26,7 +26,8 @@ For every family (the household sequence ``hh-<k>`` of ``tmd_torque.data.split``
 Reported per family: objects, grasps kept per object (yield: mean, min), share of kept grasps
 skipped (F_g^max < 0.1 N), the median and q90 of r and the infeasible share, for each
 perturbation, and the sampler's cost: usable grasps (kept and not skipped) and the sampler's
-CPU time (this process, ``time.process_time``) per usable grasp; with
+CPU time (this process, ``time.process_time``) per usable grasp, alone and with the label
+generator's step 2 of every kept grasp (the closing and F_g^max a skipped grasp costs too); with
 ``--other-seed-offset K`` also the skip share when grasp j is closed with pose-noise seed j + K
 (the evaluation's seeds are not the labels'). ``--no-continuity`` stops
 after step 2 (yield, skip share and cost only; use ``--grasps-per-object 24`` to close every
@@ -120,7 +121,7 @@ def bench_object(entry, args, kin) -> dict:
            "collision": obj.meta.get("collision"), "n_pieces": len(obj.collision_meshes),
            "load_s": round(t_load, 2), "sampling_s": round(t_sample, 2),
            "sampling_cpu_s": round(cpu_sample, 2),
-           "n_kept": len(grasps), "grasps": []}
+           "n_kept": len(grasps), "grasps": [], "closing_cpu_s": 0.0}
     settings = SimSettings()
     scene = build_scene(obj, settings) if grasps else None
     for j, grasp in enumerate(grasps[: args.grasps_per_object]):
@@ -128,6 +129,7 @@ def bench_object(entry, args, kin) -> dict:
         try:
             # the label generator's step (data/labels.py): close in the protocol, problem of the
             # closed grasp, F_g^max, with the generator's seeds and settings
+            c0 = time.process_time()
             bg = close_and_bound(
                 grasp, obj, seed=j, settings=settings, scene=scene, kin=kin,
                 threshold_m=cfg.contact_threshold_m,
@@ -136,6 +138,7 @@ def bench_object(entry, args, kin) -> dict:
                 n_loads=cfg.labels_per_grasp, f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n,
                 fg_max_rtol=cfg.fg_max_rtol, fg_max_solves=cfg.fg_max_solves,
                 fg_max_time_s=cfg.grasp_budget_s)
+            rec["closing_cpu_s"] += time.process_time() - c0
             gc, problem, fm = bg.closed.grasp_closed(), bg.problem, bg.fg_max
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
             g["status"] = f"error: {type(exc).__name__}: {exc}"[:160]
@@ -151,7 +154,8 @@ def bench_object(entry, args, kin) -> dict:
                 bo = close_and_bound(
                     grasp, obj, seed=j + args.other_seed_offset, settings=settings,
                     scene=scene, kin=kin, threshold_m=cfg.contact_threshold_m,
-                    fg_max_rng=np.random.default_rng([cfg.seed, oseed, 1, j]), f_g_rng=None,
+                    fg_max_rng=np.random.default_rng([cfg.seed, oseed, 1, j]),
+                    f_g_rng=np.random.default_rng([cfg.seed, oseed, 2, j]),
                     f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n,
                     fg_max_rtol=cfg.fg_max_rtol, fg_max_solves=cfg.fg_max_solves,
                     fg_max_time_s=cfg.grasp_budget_s)
@@ -217,7 +221,11 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
                    if closed and all("other_seed_skipped" in g for g in closed)
                    else float("nan")),
                "sampling_cpu_s_per_usable": (sum(r["sampling_cpu_s"] for r in recs) / usable
-                                             if usable else float("nan"))}
+                                             if usable else float("nan")),
+               # sampling + the label generator's closing and F_g^max of every kept grasp
+               "pipeline_cpu_s_per_usable": (
+                   sum(r["sampling_cpu_s"] + r.get("closing_cpu_s", float("nan"))
+                       for r in recs) / usable if usable else float("nan"))}
         for kind in ("joints", "pose"):
             rel = [v for g in gs if kind in g for v in g[kind]["rel"]]
             inf = sum(g[kind]["infeasible"] for g in gs if kind in g)
@@ -242,8 +250,9 @@ def markdown(rows: list[dict], args) -> str:
         "",
         "| family | new | objects | kept/object (mean, min) | grasps | skipped (F_g^max < 0.1 N) "
         "| joints: r median | r q90 | infeasible | pose: r median | r q90 | infeasible "
-        "| s/object | usable | sampling CPU s/usable | skipped, other seed |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| s/object | usable | sampling CPU s/usable | + closing CPU s/usable "
+        "| skipped, other seed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         j, p = r["joints"], r["pose"]
@@ -253,7 +262,8 @@ def markdown(rows: list[dict], args) -> str:
             f"{r['skipped']} ({pct(r['skip_share'])} %) | {pct(j['median'])} | {pct(j['q90'])} | "
             f"{pct(j['infeasible_share'])} % of {j['draws']} | {pct(p['median'])} | "
             f"{pct(p['q90'])} | {pct(p['infeasible_share'])} % of {p['draws']} | "
-            f"{r['s_per_object']:.0f} | {r['usable']} | {r['sampling_cpu_s_per_usable']:.1f} | "
+            f"{r['s_per_object']:.0f} | {r['usable']} | {r['sampling_cpu_s_per_usable']:.2f} | "
+            f"{r['pipeline_cpu_s_per_usable']:.2f} | "
             f"{pct(r['other_seed_skip_share'])} % |")
     return "\n".join(lines) + "\n"
 
