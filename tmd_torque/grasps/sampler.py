@@ -60,7 +60,9 @@ q, actual hand pose, contacts within ``contact_threshold_m``) is >= ``min_fg_max
 The pose-noise seed of that closing is the index the grasp takes in the returned list, the seed
 with which ``data.labels`` closes grasp j (the groups are filled in order, so the index is known
 when the candidate is checked): the label generator's closing of a returned grasp is the checked
-one, bit for bit. The stored grasp is the one that was checked (the proposal's pose and q, the
+one, bit for bit (the evaluation closes grasp i with its own seed, whose pose noise of
+0.1 mm / 0.1 deg can change a closing: the check does not cover that). The stored grasp is the
+one that was checked (the proposal's pose and q, the
 protocol's nominal input), not the closed result. The F_g^max search is capped by
 ``fg_max_solves`` and ``fg_max_time_s``; its generator is seeded from the sampler's generator
 and the candidate index; it stops as soon as a load >= the threshold is verified. Checked
