@@ -35,10 +35,15 @@ def observed_view(mesh_object, object_id: str):
     return cam, look
 
 
-def complete_object(mesh_object, object_id: str):
-    """(completed mesh in the object frame, view info) of the object's synthetic view."""
+def complete_object(mesh_object, object_id: str, view_noise=None):
+    """(completed mesh in the object frame, view info) of the object's synthetic view.
+
+    ``view_noise``: optional ``DepthView -> DepthView`` applied to the rendered view before the
+    completion (the sensor-noise model, ``tmd_torque.perception.noise``)."""
     cam, look = observed_view(mesh_object, object_id)
     view = render_point_cloud(mesh_object, cam, look, 160, 120, 40.0, table_z_m=0.0)
+    if view_noise is not None:
+        view = view_noise(view)
     free = view.points_world_m[view.on_table]
     res = complete_shape(view.object_points_world_m, cam, free_points_world_m=free)
     info = {"camera_m": [float(v) for v in cam], "n_points": int((~view.on_table).sum()),

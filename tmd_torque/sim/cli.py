@@ -7,7 +7,8 @@
     the F'_g sweep: the largest tested F' in [0, F_g + 10 N] the grasp holds.
 
 ``tmd-torque sim evaluate [--grasp-set v1|test|val | --grasps FILE] [--sources S ...]
-[--n-grasps 100] [--workers N | --address A] [--out out/eval] [--max-wall-s T] [--no-progress]``
+[--n-grasps 100] [--sensor-noise none|nominal|high] [--workers N | --address A] [--out out/eval]
+[--max-wall-s T] [--no-progress]``
     the validation of Sec. V-B/V-C (``tmd_torque.sim.evaluate``): F_g ~ U(0.1, min(20, F_g^max))
     per grasp, F'_g - F_g and the object movement per torque source; results.json
     (resumable; sources can be added to an existing folder later), summary.json, summary.md and
@@ -47,6 +48,17 @@ def _force(text: str) -> float:
     """A force argument (N) within ``tmd_torque.bounds.FORCE_N`` (one line otherwise)."""
     from tmd_torque.bounds import force_arg
     return force_arg(text)
+
+
+def _noise_level(text: str) -> str:
+    """argparse ``type=`` of a sensor-noise level name (``ArgumentTypeError`` naming the
+    levels otherwise: argparse prints one line and exits 2)."""
+    from tmd_torque.perception.noise import SensorNoise
+
+    try:
+        return SensorNoise.from_level(text).level
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def _load(args):
@@ -166,7 +178,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.noslip_iterations is not None:
         settings = replace(settings, noslip_iterations=args.noslip_iterations)
     cfg = ev.EvalConfig(methods=tuple(results_key(m) for m in args.sources), seed=args.seed,
-                        step_n=args.step, settings=settings)
+                        step_n=args.step, settings=settings, sensor_noise=args.sensor_noise)
     t0 = time.perf_counter()
     doc = ev.evaluate(grasps, out, n_grasps=args.n_grasps, config=cfg,
                       max_wall_s=args.max_wall_s,
@@ -278,6 +290,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     e.add_argument("--step", type=_force, default=0.5, help="force step of the F' grid (N)")
     e.add_argument("--noslip-iterations", type=int, default=None,
                    help="MuJoCo noslip iterations (default: SimSettings')")
+    e.add_argument("--sensor-noise", default="none", type=_noise_level,
+                   help="sensor-noise level of the network sources' inputs: none, nominal, "
+                        "high (tmd_torque.perception.noise; docs/SENSOR_NOISE.md); recorded "
+                        "in the results' configuration")
     e.add_argument("--workers", type=int, default=None,
                    help="run the grasps (and the test set's sampling) as Ray tasks on a local "
                         "instance with N CPUs")

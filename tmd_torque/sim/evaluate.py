@@ -21,6 +21,11 @@ objects, ``round_robin``):
      (``stop_at_break``). F'_g - F_g of grasps that hold the whole interval is collected at
      +10 N (paper Fig. 5); a grasp that breaks even at F' = 0 gets F'_g - F_g = -F_g.
    An optimizer that finds no torques (``OptimizerInfeasibleError``) is recorded as such.
+   With a sensor-noise level (``EvalConfig.sensor_noise``, ``tmd_torque.perception.noise``)
+   every source that perceives (the network sources) is told the grasp's seed (seed, i) before
+   it runs (``set_sensor_noise``): its q, hand pose and grid are perturbed by draws from
+   ``default_rng([seed, i, 2, k])``, the same for every source of the grasp; the optimizer (the
+   oracle) and the baselines get the exact state. Level ``none`` changes nothing.
 5. Results go to ``results.json`` in the output folder after every grasp
    (``tmd_torque.sim.results``: atomic, resumable, sources can be added later).
 
@@ -72,8 +77,13 @@ class EvalConfig:
     #: do not depend on the machine's load (fg_max's own default is 5 s)
     fg_max_time_s: float | None = None
     settings: SimSettings = field(default_factory=SimSettings)
+    #: the sensor-noise level of the perceiving sources (``perception.noise.LEVELS``)
+    sensor_noise: str = "none"
 
     def __post_init__(self):
+        from tmd_torque.perception.noise import SensorNoise
+
+        SensorNoise.from_level(self.sensor_noise)  # one-line ValueError naming the levels
         if not self.methods or len(set(self.methods)) != len(self.methods):
             raise ValueError("methods must be a non-empty list of distinct torque sources")
         for name in ("f_g_min_n", "f_g_cap_n", "step_n", "extra_n"):
@@ -85,9 +95,23 @@ class EvalConfig:
         if self.fg_max_time_s is not None and not self.fg_max_time_s > 0:
             raise ValueError("fg_max_time_s must be > 0 or None")
 
+    @property
+    def noise(self):
+        """The ``SensorNoise`` of ``sensor_noise``."""
+        from tmd_torque.perception.noise import SensorNoise
+
+        return SensorNoise.from_level(self.sensor_noise)
+
     def to_dict(self) -> dict:
+        """The configuration recorded in the results; with a sensor-noise level other than
+        ``none``, ``sensor_noise`` holds the level's parameters (``SensorNoise.to_dict``);
+        without one there is no such key (results made before the noise model resume)."""
         d = asdict(self)
         d["methods"] = list(self.methods)
+        if self.sensor_noise == "none":
+            del d["sensor_noise"]
+        else:
+            d["sensor_noise"] = self.noise.to_dict()
         return d
 
 
@@ -146,7 +170,11 @@ def evaluate_grasp(grasp: Grasp, obj, index: int, cfg: EvalConfig, sources: dict
     f_g = b.f_g_n
     forces = sweep_forces_n(f_g, cfg.step_n, cfg.extra_n)
     rec.update(f_g_n=f_g, skipped=None, methods={})
+    noise = cfg.noise
     for name, source in sources.items():
+        set_noise = getattr(source, "set_sensor_noise", None)
+        if set_noise is not None:  # the cached sources are reused: set (or clear) every time
+            set_noise(noise, (cfg.seed, index))
         t1 = time.perf_counter()
         try:
             tau = np.asarray(source(closed, f_g), dtype=float)

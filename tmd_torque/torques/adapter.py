@@ -17,6 +17,14 @@ of Eq. (7) are what the robot would have at that moment,
           (``sdf="observed"``: ``tmd_torque.perception.single_view.complete_object``, seeded by the
           object, computed once per object).
 
+Sensor noise (``set_sensor_noise``, ``tmd_torque.perception.noise``): for the sources whose
+inputs come through the robot's sensors (``perceives``: the predictors that need a grid, i.e.
+the network) the evaluation sets a ``SensorNoise`` and the grasp's seed before each grasp; then
+q' = q + joint-encoder noise, T_hand_object' = dT T_hand_object (hand-pose calibration error;
+the grid and the hand pose both use it) and, for ``sdf="observed"``, the single view is rendered
+with the depth-camera and mask noise and completed anew (not cached). The optimizer (the ground
+truth, an oracle on the exact state) and the baselines (they read F_g only) are not perturbed.
+
 The raw prediction is returned (not clamped: the protocol validates and applies it). Predictors
 that ignore q (``needs_q=False``: the baselines, zero) also accept ``closed=None``.
 
@@ -64,19 +72,44 @@ class PredictorSource:
         self.name = predictor.name
         self.sdf = sdf
         self._completed: dict[str, object] = {}
+        #: the sensor noise of the next predictions (``set_sensor_noise``); None: exact inputs
+        self.sensor_noise = None
+        self._noise_seed: tuple | None = None
 
-    def sdf_for(self, closed) -> np.ndarray:
-        """The SDF grid (DEFAULT_GRID, hand frame, m) of the closed grasp (``self.sdf``)."""
+    @property
+    def perceives(self) -> bool:
+        """Whether the inputs come through the robot's sensors (a grid: the network), so that
+        the sensor noise applies (module docstring)."""
+        return bool(self.predictor.needs_grid)
+
+    def set_sensor_noise(self, noise, seed=()) -> None:
+        """Perturb the next predictions' inputs with ``noise`` (a ``SensorNoise``) drawn from
+        ``noise.generators(seed)`` (the grasp's seed; the same draws on every call). None, an
+        inactive level or a source that does not perceive: exact inputs."""
+        on = noise is not None and noise.active and self.perceives
+        self.sensor_noise = noise if on else None
+        self._noise_seed = tuple(int(v) for v in seed) if on else None
+
+    def sdf_for(self, closed, T_hand_object_m=None, view_rng=None) -> np.ndarray:
+        """The SDF grid (DEFAULT_GRID, hand frame, m) of the closed grasp (``self.sdf``), with
+        the object at ``T_hand_object_m`` (default: the actual pose) and, with ``view_rng``
+        and a sensor noise that perturbs views, the single view rendered noisy."""
         from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
 
-        T = T_hand_object(closed.p_object_hand_m, closed.quat_xyzw_object_hand)
+        T = T_hand_object(closed.p_object_hand_m, closed.quat_xyzw_object_hand) \
+            if T_hand_object_m is None else T_hand_object_m
         mesh = closed.obj.mesh
         if self.sdf == "observed":
-            key = closed.obj.spec
-            if key not in self._completed:
-                from tmd_torque.perception.single_view import complete_object
+            from tmd_torque.perception.single_view import complete_object
 
-                oid = closed.grasp.meta.get("object_id") or key
+            key = closed.obj.spec
+            oid = closed.grasp.meta.get("object_id") or key
+            noise = self.sensor_noise
+            if view_rng is not None and noise is not None and noise.perturbs_view:
+                return sdf_for_object(complete_object(
+                    mesh, oid, view_noise=lambda v: noise.apply_to_view(v, view_rng))[0],
+                    T, DEFAULT_GRID)
+            if key not in self._completed:
                 self._completed[key] = complete_object(mesh, oid)[0]
             mesh = self._completed[key]
         return sdf_for_object(mesh, T, DEFAULT_GRID)
@@ -88,10 +121,28 @@ class PredictorSource:
             if pred.needs_q or pred.needs_hand_pose or pred.needs_grid or pred.needs_object:
                 raise ValueError(f"torque source {self.name} needs the closed grasp")
             return PredictionInput(q_rad=np.zeros(N_ACTUATED), f_g_n=f_g_n)  # q is not read
+        if self.sensor_noise is not None:
+            return self._noisy_input(closed, f_g_n)
         return PredictionInput(
             q_rad=closed.q_closed_rad, f_g_n=f_g_n, p_object_hand_m=closed.p_object_hand_m,
             quat_xyzw_object_hand=closed.quat_xyzw_object_hand,
             sdf=self.sdf_for(closed) if pred.needs_grid else None, obj=closed.obj)
+
+    def _noisy_input(self, closed, f_g_n: float) -> PredictionInput:
+        """The inputs as the sensors give them (module docstring; ``perception.noise``)."""
+        from scipy.spatial.transform import Rotation
+
+        noise = self.sensor_noise
+        rng = noise.generators(self._noise_seed)
+        q = noise.joint_angles(closed.q_closed_rad, rng["joints"])
+        T_ho = noise.pose_error(rng["pose"]) @ T_hand_object(closed.p_object_hand_m,
+                                                             closed.quat_xyzw_object_hand)
+        T_oh = np.linalg.inv(T_ho)
+        sdf = self.sdf_for(closed, T_ho, rng["depth"]) if self.predictor.needs_grid else None
+        return PredictionInput(
+            q_rad=q, f_g_n=f_g_n, p_object_hand_m=T_oh[:3, 3],
+            quat_xyzw_object_hand=Rotation.from_matrix(T_oh[:3, :3]).as_quat(), sdf=sdf,
+            obj=closed.obj)
 
     def __call__(self, closed, f_g_n: float) -> np.ndarray:
         return np.asarray(self.predictor.fn(self.prediction_input(closed, f_g_n)), dtype=float)

@@ -120,6 +120,10 @@ class NetworkErrorScaled:
     def identity(self) -> str:
         return f"{self.network.identity}, error factor {self.factor!r}"
 
+    def set_sensor_noise(self, noise, seed=()) -> None:
+        """The sensor noise reaches the network part only (the optimizer is the oracle)."""
+        self.network.set_sensor_noise(noise, seed)
+
     def __call__(self, closed, f_g_n: float) -> np.ndarray:
         tau_opt = np.asarray(self.optimizer(closed, f_g_n), dtype=float)
         tau_net = np.asarray(self.network(closed, f_g_n), dtype=float)
