@@ -60,8 +60,9 @@ train: setup
 
 # The shipped weights' output scale, chosen by simulated outcome on the VALIDATION split's grasps
 # (docs/EVALUATION.md): the optimizer and the network at each scale through the paper's protocol,
-# then the scale with the largest share within +-1 N among those holding within 5 points of the
-# optimizer (tmd_torque.network.cli.choose_scale). Resumable (the results file).
+# then the scale with the largest tight-hold share (held, F' <= F_g + max(1 N, 0.25 F_g)) among
+# those holding within 5 points of the optimizer (tmd_torque.network.cli.choose_scale).
+# Resumable (the results file).
 VAL_GRASPS ?= 160
 SCALES ?= 1.00 1.05 1.10 1.20 1.30
 VAL_EVAL ?= out/eval_val_$(notdir $(RUN))

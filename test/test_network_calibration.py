@@ -9,8 +9,8 @@ from tmd_torque.torques.registry import SCALED_NETWORK, scaled_network_name
 SHA = "ab" * 32
 
 
-def _stats(n, hold, within):
-    return {"n": n, "frac_hold_at_f_g": hold, "frac_within_1n": within,
+def _stats(n, hold, tight):
+    return {"n": n, "frac_hold_at_f_g": hold, "frac_tight_hold": tight,
             "f_prime_minus_f_g_n": {"q50": 0.5}, "translation_mm": {"q90": 2.0},
             "rotation_deg": {"q90": 3.0}}
 
@@ -18,15 +18,15 @@ def _stats(n, hold, within):
 def _summary(rows, opt_hold=0.9, n=100, sha=SHA):
     methods = {"optimizer": _stats(n, opt_hold, 0.5)}
     ids = {}
-    for s, hold, within in rows:
+    for s, hold, tight in rows:
         name = scaled_network_name("network", s)
-        methods[name] = _stats(n, hold, within)
+        methods[name] = _stats(n, hold, tight)
         ids[name] = f"weights sha256 {sha}, output scale {s!r}"
     methods["network_observed_x1.00"] = _stats(n, 0.99, 0.99)  # never chosen: observed
     return {"methods": methods, "source_ids": ids}
 
 
-def test_the_best_share_within_1n_among_scales_that_hold_enough():
+def test_the_best_tight_hold_share_among_scales_that_hold_enough():
     # hold >= 0.9 - 0.05 = 0.85: 1.10 (0.86) and 1.30 (0.92) qualify; 1.00 has the best share
     # but holds 0.80; among the two, 1.10 has the larger share
     cal = choose_scale(_summary([(1.0, 0.80, 0.60), (1.1, 0.86, 0.50), (1.3, 0.92, 0.40)]), SHA)

@@ -24,6 +24,12 @@ def _rec(f_g, dev, broke, rot):
             "rotation_deg": rot, "held_whole_interval": False, "tau_nm": [0.1] * 12}
 
 
+def _tight(r, m):
+    """The tight hold of source m on grasp record r, computed here (no held-whole records)."""
+    x = r["methods"][m]
+    return (not x["broke_at_f_g"]) and x["f_prime_minus_f_g_n"] <= max(1.0, 0.25 * r["f_g_n"])
+
+
 def _doc(rng, n=60, n_objects=1):
     grasps = {}
     for i in range(n):
@@ -48,20 +54,19 @@ def test_bins_partition_the_grasps_and_match_a_direct_count():
         sel = [r for r in recs if lo <= r["f_g_n"] < hi or (hi == 20 and r["f_g_n"] == 20)]
         assert b["n_grasps"] == len(sel)
         for m in ("a", "b"):
-            devs = np.array([r["methods"][m]["f_prime_minus_f_g_n"] for r in sel])
             held = [r for r in sel if not r["methods"][m]["broke_at_f_g"]]
             st = b["sources"][m]
-            assert st["frac_within_1n"] == np.mean(np.abs(devs) <= 1.0)
+            assert st["frac_tight_hold"] == np.mean([_tight(r, m) for r in sel])
             assert st["frac_hold_at_f_g"] == len(held) / len(sel)
-            assert st == source_stats([r["methods"][m] for r in sel])
+            assert st == source_stats([r["methods"][m] for r in sel], [r["f_g_n"] for r in sel])
     md = by_load_markdown(doc, edges).splitlines()
     assert len(md) == 2 + 3 and md[0].startswith("| F_g (N) | grasps | a | b |")
     assert md[2].startswith(f"| 0-1 | {rows[0]['n_grasps']} | ")
 
 
 def test_bootstrap_redraws_objects_and_matches_a_direct_loop():
-    """Point = ``summary``; the interval of the +-1 N share and of the rotation q90 equal a loop
-    that redraws the objects with the same generator; a source minus itself is exactly 0."""
+    """Point = ``summary``; the interval of the tight-hold share and of the rotation q90 equal
+    a loop that redraws the objects with the same generator; a source minus itself is exactly 0."""
     rng = np.random.default_rng(1)
     doc = _doc(rng, n=80, n_objects=7)
     for r in doc["grasps"].values():          # c: a copy of a
@@ -72,7 +77,7 @@ def test_bootstrap_redraws_objects_and_matches_a_direct_loop():
     s = summary(doc)["methods"]
     assert b["n_objects"] == 7 and b["n_grasps"] == 80
     for m in "abc":
-        assert b["sources"][m]["within_1n"]["point"] == s[m]["frac_within_1n"]
+        assert b["sources"][m]["tight_hold"]["point"] == s[m]["frac_tight_hold"]
         assert b["sources"][m]["rot_q90_deg"]["point"] == s[m]["rotation_deg"]["q90"]
     recs = [r for r in doc["grasps"].values() if not r["skipped"]]
     objs = sorted({r["object_id"] for r in recs})
@@ -80,22 +85,20 @@ def test_bootstrap_redraws_objects_and_matches_a_direct_loop():
     within, rot, diff = [], [], []
     for row in draws:
         sel = [r for j in row for r in recs if r["object_id"] == objs[j]]
-        da = np.array([r["methods"]["b"]["f_prime_minus_f_g_n"] for r in sel])
-        within.append(np.mean(np.abs(da) <= 1.0))
+        within.append(np.mean([_tight(r, "b") for r in sel]))
         ra = [r["methods"]["a"]["rotation_deg"] for r in sel
               if not r["methods"]["a"]["broke_at_f_g"]]
         rot.append(np.percentile(ra, 90))
-        diff.append(within[-1] - np.mean(np.abs(np.array(
-            [r["methods"]["a"]["f_prime_minus_f_g_n"] for r in sel])) <= 1.0))
-    assert b["sources"]["b"]["within_1n"]["interval"] == pytest.approx(
+        diff.append(within[-1] - np.mean([_tight(r, "a") for r in sel]))
+    assert b["sources"]["b"]["tight_hold"]["interval"] == pytest.approx(
         list(np.percentile(within, [5, 95])), abs=1e-12)
     assert b["sources"]["a"]["rot_q90_deg"]["interval"] == pytest.approx(
         list(np.percentile(rot, [5, 95])), abs=1e-12)
-    d = b["sources"]["b"]["within_1n"]["minus_reference"]
+    d = b["sources"]["b"]["tight_hold"]["minus_reference"]
     assert d["interval"] == pytest.approx(list(np.percentile(diff, [5, 95])), abs=1e-12)
     assert d["p_better"] == pytest.approx(np.mean(np.array(diff) > 0))
     same = b["sources"]["c"]
-    for k in ("hold", "within_1n", "rot_q90_deg"):
+    for k in ("hold", "tight_hold", "rot_q90_deg"):
         assert same[k]["minus_reference"]["interval"] == [0.0, 0.0]
         assert same[k]["minus_reference"]["p_better"] == 0.0
     assert "minus_reference" not in b["sources"]["a"]["hold"]
@@ -109,7 +112,7 @@ def test_summary_per_source_family_and_object():
     assert (s["n_grasps"], s["n_skipped"], s["n_objects"]) == (3, 1, 2)
     s1, s2 = s["methods"]["s1"], s["methods"]["s2"]
     assert s1["n"] == 3 and s1["frac_hold_at_f_g"] == 1.0
-    assert s1["frac_within_1n"] == pytest.approx(2 / 3)
+    assert s1["frac_tight_hold"] == pytest.approx(2 / 3) and s2["frac_tight_hold"] == 0.5
     assert s1["f_prime_minus_f_g_n"]["q50"] == pytest.approx(0.5)
     assert s1["translation_mm"]["q50"] == pytest.approx(3.0)
     assert s1["translation_mm"]["q90"] == pytest.approx(np.percentile([1, 3, 5], 90))
@@ -120,7 +123,7 @@ def test_summary_per_source_family_and_object():
     assert s2["frac_hold_at_f_g"] == 0.5 and s2["frac_hold_at_f_g_incl_errors"] == pytest.approx(
         1 / 3)
     assert s2["translation_mm"] == {"q50": 7.0, "q90": 7.0}
-    assert s["methods"]["s3"]["n"] == 0 and s["methods"]["s3"]["frac_within_1n"] is None
+    assert s["methods"]["s3"]["n"] == 0 and s["methods"]["s3"]["frac_tight_hold"] is None
     assert s1["compute_s"] == {"q50": None, "q99": None}
     assert set(s["by_family"]) == {"ycb", "box"} and set(s["by_object"]) == {"ycb-a", "proc-7"}
     fam = s["by_family"]["ycb"]
@@ -166,3 +169,56 @@ def test_cli_sim_report_prints_and_writes_the_tables(tmp_path, capsys):
     args = parser.parse_args(["sim", "report", str(tmp_path / "none")])
     with pytest.raises(FileNotFoundError):
         args.func(args)
+
+
+def _graspdoc(cases):
+    """A results document of one source ``m``, one object per grasp, from (F_g, F'_g, broke at
+    F_g, held the whole interval) per grasp (the record's F'_g - F_g as the evaluation writes
+    it: +10 N for a whole-interval hold)."""
+    grasps = {}
+    for i, (f_g, f_prime, broke, held_all) in enumerate(cases):
+        m = {"f_prime_n": f_prime, "f_prime_minus_f_g_n": 10.0 if held_all else f_prime - f_g,
+             "broke_at_f_g": broke, "held_whole_interval": held_all, "translation_mm": 1.0,
+             "rotation_deg": 1.0, "tau_nm": [0.1] * 12}
+        grasps[str(i)] = {"f_g_n": f_g, "skipped": None, "object_spec": f"box:{i}",
+                          "object_id": f"o{i}", "family": "box", "methods": {"m": m}}
+    return {"config": {"methods": ["m"], "extra_n": 10.0}, "grasps": grasps}
+
+
+def test_tight_hold_share_on_hand_made_grasps():
+    """Tight hold: held at F_g and F'_g <= F_g + max(1 N, 0.25 F_g); each case decided by hand.
+    The retired +-1 N share would count cases 2 and 5 (a grasp dropped at 0.5 N above or
+    below F_g) and miss case 3."""
+    cases = [  # (F_g, F'_g, broke at F_g, held whole interval) -> tight?
+        (0.5, 1.5, False, False),   # 1: dev 1.0 = the 1 N floor                 -> yes
+        (0.5, 2.0, False, False),   # 2: dev 1.5 > 1 N                           -> no
+        (8.0, 10.0, False, False),  # 3: dev 2.0 = 0.25 * 8 N                    -> yes
+        (8.0, 10.5, False, False),  # 4: dev 2.5 > 2.0                           -> no
+        (12.0, 11.5, True, False),  # 5: broke at F_g (dev -0.5)                 -> no
+        (16.0, 26.0, False, True),  # 6: held the whole interval (+10 N)         -> no
+        (4.0, 4.0, False, False),   # 7: dev 0                                   -> yes
+        (3.0, 3.5, False, False),   # 8: dev 0.5                                 -> yes
+    ]
+    want = [True, False, True, False, False, False, True, True]
+    doc = _graspdoc(cases)
+    got = [rp.tight_hold(r["methods"]["m"], r["f_g_n"]) for r in doc["grasps"].values()]
+    assert got == want
+    st = summary(doc)["methods"]["m"]
+    assert st["frac_tight_hold"] == pytest.approx(4 / 8)
+    assert st["frac_hold_at_f_g"] == pytest.approx(7 / 8)
+    assert "frac_within_1n" not in st
+    md = rp.summary_markdown(doc)
+    assert "| tight hold |" in md and "+-1 N" not in md
+    assert "| m | 8 | 88 % | 50 % | " in md
+    rows = by_load(doc, (0.0, 1.0, 5.0, 20.0))
+    assert [b["sources"]["m"]["frac_tight_hold"] for b in rows] == [0.5, 1.0, 0.25]
+    assert "| 0-1 | 2 | 50 % / 100 % / " in by_load_markdown(doc, (0.0, 1.0, 5.0, 20.0))
+    b = bootstrap(doc, n_boot=200, seed=2, reference=None)
+    assert b["sources"]["m"]["tight_hold"]["point"] == pytest.approx(0.5)
+    draws = np.random.default_rng(2).integers(0, 8, (200, 8))
+    objs = sorted(f"o{i}" for i in range(8))
+    reps = [np.mean([want[int(objs[j][1:])] for j in row]) for row in draws]
+    assert b["sources"]["m"]["tight_hold"]["interval"] == pytest.approx(
+        list(np.percentile(reps, [5, 95])), abs=1e-12)
+    with pytest.raises(ValueError, match="one F_g per record"):
+        source_stats([doc["grasps"]["0"]["methods"]["m"]], [])

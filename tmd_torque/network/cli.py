@@ -58,7 +58,11 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
     """The output scale chosen from a simulated evaluation on the VALIDATION split
     (``tmd-torque sim evaluate --grasp-set val --sources optimizer network_x<s> ...``):
 
-        s* = argmax_s  share(|F'_g - F_g| <= 1 N)   subject to   hold(s) >= hold(optimizer) - m
+        s* = argmax_s  tight(s)   subject to   hold(s) >= hold(optimizer) - m,
+
+    tight(s) the tight-hold share (held at F_g and F'_g <= F_g + max(1 N, 0.25 F_g),
+    ``sim.report.tight_hold``; it replaced the share with |F'_g - F_g| <= 1 N, which rewarded
+    dropping light objects just above F_g)
 
     over the ``network_x<s>`` sources of ``summary`` (``sim.report.summary`` of the results,
     with ``source_ids`` of the results file under ``"source_ids"``), the smallest s on ties;
@@ -86,7 +90,7 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
                              f"not sha256 {sha256}")
         rows.append({"source": name, "output_scale": float(m.group(2)),
                      "n": records(st),
-                     "hold": st["frac_hold_at_f_g"], "within_1n": st["frac_within_1n"],
+                     "hold": st["frac_hold_at_f_g"], "tight_hold": st["frac_tight_hold"],
                      "f_prime_minus_f_g_q50_n": st["f_prime_minus_f_g_n"]["q50"]
                      if st["f_prime_minus_f_g_n"] else None,
                      "translation_q90_mm": (st["translation_mm"] or {}).get("q90"),
@@ -99,8 +103,8 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
     ref = methods["optimizer"]["frac_hold_at_f_g"]
     ok = [r for r in rows if r["hold"] >= ref - hold_margin]
     if ok:
-        best = min(ok, key=lambda r: (-r["within_1n"], r["output_scale"]))
-        rule = f"max share within +-1 N with hold >= optimizer {ref:.3f} - {hold_margin}"
+        best = min(ok, key=lambda r: (-r["tight_hold"], r["output_scale"]))
+        rule = f"max tight-hold share with hold >= optimizer {ref:.3f} - {hold_margin}"
     else:
         best = min(rows, key=lambda r: (-r["hold"], r["output_scale"]))
         rule = f"no scale holds >= optimizer {ref:.3f} - {hold_margin}: the one holding most"

@@ -244,9 +244,10 @@ def output_scale(card: dict) -> float:
     so about half of its predictions fall below what a grasp needs and the grasp slips. Two
     ways, both on the VALIDATION split only (the test split is never used): ``--from-eval``
     (the shipped card, ``make calibrate``) picks s among simulated scales by outcome
-    (``network.cli.choose_scale``: the largest share of |F'_g - F_g| <= 1 N among the scales
-    holding within a margin of the optimizer); ``--data`` sets s to the q-quantile (default
-    0.75) of ||tau_label|| / ||tau_pred|| over the split's labels that held in the simulator."""
+    (``network.cli.choose_scale``: the largest tight-hold share, held at F_g with F'_g <= F_g
+    + max(1 N, 0.25 F_g), among the scales holding within a margin of the optimizer);
+    ``--data`` sets s to the q-quantile (default 0.75) of ||tau_label|| / ||tau_pred|| over
+    the split's labels that held in the simulator."""
     from tmd_torque.network.weights import WeightsError
 
     cal = card.get("calibration")

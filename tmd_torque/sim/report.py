@@ -1,11 +1,16 @@
 """Statistics and tables of an evaluation's results (paper Sec. V-B Fig. 5, Sec. V-C Fig. 7).
 
 Input: a results document (``tmd_torque.sim.results``). Per torque source over its per-grasp
-records (``source_stats``): the share holding at F_g; F'_g - F_g quantiles (N), mean |F'_g -
-F_g| and the share within +-1 N; the share with F'_g >= F_g and holding the whole interval;
-movement q50/q90 (translation mm, rotation deg) over the grasps that hold at F_g; mean |tau|
-(N m); the inference time of sources that report it. Errors (the source gave no torques) count
-in ``n_error``, not in the shares.
+records (``source_stats``): the share holding at F_g; the tight-hold share (``tight_hold``:
+held at F_g and not squeezed much harder than needed,
+
+    held at F_g  and  F'_g <= F_g + max(1 N, 0.25 F_g),
+
+the efficiency number; it replaces the share with |F'_g - F_g| <= 1 N, which counted light
+objects that a source drops just above F_g); F'_g - F_g quantiles (N) and mean |F'_g - F_g|;
+the share with F'_g >= F_g and holding the whole interval; movement q50/q90 (translation mm,
+rotation deg) over the grasps that hold at F_g; mean |tau| (N m); the inference time of sources
+that report it. Errors (the source gave no torques) count in ``n_error``, not in the shares.
 
 * ``summary``: all grasps, per object family and per object; ``summary_markdown`` its tables;
 * ``by_load``: per F_g bin (``LOAD_EDGES_N``); ``by_load_markdown`` one row per bin;
@@ -28,9 +33,28 @@ def _q(values, qs=(10, 25, 50, 75, 90)) -> dict:
     return {f"q{q}": float(np.percentile(v, q)) for q in qs}
 
 
-def source_stats(rows: list[dict]) -> dict:
-    """The statistics of one torque source over its per-grasp records ``rows``."""
-    ok = [m for m in rows if "error" not in m]
+#: the tight-hold tolerance F'_g - F_g <= max(TIGHT_ABS_N, TIGHT_REL F_g) (module docstring)
+TIGHT_ABS_N = 1.0
+TIGHT_REL = 0.25
+
+
+def tight_hold(m: dict, f_g_n: float) -> bool:
+    """Whether one source's record ``m`` of a grasp at F_g = ``f_g_n`` (N) is a tight hold:
+    held at F_g and F'_g - F_g <= max(1 N, 0.25 F_g). A grasp that held the whole tested
+    interval is not tight (its F'_g is only known to be >= F_g + extra_n, beyond the tolerance
+    for extra_n = 10 N and F_g <= 20 N)."""
+    return (not m["broke_at_f_g"] and not m["held_whole_interval"]
+            and m["f_prime_minus_f_g_n"] <= max(TIGHT_ABS_N, TIGHT_REL * float(f_g_n)))
+
+
+def source_stats(rows: list[dict], f_g_n) -> dict:
+    """The statistics of one torque source over its per-grasp records ``rows`` of the grasps
+    with F_g = ``f_g_n`` (N, one per row)."""
+    if len(f_g_n) != len(rows):
+        raise ValueError("source_stats needs one F_g per record")
+    ok = [(m, f) for m, f in zip(rows, f_g_n, strict=True) if "error" not in m]
+    tight = [tight_hold(m, f) for m, f in ok]
+    ok = [m for m, _ in ok]
     dev = np.array([m["f_prime_minus_f_g_n"] for m in ok], dtype=float)
     hold = [m for m in ok if not m["broke_at_f_g"]]
     tau = [float(np.mean(np.abs(m["tau_nm"]))) for m in ok]
@@ -41,7 +65,7 @@ def source_stats(rows: list[dict]) -> dict:
         "frac_hold_at_f_g_incl_errors": len(hold) / len(rows) if rows else None,
         "f_prime_minus_f_g_n": _q(dev),
         "mean_abs_f_prime_minus_f_g_n": float(np.mean(np.abs(dev))) if dev.size else None,
-        "frac_within_1n": float(np.mean(np.abs(dev) <= 1.0)) if dev.size else None,
+        "frac_tight_hold": float(np.mean(tight)) if ok else None,
         "frac_f_prime_ge_f_g": float(np.mean(dev >= 0.0)) if dev.size else None,
         "frac_held_whole_interval": float(np.mean([m["held_whole_interval"] for m in ok]))
         if ok else None,
@@ -72,13 +96,16 @@ def sources_present(doc: dict) -> list[str]:
 
 
 def _group_stats(recs: list[dict], methods) -> dict:
-    return {name: source_stats([r["methods"][name] for r in recs
-                                if name in r.get("methods", {})]) for name in methods}
+    out = {}
+    for name in methods:
+        sel = [r for r in recs if name in r.get("methods", {})]
+        out[name] = source_stats([r["methods"][name] for r in sel], [r["f_g_n"] for r in sel])
+    return out
 
 
 def summary(doc: dict) -> dict:
-    """Per source (``methods``): holding at F_g, F'_g - F_g quantiles (N) and share within
-    +-1 N, movement q50/q90 (mm, deg) over the grasps that hold at F_g, mean |tau| (N m);
+    """Per source (``methods``): holding at F_g, the tight-hold share, F'_g - F_g quantiles
+    (N), movement q50/q90 (mm, deg) over the grasps that hold at F_g, mean |tau| (N m);
     the same per object family (``by_family``) and per object (``by_object``)."""
     recs = evaluated_records(doc)
     methods = list(doc["config"]["methods"])
@@ -110,7 +137,7 @@ def _fmt(v, nd=2, pct=False) -> str:
     return f"{100 * v:.0f} %" if pct else f"{v:.{nd}f}"
 
 
-_MD_HEAD = ("| n | hold at F_g | F'-F within +-1 N | F'-F q10 / q50 / q90 (N) | "
+_MD_HEAD = ("| n | hold at F_g | tight hold | F'-F q10 / q50 / q90 (N) | "
             "transl. q50 / q90 (mm) | rot. q50 / q90 (deg) | mean abs tau (N m) |")
 
 
@@ -118,13 +145,14 @@ def _md_row(m: dict) -> str:
     d, t, r = m["f_prime_minus_f_g_n"], m["translation_mm"], m["rotation_deg"]
     n = f"{m['n']}" + (f" (+{m['n_error']} err)" if m["n_error"] else "")
     return (f"| {n} | {_fmt(m['frac_hold_at_f_g'], pct=True)} | "
-            f"{_fmt(m['frac_within_1n'], pct=True)} | "
+            f"{_fmt(m['frac_tight_hold'], pct=True)} | "
             f"{_fmt(d['q10'], 1)} / {_fmt(d['q50'], 1)} / {_fmt(d['q90'], 1)} | "
             f"{_fmt(t['q50'])} / {_fmt(t['q90'])} | {_fmt(r['q50'])} / {_fmt(r['q90'])} | "
             f"{_fmt(m['mean_abs_tau_nm'], 3)} |")
 
 
-#: F_g bins (N) of ``by_load``: light loads finely, where the +-1 N share is won or lost
+#: F_g bins (N) of ``by_load``: light loads finely, where the 1 N floor of the tight-hold
+#: tolerance applies (F_g < 4 N)
 LOAD_EDGES_N = (0.0, 1.0, 2.0, 4.0, 7.0, 10.0, 20.0)
 
 
@@ -142,7 +170,7 @@ def by_load(doc: dict, edges=LOAD_EDGES_N) -> list[dict]:
 
 
 def by_load_markdown(doc: dict, edges=LOAD_EDGES_N) -> str:
-    """One row per F_g bin, one column per source: share within +-1 N / share holding at F_g /
+    """One row per F_g bin, one column per source: tight-hold share / share holding at F_g /
     rotation q90 (deg) over the holding grasps."""
     rows = by_load(doc, edges)
     methods = list(rows[0]["sources"]) if rows else sources_present(doc)
@@ -156,8 +184,9 @@ def by_load_markdown(doc: dict, edges=LOAD_EDGES_N) -> str:
                 cells.append("-")
                 continue
             rot = st["rotation_deg"]["q90"]
-            cells.append(f"{100 * st['frac_within_1n']:.0f} % / {100 * st['frac_hold_at_f_g']:.0f}"
-                         f" % / {'-' if rot is None else f'{rot:.1f}'}")
+            cells.append(f"{100 * st['frac_tight_hold']:.0f} % / "
+                         f"{100 * st['frac_hold_at_f_g']:.0f} % / "
+                         f"{'-' if rot is None else f'{rot:.1f}'}")
         lines.append(f"| {b['f_g_lo_n']:g}-{b['f_g_hi_n']:g} | {b['n_grasps']} | "
                      + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -179,7 +208,7 @@ class GoalMetric:
 
 BOOTSTRAP_METRICS = {
     "hold": GoalMetric("frac_hold_at_f_g", None, "hold at F_g (%)", True),
-    "within_1n": GoalMetric("frac_within_1n", None, "within +-1 N (%)", True),
+    "tight_hold": GoalMetric("frac_tight_hold", None, "tight hold (%)", True),
     "transl_q90_mm": GoalMetric("translation_mm", "q90", "transl. q90 (mm)", False),
     "rot_q90_deg": GoalMetric("rotation_deg", "q90", "rot. q90 (deg)", False)}
 
