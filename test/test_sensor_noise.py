@@ -95,8 +95,10 @@ def _edges_by_loop(z, jump):
             for dr in (-1, 0, 1):
                 for dc in (-1, 0, 1):
                     rr, cc = r + dr, c + dc
-                    nb = z[rr, cc] if 0 <= rr < h and 0 <= cc < w else np.inf
-                    if (dr or dc) and (not np.isfinite(nb) or abs(nb - z[r, c]) > jump):
+                    if not (0 <= rr < h and 0 <= cc < w) or not (dr or dc):
+                        continue                    # outside the image: no neighbour
+                    nb = z[rr, cc]
+                    if not np.isfinite(nb) or abs(nb - z[r, c]) > jump:
                         out[r, c] = True
     return out
 
@@ -119,6 +121,24 @@ def test_edge_dropout_only_next_to_depth_jumps():
     # the depths of the kept pixels are unchanged (no other noise in this level)
     assert np.array_equal(depth_image(half.apply_to_view(view, np.random.default_rng(1)))[kept],
                           z[kept])
+
+
+def test_lateral_noise_moves_only_edge_pixels():
+    view = _box_scene()
+    lat = replace(SensorNoise(), level="t", lateral_px=0.8)
+    out = lat.apply_to_view(view, np.random.default_rng(4))
+    assert np.array_equal(out.pixel_rc, view.pixel_rc)
+    moved = np.any(out.points_world_m != view.points_world_m, axis=1)
+    edges = lat.edge_pixels(view)[view.pixel_rc[:, 0], view.pixel_rc[:, 1]]
+    assert np.array_equal(moved, edges)
+    # same camera-frame depth, the ray turned by ~0.8 px: |dx| ~ z 0.8 / f
+    R, cam = view.R_world_camera, view.camera_pos_world_m
+    assert np.allclose((out.points_world_m - cam) @ R[:, 2], (view.points_world_m - cam)
+                       @ R[:, 2], atol=1e-12)
+    dx = np.linalg.norm(out.points_world_m - view.points_world_m, axis=1)[edges]
+    z = ((view.points_world_m - cam) @ R[:, 2])[edges]
+    rms_px = np.sqrt(np.mean((dx / z * view.focal_px) ** 2) / 2)
+    assert abs(rms_px - 0.8) < 5 * 0.8 / math.sqrt(2 * 2 * edges.sum())
 
 
 def test_mask_bleed_dilates_or_erodes_the_object_mask_by_k_pixels():

@@ -17,14 +17,16 @@ exact SDF and on the completed single view) are given, one named level at a time
                                                (Eq. 5: 0.0012 + 0.0019 (z - 0.4)^2 m),
 
    and lateral noise sigma_L = s_L * 0.8 px (Eq. 4 at small angles: 0.8 px + 0.035 theta /
-   (pi/2 - theta) px; the angle term is left out), a pixel offset (du, dv) ~ N(0, sigma_L^2 I)
-   of the ray: the point is re-cast as x' = c + z' R d(r + dv, c + du) with d(r, c) the
-   pixel ray of ``depth_view`` (camera z component 1). At 0.54 m: sigma_z = 1.24 mm, the
-   lateral 0.8 px is ~2 mm for the 40 deg, 160 px view.
+   (pi/2 - theta) px; the angle term is left out) at the depth-edge pixels of item 2 that are
+   kept (Nguyen et al. measure it as the scatter of a surface's edge; inside a surface a
+   sideways shift at the same depth would lift points off it): a pixel offset (du, dv) ~
+   N(0, sigma_L^2 I) of the ray, the point re-cast as x' = c + z' R d(r + dv, c + du) with
+   d(r, c) the pixel ray of ``depth_view`` (camera z component 1). At 0.54 m: sigma_z =
+   1.24 mm; 0.8 px is ~2 mm for the 40 deg, 160 px view.
 2. Missing pixels at depth edges (the mixed-depth pixels a structured-light or stereo camera
-   invalidates): a pixel with a return whose 8-neighbourhood holds a pixel with no return or a
-   (clean) depth that differs by more than ``edge_jump_m`` is dropped with probability
-   ``edge_dropout_p``; no other pixel is.
+   invalidates): a pixel with a return is an edge pixel if a pixel of its 8-neighbourhood (in
+   the image) has no return or a (clean) depth that differs by more than ``edge_jump_m``; edge
+   pixels are dropped with probability ``edge_dropout_p``; no other pixel is.
 3. Mask bleed (a segmentation a pixel or two off): the object mask M (pixels that see the
    object, not the table) becomes M dilated by k pixels (k > 0: table pixels around the object
    leak into the object's cloud) or eroded by -k (k < 0: object pixels are lost to the
@@ -176,11 +178,12 @@ class SensorNoise:
 
     # --- items 1-3: the depth view --------------------------------------------------------
     def edge_pixels(self, view) -> np.ndarray:
-        """(H, W) True for pixels with a return whose 8-neighbourhood holds a pixel with no
-        return or a depth differing by more than ``edge_jump_m`` (item 2; clean depths)."""
+        """(H, W) True for pixels with a return whose 8-neighbourhood (inside the image)
+        holds a pixel with no return or a depth differing by more than ``edge_jump_m`` (item
+        2; clean depths)."""
         z = depth_image(view)
         h, w = z.shape
-        pad = np.pad(z, 1, constant_values=np.inf)
+        pad = np.pad(z, 1, constant_values=np.nan)  # outside the image: no neighbour
         hit = np.isfinite(z)
         edge = np.zeros((h, w), dtype=bool)
         for dr in (-1, 0, 1):
@@ -189,7 +192,7 @@ class SensorNoise:
                     continue
                 nb = pad[1 + dr:1 + dr + h, 1 + dc:1 + dc + w]
                 with np.errstate(invalid="ignore"):
-                    edge |= ~np.isfinite(nb) | (np.abs(nb - z) > self.edge_jump_m)
+                    edge |= (nb == np.inf) | (np.abs(nb - z) > self.edge_jump_m)
         return edge & hit
 
     def apply_to_view(self, view, rng: np.random.Generator):
@@ -205,8 +208,9 @@ class SensorNoise:
         h, w = view.height, view.width
         rc = np.asarray(view.pixel_rc, dtype=np.int64)
         keep = np.ones(len(rc), dtype=bool)
+        edge = self.edge_pixels(view)[rc[:, 0], rc[:, 1]] \
+            if (self.edge_dropout_p or self.lateral_px) else np.zeros(len(rc), dtype=bool)
         if self.edge_dropout_p:
-            edge = self.edge_pixels(view)[rc[:, 0], rc[:, 1]]
             keep &= ~(edge & (rng.random(len(rc)) < self.edge_dropout_p))
         R, cam = view.R_world_camera, view.camera_pos_world_m
         z = (view.points_world_m - cam) @ R[:, 2]
@@ -215,8 +219,8 @@ class SensorNoise:
         u = rc[:, 1] + 0.5 - 0.5 * w
         v = rc[:, 0] + 0.5 - 0.5 * h
         if self.lateral_px:
-            u = u + rng.normal(0.0, self.lateral_px, size=u.shape)
-            v = v + rng.normal(0.0, self.lateral_px, size=v.shape)
+            u = u + np.where(edge, rng.normal(0.0, self.lateral_px, size=u.shape), 0.0)
+            v = v + np.where(edge, rng.normal(0.0, self.lateral_px, size=v.shape), 0.0)
         f = view.focal_px
         d_cam = np.stack([u / f, v / f, np.ones(len(u))], axis=1)
         pts = cam + z[:, None] * (d_cam @ R.T)
