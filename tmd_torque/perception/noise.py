@@ -7,17 +7,16 @@ exact SDF and on the completed single view) are given, one named level at a time
 (``generators(seed)``), so a noisy evaluation is as deterministic as a clean one.
 
 1. Depth camera, axial noise growing with distance (Nguyen, Izadi, Lovell, "Modeling Kinect
-   sensor noise for improved 3D reconstruction and tracking", 3DIMPVT 2012, Eq. 5 (axial) and
-   Eq. 4 (lateral), fitted for 10 deg <= theta <= 60 deg between the ray and the surface normal
-   and 0.5 m <= z <= 3 m; the synthetic view is at ~0.5 m): per pixel with a return at
-   camera-frame depth z (m),
+   sensor noise for improved 3D reconstruction and tracking", 3DIMPVT 2012: the axial model
+   fitted for 10 deg <= theta <= 60 deg between the ray and the surface normal, and the lateral
+   one; the synthetic view is at ~0.5 m): per pixel with a return at camera-frame depth z (m),
 
        z' = z + eps_z,      eps_z ~ N(0, sigma_z(z)^2),
        sigma_z(z) = s (a + b (z - z_0)^2),   a = 0.0012 m, b = 0.0019 m^-1, z_0 = 0.4 m
-                                               (Eq. 5: 0.0012 + 0.0019 (z - 0.4)^2 m),
+                                               (Nguyen et al.: 0.0012 + 0.0019 (z - 0.4)^2 m),
 
-   and lateral noise sigma_L = s_L * 0.8 px (Eq. 4 at small angles: 0.8 px + 0.035 theta /
-   (pi/2 - theta) px; the angle term is left out) at the depth-edge pixels of item 2 that are
+   and lateral noise sigma_L = s_L * 0.8 px (Nguyen et al.: 0.8 px + 0.035 theta / (pi/2 -
+   theta) px; the angle term is left out) at the depth-edge pixels of item 2 that are
    kept (Nguyen et al. measure it as the scatter of a surface's edge; inside a surface a
    sideways shift at the same depth would lift points off it): a pixel offset (du, dv) ~
    N(0, sigma_L^2 I) of the ray, the point re-cast as x' = c + z' R d(r + dv, c + du) with
@@ -46,7 +45,8 @@ exact SDF and on the completed single view) are given, one named level at a time
    (and so its contact features, which it computes from q). The grid lies in the palm frame,
    which the finger encoders do not move; the arm's part is item 4.
 
-Levels (``LEVELS``): ``nominal`` is the model with the cited parameters (s = s_L = 1), an edge
+Levels (``LEVELS``): ``nominal`` is the camera model with the cited parameters (s = s_L = 1)
+and, as engineering choices of typical magnitude (no datasheet behind them), an edge
 threshold of 20 mm dropped at p = 0.5, K = 1 px, sigma_t = 2 mm and sigma_r = 0.6 deg per axis
 (RMS 3.5 mm / 1.0 deg: "a few mm and about a degree") and sigma_q = 0.5 deg; ``high`` doubles
 every sigma, K = 2 px and p = 0.8.
@@ -78,9 +78,9 @@ class SensorNoise:
     Attributes:
         level: the level's name (``LEVELS``).
         depth_a_m, depth_b_per_m, depth_z0_m: sigma_z(z) = depth_scale (a + b (z - z0)^2)
-            (Nguyen et al. 2012 Eq. 5: 0.0012 m, 0.0019 m^-1, 0.4 m).
+            (Nguyen et al. 2012: 0.0012 m, 0.0019 m^-1, 0.4 m).
         depth_scale: s of item 1 (0: no axial noise).
-        lateral_px: sigma_L (px) of item 1 (Nguyen et al. Eq. 4: 0.8 px; 0: none).
+        lateral_px: sigma_L (px) of item 1 (Nguyen et al.: 0.8 px; 0: none).
         edge_jump_m, edge_dropout_p: item 2.
         mask_bleed_px: K of item 3.
         pose_trans_m, pose_rot_deg: sigma_t, sigma_r of item 4 (per axis).
