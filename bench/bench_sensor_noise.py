@@ -10,6 +10,7 @@ the command line):
 =====================  ===================================================  ==================
 run                    what is perturbed                                    sources
 =====================  ===================================================  ==================
+``none``               nothing (the baseline of the others)                 both networks
 ``joints``             joint-encoder noise (0.5 deg)                        network
 ``pose``               hand-pose calibration error (2 mm, 0.6 deg per axis)  network
 ``view``               depth noise, edge dropout, mask bleed                network-observed
@@ -17,9 +18,9 @@ run                    what is perturbed                                    sour
 =====================  ===================================================  ==================
 
 Each run writes ``OUT/<run>/results.json`` (resumable) and the script prints one JSON line per
-run: hold at F_g, tight-hold share, translation / rotation q90 (``sim.report.summary``).
-Compare with the same grasps at ``none`` and ``nominal`` (``tmd-torque sim evaluate ...
---sensor-noise none|nominal``; docs/SENSOR_NOISE.md).
+run and source: hold at F_g, tight-hold share, translation / rotation q90
+(``sim.report.summary``) and the hold and tight-hold differences to the ``none`` run of the same
+source (run first; same grasps, F_g and seeds). docs/SENSOR_NOISE.md has the numbers.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ def ablations():
     view = {"depth_scale": nom.depth_scale, "lateral_px": nom.lateral_px,
             "edge_jump_m": nom.edge_jump_m, "edge_dropout_p": nom.edge_dropout_p}
     return {
+        "none": (SensorNoise(), ("network", "network-observed")),
         "joints": (replace(SensorNoise(), joint_deg=nom.joint_deg), ("network",)),
         "pose": (replace(SensorNoise(), pose_trans_m=nom.pose_trans_m,
                          pose_rot_deg=nom.pose_rot_deg), ("network",)),
@@ -62,21 +64,32 @@ def main(argv=None) -> int:
     logging.getLogger("tmd_torque.sim.protocol").setLevel(logging.ERROR)
     grasps = load_grasps(args.grasps)
     runs = ablations()
-    for name in args.only or list(runs):
-        if name not in runs:
-            raise SystemExit(f"unknown run {name!r}; runs: {list(runs)}")
+    names = args.only or list(runs)
+    bad = [n for n in names if n not in runs]
+    if bad:
+        raise SystemExit(f"unknown run(s) {bad}; runs: {list(runs)}")
+    names = ["none"] + [n for n in names if n != "none"]  # the baseline first
+    base: dict = {}
+    for name in names:
         noise, sources = runs[name]
-        level = f"ablation-{name}"
-        LEVELS[level] = replace(noise, level=level)  # this process only
+        level = "none" if name == "none" else f"ablation-{name}"
+        if level != "none":
+            LEVELS[level] = replace(noise, level=level)  # this process only
         cfg = ev.EvalConfig(methods=sources, sensor_noise=level)
         doc = ev.evaluate(grasps, f"{args.out}/{name}", n_grasps=args.n_grasps, config=cfg)
         s = report.summary(doc)
         for m in sources:
             st = s["methods"][m]
-            print(json.dumps({"run": name, "source": m, "n": st["n"],
-                              "hold": st["frac_hold_at_f_g"], "tight_hold": st["frac_tight_hold"],
-                              "transl_q90_mm": st["translation_mm"]["q90"],
-                              "rot_q90_deg": st["rotation_deg"]["q90"]}), flush=True)
+            row = {"run": name, "source": m, "n": st["n"], "hold": st["frac_hold_at_f_g"],
+                   "tight_hold": st["frac_tight_hold"],
+                   "transl_q90_mm": st["translation_mm"]["q90"],
+                   "rot_q90_deg": st["rotation_deg"]["q90"]}
+            if name == "none":
+                base[m] = row
+            else:
+                row["hold_minus_none"] = row["hold"] - base[m]["hold"]
+                row["tight_hold_minus_none"] = row["tight_hold"] - base[m]["tight_hold"]
+            print(json.dumps(row), flush=True)
     return 0
 
 
