@@ -220,5 +220,9 @@ def test_tight_hold_share_on_hand_made_grasps():
     reps = [np.mean([want[int(objs[j][1:])] for j in row]) for row in draws]
     assert b["sources"]["m"]["tight_hold"]["interval"] == pytest.approx(
         list(np.percentile(reps, [5, 95])), abs=1e-12)
+    assert "Sensor noise" not in md
+    doc["config"]["sensor_noise"] = {"level": "nominal"}
+    assert summary(doc)["sensor_noise"] == "nominal"
+    assert "Sensor noise of the network sources' inputs: nominal" in rp.summary_markdown(doc)
     with pytest.raises(ValueError, match="one F_g per record"):
         source_stats([doc["grasps"]["0"]["methods"]["m"]], [])

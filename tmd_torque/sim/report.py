@@ -109,7 +109,10 @@ def summary(doc: dict) -> dict:
     the same per object family (``by_family``) and per object (``by_object``)."""
     recs = evaluated_records(doc)
     methods = list(doc["config"]["methods"])
+    noise = doc["config"].get("sensor_noise") or {}
     out = {"n_grasps": len(recs), "n_skipped": len(doc["grasps"]) - len(recs),
+           # the sensor-noise level of the network sources' inputs (``perception.noise``)
+           "sensor_noise": noise.get("level", "none") if isinstance(noise, dict) else str(noise),
            "n_objects": len({_object_of(r) for r in recs}), "methods": _group_stats(recs, methods),
            "by_family": {}, "by_object": {}}
     fams: dict[str, list] = collections.defaultdict(list)
@@ -307,7 +310,10 @@ def summary_markdown(doc_or_summary: dict, *, per_object: bool = True) -> str:
     sep = "|" + "---|" * (_MD_HEAD.count("|") - 1)
     lines = [f"{s['n_grasps']} grasps on {s['n_objects']} objects ({s['n_skipped']} skipped: "
              "F_g^max < 0.1 N). Movement over the grasps that hold at F_g; errors: the source "
-             "gave no torques (counted in n, not in the shares).", "",
+             "gave no torques (counted in n, not in the shares)."
+             + ("" if s.get("sensor_noise", "none") == "none" else
+                f" Sensor noise of the network sources' inputs: {s['sensor_noise']} "
+                "(docs/SENSOR_NOISE.md)."), "",
              "| source " + _MD_HEAD, "|---" + sep]
     lines += [f"| {m} " + _md_row(s["methods"][m]) for m in methods]
     groups = [("family", s["by_family"])] + ([("object", s["by_object"])] if per_object else [])
