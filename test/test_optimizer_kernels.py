@@ -3,7 +3,8 @@
 Each kernel is compared with the numpy expressions it replaces (``model.contact_forces_reference``,
 ``solver.polish_eval_numpy``, ``scipy.optimize.minimize``, ``np.einsum(optimize=True)``), on
 random and on degenerate inputs (contact exactly at the boundary, pure normal pushes, mu = 0),
-and the whole solver on both implementations must give the same solutions.
+without and with contact gaps (Eq. 3a), and the whole solver on both implementations must give
+the same solutions.
 """
 
 from __future__ import annotations
@@ -19,13 +20,19 @@ from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.optimizer.synthetic import object_set, synthetic_grasp
 
 
-def _problems(n=8, seed=3):
+def _problems(n=8, seed=3, gaps=False):
+    """Synthetic grasps; ``gaps``: every other contact gets a gap U(0, 1 mm) (Eq. 3a)."""
     rng = np.random.default_rng(seed)
     objs = object_set()
     out = []
     for i in range(n):
         kind = "power" if i % 2 else "precision"
-        out.append(synthetic_grasp(rng, objs[i % len(objs)], kind=kind))
+        pb = synthetic_grasp(rng, objs[i % len(objs)], kind=kind)
+        if gaps:
+            g = rng.uniform(0.0, 1e-3, pb.n_contacts)
+            g[::2] = 0.0
+            pb = pb.with_gaps(g)
+        out.append(pb)
     return out
 
 
@@ -38,9 +45,10 @@ def _check_state(a, b):
         np.testing.assert_allclose(a.dfdd, b.dfdd, rtol=1e-13, atol=1e-9)
 
 
-def test_contact_forces_match_numpy_on_random_displacements():
+@pytest.mark.parametrize("gaps", [False, True])
+def test_contact_forces_match_numpy_on_random_displacements(gaps):
     rng = np.random.default_rng(0)
-    for pb in _problems():
+    for pb in _problems(gaps=gaps):
         d = rng.normal(scale=1e-3, size=(9, pb.n_contacts, 3))
         for jac in (False, True):
             new = model.contact_forces(pb, d, jacobian=jac)
@@ -98,21 +106,44 @@ def test_contact_forces_rejects_wrong_shapes():
         model.contact_forces(pb, np.zeros((2, pb.n_contacts + 1, 3)))
 
 
+def test_contact_forces_with_gaps_are_the_law_of_the_deformation():
+    """f(d; g) = f(d - g n; 0) (Eq. 3a), both implementations; a push shorter than the gap
+    carries nothing, one longer by delta carries k delta."""
+    pb = _problems(1)[0]
+    n = pb.n_contact_hand
+    g = np.linspace(0.0, 2e-3, pb.n_contacts)
+    pg = pb.with_gaps(g)
+    rng = np.random.default_rng(4)
+    d = rng.normal(scale=1e-3, size=(7, pb.n_contacts, 3)) + 1.5e-3 * n[None]
+    for jac in (False, True):
+        with_gap = model.contact_forces(pg, d, jacobian=jac)
+        _check_state(with_gap, model.contact_forces_reference(pg, d, jacobian=jac))
+        _check_state(with_gap, model.contact_forces(pb, d - g[None, :, None] * n[None],
+                                                    jacobian=jac))
+    short = (0.5 * g)[None, :, None] * n[None]
+    assert not model.contact_forces(pg, short).in_contact.any()
+    long = (g + 1e-4)[None, :, None] * n[None]
+    np.testing.assert_allclose(model.contact_forces(pg, long).f_n[0],
+                               -pb.k_n_per_m * 1e-4 * n, rtol=1e-9, atol=1e-15)
+
+
 def _polish_args(pb, w):
     s = solver._scales(pb)
     ws = max(solver._wrench_scale(pb, w), 1e-12)
     a_mat = np.hstack([-pb.J_hand, pb.G.T * s[None, :]])
     conv = ws / pb.k_n_per_m
     return conv, (np.ascontiguousarray(a_mat), np.ascontiguousarray(pb.n_contact_hand),
-                  np.ascontiguousarray(pb.mu_contacts), float(pb.k_n_per_m),
+                  np.ascontiguousarray(pb.gap_m), np.ascontiguousarray(pb.mu_contacts),
+                  float(pb.k_n_per_m),
                   np.ascontiguousarray(pb.J_hand), np.ascontiguousarray(pb.G), s,
                   np.asarray(w, dtype=float), float(ws), float(conv))
 
 
+@pytest.mark.parametrize("gaps", [False, True])
 @pytest.mark.parametrize("tau_objective", [True, False])
-def test_polish_eval_matches_numpy(tau_objective):
+def test_polish_eval_matches_numpy(tau_objective, gaps):
     rng = np.random.default_rng(1)
-    for pb in _problems():
+    for pb in _problems(gaps=gaps):
         w = gravity_wrench(2.0, [0.1, -0.2, -1.0] / np.linalg.norm([0.1, -0.2, -1.0]))
         conv, args = _polish_args(pb, w)
         for _ in range(10):
@@ -171,11 +202,12 @@ def test_einsum_path_cache_gives_einsums_numbers():
                 -np.einsum("iac,bicd,idl->bal", pb.G_blocks, dfdd, pb.J_blocks, optimize=True))
 
 
-def test_solver_gives_the_same_solutions_on_both_implementations():
+@pytest.mark.parametrize("gaps", [False, True])
+def test_solver_gives_the_same_solutions_on_both_implementations(gaps):
     g = np.array([0.0, 0.3, -1.0]) / np.linalg.norm([0.0, 0.3, -1.0])
     opts = solver.SolverOptions(max_iter=10)
     n_opt = 0
-    for i, pb in enumerate(_problems(6, seed=11)):
+    for i, pb in enumerate(_problems(6, seed=11, gaps=gaps)):
         w = gravity_wrench(1.0 + i, g)
         new = solver.solve(pb, w, np.random.default_rng(i), opts)
         ref = solver.solve(pb, w, np.random.default_rng(i), replace(opts, reference=True))

@@ -15,6 +15,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         extra = {} if args.candidates is None else {"n_candidates": args.candidates}
         if args.contact_threshold_mm is not None:
             extra["contact_threshold_m"] = 1e-3 * args.contact_threshold_mm
+        if args.gap_window_mm is not None:
+            extra["gap_window_m"] = 1e-3 * args.gap_window_mm
         cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp,
                           wrench_labels_per_grasp=args.wrench_labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
@@ -86,6 +88,9 @@ def add_parser(subparsers) -> None:
     g.add_argument("--contact-threshold-mm", type=float, default=None,
                    help="contact threshold of sampler and labels (mm; default 0.25; ds_v1 and "
                         "ds_v2 were made with 1)")
+    g.add_argument("--gap-window-mm", type=float, default=None,
+                   help="label with the continuous contact model: every potential point within "
+                        "this window (mm, e.g. 3) with its gap (default: off, the threshold)")
     g.add_argument("--ycb", choices=("all", "none"), default="all",
                    help="all: every YCB object is in the dataset (default; ds_v1-ds_v3); "
                         "none: procedural objects only")

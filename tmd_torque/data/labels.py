@@ -74,6 +74,11 @@ class LabelConfig:
     grasp_budget_s: float | None = None
     #: contact threshold (m) of the sampler and of the labels (``tmd_torque.grasps.contacts``)
     contact_threshold_m: float = DEFAULT_THRESHOLD_M
+    #: gap window (m) of the labels' contact model: None (default), the threshold's touching
+    #: contacts; a window (e.g. ``grasps.contacts.DEFAULT_GAP_WINDOW_M``): every potential
+    #: point within it with its gap, for F_g^max and the labels of the closed grasp (the
+    #: sampler keeps its threshold). Recorded in manifests only when set.
+    gap_window_m: float | None = None
     #: external-wrench labels per labelled grasp (module docstring, step 4); 0: none
     wrench_labels_per_grasp: int = 0
     #: largest |F| of a random external wrench (N)
@@ -87,6 +92,11 @@ class LabelConfig:
         if not (isinstance(self.contact_threshold_m, (int, float))
                 and 0 < self.contact_threshold_m <= 0.01):
             raise ValueError("contact_threshold_m must lie in (0, 0.01] m")
+        if self.gap_window_m is not None and (
+                isinstance(self.gap_window_m, bool)
+                or not isinstance(self.gap_window_m, (int, float))
+                or not 0 < self.gap_window_m <= 0.01):
+            raise ValueError("gap_window_m must be None or lie in (0, 0.01] m")
         if not (0 < self.f_g_min_n < self.f_g_cap_n) or not (
                 self.grasp_budget_s is None or self.grasp_budget_s > 0):
             raise ValueError("need 0 < f_g_min_n < f_g_cap_n and grasp_budget_s None or > 0")
@@ -100,6 +110,8 @@ class LabelConfig:
         configuration (and every shard and manifest it makes) is recorded as before they
         existed."""
         d = asdict(self)
+        if self.gap_window_m is None:
+            d.pop("gap_window_m")
         if self.wrench_labels_per_grasp == 0:
             for k in _WRENCH_CONFIG:
                 d.pop(k)
@@ -184,7 +196,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
                 f_g_rng=np.random.default_rng([cfg.seed, oseed, 2, j]), n_loads=K,
                 f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n, fg_max_rtol=cfg.fg_max_rtol,
                 fg_max_solves=cfg.fg_max_solves, fg_max_time_s=cfg.grasp_budget_s,
-                solver_options=solver_options)
+                solver_options=solver_options, gap_window_m=cfg.gap_window_m)
             times["closing_s"] += b.closing_s
             times["fg_max_s"] += b.fg_max_s
             sim, closed, problem, g_dir, fm = b.sim, b.closed, b.problem, b.g_dir_hand, b.fg_max

@@ -30,6 +30,20 @@ to the surface" is therefore read as signed distance below 1 mm. Points deeper t
 ``max_penetration_m`` (default 5 mm) are not contacts: they belong to geometry that passed
 through the object, which the simulator would not produce.
 
+Gap window (option ``gap_window_m``, off by default). With a window w instead of the threshold,
+every point with -max_penetration_m <= d_i < w is a contact and carries its gap
+
+    g_i = max(d_i, 0)                                                             (gap)
+
+(points inside the object: g_i = 0, as with the threshold), an elastic unilateral contact that
+engages only when the solution closes it (``optimizer.model``, Eq. 3a). A point crossing
+d_i = 0.25 mm then changes the problem continuously (its gap moves by the perturbation) instead
+of appearing or vanishing; only points crossing the window's edge switch, and with a gap of w
+they rarely carry force. ``DEFAULT_GAP_WINDOW_M`` = 3 mm: it covers the penetrations of the
+simulation's soft contacts after closing (up to 2.5 mm, above) and the 3 mm width of their
+contact impedance (``sim.settings``: solimp), so every point the simulator could load is in the
+problem, while the lattice's 8 mm spacing keeps the count small (docs/GROUND_TRUTH.md).
+
 Returned quantities (all in the hand frame, ARCHITECTURE.md):
     p_contact_hand_m = p_i^hand (the hand's point: the Jacobian below is the Jacobian of it),
     n_contact_hand   = R^T n_i^obj (outward object normal),
@@ -53,6 +67,8 @@ PAPER_THRESHOLD_M = 1e-3
 #: the project's contact threshold (module docstring: chosen by measurement)
 DEFAULT_THRESHOLD_M = 2.5e-4
 DEFAULT_MAX_PENETRATION_M = 5e-3
+#: the gap window of the continuous contact model (module docstring), when it is switched on
+DEFAULT_GAP_WINDOW_M = 3e-3
 
 
 @dataclass(frozen=True)
@@ -68,6 +84,9 @@ class GraspContacts:
         J_hand: (3N, 12) contact Jacobian w.r.t. the actuated joints (m/rad).
         com_hand_m: (3,) object centre of mass (m).
         gravity_dir_hand: (3,) unit direction of gravity.
+        gap_m: (N,) gap of each contact (m; module docstring): max(distance_m, 0) with a gap
+            window, zeros with the threshold (the touching contacts of the paper); None is
+            read as zeros.
     """
 
     point_indices: np.ndarray
@@ -78,6 +97,7 @@ class GraspContacts:
     J_hand: np.ndarray
     com_hand_m: np.ndarray
     gravity_dir_hand: np.ndarray
+    gap_m: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.point_indices.shape[0])
@@ -92,9 +112,14 @@ class GraspContacts:
         return any(not n.startswith("f") for n in self.link_names)
 
 
-def _check_threshold(threshold_m: float, max_penetration_m: float) -> None:
-    for name, v in (("threshold_m", threshold_m), ("max_penetration_m", max_penetration_m)):
-        if not (isinstance(v, (int, float)) and np.isfinite(v) and 0.0 < v <= 0.05):
+def _check_threshold(threshold_m: float, max_penetration_m: float,
+                     gap_window_m: float | None = None) -> None:
+    checks = [("threshold_m", threshold_m), ("max_penetration_m", max_penetration_m)]
+    if gap_window_m is not None:
+        checks.append(("gap_window_m", gap_window_m))
+    for name, v in checks:
+        if isinstance(v, bool) or not (isinstance(v, (int, float)) and np.isfinite(v)
+                                       and 0.0 < v <= 0.05):
             raise ValueError(f"{name} must be a number in (0, 0.05] m, got {v!r}")
 
 
@@ -107,9 +132,11 @@ def contacts_at_pose(
     *,
     threshold_m: float = DEFAULT_THRESHOLD_M,
     max_penetration_m: float = DEFAULT_MAX_PENETRATION_M,
+    gap_window_m: float | None = None,
 ) -> GraspContacts:
     """``grasp_contacts`` for an explicit hand pose (p, R) in the object frame and q (12,)."""
-    _check_threshold(threshold_m, max_penetration_m)
+    _check_threshold(threshold_m, max_penetration_m, gap_window_m)
+    reach_m = threshold_m if gap_window_m is None else float(gap_window_m)
     t = np.asarray(p_object_hand_m, dtype=float)
     R = np.asarray(R_object_hand, dtype=float)
     if t.shape != (3,) or R.shape != (3, 3) or not (np.all(np.isfinite(t)) and
@@ -121,12 +148,12 @@ def contacts_at_pose(
     p_obj_all = p_hand_all @ R.T + t
     # cheap pre-filter: points far outside the object's bounding box cannot be within threshold
     lo, hi = obj.bounds_object_m
-    margin = threshold_m + 1e-4
+    margin = reach_m + 1e-4
     near = np.all((p_obj_all >= lo - margin) & (p_obj_all <= hi + margin), axis=1)
     cand = np.flatnonzero(near)
     if cand.size:
         _, n_obj, d = closest_point_and_normal(obj, p_obj_all[cand])
-        keep = (d < threshold_m) & (d >= -max_penetration_m)
+        keep = (d < reach_m) & (d >= -max_penetration_m)
     else:
         n_obj, d, keep = np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=bool)
     idx = cand[keep]
@@ -142,6 +169,8 @@ def contacts_at_pose(
         J_hand=J,
         com_hand_m=R.T @ (np.asarray(obj.com_object_m, dtype=float) - t),
         gravity_dir_hand=R.T @ np.array([0.0, 0.0, -1.0]),
+        gap_m=(np.zeros(idx.size) if gap_window_m is None
+               else np.maximum(d[keep], 0.0)),
     )
 
 
@@ -152,6 +181,7 @@ def grasp_contacts(
     threshold_m: float = DEFAULT_THRESHOLD_M,
     *,
     max_penetration_m: float = DEFAULT_MAX_PENETRATION_M,
+    gap_window_m: float | None = None,
 ) -> GraspContacts:
     """The contacts of ``grasp`` (Sec. IV-B; definition in the module docstring).
 
@@ -163,6 +193,9 @@ def grasp_contacts(
         threshold_m: contact threshold on the signed distance (m); default 0.25 mm
             (module docstring), 1 mm in the paper.
         max_penetration_m: deepest penetration still counted as a contact (m).
+        gap_window_m: None (default): the threshold; a window (m, e.g.
+            ``DEFAULT_GAP_WINDOW_M``): every point closer than it, with its gap (module
+            docstring); ``threshold_m`` is then not used.
     """
     if not isinstance(grasp, Grasp):
         raise ValueError(f"grasp must be a Grasp, got {type(grasp).__name__}")
@@ -171,4 +204,5 @@ def grasp_contacts(
     return contacts_at_pose(
         obj, kin, grasp.p_object_hand_m, grasp.R_object_hand, grasp.q_rad,
         threshold_m=threshold_m, max_penetration_m=max_penetration_m,
+        gap_window_m=gap_window_m,
     )

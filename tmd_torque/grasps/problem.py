@@ -1,4 +1,5 @@
-"""The optimizer's ``GraspProblem`` of a grasp (Sec. IV-B: contacts within the threshold).
+"""The optimizer's ``GraspProblem`` of a grasp (Sec. IV-B: contacts within the threshold, or
+within a gap window with their gaps).
 
 The contacts, their outward normals, the 3N x 12 contact Jacobian, the object's centre of mass and
 the gravity direction, all in the hand frame, come from ``tmd_torque.grasps.contacts``; the torque
@@ -30,13 +31,15 @@ def problem_from_contacts(c: GraspContacts, hand=None, k_n_per_m: float = DEFAUL
     (None: per contact, ``friction_factor`` x the simulated friction of its link of ``hand``,
     the default hand when None)."""
     mu_c = contact_mu(c.link_names, hand, friction_factor) if mu is None else float(mu)
+    gap = c.gap_m if c.gap_m is not None and np.any(c.gap_m > 0.0) else None
     return GraspProblem(c.p_contact_hand_m, c.n_contact_hand, c.J_hand, c.com_hand_m,
-                        TAU_MIN_NM, TAU_MAX_NM, k_n_per_m, mu_c)
+                        TAU_MIN_NM, TAU_MAX_NM, k_n_per_m, mu_c, gap)
 
 
 def problem_from_grasp(grasp, obj=None, kin=None, k_n_per_m: float = DEFAULT_K_N_PER_M,
                        mu: float | None = None, threshold_m: float | None = None,
-                       friction_factor: float = FRICTION_SAFETY_FACTOR
+                       friction_factor: float = FRICTION_SAFETY_FACTOR,
+                       gap_window_m: float | None = None
                        ) -> tuple[GraspProblem, np.ndarray]:
     """(problem, gravity_dir_hand) of a ``tmd_torque.grasps.format.Grasp``.
 
@@ -50,8 +53,13 @@ def problem_from_grasp(grasp, obj=None, kin=None, k_n_per_m: float = DEFAULT_K_N
         threshold_m: contact distance threshold (m); None: the contacts module's default
             (0.25 mm).
         friction_factor: the conservative factor in (0, 1] of the per-link friction.
+        gap_window_m: None (default): contacts within the threshold, touching; a window (m):
+            every potential point closer than it, with its gap (``grasps.contacts``, the
+            continuous contact model).
     """
     kwargs = {} if threshold_m is None else {"threshold_m": threshold_m}
+    if gap_window_m is not None:
+        kwargs["gap_window_m"] = gap_window_m
     c = grasp_contacts(grasp, obj, kin, **kwargs)
     problem = problem_from_contacts(c, None if kin is None else kin.hand, k_n_per_m, mu,
                                     friction_factor)

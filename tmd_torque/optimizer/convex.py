@@ -13,6 +13,8 @@ It is a convex QP with second-order cone constraints, solved by Clarabel (interi
 package ``clarabel``). Every force of an elastic solution (Eqs. 3-5) satisfies these constraints,
 so the optimum here is a LOWER bound of the elastic optimum; with one contact per finger and
 invertible finger Jacobians every cone force is reachable by the springs and the two coincide.
+Contacts with gaps (``GraspProblem.gap_m``, Eq. 3a of ``model``) enter as if touching: the
+bound stays a lower bound (a gap only restricts which forces the springs reach).
 A second implementation by scipy's SLSQP (smooth cones mu^2 f_n^2 >= ||f_t||^2) exists for
 cross-checks and for installations without Clarabel.
 
@@ -289,11 +291,16 @@ def mode_socp_duals(problem: GraspProblem, wrench, modes: np.ndarray,
     direction u_i of the sliding contacts. With v = [dq; dx] the displacements d = G^T dx - J dq
     (Eq. 3) are linear in v and, in a fixed mode, so are the forces (Eqs. 4-5):
 
-        open:  f_i = 0,                          n_i . d_i <= 0                     (a)
-        stick: f_i = -k d_i,                     ||P_i d_i|| <= mu_i n_i . d_i      (b)
-        slide: f_i = -k (n_i . d_i)(n_i + mu_i u_i), n_i . d_i >= 0,               (c)
-                                                 (n_i x u_i) . d_i = 0,
-                                                 u_i . d_i >= mu_i n_i . d_i        (d)
+        open:  f_i = 0,                          n_i . e_i <= 0                     (a)
+        stick: f_i = -k e_i,                     ||P_i e_i|| <= mu_i n_i . e_i      (b)
+        slide: f_i = -k (n_i . e_i)(n_i + mu_i u_i), n_i . e_i >= 0,               (c)
+                                                 (n_i x u_i) . e_i = 0,
+                                                 u_i . e_i >= mu_i n_i . e_i        (d)
+
+    with the spring deformation e_i = d_i - g_i n_i (Eq. 3a of ``model``; e_i = d_i without a
+    gap): in a fixed mode the forces are affine in v, f_i = F_i v + k g_i c_i with the constant
+    c_i = n_i (stick) or n_i + mu_i u_i (slide), and the constraints are affine too (their
+    right-hand sides carry g_i); with g = 0 everything is linear as in the paper's model.
 
     Equilibrium (1), the torque limits (2) and the objective (6) are then linear/quadratic in v:
     a convex SOCP (Clarabel). Every solution satisfies the full non-linear model exactly, so it
@@ -325,10 +332,17 @@ def mode_socp_duals(problem: GraspProblem, wrench, modes: np.ndarray,
     lev = problem.lever_m
     s = np.array([1.0, 1.0, 1.0, 1.0 / lev, 1.0 / lev, 1.0 / lev])
     # z dimensionless: v = (w_scale / k) [dq; dx / s], d = (w_scale / k) A z, f_i = w_scale F_i z
+    # (+ w_scale gam_i c_i with the scaled gaps gam_i = k g_i / w_scale: e = (w_scale / k)
+    # (A z - gam n), Eq. 3a)
     a_mat = np.hstack([-problem.J_hand, problem.G.T * s[None, :]])
     n_v = n_j + 6
     a_blk = a_mat.reshape(n_c, 3, n_v)
     f_blk = np.zeros((n_c, 3, n_v))
+    gaps = problem.has_gaps
+    gam = problem.gap_m * problem.k_n_per_m / w_scale
+    f_off = np.zeros((n_c, 3))                       # the constant force part / w_scale
+    nonneg_b: list[float] = []                       # right-hand sides of the rows below
+    soc_b: list[float] = []
     tb = tangent_basis(problem.n_contact_hand)
     soc_rows, nonneg_rows, zero_rows = [], [], []
     # dual bookkeeping: (contact, switch) -> ("nonneg" | "soc", index within its block)
@@ -340,38 +354,58 @@ def mode_socp_duals(problem: GraspProblem, wrench, modes: np.ndarray,
         dn = n_i @ a_blk[i]                        # n . d (scaled), a row over z
         if modes[i] == MODE_OPEN:
             duals.append((i, "stick", "nonneg", len(nonneg_rows)))
-            nonneg_rows.append(dn)                  # s = -n.d >= 0
+            nonneg_rows.append(dn)                  # s = gam - n.d >= 0, i.e. n.e <= 0
+            nonneg_b.append(gam[i])
         elif modes[i] == MODE_STICK:
             f_blk[i] = -a_blk[i]
+            f_off[i] = gam[i] * n_i
             duals.append((i, "slide", "soc", len(soc_rows)))
             duals.append((i, "open", "soc", len(soc_rows)))
             soc_rows += [-mu * dn, tb[i, 0] @ a_blk[i], tb[i, 1] @ a_blk[i]]
+            soc_b += [-mu * gam[i], 0.0, 0.0]       # s_0 = mu (n.d - gam) = mu n.e
         else:
             u = u_all[i] - (u_all[i] @ n_i) * n_i
             u /= np.linalg.norm(u)
             f_blk[i] = -np.outer(n_i + mu * u, dn)
+            f_off[i] = gam[i] * (n_i + mu * u)
             duals.append((i, "open", "nonneg", len(nonneg_rows)))
-            nonneg_rows.append(-dn)                              # n.d >= 0
+            nonneg_rows.append(-dn)                              # n.e >= 0
+            nonneg_b.append(-gam[i])
             duals.append((i, "stick", "nonneg", len(nonneg_rows)))
-            nonneg_rows.append(-(u @ a_blk[i] - mu * dn))       # u.d >= mu n.d
-            zero_rows.append(np.cross(n_i, u) @ a_blk[i])        # (n x u).d = 0
+            nonneg_rows.append(-(u @ a_blk[i] - mu * dn))       # u.e >= mu n.e
+            nonneg_b.append(mu * gam[i])
+            zero_rows.append(np.cross(n_i, u) @ a_blk[i])        # (n x u).e = 0
     f_of_z = f_blk.reshape(3 * n_c, n_v)
     tau_of_z = problem.J_hand.T @ f_of_z
     q_mat = tau_of_z.T @ tau_of_z if objective == "tau_sq" else f_of_z.T @ f_of_z
     q_mat = q_mat + 1e-10 * max(np.trace(q_mat), 1e-12) / n_v * np.eye(n_v)
+    f0 = f_off.reshape(3 * n_c)
+    tau0 = problem.J_hand.T @ f0                     # torques of the constant part (/ w_scale)
+    b_eq = -w / w_scale
+    b_hi = (problem.tau_max_nm - margin_nm) / w_scale
+    b_lo = -(problem.tau_min_nm + margin_nm) / w_scale
+    b_nonneg = np.zeros(len(nonneg_rows))
+    q_vec = np.zeros(n_v)
+    if gaps:  # the affine parts: G F z = -w / W - G f0, limits shifted by tau0, linear cost
+        b_eq = b_eq - problem.G @ f0
+        b_hi = b_hi - tau0
+        b_lo = b_lo + tau0
+        b_nonneg = np.array(nonneg_b, dtype=float)
+        lin = tau_of_z.T @ tau0 if objective == "tau_sq" else f_of_z.T @ f0
+        const = float(tau0 @ tau0) if objective == "tau_sq" else float(f0 @ f0)
+        q_vec = 2.0 * lin
     zero = [problem.G @ f_of_z] + ([np.array(zero_rows)] if zero_rows else [])
     a_blocks = zero + [tau_of_z, -tau_of_z] + ([np.array(nonneg_rows)] if nonneg_rows else [])
-    b_blocks = [-w / w_scale] + ([np.zeros(len(zero_rows))] if zero_rows else [])
-    b_blocks += [(problem.tau_max_nm - margin_nm) / w_scale,
-                 -(problem.tau_min_nm + margin_nm) / w_scale]
-    b_blocks += [np.zeros(len(nonneg_rows))] if nonneg_rows else []
+    b_blocks = [b_eq] + ([np.zeros(len(zero_rows))] if zero_rows else [])
+    b_blocks += [b_hi, b_lo]
+    b_blocks += [b_nonneg] if nonneg_rows else []
     cones = [clarabel.ZeroConeT(6 + len(zero_rows)),
              clarabel.NonnegativeConeT(2 * n_j + len(nonneg_rows))]
     if soc_rows:
         a_blocks.append(np.array(soc_rows))
-        b_blocks.append(np.zeros(len(soc_rows)))
+        b_blocks.append(np.array(soc_b) if gaps else np.zeros(len(soc_rows)))
         cones += [clarabel.SecondOrderConeT(3) for _ in range(len(soc_rows) // 3)]
-    status, x, z_dual = _clarabel_solve(2.0 * q_mat, np.zeros(n_v), a_blocks, b_blocks, cones,
+    status, x, z_dual = _clarabel_solve(2.0 * q_mat, q_vec, a_blocks, b_blocks, cones,
                                         duals=True)
     if not (_solved(status) or (accept_inexact and status == "InsufficientProgress")):
         return None
@@ -384,6 +418,8 @@ def mode_socp_duals(problem: GraspProblem, wrench, modes: np.ndarray,
         idx = (off_nonneg if block == "nonneg" else off_soc) + k
         gains[to][i] = max(float(z_dual[idx]), 0.0)
     obj = float(x @ (q_mat @ x)) * w_scale**2
+    if gaps:
+        obj = (float(x @ (q_mat @ x)) + float(q_vec @ x) + const) * w_scale**2
     v = x * w_scale / problem.k_n_per_m
     return ModeSolution(v[:n_j], v[n_j:] * s, obj, status, gains["open"], gains["stick"],
                         gains["slide"])
@@ -393,9 +429,10 @@ def rigid_match_start(problem: GraspProblem, wrench, f_rigid: np.ndarray,
                       tol_rel: float = 1e-6) -> tuple[np.ndarray, np.ndarray] | None:
     """(dq, dx) whose spring forces best match the rigid optimum f* (warm start of the solver).
 
-    min_v sum_{i in A} ||d_i + f*_i / k||^2  s.t.  n_i . d_i <= 0 for i not in A, d = G^T dx - J dq,
-    A = contacts with f*_n,i > tol_rel |w|. A convex QP (Clarabel); a zero residual means the
-    elastic model reproduces the rigid optimum exactly (then f(d) = f*).
+    min_v sum_{i in A} ||e_i + f*_i / k||^2  s.t.  n_i . e_i <= 0 for i not in A, d = G^T dx - J dq,
+    e_i = d_i - g_i n_i (Eq. 3a of ``model``; e = d without gaps), A = contacts with
+    f*_n,i > tol_rel |w|. A convex QP (Clarabel); a zero residual means the elastic model
+    reproduces the rigid optimum exactly (then f(d) = f*).
     """
     if clarabel is None:  # pragma: no cover
         raise ValueError("rigid_match_start needs the PyPI package clarabel")
@@ -412,13 +449,18 @@ def rigid_match_start(problem: GraspProblem, wrench, f_rigid: np.ndarray,
     act = f_n > tol_rel
     rows = a_blk[act].reshape(-1, n_v)
     target = -f[act].reshape(-1)      # d / (w_scale / k) = -f / w_scale
+    # scaled gaps: e = (w_scale / k) (A z - gam n)
+    gam = problem.gap_m * problem.k_n_per_m / w_scale
+    if problem.has_gaps:
+        target = target + (gam[act, None] * problem.n_contact_hand[act]).reshape(-1)
     q_mat = rows.T @ rows
     q_mat = q_mat + 1e-9 * max(np.trace(q_mat), 1e-12) / n_v * np.eye(n_v)
     q_vec = -rows.T @ target
     open_rows = np.einsum("nk,nkv->nv", problem.n_contact_hand[~act], a_blk[~act])
     if open_rows.shape[0]:
         status, z = _clarabel_solve(2.0 * q_mat, 2.0 * q_vec, [open_rows],
-                                    [np.zeros(open_rows.shape[0])],
+                                    [gam[~act] if problem.has_gaps
+                                     else np.zeros(open_rows.shape[0])],
                                     [clarabel.NonnegativeConeT(open_rows.shape[0])])
     else:
         status, z = "Solved", np.linalg.solve(q_mat, -q_vec)

@@ -16,7 +16,8 @@ well-kept JIT for numpy code; the contact law stays readable next to its equatio
 
 Kernels
 -------
-``contact_forces``: f_i and df_i/dd_i of Eqs. (4)-(5) for a batch (B, N, 3) of displacements.
+``contact_forces``: f_i and df_i/dd_i of Eqs. (3a)-(5) for a batch (B, N, 3) of displacements
+    (contacts with gaps g_i: the law of the spring deformation e_i = d_i - g_i n_i).
 ``polish_eval``: everything SLSQP needs at one point z of ``solver.polish_slsqp`` (objective,
     residual rows, torques and their derivatives in z), one call instead of ~30 numpy calls.
 """
@@ -38,13 +39,14 @@ _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
 
 @numba.njit(**_JIT)
-def contact_forces(d, n, mu, k, want_jac):
-    """Eqs. (4)-(5) for d (B, N, 3) m; n (N, 3) outward normals; mu (N,); k N/m.
+def contact_forces(d, n, gap, mu, k, want_jac):
+    """Eqs. (3a)-(5) for d (B, N, 3) m; n (N, 3) outward normals; gap (N,) m; mu (N,); k N/m.
 
     Returns f (B, N, 3) N, in_contact (B, N), sliding (B, N), delta (B, N) m and, if
-    ``want_jac``, df/dd (B, N, 3, 3) N/m (else an empty (0, 0, 3, 3) array):
-        delta = n . d, d_t = d - delta n, t = |d_t|
-        stick (delta > 0, t <= mu delta): f = -k d,                    df/dd = -k I
+    ``want_jac``, df/dd (B, N, 3, 3) N/m (else an empty (0, 0, 3, 3) array). With the spring
+    deformation e = d - g n (e = d exactly where g = 0; Eq. 3a):
+        delta = n . e, d_t = e - delta n, t = |d_t|
+        stick (delta > 0, t <= mu delta): f = -k e,                    df/dd = -k I
         slide (delta > 0, t >  mu delta): f = -k (delta n + mu delta u), u = d_t / t,
                                            df/dd = -k [n n^T + mu (u n^T + delta/t (P - u u^T))]
         open  (delta <= 0):               f = 0,                       df/dd = 0
@@ -65,6 +67,11 @@ def contact_forces(d, n, mu, k, want_jac):
         for i in range(n_c):
             n0, n1, n2 = n[i, 0], n[i, 1], n[i, 2]
             d0, d1, d2 = d[b, i, 0], d[b, i, 1], d[b, i, 2]
+            g = gap[i]
+            if g != 0.0:  # e = d - g n (Eq. 3a); untouched without a gap, bit for bit
+                d0 = d0 - g * n0
+                d1 = d1 - g * n1
+                d2 = d2 - g * n2
             # (x0 y0 + x2 y2) + x1 y1: the order numpy's einsum sums three products in on
             # x86-64 (measured), so that this kernel and the numpy formulation agree to the bit
             delta = (d0 * n0 + d2 * n2) + d1 * n1
@@ -105,18 +112,20 @@ def contact_forces(d, n, mu, k, want_jac):
 
 
 @numba.njit(**_JIT)
-def polish_eval(v, a_mat, n, mu, k, j_hand, g_mat, s, wrench, w_scale, conv, tau_objective):
+def polish_eval(v, a_mat, n, gap, mu, k, j_hand, g_mat, s, wrench, w_scale, conv,
+                tau_objective):
     """One point of ``solver.polish_slsqp`` (its docstring has the problem).
 
     v = z conv = [dq; dx / s] (n_v,); d = A v (Eq. 3 with the scaled dx); f, df/dd from Eqs.
-    (4)-(5); df/dz = (df/dd) A conv. Returns (obj, dobj, res, dres, tau, dtau):
+    (3a)-(5) with the gaps ``gap`` (m); df/dz = (df/dd) A conv. Returns
+    (obj, dobj, res, dres, tau, dtau):
         tau = J^T f,  res = s (w + G f) / W,  obj = |tau|^2 / W^2 (or |f|^2 / W^2)
     and their derivatives in z, W = ``w_scale``.
     """
     n_c = n.shape[0]
     n_v = v.shape[0]
     d = (a_mat @ v).reshape(1, n_c, 3)
-    f3, _ic, _sl, _de, jac = contact_forces(d, n, mu, k, True)
+    f3, _ic, _sl, _de, jac = contact_forces(d, n, gap, mu, k, True)
     f = f3.reshape(3 * n_c)
     dfdz = np.zeros((3 * n_c, n_v))
     for i in range(n_c):

@@ -1,4 +1,4 @@
-"""Elastic hand-object contact model of the paper, Sec. III-A, Eqs. (1)-(6).
+"""Elastic hand-object contact model of the paper, Sec. III-A, Eqs. (1)-(6), with contact gaps.
 
 Problem. A grasp has N point contacts i with position p_i and OUTWARD object surface normal n_i
 (hand frame). The hand exerts the force f_i on the object at p_i. With the grasp matrix
@@ -22,20 +22,45 @@ and of the joints dq (rad) load the contact springs with
 i.e. d_i is the displacement of the OBJECT's material point at contact i minus that of the HAND's
 point: the relative displacement of the object against the finger.
 
+Gaps. Contact i may start OPEN, its hand point a distance g_i >= 0 (m) outside the object along
+n_i (``GraspProblem.gap_m``; g_i = 0: touching, the paper's model). The spring engages only once
+the solution closes the gap; its deformation is
+
+    e_i = d_i - g_i n_i,     delta_i = n_i . e_i = n_i . d_i - g_i,     e_t,i = d_t,i    (3a)
+
+(n_i unit; the tangential part is that of d_i: the gap is closed along the normal).
+
 Sign convention (the paper leaves it implicit; this is the one used everywhere here):
 
-* the penetration of contact i is delta_i = n_i . d_i (m). With n_i outward, delta_i > 0 means the
-  finger point has moved INTO the object (e.g. dx = 0, J_i dq = -s n_i, s > 0 gives delta_i = s);
-* the spring acts on the object as a restoring force, f_i = -k d_i while sticking, so a pushing
+* the penetration of contact i is delta_i (m, Eq. 3a). With n_i outward, delta_i > 0 means the
+  finger point has moved INTO the object by more than its gap (e.g. dx = 0, g_i = 0,
+  J_i dq = -s n_i, s > 0 gives delta_i = s);
+* the spring acts on the object as a restoring force, f_i = -k e_i while sticking, so a pushing
   finger produces a force on the object along -n_i with magnitude f_n,i = k delta_i      (4)
-  and a contact with delta_i <= 0 (finger pulled away) carries no force at all (not sticky);
-* with d_t,i = d_i - delta_i n_i the tangential spring displacement, the tangential force is
+  and a contact with delta_i <= 0 (finger pulled away, or gap not closed) carries no force at
+  all (not sticky);
+* with d_t,i = d_i - (n_i . d_i) n_i the tangential spring displacement, the tangential force is
   f_t,i = -k d_t,i while ||d_t,i|| <= mu delta_i (sticking) and otherwise slides on the Coulomb
   cone, f_t,i = -k mu delta_i d_t,i / ||d_t,i||, so that ||f_t,i|| <= mu f_n,i always.     (5)
 
-The force law f_i(d_i) is continuous and positively homogeneous of degree one: f(s d) = s f(d) for
-s > 0. Consequently the optimal torques do not depend on k (only dq and dx scale with 1/k), and
-without active torque limits the optimal torques scale linearly with the wrench magnitude.
+That is, f_i(d_i) = f0_i(d_i - g_i n_i) with f0_i the gap-free law: continuous in d_i AND in g_i
+(a gap closing to zero moves the force continuously to that of a touching contact), which is
+what makes labels of contacts "within a window, with their gaps" a continuous function of the
+grasp (``grasps.contacts``).
+
+Homogeneity. f0 is positively homogeneous of degree one, f0(s e) = s f0(e) for s > 0, so with
+the gaps scaled too, (s dq, s dx) holds s w against gaps s g with forces s f:
+
+    solve(w, tau_lim, g) = W solve(w / W, tau_lim / W, g / W).                          (5a)
+
+Without gaps (g = 0) the optimal torques therefore do not depend on k (only dq and dx scale with
+1/k) and, without active torque limits, scale linearly with the wrench magnitude. With gaps
+they do depend on k: a gap g_i corresponds to a force scale k g_i, the force one would need to
+close it by deforming another spring of the same link. The project plans with
+``DEFAULT_K_N_PER_M`` = 1000 N/m, the fingertip compliance of the simulation and of silicone
+tips: MuJoCo's soft hand-object contacts penetrate by a few tenths of a millimetre up to
+2.5 mm under the 1-3 N contact forces of a closed grasp (docs/GROUND_TRUTH.md), i.e. about
+1 mm per N.
 
 Objective (6): sum_j tau_j^2; alternatives (sum_i ||f_i||^2) are selected by name, see
 ``OBJECTIVES``.
@@ -50,9 +75,10 @@ from functools import cached_property
 
 import numpy as np
 
-#: Default contact spring stiffness (N/m). Silicone fingertips of a few mm thickness deflect by
-#: about a millimetre under a newton; the value only scales dq and dx, never the optimal torques
-#: (the force law is positively homogeneous, see the module docstring).
+#: Default contact spring stiffness (N/m). Silicone fingertips of a few mm thickness (and the
+#: simulation's soft contacts) deflect by about a millimetre under a newton; without gaps the
+#: value only scales dq and dx, never the optimal torques (the force law is positively
+#: homogeneous); with gaps it sets the force scale k g of a gap (module docstring, Eq. 5a).
 DEFAULT_K_N_PER_M = 1000.0
 #: Default friction coefficient: a conservative value below silicone on household objects
 #: (0.6-1.0); the paper uses "a conservative friction coefficient that covers all our scenarios".
@@ -101,6 +127,9 @@ class GraspProblem:
         mu: Coulomb friction coefficient(s), >= 0: one scalar for all contacts or one per
             contact, shape (N,) (e.g. silicone fingertips vs. hard links, see
             ``grasps.problem.problem_from_grasp``). ``mu_contacts`` is always the (N,) vector.
+        gap_m: (N,) gap g_i >= 0 (m) of each contact (Eq. 3a): the distance the hand's point
+            must move along -n_i before its spring engages; None (default): zeros, the paper's
+            touching contacts (then every result is bit-identical to the gap-free model).
 
     N = 0 is allowed (the solver then reports status 'infeasible', reason 'no_contacts').
     Arrays are copied and made read-only; bad input raises ``ValueError``.
@@ -114,6 +143,7 @@ class GraspProblem:
     tau_max_nm: np.ndarray
     k_n_per_m: float = DEFAULT_K_N_PER_M
     mu: float | np.ndarray = DEFAULT_MU
+    gap_m: np.ndarray | None = None
 
     def __post_init__(self):
         p = np.asarray(self.p_contact_hand_m, dtype=float)
@@ -150,9 +180,23 @@ class GraspProblem:
             raise ValueError(f"mu must be a scalar or have shape ({n_c},), got {mu_arr.shape}")
         if not (np.all(np.isfinite(mu_arr)) and np.all(mu_arr >= 0.0)):
             raise ValueError(f"mu must be finite and >= 0, got {self.mu}")
+        if self.gap_m is None:
+            gap = np.zeros(n_c)
+            gap.setflags(write=False)
+        else:
+            try:
+                gap_arr = np.asarray(self.gap_m, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"gap_m must be an (N,) array of numbers, got {self.gap_m!r}"
+                                 ) from exc
+            if gap_arr.shape != (n_c,):
+                raise ValueError(f"gap_m must have shape ({n_c},), got {gap_arr.shape}")
+            if not (np.all(np.isfinite(gap_arr)) and np.all(gap_arr >= 0.0)):
+                raise ValueError("gap_m must be finite and >= 0 (m)")
+            gap = _finite_array("gap_m", gap_arr, (n_c,))
         for name, val in (("p_contact_hand_m", p), ("n_contact_hand", n), ("J_hand", J),
                           ("com_hand_m", com), ("tau_min_nm", lo), ("tau_max_nm", hi),
-                          ("k_n_per_m", k), ("mu", mu)):
+                          ("k_n_per_m", k), ("mu", mu), ("gap_m", gap)):
             object.__setattr__(self, name, val)
 
     def with_limits(self, tau_min_nm=None, tau_max_nm=None) -> "GraspProblem":
@@ -162,6 +206,16 @@ class GraspProblem:
             tau_max_nm = np.full(self.n_joints, 1e9)
             tau_min_nm = -tau_max_nm
         return replace(self, tau_min_nm=tau_min_nm, tau_max_nm=tau_max_nm)
+
+    def with_gaps(self, gap_m) -> "GraspProblem":
+        """The same grasp with other gaps (N,) (m), e.g. g / W for the unit-load problem of
+        Eq. (5a)."""
+        return replace(self, gap_m=gap_m)
+
+    @property
+    def has_gaps(self) -> bool:
+        """Some contact has a gap g_i > 0 (Eq. 3a); False: the paper's touching contacts."""
+        return bool(np.any(self.gap_m > 0.0))
 
     @property
     def n_contacts(self) -> int:
@@ -272,7 +326,7 @@ class ContactState:
 
 def contact_forces(problem: GraspProblem, d: np.ndarray, jacobian: bool = False, *,
                    reference: bool = False) -> ContactState:
-    """Contact forces on the object from the spring displacements, Eqs. (4)-(5) (the formulas of
+    """Contact forces on the object from the spring displacements, Eqs. (3a)-(5) (the formulas of
     ``contact_forces_reference``), computed by the compiled ``kernels.contact_forces``;
     ``reference``: by ``contact_forces_reference`` (numpy) instead, the same numbers."""
     from tmd_torque.optimizer import kernels
@@ -283,20 +337,22 @@ def contact_forces(problem: GraspProblem, d: np.ndarray, jacobian: bool = False,
     if d.ndim != 3 or d.shape[1:] != (problem.n_contacts, 3):
         raise ValueError(f"d must have shape (B, {problem.n_contacts}, 3), got {d.shape}")
     f, in_contact, sliding, delta, dfdd = kernels.contact_forces(
-        d, problem.n_contact_hand, problem.mu_contacts, float(problem.k_n_per_m), bool(jacobian))
+        d, problem.n_contact_hand, problem.gap_m, problem.mu_contacts, float(problem.k_n_per_m),
+        bool(jacobian))
     return ContactState(f, in_contact, sliding, delta, dfdd if jacobian else None)
 
 
 def contact_forces_reference(problem: GraspProblem, d: np.ndarray,
                              jacobian: bool = False) -> ContactState:
-    """Contact forces on the object from the spring displacements, Eqs. (4)-(5), in numpy (the
+    """Contact forces on the object from the spring displacements, Eqs. (3a)-(5), in numpy (the
     reference the compiled kernel is tested against; ``contact_forces`` is the one to call).
 
-    f_i = -k d_i                                   if delta_i > 0, ||d_t,i|| <= mu delta_i
+    f_i = -k e_i                                   if delta_i > 0, ||d_t,i|| <= mu delta_i
     f_i = -k (delta_i n_i + mu delta_i u_i)        if delta_i > 0, ||d_t,i|| >  mu delta_i
     f_i = 0                                        if delta_i <= 0
-    with delta_i = n_i . d_i, d_t,i = d_i - delta_i n_i, u_i = d_t,i / ||d_t,i|| and mu = mu_i,
-    the contact's own friction coefficient (``GraspProblem.mu_contacts``).
+    with e_i = d_i - g_i n_i (Eq. 3a; e_i = d_i where the gap g_i is 0), delta_i = n_i . e_i,
+    d_t,i = e_i - delta_i n_i, u_i = d_t,i / ||d_t,i|| and mu = mu_i, the contact's own friction
+    coefficient (``GraspProblem.mu_contacts``).
 
     With ``jacobian`` also df_i/dd_i: -k I (stick); -k [n n^T + mu (u n^T + delta (P - u u^T) /
     ||d_t||)] with P = I - n n^T (slide); 0 (no contact).
@@ -305,6 +361,9 @@ def contact_forces_reference(problem: GraspProblem, d: np.ndarray,
     mu = problem.mu_contacts[None, :]          # (1, N): per-contact friction
     n = problem.n_contact_hand
     d = np.asarray(d, dtype=float)
+    gap = problem.gap_m
+    if np.any(gap != 0.0):  # e = d - g n (Eq. 3a); without gaps d itself, bit for bit
+        d = d - gap[None, :, None] * n[None, :, :]
     delta = np.einsum("bnk,nk->bn", d, n)
     d_t = d - delta[..., None] * n
     t_norm = np.sqrt(np.einsum("bnk,bnk->bn", d_t, d_t))

@@ -34,10 +34,16 @@ Strategy.
    reference of the benchmark.
 4. Every returned solution is re-solved at a tight tolerance and verified against the full
    non-linear model (residuals, limits) before it is reported 'optimal'.
-5. Scale: Eqs. (1)-(5) are positively homogeneous, (s dq, s dx) holds s w
-   with forces s f and torques s tau, so  solve(w, tau_lim) = W solve(w / W, tau_lim / W)
-   exactly (W the wrench magnitude). ``normalize`` (default) searches at |w| = 1 N with the
-   limits scaled by 1 / W and scales the result back, verified again at the real load.
+5. Scale: Eqs. (1)-(5) are positively homogeneous, (s dq, s dx) holds s w against the gaps s g
+   with forces s f and torques s tau, so  solve(w, tau_lim, g) = W solve(w / W, tau_lim / W,
+   g / W) exactly (Eq. 5a of ``model``, W the wrench magnitude). ``normalize`` (default)
+   searches at |w| = 1 N with the limits and the gaps scaled by 1 / W and scales the result
+   back, verified again at the real load.
+6. Gaps (``GraspProblem.gap_m``, Eq. 3a): within a contact mode the force law is then affine in
+   (dq, dx), not linear, so the starts and the mode SOCPs carry the offsets k g_i n_i; the rigid
+   optimum (every contact available, gaps ignored) stays a lower bound of the elastic one, so
+   the certificate is unchanged (it is reached less often: a gap may keep a contact the rigid
+   optimum loads from closing).
    Measured on 72 problems (sampler grasps of a box, a cylinder and an ellipsoid plus the
    example grasp, at 0.1-0.9 x their rigid F_g^max): the same 71 feasible and 60 certified as
    the search at the real load, at the same CPU time (6.1 vs 6.7 s), better on 2 and worse on
@@ -228,11 +234,14 @@ def _residual(problem, dq, dx, w, jacobian, reference=False):
 
 
 def all_stick_dx(problem: GraspProblem, dq: np.ndarray, wrench: np.ndarray) -> np.ndarray:
-    """Linear equilibrium with every contact sticking: k G G^T dx = w + k G J dq, (B, 6)."""
+    """Linear equilibrium with every contact sticking: k G G^T dx = w + k G (J dq + g n),
+    (B, 6) (g n the stacked gap offsets g_i n_i, Eq. 3a; zero without gaps)."""
     k = problem.k_n_per_m
     s = _scales(problem)
     ggt = problem.G @ problem.G.T
     rhs = wrench[None, :] + k * (dq @ problem.J_hand.T) @ problem.G.T
+    if problem.has_gaps:
+        rhs = rhs + k * (problem.G @ _gap_offsets(problem))[None, :]
     a = s[:, None] * (k * ggt) * s[None, :] + 1e-12 * k * np.eye(6)
     y = np.linalg.solve(a, (s * rhs).T).T
     return y * s
@@ -358,8 +367,14 @@ def _evaluate(problem, dq, w, opts, obj_scale, dx0=None, tol_n=None) -> _Eval:
     return _Eval(eq.dx, eq.converged, tau, st.f_n, obj, viol, fitness)
 
 
+def _gap_offsets(problem: GraspProblem) -> np.ndarray:
+    """(3N,) the stacked g_i n_i (m): d = e + g n (Eq. 3a)."""
+    return (problem.gap_m[:, None] * problem.n_contact_hand).ravel()
+
+
 def warm_start_dq(problem: GraspProblem, f_target: np.ndarray) -> np.ndarray:
-    """Least-squares dq (with free dx) such that G^T dx - J dq = -f*/k, i.e. f(d) = f*.
+    """Least-squares dq (with free dx) such that G^T dx - J dq = -f*/k + g n, i.e. f(d) = f*
+    (g n the gap offsets of Eq. 3a, zero without gaps).
 
     Columns are scaled (rotations by the lever arm) and a tiny ridge keeps dq bounded where J is
     rank deficient.
@@ -368,6 +383,8 @@ def warm_start_dq(problem: GraspProblem, f_target: np.ndarray) -> np.ndarray:
     s = _scales(problem)
     a = np.hstack([-problem.J_hand, problem.G.T * s[None, :]])
     target = -np.asarray(f_target, dtype=float).ravel() / k
+    if problem.has_gaps:
+        target = target + _gap_offsets(problem)
     ridge = 1e-9 * max(np.abs(a).max(), 1e-12)
     a_r = np.vstack([a, ridge * np.eye(a.shape[1])])
     t_r = np.concatenate([target, np.zeros(a.shape[1])])
@@ -401,7 +418,8 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
     cache: dict = {}
 
     args = (np.ascontiguousarray(a_mat), np.ascontiguousarray(problem.n_contact_hand),
-            np.ascontiguousarray(problem.mu_contacts), float(k),
+            np.ascontiguousarray(problem.gap_m), np.ascontiguousarray(problem.mu_contacts),
+            float(k),
             np.ascontiguousarray(problem.J_hand), np.ascontiguousarray(problem.G), s,
             np.ascontiguousarray(wrench, dtype=float), float(w_scale), float(conv),
             objective == "tau_sq")
@@ -434,12 +452,13 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
     return v[:n_j], v[n_j:] * s
 
 
-def polish_eval_numpy(v, a_mat, n, mu, k, j_hand, g_mat, s, wrench, w_scale, conv, tau_objective):
+def polish_eval_numpy(v, a_mat, n, gap, mu, k, j_hand, g_mat, s, wrench, w_scale, conv,
+                      tau_objective):
     """``kernels.polish_eval`` in numpy (the reference formulation of the compiled kernel,
     ``SolverOptions.reference``): the same inputs and outputs."""
     n_c = n.shape[0]
     d = (a_mat @ v).reshape(1, n_c, 3)
-    st = contact_forces_reference(_NumpyProblem(n, mu, k), d, jacobian=True)
+    st = contact_forces_reference(_NumpyProblem(n, gap, mu, k), d, jacobian=True)
     f = st.f_n.reshape(-1)
     a_blocks = a_mat.reshape(n_c, 3, a_mat.shape[1])
     dfdz = np.einsum("nij,njk->nik", st.dfdd[0], a_blocks).reshape(3 * n_c, -1) * conv
@@ -455,10 +474,10 @@ def polish_eval_numpy(v, a_mat, n, mu, k, j_hand, g_mat, s, wrench, w_scale, con
 
 
 class _NumpyProblem:
-    """The three fields ``model.contact_forces_reference`` reads."""
+    """The four fields ``model.contact_forces_reference`` reads."""
 
-    def __init__(self, n, mu, k):
-        self.n_contact_hand, self.mu_contacts, self.k_n_per_m = n, mu, k
+    def __init__(self, n, gap, mu, k):
+        self.n_contact_hand, self.gap_m, self.mu_contacts, self.k_n_per_m = n, gap, mu, k
 
 
 def slsqp_direct(ev, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int,
@@ -536,7 +555,9 @@ def contact_modes(problem: GraspProblem, dq: np.ndarray, dx: np.ndarray, *,
     st = contact_forces(problem, d, reference=reference)
     modes = np.where(st.in_contact[0], np.where(st.sliding[0], convex.MODE_SLIDE,
                                                 convex.MODE_STICK), convex.MODE_OPEN)
-    d_t = d[0] - st.penetration_m[0][:, None] * problem.n_contact_hand
+    n = problem.n_contact_hand
+    e = d[0] - problem.gap_m[:, None] * n if problem.has_gaps else d[0]  # Eq. (3a)
+    d_t = e - st.penetration_m[0][:, None] * n
     norm = np.linalg.norm(d_t, axis=1, keepdims=True)
     u = np.where(norm > 0, d_t / np.where(norm > 0, norm, 1.0), 0.0)
     return modes, u
@@ -572,6 +593,8 @@ def mode_switch_candidates(problem: GraspProblem, ms: convex.ModeSolution, modes
     """
     d = _displacements(problem, ms.dq[None], ms.dx[None])[0]
     n = problem.n_contact_hand
+    if problem.has_gaps:
+        d = d - problem.gap_m[:, None] * n   # the spring deformation e (Eq. 3a)
     delta = np.einsum("nk,nk->n", d, n)
     d_t = d - delta[:, None] * n
     t_norm = np.linalg.norm(d_t, axis=1)
@@ -685,6 +708,8 @@ def _solve_normalized(problem: GraspProblem, w: np.ndarray, scale_w: float,
     item 5; both objectives are squared norms: objective x W^2). An infeasible answer is
     returned as it is; a solution is re-verified at the real load (None if that fails)."""
     unit_problem = problem.with_limits(problem.tau_min_nm / scale_w, problem.tau_max_nm / scale_w)
+    if problem.has_gaps:
+        unit_problem = unit_problem.with_gaps(problem.gap_m / scale_w)
     unit = solve(unit_problem, w / scale_w, rng, replace(opts, normalize=False),
                  initial_dq=[h / scale_w for h in hints])
     s, s2 = scale_w, scale_w * scale_w

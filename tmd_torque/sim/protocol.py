@@ -831,13 +831,15 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
                     f_g_min_n: float, f_g_cap_n: float, n_loads: int | None = None,
                     scene: Scene | None = None, kin=None, threshold_m: float | None = None,
                     fg_max_rtol: float | None = None, fg_max_solves: int = 12,
-                    fg_max_time_s: float | None = None, solver_options=None) -> BoundedGrasp:
+                    fg_max_time_s: float | None = None, solver_options=None,
+                    gap_window_m: float | None = None) -> BoundedGrasp:
     """The step shared by the label generator and the evaluation (paper Sec. IV-B, V-B):
 
     1. close the grasp in the protocol (``GraspSimulation(grasp, obj, seed).close()``, steps
        1-3 of the module docstring);
     2. the problem of the CLOSED grasp (measured q, actual hand pose; contacts within
-       ``threshold_m``, ``problem_from_grasp``) and its F_g^max (``optimizer.fg_max`` with
+       ``threshold_m``, or within ``gap_window_m`` with their gaps where it is set,
+       ``problem_from_grasp``) and its F_g^max (``optimizer.fg_max`` with
        ``fg_max_rng``, gravity along the object's -z, the solver's ``solver_options``: None for
        the defaults);
     3. if F_g^max >= ``f_g_min_n``: F_g ~ U(F_g,min, min(F_g,cap, F_g^max)) from ``f_g_rng``
@@ -852,7 +854,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     sim = GraspSimulation(grasp, obj, seed=seed, settings=settings, scene=scene)
     closed = sim.close()
     closing_s = time.perf_counter() - t
-    problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin, threshold_m=threshold_m)
+    problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin, threshold_m=threshold_m,
+                                        gap_window_m=gap_window_m)
     t = time.perf_counter()
     kw = {} if fg_max_rtol is None else {"rtol": fg_max_rtol}
     fm = fg_max(problem, g_dir, fg_max_rng, solver_options, max_solves=fg_max_solves,

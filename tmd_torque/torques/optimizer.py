@@ -97,10 +97,14 @@ class OptimizerSolver:
             ``friction_factor`` (``hand.friction``).
         friction_factor: the conservative factor on the simulated friction (None: the default
             ``hand.friction.FRICTION_SAFETY_FACTOR``).
+        gap_window_m: None (default): contacts within the 0.25 mm threshold, touching; a
+            window (m, e.g. ``grasps.contacts.DEFAULT_GAP_WINDOW_M``): every potential point
+            within it with its gap, the continuous contact model (``grasps.contacts``).
     """
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
-                 friction_factor: float | None = None, kin=None, record_links: bool = False):
+                 friction_factor: float | None = None, kin=None, record_links: bool = False,
+                 gap_window_m: float | None = None):
         from tmd_torque.hand.kinematics import HandKinematics
         from tmd_torque.optimizer.solver import SolverOptions
 
@@ -110,6 +114,7 @@ class OptimizerSolver:
         self.friction_factor = float(_friction_safety_factor() if friction_factor is None
                                      else friction_factor)
         self.kin = kin if kin is not None else HandKinematics()
+        self.gap_window_m = None if gap_window_m is None else float(gap_window_m)
         #: with ``record_links``, each solve of a grasp also finds the link of each contact
         self.record_links = bool(record_links)
         #: the solution of the latest solve (for reports) and the link of each of its contacts
@@ -122,12 +127,14 @@ class OptimizerSolver:
         from tmd_torque.grasps.problem import problem_from_grasp
 
         problem, g_dir = problem_from_grasp(grasp, obj, self.kin, mu=self.mu,
-                                            friction_factor=self.friction_factor)
+                                            friction_factor=self.friction_factor,
+                                            gap_window_m=self.gap_window_m)
         links = None
         if self.record_links:
             from tmd_torque.grasps.contacts import grasp_contacts
 
-            links = list(grasp_contacts(grasp, obj, self.kin).link_names)
+            links = list(grasp_contacts(grasp, obj, self.kin,
+                                        gap_window_m=self.gap_window_m).link_names)
         return problem, g_dir, links
 
     def solve_problem(self, problem, g_dir, links, f_g_n: float):
@@ -223,15 +230,19 @@ class OptimizerTorques(OptimizerSolver, PredictorSource):
     Args: those of ``OptimizerSolver``, and ``contacts``: ``"model"`` (paper Sec. IV-B,
     default: the hand's potential contact points within 0.25 mm, closest-point normals, through
     the shared adapter) or ``"mujoco"`` (MuJoCo's contacts of the closed grasp; module
-    docstring).
+    docstring); ``gap_window_m`` (``OptimizerSolver``): the continuous contact model.
     """
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
-                 friction_factor: float | None = None, contacts: str = "model"):
+                 friction_factor: float | None = None, contacts: str = "model",
+                 gap_window_m: float | None = None):
         if contacts not in CONTACT_MODES:
             raise ValueError(f"contacts must be one of {CONTACT_MODES}, got {contacts!r}")
+        if gap_window_m is not None and contacts != "model":
+            raise ValueError("gap_window_m applies to contacts='model' only")
         OptimizerSolver.__init__(self, options, seed=seed, mu=mu,
-                                 friction_factor=friction_factor, record_links=True)
+                                 friction_factor=friction_factor, record_links=True,
+                                 gap_window_m=gap_window_m)
         PredictorSource.__init__(self, self.as_predictor())
         self.contacts = contacts
 
@@ -251,3 +262,18 @@ class OptimizerTorques(OptimizerSolver, PredictorSource):
         if self.contacts == "model":
             return PredictorSource.__call__(self, closed, f_g_n)
         return self.torques(self.solve_closed(closed, f_g_n), f_g_n, closed.obj.name)
+
+
+class OptimizerGapTorques(OptimizerTorques):
+    """Torque source ``optimizer_gap``: ``OptimizerTorques`` on the continuous contact model,
+    every potential point within ``grasps.contacts.DEFAULT_GAP_WINDOW_M`` with its gap (the
+    comparison of the two contact models on the same closed grasps, docs/GROUND_TRUTH.md)."""
+
+    def __init__(self, options=None, seed: int = 0, mu: float | None = None,
+                 friction_factor: float | None = None, gap_window_m: float | None = None):
+        from tmd_torque.grasps.contacts import DEFAULT_GAP_WINDOW_M
+
+        OptimizerTorques.__init__(self, options, seed=seed, mu=mu,
+                                  friction_factor=friction_factor, contacts="model",
+                                  gap_window_m=DEFAULT_GAP_WINDOW_M if gap_window_m is None
+                                  else gap_window_m)

@@ -239,6 +239,8 @@ register("baseline_constant", f"{_A}:baseline_constant_predictor",
 register("baseline_scaled", f"{_A}:baseline_scaled_predictor", source=f"{_A}:BaselineScaled")
 register("zero", f"{_A}:zero_predictor", source=f"{_A}:ZeroTorques")
 register("optimizer", _optimizer_factory, source="tmd_torque.torques.optimizer:OptimizerTorques")
+#: the continuous contact model (every point within 3 mm with its gap), for comparisons
+register_torque_source("optimizer_gap", "tmd_torque.torques.optimizer:OptimizerGapTorques")
 register("network", _network_factory, source="tmd_torque.torques.network:NetworkTorques",
          sdf="exact")
 register("network_observed", _network_factory,
