@@ -23,6 +23,13 @@ For every family (the household sequence ``hh-<k>`` of ``tmd_torque.data.split``
    for draws that stay optimal; a draw whose problem has no contacts or whose solve is not
    optimal counts as infeasible.
 
+With ``--gap-window-mm W`` every closed grasp is also labelled by the continuous contact model
+(``grasps.contacts``: every potential point within W mm with its gap, ``optimizer.model``
+Eq. 3a) on the same closed grasp: its own F_g^max (``fg_max`` on the gapped problem, the same
+seeds), the base label at ``--load-fraction`` of it and the same perturbation draws; the
+records get a ``gap`` entry beside the threshold model's and the table a row per model.
+The solve time (CPU s) of every label is recorded (``solve_s``).
+
 Reported per family: objects, grasps kept per object (yield: mean, min), share of kept grasps
 skipped (F_g^max < 0.1 N), the median and q90 of r and the infeasible share, for each
 perturbation. Writes ``--out`` (JSON, rewritten atomically after every object; a rerun with the
@@ -51,6 +58,7 @@ from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.objects.household import HOUSEHOLD_FAMILIES
+from tmd_torque.optimizer.fg_max import fg_max
 from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.optimizer.solver import solve
 from tmd_torque.sim.protocol import close_and_bound
@@ -88,16 +96,51 @@ def perturb_pose(grasp, rng):
                    quat_xyzw_object_hand=r.as_quat())
 
 
-def relabel(grasp, obj, kin, threshold, f_g, rng):
-    """(tau or None, n_contacts) of a grasp at F_g through the label path's problem and solve."""
+def relabel(grasp, obj, kin, threshold, f_g, rng, gap_window_m=None, times=None):
+    """(tau or None, n_contacts) of a grasp at F_g through the label path's problem and solve
+    (``gap_window_m``: the continuous contact model); the solve's CPU time goes to ``times``."""
     try:
-        problem, g_dir = problem_from_grasp(grasp, obj, kin, threshold_m=threshold)
+        problem, g_dir = problem_from_grasp(grasp, obj, kin, threshold_m=threshold,
+                                            gap_window_m=gap_window_m)
     except ValueError:
         return None, 0
     if problem.n_contacts == 0:
         return None, 0
+    t = time.process_time()
     sol = solve(problem, gravity_wrench(float(f_g), g_dir), rng)
+    if times is not None:
+        times.append(time.process_time() - t)
     return (np.asarray(sol.tau_nm, float) if sol.status == "optimal" else None), problem.n_contacts
+
+
+def label_draws(gc, obj, kin, cfg, args, oseed, j, f_g, gap_window_m) -> dict:
+    """Base label and perturbation draws of one closed grasp at F_g under one contact model."""
+    times: list[float] = []
+    rng = np.random.default_rng([args.seed, oseed, 7, j])
+    tau0, n0 = relabel(gc, obj, kin, cfg.contact_threshold_m, f_g, rng, gap_window_m, times)
+    g = {"n_contacts_base": n0}
+    if tau0 is None:
+        g["status"] = "base infeasible"
+        g["solve_s"] = times
+        return g
+    g["status"] = "ok"
+    g["tau0_norm_nm"] = round(float(np.linalg.norm(tau0)), 5)
+    for kind, fn in (("joints", perturb_joints), ("pose", perturb_pose)):
+        rel, infeasible, counts = [], 0, []
+        for d in range(args.draws):
+            prng = np.random.default_rng([args.seed, oseed, 8, j, d, kind == "pose"])
+            tau, n_c = relabel(fn(gc, prng), obj, kin, cfg.contact_threshold_m, f_g,
+                               np.random.default_rng([args.seed, oseed, 9, j, d]),
+                               gap_window_m, times)
+            counts.append(n_c)
+            if tau is None:
+                infeasible += 1
+            else:
+                rel.append(float(np.linalg.norm(tau - tau0) / np.linalg.norm(tau0)))
+        g[kind] = {"rel": [round(v, 5) for v in rel], "infeasible": infeasible,
+                   "n_contacts": counts}
+    g["solve_s"] = [round(v, 4) for v in times]
+    return g
 
 
 def bench_object(entry, args, kin) -> dict:
@@ -138,38 +181,39 @@ def bench_object(entry, args, kin) -> dict:
         f_max = float(fm.f_g_max_n)
         f_max = min(f_max, cfg.f_g_cap_n) if np.isfinite(f_max) else cfg.f_g_cap_n
         g.update(f_g_max_n=round(f_max, 3), n_contacts=int(problem.n_contacts))
+        if args.gap_window_mm is not None:
+            # the continuous model on the same closed grasp: its own F_g^max (same seeds)
+            w_m = 1e-3 * args.gap_window_mm
+            pg, g_dir = problem_from_grasp(gc, obj, kin, threshold_m=cfg.contact_threshold_m,
+                                           gap_window_m=w_m)
+            t = time.process_time()
+            fmg = fg_max(pg, g_dir, np.random.default_rng([cfg.seed, oseed, 1, j]),
+                         max_solves=cfg.fg_max_solves, rtol=cfg.fg_max_rtol,
+                         max_time_s=cfg.grasp_budget_s)
+            fg_s = time.process_time() - t
+            fmax_g = float(fmg.f_g_max_n)
+            fmax_g = min(fmax_g, cfg.f_g_cap_n) if np.isfinite(fmax_g) else cfg.f_g_cap_n
+            gg = {"f_g_max_n": round(fmax_g, 3), "n_contacts": int(pg.n_contacts),
+                  "fg_max_s": round(fg_s, 3)}
+            if fmax_g >= cfg.f_g_min_n:
+                gg.update(label_draws(gc, obj, kin, cfg, args, oseed, j,
+                                      args.load_fraction * fmax_g, w_m))
+            else:
+                gg["status"] = "skipped"
+            g["gap"] = gg
         if not f_max >= cfg.f_g_min_n:
             g["status"] = "skipped"
             rec["grasps"].append(g)
             continue
-        f_g = args.load_fraction * f_max
-        rng = np.random.default_rng([args.seed, oseed, 7, j])
-        tau0, _ = relabel(gc, obj, kin, cfg.contact_threshold_m, f_g, rng)
-        if tau0 is None:
-            g["status"] = "base infeasible"
-            rec["grasps"].append(g)
-            continue
-        g["status"] = "ok"
-        g["tau0_norm_nm"] = round(float(np.linalg.norm(tau0)), 5)
-        for kind, fn in (("joints", perturb_joints), ("pose", perturb_pose)):
-            rel, infeasible, counts = [], 0, []
-            for d in range(args.draws):
-                prng = np.random.default_rng([args.seed, oseed, 8, j, d, kind == "pose"])
-                tau, n_c = relabel(fn(gc, prng), obj, kin, cfg.contact_threshold_m, f_g,
-                                   np.random.default_rng([args.seed, oseed, 9, j, d]))
-                counts.append(n_c)
-                if tau is None:
-                    infeasible += 1
-                else:
-                    rel.append(float(np.linalg.norm(tau - tau0) / np.linalg.norm(tau0)))
-            g[kind] = {"rel": [round(v, 5) for v in rel], "infeasible": infeasible,
-                       "n_contacts": counts}
+        g.update(label_draws(gc, obj, kin, cfg, args, oseed, j, args.load_fraction * f_max,
+                             None))
         rec["grasps"].append(g)
     rec["total_s"] = round(time.perf_counter() - t0, 2)
     return rec
 
 
-def summarise(records: list[dict], families: list[str]) -> list[dict]:
+def summarise(records: list[dict], families: list[str], model: str = "threshold") -> list[dict]:
+    """Rows per family; ``model`` 'gap': the continuous model's entries of the grasps."""
     rows = []
     for fam in families:
         recs = [r for r in records if r["family"] == fam]
@@ -177,6 +221,8 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
             continue
         kept = [r["n_kept"] for r in recs]
         gs = [g for r in recs for g in r["grasps"]]
+        if model == "gap":
+            gs = [g["gap"] for g in gs if "gap" in g]
         closed = [g for g in gs if "f_g_max_n" in g]
         row = {"family": fam, "new": fam in HOUSEHOLD_FAMILIES, "objects": len(recs),
                "collision": sorted({str(r["collision"]) for r in recs}),
@@ -185,7 +231,13 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
                "errors": sum(str(g.get("status", "")).startswith("error") for g in gs),
                "skip_share": (sum(g.get("status") == "skipped" for g in closed) / len(closed)
                               if closed else float("nan")),
-               "s_per_object": float(np.mean([r["total_s"] for r in recs]))}
+               "s_per_object": float(np.mean([r["total_s"] for r in recs])),
+               "model": model,
+               "solve_s_median": float(np.median(st)) if (st := [
+                   v for g in gs for v in g.get("solve_s", [])]) else float("nan"),
+               "solve_s_q90": float(np.percentile(st, 90)) if st else float("nan"),
+               "n_contacts_median": float(np.median(nc)) if (nc := [
+                   g["n_contacts"] for g in gs if "n_contacts" in g]) else float("nan")}
         for kind in ("joints", "pose"):
             rel = [v for g in gs if kind in g for v in g[kind]["rel"]]
             inf = sum(g[kind]["infeasible"] for g in gs if kind in g)
@@ -195,6 +247,14 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
                          "q90": float(np.percentile(rel, 90)) if rel else float("nan"),
                          "infeasible_share": inf / n if n else float("nan")}
         rows.append(row)
+    return rows
+
+
+def all_rows(records: list[dict], families: list[str], args) -> list[dict]:
+    """The threshold model's rows, then (with ``--gap-window-mm``) the continuous model's."""
+    rows = summarise(records, families)
+    if args.gap_window_mm is not None:
+        rows += summarise(records, families, "gap")
     return rows
 
 
@@ -208,19 +268,22 @@ def markdown(rows: list[dict], args) -> str:
         f"{args.draws} draws per perturbation, F_g = {args.load_fraction} F_g^max; joints "
         "N(0, 0.2 deg), pose N(0, 0.3 mm) + N(0, 0.2 deg). r = |tau' - tau| / |tau| (%).",
         "",
-        "| family | new | objects | kept/object (mean, min) | grasps | skipped (F_g^max < 0.1 N) "
+        "| family | model | new | objects | kept/object (mean, min) | grasps "
+        "| skipped (F_g^max < 0.1 N) "
         "| joints: r median | r q90 | infeasible | pose: r median | r q90 | infeasible "
-        "| s/object |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| contacts (median) | solve CPU s (median, q90) | s/object |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         j, p = r["joints"], r["pose"]
         lines.append(
-            f"| {r['family']} | {'yes' if r['new'] else ''} | {r['objects']} | "
+            f"| {r['family']} | {r.get('model', 'threshold')} | {'yes' if r['new'] else ''} | "
+            f"{r['objects']} | "
             f"{r['yield_mean']:.1f}, {r['yield_min']} | {r['grasps']} | "
             f"{r['skipped']} ({pct(r['skip_share'])} %) | {pct(j['median'])} | {pct(j['q90'])} | "
             f"{pct(j['infeasible_share'])} % of {j['draws']} | {pct(p['median'])} | "
             f"{pct(p['q90'])} | {pct(p['infeasible_share'])} % of {p['draws']} | "
+            f"{r['n_contacts_median']:.0f} | {r['solve_s_median']:.2f}, {r['solve_s_q90']:.2f} | "
             f"{r['s_per_object']:.0f} |")
     return "\n".join(lines) + "\n"
 
@@ -233,6 +296,8 @@ def main(argv=None) -> int:
     ap.add_argument("--draws", type=int, default=4)
     ap.add_argument("--load-fraction", type=float, default=0.5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gap-window-mm", type=float, default=None,
+                    help="also label with the continuous contact model (gap window, mm; e.g. 3)")
     ap.add_argument("--families", nargs="*", default=None,
                     help="default: every family of the household sequence")
     ap.add_argument("--out", type=Path, default=Path("bench/data/label_continuity.json"))
@@ -246,6 +311,8 @@ def main(argv=None) -> int:
         ap.error("need --objects-per-family >= 1, --draws >= 1, 0 < --load-fraction <= 1")
     settings = {k: getattr(args, k) for k in ("candidates", "grasps_per_object", "draws",
                                               "load_fraction", "seed")}
+    if args.gap_window_mm is not None:
+        settings["gap_window_mm"] = args.gap_window_mm
     records: list[dict] = []
     if args.out.is_file():
         old = json.loads(args.out.read_text())
@@ -264,8 +331,8 @@ def main(argv=None) -> int:
             args.out.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_text(args.out, json.dumps(
                 {"settings": settings, "objects": records,
-                 "families": summarise(records, families)}, indent=1))
-    rows = summarise(records, families)
+                 "families": all_rows(records, families, args)}, indent=1))
+    rows = all_rows(records, families, args)
     atomic_write_text(args.out, json.dumps({"settings": settings, "objects": records,
                                             "families": rows}, indent=1))
     md = markdown(rows, args)

@@ -222,3 +222,60 @@ def test_gapped_pinch_solutions_satisfy_the_model_and_the_rigid_bound():
         assert sol.status == "optimal"
         model_check(pb, sol, w)
         assert sol.objective >= rigid * (1 - 1e-6)   # the rigid optimum is a lower bound
+
+
+# --- the gap window on a real grasp, and the option's plumbing ---------------------------------
+
+def test_gap_window_contacts_on_a_real_grasp():
+    from pathlib import Path
+
+    from tmd_torque.grasps.contacts import DEFAULT_GAP_WINDOW_M, grasp_contacts
+    from tmd_torque.grasps.format import load_grasps
+    from tmd_torque.grasps.problem import problem_from_grasp
+    from tmd_torque.hand.kinematics import HandKinematics
+    from tmd_torque.objects import load_object
+
+    grasps = load_grasps(Path(__file__).parent / "data" / "grasps_box.json")
+    kin = HandKinematics()
+    obj = load_object(grasps[0].object_spec)
+    n_more = 0
+    for g in grasps[:3]:
+        thr = grasp_contacts(g, obj, kin)
+        win = grasp_contacts(g, obj, kin, gap_window_m=DEFAULT_GAP_WINDOW_M)
+        # the window holds every threshold contact, and the points out to 3 mm
+        assert set(thr.point_indices) <= set(win.point_indices)
+        assert np.all(win.distance_m < DEFAULT_GAP_WINDOW_M)
+        np.testing.assert_array_equal(win.gap_m, np.maximum(win.distance_m, 0.0))
+        np.testing.assert_array_equal(thr.gap_m, np.zeros(len(thr)))
+        n_more += len(win) - len(thr)
+        pb, _ = problem_from_grasp(g, obj, kin, gap_window_m=DEFAULT_GAP_WINDOW_M)
+        np.testing.assert_array_equal(pb.gap_m, win.gap_m)
+        p0, _ = problem_from_grasp(g, obj, kin)
+        assert not p0.has_gaps and p0.n_contacts == len(thr)
+    assert n_more > 0
+    with pytest.raises(ValueError, match="gap_window_m"):
+        grasp_contacts(grasps[0], obj, kin, gap_window_m=-1e-3)
+
+
+def test_label_config_records_the_gap_window_only_when_set():
+    from tmd_torque.data.labels import LabelConfig
+
+    assert "gap_window_m" not in LabelConfig().to_dict()
+    cfg = LabelConfig(gap_window_m=3e-3)
+    assert cfg.to_dict()["gap_window_m"] == 3e-3
+    assert LabelConfig.from_dict(cfg.to_dict()) == cfg
+    for bad in (0.0, -1e-3, 0.5, True):
+        with pytest.raises(ValueError, match="gap_window_m"):
+            LabelConfig(gap_window_m=bad)
+
+
+def test_optimizer_gap_source_uses_the_window():
+    from tmd_torque.grasps.contacts import DEFAULT_GAP_WINDOW_M
+    from tmd_torque.torques import get_torque_source
+    from tmd_torque.torques.optimizer import OptimizerTorques
+
+    src = get_torque_source("optimizer_gap")
+    assert src.gap_window_m == DEFAULT_GAP_WINDOW_M and src.contacts == "model"
+    assert get_torque_source("optimizer").gap_window_m is None
+    with pytest.raises(ValueError, match="gap_window_m"):
+        OptimizerTorques(contacts="mujoco", gap_window_m=3e-3)

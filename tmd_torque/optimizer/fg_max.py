@@ -10,7 +10,10 @@ tau_max), every elastic solution found at any load F (with or without the limits
 gives a feasible point at F / rho: its rescaled copy, which is checked against the full model
 (``solver.verify_point``) before it counts. Without torque limits feasibility does not depend
 on the load at all, so a failed unlimited solve at one load is a miss of the search, never a
-property of the grasp.
+property of the grasp. With contact gaps (``GraspProblem.gap_m``, Eq. 3a of ``model``) the law
+is homogeneous only with the gaps scaled too (Eq. 5a): a rescaled copy then holds the rescaled
+load against other gaps, fails its verification and is not offered, so the bracket's lower end
+comes from the solves at their own loads (a verified point is never optimistic either way).
 
 Procedure (documented choice):
 1. Rigid bound R: ``convex.convex_fg_max`` (an SOCP), cross-checked by the rigid torque problem
