@@ -25,8 +25,8 @@ For every family (the household sequence ``hh-<k>`` of ``tmd_torque.data.split``
 
 With ``--gap-window-mm W`` every closed grasp is also labelled by the continuous contact model
 (``grasps.contacts``: every potential point within W mm with its gap, ``optimizer.model``
-Eq. 3a) on the same closed grasp: its own F_g^max (``fg_max`` on the gapped problem, the same
-seeds), the base label at ``--load-fraction`` of it and the same perturbation draws; the
+Eq. 3a; ``--gap-k``: its contact stiffness, N/m) on the same closed grasp: its own F_g^max
+(``fg_max`` on the gapped problem, the same seeds), the base label at ``--load-fraction`` of it and the same perturbation draws; the
 records get a ``gap`` entry beside the threshold model's and the table a row per model.
 The solve time (CPU s) of every label is recorded (``solve_s``).
 
@@ -96,12 +96,13 @@ def perturb_pose(grasp, rng):
                    quat_xyzw_object_hand=r.as_quat())
 
 
-def relabel(grasp, obj, kin, threshold, f_g, rng, gap_window_m=None, times=None):
+def relabel(grasp, obj, kin, threshold, f_g, rng, gap_window_m=None, times=None, k=None):
     """(tau or None, n_contacts) of a grasp at F_g through the label path's problem and solve
     (``gap_window_m``: the continuous contact model); the solve's CPU time goes to ``times``."""
     try:
+        kw = {} if k is None else {"k_n_per_m": k}
         problem, g_dir = problem_from_grasp(grasp, obj, kin, threshold_m=threshold,
-                                            gap_window_m=gap_window_m)
+                                            gap_window_m=gap_window_m, **kw)
     except ValueError:
         return None, 0
     if problem.n_contacts == 0:
@@ -117,7 +118,8 @@ def label_draws(gc, obj, kin, cfg, args, oseed, j, f_g, gap_window_m) -> dict:
     """Base label and perturbation draws of one closed grasp at F_g under one contact model."""
     times: list[float] = []
     rng = np.random.default_rng([args.seed, oseed, 7, j])
-    tau0, n0 = relabel(gc, obj, kin, cfg.contact_threshold_m, f_g, rng, gap_window_m, times)
+    k = args.gap_k if gap_window_m is not None else None
+    tau0, n0 = relabel(gc, obj, kin, cfg.contact_threshold_m, f_g, rng, gap_window_m, times, k)
     g = {"n_contacts_base": n0}
     if tau0 is None:
         g["status"] = "base infeasible"
@@ -131,7 +133,7 @@ def label_draws(gc, obj, kin, cfg, args, oseed, j, f_g, gap_window_m) -> dict:
             prng = np.random.default_rng([args.seed, oseed, 8, j, d, kind == "pose"])
             tau, n_c = relabel(fn(gc, prng), obj, kin, cfg.contact_threshold_m, f_g,
                                np.random.default_rng([args.seed, oseed, 9, j, d]),
-                               gap_window_m, times)
+                               gap_window_m, times, k)
             counts.append(n_c)
             if tau is None:
                 infeasible += 1
@@ -184,8 +186,9 @@ def bench_object(entry, args, kin) -> dict:
         if args.gap_window_mm is not None:
             # the continuous model on the same closed grasp: its own F_g^max (same seeds)
             w_m = 1e-3 * args.gap_window_mm
+            kw = {} if args.gap_k is None else {"k_n_per_m": args.gap_k}
             pg, g_dir = problem_from_grasp(gc, obj, kin, threshold_m=cfg.contact_threshold_m,
-                                           gap_window_m=w_m)
+                                           gap_window_m=w_m, **kw)
             t = time.process_time()
             fmg = fg_max(pg, g_dir, np.random.default_rng([cfg.seed, oseed, 1, j]),
                          max_solves=cfg.fg_max_solves, rtol=cfg.fg_max_rtol,
@@ -298,6 +301,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gap-window-mm", type=float, default=None,
                     help="also label with the continuous contact model (gap window, mm; e.g. 3)")
+    ap.add_argument("--gap-k", type=float, default=None,
+                    help="contact stiffness (N/m) of the continuous model (default 1000)")
     ap.add_argument("--families", nargs="*", default=None,
                     help="default: every family of the household sequence")
     ap.add_argument("--out", type=Path, default=Path("bench/data/label_continuity.json"))
@@ -313,6 +318,8 @@ def main(argv=None) -> int:
                                               "load_fraction", "seed")}
     if args.gap_window_mm is not None:
         settings["gap_window_mm"] = args.gap_window_mm
+        if args.gap_k is not None:
+            settings["gap_k"] = args.gap_k
     records: list[dict] = []
     if args.out.is_file():
         old = json.loads(args.out.read_text())

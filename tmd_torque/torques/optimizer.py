@@ -100,11 +100,13 @@ class OptimizerSolver:
         gap_window_m: None (default): contacts within the 0.25 mm threshold, touching; a
             window (m, e.g. ``grasps.contacts.DEFAULT_GAP_WINDOW_M``): every potential point
             within it with its gap, the continuous contact model (``grasps.contacts``).
+        k_n_per_m: contact stiffness of the plan (N/m; None: ``model.DEFAULT_K_N_PER_M``); it
+            matters with gaps only (``optimizer.model``, Eq. 5a).
     """
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
                  friction_factor: float | None = None, kin=None, record_links: bool = False,
-                 gap_window_m: float | None = None):
+                 gap_window_m: float | None = None, k_n_per_m: float | None = None):
         from tmd_torque.hand.kinematics import HandKinematics
         from tmd_torque.optimizer.solver import SolverOptions
 
@@ -115,6 +117,7 @@ class OptimizerSolver:
                                      else friction_factor)
         self.kin = kin if kin is not None else HandKinematics()
         self.gap_window_m = None if gap_window_m is None else float(gap_window_m)
+        self.k_n_per_m = k_n_per_m
         #: with ``record_links``, each solve of a grasp also finds the link of each contact
         self.record_links = bool(record_links)
         #: the solution of the latest solve (for reports) and the link of each of its contacts
@@ -126,9 +129,10 @@ class OptimizerSolver:
         ``record_links``) of ``grasp``."""
         from tmd_torque.grasps.problem import problem_from_grasp
 
+        kw = {} if self.k_n_per_m is None else {"k_n_per_m": float(self.k_n_per_m)}
         problem, g_dir = problem_from_grasp(grasp, obj, self.kin, mu=self.mu,
                                             friction_factor=self.friction_factor,
-                                            gap_window_m=self.gap_window_m)
+                                            gap_window_m=self.gap_window_m, **kw)
         links = None
         if self.record_links:
             from tmd_torque.grasps.contacts import grasp_contacts
@@ -235,14 +239,14 @@ class OptimizerTorques(OptimizerSolver, PredictorSource):
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
                  friction_factor: float | None = None, contacts: str = "model",
-                 gap_window_m: float | None = None):
+                 gap_window_m: float | None = None, k_n_per_m: float | None = None):
         if contacts not in CONTACT_MODES:
             raise ValueError(f"contacts must be one of {CONTACT_MODES}, got {contacts!r}")
         if gap_window_m is not None and contacts != "model":
             raise ValueError("gap_window_m applies to contacts='model' only")
         OptimizerSolver.__init__(self, options, seed=seed, mu=mu,
                                  friction_factor=friction_factor, record_links=True,
-                                 gap_window_m=gap_window_m)
+                                 gap_window_m=gap_window_m, k_n_per_m=k_n_per_m)
         PredictorSource.__init__(self, self.as_predictor())
         self.contacts = contacts
 
@@ -267,13 +271,17 @@ class OptimizerTorques(OptimizerSolver, PredictorSource):
 class OptimizerGapTorques(OptimizerTorques):
     """Torque source ``optimizer_gap``: ``OptimizerTorques`` on the continuous contact model,
     every potential point within ``grasps.contacts.DEFAULT_GAP_WINDOW_M`` with its gap (the
-    comparison of the two contact models on the same closed grasps, docs/GROUND_TRUTH.md)."""
+    comparison of the two contact models on the same closed grasps, docs/GROUND_TRUTH.md);
+    ``optimizer_gap_k<k>`` plans with the stiffness k (N/m)."""
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
-                 friction_factor: float | None = None, gap_window_m: float | None = None):
+                 friction_factor: float | None = None, gap_window_m: float | None = None,
+                 k_n_per_m: float | None = None):
         from tmd_torque.grasps.contacts import DEFAULT_GAP_WINDOW_M
 
+        if k_n_per_m is not None and not (np.isfinite(k_n_per_m) and k_n_per_m > 0):
+            raise ValueError(f"k_n_per_m must be finite and > 0, got {k_n_per_m!r}")
         OptimizerTorques.__init__(self, options, seed=seed, mu=mu,
                                   friction_factor=friction_factor, contacts="model",
                                   gap_window_m=DEFAULT_GAP_WINDOW_M if gap_window_m is None
-                                  else gap_window_m)
+                                  else gap_window_m, k_n_per_m=k_n_per_m)

@@ -164,13 +164,31 @@ def _error_scaled_entry(name: str) -> Entry | None:
     return Entry(name, source=factory)
 
 
+#: ``optimizer_gap_k<k>``: the continuous contact model planned with the contact stiffness k (N/m)
+GAP_STIFFNESS_OPTIMIZER = re.compile(r"^optimizer_gap_k([0-9]+(?:\.[0-9]+)?)$")
+
+
+def _gap_stiffness_entry(name: str) -> Entry | None:
+    m = GAP_STIFFNESS_OPTIMIZER.match(name)
+    if m is None:
+        return None
+    k = float(m.group(1))
+
+    def factory():
+        from tmd_torque.torques.optimizer import OptimizerGapTorques
+
+        return OptimizerGapTorques(k_n_per_m=k)
+    return Entry(name, source=factory)
+
+
 def _entry(name: str, what: str) -> Entry:
     try:
         c = canonical_name(name)
     except ValueError:
         c = name
     if c not in _REGISTRY and what == "torque source":
-        scaled = _scaled_network_entry(c) or _error_scaled_entry(c)
+        scaled = (_scaled_network_entry(c) or _error_scaled_entry(c)
+                  or _gap_stiffness_entry(c))
         if scaled is not None:
             return scaled
     if c not in _REGISTRY:
