@@ -26,8 +26,9 @@ For every family (the household sequence ``hh-<k>`` of ``tmd_torque.data.split``
 With ``--gap-window-mm W`` every closed grasp is also labelled by the continuous contact model
 (``grasps.contacts``: every potential point within W mm with its gap, ``optimizer.model``
 Eq. 3a; ``--gap-k``: its contact stiffness, N/m) on the same closed grasp: its own F_g^max
-(``fg_max`` on the gapped problem, the same seeds), the base label at ``--load-fraction`` of it and the same perturbation draws; the
-records get a ``gap`` entry beside the threshold model's and the table a row per model.
+(``fg_max`` on the gapped problem, the same seeds), the base label at ``--load-fraction`` of
+it and the same perturbation draws; the records get a ``gap`` entry beside the threshold
+model's and the table a row per model.
 The solve time (CPU s) of every label is recorded (``solve_s``).
 
 Reported per family: objects, grasps kept per object (yield: mean, min), share of kept grasps
