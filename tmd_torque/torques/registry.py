@@ -164,20 +164,23 @@ def _error_scaled_entry(name: str) -> Entry | None:
     return Entry(name, source=factory)
 
 
-#: ``optimizer_gap_k<k>``: the continuous contact model planned with the contact stiffness k (N/m)
-GAP_STIFFNESS_OPTIMIZER = re.compile(r"^optimizer_gap_k([0-9]+(?:\.[0-9]+)?)$")
+#: ``optimizer_gap_w<mm>``, ``optimizer_gap_k<k>``, ``optimizer_gap_w<mm>_k<k>``: the continuous
+#: contact model with a gap window of <mm> mm and / or the contact stiffness k (N/m)
+_NUM = r"([0-9]+(?:\.[0-9]+)?)"
+GAP_OPTIMIZER = re.compile(rf"^optimizer_gap(?:_w{_NUM})?(?:_k{_NUM})?$")
 
 
 def _gap_stiffness_entry(name: str) -> Entry | None:
-    m = GAP_STIFFNESS_OPTIMIZER.match(name)
-    if m is None:
+    m = GAP_OPTIMIZER.match(name)
+    if m is None or (m.group(1) is None and m.group(2) is None):
         return None
-    k = float(m.group(1))
+    window = None if m.group(1) is None else 1e-3 * float(m.group(1))
+    k = None if m.group(2) is None else float(m.group(2))
 
     def factory():
         from tmd_torque.torques.optimizer import OptimizerGapTorques
 
-        return OptimizerGapTorques(k_n_per_m=k)
+        return OptimizerGapTorques(gap_window_m=window, k_n_per_m=k)
     return Entry(name, source=factory)
 
 
