@@ -57,10 +57,10 @@ Without gaps (g = 0) the optimal torques therefore do not depend on k (only dq a
 1/k) and, without active torque limits, scale linearly with the wrench magnitude. With gaps
 they do depend on k: a gap g_i corresponds to a force scale k g_i, the force one would need to
 close it by deforming another spring of the same link. The project plans with
-``DEFAULT_K_N_PER_M`` = 1000 N/m, the fingertip compliance of the simulation and of silicone
-tips: MuJoCo's soft hand-object contacts penetrate by a few tenths of a millimetre up to
-2.5 mm under the 1-3 N contact forces of a closed grasp (docs/GROUND_TRUTH.md), i.e. about
-1 mm per N.
+``DEFAULT_K_N_PER_M`` = 1000 N/m, the fingertip compliance of silicone tips and of the
+simulation: MuJoCo's soft hand-object contacts of the closed grasps of the benchmark set carry
+a median 0.41 N at a median depth of 0.54 mm (normal force / depth: median 740 N/m;
+docs/GROUND_TRUTH.md section 11), i.e. about 1 mm per N.
 
 Objective (6): sum_j tau_j^2; alternatives (sum_i ||f_i||^2) are selected by name, see
 ``OBJECTIVES``.
