@@ -10,7 +10,8 @@ produced them:
    pose noise seed j); the CLOSED grasp (measured q, actual hand pose relative to the object) is
    what the network sees and what is labelled: contacts = potential points within
    ``contact_threshold_m`` (0.25 mm by default, ``tmd_torque.grasps.contacts``; the sampler
-   plans with the same threshold; ``problem_from_grasp``), F_g^max by
+   plans with the same threshold; ``problem_from_grasp``; or, with ``gap_window_m`` set, every
+   potential point within the window with its gap, ``grasps.contacts``), F_g^max by
    ``tmd_torque.optimizer.fg_max`` (gravity along the object's -z).
 3. Per grasp, K values F_g,jk ~ U(0.1 N, min(20 N, F_g^max)) (paper: one; K >= 4 here), each
    with the optimizer's minimal torques tau_jk (Eq. 6; status, objective, residuals, rigid-bound

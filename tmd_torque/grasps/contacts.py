@@ -42,7 +42,10 @@ of appearing or vanishing; only points crossing the window's edge switch, and wi
 they rarely carry force. ``DEFAULT_GAP_WINDOW_M`` = 3 mm: it covers the penetrations of the
 simulation's soft contacts after closing (up to 2.5 mm, above) and the 3 mm width of their
 contact impedance (``sim.settings``: solimp), so every point the simulator could load is in the
-problem, while the lattice's 8 mm spacing keeps the count small (docs/GROUND_TRUTH.md).
+problem, while the lattice's 8 mm spacing keeps the count small. The option is off by default:
+measured in the simulation, the optimal torques of the windowed contacts hold far less often
+than those of the threshold's (the plan engages gaps the simulated hand does not close;
+docs/GROUND_TRUTH.md section 11).
 
 Returned quantities (all in the hand frame, ARCHITECTURE.md):
     p_contact_hand_m = p_i^hand (the hand's point: the Jacobian below is the Jacobian of it),
