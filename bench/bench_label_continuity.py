@@ -100,6 +100,11 @@ def relabel(grasp, obj, kin, threshold, f_g, rng):
     return (np.asarray(sol.tau_nm, float) if sol.status == "optimal" else None), problem.n_contacts
 
 
+def grasp_types_arg(text: str):
+    """``--grasp-types``: "auto" or names joined by "+" (e.g. "power", "precision+tripod")."""
+    return "auto" if text == "auto" else tuple(text.split("+"))
+
+
 def bench_object(entry, args, kin) -> dict:
     cfg = LabelConfig(seed=args.seed, n_candidates=args.candidates)
     t0 = time.perf_counter()
@@ -107,18 +112,21 @@ def bench_object(entry, args, kin) -> dict:
     t_load = time.perf_counter() - t0
     oseed = object_seed(entry.object_id)
     t = time.perf_counter()
+    c0 = time.process_time()
     grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
                            kin=kin, config=SamplerConfig(
-                               contact_threshold_m=cfg.contact_threshold_m))
+                               contact_threshold_m=cfg.contact_threshold_m,
+                               grasp_types=grasp_types_arg(args.grasp_types)))
     t_sample = time.perf_counter() - t
     rec = {"object_id": entry.object_id, "spec": entry.spec, "family": entry.family,
            "collision": obj.meta.get("collision"), "n_pieces": len(obj.collision_meshes),
            "load_s": round(t_load, 2), "sampling_s": round(t_sample, 2),
            "n_kept": len(grasps), "grasps": []}
+    n_close = len(grasps) if args.no_continuity else args.grasps_per_object
     settings = SimSettings()
     scene = build_scene(obj, settings) if grasps else None
-    for j, grasp in enumerate(grasps[: args.grasps_per_object]):
-        g = {"group": int(grasp.group)}
+    for j, grasp in enumerate(grasps[:n_close]):
+        g = {"group": int(grasp.group), "grasp_type": grasp.meta.get("grasp_type", "power")}
         try:
             # the label generator's step (data/labels.py): close in the protocol, problem of the
             # closed grasp, F_g^max, with the generator's seeds and settings
@@ -140,6 +148,10 @@ def bench_object(entry, args, kin) -> dict:
         g.update(f_g_max_n=round(f_max, 3), n_contacts=int(problem.n_contacts))
         if not f_max >= cfg.f_g_min_n:
             g["status"] = "skipped"
+            rec["grasps"].append(g)
+            continue
+        if args.no_continuity:
+            g["status"] = "usable"
             rec["grasps"].append(g)
             continue
         f_g = args.load_fraction * f_max
@@ -166,10 +178,11 @@ def bench_object(entry, args, kin) -> dict:
                        "n_contacts": counts}
         rec["grasps"].append(g)
     rec["total_s"] = round(time.perf_counter() - t0, 2)
+    rec["cpu_s"] = round(time.process_time() - c0, 2)
     return rec
 
 
-def summarise(records: list[dict], families: list[str]) -> list[dict]:
+def summarise(records: list[dict], families: list[str], min_usable: int = 8) -> list[dict]:
     rows = []
     for fam in families:
         recs = [r for r in records if r["family"] == fam]
@@ -186,6 +199,23 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
                "skip_share": (sum(g.get("status") == "skipped" for g in closed) / len(closed)
                               if closed else float("nan")),
                "s_per_object": float(np.mean([r["total_s"] for r in recs]))}
+        usable = [sum(g.get("status") in ("usable", "ok", "base infeasible")
+                      for g in r["grasps"]) for r in recs]
+        closed_all = all(len(r["grasps"]) == r["n_kept"] for r in recs)
+        row["usable_mean"] = float(np.mean(usable))
+        row["usable_min"] = int(min(usable))
+        # the share of objects with >= min_usable usable grasps: only when every kept grasp
+        # was closed (--no-continuity), else a lower bound
+        row["usable_share_exact"] = closed_all
+        row["min_usable_share"] = float(np.mean([u >= min_usable for u in usable]))
+        row["cpu_s_per_usable"] = (float(sum(r.get("cpu_s", np.nan) for r in recs)
+                                         / sum(usable)) if sum(usable) else float("nan"))
+        types: dict[str, list[int]] = {}
+        for g in gs:
+            t = types.setdefault(g.get("grasp_type", "power"), [0, 0])
+            t[0] += 1
+            t[1] += g.get("status") in ("usable", "ok", "base infeasible")
+        row["grasps_per_type"] = {k: {"closed": v[0], "usable": v[1]} for k, v in types.items()}
         for kind in ("joints", "pose"):
             rel = [v for g in gs if kind in g for v in g[kind]["rel"]]
             inf = sum(g[kind]["infeasible"] for g in gs if kind in g)
@@ -201,6 +231,29 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
 def markdown(rows: list[dict], args) -> str:
     def pct(v):
         return "n/a" if not np.isfinite(v) else f"{100 * v:.1f}"
+
+    if args.no_continuity:
+        lines = [
+            f"Settings: {args.objects_per_family} objects per family (household sequence), "
+            f"{args.candidates} sampler candidates, grasp types {args.grasp_types}; every kept "
+            "grasp closed by the protocol (close_and_bound); usable = F_g^max >= 0.1 N.",
+            "",
+            f"| family | objects | kept/object (mean, min) | usable/object (mean, min) "
+            f"| objects with >= {args.min_usable} usable | skipped | usable per type "
+            "| CPU s per usable grasp | s/object |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            per_type = ", ".join(f"{k} {v['usable']}/{v['closed']}"
+                                 for k, v in sorted(r["grasps_per_type"].items())) or "-"
+            cpu = r["cpu_s_per_usable"]
+            lines.append(
+                f"| {r['family']} | {r['objects']} | {r['yield_mean']:.1f}, {r['yield_min']} | "
+                f"{r['usable_mean']:.1f}, {r['usable_min']} | {pct(r['min_usable_share'])} % | "
+                f"{r['skipped']} ({pct(r['skip_share'])} %) | {per_type} | "
+                f"{'n/a' if not np.isfinite(cpu) else f'{cpu:.1f}'} | "
+                f"{r['s_per_object']:.0f} |")
+        return "\n".join(lines) + "\n"
 
     lines = [
         f"Settings: {args.objects_per_family} objects per family (household sequence), "
@@ -235,6 +288,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--families", nargs="*", default=None,
                     help="default: every family of the household sequence")
+    ap.add_argument("--no-continuity", action="store_true",
+                    help="yield only: close every kept grasp, skip the perturbation part")
+    ap.add_argument("--min-usable", type=int, default=8,
+                    help="the share column: objects with at least this many usable grasps")
+    ap.add_argument("--grasp-types", default="power",
+                    help='sampler grasp types: "auto" or names joined by "+" (default power)')
     ap.add_argument("--out", type=Path, default=Path("bench/data/label_continuity.json"))
     ap.add_argument("--out-md", type=Path, default=Path("bench/data/label_continuity.md"))
     args = ap.parse_args(argv)
@@ -244,8 +303,13 @@ def main(argv=None) -> int:
         ap.error(f"unknown families {sorted(unknown)}")
     if args.objects_per_family < 1 or args.draws < 1 or not 0 < args.load_fraction <= 1:
         ap.error("need --objects-per-family >= 1, --draws >= 1, 0 < --load-fraction <= 1")
+    try:
+        SamplerConfig(grasp_types=grasp_types_arg(args.grasp_types))
+    except ValueError as exc:
+        ap.error(str(exc))
     settings = {k: getattr(args, k) for k in ("candidates", "grasps_per_object", "draws",
-                                              "load_fraction", "seed")}
+                                              "load_fraction", "seed", "no_continuity",
+                                              "grasp_types")}
     records: list[dict] = []
     if args.out.is_file():
         old = json.loads(args.out.read_text())
@@ -264,8 +328,8 @@ def main(argv=None) -> int:
             args.out.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_text(args.out, json.dumps(
                 {"settings": settings, "objects": records,
-                 "families": summarise(records, families)}, indent=1))
-    rows = summarise(records, families)
+                 "families": summarise(records, families, args.min_usable)}, indent=1))
+    rows = summarise(records, families, args.min_usable)
     atomic_write_text(args.out, json.dumps({"settings": settings, "objects": records,
                                             "families": rows}, indent=1))
     md = markdown(rows, args)

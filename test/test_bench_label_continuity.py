@@ -53,3 +53,18 @@ def test_summary_counts_infeasible_and_quantiles():
     assert np.isclose(row["joints"]["median"], 0.2)
     assert np.isclose(row["joints"]["q90"], np.percentile([0.1, 0.2, 0.3], 90))
     assert row["pose"]["infeasible_share"] == 0.5
+
+
+def test_yield_summary_counts_usable_grasps_per_type_and_cpu():
+    recs = [{"family": "rod", "collision": "hull", "n_kept": 9, "total_s": 10.0, "cpu_s": 18.0,
+             "grasps": [{"status": "usable", "grasp_type": "precision", "f_g_max_n": 1.0}] * 8
+             + [{"status": "skipped", "grasp_type": "tripod", "f_g_max_n": 0.0}]},
+            {"family": "rod", "collision": "hull", "n_kept": 1, "total_s": 2.0, "cpu_s": 2.0,
+             "grasps": [{"status": "usable", "grasp_type": "tripod", "f_g_max_n": 0.5}]}]
+    (row,) = blc.summarise(recs, ["rod"], min_usable=8)
+    assert row["usable_mean"] == 4.5 and row["usable_min"] == 1
+    assert row["min_usable_share"] == 0.5 and row["usable_share_exact"]
+    assert row["grasps_per_type"] == {"precision": {"closed": 8, "usable": 8},
+                                      "tripod": {"closed": 2, "usable": 1}}
+    assert np.isclose(row["cpu_s_per_usable"], 20.0 / 9)
+    assert row["skipped"] == 1 and np.isclose(row["skip_share"], 0.1)

@@ -28,6 +28,20 @@ Per candidate k (all randomness from the injected generator):
    the thumb and at least one other finger touch the object (fingers resting on the table are
    listed in ``meta["fingers_on_table"]``).
 
+Grasp types (``grasp_types``, module ``tmd_torque.grasps.grasp_types``). Steps 2-4 above are
+the power grasp. With ``grasp_types = "auto"`` (the choice rule by the object's extents) or a
+tuple of names, each candidate k gets a type (counts by the shares, order permuted by the
+generator, drawn after the power grasp's draws so that ``("power",)``, the default, gives the
+candidates of the power grasp alone bit for bit). A pinch type (precision, tripod, lateral) draws
+its own approach from above (a_z <= -0.5), pre-shape, aim and hand pose from a generator seeded
+by (one draw of the sampler's generator, k): the pinch point of the thumb and the opposing
+finger(s), computed from the kinematics along the closing ramp, goes to an aim point on the
+object's local narrow run at most a fingertip radius deep, with the pinch axis near horizontal;
+the hand moves along a until that pose or until a finger comes within ``finger_clearance_m`` of
+the object or the table or the palm within ``pinch_palm_gap_m`` of the object (so the palm need
+not touch); in the closing only the type's closing fingers go on to closed, the idle ones stop
+just past the pinch. ``meta["grasp_type"]`` records the type of every candidate.
+
 Score (default, ``score_kind = "epsilon_gws"``): the Ferrari-Canny epsilon quality, the radius of
 the largest origin-centred ball in the convex hull of the contact wrenches
 
@@ -72,6 +86,19 @@ from scipy.spatial import ConvexHull, QhullError
 
 from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M, GraspContacts, contacts_at_pose
 from tmd_torque.grasps.format import N_GROUPS, Grasp
+from tmd_torque.grasps.grasp_types import (
+    GRASP_TYPES,
+    PINCH_MAX_APPROACH_Z,
+    POWER,
+    PinchKinematics,
+    assign_types,
+    closing_target,
+    pinch_closing_target,
+    place_pinch,
+    sample_preshape,
+    surface_points,
+    type_weights,
+)
 from tmd_torque.grasps.problem import problem_from_contacts
 from tmd_torque.hand.description import (
     ACTUATED_JOINT_NAMES,
@@ -123,6 +150,14 @@ class SamplerConfig:
     #: ``optimizer.solver.SolverOptions`` of the F_g^max check (None: the defaults)
     solver_options: object = None
     contact_threshold_m: float = DEFAULT_THRESHOLD_M
+    #: grasp types of the candidates (``grasps.grasp_types``): "auto" = the choice rule (T4) by
+    #: the object's extents; a tuple of type names = equal shares of those; ("power",) = the
+    #: power grasp alone (the candidates of the sampler before the other types, bit for bit)
+    grasp_types: str | tuple[str, ...] = ("power",)
+    #: pinch types: the fingers start this much wider than the object's width (m, range)
+    pinch_opening_m: tuple[float, float] = (0.005, 0.015)
+    #: pinch types: the palm's smallest distance from the object during the approach (m)
+    pinch_palm_gap_m: float = 0.003
 
     def __post_init__(self) -> None:
         def pos(name, v):
@@ -148,6 +183,21 @@ class SamplerConfig:
         lo, hi = self.palm_gap_range_m
         if not (0 < lo <= hi < 0.2):
             raise ValueError(f"palm_gap_range_m must satisfy 0 < lo <= hi < 0.2, got {lo, hi}")
+        gt = self.grasp_types
+        if gt != "auto" and not (isinstance(gt, tuple) and gt
+                                 and all(t in GRASP_TYPES for t in gt) and len(set(gt)) == len(gt)):
+            raise ValueError(f"grasp_types must be 'auto' or a tuple of distinct names of "
+                             f"{GRASP_TYPES}, got {gt!r}")
+        lo, hi = self.pinch_opening_m
+        if not (0 < lo <= hi < 0.1):
+            raise ValueError(f"pinch_opening_m must satisfy 0 < lo <= hi < 0.1, got {lo, hi}")
+        pos("pinch_palm_gap_m", self.pinch_palm_gap_m)
+
+    def type_shares(self, extents_m) -> dict[str, float]:
+        """The share of each grasp type for an object of these extents (m)."""
+        if self.grasp_types == "auto":
+            return type_weights(extents_m)
+        return {t: 1.0 / len(self.grasp_types) for t in self.grasp_types}
 
 
 # --- geometry helpers ---------------------------------------------------------------------------
@@ -332,19 +382,24 @@ class ClosingScene:
             (f_table if table[i] else f_obj)[finger[i]] += abs(self._force[0])
         return f_obj, f_table
 
-    def close(self, q0_12: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ramp the flexion targets to closed; a finger stops when it presses on the object or
-        the table. Returns (q12, fingers that stopped on the table (4,) bool)."""
+    def close(self, q0_12: np.ndarray, closed_12: np.ndarray | None = None,
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Ramp the flexion targets to closed (``closed_12``, default: every finger at the
+        config's closing targets); a finger stops when it presses on the object or the table.
+        Returns (q12, fingers that stopped on the table (4,) bool)."""
         cfg, m, d = self.cfg, self.model, self.data
         dt = m.opt.timestep
         n_close = max(1, int(round(cfg.close_time_s / dt)))
         n_settle = max(1, int(round(cfg.settle_time_s / dt)))
         target = q0_12.copy()
-        closed = q0_12.copy()
-        for fi in range(len(FINGER_NAMES)):
-            closed[3 * fi + 1] = cfg.close_j1_rad
-            closed[3 * fi + 2] = cfg.close_j2_rad
-        closed = np.clip(closed, Q_MIN_RAD, Q_MAX_RAD)
+        if closed_12 is None:
+            closed = q0_12.copy()
+            for fi in range(len(FINGER_NAMES)):
+                closed[3 * fi + 1] = cfg.close_j1_rad
+                closed[3 * fi + 2] = cfg.close_j2_rad
+            closed = np.clip(closed, Q_MIN_RAD, Q_MAX_RAD)
+        else:
+            closed = np.asarray(closed_12, dtype=float)
         stopped = np.zeros(len(FINGER_NAMES), dtype=bool)
         d.ctrl[self.act_id] = q0_12
         on_table = np.zeros(len(FINGER_NAMES), dtype=bool)
@@ -435,34 +490,74 @@ def sample_candidates(
     flex = np.stack([rng.uniform(*cfg.preshape_j1_rad, size=(n, 4)),
                      rng.uniform(*cfg.preshape_j2_rad, size=(n, 4))], axis=2)
     reach0 = length_m + 0.35
+    # grasp types: drawn after the power grasp's draws, so that ("power",) keeps them as they were
+    power_only = cfg.grasp_types == (POWER,)
+    if power_only:
+        types = [POWER] * n
+    else:
+        shares = cfg.type_shares(obj.extents_m)
+        types = assign_types(rng, n, shares)
+        type_seed = int(rng.integers(2**63))
+        pinch_kin = PinchKinematics(kin, hand)
+        points = surface_points(obj.mesh) if any(t != POWER for t in types) else None
     kept: list[Candidate] = []
     rejected = {"no_standoff": 0, "no_opposition": 0}
+    if not power_only:
+        rejected.update(no_aim=0, no_pinch=0)
     t0 = t_log = time.monotonic()
     for k in range(n):
         if progress is not None and k:
             progress(k, n)
         a = dirs[k]
-        R = hand_rotation(a, psis[k])
-        rr, th = cfg.lateral_offset_m * math.sqrt(lat[k, 0]), 2.0 * math.pi * lat[k, 1]
-        aim = obj.com_object_m + rr * (math.cos(th) * R[:, 0] + math.sin(th) * R[:, 1])
-        aim[2] += lat[k, 2] * lift_m
-        q0 = np.zeros(12)
-        for fi in range(4):
-            q0[3 * fi: 3 * fi + 3] = (abd[k, fi], flex[k, fi, 0], flex[k, fi, 1])
-        q0 = np.clip(q0, Q_MIN_RAD, Q_MAX_RAD)
+        gtype = types[k]
+        extra: dict = {}
+        if gtype == POWER:
+            R = hand_rotation(a, psis[k])
+            rr, th = cfg.lateral_offset_m * math.sqrt(lat[k, 0]), 2.0 * math.pi * lat[k, 1]
+            aim = obj.com_object_m + rr * (math.cos(th) * R[:, 0] + math.sin(th) * R[:, 1])
+            aim[2] += lat[k, 2] * lift_m
+            q0 = np.zeros(12)
+            for fi in range(4):
+                q0[3 * fi: 3 * fi + 3] = (abd[k, fi], flex[k, fi, 0], flex[k, fi, 1])
+            q0 = np.clip(q0, Q_MIN_RAD, Q_MAX_RAD)
+            base = aim - R @ centre_hand  # step 4: p_hand(s) = aim - R centre_hand - s a
+            palm_gap, s_goal, q_closed = gaps[k], None, None
+            extra = {"psi_rad": float(psis[k]), "palm_gap_m": float(gaps[k])}
+        else:
+            # a pinch type (grasp_types module docstring): pre-shape, aim, pinch pose
+            krng = np.random.default_rng([type_seed, k])
+            # from above only: from the side, the 16 x 15 cm palm reaches below the table top
+            # for a pinch at fingertip height
+            a = sample_approach_dirs(krng, 1, min(cfg.max_approach_z, PINCH_MAX_APPROACH_Z))[0]
+            q_ray = sample_preshape(krng, gtype)
+            opening = float(krng.uniform(*cfg.pinch_opening_m))
+            flip = bool(krng.integers(2))
+            q_closed = closing_target(q_ray, cfg.close_j1_rad, cfg.close_j2_rad)
+            placed = place_pinch(pinch_kin, points, a, gtype, q_ray, q_closed, opening, flip,
+                                 cfg.finger_clearance_m, krng)
+            if isinstance(placed, str):
+                rejected[placed] += 1
+                log.debug("candidate %d (%s): %s, a %s", k, gtype, placed, np.round(a, 2))
+                continue
+            pinch, base, R = placed.pinch, placed.p_object_hand_m, placed.R_object_hand
+            q_closed = pinch_closing_target(q_ray, q_closed, gtype, pinch.s_contact)
+            q0 = np.clip(pinch.q_open_rad, Q_MIN_RAD, Q_MAX_RAD)
+            palm_gap, s_goal = cfg.pinch_palm_gap_m, 0.0
+            extra = {"pinch_width_m": float(placed.aim.width_m), "pinch_opening_m": opening,
+                     "aim_object_m": [float(v) for v in placed.aim.p_aim_m],
+                     "aim_lift_m": float(placed.lift_m)}
         q16 = np.zeros(len(JOINT_NAMES))
         for fi in range(4):
             q16[4 * fi: 4 * fi + 4] = (q0[3 * fi], q0[3 * fi + 1], q0[3 * fi + 2], q0[3 * fi + 2])
-        # step 4: p_hand(s) = aim - R centre_hand - s a; shrink s by sphere tracing
-        base = aim - R @ centre_hand
+        # shrink s by sphere tracing; a pinch type also stops at its pose (s = 0)
         s = reach0
         ok = False
         for _ in range(60):
             scene.set_state(base - s * a, R, q16)
-            dp = scene.min_distance(scene.palm_geoms, scene.obj_geoms) - gaps[k]
+            dp = scene.min_distance(scene.palm_geoms, scene.obj_geoms) - palm_gap
             df = scene.min_distance(scene.finger_geoms, scene.obj_geoms) - cfg.finger_clearance_m
             dt = scene.min_distance(scene.hand_geoms, [scene.table_geom]) - cfg.finger_clearance_m
-            D = min(dp, df, dt)
+            D = min(dp, df, dt) if s_goal is None else min(dp, df, dt, s - s_goal)
             if abs(D) < 3e-4:
                 ok = True
                 break
@@ -473,19 +568,20 @@ def sample_candidates(
                 break  # passed the object without touching it
         if not ok:
             rejected["no_standoff"] += 1
-            log.debug("candidate %d: no approach stop (dp %.3f df %.3f dt %.3f), a %s", k, dp,
-                      df, dt, np.round(a, 2))
+            log.debug("candidate %d (%s): no approach stop (dp %.3f df %.3f dt %.3f), a %s", k,
+                      gtype, dp, df, dt, np.round(a, 2))
             continue
         p_hand = base - s * a
         scene.set_state(p_hand, R, q16)
-        q12, on_table = scene.close(q0)
+        q12, on_table = scene.close(q0, q_closed)
         contacts = contacts_at_pose(obj, kin, p_hand, R, q12,
                                     threshold_m=cfg.contact_threshold_m)
         fingers = contacts.fingers_in_contact
         if THUMB_NAME not in fingers or len(fingers) < 2:
             rejected["no_opposition"] += 1
-            log.debug("candidate %d: no opposition, fingers %s, dp %.3f df %.3f, a %s", k,
-                      fingers, dp, df, np.round(a, 2))
+            log.debug("candidate %d (%s): no opposition, fingers %s (on the table %s), "
+                      "s %.3f dp %.3f df %.3f dt %.3f, a %s", k, gtype, fingers,
+                      np.flatnonzero(on_table), s, dp, df, dt, np.round(a, 2))
             continue
         quat_wxyz = _mat_to_quat_wxyz(R)
         g = Grasp(
@@ -500,8 +596,8 @@ def sample_candidates(
             meta={
                 "sampler": "tmd_torque.grasps.sampler",
                 "candidate": k,
-                "psi_rad": float(psis[k]),
-                "palm_gap_m": float(gaps[k]),
+                "grasp_type": gtype,
+                **extra,
                 "preshape_q_rad": [float(v) for v in q0],
                 "n_contacts": len(contacts),
                 "fingers_in_contact": list(fingers),

@@ -1,0 +1,530 @@
+"""Grasp types of the sampler: power, precision (pinch), tripod and lateral grasps.
+
+The power grasp (palm toward the object, fingers spread and closing around it) suits objects
+3.5-10 cm wide. Thin, flat and small objects need the hand's fingertips: this module gives each
+further type a **pre-shape**, a **pinch geometry** computed from the hand's kinematics, an
+**aim rule** (where the pinch point goes on the object and how the hand turns) and a **choice
+rule** (which types an object of given extents gets). ``grasps.sampler.sample_candidates`` uses
+them; the closing itself (all flexion set-points ramping from the pre-shape to closed) is the
+sampler's.
+
+Types (fingers f1..f3, thumb f4; the thumb is always one side of the pinch):
+
+    power      the sampler's own pre-shape and palm-gap standoff (``SamplerConfig``)
+    precision  thumb tip against the f1 tip; f2, f3 idle (they stop at the pinch, T7)
+    tripod     thumb tip against the midpoint of the f1 and f2 tips; f3 idle
+    lateral    f1-f3 pre-curled (a loose fist), idle; the thumb alone closes on, its tip
+               against the side of f1's middle and distal links
+
+Closing ramp and pinch (hand frame). The sampler closes every finger along the straight line in
+joint space
+
+    q(s) = q0 + s (q_c - q0),   s in [0, 1]                                          (T1)
+
+(q_c: flexion j1, j2 at the closing targets, abduction j0 at q0; the coupled distal joint
+j3 = j2). The pinch is computed on this ramp; in the closing itself the type's idle fingers
+stop at
+
+    q_idle = q(min(1, s_w + 0.1))                                                     (T7)
+
+(they move along up to the pinch, then hold instead of curling on into the thumb's proximal
+link: the thumb meets the f1 and f2 tips at nearly the same ramp fraction, s = 0.22 and 0.26
+from a straight pre-shape, and f3 stands in its path if it does not move).
+
+For a type, the thumb feature is the fingertip sphere centre t(s) (radius r_t) and the
+opposing feature a point o(s) (the f1 tip; the mean of the f1 and f2 tips; or the closest point
+of f1's middle-distal link axis to t(s)) with radius r_o. The pinch gap is
+
+    g(s) = |o(s) - t(s)| - r_t - r_o                                                  (T2)
+
+(the free space between the two surfaces along the pinch axis u(s) = (o - t)/|o - t|). For an
+object of width w across the pinch axis, the first contact comes at the smallest s_w with
+g(s_w) = w (linear interpolation on a grid of s), and the **pinch point** there is
+
+    p_pinch = t(s_w) + (r_t + w / 2) u(s_w),                                          (T3)
+
+the midpoint between the two surfaces. The pre-shape stored for the grasp starts the closing
+``opening`` before that: q0' = q(s_o) with s_o the largest s < s_w where g(s) >= w + opening
+(s_o = 0 if g(0) < w + opening), so the path to contact is the same and short.
+
+Aim rule (object frame). Given the approach direction a (unit; for the pinch types drawn
+uniformly on the cap a_z <= -0.5, from above: from the side the palm, 16 x 15 cm, would reach
+below the table top for a pinch at fingertip height), an in-plane basis (x0, y0) of
+the plane orthogonal to a (``sampler.hand_rotation``'s), and the object's surface points P
+(the mesh subdivided to <= 6 mm edges):
+
+1. An anchor A: a surface point drawn uniformly (index of P). For each direction
+   d(theta) = cos theta x0 + sin theta y0, theta on a 10 deg grid of [0, pi), with |d_z| <= 0.5
+   (within 30 deg of horizontal: a pinch across the vertical would need a fingertip under an
+   object lying on the table), the slab of surface points |e.(P - A)| < 4 mm (e = a x d) and
+   their coordinates t = d.(P - A) give the local run [t_lo, t_hi]: the contiguous range of t
+   (no gap > 12 mm, twice the points' spacing) containing A, so that a T-shape's bar, a handle
+   or a bowl's wall has its own width, not the whole object's. Its width W = t_hi - t_lo.
+2. A direction is drawn among those with W <= the type's largest width (``max_width_m``) with
+   probability proportional to exp(-(W - W_min) / 5 mm) (narrow directions first), plus a
+   jitter of +-5 deg: the pinch axis d. The run's points give the near side
+   a_near = min a.(P - A) and the far side a_far (the hand comes from -a).
+3. The pinch line p0 + x d, p0 = A + (t_lo + t_hi)/2 d + (a_near + delta) a, with the depth
+   delta = min((a_far - a_near)/2, u r_t), u ~ U(0.5, 1.2): at most a fingertip radius
+   inside the near surface, so that the palm stays off the object. Two fingertip spheres
+   moving along it toward p0 first touch the object (its points with t in
+   [t_lo - r_t, t_hi + r_t]) at x_+ and -x_- (T6, ``line_contacts``): the aim point is
+   p_aim = p0 + (x_+ - x_-)/2 d and the width w = x_+ + x_- - 2 r_t.
+4. The hand turns so that the pinch axis lies along +-d (sign drawn) and the hand's effective
+   approach axis a_h (the palm normal z made orthogonal to u) along a:
+
+       a_h = (z - (z.u) u) / |z - (z.u) u|,   R = [a, d, a x d] [a_h, u, a_h x u]^T     (T5)
+
+   (the thumb and f1 do not meet square to the palm: u has a palm-normal component of
+   0.3-0.6, so the palm normal leans from a by that angle), and stands at
+   p_hand = p_aim - R p_pinch (T3). Table: if a fingertip centre of the pinch at s_o,
+   (s_o + s_w)/2 or s_w is below r_tip + clearance (object frame z; the table top is z = 0),
+   the pinch line is raised by the deficit and steps 3-4 are repeated once with its new width
+   (T6) (the pinch then meets the upper rim of a thin object; the raised tips close on it from
+   above the equator of a low rod).
+
+The sampler then approaches along a from far away and stops at that pose or earlier, where a
+finger comes within the clearance of the object or the table or the palm within its smallest gap
+(sphere tracing, as for the power grasp, with D(s) = min(s, d_f - c, d_t - c, d_p - g_min), s
+the distance still to go).
+
+Choice rule (the object's bounding-box extents e_min <= e_mid <= e_max, m). With the ramp
+r(x; lo, hi) = clip((x - lo) / (hi - lo), 0, 1), the weights
+
+    w_power     = r(e_min; 0.025, 0.04) r(e_max; 0.05, 0.07)
+    w_precision = 0.5 + 0.5 (1 - w_power)
+    w_tripod    = 1 - r(e_max; 0.06, 0.10)
+    w_lateral   = (1 - r(e_min / e_mid; 0.15, 0.35)) (1 - r(e_min; 0.015, 0.03))      (T4)
+
+are normalised to shares p_k; the n candidates get n_k = the largest-remainder rounding of
+n p_k of each type, in an order drawn from the sampler's generator (a permutation). The weights'
+breakpoints were set on the training families only (box, cylinder, rod, pen, plate, book,
+small, tshape); the held-out families (rock, tool, bowl) were only measured.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from tmd_torque.hand.description import (
+    FINGER_NAMES,
+    Q_MAX_RAD,
+    Q_MIN_RAD,
+    THUMB_NAME,
+    HandDescription,
+)
+from tmd_torque.hand.kinematics import HandKinematics
+
+POWER = "power"
+PRECISION = "precision"
+TRIPOD = "tripod"
+LATERAL = "lateral"
+#: every grasp type, in the order of the choice rule's shares
+GRASP_TYPES: tuple[str, ...] = (POWER, PRECISION, TRIPOD, LATERAL)
+#: the pinch types (this module's aim rule; power keeps the sampler's palm-gap rule)
+PINCH_TYPES: tuple[str, ...] = (PRECISION, TRIPOD, LATERAL)
+
+Range = tuple[float, float]
+#: pinch types approach from above: a_z <= this (within 60 deg of straight down); from the side
+#: the palm (16 x 15 cm) would reach below the table top for a pinch at fingertip height
+PINCH_MAX_APPROACH_Z = -0.5
+#: the largest |z| component of the pinch axis d (object frame): within 30 deg of horizontal
+MAX_AXIS_Z = 0.5
+#: half thickness of the slab of surface points around a pinch plane (m)
+SLAB_HALF_M = 0.004
+#: the largest gap between surface points of one run along the pinch axis (m)
+RUN_GAP_M = 0.012
+#: the width scale of the direction preference exp(-(W - W_min) / scale) (m)
+WIDTH_SCALE_M = 0.005
+#: pre-shape ranges (j0, j1, j2) of an active finger of a pinch: near straight, slightly spread
+_ACTIVE: tuple[Range, Range, Range] = ((-0.15, 0.15), (-0.10, 0.25), (-0.10, 0.20))
+#: a finger that takes no part: slightly behind the active ones; it stops at (T7)
+_IDLE: tuple[Range, Range, Range] = ((-0.10, 0.10), (-0.20, 0.05), (-0.10, 0.15))
+#: a pre-curled finger of the lateral grasp (the loose fist the thumb presses against)
+_CURLED: tuple[Range, Range, Range] = ((-0.10, 0.10), (0.50, 0.75), (0.60, 0.90))
+#: the thumb of the lateral grasp: open, it sweeps onto the side of f1
+_LATERAL_THUMB: tuple[Range, Range, Range] = ((-0.30, 0.0), (-0.30, 0.0), (-0.17, 0.10))
+
+
+@dataclass(frozen=True)
+class PinchType:
+    """A pinch type: per finger (f1, f2, f3, thumb) the pre-shape ranges of (j0, j1, j2) (rad),
+    the opposing feature (``tip`` of f1, ``tips`` mean of f1 and f2, ``side`` f1's middle and
+    distal link axis), the widest object it takes (m) and the fingers that close."""
+
+    name: str
+    preshape_rad: tuple[tuple[Range, Range, Range], ...]
+    opposing: str
+    max_width_m: float
+    #: finger indices (0..3 = f1..f4) that close; the others hold their pre-shape
+    closing: tuple[int, ...]
+
+
+PINCH: dict[str, PinchType] = {
+    PRECISION: PinchType(PRECISION, (_ACTIVE, _IDLE, _IDLE, _ACTIVE), "tip", 0.11, (0, 3)),
+    TRIPOD: PinchType(TRIPOD, (_ACTIVE, _ACTIVE, _IDLE, _ACTIVE), "tips", 0.09, (0, 1, 3)),
+    LATERAL: PinchType(LATERAL, (_CURLED, _CURLED, _CURLED, _LATERAL_THUMB), "side", 0.06,
+                       (3,)),
+}
+
+
+def _ramp(x: float, lo: float, hi: float) -> float:
+    return float(np.clip((x - lo) / (hi - lo), 0.0, 1.0))
+
+
+def type_weights(extents_m) -> dict[str, float]:
+    """Eq. (T4): the normalised share of each grasp type for an object of these extents (m)."""
+    e = np.sort(np.asarray(extents_m, dtype=float).ravel())
+    if e.shape != (3,) or not np.all(np.isfinite(e)) or e[0] <= 0:
+        raise ValueError(f"extents_m must be 3 positive lengths, got {extents_m!r}")
+    e_min, e_mid, e_max = e
+    w_power = _ramp(e_min, 0.025, 0.04) * _ramp(e_max, 0.05, 0.07)
+    w = {
+        POWER: w_power,
+        PRECISION: 0.5 + 0.5 * (1.0 - w_power),
+        TRIPOD: 1.0 - _ramp(e_max, 0.06, 0.10),
+        LATERAL: (1.0 - _ramp(e_min / e_mid, 0.15, 0.35)) * (1.0 - _ramp(e_min, 0.015, 0.03)),
+    }
+    total = sum(w.values())
+    return {k: v / total for k, v in w.items()}
+
+
+def assign_types(rng: np.random.Generator, n: int, shares: dict[str, float]) -> list[str]:
+    """n type names: n_k = largest-remainder rounding of n p_k, in an order permuted by rng."""
+    names = [k for k in GRASP_TYPES if shares.get(k, 0.0) > 0.0]
+    unknown = set(shares) - set(GRASP_TYPES)
+    if unknown or not names:
+        raise ValueError(f"shares must name grasp types of {GRASP_TYPES}, got {shares!r}")
+    p = np.array([shares[k] for k in names], dtype=float)
+    p = p / p.sum()
+    raw = n * p
+    counts = np.floor(raw).astype(int)
+    for i in np.argsort(-(raw - counts), kind="stable")[: n - int(counts.sum())]:
+        counts[i] += 1
+    out = [k for k, c in zip(names, counts, strict=True) for _ in range(c)]
+    return [out[i] for i in rng.permutation(n)]
+
+
+def sample_preshape(rng: np.random.Generator, gtype: str) -> np.ndarray:
+    """q0 (12,) of a pinch type: each (j0, j1, j2) uniform in its range, clipped to the limits."""
+    t = PINCH[gtype]
+    lo = np.array([r[0] for f in t.preshape_rad for r in f])
+    hi = np.array([r[1] for f in t.preshape_rad for r in f])
+    return np.clip(rng.uniform(lo, hi), Q_MIN_RAD, Q_MAX_RAD)
+
+
+def closing_target(q0: np.ndarray, close_j1_rad: float, close_j2_rad: float) -> np.ndarray:
+    """q_c of eq. (T1): abduction at q0, flexion j1, j2 at the closing targets (clipped)."""
+    qc = np.asarray(q0, dtype=float).copy()
+    qc[1::3] = close_j1_rad
+    qc[2::3] = close_j2_rad
+    return np.clip(qc, Q_MIN_RAD, Q_MAX_RAD)
+
+
+#: an idle finger follows the ramp (T1) up to s_w + this, then holds (T7)
+IDLE_STOP_S = 0.1
+
+
+def pinch_closing_target(q_ray, q_closed, gtype: str, s_contact: float) -> np.ndarray:
+    """The closing target of a pinch, eq. (T7): the type's closing fingers at q_c, each idle
+    finger at q(min(1, s_w + 0.1)) of the ramp (T1), so that it moves along up to the pinch and
+    then stops instead of curling into the thumb's proximal link."""
+    q_ray = np.asarray(q_ray, dtype=float)
+    q_closed = np.asarray(q_closed, dtype=float)
+    q_idle = q_ray + min(1.0, s_contact + IDLE_STOP_S) * (q_closed - q_ray)
+    out = q_idle.copy()
+    for fi in PINCH[gtype].closing:
+        out[3 * fi: 3 * fi + 3] = q_closed[3 * fi: 3 * fi + 3]
+    return out
+
+
+@dataclass
+class PinchGeometry:
+    """A pinch of one pre-shape and width (hand frame, m; see the module docstring).
+
+    s_contact: s_w of (T3); s_open: s_o; q_open_rad: q(s_o) (12, the stored pre-shape);
+    q_contact_rad: q(s_w); p_pinch_hand_m: the pinch point (T3); u_hand: the pinch axis (from
+    the thumb to the opposing feature); tip_path_hand_m: the pinch's fingertip centres at
+    s_o, (s_o + s_w)/2 and s_w (k, 3), for the table rule."""
+
+    s_contact: float
+    s_open: float
+    q_open_rad: np.ndarray
+    q_contact_rad: np.ndarray
+    p_pinch_hand_m: np.ndarray
+    u_hand: np.ndarray
+    tip_path_hand_m: np.ndarray
+
+
+def _closest_on_segment(p, a, b):
+    ab = b - a
+    t = float(np.clip((p - a) @ ab / max(ab @ ab, 1e-18), 0.0, 1.0))
+    return a + t * ab
+
+
+class PinchKinematics:
+    """Features of eq. (T2) from the hand's forward kinematics (``HandKinematics``)."""
+
+    def __init__(self, kin: HandKinematics, hand: HandDescription):
+        self.kin = kin
+        thumb = hand.finger(THUMB_NAME)
+        f1 = hand.finger(FINGER_NAMES[0])
+        self.r_tip = float(thumb.fingertip_radius_m)
+        self.r_f1_tip = float(f1.fingertip_radius_m)
+        self.r_f1_middle = float(f1.links[2].collision_radius_m)
+        self._thumb_tip = thumb.tip_name
+        self._f1 = f1
+        self._f2_tip = hand.finger(FINGER_NAMES[1]).tip_name
+
+    def features(self, q12, opposing: str):
+        """(t, o, r_o, tips) at q12: thumb tip centre, opposing point, its radius, and the
+        fingertip centres of the pinch (hand frame, m)."""
+        lp = self.kin.link_poses(q12)
+        t = lp[self._thumb_tip][1]
+        f1_tip = lp[self._f1.tip_name][1]
+        if opposing == "tip":
+            return t, f1_tip, self.r_f1_tip, np.stack([t, f1_tip])
+        if opposing == "tips":
+            f2_tip = lp[self._f2_tip][1]
+            return t, 0.5 * (f1_tip + f2_tip), self.r_f1_tip, np.stack([t, f1_tip, f2_tip])
+        if opposing == "side":
+            p2 = lp[self._f1.links[2].name][1]
+            p3 = lp[self._f1.links[3].name][1]
+            cands = [_closest_on_segment(t, p2, p3), _closest_on_segment(t, p3, f1_tip)]
+            dists = [np.linalg.norm(c - t) for c in cands]
+            i = int(np.argmin(dists))
+            r_o = self.r_f1_middle if i == 0 else self.r_f1_tip
+            return t, cands[i], r_o, np.stack([t, cands[i]])
+        raise ValueError(f"unknown opposing feature {opposing!r}")
+
+    def pinch(self, gtype: str, q0, q_closed, width_m: float, opening_m: float,
+              n_grid: int = 41) -> PinchGeometry | None:
+        """Eqs. (T1)-(T3) for a pre-shape q0 and object width w; None if the gap never comes
+        down to w along the ramp or starts below w + 5 mm."""
+        t_ = PINCH[gtype]
+        q0 = np.asarray(q0, dtype=float)
+        dq = np.asarray(q_closed, dtype=float) - q0
+        s_grid = np.linspace(0.0, 1.0, n_grid)
+        gaps = np.empty(n_grid)
+        feats = []
+        for i, s in enumerate(s_grid):
+            t, o, r_o, tips = self.features(q0 + s * dq, t_.opposing)
+            gaps[i] = np.linalg.norm(o - t) - self.r_tip - r_o
+            feats.append((t, o, r_o, tips))
+        if gaps[0] < width_m + 0.005:
+            return None
+        below = np.flatnonzero(gaps <= width_m)
+        if len(below) == 0:
+            return None
+        i = int(below[0])  # gaps[i - 1] > w >= gaps[i]
+        f = (gaps[i - 1] - width_m) / (gaps[i - 1] - gaps[i])
+        s_w = float(s_grid[i - 1] + f * (s_grid[i] - s_grid[i - 1]))
+        above = np.flatnonzero(gaps[:i] >= width_m + opening_m)
+        if len(above):
+            j = int(above[-1])
+            if j + 1 < i:
+                f = (gaps[j] - width_m - opening_m) / (gaps[j] - gaps[j + 1])
+                s_o = float(s_grid[j] + f * (s_grid[j + 1] - s_grid[j]))
+            else:
+                s_o = float(s_grid[j])
+        else:
+            s_o = 0.0
+        s_o = min(s_o, s_w)
+        q_w = q0 + s_w * dq
+        t, o, r_o, _ = self.features(q_w, t_.opposing)
+        u = (o - t) / np.linalg.norm(o - t)
+        p = t + (self.r_tip + 0.5 * width_m) * u
+        path = [self.features(q0 + s * dq, t_.opposing)[3] for s in np.linspace(s_o, s_w, 3)]
+        return PinchGeometry(s_w, s_o, q0 + s_o * dq, q_w, p, u, np.concatenate(path))
+
+
+def surface_points(mesh: trimesh.Trimesh, max_edge_m: float = 0.006) -> np.ndarray:
+    """The mesh's vertices after subdividing every edge to <= max_edge_m (object frame, m)."""
+    v, _ = trimesh.remesh.subdivide_to_size(np.asarray(mesh.vertices), np.asarray(mesh.faces),
+                                            max_edge=max_edge_m, max_iter=12)
+    return np.asarray(v, dtype=float)
+
+
+def plane_basis(a) -> tuple[np.ndarray, np.ndarray]:
+    """(x0, y0): the in-plane basis of ``sampler.hand_rotation`` for the direction a."""
+    a = np.asarray(a, dtype=float)
+    a = a / np.linalg.norm(a)
+    e = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x0 = e - (e @ a) * a
+    x0 /= np.linalg.norm(x0)
+    return x0, np.cross(a, x0)
+
+
+@dataclass
+class Aim:
+    """Aim rule result (object frame): the pinch axis direction d (unit, orthogonal to a), its
+    angle theta_d in the (x0, y0) basis, the aim point (m), the width w (m) between the
+    fingertips' first contacts (T6) and the 4 uniforms drawn."""
+
+    d: np.ndarray
+    theta_rad: float
+    p_aim_m: np.ndarray
+    width_m: float
+    uniforms: np.ndarray
+
+
+def line_contacts(points_m: np.ndarray, p0_m, d, r_tip_m: float) -> tuple[float, float] | None:
+    """Where two fingertip spheres of radius r moving toward p0 along the line p0 + x d from
+    both sides first touch the object: (x_plus, x_minus), eq. (T6); None if the line passes
+    farther than r from every surface point.
+
+        x_+ = max_P (d.(P - p0) + sqrt(r^2 - rho_P^2)),
+        x_- = max_P (-d.(P - p0) + sqrt(r^2 - rho_P^2)),   over P with rho_P < r,       (T6)
+
+    rho_P = the distance of P from the line."""
+    v = points_m - np.asarray(p0_m, dtype=float)
+    pd = v @ d
+    rho2 = np.einsum("ij,ij->i", v, v) - pd * pd
+    near = rho2 < r_tip_m * r_tip_m
+    if not np.any(near):
+        return None
+    h = np.sqrt(r_tip_m * r_tip_m - rho2[near])
+    return float(np.max(pd[near] + h)), float(np.max(-pd[near] + h))
+
+
+def local_run(t_m: np.ndarray, gap_m: float = RUN_GAP_M) -> tuple[float, float]:
+    """The contiguous run [t_lo, t_hi] of sorted coordinates t containing 0 (no gap > gap_m),
+    or the run of the coordinate nearest 0."""
+    t = np.sort(np.asarray(t_m, dtype=float))
+    i0 = int(np.argmin(np.abs(t)))
+    breaks = np.flatnonzero(np.diff(t) > gap_m)  # a break between t[b] and t[b + 1]
+    lo_b = breaks[breaks < i0]
+    hi_b = breaks[breaks >= i0]
+    lo = t[lo_b[-1] + 1] if len(lo_b) else t[0]
+    hi = t[hi_b[0]] if len(hi_b) else t[-1]
+    return float(lo), float(hi)
+
+
+def aim_point(points_m: np.ndarray, a, max_width_m: float, r_tip_m: float,
+              rng: np.random.Generator, lift_m: float = 0.0,
+              theta_rad: float | None = None, u: np.ndarray | None = None) -> Aim | None:
+    """Steps 1-3 of the aim rule (module docstring); None if no direction is narrow enough or
+    the pinch line misses the object. ``lift_m`` raises the line (object z) before its width is
+    taken; ``theta_rad`` and ``u`` (4 uniforms) repeat an earlier draw."""
+    a = np.asarray(a, dtype=float)
+    a = a / np.linalg.norm(a)
+    x0, y0 = plane_basis(a)
+    if u is None:
+        u = rng.uniform(size=4)
+    u_dir, u_jit, u_anchor, u_d = u
+    anchor = points_m[min(int(u_anchor * len(points_m)), len(points_m) - 1)]
+    v = points_m - anchor
+
+    def run_of(theta):
+        d = math.cos(theta) * x0 + math.sin(theta) * y0
+        e = np.cross(a, d)
+        slab = np.abs(v @ e) < SLAB_HALF_M
+        t = v[slab] @ d
+        lo, hi = local_run(t)
+        return d, slab, t, lo, hi
+
+    if theta_rad is None:
+        thetas = np.deg2rad(np.arange(0.0, 180.0, 10.0))
+        widths = np.full(len(thetas), np.inf)
+        for i, th in enumerate(thetas):
+            d = math.cos(th) * x0 + math.sin(th) * y0
+            # near-horizontal pinch axes only: a pinch across the vertical needs a fingertip
+            # under an object that lies on the table
+            if abs(d[2]) <= MAX_AXIS_Z:
+                _, _, _, lo, hi = run_of(th)
+                widths[i] = hi - lo
+        ok = widths <= max_width_m
+        if not np.any(ok):
+            return None
+        wt = np.where(ok, np.exp(-(widths - widths[ok].min()) / WIDTH_SCALE_M), 0.0)
+        c = np.cumsum(wt / wt.sum())
+        k = min(int(np.searchsorted(c, u_dir)), len(thetas) - 1)
+        theta_rad = float(thetas[k] + np.deg2rad(10.0) * (u_jit - 0.5))
+    d, slab, t, lo, hi = run_of(theta_rad)
+    in_run = (t >= lo) & (t <= hi)
+    pa = v[slab][in_run] @ a
+    a_near, a_far = float(pa.min()), float(pa.max())
+    depth = min(0.5 * (a_far - a_near), (0.5 + 0.7 * u_d) * r_tip_m)
+    p0 = anchor + 0.5 * (lo + hi) * d + (a_near + depth) * a
+    p0[2] += lift_m
+    # the fingertips meet this run, not the far side of a cavity: points of the run's extent
+    t_all = v @ d
+    near_run = (t_all >= lo - r_tip_m) & (t_all <= hi + r_tip_m)
+    hit = line_contacts(points_m[near_run], p0, d, r_tip_m)
+    if hit is None:
+        return None
+    x_p, x_m = hit
+    w = x_p + x_m - 2.0 * r_tip_m
+    if w > max_width_m:
+        return None
+    return Aim(d, theta_rad, p0 + 0.5 * (x_p - x_m) * d, max(w, 0.0), np.asarray(u))
+
+
+def pinch_rotation(a, d, u_hand) -> np.ndarray:
+    """R_object_hand mapping the pinch axis u (hand frame) to d and the hand's effective
+    approach axis a_h = (z - (z.u) u) / |...| (z = hand +z, the palm normal) to a:
+    R = [a, d, a x d] [a_h, u, a_h x u]^T (a, d orthonormal, object frame)."""
+    a = np.asarray(a, dtype=float) / np.linalg.norm(a)
+    d = np.asarray(d, dtype=float)
+    d = d - (d @ a) * a
+    d /= np.linalg.norm(d)
+    u = np.asarray(u_hand, dtype=float) / np.linalg.norm(u_hand)
+    z = np.array([0.0, 0.0, 1.0])
+    a_h = z - (z @ u) * u
+    a_h /= np.linalg.norm(a_h)
+    B_obj = np.column_stack([a, d, np.cross(a, d)])  # noqa: N806
+    B_hand = np.column_stack([a_h, u, np.cross(a_h, u)])  # noqa: N806
+    return B_obj @ B_hand.T
+
+
+def pinch_pose(aim: Aim, a, pinch: PinchGeometry, flip: bool, r_tip_m: float,
+               clearance_m: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Step 4 of the aim rule: (p_object_hand_m, R_object_hand, lift_m) placing the pinch point
+    at the aim with the pinch axis along +-d (``pinch_rotation``), raised above the table by
+    lift_m where a fingertip of the pinch would come below r_tip + clearance."""
+    R = pinch_rotation(a, -aim.d if flip else aim.d, pinch.u_hand)
+    p_hand = aim.p_aim_m - R @ pinch.p_pinch_hand_m
+    z_tips = (p_hand[None, :] + pinch.tip_path_hand_m @ R.T)[:, 2]
+    lift = max(0.0, r_tip_m + clearance_m - float(z_tips.min()))
+    p_hand = p_hand + np.array([0.0, 0.0, lift])
+    return p_hand, R, lift
+
+
+@dataclass
+class PinchPlacement:
+    """A placed pinch candidate (object frame): its aim, pinch geometry, hand pose and the
+    table rule's lift (m)."""
+
+    aim: Aim
+    pinch: PinchGeometry
+    p_object_hand_m: np.ndarray
+    R_object_hand: np.ndarray
+    lift_m: float
+
+
+def place_pinch(pk: PinchKinematics, points_m: np.ndarray, a, gtype: str, q_ray, q_closed,
+                opening_m: float, flip: bool, clearance_m: float,
+                rng: np.random.Generator) -> PinchPlacement | str:
+    """The aim rule's steps 1-4 for one candidate: a ``PinchPlacement``, or the reason it has
+    none (``"no_aim"``: no direction narrow enough / the line misses; ``"no_pinch"``: the gap
+    (T2) never comes down to the width along the ramp)."""
+    t = PINCH[gtype]
+    aim = aim_point(points_m, a, t.max_width_m, pk.r_tip, rng)
+    lift_total = 0.0
+    for attempt in range(2):
+        if aim is None:
+            return "no_aim"
+        pinch = pk.pinch(gtype, q_ray, q_closed, aim.width_m, opening_m)
+        if pinch is None:
+            return "no_pinch"
+        p_hand, R, lift = pinch_pose(aim, a, pinch, flip, pk.r_tip, clearance_m)
+        if lift <= 1e-4 or attempt == 1:
+            return PinchPlacement(aim, pinch, p_hand, R, lift_total + lift)
+        lift_total += lift
+        aim = aim_point(points_m, a, t.max_width_m, pk.r_tip, rng, lift_m=lift_total,
+                        theta_rad=aim.theta_rad, u=aim.uniforms)
+    raise AssertionError("unreachable")
