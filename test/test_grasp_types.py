@@ -170,7 +170,7 @@ def test_config_validates_grasp_types():
 
 def test_thin_rod_gets_kept_pinch_grasps_deterministically(kin):
     obj = load_object(ROD)
-    cfg = SamplerConfig(n_candidates=24, grasp_types="auto")
+    cfg = SamplerConfig(n_candidates=32, grasp_types="auto")
     a = sample_candidates(obj, np.random.default_rng(0), cfg, kin=kin)
     b = sample_candidates(obj, np.random.default_rng(0), cfg, kin=kin)
     assert len(a) >= 1
@@ -190,3 +190,17 @@ def test_power_only_candidates_carry_their_type(kin):
                               kin=kin)
     assert cands and all(c.grasp.meta["grasp_type"] == gt.POWER for c in cands)
     assert all("psi_rad" in c.grasp.meta for c in cands)
+
+
+def test_segment_distance_matches_dense_sampling():
+    rng = np.random.default_rng(5)
+    s = np.linspace(0.0, 1.0, 401)
+    for _ in range(20):
+        p0, p1, q0, q1 = rng.normal(size=(4, 3)) * 0.05
+        if _ % 5 == 0:
+            q1 = q0 + 0.5 * (p1 - p0)  # parallel segments
+        a = p0 + s[:, None] * (p1 - p0)
+        b = q0 + s[:, None] * (q1 - q0)
+        brute = np.min(np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2))
+        d = gt.segment_distance(p0, p1, q0, q1)
+        assert d <= brute + 1e-12 and brute - d < 3e-4

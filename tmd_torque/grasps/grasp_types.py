@@ -43,7 +43,15 @@ g(s_w) = w (linear interpolation on a grid of s), and the **pinch point** there 
 
     p_pinch = t(s_w) + (r_t + w / 2) u(s_w),                                          (T3)
 
-the midpoint between the two surfaces. The pre-shape stored for the grasp starts the closing
+the midpoint between the two surfaces. The thumb's way there must be free: at 5 points of
+[s_o, s_w] no capsule of the thumb's middle and distal links may come within 1 mm of a capsule
+of a finger that takes no part in the pinch, that finger taken at its start q(s_o) (by T7 it
+has barely moved when the thumb arrives),
+
+    |seg_thumb - seg_idle| >= r_thumb + r_idle + 1 mm                                 (T8)
+
+(segment-to-segment distance of the capsules' axes), else the pre-shape has no pinch. The
+pre-shape stored for the grasp starts the closing
 ``opening`` before that: q0' = q(s_o) with s_o the largest s < s_w where g(s) >= w + opening
 (s_o = 0 if g(0) < w + opening), so the path to contact is the same and short.
 
@@ -79,9 +87,10 @@ the plane orthogonal to a (``sampler.hand_rotation``'s), and the object's surfac
    0.3-0.6, so the palm normal leans from a by that angle), and stands at
    p_hand = p_aim - R p_pinch (T3). Table: if a fingertip centre of the pinch at s_o,
    (s_o + s_w)/2 or s_w is below r_tip + clearance (object frame z; the table top is z = 0),
-   the pinch line is raised by the deficit and steps 3-4 are repeated once with its new width
-   (T6) (the pinch then meets the upper rim of a thin object; the raised tips close on it from
-   above the equator of a low rod).
+   the pinch line is raised by the deficit and steps 3-4 are repeated with its new width (T6)
+   until the lift needed is <= 0.5 mm (at most 4 times, else the candidate has no aim): the
+   pinch then meets the upper rim of a thin object, the raised tips close on a low rod from
+   above its equator.
 
 The sampler then approaches along a from far away and stops at that pose or earlier, where a
 finger comes within the clearance of the object or the table or the palm within its smallest gap
@@ -132,6 +141,11 @@ Range = tuple[float, float]
 #: pinch types approach from above: a_z <= this (within 60 deg of straight down); from the side
 #: the palm (16 x 15 cm) would reach below the table top for a pinch at fingertip height
 PINCH_MAX_APPROACH_Z = -0.5
+#: the table rule's iterations (raise, re-take the width, re-place) and the lift accepted (m)
+LIFT_ITERATIONS = 4
+LIFT_TOL_M = 0.0005
+#: pre-shapes drawn per pinch candidate until one has a pinch (T2, T8)
+PINCH_PRESHAPE_TRIES = 4
 #: the largest |z| component of the pinch axis d (object frame): within 30 deg of horizontal
 MAX_AXIS_Z = 0.5
 #: half thickness of the slab of surface points around a pinch plane (m)
@@ -260,6 +274,31 @@ class PinchGeometry:
     tip_path_hand_m: np.ndarray
 
 
+def segment_distance(p0, p1, q0, q1) -> float:
+    """The smallest distance between the segments [p0, p1] and [q0, q1] (m), by clamped
+    minimisation of |p0 + s (p1 - p0) - q0 - t (q1 - q0)| over s, t in [0, 1]."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = d1 @ d1, d2 @ d2, d2 @ r
+    if a <= 1e-18 and e <= 1e-18:
+        return float(np.linalg.norm(r))
+    if a <= 1e-18:
+        s, t = 0.0, float(np.clip(f / e, 0.0, 1.0))
+    else:
+        c = d1 @ r
+        if e <= 1e-18:
+            s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+        else:
+            b = d1 @ d2
+            den = a * e - b * b
+            s = float(np.clip((b * f - c * e) / den, 0.0, 1.0)) if den > 1e-18 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+            elif t > 1.0:
+                s, t = float(np.clip((b - c) / a, 0.0, 1.0)), 1.0
+    return float(np.linalg.norm(p0 + s * d1 - q0 - t * d2))
+
+
 def _closest_on_segment(p, a, b):
     ab = b - a
     t = float(np.clip((p - a) @ ab / max(ab @ ab, 1e-18), 0.0, 1.0))
@@ -279,6 +318,12 @@ class PinchKinematics:
         self._thumb_tip = thumb.tip_name
         self._f1 = f1
         self._f2_tip = hand.finger(FINGER_NAMES[1]).tip_name
+        # per finger: capsule segments (frame names from, to) and radii of l1, l2, l3
+        self._segments = []
+        for f in hand.fingers:
+            names = [lk.name for lk in f.links[1:]] + [f.tip_name]
+            radii = [float(lk.collision_radius_m) for lk in f.links[1:]]
+            self._segments.append(list(zip(names[:-1], names[1:], radii, strict=True)))
 
     def features(self, q12, opposing: str):
         """(t, o, r_o, tips) at q12: thumb tip centre, opposing point, its radius, and the
@@ -301,10 +346,28 @@ class PinchKinematics:
             return t, cands[i], r_o, np.stack([t, cands[i]])
         raise ValueError(f"unknown opposing feature {opposing!r}")
 
+    def thumb_blocked(self, gtype: str, q12, margin_m: float = 0.001) -> bool:
+        """Eq. (T8): does the thumb's middle or distal capsule come within ``margin_m`` of a
+        capsule (l1-l3) of a finger that is neither the thumb nor the pinch's opposing finger
+        (the idle fingers in the thumb's path)?"""
+        lp = self.kin.link_poses(q12)
+        thumb = FINGER_NAMES.index(THUMB_NAME)
+        partners = {PRECISION: (0,), TRIPOD: (0, 1), LATERAL: (0,)}[gtype]
+        for a0, a1, ra in self._segments[thumb][1:]:
+            for fi, segs in enumerate(self._segments):
+                if fi == thumb or fi in partners:
+                    continue
+                for b0, b1, rb in segs:
+                    if segment_distance(lp[a0][1], lp[a1][1], lp[b0][1], lp[b1][1]) \
+                            < ra + rb + margin_m:
+                        return True
+        return False
+
     def pinch(self, gtype: str, q0, q_closed, width_m: float, opening_m: float,
               n_grid: int = 41) -> PinchGeometry | None:
         """Eqs. (T1)-(T3) for a pre-shape q0 and object width w; None if the gap never comes
-        down to w along the ramp or starts below w + 5 mm."""
+        down to w along the ramp, starts below w + 5 mm, or an idle finger blocks the thumb's way
+        between s_o and s_w (T8, 5 points)."""
         t_ = PINCH[gtype]
         q0 = np.asarray(q0, dtype=float)
         dq = np.asarray(q_closed, dtype=float) - q0
@@ -334,6 +397,17 @@ class PinchKinematics:
         else:
             s_o = 0.0
         s_o = min(s_o, s_w)
+        # the thumb's way from s_o to s_w must be free of the idle fingers (T8), which are
+        # still near their start when the thumb arrives (T7 spreads their short way over the
+        # whole closing)
+        idle = np.ones(12, dtype=bool)
+        for fi in t_.closing:
+            idle[3 * fi: 3 * fi + 3] = False
+        for s in np.linspace(s_o, s_w, 5):
+            q = q0 + s * dq
+            q[idle] = q0[idle] + s_o * dq[idle]
+            if self.thumb_blocked(gtype, q):
+                return None
         q_w = q0 + s_w * dq
         t, o, r_o, _ = self.features(q_w, t_.opposing)
         u = (o - t) / np.linalg.norm(o - t)
@@ -515,16 +589,16 @@ def place_pinch(pk: PinchKinematics, points_m: np.ndarray, a, gtype: str, q_ray,
     t = PINCH[gtype]
     aim = aim_point(points_m, a, t.max_width_m, pk.r_tip, rng)
     lift_total = 0.0
-    for attempt in range(2):
+    for _ in range(LIFT_ITERATIONS):
         if aim is None:
             return "no_aim"
         pinch = pk.pinch(gtype, q_ray, q_closed, aim.width_m, opening_m)
         if pinch is None:
             return "no_pinch"
         p_hand, R, lift = pinch_pose(aim, a, pinch, flip, pk.r_tip, clearance_m)
-        if lift <= 1e-4 or attempt == 1:
+        if lift <= LIFT_TOL_M:
             return PinchPlacement(aim, pinch, p_hand, R, lift_total + lift)
         lift_total += lift
         aim = aim_point(points_m, a, t.max_width_m, pk.r_tip, rng, lift_m=lift_total,
                         theta_rad=aim.theta_rad, u=aim.uniforms)
-    raise AssertionError("unreachable")
+    return "no_aim"  # the raised line's pinch still needs raising: no stable placement

@@ -89,6 +89,7 @@ from tmd_torque.grasps.format import N_GROUPS, Grasp
 from tmd_torque.grasps.grasp_types import (
     GRASP_TYPES,
     PINCH_MAX_APPROACH_Z,
+    PINCH_PRESHAPE_TRIES,
     POWER,
     PinchKinematics,
     assign_types,
@@ -529,12 +530,15 @@ def sample_candidates(
             # from above only: from the side, the 16 x 15 cm palm reaches below the table top
             # for a pinch at fingertip height
             a = sample_approach_dirs(krng, 1, min(cfg.max_approach_z, PINCH_MAX_APPROACH_Z))[0]
-            q_ray = sample_preshape(krng, gtype)
             opening = float(krng.uniform(*cfg.pinch_opening_m))
             flip = bool(krng.integers(2))
-            q_closed = closing_target(q_ray, cfg.close_j1_rad, cfg.close_j2_rad)
-            placed = place_pinch(pinch_kin, points, a, gtype, q_ray, q_closed, opening, flip,
-                                 cfg.finger_clearance_m, krng)
+            for _ in range(PINCH_PRESHAPE_TRIES):  # a pre-shape whose pinch exists (T2, T8)
+                q_ray = sample_preshape(krng, gtype)
+                q_closed = closing_target(q_ray, cfg.close_j1_rad, cfg.close_j2_rad)
+                placed = place_pinch(pinch_kin, points, a, gtype, q_ray, q_closed, opening,
+                                     flip, cfg.finger_clearance_m, krng)
+                if placed != "no_pinch":
+                    break
             if isinstance(placed, str):
                 rejected[placed] += 1
                 log.debug("candidate %d (%s): %s, a %s", k, gtype, placed, np.round(a, 2))
