@@ -110,3 +110,11 @@ def test_an_external_torque_beyond_its_bound_is_a_one_line_refusal(capsys):
     line = _one_line_error(capsys, ["optimize", str(GRASPS_BOX), "--f-g", "5",
                                     "--wrench", "0", "0", "0", "300", "0", "0"])
     assert "wrench torque |tau|" in line and "outside [0, 250] N m" in line
+
+
+def test_grasps_sample_with_unknown_grasp_types_fails_before_sampling(tmp_path, capsys):
+    out = tmp_path / "g.json"
+    line = _one_line_error(capsys, ["grasps", "sample", "box:0.06,0.08,0.16", "-o", str(out),
+                                    "--candidates", "1", "--grasp-types", "pinch+power"])
+    assert "grasp_types" in line
+    assert not out.exists()

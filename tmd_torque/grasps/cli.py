@@ -1,11 +1,12 @@
 """``tmd-torque grasps ...``: sample grasps of an object, inspect grasp files.
 
-``tmd-torque grasps sample OBJECT -o FILE [--seed S] [--candidates N]`` samples grasps
-(``tmd_torque.grasps.sampler``) of the object spec OBJECT (``tmd_torque.objects.loader``) and
-writes them atomically to FILE (docs/GRASP_FORMAT.md). On a terminal, with tqdm installed, a
-progress bar over the candidates shows the rate and the time left (``--no-progress``: off).
-``tmd-torque grasps info FILE`` validates a grasp file and prints one line per grasp with its
-contacts (points within 0.25 mm; Sec. IV-B: 1 mm).
+``tmd-torque grasps sample OBJECT -o FILE [--seed S] [--candidates N] [--grasp-types T]``
+samples grasps (``tmd_torque.grasps.sampler``; T: ``power``, ``auto`` or type names joined by
+``+``, ``tmd_torque.grasps.grasp_types``) of the object spec OBJECT
+(``tmd_torque.objects.loader``) and writes them atomically to FILE (docs/GRASP_FORMAT.md). On
+a terminal, with tqdm installed, a progress bar over the candidates shows the rate and the time
+left (``--no-progress``: off). ``tmd-torque grasps info FILE`` validates a grasp file and prints
+one line per grasp with its contacts (points within 0.25 mm; Sec. IV-B: 1 mm).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def candidate_progress(total: int, enabled: bool = True):
 
 def _cmd_sample(args: argparse.Namespace) -> int:
     from tmd_torque.grasps.format import save_grasps
-    from tmd_torque.grasps.sampler import sample_grasp_set
+    from tmd_torque.grasps.sampler import SamplerConfig, sample_grasp_set
     from tmd_torque.objects import load_object
 
     out = Path(args.output)
@@ -49,6 +50,8 @@ def _cmd_sample(args: argparse.Namespace) -> int:
         raise FileNotFoundError(f"output folder {out.parent} does not exist")
     if args.candidates < 1:
         raise ValueError(f"--candidates must be >= 1, got {args.candidates}")
+    gtypes = getattr(args, "grasp_types", "power")
+    config = SamplerConfig(grasp_types="auto" if gtypes == "auto" else tuple(gtypes.split("+")))
     rng = np.random.default_rng(args.seed)
     obj = load_object(args.object, rng=rng)
     LOG.info("object %s: %.3f kg, extents %s m, mesh %s", obj.spec, obj.mass_kg,
@@ -61,7 +64,7 @@ def _cmd_sample(args: argparse.Namespace) -> int:
     progress, bar = candidate_progress(args.candidates, args.progress)
     try:
         grasps, _ = sample_grasp_set(obj, rng, n_candidates=args.candidates, progress=progress,
-                                     **score)
+                                     config=config, **score)
     finally:
         if bar is not None:
             bar.close()
@@ -108,6 +111,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     s.add_argument("--score", choices=("epsilon", "fg-max"), default="epsilon",
                    help="rank grasps by the Ferrari-Canny epsilon (default, fast) or by the "
                         "optimizer's F_g^max (N), the largest weight held within the limits")
+    s.add_argument("--grasp-types", default="power",
+                   help='grasp types: "power" (default), "auto" (power, precision, tripod and '
+                        'lateral by the object\'s extents) or names joined by "+", e.g. '
+                        '"precision+tripod" (tmd_torque.grasps.grasp_types)')
     s.add_argument("--no-progress", dest="progress", action="store_false",
                    help="no progress bar (shown on a terminal when tqdm is installed)")
     s.set_defaults(func=_cmd_sample)
