@@ -5,7 +5,7 @@ places (``grasp_types.place_pinch``, approach from straight above): the object's
 (grey), the hand's finger capsule axes at the pinch q(s_w) (the thumb red, f1 blue, f2 green, f3
 orange), the fingertip spheres' centres (dots) and the aim point (black cross), in the object
 frame, seen along the pinch line's normal. This is the **planned** pinch of eqs. (T1)-(T6), not
-a simulated closing (the sampler then closes it in MuJoCo; docs/GROUND_TRUTH.md section 11).
+a simulated closing (the sampler then closes it in MuJoCo; docs/GROUND_TRUTH.md section 12).
 
     OMP_NUM_THREADS=1 python bench/render_grasp_types.py [--out docs/figures/grasp_types.png]
 """

@@ -164,13 +164,34 @@ def _error_scaled_entry(name: str) -> Entry | None:
     return Entry(name, source=factory)
 
 
+#: ``optimizer_gap_w<mm>``, ``optimizer_gap_k<k>``, ``optimizer_gap_w<mm>_k<k>``: the continuous
+#: contact model with a gap window of <mm> mm and / or the contact stiffness k (N/m)
+_NUM = r"([0-9]+(?:\.[0-9]+)?)"
+GAP_OPTIMIZER = re.compile(rf"^optimizer_gap(?:_w{_NUM})?(?:_k{_NUM})?$")
+
+
+def _gap_stiffness_entry(name: str) -> Entry | None:
+    m = GAP_OPTIMIZER.match(name)
+    if m is None or (m.group(1) is None and m.group(2) is None):
+        return None
+    window = None if m.group(1) is None else 1e-3 * float(m.group(1))
+    k = None if m.group(2) is None else float(m.group(2))
+
+    def factory():
+        from tmd_torque.torques.optimizer import OptimizerGapTorques
+
+        return OptimizerGapTorques(gap_window_m=window, k_n_per_m=k)
+    return Entry(name, source=factory)
+
+
 def _entry(name: str, what: str) -> Entry:
     try:
         c = canonical_name(name)
     except ValueError:
         c = name
     if c not in _REGISTRY and what == "torque source":
-        scaled = _scaled_network_entry(c) or _error_scaled_entry(c)
+        scaled = (_scaled_network_entry(c) or _error_scaled_entry(c)
+                  or _gap_stiffness_entry(c))
         if scaled is not None:
             return scaled
     if c not in _REGISTRY:
@@ -239,6 +260,8 @@ register("baseline_constant", f"{_A}:baseline_constant_predictor",
 register("baseline_scaled", f"{_A}:baseline_scaled_predictor", source=f"{_A}:BaselineScaled")
 register("zero", f"{_A}:zero_predictor", source=f"{_A}:ZeroTorques")
 register("optimizer", _optimizer_factory, source="tmd_torque.torques.optimizer:OptimizerTorques")
+#: the continuous contact model (every point within 3 mm with its gap), for comparisons
+register_torque_source("optimizer_gap", "tmd_torque.torques.optimizer:OptimizerGapTorques")
 register("network", _network_factory, source="tmd_torque.torques.network:NetworkTorques",
          sdf="exact")
 register("network_observed", _network_factory,
