@@ -29,7 +29,9 @@ stop at
 
 (they move along up to the pinch, then hold instead of curling on into the thumb's proximal
 link: the thumb meets the f1 and f2 tips at nearly the same ramp fraction, s = 0.22 and 0.26
-from a straight pre-shape, and f3 stands in its path if it does not move).
+from a straight pre-shape, and f3 stands in its path if it does not move); the closing fingers
+(precision: f1 and the thumb; tripod: f1, f2 and the thumb; lateral: the thumb) go on to q_c.
+Up to 4 pre-shapes are drawn per candidate until one has a pinch (T2, T8).
 
 For a type, the thumb feature is the fingertip sphere centre t(s) (radius r_t) and the
 opposing feature a point o(s) (the f1 tip; the mean of the f1 and f2 tips; or the closest point
