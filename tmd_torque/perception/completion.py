@@ -54,6 +54,13 @@ Steps (all in the world frame W, table plane z = table_z_m, camera centre c):
 
 ``method="visible_hull"`` skips steps 2-4 (hull of the visible points and their footprint): the
 baseline that the completion must beat.
+
+Scoring (``CompletionConfig.scorer``): ``"buckets"`` (default) counts the violations of all
+candidate planes in one compiled loop (``tmd_torque.perception.kernels.ray_violation_counts``),
+the observed directions in a 2-D bucket grid whose cells are one ray radius wide, which finds
+the same nearest observed ray as the KD tree; ``"kdtree"`` is the reference, one KD-tree query
+(``scipy.spatial.cKDTree``) per candidate plane. The hull of step 6 is oriented by qhull's
+outward facet normals (``_hull_mesh``), the same faces that trimesh's ``fix_normals`` makes.
 """
 
 from __future__ import annotations
@@ -67,6 +74,8 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from scipy.spatial.distance import pdist
 
 METHODS = ("mirror_hull", "visible_hull")
+#: how step 3 scores the candidate planes (module docstring, "Scoring")
+SCORERS = ("buckets", "kdtree")
 #: Prefixes of ``CompletionResult.fallback_reason`` (module docstring, step 4):
 #: no candidate plane agrees with the view; the only planes that agree lie too far behind the
 #: visible points; the completed shape would exceed the size prior; or grow the visible hull by
@@ -93,10 +102,13 @@ class CompletionConfig:
     max_plane_gap_frac: float = 0.5  # step 4: plane at most this x extent behind the points
     max_extent_m: float = 0.30  # step 4: size prior on the completed diameter (m)
     max_growth: float = 1.5  # step 4: completed diameter <= this x the visible hull's
+    scorer: str = "buckets"  # step 3: "buckets" (compiled) or "kdtree" (the reference)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.scorer not in SCORERS:
+            raise ValueError(f"scorer must be one of {SCORERS}, got {self.scorer!r}")
         for name in ("table_tol_m", "support_gap_m", "max_angle_deg", "max_offset_frac",
                      "depth_tol_m", "compact_weight", "max_violation", "max_plane_gap_frac"):
             v = getattr(self, name)
@@ -189,6 +201,35 @@ class _View:
         bad[seen] = self.r[idx[seen]] > r[seen] + depth_tol_m
         return bad
 
+    def violation_counts(self, score_pts: np.ndarray, h: np.ndarray, normals: np.ndarray,
+                         offsets: np.ndarray, depth_tol_m: float, z_min_m: float) -> np.ndarray:
+        """(n_theta, n_offsets) counts of the mirrored score points that ``violations`` flags or
+        that lie below z_min_m, for all candidate planes at once (module docstring, Scoring)."""
+        from tmd_torque.perception.kernels import ray_violation_counts
+
+        a = self.axis
+        e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(a, e1)
+        q = np.stack([self.u @ e1, self.u @ e2], axis=1)
+        q_lo = q.min(axis=0) - 1e-9
+        # cells at least one ray radius wide (projection onto the plane does not increase
+        # distances: every observed ray within the radius is in the 3 x 3 cells around u's)
+        cell = max(self.ray_radius, float(np.max(q.max(axis=0) - q_lo)) / 2048.0)
+        g = np.floor((q - q_lo) / cell).astype(np.int64) + 1
+        gx, gy = int(g[:, 0].max()) + 2, int(g[:, 1].max()) + 2
+        cid = g[:, 0] * gy + g[:, 1]
+        order = np.argsort(cid, kind="stable")
+        start = np.zeros(gx * gy + 1, dtype=np.int64)
+        np.cumsum(np.bincount(cid, minlength=gx * gy), out=start[1:])
+        return ray_violation_counts(
+            np.ascontiguousarray(score_pts, dtype=float), np.ascontiguousarray(h, dtype=float),
+            np.ascontiguousarray(normals, dtype=float), np.ascontiguousarray(offsets, dtype=float),
+            np.asarray(self.camera, dtype=float), np.asarray(a, dtype=float), self.cos_field,
+            e1, e2, q_lo - cell, cell, gx, gy, start, np.ascontiguousarray(self.u[order]),
+            np.ascontiguousarray(self.r[order]), self.ray_radius, float(depth_tol_m),
+            float(z_min_m))
+
 
 def _hull_mesh(points: np.ndarray) -> trimesh.Trimesh:
     try:
@@ -196,9 +237,15 @@ def _hull_mesh(points: np.ndarray) -> trimesh.Trimesh:
     except (QhullError, ValueError) as exc:
         raise ValueError(f"the completed points span no volume (convex hull failed: {exc})") \
             from exc
-    mesh = trimesh.Trimesh(vertices=points, faces=hull.simplices, process=True)
+    # outward winding from qhull's facet normals, flipped as trimesh.repair.fix_normals flips
+    # (np.fliplr): the faces that fix_normals makes, without its face-adjacency traversal
+    faces = hull.simplices.copy()
+    tri = points[faces]
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    flip = np.einsum("ij,ij->i", nrm, hull.equations[:, :3]) < 0.0
+    faces[flip] = np.fliplr(faces[flip])
+    mesh = trimesh.Trimesh(vertices=points, faces=faces, process=True)
     mesh.remove_unreferenced_vertices()
-    trimesh.repair.fix_normals(mesh)
     return mesh
 
 
@@ -270,15 +317,25 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
         size_max = max(config.max_extent_m, visible_extent)
         grow_max = config.max_growth * visible_extent
         cands = []  # (cost, frac, theta index, s, gap behind the deepest visible point)
+        normals = np.array([[math.cos(th), math.sin(th), 0.0] for th in thetas])
+        h_all = [(score_pts - xbar) @ normals[i] for i in range(len(thetas))]
+        z_min = table_z_m - config.depth_tol_m
+        counts = None
+        if config.scorer == "buckets":
+            counts = view.violation_counts(score_pts, np.stack(h_all), normals, offsets,
+                                           config.depth_tol_m, z_min)
         for i, th in enumerate(thetas):
             n = np.array([math.cos(th), math.sin(th), 0.0])
-            h = (score_pts - xbar) @ n  # signed height above the plane through xbar
+            h = h_all[i]  # signed height above the plane through xbar
             h_deep = float(np.max((obj - xbar) @ n))
-            for s in offsets:
-                mirrored = score_pts - 2.0 * (h - s)[:, None] * n
-                bad = view.violations(mirrored, config.depth_tol_m)
-                bad |= mirrored[:, 2] < table_z_m - config.depth_tol_m
-                frac = float(np.mean(bad))
+            for j, s in enumerate(offsets):
+                if counts is not None:
+                    frac = float(counts[i, j] / len(score_pts))
+                else:
+                    mirrored = score_pts - 2.0 * (h - s)[:, None] * n
+                    bad = view.violations(mirrored, config.depth_tol_m)
+                    bad |= mirrored[:, 2] < z_min
+                    frac = float(np.mean(bad))
                 cost = frac + config.compact_weight * s / max(extent, 1e-9)
                 cands.append((cost, frac, i, float(s), float(s) - h_deep))
         cands.sort(key=lambda c: c[0])  # stable: equal costs keep the search order

@@ -612,3 +612,77 @@ class ObjectSdf:
         d = ndimage.map_coordinates(self.values_m, coords, order=1, mode="constant",
                                     cval=lat.truncation_m, prefilter=False)
         return np.clip(d, -spec.truncation_m, spec.truncation_m).astype(np.float32)
+
+
+# -- the observed grid's fast path: the exact SDF of a convex surface -----------------------------
+#: largest allowed n_i . v - b_i of a vertex v over the planes of a convex surface (m)
+CONVEX_TOL_M = 1e-6
+
+
+def convex_planes(vertices, faces) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(faces, triangles, outward unit normals n_i, offsets b_i = n_i . a_i) of a closed convex
+    surface given by its (V, 3) vertices (m) and (F, 3) vertex indices.
+
+    Zero-area triangles are dropped (their neighbours carry the surface). The normals point away
+    from the vertices' centroid (an interior point of a convex body). Raises ValueError if a
+    vertex lies more than ``CONVEX_TOL_M`` outside a face plane (the surface is not convex).
+    """
+    verts = _check_points(vertices, "vertices")
+    faces = np.asarray(faces)
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] == 0 or not np.issubdtype(
+            faces.dtype, np.integer) or faces.min() < 0 or faces.max() >= len(verts):
+        raise ValueError("faces must be (F, 3) indices into the vertices, F > 0")
+    tris = verts[faces]
+    nrm = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    norm = np.linalg.norm(nrm, axis=1)
+    scale = float(np.max(np.ptp(verts, axis=0)))
+    ok = norm > 1e-12 * max(scale, 1e-9) ** 2
+    if not np.any(ok):
+        raise ValueError("the convex surface has no triangle of non-zero area")
+    faces, tris, nrm = faces[ok], tris[ok], nrm[ok] / norm[ok, None]
+    used = verts[np.unique(faces)]
+    centroid = used.mean(axis=0)
+    off = np.einsum("ij,ij->i", nrm, tris[:, 0])
+    flip = nrm @ centroid - off > 0.0
+    nrm[flip] *= -1.0
+    off[flip] *= -1.0
+    worst = float(np.max(used @ nrm.T - off))
+    if worst > CONVEX_TOL_M:
+        raise ValueError(f"the surface is not convex: a vertex lies {worst * 1e3:.3f} mm outside "
+                         f"a face plane (tolerance {CONVEX_TOL_M * 1e3:g} mm)")
+    return (np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(tris),
+            np.ascontiguousarray(nrm), off)
+
+
+def sdf_from_convex_mesh(vertices_hand_m, faces, spec: GridSpec = DEFAULT_GRID) -> np.ndarray:
+    """Signed distance grid (spec.shape, float32, m) of a closed convex mesh in the hand frame,
+    given by its (V, 3) vertices (m) and (F, 3) faces.
+
+    The exact distance to the convex body (``tmd_torque.perception.kernels.convex_sdf_grid``:
+    the largest face-plane distance inside and in the face regions, the nearest triangle in the
+    edge and vertex regions), clipped to +-truncation; for a convex surface the same grid as
+    ``sdf_from_mesh`` up to that one's band error (it never underestimates, by up to 2 r_shell;
+    measured in docs/DATASET.md). ValueError if the surface is not convex (``convex_planes``).
+    """
+    from tmd_torque.perception.kernels import convex_sdf_grid
+
+    faces, tris, nrm, off = convex_planes(vertices_hand_m, faces)
+    n_v = len(vertices_hand_m)
+    flat = faces.reshape(-1)
+    v2f_idx = np.argsort(flat, kind="stable") // 3
+    v2f_ptr = np.zeros(n_v + 1, dtype=np.int64)
+    np.cumsum(np.bincount(flat, minlength=n_v), out=v2f_ptr[1:])
+    nx, ny, nz = spec.shape
+    d, _ = convex_sdf_grid(np.asarray(spec.origin_m, dtype=float), float(spec.resolution_m),
+                           nx, ny, nz, float(spec.truncation_m), tris, nrm, off, faces,
+                           v2f_ptr, v2f_idx.astype(np.int64))
+    return d.astype(np.float32)
+
+
+def sdf_for_convex_object(mesh_object, T_hand_object, spec: GridSpec = DEFAULT_GRID  # noqa: N803
+                          ) -> np.ndarray:
+    """``sdf_from_convex_mesh`` of a convex trimesh given in its object frame at pose
+    T_hand_object."""
+    T = _check_transform(T_hand_object)
+    verts = _check_points(mesh_object.vertices, "mesh vertices")
+    return sdf_from_convex_mesh(verts @ T[:3, :3].T + T[:3, 3], mesh_object.faces, spec)
