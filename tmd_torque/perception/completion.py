@@ -231,12 +231,23 @@ class _View:
             float(z_min_m))
 
 
-def _hull_mesh(points: np.ndarray) -> trimesh.Trimesh:
+def _hull_or_none(points: np.ndarray):
+    """scipy's ConvexHull of the points, None where qhull fails (flat or degenerate)."""
     try:
-        hull = ConvexHull(points)
-    except (QhullError, ValueError) as exc:
-        raise ValueError(f"the completed points span no volume (convex hull failed: {exc})") \
-            from exc
+        return ConvexHull(points)
+    except (QhullError, ValueError):
+        return None
+
+
+def _hull_mesh(points: np.ndarray, hull=None) -> trimesh.Trimesh:
+    """The convex hull of the points as an outward-wound trimesh (``hull``: their ConvexHull,
+    if already computed)."""
+    if hull is None:
+        try:
+            hull = ConvexHull(points)
+        except (QhullError, ValueError) as exc:
+            raise ValueError(f"the completed points span no volume (convex hull failed: "
+                             f"{exc})") from exc
     # outward winding from qhull's facet normals, flipped as trimesh.repair.fix_normals flips
     # (np.fliplr): the faces that fix_normals makes, without its face-adjacency traversal
     faces = hull.simplices.copy()
@@ -249,13 +260,15 @@ def _hull_mesh(points: np.ndarray) -> trimesh.Trimesh:
     return mesh
 
 
-def _diameter(points: np.ndarray) -> float:
-    """Largest distance between two of the points (over their convex hull's vertices)."""
+def _diameter(points: np.ndarray, hull=None) -> float:
+    """Largest distance between two of the points (over their convex hull's vertices; ``hull``:
+    their ConvexHull, if already computed)."""
     if len(points) < 2:
         return 0.0
-    try:
-        points = points[ConvexHull(points).vertices]
-    except (QhullError, ValueError):  # flat or degenerate: all points (subsampled)
+    hull = hull if hull is not None else _hull_or_none(points)
+    if hull is not None:
+        points = points[hull.vertices]
+    else:  # flat or degenerate: all points (subsampled)
         points = points[:: max(1, len(points) // 2000)]
     return float(np.max(pdist(points)))
 
@@ -300,7 +313,10 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
 
     plane_n, plane_o, violation, reason = None, None, 0.0, None
     completed = obj
-    visible_extent = _diameter(_with_footprint(obj, table_z_m, on_table))
+    # the hull of the points that will be completed, computed once (extent, mesh)
+    completed_fp = _with_footprint(obj, table_z_m, on_table)
+    completed_hull = _hull_or_none(completed_fp) if len(completed_fp) >= 2 else None
+    visible_extent = _diameter(completed_fp, completed_hull)
     if config.method == "mirror_hull":
         view = _View(cam, np.concatenate([obj, free]))
         xbar = obj.mean(axis=0)
@@ -349,10 +365,13 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
             cloud = np.concatenate([obj, mirrored])
             ext_c = float(np.max(np.ptp(cloud, axis=0)))  # <= the diameter: a cheap reject
             if ext_c <= min(size_max, grow_max) + 1e-9:
-                ext_c = _diameter(_with_footprint(cloud, table_z_m, on_table))
+                cloud_fp = _with_footprint(cloud, table_z_m, on_table)
+                hull_c = _hull_or_none(cloud_fp)
+                ext_c = _diameter(cloud_fp, hull_c)
             if ext_c <= size_max + 1e-9 and ext_c <= grow_max + 1e-9:
                 plane_n, plane_o, violation = n, float(xbar @ n + c[3]), c[1]
                 completed = cloud
+                completed_fp, completed_hull = cloud_fp, hull_c
                 break
             if size_reason is None:  # the reason of the best view-consistent near plane
                 violation = c[1]
@@ -385,9 +404,9 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
                           f"{config.max_violation:.1%})")
         if reason is not None:
             reason += "; visible hull used"
-    completed = _with_footprint(completed, table_z_m, on_table)
-    mesh = _hull_mesh(completed)
-    extent_m = visible_extent if plane_n is None else _diameter(completed)
+    completed = completed_fp  # = _with_footprint(completed, table_z_m, on_table)
+    mesh = _hull_mesh(completed, completed_hull)
+    extent_m = visible_extent if plane_n is None else _diameter(completed, completed_hull)
     return CompletionResult(mesh_world=mesh, points_world_m=completed, visible_world_m=obj,
                             plane_normal=plane_n, plane_offset_m=plane_o,
                             violation=float(violation), on_table=on_table,
