@@ -156,7 +156,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     from tmd_torque.network.model import pose_features
     from tmd_torque.network.runtime import NetworkPredictor
     from tmd_torque.objects import load_object
-    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object, sdf_for_observed
     from tmd_torque.torques.adapter import T_hand_object as _T_hand_object
 
     grasps = load_grasps(args.grasp_file)
@@ -166,13 +166,13 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     if not (args.f_g > 0 and args.f_g < 1e3):
         raise ValueError(f"--f-g must be in (0, 1000) N, got {args.f_g}")
     obj = load_object(g.object_spec)
-    mesh = obj.mesh
+    T = _T_hand_object(g.p_object_hand_m, g.quat_xyzw_object_hand)
     if args.sdf == "observed":
         from tmd_torque.perception.single_view import complete_object
 
-        mesh = complete_object(obj.mesh, obj.spec)[0]
-    sdf = sdf_for_object(mesh, _T_hand_object(g.p_object_hand_m, g.quat_xyzw_object_hand),
-                         DEFAULT_GRID)
+        sdf = sdf_for_observed(complete_object(obj.mesh, obj.spec)[0], T, DEFAULT_GRID)
+    else:
+        sdf = sdf_for_object(obj.mesh, T, DEFAULT_GRID)
     net = NetworkPredictor(args.weights, runtime=args.runtime)
     out = net.predict(sdf, pose_features(g.p_object_hand_m, g.quat_xyzw_object_hand), g.q_rad,
                       args.f_g)

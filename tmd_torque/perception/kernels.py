@@ -157,7 +157,7 @@ def convex_sdf_grid(origin, res, nx, ny, nz, trunc, tris, nrm, off, faces, v2f_p
                 i = order[k]
                 m = m_s[k]
                 c = nrm[i, 0] * px + nrm[i, 1] * py - off[i]
-                if top > 0 and m == ms[top - 1]:
+                if top > 0 and m - ms[top - 1] <= 1e-12:  # (nearly) parallel: the higher
                     if c <= cs[top - 1]:
                         continue
                     top -= 1
@@ -168,14 +168,20 @@ def convex_sdf_grid(origin, res, nx, ny, nz, trunc, tris, nrm, off, faces, v2f_p
                 cs[top] = c
                 ids[top] = i
                 top += 1
-            j = 0
             for iz in range(nz):
                 pz = origin[2] + res * iz
                 if pz <= lo[2] or pz >= hi[2]:
                     out[ix, iy, iz] = trunc
                     continue
-                while j + 1 < top and ms[j + 1] * pz + cs[j + 1] >= ms[j] * pz + cs[j]:
-                    j += 1
+                # the largest line of the envelope (a maximum over its few lines, not a walk:
+                # rounding can leave a dominated, nearly coincident line in it)
+                j = 0
+                best_e = ms[0] * pz + cs[0]
+                for k in range(1, top):
+                    e = ms[k] * pz + cs[k]
+                    if e > best_e:
+                        best_e = e
+                        j = k
                 i = ids[j]
                 lp = nrm[i, 0] * px + nrm[i, 1] * py + nrm[i, 2] * pz - off[i]
                 if lp <= 0.0:  # inside: the nearest face plane

@@ -686,3 +686,25 @@ def sdf_for_convex_object(mesh_object, T_hand_object, spec: GridSpec = DEFAULT_G
     T = _check_transform(T_hand_object)
     verts = _check_points(mesh_object.vertices, "mesh vertices")
     return sdf_from_convex_mesh(verts @ T[:3, :3].T + T[:3, 3], mesh_object.faces, spec)
+
+
+#: how the observed grid (the SDF of a completed single view, a convex hull) is computed:
+#: "convex" (``sdf_for_convex_object``, exact for the convex hull) or "reference"
+#: (``sdf_for_object``, the general mesh path); within the tolerance stated in docs/DATASET.md
+OBSERVED_SDF_METHODS = ("convex", "reference")
+#: the one default, read by the evaluation's observed torque source and the voxelizer node
+OBSERVED_SDF_METHOD = "convex"
+
+
+def sdf_for_observed(mesh_completed, T_hand_completed, spec: GridSpec = DEFAULT_GRID,  # noqa: N803
+                     method: str | None = None) -> np.ndarray:
+    """The observed grid: the SDF of a completed shape (``completion.complete_shape``'s convex
+    ``mesh_world``, in its own frame) at pose T_hand_completed, by ``method`` (default
+    ``OBSERVED_SDF_METHOD``; see ``OBSERVED_SDF_METHODS``)."""
+    method = OBSERVED_SDF_METHOD if method is None else method
+    if method not in OBSERVED_SDF_METHODS:
+        raise ValueError(f"observed SDF method must be one of {OBSERVED_SDF_METHODS}, "
+                         f"got {method!r}")
+    if method == "convex":
+        return sdf_for_convex_object(mesh_completed, T_hand_completed, spec)
+    return sdf_for_object(mesh_completed, T_hand_completed, spec)

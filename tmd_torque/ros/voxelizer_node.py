@@ -23,8 +23,9 @@ is set: grid = sdf_from_mesh(T_hand_object mesh), T_hand_object = T_W_hand^-1 T_
 Otherwise point-cloud mode: the cloud is cropped to the grid cube enlarged by ``crop_margin_m``
 (hand frame); points within ``table_tol_m`` of the table plane z = ``table_z_m`` (W) and the rest
 of the cloud mark free space; the object points are completed (``tmd_torque.perception.
-completion``, in W, with the camera position and the table as support) and the completed mesh is
-voxelised in the hand frame.
+completion``, in W, with the camera position and the table as support) and the completed (convex)
+mesh is voxelised in the hand frame by ``perception.sdf_grid.sdf_for_observed`` (the core's
+``OBSERVED_SDF_METHOD``, the same default as the evaluation's observed torque source).
 
 Rebuild rule (the grid is only rebuilt when what it shows can have changed):
 - the grid moved relative to the object: the largest displacement of the 8 grid-cube corners,
@@ -70,7 +71,12 @@ from sensor_msgs.msg import PointCloud2
 from tmd_torque import bounds
 from tmd_torque.hand import description as hand
 from tmd_torque.perception.completion import CompletionConfig, complete_shape
-from tmd_torque.perception.sdf_grid import GridSpec, sdf_from_mesh, transform_points
+from tmd_torque.perception.sdf_grid import (
+    GridSpec,
+    sdf_for_observed,
+    sdf_from_mesh,
+    transform_points,
+)
 from tmd_torque.ros import conversions as conv
 from tmd_torque.ros import diagnostics as diag
 from tmd_torque.ros.node_main import ThrottledLog, guarded, run_node
@@ -362,12 +368,10 @@ class VoxelizerNode(Node):
             T_hand_object = np.linalg.inv(pose)  # noqa: N806
             tris = self.object_tris @ T_hand_object[:3, :3].T + T_hand_object[:3, 3]
             source = "mesh"
-        else:
-            T_hand_W = np.linalg.inv(pose)  # noqa: N806
-            tris = np.asarray(self.completed.mesh_world.triangles)
-            tris = tris @ T_hand_W[:3, :3].T + T_hand_W[:3, 3]
+            grid = sdf_from_mesh(tris, self.spec)
+        else:  # the completed (convex) shape: the core's observed-grid method
+            grid = sdf_for_observed(self.completed.mesh_world, np.linalg.inv(pose), self.spec)
             source = "point_cloud_completed"
-        grid = sdf_from_mesh(tris, self.spec)
         self.last_build_s = time.perf_counter() - t0
         self.build_latency.add(self.last_build_s)
         self.built_pose, self.built_completion = pose, self.completed

@@ -15,7 +15,8 @@ of Eq. (7) are what the robot would have at that moment,
     o   = the SDF in the hand frame (only for predictors that need a grid): of the object's
           mesh (``sdf="exact"``) or of the voxelizer's completion of one synthetic depth view
           (``sdf="observed"``: ``tmd_torque.perception.single_view.complete_object``, seeded by the
-          object, computed once per object).
+          object, computed once per object; its grid by ``perception.sdf_grid.sdf_for_observed``,
+          the core's ``OBSERVED_SDF_METHOD``).
 
 The raw prediction is returned (not clamped: the protocol validates and applies it). Predictors
 that ignore q (``needs_q=False``: the baselines, zero) also accept ``closed=None``.
@@ -67,7 +68,7 @@ class PredictorSource:
 
     def sdf_for(self, closed) -> np.ndarray:
         """The SDF grid (DEFAULT_GRID, hand frame, m) of the closed grasp (``self.sdf``)."""
-        from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+        from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object, sdf_for_observed
 
         T = T_hand_object(closed.p_object_hand_m, closed.quat_xyzw_object_hand)
         mesh = closed.obj.mesh
@@ -78,7 +79,7 @@ class PredictorSource:
 
                 oid = closed.grasp.meta.get("object_id") or key
                 self._completed[key] = complete_object(mesh, oid)[0]
-            mesh = self._completed[key]
+            return sdf_for_observed(self._completed[key], T, DEFAULT_GRID)
         return sdf_for_object(mesh, T, DEFAULT_GRID)
 
     def prediction_input(self, closed, f_g_n: float) -> PredictionInput:
