@@ -10,6 +10,10 @@ at a grasp pose. Both paths run in this process, on the same views and poses:
 - fast (the defaults): ``scorer="buckets"`` (compiled, bucketed rays) and
   ``sdf_for_observed(method="convex")`` (``sdf_for_convex_object``, exact for the hull).
 
+Also the mesh grid (the true mesh, for the labels' exact observations): today's exact path
+``sdf_for_object`` against the fast path ``ObjectSdf`` (one object-frame SDF per object, built
+once, resampled per pose) at the same poses, and their max / mean difference.
+
 Per object: the time of each stage (depth view, completion, one grid) for both, the completion's
 identity (same completed points, plane and fallback), and for ``--grasps`` random poses (the
 object's centre within +-2 cm of the grid centre, a uniformly random rotation, seeded) the
@@ -35,7 +39,12 @@ from scipy.spatial.transform import Rotation
 from tmd_torque.objects import load_object
 from tmd_torque.perception.completion import CompletionConfig, complete_shape
 from tmd_torque.perception.depth_view import render_point_cloud
-from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_observed
+from tmd_torque.perception.sdf_grid import (
+    DEFAULT_GRID,
+    ObjectSdf,
+    sdf_for_object,
+    sdf_for_observed,
+)
 from tmd_torque.perception.single_view import observed_view
 
 YCB = ["002_master_chef_can", "003_cracker_box", "004_sugar_box", "005_tomato_soup_can",
@@ -88,7 +97,7 @@ def main() -> None:
     warm = False
     print(f"{'object':32s} {'pts':>5s} | CPU ms: {'view':>5s} | {'compl ref':>9s} {'fast':>5s} |"
           f" {'grid ref':>8s} {'fast':>5s} | {'total ref':>9s} {'fast':>5s} | same | "
-          f"{'max':>5s} {'mean':>6s} mm {'sign':>7s}")
+          f"{'max':>5s} {'mean':>6s} mm {'sign':>7s} | mesh grid CPU ms: exact fast, max mean mm")
     for name in specs:
         mesh = load_object(name).mesh
         cam, look = observed_view(mesh, name)
@@ -115,17 +124,29 @@ def main() -> None:
                 and res_r.violation == res_f.violation)
         poses = _poses(mesh, args.grasps, rng)
         t_gr, t_gf, diffs = [], [], []
+        m_ref, m_fast = res_r.mesh_world, res_f.mesh_world
         for T in poses:
-            cr, wr, g_ref = _timed(lambda T=T: sdf_for_observed(res_r.mesh_world, T, spec,
-                                                                 method="reference"), 1)
-            cf, wf, g_fast = _timed(lambda T=T: sdf_for_observed(res_f.mesh_world, T, spec,
-                                                                  method="convex"), args.repeat)
+            cr, wr, g_ref = _timed(lambda T=T, m=m_ref: sdf_for_observed(m, T, spec,
+                                                                          method="reference"), 1)
+            cf, wf, g_fast = _timed(lambda T=T, m=m_fast: sdf_for_observed(m, T, spec,
+                                                                            method="convex"),
+                                    args.repeat)
             t_gr.append((cr, wr))
             t_gf.append((cf, wf))
             e = np.abs(g_fast.astype(float) - g_ref.astype(float))
             band = (np.abs(g_ref) < spec.truncation_m) | (np.abs(g_fast) < spec.truncation_m)
             diffs.append((1e3 * float(e.max()), 1e3 * float(e[band].mean()) if band.any()
                           else 0.0, float(np.mean(np.sign(g_fast) != np.sign(g_ref)))))
+        c_build, _, osdf = _timed(lambda mesh=mesh: ObjectSdf(mesh, spec), 1)
+        t_me, t_mf, mdiff = [], [], []
+        for T in poses:
+            ce, _, g_e = _timed(lambda T=T, mesh=mesh: sdf_for_object(mesh, T, spec), 1)
+            cf, _, g_f = _timed(lambda T=T, o=osdf: o.grid(T, spec), args.repeat)
+            t_me.append(ce)
+            t_mf.append(cf)
+            e = np.abs(g_f.astype(float) - g_e.astype(float))
+            band = (np.abs(g_e) < spec.truncation_m) | (np.abs(g_f) < spec.truncation_m)
+            mdiff.append((1e3 * float(e.max()), 1e3 * float(e[band].mean())))
         c_gr, w_gr = np.median([t[0] for t in t_gr]), np.median([t[1] for t in t_gr])
         c_gf, w_gf = np.median([t[0] for t in t_gf]), np.median([t[1] for t in t_gf])
         row = {"object": name, "n_points": int(len(obj)), "mirror_used":
@@ -138,7 +159,12 @@ def main() -> None:
                            "completion_fast": 1e3 * w_cf, "grid_ref": 1e3 * w_gr,
                            "grid_fast": 1e3 * w_gf},
                "max_mm": max(d[0] for d in diffs), "mean_mm": float(np.mean([d[1] for d in diffs])),
-               "sign_share": max(d[2] for d in diffs)}
+               "sign_share": max(d[2] for d in diffs),
+               "mesh_grid": {"cpu_ms_exact": 1e3 * float(np.median(t_me)),
+                             "cpu_ms_fast": 1e3 * float(np.median(t_mf)),
+                             "cpu_ms_build": 1e3 * c_build,
+                             "max_mm": max(d[0] for d in mdiff),
+                             "mean_mm": float(np.mean([d[1] for d in mdiff]))}}
         for k in ("cpu_ms", "wall_ms"):
             t = row[k]
             t["total_ref"] = t["view"] + t["completion_ref"] + t["grid_ref"]
@@ -148,7 +174,9 @@ def main() -> None:
         print(f"{name:32s} {len(obj):5d} |         {t['view']:5.1f} | {t['completion_ref']:9.1f} "
               f"{t['completion_fast']:5.1f} | {t['grid_ref']:8.1f} {t['grid_fast']:5.1f} | "
               f"{t['total_ref']:9.1f} {t['total_fast']:5.1f} | {'yes' if same else 'NO ':4s} | "
-              f"{row['max_mm']:5.2f} {row['mean_mm']:6.3f}    {row['sign_share']:7.5f}",
+              f"{row['max_mm']:5.2f} {row['mean_mm']:6.3f}    {row['sign_share']:7.5f} | mesh: "
+              f"{row['mesh_grid']['cpu_ms_exact']:6.1f} {row['mesh_grid']['cpu_ms_fast']:5.1f} "
+              f"{row['mesh_grid']['max_mm']:5.2f} {row['mesh_grid']['mean_mm']:6.3f}",
               flush=True)
 
     print(f"\n{len(rows)} objects x {args.grasps} poses; p50 / p90 over the objects (ms):")
@@ -156,9 +184,10 @@ def main() -> None:
         for stage in ("completion", "grid", "total"):
             ref = np.array([r[clock][f"{stage}_ref"] for r in rows])
             fast = np.array([r[clock][f"{stage}_fast"] for r in rows])
+            ratio = np.median(ref) / np.median(fast)
             print(f"  {clock[:-3]:4s} {stage:10s} reference p50 {np.median(ref):7.1f} p90 "
                   f"{np.percentile(ref, 90):7.1f} | fast p50 {np.median(fast):6.1f} p90 "
-                  f"{np.percentile(fast, 90):6.1f} | ratio of p50 {np.median(ref) / np.median(fast):5.1f}x")
+                  f"{np.percentile(fast, 90):6.1f} | ratio of p50 {ratio:5.1f}x")
         v = np.array([r[clock]["view"] for r in rows])
         print(f"  {clock[:-3]:4s} depth view (shared) p50 {np.median(v):.1f} p90 "
               f"{np.percentile(v, 90):.1f}")
@@ -168,6 +197,19 @@ def main() -> None:
           f"{np.mean([r['mean_mm'] for r in rows]):.4f} mm (worst object "
           f"{max(r['mean_mm'] for r in rows):.4f} mm), sign differs in at most "
           f"{max(r['sign_share'] for r in rows):.5f} of the voxels")
+    for group, sel in (("YCB", [r for r in rows if r["object"].startswith("ycb:")]),
+                       ("procedural", [r for r in rows if not r["object"].startswith("ycb:")])):
+        if not sel:
+            continue
+        ex = np.array([r["mesh_grid"]["cpu_ms_exact"] for r in sel])
+        fa = np.array([r["mesh_grid"]["cpu_ms_fast"] for r in sel])
+        print(f"  mesh grid ({group}, {len(sel)} objects): exact sdf_for_object p50 "
+              f"{np.median(ex):.1f} p90 {np.percentile(ex, 90):.1f} ms | ObjectSdf.grid p50 "
+              f"{np.median(fa):.2f} p90 {np.percentile(fa, 90):.2f} ms "
+              f"({np.median(ex) / np.median(fa):.0f}x)"
+              f" | build p50 {np.median([r['mesh_grid']['cpu_ms_build'] for r in sel]):.0f} ms |"
+              f" max |diff| {max(r['mesh_grid']['max_mm'] for r in sel):.2f} mm, mean "
+              f"{np.mean([r['mesh_grid']['mean_mm'] for r in sel]):.3f} mm")
     if args.json:
         from tmd_torque.atomic import atomic_write_text
 

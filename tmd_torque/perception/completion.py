@@ -168,8 +168,24 @@ def _check_cloud(points, what: str) -> np.ndarray:
     return p
 
 
+def _bucket_grid(q: np.ndarray, cell_m: float):
+    """Uniform 2-D buckets of edge ``cell_m`` over the points q (N, 2): (q_lo, gx, gy, CSR
+    offsets of the gx x gy cells, the points' order sorted by cell). One empty ring of cells
+    around the points; the cells are widened if there would be more than 2048 per side."""
+    cell_m = max(cell_m, float(np.max(np.ptp(q, axis=0))) / 2048.0)
+    q_lo = q.min(axis=0) - 1e-9 - cell_m
+    g = np.floor((q - q_lo) / cell_m).astype(np.int64)  # the kernels' own cell formula
+    gx, gy = int(g[:, 0].max()) + 2, int(g[:, 1].max()) + 2
+    cid = g[:, 0] * gy + g[:, 1]
+    order = np.argsort(cid, kind="stable")
+    start = np.zeros(gx * gy + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cid, minlength=gx * gy), out=start[1:])
+    return q_lo, cell_m, gx, gy, start, order
+
+
 class _View:
-    """Observed rays from the camera: unit directions (KD tree) and ranges."""
+    """Observed rays from the camera: unit directions (bucketed; a KD tree for the reference
+    scorer) and ranges."""
 
     def __init__(self, camera: np.ndarray, observed: np.ndarray) -> None:
         rel = observed - camera
@@ -177,17 +193,55 @@ class _View:
         if np.any(self.r <= 1e-6):
             raise ValueError("an observed point coincides with the camera position")
         self.u = rel / self.r[:, None]
-        self.tree = cKDTree(self.u)
+        self._tree = None
         self.camera = camera
+        mean = self.u.mean(axis=0)
+        self.axis = mean / np.linalg.norm(mean)
+        a = self.axis
+        e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        self.e1 = e1 / np.linalg.norm(e1)
+        self.e2 = np.cross(a, self.e1)
+        self.q = np.stack([self.u @ self.e1, self.u @ self.e2], axis=1)
         if len(observed) > 1:
-            dd, _ = self.tree.query(self.u, k=2)
-            spacing = float(np.median(dd[:, 1]))
+            spacing = float(np.median(self._nn_distances()))
         else:
             spacing = 1e-3
         self.ray_radius = 1.5 * max(spacing, 1e-5)
-        mean = self.u.mean(axis=0)
-        self.axis = mean / np.linalg.norm(mean)
         self.cos_field = float(np.min(self.u @ self.axis))
+
+    @property
+    def tree(self) -> cKDTree:
+        """KD tree of the observed directions (built at first use: the reference scorer)."""
+        if self._tree is None:
+            self._tree = cKDTree(self.u)
+        return self._tree
+
+    def _nn_distances(self) -> np.ndarray:
+        """Each observed direction's distance to its nearest other one: the KD tree's
+        ``query(u, k=2)[0][:, 1]``, from buckets of growing size (exact where the nearest lies
+        within one cell; ``kernels.bucket_nn_distances``), the KD tree for what remains."""
+        from tmd_torque.perception.kernels import bucket_nn_distances
+
+        n = len(self.u)
+        extent = float(np.max(np.ptp(self.q, axis=0)))
+        cell = 2.0 * max(extent, 1e-9) / math.sqrt(n)  # ~2 mean spacings of a uniform cloud
+        out = np.full(n, -1.0)
+        todo = np.arange(n)
+        for _ in range(4):
+            q_lo, cell_m, gx, gy, start, order = _bucket_grid(self.q, cell)
+            rank = np.empty(n, dtype=np.int64)
+            rank[order] = np.arange(n)
+            d = bucket_nn_distances(np.ascontiguousarray(self.u[order]),
+                                    np.ascontiguousarray(self.q[order]), q_lo, cell_m, gx, gy,
+                                    start, rank[todo])
+            ok = d >= 0.0
+            out[todo[ok]] = d[ok]
+            todo = todo[~ok]
+            if todo.size == 0:
+                return out
+            cell *= 4.0
+        out[todo] = self.tree.query(self.u[todo], k=2)[0][:, 1]
+        return out
 
     def violations(self, pts: np.ndarray, depth_tol_m: float) -> np.ndarray:
         """True for points the camera would have seen in front of an observed surface."""
@@ -207,28 +261,16 @@ class _View:
         that lie below z_min_m, for all candidate planes at once (module docstring, Scoring)."""
         from tmd_torque.perception.kernels import ray_violation_counts
 
-        a = self.axis
-        e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(a, e1)
-        q = np.stack([self.u @ e1, self.u @ e2], axis=1)
-        q_lo = q.min(axis=0) - 1e-9
         # cells at least one ray radius wide (projection onto the plane does not increase
         # distances: every observed ray within the radius is in the 3 x 3 cells around u's)
-        cell = max(self.ray_radius, float(np.max(q.max(axis=0) - q_lo)) / 2048.0)
-        g = np.floor((q - q_lo) / cell).astype(np.int64) + 1
-        gx, gy = int(g[:, 0].max()) + 2, int(g[:, 1].max()) + 2
-        cid = g[:, 0] * gy + g[:, 1]
-        order = np.argsort(cid, kind="stable")
-        start = np.zeros(gx * gy + 1, dtype=np.int64)
-        np.cumsum(np.bincount(cid, minlength=gx * gy), out=start[1:])
+        q_lo, cell, gx, gy, start, order = _bucket_grid(self.q, self.ray_radius)
         return ray_violation_counts(
             np.ascontiguousarray(score_pts, dtype=float), np.ascontiguousarray(h, dtype=float),
             np.ascontiguousarray(normals, dtype=float), np.ascontiguousarray(offsets, dtype=float),
-            np.asarray(self.camera, dtype=float), np.asarray(a, dtype=float), self.cos_field,
-            e1, e2, q_lo - cell, cell, gx, gy, start, np.ascontiguousarray(self.u[order]),
-            np.ascontiguousarray(self.r[order]), self.ray_radius, float(depth_tol_m),
-            float(z_min_m))
+            np.asarray(self.camera, dtype=float), np.asarray(self.axis, dtype=float),
+            self.cos_field, self.e1, self.e2, q_lo, cell, gx, gy, start,
+            np.ascontiguousarray(self.u[order]), np.ascontiguousarray(self.r[order]),
+            self.ray_radius, float(depth_tol_m), float(z_min_m))
 
 
 def _hull_or_none(points: np.ndarray):

@@ -258,3 +258,34 @@ def ray_violation_counts(score_pts, h, normals, offsets, cam, axis, cos_field, e
                     cnt += 1
             counts[a, b] = cnt
     return counts
+
+
+@numba.njit(**_JIT)
+def bucket_nn_distances(u_sorted, q_sorted, q_lo, cell_m, gx, gy, cell_start, query_idx):
+    """Distance from each point ``u_sorted[query_idx[k]]`` to its nearest other point (Euclidean,
+    3-D) among the 3 x 3 cells around its own, where that distance is <= ``cell_m`` (then it is
+    the nearest of all: the cells' projection does not increase distances); -1 where none is.
+    u_sorted, q_sorted: the points (N, 3) and their (e1, e2) coordinates (N, 2), sorted by cell
+    (CSR offsets ``cell_start`` of the gx x gy cells of edge ``cell_m`` from ``q_lo``)."""
+    out = np.empty(query_idx.shape[0])
+    c2 = cell_m * cell_m
+    for k in range(query_idx.shape[0]):
+        p = query_idx[k]
+        ux, uy, uz = u_sorted[p, 0], u_sorted[p, 1], u_sorted[p, 2]
+        ca = int(math.floor((q_sorted[p, 0] - q_lo[0]) / cell_m))
+        cb = int(math.floor((q_sorted[p, 1] - q_lo[1]) / cell_m))
+        best = np.inf
+        for ia in range(max(ca - 1, 0), min(ca + 2, gx)):
+            for ib in range(max(cb - 1, 0), min(cb + 2, gy)):
+                c = ia * gy + ib
+                for m in range(cell_start[c], cell_start[c + 1]):
+                    if m == p:
+                        continue
+                    dx = ux - u_sorted[m, 0]
+                    dy = uy - u_sorted[m, 1]
+                    dz = uz - u_sorted[m, 2]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 < best:
+                        best = d2
+        out[k] = math.sqrt(best) if best <= c2 else -1.0
+    return out
