@@ -16,15 +16,20 @@ unit normals n_i, one plane per boundary triangle T_i) on a lattice,
     d(p) = min_i dist(p, T_i) = dist(p, P)   if L(p) > 0    (outside),
 
 clipped to [-t, t]. Outside, L(p) <= d(p) always and d(p) = L(p) exactly when the projection of
-p onto the plane of the maximising face lies in its triangle (a face region); elsewhere (edge
-and vertex regions) the minimum over the triangles is taken. Pruning, exact by the triangle
-inequality (every e_i is 1-Lipschitz): the lattice is cut into blocks of B^3 voxels of centre c
-and half-diagonal r; a block with L(c) - r >= t is all +t, one with L(c) + r <= -t all -t; in
-the others only faces with e_i(c) >= L(c) - 2r can be the maximising face of a voxel, and only
-triangles whose bounding sphere (centre s_i, radius rho_i) has |c - s_i| - rho_i <= t + r can be
-within t of one; a triangle with |p - s_i| - rho_i >= the best distance so far is skipped.
+p onto the plane of the maximising face lies in its triangle (a face region). Computed per
+lattice line parallel to z: along it e_i(z) = n_iz z + c_i are lines, and L is their upper
+envelope (built once per line in O(F) with the slopes sorted once: the convex hull trick), so
+L and its face cost O(F + n_z x envelope size) per line instead of O(F n_z). Voxels farther than
+t from the polytope's bounding box are +t without it. In the edge and vertex regions (the
+projection falls outside the face) the nearest triangle is found by steepest descent over the
+triangles that face p (e_i(p) > 0: the closest point lies on one of them) and share a vertex
+with the current one, from the maximising face. Faces turned away are excluded: there the
+distance has local minima (the far face of a plate). On the lit side a descent that stopped
+early would still return the distance to a true surface point (an overestimate, as the
+reference's band errors are). The tests compare with a brute-force minimum over all triangles at random
+rotations (equal to float32 rounding on every voxel).
 
-``ray_violations``: ``completion._View.violations`` for many point sets at once, with the
+``ray_violation_counts``: ``completion._View.violations`` for many point sets at once, with the
 observed rays' unit directions in a uniform 2-D bucket grid (cells of the ray radius, in the
 plane orthogonal to the view axis) instead of a KD tree: the orthogonal projection onto that
 plane does not increase distances, so every observed direction within the ray radius of u lies
@@ -97,10 +102,11 @@ def _point_triangle(px, py, pz, tri):
 
 
 @numba.njit(**_JIT)
-def _descend(px, py, pz, f0, d0, tris, faces, v2f_ptr, v2f_idx):
-    """Steepest descent of dist(p, T) over the triangles T of a closed convex surface, from
-    triangle f0 at distance d0, to a triangle sharing a vertex with the current one while that
-    is strictly nearer; returns the distance reached (module docstring)."""
+def _descend(px, py, pz, f0, d0, tris, nrm, off, faces, v2f_ptr, v2f_idx):
+    """Steepest descent of dist(p, T) over the triangles T of a closed convex surface that face
+    p (n_T . p > b_T), from triangle f0 (facing p) at distance d0, to a triangle sharing a
+    vertex with the current one while that is strictly nearer; returns the distance reached
+    (module docstring)."""
     cur = f0
     best = d0
     while True:
@@ -109,7 +115,7 @@ def _descend(px, py, pz, f0, d0, tris, faces, v2f_ptr, v2f_idx):
             v = faces[cur, a]
             for k in range(v2f_ptr[v], v2f_ptr[v + 1]):
                 j = v2f_idx[k]
-                if j == cur:
+                if j == cur or nrm[j, 0] * px + nrm[j, 1] * py + nrm[j, 2] * pz <= off[j]:
                     continue
                 d = _point_triangle(px, py, pz, tris[j])
                 if d < best:
@@ -194,7 +200,8 @@ def convex_sdf_grid(origin, res, nx, ny, nz, trunc, tris, nrm, off, faces, v2f_p
                         out[ix, iy, iz] = lp
                     else:  # edge or vertex region
                         n_edge += 1
-                        d = _descend(px, py, pz, i, d0, tris, faces, v2f_ptr, v2f_idx)
+                        d = _descend(px, py, pz, i, d0, tris, nrm, off, faces, v2f_ptr,
+                                     v2f_idx)
                         out[ix, iy, iz] = min(d, trunc)
     return out, n_edge
 

@@ -59,6 +59,12 @@ Fast path (``ObjectSdf``): the object's SDF computed once in its own frame on a 
 lattice (by ``sdf_from_mesh``), each pose's grid resampled from it by trilinear interpolation;
 within a stated tolerance of the exact path, which stays the reference (class docstring).
 
+Observed grid (``sdf_for_observed``): the completed single view (``completion``) is a convex
+hull, whose SDF ``sdf_from_convex_mesh`` computes exactly (``kernels.convex_sdf_grid``: the
+largest face-plane distance inside and in the face regions, the nearest triangle elsewhere);
+``OBSERVED_SDF_METHOD`` picks it or the general mesh path above (``"reference"``), one default
+for every caller.
+
 ``sdf_from_points``: unsigned distance to the nearest point of an already completed, dense surface
 point set (error <= half the point spacing) with the sign from its outward normals (inverse
 distance weighted vote of sign((p - x_i) . n_i) over the k nearest points) or from a given

@@ -6,7 +6,8 @@ elevation ~ U(13, 36) deg (``ELEVATION_RANGE_DEG``; the two views of ``bench/ben
 drawn from ``default_rng([object_seed(object_id), 7])`` (``tmd_torque.seeding``), so the view
 depends on the object id only. The 160 x 120 pinhole view (40 deg field of view,
 ``depth_view.render_point_cloud``) is completed by ``completion.complete_shape`` (the voxelizer
-node's completion), with the table points as free space.
+node's completion), with the table points as free space. Its grid in the hand frame:
+``sdf_grid.sdf_for_observed`` (the completed shape is convex; ``OBSERVED_SDF_METHOD``).
 """
 
 from __future__ import annotations
