@@ -26,8 +26,8 @@ triangles that face p (e_i(p) > 0: the closest point lies on one of them) and sh
 with the current one, from the maximising face. Faces turned away are excluded: there the
 distance has local minima (the far face of a plate). On the lit side a descent that stopped
 early would still return the distance to a true surface point (an overestimate, as the
-reference's band errors are). The tests compare with a brute-force minimum over all triangles at random
-rotations (equal to float32 rounding on every voxel).
+reference's band errors are). The tests compare with a brute-force minimum over all
+triangles at random rotations (equal to float32 rounding on every voxel).
 
 ``ray_violation_counts``: ``completion._View.violations`` for many point sets at once, with the
 observed rays' unit directions in a uniform 2-D bucket grid (cells of the ray radius, in the
