@@ -153,3 +153,9 @@ def test_bucketed_nn_distances_match_the_kd_tree():
     ref = cKDTree(v.u).query(v.u, k=2)[0][:, 1]
     assert np.array_equal(v._nn_distances(), ref)
     assert np.min(ref) == 0.0
+
+
+def test_kernel_warm_up_runs():
+    from tmd_torque.perception.kernels import warm_up
+
+    warm_up()  # compiles or loads every kernel on tiny inputs; raises if a signature broke

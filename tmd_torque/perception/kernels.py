@@ -296,3 +296,29 @@ def bucket_nn_distances(u_sorted, q_sorted, q_lo, cell_m, gx, gy, cell_start, qu
                         best = d2
         out[k] = math.sqrt(best) if best <= c2 else -1.0
     return out
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's disk cache) every kernel here on tiny inputs, so that a
+    node's first grid does not pay it (about a second on first use)."""
+    tri = np.array([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                    [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+                    [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]],
+                    [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]])
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]], dtype=np.int64)
+    nrm = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0],
+                    [1.0, 1.0, 1.0] / np.sqrt(3.0)])
+    off = np.array([0.0, 0.0, 0.0, 1.0 / np.sqrt(3.0)])
+    ptr = np.array([0, 3, 6, 9, 12], dtype=np.int64)
+    idx = np.array([0, 1, 2, 0, 2, 3, 0, 1, 3, 1, 2, 3], dtype=np.int64)
+    convex_sdf_grid(np.full(3, -0.5), 0.5, 4, 4, 4, 0.5, tri, nrm, off, faces, ptr, idx)
+    u = np.array([[0.0, 0.0, 1.0], [0.01, 0.0, 1.0]])
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    q = u[:, :2].copy()
+    start = np.array([0, 0, 0, 0, 2, 2, 2, 2, 2, 2], dtype=np.int64)
+    lo = np.array([-0.02, -0.02])
+    bucket_nn_distances(u, q, lo, 0.02, 3, 3, start, np.arange(2))
+    e1, e2, axis = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    ray_violation_counts(u, np.zeros((1, 2)), np.array([[1.0, 0.0, 0.0]]), np.zeros(1),
+                         np.zeros(3), axis, 0.9, e1, e2, lo, 0.02, 3, 3, start, u,
+                         np.ones(2), 0.015, 0.004, -1.0)

@@ -148,6 +148,10 @@ class VoxelizerNode(Node):
             self.object_tris = self._load_mesh_file(mesh_path)
             self.object_id = self.object_id or Path(mesh_path).stem
         self.mesh_mode = self.object_tris is not None
+        if not self.mesh_mode:  # the observed grid's compiled kernels, before the first cloud
+            from tmd_torque.perception.kernels import warm_up
+
+            warm_up()
 
         self.T_W_hand: np.ndarray | None = None
         self.T_W_object: np.ndarray | None = None
