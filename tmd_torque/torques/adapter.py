@@ -15,7 +15,8 @@ of Eq. (7) are what the robot would have at that moment,
     o   = the SDF in the hand frame (only for predictors that need a grid): of the object's
           mesh (``sdf="exact"``) or of the voxelizer's completion of one synthetic depth view
           (``sdf="observed"``: ``tmd_torque.perception.single_view.complete_object``, seeded by the
-          object, computed once per object).
+          object, computed once per object; its grid by ``perception.sdf_grid.sdf_for_observed``,
+          the core's ``OBSERVED_SDF_METHOD``).
 
 Sensor noise (``set_sensor_noise``, ``tmd_torque.perception.noise``): for the sources whose
 inputs come through the robot's sensors (``perceives``: the predictors that need a grid, i.e.
@@ -94,7 +95,7 @@ class PredictorSource:
         """The SDF grid (DEFAULT_GRID, hand frame, m) of the closed grasp (``self.sdf``), with
         the object at ``T_hand_object_m`` (default: the actual pose) and, with ``view_rng``
         and a sensor noise that perturbs views, the single view rendered noisy."""
-        from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+        from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object, sdf_for_observed
 
         T = T_hand_object(closed.p_object_hand_m, closed.quat_xyzw_object_hand) \
             if T_hand_object_m is None else T_hand_object_m
@@ -106,12 +107,12 @@ class PredictorSource:
             oid = closed.grasp.meta.get("object_id") or key
             noise = self.sensor_noise
             if view_rng is not None and noise is not None and noise.perturbs_view:
-                return sdf_for_object(complete_object(
+                return sdf_for_observed(complete_object(
                     mesh, oid, view_noise=lambda v: noise.apply_to_view(v, view_rng))[0],
                     T, DEFAULT_GRID)
             if key not in self._completed:
                 self._completed[key] = complete_object(mesh, oid)[0]
-            mesh = self._completed[key]
+            return sdf_for_observed(self._completed[key], T, DEFAULT_GRID)
         return sdf_for_object(mesh, T, DEFAULT_GRID)
 
     def prediction_input(self, closed, f_g_n: float) -> PredictionInput:
