@@ -289,11 +289,12 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
                    sum(g["other_seed_skipped"] for g in closed) / len(closed)
                    if closed and all("other_seed_skipped" in g for g in closed)
                    else float("nan")),
-               "sampling_cpu_s_per_usable": (sum(r["sampling_cpu_s"] for r in recs) / usable
-                                             if usable else float("nan")),
+               "sampling_cpu_s_per_usable": (
+                   sum(r.get("sampling_cpu_s", float("nan")) for r in recs) / usable
+                   if usable else float("nan")),
                # sampling + the label generator's closing and F_g^max of every kept grasp
                "pipeline_cpu_s_per_usable": (
-                   sum(r["sampling_cpu_s"] + r.get("closing_cpu_s", float("nan"))
+                   sum(r.get("sampling_cpu_s", float("nan")) + r.get("closing_cpu_s", float("nan"))
                        for r in recs) / usable if usable else float("nan")),
                "model": model,
                "solve_s_median": float(np.median(st)) if (st := [
