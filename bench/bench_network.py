@@ -11,6 +11,14 @@ intra-op thread; the max |tau| difference of each runtime to eager torch on the 
 
     OMP_NUM_THREADS=1 python bench/bench_network.py [--weights BASE] [--paper-weights BASE]
         [-n 300] [--repeats 3] [--threads 1] [--train-steps 5] [--train-threads 2]
+    OMP_NUM_THREADS=1 python bench/bench_network.py --node-path [-n 200] [--fresh 2]
+
+The node's path (``--node-path`` alone, or after the tables): ``runtime.NetworkPredictor`` as
+torque_predictor builds it, warmed up, per runtime in alternating rounds (eager torch the
+baseline of the ratio): a step that meets a new grid and a step on the cached grid, p50 / p99,
+and the max |tau| difference; then the first steps of a predictor built in a fresh process, with
+and without its warm-up (what the node's first messages cost). It chooses
+``serving.DEFAULT_RUNTIME``.
 
 Also the cost of one training step (Adam, batch 64) of each config: what bounds the number of
 steps a training budget on this CPU allows.
@@ -31,6 +39,53 @@ from tmd_torque.network.evaluate import latency_table
 from tmd_torque.network.model import CONFIGS, N_CONTACT, TorqueNet, flops_encoder, n_parameters
 from tmd_torque.network.weights import save_weights
 
+NODE_RUNTIMES = ("torch", "onnxruntime", "openvino")
+FIRST = ("import json, sys; from tmd_torque.network.evaluate import first_calls; "
+         "print(json.dumps(first_calls(sys.argv[1] or None, sys.argv[2], sys.argv[3] == '1', "
+         "threads=int(sys.argv[4]))))")
+
+
+def _node_path(args, out: dict) -> None:
+    """The node's path (runtime.NetworkPredictor as torque_predictor builds it, warmed up) per
+    runtime, alternating, eager torch the baseline; then the first steps of a predictor built
+    in a fresh process, with and without the warm-up."""
+    import subprocess
+    import sys
+
+    from tmd_torque.network.evaluate import node_path_table
+    from tmd_torque.network.serving import DEFAULT_RUNTIME
+
+    doc = node_path_table(args.weights, NODE_RUNTIMES, n=args.n, repeats=args.repeats,
+                          threads=args.threads)
+    print(f"node path (NetworkPredictor, warmed up; {args.repeats} x {args.n} steps per "
+          f"runtime, alternating), default {DEFAULT_RUNTIME}:")
+    print(f"  {'runtime':12s} {'new p50':>8s} {'new p99':>8s} {'cached p50':>10s} "
+          f"{'cached p99':>10s} {'new p99 / torch':>15s} {'max|dtau|':>10s}")
+    for rt, r in doc["runtimes"].items():
+        print(f"  {rt:12s} {r['new_grid_p50_ms']:7.3f}ms {r['new_grid_p99_ms']:7.3f}ms "
+              f"{r['cached_grid_p50_ms']:9.3f}ms {r['cached_grid_p99_ms']:9.3f}ms "
+              f"{r['new_grid_p99_ratio_vs_baseline']:14.2f}x "
+              f"{r['max_abs_diff_vs_baseline_nm']:10.2e}")
+    first = {}
+    for rt in NODE_RUNTIMES[1:]:
+        for warm in (False, True):
+            runs = []
+            for _ in range(args.fresh):
+                res = subprocess.run([sys.executable, "-c", FIRST, args.weights or "", rt,
+                                      "1" if warm else "0", str(args.threads)],
+                                     capture_output=True, text=True, check=True)
+                runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
+            key = f"{rt}_{'warm' if warm else 'cold'}"
+            first[key] = runs
+            print(f"  fresh process, {rt:11s} {'with' if warm else 'without'} warm-up: "
+                  + "; ".join(f"first new grid {r['new_grid_ms'][0]:.2f} ms, then "
+                              f"{np.median(r['new_grid_ms'][1:]):.2f}; first cached "
+                              f"{r['cached_grid_ms'][0]:.3f} ms, then "
+                              f"{np.median(r['cached_grid_ms'][1:]):.3f}; build "
+                              f"{r['build_s']:.2f} s" for r in runs))
+    doc["first_calls"] = first
+    out["node_path"] = doc
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -42,8 +97,17 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--train-steps", type=int, default=5)
     ap.add_argument("--train-threads", type=int, default=2)
+    ap.add_argument("--node-path", action="store_true",
+                    help="only the node's path per runtime and the first calls (the choice of "
+                         "serving.DEFAULT_RUNTIME)")
+    ap.add_argument("--fresh", type=int, default=2,
+                    help="fresh processes per runtime and warm-up setting for the first calls")
     args = ap.parse_args(argv)
     out = {}
+    if args.node_path:
+        _node_path(args, out)
+        print(json.dumps(out, indent=1))
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
         paper = args.paper_weights
         if paper is None:
@@ -73,34 +137,7 @@ def main(argv=None) -> int:
                  else "")
         print(f"{name:14s} per-step head (SplitHead, the predictor's default): p50 "
               f"{sh['head_p50_ms']:.3f} ms / p99 {sh['head_p99_ms']:.3f} ms{extra}")
-    # the node's path (runtime.NetworkPredictor, as torque_predictor builds it): a step that
-    # meets a new grid (encoder + the grid's contact field + the per-step part) and a step on
-    # the cached grid (contact features of q + SplitHead), OpenVINO (the node's default)
-    from tmd_torque.network.evaluate import _sphere_sdf
-    from tmd_torque.network.runtime import NetworkPredictor
-
-    net = NetworkPredictor(args.weights, runtime="openvino", threads=args.threads)
-    sdf, pf, q = _sphere_sdf(), np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.12]), np.full(12, 0.4)
-    for i in range(20):
-        net.predict(sdf, pf, q, 5.0, grid_key=("warm", i))
-    new, same = [], []
-    for rep in range(args.repeats):
-        tn, ts = [], []
-        for i in range(args.n):
-            t0 = time.perf_counter()
-            net.predict(sdf, pf, q, 5.0, grid_key=(rep, i))
-            t1 = time.perf_counter()
-            net.predict(sdf, pf, q, 5.0, grid_key=(rep, i))
-            tn.append(t1 - t0)
-            ts.append(time.perf_counter() - t1)
-        new.append(np.percentile(tn, [50, 99]) * 1e3)
-        same.append(np.percentile(ts, [50, 99]) * 1e3)
-    new, same = np.median(new, axis=0), np.median(same, axis=0)
-    key = next(iter(out))
-    out[key]["predictor_openvino_new_grid_ms"] = {"p50": float(new[0]), "p99": float(new[1])}
-    out[key]["predictor_openvino_cached_grid_ms"] = {"p50": float(same[0]), "p99": float(same[1])}
-    print(f"{key}: predictor (node path, openvino) step with a new grid p50 {new[0]:.3f} / p99 "
-          f"{new[1]:.3f} ms; step on the cached grid p50 {same[0]:.3f} / p99 {same[1]:.3f} ms")
+    _node_path(args, out)
     # training cost per Adam step at the paper's batch 64 (what bounds the steps in the budget)
     torch.set_num_threads(args.train_threads)
     shipped_key = next(iter(out))

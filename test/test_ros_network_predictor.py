@@ -205,3 +205,72 @@ def test_topic_path_runs_the_encoder_when_the_grid_arrives_and_checks_frames(ros
         assert not bad.success and "frame_id" in bad.message
     finally:
         h.close()
+
+
+@pytest.mark.parametrize("rounds", [None, 0])
+def test_configure_warms_the_network_up_before_the_node_activates(ros, weights, monkeypatch,
+                                                                  rounds):
+    """Managed: after configure (inactive, before any activation) the network has run its
+    warm-up rounds on the dummy grid and kept nothing of it, and (in its own process)
+    configure's objects are frozen out of the collector; the first real grid then runs the
+    encoder once, and its first torque message is counted as a new grid's cost.
+    network_warm_up_rounds 0 turns the warm-up off."""
+    import gc
+
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    from tmd_torque.network.serving import WARM_UP_ROUNDS
+    from tmd_torque.ros.lifecycle import LifecycleClient
+    from tmd_torque.ros.torque_predictor_node import LATCHED
+    from tmd_torque_msgs.msg import JointTorques, SdfGrid
+
+    base, _ = weights
+    rounds = WARM_UP_ROUNDS if rounds is None else rounds
+    # as in its own process (main()): configure freezes the collector's objects
+    monkeypatch.setattr(TorquePredictorNode, "own_process", True)
+    h = NodeHarness()
+    h._start(TorquePredictorNode(parameter_overrides=[
+        Parameter("autostart", value=False), Parameter("predictor", value="network"),
+        Parameter("network_weights", value=str(base)),
+        Parameter("network_warm_up_rounds", value=rounds),
+        Parameter("f_g_source", value="parameter"), Parameter("f_g_n", value=3.0)]),
+        ros.create_node("network_warm_up_tester"))
+    try:
+        lifecycle = LifecycleClient(h.tester, lambda f, t: h.spin_until(f.done, t))
+        lifecycle.transition("torque_predictor", "configure")
+        assert lifecycle.get_state("torque_predictor") == "inactive"
+        net = h.node.predictor.fn.net
+        assert net.warm_up_runs == rounds
+        assert net.encoder_runs == (rounds + 1 if rounds else 0)  # + the face's own call
+        assert net._z is None  # no warm-up grid kept
+        assert gc.get_freeze_count() > 0
+        if rounds == 0:
+            return
+        lifecycle.transition("torque_predictor", "activate")
+        got = []
+        h.tester.create_subscription(JointTorques, "torques", got.append, 10)
+        grid_pub = h.tester.create_publisher(SdfGrid, "sdf_grid", LATCHED)
+        pose_pub = h.tester.create_publisher(PoseStamped, "hand_pose", qos_profile_sensor_data)
+        js_pub = h.tester.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
+        grid_pub.publish(conv.make_sdf_grid(_sphere_grid(DEFAULT_GRID), DEFAULT_GRID,
+                                            stamp=h.tester.get_clock().now().to_msg(),
+                                            frame_id="palm"))
+        assert h.spin_until(lambda: net.encoder_runs == rounds + 2)
+
+        def feed():
+            stamp = h.tester.get_clock().now().to_msg()
+            js_pub.publish(conv.make_joint_state(NAMES, np.full(12, 0.3), np.zeros(12),
+                                                 np.zeros(12), stamp=stamp))
+            pose_pub.publish(conv.make_pose_stamped(np.array([0.0, 0.0, 0.2]),
+                                                    np.array([0.0, 0.0, 0.0, 1.0]),
+                                                    frame_id="object", stamp=stamp))
+
+        assert h.spin_until(lambda: (feed(), h.spin_for(0.02), len(got) >= 2)[-1], 10.0)
+        assert net.encoder_runs == rounds + 2  # the real grid's encoder ran once
+        assert h.node.new_grid_latency.count == 1
+        assert h.node.status()["new_grid_latency"]["n"] == 1
+    finally:
+        h.close()
+        gc.unfreeze()

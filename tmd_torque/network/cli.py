@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from tmd_torque.bounds import force_arg
+from tmd_torque.network.serving import DEFAULT_RUNTIME, RUNTIMES
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -203,10 +204,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-#: choices of --net and --runtime, spelled out so that building the parser needs no torch import
-#: (a test checks them against ``model.CONFIGS`` and ``runtime.RUNTIMES``)
+#: choices of --net, spelled out so that building the parser needs no torch import (a test checks
+#: them against ``model.CONFIGS``); --runtime's are ``serving.RUNTIMES`` (torch-free)
 NETS = ("cpu", "cpu-contact", "cpu-contact-force", "paper")
-RUNTIME_CHOICES = ("torch", "torch_traced", "onnxruntime", "openvino")
+RUNTIME_CHOICES = RUNTIMES
 LOSS_CHOICES = ("tau", "linear", "unit")
 
 
@@ -262,7 +263,9 @@ def add_parser(subparsers) -> None:
     pr.add_argument("--f-g", type=force_arg, required=True, help="gravity magnitude (N)")
     pr.add_argument("--sdf", choices=("exact", "observed"), default="exact")
     pr.add_argument("--weights", default=None, help="weights base path (default: shipped)")
-    pr.add_argument("--runtime", choices=RUNTIME_CHOICES, default="onnxruntime")
+    pr.add_argument("--runtime", choices=RUNTIME_CHOICES, default=DEFAULT_RUNTIME,
+                    help=f"inference runtime of the encoder (default {DEFAULT_RUNTIME}: the "
+                         "node's and the simulation's)")
     pr.add_argument("--json", action="store_true")
     pr.set_defaults(func=_cmd_predict)
     a = sub.add_parser("accuracy", help="torque accuracy vs the optimizer labels of a split")

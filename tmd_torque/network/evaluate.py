@@ -9,6 +9,13 @@ labels; also per object family.
 repeats) of the full forward pass (encoder + head) and of the head alone for every runtime of
 ``tmd_torque.network.runtime``, with the max |tau| difference to eager torch fp32 (the baseline
 of the ratio column) on the same inputs.
+
+``node_path_table``: the predictor as the node runs it (``runtime.NetworkPredictor``, warmed
+up): a step that meets a new grid (encoder + the grid's contact field + the step) and a step on
+the cached grid, p50 / p99 per runtime, measured in rounds that alternate the runtimes (the same
+load for each), with eager torch as the baseline of the ratio and the max |tau| difference to
+it; ``first_calls``: the first steps of a freshly built predictor (what a node's first
+messages cost), run in a fresh process per runtime by the bench.
 """
 
 from __future__ import annotations
@@ -65,23 +72,21 @@ def accuracy_table(ds_dir, split: str = "test", weights=None) -> dict:
     return {"summary": summary, "per_family_mae_nm": fam}
 
 
-def _sphere_sdf() -> np.ndarray:
-    from tmd_torque.perception.sdf_grid import DEFAULT_GRID
-
-    c = DEFAULT_GRID.voxel_centres_m()
-    d = np.linalg.norm(c - np.array([0.01, 0.0, 0.14]), axis=-1) - 0.04
-    return np.clip(d, -DEFAULT_GRID.truncation_m, DEFAULT_GRID.truncation_m).astype(np.float32)
-
-
 def latency_table(weights=None, n: int = 300, repeats: int = 3, threads: int = 1) -> dict:
     import torch
 
     from tmd_torque.network.model import make_x
-    from tmd_torque.network.runtime import RUNTIMES, SplitHead, grid_input, make_runtime
+    from tmd_torque.network.runtime import (
+        RUNTIMES,
+        SplitHead,
+        dummy_grid_m,
+        grid_input,
+        make_runtime,
+    )
     from tmd_torque.network.weights import load_weights
 
     model, card = load_weights(weights)
-    sdf = grid_input(_sphere_sdf())
+    sdf = grid_input(dummy_grid_m())
     q = np.zeros(12) + 0.4
     x = make_x([[0.0, 0.0, -1.0, 0.0, 0.0, 0.12]], q[None], [5.0])
     # with contact features the per-step cost includes phi(o, q) (it depends on q; the grid
@@ -171,3 +176,72 @@ def latency_table(weights=None, n: int = 300, repeats: int = 3, threads: int = 1
         r["speedup_p50_vs_torch_eager"] = base / r["full_p50_ms"]
     return {"weights_sha256": card["sha256"], "net": card["config"]["name"], "threads": threads,
             "n": n, "repeats": repeats, "runtimes": rows, "split_head": split}
+
+
+#: the node-path benches' inputs: pose features [g_hand, p_O_hand], joint angles (rad), F_g (N)
+_POSE_FEATURES = (0.0, 0.0, -1.0, 0.0, 0.0, 0.12)
+_F_G_N = 5.0
+
+
+def node_path_table(weights=None, runtimes=("torch", "onnxruntime", "openvino"), n: int = 200,
+                    repeats: int = 3, threads: int = 1) -> dict:
+    """Module docstring. ``runtimes[0]`` is the baseline of the ratios."""
+    from tmd_torque.network.runtime import NetworkPredictor, dummy_grid_m
+
+    sdf, pf = dummy_grid_m(), np.array(_POSE_FEATURES)
+    preds = {rt: NetworkPredictor(weights, runtime=rt, threads=threads) for rt in runtimes}
+    qs = [np.full(12, 0.4) + 0.02 * k for k in range(5)]
+    ref = [preds[runtimes[0]].predict(sdf, pf, q, _F_G_N, grid_key=("ref", k)).tau_nm
+           for k, q in enumerate(qs)]
+    samples = {rt: {"new": [], "cached": []} for rt in runtimes}
+    for rep in range(repeats):
+        for rt, net in preds.items():  # alternating: each runtime sees the same load
+            tn, tc = samples[rt]["new"], samples[rt]["cached"]
+            for i in range(n):
+                q = qs[i % len(qs)]
+                tn.append(net.predict(sdf, pf, q, _F_G_N, grid_key=(rep, i)).compute_s)
+                tc.append(net.predict(sdf, pf, q + 0.003, _F_G_N,
+                                      grid_key=(rep, i)).compute_s)
+    rows = {}
+    for rt, net in preds.items():
+        diff = max(float(np.max(np.abs(
+            net.predict(sdf, pf, q, _F_G_N, grid_key=("cmp", k)).tau_nm - ref[k])))
+            for k, q in enumerate(qs))
+        row = {"max_abs_diff_vs_baseline_nm": diff}
+        for kind in ("new", "cached"):
+            p50, p99 = np.percentile(samples[rt][kind], [50, 99]) * 1e3
+            row[f"{kind}_grid_p50_ms"], row[f"{kind}_grid_p99_ms"] = float(p50), float(p99)
+        rows[rt] = row
+    base = rows[runtimes[0]]
+    for row in rows.values():
+        for kind in ("new", "cached"):
+            row[f"{kind}_grid_p99_ratio_vs_baseline"] = (row[f"{kind}_grid_p99_ms"]
+                                                         / base[f"{kind}_grid_p99_ms"])
+            row[f"{kind}_grid_p50_ratio_vs_baseline"] = (row[f"{kind}_grid_p50_ms"]
+                                                         / base[f"{kind}_grid_p50_ms"])
+    return {"baseline": runtimes[0], "n": n, "repeats": repeats, "threads": threads,
+            "runtimes": rows}
+
+
+def first_calls(weights=None, runtime: str | None = None, warm_up: bool = True,
+                steps: int = 5, threads: int = 1) -> dict:
+    """The first ``steps`` new-grid steps and steps on the cached grid (ms) of a predictor built
+    now (``warm_up``: as it is built by default; False: without the warm-up), and the build
+    time (s)."""
+    from tmd_torque.network.runtime import WARM_UP_ROUNDS, NetworkPredictor, dummy_grid_m
+    from tmd_torque.network.serving import DEFAULT_RUNTIME
+
+    runtime = runtime or DEFAULT_RUNTIME
+    t0 = time.perf_counter()
+    net = NetworkPredictor(weights, runtime=runtime, threads=threads,
+                           warm_up=WARM_UP_ROUNDS if warm_up else 0)
+    build_s = time.perf_counter() - t0
+    sdf, pf = dummy_grid_m(), np.array(_POSE_FEATURES)
+    new, cached = [], []
+    for i in range(steps):
+        q = np.full(12, 0.41) + 0.01 * i
+        new.append(net.predict(sdf, pf, q, _F_G_N, grid_key=("first", i)).compute_s * 1e3)
+        cached.append(net.predict(sdf, pf, q + 0.003, _F_G_N,
+                                  grid_key=("first", i)).compute_s * 1e3)
+    return {"runtime": runtime, "warm_up": bool(warm_up), "build_s": build_s,
+            "new_grid_ms": new, "cached_grid_ms": cached}

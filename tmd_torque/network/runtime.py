@@ -9,6 +9,10 @@ the cores with MuJoCo and the executors; ENVIRONMENT.md measured one thread as s
   run by onnxruntime's CPU provider;
 * ``openvino``: the same ONNX graph compiled by OpenVINO for the CPU in f32.
 
+The default of every face (the node, the simulation, the CLI) is ``serving.DEFAULT_RUNTIME``.
+A ``NetworkPredictor`` warms itself up when it is built (``NetworkPredictor.warm_up``), so the
+node's first grid and first torque message pay no first-call cost of the runtime.
+
 The network is split in two graphs, encoder E (grid -> 512 features) and head H (features, raw
 inputs -> tau): ``NetworkPredictor`` runs E only when it is given a new grid (the voxelizer
 republishes only when the hand moved relative to the object) and H for every (h, q, F_g), so the
@@ -28,8 +32,8 @@ import torch
 
 from tmd_torque.network.contact_features import JAC_START, N_CONTACT, N_LINKS, N_PER_POINT_ALL
 from tmd_torque.network.model import GRID_SHAPE, N_X, TRUNCATION_M, TorqueNet, make_x
-
-RUNTIMES = ("torch", "torch_traced", "onnxruntime", "openvino")
+from tmd_torque.network.serving import DEFAULT_RUNTIME, WARM_UP_ROUNDS, check_runtime
+from tmd_torque.network.serving import RUNTIMES as RUNTIMES  # re-exported: the table
 
 
 def export_onnx(model: TorqueNet) -> tuple[bytes, bytes]:
@@ -210,11 +214,10 @@ class SplitHead:
         return x[-1] * (out[:12] + out[12:] @ jac)
 
 
-def make_runtime(model: TorqueNet, runtime: str = "onnxruntime", threads: int = 1):
+def make_runtime(model: TorqueNet, runtime: str = DEFAULT_RUNTIME, threads: int = 1):
     """An object with ``encode(sdf (B,1,48,48,48) f32) -> z`` and ``run_head(z, x[, phi]) ->
     tau``."""
-    if runtime not in RUNTIMES:
-        raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
+    check_runtime(runtime)
     if runtime in ("torch", "torch_traced"):
         torch.set_num_threads(threads)
         return _Torch(model, traced=runtime == "torch_traced")
@@ -261,6 +264,17 @@ def output_scale(card: dict) -> float:
     return s
 
 
+def dummy_grid_m() -> np.ndarray:
+    """(48, 48, 48) float32 SDF (m) of a 40 mm sphere in the trained grid, near the palm: a grid
+    of the real shape with a surface the contact points reach (the warm-up's and the latency
+    benches' input)."""
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID
+
+    c = DEFAULT_GRID.voxel_centres_m()
+    d = np.linalg.norm(c - np.array([0.01, 0.0, 0.14]), axis=-1) - 0.04
+    return np.clip(d, -DEFAULT_GRID.truncation_m, DEFAULT_GRID.truncation_m).astype(np.float32)
+
+
 @dataclass
 class NetworkOutput:
     tau_nm: np.ndarray
@@ -276,10 +290,13 @@ class NetworkPredictor:
     (``model.NetConfig.contact_dim``) also get phi(o, q) (``contact_features``) per call, from
     the cached grid of the key and the call's q."""
 
-    def __init__(self, weights=None, runtime: str = "onnxruntime", threads: int = 1,
-                 split_head: bool = True):
+    def __init__(self, weights=None, runtime: str = DEFAULT_RUNTIME, threads: int = 1,
+                 split_head: bool = True, warm_up: int = WARM_UP_ROUNDS):
+        """``warm_up``: rounds of ``warm_up`` run here (0: none; the first real grid then pays
+        the runtime's first inference)."""
         from tmd_torque.network.weights import load_weights
 
+        check_runtime(runtime)
         self.model, self.card = load_weights(weights)
         self.runtime_name = runtime
         self.rt = make_runtime(self.model, runtime, threads)
@@ -295,6 +312,38 @@ class NetworkPredictor:
             from tmd_torque.network.contact_features import ContactFeaturizer
 
             self.featurizer = ContactFeaturizer()
+        #: encoder runs (calls of the runtime's encoder), of them in the warm-up
+        self.encoder_runs = 0
+        self.warm_up_runs = 0
+        if warm_up:
+            self.warm_up(warm_up)
+
+    def warm_up(self, rounds: int = WARM_UP_ROUNDS) -> None:
+        """Run the node's two paths ``rounds`` times on ``dummy_grid_m`` (a grid of the real
+        shape): a new grid (encoder, the contact field's bind, one step) and a step on the
+        cached grid, so that the first inferences of the runtime (OpenVINO's and onnxruntime's
+        lazy buffer allocation and kernel selection, torch's first dispatch), the first calls of
+        the compiled contact kernels with the real argument types and the BLAS calls of
+        ``SplitHead`` happen here, not in the first control steps. Then the cache is emptied:
+        the first real grid runs the encoder, and no warm-up state is ever used for a real
+        prediction."""
+        g = dummy_grid_m()
+        pf = np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.12])
+        for i in range(int(rounds)):
+            q = np.full(12, 0.4) + 0.01 * (i % 5)
+            self.predict(g, pf, q, 5.0, grid_key=("warm-up", i))
+            self.predict(g, pf, q + 0.005, 5.0, grid_key=("warm-up", i))
+        self.warm_up_runs += int(rounds)
+        self.forget_grid()
+
+    def forget_grid(self) -> None:
+        """Drop the cached grid (its features z, the head's a_1, the featurizer's copy): the
+        next ``predict`` runs the encoder whatever its key."""
+        self._key, self._z = None, None
+        if self.split_head is not None:
+            self.split_head._a1 = None
+        if self.featurizer is not None:
+            self.featurizer._grid = None
 
     def encode(self, sdf_m: np.ndarray, grid_key=None) -> bool:
         """Run the encoder if the grid changed; True if it ran."""
@@ -307,6 +356,7 @@ class NetworkPredictor:
             return False
         g = grid_input(sdf_m)
         z = self.rt.encode(g)
+        self.encoder_runs += 1
         self._z, self._key = np.ascontiguousarray(z, np.float32), grid_key
         if self.featurizer is not None:
             self.featurizer.bind(g[0, 0])

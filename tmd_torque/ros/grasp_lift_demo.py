@@ -253,6 +253,48 @@ def _quantile_ms(torques, q: float):
     return round(1e3 * float(np.percentile(t, q)), 3) if t else None
 
 
+class PredictorLatency:
+    """torque_predictor's compute times over the whole run, the numbers of its latency goals:
+    a step on the cached grid (each ``torques`` message's ``compute_time_s``, all of them from
+    the first) and a new grid (encoder, contact field, features and head: the node's
+    ``new_grid_latency`` on /diagnostics, over every grid since its configure)."""
+
+    def __init__(self, node) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from tmd_torque.ros.diagnostics import DIAGNOSTICS_READER_QOS, DIAGNOSTICS_TOPIC
+        from tmd_torque.ros.torque_predictor_node import STATUS_WHAT
+
+        self.name = f"torque_predictor: {STATUS_WHAT}"
+        self.new_grid: dict | None = None
+        self.reports = 0
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
+                                 DIAGNOSTICS_READER_QOS)
+
+    def _on_diagnostics(self, msg) -> None:
+        from tmd_torque.ros.diagnostics import diagnostic_to_dict, find_status
+
+        status = find_status(msg, self.name)
+        if status is not None:
+            content = diagnostic_to_dict(status, {"new_grid_latency": dict | None})
+            if content.get("new_grid_latency") is not None:
+                self.new_grid = content["new_grid_latency"]
+                self.reports += 1
+
+    def summary(self, node, torques) -> dict:
+        """The goals' numbers (ms); waits for one more report of the node (about 1 s) so that
+        its new-grid numbers include the last grids."""
+        seen = self.reports
+        _spin_until(node, lambda: self.reports > seen, 2.5)
+        ng = self.new_grid or {}
+        return {"new_grid_p50_ms": ng.get("p50_ms"), "new_grid_p99_ms": ng.get("p99_ms"),
+                "new_grids": ng.get("n"),
+                "cached_grid_p50_ms": _quantile_ms(torques, 50),
+                "cached_grid_p99_ms": _quantile_ms(torques, 99),
+                "cached_grid_max_ms": _quantile_ms(torques, 100),
+                "torque_messages": len(torques)}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="grasp_lift_demo", description=__doc__.splitlines()[0])
     parser.add_argument("--grasp-file", default=None,
@@ -281,6 +323,7 @@ def main(argv=None) -> int:
     rclpy.init(args=["grasp_lift_demo", *ros_args])
     node = rclpy.create_node("tmd_grasp_lift_demo")
     obs = Observer(node)
+    latency = PredictorLatency(node)
     result: dict = {"ok": False, "object": obj.spec, "grasp_file": grasp_file,
                     "grasp_index": args.index}
     lifecycle = LifecycleClient(node, lambda future, timeout_s: rclpy.spin_until_future_complete(
@@ -334,6 +377,7 @@ def main(argv=None) -> int:
             "torque_messages": len(obs.torques),
             "predictor_compute_p50_ms": _quantile_ms(obs.torques, 50),
             "predictor_compute_p99_ms": _quantile_ms(obs.torques, 99),
+            "predictor_latency": latency.summary(node, obs.torques),
             "max_abs_tau_nm": round(float(np.abs(tau).max()), 3) if len(tau) else None,
             "torques_within_limits": within,
             "picture": str(picture),

@@ -18,7 +18,8 @@ Validation keys: ``bounds<>`` (scalars: the value; arrays: every element), given
 of a ``tmd_torque.bounds.Bound`` (the one table of physical bounds) or as ``[lo, hi]``;
 ``one_of<>`` (a list of choices, or ``"module:attribute"`` naming a table of the code: a
 function's result, a list, a dict's keys); ``default_from: true`` makes ``default_value`` such a
-reference too (the recorder's topics: the episode table); ``fixed_size<>``
+reference too (the recorder's topics: the episode table; torque_predictor's network_runtime:
+the one default runtime, a string); ``fixed_size<>``
 (arrays); ``not_empty<>: true`` (strings and arrays). A leaf ``{shared: true}`` (plus an
 optional mutability) takes the definition from ``params/shared.yaml`` (k_p, the camera pose,
 the frame ids: config/shared.yaml sets them for every node); a managed node also gets
@@ -166,14 +167,15 @@ class ParamSpec:
 
 
 def resolve_reference(ref: str):
-    """``"module:attribute"`` -> the attribute (called if callable; a dict gives its keys)."""
+    """``"module:attribute"`` -> the attribute (called if callable; a dict gives its keys, a
+    scalar is itself: a scalar default, e.g. ``network.serving:DEFAULT_RUNTIME``)."""
     mod, _, attr = ref.partition(":")
     try:
         obj = getattr(importlib.import_module(mod), attr)
     except (ImportError, AttributeError, ValueError) as err:
         raise ParameterError(f"cannot resolve {ref!r}: {err}") from None
     obj = obj() if callable(obj) else obj
-    return list(obj)
+    return obj if isinstance(obj, (str, bool, int, float)) else list(obj)
 
 
 def _check_type(spec: ParamSpec, v: Any) -> None:

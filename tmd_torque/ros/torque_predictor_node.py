@@ -6,9 +6,13 @@ A managed (lifecycle) node (``tmd_torque.ros.lifecycle``: the states, ``autostar
     unconfigured  parameters declared; no topic, no service of its own
     configure     parameters read and checked, the predictor made: the network loads and
                   hash-checks its weights here (missing or corrupt weights, an unknown
-                  predictor, a bad ``f_g_source``: FAILURE with the reason logged, unconfigured);
-                  the subscriptions, the ``torques`` lifecycle publisher, ``predict_torques``
-                  and the (stopped) publishing timer made
+                  predictor or runtime, a bad ``f_g_source``: FAILURE with the reason logged,
+                  unconfigured) and warms up (its runtime's first inferences on a dummy grid of
+                  the real shape, ``runtime.NetworkPredictor.warm_up``); in the node's own
+                  process the objects made so far leave the garbage collector's sweeps
+                  (``gc.freeze``); the
+                  subscriptions, the ``torques`` lifecycle publisher, ``predict_torques`` and
+                  the (stopped) publishing timer made
     inactive      inputs are taken and kept (checked as always), no torques are published;
                   ``predict_torques`` answers success=false "not active (inactive) ..."
     activate      the timer starts: torques at ``publish_rate_hz`` while the inputs are fresh,
@@ -38,8 +42,10 @@ Publishes
     predictor's name and its compute time.
     ``/diagnostics`` (every second in every state): ``torque_predictor: torque prediction``
         with the lifecycle state, the predictor, why no torques are published
-        (``waiting_for``), the inputs' ages, the compute time per torque message and per grid
-        (p50 / p99, ms), rejections per reason. OK while publishing, inactive, or waiting for
+        (``waiting_for``), the inputs' ages, the compute time per torque message (a step on
+        the cached grid), per grid (the encoder and the grid's contact field) and of a new grid
+        (that and the first step on it: ``new_grid_latency``) (p50 / p99, ms, since
+        configure), rejections per reason. OK while publishing, inactive, or waiting for
         the gravity ramp to start (the idle state); WARN while an input is missing or stale
         although the ramp runs, or while rejections grow.
 Services
@@ -74,6 +80,7 @@ stale input publishes nothing and says so (throttled log, ``self.rejections``).
 from __future__ import annotations
 
 import collections
+import gc
 import time
 
 import numpy as np
@@ -160,6 +167,7 @@ class TorquePredictorNode(ManagedNode):
             "sdf_grid_age_s": diag.age_s(now, grid_s),
             "compute_latency": self.compute_latency.summary(),
             "grid_latency": self.grid_latency.summary(),
+            "new_grid_latency": self.new_grid_latency.summary(),
             "torques": self.published,
             "rejections": dict(self.rejections),
         })
@@ -195,12 +203,14 @@ class TorquePredictorNode(ManagedNode):
         # missing, corrupt or mismatched network weights fail the configure
         options = predictor_options(name, object_spec=gp("object_spec").value,
                                     network_weights=gp("network_weights").value,
-                                    network_runtime=gp("network_runtime").value)
+                                    network_runtime=gp("network_runtime").value,
+                                    network_warm_up_rounds=gp("network_warm_up_rounds").value)
         self.f_g_source = gp("f_g_source").value  # one of F_G_SOURCES (the schema checks)
         self.max_input_age_s = float(gp("max_input_age_s").value)
         self.max_ramp_age_s = float(gp("max_ramp_age_s").value)
         self.object_frame = str(gp("object_frame").value)
         self.hand_frame = str(gp("hand_frame").value)
+        # the network predictor warms itself up as it is built (before the node can activate)
         self.predictor = predictors.make_predictor(name, **options)
 
         self.q: np.ndarray | None = None
@@ -218,6 +228,10 @@ class TorquePredictorNode(ManagedNode):
         #: the predictor's compute time per torque message, and the per-grid work
         self.compute_latency = diag.LatencyWindow()
         self.grid_latency = diag.LatencyWindow()
+        #: a new grid's whole cost: its per-grid work plus the first step on it (the encoder,
+        #: the contact field, the features and the head); the per-grid part waits here for it
+        self.new_grid_latency = diag.LatencyWindow()
+        self._new_grid_prepare_s: float | None = None
         #: why the latest timer tick published nothing (None: it published)
         self.waiting_for: str | None = "not active yet"
         #: torque messages published
@@ -249,6 +263,12 @@ class TorquePredictorNode(ManagedNode):
         self.timer = own(self.create_timer(period_s, self._on_timer))
         self.timer.cancel()  # runs while active
         pins.check(force_report=True)
+        if self.own_process:
+            # what configure made lives as long as the node: out of the collector's sweeps, so
+            # that a collection in a control step walks only the objects made since (a node
+            # made inside another process, e.g. a test, leaves that process's collector alone)
+            gc.collect()
+            gc.freeze()
 
     def _activate(self) -> None:
         if self.own_process and not getattr(self, "_scheduling_set", False):
@@ -270,6 +290,8 @@ class TorquePredictorNode(ManagedNode):
     def _release(self) -> None:
         super()._release()
         self.predictor = None  # the network's runtime session goes with it
+        if self.own_process:
+            gc.unfreeze()  # configure's objects may be collected again
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -342,6 +364,7 @@ class TorquePredictorNode(ManagedNode):
                 self.predictor.prepare(grid, key)
                 self.prepare_times_s.append(time.perf_counter() - t0)
                 self.grid_latency.add(self.prepare_times_s[-1])
+                self._new_grid_prepare_s = self.prepare_times_s[-1]
             except (ValueError, conv.ConversionError) as err:
                 self._warn("sdf_grid", f"sdf_grid not usable: {err}")
 
@@ -407,6 +430,9 @@ class TorquePredictorNode(ManagedNode):
             return
         self.waiting_for = None
         self.compute_latency.add(prediction.compute_time_s)
+        if self._new_grid_prepare_s is not None:  # the first step on a new grid
+            self.new_grid_latency.add(self._new_grid_prepare_s + prediction.compute_time_s)
+            self._new_grid_prepare_s = None
         self.published += 1
         self.torque_pub.publish(self._publish(prediction, f_g))
 

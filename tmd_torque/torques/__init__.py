@@ -9,7 +9,8 @@ Below both ``tmd_torque.sim`` and ``tmd_torque.control`` (it imports neither):
 - ``adapter``: the one adapter from a predictor to a source of the closed grasp;
 - ``baselines``: the paper's two heuristic baselines (Sec. V-A);
 - ``optimizer``: the Sec. III optimizer on both faces (lazy: Pinocchio, clarabel);
-- ``network``: the Sec. IV network on both faces (lazy: torch, onnxruntime).
+- ``network``: the Sec. IV network on both faces (lazy: torch and the runtime,
+  ``network.serving.DEFAULT_RUNTIME`` on both).
 
 The node takes ``tmd_torque.torques`` as its ``predictors`` module (``available``,
 ``make_predictor``, ``PredictionInput``, ``predict_safe``, ``Prediction``).

@@ -9,6 +9,8 @@
   voxelizer's completion of one synthetic depth view (``network_observed``). ``last_compute_s``
   is the network's own compute time (encoder + head) of the latest prediction.
 
+Both faces serve ``network.serving.DEFAULT_RUNTIME`` by default (the node's ``network_runtime``
+default is the same constant), so the simulation evaluates the runtime the node serves.
 torch / onnxruntime / openvino are imported when a predictor is built, not with the registry.
 """
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tmd_torque.network.serving import DEFAULT_RUNTIME, WARM_UP_ROUNDS
 from tmd_torque.torques.adapter import PredictorSource
 from tmd_torque.torques.protocol import Predictor
 
@@ -38,15 +41,34 @@ class _NetworkFn:
         self.last_encoder_ran = out.encoder_ran
         return out.tau_nm
 
+    def warm_up(self) -> None:
+        """One call through this face (the pose features: their first call imports scipy's
+        Rotation) on the predictor's dummy grid, then the cache emptied
+        (``NetworkPredictor.warm_up`` warmed the runtime when it was built)."""
+        from tmd_torque.network.runtime import dummy_grid_m
+        from tmd_torque.torques.protocol import PredictionInput
 
-def network_predictor(weights: str | None = None, runtime: str = "onnxruntime",
-                      threads: int = 1) -> Predictor:
+        self(PredictionInput(q_rad=np.full(12, 0.4), f_g_n=5.0,
+                             p_object_hand_m=np.array([0.0, 0.0, 0.12]),
+                             quat_xyzw_object_hand=np.array([0.0, 0.0, 0.0, 1.0]),
+                             sdf=dummy_grid_m(), grid_key=("warm-up", "face")))
+        self.net.forget_grid()
+        self.last_compute_s, self.last_encoder_ran = float("nan"), None
+
+
+def network_predictor(weights: str | None = None, runtime: str = DEFAULT_RUNTIME,
+                      threads: int = 1, warm_up: int = WARM_UP_ROUNDS) -> Predictor:
     """A ``Predictor`` named ``network`` (needs hand pose and grid); refuses missing, corrupt or
-    mismatched weights (``tmd_torque.network.weights``)."""
+    mismatched weights (``tmd_torque.network.weights``). ``warm_up``: rounds of
+    ``NetworkPredictor.warm_up`` and one call through this face, before it is returned (0:
+    none)."""
     from tmd_torque.network.runtime import NetworkPredictor
 
-    net = NetworkPredictor(weights or None, runtime=runtime, threads=threads)
-    return Predictor("network", _NetworkFn(net), needs_hand_pose=True, needs_grid=True,
+    net = NetworkPredictor(weights or None, runtime=runtime, threads=threads, warm_up=warm_up)
+    fn = _NetworkFn(net)
+    if warm_up:
+        fn.warm_up()
+    return Predictor("network", fn, needs_hand_pose=True, needs_grid=True,
                      description=f"torque network (Sec. IV), weights sha256 {net.sha256}, "
                                  f"runtime {runtime}", prepare=net.encode)
 
@@ -54,7 +76,7 @@ def network_predictor(weights: str | None = None, runtime: str = "onnxruntime",
 class NetworkTorques(PredictorSource):
     """Torque source ``network`` (exact SDF) / ``network_observed`` (completed single view)."""
 
-    def __init__(self, observed: bool = False, weights=None, runtime: str = "onnxruntime",
+    def __init__(self, observed: bool = False, weights=None, runtime: str = DEFAULT_RUNTIME,
                  output_scale: float | None = None, name: str | None = None):
         """``output_scale``: instead of the card's calibrated one (the registry's
         ``network_x<s>`` sources; within ``runtime.OUTPUT_SCALE_RANGE``)."""

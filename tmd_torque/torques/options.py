@@ -3,13 +3,16 @@ grid the torque network accepts.
 
 ``predictor_options`` maps the settings to ``make_predictor``'s options: the network
 predictors (``network``, ``network_observed``) take ``weights`` (a base path; None: the shipped
-weights) and ``runtime``; the others take ``object_spec`` where one is given (the optimizer
-needs it). ``check_trained_grid`` accepts only the grid the network was trained on (Sec. IV-A:
-``perception.sdf_grid.DEFAULT_GRID``), to 1e-6 in resolution, truncation and centre.
+weights), ``runtime`` (default ``network.serving.DEFAULT_RUNTIME``, the simulation's too) and,
+when not the default ``serving.WARM_UP_ROUNDS``, ``warm_up``; the others take ``object_spec``
+where one is given (the optimizer needs it). ``check_trained_grid`` accepts only the grid the
+network was trained on (Sec. IV-A: ``perception.sdf_grid.DEFAULT_GRID``), to 1e-6 in
+resolution, truncation and centre.
 """
 
 from __future__ import annotations
 
+from tmd_torque.network.serving import DEFAULT_RUNTIME, WARM_UP_ROUNDS, check_runtime
 from tmd_torque.perception.sdf_grid import DEFAULT_GRID, GridSpec
 from tmd_torque.torques.registry import canonical_name
 
@@ -20,10 +23,15 @@ GRID_TOLERANCE_M = 1e-6
 
 
 def predictor_options(name: str, *, object_spec: str = "", network_weights: str = "",
-                      network_runtime: str = "openvino") -> dict:
-    """``make_predictor(name, **options)``'s options (module docstring)."""
+                      network_runtime: str = DEFAULT_RUNTIME,
+                      network_warm_up_rounds: int = WARM_UP_ROUNDS) -> dict:
+    """``make_predictor(name, **options)``'s options (module docstring); an unknown runtime is a
+    ValueError naming the choices."""
     if canonical_name(name) in NETWORK_PREDICTORS:
-        return {"weights": network_weights or None, "runtime": network_runtime}
+        options = {"weights": network_weights or None, "runtime": check_runtime(network_runtime)}
+        if network_warm_up_rounds != WARM_UP_ROUNDS:
+            options["warm_up"] = int(network_warm_up_rounds)
+        return options
     return {"object_spec": object_spec} if object_spec else {}
 
 

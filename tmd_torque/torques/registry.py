@@ -227,7 +227,8 @@ def _optimizer_factory(**options) -> Predictor:
 
 def _network_factory(**options) -> Predictor:
     """The torque network (Sec. IV) from shipped or given weights (``weights``: base path;
-    ``runtime``: ``tmd_torque.network.runtime.RUNTIMES``); imported lazily (torch, onnxruntime)."""
+    ``runtime``: ``tmd_torque.network.serving.RUNTIMES``, default ``DEFAULT_RUNTIME``); imported
+    lazily (torch and the runtime)."""
     from tmd_torque.torques.network import network_predictor
 
     return network_predictor(**options)

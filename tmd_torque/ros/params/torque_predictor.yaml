@@ -25,12 +25,24 @@ torque_predictor:
       shipped in tmd_torque/network/weights
   network_runtime:
     type: string
-    default_value: openvino
+    default_value: "tmd_torque.network.serving:DEFAULT_RUNTIME"
+    default_from: true
     description: >-
-      network predictors: the encoder's inference runtime (tmd_torque.network.runtime.RUNTIMES;
-      the head runs as runtime.SplitHead in numpy); bench/bench_network.py compares them
+      network predictors: the encoder's inference runtime (tmd_torque.network.serving.RUNTIMES;
+      the head runs as runtime.SplitHead in numpy); default: serving.DEFAULT_RUNTIME, the one
+      the simulation evaluates, chosen by bench/bench_network.py --node-path
     validation:
-      one_of<>: [torch, torch_traced, onnxruntime, openvino]
+      one_of<>: "tmd_torque.network.serving:RUNTIMES"
+  network_warm_up_rounds:
+    type: int
+    default_value: "tmd_torque.network.serving:WARM_UP_ROUNDS"
+    default_from: true
+    description: >-
+      network predictors: warm-up rounds at configure (a new dummy grid of the real shape and a
+      step on it, each: the runtime's first inferences happen before the node activates, not
+      in its first messages); 0: none (for comparison)
+    validation:
+      bounds<>: [0, 1000]
   f_g_source:
     type: string
     default_value: gravity_ramp
