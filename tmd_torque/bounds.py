@@ -146,6 +146,8 @@ MARKER_SCALE_M_PER_N = Bound("marker scale", 1e-4, 1.0, "m/N", "parameter refuse
 FLUSH_PERIOD_S = Bound("flush period", 0.05, 60.0, "s", "parameter refused")
 #: SCHED_FIFO priority (0: normal scheduling)
 REALTIME_PRIORITY = Bound("realtime priority", 0, 99, "", "parameter refused")
+#: warm-up rounds of the torque network at configure (0: none)
+WARM_UP_ROUNDS = Bound("warm-up rounds", 0, 1000, "", "parameter refused")
 #: a random seed, an index into a grasp file (int32 range of a ROS integer that is safe)
 SEED = Bound("seed", 0, 2**31 - 1, "", "parameter refused")
 GRASP_INDEX = Bound("grasp index", 0, 1_000_000, "", "parameter refused")

@@ -42,7 +42,7 @@ torque_predictor:
       step on it, each: the runtime's first inferences happen before the node activates, not
       in its first messages); 0: none (for comparison)
     validation:
-      bounds<>: [0, 1000]
+      bounds<>: WARM_UP_ROUNDS
   f_g_source:
     type: string
     default_value: gravity_ramp
