@@ -14,7 +14,7 @@ intra-op thread; the max |tau| difference of each runtime to eager torch on the 
     OMP_NUM_THREADS=1 python bench/bench_network.py --node-path [-n 200] [--fresh 2]
 
 The node's path (``--node-path`` alone, or after the tables): ``runtime.NetworkPredictor`` as
-torque_predictor builds it, warmed up, per runtime in alternating rounds (eager torch the
+torque_predictor builds it, warmed up, per runtime alternating step by step (eager torch the
 baseline of the ratio): a step that meets a new grid and a step on the cached grid, p50 / p99,
 and the max |tau| difference; then the first steps of a predictor built in a fresh process, with
 and without its warm-up (what the node's first messages cost). It chooses
@@ -58,7 +58,7 @@ def _node_path(args, out: dict) -> None:
     doc = node_path_table(args.weights, NODE_RUNTIMES, n=args.n, repeats=args.repeats,
                           threads=args.threads)
     print(f"node path (NetworkPredictor, warmed up; {args.repeats} x {args.n} steps per "
-          f"runtime, alternating), default {DEFAULT_RUNTIME}:")
+          f"runtime, alternating step by step), default {DEFAULT_RUNTIME}:")
     print(f"  {'runtime':12s} {'new p50':>8s} {'new p99':>8s} {'cached p50':>10s} "
           f"{'cached p99':>10s} {'new p99 / torch':>15s} {'max|dtau|':>10s}")
     for rt, r in doc["runtimes"].items():

@@ -12,10 +12,11 @@ of the ratio column) on the same inputs.
 
 ``node_path_table``: the predictor as the node runs it (``runtime.NetworkPredictor``, warmed
 up): a step that meets a new grid (encoder + the grid's contact field + the step) and a step on
-the cached grid, p50 / p99 per runtime, measured in rounds that alternate the runtimes (the same
-load for each), with eager torch as the baseline of the ratio and the max |tau| difference to
-it; ``first_calls``: the first steps of a freshly built predictor (what a node's first
-messages cost), run in a fresh process per runtime by the bench.
+the cached grid, p50 / p99 per runtime over ``repeats`` x ``n`` steps that alternate the
+runtimes step by step (the same load for each), with eager torch as the baseline of the ratio
+and the max |tau| difference to it; ``first_calls``: the first steps of a freshly built
+predictor (what a node's first messages cost), run in a fresh process per runtime by the
+bench.
 """
 
 from __future__ import annotations
@@ -195,13 +196,13 @@ def node_path_table(weights=None, runtimes=("torch", "onnxruntime", "openvino"),
            for k, q in enumerate(qs)]
     samples = {rt: {"new": [], "cached": []} for rt in runtimes}
     for rep in range(repeats):
-        for rt, net in preds.items():  # alternating: each runtime sees the same load
-            tn, tc = samples[rt]["new"], samples[rt]["cached"]
-            for i in range(n):
-                q = qs[i % len(qs)]
-                tn.append(net.predict(sdf, pf, q, _F_G_N, grid_key=(rep, i)).compute_s)
-                tc.append(net.predict(sdf, pf, q + 0.003, _F_G_N,
-                                      grid_key=(rep, i)).compute_s)
+        for i in range(n):
+            q = qs[i % len(qs)]
+            for rt, net in preds.items():  # alternating step by step: the same load for each
+                samples[rt]["new"].append(
+                    net.predict(sdf, pf, q, _F_G_N, grid_key=(rep, i)).compute_s)
+                samples[rt]["cached"].append(
+                    net.predict(sdf, pf, q + 0.003, _F_G_N, grid_key=(rep, i)).compute_s)
     rows = {}
     for rt, net in preds.items():
         diff = max(float(np.max(np.abs(
