@@ -39,7 +39,7 @@ from tmd_torque.network.evaluate import latency_table
 from tmd_torque.network.model import CONFIGS, N_CONTACT, TorqueNet, flops_encoder, n_parameters
 from tmd_torque.network.weights import save_weights
 
-NODE_RUNTIMES = ("torch", "onnxruntime", "openvino")
+NODE_RUNTIMES = ("torch", "torch_traced", "onnxruntime", "openvino")
 FIRST = ("import json, sys; from tmd_torque.network.evaluate import first_calls; "
          "print(json.dumps(first_calls(sys.argv[1] or None, sys.argv[2], sys.argv[3] == '1', "
          "threads=int(sys.argv[4]))))")

@@ -274,3 +274,17 @@ def test_configure_warms_the_network_up_before_the_node_activates(ros, weights, 
     finally:
         h.close()
         gc.unfreeze()
+
+
+def test_a_bad_network_runtime_parameter_is_refused_in_one_line(ros):
+    """network_runtime outside serving.RUNTIMES: the node does not start, and says why in one
+    line naming the parameter and the choices."""
+    from tmd_torque.ros.parameters import ParameterError
+
+    with pytest.raises(ParameterError) as err:
+        TorquePredictorNode(parameter_overrides=[
+            Parameter("predictor", value="network"), Parameter("network_runtime",
+                                                               value="tensorrt")])
+    text = str(err.value)
+    assert "\n" not in text and "network_runtime" in text and "'tensorrt'" in text
+    assert "onnxruntime" in text and "openvino" in text

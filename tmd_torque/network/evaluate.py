@@ -184,8 +184,8 @@ _POSE_FEATURES = (0.0, 0.0, -1.0, 0.0, 0.0, 0.12)
 _F_G_N = 5.0
 
 
-def node_path_table(weights=None, runtimes=("torch", "onnxruntime", "openvino"), n: int = 200,
-                    repeats: int = 3, threads: int = 1) -> dict:
+def node_path_table(weights=None, runtimes=("torch", "torch_traced", "onnxruntime", "openvino"),
+                    n: int = 200, repeats: int = 3, threads: int = 1) -> dict:
     """Module docstring. ``runtimes[0]`` is the baseline of the ratios."""
     from tmd_torque.network.runtime import NetworkPredictor, dummy_grid_m
 
