@@ -256,15 +256,19 @@ class NodeDiagnostics:
 
     ``content()`` gives the status dict; ``level(content, previous)`` its level and message
     (default ``node_level``). A failing ``content`` is logged and publishes an ERROR status
-    saying so: the report never kills the node."""
+    saying so: the report never kills the node. ``qualified``: the name with the node's
+    namespace, ``"left/<node name>: <what>"`` in ``/left`` (the same without one), so that the
+    statuses of two hands differ."""
 
     def __init__(self, node, what: str, content: Callable[[], dict], *,
                  level: Callable[[Mapping[str, Any], Mapping[str, Any] | None],
                                  tuple[bytes, str]] | None = None,
-                 hardware_id: str = "tmd_hand", period_s: float = 1.0) -> None:
+                 hardware_id: str = "tmd_hand", period_s: float = 1.0,
+                 qualified: bool = False) -> None:
         from rclpy.clock import Clock, ClockType
 
-        self.node, self.name, self.hardware_id = node, f"{node.get_name()}: {what}", hardware_id
+        who = node.get_fully_qualified_name().lstrip("/") if qualified else node.get_name()
+        self.node, self.name, self.hardware_id = node, f"{who}: {what}", hardware_id
         self.content, self.level = content, level or node_level
         self.previous: dict | None = None
         self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)

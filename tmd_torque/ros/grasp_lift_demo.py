@@ -265,7 +265,8 @@ class PredictorLatency:
         from tmd_torque.ros.diagnostics import DIAGNOSTICS_READER_QOS, DIAGNOSTICS_TOPIC
         from tmd_torque.ros.torque_predictor_node import STATUS_WHAT
 
-        self.name = f"torque_predictor: {STATUS_WHAT}"
+        ns = node.get_namespace().strip("/")  # the suite's (the status is named with it)
+        self.name = f"{ns + '/' if ns else ''}torque_predictor: {STATUS_WHAT}"
         self.new_grid: dict | None = None
         self.reports = 0
         node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,

@@ -40,12 +40,13 @@ Publishes
     ``torques`` (tmd_torque_msgs/JointTorques, reliable, depth 1) at ``publish_rate_hz`` while
     active and the inputs are fresh; always clamped to the hand's torque limits, with the
     predictor's name and its compute time.
-    ``/diagnostics`` (every second in every state): ``torque_predictor: torque prediction``
+    ``/diagnostics`` (every second in every state): ``torque_predictor: torque prediction`` (in a
+        namespace with it: ``left/torque_predictor: torque prediction``)
         with the lifecycle state, the predictor, why no torques are published
         (``waiting_for``), the inputs' ages, the compute time per torque message (a step on
         the cached grid), per grid (the encoder and the grid's contact field) and of a new grid
-        (that and the first step on it: ``new_grid_latency``) (p50 / p99, ms, since
-        configure), rejections per reason. OK while publishing, inactive, or waiting for
+        (that and the first step on it, where one ran: ``new_grid_latency``) (p50 / p99, ms,
+        since configure), rejections per reason. OK while publishing, inactive, or waiting for
         the gravity ramp to start (the idle state); WARN while an input is missing or stale
         although the ramp runs, or while rejections grow.
 Services
@@ -124,8 +125,10 @@ class TorquePredictorNode(ManagedNode):
         super().__init__("torque_predictor", **kwargs)
         #: the parameters (tmd_torque/ros/params/torque_predictor.yaml)
         self.params = NodeParameters(self, "torque_predictor", on_change=self._on_params)
+        # named with the namespace (``left/torque_predictor: ...``): the demo of each hand reads
+        # its own
         self.diagnostics = diag.NodeDiagnostics(self, STATUS_WHAT, self.status,
-                                                level=self.status_level)
+                                                level=self.status_level, qualified=True)
         self.start_up()
 
     # -- parameters and status ----------------------------------------------------------------
@@ -230,6 +233,8 @@ class TorquePredictorNode(ManagedNode):
         self.grid_latency = diag.LatencyWindow()
         #: a new grid's whole cost: its per-grid work plus the first step on it (the encoder,
         #: the contact field, the features and the head); the per-grid part waits here for it
+        #: (a grid replaced before any step ran on it, e.g. while the ramp is idle, counts
+        #: with its per-grid work alone)
         self.new_grid_latency = diag.LatencyWindow()
         self._new_grid_prepare_s: float | None = None
         #: why the latest timer tick published nothing (None: it published)
@@ -364,6 +369,8 @@ class TorquePredictorNode(ManagedNode):
                 self.predictor.prepare(grid, key)
                 self.prepare_times_s.append(time.perf_counter() - t0)
                 self.grid_latency.add(self.prepare_times_s[-1])
+                if self._new_grid_prepare_s is not None:  # replaced before a step ran on it
+                    self.new_grid_latency.add(self._new_grid_prepare_s)
                 self._new_grid_prepare_s = self.prepare_times_s[-1]
             except (ValueError, conv.ConversionError) as err:
                 self._warn("sdf_grid", f"sdf_grid not usable: {err}")
