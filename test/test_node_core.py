@@ -7,6 +7,7 @@ import math
 import pytest
 
 from tmd_torque.control.pacing import Pacer
+from tmd_torque.network.serving import DEFAULT_RUNTIME
 from tmd_torque.perception.sdf_grid import DEFAULT_GRID, GridSpec
 from tmd_torque.torques.options import check_trained_grid, predictor_options
 
@@ -52,7 +53,7 @@ def test_pacing_as_fast_as_possible_and_bad_settings():
 
 
 def test_predictor_options():
-    assert predictor_options("network") == {"weights": None, "runtime": "openvino"}
+    assert predictor_options("network") == {"weights": None, "runtime": DEFAULT_RUNTIME}
     assert predictor_options("network_observed", network_weights="/w/x",
                              network_runtime="torch") == {"weights": "/w/x", "runtime": "torch"}
     assert predictor_options("optimizer", object_spec="ycb:025_mug") == \

@@ -9,8 +9,11 @@ simulation evaluates the runtime the node serves.
 ``DEFAULT_RUNTIME`` is chosen by the node-path latency bench (``bench/bench_network.py
 --node-path``: a new grid = encoder + the grid's contact field + one step, and a step on the
 cached grid, p50 / p99 after the warm-up, the first calls of a fresh process, and the torques'
-agreement with eager torch; docs/NETWORK.md has the numbers). The per-step head is
-``runtime.SplitHead`` in numpy for every runtime, so the runtime sets the new-grid cost.
+agreement with eager torch; docs/NETWORK.md has the numbers): onnxruntime, whose first
+inference in a fresh process costs a third to a half of OpenVINO's, whose new-grid p50 / p99
+were at or below OpenVINO's (quiet: 1.75 / 1.99 ms against 1.86 / 2.43 for the full pass) and
+whose torques agree with eager torch within 3e-7 N m. The per-step head is ``runtime.SplitHead``
+in numpy for every runtime, so the runtime sets the new-grid cost only.
 
 No torch import here: the CLI's parser and the parameter schema read these names.
 """
@@ -20,7 +23,7 @@ from __future__ import annotations
 #: the runtimes ``runtime.make_runtime`` builds (``runtime`` module docstring)
 RUNTIMES = ("torch", "torch_traced", "onnxruntime", "openvino")
 #: the runtime every face serves by default (module docstring: why this one)
-DEFAULT_RUNTIME = "openvino"
+DEFAULT_RUNTIME = "onnxruntime"
 #: warm-up rounds of a ``runtime.NetworkPredictor`` as it is built (each: a new grid, then a
 #: step on it; ``NetworkPredictor.warm_up``); torque_predictor's ``network_warm_up_rounds``
 WARM_UP_ROUNDS = 10
