@@ -9,10 +9,11 @@ simulation evaluates the runtime the node serves.
 ``DEFAULT_RUNTIME`` is chosen by the node-path latency bench (``bench/bench_network.py
 --node-path``: a new grid = encoder + the grid's contact field + one step, and a step on the
 cached grid, p50 / p99 after the warm-up, the first calls of a fresh process, and the torques'
-agreement with eager torch; docs/NETWORK.md has the numbers): onnxruntime, whose first
-inference in a fresh process costs a third to a half of OpenVINO's, whose new-grid p50 / p99
-were at or below OpenVINO's (quiet: 1.75 / 1.99 ms against 1.86 / 2.43 for the full pass) and
-whose torques agree with eager torch within 3e-7 N m. The per-step head is ``runtime.SplitHead``
+agreement with eager torch; docs/BENCHMARKS.md has the numbers): onnxruntime, whose first
+inference in a fresh process costs a tenth to a half of OpenVINO's, whose new-grid p50 and p99
+were below OpenVINO's in three of four loaded runs (quiet: 1.75 / 1.99 ms against 1.86 / 2.43
+for the full pass), whose torques agree with eager torch within 3e-7 N m, and which the
+simulation's evaluations were run with. The per-step head is ``runtime.SplitHead``
 in numpy for every runtime, so the runtime sets the new-grid cost only.
 
 No torch import here: the CLI's parser and the parameter schema read these names.
