@@ -36,6 +36,12 @@ skipped (F_g^max < 0.1 N), the median and q90 of r and the infeasible share, for
 perturbation. Writes ``--out`` (JSON, rewritten atomically after every object; a rerun with the
 same settings resumes from it) and ``--out-md`` (markdown table).
 
+Yield only (``--no-continuity``): every kept grasp is closed by ``close_and_bound`` and no label
+is solved; the table then gives per family the usable grasps per object (F_g^max >= 0.1 N), the
+share of objects with >= ``--min-usable`` (8) usable grasps, the usable / closed grasps per
+grasp type (``meta["grasp_type"]``) and the CPU s (sampling + closing) per usable grasp.
+``--grasp-types`` sets the sampler's types (``power``, ``auto``, or names joined by ``+``).
+
     OMP_NUM_THREADS=1 python bench/bench_label_continuity.py --objects-per-family 2 \
         [--candidates 64] [--grasps-per-object 3] [--draws 4] [--families mug bowl ...]
 """
@@ -146,6 +152,11 @@ def label_draws(gc, obj, kin, cfg, args, oseed, j, f_g, gap_window_m) -> dict:
     return g
 
 
+def grasp_types_arg(text: str):
+    """``--grasp-types``: "auto" or names joined by "+" (e.g. "power", "precision+tripod")."""
+    return "auto" if text == "auto" else tuple(text.split("+"))
+
+
 def bench_object(entry, args, kin) -> dict:
     cfg = LabelConfig(seed=args.seed, n_candidates=args.candidates)
     t0 = time.perf_counter()
@@ -153,18 +164,21 @@ def bench_object(entry, args, kin) -> dict:
     t_load = time.perf_counter() - t0
     oseed = object_seed(entry.object_id)
     t = time.perf_counter()
+    c0 = time.process_time()
     grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
                            kin=kin, config=SamplerConfig(
-                               contact_threshold_m=cfg.contact_threshold_m))
+                               contact_threshold_m=cfg.contact_threshold_m,
+                               grasp_types=grasp_types_arg(args.grasp_types)))
     t_sample = time.perf_counter() - t
     rec = {"object_id": entry.object_id, "spec": entry.spec, "family": entry.family,
            "collision": obj.meta.get("collision"), "n_pieces": len(obj.collision_meshes),
            "load_s": round(t_load, 2), "sampling_s": round(t_sample, 2),
            "n_kept": len(grasps), "grasps": []}
+    n_close = len(grasps) if args.no_continuity else args.grasps_per_object
     settings = SimSettings()
     scene = build_scene(obj, settings) if grasps else None
-    for j, grasp in enumerate(grasps[: args.grasps_per_object]):
-        g = {"group": int(grasp.group)}
+    for j, grasp in enumerate(grasps[:n_close]):
+        g = {"group": int(grasp.group), "grasp_type": grasp.meta.get("grasp_type", "power")}
         try:
             # the label generator's step (data/labels.py): close in the protocol, problem of the
             # closed grasp, F_g^max, with the generator's seeds and settings
@@ -209,15 +223,22 @@ def bench_object(entry, args, kin) -> dict:
             g["status"] = "skipped"
             rec["grasps"].append(g)
             continue
+        if args.no_continuity:
+            g["status"] = "usable"
+            rec["grasps"].append(g)
+            continue
         g.update(label_draws(gc, obj, kin, cfg, args, oseed, j, args.load_fraction * f_max,
                              None))
         rec["grasps"].append(g)
     rec["total_s"] = round(time.perf_counter() - t0, 2)
+    rec["cpu_s"] = round(time.process_time() - c0, 2)
     return rec
 
 
-def summarise(records: list[dict], families: list[str], model: str = "threshold") -> list[dict]:
-    """Rows per family; ``model`` 'gap': the continuous model's entries of the grasps."""
+def summarise(records: list[dict], families: list[str], model: str = "threshold",
+              min_usable: int = 8) -> list[dict]:
+    """Rows per family; ``model`` 'gap': the continuous model's entries of the grasps;
+    ``min_usable``: the share column's count of usable grasps per object."""
     rows = []
     for fam in families:
         recs = [r for r in records if r["family"] == fam]
@@ -242,6 +263,28 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
                "solve_s_q90": float(np.percentile(st, 90)) if st else float("nan"),
                "n_contacts_median": float(np.median(nc)) if (nc := [
                    g["n_contacts"] for g in gs if "n_contacts" in g]) else float("nan")}
+        ok = ("usable", "ok", "base infeasible")
+        usable = [sum(g.get("status") in ok for g in (
+            [x["gap"] for x in r["grasps"] if "gap" in x] if model == "gap" else r["grasps"]))
+            for r in recs]
+        # the share of objects with >= min_usable usable grasps: exact only when every kept
+        # grasp was closed (--no-continuity), else a lower bound
+        row["usable_share_exact"] = all(len(r["grasps"]) == r["n_kept"] for r in recs)
+        row["usable_mean"] = float(np.mean(usable))
+        row["usable_min"] = int(min(usable))
+        row["min_usable_share"] = float(np.mean([u >= min_usable for u in usable]))
+        row["cpu_s_per_usable"] = (float(sum(r.get("cpu_s", np.nan) for r in recs)
+                                         / sum(usable)) if sum(usable) else float("nan"))
+        types: dict[str, list[int]] = {}
+        for r in recs:
+            for x in r["grasps"]:
+                y = x.get("gap", {}) if model == "gap" else x
+                if model == "gap" and "gap" not in x:
+                    continue
+                t = types.setdefault(x.get("grasp_type", "power"), [0, 0])
+                t[0] += 1
+                t[1] += y.get("status") in ok
+        row["grasps_per_type"] = {k: {"closed": v[0], "usable": v[1]} for k, v in types.items()}
         for kind in ("joints", "pose"):
             rel = [v for g in gs if kind in g for v in g[kind]["rel"]]
             inf = sum(g[kind]["infeasible"] for g in gs if kind in g)
@@ -256,15 +299,40 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
 
 def all_rows(records: list[dict], families: list[str], args) -> list[dict]:
     """The threshold model's rows, then (with ``--gap-window-mm``) the continuous model's."""
-    rows = summarise(records, families)
+    n = getattr(args, "min_usable", 8)
+    rows = summarise(records, families, min_usable=n)
     if args.gap_window_mm is not None:
-        rows += summarise(records, families, "gap")
+        rows += summarise(records, families, "gap", min_usable=n)
     return rows
 
 
 def markdown(rows: list[dict], args) -> str:
     def pct(v):
         return "n/a" if not np.isfinite(v) else f"{100 * v:.1f}"
+
+    if getattr(args, "no_continuity", False):
+        lines = [
+            f"Settings: {args.objects_per_family} objects per family (household sequence), "
+            f"{args.candidates} sampler candidates, grasp types {args.grasp_types}; every kept "
+            "grasp closed by the protocol (close_and_bound); usable = F_g^max >= 0.1 N.",
+            "",
+            f"| family | model | objects | kept/object (mean, min) | usable/object (mean, min) "
+            f"| objects with >= {args.min_usable} usable | skipped | usable per type "
+            "| CPU s per usable grasp | s/object |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            per_type = ", ".join(f"{k} {v['usable']}/{v['closed']}"
+                                 for k, v in sorted(r["grasps_per_type"].items())) or "-"
+            cpu = r["cpu_s_per_usable"]
+            lines.append(
+                f"| {r['family']} | {r.get('model', 'threshold')} | {r['objects']} | "
+                f"{r['yield_mean']:.1f}, {r['yield_min']} | "
+                f"{r['usable_mean']:.1f}, {r['usable_min']} | {pct(r['min_usable_share'])} % | "
+                f"{r['skipped']} ({pct(r['skip_share'])} %) | {per_type} | "
+                f"{'n/a' if not np.isfinite(cpu) else f'{cpu:.1f}'} | "
+                f"{r['s_per_object']:.0f} |")
+        return "\n".join(lines) + "\n"
 
     lines = [
         f"Settings: {args.objects_per_family} objects per family (household sequence), "
@@ -306,6 +374,12 @@ def main(argv=None) -> int:
                     help="contact stiffness (N/m) of the continuous model (default 1000)")
     ap.add_argument("--families", nargs="*", default=None,
                     help="default: every family of the household sequence")
+    ap.add_argument("--no-continuity", action="store_true",
+                    help="yield only: close every kept grasp, skip the perturbation part")
+    ap.add_argument("--min-usable", type=int, default=8,
+                    help="the share column: objects with at least this many usable grasps")
+    ap.add_argument("--grasp-types", default="power",
+                    help='sampler grasp types: "auto" or names joined by "+" (default power)')
     ap.add_argument("--out", type=Path, default=Path("bench/data/label_continuity.json"))
     ap.add_argument("--out-md", type=Path, default=Path("bench/data/label_continuity.md"))
     args = ap.parse_args(argv)
@@ -315,8 +389,14 @@ def main(argv=None) -> int:
         ap.error(f"unknown families {sorted(unknown)}")
     if args.objects_per_family < 1 or args.draws < 1 or not 0 < args.load_fraction <= 1:
         ap.error("need --objects-per-family >= 1, --draws >= 1, 0 < --load-fraction <= 1")
+    try:
+        SamplerConfig(grasp_types=grasp_types_arg(args.grasp_types))
+    except ValueError as exc:
+        ap.error(str(exc))
     settings = {k: getattr(args, k) for k in ("candidates", "grasps_per_object", "draws",
                                               "load_fraction", "seed")}
+    if args.no_continuity or args.grasp_types != "power":
+        settings.update(no_continuity=args.no_continuity, grasp_types=args.grasp_types)
     if args.gap_window_mm is not None:
         settings["gap_window_mm"] = args.gap_window_mm
         if args.gap_k is not None:
