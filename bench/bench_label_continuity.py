@@ -23,10 +23,30 @@ For every family (the household sequence ``hh-<k>`` of ``tmd_torque.data.split``
    for draws that stay optimal; a draw whose problem has no contacts or whose solve is not
    optimal counts as infeasible.
 
+With ``--gap-window-mm W`` every closed grasp is also labelled by the continuous contact model
+(``grasps.contacts``: every potential point within W mm with its gap, ``optimizer.model``
+Eq. 3a; ``--gap-k``: its contact stiffness, N/m) on the same closed grasp: its own F_g^max
+(``fg_max`` on the gapped problem, the same seeds), the base label at ``--load-fraction`` of
+it and the same perturbation draws; the records get a ``gap`` entry beside the threshold
+model's and the table a row per model.
+The solve time (CPU s) of every label is recorded (``solve_s``).
+
 Reported per family: objects, grasps kept per object (yield: mean, min), share of kept grasps
 skipped (F_g^max < 0.1 N), the median and q90 of r and the infeasible share, for each
-perturbation. Writes ``--out`` (JSON, rewritten atomically after every object; a rerun with the
+perturbation, and the sampler's cost: usable grasps (kept and not skipped) and the sampler's
+CPU time (this process, ``time.process_time``) per usable grasp, alone and with the label
+generator's step 2 of every kept grasp (the closing and F_g^max a skipped grasp costs too); with
+``--other-seed-offset K`` also the skip share when grasp j is closed with pose-noise seed j + K
+(the evaluation's seeds are not the labels'). ``--no-continuity`` stops
+after step 2 (yield, skip share and cost only; use ``--grasps-per-object 24`` to close every
+kept grasp). Writes ``--out`` (JSON, rewritten atomically after every object; a rerun with the
 same settings resumes from it) and ``--out-md`` (markdown table).
+
+Yield only (``--no-continuity``): every kept grasp is closed by ``close_and_bound`` and no label
+is solved; the table then gives per family the usable grasps per object (F_g^max >= 0.1 N), the
+share of objects with >= ``--min-usable`` (8) usable grasps, the usable / closed grasps per
+grasp type (``meta["grasp_type"]``) and the CPU s (sampling + closing) per usable grasp.
+``--grasp-types`` sets the sampler's types (``power``, ``auto``, or names joined by ``+``).
 
     OMP_NUM_THREADS=1 python bench/bench_label_continuity.py --objects-per-family 2 \
         [--candidates 64] [--grasps-per-object 3] [--draws 4] [--families mug bowl ...]
@@ -51,6 +71,7 @@ from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.objects.household import HOUSEHOLD_FAMILIES
+from tmd_torque.optimizer.fg_max import fg_max
 from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.optimizer.solver import solve
 from tmd_torque.sim.protocol import close_and_bound
@@ -88,16 +109,58 @@ def perturb_pose(grasp, rng):
                    quat_xyzw_object_hand=r.as_quat())
 
 
-def relabel(grasp, obj, kin, threshold, f_g, rng):
-    """(tau or None, n_contacts) of a grasp at F_g through the label path's problem and solve."""
+def relabel(grasp, obj, kin, threshold, f_g, rng, gap_window_m=None, times=None, k=None):
+    """(tau or None, n_contacts) of a grasp at F_g through the label path's problem and solve
+    (``gap_window_m``: the continuous contact model); the solve's CPU time goes to ``times``."""
     try:
-        problem, g_dir = problem_from_grasp(grasp, obj, kin, threshold_m=threshold)
+        kw = {} if k is None else {"k_n_per_m": k}
+        problem, g_dir = problem_from_grasp(grasp, obj, kin, threshold_m=threshold,
+                                            gap_window_m=gap_window_m, **kw)
     except ValueError:
         return None, 0
     if problem.n_contacts == 0:
         return None, 0
+    t = time.process_time()
     sol = solve(problem, gravity_wrench(float(f_g), g_dir), rng)
+    if times is not None:
+        times.append(time.process_time() - t)
     return (np.asarray(sol.tau_nm, float) if sol.status == "optimal" else None), problem.n_contacts
+
+
+def label_draws(gc, obj, kin, cfg, args, oseed, j, f_g, gap_window_m) -> dict:
+    """Base label and perturbation draws of one closed grasp at F_g under one contact model."""
+    times: list[float] = []
+    rng = np.random.default_rng([args.seed, oseed, 7, j])
+    k = args.gap_k if gap_window_m is not None else None
+    tau0, n0 = relabel(gc, obj, kin, cfg.contact_threshold_m, f_g, rng, gap_window_m, times, k)
+    g = {"n_contacts_base": n0}
+    if tau0 is None:
+        g["status"] = "base infeasible"
+        g["solve_s"] = times
+        return g
+    g["status"] = "ok"
+    g["tau0_norm_nm"] = round(float(np.linalg.norm(tau0)), 5)
+    for kind, fn in (("joints", perturb_joints), ("pose", perturb_pose)):
+        rel, infeasible, counts = [], 0, []
+        for d in range(args.draws):
+            prng = np.random.default_rng([args.seed, oseed, 8, j, d, kind == "pose"])
+            tau, n_c = relabel(fn(gc, prng), obj, kin, cfg.contact_threshold_m, f_g,
+                               np.random.default_rng([args.seed, oseed, 9, j, d]),
+                               gap_window_m, times, k)
+            counts.append(n_c)
+            if tau is None:
+                infeasible += 1
+            else:
+                rel.append(float(np.linalg.norm(tau - tau0) / np.linalg.norm(tau0)))
+        g[kind] = {"rel": [round(v, 5) for v in rel], "infeasible": infeasible,
+                   "n_contacts": counts}
+    g["solve_s"] = [round(v, 4) for v in times]
+    return g
+
+
+def grasp_types_arg(text: str):
+    """``--grasp-types``: "auto" or names joined by "+" (e.g. "power", "precision+tripod")."""
+    return "auto" if text == "auto" else tuple(text.split("+"))
 
 
 def bench_object(entry, args, kin) -> dict:
@@ -107,21 +170,26 @@ def bench_object(entry, args, kin) -> dict:
     t_load = time.perf_counter() - t0
     oseed = object_seed(entry.object_id)
     t = time.perf_counter()
+    c0 = time.process_time()
     grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
                            kin=kin, config=SamplerConfig(
-                               contact_threshold_m=cfg.contact_threshold_m))
-    t_sample = time.perf_counter() - t
+                               contact_threshold_m=cfg.contact_threshold_m,
+                               grasp_types=grasp_types_arg(args.grasp_types)))
+    t_sample, cpu_sample = time.perf_counter() - t, time.process_time() - c0
     rec = {"object_id": entry.object_id, "spec": entry.spec, "family": entry.family,
            "collision": obj.meta.get("collision"), "n_pieces": len(obj.collision_meshes),
            "load_s": round(t_load, 2), "sampling_s": round(t_sample, 2),
-           "n_kept": len(grasps), "grasps": []}
+           "sampling_cpu_s": round(cpu_sample, 2),
+           "n_kept": len(grasps), "grasps": [], "closing_cpu_s": 0.0}
+    n_close = len(grasps) if args.no_continuity else args.grasps_per_object
     settings = SimSettings()
     scene = build_scene(obj, settings) if grasps else None
-    for j, grasp in enumerate(grasps[: args.grasps_per_object]):
-        g = {"group": int(grasp.group)}
+    for j, grasp in enumerate(grasps[:n_close]):
+        g = {"group": int(grasp.group), "grasp_type": grasp.meta.get("grasp_type", "power")}
         try:
             # the label generator's step (data/labels.py): close in the protocol, problem of the
             # closed grasp, F_g^max, with the generator's seeds and settings
+            c_close = time.process_time()
             bg = close_and_bound(
                 grasp, obj, seed=j, settings=settings, scene=scene, kin=kin,
                 threshold_m=cfg.contact_threshold_m,
@@ -130,6 +198,7 @@ def bench_object(entry, args, kin) -> dict:
                 n_loads=cfg.labels_per_grasp, f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n,
                 fg_max_rtol=cfg.fg_max_rtol, fg_max_solves=cfg.fg_max_solves,
                 fg_max_time_s=cfg.grasp_budget_s)
+            rec["closing_cpu_s"] += time.process_time() - c_close
             gc, problem, fm = bg.closed.grasp_closed(), bg.problem, bg.fg_max
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
             g["status"] = f"error: {type(exc).__name__}: {exc}"[:160]
@@ -138,38 +207,64 @@ def bench_object(entry, args, kin) -> dict:
         f_max = float(fm.f_g_max_n)
         f_max = min(f_max, cfg.f_g_cap_n) if np.isfinite(f_max) else cfg.f_g_cap_n
         g.update(f_g_max_n=round(f_max, 3), n_contacts=int(problem.n_contacts))
+        if args.other_seed_offset is not None:
+            # the evaluation closes grasp i with pose-noise seed (seed + i), not the label
+            # generator's j: the same grasp closed with another seed
+            try:
+                bo = close_and_bound(
+                    grasp, obj, seed=j + args.other_seed_offset, settings=settings,
+                    scene=scene, kin=kin, threshold_m=cfg.contact_threshold_m,
+                    fg_max_rng=np.random.default_rng([cfg.seed, oseed, 1, j]),
+                    f_g_rng=np.random.default_rng([cfg.seed, oseed, 2, j]),
+                    f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n,
+                    fg_max_rtol=cfg.fg_max_rtol, fg_max_solves=cfg.fg_max_solves,
+                    fg_max_time_s=cfg.grasp_budget_s)
+                g["other_seed_skipped"] = not bo.f_g_max_n >= cfg.f_g_min_n
+            except (ValueError, RuntimeError, np.linalg.LinAlgError):
+                g["other_seed_skipped"] = True
+        if args.gap_window_mm is not None:
+            # the continuous model on the same closed grasp: its own F_g^max (same seeds)
+            w_m = 1e-3 * args.gap_window_mm
+            kw = {} if args.gap_k is None else {"k_n_per_m": args.gap_k}
+            pg, g_dir = problem_from_grasp(gc, obj, kin, threshold_m=cfg.contact_threshold_m,
+                                           gap_window_m=w_m, **kw)
+            t = time.process_time()
+            fmg = fg_max(pg, g_dir, np.random.default_rng([cfg.seed, oseed, 1, j]),
+                         max_solves=cfg.fg_max_solves, rtol=cfg.fg_max_rtol,
+                         max_time_s=cfg.grasp_budget_s)
+            fg_s = time.process_time() - t
+            fmax_g = float(fmg.f_g_max_n)
+            fmax_g = min(fmax_g, cfg.f_g_cap_n) if np.isfinite(fmax_g) else cfg.f_g_cap_n
+            gg = {"f_g_max_n": round(fmax_g, 3), "n_contacts": int(pg.n_contacts),
+                  "fg_max_s": round(fg_s, 3)}
+            if fmax_g >= cfg.f_g_min_n and args.no_continuity:
+                gg["status"] = "usable"
+            elif fmax_g >= cfg.f_g_min_n:
+                gg.update(label_draws(gc, obj, kin, cfg, args, oseed, j,
+                                      args.load_fraction * fmax_g, w_m))
+            else:
+                gg["status"] = "skipped"
+            g["gap"] = gg
         if not f_max >= cfg.f_g_min_n:
             g["status"] = "skipped"
             rec["grasps"].append(g)
             continue
-        f_g = args.load_fraction * f_max
-        rng = np.random.default_rng([args.seed, oseed, 7, j])
-        tau0, _ = relabel(gc, obj, kin, cfg.contact_threshold_m, f_g, rng)
-        if tau0 is None:
-            g["status"] = "base infeasible"
+        if args.no_continuity:
+            g["status"] = "usable"
             rec["grasps"].append(g)
             continue
-        g["status"] = "ok"
-        g["tau0_norm_nm"] = round(float(np.linalg.norm(tau0)), 5)
-        for kind, fn in (("joints", perturb_joints), ("pose", perturb_pose)):
-            rel, infeasible, counts = [], 0, []
-            for d in range(args.draws):
-                prng = np.random.default_rng([args.seed, oseed, 8, j, d, kind == "pose"])
-                tau, n_c = relabel(fn(gc, prng), obj, kin, cfg.contact_threshold_m, f_g,
-                                   np.random.default_rng([args.seed, oseed, 9, j, d]))
-                counts.append(n_c)
-                if tau is None:
-                    infeasible += 1
-                else:
-                    rel.append(float(np.linalg.norm(tau - tau0) / np.linalg.norm(tau0)))
-            g[kind] = {"rel": [round(v, 5) for v in rel], "infeasible": infeasible,
-                       "n_contacts": counts}
+        g.update(label_draws(gc, obj, kin, cfg, args, oseed, j, args.load_fraction * f_max,
+                             None))
         rec["grasps"].append(g)
     rec["total_s"] = round(time.perf_counter() - t0, 2)
+    rec["cpu_s"] = round(time.process_time() - c0, 2)
     return rec
 
 
-def summarise(records: list[dict], families: list[str]) -> list[dict]:
+def summarise(records: list[dict], families: list[str], model: str = "threshold",
+              min_usable: int = 8) -> list[dict]:
+    """Rows per family; ``model`` 'gap': the continuous model's entries of the grasps;
+    ``min_usable``: the share column's count of usable grasps per object."""
     rows = []
     for fam in families:
         recs = [r for r in records if r["family"] == fam]
@@ -177,7 +272,10 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
             continue
         kept = [r["n_kept"] for r in recs]
         gs = [g for r in recs for g in r["grasps"]]
+        if model == "gap":
+            gs = [g["gap"] for g in gs if "gap" in g]
         closed = [g for g in gs if "f_g_max_n" in g]
+        usable = len(closed) - sum(g.get("status") == "skipped" for g in closed)
         row = {"family": fam, "new": fam in HOUSEHOLD_FAMILIES, "objects": len(recs),
                "collision": sorted({str(r["collision"]) for r in recs}),
                "yield_mean": float(np.mean(kept)), "yield_min": int(min(kept)),
@@ -185,7 +283,47 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
                "errors": sum(str(g.get("status", "")).startswith("error") for g in gs),
                "skip_share": (sum(g.get("status") == "skipped" for g in closed) / len(closed)
                               if closed else float("nan")),
-               "s_per_object": float(np.mean([r["total_s"] for r in recs]))}
+               "s_per_object": float(np.mean([r["total_s"] for r in recs])),
+               "usable": usable,
+               "other_seed_skip_share": (
+                   sum(g["other_seed_skipped"] for g in closed) / len(closed)
+                   if closed and all("other_seed_skipped" in g for g in closed)
+                   else float("nan")),
+               "sampling_cpu_s_per_usable": (
+                   sum(r.get("sampling_cpu_s", float("nan")) for r in recs) / usable
+                   if usable else float("nan")),
+               # sampling + the label generator's closing and F_g^max of every kept grasp
+               "pipeline_cpu_s_per_usable": (
+                   sum(r.get("sampling_cpu_s", float("nan")) + r.get("closing_cpu_s", float("nan"))
+                       for r in recs) / usable if usable else float("nan")),
+               "model": model,
+               "solve_s_median": float(np.median(st)) if (st := [
+                   v for g in gs for v in g.get("solve_s", [])]) else float("nan"),
+               "solve_s_q90": float(np.percentile(st, 90)) if st else float("nan"),
+               "n_contacts_median": float(np.median(nc)) if (nc := [
+                   g["n_contacts"] for g in gs if "n_contacts" in g]) else float("nan")}
+        ok = ("usable", "ok", "base infeasible")
+        usable = [sum(g.get("status") in ok for g in (
+            [x["gap"] for x in r["grasps"] if "gap" in x] if model == "gap" else r["grasps"]))
+            for r in recs]
+        # the share of objects with >= min_usable usable grasps: exact only when every kept
+        # grasp was closed (--no-continuity), else a lower bound
+        row["usable_share_exact"] = all(len(r["grasps"]) == r["n_kept"] for r in recs)
+        row["usable_mean"] = float(np.mean(usable))
+        row["usable_min"] = int(min(usable))
+        row["min_usable_share"] = float(np.mean([u >= min_usable for u in usable]))
+        row["cpu_s_per_usable"] = (float(sum(r.get("cpu_s", np.nan) for r in recs)
+                                         / sum(usable)) if sum(usable) else float("nan"))
+        types: dict[str, list[int]] = {}
+        for r in recs:
+            for x in r["grasps"]:
+                y = x.get("gap", {}) if model == "gap" else x
+                if model == "gap" and "gap" not in x:
+                    continue
+                t = types.setdefault(x.get("grasp_type", "power"), [0, 0])
+                t[0] += 1
+                t[1] += y.get("status") in ok
+        row["grasps_per_type"] = {k: {"closed": v[0], "usable": v[1]} for k, v in types.items()}
         for kind in ("joints", "pose"):
             rel = [v for g in gs if kind in g for v in g[kind]["rel"]]
             inf = sum(g[kind]["infeasible"] for g in gs if kind in g)
@@ -198,9 +336,45 @@ def summarise(records: list[dict], families: list[str]) -> list[dict]:
     return rows
 
 
+def all_rows(records: list[dict], families: list[str], args) -> list[dict]:
+    """The threshold model's rows, then (with ``--gap-window-mm``) the continuous model's."""
+    n = getattr(args, "min_usable", 8)
+    rows = summarise(records, families, min_usable=n)
+    if args.gap_window_mm is not None:
+        rows += summarise(records, families, "gap", min_usable=n)
+    return rows
+
+
 def markdown(rows: list[dict], args) -> str:
     def pct(v):
         return "n/a" if not np.isfinite(v) else f"{100 * v:.1f}"
+
+    if getattr(args, "no_continuity", False):
+        lines = [
+            f"Settings: {args.objects_per_family} objects per family (household sequence), "
+            f"{args.candidates} sampler candidates, grasp types {args.grasp_types}; every kept "
+            "grasp closed by the protocol (close_and_bound); usable = F_g^max >= 0.1 N.",
+            "",
+            f"| family | model | objects | kept/object (mean, min) | usable/object (mean, min) "
+            f"| objects with >= {args.min_usable} usable | skipped | usable per type "
+            "| CPU s per usable grasp | sampling CPU s / usable | skipped, other seed "
+            "| s/object |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            per_type = ", ".join(f"{k} {v['usable']}/{v['closed']}"
+                                 for k, v in sorted(r["grasps_per_type"].items())) or "-"
+            cpu, sc = r["cpu_s_per_usable"], r["sampling_cpu_s_per_usable"]
+            lines.append(
+                f"| {r['family']} | {r.get('model', 'threshold')} | {r['objects']} | "
+                f"{r['yield_mean']:.1f}, {r['yield_min']} | "
+                f"{r['usable_mean']:.1f}, {r['usable_min']} | {pct(r['min_usable_share'])} % | "
+                f"{r['skipped']} ({pct(r['skip_share'])} %) | {per_type} | "
+                f"{'n/a' if not np.isfinite(cpu) else f'{cpu:.1f}'} | "
+                f"{'n/a' if not np.isfinite(sc) else f'{sc:.2f}'} | "
+                f"{pct(r['other_seed_skip_share'])} % | "
+                f"{r['s_per_object']:.0f} |")
+        return "\n".join(lines) + "\n"
 
     lines = [
         f"Settings: {args.objects_per_family} objects per family (household sequence), "
@@ -208,20 +382,26 @@ def markdown(rows: list[dict], args) -> str:
         f"{args.draws} draws per perturbation, F_g = {args.load_fraction} F_g^max; joints "
         "N(0, 0.2 deg), pose N(0, 0.3 mm) + N(0, 0.2 deg). r = |tau' - tau| / |tau| (%).",
         "",
-        "| family | new | objects | kept/object (mean, min) | grasps | skipped (F_g^max < 0.1 N) "
+        "| family | model | new | objects | kept/object (mean, min) | grasps "
+        "| skipped (F_g^max < 0.1 N) "
         "| joints: r median | r q90 | infeasible | pose: r median | r q90 | infeasible "
-        "| s/object |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| contacts (median) | solve CPU s (median, q90) | s/object "
+        "| usable | sampling CPU s/usable | + closing CPU s/usable | skipped, other seed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         j, p = r["joints"], r["pose"]
         lines.append(
-            f"| {r['family']} | {'yes' if r['new'] else ''} | {r['objects']} | "
+            f"| {r['family']} | {r.get('model', 'threshold')} | {'yes' if r['new'] else ''} | "
+            f"{r['objects']} | "
             f"{r['yield_mean']:.1f}, {r['yield_min']} | {r['grasps']} | "
             f"{r['skipped']} ({pct(r['skip_share'])} %) | {pct(j['median'])} | {pct(j['q90'])} | "
             f"{pct(j['infeasible_share'])} % of {j['draws']} | {pct(p['median'])} | "
             f"{pct(p['q90'])} | {pct(p['infeasible_share'])} % of {p['draws']} | "
-            f"{r['s_per_object']:.0f} |")
+            f"{r['n_contacts_median']:.0f} | {r['solve_s_median']:.2f}, {r['solve_s_q90']:.2f} | "
+            f"{r['s_per_object']:.0f} | {r['usable']} | {r['sampling_cpu_s_per_usable']:.2f} | "
+            f"{r['pipeline_cpu_s_per_usable']:.2f} | "
+            f"{pct(r['other_seed_skip_share'])} % |")
     return "\n".join(lines) + "\n"
 
 
@@ -233,8 +413,21 @@ def main(argv=None) -> int:
     ap.add_argument("--draws", type=int, default=4)
     ap.add_argument("--load-fraction", type=float, default=0.5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gap-window-mm", type=float, default=None,
+                    help="also label with the continuous contact model (gap window, mm; e.g. 3)")
+    ap.add_argument("--gap-k", type=float, default=None,
+                    help="contact stiffness (N/m) of the continuous model (default 1000)")
     ap.add_argument("--families", nargs="*", default=None,
                     help="default: every family of the household sequence")
+    ap.add_argument("--no-continuity", action="store_true",
+                    help="yield only: close every kept grasp, skip the perturbation part")
+    ap.add_argument("--other-seed-offset", type=int, default=None,
+                    help="also close each kept grasp j with pose-noise seed j + this (as the "
+                         "evaluation's seeds differ from the labels'); reports its skip share")
+    ap.add_argument("--min-usable", type=int, default=8,
+                    help="the share column: objects with at least this many usable grasps")
+    ap.add_argument("--grasp-types", default="power",
+                    help='sampler grasp types: "auto" or names joined by "+" (default power)')
     ap.add_argument("--out", type=Path, default=Path("bench/data/label_continuity.json"))
     ap.add_argument("--out-md", type=Path, default=Path("bench/data/label_continuity.md"))
     args = ap.parse_args(argv)
@@ -244,8 +437,20 @@ def main(argv=None) -> int:
         ap.error(f"unknown families {sorted(unknown)}")
     if args.objects_per_family < 1 or args.draws < 1 or not 0 < args.load_fraction <= 1:
         ap.error("need --objects-per-family >= 1, --draws >= 1, 0 < --load-fraction <= 1")
+    try:
+        SamplerConfig(grasp_types=grasp_types_arg(args.grasp_types))
+    except ValueError as exc:
+        ap.error(str(exc))
     settings = {k: getattr(args, k) for k in ("candidates", "grasps_per_object", "draws",
                                               "load_fraction", "seed")}
+    if args.no_continuity or args.grasp_types != "power":
+        settings.update(no_continuity=args.no_continuity, grasp_types=args.grasp_types)
+    if args.gap_window_mm is not None:
+        settings["gap_window_mm"] = args.gap_window_mm
+        if args.gap_k is not None:
+            settings["gap_k"] = args.gap_k
+    if args.other_seed_offset is not None:
+        settings["other_seed_offset"] = args.other_seed_offset
     records: list[dict] = []
     if args.out.is_file():
         old = json.loads(args.out.read_text())
@@ -264,8 +469,8 @@ def main(argv=None) -> int:
             args.out.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_text(args.out, json.dumps(
                 {"settings": settings, "objects": records,
-                 "families": summarise(records, families)}, indent=1))
-    rows = summarise(records, families)
+                 "families": all_rows(records, families, args)}, indent=1))
+    rows = all_rows(records, families, args)
     atomic_write_text(args.out, json.dumps({"settings": settings, "objects": records,
                                             "families": rows}, indent=1))
     md = markdown(rows, args)

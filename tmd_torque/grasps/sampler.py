@@ -18,15 +18,33 @@ Per candidate k (all randomness from the injected generator):
    D(s) = min(d_palm(s) - gap, d_fingers(s) - 2 mm, d_table(s) - 2 mm), d from MuJoCo's
    ``mj_geomDistance``, by sphere tracing s <- s - D(s) (|dD/ds| <= 1, so it never passes the
    root). Candidates whose hand starts inside the table (low side approaches) are rejected.
-5. Closing: in a small MuJoCo scene (hand on a mocap base, object fixed, table plane at z = 0,
-   no gravity) the position targets of j1 and j2 of all fingers ramp simultaneously from q0 to
-   fully closed within ``close_time_s``; a finger's targets freeze at its measured angles plus
+5. Proposal closing: in a small MuJoCo scene (hand on a mocap base, object fixed, table plane
+   at z = 0, no gravity; ``ClosingScene``, which also serves the approach of step 4) the
+   position targets of j1 and j2 of all fingers ramp simultaneously from q0 to fully closed
+   within ``close_time_s``; a finger's targets freeze at its measured angles plus
    ``hold_torque_nm / kp`` as soon as its contact normal force on the object (or the table)
-   exceeds ``stop_force_n``. After ``settle_time_s`` the measured q is the grasp's q.
+   exceeds ``stop_force_n``. After ``settle_time_s`` the measured q is the grasp's q, the
+   nominal closed hand that the evaluation protocol closes towards (``sim.protocol``, step 3:
+   from q opened by ``open_offset_rad``). This closing only proposes; whether the grasp holds
+   is decided by the protocol's own closing (holding check below).
 6. Contacts: ``grasp_contacts`` (hand potential points within ``contact_threshold_m``, the
    contacts module's 0.25 mm by default). A candidate is kept when
    the thumb and at least one other finger touch the object (fingers resting on the table are
    listed in ``meta["fingers_on_table"]``).
+
+Grasp types (``grasp_types``, module ``tmd_torque.grasps.grasp_types``). Steps 2-4 above are
+the power grasp. With ``grasp_types = "auto"`` (the choice rule by the object's extents) or a
+tuple of names, each candidate k gets a type (counts by the shares, order permuted by the
+generator, drawn after the power grasp's draws so that ``("power",)``, the default, gives the
+candidates of the power grasp alone bit for bit). A pinch type (precision, tripod, lateral) draws
+its own approach from above (a_z <= -0.5), pre-shape, aim and hand pose from a generator seeded
+by (one draw of the sampler's generator, k): the pinch point of the thumb and the opposing
+finger(s), computed from the kinematics along the closing ramp, goes to an aim point on the
+object's local narrow run at most a fingertip radius deep, with the pinch axis near horizontal;
+the hand moves along a until that pose or until a finger comes within ``finger_clearance_m`` of
+the object or the table or the palm within ``pinch_palm_gap_m`` of the object (so the palm need
+not touch); in the closing only the type's closing fingers go on to closed, the idle ones stop
+just past the pinch. ``meta["grasp_type"]`` records the type of every candidate.
 
 Score (default, ``score_kind = "epsilon_gws"``): the Ferrari-Canny epsilon quality, the radius of
 the largest origin-centred ball in the convex hull of the contact wrenches
@@ -44,18 +62,30 @@ spherical k-means (k-means++ seeding from the generator, cosine similarity), gro
 decreasing downward component -a_z of their mean direction (group 0 ~ top grasps); the best
 ``per_group`` (3) of each group are returned: 24 grasps per object when every group has enough.
 
-Holding check: a grasp is returned only if it can hold weight. Going down each group in
-score order, a candidate is accepted when its verified F_g^max (``optimizer.fg_max``, the elastic
-model with the torque limits, gravity along the object's -z) is >= ``min_fg_max_n`` (0.5 N),
-measured on the grasp as sampled: the contacts after closing in this sampler's scene, with the
-planned friction of ``hand.friction`` (0.8 x the simulated friction of each link). The
-search per candidate is capped by ``fg_max_solves`` and ``fg_max_time_s``; its generator is
-seeded from the sampler's generator and the candidate index; it stops as soon as a load >= the
-threshold is verified. Checked grasps carry ``meta["fg_verified_n"]`` (that verified load: a
-lower bound of F_g^max, >= the threshold for accepted grasps) and
-``meta["fg_max_rigid_bound_n"]`` (the rigid F_g^max, an upper bound). Groups with fewer than
-``per_group`` accepted grasps are reported (``sample_grasp_set``'s ``SamplingReport``, and a log
-line); ``min_fg_max_n = 0`` switches the check off (the grasp network's plain top 3).
+Holding check: a grasp is returned only if it can hold weight after the closing that the label
+generator and the evaluation will run. Going down each group in score order, a candidate is
+accepted when ``protocol_check`` passes: the grasp is closed by the evaluation protocol itself
+(``sim.protocol.close_and_bound``: ``GraspSimulation.close`` in ``sim.scene.build_scene``'s
+scene, table, object pose noise and settling of ``sim_settings``, the defaults of
+``sim.settings.SimSettings`` unless given), and the verified F_g^max (``optimizer.fg_max``, the
+elastic model with the torque limits, the planned friction of ``hand.friction`` (0.8 x the
+simulated friction of each link), gravity along the object's -z) of the CLOSED grasp (measured
+q, actual hand pose, contacts within ``contact_threshold_m``) is >= ``min_fg_max_n`` (0.5 N).
+The pose-noise seed of that closing is the index the grasp takes in the returned list, the seed
+with which ``data.labels`` closes grasp j (the groups are filled in order, so the index is known
+when the candidate is checked): the label generator's closing of a returned grasp is the checked
+one, bit for bit (the evaluation closes grasp i with its own seed, whose pose noise of
+0.1 mm / 0.1 deg can change a closing: the check does not cover that). The stored grasp is the
+one that was checked (the proposal's pose and q, the
+protocol's nominal input), not the closed result. The F_g^max search is capped by
+``fg_max_solves`` and ``fg_max_time_s``; its generator is seeded from the sampler's generator
+and the candidate index; it stops as soon as a load >= the threshold is verified. Checked
+grasps carry ``meta["protocol_seed"]``, ``meta["fg_verified_n"]`` (that verified load: a lower
+bound of F_g^max, >= the threshold for accepted grasps), ``meta["fg_max_rigid_bound_n"]`` (the
+rigid F_g^max, an upper bound) and the closed grasp's ``meta["protocol_n_contacts"]`` and
+``meta["protocol_fingers_in_contact"]``. Groups with fewer than ``per_group`` accepted grasps
+are reported (``sample_grasp_set``'s ``SamplingReport``, and a log line); ``min_fg_max_n = 0``
+switches the check off (the grasp network's plain top 3).
 """
 
 from __future__ import annotations
@@ -72,7 +102,20 @@ from scipy.spatial import ConvexHull, QhullError
 
 from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M, GraspContacts, contacts_at_pose
 from tmd_torque.grasps.format import N_GROUPS, Grasp
-from tmd_torque.grasps.problem import problem_from_contacts
+from tmd_torque.grasps.grasp_types import (
+    GRASP_TYPES,
+    PINCH_MAX_APPROACH_Z,
+    PINCH_PRESHAPE_TRIES,
+    POWER,
+    PinchKinematics,
+    assign_types,
+    closing_target,
+    pinch_closing_target,
+    place_pinch,
+    sample_preshape,
+    surface_points,
+    type_weights,
+)
 from tmd_torque.hand.description import (
     ACTUATED_JOINT_NAMES,
     FINGER_NAMES,
@@ -88,6 +131,7 @@ from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.hand.mjcf import hand_mjcf_parts
 from tmd_torque.objects import ObjectModel
 from tmd_torque.objects.mjcf import object_mjcf_parts
+from tmd_torque.sim.settings import SimSettings
 
 log = logging.getLogger(__name__)
 
@@ -123,6 +167,17 @@ class SamplerConfig:
     #: ``optimizer.solver.SolverOptions`` of the F_g^max check (None: the defaults)
     solver_options: object = None
     contact_threshold_m: float = DEFAULT_THRESHOLD_M
+    #: ``sim.settings.SimSettings`` of the protocol closing of the F_g^max check (None: the
+    #: defaults, those of the label generator and the evaluation)
+    sim_settings: object = None
+    #: grasp types of the candidates (``grasps.grasp_types``): "auto" = the choice rule (T4) by
+    #: the object's extents; a tuple of type names = equal shares of those; ("power",) = the
+    #: power grasp alone (the candidates of the sampler before the other types, bit for bit)
+    grasp_types: str | tuple[str, ...] = ("power",)
+    #: pinch types: the fingers start this much wider than the object's width (m, range)
+    pinch_opening_m: tuple[float, float] = (0.005, 0.015)
+    #: pinch types: the palm's smallest distance from the object during the approach (m)
+    pinch_palm_gap_m: float = 0.003
 
     def __post_init__(self) -> None:
         def pos(name, v):
@@ -145,9 +200,27 @@ class SamplerConfig:
             raise ValueError(f"fg_max_solves must be an integer >= 1, got {self.fg_max_solves!r}")
         if self.fg_max_time_s is not None:
             pos("fg_max_time_s", self.fg_max_time_s)
+        if self.sim_settings is not None and not isinstance(self.sim_settings, SimSettings):
+            raise ValueError("SamplerConfig.sim_settings must be SimSettings or None, got "
+                             f"{type(self.sim_settings).__name__}")
         lo, hi = self.palm_gap_range_m
         if not (0 < lo <= hi < 0.2):
             raise ValueError(f"palm_gap_range_m must satisfy 0 < lo <= hi < 0.2, got {lo, hi}")
+        gt = self.grasp_types
+        if gt != "auto" and not (isinstance(gt, tuple) and gt
+                                 and all(t in GRASP_TYPES for t in gt) and len(set(gt)) == len(gt)):
+            raise ValueError(f"grasp_types must be 'auto' or a tuple of distinct names of "
+                             f"{GRASP_TYPES}, got {gt!r}")
+        lo, hi = self.pinch_opening_m
+        if not (0 < lo <= hi < 0.1):
+            raise ValueError(f"pinch_opening_m must satisfy 0 < lo <= hi < 0.1, got {lo, hi}")
+        pos("pinch_palm_gap_m", self.pinch_palm_gap_m)
+
+    def type_shares(self, extents_m) -> dict[str, float]:
+        """The share of each grasp type for an object of these extents (m)."""
+        if self.grasp_types == "auto":
+            return type_weights(extents_m)
+        return {t: 1.0 / len(self.grasp_types) for t in self.grasp_types}
 
 
 # --- geometry helpers ---------------------------------------------------------------------------
@@ -228,7 +301,8 @@ def _default_score(obj: ObjectModel, contacts: GraspContacts, hand: HandDescript
 
 # --- the closing scene --------------------------------------------------------------------------
 class ClosingScene:
-    """Hand (mocap base) + fixed object + table plane, no gravity: closes fingers to contact."""
+    """Hand (mocap base) + fixed object + table plane, no gravity: the approach's distances
+    (step 4) and the proposal closing to contact (step 5); never the holding check."""
 
     def __init__(self, obj: ObjectModel, cfg: SamplerConfig, hand: HandDescription):
         self.obj, self.cfg, self.hand = obj, cfg, hand
@@ -332,19 +406,24 @@ class ClosingScene:
             (f_table if table[i] else f_obj)[finger[i]] += abs(self._force[0])
         return f_obj, f_table
 
-    def close(self, q0_12: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ramp the flexion targets to closed; a finger stops when it presses on the object or
-        the table. Returns (q12, fingers that stopped on the table (4,) bool)."""
+    def close(self, q0_12: np.ndarray, closed_12: np.ndarray | None = None,
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Ramp the flexion targets to closed (``closed_12``, default: every finger at the
+        config's closing targets); a finger stops when it presses on the object or the table.
+        Returns (q12, fingers that stopped on the table (4,) bool)."""
         cfg, m, d = self.cfg, self.model, self.data
         dt = m.opt.timestep
         n_close = max(1, int(round(cfg.close_time_s / dt)))
         n_settle = max(1, int(round(cfg.settle_time_s / dt)))
         target = q0_12.copy()
-        closed = q0_12.copy()
-        for fi in range(len(FINGER_NAMES)):
-            closed[3 * fi + 1] = cfg.close_j1_rad
-            closed[3 * fi + 2] = cfg.close_j2_rad
-        closed = np.clip(closed, Q_MIN_RAD, Q_MAX_RAD)
+        if closed_12 is None:
+            closed = q0_12.copy()
+            for fi in range(len(FINGER_NAMES)):
+                closed[3 * fi + 1] = cfg.close_j1_rad
+                closed[3 * fi + 2] = cfg.close_j2_rad
+            closed = np.clip(closed, Q_MIN_RAD, Q_MAX_RAD)
+        else:
+            closed = np.asarray(closed_12, dtype=float)
         stopped = np.zeros(len(FINGER_NAMES), dtype=bool)
         d.ctrl[self.act_id] = q0_12
         on_table = np.zeros(len(FINGER_NAMES), dtype=bool)
@@ -435,34 +514,77 @@ def sample_candidates(
     flex = np.stack([rng.uniform(*cfg.preshape_j1_rad, size=(n, 4)),
                      rng.uniform(*cfg.preshape_j2_rad, size=(n, 4))], axis=2)
     reach0 = length_m + 0.35
+    # grasp types: drawn after the power grasp's draws, so that ("power",) keeps them as they were
+    power_only = cfg.grasp_types == (POWER,)
+    if power_only:
+        types = [POWER] * n
+    else:
+        shares = cfg.type_shares(obj.extents_m)
+        types = assign_types(rng, n, shares)
+        type_seed = int(rng.integers(2**63))
+        pinch_kin = PinchKinematics(kin, hand)
+        points = surface_points(obj.mesh) if any(t != POWER for t in types) else None
     kept: list[Candidate] = []
     rejected = {"no_standoff": 0, "no_opposition": 0}
+    if not power_only:
+        rejected.update(no_aim=0, no_pinch=0)
     t0 = t_log = time.monotonic()
     for k in range(n):
         if progress is not None and k:
             progress(k, n)
         a = dirs[k]
-        R = hand_rotation(a, psis[k])
-        rr, th = cfg.lateral_offset_m * math.sqrt(lat[k, 0]), 2.0 * math.pi * lat[k, 1]
-        aim = obj.com_object_m + rr * (math.cos(th) * R[:, 0] + math.sin(th) * R[:, 1])
-        aim[2] += lat[k, 2] * lift_m
-        q0 = np.zeros(12)
-        for fi in range(4):
-            q0[3 * fi: 3 * fi + 3] = (abd[k, fi], flex[k, fi, 0], flex[k, fi, 1])
-        q0 = np.clip(q0, Q_MIN_RAD, Q_MAX_RAD)
+        gtype = types[k]
+        extra: dict = {}
+        if gtype == POWER:
+            R = hand_rotation(a, psis[k])
+            rr, th = cfg.lateral_offset_m * math.sqrt(lat[k, 0]), 2.0 * math.pi * lat[k, 1]
+            aim = obj.com_object_m + rr * (math.cos(th) * R[:, 0] + math.sin(th) * R[:, 1])
+            aim[2] += lat[k, 2] * lift_m
+            q0 = np.zeros(12)
+            for fi in range(4):
+                q0[3 * fi: 3 * fi + 3] = (abd[k, fi], flex[k, fi, 0], flex[k, fi, 1])
+            q0 = np.clip(q0, Q_MIN_RAD, Q_MAX_RAD)
+            base = aim - R @ centre_hand  # step 4: p_hand(s) = aim - R centre_hand - s a
+            palm_gap, s_goal, q_closed = gaps[k], None, None
+            extra = {"psi_rad": float(psis[k]), "palm_gap_m": float(gaps[k])}
+        else:
+            # a pinch type (grasp_types module docstring): pre-shape, aim, pinch pose
+            krng = np.random.default_rng([type_seed, k])
+            # from above only: from the side, the 16 x 15 cm palm reaches below the table top
+            # for a pinch at fingertip height
+            a = sample_approach_dirs(krng, 1, min(cfg.max_approach_z, PINCH_MAX_APPROACH_Z))[0]
+            opening = float(krng.uniform(*cfg.pinch_opening_m))
+            flip = bool(krng.integers(2))
+            for _ in range(PINCH_PRESHAPE_TRIES):  # a pre-shape whose pinch exists (T2, T8)
+                q_ray = sample_preshape(krng, gtype)
+                q_closed = closing_target(q_ray, cfg.close_j1_rad, cfg.close_j2_rad)
+                placed = place_pinch(pinch_kin, points, a, gtype, q_ray, q_closed, opening,
+                                     flip, cfg.finger_clearance_m, krng)
+                if placed != "no_pinch":
+                    break
+            if isinstance(placed, str):
+                rejected[placed] += 1
+                log.debug("candidate %d (%s): %s, a %s", k, gtype, placed, np.round(a, 2))
+                continue
+            pinch, base, R = placed.pinch, placed.p_object_hand_m, placed.R_object_hand
+            q_closed = pinch_closing_target(q_ray, q_closed, gtype, pinch.s_contact)
+            q0 = np.clip(pinch.q_open_rad, Q_MIN_RAD, Q_MAX_RAD)
+            palm_gap, s_goal = cfg.pinch_palm_gap_m, 0.0
+            extra = {"pinch_width_m": float(placed.aim.width_m), "pinch_opening_m": opening,
+                     "aim_object_m": [float(v) for v in placed.aim.p_aim_m],
+                     "aim_lift_m": float(placed.lift_m)}
         q16 = np.zeros(len(JOINT_NAMES))
         for fi in range(4):
             q16[4 * fi: 4 * fi + 4] = (q0[3 * fi], q0[3 * fi + 1], q0[3 * fi + 2], q0[3 * fi + 2])
-        # step 4: p_hand(s) = aim - R centre_hand - s a; shrink s by sphere tracing
-        base = aim - R @ centre_hand
+        # shrink s by sphere tracing; a pinch type also stops at its pose (s = 0)
         s = reach0
         ok = False
         for _ in range(60):
             scene.set_state(base - s * a, R, q16)
-            dp = scene.min_distance(scene.palm_geoms, scene.obj_geoms) - gaps[k]
+            dp = scene.min_distance(scene.palm_geoms, scene.obj_geoms) - palm_gap
             df = scene.min_distance(scene.finger_geoms, scene.obj_geoms) - cfg.finger_clearance_m
             dt = scene.min_distance(scene.hand_geoms, [scene.table_geom]) - cfg.finger_clearance_m
-            D = min(dp, df, dt)
+            D = min(dp, df, dt) if s_goal is None else min(dp, df, dt, s - s_goal)
             if abs(D) < 3e-4:
                 ok = True
                 break
@@ -473,19 +595,20 @@ def sample_candidates(
                 break  # passed the object without touching it
         if not ok:
             rejected["no_standoff"] += 1
-            log.debug("candidate %d: no approach stop (dp %.3f df %.3f dt %.3f), a %s", k, dp,
-                      df, dt, np.round(a, 2))
+            log.debug("candidate %d (%s): no approach stop (dp %.3f df %.3f dt %.3f), a %s", k,
+                      gtype, dp, df, dt, np.round(a, 2))
             continue
         p_hand = base - s * a
         scene.set_state(p_hand, R, q16)
-        q12, on_table = scene.close(q0)
+        q12, on_table = scene.close(q0, q_closed)
         contacts = contacts_at_pose(obj, kin, p_hand, R, q12,
                                     threshold_m=cfg.contact_threshold_m)
         fingers = contacts.fingers_in_contact
         if THUMB_NAME not in fingers or len(fingers) < 2:
             rejected["no_opposition"] += 1
-            log.debug("candidate %d: no opposition, fingers %s, dp %.3f df %.3f, a %s", k,
-                      fingers, dp, df, np.round(a, 2))
+            log.debug("candidate %d (%s): no opposition, fingers %s (on the table %s), "
+                      "s %.3f dp %.3f df %.3f dt %.3f, a %s", k, gtype, fingers,
+                      np.flatnonzero(on_table), s, dp, df, dt, np.round(a, 2))
             continue
         quat_wxyz = _mat_to_quat_wxyz(R)
         g = Grasp(
@@ -500,8 +623,8 @@ def sample_candidates(
             meta={
                 "sampler": "tmd_torque.grasps.sampler",
                 "candidate": k,
-                "psi_rad": float(psis[k]),
-                "palm_gap_m": float(gaps[k]),
+                "grasp_type": gtype,
+                **extra,
                 "preshape_q_rad": [float(v) for v in q0],
                 "n_contacts": len(contacts),
                 "fingers_in_contact": list(fingers),
@@ -527,19 +650,25 @@ def sample_candidates(
     return kept
 
 
-def candidate_fg_max(obj: ObjectModel, cand: Candidate, hand: HandDescription,
-                     rng: np.random.Generator, cfg: SamplerConfig,
-                     stop_at_n: float | None = None):
-    """``optimizer.fg_max`` of a candidate as sampled (its contacts after closing, the planned
-    per-link friction, the hand's torque limits, gravity along the object's -z); with
-    ``stop_at_n`` it stops once a load >= stop_at_n is verified."""
-    from tmd_torque.optimizer.fg_max import fg_max
+def protocol_check(obj: ObjectModel, grasp: Grasp, seed: int, cfg: SamplerConfig,
+                   fg_max_rng: np.random.Generator, *, scene=None, kin=None):
+    """The holding check of a candidate through the evaluation protocol's own step
+    (``sim.protocol.close_and_bound``, the one the label generator and the evaluation run):
+    ``grasp`` closed by ``GraspSimulation(grasp, obj, seed).close()`` in the protocol's scene
+    (``sim.scene.build_scene``; table, pose noise ``seed``, settling; ``cfg.sim_settings``),
+    then ``optimizer.fg_max`` of the CLOSED grasp (contacts within ``cfg.contact_threshold_m``,
+    the planned per-link friction, gravity along the object's -z), stopping once a load >=
+    ``cfg.min_fg_max_n`` is verified. Returns the ``BoundedGrasp``; errors of the closing or the
+    optimizer (ValueError, RuntimeError, LinAlgError) propagate."""
+    from tmd_torque.sim.protocol import close_and_bound
 
-    c = cand.contacts
-    problem = problem_from_contacts(c, hand)
-    return fg_max(problem, c.gravity_dir_hand, rng, cfg.solver_options,
-                  max_solves=cfg.fg_max_solves,
-                  max_time_s=cfg.fg_max_time_s, stop_at_n=stop_at_n)
+    settings = cfg.sim_settings or SimSettings()
+    return close_and_bound(
+        grasp, obj, seed=seed, settings=settings, scene=scene, kin=kin,
+        threshold_m=cfg.contact_threshold_m, fg_max_rng=fg_max_rng, f_g_rng=None,
+        f_g_min_n=cfg.min_fg_max_n, f_g_cap_n=math.inf, fg_max_solves=cfg.fg_max_solves,
+        fg_max_time_s=cfg.fg_max_time_s, solver_options=cfg.solver_options,
+        fg_max_stop_at_n=cfg.min_fg_max_n)
 
 
 @dataclass
@@ -562,13 +691,14 @@ class SamplingReport:
 
 def select_grasps(
     cands: list[Candidate], rng: np.random.Generator, n_groups: int = N_GROUPS, per_group: int = 3,
-    accept: Callable[[Candidate], bool] | None = None, groups_out: list | None = None,
+    accept: Callable[[Candidate, int], bool] | None = None, groups_out: list | None = None,
 ) -> list[Grasp]:
     """Group by approach direction (spherical k-means) and keep the best ``per_group`` each.
 
-    ``accept(candidate) -> bool``: a candidate is kept only if accepted (checked in score order,
-    until the group has per_group). ``groups_out``: a list that receives one dict per group
-    (``SamplingReport.groups``)."""
+    ``accept(candidate, index) -> bool``: a candidate is kept only if accepted (checked in
+    score order, until the group has per_group); ``index`` is the position the candidate's
+    grasp takes in the returned list if accepted (the groups are filled in order).
+    ``groups_out``: a list that receives one dict per group (``SamplingReport.groups``)."""
     if not cands:
         if groups_out is not None:
             groups_out.extend({"group": j, "n_candidates": 0, "n_checked": 0,
@@ -587,7 +717,7 @@ def select_grasps(
             if n_acc >= per_group:
                 break
             n_checked += 1
-            if accept is not None and not accept(c):
+            if accept is not None and not accept(c, len(out)):
                 continue
             n_acc += 1
             c.grasp.group = rank[int(j)]
@@ -632,19 +762,35 @@ def sample_grasp_set(
                               progress=progress)
     accept = None
     if cfg.min_fg_max_n > 0:
-        fg_seed = int(rng.integers(2**63))
+        from tmd_torque.sim.scene import build_scene
 
-        def accept(c: Candidate) -> bool:
-            res = candidate_fg_max(obj, c, hand, np.random.default_rng(
-                [fg_seed, int(c.grasp.meta["candidate"])]), cfg, stop_at_n=cfg.min_fg_max_n)
+        fg_seed = int(rng.integers(2**63))
+        scene = build_scene(obj, cfg.sim_settings or SimSettings(), hand) if cands else None
+
+        def accept(c: Candidate, index: int) -> bool:
+            # pose-noise seed = the grasp's index in the set: the label generator's seed
+            # (data.labels closes grasp j with seed j), so its closing is this one
+            meta = c.grasp.meta
+            meta["protocol_seed"] = index
+            meta["fg_max_threshold_n"] = cfg.min_fg_max_n
+            try:
+                b = protocol_check(obj, c.grasp, index, cfg, np.random.default_rng(
+                    [fg_seed, int(meta["candidate"])]), scene=scene, kin=kin)
+            except (ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+                log.debug("candidate %d: protocol check failed: %s", meta["candidate"], exc)
+                meta.update(fg_verified_n=None, fg_verified_unbounded=False,
+                            fg_max_rigid_bound_n=None)
+                return False
+            res = b.fg_max
             f = float(res.f_g_max_n)
-            # a verified holdable load: F_g^max itself, or (search stopped once it passed the
-            # threshold) a lower bound of it
-            c.grasp.meta["fg_verified_n"] = f if math.isfinite(f) else None
-            c.grasp.meta["fg_verified_unbounded"] = bool(math.isinf(f))
-            c.grasp.meta["fg_max_rigid_bound_n"] = (float(res.rigid_bound_n)
-                                                    if math.isfinite(res.rigid_bound_n) else None)
-            c.grasp.meta["fg_max_threshold_n"] = cfg.min_fg_max_n
+            # a verified holdable load of the protocol-closed grasp: F_g^max itself, or (the
+            # search stopped once it passed the threshold) a lower bound of it
+            meta["fg_verified_n"] = f if math.isfinite(f) else None
+            meta["fg_verified_unbounded"] = bool(math.isinf(f))
+            meta["fg_max_rigid_bound_n"] = (float(res.rigid_bound_n)
+                                            if math.isfinite(res.rigid_bound_n) else None)
+            meta["protocol_n_contacts"] = int(b.problem.n_contacts)
+            meta["protocol_fingers_in_contact"] = list(b.closed.fingers_in_contact)
             return f >= cfg.min_fg_max_n
 
     groups: list[dict] = []

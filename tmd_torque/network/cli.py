@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from tmd_torque.bounds import force_arg
+from tmd_torque.network.serving import DEFAULT_RUNTIME, RUNTIMES
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -58,7 +59,11 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
     """The output scale chosen from a simulated evaluation on the VALIDATION split
     (``tmd-torque sim evaluate --grasp-set val --sources optimizer network_x<s> ...``):
 
-        s* = argmax_s  share(|F'_g - F_g| <= 1 N)   subject to   hold(s) >= hold(optimizer) - m
+        s* = argmax_s  tight(s)   subject to   hold(s) >= hold(optimizer) - m,
+
+    tight(s) the tight-hold share (held at F_g and F'_g <= F_g + max(1 N, 0.25 F_g),
+    ``sim.report.tight_hold``; it replaced the share with |F'_g - F_g| <= 1 N, which rewarded
+    dropping light objects just above F_g)
 
     over the ``network_x<s>`` sources of ``summary`` (``sim.report.summary`` of the results,
     with ``source_ids`` of the results file under ``"source_ids"``), the smallest s on ties;
@@ -86,7 +91,7 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
                              f"not sha256 {sha256}")
         rows.append({"source": name, "output_scale": float(m.group(2)),
                      "n": records(st),
-                     "hold": st["frac_hold_at_f_g"], "within_1n": st["frac_within_1n"],
+                     "hold": st["frac_hold_at_f_g"], "tight_hold": st["frac_tight_hold"],
                      "f_prime_minus_f_g_q50_n": st["f_prime_minus_f_g_n"]["q50"]
                      if st["f_prime_minus_f_g_n"] else None,
                      "translation_q90_mm": (st["translation_mm"] or {}).get("q90"),
@@ -99,8 +104,8 @@ def choose_scale(summary: dict, sha256: str, hold_margin: float = 0.05) -> dict:
     ref = methods["optimizer"]["frac_hold_at_f_g"]
     ok = [r for r in rows if r["hold"] >= ref - hold_margin]
     if ok:
-        best = min(ok, key=lambda r: (-r["within_1n"], r["output_scale"]))
-        rule = f"max share within +-1 N with hold >= optimizer {ref:.3f} - {hold_margin}"
+        best = min(ok, key=lambda r: (-r["tight_hold"], r["output_scale"]))
+        rule = f"max tight-hold share with hold >= optimizer {ref:.3f} - {hold_margin}"
     else:
         best = min(rows, key=lambda r: (-r["hold"], r["output_scale"]))
         rule = f"no scale holds >= optimizer {ref:.3f} - {hold_margin}: the one holding most"
@@ -156,7 +161,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     from tmd_torque.network.model import pose_features
     from tmd_torque.network.runtime import NetworkPredictor
     from tmd_torque.objects import load_object
-    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID, sdf_for_object, sdf_for_observed
     from tmd_torque.torques.adapter import T_hand_object as _T_hand_object
 
     grasps = load_grasps(args.grasp_file)
@@ -166,13 +171,13 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     if not (args.f_g > 0 and args.f_g < 1e3):
         raise ValueError(f"--f-g must be in (0, 1000) N, got {args.f_g}")
     obj = load_object(g.object_spec)
-    mesh = obj.mesh
+    T = _T_hand_object(g.p_object_hand_m, g.quat_xyzw_object_hand)
     if args.sdf == "observed":
         from tmd_torque.perception.single_view import complete_object
 
-        mesh = complete_object(obj.mesh, obj.spec)[0]
-    sdf = sdf_for_object(mesh, _T_hand_object(g.p_object_hand_m, g.quat_xyzw_object_hand),
-                         DEFAULT_GRID)
+        sdf = sdf_for_observed(complete_object(obj.mesh, obj.spec)[0], T, DEFAULT_GRID)
+    else:
+        sdf = sdf_for_object(obj.mesh, T, DEFAULT_GRID)
     net = NetworkPredictor(args.weights, runtime=args.runtime)
     out = net.predict(sdf, pose_features(g.p_object_hand_m, g.quat_xyzw_object_hand), g.q_rad,
                       args.f_g)
@@ -203,10 +208,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-#: choices of --net and --runtime, spelled out so that building the parser needs no torch import
-#: (a test checks them against ``model.CONFIGS`` and ``runtime.RUNTIMES``)
+#: choices of --net, spelled out so that building the parser needs no torch import (a test checks
+#: them against ``model.CONFIGS``); --runtime's are ``serving.RUNTIMES`` (torch-free)
 NETS = ("cpu", "cpu-contact", "cpu-contact-force", "paper")
-RUNTIME_CHOICES = ("torch", "torch_traced", "onnxruntime", "openvino")
+RUNTIME_CHOICES = RUNTIMES
 LOSS_CHOICES = ("tau", "linear", "unit")
 
 
@@ -262,7 +267,9 @@ def add_parser(subparsers) -> None:
     pr.add_argument("--f-g", type=force_arg, required=True, help="gravity magnitude (N)")
     pr.add_argument("--sdf", choices=("exact", "observed"), default="exact")
     pr.add_argument("--weights", default=None, help="weights base path (default: shipped)")
-    pr.add_argument("--runtime", choices=RUNTIME_CHOICES, default="onnxruntime")
+    pr.add_argument("--runtime", choices=RUNTIME_CHOICES, default=DEFAULT_RUNTIME,
+                    help=f"inference runtime of the encoder (default {DEFAULT_RUNTIME}: the "
+                         "node's and the simulation's)")
     pr.add_argument("--json", action="store_true")
     pr.set_defaults(func=_cmd_predict)
     a = sub.add_parser("accuracy", help="torque accuracy vs the optimizer labels of a split")

@@ -54,6 +54,13 @@ Steps (all in the world frame W, table plane z = table_z_m, camera centre c):
 
 ``method="visible_hull"`` skips steps 2-4 (hull of the visible points and their footprint): the
 baseline that the completion must beat.
+
+Scoring (``CompletionConfig.scorer``): ``"buckets"`` (default) counts the violations of all
+candidate planes in one compiled loop (``tmd_torque.perception.kernels.ray_violation_counts``),
+the observed directions in a 2-D bucket grid whose cells are one ray radius wide, which finds
+the same nearest observed ray as the KD tree; ``"kdtree"`` is the reference, one KD-tree query
+(``scipy.spatial.cKDTree``) per candidate plane. The hull of step 6 is oriented by qhull's
+outward facet normals (``_hull_mesh``), the same faces that trimesh's ``fix_normals`` makes.
 """
 
 from __future__ import annotations
@@ -67,6 +74,8 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from scipy.spatial.distance import pdist
 
 METHODS = ("mirror_hull", "visible_hull")
+#: how step 3 scores the candidate planes (module docstring, "Scoring")
+SCORERS = ("buckets", "kdtree")
 #: Prefixes of ``CompletionResult.fallback_reason`` (module docstring, step 4):
 #: no candidate plane agrees with the view; the only planes that agree lie too far behind the
 #: visible points; the completed shape would exceed the size prior; or grow the visible hull by
@@ -93,10 +102,13 @@ class CompletionConfig:
     max_plane_gap_frac: float = 0.5  # step 4: plane at most this x extent behind the points
     max_extent_m: float = 0.30  # step 4: size prior on the completed diameter (m)
     max_growth: float = 1.5  # step 4: completed diameter <= this x the visible hull's
+    scorer: str = "buckets"  # step 3: "buckets" (compiled) or "kdtree" (the reference)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.scorer not in SCORERS:
+            raise ValueError(f"scorer must be one of {SCORERS}, got {self.scorer!r}")
         for name in ("table_tol_m", "support_gap_m", "max_angle_deg", "max_offset_frac",
                      "depth_tol_m", "compact_weight", "max_violation", "max_plane_gap_frac"):
             v = getattr(self, name)
@@ -156,8 +168,24 @@ def _check_cloud(points, what: str) -> np.ndarray:
     return p
 
 
+def _bucket_grid(q: np.ndarray, cell_m: float):
+    """Uniform 2-D buckets of edge ``cell_m`` over the points q (N, 2): (q_lo, gx, gy, CSR
+    offsets of the gx x gy cells, the points' order sorted by cell). One empty ring of cells
+    around the points; the cells are widened if there would be more than 2048 per side."""
+    cell_m = max(cell_m, float(np.max(np.ptp(q, axis=0))) / 2048.0)
+    q_lo = q.min(axis=0) - 1e-9 - cell_m
+    g = np.floor((q - q_lo) / cell_m).astype(np.int64)  # the kernels' own cell formula
+    gx, gy = int(g[:, 0].max()) + 2, int(g[:, 1].max()) + 2
+    cid = g[:, 0] * gy + g[:, 1]
+    order = np.argsort(cid, kind="stable")
+    start = np.zeros(gx * gy + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cid, minlength=gx * gy), out=start[1:])
+    return q_lo, cell_m, gx, gy, start, order
+
+
 class _View:
-    """Observed rays from the camera: unit directions (KD tree) and ranges."""
+    """Observed rays from the camera: unit directions (bucketed; a KD tree for the reference
+    scorer) and ranges."""
 
     def __init__(self, camera: np.ndarray, observed: np.ndarray) -> None:
         rel = observed - camera
@@ -165,17 +193,55 @@ class _View:
         if np.any(self.r <= 1e-6):
             raise ValueError("an observed point coincides with the camera position")
         self.u = rel / self.r[:, None]
-        self.tree = cKDTree(self.u)
+        self._tree = None
         self.camera = camera
+        mean = self.u.mean(axis=0)
+        self.axis = mean / np.linalg.norm(mean)
+        a = self.axis
+        e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        self.e1 = e1 / np.linalg.norm(e1)
+        self.e2 = np.cross(a, self.e1)
+        self.q = np.stack([self.u @ self.e1, self.u @ self.e2], axis=1)
         if len(observed) > 1:
-            dd, _ = self.tree.query(self.u, k=2)
-            spacing = float(np.median(dd[:, 1]))
+            spacing = float(np.median(self._nn_distances()))
         else:
             spacing = 1e-3
         self.ray_radius = 1.5 * max(spacing, 1e-5)
-        mean = self.u.mean(axis=0)
-        self.axis = mean / np.linalg.norm(mean)
         self.cos_field = float(np.min(self.u @ self.axis))
+
+    @property
+    def tree(self) -> cKDTree:
+        """KD tree of the observed directions (built at first use: the reference scorer)."""
+        if self._tree is None:
+            self._tree = cKDTree(self.u)
+        return self._tree
+
+    def _nn_distances(self) -> np.ndarray:
+        """Each observed direction's distance to its nearest other one: the KD tree's
+        ``query(u, k=2)[0][:, 1]``, from buckets of growing size (exact where the nearest lies
+        within one cell; ``kernels.bucket_nn_distances``), the KD tree for what remains."""
+        from tmd_torque.perception.kernels import bucket_nn_distances
+
+        n = len(self.u)
+        extent = float(np.max(np.ptp(self.q, axis=0)))
+        cell = 2.0 * max(extent, 1e-9) / math.sqrt(n)  # ~2 mean spacings of a uniform cloud
+        out = np.full(n, -1.0)
+        todo = np.arange(n)
+        for _ in range(4):
+            q_lo, cell_m, gx, gy, start, order = _bucket_grid(self.q, cell)
+            rank = np.empty(n, dtype=np.int64)
+            rank[order] = np.arange(n)
+            d = bucket_nn_distances(np.ascontiguousarray(self.u[order]),
+                                    np.ascontiguousarray(self.q[order]), q_lo, cell_m, gx, gy,
+                                    start, rank[todo])
+            ok = d >= 0.0
+            out[todo[ok]] = d[ok]
+            todo = todo[~ok]
+            if todo.size == 0:
+                return out
+            cell *= 4.0
+        out[todo] = self.tree.query(self.u[todo], k=2)[0][:, 1]
+        return out
 
     def violations(self, pts: np.ndarray, depth_tol_m: float) -> np.ndarray:
         """True for points the camera would have seen in front of an observed surface."""
@@ -189,26 +255,62 @@ class _View:
         bad[seen] = self.r[idx[seen]] > r[seen] + depth_tol_m
         return bad
 
+    def violation_counts(self, score_pts: np.ndarray, h: np.ndarray, normals: np.ndarray,
+                         offsets: np.ndarray, depth_tol_m: float, z_min_m: float) -> np.ndarray:
+        """(n_theta, n_offsets) counts of the mirrored score points that ``violations`` flags or
+        that lie below z_min_m, for all candidate planes at once (module docstring, Scoring)."""
+        from tmd_torque.perception.kernels import ray_violation_counts
 
-def _hull_mesh(points: np.ndarray) -> trimesh.Trimesh:
+        # cells at least one ray radius wide (projection onto the plane does not increase
+        # distances: every observed ray within the radius is in the 3 x 3 cells around u's)
+        q_lo, cell, gx, gy, start, order = _bucket_grid(self.q, self.ray_radius)
+        return ray_violation_counts(
+            np.ascontiguousarray(score_pts, dtype=float), np.ascontiguousarray(h, dtype=float),
+            np.ascontiguousarray(normals, dtype=float), np.ascontiguousarray(offsets, dtype=float),
+            np.asarray(self.camera, dtype=float), np.asarray(self.axis, dtype=float),
+            self.cos_field, self.e1, self.e2, q_lo, cell, gx, gy, start,
+            np.ascontiguousarray(self.u[order]), np.ascontiguousarray(self.r[order]),
+            self.ray_radius, float(depth_tol_m), float(z_min_m))
+
+
+def _hull_or_none(points: np.ndarray):
+    """scipy's ConvexHull of the points, None where qhull fails (flat or degenerate)."""
     try:
-        hull = ConvexHull(points)
-    except (QhullError, ValueError) as exc:
-        raise ValueError(f"the completed points span no volume (convex hull failed: {exc})") \
-            from exc
-    mesh = trimesh.Trimesh(vertices=points, faces=hull.simplices, process=True)
+        return ConvexHull(points)
+    except (QhullError, ValueError):
+        return None
+
+
+def _hull_mesh(points: np.ndarray, hull=None) -> trimesh.Trimesh:
+    """The convex hull of the points as an outward-wound trimesh (``hull``: their ConvexHull,
+    if already computed)."""
+    if hull is None:
+        try:
+            hull = ConvexHull(points)
+        except (QhullError, ValueError) as exc:
+            raise ValueError(f"the completed points span no volume (convex hull failed: "
+                             f"{exc})") from exc
+    # outward winding from qhull's facet normals, flipped as trimesh.repair.fix_normals flips
+    # (np.fliplr): the faces that fix_normals makes, without its face-adjacency traversal
+    faces = hull.simplices.copy()
+    tri = points[faces]
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    flip = np.einsum("ij,ij->i", nrm, hull.equations[:, :3]) < 0.0
+    faces[flip] = np.fliplr(faces[flip])
+    mesh = trimesh.Trimesh(vertices=points, faces=faces, process=True)
     mesh.remove_unreferenced_vertices()
-    trimesh.repair.fix_normals(mesh)
     return mesh
 
 
-def _diameter(points: np.ndarray) -> float:
-    """Largest distance between two of the points (over their convex hull's vertices)."""
+def _diameter(points: np.ndarray, hull=None) -> float:
+    """Largest distance between two of the points (over their convex hull's vertices; ``hull``:
+    their ConvexHull, if already computed)."""
     if len(points) < 2:
         return 0.0
-    try:
-        points = points[ConvexHull(points).vertices]
-    except (QhullError, ValueError):  # flat or degenerate: all points (subsampled)
+    hull = hull if hull is not None else _hull_or_none(points)
+    if hull is not None:
+        points = points[hull.vertices]
+    else:  # flat or degenerate: all points (subsampled)
         points = points[:: max(1, len(points) // 2000)]
     return float(np.max(pdist(points)))
 
@@ -253,7 +355,10 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
 
     plane_n, plane_o, violation, reason = None, None, 0.0, None
     completed = obj
-    visible_extent = _diameter(_with_footprint(obj, table_z_m, on_table))
+    # the hull of the points that will be completed, computed once (extent, mesh)
+    completed_fp = _with_footprint(obj, table_z_m, on_table)
+    completed_hull = _hull_or_none(completed_fp) if len(completed_fp) >= 2 else None
+    visible_extent = _diameter(completed_fp, completed_hull)
     if config.method == "mirror_hull":
         view = _View(cam, np.concatenate([obj, free]))
         xbar = obj.mean(axis=0)
@@ -270,15 +375,25 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
         size_max = max(config.max_extent_m, visible_extent)
         grow_max = config.max_growth * visible_extent
         cands = []  # (cost, frac, theta index, s, gap behind the deepest visible point)
+        normals = np.array([[math.cos(th), math.sin(th), 0.0] for th in thetas])
+        h_all = [(score_pts - xbar) @ normals[i] for i in range(len(thetas))]
+        z_min = table_z_m - config.depth_tol_m
+        counts = None
+        if config.scorer == "buckets":
+            counts = view.violation_counts(score_pts, np.stack(h_all), normals, offsets,
+                                           config.depth_tol_m, z_min)
         for i, th in enumerate(thetas):
             n = np.array([math.cos(th), math.sin(th), 0.0])
-            h = (score_pts - xbar) @ n  # signed height above the plane through xbar
+            h = h_all[i]  # signed height above the plane through xbar
             h_deep = float(np.max((obj - xbar) @ n))
-            for s in offsets:
-                mirrored = score_pts - 2.0 * (h - s)[:, None] * n
-                bad = view.violations(mirrored, config.depth_tol_m)
-                bad |= mirrored[:, 2] < table_z_m - config.depth_tol_m
-                frac = float(np.mean(bad))
+            for j, s in enumerate(offsets):
+                if counts is not None:
+                    frac = float(counts[i, j] / len(score_pts))
+                else:
+                    mirrored = score_pts - 2.0 * (h - s)[:, None] * n
+                    bad = view.violations(mirrored, config.depth_tol_m)
+                    bad |= mirrored[:, 2] < z_min
+                    frac = float(np.mean(bad))
                 cost = frac + config.compact_weight * s / max(extent, 1e-9)
                 cands.append((cost, frac, i, float(s), float(s) - h_deep))
         cands.sort(key=lambda c: c[0])  # stable: equal costs keep the search order
@@ -292,10 +407,13 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
             cloud = np.concatenate([obj, mirrored])
             ext_c = float(np.max(np.ptp(cloud, axis=0)))  # <= the diameter: a cheap reject
             if ext_c <= min(size_max, grow_max) + 1e-9:
-                ext_c = _diameter(_with_footprint(cloud, table_z_m, on_table))
+                cloud_fp = _with_footprint(cloud, table_z_m, on_table)
+                hull_c = _hull_or_none(cloud_fp)
+                ext_c = _diameter(cloud_fp, hull_c)
             if ext_c <= size_max + 1e-9 and ext_c <= grow_max + 1e-9:
                 plane_n, plane_o, violation = n, float(xbar @ n + c[3]), c[1]
                 completed = cloud
+                completed_fp, completed_hull = cloud_fp, hull_c
                 break
             if size_reason is None:  # the reason of the best view-consistent near plane
                 violation = c[1]
@@ -328,9 +446,9 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
                           f"{config.max_violation:.1%})")
         if reason is not None:
             reason += "; visible hull used"
-    completed = _with_footprint(completed, table_z_m, on_table)
-    mesh = _hull_mesh(completed)
-    extent_m = visible_extent if plane_n is None else _diameter(completed)
+    completed = completed_fp  # = _with_footprint(completed, table_z_m, on_table)
+    mesh = _hull_mesh(completed, completed_hull)
+    extent_m = visible_extent if plane_n is None else _diameter(completed, completed_hull)
     return CompletionResult(mesh_world=mesh, points_world_m=completed, visible_world_m=obj,
                             plane_normal=plane_n, plane_offset_m=plane_o,
                             violation=float(violation), on_table=on_table,

@@ -6,7 +6,8 @@ elevation ~ U(13, 36) deg (``ELEVATION_RANGE_DEG``; the two views of ``bench/ben
 drawn from ``default_rng([object_seed(object_id), 7])`` (``tmd_torque.seeding``), so the view
 depends on the object id only. The 160 x 120 pinhole view (40 deg field of view,
 ``depth_view.render_point_cloud``) is completed by ``completion.complete_shape`` (the voxelizer
-node's completion), with the table points as free space.
+node's completion), with the table points as free space. Its grid in the hand frame:
+``sdf_grid.sdf_for_observed`` (the completed shape is convex; ``OBSERVED_SDF_METHOD``).
 """
 
 from __future__ import annotations
@@ -35,10 +36,15 @@ def observed_view(mesh_object, object_id: str):
     return cam, look
 
 
-def complete_object(mesh_object, object_id: str):
-    """(completed mesh in the object frame, view info) of the object's synthetic view."""
+def complete_object(mesh_object, object_id: str, view_noise=None):
+    """(completed mesh in the object frame, view info) of the object's synthetic view.
+
+    ``view_noise``: optional ``DepthView -> DepthView`` applied to the rendered view before the
+    completion (the sensor-noise model, ``tmd_torque.perception.noise``)."""
     cam, look = observed_view(mesh_object, object_id)
     view = render_point_cloud(mesh_object, cam, look, 160, 120, 40.0, table_z_m=0.0)
+    if view_noise is not None:
+        view = view_noise(view)
     free = view.points_world_m[view.on_table]
     res = complete_shape(view.object_points_world_m, cam, free_points_world_m=free)
     info = {"camera_m": [float(v) for v in cam], "n_points": int((~view.on_table).sum()),
