@@ -35,9 +35,9 @@ def test_test_split_grasp_set_is_cached_resumable_and_labelled(tmp_path, monkeyp
     calls = []
     real = gs.sample_object_grasps
 
-    def fake(entry, settings, k):  # a real sampling of the first object, a cheap second one
-        calls.append(entry["object_id"])
-        if k == 1:
+    def fake(entry, settings, k):  # a cheap first object, a real sampling of the second one
+        calls.append(entry["object_id"])    # (the cup: the ellipsoid keeps no grasp at 24)
+        if k == 0:
             return {"object_id": entry["object_id"], "grasps": [], "n_sampled": 0,
                     "skipped": "test", "wall_s": 0.0}
         return real(entry, settings, k)
@@ -47,24 +47,24 @@ def test_test_split_grasp_set_is_cached_resumable_and_labelled(tmp_path, monkeyp
                                    min_grasps_per_object=0)
     assert calls == ["proc-2000000", "proc-2000001"] and grasps
     for g in grasps:
-        assert g.meta["object_id"] == "proc-2000000" and g.meta["split"] == "test"
-        assert g.meta["family"] == "ellipsoid" and g.meta["object_index"] == 0
-        assert g.object_spec == sp.procedural_entry(2_000_000).spec
+        assert g.meta["object_id"] == "proc-2000001" and g.meta["split"] == "test"
+        assert g.meta["family"] == "cup" and g.meta["object_index"] == 1
+        assert g.object_spec == sp.procedural_entry(2_000_001).spec
     assert not (tmp_path / "set.json.partial.json").exists()
     assert [g.to_dict() for g in load_grasps(path)] == [g.to_dict() for g in grasps]
     again = gs.grasp_set_test_split(path, n_procedural=2, n_candidates=24, min_contacts=1,
                                    min_grasps_per_object=0)
     assert len(calls) == 2 and [g.to_dict() for g in again] == [g.to_dict() for g in grasps]
-    # an interrupted sampling resumes: a partial file with the first object done
+    # an interrupted sampling resumes: a partial file with the second object done
     path2 = tmp_path / "set2.json"
     settings = grasps[0].meta["grasp_set"]
     (tmp_path / "set2.json.partial.json").write_text(json.dumps(
-        {"settings": settings, "objects": {"proc-2000000": {
-            "object_id": "proc-2000000", "grasps": [grasps[0].to_dict()], "n_sampled": 1,
+        {"settings": settings, "objects": {"proc-2000001": {
+            "object_id": "proc-2000001", "grasps": [grasps[0].to_dict()], "n_sampled": 1,
             "skipped": None, "wall_s": 0.0}}}))
     part = gs.grasp_set_test_split(path2, n_procedural=2, n_candidates=24, min_contacts=1,
                                    min_grasps_per_object=0)
-    assert calls[2:] == ["proc-2000001"] and len(part) == 1
+    assert calls[2:] == ["proc-2000000"] and len(part) == 1
 
 
 def test_sampling_escalates_candidates_for_objects_with_few_grasps(monkeypatch):

@@ -15,7 +15,6 @@ bound); with both ~0.001-0.008 MB per load and traced ~1 KB per load. The bounds
 
 import gc
 import os
-import statistics
 import sys
 import tracemalloc
 
@@ -83,10 +82,13 @@ def test_rss_per_scenario_load_is_constant():
         node.load(k % 3)
         rss.append(_rss_mb())
     second = rss[len(rss) // 2:]
-    # medians of the first and last four readings of the second half: one page-level jump of
-    # the allocator does not decide the slope
-    growth_mb = statistics.median(second[-4:]) - statistics.median(second[:4])
-    per_load = growth_mb / (len(second) - 4)
+    # the loads cycle through 3 scenarios and RSS follows that cycle (about 1 MB up and down), so
+    # the first and last windows of the second half each hold two whole cycles (6 readings) and
+    # are compared by their peaks: a window that is not a whole number of cycles measures the
+    # cycle's phase, not a growth; a leak raises every peak
+    window = 6
+    growth_mb = max(second[-window:]) - max(second[:window])
+    per_load = growth_mb / (len(second) - window)
     assert per_load < RSS_MB_PER_LOAD_MAX, \
         f"RSS grows {per_load:.3f} MB per load (readings {[round(r, 2) for r in rss]})"
 
