@@ -55,6 +55,7 @@ grasp type (``meta["grasp_type"]``) and the CPU s (sampling + closing) per usabl
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import time
 from dataclasses import replace
@@ -67,7 +68,7 @@ from tmd_torque.atomic import atomic_write_text
 from tmd_torque.data import split as sp
 from tmd_torque.data.labels import LabelConfig, object_seed
 from tmd_torque.grasps.problem import problem_from_grasp
-from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
+from tmd_torque.grasps.sampler import CHECK_OUTCOMES, SamplerConfig, sample_grasp_set
 from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.objects.household import HOUSEHOLD_FAMILIES
@@ -163,6 +164,36 @@ def grasp_types_arg(text: str):
     return "auto" if text == "auto" else tuple(text.split("+"))
 
 
+def _options(pairs, what: str) -> dict:
+    """``KEY=VALUE`` pairs (VALUE a Python literal) as a dict; a clear error otherwise."""
+    out = {}
+    for p in pairs or ():
+        key, sep, val = p.partition("=")
+        if not sep:
+            raise ValueError(f"{what} option {p!r} is not KEY=VALUE")
+        try:
+            out[key] = ast.literal_eval(val)
+        except (ValueError, SyntaxError):
+            out[key] = val
+        if isinstance(out[key], list):
+            out[key] = tuple(out[key])
+    return out
+
+
+def sim_settings_arg(args) -> SimSettings:
+    """The protocol's ``SimSettings`` with the ``--sim KEY=VALUE`` overrides."""
+    return SimSettings(**_options(getattr(args, "sim", None), "--sim"))
+
+
+def sampler_config_arg(args, threshold_m: float, settings: SimSettings) -> SamplerConfig:
+    """The sampler's config: the labels' threshold, ``--grasp-types``, ``--sampler KEY=VALUE``
+    and the protocol settings of its holding check (those the bench closes with)."""
+    extra = _options(getattr(args, "sampler", None), "--sampler")
+    return SamplerConfig(contact_threshold_m=threshold_m,
+                         grasp_types=grasp_types_arg(args.grasp_types),
+                         sim_settings=None if settings == SimSettings() else settings, **extra)
+
+
 def bench_object(entry, args, kin) -> dict:
     cfg = LabelConfig(seed=args.seed, n_candidates=args.candidates)
     t0 = time.perf_counter()
@@ -171,18 +202,19 @@ def bench_object(entry, args, kin) -> dict:
     oseed = object_seed(entry.object_id)
     t = time.perf_counter()
     c0 = time.process_time()
-    grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
-                           kin=kin, config=SamplerConfig(
-                               contact_threshold_m=cfg.contact_threshold_m,
-                               grasp_types=grasp_types_arg(args.grasp_types)))
+    settings = sim_settings_arg(args)
+    grasps, report = sample_grasp_set(
+        obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates, kin=kin,
+        config=sampler_config_arg(args, cfg.contact_threshold_m, settings))
     t_sample, cpu_sample = time.perf_counter() - t, time.process_time() - c0
     rec = {"object_id": entry.object_id, "spec": entry.spec, "family": entry.family,
            "collision": obj.meta.get("collision"), "n_pieces": len(obj.collision_meshes),
            "load_s": round(t_load, 2), "sampling_s": round(t_sample, 2),
            "sampling_cpu_s": round(cpu_sample, 2),
-           "n_kept": len(grasps), "grasps": [], "closing_cpu_s": 0.0}
+           "n_kept": len(grasps), "grasps": [], "closing_cpu_s": 0.0,
+           "candidates_by_type": report.candidates_by_type,
+           "checks_by_type": report.checks_by_type}
     n_close = len(grasps) if args.no_continuity else args.grasps_per_object
-    settings = SimSettings()
     scene = build_scene(obj, settings) if grasps else None
     for j, grasp in enumerate(grasps[:n_close]):
         g = {"group": int(grasp.group), "grasp_type": grasp.meta.get("grasp_type", "power")}
@@ -324,6 +356,7 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
                 t[0] += 1
                 t[1] += y.get("status") in ok
         row["grasps_per_type"] = {k: {"closed": v[0], "usable": v[1]} for k, v in types.items()}
+        row["funnel"] = funnel(recs)
         for kind in ("joints", "pose"):
             rel = [v for g in gs if kind in g for v in g[kind]["rel"]]
             inf = sum(g[kind]["infeasible"] for g in gs if kind in g)
@@ -334,6 +367,40 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
                          "infeasible_share": inf / n if n else float("nan")}
         rows.append(row)
     return rows
+
+
+#: the funnel's columns: sample_candidates' counts, then the holding checks' outcomes
+FUNNEL_CANDIDATES = ("drawn", "no_aim", "no_pinch", "no_standoff", "no_opposition", "kept")
+FUNNEL_CHECKS = ("not_checked", *CHECK_OUTCOMES)
+
+
+def funnel(recs: list[dict]) -> dict:
+    """Per grasp type, the sums over the objects of where the candidates ended: drawn, rejected
+    before the closing check (no aim / no pinch / no approach stop / no opposition in the
+    sampler's proposal closing), kept, never checked (their group filled first) and each
+    holding-check outcome (``sampler.CHECK_OUTCOMES``)."""
+    out: dict[str, dict[str, int]] = {}
+    for r in recs:
+        for src in ("candidates_by_type", "checks_by_type"):
+            for t, counts in r.get(src, {}).items():
+                acc = out.setdefault(t, {})
+                for k, v in counts.items():
+                    acc[k] = acc.get(k, 0) + int(v)
+    return out
+
+
+def funnel_markdown(rows: list[dict]) -> list[str]:
+    cols = (*FUNNEL_CANDIDATES, *FUNNEL_CHECKS)
+    lines = ["", "Where the candidates end (sums over the family's objects; before the closing "
+             "check: no_aim, no_pinch, no_standoff, no_opposition; kept = candidates of the "
+             "selection; then not_checked (group full) and the protocol check's outcomes):", "",
+             "| family | type | " + " | ".join(cols) + " |",
+             "|---|---|" + "---|" * len(cols)]
+    for r in rows:
+        for t, c in sorted(r.get("funnel", {}).items()):
+            lines.append(f"| {r['family']} | {t} | "
+                         + " | ".join(str(c.get(k, "-")) for k in cols) + " |")
+    return lines
 
 
 def all_rows(records: list[dict], families: list[str], args) -> list[dict]:
@@ -374,6 +441,7 @@ def markdown(rows: list[dict], args) -> str:
                 f"{'n/a' if not np.isfinite(sc) else f'{sc:.2f}'} | "
                 f"{pct(r['other_seed_skip_share'])} % | "
                 f"{r['s_per_object']:.0f} |")
+        lines += funnel_markdown([r for r in rows if r.get("model", "threshold") == "threshold"])
         return "\n".join(lines) + "\n"
 
     lines = [
@@ -428,6 +496,10 @@ def main(argv=None) -> int:
                     help="the share column: objects with at least this many usable grasps")
     ap.add_argument("--grasp-types", default="power",
                     help='sampler grasp types: "auto" or names joined by "+" (default power)')
+    ap.add_argument("--sampler", nargs="*", default=None, metavar="KEY=VALUE",
+                    help="SamplerConfig overrides (Python literals), e.g. pinch_partner=True")
+    ap.add_argument("--sim", nargs="*", default=None, metavar="KEY=VALUE",
+                    help="SimSettings overrides of the protocol (sampler check and closing)")
     ap.add_argument("--out", type=Path, default=Path("bench/data/label_continuity.json"))
     ap.add_argument("--out-md", type=Path, default=Path("bench/data/label_continuity.md"))
     args = ap.parse_args(argv)
@@ -438,8 +510,8 @@ def main(argv=None) -> int:
     if args.objects_per_family < 1 or args.draws < 1 or not 0 < args.load_fraction <= 1:
         ap.error("need --objects-per-family >= 1, --draws >= 1, 0 < --load-fraction <= 1")
     try:
-        SamplerConfig(grasp_types=grasp_types_arg(args.grasp_types))
-    except ValueError as exc:
+        sampler_config_arg(args, 0.00025, sim_settings_arg(args))
+    except (ValueError, TypeError) as exc:
         ap.error(str(exc))
     settings = {k: getattr(args, k) for k in ("candidates", "grasps_per_object", "draws",
                                               "load_fraction", "seed")}
@@ -451,6 +523,9 @@ def main(argv=None) -> int:
             settings["gap_k"] = args.gap_k
     if args.other_seed_offset is not None:
         settings["other_seed_offset"] = args.other_seed_offset
+    for k in ("sampler", "sim"):
+        if getattr(args, k):
+            settings[k] = sorted(getattr(args, k))
     records: list[dict] = []
     if args.out.is_file():
         old = json.loads(args.out.read_text())

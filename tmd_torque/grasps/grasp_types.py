@@ -32,6 +32,13 @@ link: the thumb meets the f1 and f2 tips at nearly the same ramp fraction, s = 0
 from a straight pre-shape, and f3 stands in its path if it does not move); the closing fingers
 (precision: f1 and the thumb; tripod: f1, f2 and the thumb; lateral: the thumb) go on to q_c.
 Up to 4 pre-shapes are drawn per candidate until one has a pinch (T2, T8).
+With ``SamplerConfig.pinch_idle_curled`` the idle fingers are drawn curled toward the palm
+(j1 ~ U(0.9, 1.2), j2 ~ U(0.9, 1.3) rad, j0 ~ U(+-0.1)) and hold there,
+
+    q_idle = q0_idle                                                                  (T9)
+
+so that in an approach from above they neither reach below the pinch (to the table) nor
+stand in the thumb's path in front of the palm.
 
 For a type, the thumb feature is the fingertip sphere centre t(s) (radius r_t) and the
 opposing feature a point o(s) (the f1 tip; the mean of the f1 and f2 tips; or the closest point
@@ -93,6 +100,14 @@ the plane orthogonal to a (``sampler.hand_rotation``'s), and the object's surfac
    until the lift needed is <= 0.5 mm (at most 4 times, else the candidate has no aim): the
    pinch then meets the upper rim of a thin object, the raised tips close on a low rod from
    above its equator.
+
+Pedestal (T10; ``sim.settings.SimSettings.pedestal_rim_m`` > 0: the object stands on a box
+smaller than its footprint, ``sim.scene.support_box``). A fingertip may then pass below the
+object's rim: the pinch axis may take any direction orthogonal to a (|d_z| <= 1, e.g. across
+the thickness of a plate lying flat, a fingertip under its rim), the approach any direction
+of the sampler's cap a_z <= ``max_approach_z`` (from the side too), and the table rule of step
+4 counts only the fingertips above the pedestal's top (centre within r_tip + clearance of its
+footprint); the approach's distances check the whole hand against the pedestal box.
 
 The sampler then approaches along a from far away and stops at that pose or earlier, where a
 finger comes within the clearance of the object or the table or the palm within its smallest gap
@@ -160,6 +175,8 @@ WIDTH_SCALE_M = 0.005
 _ACTIVE: tuple[Range, Range, Range] = ((-0.15, 0.15), (-0.10, 0.25), (-0.10, 0.20))
 #: a finger that takes no part: slightly behind the active ones; it stops at (T7)
 _IDLE: tuple[Range, Range, Range] = ((-0.10, 0.10), (-0.20, 0.05), (-0.10, 0.15))
+#: an idle finger curled toward the palm, out of the thumb's way and off the table (T9)
+_IDLE_CURLED: tuple[Range, Range, Range] = ((-0.10, 0.10), (0.90, 1.20), (0.90, 1.30))
 #: a pre-curled finger of the lateral grasp (the loose fist the thumb presses against)
 _CURLED: tuple[Range, Range, Range] = ((-0.10, 0.10), (0.50, 0.75), (0.60, 0.90))
 #: the thumb of the lateral grasp: open, it sweeps onto the side of f1
@@ -225,12 +242,26 @@ def assign_types(rng: np.random.Generator, n: int, shares: dict[str, float]) -> 
     return [out[i] for i in rng.permutation(n)]
 
 
-def sample_preshape(rng: np.random.Generator, gtype: str) -> np.ndarray:
-    """q0 (12,) of a pinch type: each (j0, j1, j2) uniform in its range, clipped to the limits."""
+def sample_preshape(rng: np.random.Generator, gtype: str, *,
+                    idle_curled: bool = False) -> np.ndarray:
+    """q0 (12,) of a pinch type: each (j0, j1, j2) uniform in its range, clipped to the limits.
+    ``idle_curled``: the fingers that take no part are drawn curled (T9) instead."""
     t = PINCH[gtype]
-    lo = np.array([r[0] for f in t.preshape_rad for r in f])
-    hi = np.array([r[1] for f in t.preshape_rad for r in f])
+    shape = list(t.preshape_rad)
+    if idle_curled:
+        for fi in idle_fingers(gtype):
+            shape[fi] = _IDLE_CURLED
+    lo = np.array([r[0] for f in shape for r in f])
+    hi = np.array([r[1] for f in shape for r in f])
     return np.clip(rng.uniform(lo, hi), Q_MIN_RAD, Q_MAX_RAD)
+
+
+def idle_fingers(gtype: str) -> tuple[int, ...]:
+    """Finger indices (0..3) that take no part in a pinch type: neither closing nor the
+    opposing feature's finger (the lateral grasp's pre-curled f1-f3 are its feature)."""
+    if gtype == LATERAL:
+        return ()
+    return tuple(fi for fi in range(len(FINGER_NAMES)) if fi not in PINCH[gtype].closing)
 
 
 def closing_target(q0: np.ndarray, close_j1_rad: float, close_j2_rad: float) -> np.ndarray:
@@ -245,13 +276,16 @@ def closing_target(q0: np.ndarray, close_j1_rad: float, close_j2_rad: float) -> 
 IDLE_STOP_S = 0.1
 
 
-def pinch_closing_target(q_ray, q_closed, gtype: str, s_contact: float) -> np.ndarray:
+def pinch_closing_target(q_ray, q_closed, gtype: str, s_contact: float, *,
+                         idle_curled: bool = False) -> np.ndarray:
     """The closing target of a pinch, eq. (T7): the type's closing fingers at q_c, each idle
     finger at q(min(1, s_w + 0.1)) of the ramp (T1), so that it moves along up to the pinch and
-    then stops instead of curling into the thumb's proximal link."""
+    then stops instead of curling into the thumb's proximal link. ``idle_curled`` (T9): the
+    idle fingers, drawn curled, hold their pre-shape q_ray."""
     q_ray = np.asarray(q_ray, dtype=float)
     q_closed = np.asarray(q_closed, dtype=float)
-    q_idle = q_ray + min(1.0, s_contact + IDLE_STOP_S) * (q_closed - q_ray)
+    s_idle = 0.0 if idle_curled else min(1.0, s_contact + IDLE_STOP_S)
+    q_idle = q_ray + s_idle * (q_closed - q_ray)
     out = q_idle.copy()
     for fi in PINCH[gtype].closing:
         out[3 * fi: 3 * fi + 3] = q_closed[3 * fi: 3 * fi + 3]
@@ -482,10 +516,12 @@ def local_run(t_m: np.ndarray, gap_m: float = RUN_GAP_M) -> tuple[float, float]:
 
 def aim_point(points_m: np.ndarray, a, max_width_m: float, r_tip_m: float,
               rng: np.random.Generator, lift_m: float = 0.0,
-              theta_rad: float | None = None, u: np.ndarray | None = None) -> Aim | None:
+              theta_rad: float | None = None, u: np.ndarray | None = None,
+              max_axis_z: float = MAX_AXIS_Z) -> Aim | None:
     """Steps 1-3 of the aim rule (module docstring); None if no direction is narrow enough or
     the pinch line misses the object. ``lift_m`` raises the line (object z) before its width is
-    taken; ``theta_rad`` and ``u`` (4 uniforms) repeat an earlier draw."""
+    taken; ``theta_rad`` and ``u`` (4 uniforms) repeat an earlier draw; ``max_axis_z``: the
+    largest |d_z| of a pinch axis (1 on a pedestal, T10)."""
     a = np.asarray(a, dtype=float)
     a = a / np.linalg.norm(a)
     x0, y0 = plane_basis(a)
@@ -510,7 +546,7 @@ def aim_point(points_m: np.ndarray, a, max_width_m: float, r_tip_m: float,
             d = math.cos(th) * x0 + math.sin(th) * y0
             # near-horizontal pinch axes only: a pinch across the vertical needs a fingertip
             # under an object that lies on the table
-            if abs(d[2]) <= MAX_AXIS_Z:
+            if abs(d[2]) <= max_axis_z:
                 _, _, _, lo, hi = run_of(th)
                 widths[i] = hi - lo
         ok = widths <= max_width_m
@@ -558,14 +594,21 @@ def pinch_rotation(a, d, u_hand) -> np.ndarray:
 
 
 def pinch_pose(aim: Aim, a, pinch: PinchGeometry, flip: bool, r_tip_m: float,
-               clearance_m: float) -> tuple[np.ndarray, np.ndarray, float]:
+               clearance_m: float, support=None) -> tuple[np.ndarray, np.ndarray, float]:
     """Step 4 of the aim rule: (p_object_hand_m, R_object_hand, lift_m) placing the pinch point
     at the aim with the pinch axis along +-d (``pinch_rotation``), raised above the table by
-    lift_m where a fingertip of the pinch would come below r_tip + clearance."""
+    lift_m where a fingertip of the pinch would come below r_tip + clearance. ``support``
+    (centre_xy, half_xy): a pedestal's top; only fingertips above it (their centre within
+    r_tip + clearance of its footprint) count (T10)."""
     R = pinch_rotation(a, -aim.d if flip else aim.d, pinch.u_hand)
     p_hand = aim.p_aim_m - R @ pinch.p_pinch_hand_m
-    z_tips = (p_hand[None, :] + pinch.tip_path_hand_m @ R.T)[:, 2]
-    lift = max(0.0, r_tip_m + clearance_m - float(z_tips.min()))
+    tips = p_hand[None, :] + pinch.tip_path_hand_m @ R.T
+    if support is not None:
+        c, h = (np.asarray(v, dtype=float) for v in support)
+        over = np.all(np.abs(tips[:, :2] - c) <= h + r_tip_m + clearance_m, axis=1)
+        tips = tips[over]
+    z_min = float(tips[:, 2].min()) if len(tips) else math.inf
+    lift = max(0.0, r_tip_m + clearance_m - z_min)
     p_hand = p_hand + np.array([0.0, 0.0, lift])
     return p_hand, R, lift
 
@@ -584,12 +627,14 @@ class PinchPlacement:
 
 def place_pinch(pk: PinchKinematics, points_m: np.ndarray, a, gtype: str, q_ray, q_closed,
                 opening_m: float, flip: bool, clearance_m: float,
-                rng: np.random.Generator) -> PinchPlacement | str:
+                rng: np.random.Generator, support=None) -> PinchPlacement | str:
     """The aim rule's steps 1-4 for one candidate: a ``PinchPlacement``, or the reason it has
     none (``"no_aim"``: no direction narrow enough / the line misses; ``"no_pinch"``: the gap
-    (T2) never comes down to the width along the ramp)."""
+    (T2) never comes down to the width along the ramp). ``support`` (centre_xy, half_xy): the
+    object stands on a pedestal of this top (T10), None: on the table."""
     t = PINCH[gtype]
-    aim = aim_point(points_m, a, t.max_width_m, pk.r_tip, rng)
+    max_axis_z = MAX_AXIS_Z if support is None else 1.0
+    aim = aim_point(points_m, a, t.max_width_m, pk.r_tip, rng, max_axis_z=max_axis_z)
     lift_total = 0.0
     for _ in range(LIFT_ITERATIONS):
         if aim is None:
@@ -597,10 +642,10 @@ def place_pinch(pk: PinchKinematics, points_m: np.ndarray, a, gtype: str, q_ray,
         pinch = pk.pinch(gtype, q_ray, q_closed, aim.width_m, opening_m)
         if pinch is None:
             return "no_pinch"
-        p_hand, R, lift = pinch_pose(aim, a, pinch, flip, pk.r_tip, clearance_m)
+        p_hand, R, lift = pinch_pose(aim, a, pinch, flip, pk.r_tip, clearance_m, support)
         if lift <= LIFT_TOL_M:
             return PinchPlacement(aim, pinch, p_hand, R, lift_total + lift)
         lift_total += lift
         aim = aim_point(points_m, a, t.max_width_m, pk.r_tip, rng, lift_m=lift_total,
-                        theta_rad=aim.theta_rad, u=aim.uniforms)
+                        theta_rad=aim.theta_rad, u=aim.uniforms, max_axis_z=max_axis_z)
     return "no_aim"  # the raised line's pinch still needs raising: no stable placement

@@ -94,7 +94,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -178,6 +178,16 @@ class SamplerConfig:
     pinch_opening_m: tuple[float, float] = (0.005, 0.015)
     #: pinch types: the palm's smallest distance from the object during the approach (m)
     pinch_palm_gap_m: float = 0.003
+    #: keep a candidate also when MuJoCo's contacts of the proposal closing (not only the
+    #: planned contacts within ``contact_threshold_m``) have the thumb and another finger on
+    #: the object; the holding check decides either way
+    opposition_from_sim: bool = False
+    #: pinch types: turn the hand about the pinch axis until the whole hand clears the table
+    #: (``roll_pinch``); off: the drawn approach, which may stop short at the table
+    pinch_roll_search: bool = False
+    #: pinch types: the idle fingers start curled toward the palm and hold there
+    #: (``grasp_types``, T9) instead of following the ramp near straight (T7)
+    pinch_idle_curled: bool = False
 
     def __post_init__(self) -> None:
         def pos(name, v):
@@ -308,6 +318,19 @@ class ClosingScene:
         self.obj, self.cfg, self.hand = obj, cfg, hand
         hp = hand_mjcf_parts(hand, mocap_base=True, kp=cfg.kp_nm_per_rad, kd=cfg.kd_nms_per_rad)
         op = object_mjcf_parts(obj, "object", free=False)
+        settings = cfg.sim_settings or SimSettings()
+        #: the protocol's support top (``sim.scene.support_box``): None for the table (here a
+        #: plane), else (centre_xy, half_xy) of the pedestal, a box as in the protocol's scene
+        self.support = None
+        table = '<geom name="table" type="plane" size="1 1 0.01" pos="0 0 0" rgba="0.5 0.5 0.5 1"/>'
+        if settings.pedestal_rim_m > 0.0:
+            from tmd_torque.sim.scene import support_box
+
+            c, h = support_box(obj, settings)
+            hz = settings.table_half_extents_m[2]
+            self.support = (c, h)
+            table = (f'<geom name="table" type="box" size="{h[0]:.9g} {h[1]:.9g} {hz:.9g}" '
+                     f'pos="{c[0]:.9g} {c[1]:.9g} {-hz:.9g}" rgba="0.5 0.5 0.5 1"/>')
         xml = f"""<mujoco model="grasp_sampler">
 {hp["compiler"]}
 {hp["option"]}
@@ -320,7 +343,7 @@ class ClosingScene:
 {op["asset"]}
 </asset>
 <worldbody>
-<geom name="table" type="plane" size="1 1 0.01" pos="0 0 0" rgba="0.5 0.5 0.5 1"/>
+{table}
 {op["body"]}
 {hp["worldbody"]}
 </worldbody>
@@ -481,6 +504,66 @@ class Candidate:
     n_fingers: int
 
 
+def _q16(q12: np.ndarray) -> np.ndarray:
+    """The 16 joint angles of 12 actuated ones (the distal joint coupled 1:1 to the middle)."""
+    q16 = np.zeros(len(JOINT_NAMES))
+    for fi in range(4):
+        q16[4 * fi: 4 * fi + 4] = (q12[3 * fi], q12[3 * fi + 1], q12[3 * fi + 2],
+                                   q12[3 * fi + 2])
+    return q16
+
+
+#: roll angles about the pinch axis tried by ``roll_pinch``, in this order (rad)
+ROLL_ANGLES_RAD = tuple(np.deg2rad(b) for b in (0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75,
+                                                90, -90))
+#: ``roll_pinch`` takes a roll whose clearance margin is at least this (m): the approach then
+#: stops at most about this much short of the pinch pose
+ROLL_TOL_M = 0.003
+
+
+def roll_pinch(scene: ClosingScene, cfg: SamplerConfig, p_hand_m, R_hand, a, p_pinch_hand_m,
+               d_object, q16) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """The pinch pose turned about its own pinch axis until the whole hand clears the table.
+
+    A pinch fixes the pinch point p* = p_hand + R p_pinch and the pinch axis d (object frame);
+    turning the hand about the line p* + x d by beta keeps both (the two fingertips lie on that
+    line at contact):
+
+        R' = Rot(d, beta) R,  p_hand' = p* + Rot(d, beta) (p_hand - p*),  a' = Rot(d, beta) a.
+
+    The clearance margin of a roll, at the pose in the pre-shape q16, is
+
+        m(beta) = min(d_table - c, d_fingers,object - c, d_palm,object - g)
+
+    (``mj_geomDistance``; c = ``finger_clearance_m``, g = ``pinch_palm_gap_m``): the terms of
+    the approach's stopping rule (step 4) at s = 0, so m >= 0 means the approach reaches the
+    pose. Among the angles of ``ROLL_ANGLES_RAD`` with a'_z <= ``max_approach_z`` the first
+    with m >= 0 is taken (the drawn pose first), else the one of the largest m if
+    m >= -``ROLL_TOL_M``. Returns (p_hand', R', a', beta) or None."""
+    from scipy.spatial.transform import Rotation
+
+    p = np.asarray(p_hand_m, dtype=float)
+    R = np.asarray(R_hand, dtype=float)
+    pin = p + R @ np.asarray(p_pinch_hand_m, dtype=float)
+    d = np.asarray(d_object, dtype=float) / np.linalg.norm(d_object)
+    best, best_m = None, -math.inf
+    for beta in ROLL_ANGLES_RAD:
+        Q = Rotation.from_rotvec(d * beta).as_matrix()  # noqa: N806
+        a2 = Q @ np.asarray(a, dtype=float)
+        if a2[2] > cfg.max_approach_z:
+            continue
+        p2, R2 = pin + Q @ (p - pin), Q @ R
+        scene.set_state(p2, R2, q16)
+        m = min(scene.min_distance(scene.hand_geoms, [scene.table_geom]) - cfg.finger_clearance_m,
+                scene.min_distance(scene.finger_geoms, scene.obj_geoms) - cfg.finger_clearance_m,
+                scene.min_distance(scene.palm_geoms, scene.obj_geoms) - cfg.pinch_palm_gap_m)
+        if m >= 0.0:
+            return p2, R2, a2, float(beta)
+        if m > best_m:
+            best, best_m = (p2, R2, a2, float(beta)), m
+    return best if best_m >= -ROLL_TOL_M else None
+
+
 def _object_length_m(obj: ObjectModel) -> float:
     v = np.asarray(obj.mesh.vertices) - obj.com_object_m
     return float(np.max(np.linalg.norm(v, axis=1)))
@@ -496,9 +579,12 @@ def sample_candidates(
     score_kind: str = "epsilon_gws",
     log_every_s: float = 10.0,
     progress: Callable[[int, int], None] | None = None,
+    stats: dict | None = None,
 ) -> list[Candidate]:
     """All kept candidates (steps 1-6 of the module docstring), before grouping.
-    ``progress(done, total)``, if given, is called as candidates finish (e.g. a progress bar)."""
+    ``progress(done, total)``, if given, is called as candidates finish (e.g. a progress bar).
+    ``stats``, if given, receives per grasp type the candidates drawn, kept and rejected by
+    reason (``{type: {"drawn": n, "kept": n, "no_standoff": n, ...}}``)."""
     hand = default_hand() if kin is None else kin.hand
     kin = HandKinematics(hand) if kin is None else kin
     scene = ClosingScene(obj, cfg, hand)
@@ -528,12 +614,21 @@ def sample_candidates(
     rejected = {"no_standoff": 0, "no_opposition": 0}
     if not power_only:
         rejected.update(no_aim=0, no_pinch=0)
+        if cfg.pinch_roll_search:
+            rejected["no_clear_roll"] = 0
+    by_type = {t: {"drawn": 0, "kept": 0, **dict.fromkeys(rejected, 0)}
+               for t in dict.fromkeys(types)}
+
+    def reject(reason: str, gtype: str) -> None:
+        rejected[reason] += 1
+        by_type[gtype][reason] += 1
     t0 = t_log = time.monotonic()
     for k in range(n):
         if progress is not None and k:
             progress(k, n)
         a = dirs[k]
         gtype = types[k]
+        by_type[gtype]["drawn"] += 1
         extra: dict = {}
         if gtype == POWER:
             R = hand_rotation(a, psis[k])
@@ -552,30 +647,41 @@ def sample_candidates(
             krng = np.random.default_rng([type_seed, k])
             # from above only: from the side, the 16 x 15 cm palm reaches below the table top
             # for a pinch at fingertip height
-            a = sample_approach_dirs(krng, 1, min(cfg.max_approach_z, PINCH_MAX_APPROACH_Z))[0]
+            # (on a pedestal, T10, from any direction of the cap: no table below the rim)
+            a = sample_approach_dirs(krng, 1, min(cfg.max_approach_z, PINCH_MAX_APPROACH_Z)
+                                     if scene.support is None else cfg.max_approach_z)[0]
             opening = float(krng.uniform(*cfg.pinch_opening_m))
             flip = bool(krng.integers(2))
             for _ in range(PINCH_PRESHAPE_TRIES):  # a pre-shape whose pinch exists (T2, T8)
-                q_ray = sample_preshape(krng, gtype)
+                q_ray = sample_preshape(krng, gtype, idle_curled=cfg.pinch_idle_curled)
                 q_closed = closing_target(q_ray, cfg.close_j1_rad, cfg.close_j2_rad)
                 placed = place_pinch(pinch_kin, points, a, gtype, q_ray, q_closed, opening,
-                                     flip, cfg.finger_clearance_m, krng)
+                                     flip, cfg.finger_clearance_m, krng, scene.support)
                 if placed != "no_pinch":
                     break
             if isinstance(placed, str):
-                rejected[placed] += 1
+                reject(placed, gtype)
                 log.debug("candidate %d (%s): %s, a %s", k, gtype, placed, np.round(a, 2))
                 continue
             pinch, base, R = placed.pinch, placed.p_object_hand_m, placed.R_object_hand
-            q_closed = pinch_closing_target(q_ray, q_closed, gtype, pinch.s_contact)
+            q_closed = pinch_closing_target(q_ray, q_closed, gtype, pinch.s_contact,
+                                            idle_curled=cfg.pinch_idle_curled)
             q0 = np.clip(pinch.q_open_rad, Q_MIN_RAD, Q_MAX_RAD)
             palm_gap, s_goal = cfg.pinch_palm_gap_m, 0.0
             extra = {"pinch_width_m": float(placed.aim.width_m), "pinch_opening_m": opening,
                      "aim_object_m": [float(v) for v in placed.aim.p_aim_m],
                      "aim_lift_m": float(placed.lift_m)}
-        q16 = np.zeros(len(JOINT_NAMES))
-        for fi in range(4):
-            q16[4 * fi: 4 * fi + 4] = (q0[3 * fi], q0[3 * fi + 1], q0[3 * fi + 2], q0[3 * fi + 2])
+            if cfg.pinch_roll_search:
+                rolled = roll_pinch(scene, cfg, base, R, a, pinch.p_pinch_hand_m,
+                                    placed.aim.d, _q16(q0))
+                if rolled is None:
+                    reject("no_clear_roll", gtype)
+                    log.debug("candidate %d (%s): no roll clears the table, a %s", k, gtype,
+                              np.round(a, 2))
+                    continue
+                base, R, a, beta = rolled
+                extra["pinch_roll_rad"] = beta
+        q16 = _q16(q0)
         # shrink s by sphere tracing; a pinch type also stops at its pose (s = 0)
         s = reach0
         ok = False
@@ -594,7 +700,7 @@ def sample_candidates(
             if s < -length_m:
                 break  # passed the object without touching it
         if not ok:
-            rejected["no_standoff"] += 1
+            reject("no_standoff", gtype)
             log.debug("candidate %d (%s): no approach stop (dp %.3f df %.3f dt %.3f), a %s", k,
                       gtype, dp, df, dt, np.round(a, 2))
             continue
@@ -604,8 +710,15 @@ def sample_candidates(
         contacts = contacts_at_pose(obj, kin, p_hand, R, q12,
                                     threshold_m=cfg.contact_threshold_m)
         fingers = contacts.fingers_in_contact
-        if THUMB_NAME not in fingers or len(fingers) < 2:
-            rejected["no_opposition"] += 1
+        opposed = THUMB_NAME in fingers and len(fingers) >= 2
+        if not opposed and cfg.opposition_from_sim:
+            # MuJoCo's contacts of the closing (a fingertip between two potential points of
+            # the 8 mm lattice touches without a planned contact within the threshold)
+            f_obj, _ = scene.finger_forces_n()
+            touching = [FINGER_NAMES[i] for i in np.flatnonzero(f_obj > 0.0)]
+            opposed = THUMB_NAME in touching and len(touching) >= 2
+        if not opposed:
+            reject("no_opposition", gtype)
             log.debug("candidate %d (%s): no opposition, fingers %s (on the table %s), "
                       "s %.3f dp %.3f df %.3f dt %.3f, a %s", k, gtype, fingers,
                       np.flatnonzero(on_table), s, dp, df, dt, np.round(a, 2))
@@ -638,6 +751,7 @@ def sample_candidates(
             if not math.isfinite(g.score):
                 raise ValueError(f"score_fn returned a non-finite score {g.score}")
         kept.append(Candidate(g, contacts, len(fingers)))
+        by_type[gtype]["kept"] += 1
         now = time.monotonic()
         if now - t_log > log_every_s:
             t_log = now
@@ -647,7 +761,38 @@ def sample_candidates(
         progress(n, n)
     log.info("%s: %d/%d candidates kept (rejected %s) in %.1f s", obj.spec, len(kept), n,
              rejected, time.monotonic() - t0)
+    if stats is not None:
+        stats.update(by_type)
     return kept
+
+
+#: outcomes of a holding check, in the order ``check_outcome`` tests them: the check raised;
+#: the protocol's closing left no MuJoCo contact on the object; no thumb + other finger in
+#: contact; the object's centre of mass moved more than ``MOVED_LIMIT_M`` while the hand closed
+#: (pushed, slid or tipped); no planned contact within the threshold although MuJoCo reports
+#: some; F_g^max below the threshold; accepted
+CHECK_OUTCOMES = ("check_error", "closed_no_contact", "closed_no_opposition", "closed_moved",
+                  "closed_no_planned_contact", "closed_weak", "accepted")
+MOVED_LIMIT_M = 0.005
+
+
+def check_outcome(bounded, min_fg_max_n: float) -> str:
+    """The outcome (``CHECK_OUTCOMES``) of a holding check's ``BoundedGrasp`` (None: error)."""
+    if bounded is None:
+        return "check_error"
+    closed = bounded.closed
+    if bounded.f_g_max_n >= min_fg_max_n:
+        return "accepted"
+    if not closed.contacts:
+        return "closed_no_contact"
+    fingers = closed.fingers_in_contact
+    if THUMB_NAME not in fingers or len([f for f in fingers if f != "palm"]) < 2:
+        return "closed_no_opposition"
+    if closed.object_shift_closing_m > MOVED_LIMIT_M:
+        return "closed_moved"
+    if bounded.problem.n_contacts == 0:
+        return "closed_no_planned_contact"
+    return "closed_weak"
 
 
 def protocol_check(obj: ObjectModel, grasp: Grasp, seed: int, cfg: SamplerConfig,
@@ -675,7 +820,9 @@ def protocol_check(obj: ObjectModel, grasp: Grasp, seed: int, cfg: SamplerConfig
 class SamplingReport:
     """What ``sample_grasp_set`` did. groups: one dict per approach group (``group``,
     ``n_candidates`` in it, ``n_checked`` by F_g^max, ``n_accepted``, ``filled``);
-    unfilled_groups: groups with fewer than per_group accepted grasps (empty ones included)."""
+    unfilled_groups: groups with fewer than per_group accepted grasps (empty ones included);
+    candidates_by_type / checks_by_type: where the candidates of each grasp type ended
+    (``sample_candidates``'s rejections; the holding checks' ``CHECK_OUTCOMES``)."""
 
     n_candidates: int
     n_kept_candidates: int
@@ -684,6 +831,11 @@ class SamplingReport:
     groups: list[dict]
     unfilled_groups: list[int]
     wall_time_s: float = 0.0
+    #: per grasp type: candidates drawn, kept and rejected by reason (``sample_candidates``)
+    candidates_by_type: dict = field(default_factory=dict)
+    #: per grasp type: the holding checks' outcomes (``CHECK_OUTCOMES``) and the kept
+    #: candidates never checked (their group was full first)
+    checks_by_type: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -758,8 +910,11 @@ def sample_grasp_set(
     kind = score_kind or ("epsilon_gws" if score_fn is None else "custom")
     hand = default_hand() if kin is None else kin.hand
     kin = HandKinematics(hand) if kin is None else kin
+    cand_stats: dict = {}
     cands = sample_candidates(obj, rng, cfg, kin=kin, score_fn=score_fn, score_kind=kind,
-                              progress=progress)
+                              progress=progress, stats=cand_stats)
+    checks = {t: {**dict.fromkeys(CHECK_OUTCOMES, 0), "not_checked": v["kept"]}
+              for t, v in cand_stats.items()}
     accept = None
     if cfg.min_fg_max_n > 0:
         from tmd_torque.sim.scene import build_scene
@@ -773,6 +928,8 @@ def sample_grasp_set(
             meta = c.grasp.meta
             meta["protocol_seed"] = index
             meta["fg_max_threshold_n"] = cfg.min_fg_max_n
+            tally = checks[meta.get("grasp_type", POWER)]
+            tally["not_checked"] -= 1
             try:
                 b = protocol_check(obj, c.grasp, index, cfg, np.random.default_rng(
                     [fg_seed, int(meta["candidate"])]), scene=scene, kin=kin)
@@ -780,7 +937,9 @@ def sample_grasp_set(
                 log.debug("candidate %d: protocol check failed: %s", meta["candidate"], exc)
                 meta.update(fg_verified_n=None, fg_verified_unbounded=False,
                             fg_max_rigid_bound_n=None)
+                tally["check_error"] += 1
                 return False
+            tally[check_outcome(b, cfg.min_fg_max_n)] += 1
             res = b.fg_max
             f = float(res.f_g_max_n)
             # a verified holdable load of the protocol-closed grasp: F_g^max itself, or (the
@@ -799,7 +958,8 @@ def sample_grasp_set(
     groups.sort(key=lambda d: d["group"])
     report = SamplingReport(cfg.n_candidates, len(cands), cfg.per_group, cfg.min_fg_max_n,
                             groups, [d["group"] for d in groups if not d["filled"]],
-                            time.monotonic() - t0)
+                            time.monotonic() - t0, cand_stats,
+                            checks if accept is not None else {})
     if report.unfilled_groups:
         log.warning("%s: %d grasps; groups with fewer than %d grasps of F_g^max >= %g N: %s "
                     "(accepted %s of checked %s)", obj.spec, len(grasps), cfg.per_group,

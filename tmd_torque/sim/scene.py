@@ -138,6 +138,21 @@ def object_rest_z_m(obj: ObjectModel) -> float:
     return float(-min(np.asarray(p.vertices)[:, 2].min() for p in obj.collision_meshes))
 
 
+def support_box(obj: ObjectModel, settings: SimSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The object's support top (object frame of the resting pose, m): (centre_xy (2,),
+    half_xy (2,)) of the box whose top face is z = 0. The table (``pedestal_rim_m`` = 0): the
+    table's half extents around the origin; a pedestal: the box of the settings' "Support"
+    section, centred under the centre of mass."""
+    hx, hy, _ = settings.table_half_extents_m
+    if settings.pedestal_rim_m <= 0.0:
+        return np.zeros(2), np.array([hx, hy], dtype=float)
+    c = np.asarray(obj.com_object_m, dtype=float)[:2]
+    lo, hi = np.asarray(obj.bounds_object_m, dtype=float)[:, :2]
+    half = np.minimum(c - lo, hi - c) - settings.pedestal_rim_m
+    half = np.minimum(np.maximum(half, settings.pedestal_min_half_m), [hx, hy])
+    return c, half
+
+
 def scene_xml(obj: ObjectModel, settings: SimSettings = SimSettings(),
               hand: HandDescription | None = None) -> str:
     """The MJCF text of the scene (see the module docstring)."""
@@ -148,7 +163,8 @@ def scene_xml(obj: ObjectModel, settings: SimSettings = SimSettings(),
     parts = hand_mjcf_parts(hand, mocap_base=True, kp=float(settings.k_p_nm_per_rad),
                             kd=float(settings.k_d_nms_per_rad), gravcomp=True)
     obj_assets, obj_geoms = _object_xml(obj, settings)
-    hx, hy, hz = settings.table_half_extents_m
+    _, _, hz = settings.table_half_extents_m
+    (cx, cy), (hx, hy) = support_box(obj, settings)
     z0 = object_rest_z_m(obj) + settings.object_drop_gap_m
     return f"""<mujoco model="tmd_sim_{obj.name}">
 {parts["compiler"]}
@@ -172,7 +188,8 @@ def scene_xml(obj: ObjectModel, settings: SimSettings = SimSettings(),
 <worldbody>
 <light name="scene_light" pos="0 0 1.5" dir="0 0 -1"/>
 <body name="{TABLE_BODY}" mocap="true" pos="0 0 {_f(-hz)}">
-  <geom name="{TABLE_GEOM}" class="tmd_table" type="box" size="{_f(hx)} {_f(hy)} {_f(hz)}"/>
+  <geom name="{TABLE_GEOM}" class="tmd_table" type="box" size="{_f(hx)} {_f(hy)} {_f(hz)}"{
+      "" if settings.pedestal_rim_m <= 0.0 else f' pos="{_f(cx)} {_f(cy)} 0"'}/>
 </body>
 <body name="{OBJECT_BODY}" pos="0 0 {_f(z0)}">
   <freejoint name="{OBJECT_JOINT}"/>

@@ -59,6 +59,25 @@ mug, orange, sugar box and a cylinder (``sample_candidates``, seed 3) 1.07/22.3/
 0.30/0.61/1.08. ``close_overshoot_rad`` 0.1 or 0.2 instead of 0.4 changed nothing measurable
 with the stop (q90 0.56, 0.59 mm).
 
+Support
+-------
+By default the object stands on the table, a 0.8 x 0.8 m box. With ``pedestal_rim_m`` = r > 0 it
+stands on a pedestal instead: a box of the table's height under the object's centre of mass
+c (object frame, resting pose) whose top, the plane z = 0 as the table's, has the half extents
+
+    h_x = max(h_min, min(c_x - x_min, x_max - c_x) - r),  h_y likewise,
+
+(x_min .. y_max the object's bounding box, h_min = ``pedestal_min_half_m``), so that a rim of
+at least r of the object's footprint overhangs on every side (where the object is wider than
+2 (h_min + r)). The protocol (paper Sec. V-A: the object placed on a table, the hand approaching
+and closing, the table removed before the weight acts) is unchanged phase by phase: the table
+never collides with the hand in this scene, so the support's size only changes what carries the
+object while it settles and while the fingers close (Coulomb friction is independent of the
+contact area), and the pedestal is removed like the table. What it changes is which grasps a
+sampler may plan without a finger passing through the support: a pinch across the thickness of
+a plate, a book or a pen lying flat, a fingertip under the overhanging rim (as a person takes a
+plate from a stand or the edge of a table). Off by default.
+
 Gravity and F_g
 ---------------
 World gravity is on (-9.81 m/s^2 along world z, which is object -z in the resting pose) and the
@@ -145,6 +164,14 @@ class SimSettings:
     #: stop a weight phase as soon as the grasp broke (its deviations are then at that time)
     stop_at_break: bool = True
 
+    # --- support (pedestal)
+    #: the object's support: 0 = the table (``table_half_extents_m``); > 0 = a pedestal, a box
+    #: under the object's centre of mass whose top leaves a rim of this width of the object's
+    #: footprint free on every side (``sim.scene.support_box``; module docstring "Support")
+    pedestal_rim_m: float = 0.0
+    #: the pedestal's smallest half extent (m): a narrow object keeps a support this wide
+    pedestal_min_half_m: float = 0.01
+
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
@@ -156,7 +183,7 @@ class SimSettings:
                     raise ValueError(f"SimSettings.{f.name} must be finite numbers, got {v!r}")
         positive = ("timestep_s", "control_hz", "k_p_nm_per_rad", "approach_speed_m_s",
                     "closing_distance_m", "open_offset_rad", "break_drop_m", "table_drop_m",
-                    "hold_time_s")
+                    "hold_time_s", "pedestal_min_half_m")
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"SimSettings.{name} must be > 0, got {getattr(self, name)!r}")
@@ -164,7 +191,8 @@ class SimSettings:
                         "object_drop_gap_m", "object_xy_noise_m", "object_yaw_noise_rad",
                         "settle_on_table_s", "settle_on_table_max_s", "settle_speed_m_s",
                         "approach_clearance_m", "close_overshoot_rad",
-                        "touch_torque_nm", "close_settle_s", "torque_on_table_s")
+                        "touch_torque_nm", "close_settle_s", "torque_on_table_s",
+                        "pedestal_rim_m")
         for name in non_negative:
             if getattr(self, name) < 0.0:
                 raise ValueError(f"SimSettings.{name} must be >= 0, got {getattr(self, name)!r}")

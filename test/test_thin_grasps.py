@@ -1,0 +1,228 @@
+"""Options for thin, flat and small objects: the pedestal support (sim.scene.support_box), the
+pinch roll about its axis (grasps.sampler.roll_pinch), curled idle fingers (T9), the
+proposal's opposition from MuJoCo's contacts, and the sampler's per-type funnel
+(SamplingReport.candidates_by_type / checks_by_type, check_outcome)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from tmd_torque.grasps import grasp_types as gt
+from tmd_torque.grasps import sampler as sm
+from tmd_torque.hand.description import Q_MAX_RAD, Q_MIN_RAD
+from tmd_torque.hand.kinematics import HandKinematics
+from tmd_torque.objects import load_object
+from tmd_torque.sim.scene import TABLE_GEOM, build_scene, scene_xml, support_box
+from tmd_torque.sim.settings import SimSettings
+
+PLATE = "book:0.16,0.2,0.008"  # a thin flat book lying on the table
+ROD = "rod:0.011,0.19"
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return HandKinematics()
+
+
+def test_support_box_of_table_and_pedestal():
+    obj = load_object(PLATE)
+    c, h = support_box(obj, SimSettings())
+    np.testing.assert_array_equal(c, [0.0, 0.0])
+    np.testing.assert_array_equal(h, SimSettings().table_half_extents_m[:2])
+    st = SimSettings(pedestal_rim_m=0.03)
+    c, h = support_box(obj, st)
+    # independent: the box is centred on its centre of mass, 16 x 20 cm -> half 8, 10 cm
+    np.testing.assert_allclose(c, obj.com_object_m[:2], atol=1e-12)
+    np.testing.assert_allclose(h, [0.08 - 0.03, 0.10 - 0.03], atol=1e-9)
+    # a narrow object keeps the smallest half extent
+    rod = load_object(ROD)
+    _, h = support_box(rod, SimSettings(pedestal_rim_m=0.03, pedestal_min_half_m=0.012))
+    np.testing.assert_allclose(h, [0.095 - 0.03, 0.012], atol=1e-9)
+    with pytest.raises(ValueError):
+        SimSettings(pedestal_rim_m=-0.01)
+    with pytest.raises(ValueError):
+        SimSettings(pedestal_min_half_m=0.0)
+
+
+def test_pedestal_scene_geom_and_default_xml_unchanged():
+    obj = load_object(PLATE)
+    st = SimSettings(pedestal_rim_m=0.03)
+    sc = build_scene(obj, st)
+    g = sc.model.geom(TABLE_GEOM)
+    np.testing.assert_allclose(g.size, [0.05, 0.07, st.table_half_extents_m[2]], atol=1e-9)
+    d = mujoco.MjData(sc.model)
+    mujoco.mj_forward(sc.model, d)
+    top = d.geom_xpos[g.id][2] + g.size[2]
+    assert abs(top) < 1e-9  # the pedestal's top is the table's plane z = 0
+    # the default scene has no pedestal position attribute (bit for bit the table scene)
+    assert 'class="tmd_table" type="box" size="0.4 0.4 0.02"/>' in scene_xml(obj, SimSettings())
+    # the object rests on the pedestal: after settling it has not tipped or fallen
+    from tmd_torque.grasps.format import Grasp
+    from tmd_torque.sim.protocol import GraspSimulation
+
+    R = sm.hand_rotation([0.0, 0.0, -1.0], 0.0)
+    q = Rotation.from_matrix(R).as_quat()
+    grasp = Grasp(object_spec=obj.spec, p_object_hand_m=np.array([0.0, 0.0, 0.4]),
+                  quat_xyzw_object_hand=q, q_rad=np.zeros(12),
+                  approach_dir_object=np.array([0.0, 0.0, -1.0]), group=0, score=0.0,
+                  score_kind="test", meta={})
+    closed = GraspSimulation(grasp, obj, seed=0, settings=st, scene=sc).close()
+    assert closed.object_settle_drift_m < 1e-3
+    assert closed.object_settle_tilt_deg < 0.5
+
+
+def test_pinch_pose_on_a_pedestal_ignores_tips_beyond_its_top(kin):
+    pk = gt.PinchKinematics(kin, kin.hand)
+    q0 = np.zeros(12)
+    qc = gt.closing_target(q0, 1.45, 1.7)
+    pinch = pk.pinch(gt.PRECISION, q0, qc, 0.01, 0.01)
+    assert pinch is not None
+    a = np.array([0.0, 0.0, -1.0])
+    aim = gt.Aim(np.array([1.0, 0.0, 0.0]), 0.0, np.array([0.0, 0.0, 0.003]), 0.01, np.zeros(4))
+    _, _, lift_table = gt.pinch_pose(aim, a, pinch, False, pk.r_tip, 0.002)
+    assert lift_table > 0.01  # the tips would be below the table top
+    far = (np.array([0.5, 0.5]), np.array([0.02, 0.02]))  # a pedestal far from the tips
+    _, _, lift_far = gt.pinch_pose(aim, a, pinch, False, pk.r_tip, 0.002, far)
+    assert lift_far == 0.0
+    under = (np.zeros(2), np.array([0.02, 0.02]))
+    _, _, lift_under = gt.pinch_pose(aim, a, pinch, False, pk.r_tip, 0.002, under)
+    assert lift_under == pytest.approx(lift_table)
+
+
+def test_roll_pinch_keeps_pinch_point_and_axis_and_clears_the_table(kin):
+    obj = load_object(ROD)
+    cfg = sm.SamplerConfig(grasp_types=(gt.PRECISION,), pinch_roll_search=True)
+    scene = sm.ClosingScene(obj, cfg, kin.hand)
+    pk = gt.PinchKinematics(kin, kin.hand)
+    pts = gt.surface_points(obj.mesh)
+    n_rolled = 0
+    for k in range(12):
+        rng = np.random.default_rng([5, k])
+        a = sm.sample_approach_dirs(rng, 1, gt.PINCH_MAX_APPROACH_Z)[0]
+        q_ray = gt.sample_preshape(rng, gt.PRECISION)
+        qc = gt.closing_target(q_ray, cfg.close_j1_rad, cfg.close_j2_rad)
+        placed = gt.place_pinch(pk, pts, a, gt.PRECISION, q_ray, qc, 0.01, False, 0.002, rng)
+        if isinstance(placed, str):
+            continue
+        q16 = sm._q16(placed.pinch.q_open_rad)
+        out = sm.roll_pinch(scene, cfg, placed.p_object_hand_m, placed.R_object_hand, a,
+                            placed.pinch.p_pinch_hand_m, placed.aim.d, q16)
+        if out is None:
+            continue
+        n_rolled += 1
+        p2, R2, a2, beta = out
+        pin = placed.p_object_hand_m + placed.R_object_hand @ placed.pinch.p_pinch_hand_m
+        np.testing.assert_allclose(p2 + R2 @ placed.pinch.p_pinch_hand_m, pin, atol=1e-12)
+        # the pinch axis (hand u) still maps onto the same line d in the object frame
+        u_obj = R2 @ placed.pinch.u_hand
+        assert abs(abs(u_obj @ placed.aim.d) - 1.0) < 1e-9
+        np.testing.assert_allclose(R2.T @ R2, np.eye(3), atol=1e-12)
+        assert a2[2] <= cfg.max_approach_z + 1e-12
+        assert abs(np.linalg.norm(a2) - 1.0) < 1e-12
+        # independent: the rotation is about d by beta
+        Q = R2 @ placed.R_object_hand.T
+        rv = Rotation.from_matrix(Q).as_rotvec()
+        assert abs(np.linalg.norm(rv) - abs(beta)) < 1e-9
+        if abs(beta) > 1e-9:
+            assert abs(abs(rv @ placed.aim.d) / np.linalg.norm(rv) - 1.0) < 1e-9
+        # its clearance margin as roll_pinch defines it
+        scene.set_state(p2, R2, q16)
+        m = min(scene.min_distance(scene.hand_geoms, [scene.table_geom]) - 0.002,
+                scene.min_distance(scene.finger_geoms, scene.obj_geoms) - 0.002,
+                scene.min_distance(scene.palm_geoms, scene.obj_geoms) - cfg.pinch_palm_gap_m)
+        assert m >= -sm.ROLL_TOL_M - 1e-9
+    assert n_rolled >= 3
+
+
+def test_curled_idle_fingers_hold_their_preshape():
+    rng = np.random.default_rng(3)
+    for gtype in (gt.PRECISION, gt.TRIPOD):
+        idle = gt.idle_fingers(gtype)
+        assert idle and not set(idle) & set(gt.PINCH[gtype].closing)
+        for _ in range(50):
+            q0 = gt.sample_preshape(rng, gtype, idle_curled=True)
+            assert np.all(q0 >= Q_MIN_RAD) and np.all(q0 <= Q_MAX_RAD)
+            qc = gt.closing_target(q0, 1.45, 1.7)
+            q = gt.pinch_closing_target(q0, qc, gtype, 0.3, idle_curled=True)
+            for fi in idle:
+                assert 0.9 <= q0[3 * fi + 1] <= 1.2 and 0.9 <= q0[3 * fi + 2] <= 1.3
+                np.testing.assert_array_equal(q[3 * fi:3 * fi + 3], q0[3 * fi:3 * fi + 3])
+    assert gt.idle_fingers(gt.LATERAL) == ()
+    # off: the draws are those of the default pre-shape, bit for bit
+    np.testing.assert_array_equal(gt.sample_preshape(np.random.default_rng(4), gt.PRECISION),
+                                  gt.sample_preshape(np.random.default_rng(4), gt.PRECISION,
+                                                     idle_curled=False))
+
+
+def _bounded(f, contacts=(), fingers=(), shift=0.0, n_planned=3):
+    closed = SimpleNamespace(contacts=list(contacts), fingers_in_contact=tuple(fingers),
+                             object_shift_closing_m=shift)
+    return SimpleNamespace(f_g_max_n=f, closed=closed, problem=SimpleNamespace(
+        n_contacts=n_planned))
+
+
+def test_check_outcome_classification():
+    ok = ["c"] * 3
+    assert sm.check_outcome(None, 0.5) == "check_error"
+    assert sm.check_outcome(_bounded(0.6, ok, ("f1", "f4")), 0.5) == "accepted"
+    assert sm.check_outcome(_bounded(0.0), 0.5) == "closed_no_contact"
+    assert sm.check_outcome(_bounded(0.0, ok, ("f1", "f2")), 0.5) == "closed_no_opposition"
+    assert sm.check_outcome(_bounded(0.0, ok, ("f4",)), 0.5) == "closed_no_opposition"
+    assert sm.check_outcome(_bounded(0.1, ok, ("f1", "f4"), shift=0.006), 0.5) == "closed_moved"
+    assert sm.check_outcome(_bounded(0.0, ok, ("f1", "f4"), n_planned=0), 0.5) \
+        == "closed_no_planned_contact"
+    assert sm.check_outcome(_bounded(0.2, ok, ("f1", "f4")), 0.5) == "closed_weak"
+    assert set(sm.CHECK_OUTCOMES) >= {"accepted", "closed_weak"}
+
+
+def test_funnel_counts_add_up_and_options_stay_off_by_default(kin):
+    cfg = sm.SamplerConfig()
+    assert not (cfg.pinch_roll_search or cfg.pinch_idle_curled or cfg.opposition_from_sim)
+    assert SimSettings().pedestal_rim_m == 0.0
+    obj = load_object(ROD)
+    cfg = sm.SamplerConfig(grasp_types="auto", pinch_roll_search=True, opposition_from_sim=True,
+                           fg_max_time_s=None)
+    grasps, rep = sm.sample_grasp_set(obj, np.random.default_rng(2), 16, config=cfg, kin=kin)
+    assert sum(v["drawn"] for v in rep.candidates_by_type.values()) == 16
+    for t, v in rep.candidates_by_type.items():
+        rejected = sum(n for k, n in v.items() if k not in ("drawn", "kept"))
+        assert v["drawn"] == v["kept"] + rejected
+        c = rep.checks_by_type[t]
+        assert sum(c.values()) == v["kept"]
+    assert sum(c["accepted"] for c in rep.checks_by_type.values()) == len(grasps)
+    assert sum(v["kept"] for v in rep.candidates_by_type.values()) == rep.n_kept_candidates
+    for g in grasps:
+        if g.meta["grasp_type"] != "power":
+            assert "pinch_roll_rad" in g.meta
+
+
+def test_bench_options_and_funnel():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import bench_label_continuity as b
+
+    assert b._options(["pinch_roll_search=True", "x=0.03", "t=[1, 2]"], "--s") == {
+        "pinch_roll_search": True, "x": 0.03, "t": (1, 2)}
+    with pytest.raises(ValueError):
+        b._options(["novalue"], "--s")
+    args = SimpleNamespace(sim=["pedestal_rim_m=0.03"], sampler=["opposition_from_sim=True"],
+                           grasp_types="auto")
+    st = b.sim_settings_arg(args)
+    assert st.pedestal_rim_m == 0.03
+    cfg = b.sampler_config_arg(args, 0.00025, st)
+    assert cfg.opposition_from_sim and cfg.sim_settings == st and cfg.grasp_types == "auto"
+    recs = [{"candidates_by_type": {"precision": {"drawn": 4, "kept": 1, "no_aim": 3}},
+             "checks_by_type": {"precision": {"accepted": 1, "not_checked": 0}}},
+            {"candidates_by_type": {"precision": {"drawn": 2, "kept": 2, "no_aim": 0}},
+             "checks_by_type": {"precision": {"accepted": 1, "closed_weak": 1}}}]
+    f = b.funnel(recs)
+    assert f == {"precision": {"drawn": 6, "kept": 3, "no_aim": 3, "accepted": 2,
+                               "not_checked": 0, "closed_weak": 1}}
+    assert math.isfinite(len(b.funnel_markdown([{"family": "rod", "funnel": f}])))
