@@ -212,6 +212,7 @@ def bench_object(entry, args, kin) -> dict:
            "load_s": round(t_load, 2), "sampling_s": round(t_sample, 2),
            "sampling_cpu_s": round(cpu_sample, 2),
            "n_kept": len(grasps), "grasps": [], "closing_cpu_s": 0.0,
+           "extents_m": [round(float(v), 5) for v in sorted(obj.extents_m)],
            "candidates_by_type": report.candidates_by_type,
            "checks_by_type": report.checks_by_type}
     n_close = len(grasps) if args.no_continuity else args.grasps_per_object
@@ -344,6 +345,10 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
         row["usable_mean"] = float(np.mean(usable))
         row["usable_min"] = int(min(usable))
         row["min_usable_share"] = float(np.mean([u >= min_usable for u in usable]))
+        # issue 21's goal counts objects of largest extent 4-25 cm and smallest >= 5 mm
+        elig = [u for r, u in zip(recs, usable, strict=True) if goal_eligible(r)]
+        row["eligible_objects"] = len(elig)
+        row["eligible_min_usable"] = int(sum(u >= min_usable for u in elig))
         row["cpu_s_per_usable"] = (float(sum(r.get("cpu_s", np.nan) for r in recs)
                                          / sum(usable)) if sum(usable) else float("nan"))
         types: dict[str, list[int]] = {}
@@ -369,8 +374,18 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
     return rows
 
 
+def goal_eligible(rec: dict) -> bool | None:
+    """Is the object in the yield goal's range (largest extent 4-25 cm, smallest >= 5 mm)?
+    None for records without extents."""
+    e = rec.get("extents_m")
+    if e is None:
+        return None
+    return bool(0.04 <= max(e) <= 0.25 and min(e) >= 0.005)
+
+
 #: the funnel's columns: sample_candidates' counts, then the holding checks' outcomes
-FUNNEL_CANDIDATES = ("drawn", "no_aim", "no_pinch", "no_standoff", "no_opposition", "kept")
+FUNNEL_CANDIDATES = ("drawn", "no_aim", "no_pinch", "no_clear_roll", "no_standoff", "no_opposition",
+                     "kept")
 FUNNEL_CHECKS = ("not_checked", *CHECK_OUTCOMES)
 
 
@@ -441,7 +456,13 @@ def markdown(rows: list[dict], args) -> str:
                 f"{'n/a' if not np.isfinite(sc) else f'{sc:.2f}'} | "
                 f"{pct(r['other_seed_skip_share'])} % | "
                 f"{r['s_per_object']:.0f} |")
-        lines += funnel_markdown([r for r in rows if r.get("model", "threshold") == "threshold"])
+        thr = [r for r in rows if r.get("model", "threshold") == "threshold"]
+        n_el = sum(r.get("eligible_objects", 0) for r in thr)
+        n_ok = sum(r.get("eligible_min_usable", 0) for r in thr)
+        lines += ["", f"Goal range (largest extent 4-25 cm, smallest >= 5 mm): {n_ok} of {n_el} "
+                  f"objects with >= {args.min_usable} usable grasps"
+                  + (f" ({100 * n_ok / n_el:.0f} %)." if n_el else ".")]
+        lines += funnel_markdown(thr)
         return "\n".join(lines) + "\n"
 
     lines = [

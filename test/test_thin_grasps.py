@@ -39,13 +39,16 @@ def test_support_box_of_table_and_pedestal():
     np.testing.assert_array_equal(h, SimSettings().table_half_extents_m[:2])
     st = SimSettings(pedestal_rim_m=0.03)
     c, h = support_box(obj, st)
-    # independent: the box is centred on its centre of mass, 16 x 20 cm -> half 8, 10 cm
+    # independent: the book is centred on its centre of mass, 16 x 20 cm -> half 8, 10 cm;
+    # h = max(h_min, min(f e, e - r)) with f = 0.5
     np.testing.assert_allclose(c, obj.com_object_m[:2], atol=1e-12)
-    np.testing.assert_allclose(h, [0.08 - 0.03, 0.10 - 0.03], atol=1e-9)
+    np.testing.assert_allclose(h, [0.04, 0.05], atol=1e-9)
+    _, h = support_box(obj, SimSettings(pedestal_rim_m=0.07, pedestal_max_frac=0.9))
+    np.testing.assert_allclose(h, [0.01, 0.03], atol=1e-9)
     # a narrow object keeps the smallest half extent
     rod = load_object(ROD)
     _, h = support_box(rod, SimSettings(pedestal_rim_m=0.03, pedestal_min_half_m=0.012))
-    np.testing.assert_allclose(h, [0.095 - 0.03, 0.012], atol=1e-9)
+    np.testing.assert_allclose(h, [0.0475, 0.012], atol=1e-9)
     with pytest.raises(ValueError):
         SimSettings(pedestal_rim_m=-0.01)
     with pytest.raises(ValueError):
@@ -57,7 +60,7 @@ def test_pedestal_scene_geom_and_default_xml_unchanged():
     st = SimSettings(pedestal_rim_m=0.03)
     sc = build_scene(obj, st)
     g = sc.model.geom(TABLE_GEOM)
-    np.testing.assert_allclose(g.size, [0.05, 0.07, st.table_half_extents_m[2]], atol=1e-9)
+    np.testing.assert_allclose(g.size, [0.04, 0.05, st.table_half_extents_m[2]], atol=1e-9)
     d = mujoco.MjData(sc.model)
     mujoco.mj_forward(sc.model, d)
     top = d.geom_xpos[g.id][2] + g.size[2]
@@ -226,3 +229,44 @@ def test_bench_options_and_funnel():
     assert f == {"precision": {"drawn": 6, "kept": 3, "no_aim": 3, "accepted": 2,
                                "not_checked": 0, "closed_weak": 1}}
     assert math.isfinite(len(b.funnel_markdown([{"family": "rod", "funnel": f}])))
+
+
+def test_reachable_points_and_com_anchors():
+    pts = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.002], [0.0, 0.0, 0.03], [0.003, 0.004, 0.02],
+                    [0.1, 0.1, 0.03]])
+    nrm = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0],
+                    [0.0, 0.0, 1.0]])
+    support = (np.zeros(2), np.array([0.01, 0.01]))
+    out = gt.reachable_points(pts, nrm, support, 0.014, 0.002)
+    # the bottom point's fingertip would sit inside the pedestal; the side point's tip centre
+    # (x = 0.064) lies beyond 0.01 + 0.016; the top points' tips are high enough
+    np.testing.assert_array_equal(out, pts[1:])
+    com = np.array([0.0, 0.0, 0.015])
+    a = gt.com_anchors(pts, com)
+    np.testing.assert_array_equal(a, pts[[2, 3]])  # within 1 cm of the vertical, above c
+    far = gt.com_anchors(pts[[1, 4]], com)  # none near: the nearest upper points
+    np.testing.assert_array_equal(far, pts[[4]])
+
+
+def test_pinch_through_com_puts_the_line_on_the_vertical_of_the_com(kin):
+    pk = gt.PinchKinematics(kin, kin.hand)
+    obj = load_object(ROD)
+    pts = gt.surface_points(obj.mesh)
+    com = np.asarray(obj.com_object_m)
+    n_ok = 0
+    for k in range(10):
+        rng = np.random.default_rng([9, k])
+        a = np.array([0.0, 0.0, -1.0])
+        aim = gt.aim_point(pts, a, 0.11, pk.r_tip, rng, anchors_m=gt.com_anchors(pts, com),
+                           com_m=com)
+        if aim is None:
+            continue
+        n_ok += 1
+        # the line p_aim + x d passes within ~1 cm (the anchor radius + the slab) of c's
+        # vertical, at c's height (approach from straight above)
+        d = aim.d
+        v = com - aim.p_aim_m
+        v_h = v - (v @ d) * d
+        assert abs(v_h[2]) < 1e-9 + 1e-3
+        assert np.linalg.norm(v_h[:2]) < gt.COM_ANCHOR_RADIUS_M + gt.SLAB_HALF_M + 1e-9
+    assert n_ok >= 5

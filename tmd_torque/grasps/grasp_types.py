@@ -107,7 +107,17 @@ object's rim: the pinch axis may take any direction orthogonal to a (|d_z| <= 1,
 the thickness of a plate lying flat, a fingertip under its rim), the approach any direction
 of the sampler's cap a_z <= ``max_approach_z`` (from the side too), and the table rule of step
 4 counts only the fingertips above the pedestal's top (centre within r_tip + clearance of its
-footprint); the approach's distances check the whole hand against the pedestal box.
+footprint), and the anchor of step 1 is drawn among the surface points that a fingertip can
+touch without entering the pedestal (``reachable_points``: its centre P + r_tip n not low over
+the pedestal's top); the approach's distances check the whole hand against the pedestal box.
+
+Through the centre of mass (T11, ``SamplerConfig.pinch_through_com``). Two fingertips are
+two point contacts: they cannot resist a moment about the line through them, so gravity m g at
+the centre of mass c must have none, u.((c - p) x m g) = 0 for the pinch line p + x u, i.e. the
+line must meet the vertical through c. With this option the anchor of step 1 is drawn among
+the surface points within 1 cm (horizontally) of that vertical on its upper side
+(``com_anchors``) and the depth of step 3 puts the line at c's depth along a,
+delta = clip(a.(c - A) - a_near, 0, a_far - a_near).
 
 The sampler then approaches along a from far away and stops at that pose or earlier, where a
 finger comes within the clearance of the object or the table or the palm within its smallest gap
@@ -459,6 +469,15 @@ def surface_points(mesh: trimesh.Trimesh, max_edge_m: float = 0.006) -> np.ndarr
     return np.asarray(v, dtype=float)
 
 
+def surface_points_normals(mesh: trimesh.Trimesh, max_edge_m: float = 0.006,
+                           ) -> tuple[np.ndarray, np.ndarray]:
+    """``surface_points`` (the same points) and their outward unit vertex normals."""
+    v, f = trimesh.remesh.subdivide_to_size(np.asarray(mesh.vertices), np.asarray(mesh.faces),
+                                            max_edge=max_edge_m, max_iter=12)
+    m = trimesh.Trimesh(v, f, process=False)
+    return np.asarray(v, dtype=float), np.asarray(m.vertex_normals, dtype=float)
+
+
 def plane_basis(a) -> tuple[np.ndarray, np.ndarray]:
     """(x0, y0): the in-plane basis of ``sampler.hand_rotation`` for the direction a."""
     a = np.asarray(a, dtype=float)
@@ -517,18 +536,22 @@ def local_run(t_m: np.ndarray, gap_m: float = RUN_GAP_M) -> tuple[float, float]:
 def aim_point(points_m: np.ndarray, a, max_width_m: float, r_tip_m: float,
               rng: np.random.Generator, lift_m: float = 0.0,
               theta_rad: float | None = None, u: np.ndarray | None = None,
-              max_axis_z: float = MAX_AXIS_Z) -> Aim | None:
+              max_axis_z: float = MAX_AXIS_Z, anchors_m: np.ndarray | None = None,
+              com_m: np.ndarray | None = None) -> Aim | None:
     """Steps 1-3 of the aim rule (module docstring); None if no direction is narrow enough or
     the pinch line misses the object. ``lift_m`` raises the line (object z) before its width is
     taken; ``theta_rad`` and ``u`` (4 uniforms) repeat an earlier draw; ``max_axis_z``: the
-    largest |d_z| of a pinch axis (1 on a pedestal, T10)."""
+    largest |d_z| of a pinch axis (1 on a pedestal, T10); ``anchors_m``: the points the anchor
+    is drawn from (default: all surface points); ``com_m``: the pinch line's depth brings it
+    to the centre of mass along a (T11) instead of the drawn depth."""
     a = np.asarray(a, dtype=float)
     a = a / np.linalg.norm(a)
     x0, y0 = plane_basis(a)
     if u is None:
         u = rng.uniform(size=4)
     u_dir, u_jit, u_anchor, u_d = u
-    anchor = points_m[min(int(u_anchor * len(points_m)), len(points_m) - 1)]
+    pool = points_m if anchors_m is None or not len(anchors_m) else anchors_m
+    anchor = pool[min(int(u_anchor * len(pool)), len(pool) - 1)]
     v = points_m - anchor
 
     def run_of(theta):
@@ -560,7 +583,11 @@ def aim_point(points_m: np.ndarray, a, max_width_m: float, r_tip_m: float,
     in_run = (t >= lo) & (t <= hi)
     pa = v[slab][in_run] @ a
     a_near, a_far = float(pa.min()), float(pa.max())
-    depth = min(0.5 * (a_far - a_near), (0.5 + 0.7 * u_d) * r_tip_m)
+    if com_m is None:
+        depth = min(0.5 * (a_far - a_near), (0.5 + 0.7 * u_d) * r_tip_m)
+    else:  # T11: the line at the centre of mass's depth
+        depth = float(np.clip(a @ (np.asarray(com_m, dtype=float) - anchor) - a_near, 0.0,
+                              a_far - a_near))
     p0 = anchor + 0.5 * (lo + hi) * d + (a_near + depth) * a
     p0[2] += lift_m
     # the fingertips meet this run, not the far side of a cavity: points of the run's extent
@@ -574,6 +601,37 @@ def aim_point(points_m: np.ndarray, a, max_width_m: float, r_tip_m: float,
     if w > max_width_m:
         return None
     return Aim(d, theta_rad, p0 + 0.5 * (x_p - x_m) * d, max(w, 0.0), np.asarray(u))
+
+
+#: T11: anchors within this horizontal distance of the centre of mass's vertical (m)
+COM_ANCHOR_RADIUS_M = 0.01
+
+
+def com_anchors(points_m: np.ndarray, com_m, radius_m: float = COM_ANCHOR_RADIUS_M,
+                ) -> np.ndarray:
+    """T11: the points within ``radius_m`` (horizontal) of the vertical through the centre of
+    mass c, on its upper side (z >= c_z), or the 8 nearest upper (else any) points if none."""
+    c = np.asarray(com_m, dtype=float)
+    r = np.linalg.norm(points_m[:, :2] - c[:2], axis=1)
+    up = points_m[:, 2] >= c[2]
+    near = (r <= radius_m) & up
+    if np.any(near):
+        return points_m[near]
+    pool = np.flatnonzero(up) if np.any(up) else np.arange(len(points_m))
+    return points_m[pool[np.argsort(r[pool], kind="stable")[:8]]]
+
+
+def reachable_points(points_m: np.ndarray, normals: np.ndarray, support, r_tip_m: float,
+                     clearance_m: float) -> np.ndarray:
+    """The surface points a fingertip can touch without entering a pedestal (T10): those whose
+    touching fingertip centre c = P + r_tip n (n the outward normal) is not both above the
+    pedestal's top footprint (centre_xy, half_xy) expanded by r_tip + clearance and lower than
+    r_tip + clearance (object frame, m)."""
+    c, h = (np.asarray(v, dtype=float) for v in support)
+    tip = points_m + r_tip_m * normals
+    over = np.all(np.abs(tip[:, :2] - c) <= h + r_tip_m + clearance_m, axis=1)
+    low = tip[:, 2] < r_tip_m + clearance_m
+    return points_m[~(over & low)]
 
 
 def pinch_rotation(a, d, u_hand) -> np.ndarray:
@@ -627,14 +685,23 @@ class PinchPlacement:
 
 def place_pinch(pk: PinchKinematics, points_m: np.ndarray, a, gtype: str, q_ray, q_closed,
                 opening_m: float, flip: bool, clearance_m: float,
-                rng: np.random.Generator, support=None) -> PinchPlacement | str:
+                rng: np.random.Generator, support=None,
+                normals: np.ndarray | None = None,
+                com_m: np.ndarray | None = None) -> PinchPlacement | str:
     """The aim rule's steps 1-4 for one candidate: a ``PinchPlacement``, or the reason it has
     none (``"no_aim"``: no direction narrow enough / the line misses; ``"no_pinch"``: the gap
     (T2) never comes down to the width along the ramp). ``support`` (centre_xy, half_xy): the
-    object stands on a pedestal of this top (T10), None: on the table."""
+    object stands on a pedestal of this top (T10), None: on the table; ``normals``: the outward
+    normals of ``points_m`` (the anchors are then the ``reachable_points``); ``com_m``: aim
+    the pinch line through the vertical of the centre of mass (T11)."""
     t = PINCH[gtype]
     max_axis_z = MAX_AXIS_Z if support is None else 1.0
-    aim = aim_point(points_m, a, t.max_width_m, pk.r_tip, rng, max_axis_z=max_axis_z)
+    anchors = None if support is None or normals is None else reachable_points(
+        points_m, normals, support, pk.r_tip, clearance_m)
+    if com_m is not None:
+        anchors = com_anchors(points_m if anchors is None else anchors, com_m)
+    aim = aim_point(points_m, a, t.max_width_m, pk.r_tip, rng, max_axis_z=max_axis_z,
+                    anchors_m=anchors, com_m=com_m)
     lift_total = 0.0
     for _ in range(LIFT_ITERATIONS):
         if aim is None:
@@ -647,5 +714,6 @@ def place_pinch(pk: PinchKinematics, points_m: np.ndarray, a, gtype: str, q_ray,
             return PinchPlacement(aim, pinch, p_hand, R, lift_total + lift)
         lift_total += lift
         aim = aim_point(points_m, a, t.max_width_m, pk.r_tip, rng, lift_m=lift_total,
-                        theta_rad=aim.theta_rad, u=aim.uniforms, max_axis_z=max_axis_z)
+                        theta_rad=aim.theta_rad, u=aim.uniforms, max_axis_z=max_axis_z,
+                        anchors_m=anchors, com_m=com_m)
     return "no_aim"  # the raised line's pinch still needs raising: no stable placement

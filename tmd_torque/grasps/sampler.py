@@ -114,6 +114,7 @@ from tmd_torque.grasps.grasp_types import (
     place_pinch,
     sample_preshape,
     surface_points,
+    surface_points_normals,
     type_weights,
 )
 from tmd_torque.hand.description import (
@@ -185,6 +186,9 @@ class SamplerConfig:
     #: pinch types: turn the hand about the pinch axis until the whole hand clears the table
     #: (``roll_pinch``); off: the drawn approach, which may stop short at the table
     pinch_roll_search: bool = False
+    #: pinch types: aim the pinch line through the vertical of the centre of mass
+    #: (``grasp_types``, T11) instead of at a uniform anchor with a drawn depth
+    pinch_through_com: bool = False
     #: pinch types: the idle fingers start curled toward the palm and hold there
     #: (``grasp_types``, T9) instead of following the ramp near straight (T7)
     pinch_idle_curled: bool = False
@@ -609,7 +613,12 @@ def sample_candidates(
         types = assign_types(rng, n, shares)
         type_seed = int(rng.integers(2**63))
         pinch_kin = PinchKinematics(kin, hand)
-        points = surface_points(obj.mesh) if any(t != POWER for t in types) else None
+        points = normals = None
+        if any(t != POWER for t in types):
+            if scene.support is None:
+                points = surface_points(obj.mesh)
+            else:  # a pedestal (T10): the anchors a fingertip reaches need the normals
+                points, normals = surface_points_normals(obj.mesh)
     kept: list[Candidate] = []
     rejected = {"no_standoff": 0, "no_opposition": 0}
     if not power_only:
@@ -656,7 +665,9 @@ def sample_candidates(
                 q_ray = sample_preshape(krng, gtype, idle_curled=cfg.pinch_idle_curled)
                 q_closed = closing_target(q_ray, cfg.close_j1_rad, cfg.close_j2_rad)
                 placed = place_pinch(pinch_kin, points, a, gtype, q_ray, q_closed, opening,
-                                     flip, cfg.finger_clearance_m, krng, scene.support)
+                                     flip, cfg.finger_clearance_m, krng, scene.support,
+                                     normals, obj.com_object_m if cfg.pinch_through_com
+                                     else None)
                 if placed != "no_pinch":
                     break
             if isinstance(placed, str):

@@ -148,7 +148,8 @@ def support_box(obj: ObjectModel, settings: SimSettings) -> tuple[np.ndarray, np
         return np.zeros(2), np.array([hx, hy], dtype=float)
     c = np.asarray(obj.com_object_m, dtype=float)[:2]
     lo, hi = np.asarray(obj.bounds_object_m, dtype=float)[:, :2]
-    half = np.minimum(c - lo, hi - c) - settings.pedestal_rim_m
+    e = np.minimum(c - lo, hi - c)
+    half = np.minimum(settings.pedestal_max_frac * e, e - settings.pedestal_rim_m)
     half = np.minimum(np.maximum(half, settings.pedestal_min_half_m), [hx, hy])
     return c, half
 

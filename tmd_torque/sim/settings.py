@@ -65,11 +65,13 @@ By default the object stands on the table, a 0.8 x 0.8 m box. With ``pedestal_ri
 stands on a pedestal instead: a box of the table's height under the object's centre of mass
 c (object frame, resting pose) whose top, the plane z = 0 as the table's, has the half extents
 
-    h_x = max(h_min, min(c_x - x_min, x_max - c_x) - r),  h_y likewise,
+    e_x = min(c_x - x_min, x_max - c_x),
+    h_x = max(h_min, min(f e_x, e_x - r)),  h_y likewise,
 
-(x_min .. y_max the object's bounding box, h_min = ``pedestal_min_half_m``), so that a rim of
-at least r of the object's footprint overhangs on every side (where the object is wider than
-2 (h_min + r)). The protocol (paper Sec. V-A: the object placed on a table, the hand approaching
+(x_min .. y_max the object's bounding box, f = ``pedestal_max_frac``, h_min =
+``pedestal_min_half_m``), so that at least max(r, (1 - f) e_x) of the object overhangs on
+every side: a fingertip (radius 14 mm) can reach below the rim of a plate and the equator of
+a pen lying on it. The protocol (paper Sec. V-A: the object placed on a table, the hand approaching
 and closing, the table removed before the weight acts) is unchanged phase by phase: the table
 never collides with the hand in this scene, so the support's size only changes what carries the
 object while it settles and while the fingers close (Coulomb friction is independent of the
@@ -169,8 +171,10 @@ class SimSettings:
     #: under the object's centre of mass whose top leaves a rim of this width of the object's
     #: footprint free on every side (``sim.scene.support_box``; module docstring "Support")
     pedestal_rim_m: float = 0.0
-    #: the pedestal's smallest half extent (m): a narrow object keeps a support this wide
-    pedestal_min_half_m: float = 0.01
+    #: the pedestal's largest half extent as a share of the object's (from the centre of mass)
+    pedestal_max_frac: float = 0.5
+    #: the pedestal's smallest half extent (m)
+    pedestal_min_half_m: float = 0.002
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -183,7 +187,7 @@ class SimSettings:
                     raise ValueError(f"SimSettings.{f.name} must be finite numbers, got {v!r}")
         positive = ("timestep_s", "control_hz", "k_p_nm_per_rad", "approach_speed_m_s",
                     "closing_distance_m", "open_offset_rad", "break_drop_m", "table_drop_m",
-                    "hold_time_s", "pedestal_min_half_m")
+                    "hold_time_s", "pedestal_min_half_m", "pedestal_max_frac")
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"SimSettings.{name} must be > 0, got {getattr(self, name)!r}")
