@@ -270,3 +270,17 @@ def test_pinch_through_com_puts_the_line_on_the_vertical_of_the_com(kin):
         assert abs(v_h[2]) < 1e-9 + 1e-3
         assert np.linalg.norm(v_h[:2]) < gt.COM_ANCHOR_RADIUS_M + gt.SLAB_HALF_M + 1e-9
     assert n_ok >= 5
+
+
+def test_pedestal_keys_recorded_only_when_set():
+    from tmd_torque.sim.evaluate import EvalConfig
+    from tmd_torque.sim.settings import PEDESTAL_KEYS
+
+    assert not set(PEDESTAL_KEYS) & set(SimSettings().to_dict())
+    assert not set(PEDESTAL_KEYS) & set(EvalConfig().to_dict()["settings"])
+    d = SimSettings(pedestal_rim_m=0.03).to_dict()
+    assert {k: d[k] for k in PEDESTAL_KEYS} == {"pedestal_rim_m": 0.03, "pedestal_max_frac": 0.5,
+                                                "pedestal_min_half_m": 0.002}
+    assert SimSettings(**d) == SimSettings(pedestal_rim_m=0.03)
+    assert set(PEDESTAL_KEYS) <= set(EvalConfig(settings=SimSettings(
+        pedestal_rim_m=0.03)).to_dict()["settings"])

@@ -55,7 +55,7 @@ import numpy as np
 from tmd_torque import parallel
 from tmd_torque.grasps.format import Grasp
 from tmd_torque.sim.results import ResultsStore, refresh_changed_sources
-from tmd_torque.sim.settings import SimSettings
+from tmd_torque.sim.settings import SimSettings, drop_unset_pedestal
 
 log = logging.getLogger(__name__)
 
@@ -105,8 +105,10 @@ class EvalConfig:
     def to_dict(self) -> dict:
         """The configuration recorded in the results; with a sensor-noise level other than
         ``none``, ``sensor_noise`` holds the level's parameters (``SensorNoise.to_dict``);
-        without one there is no such key (results made before the noise model resume)."""
+        without one there is no such key (results made before the noise model resume); the
+        same for the pedestal's settings without a pedestal (``settings.drop_unset_pedestal``)."""
         d = asdict(self)
+        d["settings"] = drop_unset_pedestal(d["settings"])
         d["methods"] = list(self.methods)
         if self.sensor_noise == "none":
             del d["sensor_noise"]

@@ -108,6 +108,16 @@ from dataclasses import asdict, dataclass, fields
 from tmd_torque.control.impedance import DEFAULT_K_D_NMS_PER_RAD, DEFAULT_K_P_NM_PER_RAD
 
 GRAVITY_M_S2 = 9.81
+#: the settings of the pedestal support ("Support" above), recorded only when it is used
+PEDESTAL_KEYS = ("pedestal_rim_m", "pedestal_max_frac", "pedestal_min_half_m")
+
+
+def drop_unset_pedestal(d: dict) -> dict:
+    """``d`` (a ``SimSettings`` as a dict) without ``PEDESTAL_KEYS`` when no pedestal is set."""
+    if d.get("pedestal_rim_m", 0.0) == 0.0:
+        for k in PEDESTAL_KEYS:
+            d.pop(k, None)
+    return d
 
 
 @dataclass(frozen=True)
@@ -219,4 +229,7 @@ class SimSettings:
         return int(round(1.0 / (self.control_hz * self.timestep_s)))
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The settings as a dict; without a pedestal (``pedestal_rim_m`` = 0) the pedestal's
+        keys are left out (``PEDESTAL_KEYS``), so that documents of table runs made before the
+        option still match and resume."""
+        return drop_unset_pedestal(asdict(self))
