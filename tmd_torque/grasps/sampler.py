@@ -46,6 +46,24 @@ the object or the table or the palm within ``pinch_palm_gap_m`` of the object (s
 not touch); in the closing only the type's closing fingers go on to closed, the idle ones stop
 just past the pinch. ``meta["grasp_type"]`` records the type of every candidate.
 
+Options for thin, flat and small objects (all off by default):
+``pinch_roll_search`` turns a placed pinch about its own pinch axis until the whole hand clears
+the table and the object (``roll_pinch``; otherwise the approach may stop short where the palm
+or an idle finger meets the table, and the pinch closes above the object);
+``pinch_through_com`` aims the pinch line through the vertical of the centre of mass
+(``grasp_types``, T11: two point contacts resist no moment about their line);
+``pinch_idle_curled`` curls the idle fingers toward the palm (T9); ``opposition_from_sim`` keeps
+a candidate whose proposal closing has the thumb and another finger on the object in MuJoCo's
+contacts even where no potential point lies within the threshold. A pedestal instead of the
+table (``sim.settings.SimSettings.pedestal_rim_m``, through ``sim_settings``) is seen by the
+closing scene as the same box and lets a pinch pass below the object's rim (T10).
+
+Where the candidates end: ``sample_grasp_set``'s ``SamplingReport`` counts per grasp type the
+candidates drawn, rejected before the holding check (``no_aim``, ``no_pinch``,
+``no_clear_roll``, ``no_standoff``, ``no_opposition``) and kept, and of the kept ones those never
+checked (their group filled first) and each holding-check outcome (``CHECK_OUTCOMES``,
+``check_outcome``).
+
 Score (default, ``score_kind = "epsilon_gws"``): the Ferrari-Canny epsilon quality, the radius of
 the largest origin-centred ball in the convex hull of the contact wrenches
 
