@@ -88,3 +88,79 @@ def test_sampling_escalates_candidates_for_objects_with_few_grasps(monkeypatch):
     settings["min_grasps_per_object"] = 0
     gs.sample_object_grasps(sp.procedural_entry(2_000_003).to_dict(), settings, 3)
     assert [n for n, _ in asked] == [10]
+
+
+def test_family_test_objects_are_the_first_of_each_held_out_family():
+    """Balanced over the held-out families, in index order from the test range, all in
+    ``family_test``; the same list on every call; checked against a direct scan."""
+    from tmd_torque.data import split as sp
+
+    es = gs.family_test_objects(2)
+    lo = sp.PROCEDURAL_RANGE["test"][0]
+    want, k = [], lo
+    count = dict.fromkeys(sp.HELD_OUT_FAMILIES, 0)
+    while min(count.values()) < 2:      # an independent scan of the household sequence
+        e = sp.household_entry(k)
+        if e.family in count and count[e.family] < 2:
+            count[e.family] += 1
+            want.append(e.object_id)
+        k += 1
+    assert [e.object_id for e in es] == want
+    assert all(e.split == sp.FAMILY_TEST for e in es)
+    assert sorted(e.family for e in es) == sorted(2 * list(sp.HELD_OUT_FAMILIES))
+    assert [e.object_id for e in gs.family_test_objects(2)] == want
+    assert [e.object_id for e in gs.family_test_objects(1)] == \
+        [e.object_id for e in es if [x.family for x in es].index(e.family) == es.index(e)]
+    assert gs.family_test_objects(0) == []
+    for bad in ((-1, None), (1, -5), (1.5, None)):
+        with pytest.raises(ValueError):
+            gs.family_test_objects(*bad)
+
+
+def test_family_test_grasp_set_is_cached_labelled_and_separate_from_the_test_set(
+        tmp_path, monkeypatch):
+    """One object per held-out family through ``sample_object_grasps`` with a stub sampler and
+    a stub object (no meshes): meta (split family_test, family, object index), the recorded
+    settings, the cache, and ``load_grasp_set`` choosing it by name."""
+    import numpy as np
+
+    import tmd_torque.objects as objects
+    from tmd_torque.data import split as sp
+    from tmd_torque.grasps import sampler
+    from tmd_torque.grasps.format import Grasp
+
+    class Obj:
+        extents_m = np.array([0.05, 0.04, 0.03])
+
+    def stub(obj, rng, n_candidates, **kw):
+        calls.append(n_candidates)
+        return [Grasp("x", np.zeros(3), [0, 0, 0, 1], np.zeros(12), [0, 0, 1],
+                      meta={"n_contacts": 3}) for _ in range(8)]  # 8: no escalation
+
+    calls: list = []
+    monkeypatch.setattr(objects, "load_object", lambda spec: Obj())
+    monkeypatch.setattr(sampler, "sample_grasps", stub)
+    path = tmp_path / "fam.json"
+    grasps, f = gs.load_grasp_set("family_test", test_file=path, n_per_family=1, n_candidates=16)
+    es = gs.family_test_objects(1)
+    assert f == path and len(grasps) == 8 * len(es) == 24 and calls == [16, 16, 16]
+    for k, e in enumerate(es):
+        for g in grasps[8 * k:8 * k + 8]:
+            assert g.meta["object_id"] == e.object_id and g.meta["object_index"] == k
+            assert g.meta["split"] == sp.FAMILY_TEST and g.meta["family"] == e.family
+    st = grasps[0].meta["grasp_set"]
+    assert st["kind"] == "family-test-split" and st["version"] == gs.FAMILY_TEST_SET_VERSION
+    assert st["objects"] == [e.object_id for e in es] and st["n_candidates"] == 16
+    again, _ = gs.load_grasp_set("family_test", test_file=path, n_per_family=1, n_candidates=16)
+    assert len(calls) == 3 and [g.to_dict() for g in again] == [g.to_dict() for g in grasps]
+    # the test set's recorded settings keep their keys and version (cached files stay valid)
+    monkeypatch.setattr(sp, "YCB_TEST", ())
+    t = gs.grasp_set_test_split(tmp_path / "t.json", n_procedural=1, n_candidates=16)
+    assert list(t[0].meta["grasp_set"]) == [
+        "kind", "version", "seed", "contact_threshold_m", "objects", "n_candidates",
+        "min_contacts", "max_contacts", "min_grasps_per_object", "max_candidates"]
+    assert t[0].meta["grasp_set"]["kind"] == "test-split" and gs.TEST_SET_VERSION == 2
+    assert t[0].meta["split"] == "test"
+    with pytest.raises(ValueError, match="cache file"):
+        gs.load_grasp_set("family_test")
+    assert "family_test" in gs.GRASP_SETS

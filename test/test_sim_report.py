@@ -226,3 +226,118 @@ def test_tight_hold_share_on_hand_made_grasps():
     assert "Sensor noise of the network sources' inputs: nominal" in rp.summary_markdown(doc)
     with pytest.raises(ValueError, match="one F_g per record"):
         source_stats([doc["grasps"]["0"]["methods"]["m"]], [])
+
+
+def _family_doc(rng):
+    """A results document over 3 families (2-4 objects each, 5 grasps per object): skipped
+    grasps, errors of source ``a``, records without source ``b``; rotation / translation drawn
+    per grasp."""
+    grasps, i = {}, 0
+    for fam, n_obj in (("rock", 2), ("tool", 3), ("bowl", 4)):
+        for o in range(n_obj):
+            for _ in range(5):
+                rec = {"object_spec": f"{fam}:{o}", "object_id": f"hh-{fam}-{o}",
+                       "family": fam, "split": "family_test"}
+                if rng.random() < 0.25:
+                    rec["skipped"] = "F_g^max < 0.1 N"
+                else:
+                    f = float(rng.uniform(0.1, 20.0))
+                    a = {"f_prime_minus_f_g_n": float(rng.normal(0.5, 2.0)),
+                         "broke_at_f_g": bool(rng.random() < 0.2),
+                         "translation_mm": float(rng.uniform(0, 4)),
+                         "rotation_deg": float(rng.uniform(0, 6)),
+                         "held_whole_interval": bool(rng.random() < 0.1), "tau_nm": [0.1] * 12}
+                    ms = {"a": {"error": "no torques"} if rng.random() < 0.1 else a}
+                    if rng.random() < 0.5:
+                        ms["b"] = dict(a)
+                    rec.update(skipped=None, f_g_n=f, methods=ms)
+                grasps[str(i)] = rec
+                i += 1
+    return {"config": {"methods": ["a", "b"], "extra_n": 10.0}, "grasps": grasps}
+
+
+def test_by_family_against_a_direct_computation():
+    """Every number of a family row and of the split row computed here from the records."""
+    doc = _family_doc(np.random.default_rng(11))
+    bf = rp.by_family(doc, "a")
+    recs = list(doc["grasps"].values())
+    assert list(bf["families"]) == ["bowl", "rock", "tool"] and bf["splits"] == ["family_test"]
+    for fam, row in [*bf["families"].items(), ("all", bf["all"])]:
+        rs = [r for r in recs if fam == "all" or r["family"] == fam]
+        use = [r for r in rs if not r["skipped"]]
+        ok = [r for r in use if "error" not in r["methods"]["a"]]
+        held = [r for r in ok if not r["methods"]["a"]["broke_at_f_g"]]
+        n_obj = len({r["object_id"] for r in rs})
+        assert row["n_objects"] == n_obj and row["n_sampled"] == len(rs)
+        assert row["n_usable"] == len(use) and row["usable_per_object"] == len(use) / n_obj
+        assert row["skip_share"] == pytest.approx(1 - len(use) / len(rs))
+        st = row["stats"]
+        assert st["n"] == len(ok) and st["n_error"] == len(use) - len(ok)
+        assert st["frac_hold_at_f_g"] == pytest.approx(len(held) / len(ok))
+        tight = [(not (m := r["methods"]["a"])["broke_at_f_g"]) and not m["held_whole_interval"]
+                 and m["f_prime_minus_f_g_n"] <= max(1.0, 0.25 * r["f_g_n"]) for r in ok]
+        assert st["frac_tight_hold"] == pytest.approx(np.mean(tight))
+        dev = [r["methods"]["a"]["f_prime_minus_f_g_n"] for r in ok]
+        for q in (10, 50, 90):
+            assert st["f_prime_minus_f_g_n"][f"q{q}"] == pytest.approx(np.percentile(dev, q))
+        for key in ("translation_mm", "rotation_deg"):
+            v = [r["methods"]["a"][key] for r in held]
+            assert st[key]["q50"] == pytest.approx(np.median(v))
+            assert st[key]["q90"] == pytest.approx(np.percentile(v, 90))
+        want = (["hold"] if len(held) / len(ok) < 0.9 else []) \
+            + (["skip"] if 1 - len(use) / len(rs) > 0.1 else [])
+        if fam == "all":
+            want += (["rot. q90"] if st["rotation_deg"]["q90"] > 3.0 else []) \
+                + (["transl. q90"] if st["translation_mm"]["q90"] > 2.0 else [])
+        assert row["misses"] == want
+    # source b: only the records that have it
+    bb = rp.by_family(doc, "b")["all"]
+    assert bb["n_missing_method"] == sum(1 for r in recs if not r["skipped"]
+                                         and "b" not in r["methods"])
+    assert bb["stats"]["n"] == sum(1 for r in recs if not r["skipped"] and "b" in r["methods"])
+    md = rp.by_family_markdown(bf).splitlines()
+    assert md[2].startswith("| family | objects | sampled | usable (per object) | skip share |")
+    assert len(md) == 4 + 3 + 1 and md[-1].startswith("| **split (family_test)** |")
+    r = bf["families"]["rock"]
+    assert md[5].startswith(f"| rock | 2 | 10 | {r['n_usable']} ({r['n_usable'] / 2:.1f}) | ")
+    with pytest.raises(ValueError, match="no records of the source 'zz'"):
+        rp.by_family(doc, "zz")
+
+
+def test_cli_sim_report_by_family_with_the_grasp_set(tmp_path, capsys):
+    """``sim report DIR by-family --method --grasps``: the set's yield per family counts the
+    objects that kept no grasp (from the recorded object list)."""
+    import argparse
+    import json
+
+    from tmd_torque.data import split as sp
+    from tmd_torque.grasps.format import Grasp, save_grasps
+    from tmd_torque.sim import cli as sim_cli
+    from tmd_torque.sim.results import RESULTS_NAME
+
+    doc = _family_doc(np.random.default_rng(4))
+    doc["format"] = "tmd_torque/sim-evaluate"
+    (tmp_path / RESULTS_NAME).write_text(json.dumps(doc))
+    ids = ["hh-2000001", "hh-2000002", "hh-2000009", "hh-2000012"]  # rock, tool, bowl, rock
+    fams = [sp.entry_from_id(i).family for i in ids]
+    assert fams == ["rock", "tool", "bowl", "rock"]
+    settings = {"kind": "family-test-split", "objects": ids}
+    gr = [Grasp("x", np.zeros(3), [0, 0, 0, 1], np.zeros(12), [0, 0, 1],
+                meta={"object_id": oid, "family": fam, "grasp_set": settings})
+          for oid, fam, n in zip(ids[:3], fams[:3], (3, 0, 2), strict=True) for _ in range(n)]
+    save_grasps(tmp_path / "set.json", gr)
+    parser = argparse.ArgumentParser()
+    sim_cli.add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["sim", "report", str(tmp_path), "by-family", "--method", "a",
+                              "--grasps", str(tmp_path / "set.json"), "--json",
+                              str(tmp_path / "f.json")])
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    bf = json.loads((tmp_path / "f.json").read_text())
+    assert rp.by_family_markdown(bf) in out and "| set: objects (with grasps) |" in out
+    assert bf["families"]["rock"]["set"] == {"n_objects": 2, "n_objects_with_grasps": 1,
+                                             "n_grasps": 3, "grasps_per_object": 1.5}
+    assert bf["families"]["tool"]["set"]["n_objects_with_grasps"] == 0
+    assert bf["all"]["set"] == {"n_objects": 4, "n_objects_with_grasps": 2, "n_grasps": 5,
+                                "grasps_per_object": 1.25}
+    assert bf["families"]["bowl"]["stats"] == rp.by_family(doc, "a")["families"]["bowl"]["stats"]

@@ -17,6 +17,13 @@ All of ``split.YCB_TEST`` and ``n_procedural`` procedural test-range objects
 (``test_split_objects``); per object ``sample_object_grasps`` (seeded by the object id), objects
 larger than ``bounds.GRASPABLE_EXTENT_M`` skipped; cached in a grasp file, resumable.
 
+``family_test``: family-held-out objects only (``grasp_set_family_test``)
+--------------------------------------------------------------------------
+Per held-out family (``split.HELD_OUT_FAMILIES``) the first ``n_per_family`` household objects
+``hh-<k>`` of that family from the start of the test index range (``family_test_objects``);
+sampled, filtered, cached and resumed as the ``test`` set (the same ``sample_object_grasps``).
+Split ``family_test``: kinds of shape that no training or choice has seen.
+
 ``val``: the sampled grasps of the validation-split objects of datasets (``val_grasp_set``)
 -------------------------------------------------------------------------------------------
 For choosing the network's output scale by simulated outcome (never the test split).
@@ -43,7 +50,7 @@ log = logging.getLogger(__name__)
 
 #: the benchmark's committed copy of the ``v1`` set (present in a source checkout)
 V1_GRASP_FILE = Path(__file__).resolve().parents[2] / "bench" / "data" / "grasp_set_v1.json"
-GRASP_SETS = ("v1", "test", "val")
+GRASP_SETS = ("v1", "test", "family_test", "val")
 
 #: YCB objects of the default grasp set (graspable sizes for the hand).
 DEFAULT_YCB = ("005_tomato_soup_can", "006_mustard_bottle", "010_potted_meat_can", "013_apple")
@@ -125,7 +132,8 @@ def test_split_objects(n_procedural: int = 30, first_index: int | None = None) -
 
 
 def sample_object_grasps(entry_dict: dict, settings: dict, k: int) -> dict:
-    """Grasps of one test-split object (the k-th of the set): ``sample_grasps`` with
+    """Grasps of one object of a sampled set (``test``, ``family_test``; the k-th of the
+    set): ``sample_grasps`` with
     ``default_rng([seed, crc32(object_id), 7, attempt])``, kept if ``min_contacts..max_contacts``
     contacts; while fewer than ``min_grasps_per_object`` are kept, again with 4x the candidates
     (up to ``max_candidates``; the last attempt's grasps count). Objects larger than
@@ -178,22 +186,44 @@ def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | Non
     so far are kept in ``<path>.partial.json`` so that an interrupted sampling resumes; it is
     removed when the set is complete.
     """
-    from tmd_torque.grasps.format import grasp_from_dict
+    _check_sampling(n_candidates, min_contacts, max_contacts, min_grasps_per_object,
+                    max_candidates)
+    entries = test_split_objects(n_procedural, first_index)
+    settings = {"kind": "test-split", "version": TEST_SET_VERSION,
+                **_sampling_settings(entries, seed, n_candidates, min_contacts, max_contacts,
+                                     min_grasps_per_object, max_candidates)}
+    return _sampled_grasp_set(path, entries, settings, "test", regenerate=regenerate,
+                              workers=workers, address=address, progress=progress)
 
+
+def _check_sampling(n_candidates, min_contacts, max_contacts, min_grasps_per_object,
+                    max_candidates) -> None:
     if not (1 <= min_contacts <= max_contacts) or not (1 <= n_candidates <= max_candidates) \
             or min_grasps_per_object < 0:
         raise ValueError("need 1 <= min_contacts <= max_contacts, 1 <= n_candidates <= "
                          "max_candidates and min_grasps_per_object >= 0")
-    entries = test_split_objects(n_procedural, first_index)
-    path = Path(path)
+
+
+def _sampling_settings(entries, seed, n_candidates, min_contacts, max_contacts,
+                       min_grasps_per_object, max_candidates) -> dict:
+    """The recorded sampling settings of a per-object sampled set (after ``kind`` and
+    ``version``; the key order of the test set's files)."""
     from tmd_torque.grasps.contacts import DEFAULT_THRESHOLD_M
 
-    settings = {"kind": "test-split", "version": TEST_SET_VERSION, "seed": int(seed),
-                "contact_threshold_m": DEFAULT_THRESHOLD_M,
-                "objects": [e.object_id for e in entries], "n_candidates": int(n_candidates),
-                "min_contacts": int(min_contacts), "max_contacts": int(max_contacts),
-                "min_grasps_per_object": int(min_grasps_per_object),
-                "max_candidates": int(max_candidates)}
+    return {"seed": int(seed), "contact_threshold_m": DEFAULT_THRESHOLD_M,
+            "objects": [e.object_id for e in entries], "n_candidates": int(n_candidates),
+            "min_contacts": int(min_contacts), "max_contacts": int(max_contacts),
+            "min_grasps_per_object": int(min_grasps_per_object),
+            "max_candidates": int(max_candidates)}
+
+
+def _sampled_grasp_set(path, entries, settings: dict, label: str, *, regenerate: bool,
+                       workers, address, progress: bool) -> list[Grasp]:
+    """The grasps of ``sample_object_grasps`` over ``entries`` with ``settings``, cached in
+    ``path`` and resumable from ``<path>.partial.json`` (``grasp_set_test_split``)."""
+    from tmd_torque.grasps.format import grasp_from_dict
+
+    path = Path(path)
     cached = None if regenerate else _cached_grasp_set(path, settings)
     if cached is not None:
         return cached
@@ -213,7 +243,7 @@ def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | Non
         done[res["object_id"]] = res
         atomic_write_text(partial_path, json.dumps({"settings": settings, "objects": done},
                                                    indent=1, allow_nan=False))
-        log.info("test grasp set: %s: %d of %d grasps kept (%d candidates)%s (%.0f s)",
+        log.info("%s grasp set: %s: %d of %d grasps kept (%d candidates)%s (%.0f s)", label,
                  res["object_id"], len(res["grasps"]), res["n_sampled"],
                  res.get("n_candidates", 0),
                  f", skipped: {res['skipped']}" if res["skipped"] else "", res["wall_s"])
@@ -224,10 +254,69 @@ def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | Non
                            desc="objects")
     out = [grasp_from_dict(d) for e in entries for d in done[e.object_id]["grasps"]]
     if not out:
-        raise ValueError("the grasp sampler found no grasp on the test-split objects")
+        raise ValueError(f"the grasp sampler found no grasp on the {label} grasp set's objects")
     save_grasps(path, out)
     partial_path.unlink(missing_ok=True)
     return out
+
+
+# --- the family-held-out grasp set --------------------------------------------------------------
+#: Version of the family-held-out grasp set's settings (a change regenerates cached files).
+FAMILY_TEST_SET_VERSION = 1
+#: how many household indices ``family_test_objects`` scans per object it asks for at most
+#: (about 1 index in 7 draws a held-out family)
+_FAMILY_SCAN_PER_OBJECT = 200
+
+
+def family_test_objects(n_per_family: int = 20, first_index: int | None = None) -> list:
+    """The objects of the family-held-out grasp set: per held-out family
+    (``split.HELD_OUT_FAMILIES``) the first ``n_per_family`` household objects ``hh-<k>``
+    of that family with k >= ``first_index`` (default: the start of the test range, so that
+    no object of the benches that look at the first indices of each family is among them),
+    in index order. Every one is in the split ``family_test``. ValueError for a negative count
+    or index."""
+    lo = split.PROCEDURAL_RANGE["test"][0] if first_index is None else int(first_index)
+    if isinstance(n_per_family, bool) or int(n_per_family) != n_per_family \
+            or n_per_family < 0 or lo < 0:
+        raise ValueError(f"need n_per_family >= 0 and first_index >= 0; got {n_per_family} "
+                         f"from {lo}")
+    want = {f: int(n_per_family) for f in split.HELD_OUT_FAMILIES}
+    entries: list[ObjectEntry] = []
+    k, limit = lo, lo + _FAMILY_SCAN_PER_OBJECT * max(1, int(n_per_family))
+    while any(want.values()):
+        if k >= limit:
+            raise ValueError(f"fewer than {n_per_family} objects per held-out family in the "
+                             f"household indices [{lo}, {limit})")
+        e = split.household_entry(k)
+        if e.split == split.FAMILY_TEST and want.get(e.family, 0) > 0:
+            want[e.family] -= 1
+            entries.append(e)
+        k += 1
+    bad = [e.object_id for e in entries if e.split != split.FAMILY_TEST]
+    if bad:  # never evaluate generalisation on a family that training saw
+        raise ValueError(f"not family_test objects: {bad}")
+    return entries
+
+
+def grasp_set_family_test(path, *, n_per_family: int = 20, first_index: int | None = None,
+                          seed: int = 0, n_candidates: int = 256, min_contacts: int = 1,
+                          max_contacts: int = 40, min_grasps_per_object: int = 8,
+                          max_candidates: int = 1536, regenerate: bool = False,
+                          workers: int | None = None, address: str | None = None,
+                          progress: bool = False) -> list[Grasp]:
+    """The grasp set on family-held-out objects only (``family_test_objects``), sampled,
+    cached and resumed exactly as ``grasp_set_test_split`` (the same per-object sampling
+    ``sample_object_grasps`` and defaults); every grasp's meta has object_id, split
+    ("family_test"), family, object_index and the settings (``grasp_set``, kind
+    ``family-test-split``)."""
+    _check_sampling(n_candidates, min_contacts, max_contacts, min_grasps_per_object,
+                    max_candidates)
+    entries = family_test_objects(n_per_family, first_index)
+    settings = {"kind": "family-test-split", "version": FAMILY_TEST_SET_VERSION,
+                **_sampling_settings(entries, seed, n_candidates, min_contacts, max_contacts,
+                                     min_grasps_per_object, max_candidates)}
+    return _sampled_grasp_set(path, entries, settings, "family_test", regenerate=regenerate,
+                              workers=workers, address=address, progress=progress)
 
 
 def val_grasp_set(datasets) -> list[Grasp]:
@@ -243,21 +332,26 @@ def val_grasp_set(datasets) -> list[Grasp]:
 
 
 def load_grasp_set(kind: str, *, v1_file=None, datasets=(), test_file=None,
-                   n_procedural: int = 40, n_candidates: int = 256,
+                   n_procedural: int = 40, n_per_family: int = 20, n_candidates: int = 256,
                    workers: int | None = None, address: str | None = None,
                    progress: bool = False) -> tuple[list[Grasp], Path | None]:
     """(grasps, cache file) of the set ``kind`` (module docstring): ``v1`` from ``v1_file``
-    (default ``V1_GRASP_FILE``), ``test`` cached in ``test_file`` (sampled on ``workers`` /
-    ``address`` if given), ``val`` from ``datasets`` (no cache file)."""
+    (default ``V1_GRASP_FILE``), ``test`` (``n_procedural``) and ``family_test``
+    (``n_per_family``) cached in ``test_file`` (sampled on ``workers`` / ``address`` if
+    given), ``val`` from ``datasets`` (no cache file)."""
     if kind == "v1":
         path = Path(v1_file) if v1_file is not None else V1_GRASP_FILE
         return grasp_set(path), path
     if kind == "val":
         return val_grasp_set(datasets), None
-    if kind == "test":
+    if kind in ("test", "family_test"):
         if test_file is None:
-            raise ValueError("the test grasp set needs a cache file")
-        return grasp_set_test_split(test_file, n_procedural=n_procedural,
-                                    n_candidates=n_candidates, workers=workers,
-                                    address=address, progress=progress), Path(test_file)
+            raise ValueError(f"the {kind} grasp set needs a cache file")
+        common = {"n_candidates": n_candidates, "workers": workers, "address": address,
+                  "progress": progress}
+        if kind == "test":
+            return grasp_set_test_split(test_file, n_procedural=n_procedural,
+                                        **common), Path(test_file)
+        return grasp_set_family_test(test_file, n_per_family=n_per_family,
+                                     **common), Path(test_file)
     raise ValueError(f"unknown grasp set {kind!r}; one of {', '.join(GRASP_SETS)}")

@@ -6,7 +6,7 @@
 ``tmd-torque sim sweep GRASP_FILE --torques NAME --f-g N [--index I] [--step 0.5] [--json]``
     the F'_g sweep: the largest tested F' in [0, F_g + 10 N] the grasp holds.
 
-``tmd-torque sim evaluate [--grasp-set v1|test|val | --grasps FILE] [--sources S ...]
+``tmd-torque sim evaluate [--grasp-set v1|test|family_test|val | --grasps FILE] [--sources S ...]
 [--n-grasps 100] [--sensor-noise none|nominal|high] [--workers N | --address A] [--out out/eval]
 [--max-wall-s T] [--no-progress]``
     the validation of Sec. V-B/V-C (``tmd_torque.sim.evaluate``): F_g ~ U(0.1, min(20, F_g^max))
@@ -15,15 +15,19 @@
     the Fig. 5 / Fig. 7 plots in the output folder. Grasp sets (``tmd_torque.data.grasp_sets``):
     ``v1`` the fixed benchmark set ``bench/data/grasp_set_v1.json`` (NOT the test split);
     ``test`` test-split objects only (``--n-procedural`` procedural test-range objects and the
-    YCB test objects, cached in ``--grasp-file``; ``--sample-only`` only builds it); ``val`` the
+    YCB test objects, cached in ``--grasp-file``; ``--sample-only`` only builds it);
+    ``family_test`` the family-held-out split (``--n-per-family`` objects of each held-out
+    family, cached in ``--grasp-file``, default ``out/grasp_set_family_test.json``); ``val`` the
     sampled grasps of the validation-split objects of ``--dataset`` (for the network's output
     scale: ``--sources optimizer network_x1.00 network_x1.15 ...``, then ``tmd-torque network
     calibrate --from-eval DIR``). ``--workers`` / ``--address``: the grasps (and the test set's
     sampling) as Ray tasks; neither: serial. A results file of another configuration needs
     another ``--out``.
-``tmd-torque sim report EVAL_DIR [summary|by-load|bootstrap|all] [--json FILE]``
+``tmd-torque sim report EVAL_DIR [summary|by-load|by-family|bootstrap|all] [--json FILE]``
     the tables of an evaluation (``tmd_torque.sim.report``): the summary per source, family
-    (``--per-object``: and object); the goal numbers per F_g bin (``--edges``); the
+    (``--per-object``: and object); the goal numbers per F_g bin (``--edges``); one source
+    (``--method``, default optimizer) per family with yield, skip share and the goals missed
+    (``--grasps FILE``: with the sampler's yield on the whole set); the
     object-cluster bootstrap (``--n-boot``, ``--reference``).
 
 ``--torques`` names a registered torque source (``tmd_torque.torques.registry``: underscores,
@@ -129,6 +133,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+#: the default cache files of the sampled grasp sets (``--grasp-file``)
+DEFAULT_SET_FILES = {"test": "out/grasp_set_test.json",
+                     "family_test": "out/grasp_set_family_test.json"}
+
+
 def _grasps_for(args):
     """(grasps, grasp file) of ``evaluate``: ``--grasps FILE``, else the ``--grasp-set``."""
     from pathlib import Path
@@ -141,8 +150,11 @@ def _grasps_for(args):
     v1 = grasp_sets.V1_GRASP_FILE if grasp_sets.V1_GRASP_FILE.is_file() \
         else Path(args.out) / "grasps.json"  # outside a source checkout: cached in OUT
     return grasp_sets.load_grasp_set(
-        args.grasp_set, v1_file=v1, datasets=args.dataset, test_file=args.grasp_file,
-        n_procedural=args.n_procedural, n_candidates=args.n_candidates, workers=args.workers,
+        args.grasp_set, v1_file=v1, datasets=args.dataset,
+        test_file=args.grasp_file if args.grasp_file is not None
+        else DEFAULT_SET_FILES.get(args.grasp_set),
+        n_procedural=args.n_procedural, n_per_family=args.n_per_family,
+        n_candidates=args.n_candidates, workers=args.workers,
         address=args.address, progress=not args.no_progress)
 
 
@@ -213,6 +225,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from tmd_torque.atomic import atomic_write_text
     from tmd_torque.sim import report
     from tmd_torque.sim.results import RESULTS_NAME, load_results
+    from tmd_torque.torques import results_key
 
     doc = load_results(Path(args.eval_dir) / RESULTS_NAME)
     numbers: dict = {}
@@ -227,6 +240,13 @@ def _cmd_report(args: argparse.Namespace) -> int:
             raise ValueError("--edges must be at least two increasing forces (N)")
         numbers["by_load"] = report.by_load(doc, edges)
         parts.append(report.by_load_markdown(doc, edges))
+    method = results_key(args.method)
+    if args.what == "by-family" or (args.what == "all" and method in report.sources_present(doc)):
+        from tmd_torque.grasps.format import load_grasps
+
+        grasps = load_grasps(args.grasps) if args.grasps is not None else None
+        numbers["by_family"] = report.by_family(doc, method, grasps)
+        parts.append(report.by_family_markdown(numbers["by_family"]))
     if args.what in ("bootstrap", "all"):
         numbers["bootstrap"] = report.bootstrap(doc, n_boot=args.n_boot, seed=args.seed,
                                                 level=args.level, reference=args.reference)
@@ -267,18 +287,24 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     e = sub.add_parser("evaluate", help="validation over many grasps (Sec. V-B Fig. 5, V-C Fig. 7)")
     e.add_argument("--grasp-set", choices=GRASP_SETS, default="v1",
                    help="v1: the fixed benchmark set (bench/data/grasp_set_v1.json); test: "
-                        "test-split objects only (cached in --grasp-file); val: the sampled "
+                        "test-split objects only (cached in --grasp-file); family_test: "
+                        "objects of the held-out families only (rock, tool, bowl; cached in "
+                        "--grasp-file); val: the sampled "
                         "grasps of the validation-split objects of --dataset")
     e.add_argument("--grasps", default=None,
                    help="a grasp file to evaluate instead of --grasp-set")
     e.add_argument("--dataset", nargs="+", default=["data/ds_v3"],
                    help="--grasp-set val: the dataset(s) whose validation-split grasps to use")
-    e.add_argument("--grasp-file", default="out/grasp_set_test.json",
-                   help="--grasp-set test: cache of the test-split grasp set")
+    e.add_argument("--grasp-file", default=None,
+                   help="--grasp-set test / family_test: cache of the sampled grasp set "
+                        "(default out/grasp_set_test.json, out/grasp_set_family_test.json)")
     e.add_argument("--n-procedural", type=int, default=40,
                    help="--grasp-set test: procedural test-range objects")
+    e.add_argument("--n-per-family", type=int, default=20,
+                   help="--grasp-set family_test: objects per held-out family")
     e.add_argument("--n-candidates", type=int, default=256,
-                   help="--grasp-set test: sampler candidates per object (as the dataset)")
+                   help="--grasp-set test / family_test: sampler candidates per object (as "
+                        "the dataset)")
     e.add_argument("--sample-only", action="store_true", help="only build the grasp set")
     e.add_argument("--out", default="out/eval",
                    help="output folder (results.json, summary.json, summary.md, plots)")
@@ -306,11 +332,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     r = sub.add_parser("report", help="tables of an evaluation's results.json: summary, "
                                       "by load, object-cluster bootstrap")
     r.add_argument("eval_dir", help="output folder of sim evaluate (holds results.json)")
-    r.add_argument("what", nargs="?", choices=("summary", "by-load", "bootstrap", "all"),
+    r.add_argument("what", nargs="?", choices=("summary", "by-load", "by-family", "bootstrap",
+                                                "all"),
                    default="summary")
     r.add_argument("--per-object", action="store_true", help="summary: per-object rows too")
     r.add_argument("--edges", type=float, nargs="+", default=list(LOAD_EDGES_N),
                    help="by-load: F_g bin edges (N)")
+    r.add_argument("--method", default="optimizer",
+                   help="by-family: the torque source of the table (either spelling; "
+                        "all: the table only where the source has records)")
+    r.add_argument("--grasps", default=None,
+                   help="by-family: the evaluated grasp file (e.g. the --grasp-file of "
+                        "evaluate): adds the sampler's yield on all of the set's objects")
     r.add_argument("--n-boot", type=int, default=2000, help="bootstrap: replicates")
     r.add_argument("--seed", type=int, default=0, help="bootstrap: seed of the redraws")
     r.add_argument("--level", type=float, default=0.9, help="bootstrap: interval level")

@@ -14,6 +14,8 @@ that report it. Errors (the source gave no torques) count in ``n_error``, not in
 
 * ``summary``: all grasps, per object family and per object; ``summary_markdown`` its tables;
 * ``by_load``: per F_g bin (``LOAD_EDGES_N``); ``by_load_markdown`` one row per bin;
+* ``by_family``: one source per object family with the sampler's yield and skip share and the
+  goals each family misses; ``by_family_markdown`` its table;
 * ``bootstrap``: an object-cluster bootstrap of the goal numbers (``BOOTSTRAP_METRICS``) with
   each source's difference to a reference; ``bootstrap_markdown`` its table.
 """
@@ -132,6 +134,151 @@ def summary(doc: dict) -> dict:
     out["runs"] = [{k: r.get(k) for k in ("engine", "workers", "n_new", "wall_s", "finished")}
                    for r in runs]
     return out
+
+
+#: the ground truth's goals that ``by_family`` marks (docs/GROUND_TRUTH.md): hold at F_g on
+#: >= 90 % of the grasps of every family; rotation q90 <= 3 deg and translation q90 <= 2 mm
+#: over each split
+HOLD_GOAL = 0.90
+ROT_Q90_GOAL_DEG = 3.0
+TRANSL_Q90_GOAL_MM = 2.0
+#: the sampler's goal that ``by_family`` marks: skip share <= 10 % on every family
+SKIP_GOAL = 0.10
+
+
+def _family_row(recs: list[dict], method: str) -> dict:
+    """One row of ``by_family`` over the visited records ``recs`` (skipped ones included)."""
+    usable = [r for r in recs if not r.get("skipped")]
+    sel = [r for r in usable if method in r.get("methods", {})]
+    n_obj = len({_object_of(r) for r in recs})
+    return {"n_objects": n_obj, "n_sampled": len(recs), "n_usable": len(usable),
+            "usable_per_object": len(usable) / n_obj if n_obj else None,
+            "skip_share": (len(recs) - len(usable)) / len(recs) if recs else None,
+            "n_missing_method": len(usable) - len(sel),
+            "stats": source_stats([r["methods"][method] for r in sel], [r["f_g_n"] for r in sel])}
+
+
+def _set_rows(grasps) -> dict:
+    """Per family of a grasp set (``tmd_torque.grasps.format.Grasp`` list): the objects the set
+    was sampled on (its recorded ``grasp_set["objects"]`` where there is one, so that objects
+    that kept no grasp count too; else the objects of its grasps), those with >= 1 grasp, and
+    the grasps kept."""
+    from tmd_torque.data.split import entry_from_id
+    from tmd_torque.sim.evaluate import object_fields
+
+    fam_of: dict[str, str] = {}
+    kept: dict[str, int] = collections.Counter()
+    listed: list[str] = []
+    for g in grasps:
+        f = object_fields(g)
+        fam_of[f["object_id"]] = f["family"]
+        kept[f["object_id"]] += 1
+        for oid in (g.meta.get("grasp_set") or {}).get("objects") or ():
+            if oid not in listed:
+                listed.append(oid)
+    for oid in listed:
+        if oid not in fam_of:
+            fam_of[oid] = entry_from_id(oid).family
+    rows: dict[str, dict] = {}
+    for oid, fam in fam_of.items():
+        r = rows.setdefault(fam, {"n_objects": 0, "n_objects_with_grasps": 0, "n_grasps": 0})
+        r["n_objects"] += 1
+        r["n_objects_with_grasps"] += int(kept[oid] > 0)
+        r["n_grasps"] += kept[oid]
+    for r in rows.values():
+        r["grasps_per_object"] = r["n_grasps"] / r["n_objects"]
+    return rows
+
+
+def by_family(doc: dict, method: str = "optimizer", grasps=None) -> dict:
+    """The per-family table of one torque source ``method``: per object family of the visited
+    grasps (the records of ``doc``, skipped ones included; the family from the grasp's object
+    metadata) the objects, the sampled grasps the evaluation closed, the usable ones (F_g^max
+    >= 0.1 N; their number per object is the yield), the skip share, and ``source_stats`` of
+    ``method`` over the usable grasps (hold at F_g, tight-hold share, F'_g - F_g quantiles,
+    movement q50 / q90 over the holding grasps); ``all``: the same over every visited grasp
+    (the split). ``misses`` lists the goals a row misses (``HOLD_GOAL`` and ``SKIP_GOAL`` per
+    family and split, "no usable grasp"; ``ROT_Q90_GOAL_DEG`` / ``TRANSL_Q90_GOAL_MM`` per
+    split). With the evaluated grasp
+    set ``grasps`` each family also gets ``set`` (``_set_rows``): the sampler's yield on all of
+    the set's objects, evaluated or not. ValueError if ``method`` has no record."""
+    recs = list(doc["grasps"].values())
+    if not any(method in r.get("methods", {}) for r in recs):
+        raise ValueError(f"no records of the source {method!r} in the results "
+                         f"(sources: {', '.join(sources_present(doc)) or 'none'})")
+    fams: dict[str, list] = collections.defaultdict(list)
+    for r in recs:
+        fams[_family_of(r)].append(r)
+    sets = _set_rows(grasps) if grasps is not None else {}
+    out = {"method": method, "splits": sorted({str(r.get("split")) for r in recs}),
+           "families": {}, "all": _family_row(recs, method)}
+    for fam in sorted(set(fams) | set(sets)):
+        row = _family_row(fams.get(fam, []), method)
+        if fam in sets:
+            row["set"] = sets[fam]
+        out["families"][fam] = row
+    if sets:
+        tot = {k: sum(v[k] for v in sets.values())
+               for k in ("n_objects", "n_objects_with_grasps", "n_grasps")}
+        tot["grasps_per_object"] = tot["n_grasps"] / tot["n_objects"] if tot["n_objects"] else None
+        out["all"]["set"] = tot
+    for key, row in [*out["families"].items(), ("all", out["all"])]:
+        st, miss = row["stats"], []
+        if st["frac_hold_at_f_g"] is None:
+            miss.append("no usable grasp")
+        elif st["frac_hold_at_f_g"] < HOLD_GOAL:
+            miss.append("hold")
+        if row["skip_share"] is not None and row["skip_share"] > SKIP_GOAL:
+            miss.append("skip")
+        if key == "all":
+            if st["rotation_deg"]["q90"] is not None \
+                    and st["rotation_deg"]["q90"] > ROT_Q90_GOAL_DEG:
+                miss.append("rot. q90")
+            if st["translation_mm"]["q90"] is not None \
+                    and st["translation_mm"]["q90"] > TRANSL_Q90_GOAL_MM:
+                miss.append("transl. q90")
+        row["misses"] = miss
+    return out
+
+
+def by_family_markdown(bf: dict) -> str:
+    """The table of ``by_family``: one row per family and one for the split."""
+    has_set = "set" in bf["all"]
+    head = ["family", "objects", "sampled", "usable (per object)", "skip share"]
+    if has_set:
+        head += ["set: objects (with grasps)", "set: grasps per object"]
+    head += ["hold at F_g", "tight hold", "F'-F q10 / q50 / q90 (N)", "transl. q50 / q90 (mm)",
+             "rot. q50 / q90 (deg)", "misses"]
+    lines = [f"Source {bf['method']}, split(s) {', '.join(bf['splits'])}. Sampled: grasps the "
+             "evaluation closed; usable: F_g^max >= 0.1 N; hold etc. over the usable grasps, "
+             "movement over those that hold at F_g; misses: hold at F_g < "
+             f"{100 * HOLD_GOAL:.0f} %, skip share > {100 * SKIP_GOAL:.0f} % (every row), "
+             f"rot. q90 > {ROT_Q90_GOAL_DEG:g} deg, "
+             f"transl. q90 > {TRANSL_Q90_GOAL_MM:g} mm (the split).", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+    def row_md(key, r):
+        st = r["stats"]
+        d, t, ro = st["f_prime_minus_f_g_n"], st["translation_mm"], st["rotation_deg"]
+        err = f" (+{st['n_error']} err)" if st["n_error"] else ""
+        cells = [key, str(r["n_objects"]), str(r["n_sampled"]),
+                 f"{r['n_usable']} ({_fmt(r['usable_per_object'], 1)})",
+                 _fmt(r["skip_share"], pct=True)]
+        if has_set:
+            s_ = r.get("set")
+            cells += ["-", "-"] if s_ is None else [
+                f"{s_['n_objects']} ({s_['n_objects_with_grasps']})",
+                _fmt(s_["grasps_per_object"], 1)]
+        cells += [_fmt(st["frac_hold_at_f_g"], pct=True) + err,
+                  _fmt(st["frac_tight_hold"], pct=True),
+                  f"{_fmt(d['q10'], 1)} / {_fmt(d['q50'], 1)} / {_fmt(d['q90'], 1)}",
+                  f"{_fmt(t['q50'])} / {_fmt(t['q90'])}", f"{_fmt(ro['q50'])} / {_fmt(ro['q90'])}",
+                  ", ".join(r["misses"]) or "-"]
+        return "| " + " | ".join(cells) + " |"
+
+    lines += [row_md(k, r) for k, r in bf["families"].items()]
+    lines.append(row_md(f"**split ({', '.join(bf['splits'])})**", bf["all"]))
+    return "\n".join(lines)
 
 
 def _fmt(v, nd=2, pct=False) -> str:
