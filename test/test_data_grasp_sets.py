@@ -153,6 +153,16 @@ def test_family_test_grasp_set_is_cached_labelled_and_separate_from_the_test_set
     assert st["objects"] == [e.object_id for e in es] and st["n_candidates"] == 16
     again, _ = gs.load_grasp_set("family_test", test_file=path, n_per_family=1, n_candidates=16)
     assert len(calls) == 3 and [g.to_dict() for g in again] == [g.to_dict() for g in grasps]
+    # a set grown by one object per family samples only the new objects; its file equals a
+    # fresh sampling of the larger set (object index and settings as a fresh sampling writes)
+    grown, _ = gs.load_grasp_set("family_test", test_file=path, n_per_family=2, n_candidates=16)
+    assert len(calls) == 6 and len(grown) == 48
+    fresh, _ = gs.load_grasp_set("family_test", test_file=tmp_path / "fresh.json",
+                                 n_per_family=2, n_candidates=16)
+    assert len(calls) == 12 and [g.to_dict() for g in grown] == [g.to_dict() for g in fresh]
+    # other per-object settings: nothing reused
+    gs.load_grasp_set("family_test", test_file=path, n_per_family=1, n_candidates=8)
+    assert len(calls) == 15
     # the test set's recorded settings keep their keys and version (cached files stay valid)
     monkeypatch.setattr(sp, "YCB_TEST", ())
     t = gs.grasp_set_test_split(tmp_path / "t.json", n_procedural=1, n_candidates=16)
