@@ -74,26 +74,29 @@ calibrate: setup
 # The per-family ground truth on the test split and the family-held-out split
 # (docs/GROUND_TRUTH.md, "Per-family ground truth"): the optimizer through the paper's protocol
 # on GT_TEST_GRASPS / GT_FAMILY_GRASPS usable grasps of the test set (GT_PROC procedural
-# test-range objects + the YCB test objects) and of the family_test set (GT_PER_FAMILY objects
+# test-range objects + the YCB test objects, GT_YCB: only the first GT_YCB) and of the family_test set (GT_PER_FAMILY objects
 # per held-out family), then the by-family tables (by_family.md / .json in each folder).
 # Resumable (the grasp sets' partial files, the results files).
 GT_PROC ?= 40
+GT_YCB ?=
 GT_PER_FAMILY ?= 20
 GT_TEST_GRASPS ?= 500
 GT_FAMILY_GRASPS ?= 500
 GT_WORKERS ?= 2
-GT_TEST_EVAL ?= out/gt_test_p$(GT_PROC)
+GT_TEST_SET ?= out/grasp_set_test_p$(GT_PROC)$(if $(GT_YCB),_y$(GT_YCB)).json
+GT_FAMILY_SET ?= out/grasp_set_family_test_f$(GT_PER_FAMILY).json
+GT_TEST_EVAL ?= out/gt_test_p$(GT_PROC)$(if $(GT_YCB),_y$(GT_YCB))
 GT_FAMILY_EVAL ?= out/gt_family_test_f$(GT_PER_FAMILY)
 ground-truth-families: setup
 	OMP_NUM_THREADS=1 scripts/tmd tmd-torque sim evaluate --grasp-set test --n-procedural $(GT_PROC) \
-	  --grasp-file out/grasp_set_test_p$(GT_PROC).json --sources optimizer --n-grasps $(GT_TEST_GRASPS) \
+	  $(if $(GT_YCB),--n-ycb $(GT_YCB)) --grasp-file $(GT_TEST_SET) --sources optimizer --n-grasps $(GT_TEST_GRASPS) \
 	  --workers $(GT_WORKERS) --out $(GT_TEST_EVAL) --no-progress > /dev/null
 	OMP_NUM_THREADS=1 scripts/tmd tmd-torque sim evaluate --grasp-set family_test --n-per-family $(GT_PER_FAMILY) \
-	  --grasp-file out/grasp_set_family_test_f$(GT_PER_FAMILY).json --sources optimizer --n-grasps $(GT_FAMILY_GRASPS) \
+	  --grasp-file $(GT_FAMILY_SET) --sources optimizer --n-grasps $(GT_FAMILY_GRASPS) \
 	  --workers $(GT_WORKERS) --out $(GT_FAMILY_EVAL) --no-progress > /dev/null
-	scripts/tmd tmd-torque sim report $(GT_TEST_EVAL) by-family --grasps out/grasp_set_test_p$(GT_PROC).json \
+	scripts/tmd tmd-torque sim report $(GT_TEST_EVAL) by-family --grasps $(GT_TEST_SET) \
 	  --json $(GT_TEST_EVAL)/by_family.json > $(GT_TEST_EVAL)/by_family.md
-	scripts/tmd tmd-torque sim report $(GT_FAMILY_EVAL) by-family --grasps out/grasp_set_family_test_f$(GT_PER_FAMILY).json \
+	scripts/tmd tmd-torque sim report $(GT_FAMILY_EVAL) by-family --grasps $(GT_FAMILY_SET) \
 	  --json $(GT_FAMILY_EVAL)/by_family.json > $(GT_FAMILY_EVAL)/by_family.md
 	cat $(GT_TEST_EVAL)/by_family.md $(GT_FAMILY_EVAL)/by_family.md
 

@@ -22,6 +22,13 @@ def test_test_split_objects_are_only_test_objects():
     for bad in ((3, 1_999_999), (2, 2_999_999), (-1, None)):  # val range, past the end
         with pytest.raises(ValueError):
             gs.test_split_objects(*bad)
+    few = gs.test_split_objects(2, n_ycb=3)      # a smaller set: the first YCB test objects
+    assert [e.object_id for e in few] == [f"ycb-{n}" for n in sp.YCB_TEST[:3]] + [
+        "proc-2000000", "proc-2000001"]
+    assert gs.test_split_objects(5, n_ycb=None) == es
+    for bad in (-1, len(sp.YCB_TEST) + 1):
+        with pytest.raises(ValueError, match="n_ycb"):
+            gs.test_split_objects(2, n_ycb=bad)
 
 
 def test_test_split_grasp_set_is_cached_resumable_and_labelled(tmp_path, monkeypatch):

@@ -114,16 +114,20 @@ def grasp_set(path, *, seed: int = 2024, n_procedural: int = 14, ycb=DEFAULT_YCB
 TEST_SET_VERSION = 2
 
 
-def test_split_objects(n_procedural: int = 30, first_index: int | None = None) -> list:
-    """The objects of the test-split grasp set: all of ``split.YCB_TEST`` and ``n_procedural``
-    procedural objects of consecutive test-range indices from ``first_index`` (default: the
-    start of the test range). ValueError for any index outside the test range."""
+def test_split_objects(n_procedural: int = 30, first_index: int | None = None,
+                       n_ycb: int | None = None) -> list:
+    """The objects of the test-split grasp set: all of ``split.YCB_TEST`` (``n_ycb``: its
+    first ``n_ycb`` only) and ``n_procedural`` procedural objects of consecutive test-range
+    indices from ``first_index`` (default: the start of the test range). ValueError for any
+    index outside the test range."""
     lo, hi = split.PROCEDURAL_RANGE["test"]
     first = lo if first_index is None else int(first_index)
     if n_procedural < 0 or not (lo <= first and first + n_procedural <= hi):
         raise ValueError(f"procedural test indices must lie in [{lo}, {hi}); got {n_procedural} "
                          f"from {first}")
-    entries = [split.ycb_entry(n) for n in split.YCB_TEST]
+    if n_ycb is not None and not 0 <= n_ycb <= len(split.YCB_TEST):
+        raise ValueError(f"n_ycb must be in 0..{len(split.YCB_TEST)}, got {n_ycb}")
+    entries = [split.ycb_entry(n) for n in split.YCB_TEST[:n_ycb]]
     entries += [split.procedural_entry(k) for k in range(first, first + n_procedural)]
     bad = [e.object_id for e in entries if e.split != "test"]
     if bad:  # never evaluate on training or validation objects
@@ -172,14 +176,16 @@ def sample_object_grasps(entry_dict: dict, settings: dict, k: int) -> dict:
 
 
 def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | None = None,
-                         seed: int = 0, n_candidates: int = 256, min_contacts: int = 1,
-                         max_contacts: int = 40, min_grasps_per_object: int = 8,
+                         n_ycb: int | None = None, seed: int = 0, n_candidates: int = 256,
+                         min_contacts: int = 1, max_contacts: int = 40,
+                         min_grasps_per_object: int = 8,
                          max_candidates: int = 1536, regenerate: bool = False,
                          workers: int | None = None, address: str | None = None,
                          progress: bool = False) -> list[Grasp]:
     """The grasp set on test-split objects only (``test_split_objects``), cached in the grasp
     file ``path`` (regenerated when the recorded settings differ). Every grasp's meta has
     object_id, split ("test"), family, object_index and the settings (``grasp_set``).
+    ``n_ycb``: only the first ``n_ycb`` YCB test objects (a smaller set; default all).
 
     Sampling costs ~2-170 s per object (measured on 2 shared cores); ``workers`` /
     ``address`` run one Ray task per object (``tmd_torque.parallel``). Objects finished
@@ -188,7 +194,7 @@ def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | Non
     """
     _check_sampling(n_candidates, min_contacts, max_contacts, min_grasps_per_object,
                     max_candidates)
-    entries = test_split_objects(n_procedural, first_index)
+    entries = test_split_objects(n_procedural, first_index, n_ycb)
     settings = {"kind": "test-split", "version": TEST_SET_VERSION,
                 **_sampling_settings(entries, seed, n_candidates, min_contacts, max_contacts,
                                      min_grasps_per_object, max_candidates)}
@@ -372,11 +378,12 @@ def val_grasp_set(datasets) -> list[Grasp]:
 
 
 def load_grasp_set(kind: str, *, v1_file=None, datasets=(), test_file=None,
-                   n_procedural: int = 40, n_per_family: int = 20, n_candidates: int = 256,
+                   n_procedural: int = 40, n_ycb: int | None = None, n_per_family: int = 20,
+                   n_candidates: int = 256,
                    workers: int | None = None, address: str | None = None,
                    progress: bool = False) -> tuple[list[Grasp], Path | None]:
     """(grasps, cache file) of the set ``kind`` (module docstring): ``v1`` from ``v1_file``
-    (default ``V1_GRASP_FILE``), ``test`` (``n_procedural``) and ``family_test``
+    (default ``V1_GRASP_FILE``), ``test`` (``n_procedural``, ``n_ycb``) and ``family_test``
     (``n_per_family``) cached in ``test_file`` (sampled on ``workers`` / ``address`` if
     given), ``val`` from ``datasets`` (no cache file)."""
     if kind == "v1":
@@ -390,7 +397,7 @@ def load_grasp_set(kind: str, *, v1_file=None, datasets=(), test_file=None,
         common = {"n_candidates": n_candidates, "workers": workers, "address": address,
                   "progress": progress}
         if kind == "test":
-            return grasp_set_test_split(test_file, n_procedural=n_procedural,
+            return grasp_set_test_split(test_file, n_procedural=n_procedural, n_ycb=n_ycb,
                                         **common), Path(test_file)
         return grasp_set_family_test(test_file, n_per_family=n_per_family,
                                      **common), Path(test_file)

@@ -153,7 +153,7 @@ def _grasps_for(args):
         args.grasp_set, v1_file=v1, datasets=args.dataset,
         test_file=args.grasp_file if args.grasp_file is not None
         else DEFAULT_SET_FILES.get(args.grasp_set),
-        n_procedural=args.n_procedural, n_per_family=args.n_per_family,
+        n_procedural=args.n_procedural, n_ycb=args.n_ycb, n_per_family=args.n_per_family,
         n_candidates=args.n_candidates, workers=args.workers,
         address=args.address, progress=not args.no_progress)
 
@@ -300,6 +300,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "(default out/grasp_set_test.json, out/grasp_set_family_test.json)")
     e.add_argument("--n-procedural", type=int, default=40,
                    help="--grasp-set test: procedural test-range objects")
+    e.add_argument("--n-ycb", type=int, default=None,
+                   help="--grasp-set test: only the first N YCB test objects (default all)")
     e.add_argument("--n-per-family", type=int, default=20,
                    help="--grasp-set family_test: objects per held-out family")
     e.add_argument("--n-candidates", type=int, default=256,
