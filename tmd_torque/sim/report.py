@@ -269,7 +269,8 @@ def by_family_markdown(bf: dict) -> str:
             cells += ["-", "-"] if s_ is None else [
                 f"{s_['n_objects']} ({s_['n_objects_with_grasps']})",
                 _fmt(s_["grasps_per_object"], 1)]
-        cells += [_fmt(st["frac_hold_at_f_g"], pct=True) + err,
+        hold = st["frac_hold_at_f_g"]  # one decimal: 89.6 % is not "90 %" against the goal
+        cells += [("-" if hold is None else f"{100 * hold:.1f} %") + err,
                   _fmt(st["frac_tight_hold"], pct=True),
                   f"{_fmt(d['q10'], 1)} / {_fmt(d['q50'], 1)} / {_fmt(d['q90'], 1)}",
                   f"{_fmt(t['q50'])} / {_fmt(t['q90'])}", f"{_fmt(ro['q50'])} / {_fmt(ro['q90'])}",
