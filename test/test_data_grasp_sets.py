@@ -134,15 +134,19 @@ def test_family_test_grasp_set_is_cached_labelled_and_separate_from_the_test_set
     import tmd_torque.objects as objects
     from tmd_torque.data import split as sp
     from tmd_torque.grasps import sampler
-    from tmd_torque.grasps.format import Grasp
+    from tmd_torque.grasps.format import Grasp, load_grasps
 
     class Obj:
         extents_m = np.array([0.05, 0.04, 0.03])
 
     def stub(obj, rng, n_candidates, **kw):
         calls.append(n_candidates)
-        return [Grasp("x", np.zeros(3), [0, 0, 0, 1], np.zeros(12), [0, 0, 1],
-                      meta={"n_contacts": 3}) for _ in range(8)]  # 8: no escalation
+        # a quaternion whose renormalisation changes its last bits: a reused object must
+        # keep the sampler's own numbers, not a reloaded file's
+        return [Grasp("x", np.zeros(3), [0.7590342704653731, 0.13156028815517148,
+                                         -0.33165057265767617, 0.5445794381864439],
+                      np.zeros(12), [0, 0, 1], meta={"n_contacts": 3})
+                for _ in range(8)]  # 8: no escalation
 
     calls: list = []
     monkeypatch.setattr(objects, "load_object", lambda spec: Obj())
@@ -159,14 +163,18 @@ def test_family_test_grasp_set_is_cached_labelled_and_separate_from_the_test_set
     assert st["kind"] == "family-test-split" and st["version"] == gs.FAMILY_TEST_SET_VERSION
     assert st["objects"] == [e.object_id for e in es] and st["n_candidates"] == 16
     again, _ = gs.load_grasp_set("family_test", test_file=path, n_per_family=1, n_candidates=16)
-    assert len(calls) == 3 and [g.to_dict() for g in again] == [g.to_dict() for g in grasps]
+    assert len(calls) == 3 and [g.to_dict() for g in again] == \
+        [g.to_dict() for g in load_grasps(path)]  # (loading renormalises: last bits)
+    assert (tmp_path / "fam.json.objects.json").is_file()
+    assert not (tmp_path / "fam.json.partial.json").exists()
     # a set grown by one object per family samples only the new objects; its file equals a
-    # fresh sampling of the larger set (object index and settings as a fresh sampling writes)
+    # fresh sampling of the larger set byte for byte (object index and settings as a fresh
+    # sampling writes them)
     grown, _ = gs.load_grasp_set("family_test", test_file=path, n_per_family=2, n_candidates=16)
     assert len(calls) == 6 and len(grown) == 48
     fresh, _ = gs.load_grasp_set("family_test", test_file=tmp_path / "fresh.json",
                                  n_per_family=2, n_candidates=16)
-    assert len(calls) == 12 and [g.to_dict() for g in grown] == [g.to_dict() for g in fresh]
+    assert len(calls) == 12 and path.read_text() == (tmp_path / "fresh.json").read_text()
     # other per-object settings: nothing reused
     gs.load_grasp_set("family_test", test_file=path, n_per_family=1, n_candidates=8)
     assert len(calls) == 15

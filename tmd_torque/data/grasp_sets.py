@@ -228,44 +228,34 @@ def _per_object(settings: dict) -> dict:
     return {k: v for k, v in settings.items() if k != "objects"}
 
 
-def _reusable_objects(path: Path, partial_path: Path, settings: dict) -> dict:
+def _reusable_objects(paths, settings: dict) -> dict:
     """Per-object sampling results (``sample_object_grasps``'s dicts by object id) that a set
-    of ``settings`` can reuse: those of the partial file and of an earlier complete file at
-    ``path`` sampled with the same per-object settings (``_per_object``) but another object
-    list, so that a set grown by more objects samples only the new ones."""
+    of ``settings`` can reuse: those of the files ``paths`` (a set's partial file and its
+    objects file, ``_sampled_grasp_set``) recorded with the same per-object settings
+    (``_per_object``), whatever their object list, so that a set grown (or shrunk) to other
+    objects samples only the new ones. The results are the sampler's own dicts, so a reused
+    object's grasps are bit for bit those of a fresh sampling."""
     reuse: dict = {}
-    if path.is_file():
+    for p in paths:
+        if not p.is_file():
+            continue
         try:
-            old = load_grasps(path)
-        except ValueError as exc:
-            log.warning("%s unreadable (%s); not reused", path, exc)
-            old = []
-        st = old[0].meta.get("grasp_set") if old else None
-        if isinstance(st, dict) and _per_object(st) == _per_object(settings) \
-                and all(g.meta.get("grasp_set") == st for g in old):
-            for oid in st.get("objects", []):
-                reuse[oid] = {"object_id": oid, "grasps": [], "n_sampled": 0, "skipped": None,
-                              "wall_s": 0.0}
-            for g in old:
-                if g.meta.get("object_id") in reuse:
-                    reuse[g.meta["object_id"]]["grasps"].append(g.to_dict())
-    if partial_path.is_file():
-        try:
-            part = json.loads(partial_path.read_text(encoding="utf-8"))
+            part = json.loads(p.read_text(encoding="utf-8"))
             if _per_object(part.get("settings") or {}) == _per_object(settings):
                 reuse.update(part["objects"])
-        except (ValueError, KeyError, TypeError) as exc:
-            log.warning("%s unreadable (%s); sampling again", partial_path, exc)
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            log.warning("%s unreadable (%s); not reused", p, exc)
     return reuse
 
 
 def _sampled_grasp_set(path, entries, settings: dict, label: str, *, regenerate: bool,
                        workers, address, progress: bool) -> list[Grasp]:
     """The grasps of ``sample_object_grasps`` over ``entries`` with ``settings``, cached in
-    ``path`` and resumable from ``<path>.partial.json`` (``grasp_set_test_split``); objects
-    sampled before with the same per-object settings for another object list are reused
-    (``_reusable_objects``), their grasps' ``grasp_set`` and ``object_index`` set to this
-    set's (as a fresh sampling writes them)."""
+    ``path`` and resumable from ``<path>.partial.json`` (``grasp_set_test_split``); when the
+    set is complete the per-object results move to ``<path>.objects.json``. Objects sampled
+    before with the same per-object settings for another object list (either file) are
+    reused (``_reusable_objects``), their grasps' ``grasp_set`` and ``object_index`` set to
+    this set's (as a fresh sampling writes them)."""
     from tmd_torque.grasps.format import grasp_from_dict
 
     path = Path(path)
@@ -273,7 +263,8 @@ def _sampled_grasp_set(path, entries, settings: dict, label: str, *, regenerate:
     if cached is not None:
         return cached
     partial_path = path.with_name(path.name + ".partial.json")
-    done: dict = {} if regenerate else _reusable_objects(path, partial_path, settings)
+    objects_path = path.with_name(path.name + ".objects.json")
+    done: dict = {} if regenerate else _reusable_objects((objects_path, partial_path), settings)
     todo = [(e.to_dict(), settings, k) for k, e in enumerate(entries) if e.object_id not in done]
     if done and len(todo) < len(entries):
         log.info("%s grasp set: %d of %d objects sampled before, %d to sample", label,
@@ -302,6 +293,8 @@ def _sampled_grasp_set(path, entries, settings: dict, label: str, *, regenerate:
     if not out:
         raise ValueError(f"the grasp sampler found no grasp on the {label} grasp set's objects")
     save_grasps(path, out)
+    atomic_write_text(objects_path, json.dumps({"settings": settings, "objects": done},
+                                               indent=1, allow_nan=False))
     partial_path.unlink(missing_ok=True)
     return out
 
