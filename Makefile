@@ -79,7 +79,7 @@ calibrate: setup
 # Resumable (the grasp sets' partial files, the results files).
 GT_PROC ?= 40
 GT_YCB ?=
-GT_PER_FAMILY ?= 20
+GT_PER_FAMILY ?= 40
 GT_TEST_GRASPS ?= 500
 GT_FAMILY_GRASPS ?= 500
 GT_WORKERS ?= 2

@@ -307,7 +307,7 @@ FAMILY_TEST_SET_VERSION = 1
 _FAMILY_SCAN_PER_OBJECT = 200
 
 
-def family_test_objects(n_per_family: int = 20, first_index: int | None = None) -> list:
+def family_test_objects(n_per_family: int = 40, first_index: int | None = None) -> list:
     """The objects of the family-held-out grasp set: per held-out family
     (``split.HELD_OUT_FAMILIES``) the first ``n_per_family`` household objects ``hh-<k>``
     of that family with k >= ``first_index`` (default: the start of the test range, so that
@@ -337,7 +337,7 @@ def family_test_objects(n_per_family: int = 20, first_index: int | None = None) 
     return entries
 
 
-def grasp_set_family_test(path, *, n_per_family: int = 20, first_index: int | None = None,
+def grasp_set_family_test(path, *, n_per_family: int = 40, first_index: int | None = None,
                           seed: int = 0, n_candidates: int = 256, min_contacts: int = 1,
                           max_contacts: int = 40, min_grasps_per_object: int = 8,
                           max_candidates: int = 1536, regenerate: bool = False,
@@ -371,7 +371,7 @@ def val_grasp_set(datasets) -> list[Grasp]:
 
 
 def load_grasp_set(kind: str, *, v1_file=None, datasets=(), test_file=None,
-                   n_procedural: int = 40, n_ycb: int | None = None, n_per_family: int = 20,
+                   n_procedural: int = 40, n_ycb: int | None = None, n_per_family: int = 40,
                    n_candidates: int = 256,
                    workers: int | None = None, address: str | None = None,
                    progress: bool = False) -> tuple[list[Grasp], Path | None]:

@@ -302,8 +302,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="--grasp-set test: procedural test-range objects")
     e.add_argument("--n-ycb", type=int, default=None,
                    help="--grasp-set test: only the first N YCB test objects (default all)")
-    e.add_argument("--n-per-family", type=int, default=20,
-                   help="--grasp-set family_test: objects per held-out family")
+    e.add_argument("--n-per-family", type=int, default=40,
+                   help="--grasp-set family_test: objects per held-out family (40: about 600 "
+                        "grasps at the measured 5 per object, docs/GROUND_TRUTH.md)")
     e.add_argument("--n-candidates", type=int, default=256,
                    help="--grasp-set test / family_test: sampler candidates per object (as "
                         "the dataset)")
