@@ -189,3 +189,27 @@ def test_family_test_grasp_set_is_cached_labelled_and_separate_from_the_test_set
     with pytest.raises(ValueError, match="cache file"):
         gs.load_grasp_set("family_test")
     assert "family_test" in gs.GRASP_SETS
+
+
+def test_cli_evaluate_picks_the_family_test_set_and_its_cache_file(monkeypatch, tmp_path):
+    """``sim evaluate --grasp-set family_test``: the set's own default cache file and
+    ``--n-per-family`` reach ``load_grasp_set``; ``--grasp-file`` overrides the file."""
+    import argparse
+
+    from tmd_torque.sim import cli as sim_cli
+
+    seen = []
+    monkeypatch.setattr(gs, "load_grasp_set", lambda kind, **kw: seen.append((kind, kw)) or
+                        ([], None))
+    parser = argparse.ArgumentParser()
+    sim_cli.add_parser(parser.add_subparsers(dest="command", required=True))
+    for extra, want in (([], "out/grasp_set_family_test.json"),
+                        (["--grasp-file", str(tmp_path / "f.json")], str(tmp_path / "f.json"))):
+        args = parser.parse_args(["sim", "evaluate", "--grasp-set", "family_test",
+                                  "--n-per-family", "3", *extra])
+        sim_cli._grasps_for(args)
+        kind, kw = seen[-1]
+        assert kind == "family_test" and kw["test_file"] == want and kw["n_per_family"] == 3
+    args = parser.parse_args(["sim", "evaluate", "--grasp-set", "test", "--n-ycb", "2"])
+    sim_cli._grasps_for(args)
+    assert seen[-1][1]["test_file"] == "out/grasp_set_test.json" and seen[-1][1]["n_ycb"] == 2
