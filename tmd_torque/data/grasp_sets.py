@@ -189,8 +189,9 @@ def grasp_set_test_split(path, *, n_procedural: int = 40, first_index: int | Non
 
     Sampling costs ~2-170 s per object (measured on 2 shared cores); ``workers`` /
     ``address`` run one Ray task per object (``tmd_torque.parallel``). Objects finished
-    so far are kept in ``<path>.partial.json`` so that an interrupted sampling resumes; it is
-    removed when the set is complete.
+    so far are kept in ``<path>.partial.json`` so that an interrupted sampling resumes; when
+    the set is complete they move to ``<path>.objects.json``, from which a set with more (or
+    fewer) objects and otherwise the same settings reuses them (``_sampled_grasp_set``).
     """
     _check_sampling(n_candidates, min_contacts, max_contacts, min_grasps_per_object,
                     max_candidates)
