@@ -133,7 +133,7 @@ def evaluation_part(workers: int | None = None, address: str | None = None) -> d
         on_disk = json.loads((Path(tmp) / "results.json").read_text(encoding="utf-8"))
     if on_disk["grasps"] != json.loads(json.dumps(doc["grasps"])):
         raise RuntimeError("results.json differs from the returned document")
-    doc = {k: v for k, v in on_disk.items() if k != "runs"}
+    doc = {k: v for k, v in on_disk.items() if k not in ("runs", "grasp_ids")}
     return canonical(doc)
 
 

@@ -54,7 +54,7 @@ import numpy as np
 
 from tmd_torque import parallel
 from tmd_torque.grasps.format import Grasp
-from tmd_torque.sim.results import ResultsStore, refresh_changed_sources
+from tmd_torque.sim.results import ResultsStore, grasp_fingerprint, refresh_changed_sources
 from tmd_torque.sim.settings import SimSettings
 
 log = logging.getLogger(__name__)
@@ -256,6 +256,7 @@ def evaluate(grasps: list[Grasp], out_dir, *, n_grasps: int = 100,
     store = ResultsStore.open(out_dir, cfg.to_dict())
     sources = check_sources(cfg.methods)
     refresh_changed_sources(store.doc, sources)
+    store.forget_changed_grasps({i: grasp_fingerprint(g) for i, g in enumerate(grasps)})
     # this process's tasks use the sources just built (the Ray workers build their own)
     _SOURCES.update(sources)
     methods = tuple(cfg.methods)

@@ -5,7 +5,8 @@ Document::
     {"format": "tmd_torque/sim-evaluate", "version": 1,
      "config": {...the evaluation's configuration, "methods": [sources in order]},
      "grasps": {"<index>": grasp record (``evaluate.evaluate_grasp``)},
-     "source_ids": {source: identity or null}, "runs": [{engine, workers, address, ...}]}
+     "source_ids": {source: identity or null}, "runs": [{engine, workers, address, ...}],
+     "grasp_ids": {"<index>": fingerprint of the grasp the record was made for}}
 
 * ``ResultsStore.open(out_dir, config)``: the existing file (its list of sources extended by
   the configuration's) or a new document; ValueError if the file was made with another
@@ -17,12 +18,18 @@ Document::
   (``missing_methods``).
 * ``refresh_changed_sources``: the results of a source whose identity (e.g. the network's
   weights hash) differs from the recorded one are dropped so that they are recomputed.
+* ``forget_changed_grasps``: a record whose grasp fingerprint (``grasp_fingerprint``: SHA-256
+  of the grasp's JSON object) differs from the grasp now at its index is dropped, so that a
+  results folder resumed with another grasp set (grown, shrunk, resampled) never mixes records
+  of different grasps under one index. Files written before fingerprints were recorded are
+  adopted as they are (their indices cannot be checked) and checked from then on.
 * Every run appends ``{engine, workers, address, methods, started_utc, n_new, wall_s,
   finished}`` to ``runs`` (``start_run`` / ``finish``).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import time
@@ -54,6 +61,14 @@ def load_results(path) -> dict:
             or not isinstance(doc.get("grasps"), dict):
         raise ValueError(f"{path}: not a {RESULTS_FORMAT} results file")
     return doc
+
+
+def grasp_fingerprint(grasp) -> str:
+    """SHA-256 (hex, first 16 digits) of the grasp's canonical JSON object (``Grasp.to_dict``
+    with sorted keys): equal for the same grasp, different for any other pose, joint angles,
+    object or metadata."""
+    text = json.dumps(grasp.to_dict(), sort_keys=True, allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
 def _config_key(d: dict) -> dict:
@@ -153,6 +168,25 @@ class ResultsStore:
             doc = {"format": RESULTS_FORMAT, "version": 1, "config": config, "grasps": {}}
         doc.setdefault("runs", [])
         return cls(path, doc)
+
+    def forget_changed_grasps(self, fingerprints: dict) -> list[int]:
+        """Drop the record of every index whose recorded grasp fingerprint differs from
+        ``fingerprints[index]`` (module docstring); record the fingerprints of the indices
+        given. Returns the indices dropped (sorted)."""
+        ids = self.doc.setdefault("grasp_ids", {})
+        dropped = []
+        for index, fp in fingerprints.items():
+            key = str(index)
+            old = ids.get(key)
+            if old is not None and old != fp and key in self.doc["grasps"]:
+                del self.doc["grasps"][key]
+                dropped.append(int(index))
+            ids[key] = fp
+        if dropped:
+            log.warning("evaluate: %d records in %s were made for other grasps at the same "
+                        "indices (the grasp set changed): recomputing them", len(dropped),
+                        self.path)
+        return sorted(dropped)
 
     def missing(self, index: int, methods) -> tuple[str, ...] | None:
         """``missing_methods`` of grasp ``index``'s record."""
