@@ -284,3 +284,31 @@ def test_pedestal_keys_recorded_only_when_set():
     assert SimSettings(**d) == SimSettings(pedestal_rim_m=0.03)
     assert set(PEDESTAL_KEYS) <= set(EvalConfig(settings=SimSettings(
         pedestal_rim_m=0.03)).to_dict()["settings"])
+
+
+def test_pedestal_grows_until_the_object_rests_on_it():
+    from tmd_torque.sim import scene as sc
+
+    # a square patch resting on a pedestal centred under c: rests; c off the patch: does not
+    g = np.stack(np.meshgrid(np.linspace(-0.02, 0.02, 21), np.linspace(-0.02, 0.02, 21)),
+                 -1).reshape(-1, 2)
+    assert sc._rests_on(g, np.zeros(2), np.array([0.01, 0.01]))
+    assert not sc._rests_on(g + [0.03, 0.0], np.zeros(2), np.array([0.01, 0.01]))
+    # a line contact (a rod lying): on the line and inside its ends
+    line = np.stack([np.linspace(-0.05, 0.05, 30), np.zeros(30)], 1)
+    assert sc._rests_on(line, np.zeros(2), np.array([0.02, 0.002]))
+    assert not sc._rests_on(line, np.array([0.0, 0.003]), np.array([0.02, 0.004]))
+    st = SimSettings(pedestal_rim_m=0.016)
+    # a T lying flat: the first pedestal (half the extents, 3.5 x 4.5 cm) tips it over (its
+    # centre of mass lies near the bar's edge): the pedestal grows by 1.5 until it carries it
+    t = load_object("tshape:0.1603,0.1873,0.0246,0.0196,1")
+    c, h = support_box(t, st)
+    lo, hi = np.asarray(t.bounds_object_m)[:, :2]
+    e = np.minimum(c - lo, hi - c)
+    h0 = np.maximum(np.minimum(0.5 * e, e - 0.016), 0.002)
+    assert np.all(h > h0 + 1e-6)
+    assert sc._rests_on(sc._bottom_points_xy(t), c, h)
+    assert not sc._rests_on(sc._bottom_points_xy(t), c, h0)
+    # the rod keeps its narrow line pedestal
+    _, hr = support_box(load_object(ROD), st)
+    np.testing.assert_allclose(hr, [0.0475, 0.002], atol=1e-9)

@@ -142,7 +142,8 @@ def support_box(obj: ObjectModel, settings: SimSettings) -> tuple[np.ndarray, np
     """The object's support top (object frame of the resting pose, m): (centre_xy (2,),
     half_xy (2,)) of the box whose top face is z = 0. The table (``pedestal_rim_m`` = 0): the
     table's half extents around the origin; a pedestal: the box of the settings' "Support"
-    section, centred under the centre of mass."""
+    section, centred under the centre of mass, grown by ``PEDESTAL_GROWTH`` until the object
+    rests on it (``_rests_on``), or the table (centre 0) where none carries it."""
     hx, hy, _ = settings.table_half_extents_m
     if settings.pedestal_rim_m <= 0.0:
         return np.zeros(2), np.array([hx, hy], dtype=float)
@@ -151,7 +152,62 @@ def support_box(obj: ObjectModel, settings: SimSettings) -> tuple[np.ndarray, np
     e = np.minimum(c - lo, hi - c)
     half = np.minimum(settings.pedestal_max_frac * e, e - settings.pedestal_rim_m)
     half = np.minimum(np.maximum(half, settings.pedestal_min_half_m), [hx, hy])
+    # the resting pose must hold on the pedestal: grow it until the centre of mass lies over
+    # the object's bottom that it carries (else the table)
+    bottom = _bottom_points_xy(obj)
+    table = np.array([hx, hy], dtype=float)
+    while not _rests_on(bottom, c, half):
+        if np.all(half >= table):
+            return np.zeros(2), table
+        half = np.minimum(PEDESTAL_GROWTH * half, table)
     return c, half
+
+
+#: ``support_box``: the pedestal grows by this factor until the object rests on it
+PEDESTAL_GROWTH = 1.5
+#: the bottom points: within this height of the lowest point (m); the centre of mass must lie
+#: this far inside their convex hull, or on their line and this far inside its ends (m)
+BOTTOM_HEIGHT_M = 0.001
+REST_MARGIN_M = 0.001
+
+
+def _bottom_points_xy(obj: ObjectModel) -> np.ndarray:
+    """(n, 2) xy of the object's surface points (mesh subdivided to <= 3 mm edges) within
+    ``BOTTOM_HEIGHT_M`` of its lowest point: where it touches a flat support."""
+    import trimesh
+
+    v, _ = trimesh.remesh.subdivide_to_size(np.asarray(obj.mesh.vertices),
+                                            np.asarray(obj.mesh.faces), max_edge=0.003,
+                                            max_iter=14)
+    v = np.asarray(v, dtype=float)
+    return v[v[:, 2] <= v[:, 2].min() + BOTTOM_HEIGHT_M, :2]
+
+
+def _rests_on(bottom_xy: np.ndarray, c_xy: np.ndarray, half_xy: np.ndarray) -> bool:
+    """Does the centre of mass c lie at least ``REST_MARGIN_M`` inside the convex hull of the
+    bottom points over the pedestal top |p - c| <= half (its support polygon)?"""
+    from scipy.spatial import ConvexHull, QhullError
+
+    p = bottom_xy[np.all(np.abs(bottom_xy - c_xy) <= half_xy, axis=1)]
+    if len(p) < 2:
+        return False
+    # a line contact (a rod or a pen lying: rolling is neutral): c on the line, inside its
+    # ends by the margin
+    m = p.mean(axis=0)
+    _, sv, vt = np.linalg.svd(p - m, full_matrices=False)
+    across = (p - m) @ vt[-1]
+    if np.ptp(across) < REST_MARGIN_M:
+        along = (p - m) @ vt[0]
+        t = (c_xy - m) @ vt[0]
+        return bool(abs((c_xy - m) @ vt[-1]) <= REST_MARGIN_M
+                    and along.min() + REST_MARGIN_M <= t <= along.max() - REST_MARGIN_M)
+    try:
+        hull = ConvexHull(p)
+    except (QhullError, ValueError):
+        return False
+    # hull.equations: n . x + offset <= 0 inside; the distance of c inside each facet
+    return bool(np.all(-(hull.equations[:, :2] @ c_xy + hull.equations[:, 2])
+                       >= REST_MARGIN_M))
 
 
 def scene_xml(obj: ObjectModel, settings: SimSettings = SimSettings(),

@@ -71,14 +71,20 @@ c (object frame, resting pose) whose top, the plane z = 0 as the table's, has th
 (x_min .. y_max the object's bounding box, f = ``pedestal_max_frac``, h_min =
 ``pedestal_min_half_m``), so that at least max(r, (1 - f) e_x) of the object overhangs on
 every side: a fingertip (radius 14 mm) can reach below the rim of a plate and the equator of
-a pen lying on it. The protocol (paper Sec. V-A: the object placed on a table, the hand approaching
-and closing, the table removed before the weight acts) is unchanged phase by phase: the table
-never collides with the hand in this scene, so the support's size only changes what carries the
-object while it settles and while the fingers close (Coulomb friction is independent of the
-contact area), and the pedestal is removed like the table. What it changes is which grasps a
-sampler may plan without a finger passing through the support: a pinch across the thickness of
-a plate, a book or a pen lying flat, a fingertip under the overhanging rim (as a person takes a
-plate from a stand or the edge of a table). Off by default.
+a pen lying on it. The resting pose must hold there: the pedestal grows by 1.5 x (up to the
+table) until the centre of mass lies >= 1 mm inside the convex hull of the object's bottom
+points (within 1 mm of its lowest point) over the pedestal's top, or, for a line contact (a
+rod or a pen lying), on that line and inside its ends; a curved bottom that rests on a point
+(a small blob) passes this test and may still roll off (not covered).
+
+The protocol (paper Sec. V-A: the object placed on a table, the hand approaching and closing,
+the table removed before the weight acts) is unchanged phase by phase: the table never collides
+with the hand in this scene, so the support's size only changes what carries the object while it
+settles and while the fingers close (Coulomb friction is independent of the contact area), and
+the pedestal is removed like the table. What it changes is which grasps a sampler may plan
+without a finger passing through the support: a pinch across the thickness of a plate, a book or
+a pen lying flat, a fingertip under the overhanging rim (as a person takes a plate from a stand
+or the edge of a table). Off by default.
 
 Gravity and F_g
 ---------------
