@@ -75,7 +75,7 @@ from scipy.spatial.distance import pdist
 
 METHODS = ("mirror_hull", "visible_hull")
 #: how step 3 scores the candidate planes (module docstring, "Scoring")
-SCORERS = ("buckets", "kdtree")
+SCORERS = ("lazy", "buckets", "kdtree")
 #: Prefixes of ``CompletionResult.fallback_reason`` (module docstring, step 4):
 #: no candidate plane agrees with the view; the only planes that agree lie too far behind the
 #: visible points; the completed shape would exceed the size prior; or grow the visible hull by
@@ -102,7 +102,7 @@ class CompletionConfig:
     max_plane_gap_frac: float = 0.5  # step 4: plane at most this x extent behind the points
     max_extent_m: float = 0.30  # step 4: size prior on the completed diameter (m)
     max_growth: float = 1.5  # step 4: completed diameter <= this x the visible hull's
-    scorer: str = "buckets"  # step 3: "buckets" (compiled) or "kdtree" (the reference)
+    scorer: str = "lazy"  # step 3: "lazy", "buckets" (compiled) or "kdtree" (the reference)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -168,12 +168,22 @@ def _check_cloud(points, what: str) -> np.ndarray:
     return p
 
 
-def _bucket_grid(q: np.ndarray, cell_m: float):
+def _bucket_grid(q: np.ndarray, cell_m: float, compiled: bool = False):
     """Uniform 2-D buckets of edge ``cell_m`` over the points q (N, 2): (q_lo, gx, gy, CSR
     offsets of the gx x gy cells, the points' order sorted by cell). One empty ring of cells
-    around the points; the cells are widened if there would be more than 2048 per side."""
-    cell_m = max(cell_m, float(np.max(np.ptp(q, axis=0))) / 2048.0)
-    q_lo = q.min(axis=0) - 1e-9 - cell_m
+    around the points; the cells are widened if there would be more than 2048 per side.
+    ``compiled``: the same buckets by one counting sort (``kernels.bucket_sort``)."""
+    q_min, q_max = q.min(axis=0), q.max(axis=0)
+    cell_m = max(cell_m, float(np.max(q_max - q_min)) / 2048.0)
+    q_lo = q_min - 1e-9 - cell_m
+    if compiled:
+        from tmd_torque.perception.kernels import bucket_sort
+
+        # the largest cell index per axis is the one of the largest coordinate (floor is
+        # monotonic): the kernels' own cell formula
+        gx, gy = (int(math.floor((q_max[a] - q_lo[a]) / cell_m)) + 2 for a in range(2))
+        start, order = bucket_sort(np.ascontiguousarray(q), q_lo, cell_m, gx, gy)
+        return q_lo, cell_m, gx, gy, start, order
     g = np.floor((q - q_lo) / cell_m).astype(np.int64)  # the kernels' own cell formula
     gx, gy = int(g[:, 0].max()) + 2, int(g[:, 1].max()) + 2
     cid = g[:, 0] * gy + g[:, 1]
@@ -187,13 +197,16 @@ class _View:
     """Observed rays from the camera: unit directions (bucketed; a KD tree for the reference
     scorer) and ranges."""
 
-    def __init__(self, camera: np.ndarray, observed: np.ndarray) -> None:
+    def __init__(self, camera: np.ndarray, observed: np.ndarray, compiled: bool = False) -> None:
+        self.compiled = compiled  # buckets by kernels.bucket_sort (the same buckets)
+        self._nn_cell_factor = 1.0 if compiled else 2.0
         rel = observed - camera
         self.r = np.linalg.norm(rel, axis=1)
         if np.any(self.r <= 1e-6):
             raise ValueError("an observed point coincides with the camera position")
         self.u = rel / self.r[:, None]
         self._tree = None
+        self._buckets = None
         self.camera = camera
         mean = self.u.mean(axis=0)
         self.axis = mean / np.linalg.norm(mean)
@@ -224,11 +237,13 @@ class _View:
 
         n = len(self.u)
         extent = float(np.max(np.ptp(self.q, axis=0)))
-        cell = 2.0 * max(extent, 1e-9) / math.sqrt(n)  # ~2 mean spacings of a uniform cloud
+        # ~2 mean spacings of a uniform cloud (compiled: ~1, fewer rays per 3 x 3 cells; a ray
+        # whose nearest lies farther is retried with cells 4x as wide)
+        cell = self._nn_cell_factor * max(extent, 1e-9) / math.sqrt(n)
         out = np.full(n, -1.0)
         todo = np.arange(n)
         for _ in range(4):
-            q_lo, cell_m, gx, gy, start, order = _bucket_grid(self.q, cell)
+            q_lo, cell_m, gx, gy, start, order = _bucket_grid(self.q, cell, self.compiled)
             rank = np.empty(n, dtype=np.int64)
             rank[order] = np.arange(n)
             d = bucket_nn_distances(np.ascontiguousarray(self.u[order]),
@@ -263,7 +278,7 @@ class _View:
 
         # cells at least one ray radius wide (projection onto the plane does not increase
         # distances: every observed ray within the radius is in the 3 x 3 cells around u's)
-        q_lo, cell, gx, gy, start, order = _bucket_grid(self.q, self.ray_radius)
+        q_lo, cell, gx, gy, start, order = self._ray_buckets()
         return ray_violation_counts(
             np.ascontiguousarray(score_pts, dtype=float), np.ascontiguousarray(h, dtype=float),
             np.ascontiguousarray(normals, dtype=float), np.ascontiguousarray(offsets, dtype=float),
@@ -271,6 +286,54 @@ class _View:
             self.cos_field, self.e1, self.e2, q_lo, cell, gx, gy, start,
             np.ascontiguousarray(self.u[order]), np.ascontiguousarray(self.r[order]),
             self.ray_radius, float(depth_tol_m), float(z_min_m))
+
+
+    def _ray_buckets(self):
+        """The observed directions' buckets one ray radius wide (built once)."""
+        if getattr(self, "_buckets", None) is None:
+            self._buckets = _bucket_grid(self.q, self.ray_radius, self.compiled)
+        return self._buckets
+
+
+def _lazy_counts(view: _View, score_pts, h, normals, offsets, gap_k, compact_k, gap_max,
+                 size_check, size_ok, z_min_m: float, config: CompletionConfig) -> np.ndarray:
+    """Violation counts (flat, k = i n_offsets + j) of the candidate planes, exact for the
+    planes that the plane choice of ``complete_shape`` (steps 3-4) reads and lower bounds for
+    the others (module docstring, "Scoring").
+
+    The planes come out in the order of their exact costs (``kernels.best_first_next``: best
+    first over the lower bounds counts / n + compact of partly counted planes), and the walk
+    of step 4 runs on them as they come: it stops at the first plausible plane (gap <=
+    gap_max) that contradicts the view (a fallback) or whose completed shape passes the size
+    check ``size_ok(size_check(k)[0])``. Every plane not given out by then has a bound that
+    sorts after the last one given out, so the sorted costs (ties by k) start with the same
+    planes in the same order as the exact ones, and the choice is the same."""
+    from tmd_torque.perception.kernels import best_first_init, best_first_next
+
+    n_s, n_k = len(score_pts), len(gap_k)
+    mv = config.max_violation
+    pts = np.ascontiguousarray(score_pts, dtype=float)
+    hh = np.ascontiguousarray(h, dtype=float)
+    nrm = np.ascontiguousarray(normals, dtype=float)
+    offs = np.ascontiguousarray(offsets, dtype=float)
+    compact = np.ascontiguousarray(compact_k, dtype=float)
+    q_lo, cell, gx, gy, start, order = view._ray_buckets()
+    u_s, r_s = np.ascontiguousarray(view.u[order]), np.ascontiguousarray(view.r[order])
+    hkey, hidx = np.empty(n_k), np.empty(n_k, dtype=np.int64)
+    state = np.array([best_first_init(compact, hkey, hidx)], dtype=np.int64)
+    counts = np.zeros(n_k, dtype=np.int64)
+    done = np.zeros(n_k, dtype=np.int64)
+    cam, axis = np.asarray(view.camera, dtype=float), np.asarray(view.axis, dtype=float)
+    while True:
+        k = best_first_next(state, hkey, hidx, counts, done, compact, len(offsets), pts, hh,
+                            nrm, offs, cam, axis, view.cos_field, view.e1, view.e2, q_lo, cell,
+                            gx, gy, start, u_s, r_s, view.ray_radius, float(config.depth_tol_m),
+                            float(z_min_m))
+        if k < 0:
+            return counts
+        if gap_k[k] <= gap_max:
+            if counts[k] / n_s > mv or size_ok(size_check(k)[0]):
+                return counts
 
 
 def _hull_or_none(points: np.ndarray):
@@ -360,7 +423,7 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
     completed_hull = _hull_or_none(completed_fp) if len(completed_fp) >= 2 else None
     visible_extent = _diameter(completed_fp, completed_hull)
     if config.method == "mirror_hull":
-        view = _View(cam, np.concatenate([obj, free]))
+        view = _View(cam, np.concatenate([obj, free]), compiled=config.scorer == "lazy")
         xbar = obj.mean(axis=0)
         horiz = xbar[:2] - cam[:2]
         theta0 = math.atan2(horiz[1], horiz[0]) if np.linalg.norm(horiz) > 1e-9 else 0.0
@@ -374,42 +437,68 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
         gap_max = config.max_plane_gap_frac * extent
         size_max = max(config.max_extent_m, visible_extent)
         grow_max = config.max_growth * visible_extent
-        cands = []  # (cost, frac, theta index, s, gap behind the deepest visible point)
         normals = np.array([[math.cos(th), math.sin(th), 0.0] for th in thetas])
         h_all = [(score_pts - xbar) @ normals[i] for i in range(len(thetas))]
         z_min = table_z_m - config.depth_tol_m
-        counts = None
-        if config.scorer == "buckets":
-            counts = view.violation_counts(score_pts, np.stack(h_all), normals, offsets,
-                                           config.depth_tol_m, z_min)
+        n_s, n_o = len(score_pts), len(offsets)
+        h_deep = np.empty(len(thetas))
         for i, th in enumerate(thetas):
             n = np.array([math.cos(th), math.sin(th), 0.0])
-            h = h_all[i]  # signed height above the plane through xbar
-            h_deep = float(np.max((obj - xbar) @ n))
-            for j, s in enumerate(offsets):
-                if counts is not None:
-                    frac = float(counts[i, j] / len(score_pts))
-                else:
+            h_deep[i] = float(np.max((obj - xbar) @ n))
+        # candidate k = i n_o + j (the search order): theta_i, s_j
+        s_k = np.tile(offsets, len(thetas))
+        gap_k = s_k - np.repeat(h_deep, n_o)  # behind the deepest visible point
+        compact_k = config.compact_weight * s_k / max(extent, 1e-9)
+        sizes = {}
+
+        def size_check(k):
+            """(extent of the completed shape, cloud, cloud with footprint, its hull) of
+            candidate k (memoized: the lazy scorer's scan and the choice below share it)."""
+            if k not in sizes:
+                n = np.array([math.cos(thetas[k // n_o]), math.sin(thetas[k // n_o]), 0.0])
+                mirrored = obj - 2.0 * ((obj - xbar) @ n - s_k[k])[:, None] * n
+                cloud = np.concatenate([obj, mirrored])
+                ext_c = float(np.max(np.ptp(cloud, axis=0)))  # <= the diameter: cheap reject
+                cloud_fp = hull_c = None
+                if ext_c <= min(size_max, grow_max) + 1e-9:
+                    cloud_fp = _with_footprint(cloud, table_z_m, on_table)
+                    hull_c = _hull_or_none(cloud_fp)
+                    ext_c = _diameter(cloud_fp, hull_c)
+                sizes[k] = (ext_c, cloud, cloud_fp, hull_c)
+            return sizes[k]
+
+        if config.scorer == "lazy":
+            counts = _lazy_counts(view, score_pts, np.stack(h_all), normals, offsets, gap_k,
+                                  compact_k, gap_max, size_check,
+                                  lambda e: e <= size_max + 1e-9 and e <= grow_max + 1e-9,
+                                  z_min, config)
+        elif config.scorer == "buckets":
+            counts = view.violation_counts(score_pts, np.stack(h_all), normals, offsets,
+                                           config.depth_tol_m, z_min).reshape(-1)
+        else:
+            counts = np.empty(len(s_k), dtype=np.int64)
+            for i, th in enumerate(thetas):
+                n = np.array([math.cos(th), math.sin(th), 0.0])
+                h = h_all[i]  # signed height above the plane through xbar
+                for j, s in enumerate(offsets):
                     mirrored = score_pts - 2.0 * (h - s)[:, None] * n
                     bad = view.violations(mirrored, config.depth_tol_m)
                     bad |= mirrored[:, 2] < z_min
-                    frac = float(np.mean(bad))
-                cost = frac + config.compact_weight * s / max(extent, 1e-9)
-                cands.append((cost, frac, i, float(s), float(s) - h_deep))
-        cands.sort(key=lambda c: c[0])  # stable: equal costs keep the search order
+                    counts[i * n_o + j] = int(np.sum(bad))
+        frac_k = counts / n_s
+        cost_k = frac_k + compact_k
+        order = np.argsort(cost_k, kind="stable")  # equal costs keep the search order
+        # (cost, frac, theta index, s, gap behind the deepest visible point, k)
+        cands = list(zip(cost_k[order].tolist(), frac_k[order].tolist(),
+                         (order // n_o).tolist(), s_k[order].tolist(), gap_k[order].tolist(),
+                         order.tolist(), strict=True))
         violation = cands[0][1]
         size_reason = None
         for c in (c for c in cands if c[4] <= gap_max):  # the best plausible plane wins ...
             if c[1] > config.max_violation:  # ... if the view supports it (as without bounds)
                 break
             n = np.array([math.cos(thetas[c[2]]), math.sin(thetas[c[2]]), 0.0])
-            mirrored = obj - 2.0 * ((obj - xbar) @ n - c[3])[:, None] * n
-            cloud = np.concatenate([obj, mirrored])
-            ext_c = float(np.max(np.ptp(cloud, axis=0)))  # <= the diameter: a cheap reject
-            if ext_c <= min(size_max, grow_max) + 1e-9:
-                cloud_fp = _with_footprint(cloud, table_z_m, on_table)
-                hull_c = _hull_or_none(cloud_fp)
-                ext_c = _diameter(cloud_fp, hull_c)
+            ext_c, cloud, cloud_fp, hull_c = size_check(c[5])
             if ext_c <= size_max + 1e-9 and ext_c <= grow_max + 1e-9:
                 plane_n, plane_o, violation = n, float(xbar @ n + c[3]), c[1]
                 completed = cloud

@@ -30,6 +30,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: how the triangles are rasterised: "compiled" (``kernels.rasterize_depth``, one loop over
+#: each triangle's pixels) or "numpy" (the same arithmetic vectorised over (triangle, pixel)
+#: pairs, the reference); both give the same depths to the bit (tested)
+RASTERIZERS = ("compiled", "numpy")
+
 
 @dataclass(frozen=True)
 class DepthView:
@@ -85,9 +90,13 @@ def look_at_rotation(camera_pos, look_at) -> np.ndarray:
 def render_point_cloud(mesh_world, camera_pos, look_at, width: int = 160, height: int = 120,
                        fov_deg: float = 45.0, *, table_z_m: float | None = None,
                        table_half_size_m: float = 0.5, depth_noise_m: float = 0.0,
-                       rng: np.random.Generator | None = None, near_m: float = 0.01) -> DepthView:
+                       rng: np.random.Generator | None = None, near_m: float = 0.01,
+                       rasterizer: str = "compiled") -> DepthView:
     """Ray-cast ``mesh_world`` (trimesh or (F, 3, 3) triangles, world frame, m) from a pinhole
-    camera; see the module docstring. Returns a ``DepthView``."""
+    camera; see the module docstring. Returns a ``DepthView``. ``rasterizer``: one of
+    ``RASTERIZERS`` (the same depths; module docstring)."""
+    if rasterizer not in RASTERIZERS:
+        raise ValueError(f"rasterizer must be one of {RASTERIZERS}, got {rasterizer!r}")
     tris = np.asarray(mesh_world.triangles if hasattr(mesh_world, "triangles") else mesh_world,
                       dtype=float)
     if tris.ndim != 3 or tris.shape[1:] != (3, 3) or not np.all(np.isfinite(tris)):
@@ -115,6 +124,12 @@ def render_point_cloud(mesh_world, camera_pos, look_at, width: int = 160, height
     if len(v):
         u_px = f * v[:, :, 0] / v[:, :, 2] + 0.5 * width - 0.5  # pixel-centre coordinates
         v_px = f * v[:, :, 1] / v[:, :, 2] + 0.5 * height - 0.5
+    if len(v) and rasterizer == "compiled":
+        from tmd_torque.perception.kernels import rasterize_depth
+
+        t_hit = rasterize_depth(np.ascontiguousarray(u_px), np.ascontiguousarray(v_px),
+                                np.ascontiguousarray(v), width, height, float(f))
+    elif len(v):
         c0 = np.maximum(np.ceil(u_px.min(axis=1)), 0).astype(np.int64)
         c1 = np.minimum(np.floor(u_px.max(axis=1)), width - 1).astype(np.int64)
         r0 = np.maximum(np.ceil(v_px.min(axis=1)), 0).astype(np.int64)

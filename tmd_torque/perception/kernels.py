@@ -52,9 +52,11 @@ import numba  # noqa: E402
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
 @numba.njit(**_JIT)
-def _point_triangle(px, py, pz, tri):
-    """|p - closest point of triangle tri (3, 3)| (Ericson, Real-Time Collision Detection,
-    Sec. 5.1.5, the regions tested in his order A, B, AB, C, AC, BC, face)."""
+def _point_triangle_region(px, py, pz, tri):
+    """(|p - closest point of triangle tri (3, 3)|, its region: 0, 1, 2 the vertex A, B, C;
+    3, 4, 5 the edge AB, BC, CA (local edges 0, 1, 2); 6 the face) (Ericson, Real-Time
+    Collision Detection, Sec. 5.1.5, the regions tested in his order A, B, AB, C, AC, BC,
+    face)."""
     ax, ay, az = tri[0, 0], tri[0, 1], tri[0, 2]
     bx, by, bz = tri[1, 0], tri[1, 1], tri[1, 2]
     cx, cy, cz = tri[2, 0], tri[2, 1], tri[2, 2]
@@ -64,41 +66,47 @@ def _point_triangle(px, py, pz, tri):
     d1 = abx * apx + aby * apy + abz * apz
     d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0.0 and d2 <= 0.0:
-        return math.sqrt(apx * apx + apy * apy + apz * apz)
+        return math.sqrt(apx * apx + apy * apy + apz * apz), 0
     bpx, bpy, bpz = px - bx, py - by, pz - bz
     d3 = abx * bpx + aby * bpy + abz * bpz
     d4 = acx * bpx + acy * bpy + acz * bpz
     if d3 >= 0.0 and d4 <= d3:
-        return math.sqrt(bpx * bpx + bpy * bpy + bpz * bpz)
+        return math.sqrt(bpx * bpx + bpy * bpy + bpz * bpz), 1
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
         v = d1 / (d1 - d3)
         qx, qy, qz = px - (ax + v * abx), py - (ay + v * aby), pz - (az + v * abz)
-        return math.sqrt(qx * qx + qy * qy + qz * qz)
+        return math.sqrt(qx * qx + qy * qy + qz * qz), 3
     cpx, cpy, cpz = px - cx, py - cy, pz - cz
     d5 = abx * cpx + aby * cpy + abz * cpz
     d6 = acx * cpx + acy * cpy + acz * cpz
     if d6 >= 0.0 and d5 <= d6:
-        return math.sqrt(cpx * cpx + cpy * cpy + cpz * cpz)
+        return math.sqrt(cpx * cpx + cpy * cpy + cpz * cpz), 2
     vb = d5 * d2 - d1 * d6
     if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
         w = d2 / (d2 - d6)
         qx, qy, qz = px - (ax + w * acx), py - (ay + w * acy), pz - (az + w * acz)
-        return math.sqrt(qx * qx + qy * qy + qz * qz)
+        return math.sqrt(qx * qx + qy * qy + qz * qz), 5
     va = d3 * d6 - d5 * d4
     if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
         w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
         qx = px - (bx + w * (cx - bx))
         qy = py - (by + w * (cy - by))
         qz = pz - (bz + w * (cz - bz))
-        return math.sqrt(qx * qx + qy * qy + qz * qz)
+        return math.sqrt(qx * qx + qy * qy + qz * qz), 4
     denom = va + vb + vc
     v = vb / denom
     w = vc / denom
     qx = px - (ax + abx * v + acx * w)
     qy = py - (ay + aby * v + acy * w)
     qz = pz - (az + abz * v + acz * w)
-    return math.sqrt(qx * qx + qy * qy + qz * qz)
+    return math.sqrt(qx * qx + qy * qy + qz * qz), 6
+
+
+@numba.njit(**_JIT)
+def _point_triangle(px, py, pz, tri):
+    """|p - closest point of triangle tri (3, 3)| (``_point_triangle_region``)."""
+    return _point_triangle_region(px, py, pz, tri)[0]
 
 
 @numba.njit(**_JIT)
@@ -127,7 +135,87 @@ def _descend(px, py, pz, f0, d0, tris, nrm, off, faces, v2f_ptr, v2f_idx):
 
 
 @numba.njit(**_JIT)
-def convex_sdf_grid(origin, res, nx, ny, nz, trunc, tris, nrm, off, faces, v2f_ptr, v2f_idx):
+def _walk_features(px, py, pz, f, d, region, tris, verts, faces, nrm, off, adj, v2f_ptr,
+                   v2f_idx, v2v_ptr, v2v_idx, max_steps):
+    """The distance from p (outside) to the convex polytope by a walk over its features, or
+    -1 where the walk gives up (then the caller descends).
+
+    At triangle f with p's nearest point of f in ``region`` (``_point_triangle_region``) at
+    distance d: the face region of a triangle that faces p (n_f . p > b_f) is the nearest
+    feature (its normal cone is the ray of n_f). An edge (a, b), shared with g = adj[f, e], is
+    when p - q lies in its normal cone: (p - a) . m >= 0 for the outward in-plane edge normal
+    m = t x n (oriented away from the third vertex) of f and of g, and p projects onto the
+    segment; where g's test fails the walk moves to g. A vertex v is when (p - v) . (w - v)
+    <= 0 for every neighbour w; where a neighbour fails the walk moves to a triangle of the
+    edge (v, w). Each accepted feature is exact (a convex polytope's nearest point q is the one
+    whose normal cone holds p - q), so the walk never returns a wrong distance, only gives up
+    (after ``max_steps`` moves, at a missing neighbour or a triangle turned away)."""
+    for _ in range(max_steps):
+        if nrm[f, 0] * px + nrm[f, 1] * py + nrm[f, 2] * pz <= off[f]:
+            return -1.0  # turned away from p
+        if region == 6:
+            return d
+        nxt = -1
+        if region <= 2:
+            v = faces[f, region]
+            vx, vy, vz = verts[v, 0], verts[v, 1], verts[v, 2]
+            wx, wy, wz = px - vx, py - vy, pz - vz
+            w_bad = -1
+            for k in range(v2v_ptr[v], v2v_ptr[v + 1]):
+                u = v2v_idx[k]
+                if (wx * (verts[u, 0] - vx) + wy * (verts[u, 1] - vy)
+                        + wz * (verts[u, 2] - vz)) > 0.0:
+                    w_bad = u
+                    break
+            if w_bad < 0:
+                return d
+            for k in range(v2f_ptr[v], v2f_ptr[v + 1]):  # a triangle of the edge (v, w_bad)
+                j = v2f_idx[k]
+                if j != f and (faces[j, 0] == w_bad or faces[j, 1] == w_bad
+                               or faces[j, 2] == w_bad):
+                    nxt = j
+                    break
+            if nxt < 0:
+                return -1.0
+        else:
+            e = region - 3
+            g = adj[f, e]
+            if g < 0:
+                return -1.0
+            a = faces[f, e]
+            b = faces[f, (e + 1) % 3]
+            ax, ay, az = verts[a, 0], verts[a, 1], verts[a, 2]
+            tx, ty, tz = verts[b, 0] - ax, verts[b, 1] - ay, verts[b, 2] - az
+            wx, wy, wz = px - ax, py - ay, pz - az
+            wt = wx * tx + wy * ty + wz * tz
+            if wt < 0.0 or wt > tx * tx + ty * ty + tz * tz:
+                return -1.0
+            for tri in (f, g):
+                mx = ty * nrm[tri, 2] - tz * nrm[tri, 1]
+                my = tz * nrm[tri, 0] - tx * nrm[tri, 2]
+                mz = tx * nrm[tri, 1] - ty * nrm[tri, 0]
+                c = faces[tri, 0]  # the third vertex of tri lies on the inner side
+                if c == a or c == b:
+                    c = faces[tri, 1]
+                    if c == a or c == b:
+                        c = faces[tri, 2]
+                side = (verts[c, 0] - ax) * mx + (verts[c, 1] - ay) * my + (verts[c, 2] - az) * mz
+                wm = wx * mx + wy * my + wz * mz
+                if (side > 0.0 and wm > 0.0) or (side <= 0.0 and wm < 0.0):
+                    if tri == f:
+                        return -1.0
+                    nxt = g
+                    break
+            if nxt < 0:
+                return d
+        f = nxt
+        d, region = _point_triangle_region(px, py, pz, tris[f])
+    return -1.0
+
+
+@numba.njit(**_JIT)
+def convex_sdf_grid(origin, res, nx, ny, nz, trunc, tris, nrm, off, faces, v2f_ptr, v2f_idx,
+                    verts, adj, v2v_ptr, v2v_idx, voronoi):
     """Signed distance (nx, ny, nz) float64 to the convex polytope of ``tris`` (module doc).
 
     origin (3,) centre of voxel (0, 0, 0), res voxel edge, trunc the clip (all m); tris (F, 3, 3)
@@ -195,10 +283,18 @@ def convex_sdf_grid(origin, res, nx, ny, nz, trunc, tris, nrm, off, faces, v2f_p
                 elif lp >= trunc:
                     out[ix, iy, iz] = trunc
                 else:
-                    d0 = _point_triangle(px, py, pz, tris[i])
+                    d0, region = _point_triangle_region(px, py, pz, tris[i])
                     if d0 <= lp + 1e-12:  # face region: the plane distance is exact
                         out[ix, iy, iz] = lp
                     else:  # edge or vertex region
+                        d = -1.0
+                        if voronoi:
+                            d = _walk_features(px, py, pz, i, d0, region, tris, verts, faces,
+                                               nrm, off, adj, v2f_ptr, v2f_idx, v2v_ptr,
+                                               v2v_idx, 16)
+                        if d >= 0.0:
+                            out[ix, iy, iz] = min(d, trunc)
+                            continue
                         n_edge += 1
                         d = _descend(px, py, pz, i, d0, tris, nrm, off, faces, v2f_ptr,
                                      v2f_idx)
@@ -268,6 +364,211 @@ def ray_violation_counts(score_pts, h, normals, offsets, cam, axis, cos_field, e
 
 
 @numba.njit(**_JIT)
+def _violates(x, y, z, cam, axis, cos_field, e1, e2, q_lo, cell_m, gx, gy, cell_start, u_obs,
+              r_obs, r2, depth_tol, z_min):
+    """1 if the point (x, y, z) violates the view (``ray_violation_counts``), else 0."""
+    if z < z_min:
+        return 1
+    rx, ry, rz = x - cam[0], y - cam[1], z - cam[2]
+    r = math.sqrt(rx * rx + ry * ry + rz * rz)
+    rr = max(r, 1e-9)
+    ux, uy, uz = rx / rr, ry / rr, rz / rr
+    qa = ux * e1[0] + uy * e1[1] + uz * e1[2]
+    qb = ux * e2[0] + uy * e2[1] + uz * e2[2]
+    ca = int(math.floor((qa - q_lo[0]) / cell_m))
+    cb = int(math.floor((qb - q_lo[1]) / cell_m))
+    best = r2
+    arg = -1
+    for ia in range(max(ca - 1, 0), min(ca + 2, gx)):
+        for ib in range(max(cb - 1, 0), min(cb + 2, gy)):
+            c = ia * gy + ib
+            for m in range(cell_start[c], cell_start[c + 1]):
+                dx = ux - u_obs[m, 0]
+                dy = uy - u_obs[m, 1]
+                dz = uz - u_obs[m, 2]
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 < best:
+                    best = d2
+                    arg = m
+    if arg >= 0:
+        return 1 if r_obs[arg] > r + depth_tol else 0
+    return 1 if ux * axis[0] + uy * axis[1] + uz * axis[2] >= cos_field else 0
+
+
+@numba.njit(**_JIT)
+def _heap_less(key, idx, a, b):
+    return key[a] < key[b] or (key[a] == key[b] and idx[a] < idx[b])
+
+
+@numba.njit(**_JIT)
+def _heap_push(hkey, hidx, size, key, k):
+    i = size
+    hkey[i] = key
+    hidx[i] = k
+    while i > 0:
+        p = (i - 1) // 2
+        if _heap_less(hkey, hidx, i, p):
+            hkey[i], hkey[p] = hkey[p], hkey[i]
+            hidx[i], hidx[p] = hidx[p], hidx[i]
+            i = p
+        else:
+            break
+    return size + 1
+
+
+@numba.njit(**_JIT)
+def _heap_pop(hkey, hidx, size):
+    size -= 1
+    hkey[0] = hkey[size]
+    hidx[0] = hidx[size]
+    i = 0
+    while True:
+        lft = 2 * i + 1
+        if lft >= size:
+            break
+        c = lft
+        if lft + 1 < size and _heap_less(hkey, hidx, lft + 1, lft):
+            c = lft + 1
+        if _heap_less(hkey, hidx, c, i):
+            hkey[i], hkey[c] = hkey[c], hkey[i]
+            hidx[i], hidx[c] = hidx[c], hidx[i]
+            i = c
+        else:
+            break
+    return size
+
+
+@numba.njit(**_JIT)
+def best_first_init(compact, hkey, hidx):
+    """Fill the heap (hkey, hidx: (K,) arrays) with every plane k at its bound compact[k]
+    (no score point counted yet); returns the heap's size."""
+    size = 0
+    for k in range(compact.shape[0]):
+        size = _heap_push(hkey, hidx, size, compact[k], k)
+    return size
+
+
+@numba.njit(**_JIT)
+def best_first_next(state, hkey, hidx, counts, done, compact, n_o, score_pts, h, normals,
+                    offsets, cam, axis, cos_field, e1, e2, q_lo, cell_m, gx, gy, cell_start,
+                    u_obs, r_obs, radius, depth_tol, z_min):
+    """The next candidate plane in the order of the exact costs (counts[k] / n + compact[k],
+    ties by k), or -1 when all are out; plane k = a n_o + b has the mirrored points of
+    ``ray_violation_counts``.
+
+    Best first over lower bounds: the heap holds every plane not yet given out at
+    counts[k] / n + compact[k], counts[k] the violations among its first done[k] score points
+    (a lower bound of its cost, exact when done[k] = n). The top plane is given out when it
+    is exact (every other plane's bound, hence its cost, sorts after it), else counted on
+    while its bound sorts before the runner-up's (or to its end) and pushed back. state[0]:
+    the heap's size."""
+    n_p = score_pts.shape[0]
+    r2 = radius * radius
+    size = state[0]
+    while size > 0:
+        k = hidx[0]
+        if done[k] == n_p:
+            size = _heap_pop(hkey, hidx, size)
+            state[0] = size
+            return k
+        # the runner-up (the lesser child of the root): count on while k still sorts first
+        r_key, r_idx = np.inf, np.int64(-1)
+        for c in (1, 2):
+            if c < size and (hkey[c] < r_key or (hkey[c] == r_key and hidx[c] < r_idx)):
+                r_key, r_idx = hkey[c], hidx[c]
+        a = k // n_o
+        s = offsets[k % n_o]
+        nx, ny, nz = normals[a, 0], normals[a, 1], normals[a, 2]
+        j = done[k]
+        cnt = counts[k]
+        key = cnt / n_p + compact[k]
+        while j < n_p and (key < r_key or (key == r_key and k < r_idx)):
+            f = 2.0 * (h[a, j] - s)
+            if _violates(score_pts[j, 0] - f * nx, score_pts[j, 1] - f * ny,
+                         score_pts[j, 2] - f * nz, cam, axis, cos_field, e1, e2, q_lo, cell_m,
+                         gx, gy, cell_start, u_obs, r_obs, r2, depth_tol, z_min):
+                cnt += 1
+                key = cnt / n_p + compact[k]
+            j += 1
+        done[k] = j
+        counts[k] = cnt
+        size = _heap_pop(hkey, hidx, size)
+        size = _heap_push(hkey, hidx, size, key, k)
+    state[0] = size
+    return -1
+
+
+@numba.njit(**_JIT)
+def bucket_sort(q, q_lo, cell_m, gx, gy):
+    """CSR bucket grid of the 2-D points q (N, 2) (``completion._bucket_grid``): the offsets
+    (gx gy + 1,) of the cells of edge cell_m from q_lo (cell (i, j) = floor((q - q_lo) /
+    cell_m), flat index i gy + j) and the points' order sorted by cell, stable (a counting
+    sort: the order of ``np.argsort(cell, kind="stable")``)."""
+    n = q.shape[0]
+    cid = np.empty(n, dtype=np.int64)
+    start = np.zeros(gx * gy + 1, dtype=np.int64)
+    for k in range(n):
+        c = (np.int64(math.floor((q[k, 0] - q_lo[0]) / cell_m)) * gy
+             + np.int64(math.floor((q[k, 1] - q_lo[1]) / cell_m)))
+        cid[k] = c
+        start[c + 1] += 1
+    for c in range(gx * gy):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        order[fill[cid[k]]] = k
+        fill[cid[k]] += 1
+    return start, order
+
+
+@numba.njit(**_JIT)
+def rasterize_depth(u_px, v_px, v_cam, width, height, f):
+    """Smallest ray parameter t > 0 per pixel (width x height, row-major; inf without a hit)
+    of the camera-frame triangles v_cam (F, 3, 3) with pixel-centre coordinates u_px, v_px
+    (F, 3) (``depth_view.render_point_cloud``): pixel (r, c) is hit by a triangle iff its
+    centre is inside the projected triangle (edge functions of one sign, not all zero), at
+    t = (n . a) / (n . d(r, c)), n = (b - a) x (c - a)."""
+    t_hit = np.full(width * height, np.inf)
+    for i in range(u_px.shape[0]):
+        c0 = max(math.ceil(min(u_px[i, 0], u_px[i, 1], u_px[i, 2])), 0.0)
+        c1 = min(math.floor(max(u_px[i, 0], u_px[i, 1], u_px[i, 2])), width - 1.0)
+        r0 = max(math.ceil(min(v_px[i, 0], v_px[i, 1], v_px[i, 2])), 0.0)
+        r1 = min(math.floor(max(v_px[i, 0], v_px[i, 1], v_px[i, 2])), height - 1.0)
+        if c1 < c0 or r1 < r0:
+            continue
+        ax, ay, az = v_cam[i, 0, 0], v_cam[i, 0, 1], v_cam[i, 0, 2]
+        bx, by, bz = v_cam[i, 1, 0] - ax, v_cam[i, 1, 1] - ay, v_cam[i, 1, 2] - az
+        cx, cy, cz = v_cam[i, 2, 0] - ax, v_cam[i, 2, 1] - ay, v_cam[i, 2, 2] - az
+        nx = by * cz - bz * cy
+        ny = bz * cx - bx * cz
+        nz = bx * cy - by * cx
+        na = (nx * ax + nz * az) + ny * ay  # numpy's einsum order (x + z) + y
+        for rr in range(np.int64(r0), np.int64(r1) + 1):
+            for cc in range(np.int64(c0), np.int64(c1) + 1):
+                au, av = u_px[i, 0] - cc, v_px[i, 0] - rr
+                bu, bv = u_px[i, 1] - cc, v_px[i, 1] - rr
+                cu, cv = u_px[i, 2] - cc, v_px[i, 2] - rr
+                wa = bu * cv - bv * cu
+                wb = cu * av - cv * au
+                wc = au * bv - av * bu
+                if not (((wa >= 0) and (wb >= 0) and (wc >= 0))
+                        or ((wa <= 0) and (wb <= 0) and (wc <= 0))):
+                    continue
+                if wa + wb + wc == 0.0:
+                    continue
+                dx = (cc + 0.5 - 0.5 * width) / f
+                dy = (rr + 0.5 - 0.5 * height) / f
+                nd = (nx * dx + nz * 1.0) + ny * dy
+                t = na / nd
+                if math.isfinite(t) and t > 0.0:
+                    p = rr * width + cc
+                    if t < t_hit[p]:
+                        t_hit[p] = t
+    return t_hit
+
+
+@numba.njit(**_JIT)
 def bucket_nn_distances(u_sorted, q_sorted, q_lo, cell_m, gx, gy, cell_start, query_idx):
     """Distance from each point ``u_sorted[query_idx[k]]`` to its nearest other point (Euclidean,
     3-D) among the 3 x 3 cells around its own, where that distance is <= ``cell_m`` (then it is
@@ -311,7 +612,12 @@ def warm_up() -> None:
     off = np.array([0.0, 0.0, 0.0, 1.0 / np.sqrt(3.0)])
     ptr = np.array([0, 3, 6, 9, 12], dtype=np.int64)
     idx = np.array([0, 1, 2, 0, 2, 3, 0, 1, 3, 1, 2, 3], dtype=np.int64)
-    convex_sdf_grid(np.full(3, -0.5), 0.5, 4, 4, 4, 0.5, tri, nrm, off, faces, ptr, idx)
+    verts = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    adj = np.array([[2, 3, 1], [0, 3, 2], [1, 3, 0], [2, 1, 0]], dtype=np.int64)
+    v2v_ptr = np.array([0, 3, 6, 9, 12], dtype=np.int64)
+    v2v_idx = np.array([1, 2, 3, 0, 2, 3, 0, 1, 3, 0, 1, 2], dtype=np.int64)
+    convex_sdf_grid(np.full(3, -0.5), 0.5, 4, 4, 4, 0.5, tri, nrm, off, faces, ptr, idx, verts,
+                    adj, v2v_ptr, v2v_idx, True)
     u = np.array([[0.0, 0.0, 1.0], [0.01, 0.0, 1.0]])
     u /= np.linalg.norm(u, axis=1)[:, None]
     q = u[:, :2].copy()

@@ -660,7 +660,38 @@ def convex_planes(vertices, faces) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
             np.ascontiguousarray(nrm), off)
 
 
-def sdf_from_convex_mesh(vertices_hand_m, faces, spec: GridSpec = DEFAULT_GRID) -> np.ndarray:
+def _convex_adjacency(faces: np.ndarray, n_v: int):
+    """(adj, v2v_ptr, v2v_idx) of a triangulated surface: adj[f, e] the triangle across local
+    edge e = (faces[f, e], faces[f, (e + 1) % 3]) of triangle f (-1 unless exactly two
+    triangles share the edge), and each vertex's neighbours (CSR)."""
+    n_f = len(faces)
+    a = faces.reshape(-1)
+    b = faces[:, [1, 2, 0]].reshape(-1)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo * n_v + hi
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    adj = np.full(3 * n_f, -1, dtype=np.int64)
+    same = ks[1:] == ks[:-1]
+    # a pair (m, m + 1) of equal keys with no third one on either side
+    pair = same.copy()
+    pair[1:] &= ~same[:-1]
+    pair[:-1] &= ~same[1:]
+    m = np.flatnonzero(pair)
+    e0, e1 = order[m], order[m + 1]
+    adj[e0], adj[e1] = e1 // 3, e0 // 3
+    uniq = np.unique(key)
+    u, w = uniq // n_v, uniq % n_v
+    src = np.concatenate([u, w])
+    dst = np.concatenate([w, u])
+    o = np.argsort(src, kind="stable")
+    v2v_ptr = np.zeros(n_v + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=n_v), out=v2v_ptr[1:])
+    return adj.reshape(n_f, 3), v2v_ptr, np.ascontiguousarray(dst[o], dtype=np.int64)
+
+
+def sdf_from_convex_mesh(vertices_hand_m, faces, spec: GridSpec = DEFAULT_GRID, *,
+                         voronoi: bool = True) -> np.ndarray:
     """Signed distance grid (spec.shape, float32, m) of a closed convex mesh in the hand frame,
     given by its (V, 3) vertices (m) and (F, 3) faces.
 
@@ -669,29 +700,41 @@ def sdf_from_convex_mesh(vertices_hand_m, faces, spec: GridSpec = DEFAULT_GRID) 
     edge and vertex regions), clipped to +-truncation; for a convex surface the same grid as
     ``sdf_from_mesh`` up to that one's band error (it never underestimates, by up to 2 r_shell;
     measured in docs/DATASET.md). ValueError if the surface is not convex (``convex_planes``).
+    ``voronoi``: in the edge and vertex regions, first test whether the maximising face's
+    nearest edge or vertex is the polytope's nearest feature (its normal cone holds p - q),
+    the descent only where it is not (the same distances to float32 rounding; False: the
+    descent everywhere).
     """
     from tmd_torque.perception.kernels import convex_sdf_grid
 
-    faces, tris, nrm, off = convex_planes(vertices_hand_m, faces)
-    n_v = len(vertices_hand_m)
+    verts = np.ascontiguousarray(_check_points(vertices_hand_m, "vertices"))
+    faces, tris, nrm, off = convex_planes(verts, faces)
+    n_v = len(verts)
     flat = faces.reshape(-1)
     v2f_idx = np.argsort(flat, kind="stable") // 3
     v2f_ptr = np.zeros(n_v + 1, dtype=np.int64)
     np.cumsum(np.bincount(flat, minlength=n_v), out=v2f_ptr[1:])
+    if voronoi:
+        adj, v2v_ptr, v2v_idx = _convex_adjacency(faces, n_v)
+    else:
+        adj, v2v_ptr, v2v_idx = (np.full((len(faces), 3), -1, dtype=np.int64),
+                                 np.zeros(n_v + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
     nx, ny, nz = spec.shape
     d, _ = convex_sdf_grid(np.asarray(spec.origin_m, dtype=float), float(spec.resolution_m),
                            nx, ny, nz, float(spec.truncation_m), tris, nrm, off, faces,
-                           v2f_ptr, v2f_idx.astype(np.int64))
+                           v2f_ptr, v2f_idx.astype(np.int64), verts, adj, v2v_ptr, v2v_idx,
+                           bool(voronoi))
     return d.astype(np.float32)
 
 
-def sdf_for_convex_object(mesh_object, T_hand_object, spec: GridSpec = DEFAULT_GRID  # noqa: N803
-                          ) -> np.ndarray:
+def sdf_for_convex_object(mesh_object, T_hand_object, spec: GridSpec = DEFAULT_GRID,  # noqa: N803
+                          *, voronoi: bool = True) -> np.ndarray:
     """``sdf_from_convex_mesh`` of a convex trimesh given in its object frame at pose
     T_hand_object."""
     T = _check_transform(T_hand_object)
     verts = _check_points(mesh_object.vertices, "mesh vertices")
-    return sdf_from_convex_mesh(verts @ T[:3, :3].T + T[:3, 3], mesh_object.faces, spec)
+    return sdf_from_convex_mesh(verts @ T[:3, :3].T + T[:3, 3], mesh_object.faces, spec,
+                                voronoi=voronoi)
 
 
 #: how the observed grid (the SDF of a completed single view, a convex hull) is computed:
