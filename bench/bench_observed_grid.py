@@ -1,28 +1,33 @@
-"""Benchmark of the observed SDF grid (paper Sec. IV-A): the reference path vs the fast one.
+"""Benchmark of the observed SDF grid (paper Sec. IV-A): the reference, today's and the new path.
 
 The observed grid is one synthetic depth view of the object resting upright on the table
 (``perception.single_view``: seeded camera, 160 x 120, 40 deg), completed
 (``completion.complete_shape``), and the SDF of the completed (convex) shape in the hand frame
-at a grasp pose. Both paths run in this process, on the same views and poses:
+at a grasp pose. Three paths run in this process, on the same views and poses:
 
 - reference: ``CompletionConfig(scorer="kdtree")`` (one KD-tree query per candidate plane) and
   ``sdf_for_observed(method="reference")`` (``sdf_for_object``, the general mesh path);
-- fast (the defaults): ``scorer="buckets"`` (compiled, bucketed rays) and
-  ``sdf_for_observed(method="convex")`` (``sdf_for_convex_object``, exact for the hull).
+- today (the previous fast path): ``render_point_cloud(rasterizer="numpy")``,
+  ``scorer="buckets"`` (every candidate plane counted in full) and
+  ``sdf_for_convex_object(voronoi=False)`` (the descent in every edge or vertex region);
+- new (the defaults): the compiled rasteriser, ``scorer="lazy"`` (best-first over lower bounds,
+  counting only what the plane choice reads) and the convex SDF with the feature walk.
 
-Also the mesh grid (the true mesh, for the labels' exact observations): today's exact path
-``sdf_for_object`` against the fast path ``ObjectSdf`` (one object-frame SDF per object, built
-once, resampled per pose) at the same poses, and their max / mean difference.
+Per object: the CPU time of each stage (depth view, masking, completion and its sub-stages,
+one grid) for each path, whether the new path's view, completion and grid equal today's (same
+depths; same completed points, plane, violation, fallback and hull; grids compared at
+``--grasps`` random poses: the object's centre within +-2 cm of the grid centre, a uniformly
+random rotation, seeded) as max / mean |new - today| over the voxels inside the truncation band
+of either grid (mm) and the share of voxels whose sign differs, and the same against the
+reference. Times: best of ``--repeat`` per object (the reference grid: one call), CPU time of
+this process (``time.process_time``; one thread: OMP_NUM_THREADS=1 and numba single-threaded,
+so it is the wall time on an idle core, and robust to other jobs on the machine) and wall
+time; p50 / p90 over the objects. The first call of each compiled kernel (numba, cached on
+disk) is made before timing.
 
-Per object: the time of each stage (depth view, completion, one grid) for both, the completion's
-identity (same completed points, plane and fallback), and for ``--grasps`` random poses (the
-object's centre within +-2 cm of the grid centre, a uniformly random rotation, seeded) the
-max / mean |fast - reference| over the voxels inside the truncation band of either grid (mm) and
-the share of voxels whose sign differs. Times: best of ``--repeat`` per object, CPU time of this
-process (``time.process_time``; one thread: OMP_NUM_THREADS=1 and numba single-threaded, so it is
-the wall time on an idle core, and robust to other jobs on the machine) and wall time; p50 / p90
-over the objects. The first call of each compiled kernel (numba, cached on disk) is made before
-timing.
+Also the mesh grid (the true mesh, for the labels' exact observations): the exact path
+``sdf_for_object`` against ``ObjectSdf`` (built once per object, resampled per pose) at the same
+poses, and their max / mean difference.
 
     OMP_NUM_THREADS=1 scripts/tmd python bench/bench_observed_grid.py [--objects N] [--grasps G]
 """
@@ -42,6 +47,7 @@ from tmd_torque.perception.depth_view import render_point_cloud
 from tmd_torque.perception.sdf_grid import (
     DEFAULT_GRID,
     ObjectSdf,
+    sdf_for_convex_object,
     sdf_for_object,
     sdf_for_observed,
 )
@@ -79,6 +85,25 @@ def _poses(mesh, n: int, rng: np.random.Generator) -> list[np.ndarray]:
     return out
 
 
+def _grid_diff(g_a: np.ndarray, g_b: np.ndarray, trunc: float) -> tuple[float, float, float]:
+    """(max |a - b| mm, mean over the band of either mm, share of voxels of different sign)."""
+    e = np.abs(g_a.astype(float) - g_b.astype(float))
+    band = (np.abs(g_a) < trunc) | (np.abs(g_b) < trunc)
+    return (1e3 * float(e.max()), 1e3 * float(e[band].mean()) if band.any() else 0.0,
+            float(np.mean(np.sign(g_a) != np.sign(g_b))))
+
+
+def _same_completion(a, b) -> bool:
+    return bool(np.array_equal(a.points_world_m, b.points_world_m)
+                and a.fallback_reason == b.fallback_reason and a.violation == b.violation
+                and np.array_equal(a.mesh_world.vertices, b.mesh_world.vertices)
+                and np.array_equal(a.mesh_world.faces, b.mesh_world.faces))
+
+
+STAGES = ("view", "mask", "completion", "grid", "total")
+SUB = ("visible_hull", "rays", "planes", "mesh")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--objects", type=int, default=0,
@@ -91,52 +116,90 @@ def main() -> None:
     if args.objects:
         specs = [f"ycb:{n}" for n in YCB[: args.objects]] + PROCEDURAL[: args.objects]
     spec = DEFAULT_GRID
-    ref_cfg, fast_cfg = CompletionConfig(scorer="kdtree"), CompletionConfig()
+    cfgs = {"ref": CompletionConfig(scorer="kdtree"), "today": CompletionConfig(scorer="buckets"),
+            "new": CompletionConfig()}
+    rasterizer = {"ref": "numpy", "today": "numpy", "new": "compiled"}
     rng = np.random.default_rng(0)
     rows = []
     warm = False
-    print(f"{'object':32s} {'pts':>5s} | CPU ms: {'view':>5s} | {'compl ref':>9s} {'fast':>5s} |"
-          f" {'grid ref':>8s} {'fast':>5s} | {'total ref':>9s} {'fast':>5s} | same | "
-          f"{'max':>5s} {'mean':>6s} mm {'sign':>7s} | mesh grid CPU ms: exact fast, max mean mm")
+    print(f"{'object':30s} {'pts':>5s} | CPU ms, today / new: {'view':>10s} | "
+          f"{'completion':>11s} | {'grid':>11s} | {'total':>12s} | same | new - today max mean"
+          f" mm | new - ref max mean mm | mesh grid ms: exact fast, max mean mm")
     for name in specs:
         mesh = load_object(name).mesh
         cam, look = observed_view(mesh, name)
+        cpu = {k: {} for k in cfgs}
+        wall = {k: {} for k in cfgs}
+        views = {}
+        for path in ("today", "new"):
+            def view_fn(mesh=mesh, cam=cam, look=look, r=rasterizer[path]):
+                return render_point_cloud(mesh, cam, look, 160, 120, 40.0, table_z_m=0.0,
+                                          rasterizer=r)
+            if not warm:  # every path's compiled kernels' first call (numba loads its cache)
+                v0 = view_fn()
+                o0, f0 = v0.object_points_world_m, v0.points_world_m[v0.on_table]
+                for cfg in cfgs.values():
+                    m0 = complete_shape(o0, cam, free_points_world_m=f0, config=cfg).mesh_world
+                sdf_for_observed(m0, np.eye(4), spec)
+                sdf_for_convex_object(m0, np.eye(4), spec, voronoi=False)
+                warm = path == "new"
+            cpu[path]["view"], wall[path]["view"], views[path] = _timed(view_fn, args.repeat)
+        cpu["ref"]["view"], wall["ref"]["view"] = cpu["today"]["view"], wall["today"]["view"]
+        view = views["new"]
+        same_view = bool(np.array_equal(views["today"].points_world_m, view.points_world_m)
+                         and np.array_equal(views["today"].on_table, view.on_table))
 
-        def view_fn(mesh=mesh, cam=cam, look=look):
-            return render_point_cloud(mesh, cam, look, 160, 120, 40.0, table_z_m=0.0)
+        def mask(view=view):
+            return view.object_points_world_m, view.points_world_m[view.on_table]
 
-        c_view, w_view, view = _timed(view_fn, args.repeat)
-        obj, free = view.object_points_world_m, view.points_world_m[view.on_table]
-        if len(obj) < ref_cfg.min_points:
-            print(f"{name:32s} {len(obj):5d} | too few visible points, skipped")
+        c_m, w_m, (obj, free) = _timed(mask, args.repeat)
+        for path in cfgs:
+            cpu[path]["mask"], wall[path]["mask"] = c_m, w_m
+        if len(obj) < cfgs["new"].min_points:
+            print(f"{name:30s} {len(obj):5d} | too few visible points, skipped")
             continue
+        res, sub = {}, {}
+        for path, cfg in cfgs.items():
+            best_sub = None
 
-        def compl(cfg, obj=obj, free=free, cam=cam):
-            return complete_shape(obj, cam, free_points_world_m=free, config=cfg)
+            def compl(cfg=cfg, obj=obj, free=free, cam=cam):
+                t = {}
+                r = complete_shape(obj, cam, free_points_world_m=free, config=cfg, timings=t)
+                return r, t
 
-        if not warm:  # the compiled kernels' first call (numba loads its cache)
-            sdf_for_observed(compl(fast_cfg).mesh_world, np.eye(4), spec, method="convex")
-            warm = True
-        c_cr, w_cr, res_r = _timed(lambda: compl(ref_cfg), args.repeat)
-        c_cf, w_cf, res_f = _timed(lambda: compl(fast_cfg), args.repeat)
-        same = (np.array_equal(res_r.points_world_m, res_f.points_world_m)
-                and res_r.fallback_reason == res_f.fallback_reason
-                and res_r.violation == res_f.violation)
+            c, w, best = np.inf, np.inf, None
+            for _ in range(args.repeat):
+                c0, w0 = time.process_time(), time.perf_counter()
+                out = compl()
+                c1, w1 = time.process_time() - c0, time.perf_counter() - w0
+                if c1 < c:
+                    c, best_sub, best = c1, out[1], out[0]
+                w = min(w, w1)
+            cpu[path]["completion"], wall[path]["completion"] = c, w
+            res[path], sub[path] = best, best_sub
+        same_compl = _same_completion(res["today"], res["new"])
         poses = _poses(mesh, args.grasps, rng)
-        t_gr, t_gf, diffs = [], [], []
-        m_ref, m_fast = res_r.mesh_world, res_f.mesh_world
+        grid_fns = {
+            "ref": lambda T, m=res["ref"].mesh_world: sdf_for_observed(m, T, spec,
+                                                                       method="reference"),
+            "today": lambda T, m=res["today"].mesh_world: sdf_for_convex_object(
+                m, T, spec, voronoi=False),
+            "new": lambda T, m=res["new"].mesh_world: sdf_for_observed(m, T, spec)}
+        t_grid = {k: [] for k in cfgs}
+        d_today, d_ref = [], []
         for T in poses:
-            cr, wr, g_ref = _timed(lambda T=T, m=m_ref: sdf_for_observed(m, T, spec,
-                                                                          method="reference"), 1)
-            cf, wf, g_fast = _timed(lambda T=T, m=m_fast: sdf_for_observed(m, T, spec,
-                                                                            method="convex"),
-                                    args.repeat)
-            t_gr.append((cr, wr))
-            t_gf.append((cf, wf))
-            e = np.abs(g_fast.astype(float) - g_ref.astype(float))
-            band = (np.abs(g_ref) < spec.truncation_m) | (np.abs(g_fast) < spec.truncation_m)
-            diffs.append((1e3 * float(e.max()), 1e3 * float(e[band].mean()) if band.any()
-                          else 0.0, float(np.mean(np.sign(g_fast) != np.sign(g_ref)))))
+            grids = {}
+            for path, fn in grid_fns.items():
+                c, w, grids[path] = _timed(lambda fn=fn, T=T: fn(T),
+                                           1 if path == "ref" else args.repeat)
+                t_grid[path].append((c, w))
+            d_today.append(_grid_diff(grids["new"], grids["today"], spec.truncation_m))
+            d_ref.append(_grid_diff(grids["new"], grids["ref"], spec.truncation_m))
+        for path in cfgs:
+            cpu[path]["grid"] = float(np.median([t[0] for t in t_grid[path]]))
+            wall[path]["grid"] = float(np.median([t[1] for t in t_grid[path]]))
+            for clock in (cpu, wall):
+                clock[path]["total"] = sum(clock[path][k] for k in STAGES[:-1])
         c_build, _, osdf = _timed(lambda mesh=mesh: ObjectSdf(mesh, spec), 1)
         t_me, t_mf, mdiff = [], [], []
         for T in poses:
@@ -144,59 +207,79 @@ def main() -> None:
             cf, _, g_f = _timed(lambda T=T, o=osdf: o.grid(T, spec), args.repeat)
             t_me.append(ce)
             t_mf.append(cf)
-            e = np.abs(g_f.astype(float) - g_e.astype(float))
-            band = (np.abs(g_e) < spec.truncation_m) | (np.abs(g_f) < spec.truncation_m)
-            mdiff.append((1e3 * float(e.max()), 1e3 * float(e[band].mean())))
-        c_gr, w_gr = np.median([t[0] for t in t_gr]), np.median([t[1] for t in t_gr])
-        c_gf, w_gf = np.median([t[0] for t in t_gf]), np.median([t[1] for t in t_gf])
-        row = {"object": name, "n_points": int(len(obj)), "mirror_used":
-               res_f.plane_normal is not None, "completion_identical": bool(same),
-               "hull_faces": int(len(res_f.mesh_world.faces)),
-               "cpu_ms": {"view": 1e3 * c_view, "completion_ref": 1e3 * c_cr,
-                          "completion_fast": 1e3 * c_cf, "grid_ref": 1e3 * c_gr,
-                          "grid_fast": 1e3 * c_gf},
-               "wall_ms": {"view": 1e3 * w_view, "completion_ref": 1e3 * w_cr,
-                           "completion_fast": 1e3 * w_cf, "grid_ref": 1e3 * w_gr,
-                           "grid_fast": 1e3 * w_gf},
-               "max_mm": max(d[0] for d in diffs), "mean_mm": float(np.mean([d[1] for d in diffs])),
-               "sign_share": max(d[2] for d in diffs),
+            mdiff.append(_grid_diff(g_f, g_e, spec.truncation_m)[:2])
+        ms = {p: {k: 1e3 * v for k, v in cpu[p].items()} for p in cfgs}
+        row = {"object": name, "n_points": int(len(obj)),
+               "mirror_used": res["new"].plane_normal is not None,
+               "fallback": res["new"].fallback_reason,
+               "view_identical": same_view, "completion_identical": same_compl,
+               "completion_identical_to_reference": _same_completion(res["ref"], res["new"]),
+               "hull_faces": int(len(res["new"].mesh_world.faces)),
+               "cpu_ms": ms,
+               "wall_ms": {p: {k: 1e3 * v for k, v in wall[p].items()} for p in cfgs},
+               "cpu_ms_new_completion_stages": {k: 1e3 * v for k, v in sub["new"].items()},
+               "cpu_ms_today_completion_stages": {k: 1e3 * v for k, v in sub["today"].items()},
+               "new_vs_today": {"max_mm": max(d[0] for d in d_today),
+                                "mean_mm": float(np.mean([d[1] for d in d_today])),
+                                "sign_share": max(d[2] for d in d_today)},
+               "new_vs_reference": {"max_mm": max(d[0] for d in d_ref),
+                                    "mean_mm": float(np.mean([d[1] for d in d_ref])),
+                                    "sign_share": max(d[2] for d in d_ref)},
                "mesh_grid": {"cpu_ms_exact": 1e3 * float(np.median(t_me)),
                              "cpu_ms_fast": 1e3 * float(np.median(t_mf)),
                              "cpu_ms_build": 1e3 * c_build,
                              "max_mm": max(d[0] for d in mdiff),
                              "mean_mm": float(np.mean([d[1] for d in mdiff]))}}
-        for k in ("cpu_ms", "wall_ms"):
-            t = row[k]
-            t["total_ref"] = t["view"] + t["completion_ref"] + t["grid_ref"]
-            t["total_fast"] = t["view"] + t["completion_fast"] + t["grid_fast"]
         rows.append(row)
-        t = row["cpu_ms"]
-        print(f"{name:32s} {len(obj):5d} |         {t['view']:5.1f} | {t['completion_ref']:9.1f} "
-              f"{t['completion_fast']:5.1f} | {t['grid_ref']:8.1f} {t['grid_fast']:5.1f} | "
-              f"{t['total_ref']:9.1f} {t['total_fast']:5.1f} | {'yes' if same else 'NO ':4s} | "
-              f"{row['max_mm']:5.2f} {row['mean_mm']:6.3f}    {row['sign_share']:7.5f} | mesh: "
-              f"{row['mesh_grid']['cpu_ms_exact']:6.1f} {row['mesh_grid']['cpu_ms_fast']:5.1f} "
-              f"{row['mesh_grid']['max_mm']:5.2f} {row['mesh_grid']['mean_mm']:6.3f}",
-              flush=True)
+        t, n = ms["today"], ms["new"]
+        same = same_view and same_compl and row["new_vs_today"]["max_mm"] == 0.0
+        print(f"{name:30s} {len(obj):5d} | {'':20s} {t['view']:5.1f} {n['view']:4.1f} | "
+              f"{t['completion']:5.1f} {n['completion']:5.1f} | {t['grid']:5.1f} "
+              f"{n['grid']:5.1f} | {t['total']:6.1f} {n['total']:5.1f} | "
+              f"{'yes' if same else 'NO ':4s} | {row['new_vs_today']['max_mm']:7.4f} "
+              f"{row['new_vs_today']['mean_mm']:7.4f}      | "
+              f"{row['new_vs_reference']['max_mm']:5.2f} {row['new_vs_reference']['mean_mm']:6.3f}"
+              f"        | {row['mesh_grid']['cpu_ms_exact']:6.1f} "
+              f"{row['mesh_grid']['cpu_ms_fast']:5.1f} {row['mesh_grid']['max_mm']:5.2f} "
+              f"{row['mesh_grid']['mean_mm']:6.3f}", flush=True)
 
-    print(f"\n{len(rows)} objects x {args.grasps} poses; p50 / p90 over the objects (ms):")
+    print(f"\n{len(rows)} objects x {args.grasps} poses; p50 / p90 over the objects (ms); "
+          f"ratio = today / new (and reference / new) of the p50s:")
     for clock in ("cpu_ms", "wall_ms"):
-        for stage in ("completion", "grid", "total"):
-            ref = np.array([r[clock][f"{stage}_ref"] for r in rows])
-            fast = np.array([r[clock][f"{stage}_fast"] for r in rows])
-            ratio = np.median(ref) / np.median(fast)
-            print(f"  {clock[:-3]:4s} {stage:10s} reference p50 {np.median(ref):7.1f} p90 "
-                  f"{np.percentile(ref, 90):7.1f} | fast p50 {np.median(fast):6.1f} p90 "
-                  f"{np.percentile(fast, 90):6.1f} | ratio of p50 {ratio:5.1f}x")
-        v = np.array([r[clock]["view"] for r in rows])
-        print(f"  {clock[:-3]:4s} depth view (shared) p50 {np.median(v):.1f} p90 "
-              f"{np.percentile(v, 90):.1f}")
-    print(f"  completion identical (points, plane, fallback) in "
-          f"{sum(r['completion_identical'] for r in rows)}/{len(rows)} views; grid |fast - "
-          f"reference|: max {max(r['max_mm'] for r in rows):.3f} mm, mean over the band "
-          f"{np.mean([r['mean_mm'] for r in rows]):.4f} mm (worst object "
-          f"{max(r['mean_mm'] for r in rows):.4f} mm), sign differs in at most "
-          f"{max(r['sign_share'] for r in rows):.5f} of the voxels")
+        for stage in ("view", "completion", "grid", "total"):
+            p = {k: np.array([r[clock][k][stage] for r in rows]) for k in cfgs}
+            med = {k: float(np.median(v)) for k, v in p.items()}
+            print(f"  {clock[:-3]:4s} {stage:10s} reference p50 {med['ref']:7.1f} | today p50 "
+                  f"{med['today']:6.1f} p90 {np.percentile(p['today'], 90):6.1f} | new p50 "
+                  f"{med['new']:6.1f} p90 {np.percentile(p['new'], 90):6.1f} | today / new "
+                  f"{med['today'] / med['new']:4.1f}x, reference / new "
+                  f"{med['ref'] / med['new']:5.1f}x")
+    print("  per-stage split of the new path (CPU ms, p50 over the objects; today's in "
+          "parentheses):")
+    split = [("depth view", lambda r, p: r["cpu_ms"][p]["view"]),
+             ("masking (object / table points)", lambda r, p: r["cpu_ms"][p]["mask"])]
+    for k in SUB:
+        split.append((f"completion: {k}",
+                      lambda r, p, k=k: r[f"cpu_ms_{p}_completion_stages"].get(k, 0.0)))
+    split.append(("grid (SDF of the completed hull)", lambda r, p: r["cpu_ms"][p]["grid"]))
+    split.append(("total", lambda r, p: r["cpu_ms"][p]["total"]))
+    for label, fn in split:
+        a = np.median([fn(r, "new") for r in rows])
+        b = np.median([fn(r, "today") for r in rows])
+        print(f"    {label:34s} {a:6.2f}  ({b:6.2f})")
+    print(f"  new vs today: depths identical in {sum(r['view_identical'] for r in rows)}/"
+          f"{len(rows)} views, completion identical (points, plane, violation, fallback, hull) "
+          f"in {sum(r['completion_identical'] for r in rows)}/{len(rows)}; grid |new - today|: "
+          f"max {max(r['new_vs_today']['max_mm'] for r in rows):.6f} mm, mean over the band "
+          f"{np.mean([r['new_vs_today']['mean_mm'] for r in rows]):.6f} mm, sign differs in "
+          f"at most {max(r['new_vs_today']['sign_share'] for r in rows):.5f} of the voxels")
+    print(f"  new vs reference: completion identical in "
+          f"{sum(r['completion_identical_to_reference'] for r in rows)}/{len(rows)}; grid "
+          f"|new - reference|: max {max(r['new_vs_reference']['max_mm'] for r in rows):.3f} mm, "
+          f"mean over the band {np.mean([r['new_vs_reference']['mean_mm'] for r in rows]):.4f} "
+          f"mm (worst object {max(r['new_vs_reference']['mean_mm'] for r in rows):.4f} mm), "
+          f"sign differs in at most "
+          f"{max(r['new_vs_reference']['sign_share'] for r in rows):.5f} of the voxels")
     for group, sel in (("YCB", [r for r in rows if r["object"].startswith("ycb:")]),
                        ("procedural", [r for r in rows if not r["object"].startswith("ycb:")])):
         if not sel:

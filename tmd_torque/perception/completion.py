@@ -66,6 +66,7 @@ outward facet normals (``_hull_mesh``), the same faces that trimesh's ``fix_norm
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,12 +169,19 @@ def _check_cloud(points, what: str) -> np.ndarray:
     return p
 
 
+def _col_min_max(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-column minimum and maximum of an (N, d) array (``a.min(axis=0)``, ``a.max(axis=0)``
+    exactly, by 1-D reductions of its columns: many times faster for a few columns)."""
+    return (np.array([a[:, i].min() for i in range(a.shape[1])]),
+            np.array([a[:, i].max() for i in range(a.shape[1])]))
+
+
 def _bucket_grid(q: np.ndarray, cell_m: float, compiled: bool = False):
     """Uniform 2-D buckets of edge ``cell_m`` over the points q (N, 2): (q_lo, gx, gy, CSR
     offsets of the gx x gy cells, the points' order sorted by cell). One empty ring of cells
     around the points; the cells are widened if there would be more than 2048 per side.
     ``compiled``: the same buckets by one counting sort (``kernels.bucket_sort``)."""
-    q_min, q_max = q.min(axis=0), q.max(axis=0)
+    q_min, q_max = _col_min_max(q)
     cell_m = max(cell_m, float(np.max(q_max - q_min)) / 2048.0)
     q_lo = q_min - 1e-9 - cell_m
     if compiled:
@@ -236,7 +244,8 @@ class _View:
         from tmd_torque.perception.kernels import bucket_nn_distances
 
         n = len(self.u)
-        extent = float(np.max(np.ptp(self.q, axis=0)))
+        q_min, q_max = _col_min_max(self.q)
+        extent = float(np.max(q_max - q_min))
         # ~2 mean spacings of a uniform cloud (compiled: ~1, fewer rays per 3 x 3 cells; a ray
         # whose nearest lies farther is retried with cells 4x as wide)
         cell = self._nn_cell_factor * max(extent, 1e-9) / math.sqrt(n)
@@ -388,7 +397,8 @@ def _with_footprint(points: np.ndarray, table_z_m: float, on_table: bool) -> np.
 
 def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0,
                    free_points_world_m=None,
-                   config: CompletionConfig = CompletionConfig()) -> CompletionResult:
+                   config: CompletionConfig = CompletionConfig(),
+                   timings: dict | None = None) -> CompletionResult:
     """Complete a single-view object point cloud (module docstring).
 
     Args:
@@ -399,7 +409,19 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
         free_points_world_m: optional (K, 3) other observed points (table, background) that
             mark free space for the visibility score.
         config: ``CompletionConfig``.
+        timings: optional dict that receives the CPU time (s, ``time.process_time``) of the
+            stages "visible_hull" (steps 1 and 6 of the visible points), "rays" (the observed
+            directions, their buckets and ray radius), "planes" (steps 2-4: scoring, choice,
+            size checks) and "mesh" (the completed hull as a mesh), for profiling.
     """
+    clock = [time.process_time()]
+
+    def lap(stage: str) -> None:
+        if timings is not None:
+            now = time.process_time()
+            timings[stage] = timings.get(stage, 0.0) + now - clock[0]
+            clock[0] = now
+
     pts = _check_cloud(points_world_m, "points_world_m")
     cam = np.asarray(camera_pos_world_m, dtype=float)
     if cam.shape != (3,) or not np.all(np.isfinite(cam)):
@@ -422,8 +444,12 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
     completed_fp = _with_footprint(obj, table_z_m, on_table)
     completed_hull = _hull_or_none(completed_fp) if len(completed_fp) >= 2 else None
     visible_extent = _diameter(completed_fp, completed_hull)
+    lap("visible_hull")
     if config.method == "mirror_hull":
         view = _View(cam, np.concatenate([obj, free]), compiled=config.scorer == "lazy")
+        if config.scorer != "kdtree":
+            view._ray_buckets()
+        lap("rays")
         xbar = obj.mean(axis=0)
         horiz = xbar[:2] - cam[:2]
         theta0 = math.atan2(horiz[1], horiz[0]) if np.linalg.norm(horiz) > 1e-9 else 0.0
@@ -458,7 +484,8 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
                 n = np.array([math.cos(thetas[k // n_o]), math.sin(thetas[k // n_o]), 0.0])
                 mirrored = obj - 2.0 * ((obj - xbar) @ n - s_k[k])[:, None] * n
                 cloud = np.concatenate([obj, mirrored])
-                ext_c = float(np.max(np.ptp(cloud, axis=0)))  # <= the diameter: cheap reject
+                c_min, c_max = _col_min_max(cloud)
+                ext_c = float(np.max(c_max - c_min))  # <= the diameter: a cheap reject
                 cloud_fp = hull_c = None
                 if ext_c <= min(size_max, grow_max) + 1e-9:
                     cloud_fp = _with_footprint(cloud, table_z_m, on_table)
@@ -535,9 +562,11 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
                           f"{config.max_violation:.1%})")
         if reason is not None:
             reason += "; visible hull used"
+        lap("planes")
     completed = completed_fp  # = _with_footprint(completed, table_z_m, on_table)
     mesh = _hull_mesh(completed, completed_hull)
     extent_m = visible_extent if plane_n is None else _diameter(completed, completed_hull)
+    lap("mesh")
     return CompletionResult(mesh_world=mesh, points_world_m=completed, visible_world_m=obj,
                             plane_normal=plane_n, plane_offset_m=plane_o,
                             violation=float(violation), on_table=on_table,

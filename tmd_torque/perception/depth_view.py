@@ -119,17 +119,16 @@ def render_point_cloud(mesh_world, camera_pos, look_at, width: int = 160, height
     t_hit = np.full(n_pix, np.inf)
 
     v = (tris - cam) @ R  # camera frame, (F, 3, 3)
+    if rasterizer == "compiled":
+        from tmd_torque.perception.kernels import rasterize_depth
+
+        t_hit = rasterize_depth(np.ascontiguousarray(v), width, height, float(f), float(near_m))
+        v = v[:0]
     front = np.all(v[:, :, 2] > near_m, axis=1)
     v = v[front]
     if len(v):
         u_px = f * v[:, :, 0] / v[:, :, 2] + 0.5 * width - 0.5  # pixel-centre coordinates
         v_px = f * v[:, :, 1] / v[:, :, 2] + 0.5 * height - 0.5
-    if len(v) and rasterizer == "compiled":
-        from tmd_torque.perception.kernels import rasterize_depth
-
-        t_hit = rasterize_depth(np.ascontiguousarray(u_px), np.ascontiguousarray(v_px),
-                                np.ascontiguousarray(v), width, height, float(f))
-    elif len(v):
         c0 = np.maximum(np.ceil(u_px.min(axis=1)), 0).astype(np.int64)
         c1 = np.minimum(np.floor(u_px.max(axis=1)), width - 1).astype(np.int64)
         r0 = np.maximum(np.ceil(v_px.min(axis=1)), 0).astype(np.int64)
@@ -171,9 +170,10 @@ def render_point_cloud(mesh_world, camera_pos, look_at, width: int = 160, height
     if table_z_m is not None:
         with np.errstate(divide="ignore", invalid="ignore"):
             t_tab = (float(table_z_m) - cam[2]) / d_world[:, 2]
-        p_tab = cam + t_tab[:, None] * d_world
         centre = np.asarray(look_at, dtype=float)
-        in_ext = np.all(np.abs(p_tab[:, :2] - centre[:2]) <= table_half_size_m, axis=1)
+        in_ext = np.ones(n_pix, dtype=bool)
+        for a in range(2):  # the table point's x and y within the half size of the centre
+            in_ext &= np.abs(cam[a] + t_tab * d_world[:, a] - centre[a]) <= table_half_size_m
         tab = np.isfinite(t_tab) & (t_tab > 0) & in_ext & (t_tab < t_hit)
         t_hit = np.where(tab, t_tab, t_hit)
         on_table = tab

@@ -523,18 +523,42 @@ def bucket_sort(q, q_lo, cell_m, gx, gy):
 
 
 @numba.njit(**_JIT)
-def rasterize_depth(u_px, v_px, v_cam, width, height, f):
+def max_plane_excess(points, nrm, off):
+    """max over the points p (N, 3) and the planes (n_i, b_i) of n_i . p - b_i (m): <= 0 for
+    points inside every plane (the convexity check of ``sdf_grid.convex_planes``)."""
+    worst = -np.inf
+    for i in range(nrm.shape[0]):
+        nx, ny, nz, b = nrm[i, 0], nrm[i, 1], nrm[i, 2], off[i]
+        for k in range(points.shape[0]):
+            e = nx * points[k, 0] + ny * points[k, 1] + nz * points[k, 2] - b
+            if e > worst:
+                worst = e
+    return worst
+
+
+@numba.njit(**_JIT)
+def rasterize_depth(v_cam, width, height, f, near):
     """Smallest ray parameter t > 0 per pixel (width x height, row-major; inf without a hit)
-    of the camera-frame triangles v_cam (F, 3, 3) with pixel-centre coordinates u_px, v_px
-    (F, 3) (``depth_view.render_point_cloud``): pixel (r, c) is hit by a triangle iff its
+    of the camera-frame triangles v_cam (F, 3, 3) (``depth_view.render_point_cloud``): a
+    triangle with every vertex farther than ``near`` from the camera plane, at pixel-centre
+    coordinates u = f x / z + W/2 - 1/2, v = f y / z + H/2 - 1/2, hits pixel (r, c) iff its
     centre is inside the projected triangle (edge functions of one sign, not all zero), at
     t = (n . a) / (n . d(r, c)), n = (b - a) x (c - a)."""
     t_hit = np.full(width * height, np.inf)
-    for i in range(u_px.shape[0]):
-        c0 = max(math.ceil(min(u_px[i, 0], u_px[i, 1], u_px[i, 2])), 0.0)
-        c1 = min(math.floor(max(u_px[i, 0], u_px[i, 1], u_px[i, 2])), width - 1.0)
-        r0 = max(math.ceil(min(v_px[i, 0], v_px[i, 1], v_px[i, 2])), 0.0)
-        r1 = min(math.floor(max(v_px[i, 0], v_px[i, 1], v_px[i, 2])), height - 1.0)
+    u_px = np.empty((1, 3))
+    v_px = np.empty((1, 3))
+    for i in range(v_cam.shape[0]):
+        if not (v_cam[i, 0, 2] > near and v_cam[i, 1, 2] > near and v_cam[i, 2, 2] > near):
+            continue
+        for a in range(3):
+            u_px[0, a] = f * v_cam[i, a, 0] / v_cam[i, a, 2] + 0.5 * width - 0.5
+            v_px[0, a] = f * v_cam[i, a, 1] / v_cam[i, a, 2] + 0.5 * height - 0.5
+        u0, u1, u2 = u_px[0, 0], u_px[0, 1], u_px[0, 2]
+        w0, w1, w2 = v_px[0, 0], v_px[0, 1], v_px[0, 2]
+        c0 = max(math.ceil(min(u0, u1, u2)), 0.0)
+        c1 = min(math.floor(max(u0, u1, u2)), width - 1.0)
+        r0 = max(math.ceil(min(w0, w1, w2)), 0.0)
+        r1 = min(math.floor(max(w0, w1, w2)), height - 1.0)
         if c1 < c0 or r1 < r0:
             continue
         ax, ay, az = v_cam[i, 0, 0], v_cam[i, 0, 1], v_cam[i, 0, 2]
@@ -546,9 +570,9 @@ def rasterize_depth(u_px, v_px, v_cam, width, height, f):
         na = (nx * ax + nz * az) + ny * ay  # numpy's einsum order (x + z) + y
         for rr in range(np.int64(r0), np.int64(r1) + 1):
             for cc in range(np.int64(c0), np.int64(c1) + 1):
-                au, av = u_px[i, 0] - cc, v_px[i, 0] - rr
-                bu, bv = u_px[i, 1] - cc, v_px[i, 1] - rr
-                cu, cv = u_px[i, 2] - cc, v_px[i, 2] - rr
+                au, av = u0 - cc, w0 - rr
+                bu, bv = u1 - cc, w1 - rr
+                cu, cv = u2 - cc, w2 - rr
                 wa = bu * cv - bv * cu
                 wb = cu * av - cv * au
                 wc = au * bv - av * bu

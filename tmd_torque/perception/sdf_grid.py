@@ -641,7 +641,7 @@ def convex_planes(vertices, faces) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     tris = verts[faces]
     nrm = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
     norm = np.linalg.norm(nrm, axis=1)
-    scale = float(np.max(np.ptp(verts, axis=0)))
+    scale = max(float(verts[:, a].max() - verts[:, a].min()) for a in range(3))
     ok = norm > 1e-12 * max(scale, 1e-9) ** 2
     if not np.any(ok):
         raise ValueError("the convex surface has no triangle of non-zero area")
@@ -652,7 +652,9 @@ def convex_planes(vertices, faces) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     flip = nrm @ centroid - off > 0.0
     nrm[flip] *= -1.0
     off[flip] *= -1.0
-    worst = float(np.max(used @ nrm.T - off))
+    from tmd_torque.perception.kernels import max_plane_excess
+
+    worst = max_plane_excess(np.ascontiguousarray(used), np.ascontiguousarray(nrm), off)
     if worst > CONVEX_TOL_M:
         raise ValueError(f"the surface is not convex: a vertex lies {worst * 1e3:.3f} mm outside "
                          f"a face plane (tolerance {CONVEX_TOL_M * 1e3:g} mm)")
