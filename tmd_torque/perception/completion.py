@@ -304,6 +304,12 @@ class _View:
         return self._buckets
 
 
+#: share of all (plane, score point) tests after which the lazy scorer counts every plane left
+#: to its end (``kernels.best_first_next``): a view whose best plane contradicts much of it
+#: needs most tests anyway, and plane by plane they are cheaper (the same counts either way)
+LAZY_BUDGET = 0.4
+
+
 def _lazy_counts(view: _View, score_pts, h, normals, offsets, gap_k, compact_k, gap_max,
                  size_check, size_ok, z_min_m: float, config: CompletionConfig) -> np.ndarray:
     """Violation counts (flat, k = i n_offsets + j) of the candidate planes, exact for the
@@ -329,12 +335,15 @@ def _lazy_counts(view: _View, score_pts, h, normals, offsets, gap_k, compact_k, 
     q_lo, cell, gx, gy, start, order = view._ray_buckets()
     u_s, r_s = np.ascontiguousarray(view.u[order]), np.ascontiguousarray(view.r[order])
     hkey, hidx = np.empty(n_k), np.empty(n_k, dtype=np.int64)
-    state = np.array([best_first_init(compact, hkey, hidx)], dtype=np.int64)
+    # budget: beyond LAZY_BUDGET x all the point tests, the rest is counted plane by plane
+    state = np.array([best_first_init(compact, hkey, hidx),
+                      int(LAZY_BUDGET * n_k * n_s), 0], dtype=np.int64)
     counts = np.zeros(n_k, dtype=np.int64)
     done = np.zeros(n_k, dtype=np.int64)
+    pops = np.zeros(n_k, dtype=np.int64)
     cam, axis = np.asarray(view.camera, dtype=float), np.asarray(view.axis, dtype=float)
     while True:
-        k = best_first_next(state, hkey, hidx, counts, done, compact, len(offsets), pts, hh,
+        k = best_first_next(state, hkey, hidx, counts, done, pops, compact, len(offsets), pts, hh,
                             nrm, offs, cam, axis, view.cos_field, view.e1, view.e2, q_lo, cell,
                             gx, gy, start, u_s, r_s, view.ray_radius, float(config.depth_tol_m),
                             float(z_min_m))

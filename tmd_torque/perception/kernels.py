@@ -363,7 +363,7 @@ def ray_violation_counts(score_pts, h, normals, offsets, cam, axis, cos_field, e
     return counts
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)  # inlined in the callers' loops (many arguments)
 def _violates(x, y, z, cam, axis, cos_field, e1, e2, q_lo, cell_m, gx, gy, cell_start, u_obs,
               r_obs, r2, depth_tol, z_min):
     """1 if the point (x, y, z) violates the view (``ray_violation_counts``), else 0."""
@@ -449,7 +449,7 @@ def best_first_init(compact, hkey, hidx):
 
 
 @numba.njit(**_JIT)
-def best_first_next(state, hkey, hidx, counts, done, compact, n_o, score_pts, h, normals,
+def best_first_next(state, hkey, hidx, counts, done, pops, compact, n_o, score_pts, h, normals,
                     offsets, cam, axis, cos_field, e1, e2, q_lo, cell_m, gx, gy, cell_start,
                     u_obs, r_obs, radius, depth_tol, z_min):
     """The next candidate plane in the order of the exact costs (counts[k] / n + compact[k],
@@ -460,8 +460,12 @@ def best_first_next(state, hkey, hidx, counts, done, compact, n_o, score_pts, h,
     counts[k] / n + compact[k], counts[k] the violations among its first done[k] score points
     (a lower bound of its cost, exact when done[k] = n). The top plane is given out when it
     is exact (every other plane's bound, hence its cost, sorts after it), else counted on
-    while its bound sorts before the runner-up's (or to its end) and pushed back. state[0]:
-    the heap's size."""
+    while its bound sorts before the runner-up's (plus 2^pops[k] - 1 violations, pops[k] the
+    times k was on top before) or to its end, and pushed back. Any such policy gives the same
+    order (a bound stays a bound); this one bounds both the heap operations and the counting
+    beyond need. Once more than state[1] score points were counted (a budget), every plane
+    left is counted to its end and the heap rebuilt on the exact costs. state: [heap size,
+    budget left, 1 once flushed]."""
     n_p = score_pts.shape[0]
     r2 = radius * radius
     size = state[0]
@@ -482,6 +486,11 @@ def best_first_next(state, hkey, hidx, counts, done, compact, n_o, score_pts, h,
         j = done[k]
         cnt = counts[k]
         key = cnt / n_p + compact[k]
+        # past the runner-up by 2^pops - 1 violations (the pops-th time k is on top): a plane
+        # that keeps coming back is counted in doubling steps, not one violation per heap
+        # operation (what is counted beyond need is at most what was needed)
+        r_key += ((1 << min(pops[k], 20)) - 1) / n_p
+        pops[k] += 1
         while j < n_p and (key < r_key or (key == r_key and k < r_idx)):
             f = 2.0 * (h[a, j] - s)
             if _violates(score_pts[j, 0] - f * nx, score_pts[j, 1] - f * ny,
@@ -490,10 +499,33 @@ def best_first_next(state, hkey, hidx, counts, done, compact, n_o, score_pts, h,
                 cnt += 1
                 key = cnt / n_p + compact[k]
             j += 1
+        state[1] -= j - done[k]
         done[k] = j
         counts[k] = cnt
         size = _heap_pop(hkey, hidx, size)
         size = _heap_push(hkey, hidx, size, key, k)
+        if state[1] < 0 and state[2] == 0:
+            # over the budget (the best cost is high: most planes need most of their points):
+            # count every plane left to its end, plane by plane (as ray_violation_counts, whose
+            # mirrored points stay in nearby buckets), and rebuild the heap on exact costs
+            state[2] = 1
+            left = np.sort(hidx[:size])
+            for k in left:
+                a = k // n_o
+                s = offsets[k % n_o]
+                nx, ny, nz = normals[a, 0], normals[a, 1], normals[a, 2]
+                cnt = counts[k]
+                for j in range(done[k], n_p):
+                    f = 2.0 * (h[a, j] - s)
+                    cnt += _violates(score_pts[j, 0] - f * nx, score_pts[j, 1] - f * ny,
+                                     score_pts[j, 2] - f * nz, cam, axis, cos_field, e1, e2,
+                                     q_lo, cell_m, gx, gy, cell_start, u_obs, r_obs, r2,
+                                     depth_tol, z_min)
+                counts[k] = cnt
+                done[k] = n_p
+            size = 0
+            for k in left:
+                size = _heap_push(hkey, hidx, size, counts[k] / n_p + compact[k], k)
     state[0] = size
     return -1
 
