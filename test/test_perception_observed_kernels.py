@@ -163,7 +163,11 @@ def test_feature_walk_equals_the_descent_and_trimesh(which):
     band = np.flatnonzero(np.abs(walk.reshape(-1)) < SPEC.truncation_m - 1e-4)
     pick = rng.choice(band, 300, replace=False)
     ref = -trimesh.proximity.signed_distance(posed, centres[pick])
-    assert np.max(np.abs(walk.reshape(-1)[pick] - ref)) < 1e-6
+    err = np.abs(walk.reshape(-1)[pick] - ref)
+    assert np.max(err[ref > 0]) < 1e-6  # outside (the walk): float32 rounding
+    # inside (the largest face-plane distance, not the walk): a sliver triangle of the hull has
+    # a tilted plane, up to ~10 um off at cm depth (measured 9.7 um on the mug's grid)
+    assert np.max(err[ref < 0]) < 2e-5
     assert np.any(ref < 0) and np.any(ref > 0)
 
 
