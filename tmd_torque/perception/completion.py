@@ -55,11 +55,20 @@ Steps (all in the world frame W, table plane z = table_z_m, camera centre c):
 ``method="visible_hull"`` skips steps 2-4 (hull of the visible points and their footprint): the
 baseline that the completion must beat.
 
-Scoring (``CompletionConfig.scorer``): ``"buckets"`` (default) counts the violations of all
-candidate planes in one compiled loop (``tmd_torque.perception.kernels.ray_violation_counts``),
-the observed directions in a 2-D bucket grid whose cells are one ray radius wide, which finds
-the same nearest observed ray as the KD tree; ``"kdtree"`` is the reference, one KD-tree query
-(``scipy.spatial.cKDTree``) per candidate plane. The hull of step 6 is oriented by qhull's
+Scoring (``CompletionConfig.scorer``): ``"buckets"`` counts the violations of all candidate
+planes in one compiled loop (``tmd_torque.perception.kernels.ray_violation_counts``), the
+observed directions in a 2-D bucket grid whose cells are one ray radius wide, which finds the
+same nearest observed ray as the KD tree; ``"kdtree"`` is the reference, one KD-tree query
+(``scipy.spatial.cKDTree``) per candidate plane; ``"lazy"`` (default) gives the same completion
+counting only what steps 3-4 read: the choice walks the planes in order of cost, stopping at
+the first plausible plane that contradicts the view or passes the size check, so it needs the
+exact costs of a sorted prefix only. The planes come out best first over lower bounds
+(``kernels.best_first_next``): a partly counted plane's cost is at least (violations so far) /
+n + compact weight term; the plane of least bound is counted on until it is exact (given out:
+no other plane can sort before it) or its bound passes the next one's (ties by the search
+order, as the stable sort of the full costs). Where the best plane contradicts much of the view
+(the bound of every plane must pass a high cost), the planes left are counted to their end
+after ``LAZY_BUDGET`` of all tests. The hull of step 6 is oriented by qhull's
 outward facet normals (``_hull_mesh``), the same faces that trimesh's ``fix_normals`` makes.
 """
 

@@ -17,7 +17,9 @@ triangle, and the hit point is the exact ray-plane intersection t = (n . a) / (n
 triangle's normal and a vertex, camera frame); a z-buffer keeps the smallest t per pixel. Cost is
 O(pixels covered per triangle) instead of a ray-tree query per pixel (trimesh's own ray casting,
 ``mesh.ray.intersects_location``, is the independent check in the tests). Triangles with a vertex
-closer than ``near_m`` to the camera plane are skipped (no clipping).
+closer than ``near_m`` to the camera plane are skipped (no clipping). ``rasterizer="compiled"``
+(default) runs the per-triangle loop compiled (``kernels.rasterize_depth``), ``"numpy"`` the
+same arithmetic vectorised over (triangle, pixel) pairs (the reference; the same depths).
 
 Optional depth noise: t <- t + N(0, depth_noise_m^2) along the ray, drawn from the injected
 generator ``rng`` (required when depth_noise_m > 0).

@@ -29,6 +29,24 @@ early would still return the distance to a true surface point (an overestimate, 
 reference's band errors are). The tests compare with a brute-force minimum over all
 triangles at random rotations (equal to float32 rounding on every voxel).
 
+Edge and vertex regions first try a walk over the polytope's features (``_walk_features``):
+the nearest point q of a convex polytope is the feature (face, edge, vertex) whose normal cone
+holds p - q, so the feature that Ericson's regions give on the maximising face is tested (edge:
+p - q on the outer side of both adjacent triangles' in-plane edge normals; vertex: (p - v) .
+(w - v) <= 0 for every neighbour w) and, where a test fails, the walk moves to the triangle
+across; a feature that passes is exact, and the descent above runs only where the walk gives
+up. The same float32 grids as the descent everywhere (tests, bench).
+
+``rasterize_depth``: ``depth_view.render_point_cloud``'s rasterisation as one loop over each
+triangle's pixel box, the same arithmetic in the same order as the vectorised numpy reference
+(numpy's einsum sums three products as (x + z) + y), hence the same depths to the bit.
+
+``best_first_next``: the lazy completion scorer (``completion``, "Scoring"): candidate planes
+in order of their exact violation costs, best first over lower bounds of partly counted planes.
+``bucket_sort``: the bucket grid of ``completion._bucket_grid`` by one counting sort (the order
+of numpy's stable argsort). ``max_plane_excess``: the convexity check of
+``sdf_grid.convex_planes`` without its (vertices x planes) temporary.
+
 ``ray_violation_counts``: ``completion._View.violations`` for many point sets at once, with the
 observed rays' unit directions in a uniform 2-D bucket grid (cells of the ray radius, in the
 plane orthogonal to the view axis) instead of a KD tree: the orthogonal projection onto that
@@ -684,3 +702,14 @@ def warm_up() -> None:
     ray_violation_counts(u, np.zeros((1, 2)), np.array([[1.0, 0.0, 0.0]]), np.zeros(1),
                          np.zeros(3), axis, 0.9, e1, e2, lo, 0.02, 3, 3, start, u,
                          np.ones(2), 0.015, 0.004, -1.0)
+    compact = np.array([0.0, 0.01])
+    hkey, hidx = np.empty(2), np.empty(2, dtype=np.int64)
+    state = np.array([best_first_init(compact, hkey, hidx), 1, 0], dtype=np.int64)
+    z2 = np.zeros(2, dtype=np.int64)
+    best_first_next(state, hkey, hidx, z2.copy(), z2.copy(), z2.copy(), compact, 2, u,
+                    np.zeros((1, 2)), np.array([[1.0, 0.0, 0.0]]), np.array([0.0, 0.01]),
+                    np.zeros(3), axis, 0.9, e1, e2, lo, 0.02, 3, 3, start, u, np.ones(2), 0.015,
+                    0.004, -1.0)
+    bucket_sort(q, lo, 0.02, 3, 3)
+    max_plane_excess(verts, nrm, off)
+    rasterize_depth(tri + np.array([0.0, 0.0, 2.0]), 8, 6, 4.0, 0.01)

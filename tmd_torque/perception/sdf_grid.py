@@ -61,7 +61,8 @@ within a stated tolerance of the exact path, which stays the reference (class do
 
 Observed grid (``sdf_for_observed``): the completed single view (``completion``) is a convex
 hull, whose SDF ``sdf_from_convex_mesh`` computes exactly (``kernels.convex_sdf_grid``: the
-largest face-plane distance inside and in the face regions, the nearest triangle elsewhere);
+largest face-plane distance inside and in the face regions, the nearest feature elsewhere, by a
+walk over the features' normal cones with a descent over the triangles where it gives up);
 ``OBSERVED_SDF_METHOD`` picks it or the general mesh path above (``"reference"``), one default
 for every caller.
 
