@@ -305,10 +305,9 @@ class _View:
             np.ascontiguousarray(self.u[order]), np.ascontiguousarray(self.r[order]),
             self.ray_radius, float(depth_tol_m), float(z_min_m))
 
-
     def _ray_buckets(self):
         """The observed directions' buckets one ray radius wide (built once)."""
-        if getattr(self, "_buckets", None) is None:
+        if self._buckets is None:
             self._buckets = _bucket_grid(self.q, self.ray_radius, self.compiled)
         return self._buckets
 
@@ -533,7 +532,8 @@ def complete_shape(points_world_m, camera_pos_world_m, *, table_z_m: float = 0.0
         frac_k = counts / n_s
         cost_k = frac_k + compact_k
         order = np.argsort(cost_k, kind="stable")  # equal costs keep the search order
-        # (cost, frac, theta index, s, gap behind the deepest visible point, k)
+        # (cost, frac, theta index, s, gap behind the deepest visible point, k); with the lazy
+        # scorer, the planes after where the walk below ends hold bounds (it never reaches them)
         cands = list(zip(cost_k[order].tolist(), frac_k[order].tolist(),
                          (order // n_o).tolist(), s_k[order].tolist(), gap_k[order].tolist(),
                          order.tolist(), strict=True))
