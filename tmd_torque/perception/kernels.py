@@ -280,9 +280,22 @@ def convex_sdf_grid(origin, res, nx, ny, nz, trunc, tris, nrm, off, faces, v2f_p
                 cs[top] = c
                 ids[top] = i
                 top += 1
+            # (voronoi) the z outside which a line of the envelope is >= t + 1 um, so L is:
+            # there the largest line's face distance is >= t + 1 um - rounding, and the voxel
+            # is +t as it would be after the maximum below (the same value, without it)
+            z_ok_lo, z_ok_hi = -np.inf, np.inf
+            if voronoi:
+                t_skip = trunc + 1e-6
+                for k in range(top):
+                    if ms[k] > 0.0:
+                        z_ok_hi = min(z_ok_hi, (t_skip - cs[k]) / ms[k])
+                    elif ms[k] < 0.0:
+                        z_ok_lo = max(z_ok_lo, (t_skip - cs[k]) / ms[k])
+                    elif cs[k] >= t_skip:
+                        z_ok_lo = np.inf
             for iz in range(nz):
                 pz = origin[2] + res * iz
-                if pz <= lo[2] or pz >= hi[2]:
+                if pz <= lo[2] or pz >= hi[2] or pz <= z_ok_lo or pz >= z_ok_hi:
                     out[ix, iy, iz] = trunc
                     continue
                 # the largest line of the envelope (a maximum over its few lines, not a walk:

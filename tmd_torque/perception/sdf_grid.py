@@ -705,8 +705,9 @@ def sdf_from_convex_mesh(vertices_hand_m, faces, spec: GridSpec = DEFAULT_GRID, 
     measured in docs/DATASET.md). ValueError if the surface is not convex (``convex_planes``).
     ``voronoi``: in the edge and vertex regions, first test whether the maximising face's
     nearest edge or vertex is the polytope's nearest feature (its normal cone holds p - q),
-    the descent only where it is not (the same distances to float32 rounding; False: the
-    descent everywhere).
+    the descent only where it is not, and skip the voxels of a lattice line beyond the one
+    envelope line that exceeds the truncation by 1 um (the same float32 grids, tested; False:
+    today's path, the descent everywhere).
     """
     from tmd_torque.perception.kernels import convex_sdf_grid
 
