@@ -29,6 +29,13 @@ Eq. 3a; ``--gap-k``: its contact stiffness, N/m) on the same closed grasp: its o
 (``fg_max`` on the gapped problem, the same seeds), the base label at ``--load-fraction`` of
 it and the same perturbation draws; the records get a ``gap`` entry beside the threshold
 model's and the table a row per model.
+With ``--joint-stiffness KP`` (N m/rad; the simulation's k_p is 5) that second model also
+commands its torques through the joint impedance, tau_c = J^T f + K_p dq (``optimizer.model``
+Eq. 2a); without ``--gap-window-mm`` it is then the threshold model + K_p. The second model's
+records stay under the key ``gap`` (its name in the table: e.g. ``gap 3 mm + kp 5``).
+``--warm-from-base`` (diagnostic): every perturbed draw of the second model is also started
+from the base label's dq (``solve(..., initial_dq=[dq_0])``): if that makes the labels
+continuous, the jumps come from the search's local optima, not from the model.
 The solve time (CPU s) of every label is recorded (``solve_s``).
 
 Reported per family: objects, grasps kept per object (yield: mean, min), share of kept grasps
@@ -109,51 +116,72 @@ def perturb_pose(grasp, rng):
                    quat_xyzw_object_hand=r.as_quat())
 
 
-def relabel(grasp, obj, kin, threshold, f_g, rng, gap_window_m=None, times=None, k=None):
-    """(tau or None, n_contacts) of a grasp at F_g through the label path's problem and solve
-    (``gap_window_m``: the continuous contact model); the solve's CPU time goes to ``times``."""
+def relabel(grasp, obj, kin, threshold, f_g, rng, gap_window_m=None, times=None, k=None,
+            kp=None, initial_dq=()):
+    """(solution or None, n_contacts) of a grasp at F_g through the label path's problem and
+    solve (``gap_window_m``: the continuous contact model; ``kp``: joint stiffness, N m/rad;
+    ``initial_dq``: extra starts); the solve's CPU time goes to ``times``."""
     try:
         kw = {} if k is None else {"k_n_per_m": k}
         problem, g_dir = problem_from_grasp(grasp, obj, kin, threshold_m=threshold,
-                                            gap_window_m=gap_window_m, **kw)
+                                            gap_window_m=gap_window_m,
+                                            joint_stiffness_nm_per_rad=kp, **kw)
     except ValueError:
         return None, 0
     if problem.n_contacts == 0:
         return None, 0
     t = time.process_time()
-    sol = solve(problem, gravity_wrench(float(f_g), g_dir), rng)
+    sol = solve(problem, gravity_wrench(float(f_g), g_dir), rng, initial_dq=initial_dq)
     if times is not None:
         times.append(time.process_time() - t)
-    return (np.asarray(sol.tau_nm, float) if sol.status == "optimal" else None), problem.n_contacts
+    return (sol if sol.status == "optimal" else None), problem.n_contacts
 
 
-def label_draws(gc, obj, kin, cfg, args, oseed, j, f_g, gap_window_m) -> dict:
-    """Base label and perturbation draws of one closed grasp at F_g under one contact model."""
+def label_draws(gc, obj, kin, cfg, args, oseed, j, f_g, gap_window_m, second=False) -> dict:
+    """Base label and perturbation draws of one closed grasp at F_g under one contact model
+    (``second``: the second model of ``--gap-window-mm`` / ``--joint-stiffness``)."""
     times: list[float] = []
     rng = np.random.default_rng([args.seed, oseed, 7, j])
-    k = args.gap_k if gap_window_m is not None else None
-    tau0, n0 = relabel(gc, obj, kin, cfg.contact_threshold_m, f_g, rng, gap_window_m, times, k)
+    k = args.gap_k if second else None
+    kp = args.joint_stiffness if second else None
+    sol0, n0 = relabel(gc, obj, kin, cfg.contact_threshold_m, f_g, rng, gap_window_m, times, k,
+                       kp)
     g = {"n_contacts_base": n0}
-    if tau0 is None:
+    if sol0 is None:
         g["status"] = "base infeasible"
         g["solve_s"] = times
         return g
+    tau0 = np.asarray(sol0.tau_nm, float)
     g["status"] = "ok"
     g["tau0_norm_nm"] = round(float(np.linalg.norm(tau0)), 5)
+    warm = second and args.warm_from_base
     for kind, fn in (("joints", perturb_joints), ("pose", perturb_pose)):
-        rel, infeasible, counts = [], 0, []
+        rel, infeasible, counts, rel_warm, inf_warm = [], 0, [], [], 0
         for d in range(args.draws):
             prng = np.random.default_rng([args.seed, oseed, 8, j, d, kind == "pose"])
-            tau, n_c = relabel(fn(gc, prng), obj, kin, cfg.contact_threshold_m, f_g,
+            gp = fn(gc, prng)
+            sol, n_c = relabel(gp, obj, kin, cfg.contact_threshold_m, f_g,
                                np.random.default_rng([args.seed, oseed, 9, j, d]),
-                               gap_window_m, times, k)
+                               gap_window_m, times, k, kp)
             counts.append(n_c)
-            if tau is None:
+            if sol is None:
                 infeasible += 1
             else:
-                rel.append(float(np.linalg.norm(tau - tau0) / np.linalg.norm(tau0)))
+                rel.append(float(np.linalg.norm(sol.tau_nm - tau0) / np.linalg.norm(tau0)))
+            if warm:
+                sol_w, _ = relabel(gp, obj, kin, cfg.contact_threshold_m, f_g,
+                                   np.random.default_rng([args.seed, oseed, 9, j, d]),
+                                   gap_window_m, None, k, kp, initial_dq=[sol0.dq])
+                if sol_w is None:
+                    inf_warm += 1
+                else:
+                    rel_warm.append(float(np.linalg.norm(sol_w.tau_nm - tau0)
+                                          / np.linalg.norm(tau0)))
         g[kind] = {"rel": [round(v, 5) for v in rel], "infeasible": infeasible,
                    "n_contacts": counts}
+        if warm:
+            g[kind + "_warm"] = {"rel": [round(v, 5) for v in rel_warm],
+                                 "infeasible": inf_warm}
     g["solve_s"] = [round(v, 4) for v in times]
     return g
 
@@ -222,12 +250,13 @@ def bench_object(entry, args, kin) -> dict:
                 g["other_seed_skipped"] = not bo.f_g_max_n >= cfg.f_g_min_n
             except (ValueError, RuntimeError, np.linalg.LinAlgError):
                 g["other_seed_skipped"] = True
-        if args.gap_window_mm is not None:
-            # the continuous model on the same closed grasp: its own F_g^max (same seeds)
-            w_m = 1e-3 * args.gap_window_mm
+        if args.gap_window_mm is not None or args.joint_stiffness is not None:
+            # the second model on the same closed grasp: its own F_g^max (same seeds)
+            w_m = None if args.gap_window_mm is None else 1e-3 * args.gap_window_mm
             kw = {} if args.gap_k is None else {"k_n_per_m": args.gap_k}
             pg, g_dir = problem_from_grasp(gc, obj, kin, threshold_m=cfg.contact_threshold_m,
-                                           gap_window_m=w_m, **kw)
+                                           gap_window_m=w_m,
+                                           joint_stiffness_nm_per_rad=args.joint_stiffness, **kw)
             t = time.process_time()
             fmg = fg_max(pg, g_dir, np.random.default_rng([cfg.seed, oseed, 1, j]),
                          max_solves=cfg.fg_max_solves, rtol=cfg.fg_max_rtol,
@@ -241,7 +270,7 @@ def bench_object(entry, args, kin) -> dict:
                 gg["status"] = "usable"
             elif fmax_g >= cfg.f_g_min_n:
                 gg.update(label_draws(gc, obj, kin, cfg, args, oseed, j,
-                                      args.load_fraction * fmax_g, w_m))
+                                      args.load_fraction * fmax_g, w_m, second=True))
             else:
                 gg["status"] = "skipped"
             g["gap"] = gg
@@ -261,13 +290,28 @@ def bench_object(entry, args, kin) -> dict:
     return rec
 
 
+def second_model_name(args) -> str:
+    """The table's name of the second model (``--gap-window-mm``, ``--joint-stiffness``)."""
+    parts = []
+    if args.gap_window_mm is not None:
+        parts.append(f"gap {args.gap_window_mm:g} mm")
+    else:
+        parts.append("threshold")
+    if getattr(args, "gap_k", None) is not None:
+        parts.append(f"k {args.gap_k:g}")
+    if getattr(args, "joint_stiffness", None) is not None:
+        parts.append(f"+ kp {args.joint_stiffness:g}")
+    return " ".join(parts)
+
+
 def summarise(records: list[dict], families: list[str], model: str = "threshold",
-              min_usable: int = 8) -> list[dict]:
-    """Rows per family; ``model`` 'gap': the continuous model's entries of the grasps;
-    ``min_usable``: the share column's count of usable grasps per object."""
+              min_usable: int = 8, name: str | None = None) -> list[dict]:
+    """Rows per family; ``model`` 'gap': the second model's entries of the grasps (``name``:
+    its name in the table); ``min_usable``: the share column's count of usable grasps per
+    object."""
     rows = []
     for fam in families:
-        recs = [r for r in records if r["family"] == fam]
+        recs = [r for r in records if r["family"] == fam or fam == POOLED]
         if not recs:
             continue
         kept = [r["n_kept"] for r in recs]
@@ -276,7 +320,8 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
             gs = [g["gap"] for g in gs if "gap" in g]
         closed = [g for g in gs if "f_g_max_n" in g]
         usable = len(closed) - sum(g.get("status") == "skipped" for g in closed)
-        row = {"family": fam, "new": fam in HOUSEHOLD_FAMILIES, "objects": len(recs),
+        row = {"family": fam, "new": fam in HOUSEHOLD_FAMILIES and fam != POOLED,
+               "objects": len(recs),
                "collision": sorted({str(r["collision"]) for r in recs}),
                "yield_mean": float(np.mean(kept)), "yield_min": int(min(kept)),
                "grasps": len(gs), "skipped": sum(g.get("status") == "skipped" for g in gs),
@@ -296,7 +341,7 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
                "pipeline_cpu_s_per_usable": (
                    sum(r.get("sampling_cpu_s", float("nan")) + r.get("closing_cpu_s", float("nan"))
                        for r in recs) / usable if usable else float("nan")),
-               "model": model,
+               "model": name or model,
                "solve_s_median": float(np.median(st)) if (st := [
                    v for g in gs for v in g.get("solve_s", [])]) else float("nan"),
                "solve_s_q90": float(np.percentile(st, 90)) if st else float("nan"),
@@ -324,7 +369,9 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
                 t[0] += 1
                 t[1] += y.get("status") in ok
         row["grasps_per_type"] = {k: {"closed": v[0], "usable": v[1]} for k, v in types.items()}
-        for kind in ("joints", "pose"):
+        for kind in ("joints", "pose", "joints_warm", "pose_warm"):
+            if kind.endswith("_warm") and not any(kind in g for g in gs):
+                continue
             rel = [v for g in gs if kind in g for v in g[kind]["rel"]]
             inf = sum(g[kind]["infeasible"] for g in gs if kind in g)
             n = len(rel) + inf
@@ -336,12 +383,18 @@ def summarise(records: list[dict], families: list[str], model: str = "threshold"
     return rows
 
 
+#: the family name of the rows pooled over every record
+POOLED = "all"
+
+
 def all_rows(records: list[dict], families: list[str], args) -> list[dict]:
-    """The threshold model's rows, then (with ``--gap-window-mm``) the continuous model's."""
+    """The threshold model's rows, then (with ``--gap-window-mm`` or ``--joint-stiffness``) the
+    second model's; each model's last row (family ``all``) pools every family."""
     n = getattr(args, "min_usable", 8)
+    families = list(families) + ([POOLED] if len(families) > 1 else [])
     rows = summarise(records, families, min_usable=n)
-    if args.gap_window_mm is not None:
-        rows += summarise(records, families, "gap", min_usable=n)
+    if args.gap_window_mm is not None or getattr(args, "joint_stiffness", None) is not None:
+        rows += summarise(records, families, "gap", min_usable=n, name=second_model_name(args))
     return rows
 
 
@@ -402,6 +455,17 @@ def markdown(rows: list[dict], args) -> str:
             f"{r['s_per_object']:.0f} | {r['usable']} | {r['sampling_cpu_s_per_usable']:.2f} | "
             f"{r['pipeline_cpu_s_per_usable']:.2f} | "
             f"{pct(r['other_seed_skip_share'])} % |")
+    warm = [r for r in rows if "joints_warm" in r]
+    if warm:
+        lines += ["", "Started also from the base label's dq (``--warm-from-base``):", "",
+                  "| family | model | joints: r median | r q90 | infeasible | pose: r median "
+                  "| r q90 | infeasible |", "|---|---|---|---|---|---|---|---|"]
+        for r in warm:
+            j, p = r["joints_warm"], r["pose_warm"]
+            lines.append(
+                f"| {r['family']} | {r['model']} | {pct(j['median'])} | {pct(j['q90'])} | "
+                f"{pct(j['infeasible_share'])} % of {j['draws']} | {pct(p['median'])} | "
+                f"{pct(p['q90'])} | {pct(p['infeasible_share'])} % of {p['draws']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -417,6 +481,12 @@ def main(argv=None) -> int:
                     help="also label with the continuous contact model (gap window, mm; e.g. 3)")
     ap.add_argument("--gap-k", type=float, default=None,
                     help="contact stiffness (N/m) of the continuous model (default 1000)")
+    ap.add_argument("--joint-stiffness", type=float, default=None,
+                    help="the second model commands tau_c = J^T f + k_p dq (N m/rad; the "
+                         "simulation's k_p is 5); without --gap-window-mm: threshold + k_p")
+    ap.add_argument("--warm-from-base", action="store_true",
+                    help="diagnostic: also start the second model's perturbed draws from the "
+                         "base label's dq")
     ap.add_argument("--families", nargs="*", default=None,
                     help="default: every family of the household sequence")
     ap.add_argument("--no-continuity", action="store_true",
@@ -449,6 +519,12 @@ def main(argv=None) -> int:
         settings["gap_window_mm"] = args.gap_window_mm
         if args.gap_k is not None:
             settings["gap_k"] = args.gap_k
+    if args.joint_stiffness is not None:
+        if not (np.isfinite(args.joint_stiffness) and args.joint_stiffness > 0):
+            ap.error("--joint-stiffness must be finite and > 0 (N m/rad)")
+        settings["joint_stiffness"] = args.joint_stiffness
+    if args.warm_from_base:
+        settings["warm_from_base"] = True
     if args.other_seed_offset is not None:
         settings["other_seed_offset"] = args.other_seed_offset
     records: list[dict] = []

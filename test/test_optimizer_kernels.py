@@ -20,8 +20,9 @@ from tmd_torque.optimizer.model import gravity_wrench
 from tmd_torque.optimizer.synthetic import object_set, synthetic_grasp
 
 
-def _problems(n=8, seed=3, gaps=False):
-    """Synthetic grasps; ``gaps``: every other contact gets a gap U(0, 1 mm) (Eq. 3a)."""
+def _problems(n=8, seed=3, gaps=False, kp=False):
+    """Synthetic grasps; ``gaps``: every other contact gets a gap U(0, 1 mm) (Eq. 3a);
+    ``kp``: joint stiffness K_p ~ U(1, 8) N m/rad per joint (Eq. 2a)."""
     rng = np.random.default_rng(seed)
     objs = object_set()
     out = []
@@ -32,6 +33,8 @@ def _problems(n=8, seed=3, gaps=False):
             g = rng.uniform(0.0, 1e-3, pb.n_contacts)
             g[::2] = 0.0
             pb = pb.with_gaps(g)
+        if kp:
+            pb = pb.with_joint_stiffness(rng.uniform(1.0, 8.0, pb.n_joints))
         out.append(pb)
     return out
 
@@ -135,15 +138,17 @@ def _polish_args(pb, w):
     return conv, (np.ascontiguousarray(a_mat), np.ascontiguousarray(pb.n_contact_hand),
                   np.ascontiguousarray(pb.gap_m), np.ascontiguousarray(pb.mu_contacts),
                   float(pb.k_n_per_m),
-                  np.ascontiguousarray(pb.J_hand), np.ascontiguousarray(pb.G), s,
+                  np.ascontiguousarray(pb.J_hand), solver._kp_arg(pb),
+                  np.ascontiguousarray(pb.G), s,
                   np.asarray(w, dtype=float), float(ws), float(conv))
 
 
-@pytest.mark.parametrize("gaps", [False, True])
+@pytest.mark.parametrize("gaps,kp", [(False, False), (True, False), (False, True),
+                                     (True, True)])
 @pytest.mark.parametrize("tau_objective", [True, False])
-def test_polish_eval_matches_numpy(tau_objective, gaps):
+def test_polish_eval_matches_numpy(tau_objective, gaps, kp):
     rng = np.random.default_rng(1)
-    for pb in _problems(gaps=gaps):
+    for pb in _problems(gaps=gaps, kp=kp):
         w = gravity_wrench(2.0, [0.1, -0.2, -1.0] / np.linalg.norm([0.1, -0.2, -1.0]))
         conv, args = _polish_args(pb, w)
         for _ in range(10):
@@ -202,12 +207,12 @@ def test_einsum_path_cache_gives_einsums_numbers():
                 -np.einsum("iac,bicd,idl->bal", pb.G_blocks, dfdd, pb.J_blocks, optimize=True))
 
 
-@pytest.mark.parametrize("gaps", [False, True])
-def test_solver_gives_the_same_solutions_on_both_implementations(gaps):
+@pytest.mark.parametrize("gaps,kp", [(False, False), (True, False), (False, True)])
+def test_solver_gives_the_same_solutions_on_both_implementations(gaps, kp):
     g = np.array([0.0, 0.3, -1.0]) / np.linalg.norm([0.0, 0.3, -1.0])
     opts = solver.SolverOptions(max_iter=10)
     n_opt = 0
-    for i, pb in enumerate(_problems(6, seed=11, gaps=gaps)):
+    for i, pb in enumerate(_problems(6, seed=11, gaps=gaps, kp=kp)):
         w = gravity_wrench(1.0 + i, g)
         new = solver.solve(pb, w, np.random.default_rng(i), opts)
         ref = solver.solve(pb, w, np.random.default_rng(i), replace(opts, reference=True))

@@ -17,6 +17,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             extra["contact_threshold_m"] = 1e-3 * args.contact_threshold_mm
         if args.gap_window_mm is not None:
             extra["gap_window_m"] = 1e-3 * args.gap_window_mm
+        if args.joint_stiffness is not None:
+            extra["joint_stiffness_nm_per_rad"] = args.joint_stiffness
         cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp,
                           wrench_labels_per_grasp=args.wrench_labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
@@ -91,6 +93,10 @@ def add_parser(subparsers) -> None:
     g.add_argument("--gap-window-mm", type=float, default=None,
                    help="label with the continuous contact model: every potential point within "
                         "this window (mm, e.g. 3) with its gap (default: off, the threshold)")
+    g.add_argument("--joint-stiffness", type=float, default=None, metavar="NM_PER_RAD",
+                   help="label the commanded torques of the joint impedance controller, "
+                        "tau_c = J^T f + k_p dq (N m/rad; the simulation's k_p is 5; default: "
+                        "off, tau = J^T f)")
     g.add_argument("--ycb", choices=("all", "none"), default="all",
                    help="all: every YCB object is in the dataset (default; ds_v1-ds_v3); "
                         "none: procedural objects only")

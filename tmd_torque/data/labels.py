@@ -11,7 +11,9 @@ produced them:
    what the network sees and what is labelled: contacts = potential points within
    ``contact_threshold_m`` (0.25 mm by default, ``tmd_torque.grasps.contacts``; the sampler
    plans with the same threshold; ``problem_from_grasp``; or, with ``gap_window_m`` set, every
-   potential point within the window with its gap, ``grasps.contacts``), F_g^max by
+   potential point within the window with its gap, ``grasps.contacts``; with
+   ``joint_stiffness_nm_per_rad`` set, the torques commanded through the joint impedance,
+   tau_c = J^T f + K_p dq, Eq. 2a of ``optimizer.model``), F_g^max by
    ``tmd_torque.optimizer.fg_max`` (gravity along the object's -z).
 3. Per grasp, K values F_g,jk ~ U(0.1 N, min(20 N, F_g^max)) (paper: one; K >= 4 here), each
    with the optimizer's minimal torques tau_jk (Eq. 6; status, objective, residuals, rigid-bound
@@ -80,6 +82,11 @@ class LabelConfig:
     #: point within it with its gap, for F_g^max and the labels of the closed grasp (the
     #: sampler keeps its threshold). Recorded in manifests only when set.
     gap_window_m: float | None = None
+    #: joint stiffness K_p (N m/rad) of the labels' torques: None (default), the paper's
+    #: tau = J^T f; a value (the evaluation's ``SimSettings.k_p_nm_per_rad`` = 5): the
+    #: commanded torques tau_c = J^T f + K_p dq of the impedance controller (Eq. 2a of
+    #: ``optimizer.model``), for F_g^max and the labels. Recorded in manifests only when set.
+    joint_stiffness_nm_per_rad: float | None = None
     #: external-wrench labels per labelled grasp (module docstring, step 4); 0: none
     wrench_labels_per_grasp: int = 0
     #: largest |F| of a random external wrench (N)
@@ -98,6 +105,11 @@ class LabelConfig:
                 or not isinstance(self.gap_window_m, (int, float))
                 or not 0 < self.gap_window_m <= 0.01):
             raise ValueError("gap_window_m must be None or lie in (0, 0.01] m")
+        kp = self.joint_stiffness_nm_per_rad
+        if kp is not None and (isinstance(kp, bool) or not isinstance(kp, (int, float))
+                               or not (math.isfinite(kp) and kp > 0)):
+            raise ValueError(f"joint_stiffness_nm_per_rad must be None or a finite number > 0 "
+                             f"(N m/rad), got {kp!r}")
         if not (0 < self.f_g_min_n < self.f_g_cap_n) or not (
                 self.grasp_budget_s is None or self.grasp_budget_s > 0):
             raise ValueError("need 0 < f_g_min_n < f_g_cap_n and grasp_budget_s None or > 0")
@@ -113,6 +125,8 @@ class LabelConfig:
         d = asdict(self)
         if self.gap_window_m is None:
             d.pop("gap_window_m")
+        if self.joint_stiffness_nm_per_rad is None:
+            d.pop("joint_stiffness_nm_per_rad")
         if self.wrench_labels_per_grasp == 0:
             for k in _WRENCH_CONFIG:
                 d.pop(k)
@@ -197,7 +211,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
                 f_g_rng=np.random.default_rng([cfg.seed, oseed, 2, j]), n_loads=K,
                 f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n, fg_max_rtol=cfg.fg_max_rtol,
                 fg_max_solves=cfg.fg_max_solves, fg_max_time_s=cfg.grasp_budget_s,
-                solver_options=solver_options, gap_window_m=cfg.gap_window_m)
+                solver_options=solver_options, gap_window_m=cfg.gap_window_m,
+                joint_stiffness_nm_per_rad=cfg.joint_stiffness_nm_per_rad)
             times["closing_s"] += b.closing_s
             times["fg_max_s"] += b.fg_max_s
             sim, closed, problem, g_dir, fm = b.sim, b.closed, b.problem, b.g_dir_hand, b.fg_max

@@ -14,7 +14,10 @@ package ``clarabel``). Every force of an elastic solution (Eqs. 3-5) satisfies t
 so the optimum here is a LOWER bound of the elastic optimum; with one contact per finger and
 invertible finger Jacobians every cone force is reachable by the springs and the two coincide.
 Contacts with gaps (``GraspProblem.gap_m``, Eq. 3a of ``model``) enter as if touching: the
-bound stays a lower bound (a gap only restricts which forces the springs reach).
+bound stays a lower bound (a gap only restricts which forces the springs reach). With joint
+stiffness (Eq. 2a of ``model``: commanded torques tau_c = J^T f + K_p dq) the problem here
+ignores K_p dq: its optimum bounds ||J^T f||, NOT ||tau_c||, and its F_g^max is no upper bound
+of the grasp's (K_p dq may cancel part of J^T f), so the solver certifies nothing then.
 A second implementation by scipy's SLSQP (smooth cones mu^2 f_n^2 >= ||f_t||^2) exists for
 cross-checks and for installations without Clarabel.
 
@@ -302,6 +305,9 @@ def mode_socp_duals(problem: GraspProblem, wrench, modes: np.ndarray,
     c_i = n_i (stick) or n_i + mu_i u_i (slide), and the constraints are affine too (their
     right-hand sides carry g_i); with g = 0 everything is linear as in the paper's model.
 
+    With joint stiffness (``GraspProblem.joint_stiffness_nm_per_rad``) the commanded torques
+    tau_c = J^T f + K_p dq (Eq. 2a of ``model``) stay affine in v (K_p dq is linear).
+
     Equilibrium (1), the torque limits (2) and the objective (6) are then linear/quadratic in v:
     a convex SOCP (Clarabel). Every solution satisfies the full non-linear model exactly, so it
     is an upper bound of the elastic optimum within reach of that mode. The limits are tightened
@@ -377,6 +383,9 @@ def mode_socp_duals(problem: GraspProblem, wrench, modes: np.ndarray,
             zero_rows.append(np.cross(n_i, u) @ a_blk[i])        # (n x u).e = 0
     f_of_z = f_blk.reshape(3 * n_c, n_v)
     tau_of_z = problem.J_hand.T @ f_of_z
+    if problem.has_joint_stiffness:  # tau_c = J^T f + K_p dq (Eq. 2a), dq = (W / k) z[:L]
+        tau_of_z = tau_of_z.copy()
+        tau_of_z[:, :n_j] += np.diag(problem.joint_stiffness_nm_per_rad / problem.k_n_per_m)
     q_mat = tau_of_z.T @ tau_of_z if objective == "tau_sq" else f_of_z.T @ f_of_z
     q_mat = q_mat + 1e-10 * max(np.trace(q_mat), 1e-12) / n_v * np.eye(n_v)
     f0 = f_off.reshape(3 * n_c)

@@ -14,6 +14,11 @@ property of the grasp. With contact gaps (``GraspProblem.gap_m``, Eq. 3a of ``mo
 is homogeneous only with the gaps scaled too (Eq. 5a): a rescaled copy then holds the rescaled
 load against other gaps, fails its verification and is not offered, so the bracket's lower end
 comes from the solves at their own loads (a verified point is never optimistic either way).
+With joint stiffness (Eq. 2a of ``model``, tau_c = J^T f + K_p dq) the law stays homogeneous
+(K_p dq is linear), so rescaled copies work as without it, but the rigid bound R of step 1 is
+no upper bound of the grasp's F_g^max any more (K_p dq may cancel part of J^T f): the search
+still stops at R, so the result stays a verified, conservative F_g^max, and ``upper_bound_n``
+is then only the end of the searched bracket.
 
 Procedure (documented choice):
 1. Rigid bound R: ``convex.convex_fg_max`` (an SOCP), cross-checked by the rigid torque problem

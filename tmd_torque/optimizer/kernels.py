@@ -112,15 +112,16 @@ def contact_forces(d, n, gap, mu, k, want_jac):
 
 
 @numba.njit(**_JIT)
-def polish_eval(v, a_mat, n, gap, mu, k, j_hand, g_mat, s, wrench, w_scale, conv,
+def polish_eval(v, a_mat, n, gap, mu, k, j_hand, kp, g_mat, s, wrench, w_scale, conv,
                 tau_objective):
     """One point of ``solver.polish_slsqp`` (its docstring has the problem).
 
     v = z conv = [dq; dx / s] (n_v,); d = A v (Eq. 3 with the scaled dx); f, df/dd from Eqs.
     (3a)-(5) with the gaps ``gap`` (m); df/dz = (df/dd) A conv. Returns
     (obj, dobj, res, dres, tau, dtau):
-        tau = J^T f,  res = s (w + G f) / W,  obj = |tau|^2 / W^2 (or |f|^2 / W^2)
-    and their derivatives in z, W = ``w_scale``.
+        tau = J^T f + K_p dq,  res = s (w + G f) / W,  obj = |tau|^2 / W^2 (or |f|^2 / W^2)
+    and their derivatives in z, W = ``w_scale``; ``kp`` (L,) the joint stiffness K_p of Eq.
+    (2a) (N m/rad), or an empty array for none (then tau = J^T f, Eq. 2, bit for bit).
     """
     n_c = n.shape[0]
     n_v = v.shape[0]
@@ -141,6 +142,10 @@ def polish_eval(v, a_mat, n, gap, mu, k, j_hand, g_mat, s, wrench, w_scale, conv
     jt = j_hand.T
     tau = jt @ f
     dtau = jt @ dfdz
+    if kp.shape[0] > 0:  # K_p dq (Eq. 2a): dq = v[:L], d dq / dz = conv
+        for j in range(kp.shape[0]):
+            tau[j] += kp[j] * v[j]
+            dtau[j, j] += kp[j] * conv
     gf = g_mat @ f
     res = np.empty(6)
     for a in range(6):

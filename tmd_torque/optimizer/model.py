@@ -1,4 +1,5 @@
-"""Elastic hand-object contact model of the paper, Sec. III-A, Eqs. (1)-(6), with contact gaps.
+"""Elastic hand-object contact model of the paper, Sec. III-A, Eqs. (1)-(6), with contact gaps
+and (optionally) the joint stiffness of the impedance controller.
 
 Problem. A grasp has N point contacts i with position p_i and OUTWARD object surface normal n_i
 (hand frame). The hand exerts the force f_i on the object at p_i. With the grasp matrix
@@ -13,6 +14,19 @@ and the joint torques that hold the contact forces are
 
 J (3N x L) being the contact Jacobian (linear velocity of the hand's contact points with respect to
 the L actuated joint velocities).
+
+Joint stiffness (``GraspProblem.joint_stiffness_nm_per_rad``, K_p = diag(k_p), N m/rad; None:
+the paper's model, Eq. 2). The hand applies a commanded torque tau_c through its joint impedance
+controller, q_d = tau_c / k_p + q_m (Eq. 8 of ``control.impedance``, q_m the joint angles of the
+grasp, when the torques are applied). In the static equilibrium the joints sit at q_m + dq, so
+the motors exert k_p (q_d - q) = tau_c - K_p dq, and that torque balances the contacts:
+tau_c - K_p dq = J^T f. The torque to COMMAND is therefore
+
+    tau_c = J^T f + K_p dq,                                                             (2a)
+
+and with joint stiffness the objective (6) and the torque limits apply to tau_c (``tau`` below
+means tau_c where K_p is set). A joint displacement now costs torque: closing a gap g with a
+lever r costs about k_p g / r. Without K_p the displacements dq are free (Eq. 2).
 
 Springs at the contacts. Small displacements of the object dx = [dv; dw] (m, rad; a twist about c)
 and of the joints dq (rad) load the contact springs with
@@ -53,14 +67,23 @@ the gaps scaled too, (s dq, s dx) holds s w against gaps s g with forces s f:
 
     solve(w, tau_lim, g) = W solve(w / W, tau_lim / W, g / W).                          (5a)
 
-Without gaps (g = 0) the optimal torques therefore do not depend on k (only dq and dx scale with
-1/k) and, without active torque limits, scale linearly with the wrench magnitude. With gaps
+K_p dq is linear in dq, so Eq. (5a) holds with joint stiffness too. Without gaps (g = 0) and
+without K_p the optimal torques therefore do not depend on k (only dq and dx scale with 1/k)
+and, without active torque limits, scale linearly with the wrench magnitude. With gaps
 they do depend on k: a gap g_i corresponds to a force scale k g_i, the force one would need to
 close it by deforming another spring of the same link. The project plans with
 ``DEFAULT_K_N_PER_M`` = 1000 N/m, the fingertip compliance of silicone tips and of the
 simulation: MuJoCo's soft hand-object contacts of the closed grasps of the benchmark set carry
 a median 0.41 N at a median depth of 0.54 mm (normal force / depth: median 740 N/m;
-docs/GROUND_TRUTH.md section 11), i.e. about 1 mm per N.
+docs/GROUND_TRUTH.md section 11), i.e. about 1 mm per N. With K_p the optimal torques depend
+on k even without gaps: a contact's spring and the joint's spring are in series, and the K_p dq
+of Eq. (2a) holding a force f_i at lever r is about k_p f_i / (k r^2).
+
+Lower bound. The rigid optimum min ||J^T f|| (``convex.solve_convex``) bounds ||J^T f|| of
+every elastic solution, but NOT ||tau_c|| of Eq. (2a): K_p dq may cancel part of J^T f (a
+joint that the object pushes open, dq against J^T f, is held by the controller's spring as well
+as by the command). With joint stiffness the solver therefore never reports a solution as
+certified optimal, and the rigid F_g^max only bounds the F_g^max search, not the grasp.
 
 Objective (6): sum_j tau_j^2; alternatives (sum_i ||f_i||^2) are selected by name, see
 ``OBJECTIVES``.
@@ -99,6 +122,27 @@ def _finite_array(name: str, value, shape: tuple) -> np.ndarray:
     return arr
 
 
+def validate_joint_stiffness(value, n_joints: int) -> np.ndarray | None:
+    """K_p (N m/rad) as None or a read-only (L,) array: a scalar or (L,), finite and > 0, else a
+    one-line ``ValueError``."""
+    if value is None:
+        return None
+    try:
+        arr = np.array(value, dtype=float, copy=True)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"joint_stiffness_nm_per_rad must be a number or an ({n_joints},) "
+                         f"array, got {value!r}") from exc
+    if arr.ndim == 0:
+        arr = np.full(n_joints, float(arr))
+    if arr.shape != (n_joints,):
+        raise ValueError(f"joint_stiffness_nm_per_rad must be a scalar or have shape "
+                         f"({n_joints},), got {arr.shape}")
+    if not (np.all(np.isfinite(arr)) and np.all(arr > 0.0)):
+        raise ValueError(f"joint_stiffness_nm_per_rad must be finite and > 0, got {value!r}")
+    arr.setflags(write=False)
+    return arr
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """[v]x for v (..., 3): the matrices with [v]x a = v x a, shape (..., 3, 3)."""
     v = np.asarray(v, dtype=float)
@@ -130,6 +174,10 @@ class GraspProblem:
         gap_m: (N,) gap g_i >= 0 (m) of each contact (Eq. 3a): the distance the hand's point
             must move along -n_i before its spring engages; None (default): zeros, the paper's
             touching contacts (then every result is bit-identical to the gap-free model).
+        joint_stiffness_nm_per_rad: K_p (N m/rad) of the joint impedance controller that
+            applies the torques, a scalar or (L,), finite and > 0: the commanded torques are
+            tau_c = J^T f + K_p dq (Eq. 2a). None (default): the paper's tau = J^T f (Eq. 2),
+            bit for bit. Stored as None or a read-only (L,) array.
 
     N = 0 is allowed (the solver then reports status 'infeasible', reason 'no_contacts').
     Arrays are copied and made read-only; bad input raises ``ValueError``.
@@ -144,6 +192,7 @@ class GraspProblem:
     k_n_per_m: float = DEFAULT_K_N_PER_M
     mu: float | np.ndarray = DEFAULT_MU
     gap_m: np.ndarray | None = None
+    joint_stiffness_nm_per_rad: float | np.ndarray | None = None
 
     def __post_init__(self):
         p = np.asarray(self.p_contact_hand_m, dtype=float)
@@ -194,9 +243,11 @@ class GraspProblem:
             if not (np.all(np.isfinite(gap_arr)) and np.all(gap_arr >= 0.0)):
                 raise ValueError("gap_m must be finite and >= 0 (m)")
             gap = _finite_array("gap_m", gap_arr, (n_c,))
+        kp = validate_joint_stiffness(self.joint_stiffness_nm_per_rad, n_j)
         for name, val in (("p_contact_hand_m", p), ("n_contact_hand", n), ("J_hand", J),
                           ("com_hand_m", com), ("tau_min_nm", lo), ("tau_max_nm", hi),
-                          ("k_n_per_m", k), ("mu", mu), ("gap_m", gap)):
+                          ("k_n_per_m", k), ("mu", mu), ("gap_m", gap),
+                          ("joint_stiffness_nm_per_rad", kp)):
             object.__setattr__(self, name, val)
 
     def with_limits(self, tau_min_nm=None, tau_max_nm=None) -> "GraspProblem":
@@ -211,6 +262,16 @@ class GraspProblem:
         """The same grasp with other gaps (N,) (m), e.g. g / W for the unit-load problem of
         Eq. (5a)."""
         return replace(self, gap_m=gap_m)
+
+    def with_joint_stiffness(self, k_p_nm_per_rad) -> "GraspProblem":
+        """The same grasp with the joint stiffness K_p (N m/rad, scalar or (L,); None: the
+        paper's model) of Eq. (2a)."""
+        return replace(self, joint_stiffness_nm_per_rad=k_p_nm_per_rad)
+
+    @property
+    def has_joint_stiffness(self) -> bool:
+        """Torques are commanded through K_p: tau_c = J^T f + K_p dq (Eq. 2a)."""
+        return self.joint_stiffness_nm_per_rad is not None
 
     @property
     def has_gaps(self) -> bool:
@@ -399,8 +460,20 @@ def equilibrium_residual(problem: GraspProblem, f: np.ndarray, wrench: np.ndarra
 
 
 def joint_torques(problem: GraspProblem, f: np.ndarray) -> np.ndarray:
-    """tau = J^T f (Eq. 2), (B, L) N m, for forces f (B, N, 3)."""
+    """tau = J^T f (Eq. 2), (B, L) N m, for forces f (B, N, 3): the torque the contacts load
+    the joints with (without joint stiffness also the commanded torque)."""
     return f.reshape(f.shape[0], -1) @ problem.J_hand
+
+
+def commanded_torques(problem: GraspProblem, f: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """The torques to command, (B, L) N m, for forces f (B, N, 3) at joint displacements dq
+    (B, L) rad: tau_c = J^T f + K_p dq (Eq. 2a) with joint stiffness, else J^T f (Eq. 2), bit
+    for bit."""
+    tau = joint_torques(problem, f)
+    kp = problem.joint_stiffness_nm_per_rad
+    if kp is not None:
+        tau = tau + np.asarray(dq, dtype=float).reshape(tau.shape) * kp[None, :]
+    return tau
 
 
 def objective_tau_sq(tau_nm: np.ndarray, f: np.ndarray) -> np.ndarray:

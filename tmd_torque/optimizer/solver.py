@@ -52,6 +52,13 @@ Strategy.
    seed 7, grasp 5, rigid bound 3.09 N): directly the search said 'wrench_not_resistible' at
    0.5 N and 3.0 N and stopped at 4.4 x the rigid bound at 0.3 N (it certified 0.7-2 N);
    normalized it certified all of them.
+7. Joint stiffness (``GraspProblem.joint_stiffness_nm_per_rad``, Eq. 2a of ``model``): every
+   torque computed from (dq, dx) is the commanded tau_c = J^T f + K_p dq (``_evaluate``,
+   ``verify_point``, the polish kernels, ``convex.mode_socp_duals``); the objective and the
+   limits apply to it. The rigid optimum is then no lower bound of ||tau_c||, so nothing is
+   certified (``certified_optimal`` False, the search never stops at the bound, and
+   ``convex_objective`` is the rigid optimum for reference only). The starts (a)-(c) match the
+   rigid forces f* as without K_p; the local search and CMA-ES see the full cost.
 
 Infeasible reasons: 'no_contacts' (N = 0), 'wrench_not_resistible' (no candidate had an
 equilibrium, or the rigid problem without limits is infeasible), 'torque_limits' (equilibria exist
@@ -74,10 +81,10 @@ from tmd_torque.optimizer.model import (
     OBJECTIVES,
     GraspProblem,
     _displacements,
+    commanded_torques,
     contact_forces,
     contact_forces_reference,
     equilibrium_residual,
-    joint_torques,
     residual_jacobian_dx,
     validate_wrench,
 )
@@ -189,7 +196,8 @@ class Solution:
     iterations: int
     wall_time_s: float
     message: str                 # '' or the infeasibility reason
-    convex_objective: float = float("nan")  # rigid lower bound (same objective), nan if none
+    #: rigid optimum (same objective), nan if none: a lower bound only without joint stiffness
+    convex_objective: float = float("nan")
     certified_optimal: bool = False  # objective within certify_rtol of the rigid lower bound
     stopped_by: str = ""  # 'certified', 'converged', 'max_iter', 'time', 'no_search', 'rescued'
 
@@ -355,7 +363,7 @@ def _evaluate(problem, dq, w, opts, obj_scale, dx0=None, tol_n=None) -> _Eval:
                            max_iter=opts.newton_max_iter, reference=opts.reference)
     d = _displacements(problem, dq, eq.dx)
     st = contact_forces(problem, d, reference=opts.reference)
-    tau = joint_torques(problem, st.f_n)
+    tau = commanded_torques(problem, st.f_n, dq)
     obj = OBJECTIVES[opts.objective](tau, st.f_n)
     viol = np.sum(np.maximum(tau - problem.tau_max_nm, 0) + np.maximum(problem.tau_min_nm - tau,
                                                                        0), axis=1)
@@ -420,7 +428,8 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
     args = (np.ascontiguousarray(a_mat), np.ascontiguousarray(problem.n_contact_hand),
             np.ascontiguousarray(problem.gap_m), np.ascontiguousarray(problem.mu_contacts),
             float(k),
-            np.ascontiguousarray(problem.J_hand), np.ascontiguousarray(problem.G), s,
+            np.ascontiguousarray(problem.J_hand), _kp_arg(problem),
+            np.ascontiguousarray(problem.G), s,
             np.ascontiguousarray(wrench, dtype=float), float(w_scale), float(conv),
             objective == "tau_sq")
 
@@ -452,7 +461,13 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
     return v[:n_j], v[n_j:] * s
 
 
-def polish_eval_numpy(v, a_mat, n, gap, mu, k, j_hand, g_mat, s, wrench, w_scale, conv,
+def _kp_arg(problem: GraspProblem) -> np.ndarray:
+    """K_p (L,) of Eq. (2a) for the polish kernels, an empty array without joint stiffness."""
+    kp = problem.joint_stiffness_nm_per_rad
+    return np.zeros(0) if kp is None else np.ascontiguousarray(kp, dtype=float)
+
+
+def polish_eval_numpy(v, a_mat, n, gap, mu, k, j_hand, kp, g_mat, s, wrench, w_scale, conv,
                       tau_objective):
     """``kernels.polish_eval`` in numpy (the reference formulation of the compiled kernel,
     ``SolverOptions.reference``): the same inputs and outputs."""
@@ -464,6 +479,11 @@ def polish_eval_numpy(v, a_mat, n, gap, mu, k, j_hand, g_mat, s, wrench, w_scale
     dfdz = np.einsum("nij,njk->nik", st.dfdd[0], a_blocks).reshape(3 * n_c, -1) * conv
     tau = j_hand.T @ f
     dtau = j_hand.T @ dfdz
+    if kp.shape[0] > 0:  # K_p dq (Eq. 2a of ``model``), dq = v[:L]
+        n_j = kp.shape[0]
+        tau = tau + kp * v[:n_j]
+        dtau = dtau.copy()
+        dtau[:, :n_j] = dtau[:, :n_j] + np.diag(kp) * conv
     res = s * (wrench + g_mat @ f) / w_scale
     dres = s[:, None] * (g_mat @ dfdz) / w_scale
     if tau_objective:
@@ -697,7 +717,12 @@ def _infeasible(problem, message, t0, iters=0, conv_obj=float("nan"), stopped_by
                     time.perf_counter() - t0, message, conv_obj, False, stopped_by)
 
 
-def _is_certified(objective: float, conv_obj: float, rtol: float, obj_scale: float) -> bool:
+def _is_certified(objective: float, conv_obj: float, rtol: float, obj_scale: float,
+                  problem: GraspProblem | None = None) -> bool:
+    """The objective reaches the rigid lower bound. Never with joint stiffness: the rigid
+    optimum bounds ||J^T f||, not ||J^T f + K_p dq|| (Eq. 2a of ``model``)."""
+    if problem is not None and problem.has_joint_stiffness:
+        return False
     return bool(np.isfinite(conv_obj) and objective <= conv_obj * (1.0 + rtol)
                 + 1e-14 * obj_scale)
 
@@ -740,7 +765,7 @@ def _package(problem, dq, w, opts, obj_scale, dx0, iters, t0, conv_obj,
     tau = ev.tau[0]
     margin = float(np.min(np.minimum(problem.tau_max_nm - tau, tau - problem.tau_min_nm)))
     obj = float(ev.obj[0])
-    cert = _is_certified(obj, conv_obj, opts.certify_rtol, obj_scale)
+    cert = _is_certified(obj, conv_obj, opts.certify_rtol, obj_scale, problem)
     return Solution("optimal", tau, obj, dq.copy(), ev.dx[0].copy(), st.f_n[0],
                     float(np.linalg.norm(res[0:3])), float(np.linalg.norm(res[3:6])), margin,
                     int(st.in_contact[0].sum()), int(st.sliding[0].sum()), iters,
@@ -769,13 +794,13 @@ def verify_point(problem: GraspProblem, dq, dx, wrench, tol_n: float = 1e-9,
     res = equilibrium_residual(problem, st.f_n, w)[0]
     if not np.sum((_scales(problem) * res) ** 2) <= tol_n**2:
         return None
-    tau = joint_torques(problem, st.f_n)[0]
+    tau = commanded_torques(problem, st.f_n, dq[None])[0]
     margin = float(np.min(np.minimum(problem.tau_max_nm - tau, tau - problem.tau_min_nm)))
     if not margin >= 0.0:
         return None
     obj = float(OBJECTIVES[objective](tau[None], st.f_n)[0])
     scale = max(_wrench_scale(problem, w), 1e-300)
-    cert = _is_certified(obj, convex_objective, certify_rtol, scale**2 * 1e-12)
+    cert = _is_certified(obj, convex_objective, certify_rtol, scale**2 * 1e-12, problem)
     return Solution("optimal", tau, obj, dq.copy(), dx.copy(), st.f_n[0],
                     float(np.linalg.norm(res[0:3])), float(np.linalg.norm(res[3:6])), margin,
                     int(st.in_contact[0].sum()), int(st.sliding[0].sum()), 0, 0.0, "",
@@ -852,7 +877,7 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
     def certified() -> bool:
         """The best point reaches the rigid lower bound: globally optimal, stop searching."""
         return opts.certify and _is_certified(best["fit"], conv_obj, opts.certify_rtol,
-                                              obj_scale)
+                                              obj_scale, problem)
 
     def stop() -> bool:
         return certified() or out_of_time()

@@ -172,6 +172,9 @@ def evaluate_grasp(grasp: Grasp, obj, index: int, cfg: EvalConfig, sources: dict
     rec.update(f_g_n=f_g, skipped=None, methods={})
     noise = cfg.noise
     for name, source in sources.items():
+        set_settings = getattr(source, "set_sim_settings", None)
+        if set_settings is not None:  # sources that plan with the controller's k_p
+            set_settings(cfg.settings)
         set_noise = getattr(source, "set_sensor_noise", None)
         if set_noise is not None:  # the cached sources are reused: set (or clear) every time
             set_noise(noise, (cfg.seed, index))

@@ -834,16 +834,19 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
                     fg_max_rtol: float | None = None, fg_max_solves: int = 12,
                     fg_max_time_s: float | None = None, solver_options=None,
                     gap_window_m: float | None = None,
-                    fg_max_stop_at_n: float | None = None) -> BoundedGrasp:
+                    fg_max_stop_at_n: float | None = None,
+                    joint_stiffness_nm_per_rad=None) -> BoundedGrasp:
     """The step shared by the label generator and the evaluation (paper Sec. IV-B, V-B):
 
     1. close the grasp in the protocol (``GraspSimulation(grasp, obj, seed).close()``, steps
        1-3 of the module docstring);
     2. the problem of the CLOSED grasp (measured q, actual hand pose; contacts within
-       ``threshold_m``, or within ``gap_window_m`` with their gaps where it is set,
-       ``problem_from_grasp``) and its F_g^max (``optimizer.fg_max`` with
-       ``fg_max_rng``, gravity along the object's -z, the solver's ``solver_options``: None for
-       the defaults);
+       ``threshold_m``, or within ``gap_window_m`` with their gaps where it is set; with
+       ``joint_stiffness_nm_per_rad`` K_p set, the commanded torques tau_c = J^T f + K_p dq of
+       Eq. 2a of ``optimizer.model``, e.g. ``settings.k_p_nm_per_rad``;
+       ``problem_from_grasp``) and its F_g^max (``optimizer.fg_max`` with ``fg_max_rng``,
+       gravity along the object's -z, the solver's ``solver_options``: None for the
+       defaults);
     3. if F_g^max >= ``f_g_min_n``: F_g ~ U(F_g,min, min(F_g,cap, F_g^max)) from ``f_g_rng``
        (``draw_f_g_n``; ``n_loads`` draws, or one float for None), else ``f_g_n`` None.
 
@@ -862,7 +865,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     closed = sim.close()
     closing_s = time.perf_counter() - t
     problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin, threshold_m=threshold_m,
-                                        gap_window_m=gap_window_m)
+                                        gap_window_m=gap_window_m,
+                                        joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad)
     t = time.perf_counter()
     kw = {} if fg_max_rtol is None else {"rtol": fg_max_rtol}
     fm = fg_max(problem, g_dir, fg_max_rng, solver_options, max_solves=fg_max_solves,

@@ -101,13 +101,18 @@ class OptimizerSolver:
             window (m, e.g. ``grasps.contacts.DEFAULT_GAP_WINDOW_M``): every potential point
             within it with its gap, the continuous contact model (``grasps.contacts``).
         k_n_per_m: contact stiffness of the plan (N/m; None: ``model.DEFAULT_K_N_PER_M``); it
-            matters with gaps only (``optimizer.model``, Eq. 5a).
+            matters with gaps or joint stiffness only (``optimizer.model``, Eq. 5a).
+        joint_stiffness_nm_per_rad: None (default): the paper's tau = J^T f; K_p (N m/rad): the
+            torques to command through the joint impedance controller, tau_c = J^T f + K_p dq
+            (``optimizer.model``, Eq. 2a).
     """
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
                  friction_factor: float | None = None, kin=None, record_links: bool = False,
-                 gap_window_m: float | None = None, k_n_per_m: float | None = None):
+                 gap_window_m: float | None = None, k_n_per_m: float | None = None,
+                 joint_stiffness_nm_per_rad=None):
         from tmd_torque.hand.kinematics import HandKinematics
+        from tmd_torque.optimizer.model import validate_joint_stiffness
         from tmd_torque.optimizer.solver import SolverOptions
 
         self.options = options or SolverOptions()
@@ -118,6 +123,8 @@ class OptimizerSolver:
         self.kin = kin if kin is not None else HandKinematics()
         self.gap_window_m = None if gap_window_m is None else float(gap_window_m)
         self.k_n_per_m = k_n_per_m
+        validate_joint_stiffness(joint_stiffness_nm_per_rad, 12)  # one-line ValueError
+        self.joint_stiffness_nm_per_rad = joint_stiffness_nm_per_rad
         #: with ``record_links``, each solve of a grasp also finds the link of each contact
         self.record_links = bool(record_links)
         #: the solution of the latest solve (for reports) and the link of each of its contacts
@@ -130,9 +137,10 @@ class OptimizerSolver:
         from tmd_torque.grasps.problem import problem_from_grasp
 
         kw = {} if self.k_n_per_m is None else {"k_n_per_m": float(self.k_n_per_m)}
-        problem, g_dir = problem_from_grasp(grasp, obj, self.kin, mu=self.mu,
-                                            friction_factor=self.friction_factor,
-                                            gap_window_m=self.gap_window_m, **kw)
+        problem, g_dir = problem_from_grasp(
+            grasp, obj, self.kin, mu=self.mu, friction_factor=self.friction_factor,
+            gap_window_m=self.gap_window_m,
+            joint_stiffness_nm_per_rad=self.joint_stiffness_nm_per_rad, **kw)
         links = None
         if self.record_links:
             from tmd_torque.grasps.contacts import grasp_contacts
@@ -266,6 +274,36 @@ class OptimizerTorques(OptimizerSolver, PredictorSource):
         if self.contacts == "model":
             return PredictorSource.__call__(self, closed, f_g_n)
         return self.torques(self.solve_closed(closed, f_g_n), f_g_n, closed.obj.name)
+
+
+class OptimizerKpTorques(OptimizerTorques):
+    """Torque source ``optimizer_kp``: ``OptimizerTorques`` whose torques are the ones to
+    command through the joint impedance controller, tau_c = J^T f + K_p dq (``optimizer.model``,
+    Eq. 2a), with the controller's own k_p: that of the ``SimSettings`` the evaluation runs with
+    (``set_sim_settings``, called by ``sim.evaluate`` before each grasp; until then the
+    default ``control.impedance.DEFAULT_K_P_NM_PER_RAD``). ``gap_window_m``: the continuous
+    contact model as ``optimizer_gap`` (sources ``optimizer_gap_kp``,
+    ``optimizer_gap_w<mm>_kp``)."""
+
+    def __init__(self, options=None, seed: int = 0, mu: float | None = None,
+                 friction_factor: float | None = None, gap_window_m: float | None = None,
+                 k_n_per_m: float | None = None):
+        from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD
+
+        if k_n_per_m is not None and not (np.isfinite(k_n_per_m) and k_n_per_m > 0):
+            raise ValueError(f"k_n_per_m must be finite and > 0, got {k_n_per_m!r}")
+        OptimizerTorques.__init__(self, options, seed=seed, mu=mu,
+                                  friction_factor=friction_factor, contacts="model",
+                                  gap_window_m=gap_window_m, k_n_per_m=k_n_per_m)
+        self.joint_stiffness_nm_per_rad = float(DEFAULT_K_P_NM_PER_RAD)
+
+    def set_sim_settings(self, settings) -> None:
+        """Plan with the k_p (N m/rad) of ``settings`` (a ``sim.settings.SimSettings``)."""
+        from tmd_torque.optimizer.model import validate_joint_stiffness
+
+        kp = float(settings.k_p_nm_per_rad)
+        validate_joint_stiffness(kp, 12)
+        self.joint_stiffness_nm_per_rad = kp
 
 
 class OptimizerGapTorques(OptimizerTorques):

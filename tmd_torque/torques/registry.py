@@ -165,21 +165,28 @@ def _error_scaled_entry(name: str) -> Entry | None:
 
 
 #: ``optimizer_gap_w<mm>``, ``optimizer_gap_k<k>``, ``optimizer_gap_w<mm>_k<k>``: the continuous
-#: contact model with a gap window of <mm> mm and / or the contact stiffness k (N/m)
+#: contact model with a gap window of <mm> mm and / or the contact stiffness k (N/m); a suffix
+#: ``_kp``: its torques commanded through the joint impedance (``OptimizerKpTorques``, Eq. 2a
+#: of ``optimizer.model``, k_p of the evaluation's ``SimSettings``)
 _NUM = r"([0-9]+(?:\.[0-9]+)?)"
-GAP_OPTIMIZER = re.compile(rf"^optimizer_gap(?:_w{_NUM})?(?:_k{_NUM})?$")
+GAP_OPTIMIZER = re.compile(rf"^optimizer_gap(?:_w{_NUM})?(?:_k{_NUM})?(_kp)?$")
 
 
 def _gap_stiffness_entry(name: str) -> Entry | None:
     m = GAP_OPTIMIZER.match(name)
-    if m is None or (m.group(1) is None and m.group(2) is None):
+    if m is None or (m.group(1) is None and m.group(2) is None and m.group(3) is None):
         return None
     window = None if m.group(1) is None else 1e-3 * float(m.group(1))
     k = None if m.group(2) is None else float(m.group(2))
+    with_kp = m.group(3) is not None
 
     def factory():
-        from tmd_torque.torques.optimizer import OptimizerGapTorques
+        from tmd_torque.grasps.contacts import DEFAULT_GAP_WINDOW_M
+        from tmd_torque.torques.optimizer import OptimizerGapTorques, OptimizerKpTorques
 
+        if with_kp:
+            return OptimizerKpTorques(gap_window_m=DEFAULT_GAP_WINDOW_M if window is None
+                                      else window, k_n_per_m=k)
         return OptimizerGapTorques(gap_window_m=window, k_n_per_m=k)
     return Entry(name, source=factory)
 
@@ -263,6 +270,9 @@ register("zero", f"{_A}:zero_predictor", source=f"{_A}:ZeroTorques")
 register("optimizer", _optimizer_factory, source="tmd_torque.torques.optimizer:OptimizerTorques")
 #: the continuous contact model (every point within 3 mm with its gap), for comparisons
 register_torque_source("optimizer_gap", "tmd_torque.torques.optimizer:OptimizerGapTorques")
+#: the threshold model's torques commanded through the joint impedance (Eq. 2a of
+#: ``optimizer.model``, k_p of the evaluation's ``SimSettings``), for comparisons
+register_torque_source("optimizer_kp", "tmd_torque.torques.optimizer:OptimizerKpTorques")
 register("network", _network_factory, source="tmd_torque.torques.network:NetworkTorques",
          sdf="exact")
 register("network_observed", _network_factory,
