@@ -242,19 +242,26 @@ class OptimizerTorques(OptimizerSolver, PredictorSource):
     Args: those of ``OptimizerSolver``, and ``contacts``: ``"model"`` (paper Sec. IV-B,
     default: the hand's potential contact points within 0.25 mm, closest-point normals, through
     the shared adapter) or ``"mujoco"`` (MuJoCo's contacts of the closed grasp; module
-    docstring); ``gap_window_m`` (``OptimizerSolver``): the continuous contact model.
+    docstring); ``gap_window_m`` (``OptimizerSolver``): the continuous contact model;
+    ``joint_stiffness_nm_per_rad`` (``OptimizerSolver``): a fixed K_p of Eq. 2a (the source
+    ``optimizer_kp`` takes the evaluation's own, ``OptimizerKpTorques``). With
+    ``contacts="mujoco"`` K_p must be None.
     """
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
                  friction_factor: float | None = None, contacts: str = "model",
-                 gap_window_m: float | None = None, k_n_per_m: float | None = None):
+                 gap_window_m: float | None = None, k_n_per_m: float | None = None,
+                 joint_stiffness_nm_per_rad=None):
         if contacts not in CONTACT_MODES:
             raise ValueError(f"contacts must be one of {CONTACT_MODES}, got {contacts!r}")
         if gap_window_m is not None and contacts != "model":
             raise ValueError("gap_window_m applies to contacts='model' only")
+        if joint_stiffness_nm_per_rad is not None and contacts != "model":
+            raise ValueError("joint_stiffness_nm_per_rad applies to contacts='model' only")
         OptimizerSolver.__init__(self, options, seed=seed, mu=mu,
                                  friction_factor=friction_factor, record_links=True,
-                                 gap_window_m=gap_window_m, k_n_per_m=k_n_per_m)
+                                 gap_window_m=gap_window_m, k_n_per_m=k_n_per_m,
+                                 joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad)
         PredictorSource.__init__(self, self.as_predictor())
         self.contacts = contacts
 
@@ -280,22 +287,26 @@ class OptimizerKpTorques(OptimizerTorques):
     """Torque source ``optimizer_kp``: ``OptimizerTorques`` whose torques are the ones to
     command through the joint impedance controller, tau_c = J^T f + K_p dq (``optimizer.model``,
     Eq. 2a), with the controller's own k_p: that of the ``SimSettings`` the evaluation runs with
-    (``set_sim_settings``, called by ``sim.evaluate`` before each grasp; until then the
-    default ``control.impedance.DEFAULT_K_P_NM_PER_RAD``). ``gap_window_m``: the continuous
-    contact model as ``optimizer_gap`` (sources ``optimizer_gap_kp``,
-    ``optimizer_gap_w<mm>_kp``)."""
+    (``set_sim_settings``, called by ``sim.evaluate`` before each grasp), or ``k_p_nm_per_rad``
+    given here; without either it refuses to plan (``ValueError``) rather than guess the
+    controller. ``gap_window_m``: the continuous contact model as ``optimizer_gap`` (sources
+    ``optimizer_gap_kp``, ``optimizer_gap_w<mm>_kp``)."""
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
                  friction_factor: float | None = None, gap_window_m: float | None = None,
-                 k_n_per_m: float | None = None):
-        from tmd_torque.control.impedance import DEFAULT_K_P_NM_PER_RAD
-
+                 k_n_per_m: float | None = None, k_p_nm_per_rad: float | None = None):
         if k_n_per_m is not None and not (np.isfinite(k_n_per_m) and k_n_per_m > 0):
             raise ValueError(f"k_n_per_m must be finite and > 0, got {k_n_per_m!r}")
         OptimizerTorques.__init__(self, options, seed=seed, mu=mu,
                                   friction_factor=friction_factor, contacts="model",
-                                  gap_window_m=gap_window_m, k_n_per_m=k_n_per_m)
-        self.joint_stiffness_nm_per_rad = float(DEFAULT_K_P_NM_PER_RAD)
+                                  gap_window_m=gap_window_m, k_n_per_m=k_n_per_m,
+                                  joint_stiffness_nm_per_rad=k_p_nm_per_rad)
+
+    def problem_grasp(self, grasp, obj):
+        if self.joint_stiffness_nm_per_rad is None:
+            raise ValueError("optimizer_kp plans with the controller's k_p: call "
+                             "set_sim_settings(settings) first (sim.evaluate does)")
+        return OptimizerTorques.problem_grasp(self, grasp, obj)
 
     def set_sim_settings(self, settings) -> None:
         """Plan with the k_p (N m/rad) of ``settings`` (a ``sim.settings.SimSettings``)."""
