@@ -426,3 +426,27 @@ def _box_grasp():
     from tmd_torque.grasps.format import load_grasps
 
     return load_grasps(Path(__file__).parent / "data" / "grasps_box.json")[0]
+
+
+def test_data_generate_flag_sets_the_label_config(monkeypatch):
+    import argparse
+
+    from tmd_torque.data import cli, generate
+
+    seen = {}
+
+    def fake_generate(out, objects, seed, *, config, **kw):
+        seen["config"] = config
+        return {}
+
+    monkeypatch.setattr(generate, "generate", fake_generate)
+    monkeypatch.setattr(generate, "card", lambda doc: {})
+    ap = argparse.ArgumentParser()
+    cli.add_parser(ap.add_subparsers(dest="command"))
+    base = ["data", "generate", "--out", "/nonexistent/ds", "--objects", "80"]
+    assert cli._cmd_generate(ap.parse_args(base + ["--joint-stiffness", "5"])) == 0
+    assert seen["config"].joint_stiffness_nm_per_rad == 5.0
+    assert cli._cmd_generate(ap.parse_args(base)) == 0
+    assert seen["config"].joint_stiffness_nm_per_rad is None
+    with pytest.raises(ValueError, match="joint_stiffness_nm_per_rad"):
+        cli._cmd_generate(ap.parse_args(base + ["--joint-stiffness", "-5"]))
