@@ -214,7 +214,8 @@ class Solution:
     @property
     def optimality_ratio(self) -> float:
         """objective / rigid lower bound (>= 1 up to round-off; 1 is globally optimal); nan
-        when infeasible or the bound is 0."""
+        when infeasible or the bound is 0. With joint stiffness (Eq. 2a of ``model``) the rigid
+        optimum is no bound and the ratio may be < 1."""
         if self.status != "optimal" or not self.convex_objective > 0:
             return float("nan")
         return float(self.objective / self.convex_objective)
