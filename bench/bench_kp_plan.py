@@ -1,5 +1,5 @@
 """What the joint stiffness does to the plans: the optimizer's solutions with and without K_p on
-the closed grasps of a ``sim evaluate`` run (docs/GROUND_TRUTH.md section 14).
+the closed grasps of a ``sim evaluate`` run (docs/GROUND_TRUTH.md section 15).
 
 For the first ``--n`` evaluated grasps of ``--eval-dir`` (a run with ``--methods optimizer
 optimizer_kp ...``): the grasp closed again in the protocol (the run's seed + index), the
