@@ -46,6 +46,7 @@ per (h, q, F_g) (``tmd_torque.network.runtime``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -128,6 +129,28 @@ def pose_features(p_object_hand_m, quat_xyzw_object_hand) -> np.ndarray:
     g = Rt @ np.array([0.0, 0.0, -1.0])
     o = -np.einsum("...ij,...j->...i", Rt, p)
     return np.concatenate([g, o], axis=-1)
+
+
+def pose_features_one(p_object_hand_m, quat_xyzw_object_hand) -> np.ndarray:
+    """(6,) ``pose_features`` of one hand pose, with R(quat) written out (the formula of
+    scipy's ``Rotation.as_matrix`` for the normalised quaternion (x, y, z, w)):
+
+        g_hand = R^T (0, 0, -1) = -(R_20, R_21, R_22),   p_O_hand = -R^T p
+
+    the per-step path of the predictor (scipy's Rotation costs ~0.1 ms a call there); equal to
+    ``pose_features`` up to float64 rounding (a test compares them)."""
+    p = np.asarray(p_object_hand_m, dtype=np.float64).reshape(3)
+    x, y, z, w = np.asarray(quat_xyzw_object_hand, dtype=np.float64).reshape(4)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not n > 0.0 or not math.isfinite(n):
+        raise ValueError(f"not a rotation quaternion: {(x, y, z, w)}")
+    x, y, z, w = x / n, y / n, z / n, w / n
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    R = np.array([[x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)],
+                  [2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)],
+                  [2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2]])
+    return np.concatenate([-R[2], -(R.T @ p)])
 
 
 class Encoder(nn.Module):

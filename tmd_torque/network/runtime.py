@@ -143,9 +143,21 @@ class SplitHead:
     (``contact_dim`` > 0) the first layer has a third block, W_1c r(W_c phi + b_c), computed per
     step from phi (it depends on q). The result equals the runtime's head up to float32
     rounding of the reassociated sum (a test checks <= 1e-5 N m).
+
+    ``sparse`` (the default): every layer after the first, and a_1's grid term, read only the
+    weights of their input's nonzero entries (``head_kernels``: after a ReLU about half of a
+    hidden layer, and of z, is zero), and
+    the contact layer only those of phi's entries that differ from a point far from the object
+    (d_i = 1, w_i = 0, n_i = 0; a link without contact: 0):
+
+        W_c phi + b_c = (b_c + W_c e) + W_c (phi - e),   e = 1 at the d_i entries, else 0,
+
+    with b_c + W_c e precomputed (in float64, rounded once). The step is memory-bound, so
+    this halves it (bench/bench_predictor_breakdown.py, docs/EVALUATION.md); same sums in
+    another order (within 1e-5 N m of ``sparse=False``, the dense products by blocks).
     """
 
-    def __init__(self, model: TorqueNet):
+    def __init__(self, model: TorqueNet, sparse: bool = True):
         # Dropout (a training-time regulariser) is the identity at inference: skipped
         mods = [m for m in model.head.mlp if not isinstance(m, torch.nn.Dropout)]
         lins = [m for m in mods if isinstance(m, torch.nn.Linear)]
@@ -177,13 +189,37 @@ class SplitHead:
         self.mean, self.std = f32(model.head.x_mean), f32(model.head.x_std)
         self.force_head = bool(model.cfg.force_head)
         self._a1: np.ndarray | None = None
+        self.sparse = bool(sparse)
+        #: the sparse path's transposed weights (``sparse``; None in the dense one)
+        self.rest_t = self.contact_t = self.w1c_t = None
+        if self.sparse:
+            from tmd_torque.network import head_kernels
+
+            self._kernels = head_kernels
+            # the transposed weights (row k: the weights of input k) of the layers after the
+            # first and, with contact features, of W_c and W_1c; the dense blocks are dropped
+            self.rest_t = [(np.ascontiguousarray(w.T), b) for w, b in self.rest]
+            self.rest = None
+            self.w1z_t = np.ascontiguousarray(self.w1z.T)   # z = ReLU(...): sparse too
+            self.w1z = None
+            if n_c:
+                wc64 = wc.astype(np.float64)
+                self.contact_t = np.ascontiguousarray(wc.T)               # (N_CONTACT, 256)
+                self.contact_e = np.zeros(N_CONTACT, np.float32)
+                self.contact_e[0:N_PER_POINT_ALL:5] = 1.0                 # the d_i entries
+                self.contact_b = (bc.astype(np.float64) + wc64 @ self.contact_e
+                                  ).astype(np.float32)
+                self.w1c_t = np.ascontiguousarray(w1[:, self.n_z + N_X:].T)  # (256, n_1)
+                self.contact = None
+            head_kernels.warm_up()
 
     def bind(self, z: np.ndarray) -> None:
         """Cache a_1 = W_1z z + b_1 for a new grid's features z (1, n_z) or (n_z,)."""
         z = np.asarray(z, np.float32).reshape(-1)
         if z.shape != (self.n_z,):
             raise ValueError(f"features must have {self.n_z} values, got {z.shape}")
-        self._a1 = self.w1z @ z + self.b1
+        self._a1 = (self._kernels.affine_sparse(self.w1z_t, self.b1, z) if self.sparse
+                    else self.w1z @ z + self.b1)
 
     def run(self, x_raw: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
         """tau (12,) N m for one raw input row x (19,) = [pose features, q, F_g] (and, with
@@ -192,6 +228,8 @@ class SplitHead:
             raise RuntimeError("SplitHead.run before bind")
         x = np.asarray(x_raw, np.float32).reshape(-1)
         a = self._a1 + self.w1x @ ((x - self.mean) / self.std)
+        if self.sparse:
+            return self._run_sparse(x, a, phi)
         if self.contact is not None:
             if phi is None:
                 raise ValueError("this head needs the contact features phi")
@@ -208,6 +246,25 @@ class SplitHead:
             h = np.maximum(w @ h + b, 0.0)
         w, b = self.rest[-1]
         out = w @ h + b
+        if not self.force_head:
+            return x[-1] * out
+        jac = phi[JAC_START:].reshape(N_LINKS * 3, 12)
+        return x[-1] * (out[:12] + out[12:] @ jac)
+
+    def _run_sparse(self, x: np.ndarray, a: np.ndarray, phi: np.ndarray | None) -> np.ndarray:
+        """``run`` with the sparse products (class docstring); a = a_1 + W_1x x_n."""
+        k = self._kernels
+        if self.w1c_t is not None:
+            if phi is None:
+                raise ValueError("this head needs the contact features phi")
+            phi = np.asarray(phi, np.float32).reshape(-1)
+            c = k.affine_sparse(self.contact_t, self.contact_b, phi - self.contact_e)
+            k.accumulate_rows(self.w1c_t, np.maximum(c, np.float32(0.0)), a)
+        h = np.maximum(a, np.float32(0.0))
+        for wt, b in self.rest_t[:-1]:
+            h = np.maximum(k.affine_sparse(wt, b, h), np.float32(0.0))
+        wt, b = self.rest_t[-1]
+        out = k.affine_sparse(wt, b, h)
         if not self.force_head:
             return x[-1] * out
         jac = phi[JAC_START:].reshape(N_LINKS * 3, 12)

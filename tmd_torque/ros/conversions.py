@@ -9,6 +9,7 @@ margin, forces, grid sizes and resolutions): a finite but absurd value is reject
 from __future__ import annotations
 
 import array
+import functools
 import math
 from collections.abc import Sequence
 
@@ -91,6 +92,15 @@ def _finite_array(values, n: int, what: str) -> np.ndarray:
     return arr
 
 
+@functools.lru_cache(maxsize=16)
+def _joint_state_index(names: tuple[str, ...], wanted: tuple[str, ...]) -> np.ndarray:
+    """``_index_by_name`` of a joint_states name list, kept per (names, wanted): a driver sends
+    the same names in every message (an error is raised again, not kept)."""
+    idx = _index_by_name(names, wanted, "joint_states", allow_extra=True)
+    idx.setflags(write=False)
+    return idx
+
+
 def joint_state_positions(msg: JointState, joint_names: Sequence[str]) -> np.ndarray:
     """sensor_msgs/JointState -> positions (rad) of ``joint_names``, in that order.
 
@@ -101,7 +111,7 @@ def joint_state_positions(msg: JointState, joint_names: Sequence[str]) -> np.nda
     if len(msg.position) != len(msg.name):
         raise ConversionError(
             f"joint_states: {len(msg.name)} names but {len(msg.position)} positions")
-    idx = _index_by_name(msg.name, joint_names, "joint_states", allow_extra=True)
+    idx = _joint_state_index(tuple(msg.name), tuple(joint_names))
     q = np.asarray(msg.position, dtype=float)[idx]
     if not np.all(np.isfinite(q)):
         raise ConversionError("joint_states: position contains NaN or inf")

@@ -223,6 +223,8 @@ class TorquePredictorNode(ManagedNode):
         self.ramp: GravityRamp | None = None
         self.grid_msg: SdfGrid | None = None
         self._grid_cache: tuple | None = None
+        #: ``conv.sdf_grid_array`` of the latest grid while ``_topic_grid`` has not taken it
+        self._grid_converted: tuple | None = None
         self._grid_version = 0
         self.rejections: collections.Counter[str] = collections.Counter()
         self.throttled = ThrottledLog(self.get_logger(), 1.0)
@@ -352,13 +354,15 @@ class TorquePredictorNode(ManagedNode):
     @guarded
     def _on_grid(self, msg: SdfGrid) -> None:
         try:
-            conv.validate_sdf_grid(msg)  # sizes, resolution, NaN: tmd_torque.bounds
+            # sizes, resolution, NaN (tmd_torque.bounds): converted once, the array kept
+            converted = conv.sdf_grid_array(msg)
             self._check_grid_frame(msg)
         except conv.ConversionError as err:
             self._warn("sdf_grid", f"ignoring sdf_grid: {err}")
             return
         self.grid_msg = msg
         self._grid_cache = None  # converted once per received grid
+        self._grid_converted = converted if self.predictor.needs_grid else None
         self._grid_version += 1
         if self.predictor.needs_grid and self.predictor.prepare is not None:
             # the per-grid work (the network's encoder) now, not in the next prediction: the
@@ -379,7 +383,9 @@ class TorquePredictorNode(ManagedNode):
         """(array, key) of the latest sdf_grid: converted and checked once per message; the key
         (a version counter) lets a predictor cache its work per grid (the network's encoder)."""
         if self._grid_cache is None:
-            self._grid_cache = (self._grid_array(self.grid_msg), ("topic", self._grid_version))
+            converted, self._grid_converted = self._grid_converted, None
+            self._grid_cache = (self._grid_array(self.grid_msg, converted),
+                                ("topic", self._grid_version))
         return self._grid_cache
 
     # -- prediction -----------------------------------------------------------------------
@@ -395,12 +401,14 @@ class TorquePredictorNode(ManagedNode):
             raise ValueError(f"gravity_ramp estimate is stale ({age * 1e3:.0f} ms)")
         return float(self.ramp.f_g_estimate_n)
 
-    def _grid_array(self, msg: SdfGrid | None):
+    def _grid_array(self, msg: SdfGrid | None, converted=None):
+        """The grid array of ``msg`` for the predictor (None if it needs none); ``converted``:
+        ``conv.sdf_grid_array(msg)`` if already made (``_on_grid``)."""
         if not self.predictor.needs_grid:
             return None
         if msg is None:
             raise ValueError("no SDF grid received yet")
-        grid, spec = conv.sdf_grid_array(msg)
+        grid, spec = conv.sdf_grid_array(msg) if converted is None else converted
         check_trained_grid(spec)
         return grid
 

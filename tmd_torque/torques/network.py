@@ -33,17 +33,16 @@ class _NetworkFn:
         self.last_encoder_ran: bool | None = None
 
     def __call__(self, inp) -> np.ndarray:
-        from tmd_torque.network.model import pose_features
+        from tmd_torque.network.model import pose_features_one
 
-        pf = pose_features(inp.p_object_hand_m, inp.quat_xyzw_object_hand)
+        pf = pose_features_one(inp.p_object_hand_m, inp.quat_xyzw_object_hand)
         out = self.net.predict(inp.sdf, pf, inp.q_rad, inp.f_g_n, grid_key=inp.grid_key)
         self.last_compute_s = out.compute_s
         self.last_encoder_ran = out.encoder_ran
         return out.tau_nm
 
     def warm_up(self) -> None:
-        """One call through this face (the pose features: their first call imports scipy's
-        Rotation) on the predictor's dummy grid, then the cache emptied
+        """One call through this face on the predictor's dummy grid, then the cache emptied
         (``NetworkPredictor.warm_up`` warmed the runtime when it was built)."""
         from tmd_torque.network.runtime import dummy_grid_m
         from tmd_torque.torques.protocol import PredictionInput
