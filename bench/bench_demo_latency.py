@@ -17,6 +17,7 @@ runtime's first inferences in its first grid and messages) and on (the default).
 on / off within a condition is the warm-up's effect under the same load.
 
     scripts/tmd python bench/bench_demo_latency.py [--repeats 1] [--conditions quiet loaded]
+        [--warm-up both|on|off]
         [--grasp-file grasps/ycb_021_bleach_cleanser.json] [--out out/bench_demo_latency.json]
 
 Each demo runs on its own ROS_DOMAIN_ID (another suite on the machine must not join it), with
@@ -85,13 +86,15 @@ def main(argv=None) -> int:
                     choices=["quiet", "loaded"])
     ap.add_argument("--grasp-file", default="grasps/ycb_021_bleach_cleanser.json")
     ap.add_argument("--timeout-s", type=float, default=400.0)
+    ap.add_argument("--warm-up", choices=["both", "on", "off"], default="both",
+                    help="the node's warm-up: off then on in each condition (both), or one")
     ap.add_argument("--out", default="out/bench_demo_latency.json")
     args = ap.parse_args(argv)
     rows = []
     domain = 215 + os.getpid() % 17  # 215..231: beside the tests' 1..100
     for rep in range(args.repeats):
         for cond in args.conditions:
-            for warm in (False, True):
+            for warm in {"both": (False, True), "on": (True,), "off": (False,)}[args.warm_up]:
                 load = busy_loop() if cond == "loaded" else None
                 try:
                     row = run_demo(args.grasp_file, warm, domain, args.timeout_s)
@@ -117,6 +120,8 @@ def main(argv=None) -> int:
               f"{r['load_avg_1min']:5.1f}")
     for cond in args.conditions:
         for key in ("new_grid_p99_ms", "cached_grid_p99_ms"):
+            if args.warm_up != "both":
+                continue
             pairs = [(a[key], b[key]) for a, b in zip(
                 [r for r in rows if r["condition"] == cond and not r["warm_up"]],
                 [r for r in rows if r["condition"] == cond and r["warm_up"]], strict=True)

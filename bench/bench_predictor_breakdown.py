@@ -24,7 +24,7 @@ The wrapping costs about 1 us per span; the ``whole (plain)`` rows time the same
 unwrapped, alternating with the wrapped rounds, to show it.
 
     OMP_NUM_THREADS=1 scripts/tmd python bench/bench_predictor_breakdown.py [--grids 20]
-        [--steps 25] [--period-ms 0] [--load] [--pin-cpu 0] [--compare]
+        [--steps 25] [--period-ms 0] [--load] [--pin-cpu 0] [--fifo 50] [--compare]
         [--out out/predictor_breakdown.json]
 
 ``--compare`` alternates the grids between the path of today and the previous one (the dense
@@ -378,11 +378,18 @@ def main(argv=None) -> int:
                          "head by blocks, scipy's pose features), unwrapped, and print ratios")
     ap.add_argument("--pin-cpu", type=int, default=None,
                     help="pin this process to this CPU (the busy loop goes to another)")
+    ap.add_argument("--fifo", type=int, default=0,
+                    help="SCHED_FIFO priority of this thread as the node's realtime_priority "
+                         "(0: normal scheduling)")
     ap.add_argument("--out", default="out/predictor_breakdown.json")
     args = ap.parse_args(argv)
     ncpu = os.cpu_count() or 1
     if args.pin_cpu is not None:
         os.sched_setaffinity(0, {args.pin_cpu})
+    if args.fifo:
+        from tmd_torque.ros.node_main import set_realtime_priority
+
+        print(f"scheduling: {set_realtime_priority(args.fifo)}")
     load = None
     if args.load:
         other = (args.pin_cpu + 1) % ncpu if args.pin_cpu is not None else ncpu - 1
@@ -395,7 +402,7 @@ def main(argv=None) -> int:
             load.wait()
     r["args"] = vars(args)
     print_result(r, f"load {'busy loop' if args.load else 'none added'}, pinned "
-                    f"{args.pin_cpu}, period {args.period_ms} ms")
+                    f"{args.pin_cpu}, SCHED_FIFO {args.fifo or 'off'}, period {args.period_ms} ms")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     from tmd_torque.atomic import atomic_write_text
 
