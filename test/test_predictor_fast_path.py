@@ -105,3 +105,85 @@ def test_pose_features_one_equals_scipy():
         pose_features_one(np.zeros(3), np.zeros(4))
     with pytest.raises(ValueError, match="quaternion"):
         pose_features_one(np.zeros(3), [np.nan, 0, 0, 1])
+
+
+def test_node_converts_each_grid_once_and_publishes_the_networks_torques(ros, monkeypatch):
+    """torque_predictor in-process, its callbacks called directly: a grid message is converted
+    (and checked) once, whether or not a step follows; a bad grid is refused and the last good
+    one stays; the published torques equal the network computed here with the runtime's own
+    head graph (not the sparse numpy head), clamped to the limits."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    from tmd_torque.hand import description as hand
+    from tmd_torque.network.runtime import NetworkPredictor, dummy_grid_m
+    from tmd_torque.perception.sdf_grid import DEFAULT_GRID
+    from tmd_torque.ros import conversions as conv
+    from tmd_torque.ros.torque_predictor_node import TorquePredictorNode
+
+    node = TorquePredictorNode(parameter_overrides=[
+        Parameter("predictor", value="network"), Parameter("f_g_source", value="parameter"),
+        Parameter("f_g_n", value=6.0), Parameter("pin_publishers", value=False),
+        Parameter("network_warm_up_rounds", value=1)])
+    try:
+        assert node.is_active
+        calls = []
+        real = conv.sdf_grid_array
+        monkeypatch.setattr(conv, "sdf_grid_array", lambda msg: calls.append(1) or real(msg))
+        grid = dummy_grid_m()
+        stamp = node.get_clock().now().to_msg()
+        node._on_grid(conv.make_sdf_grid(grid, DEFAULT_GRID, stamp=stamp, frame_id="palm"))
+        assert len(calls) == 1 and node.grid_latency.count == 1
+        bad = conv.make_sdf_grid(grid, DEFAULT_GRID, stamp=stamp, frame_id="palm")
+        bad.data[5] = float("nan")
+        version = node._grid_version
+        node._on_grid(bad)
+        assert node._grid_version == version and node.rejections["sdf_grid"] == 1
+        calls.clear()
+
+        q = np.full(12, 0.45)
+        js = JointState()
+        js.header.stamp = node.get_clock().now().to_msg()
+        js.name = list(hand.ACTUATED_JOINT_NAMES)
+        js.position = [float(v) for v in q]
+        pose = PoseStamped()
+        pose.header.stamp = js.header.stamp
+        pose.header.frame_id = node.object_frame
+        pose.pose.position.z = -0.12
+        pose.pose.orientation.x, pose.pose.orientation.w = 0.1, 0.995
+        sent = []
+        monkeypatch.setattr(node.torque_pub, "publish", sent.append)
+        for _ in range(2):
+            node._on_joint_state(js)
+            node._on_hand_pose(pose)
+            node._on_timer()
+        assert not calls   # the cached conversion served both steps
+        assert len(sent) == 2, node.waiting_for
+
+        ref_net = NetworkPredictor(split_head=False, warm_up=0)
+        p, quat = conv.pose_to_arrays(pose.pose)
+        pf = pose_features(p, quat)
+        ref = ref_net.predict(grid, pf, q, 6.0).tau_nm
+        ref = np.clip(ref, hand.TAU_MIN_NM, hand.TAU_MAX_NM)
+        assert np.abs(ref).max() > 1e-3
+        for msg in sent:
+            np.testing.assert_allclose(np.asarray(msg.effort_nm), ref, atol=1e-4)
+    finally:
+        node.destroy_node()
+
+
+def test_demo_latency_summary_over_every_message_with_the_goals():
+    from tmd_torque.ros.grasp_lift_demo import LATENCY_GOALS_MS, latency_summary
+
+    times_s = [0.0003] * 98 + [0.0004, 0.004]   # one slow message among 100
+    s = latency_summary({"n": 3, "p50_ms": 1.5, "p99_ms": 2.5}, times_s)
+    assert s["torque_messages"] == 100 and s["new_grids"] == 3
+    assert s["cached_grid_p50_ms"] == 0.3 and s["cached_grid_max_ms"] == 4.0
+    expected_p99 = float(np.percentile(np.asarray(times_s) * 1e3, 99))
+    assert s["cached_grid_p99_ms"] == round(expected_p99, 3)
+    assert s["goals_ms"] == LATENCY_GOALS_MS
+    assert s["goals_met"] == {"new_grid_p99_ms": False,
+                              "cached_grid_p99_ms": expected_p99 < 0.5}
+    empty = latency_summary(None, [])
+    assert empty["cached_grid_p99_ms"] is None and empty["goals_met"]["new_grid_p99_ms"] is None

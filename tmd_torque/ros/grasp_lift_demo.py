@@ -259,6 +259,31 @@ def _quantile_ms(torques, q: float):
     return round(1e3 * float(np.percentile(t, q)), 3) if t else None
 
 
+#: the latency goals of torque_predictor in the running suite (ms, p99 over the whole run from
+#: its first message): a new grid (encoder + contact field + the first step), a torque message
+#: on the cached grid (docs/EVALUATION.md, Latency)
+LATENCY_GOALS_MS = {"new_grid_p99_ms": 2.0, "cached_grid_p99_ms": 0.5}
+
+
+def latency_summary(new_grid: dict | None, compute_times_s) -> dict:
+    """The goals' numbers (ms) from the node's ``new_grid_latency`` summary ({"n", "p50_ms",
+    "p99_ms"}) and the ``compute_time_s`` of every torque message of the run, with the goals
+    and whether each p99 is below its goal (None without data)."""
+    ng = new_grid or {}
+    t = np.asarray(list(compute_times_s), dtype=float) * 1e3
+
+    def q(p):
+        return round(float(np.percentile(t, p)), 3) if t.size else None
+
+    out = {"new_grid_p50_ms": ng.get("p50_ms"), "new_grid_p99_ms": ng.get("p99_ms"),
+           "new_grids": ng.get("n"), "cached_grid_p50_ms": q(50), "cached_grid_p99_ms": q(99),
+           "cached_grid_max_ms": q(100), "torque_messages": int(t.size)}
+    out["goals_ms"] = dict(LATENCY_GOALS_MS)
+    out["goals_met"] = {k: None if out[k] is None else bool(out[k] < goal)
+                        for k, goal in LATENCY_GOALS_MS.items()}
+    return out
+
+
 class PredictorLatency:
     """torque_predictor's compute times over the whole run, the numbers of its latency goals:
     a step on the cached grid (each ``torques`` message's ``compute_time_s``, all of them from
@@ -293,13 +318,7 @@ class PredictorLatency:
         its new-grid numbers include the last grids."""
         seen = self.reports
         _spin_until(node, lambda: self.reports > seen, 2.5)
-        ng = self.new_grid or {}
-        return {"new_grid_p50_ms": ng.get("p50_ms"), "new_grid_p99_ms": ng.get("p99_ms"),
-                "new_grids": ng.get("n"),
-                "cached_grid_p50_ms": _quantile_ms(torques, 50),
-                "cached_grid_p99_ms": _quantile_ms(torques, 99),
-                "cached_grid_max_ms": _quantile_ms(torques, 100),
-                "torque_messages": len(torques)}
+        return latency_summary(self.new_grid, [m.compute_time_s for m in torques])
 
 
 def main(argv=None) -> int:

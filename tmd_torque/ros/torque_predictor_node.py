@@ -10,7 +10,9 @@ A managed (lifecycle) node (``tmd_torque.ros.lifecycle``: the states, ``autostar
                   unconfigured) and warms up (its runtime's first inferences on a dummy grid of
                   the real shape, ``runtime.NetworkPredictor.warm_up``); in the node's own
                   process the objects made so far leave the garbage collector's sweeps
-                  (``gc.freeze``); the
+                  (``gc.freeze``) and the executor thread takes ``realtime_priority`` (so
+                  the latched grid's encoder, which runs when the grid arrives, runs under
+                  it); the
                   subscriptions, the ``torques`` lifecycle publisher, ``predict_torques`` and
                   the (stopped) publishing timer made
     inactive      inputs are taken and kept (checked as always), no torques are published;
@@ -276,14 +278,21 @@ class TorquePredictorNode(ManagedNode):
             # made inside another process, e.g. a test, leaves that process's collector alone)
             gc.collect()
             gc.freeze()
+            self._set_scheduling()
+
+    def _set_scheduling(self) -> None:
+        """``realtime_priority`` for the executor thread (main() runs it in the main thread),
+        once, at the end of the first configure: the inputs that arrive from then on (the
+        latched sdf_grid first, whose encoder runs at once, while the node is still inactive)
+        are taken under it, not only the steps after the activation."""
+        if getattr(self, "_scheduling_set", False):
+            return
+        said = set_realtime_priority(int(self.get_parameter("realtime_priority").value))
+        (self.get_logger().warning if said.startswith("could not") else
+         self.get_logger().info)(f"scheduling: {said}")
+        self._scheduling_set = True
 
     def _activate(self) -> None:
-        if self.own_process and not getattr(self, "_scheduling_set", False):
-            # once, from the executor thread (main() runs it in the main thread)
-            said = set_realtime_priority(int(self.get_parameter("realtime_priority").value))
-            (self.get_logger().warning if said.startswith("could not") else
-             self.get_logger().info)(f"scheduling: {said}")
-            self._scheduling_set = True
         self.timer.reset()
         self.pins.repin()  # the publishers of now are the ones to follow
         self.get_logger().info(f"active: publishing torques ({self.predictor.name}) and "

@@ -79,7 +79,7 @@ torque_predictor:
     validation:
       bounds<>: INPUT_AGE_S
     dynamic: true
-  # read-only: the scheduling of the executor thread is set once, at the first activation
+  # read-only: the scheduling of the executor thread is set once, at the end of the first configure
   realtime_priority:
     type: int
     default_value: 0
