@@ -17,7 +17,8 @@ The network is split in two graphs, encoder E (grid -> 512 features) and head H 
 inputs -> tau): ``NetworkPredictor`` runs E only when it is given a new grid (the voxelizer
 republishes only when the hand moved relative to the object) and H for every (h, q, F_g), so the
 per-step cost is the head's (by default ``SplitHead``: the head in numpy with its first layer's
-grid term also cached per grid). The weights are loaded and hash-checked by
+grid term also cached per grid, its products reading only the weights of nonzero inputs,
+``head_kernels``). The weights are loaded and hash-checked by
 ``tmd_torque.network.weights``; the ONNX graphs are exported from them in memory at start-up.
 """
 

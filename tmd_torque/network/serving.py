@@ -14,7 +14,7 @@ inference in a fresh process costs a tenth to a half of OpenVINO's, whose new-gr
 were below OpenVINO's in three of four loaded runs (quiet: 1.75 / 1.99 ms against 1.86 / 2.43
 for the full pass), whose torques agree with eager torch within 3e-7 N m, and which the
 simulation's evaluations were run with. The per-step head is ``runtime.SplitHead``
-in numpy for every runtime, so the runtime sets the new-grid cost only.
+(numpy and ``head_kernels``) for every runtime, so the runtime sets the new-grid cost only.
 
 No torch import here: the CLI's parser and the parameter schema read these names.
 """
