@@ -17,7 +17,9 @@ triangle, and the hit point is the exact ray-plane intersection t = (n . a) / (n
 triangle's normal and a vertex, camera frame); a z-buffer keeps the smallest t per pixel. Cost is
 O(pixels covered per triangle) instead of a ray-tree query per pixel (trimesh's own ray casting,
 ``mesh.ray.intersects_location``, is the independent check in the tests). Triangles with a vertex
-closer than ``near_m`` to the camera plane are skipped (no clipping).
+closer than ``near_m`` to the camera plane are skipped (no clipping). ``rasterizer="compiled"``
+(default) runs the per-triangle loop compiled (``kernels.rasterize_depth``), ``"numpy"`` the
+same arithmetic vectorised over (triangle, pixel) pairs (the reference; the same depths).
 
 Optional depth noise: t <- t + N(0, depth_noise_m^2) along the ray, drawn from the injected
 generator ``rng`` (required when depth_noise_m > 0).
@@ -29,6 +31,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+#: how the triangles are rasterised: "compiled" (``kernels.rasterize_depth``, one loop over
+#: each triangle's pixels) or "numpy" (the same arithmetic vectorised over (triangle, pixel)
+#: pairs, the reference); both give the same depths to the bit (tested)
+RASTERIZERS = ("compiled", "numpy")
 
 
 @dataclass(frozen=True)
@@ -85,9 +92,13 @@ def look_at_rotation(camera_pos, look_at) -> np.ndarray:
 def render_point_cloud(mesh_world, camera_pos, look_at, width: int = 160, height: int = 120,
                        fov_deg: float = 45.0, *, table_z_m: float | None = None,
                        table_half_size_m: float = 0.5, depth_noise_m: float = 0.0,
-                       rng: np.random.Generator | None = None, near_m: float = 0.01) -> DepthView:
+                       rng: np.random.Generator | None = None, near_m: float = 0.01,
+                       rasterizer: str = "compiled") -> DepthView:
     """Ray-cast ``mesh_world`` (trimesh or (F, 3, 3) triangles, world frame, m) from a pinhole
-    camera; see the module docstring. Returns a ``DepthView``."""
+    camera; see the module docstring. Returns a ``DepthView``. ``rasterizer``: one of
+    ``RASTERIZERS`` (the same depths; module docstring)."""
+    if rasterizer not in RASTERIZERS:
+        raise ValueError(f"rasterizer must be one of {RASTERIZERS}, got {rasterizer!r}")
     tris = np.asarray(mesh_world.triangles if hasattr(mesh_world, "triangles") else mesh_world,
                       dtype=float)
     if tris.ndim != 3 or tris.shape[1:] != (3, 3) or not np.all(np.isfinite(tris)):
@@ -110,6 +121,11 @@ def render_point_cloud(mesh_world, camera_pos, look_at, width: int = 160, height
     t_hit = np.full(n_pix, np.inf)
 
     v = (tris - cam) @ R  # camera frame, (F, 3, 3)
+    if rasterizer == "compiled":
+        from tmd_torque.perception.kernels import rasterize_depth
+
+        t_hit = rasterize_depth(np.ascontiguousarray(v), width, height, float(f), float(near_m))
+        v = v[:0]
     front = np.all(v[:, :, 2] > near_m, axis=1)
     v = v[front]
     if len(v):
@@ -156,9 +172,10 @@ def render_point_cloud(mesh_world, camera_pos, look_at, width: int = 160, height
     if table_z_m is not None:
         with np.errstate(divide="ignore", invalid="ignore"):
             t_tab = (float(table_z_m) - cam[2]) / d_world[:, 2]
-        p_tab = cam + t_tab[:, None] * d_world
         centre = np.asarray(look_at, dtype=float)
-        in_ext = np.all(np.abs(p_tab[:, :2] - centre[:2]) <= table_half_size_m, axis=1)
+        in_ext = np.ones(n_pix, dtype=bool)
+        for a in range(2):  # the table point's x and y within the half size of the centre
+            in_ext &= np.abs(cam[a] + t_tab * d_world[:, a] - centre[a]) <= table_half_size_m
         tab = np.isfinite(t_tab) & (t_tab > 0) & in_ext & (t_tab < t_hit)
         t_hit = np.where(tab, t_tab, t_hit)
         on_table = tab
