@@ -76,7 +76,11 @@ def run_demo(grasp_file: str, warm_up: bool, domain: int, timeout_s: float) -> d
         return {"error": f"no demo result ({err}); exit {res.returncode}",
                 "tail": res.stdout[-2000:] + res.stderr[-2000:]}
     return {**doc.get("predictor_latency", {}), "ok": doc.get("ok"),
-            "demo_error": doc.get("error"), "wall_s": round(time.monotonic() - t0, 1)}
+            "demo_error": doc.get("error"),
+            # why a run is not ok: the main job's own verdicts
+            **{k: doc.get(k) for k in ("lifted", "ramp_state", "ramp_reason",
+                                       "torques_within_limits", "estimate_minus_weight_n")},
+            "wall_s": round(time.monotonic() - t0, 1)}
 
 
 def main(argv=None) -> int:
