@@ -139,11 +139,15 @@ def random_wrench(rng: np.random.Generator, force_max_n: float, torque_max_nm: f
 
 
 def label_object(entry: ObjectEntry, cfg: LabelConfig,
-                 solver_options=None) -> tuple[dict, dict]:
+                 solver_options=None, *, reuse_closings: bool = True) -> tuple[dict, dict]:
     """(arrays, summary) of one object; raises ValueError for an object that cannot be used
     (unreadable mesh, too big for the hand), with the reason. ``solver_options``: the
     ``SolverOptions`` of every solve (None: the defaults; ``reference=True``: the numpy
-    formulation, the same labels)."""
+    formulation, the same labels). ``reuse_closings``: step 2 takes the protocol closing of
+    the sampler's holding check of grasp j (seed j, the same scene settings: the same closed
+    state bit for bit, ``sim.protocol.close_and_bound``'s ``closed_by``) instead of closing
+    the grasp again; False closes every grasp again (the same labels, one closing more per
+    grasp)."""
     from tmd_torque.grasps.format import grasps_to_json
     from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
     from tmd_torque.hand.kinematics import HandKinematics
@@ -155,7 +159,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
     from tmd_torque.sim.scene import build_scene
     from tmd_torque.sim.settings import SimSettings
 
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     times = {"load_s": 0.0, "sampling_s": 0.0, "closing_s": 0.0, "fg_max_s": 0.0,
              "optimizer_s": 0.0, "sim_verdict_s": 0.0}
     obj = load_object(entry.spec)
@@ -163,15 +167,16 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
     if ext > GRASPABLE_EXTENT_M:
         raise ValueError(f"largest extent {ext:.3f} m > {GRASPABLE_EXTENT_M} m: too big for "
                          "the hand")
-    times["load_s"] = time.perf_counter() - t0
+    times["load_s"] = time.process_time() - t0
     oseed = object_seed(entry.object_id)
     kin = HandKinematics()
-    t = time.perf_counter()
+    t = time.process_time()
+    closings: dict | None = {} if reuse_closings else None
     grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
                            kin=kin, config=SamplerConfig(
                                contact_threshold_m=cfg.contact_threshold_m,
-                               solver_options=solver_options))
-    times["sampling_s"] = time.perf_counter() - t
+                               solver_options=solver_options), closings=closings)
+    times["sampling_s"] = time.process_time() - t
     settings = SimSettings()
     scene = build_scene(obj, settings) if grasps else None
     K = cfg.labels_per_grasp
@@ -197,7 +202,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
                 f_g_rng=np.random.default_rng([cfg.seed, oseed, 2, j]), n_loads=K,
                 f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n, fg_max_rtol=cfg.fg_max_rtol,
                 fg_max_solves=cfg.fg_max_solves, fg_max_time_s=cfg.grasp_budget_s,
-                solver_options=solver_options, gap_window_m=cfg.gap_window_m)
+                solver_options=solver_options, gap_window_m=cfg.gap_window_m,
+                closed_by=None if closings is None else closings.pop(j, None))
             times["closing_s"] += b.closing_s
             times["fg_max_s"] += b.fg_max_s
             sim, closed, problem, g_dir, fm = b.sim, b.closed, b.problem, b.g_dir_hand, b.fg_max
@@ -227,10 +233,10 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
         g_rows["grasp_status"].append(status)
         # the unit-load optimum without limits: by homogeneity (module docstring) it gives the
         # exact optimum F tau_1 for every F whose scaled torques stay within the limits
-        t = time.perf_counter()
+        t = time.process_time()
         unit = solve(problem.with_limits(), gravity_wrench(1.0, g_dir),
                      np.random.default_rng([cfg.seed, oseed, 4, j]), solver_options)
-        times["optimizer_s"] += time.perf_counter() - t
+        times["optimizer_s"] += time.process_time() - t
         if unit.status == "optimal":
             rho_unit = limit_utilisation(unit.tau_nm, problem.tau_min_nm, problem.tau_max_nm)
         else:
@@ -242,22 +248,22 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
                 _append_missing(l_rows, "timeout")
                 l_rows["source"].append("none")
                 continue
-            t = time.perf_counter()
+            t = time.process_time()
             if unit is not None and f_g * rho_unit <= 1.0:
                 sol = _scaled(unit, float(f_g))
             else:
                 sol = solve(problem, gravity_wrench(float(f_g), g_dir),
                             np.random.default_rng([cfg.seed, oseed, 3, j, k]), solver_options)
-            times["optimizer_s"] += time.perf_counter() - t
+            times["optimizer_s"] += time.process_time() - t
             l_rows["source"].append("scaled_unit" if sol is not None and unit is not None
                                     and f_g * rho_unit <= 1.0 else "solved")
             if sol.status != "optimal":
                 _append_missing(l_rows, f"infeasible: {sol.reason}"[:120], sol)
                 continue
-            t = time.perf_counter()
+            t = time.process_time()
             sim.apply_torques(sol.tau_nm)
             h = sim.hold(float(f_g))
-            times["sim_verdict_s"] += time.perf_counter() - t
+            times["sim_verdict_s"] += time.process_time() - t
             conv = float(sol.convex_objective)
             l_rows["tau_nm"].append(np.asarray(sol.tau_nm, float))
             l_rows["status"].append("optimal")
@@ -270,15 +276,15 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
             l_rows["rotation_deg"].append(float(h.rotation_deg))
             l_rows["sim_verified"].append(True)
         if W:
-            t = time.perf_counter()
+            t = time.process_time()
             _wrench_labels(w_rows, len(g_rows["grasp_status"]) - 1, W, cfg, problem, sim,
                            closed, np.random.default_rng([cfg.seed, oseed, 5, j]),
                            [cfg.seed, oseed, 6, j], solve, solver_options)
-            times["wrench_s"] += time.perf_counter() - t
+            times["wrench_s"] += time.process_time() - t
     arrays = _to_arrays(entry, cfg, grasps, g_rows, l_rows)
     if W:
         arrays.update(_wrench_arrays(w_rows))
-    times["total_s"] = time.perf_counter() - t0
+    times["total_s"] = time.process_time() - t0
     summary = {"n_grasps": len(grasps), "n_labels": len(l_rows["f_g_n"]),
                "n_optimal": int(sum(s == "optimal" for s in l_rows["status"])),
                "n_held": int(sum(bool(v) for v in l_rows["held"])), "times": times}

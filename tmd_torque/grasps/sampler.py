@@ -136,6 +136,8 @@ from tmd_torque.sim.settings import SimSettings
 log = logging.getLogger(__name__)
 
 ScoreFn = Callable[[ObjectModel, GraspContacts, Grasp], float]
+#: finger index (0..3) of each of the 12 actuated joints (3 per finger, ACTUATED_JOINT_NAMES)
+_JOINT_FINGER = np.repeat(np.arange(len(FINGER_NAMES)), 3)
 
 
 @dataclass(frozen=True)
@@ -382,12 +384,13 @@ class ClosingScene:
                 best = min(best, mujoco.mj_geomDistance(m, d, g, t, distmax, None))
         return best
 
-    def finger_forces_n(self) -> tuple[np.ndarray, np.ndarray]:
+    def finger_forces_n(self, active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Per finger total contact normal force (N) on the object and on the table.
 
         A contact counts for the finger of its hand geom (the first geom if both are the
         hand's) when the other geom is the table or the object; the contacts are selected with
-        array lookups and summed in MuJoCo's contact order."""
+        array lookups and summed in MuJoCo's contact order. ``active`` (4,) bool: only these
+        fingers' sums are computed (the others are 0)."""
         m, d = self.model, self.data
         f_obj = np.zeros(len(self.hand.fingers))
         f_table = np.zeros(len(self.hand.fingers))
@@ -401,6 +404,8 @@ class ClosingScene:
         other = np.where(first, g[:, 1], g[:, 0])
         table = other == self.table_geom
         use = (finger >= 0) & (table | self._is_object_geom[other])
+        if active is not None:
+            use &= active[np.maximum(finger, 0)]
         for i in np.flatnonzero(use):
             mujoco.mj_contactForce(m, d, int(i), self._force)
             (f_table if table[i] else f_obj)[finger[i]] += abs(self._force[0])
@@ -427,15 +432,21 @@ class ClosingScene:
         stopped = np.zeros(len(FINGER_NAMES), dtype=bool)
         d.ctrl[self.act_id] = q0_12
         on_table = np.zeros(len(FINGER_NAMES), dtype=bool)
-        for k in range(n_close + n_settle):
+        n_steps = n_close + n_settle
+        for k in range(n_steps):
+            if stopped.all():
+                # every target is frozen: the remaining steps only integrate, and the forces
+                # (which only stop fingers) decide nothing more; one call, the same steps
+                d.ctrl[self.act_id] = target
+                mujoco.mj_step(m, d, nstep=n_steps - k)
+                break
             s = min(1.0, (k + 1) / n_close)
             ramp = q0_12 + s * (closed - q0_12)
-            for fi in range(len(FINGER_NAMES)):
-                if not stopped[fi]:
-                    target[3 * fi: 3 * fi + 3] = ramp[3 * fi: 3 * fi + 3]
+            free = ~stopped[_JOINT_FINGER]
+            target[free] = ramp[free]
             d.ctrl[self.act_id] = target
             mujoco.mj_step(m, d)
-            f_obj, f_table = self.finger_forces_n()
+            f_obj, f_table = self.finger_forces_n(~stopped)
             for fi in np.flatnonzero(~stopped & ((f_obj > cfg.stop_force_n)
                                                  | (f_table > cfg.stop_force_n))):
                 stopped[fi] = True
@@ -742,9 +753,15 @@ def sample_grasp_set(
     score_fn: ScoreFn | None = None,
     score_kind: str | None = None,
     progress: Callable[[int, int], None] | None = None,
+    closings: dict | None = None,
 ) -> tuple[list[Grasp], SamplingReport]:
     """``sample_grasps`` with its ``SamplingReport`` (groups checked, accepted, unfilled).
-    ``progress(done, total)``: called as the candidates finish (``sample_candidates``)."""
+    ``progress(done, total)``: called as the candidates finish (``sample_candidates``).
+    ``closings``: a dict that receives, for the index i of every returned grasp, the
+    ``sim.protocol.BoundedGrasp`` of its holding check (the protocol's closing with seed i, in
+    the closed state): ``close_and_bound(..., closed_by=closings[i])`` takes that closing
+    instead of running it again (``data.labels``). Nothing is added without the check
+    (``min_fg_max_n = 0``)."""
     if not isinstance(obj, ObjectModel):
         raise ValueError(f"obj must be an ObjectModel, got {type(obj).__name__}")
     if not isinstance(rng, np.random.Generator):
@@ -791,7 +808,10 @@ def sample_grasp_set(
                                             if math.isfinite(res.rigid_bound_n) else None)
             meta["protocol_n_contacts"] = int(b.problem.n_contacts)
             meta["protocol_fingers_in_contact"] = list(b.closed.fingers_in_contact)
-            return f >= cfg.min_fg_max_n
+            ok = f >= cfg.min_fg_max_n
+            if ok and closings is not None:
+                closings[index] = b
+            return ok
 
     groups: list[dict] = []
     grasps = select_grasps(cands, rng, cfg.n_groups, cfg.per_group, accept=accept,
@@ -818,6 +838,7 @@ def sample_grasps(
     kin: HandKinematics | None = None,
     score_fn: ScoreFn | None = None,
     score_kind: str | None = None,
+    closings: dict | None = None,
 ) -> list[Grasp]:
     """Sample grasps of ``obj`` (module docstring): up to n_groups x per_group (24) grasps, each
     with a verified F_g^max >= ``config.min_fg_max_n``; unfilled groups are logged
@@ -831,6 +852,7 @@ def sample_grasps(
         kin: hand kinematics to reuse.
         score_fn: ``(obj, contacts, grasp) -> float`` replacing the epsilon score (higher is
             better), e.g. F_g^max from the optimizer; ``score_kind`` names it.
+        closings: receives the holding checks' closings by grasp index (``sample_grasp_set``).
     """
     return sample_grasp_set(obj, rng, n_candidates, config=config, kin=kin, score_fn=score_fn,
-                            score_kind=score_kind)[0]
+                            score_kind=score_kind, closings=closings)[0]

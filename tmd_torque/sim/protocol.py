@@ -352,6 +352,9 @@ class GraspSimulation:
         # so setting it on a shared scene's model is idempotent
         self.model.opt.noslip_iterations = int(settings.noslip_iterations)
         self.data = mujoco.MjData(self.model)
+        #: geom id -> is an object geom (the contact selection's lookup table)
+        self._object_geom_mask = np.zeros(self.model.ngeom, dtype=bool)
+        self._object_geom_mask[self.scene.object_geom_ids] = True
         self._state_closed: np.ndarray | None = None
         self._state_torqued: np.ndarray | None = None
         self._tau_applied: np.ndarray | None = None
@@ -404,7 +407,7 @@ class GraspSimulation:
         if n == 0:
             return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
         g = self.data.contact.geom[:n]
-        is_obj = np.isin(g, self.scene.object_geom_ids)
+        is_obj = self._object_geom_mask[g]
         hand = self.scene.hand_geom_mask[g]
         sel1 = is_obj[:, 0] & hand[:, 1]
         sel2 = is_obj[:, 1] & hand[:, 0]
@@ -809,8 +812,8 @@ class BoundedGrasp:
     g_dir_hand: np.ndarray  # (3,) unit gravity direction, hand frame (object's -z)
     fg_max: object         # tmd_torque.optimizer.fg_max.FgMaxResult
     f_g_n: float | np.ndarray | None
-    closing_s: float       # wall time of the closing (s)
-    fg_max_s: float        # wall time of F_g^max (s)
+    closing_s: float       # CPU time of the closing (s, this process)
+    fg_max_s: float        # CPU time of F_g^max (s, this process)
 
     @property
     def f_g_max_n(self) -> float:
@@ -834,7 +837,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
                     fg_max_rtol: float | None = None, fg_max_solves: int = 12,
                     fg_max_time_s: float | None = None, solver_options=None,
                     gap_window_m: float | None = None,
-                    fg_max_stop_at_n: float | None = None) -> BoundedGrasp:
+                    fg_max_stop_at_n: float | None = None,
+                    closed_by: BoundedGrasp | None = None) -> BoundedGrasp:
     """The step shared by the label generator and the evaluation (paper Sec. IV-B, V-B):
 
     1. close the grasp in the protocol (``GraspSimulation(grasp, obj, seed).close()``, steps
@@ -852,22 +856,37 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     (``fg_max``'s ``stop_at_n``; F_g^max is then that lower bound), and with ``f_g_rng`` None
     no load is drawn (``f_g_n`` None).
 
+    ``closed_by``: an earlier result of this step for the same ``grasp`` object, ``seed``,
+    ``settings`` and object (the sampler's check of a grasp it returned): its simulation, in
+    its closed state, is taken instead of closing again. Step 1 is deterministic (a fresh
+    ``mj_resetData`` and the seed's pose noise, the scene compiled from the same MJCF), so this
+    is the closing step 1 would run, bit for bit; steps 2 and 3 run as without it (their own
+    threshold, gap window and generators), and ``closing_s`` is 0. The simulation is shared:
+    later ``apply_torques`` / ``hold`` calls start from its saved closed state either way.
+    ValueError if it was made for another grasp, seed, settings or object.
+
     Errors of the closing or the optimizer (ValueError, RuntimeError, LinAlgError) propagate.
     """
     from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.optimizer.fg_max import fg_max
 
-    t = time.perf_counter()
-    sim = GraspSimulation(grasp, obj, seed=seed, settings=settings, scene=scene)
-    closed = sim.close()
-    closing_s = time.perf_counter() - t
+    t = time.process_time()
+    if closed_by is None:
+        sim = GraspSimulation(grasp, obj, seed=seed, settings=settings, scene=scene)
+        closed = sim.close()
+    else:
+        sim, closed = closed_by.sim, closed_by.closed
+        if (sim.grasp is not grasp or sim.obj is not obj or sim.seed != int(seed)
+                or sim.settings != settings or closed is None or sim.closed is not closed):
+            raise ValueError("closed_by was closed for another grasp, object, seed or settings")
+    closing_s = time.process_time() - t if closed_by is None else 0.0
     problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin, threshold_m=threshold_m,
                                         gap_window_m=gap_window_m)
-    t = time.perf_counter()
+    t = time.process_time()
     kw = {} if fg_max_rtol is None else {"rtol": fg_max_rtol}
     fm = fg_max(problem, g_dir, fg_max_rng, solver_options, max_solves=fg_max_solves,
                 max_time_s=fg_max_time_s, stop_at_n=fg_max_stop_at_n, **kw)
-    fg_max_s = time.perf_counter() - t
+    fg_max_s = time.process_time() - t
     f_g = (draw_f_g_n(f_g_rng, f_g_min_n, f_g_cap_n, fm.f_g_max_n, n_loads)
            if f_g_rng is not None and fm.f_g_max_n >= f_g_min_n else None)
     return BoundedGrasp(sim, closed, problem, g_dir, fm, f_g, closing_s, fg_max_s)
