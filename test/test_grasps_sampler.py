@@ -72,20 +72,27 @@ def _finger_forces_per_contact(scene):
 
 @pytest.mark.slow  # make test-fast leaves it to make test
 def test_finger_forces_match_a_per_contact_sum(box_grasps, kin):
-    """The closing's stop test reads finger_forces_n every step; it must equal the plain sum
-    over MuJoCo's contacts (on the object and on the table) at every step of a closing."""
+    """The closing's stop test reads finger_forces_n every step (for the fingers still
+    closing); it must equal the plain sum over MuJoCo's contacts (on the object and on the
+    table, ``mj_contactForce`` per contact) at every step of a closing, bit for bit, for the
+    fingers asked for and for all four."""
     obj, grasps = box_grasps
     scene = ClosingScene(obj, CFG, kin.hand)
-    checked = {"steps": 0, "touching": 0}
+    checked = {"steps": 0, "touching": 0, "masked": 0}
     fast = scene.finger_forces_n
 
-    def compared():
-        a, b = fast()
+    def compared(active=None):
+        a, b = fast(active)
         ra, rb = _finger_forces_per_contact(scene)
-        np.testing.assert_array_equal(a, ra)
-        np.testing.assert_array_equal(b, rb)
+        aa, ab = fast()
+        np.testing.assert_array_equal(aa, ra)
+        np.testing.assert_array_equal(ab, rb)
+        mask = np.ones(4, bool) if active is None else np.asarray(active)
+        np.testing.assert_array_equal(a, np.where(mask, ra, 0.0))
+        np.testing.assert_array_equal(b, np.where(mask, rb, 0.0))
         checked["steps"] += 1
-        checked["touching"] += bool(a.any())
+        checked["touching"] += bool(aa.any())
+        checked["masked"] += bool((~mask).any() and (ra[~mask].any() or rb[~mask].any()))
         return a, b
 
     scene.finger_forces_n = compared
@@ -99,7 +106,7 @@ def test_finger_forces_match_a_per_contact_sum(box_grasps, kin):
                               for f in range(4)])
         scene.set_state(np.asarray(g.p_object_hand_m), R, q16)
         scene.close(q0)
-    assert checked["steps"] > 100 and checked["touching"] > 10
+    assert checked["steps"] > 100 and checked["touching"] > 10 and checked["masked"] > 10
 
 
 def test_approach_dirs_and_rotation():

@@ -390,14 +390,22 @@ class ClosingScene:
         A contact counts for the finger of its hand geom (the first geom if both are the
         hand's) when the other geom is the table or the object; the contacts are selected with
         array lookups and summed in MuJoCo's contact order. ``active`` (4,) bool: only these
-        fingers' sums are computed (the others are 0)."""
+        fingers' sums are computed (the others are 0).
+
+        With the elliptic cone (the hand model's) ``mj_contactForce`` copies the contact's
+        first constraint force, ``efc_force[efc_address]`` (0 for an inactive contact,
+        ``efc_address`` < 0): read here for all contacts at once and added per finger in
+        contact order (``np.add.at`` is unbuffered), the same sums bit for bit
+        (test/test_grasps_sampler.py checks them against ``mj_contactForce``); other cones
+        call ``mj_contactForce`` per contact."""
         m, d = self.model, self.data
         f_obj = np.zeros(len(self.hand.fingers))
         f_table = np.zeros(len(self.hand.fingers))
         n = d.ncon
         if n == 0:
             return f_obj, f_table
-        g = d.contact.geom[:n]
+        con = d.contact
+        g = con.geom[:n]
         fo = self._finger_of_geom[g]                   # (n, 2)
         first = fo[:, 0] != -2                         # the hand geom is geom1
         finger = np.where(first, fo[:, 0], fo[:, 1])
@@ -406,7 +414,19 @@ class ClosingScene:
         use = (finger >= 0) & (table | self._is_object_geom[other])
         if active is not None:
             use &= active[np.maximum(finger, 0)]
-        for i in np.flatnonzero(use):
+        idx = np.flatnonzero(use)
+        if len(idx) == 0:
+            return f_obj, f_table
+        if m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC:
+            adr = con.efc_address[:n][idx]
+            f = np.zeros(len(idx))
+            on = adr >= 0
+            f[on] = np.abs(d.efc_force[adr[on]])
+            on_t, fi = table[idx], finger[idx]
+            np.add.at(f_table, fi[on_t], f[on_t])
+            np.add.at(f_obj, fi[~on_t], f[~on_t])
+            return f_obj, f_table
+        for i in idx:
             mujoco.mj_contactForce(m, d, int(i), self._force)
             (f_table if table[i] else f_obj)[finger[i]] += abs(self._force[0])
         return f_obj, f_table
