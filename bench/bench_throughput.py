@@ -220,15 +220,19 @@ def shard_digest(arrays: dict) -> str:
 
 
 def run_one(entry, cfg, path: str) -> dict:
+    from dataclasses import replace
+
     from tmd_torque.data.labels import label_object
 
     clock = StageClock()
     patches = dict(clock.patches)
     if path == "base":
         patches.update(BASELINE)
+    if path == "opt":
+        cfg = replace(cfg, unit_from_fg_max=True)
     with patched(patches):
         c0 = time.process_time()
-        arrays, summary = label_object(entry, cfg, reuse_closings=(path == "new"))
+        arrays, summary = label_object(entry, cfg, reuse_closings=(path != "base"))
         cpu = time.process_time() - c0
     st = dict(clock.t)
     st["optimizer"] = float(summary["times"]["optimizer_s"])
@@ -236,7 +240,24 @@ def run_one(entry, cfg, path: str) -> dict:
     st["other"] = cpu - sum(st.values())
     return {"cpu_s": cpu, "stages_s": st, "n_grasps": summary["n_grasps"],
             "labelled": len(set(arrays["label_grasp"].tolist())),
-            "n_labels": summary["n_labels"], "sha256": shard_digest(arrays)}
+            "n_labels": summary["n_labels"], "sha256": shard_digest(arrays),
+            "labels": {k: arrays[k] for k in ("label_grasp", "status", "tau_nm", "held")}}
+
+
+def compare_labels(a: dict, b: dict) -> dict:
+    """How the labels of two runs of one object differ (the same grasps and loads: only the
+    optimizer's unit-load optimum differs): counts, equal statuses, equal held verdicts, and
+    max |tau_a - tau_b| / max(|tau_a|, 1e-3 N m) over the labels optimal in both."""
+    if a["label_grasp"].tolist() != b["label_grasp"].tolist():
+        return {"comparable": False}
+    both = (a["status"] == "optimal") & (b["status"] == "optimal")
+    d = np.abs(a["tau_nm"][both] - b["tau_nm"][both]).max(axis=1, initial=0.0)
+    scale = np.maximum(np.abs(a["tau_nm"][both]).max(axis=1, initial=0.0), 1e-3)
+    return {"comparable": True, "labels": len(a["status"]),
+            "same_status": int((a["status"] == b["status"]).sum()),
+            "same_held": int((a["held"] == b["held"]).sum()),
+            "tau_identical": int((d == 0).sum()), "optimal_both": int(both.sum()),
+            "tau_rel_diff": [float(x) for x in d / scale]}
 
 
 def main(argv=None) -> int:
@@ -246,6 +267,9 @@ def main(argv=None) -> int:
     ap.add_argument("--candidates", type=int, default=None,
                     help="sampler candidates (default: LabelConfig's)")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
+    ap.add_argument("--options", action="store_true",
+                    help="also run the new path with the off-by-default option that changes "
+                         "labels (LabelConfig.unit_from_fg_max) and compare its labels")
     args = ap.parse_args(argv)
     try:
         idx = [int(x) for x in args.objects.split(",") if x.strip()]
@@ -262,32 +286,64 @@ def main(argv=None) -> int:
     # warm-up: numba's kernels (loaded or compiled once per process) and imports
     label_object(split.procedural_entry(idx[0]), LabelConfig(seed=0, n_candidates=8))
     rows = []
+    paths = ("base", "new", "opt") if args.options else ("base", "new")
     for n, k in enumerate(idx):
         entry = split.procedural_entry(k)
         order = ("base", "new") if n % 2 == 0 else ("new", "base")
+        order += ("opt",) if args.options else ()
         r = {p: run_one(entry, cfg, p) for p in order}
         r = {"object_id": entry.object_id, "family": entry.family, **r,
              "identical": r["base"]["sha256"] == r["new"]["sha256"]}
+        if args.options:
+            r["opt_vs_base"] = compare_labels(r["base"]["labels"], r["opt"]["labels"])
+        for p in paths:
+            r[p].pop("labels")
         rows.append(r)
+        opt = (f"  opt {r['opt']['cpu_s']:6.1f} CPU-s x{r['base']['cpu_s'] / r['opt']['cpu_s']:.2f}"
+               if args.options else "")
         print(f"{entry.object_id:>8} {entry.family:<13} {r['new']['n_grasps']:3d} grasps "
               f"{r['new']['labelled']:3d} labelled  base {r['base']['cpu_s']:6.1f} CPU-s  "
               f"new {r['new']['cpu_s']:6.1f} CPU-s  x{r['base']['cpu_s'] / r['new']['cpu_s']:.2f}"
-              f"  identical {r['identical']}", flush=True)
+              f"  identical {r['identical']}{opt}", flush=True)
     res = {}
-    for p in ("base", "new"):
+    for p in paths:
         cpu = sum(r[p]["cpu_s"] for r in rows)
         lab = sum(r[p]["labelled"] for r in rows)
         st = {s: sum(r[p]["stages_s"][s] for r in rows) for s in STAGES}
         res[p] = {"cpu_s": cpu, "labelled": lab, "grasps": sum(r[p]["n_grasps"] for r in rows),
                   "labels": sum(r[p]["n_labels"] for r in rows),
                   "labelled_per_cpu_s": lab / cpu, "stages_s": st}
+        per = f"{lab / cpu:.3f}" if lab else "n/a"
+
         split_txt = ", ".join(f"{s} {v:.1f} s ({100 * v / cpu:.0f} %)" for s, v in st.items())
-        print(f"{p}: {lab} labelled grasps in {cpu:.1f} CPU-s = {lab / cpu:.3f} labelled "
+        print(f"{p}: {lab} labelled grasps in {cpu:.1f} CPU-s = {per} labelled "
               f"grasps / CPU-s ({cpu / max(lab, 1):.3f} CPU-s each; 2 cores: "
               f"{2 * lab / cpu:.2f} / s)\n  stages: {split_txt}")
     same = all(r["identical"] for r in rows)
-    ratio = res["new"]["labelled_per_cpu_s"] / res["base"]["labelled_per_cpu_s"]
-    print(f"ratio new / base: {ratio:.3f} x; labels identical on all {len(rows)} objects: {same}")
+    # the same labelled grasps on both paths (identical labels): the ratio of the CPU times
+    ratio = res["base"]["cpu_s"] / res["new"]["cpu_s"]
+    print(f"ratio new / base (labelled grasps per CPU-s): {ratio:.3f} x; labels identical "
+          f"on all {len(rows)} objects: {same}")
+    if args.options:
+        c = [r["opt_vs_base"] for r in rows]
+        ok = [x for x in c if x["comparable"]]
+        rel = np.concatenate([x["tau_rel_diff"] for x in ok] + [np.zeros(0)])
+        n_l = sum(x["labels"] for x in ok)
+        q = (np.percentile(rel, [50, 90, 100]) if len(rel) else [np.nan] * 3)
+        res["opt_vs_base"] = {
+            "objects_comparable": len(ok), "labels": n_l,
+            "same_status": sum(x["same_status"] for x in ok),
+            "same_held": sum(x["same_held"] for x in ok),
+            "optimal_both": sum(x["optimal_both"] for x in ok),
+            "tau_identical": sum(x["tau_identical"] for x in ok),
+            "tau_rel_diff_q50_q90_max": [float(v) for v in q]}
+        o = res["opt_vs_base"]
+        print(f"opt (--unit-from-fg-max, other labels) / base: "
+              f"{res['base']['cpu_s'] / res['opt']['cpu_s']:.3f} x; labels of {len(ok)} of "
+              f"{len(rows)} objects comparable: {o['same_status']} / {n_l} same status, "
+              f"{o['same_held']} same held verdict, torques identical on {o['tau_identical']} / "
+              f"{o['optimal_both']}, relative max |d tau| q50 / q90 / max "
+              f"{q[0]:.2e} / {q[1]:.2e} / {q[2]:.2e}")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"objects": rows, "totals": res, "ratio": ratio,

@@ -17,6 +17,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             extra["contact_threshold_m"] = 1e-3 * args.contact_threshold_mm
         if args.gap_window_mm is not None:
             extra["gap_window_m"] = 1e-3 * args.gap_window_mm
+        if args.unit_from_fg_max:
+            extra["unit_from_fg_max"] = True
         cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp,
                           wrench_labels_per_grasp=args.wrench_labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
@@ -91,6 +93,9 @@ def add_parser(subparsers) -> None:
     g.add_argument("--gap-window-mm", type=float, default=None,
                    help="label with the continuous contact model: every potential point within "
                         "this window (mm, e.g. 3) with its gap (default: off, the threshold)")
+    g.add_argument("--unit-from-fg-max", action="store_true",
+                   help="take the unit-load optimum from F_g^max's own 1 N solve (one solve per "
+                        "grasp less; other labels: default off, docs/DATASET.md)")
     g.add_argument("--ycb", choices=("all", "none"), default="all",
                    help="all: every YCB object is in the dataset (default; ds_v1-ds_v3); "
                         "none: procedural objects only")

@@ -7,7 +7,9 @@ produced them:
 1. Grasps: ``tmd_torque.grasps.sampler.sample_grasps`` (8 approach groups x best 3), from
    ``n_candidates`` candidates.
 2. Per grasp j: the Sec. V-A protocol closes it in MuJoCo (``GraspSimulation.close``, object
-   pose noise seed j); the CLOSED grasp (measured q, actual hand pose relative to the object) is
+   pose noise seed j; the sampler's holding check already ran exactly this closing, and it is
+   taken from there rather than run again, ``label_object``'s ``reuse_closings``); the CLOSED
+   grasp (measured q, actual hand pose relative to the object) is
    what the network sees and what is labelled: contacts = potential points within
    ``contact_threshold_m`` (0.25 mm by default, ``tmd_torque.grasps.contacts``; the sampler
    plans with the same threshold; ``problem_from_grasp``; or, with ``gap_window_m`` set, every
@@ -15,9 +17,10 @@ produced them:
    ``tmd_torque.optimizer.fg_max`` (gravity along the object's -z).
 3. Per grasp, K values F_g,jk ~ U(0.1 N, min(20 N, F_g^max)) (paper: one; K >= 4 here), each
    with the optimizer's minimal torques tau_jk (Eq. 6; status, objective, residuals, rigid-bound
-   ratio) and its verdict in the simulation: tau_jk applied through Eq. (8) from the closed
-   state, table removed, net weight F_g,jk for the protocol's hold time: held (no 6 mm drop),
-   translation (mm), rotation (deg).
+   ratio; the unit-load optimum they are scaled from is a solve of its own, or, with
+   ``unit_from_fg_max``, F_g^max's 1 N solve) and its verdict in the simulation: tau_jk
+   applied through Eq. (8) from the closed state, table removed, net weight F_g,jk for the
+   protocol's hold time: held (no 6 mm drop), translation (mm), rotation (deg).
    Grasps with F_g^max < 0.1 N keep their record with zero labels; infeasible labels keep
    their status with NaN torques (never dropped; a training filter excludes them).
 4. Optionally (``wrench_labels_per_grasp`` W > 0; off by default, and a configuration with
@@ -86,6 +89,12 @@ class LabelConfig:
     wrench_force_max_n: float = 10.0
     #: largest |T| about the com of a random external wrench (N m)
     wrench_torque_max_nm: float = 0.3
+    #: step 3's unit-load optimum taken from F_g^max's own unlimited solve at 1 N
+    #: (``FgMaxResult.unit_solution``) instead of a solve of its own: one solve per grasp less,
+    #: other labels (another generator and without the solver's rescue: another local
+    #: optimum can come out); False (default) keeps the labels as they were. Recorded in
+    #: manifests only when set.
+    unit_from_fg_max: bool = False
 
     def __post_init__(self):
         if self.labels_per_grasp < 1 or self.n_candidates < 1 or self.fg_max_solves < 1:
@@ -98,6 +107,8 @@ class LabelConfig:
                 or not isinstance(self.gap_window_m, (int, float))
                 or not 0 < self.gap_window_m <= 0.01):
             raise ValueError("gap_window_m must be None or lie in (0, 0.01] m")
+        if not isinstance(self.unit_from_fg_max, bool):
+            raise ValueError("unit_from_fg_max must be True or False")
         if not (0 < self.f_g_min_n < self.f_g_cap_n) or not (
                 self.grasp_budget_s is None or self.grasp_budget_s > 0):
             raise ValueError("need 0 < f_g_min_n < f_g_cap_n and grasp_budget_s None or > 0")
@@ -113,6 +124,8 @@ class LabelConfig:
         d = asdict(self)
         if self.gap_window_m is None:
             d.pop("gap_window_m")
+        if not self.unit_from_fg_max:
+            d.pop("unit_from_fg_max")
         if self.wrench_labels_per_grasp == 0:
             for k in _WRENCH_CONFIG:
                 d.pop(k)
@@ -234,8 +247,12 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
         # the unit-load optimum without limits: by homogeneity (module docstring) it gives the
         # exact optimum F tau_1 for every F whose scaled torques stay within the limits
         t = time.process_time()
-        unit = solve(problem.with_limits(), gravity_wrench(1.0, g_dir),
-                     np.random.default_rng([cfg.seed, oseed, 4, j]), solver_options)
+        if cfg.unit_from_fg_max and fm.unit_solution is not None \
+                and fm.unit_solution_load_n == 1.0:
+            unit = fm.unit_solution
+        else:
+            unit = solve(problem.with_limits(), gravity_wrench(1.0, g_dir),
+                         np.random.default_rng([cfg.seed, oseed, 4, j]), solver_options)
         times["optimizer_s"] += time.process_time() - t
         if unit.status == "optimal":
             rho_unit = limit_utilisation(unit.tau_nm, problem.tau_min_nm, problem.tau_max_nm)

@@ -75,7 +75,9 @@ The pose-noise seed of that closing is the index the grasp takes in the returned
 with which ``data.labels`` closes grasp j (the groups are filled in order, so the index is known
 when the candidate is checked): the label generator's closing of a returned grasp is the checked
 one, bit for bit (the evaluation closes grasp i with its own seed, whose pose noise of
-0.1 mm / 0.1 deg can change a closing: the check does not cover that). The stored grasp is the
+0.1 mm / 0.1 deg can change a closing: the check does not cover that); ``sample_grasp_set``'s
+``closings`` hands these checked closings to the label step, which then need not run them
+again. The stored grasp is the
 one that was checked (the proposal's pose and q, the
 protocol's nominal input), not the closed result. The F_g^max search is capped by
 ``fg_max_solves`` and ``fg_max_time_s``; its generator is seeded from the sampler's generator

@@ -75,6 +75,9 @@ class FgMaxResult:
     lower_from: which solve gave f_g_max_n ('unit 1 N', 'bisection 3.2 N', ...).
     stopped_by: 'converged' (bracket within rtol), 'max_solves', 'time', 'reached'
         (``stop_at_n``), or '' (no search).
+    unit_solution: the solver's result (any status) of step 2's first solve, the unlimited
+        one at ``unit_solution_load_n`` (``unit_loads_n[0]``, 1 N by default); None where
+        step 2 did not run.
     """
 
     f_g_max_n: float
@@ -86,6 +89,8 @@ class FgMaxResult:
     rigid_bound_n: float = float("nan")
     lower_from: str = ""
     stopped_by: str = ""
+    unit_solution: Solution | None = None
+    unit_solution_load_n: float = float("nan")
 
     @property
     def upper_n(self) -> float:
@@ -194,7 +199,7 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
     cap = min(rigid, convex.FG_CAP_N)
     c0 = time.process_time()
     deadline = None if max_time_s is None else c0 + max_time_s
-    state = {"lo": 0.0, "sol": None, "from": "", "n": 0}
+    state = {"lo": 0.0, "sol": None, "from": "", "n": 0, "unit": None}
     failed: list[float] = []
 
     def time_left() -> float | None:
@@ -233,7 +238,10 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
             message = message or "no verified feasible F_g found"
         return FgMaxResult(float(lo), float(hi), state["sol"], state["n"],
                            time.perf_counter() - t0, message, float(rigid), state["from"],
-                           stopped_by)
+                           stopped_by, *unit())
+
+    def unit() -> tuple:
+        return (None, float("nan")) if state["unit"] is None else (state["unit"], loads[0])
 
     # step 2: unit loads, without limits (feasibility there does not depend on the load)
     unlimited = problem.with_limits()
@@ -241,12 +249,14 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
         if state["n"] >= max_solves or (time_left() is not None and time_left() <= 0):
             break
         sol = solve(unlimited, gravity_wrench(f_u, g), rng, opts_now())
+        if state["n"] == 0:
+            state["unit"] = sol
         state["n"] += 1
         if sol.status == "optimal":
             if not offer(sol, f_u, f"unit {f_u:g} N"):
                 return FgMaxResult(float("inf"), float("inf"), None, state["n"],
                                    time.perf_counter() - t0, "zero torque holds any load",
-                                   float(rigid), f"unit {f_u:g} N")
+                                   float(rigid), f"unit {f_u:g} N", "", *unit())
             if state["sol"] is not None:
                 break
     # step 3: bisection on [lo, hi] with the limited solver
@@ -269,7 +279,7 @@ def fg_max(problem: GraspProblem, g_dir_hand, rng: np.random.Generator,
             if not offer(sol, f_try, f"bisection {f_try:.4g} N"):
                 return FgMaxResult(float("inf"), float("inf"), None, state["n"],
                                    time.perf_counter() - t0, "zero torque holds any load",
-                                   float(rigid), f"bisection {f_try:.4g} N")
+                                   float(rigid), f"bisection {f_try:.4g} N", "", *unit())
             if state["lo"] < f_try * (1.0 - 1e-6):  # its verification failed: a miss
                 failed.append(f_try)
         else:
