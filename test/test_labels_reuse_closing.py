@@ -73,6 +73,38 @@ def test_closed_by_of_another_seed_or_grasp_is_refused():
             close_and_bound(grasps[1], seed=0, closed_by=closings[0], **kw)
     b = close_and_bound(grasps[0], seed=0, closed_by=closings[0], **kw)
     assert b.sim is closings[0].sim and b.closing_s == 0.0
+    # F_g^max's unit solution is its first solve: the unlimited one at 1 N, from the first
+    # draws of its generator (the rigid bound before it draws nothing); solved here again
+    from dataclasses import replace
+
+    from tmd_torque.optimizer.model import gravity_wrench
+    from tmd_torque.optimizer.solver import SolverOptions, solve
+
+    u = b.fg_max.unit_solution
+    assert u is not None and b.fg_max.unit_solution_load_n == 1.0
+    ref = solve(b.problem.with_limits(), gravity_wrench(1.0, b.g_dir_hand),
+                np.random.default_rng(1), replace(SolverOptions(), rescue_fraction=None))
+    assert ref.status == u.status
+    np.testing.assert_array_equal(ref.tau_nm, u.tau_nm)
+
+
+def test_unit_from_fg_max_is_recorded_only_when_set_and_keeps_grasps_and_loads(both):
+    from dataclasses import replace
+
+    (a, _), _ = both
+    assert "unit_from_fg_max" not in CFG.to_dict()
+    cfg = replace(CFG, unit_from_fg_max=True)
+    assert cfg.to_dict()["unit_from_fg_max"] is True
+    assert LabelConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="unit_from_fg_max"):
+        LabelConfig(unit_from_fg_max=1)
+    o, so = label_object(split.procedural_entry(11), cfg)
+    # F_g^max and the draws are not touched: the same grasps, F_g^max and loads
+    for k in ("grasps_json", "q_closed_rad", "f_g_max_n", "label_grasp", "f_g_n"):
+        assert np.asarray(o[k]).tobytes() == np.asarray(a[k]).tobytes(), k
+    assert json.loads(str(o["config_json"]))["unit_from_fg_max"] is True
+    ok = o["status"] == "optimal"
+    assert ok.any() and np.all(np.isfinite(o["tau_nm"][ok]))
 
 
 def test_throughput_bench_finds_both_paths_identical(capsys):

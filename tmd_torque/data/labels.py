@@ -191,7 +191,9 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
                                solver_options=solver_options), closings=closings)
     times["sampling_s"] = time.process_time() - t
     settings = SimSettings()
-    scene = build_scene(obj, settings) if grasps else None
+    # the label step's own scene, only where a grasp has no closing to reuse
+    scene = build_scene(obj, settings) if grasps and (
+        closings is None or any(j not in closings for j in range(len(grasps)))) else None
     K = cfg.labels_per_grasp
     g_rows: dict[str, list] = {k: [] for k in (
         "q_closed_rad", "p_hand_object_m", "quat_xyzw_object_hand", "f_g_max_n",
