@@ -19,6 +19,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             extra["gap_window_m"] = 1e-3 * args.gap_window_mm
         if args.unit_from_fg_max:
             extra["unit_from_fg_max"] = True
+        if args.joint_stiffness is not None:
+            extra["joint_stiffness_nm_per_rad"] = args.joint_stiffness
         cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp,
                           wrench_labels_per_grasp=args.wrench_labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
@@ -96,6 +98,10 @@ def add_parser(subparsers) -> None:
     g.add_argument("--unit-from-fg-max", action="store_true",
                    help="take the unit-load optimum from F_g^max's own 1 N solve (one solve per "
                         "grasp less; other labels: default off, docs/DATASET.md)")
+    g.add_argument("--joint-stiffness", type=float, default=None, metavar="NM_PER_RAD",
+                   help="label the commanded torques of the joint impedance controller, "
+                        "tau_c = J^T f + k_p dq (N m/rad; the simulation's k_p is 5; default: "
+                        "off, tau = J^T f)")
     g.add_argument("--ycb", choices=("all", "none"), default="all",
                    help="all: every YCB object is in the dataset (default; ds_v1-ds_v3); "
                         "none: procedural objects only")
