@@ -4,11 +4,12 @@ For each object (``split.procedural_entry`` indices, by default one per procedur
 ``labels.label_object`` runs twice with the default ``LabelConfig`` (seed 0, 256 candidates,
 4 labels per grasp), in alternating order (A B, B A, ...):
 
-* ``base``: the code path of commit d4124d0 (before this bench): every kept grasp closed
-  again by the label step (``reuse_closings=False``), and the sampler's proposal closing and
-  the protocol's contact selection as they were (``BASELINE``: verbatim copies of
+* ``base``: today's path, i.e. the package without the throughput changes: every kept grasp
+  closed again by the label step (``reuse_closings=False``), and the sampler's proposal
+  closing and the protocol's contact selection as they were (``BASELINE``: verbatim copies of
   ``ClosingScene.close``, ``ClosingScene.finger_forces_n`` and
-  ``GraspSimulation._hand_object_contacts`` of d4124d0, patched in for that run only);
+  ``GraspSimulation._hand_object_contacts`` of commit d4124d0, patched in for that run only;
+  everything else is the package's own code on both paths);
 * ``new``: the package as it is.
 
 Measured is CPU time (``time.process_time`` of this single-threaded process, so the other
