@@ -17,6 +17,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             extra["contact_threshold_m"] = 1e-3 * args.contact_threshold_mm
         if args.gap_window_mm is not None:
             extra["gap_window_m"] = 1e-3 * args.gap_window_mm
+        if args.unit_from_fg_max:
+            extra["unit_from_fg_max"] = True
         if args.joint_stiffness is not None:
             extra["joint_stiffness_nm_per_rad"] = args.joint_stiffness
         cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp,
@@ -93,6 +95,9 @@ def add_parser(subparsers) -> None:
     g.add_argument("--gap-window-mm", type=float, default=None,
                    help="label with the continuous contact model: every potential point within "
                         "this window (mm, e.g. 3) with its gap (default: off, the threshold)")
+    g.add_argument("--unit-from-fg-max", action="store_true",
+                   help="take the unit-load optimum from F_g^max's own 1 N solve (one solve per "
+                        "grasp less; other labels: default off, docs/DATASET.md)")
     g.add_argument("--joint-stiffness", type=float, default=None, metavar="NM_PER_RAD",
                    help="label the commanded torques of the joint impedance controller, "
                         "tau_c = J^T f + k_p dq (N m/rad; the simulation's k_p is 5; default: "

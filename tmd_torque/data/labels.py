@@ -7,7 +7,9 @@ produced them:
 1. Grasps: ``tmd_torque.grasps.sampler.sample_grasps`` (8 approach groups x best 3), from
    ``n_candidates`` candidates.
 2. Per grasp j: the Sec. V-A protocol closes it in MuJoCo (``GraspSimulation.close``, object
-   pose noise seed j); the CLOSED grasp (measured q, actual hand pose relative to the object) is
+   pose noise seed j; the sampler's holding check already ran exactly this closing, and it is
+   taken from there rather than run again, ``label_object``'s ``reuse_closings``); the CLOSED
+   grasp (measured q, actual hand pose relative to the object) is
    what the network sees and what is labelled: contacts = potential points within
    ``contact_threshold_m`` (0.25 mm by default, ``tmd_torque.grasps.contacts``; the sampler
    plans with the same threshold; ``problem_from_grasp``; or, with ``gap_window_m`` set, every
@@ -17,9 +19,10 @@ produced them:
    ``tmd_torque.optimizer.fg_max`` (gravity along the object's -z).
 3. Per grasp, K values F_g,jk ~ U(0.1 N, min(20 N, F_g^max)) (paper: one; K >= 4 here), each
    with the optimizer's minimal torques tau_jk (Eq. 6; status, objective, residuals, rigid-bound
-   ratio) and its verdict in the simulation: tau_jk applied through Eq. (8) from the closed
-   state, table removed, net weight F_g,jk for the protocol's hold time: held (no 6 mm drop),
-   translation (mm), rotation (deg).
+   ratio; the unit-load optimum they are scaled from is a solve of its own, or, with
+   ``unit_from_fg_max``, F_g^max's 1 N solve) and its verdict in the simulation: tau_jk
+   applied through Eq. (8) from the closed state, table removed, net weight F_g,jk for the
+   protocol's hold time: held (no 6 mm drop), translation (mm), rotation (deg).
    Grasps with F_g^max < 0.1 N keep their record with zero labels; infeasible labels keep
    their status with NaN torques (never dropped; a training filter excludes them).
 4. Optionally (``wrench_labels_per_grasp`` W > 0; off by default, and a configuration with
@@ -93,6 +96,12 @@ class LabelConfig:
     wrench_force_max_n: float = 10.0
     #: largest |T| about the com of a random external wrench (N m)
     wrench_torque_max_nm: float = 0.3
+    #: step 3's unit-load optimum taken from F_g^max's own unlimited solve at 1 N
+    #: (``FgMaxResult.unit_solution``) instead of a solve of its own: one solve per grasp less,
+    #: other labels (another generator and without the solver's rescue: another local
+    #: optimum can come out); False (default) keeps the labels as they were. Recorded in
+    #: manifests only when set.
+    unit_from_fg_max: bool = False
 
     def __post_init__(self):
         if self.labels_per_grasp < 1 or self.n_candidates < 1 or self.fg_max_solves < 1:
@@ -105,6 +114,8 @@ class LabelConfig:
                 or not isinstance(self.gap_window_m, (int, float))
                 or not 0 < self.gap_window_m <= 0.01):
             raise ValueError("gap_window_m must be None or lie in (0, 0.01] m")
+        if not isinstance(self.unit_from_fg_max, bool):
+            raise ValueError("unit_from_fg_max must be True or False")
         kp = self.joint_stiffness_nm_per_rad
         if kp is not None and (isinstance(kp, bool) or not isinstance(kp, (int, float))
                                or not (math.isfinite(kp) and kp > 0)):
@@ -125,6 +136,8 @@ class LabelConfig:
         d = asdict(self)
         if self.gap_window_m is None:
             d.pop("gap_window_m")
+        if not self.unit_from_fg_max:
+            d.pop("unit_from_fg_max")
         if self.joint_stiffness_nm_per_rad is None:
             d.pop("joint_stiffness_nm_per_rad")
         if self.wrench_labels_per_grasp == 0:
@@ -153,11 +166,15 @@ def random_wrench(rng: np.random.Generator, force_max_n: float, torque_max_nm: f
 
 
 def label_object(entry: ObjectEntry, cfg: LabelConfig,
-                 solver_options=None) -> tuple[dict, dict]:
+                 solver_options=None, *, reuse_closings: bool = True) -> tuple[dict, dict]:
     """(arrays, summary) of one object; raises ValueError for an object that cannot be used
     (unreadable mesh, too big for the hand), with the reason. ``solver_options``: the
     ``SolverOptions`` of every solve (None: the defaults; ``reference=True``: the numpy
-    formulation, the same labels)."""
+    formulation, the same labels). ``reuse_closings``: step 2 takes the protocol closing of
+    the sampler's holding check of grasp j (seed j, the same scene settings: the same closed
+    state bit for bit, ``sim.protocol.close_and_bound``'s ``closed_by``) instead of closing
+    the grasp again; False closes every grasp again (the same labels, one closing more per
+    grasp)."""
     from tmd_torque.grasps.format import grasps_to_json
     from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
     from tmd_torque.hand.kinematics import HandKinematics
@@ -169,7 +186,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
     from tmd_torque.sim.scene import build_scene
     from tmd_torque.sim.settings import SimSettings
 
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     times = {"load_s": 0.0, "sampling_s": 0.0, "closing_s": 0.0, "fg_max_s": 0.0,
              "optimizer_s": 0.0, "sim_verdict_s": 0.0}
     obj = load_object(entry.spec)
@@ -177,17 +194,20 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
     if ext > GRASPABLE_EXTENT_M:
         raise ValueError(f"largest extent {ext:.3f} m > {GRASPABLE_EXTENT_M} m: too big for "
                          "the hand")
-    times["load_s"] = time.perf_counter() - t0
+    times["load_s"] = time.process_time() - t0
     oseed = object_seed(entry.object_id)
     kin = HandKinematics()
-    t = time.perf_counter()
+    t = time.process_time()
+    closings: dict | None = {} if reuse_closings else None
     grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
                            kin=kin, config=SamplerConfig(
                                contact_threshold_m=cfg.contact_threshold_m,
-                               solver_options=solver_options))
-    times["sampling_s"] = time.perf_counter() - t
+                               solver_options=solver_options), closings=closings)
+    times["sampling_s"] = time.process_time() - t
     settings = SimSettings()
-    scene = build_scene(obj, settings) if grasps else None
+    # the label step's own scene, only where a grasp has no closing to reuse
+    scene = build_scene(obj, settings) if grasps and (
+        closings is None or any(j not in closings for j in range(len(grasps)))) else None
     K = cfg.labels_per_grasp
     g_rows: dict[str, list] = {k: [] for k in (
         "q_closed_rad", "p_hand_object_m", "quat_xyzw_object_hand", "f_g_max_n",
@@ -212,7 +232,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
                 f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n, fg_max_rtol=cfg.fg_max_rtol,
                 fg_max_solves=cfg.fg_max_solves, fg_max_time_s=cfg.grasp_budget_s,
                 solver_options=solver_options, gap_window_m=cfg.gap_window_m,
-                joint_stiffness_nm_per_rad=cfg.joint_stiffness_nm_per_rad)
+                joint_stiffness_nm_per_rad=cfg.joint_stiffness_nm_per_rad,
+                closed_by=None if closings is None else closings.pop(j, None))
             times["closing_s"] += b.closing_s
             times["fg_max_s"] += b.fg_max_s
             sim, closed, problem, g_dir, fm = b.sim, b.closed, b.problem, b.g_dir_hand, b.fg_max
@@ -242,10 +263,14 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
         g_rows["grasp_status"].append(status)
         # the unit-load optimum without limits: by homogeneity (module docstring) it gives the
         # exact optimum F tau_1 for every F whose scaled torques stay within the limits
-        t = time.perf_counter()
-        unit = solve(problem.with_limits(), gravity_wrench(1.0, g_dir),
-                     np.random.default_rng([cfg.seed, oseed, 4, j]), solver_options)
-        times["optimizer_s"] += time.perf_counter() - t
+        t = time.process_time()
+        if cfg.unit_from_fg_max and fm.unit_solution is not None \
+                and fm.unit_solution_load_n == 1.0:
+            unit = fm.unit_solution
+        else:
+            unit = solve(problem.with_limits(), gravity_wrench(1.0, g_dir),
+                         np.random.default_rng([cfg.seed, oseed, 4, j]), solver_options)
+        times["optimizer_s"] += time.process_time() - t
         if unit.status == "optimal":
             rho_unit = limit_utilisation(unit.tau_nm, problem.tau_min_nm, problem.tau_max_nm)
         else:
@@ -257,22 +282,22 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
                 _append_missing(l_rows, "timeout")
                 l_rows["source"].append("none")
                 continue
-            t = time.perf_counter()
+            t = time.process_time()
             if unit is not None and f_g * rho_unit <= 1.0:
                 sol = _scaled(unit, float(f_g))
             else:
                 sol = solve(problem, gravity_wrench(float(f_g), g_dir),
                             np.random.default_rng([cfg.seed, oseed, 3, j, k]), solver_options)
-            times["optimizer_s"] += time.perf_counter() - t
+            times["optimizer_s"] += time.process_time() - t
             l_rows["source"].append("scaled_unit" if sol is not None and unit is not None
                                     and f_g * rho_unit <= 1.0 else "solved")
             if sol.status != "optimal":
                 _append_missing(l_rows, f"infeasible: {sol.reason}"[:120], sol)
                 continue
-            t = time.perf_counter()
+            t = time.process_time()
             sim.apply_torques(sol.tau_nm)
             h = sim.hold(float(f_g))
-            times["sim_verdict_s"] += time.perf_counter() - t
+            times["sim_verdict_s"] += time.process_time() - t
             conv = float(sol.convex_objective)
             l_rows["tau_nm"].append(np.asarray(sol.tau_nm, float))
             l_rows["status"].append("optimal")
@@ -285,15 +310,15 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
             l_rows["rotation_deg"].append(float(h.rotation_deg))
             l_rows["sim_verified"].append(True)
         if W:
-            t = time.perf_counter()
+            t = time.process_time()
             _wrench_labels(w_rows, len(g_rows["grasp_status"]) - 1, W, cfg, problem, sim,
                            closed, np.random.default_rng([cfg.seed, oseed, 5, j]),
                            [cfg.seed, oseed, 6, j], solve, solver_options)
-            times["wrench_s"] += time.perf_counter() - t
+            times["wrench_s"] += time.process_time() - t
     arrays = _to_arrays(entry, cfg, grasps, g_rows, l_rows)
     if W:
         arrays.update(_wrench_arrays(w_rows))
-    times["total_s"] = time.perf_counter() - t0
+    times["total_s"] = time.process_time() - t0
     summary = {"n_grasps": len(grasps), "n_labels": len(l_rows["f_g_n"]),
                "n_optimal": int(sum(s == "optimal" for s in l_rows["status"])),
                "n_held": int(sum(bool(v) for v in l_rows["held"])), "times": times}
