@@ -358,38 +358,9 @@ def ray_violation_counts(score_pts, h, normals, offsets, cam, axis, cos_field, e
             cnt = 0
             for k in range(n_p):
                 f = 2.0 * (h[a, k] - s)
-                x = score_pts[k, 0] - f * nx
-                y = score_pts[k, 1] - f * ny
-                z = score_pts[k, 2] - f * nz
-                if z < z_min:
-                    cnt += 1
-                    continue
-                rx, ry, rz = x - cam[0], y - cam[1], z - cam[2]
-                r = math.sqrt(rx * rx + ry * ry + rz * rz)
-                rr = max(r, 1e-9)
-                ux, uy, uz = rx / rr, ry / rr, rz / rr
-                qa = ux * e1[0] + uy * e1[1] + uz * e1[2]
-                qb = ux * e2[0] + uy * e2[1] + uz * e2[2]
-                ca = int(math.floor((qa - q_lo[0]) / cell_m))
-                cb = int(math.floor((qb - q_lo[1]) / cell_m))
-                best = r2
-                arg = -1
-                for ia in range(max(ca - 1, 0), min(ca + 2, gx)):
-                    for ib in range(max(cb - 1, 0), min(cb + 2, gy)):
-                        c = ia * gy + ib
-                        for m in range(cell_start[c], cell_start[c + 1]):
-                            dx = ux - u_obs[m, 0]
-                            dy = uy - u_obs[m, 1]
-                            dz = uz - u_obs[m, 2]
-                            d2 = dx * dx + dy * dy + dz * dz
-                            if d2 < best:
-                                best = d2
-                                arg = m
-                if arg >= 0:
-                    if r_obs[arg] > r + depth_tol:
-                        cnt += 1
-                elif ux * axis[0] + uy * axis[1] + uz * axis[2] >= cos_field:
-                    cnt += 1
+                cnt += _violates(score_pts[k, 0] - f * nx, score_pts[k, 1] - f * ny,
+                                 score_pts[k, 2] - f * nz, cam, axis, cos_field, e1, e2, q_lo,
+                                 cell_m, gx, gy, cell_start, u_obs, r_obs, r2, depth_tol, z_min)
             counts[a, b] = cnt
     return counts
 
