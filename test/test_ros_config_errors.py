@@ -10,6 +10,10 @@ import pytest
 pytest.importorskip("rclpy")
 from tmd_torque.ros.bringup import executable_path  # noqa: E402
 
+# the executables start DDS (rclpy.init) in processes of their own, which conftest's import scan
+# cannot see
+pytestmark = pytest.mark.ros
+
 CASES = [
     ("recorder", [], "parameter 'output' (the bag directory) is required"),
     ("torque_predictor", ["-p", "predictor:=bogus"],

@@ -204,6 +204,7 @@ def _node_classes():
             "state_publisher": StatePublisherNode}
 
 
+@pytest.mark.ros  # starts the node executables (DDS in their own processes)
 def test_every_node_reads_the_shared_file_and_declares_its_schema(tmp_path):
     """The nodes started in-process with the shared file (values changed from the defaults)
     and their own config files, as bringup and the launch file start them: each declares
