@@ -250,9 +250,12 @@ def run_node(node_class, args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RCLError:
-        # a signal's shutdown (rclpy's handler) landing while the executor builds its wait
-        # set reads as "context is not valid": the same clean stop; anything else is an error
+    except RuntimeError:
+        # a signal's shutdown (rclpy's handler) landing while the executor builds its wait set
+        # reads as "context is not valid" (RCLError), and landing while it takes a message as
+        # pybind11's "Unable to convert call argument" (a plain RuntimeError from
+        # take_message): the same clean stop once the context is down; with the context still
+        # up it is an error
         if rclpy.ok():
             raise
     finally:

@@ -1,0 +1,74 @@
+"""``run_node``'s stop path: a signal's shutdown that lands inside the executor.
+
+rclpy's signal handler shuts the context down from wherever the main thread is. Landing while
+the executor takes a message, ``take_message`` raises pybind11's plain ``RuntimeError``
+("Unable to convert call argument '0' ...", seen on CI in the impedance_setpoint node as the
+bring-up stopped it); landing while it builds its wait set, an ``RCLError``. With the context
+down both are the clean stop (no traceback, status 0); with the context up the same error is a
+real one and must end the process with its traceback. Each case runs ``run_node`` in its own
+process with ``rclpy.spin`` replaced by one that raises the error, after shutting the context
+down or not."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+SCRIPT = textwrap.dedent("""
+    import sys
+    import rclpy
+    from rclpy.node import Node
+    from tmd_torque.ros import node_main
+    from tmd_torque.ros.node_main import RCLError
+
+    shut_first, kind = sys.argv[1] == "down", sys.argv[2]
+
+    class Probe(Node):
+        def __init__(self):
+            super().__init__("node_main_shutdown_probe")
+
+        def close(self):
+            print("closed", flush=True)
+
+    def spin(node):
+        if shut_first:
+            rclpy.shutdown()
+        if kind == "runtime":
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+        raise RCLError("the context is not valid")
+
+    node_main.rclpy.spin = spin
+    node_main.run_node(Probe, [])
+    print("returned", flush=True)
+""")
+
+
+def _run(shut_first: bool, kind: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, TMD_NO_PDEATHSIG="1")
+    return subprocess.run(
+        [sys.executable, "-c", SCRIPT, "down" if shut_first else "up", kind],
+        capture_output=True, text=True, timeout=120, env=env)
+
+
+@pytest.mark.parametrize("kind", ["runtime", "rcl"])
+def test_an_error_after_the_context_went_down_is_the_clean_stop(kind):
+    proc = _run(True, kind)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stdout.split() == ["closed", "returned"], proc.stdout  # closed, then returned
+
+
+@pytest.mark.parametrize("kind", ["runtime", "rcl"])
+def test_the_same_error_with_the_context_up_ends_the_process_with_its_traceback(kind):
+    proc = _run(False, kind)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "Traceback" in proc.stderr, proc.stderr
+    message = "Unable to convert call argument" if kind == "runtime" else "context is not valid"
+    assert message in proc.stderr, proc.stderr
+    assert proc.stdout.split() == ["closed"], proc.stdout  # closed, and did not return
