@@ -87,7 +87,8 @@ def run_once(condition: str, grasp_file: str, bringup_args: list[str], timeout_s
     busy = busy_loop() if condition == "busy" else None
     t0 = time.monotonic()
     try:
-        proc = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True,
+        proc = subprocess.run(cmd, cwd=root, env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True,
                               timeout=timeout_s)
         out, rc = proc.stdout, proc.returncode
     except subprocess.TimeoutExpired as err:
@@ -98,10 +99,12 @@ def run_once(condition: str, grasp_file: str, bringup_args: list[str], timeout_s
             busy.kill()
             busy.wait()
     wall_s = time.monotonic() - t0
+    Path(tmp, "bringup.log").write_text(out)
     res = demo_result(out) or {}
     row = {"condition": condition, "grasp_file": grasp_file, "rc": rc,
            "wall_s": round(wall_s, 1), "load_1min_before": round(load_before, 2),
-           "load_1min_after": round(os.getloadavg()[0], 2)}
+           "load_1min_after": round(os.getloadavg()[0], 2),
+           "log": str(Path(tmp, "bringup.log"))}
     for key in ("ok", "lifted", "f_g_estimate_n", "true_weight_n", "estimate_minus_weight_n",
                 "time_to_lift_s", "time_to_lift_clock_s", "ramp_reason", "hand_rise_mm",
                 "object_rise_mm", "error"):

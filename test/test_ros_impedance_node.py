@@ -5,6 +5,8 @@ The node under test and a tester node run in one executor; messages travel throu
 """
 
 
+import time
+
 import numpy as np
 import pytest
 
@@ -31,7 +33,10 @@ class Harness(NodeHarness):
         params = [Parameter("k_p_nm_per_rad", value=K_P),
                   Parameter("ramp.rate_n_per_s", value=4.0),
                   Parameter("ramp.f_g_max_n", value=6.0),
-                  Parameter("max_joint_state_age_s", value=0.5)]
+                  Parameter("max_joint_state_age_s", value=0.5),
+                  # the ramp's own tests run it without torques (the default waits for them:
+                  # test_ramp_waits_for_torques)
+                  Parameter("ramp.wait_for_torques", value=False)]
         params += [Parameter(k, value=v) for k, v in overrides.items()]
         self.node = ImpedanceSetpointNode(parameter_overrides=params)
         self._start(self.node, ros.create_node("impedance_tester"))
@@ -243,6 +248,35 @@ def test_lift_pose_stamped_before_the_ramp_counts_at_now(harness):
     rising = [r.f_g_estimate_n for r in harness.ramps if r.state == GravityRamp.STATE_RAMPING]
     assert harness.ramps[-1].f_g_estimate_n >= rising[-1]  # at now, not at the ramp's start
     assert harness.node.rejections["lift_pose_stamp"] == 1
+
+
+def test_ramp_waits_for_torques(ros):
+    """ramp.wait_for_torques (the default): started, the ramp holds F_start until set-points
+    are sent from torques; it rises while they are, and holds again once the latest is older
+    than max_torque_age_s."""
+    h = Harness(ros, **{"ramp.wait_for_torques": True, "max_torque_age_s": 0.2})
+    try:
+        assert _call(h, "start_ramp").success
+        h.spin_for(0.5)
+        ramping = [r for r in h.ramps if r.state == GravityRamp.STATE_RAMPING]
+        assert len(ramping) > 5 and {r.f_g_estimate_n for r in ramping} == {0.5}
+        assert "waiting for torques" in ramping[-1].reason
+        h.send_joint_state(np.zeros(12))
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:  # torques at about 50 Hz, each with a fresh state
+            h.send_joint_state(np.zeros(12))
+            h.send_torques(np.zeros(12))
+            h.expect_command()
+        rising = h.ramps[-1].f_g_estimate_n
+        assert rising > 0.5 + 4.0 * 0.3  # 4 N/s over at least 0.3 s of the 1 s
+        h.spin_for(0.8)  # no torques: 0.2 s of gap at most, then it holds
+        held = h.ramps[-1].f_g_estimate_n
+        assert held <= rising + 4.0 * 0.3
+        h.spin_for(0.3)
+        assert h.ramps[-1].f_g_estimate_n == held
+        assert h.ramps[-1].state == GravityRamp.STATE_RAMPING
+    finally:
+        h.close()
 
 
 def test_ramp_never_exceeds_its_maximum(harness):

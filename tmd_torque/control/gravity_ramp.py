@@ -29,6 +29,18 @@ at most the latest estimate, by the ramp's rate times that latency. The clock mu
 of the process that moves the object (the simulation's, ``use_sim_time``, in the simulated
 suite): a ramp paced by wall time while the simulation runs slower than real time rises faster
 per simulated second, and its estimate at the lift grows with the machine's load.
+
+The ramp counts only time in which its estimate acts (``RampConfig.torques_gap_s``). F_g(t) is
+the weight the hand's torques are computed for; while no torques reach the hand (the suite's
+first grid not built yet, a stalled predictor) a rising estimate lifts nothing the hand holds,
+and the object, lifted later, would freeze a value that grew meanwhile by the rate times that
+wait. With a gap g the update at t_i advances the estimate only if torques were applied
+(``note_applied``) at some t_a with t_i - t_a <= g; otherwise the interval (t_i-1, t_i] does not
+count, as in ``skip_to``:
+
+    F_g(t) = min(F_start + r T_served(t), F_max),   T_served(t) = sum of the counted intervals,
+
+so that the estimate at the lift no longer grows with how long the first torques took.
 """
 
 from __future__ import annotations
@@ -57,17 +69,23 @@ class RampConfig:
         f_g_max_n: upper bound of the estimate (N); the paper's training data covers F_g <= 20 N.
         rate_n_per_s: ramp rate (N/s), > 0.
         lift_height_threshold_m: measured lift that counts as "lifted" (m), > 0.
+        torques_gap_s: the ramp's time counts only while torques are applied, the latest at
+            most this long before an update (s, > 0; module docstring); None: it counts
+            always.
     """
 
     f_g_start_n: float = 0.5
     f_g_max_n: float = 20.0
     rate_n_per_s: float = 2.0
     lift_height_threshold_m: float = 0.005
+    torques_gap_s: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("f_g_start_n", "f_g_max_n", "rate_n_per_s", "lift_height_threshold_m"):
+        names = ("f_g_start_n", "f_g_max_n", "rate_n_per_s", "lift_height_threshold_m")
+        for name in names + (("torques_gap_s",) if self.torques_gap_s is not None else ()):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0.0:
+            if (not isinstance(value, (int, float)) or isinstance(value, bool)
+                    or not math.isfinite(value) or value <= 0.0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
         if self.f_g_start_n > self.f_g_max_n:
             raise ValueError("f_g_start_n must not exceed f_g_max_n")
@@ -98,6 +116,10 @@ class GravityRamp:
             maxlen=HISTORY_LEN)
         #: the measurement time at which a lift was detected (None: not by a measurement)
         self.t_lift_s: float | None = None
+        #: the latest time torques were applied for this ramp (``note_applied``; None: never)
+        self.t_applied_s: float | None = None
+        #: True while the ramp waits for applied torques (``RampConfig.torques_gap_s``)
+        self.waiting_for_torques = False
 
     def start(self, t_s: float) -> None:
         """Start ramping from F_start at time t_s (s). Only from IDLE."""
@@ -112,6 +134,23 @@ class GravityRamp:
         self.history.clear()
         self.history.append((t, self.f_g_estimate_n))
         self.t_lift_s = None
+        self.t_applied_s = None
+        self.waiting_for_torques = self.config.torques_gap_s is not None
+
+    def note_applied(self, t_s: float) -> None:
+        """Torques computed from this ramp's estimate were applied to the hand at t_s (s, the
+        ramp's clock): the ramp's time counts up to ``torques_gap_s`` after it (module
+        docstring). Ignored unless RAMPING."""
+        t = self._check_time(t_s)
+        if self.state == RampState.RAMPING:
+            self.t_applied_s = t if self.t_applied_s is None else max(self.t_applied_s, t)
+
+    def served(self, t_s: float) -> bool:
+        """Whether the ramp's time at t_s (s) counts: no gap configured, or torques applied
+        at most ``torques_gap_s`` before t_s."""
+        gap = self.config.torques_gap_s
+        return gap is None or (self.t_applied_s is not None
+                               and float(t_s) - self.t_applied_s <= gap)
 
     def update(self, t_s: float, *, lifted: bool | None = None,
                lift_height_m: float | None = None) -> float:
@@ -131,6 +170,7 @@ class GravityRamp:
             return self.f_g_estimate_n
         if self.t_last_s is not None and t < self.t_last_s:
             raise ValueError(f"time went backwards: {t} < {self.t_last_s}")
+        t_prev = self.t_last_s
         self.t_last_s = t
         lifted_by_height = (
             lift_height_m is not None
@@ -144,6 +184,17 @@ class GravityRamp:
                 f"{self.config.lift_height_threshold_m * 1e3:.1f} mm")
             return self.f_g_estimate_n
         cfg = self.config
+        if not self.served(t):  # no torques act for it: (t_prev, t] does not count
+            if t_prev is not None:
+                self.t_start_s += t - t_prev
+            self.waiting_for_torques = True
+            self.reason = (f"waiting for torques (none applied in the last "
+                           f"{cfg.torques_gap_s:g} s): the estimate holds")
+            self.history.append((t, self.f_g_estimate_n))
+            return self.f_g_estimate_n
+        if self.waiting_for_torques:
+            self.waiting_for_torques = False
+            self.reason = "ramping: torques applied"
         estimate = cfg.f_g_start_n + cfg.rate_n_per_s * (t - self.t_start_s)
         if estimate >= cfg.f_g_max_n:
             self.f_g_estimate_n = cfg.f_g_max_n

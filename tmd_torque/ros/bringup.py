@@ -17,9 +17,14 @@ service (lifecycle_msgs/srv/ChangeState), checking every resulting state with
 ``/<node>/get_state``. A transition that fails ends bringup with status 1 and a line naming the
 node and the state it is in (``bringup: torque_predictor: configure failed (the node is
 unconfigured, not inactive); its log says why``), after stopping the suite. "suite up" is
-printed once all managed nodes are active. When it stops (signal, ``--duration``, the demo's
-end) it first deactivates the managed nodes that are active, impedance_setpoint first (the hand
-then holds its last set-point, sim_bridge's watchdog), and then stops the processes.
+printed once all managed nodes are active and the plain nodes serve: a node is in the graph as
+soon as its rclpy Node exists, before its constructor has built the scenario (sim_bridge) or
+compiled its kernels (voxelizer: tens of seconds on a cold numba cache under load), so bringup
+waits until each publishes its ``suite.READY_PUBLISHERS`` topic (made after that work); a
+demo started before would wait on a suite without a grid. When it stops (signal,
+``--duration``, the demo's end) it first deactivates the managed nodes that are active,
+impedance_setpoint first (the hand then holds its last set-point, sim_bridge's watchdog), and
+then stops the processes.
 
 Dead nodes. No node is restarted (the declared policy: a dead control node, or a recorder whose
 bag would lose the rest of the episode, needs the operator). A node or the recorder that exits
@@ -73,6 +78,7 @@ from tmd_torque.ros.node_main import PARENT_PID_ENV
 from tmd_torque.ros.suite import (
     MANAGED_NODES,
     PREFIXED_FRAMES,
+    READY_PUBLISHERS,
     SHARED_CONFIG,
     SUITE,
     node_section,
@@ -344,6 +350,39 @@ class Manager:
             self.executor.spin_once(timeout_sec=0.2)
         return missing
 
+    def wait_for_ready(self, ready: dict[str, str], timeout_s: float,
+                       say=lambda line: None) -> list[str]:
+        """Block until every node in ``ready`` (node -> topic, ``suite.READY_PUBLISHERS``)
+        publishes its topic (relative names in this namespace); returns the nodes still not
+        ready. Says once which nodes it waits for."""
+        ns = self.namespace or "/"
+        prefix = "" if ns == "/" else ns
+
+        def full(topic: str) -> str:
+            return topic if topic.startswith("/") else f"{prefix}/{topic}"
+
+        def missing_now() -> list[str]:
+            out = []
+            for node_name, topic in ready.items():
+                try:
+                    names = {n for n, _ in self.node.get_publisher_names_and_types_by_node(
+                        node_name, ns)}
+                except Exception:  # noqa: BLE001  # the node is not (or no longer) in the graph
+                    names = set()
+                if full(topic) not in names:
+                    out.append(node_name)
+            return out
+
+        deadline = time.monotonic() + timeout_s
+        missing = missing_now()
+        if missing:
+            say(f"waiting for {', '.join(missing)} to serve (its publisher of "
+                f"{', '.join(ready[n] for n in missing)})")
+        while missing and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.2)
+            missing = missing_now()
+        return missing
+
     def close(self) -> None:
         import rclpy
 
@@ -436,6 +475,15 @@ def main(argv=None) -> int:
                 say=lambda line: print(f"bringup: {line}", flush=True))
         except LifecycleError as err:
             print(f"bringup: {err}; exited: {suite.dead()}", file=sys.stderr, flush=True)
+            return 1
+        # the plain nodes are in the graph before their constructors finish (suite.py)
+        plain = {n: t for n, t in READY_PUBLISHERS.items() if n in suite.procs}
+        unready = manager.wait_for_ready(plain, timeout_s=max(60.0, args.wait_s),
+                                         say=lambda line: print(f"bringup: {line}", flush=True))
+        if unready:
+            print(f"bringup: nodes do not serve: {unready} (no publisher of "
+                  f"{', '.join(plain[n] for n in unready)}); exited: {suite.dead()}",
+                  file=sys.stderr, flush=True)
             return 1
         print(f"bringup: suite up: {', '.join(suite.procs)} "
               f"({', '.join(f'{n} {s}' for n, s in states.items())})", flush=True)

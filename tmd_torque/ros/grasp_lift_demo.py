@@ -162,6 +162,39 @@ def _spin_until(node, cond, timeout_s: float) -> bool:
     return False
 
 
+def _suite_clock_s(obs: Observer) -> float | None:
+    """The suite's clock (s): the stamp of the latest object pose (simulated seconds under
+    bringup; None before the first pose)."""
+    return obs.object_series[-1][0] if obs.object_series else None
+
+
+def _spin_until_clock(node, obs: Observer, cond, clock_timeout_s: float,
+                      wall_limit_s: float) -> bool:
+    """Spin until ``cond()``, for at most ``clock_timeout_s`` on the suite's clock (from its
+    time now, ``_suite_clock_s``) and at most ``wall_limit_s`` of wall time (a suite that
+    stopped stepping). The suite's own waits (the first grid, the lift) take simulated time;
+    on a busy machine the simulation runs slower than real time, and a wall-clock timeout
+    would end the demo while the suite is still on time."""
+    t0 = _suite_clock_s(obs)
+    deadline = time.monotonic() + wall_limit_s
+
+    def clock_out() -> bool:
+        nonlocal t0
+        now = _suite_clock_s(obs)
+        if t0 is None:
+            t0 = now
+            return False
+        return now is not None and now - t0 > clock_timeout_s
+
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.01)
+        if cond():
+            return True
+        if clock_out():
+            return False
+    return False
+
+
 def _figure(obs: Observer, obj, path: Path, title: str) -> Path:
     """The Fig. 1-like picture from the suite's topics (see the module docstring)."""
     T_w_obj = conv.pose_to_matrix(obs.object_pose.pose)
@@ -333,7 +366,12 @@ def main(argv=None) -> int:
     parser.add_argument("--pause-s", type=float, default=0.0,
                         help="after the hold, deactivate impedance_setpoint this long and "
                              "reactivate it (0: no pause)")
-    parser.add_argument("--timeout-s", type=float, default=40.0)
+    parser.add_argument("--timeout-s", type=float, default=40.0,
+                        help="the longest wait for the first torques and for the lift (s, on "
+                             "the suite's clock: simulated seconds under bringup)")
+    parser.add_argument("--wall-timeout-s", type=float, default=600.0,
+                        help="the longest wall time any of those waits may take (s: a suite "
+                             "that stopped stepping)")
     parser.add_argument("--out", default="out", help="folder for the picture")
     # ROS arguments last (``--ros-args -r __ns:=/left``: the demo in the suite's namespace)
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -367,22 +405,29 @@ def main(argv=None) -> int:
                       Trigger.Request(), 10.0)
             if not r.success:
                 raise RuntimeError(f"{srv} failed: {r.message}")
-        # the reference pose: object in the hand frame when the first torques arrive
+        # the reference pose: object in the hand frame when the first torques arrive (the
+        # ramp holds its estimate until then: impedance_setpoint's ramp.wait_for_torques)
         n_before = len(obs.torques)
-        if not _spin_until(node, lambda: len(obs.torques) > n_before
-                           and obs.object_series and obs.hand_series, 10.0):
-            raise RuntimeError("no torques from torque_predictor after the ramp started")
+        t_wait = time.monotonic()
+        if not _spin_until_clock(node, obs, lambda: len(obs.torques) > n_before
+                                 and obs.object_series and obs.hand_series,
+                                 args.timeout_s, args.wall_timeout_s):
+            raise RuntimeError(
+                f"no torques from torque_predictor after the ramp started ({args.timeout_s} s "
+                f"on the suite's clock, {time.monotonic() - t_wait:.1f} s wall)")
+        result["time_to_first_torques_s"] = round(time.monotonic() - t_wait, 2)
         t0_s = conv.stamp_to_s(obs.torques[n_before].header.stamp)
         t_start = time.monotonic()
-        done = _spin_until(node, lambda: obs.ramp is not None and obs.ramp.state in (
-            GravityRamp.STATE_LIFTED, GravityRamp.STATE_SATURATED), args.timeout_s)
+        done = _spin_until_clock(node, obs, lambda: obs.ramp is not None and obs.ramp.state in (
+            GravityRamp.STATE_LIFTED, GravityRamp.STATE_SATURATED), args.timeout_s,
+            args.wall_timeout_s)
         t_lift = time.monotonic() - t_start
         # hold on the suite's clock (the simulation's under bringup): hold_s of simulated
         # lift, however slowly the simulation runs on this machine
         t_hold_end = (obs.ramp_done_stamp_s if obs.ramp_done_stamp_s is not None
                       else t0_s) + args.hold_s
         _spin_until(node, lambda: obs.object_series[-1][0] >= t_hold_end,
-                    max(args.timeout_s, 20.0 * args.hold_s))
+                    args.wall_timeout_s)
         pause = _pause(node, obs, lifecycle, args.pause_s, args.hold_s) \
             if args.pause_s > 0 else None
         outcome = obs.outcome(t0_s)

@@ -16,7 +16,12 @@ the states, ``autostart``, the ``~/change_state`` / ``~/get_state`` services):
                   the ramp goes on from where it was paused (the inactive time does not count:
                   ``GravityRamp.skip_to``), ``ramp.auto_start`` starts it at the first
                   activation after configure
-    active        set-points for every accepted torque message, ``gravity_ramp`` at its rate
+    active        set-points for every accepted torque message, ``gravity_ramp`` at its rate;
+                  with ``ramp.wait_for_torques`` (default) the ramp's time counts only while
+                  set-points are sent from torques at most ``max_torque_age_s`` old: until the
+                  suite's first torques (its first grid) and whenever they stop, the estimate
+                  holds (``RampConfig.torques_gap_s``), so it never rises for a hand that
+                  does not apply it
     deactivate    hold: set-points and ``gravity_ramp`` stop; sim_bridge's watchdog then holds
                   the hand at its last valid set-point after ``command_timeout_s`` and the arm
                   keeps the last lifting force, exactly as after a crash of this node (its
@@ -159,6 +164,8 @@ COMMANDS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 #: invalid messages from another writer would overwrite the valid ones before they are taken
 TORQUES_IN_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 #: joint states: best effort like sensor data, 50 deep for the same reason
+#: stamps compared with the ramp's times agree to this (s): two float paths of the same time
+STAMP_TOL_S = 1e-6
 JOINT_STATES_IN_QOS = QoSProfile(depth=50, reliability=qos_profile_sensor_data.reliability,
                                  durability=qos_profile_sensor_data.durability)
 
@@ -206,7 +213,8 @@ class ImpedanceSetpointNode(ManagedNode):
         self.torque_reject_factor = float(gp("torque_reject_factor").value)
         self.ramp.config = dataclasses.replace(
             self.ramp.config, rate_n_per_s=float(gp("ramp.rate_n_per_s").value),
-            lift_height_threshold_m=float(gp("ramp.lift_height_threshold_m").value))
+            lift_height_threshold_m=float(gp("ramp.lift_height_threshold_m").value),
+            torques_gap_s=self._torques_gap_s())
         if "ramp.publish_rate_hz" in names:
             was_running = not self.ramp_timer.is_canceled()
             self._owned.remove(self.ramp_timer)
@@ -284,7 +292,8 @@ class ImpedanceSetpointNode(ManagedNode):
             f_g_start_n=float(gp("ramp.f_g_start_n").value),
             f_g_max_n=float(gp("ramp.f_g_max_n").value),
             rate_n_per_s=float(gp("ramp.rate_n_per_s").value),
-            lift_height_threshold_m=float(gp("ramp.lift_height_threshold_m").value)))
+            lift_height_threshold_m=float(gp("ramp.lift_height_threshold_m").value),
+            torques_gap_s=self._torques_gap_s()))
         #: ramp.auto_start: start the ramp at the first activation after this configure
         self._ramp_auto_start = bool(gp("ramp.auto_start").value)
 
@@ -372,6 +381,14 @@ class ImpedanceSetpointNode(ManagedNode):
             f"{self.ramp.state.name} paused at {self.ramp.f_g_estimate_n:.3f} N")
 
     # -- helpers --------------------------------------------------------------------------
+    def _torques_gap_s(self) -> float | None:
+        """The ramp's ``torques_gap_s``: ``max_torque_age_s`` with ``ramp.wait_for_torques``
+        (the ramp's time counts while set-points from torques at most that old are sent),
+        else None."""
+        if not bool(self.get_parameter("ramp.wait_for_torques").value):
+            return None
+        return float(self.get_parameter("max_torque_age_s").value)
+
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
@@ -486,6 +503,7 @@ class ImpedanceSetpointNode(ManagedNode):
             q_d = q_d_safe
         self.last_q_d = q_d
         self.cmd_pub.publish(conv.position_commands(q_d, self.joint_names))
+        self.ramp.note_applied(now)  # the ramp's time counts from here (ramp.wait_for_torques)
         self.setpoints += 1
         self.torques_stamp_s = conv.stamp_to_s(msg.header.stamp)
         self.setpoint_latency.add(time.perf_counter() - t0)
@@ -513,7 +531,9 @@ class ImpedanceSetpointNode(ManagedNode):
         now = self._now_s()
         t_meas = conv.stamp_to_s(msg.header.stamp)
         t_first = self.ramp.history[0][0] if self.ramp.history else now
-        if not t_first <= t_meas <= now + self.max_joint_state_age_s:
+        # (STAMP_TOL_S: a pose stamped at the ramp's start reads the same time through
+        # sec + nanosec * 1e-9 as the clock's nanoseconds * 1e-9 only to about 1 ulp)
+        if not t_first - STAMP_TOL_S <= t_meas <= now + self.max_joint_state_age_s:
             self.rejections["lift_pose_stamp"] += 1
             self.throttled.warning("lift_pose_stamp", lambda: (
                 f"lift_pose stamped {t_meas:.3f} s, outside the ramp's time [{t_first:.3f}, "

@@ -32,6 +32,17 @@ PREFIXED_FRAMES: tuple[str, ...] = ("hand_frame", "object_frame")
 #: the reverse order when it stops (the set-points first).
 MANAGED_NODES: tuple[str, ...] = ("torque_predictor", "impedance_setpoint")
 
+#: The plain (unmanaged) nodes' readiness: a node is in the graph as soon as its rclpy Node
+#: exists, before the rest of its constructor ran (sim_bridge builds its scenario, the voxelizer
+#: compiles its kernels: tens of seconds on a cold cache under load); the publisher named here
+#: is made after that work, so its presence in the graph says the node serves. bringup waits for
+#: them before it reports the suite up (and starts the demo).
+READY_PUBLISHERS: dict[str, str] = {
+    "sim_bridge": "hand_epoch",
+    "voxelizer": "sdf_grid",
+    "state_publisher": "/tf_static",
+}
+
 #: Topics of a grasp episode: name -> (message type ``pkg/msg/Type``, QoS role). Roles:
 #: ``sensor`` (best effort), ``reliable`` (reliable, depth 100 for recording), ``latched``
 #: (reliable + transient local).

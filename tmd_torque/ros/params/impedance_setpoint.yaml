@@ -94,6 +94,13 @@ impedance_setpoint:
       type: bool
       default_value: false
       description: start the ramp at the first activation after configure (else ~/start_ramp)
+    wait_for_torques:
+      type: bool
+      default_value: true
+      description: >-
+        the ramp's time counts only while set-points are sent from torques at most
+        max_torque_age_s old (its estimate acts on the hand): it holds until the first torques
+        and while they stop; false: it rises from ~/start_ramp whatever the hand applies
   pin_publishers:
     type: bool
     default_value: true
