@@ -12,8 +12,12 @@ impedance_setpoint (and the voxelizer, when it runs) it:
    touch; paper Sec. V-A),
 2. starts the gravity-estimate ramp (``impedance_setpoint/start_ramp``): the estimate starts small
    and rises; torque_predictor turns it into torques, impedance_setpoint into set-points (Eq. 8,
-   q_m latched at the closed grasp), and the arm lifts with the estimate as its lifting force,
-3. waits until the ramp detects the lift from the object's measured rise (or saturates), keeps
+   q_m latched at the closed grasp), and the arm lifts with the estimate as its lifting force;
+   the ramp holds its first estimate until the first torques reach the hand (the suite's first
+   grid: ``ramp.wait_for_torques``), and the demo waits for them up to ``--timeout-s`` on the
+   suite's clock (simulated seconds under bringup, at most ``--wall-timeout-s`` of wall time),
+3. waits (the same limits) until the ramp detects the lift from the object's measured rise (or
+   saturates), keeps
    holding while the arm lifts on for ``--hold-s`` on the suite's clock (the object poses'
    stamps: simulated seconds under bringup, whatever the simulation's real-time factor),
    with ``--pause-s S`` it then deactivates impedance_setpoint for S seconds mid-hold (no
