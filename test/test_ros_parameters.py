@@ -90,7 +90,9 @@ def test_a_dynamic_ramp_rate_shows_in_the_published_ramp(ros):
     """The ramp rate changed while the ramp runs: the published estimate's slope over its own
     stamps is the new rate (an independent reading of the effect)."""
     h = Harness(ros, ImpedanceSetpointNode(parameter_overrides=[
-        Parameter("ramp.f_g_start_n", value=0.5)]))
+        Parameter("ramp.f_g_start_n", value=0.5),
+        # no torque source here: the ramp rises without them (the default waits for them)
+        Parameter("ramp.wait_for_torques", value=False)]))
     ramps = []
     h.tester.create_subscription(GravityRamp, "gravity_ramp", ramps.append, COMMANDS_QOS)
     start = h.tester.create_client(Trigger, "impedance_setpoint/start_ramp")
