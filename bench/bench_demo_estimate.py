@@ -171,6 +171,8 @@ def main(argv=None) -> int:
     parser.add_argument("--timeout-s", type=float, default=1200.0, help="per run (s)")
     parser.add_argument("--goal-n", type=float, default=0.5)
     parser.add_argument("--out", default="out/bench_demo_estimate.json")
+    parser.add_argument("--summary-only", action="store_true",
+                        help="run nothing: print the table of the runs --out holds")
     args = parser.parse_args(argv)
     if args.runs < 1:
         parser.error("--runs must be >= 1")
@@ -183,7 +185,7 @@ def main(argv=None) -> int:
           f"results {out}", flush=True)
     # interleaved (run 1 of each condition, then run 2, ...): a drift of the shared machine's
     # load spreads over all conditions instead of falling on one
-    for k in range(args.runs):
+    for k in range(0 if args.summary_only else args.runs):
         for grasp_file in args.grasp_file:
             for condition in args.conditions:
                 tried = [r for r in rows if r["condition"] == condition
