@@ -164,10 +164,10 @@ COMMANDS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 #: invalid messages from another writer would overwrite the valid ones before they are taken
 TORQUES_IN_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 #: joint states: best effort like sensor data, 50 deep for the same reason
-#: stamps compared with the ramp's times agree to this (s): two float paths of the same time
-STAMP_TOL_S = 1e-6
 JOINT_STATES_IN_QOS = QoSProfile(depth=50, reliability=qos_profile_sensor_data.reliability,
                                  durability=qos_profile_sensor_data.durability)
+#: stamps compared with the ramp's times agree to this (s): two float paths of the same time
+STAMP_TOL_S = 1e-6
 
 
 def effective_torque_limits(joint_names, tau_min_param, tau_max_param):
