@@ -250,6 +250,23 @@ def test_lift_pose_stamped_before_the_ramp_counts_at_now(harness):
     assert harness.node.rejections["lift_pose_stamp"] == 1
 
 
+def test_lift_pose_stamped_at_the_ramps_start_is_on_its_clock(harness):
+    """A pose stamped at the ramp's start instant (its baseline, as sim_bridge's first pose
+    after the start can be) is on the ramp's clock, although sec + nanosec * 1e-9 and the
+    clock's nanoseconds * 1e-9 differ by an ulp in about 40 % of instants (2.4e-7 s at
+    today's wall-clock seconds): stamped 0.5 us before the start, it still counts."""
+    from rclpy.time import Time
+
+    assert _call(harness, "start_ramp").success
+    t0 = harness.node.ramp.history[0][0]
+    pose = PoseStamped()
+    pose.header.stamp = Time(nanoseconds=round(t0 * 1e9) - 500).to_msg()
+    harness.pose_pub.publish(pose)
+    assert harness.spin_until(lambda: harness.node.lift_z0_m is not None)
+    harness.spin_for(0.1)
+    assert harness.node.rejections["lift_pose_stamp"] == 0
+
+
 def test_ramp_waits_for_torques(ros):
     """ramp.wait_for_torques (the default): started, the ramp holds F_start until set-points
     are sent from torques; it rises while they are, and holds again once the latest is older
