@@ -74,6 +74,7 @@ from scipy.spatial.transform import Rotation
 from tmd_torque.atomic import atomic_write_text
 from tmd_torque.data import split as sp
 from tmd_torque.data.labels import LabelConfig, object_seed
+from tmd_torque.grasps.format import grasp_from_dict, save_grasps
 from tmd_torque.grasps.problem import problem_from_grasp
 from tmd_torque.grasps.sampler import CHECK_OUTCOMES, SamplerConfig, sample_grasp_set
 from tmd_torque.hand.kinematics import HandKinematics
@@ -243,6 +244,11 @@ def bench_object(entry, args, kin) -> dict:
            "extents_m": [round(float(v), 5) for v in sorted(obj.extents_m)],
            "candidates_by_type": report.candidates_by_type,
            "checks_by_type": report.checks_by_type}
+    if getattr(args, "save_grasps", None) is not None:
+        # for --save-grasps (sim evaluate --grasps FILE): the kept grasps with their object
+        for g in grasps:
+            g.meta.update(object_id=entry.object_id, family=entry.family, split=entry.split)
+        rec["kept_grasps"] = [g.to_dict() for g in grasps]
     n_close = len(grasps) if args.no_continuity else args.grasps_per_object
     scene = build_scene(obj, settings) if grasps else None
     for j, grasp in enumerate(grasps[:n_close]):
@@ -591,6 +597,9 @@ def main(argv=None) -> int:
                     help="SamplerConfig overrides (Python literals), e.g. pinch_partner=True")
     ap.add_argument("--sim", nargs="*", default=None, metavar="KEY=VALUE",
                     help="SimSettings overrides of the protocol (sampler check and closing)")
+    ap.add_argument("--save-grasps", type=Path, default=None,
+                    help="also write every kept grasp (with its object_id, family, split) to "
+                         "this grasp file, for sim evaluate --grasps FILE")
     ap.add_argument("--out", type=Path, default=Path("bench/data/label_continuity.json"))
     ap.add_argument("--out-md", type=Path, default=Path("bench/data/label_continuity.md"))
     args = ap.parse_args(argv)
@@ -620,6 +629,8 @@ def main(argv=None) -> int:
         settings["warm_from_base"] = True
     if args.other_seed_offset is not None:
         settings["other_seed_offset"] = args.other_seed_offset
+    if args.save_grasps is not None:
+        settings["save_grasps"] = True  # resume only from records that hold their grasps
     for k in ("sampler", "sim"):
         if getattr(args, k):
             settings[k] = sorted(getattr(args, k))
@@ -647,6 +658,10 @@ def main(argv=None) -> int:
                                             "families": rows}, indent=1))
     md = markdown(rows, args)
     atomic_write_text(args.out_md, md)
+    if args.save_grasps is not None:
+        kept = [grasp_from_dict(d) for r in records for d in r["kept_grasps"]]
+        save_grasps(args.save_grasps, kept)
+        print(f"wrote {len(kept)} grasps to {args.save_grasps}")
     print(md)
     return 0
 

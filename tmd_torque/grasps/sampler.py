@@ -103,7 +103,10 @@ and the candidate index; it stops as soon as a load >= the threshold is verified
 grasps carry ``meta["protocol_seed"]``, ``meta["fg_verified_n"]`` (that verified load: a lower
 bound of F_g^max, >= the threshold for accepted grasps), ``meta["fg_max_rigid_bound_n"]`` (the
 rigid F_g^max, an upper bound) and the closed grasp's ``meta["protocol_n_contacts"]`` and
-``meta["protocol_fingers_in_contact"]``. Groups with fewer than ``per_group`` accepted grasps
+``meta["protocol_fingers_in_contact"]``. On a pedestal (``sim_settings.pedestal_rim_m`` > 0)
+every returned grasp carries ``meta["sim_support"]``, the pedestal's settings
+(``sim.settings.support_meta``), so that an evaluation closes it on the support it was planned
+on (``sim.settings.support_settings``). Groups with fewer than ``per_group`` accepted grasps
 are reported (``sample_grasp_set``'s ``SamplingReport``, and a log line); ``min_fg_max_n = 0``
 switches the check off (the grasp network's plain top 3).
 """
@@ -152,7 +155,7 @@ from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.hand.mjcf import hand_mjcf_parts
 from tmd_torque.objects import ObjectModel
 from tmd_torque.objects.mjcf import object_mjcf_parts
-from tmd_torque.sim.settings import SimSettings
+from tmd_torque.sim.settings import SimSettings, support_meta
 
 log = logging.getLogger(__name__)
 
@@ -1027,6 +1030,10 @@ def sample_grasp_set(
     grasps = select_grasps(cands, rng, cfg.n_groups, cfg.per_group, accept=accept,
                            groups_out=groups)
     groups.sort(key=lambda d: d["group"])
+    support = support_meta(cfg.sim_settings or SimSettings())
+    if support is not None:  # the scene the grasps were planned and checked in (a pedestal)
+        for g in grasps:
+            g.meta["sim_support"] = dict(support)
     report = SamplingReport(cfg.n_candidates, len(cands), cfg.per_group, cfg.min_fg_max_n,
                             groups, [d["group"] for d in groups if not d["filled"]],
                             time.monotonic() - t0, cand_stats,

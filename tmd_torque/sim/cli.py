@@ -30,6 +30,12 @@
     (``--grasps FILE``: with the sampler's yield on the whole set); the
     object-cluster bootstrap (``--n-boot``, ``--reference``).
 
+The support: every command closes a grasp on the support it was planned on, the pedestal
+recorded in its ``meta["sim_support"]`` (``sim.settings.support_settings``; the sampler records
+it when it plans on one), else the table; ``--pedestal-rim-m R`` sets the pedestal of grasps
+that record none and must agree with a recorded one. Like the table, the pedestal is removed
+before the weight phase (it is the table's geom, moved down ``table_drop_m``).
+
 ``--torques`` names a registered torque source (``tmd_torque.torques.registry``: underscores,
 e.g. ``baseline_constant``; the old spellings ``baseline-constant``, ``baseline-scaled``,
 ``network-observed`` are accepted and printed in the new one); the object is built from the
@@ -82,15 +88,15 @@ def _load(args):
     return grasp, obj, source
 
 
-def _settings(args):
+def _settings(args, grasp):
     from dataclasses import replace
 
-    from tmd_torque.sim.settings import SimSettings
+    from tmd_torque.sim.settings import SimSettings, support_settings
 
     st = SimSettings()
     if args.hold_time is not None:
         st = replace(st, hold_time_s=args.hold_time)
-    return st
+    return support_settings([grasp], st, args.pedestal_rim_m)
 
 
 def _emit(d: dict, as_json: bool, lines: list[str]) -> None:
@@ -104,7 +110,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from tmd_torque.sim.protocol import run_grasp
 
     grasp, obj, source = _load(args)
-    res = run_grasp(grasp, obj, source, args.f_g, seed=args.seed, settings=_settings(args))
+    res = run_grasp(grasp, obj, source, args.f_g, seed=args.seed, settings=_settings(args, grasp))
     d = {"grasp_file": str(args.grasp_file), "index": args.index, "torques": args.torques,
          "object_spec": grasp.object_spec, **res.to_dict()}
     _emit(d, args.json, [
@@ -121,7 +127,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from tmd_torque.sim.protocol import sweep
 
     grasp, obj, source = _load(args)
-    res = sweep(grasp, obj, source, args.f_g, args.step, seed=args.seed, settings=_settings(args))
+    res = sweep(grasp, obj, source, args.f_g, args.step, seed=args.seed,
+                settings=_settings(args, grasp))
     d = {"grasp_file": str(args.grasp_file), "index": args.index, "torques": args.torques,
          "object_spec": grasp.object_spec, **res.to_dict()}
     fp = "none (broke at every force)" if res.f_prime_n is None else f"{res.f_prime_n:g} N"
@@ -168,7 +175,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from tmd_torque.sim import evaluate as ev
     from tmd_torque.sim import figures, report
     from tmd_torque.sim.results import RESULTS_NAME
-    from tmd_torque.sim.settings import SimSettings
+    from tmd_torque.sim.settings import SimSettings, support_settings
     from tmd_torque.torques import results_key
 
     if args.workers is not None and args.workers < 1:
@@ -189,6 +196,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     settings = SimSettings()
     if args.noslip_iterations is not None:
         settings = replace(settings, noslip_iterations=args.noslip_iterations)
+    # the support the grasps were planned on (their meta["sim_support"]: a pedestal), else
+    # --pedestal-rim-m, else the table
+    settings = support_settings(grasps, settings, args.pedestal_rim_m)
     cfg = ev.EvalConfig(methods=tuple(results_key(m) for m in args.sources), seed=args.seed,
                         step_n=args.step, settings=settings, sensor_noise=args.sensor_noise)
     t0 = time.perf_counter()
@@ -258,6 +268,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``--pedestal-rim-m``: the support of grasps that do not record theirs
+PEDESTAL_HELP = ("the object stands on a pedestal leaving this rim (m; SimSettings.pedestal_rim_m) "
+                 "instead of the table; default: the support recorded in the grasps' "
+                 "meta['sim_support'] (the sampler's pedestal), else the table")
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``sim`` and its subcommands on the top-level ``subparsers``."""
     sim = subparsers.add_parser("sim", help="MuJoCo evaluation protocol (paper Sec. V)")
@@ -277,6 +293,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         p.add_argument("--hold-time", type=float, default=None,
                        help="settle time after the table is removed (s, default 1.0)")
         p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+        p.add_argument("--pedestal-rim-m", type=float, default=None, dest="pedestal_rim_m",
+                       help=PEDESTAL_HELP)
         if name == "sweep":
             p.add_argument("--step", type=_force, default=0.5, help="force step (N)")
         p.set_defaults(func=func)
@@ -317,6 +335,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "baseline-constant, baseline-scaled, network-observed)")
     e.add_argument("--seed", type=int, default=0, help="seed of F_g and the pose noise")
     e.add_argument("--step", type=_force, default=0.5, help="force step of the F' grid (N)")
+    e.add_argument("--pedestal-rim-m", type=float, default=None, dest="pedestal_rim_m",
+                   help=PEDESTAL_HELP)
     e.add_argument("--noslip-iterations", type=int, default=None,
                    help="MuJoCo noslip iterations (default: SimSettings')")
     e.add_argument("--sensor-noise", default="none", type=_noise_level,

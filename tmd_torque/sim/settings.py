@@ -239,3 +239,59 @@ class SimSettings:
         keys are left out (``PEDESTAL_KEYS``), so that documents of table runs made before the
         option still match and resume."""
         return drop_unset_pedestal(asdict(self))
+
+
+def support_meta(settings: SimSettings) -> dict | None:
+    """The support a grasp was planned on, for its ``meta["sim_support"]``: the pedestal's
+    settings {``PEDESTAL_KEYS``: value} when ``settings.pedestal_rim_m`` > 0, else None (the
+    table, which grasps do not record)."""
+    if not isinstance(settings, SimSettings):
+        raise ValueError(f"settings must be SimSettings, got {type(settings).__name__}")
+    if settings.pedestal_rim_m <= 0.0:
+        return None
+    return {k: float(getattr(settings, k)) for k in PEDESTAL_KEYS}
+
+
+def _recorded_support(meta: dict, where: str) -> tuple | None:
+    s = meta.get("sim_support")
+    if s is None:
+        return None
+    if not isinstance(s, dict) or set(s) != set(PEDESTAL_KEYS):
+        raise ValueError(f"{where}: meta sim_support must map {list(PEDESTAL_KEYS)} to numbers, "
+                         f"got {s!r}")
+    vals = tuple(s[k] for k in PEDESTAL_KEYS)
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+               for v in vals) or vals[0] <= 0.0:
+        raise ValueError(f"{where}: meta sim_support needs finite numbers and pedestal_rim_m > "
+                         f"0, got {s!r}")
+    return tuple(float(v) for v in vals)
+
+
+def support_settings(grasps, settings: SimSettings,
+                     pedestal_rim_m: float | None = None) -> SimSettings:
+    """``settings`` on the support the ``grasps`` were planned on: their common
+    ``meta["sim_support"]`` (the table where none is recorded). ``pedestal_rim_m``: the
+    pedestal of grasps that record none (files sampled before the key; 0 = the table); it must
+    agree with a recorded one. Raises ValueError when the grasps record different supports
+    (evaluate them separately) or ``pedestal_rim_m`` is not finite and >= 0."""
+    from dataclasses import replace
+
+    if pedestal_rim_m is not None and not (
+            isinstance(pedestal_rim_m, (int, float)) and not isinstance(pedestal_rim_m, bool)
+            and math.isfinite(pedestal_rim_m) and pedestal_rim_m >= 0.0):
+        raise ValueError(f"pedestal_rim_m must be a finite number >= 0 (m), got {pedestal_rim_m!r}")
+    found = {_recorded_support(g.meta, f"grasp {i} ({g.object_spec})")
+             for i, g in enumerate(grasps)}
+    if len(found) > 1:
+        named = sorted("table" if f is None else f"pedestal rim {f[0]:g} m" for f in found)
+        raise ValueError(f"the grasps were planned on different supports ({', '.join(named)}): "
+                         "evaluate them separately")
+    rec = next(iter(found), None)
+    if rec is None:
+        if pedestal_rim_m is None:
+            return settings
+        return replace(settings, pedestal_rim_m=float(pedestal_rim_m))
+    if pedestal_rim_m is not None and float(pedestal_rim_m) != rec[0]:
+        raise ValueError(f"pedestal_rim_m {pedestal_rim_m:g} m disagrees with the pedestal the "
+                         f"grasps were planned on ({rec[0]:g} m)")
+    return replace(settings, **dict(zip(PEDESTAL_KEYS, rec, strict=True)))
