@@ -226,6 +226,8 @@ def sampler_config_arg(args, threshold_m: float, settings: SimSettings) -> Sampl
 def bench_object(entry, args, kin) -> dict:
     cfg = LabelConfig(seed=args.seed, n_candidates=args.candidates)
     t0 = time.perf_counter()
+    if getattr(args, "stable_rest", False):  # the loader's eq. (R1): the stable resting pose
+        entry = replace(entry, spec=entry.spec + ";rest=1")
     obj = load_object(entry.spec)
     t_load = time.perf_counter() - t0
     oseed = object_seed(entry.object_id)
@@ -597,6 +599,9 @@ def main(argv=None) -> int:
                     help="SamplerConfig overrides (Python literals), e.g. pinch_partner=True")
     ap.add_argument("--sim", nargs="*", default=None, metavar="KEY=VALUE",
                     help="SimSettings overrides of the protocol (sampler check and closing)")
+    ap.add_argument("--stable-rest", action="store_true",
+                    help="load every object with the spec option rest=1 (its most stable "
+                         "resting pose, tmd_torque.objects.loader eq. R1)")
     ap.add_argument("--save-grasps", type=Path, default=None,
                     help="also write every kept grasp (with its object_id, family, split) to "
                          "this grasp file, for sim evaluate --grasps FILE")
@@ -629,6 +634,8 @@ def main(argv=None) -> int:
         settings["warm_from_base"] = True
     if args.other_seed_offset is not None:
         settings["other_seed_offset"] = args.other_seed_offset
+    if args.stable_rest:
+        settings["stable_rest"] = True
     if args.save_grasps is not None:
         settings["save_grasps"] = True  # resume only from records that hold their grasps
     for k in ("sampler", "sim"):
