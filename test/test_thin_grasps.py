@@ -312,3 +312,59 @@ def test_pedestal_grows_until_the_object_rests_on_it():
     # the rod keeps its narrow line pedestal
     _, hr = support_box(load_object(ROD), st)
     np.testing.assert_allclose(hr, [0.0475, 0.002], atol=1e-9)
+
+
+def test_rim_power_pose_levels_the_approach_and_sets_the_thumb_axis_vertical():
+    com = np.array([0.01, -0.02, 0.003])
+    for u_side, up in ((0.2, 1.0), (0.8, -1.0)):
+        a, psi, aim = sm.rim_power_pose([0.6, 0.0, -0.8], 0.5, u_side, com, 0.004)
+        np.testing.assert_allclose(a, [1.0, 0.0, 0.0], atol=1e-12)
+        R = sm.hand_rotation(a, psi)
+        # independent: the hand's x column (thumb side, +x) is +-world z, its z the approach
+        np.testing.assert_allclose(R[:, 0], [0.0, 0.0, up], atol=1e-12)
+        np.testing.assert_allclose(R[:, 2], a, atol=1e-12)
+        np.testing.assert_allclose(aim, [0.01, -0.02, 0.004], atol=1e-12)
+    # the spread: u_psi = 1 tilts the axis by RIM_PSI_SPREAD_RAD from the vertical
+    a, psi, _ = sm.rim_power_pose([0.0, 1.0, 0.1], 1.0, 0.0, com, 0.004)
+    R = sm.hand_rotation(a, psi)
+    assert math.degrees(math.acos(R[2, 0])) == pytest.approx(
+        math.degrees(sm.RIM_PSI_SPREAD_RAD), abs=1e-9)
+    # a vertical draw falls back to +x
+    a, _, _ = sm.rim_power_pose([0.0, 0.0, -1.0], 0.5, 0.0, com, 0.004)
+    np.testing.assert_allclose(a, [1.0, 0.0, 0.0])
+
+
+def test_flat_objects_and_the_rim_power_share():
+    assert sm.is_flat([0.006, 0.16, 0.21]) and not sm.is_flat([0.05, 0.06, 0.2])
+    with pytest.raises(ValueError):
+        sm.is_flat([0.0, 0.1, 0.2])
+    with pytest.raises(ValueError):
+        sm.is_flat([np.nan, 0.1, 0.2])
+    cfg = sm.SamplerConfig(grasp_types="auto", power_rim=True)
+    plate = [0.006, 0.16, 0.21]
+    w0 = cfg.type_shares(plate)
+    w = cfg.type_shares(plate, rim=True)
+    assert w0["power"] == 0.0 and w["power"] == pytest.approx(sm.RIM_POWER_SHARE)
+    assert sum(w.values()) == pytest.approx(1.0)
+    # the others keep their ratios
+    assert w["precision"] / w["lateral"] == pytest.approx(w0["precision"] / w0["lateral"])
+    assert not sm.SamplerConfig().power_rim
+
+
+def test_power_rim_on_a_pedestal_draws_level_rim_grasps(kin):
+    obj = load_object(PLATE)
+    st = SimSettings(pedestal_rim_m=0.016)
+    cfg = sm.SamplerConfig(grasp_types=("power",), power_rim=True, sim_settings=st,
+                           min_fg_max_n=0.0, n_candidates=16)
+    cands = sm.sample_candidates(obj, np.random.default_rng(4), cfg, kin=kin)
+    assert cands
+    for c in cands:
+        assert c.grasp.meta["power_rim"] is True
+        a = np.asarray(c.grasp.approach_dir_object)
+        assert abs(a[2]) < 1e-9
+    # without a pedestal the option changes nothing (the table candidates bit for bit)
+    c_off = sm.sample_candidates(obj, np.random.default_rng(4), sm.SamplerConfig(min_fg_max_n=0.0,
+                                 n_candidates=8), kin=kin)
+    c_on = sm.sample_candidates(obj, np.random.default_rng(4), sm.SamplerConfig(
+        min_fg_max_n=0.0, n_candidates=8, power_rim=True), kin=kin)
+    assert [c.grasp.to_dict() for c in c_off] == [c.grasp.to_dict() for c in c_on]

@@ -52,6 +52,12 @@ the table and the object (``roll_pinch``; otherwise the approach may stop short 
 or an idle finger meets the table, and the pinch closes above the object);
 ``pinch_through_com`` aims the pinch line through the vertical of the centre of mass
 (``grasp_types``, T11: two point contacts resist no moment about their line);
+``power_rim`` takes a flat object lying on a pedestal by its rim with the power grasp
+(``rim_power_pose``: the approach levelled, the thumb-finger axis vertical within 15 deg, the aim
+at mid-thickness through the centre of mass's vertical, so that the palm stops at the rim and
+the thumb and fingers close above and below the overhang; with ``"auto"`` such an object's power
+share is raised to ``RIM_POWER_SHARE``; a two-fingertip pinch across the rim resists no moment
+of the weight on its 5-10 cm lever arm, the fingers' links along the rim do);
 ``pinch_idle_curled`` curls the idle fingers toward the palm (T9); ``opposition_from_sim`` keeps
 a candidate whose proposal closing has the thumb and another finger on the object in MuJoCo's
 contacts even where no potential point lies within the threshold. A pedestal instead of the
@@ -217,6 +223,11 @@ class SamplerConfig:
     #: pinch types: the idle fingers start curled toward the palm and hold there
     #: (``grasp_types``, T9) instead of following the ramp near straight (T7)
     pinch_idle_curled: bool = False
+    #: on a pedestal (``sim_settings.pedestal_rim_m`` > 0), a flat object (e_min / e_mid <
+    #: ``RIM_FLAT_RATIO``) gets power grasps from its rim (``rim_power_pose``): the approach
+    #: horizontal, the thumb-finger axis vertical, the aim at mid-thickness; with ``"auto"`` the
+    #: power share of such an object is at least ``RIM_POWER_SHARE``
+    power_rim: bool = False
 
     def __post_init__(self) -> None:
         def pos(name, v):
@@ -255,11 +266,53 @@ class SamplerConfig:
             raise ValueError(f"pinch_opening_m must satisfy 0 < lo <= hi < 0.1, got {lo, hi}")
         pos("pinch_palm_gap_m", self.pinch_palm_gap_m)
 
-    def type_shares(self, extents_m) -> dict[str, float]:
-        """The share of each grasp type for an object of these extents (m)."""
+    def type_shares(self, extents_m, rim: bool = False) -> dict[str, float]:
+        """The share of each grasp type for an object of these extents (m); ``rim``: the
+        object takes rim power grasps (``power_rim``), its power share is raised to at least
+        ``RIM_POWER_SHARE`` (the others scaled to the rest)."""
         if self.grasp_types == "auto":
-            return type_weights(extents_m)
+            w = type_weights(extents_m)
+            if rim and w[POWER] < RIM_POWER_SHARE:
+                rest = 1.0 - w[POWER]
+                w = {k: (RIM_POWER_SHARE if k == POWER
+                         else v * (1.0 - RIM_POWER_SHARE) / rest) for k, v in w.items()}
+            return w
         return {t: 1.0 / len(self.grasp_types) for t in self.grasp_types}
+
+
+#: ``power_rim``: an object is flat when e_min / e_mid is below this (plates, thin books)
+RIM_FLAT_RATIO = 0.35
+#: ``power_rim`` with ``"auto"``: the smallest power share of a flat object on a pedestal
+RIM_POWER_SHARE = 0.75
+#: ``power_rim``: the largest tilt of the thumb-finger axis from the vertical (rad)
+RIM_PSI_SPREAD_RAD = math.radians(15.0)
+
+
+def is_flat(extents_m) -> bool:
+    """e_min / e_mid < ``RIM_FLAT_RATIO`` (the sorted extents, m)."""
+    e = np.sort(np.asarray(extents_m, dtype=float).ravel())
+    if e.shape != (3,) or not np.all(np.isfinite(e)) or e[0] <= 0.0:
+        raise ValueError(f"extents_m must be 3 positive lengths, got {extents_m!r}")
+    return bool(e[0] / e[1] < RIM_FLAT_RATIO)
+
+
+def rim_power_pose(a_drawn, u_psi: float, u_side: float, com_m, z_mid_m: float):
+    """(a, psi, aim) of a rim power grasp of a flat object lying on a pedestal: the drawn
+    approach a_drawn levelled, a = (a_x, a_y, 0) / |.| (toward the rim, then the centre of mass
+    c); the hand's thumb-finger axis (hand x, ``hand_rotation``: x = x0 = e_z for psi = 0 on a
+    horizontal a) vertical, thumb up (psi = 0) for u_side < 0.5, else down (psi = pi), tilted
+    by (2 u_psi - 1) ``RIM_PSI_SPREAD_RAD``; the aim at c's horizontal position and the rim's
+    mid-thickness z_mid (object frame). u_psi, u_side in [0, 1]."""
+    a = np.asarray(a_drawn, dtype=float).copy()
+    a[2] = 0.0
+    n = float(np.linalg.norm(a))
+    if not n > 1e-9:
+        a = np.array([1.0, 0.0, 0.0])
+    else:
+        a /= n
+    psi = (0.0 if u_side < 0.5 else math.pi) + (2.0 * u_psi - 1.0) * RIM_PSI_SPREAD_RAD
+    aim = np.array([com_m[0], com_m[1], z_mid_m], dtype=float)
+    return a, psi, aim
 
 
 # --- geometry helpers ---------------------------------------------------------------------------
@@ -660,10 +713,12 @@ def sample_candidates(
     reach0 = length_m + 0.35
     # grasp types: drawn after the power grasp's draws, so that ("power",) keeps them as they were
     power_only = cfg.grasp_types == (POWER,)
+    # rim power grasps: only with the option, on a pedestal, for a flat object
+    rim = bool(cfg.power_rim and scene.support is not None and is_flat(obj.extents_m))
     if power_only:
         types = [POWER] * n
     else:
-        shares = cfg.type_shares(obj.extents_m)
+        shares = cfg.type_shares(obj.extents_m, rim=rim)
         types = assign_types(rng, n, shares)
         type_seed = int(rng.integers(2**63))
         pinch_kin = PinchKinematics(kin, hand)
@@ -693,11 +748,19 @@ def sample_candidates(
         gtype = types[k]
         by_type[gtype]["drawn"] += 1
         extra: dict = {}
-        if gtype == POWER:
+        if gtype == POWER and rim:
+            # from the rim (power_rim): level approach, thumb-finger axis vertical, the aim at
+            # mid-thickness with a lateral offset along the rim
+            a, psi_k, aim = rim_power_pose(a, psis[k] / (2.0 * math.pi), lat[k, 2],
+                                           obj.com_object_m, 0.5 * float(obj.bounds_object_m[1, 2]))
+            R = hand_rotation(a, psi_k)
+            aim = aim + cfg.lateral_offset_m * (2.0 * lat[k, 0] - 1.0) * R[:, 1]
+        elif gtype == POWER:
             R = hand_rotation(a, psis[k])
             rr, th = cfg.lateral_offset_m * math.sqrt(lat[k, 0]), 2.0 * math.pi * lat[k, 1]
             aim = obj.com_object_m + rr * (math.cos(th) * R[:, 0] + math.sin(th) * R[:, 1])
             aim[2] += lat[k, 2] * lift_m
+        if gtype == POWER:
             q0 = np.zeros(12)
             for fi in range(4):
                 q0[3 * fi: 3 * fi + 3] = (abd[k, fi], flex[k, fi, 0], flex[k, fi, 1])
@@ -705,6 +768,8 @@ def sample_candidates(
             base = aim - R @ centre_hand  # step 4: p_hand(s) = aim - R centre_hand - s a
             palm_gap, s_goal, q_closed = gaps[k], None, None
             extra = {"psi_rad": float(psis[k]), "palm_gap_m": float(gaps[k])}
+            if rim:
+                extra.update(psi_rad=float(psi_k), power_rim=True)
         else:
             # a pinch type (grasp_types module docstring): pre-shape, aim, pinch pose
             krng = np.random.default_rng([type_seed, k])
