@@ -101,3 +101,23 @@ def test_the_blob_stays_put_when_settled():
     # (without rest=1 this blob tips over by ~90 deg on the table)
     assert closed.object_settle_tilt_deg < 5.0
     assert closed.object_settle_drift_m < 3e-3
+
+
+def test_a_pose_that_rests_is_kept(tmp_path):
+    from tmd_torque.objects.loader import rests_as_given
+
+    # a standing box rests as given (its centre of mass over its base): kept standing
+    tall = trimesh.creation.box(extents=[0.04, 0.05, 0.15])
+    tall.apply_translation([0.0, 0.0, 0.075])
+    assert rests_as_given(tall, [0.0, 0.0, 0.075])
+    assert not rests_as_given(tall, [0.0, 0.0245, 0.075])  # foot within 1 mm of the edge
+    path = tmp_path / "tall.stl"
+    tall.export(path)
+    np.testing.assert_allclose(load_object(f"{path};rest=1").extents_m, [0.04, 0.05, 0.15],
+                               atol=1e-9)
+    # a sphere-like blob touches at a point: not a resting pose as given
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.02)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", [11, 23, 5], degrees=True).as_matrix()
+    ball.apply_transform(T)
+    assert not rests_as_given(ball, [0.0, 0.0, 0.0])

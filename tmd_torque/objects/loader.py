@@ -24,7 +24,9 @@ resting pose on a flat support, the hull face nearest to the centre of mass c,
     j* = argmin_j h_j,   h_j = n_j . (v_j - c)                                      (R1)
 
 (n_j the outward unit normal of hull face j, v_j one of its vertices), by the shortest rotation
-taking n_j* to -z. The foot of the perpendicular from c lies inside face j* (were it outside,
+taking n_j* to -z, unless the given pose already rests (``rests_as_given``: the centre of
+mass's foot >= 1 mm inside the support polygon of a flat bottom; a bottle stays standing). The
+foot of the perpendicular from c lies inside face j* (were it outside,
 the segment from c to it would leave the hull through a face whose plane is nearer), so the
 object rests there with the lowest centre of mass of all its hull faces: the global minimum of
 its potential energy, a stable equilibrium. Without it a mesh keeps its given orientation, which
@@ -179,6 +181,29 @@ def stable_rest_rotation(mesh: trimesh.Trimesh, com_m) -> np.ndarray:
     return rot.as_matrix()
 
 
+#: ``rest=1``: the given pose is kept when the centre of mass lies this far inside the support
+#: polygon of its bottom (m)
+REST_KEEP_MARGIN_M = 0.001
+
+
+def rests_as_given(mesh: trimesh.Trimesh, com_m, margin_m: float = REST_KEEP_MARGIN_M) -> bool:
+    """Does the mesh rest in its given pose: the centre of mass's foot at least ``margin_m``
+    inside the support polygon, the convex hull of the hull vertices within 1e-6 m of the
+    lowest one (a flat bottom; a point or a line does not carry it)?"""
+    from scipy.spatial import ConvexHull, QhullError
+
+    v = np.asarray(mesh.convex_hull.vertices, dtype=float)
+    p = v[v[:, 2] <= v[:, 2].min() + 1e-6, :2]
+    if len(p) < 3:
+        return False
+    try:
+        hull = ConvexHull(p)
+    except (QhullError, ValueError):
+        return False
+    c = np.asarray(com_m, dtype=float)[:2]
+    return bool(np.all(-(hull.equations[:, :2] @ c + hull.equations[:, 2]) >= margin_m))
+
+
 def _load_mesh_file(path: Path) -> trimesh.Trimesh:
     if not path.is_file():
         raise FileNotFoundError(f"mesh file not found: {path}")
@@ -251,9 +276,10 @@ def load_object(spec: str, rng: np.random.Generator | None = None) -> ObjectMode
     if options.get("rest", 0.0) == 1.0 and prim is None:
         # eq. (R1): the most stable resting pose, then the object frame again
         _, com_r, _, _, _ = mesh_mass_properties(mesh, 1.0)
-        T = np.eye(4)
-        T[:3, :3] = stable_rest_rotation(mesh, com_r)
-        mesh = _normalise_frame(mesh.copy().apply_transform(T))
+        if not rests_as_given(mesh, com_r):
+            T = np.eye(4)
+            T[:3, :3] = stable_rest_rotation(mesh, com_r)
+            mesh = _normalise_frame(mesh.copy().apply_transform(T))
     density = options.get("density", DEFAULT_DENSITY_KG_M3)
     meta = {"collision": "primitive" if prim is not None else "hull"}
     if prim is not None:
