@@ -314,23 +314,26 @@ def test_pedestal_grows_until_the_object_rests_on_it():
     np.testing.assert_allclose(hr, [0.0475, 0.002], atol=1e-9)
 
 
-def test_rim_power_pose_levels_the_approach_and_sets_the_thumb_axis_vertical():
+def test_rim_power_pose_levels_the_approach_and_sets_the_thumb_axis_vertical(kin):
     com = np.array([0.01, -0.02, 0.003])
-    for u_side, up in ((0.2, 1.0), (0.8, -1.0)):
-        a, psi, aim = sm.rim_power_pose([0.6, 0.0, -0.8], 0.5, u_side, com, 0.004)
-        np.testing.assert_allclose(a, [1.0, 0.0, 0.0], atol=1e-12)
-        R = sm.hand_rotation(a, psi)
-        # independent: the hand's x column (thumb side, +x) is +-world z, its z the approach
-        np.testing.assert_allclose(R[:, 0], [0.0, 0.0, up], atol=1e-12)
-        np.testing.assert_allclose(R[:, 2], a, atol=1e-12)
-        np.testing.assert_allclose(aim, [0.01, -0.02, 0.004], atol=1e-12)
+    a, psi, aim = sm.rim_power_pose([0.6, 0.0, -0.8], 0.5, com, 0.004)
+    np.testing.assert_allclose(a, [1.0, 0.0, 0.0], atol=1e-12)
+    R = sm.hand_rotation(a, psi)
+    # independent: the hand's x column (thumb side, +x) is world +z, its z the approach
+    np.testing.assert_allclose(R[:, 0], [0.0, 0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(R[:, 2], a, atol=1e-12)
+    np.testing.assert_allclose(aim, [0.01, -0.02, 0.004], atol=1e-12)
+    # and the thumb tip lies above the fingers' tips at the open hand (q = 0)
+    tips = {n: p for n, (_, p) in kin.link_poses(np.zeros(12)).items() if n.endswith("_tip")}
+    assert (R @ tips["f4_tip"])[2] > max((R @ tips[f])[2] for f in ("f1_tip", "f2_tip",
+                                                                   "f3_tip"))
     # the spread: u_psi = 1 tilts the axis by RIM_PSI_SPREAD_RAD from the vertical
-    a, psi, _ = sm.rim_power_pose([0.0, 1.0, 0.1], 1.0, 0.0, com, 0.004)
+    a, psi, _ = sm.rim_power_pose([0.0, 1.0, 0.1], 1.0, com, 0.004)
     R = sm.hand_rotation(a, psi)
     assert math.degrees(math.acos(R[2, 0])) == pytest.approx(
         math.degrees(sm.RIM_PSI_SPREAD_RAD), abs=1e-9)
     # a vertical draw falls back to +x
-    a, _, _ = sm.rim_power_pose([0.0, 0.0, -1.0], 0.5, 0.0, com, 0.004)
+    a, _, _ = sm.rim_power_pose([0.0, 0.0, -1.0], 0.5, com, 0.004)
     np.testing.assert_allclose(a, [1.0, 0.0, 0.0])
 
 

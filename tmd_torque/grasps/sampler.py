@@ -53,7 +53,8 @@ or an idle finger meets the table, and the pinch closes above the object);
 ``pinch_through_com`` aims the pinch line through the vertical of the centre of mass
 (``grasp_types``, T11: two point contacts resist no moment about their line);
 ``power_rim`` takes a flat object lying on a pedestal by its rim with the power grasp
-(``rim_power_pose``: the approach levelled, the thumb-finger axis vertical within 15 deg, the aim
+(``rim_power_pose``: the approach levelled, the thumb-finger axis vertical within 15 deg with
+the thumb on top, the aim
 at mid-thickness through the centre of mass's vertical, so that the palm stops at the rim and
 the thumb and fingers close above and below the overhang; with ``"auto"`` such an object's power
 share is raised to ``RIM_POWER_SHARE``; a two-fingertip pinch across the rim resists no moment
@@ -225,8 +226,8 @@ class SamplerConfig:
     pinch_idle_curled: bool = False
     #: on a pedestal (``sim_settings.pedestal_rim_m`` > 0), a flat object (e_min / e_mid <
     #: ``RIM_FLAT_RATIO``) gets power grasps from its rim (``rim_power_pose``): the approach
-    #: horizontal, the thumb-finger axis vertical, the aim at mid-thickness; with ``"auto"`` the
-    #: power share of such an object is at least ``RIM_POWER_SHARE``
+    #: horizontal, the thumb-finger axis vertical (thumb up), the aim at mid-thickness; with
+    #: ``"auto"`` the power share of such an object is at least ``RIM_POWER_SHARE``
     power_rim: bool = False
 
     def __post_init__(self) -> None:
@@ -296,13 +297,15 @@ def is_flat(extents_m) -> bool:
     return bool(e[0] / e[1] < RIM_FLAT_RATIO)
 
 
-def rim_power_pose(a_drawn, u_psi: float, u_side: float, com_m, z_mid_m: float):
+def rim_power_pose(a_drawn, u_psi: float, com_m, z_mid_m: float):
     """(a, psi, aim) of a rim power grasp of a flat object lying on a pedestal: the drawn
     approach a_drawn levelled, a = (a_x, a_y, 0) / |.| (toward the rim, then the centre of mass
     c); the hand's thumb-finger axis (hand x, ``hand_rotation``: x = x0 = e_z for psi = 0 on a
-    horizontal a) vertical, thumb up (psi = 0) for u_side < 0.5, else down (psi = pi), tilted
-    by (2 u_psi - 1) ``RIM_PSI_SPREAD_RAD``; the aim at c's horizontal position and the rim's
-    mid-thickness z_mid (object frame). u_psi, u_side in [0, 1]."""
+    horizontal a) vertical with the thumb up, psi = (2 u_psi - 1) ``RIM_PSI_SPREAD_RAD``
+    (u_psi in [0, 1]): the fingers reach under the overhang and carry the weight on their
+    links, the thumb presses on top (the thumb below and the fingers on top closed no grasp
+    that held: 0 of the first 10 accepted rim grasps); the aim at c's horizontal position and
+    the rim's mid-thickness z_mid (object frame)."""
     a = np.asarray(a_drawn, dtype=float).copy()
     a[2] = 0.0
     n = float(np.linalg.norm(a))
@@ -310,7 +313,7 @@ def rim_power_pose(a_drawn, u_psi: float, u_side: float, com_m, z_mid_m: float):
         a = np.array([1.0, 0.0, 0.0])
     else:
         a /= n
-    psi = (0.0 if u_side < 0.5 else math.pi) + (2.0 * u_psi - 1.0) * RIM_PSI_SPREAD_RAD
+    psi = (2.0 * u_psi - 1.0) * RIM_PSI_SPREAD_RAD
     aim = np.array([com_m[0], com_m[1], z_mid_m], dtype=float)
     return a, psi, aim
 
@@ -751,8 +754,8 @@ def sample_candidates(
         if gtype == POWER and rim:
             # from the rim (power_rim): level approach, thumb-finger axis vertical, the aim at
             # mid-thickness with a lateral offset along the rim
-            a, psi_k, aim = rim_power_pose(a, psis[k] / (2.0 * math.pi), lat[k, 2],
-                                           obj.com_object_m, 0.5 * float(obj.bounds_object_m[1, 2]))
+            a, psi_k, aim = rim_power_pose(a, psis[k] / (2.0 * math.pi), obj.com_object_m,
+                                           0.5 * float(obj.bounds_object_m[1, 2]))
             R = hand_rotation(a, psi_k)
             aim = aim + cfg.lateral_offset_m * (2.0 * lat[k, 0] - 1.0) * R[:, 1]
         elif gtype == POWER:
