@@ -33,6 +33,9 @@ With ``--joint-stiffness KP`` (N m/rad; the simulation's k_p is 5) that second m
 commands its torques through the joint impedance, tau_c = J^T f + K_p dq (``optimizer.model``
 Eq. 2a); without ``--gap-window-mm`` it is then the threshold model + K_p. The second model's
 records stay under the key ``gap`` (its name in the table: e.g. ``gap 3 mm + kp 5``).
+With ``--displacement-bounds DQ_DEG DV_MM DW_DEG`` the second model's solutions must also lie in
+the box (3b) of ``optimizer.model`` (|dq_j| <= DQ_DEG, |dv| <= DV_MM, |dw| <= DW_DEG per axis;
+0 leaves a part free), for its F_g^max, base labels and draws.
 ``--warm-from-base`` (diagnostic): every perturbed draw of the second model is also started
 from the base label's dq (``solve(..., initial_dq=[dq_0])``): if that makes the labels
 continuous, the jumps come from the search's local optima, not from the model.
@@ -80,7 +83,7 @@ from tmd_torque.hand.kinematics import HandKinematics
 from tmd_torque.objects import load_object
 from tmd_torque.objects.household import HOUSEHOLD_FAMILIES
 from tmd_torque.optimizer.fg_max import fg_max
-from tmd_torque.optimizer.model import gravity_wrench
+from tmd_torque.optimizer.model import DisplacementBounds, gravity_wrench
 from tmd_torque.optimizer.solver import solve
 from tmd_torque.sim.protocol import close_and_bound
 from tmd_torque.sim.scene import build_scene
@@ -118,15 +121,17 @@ def perturb_pose(grasp, rng):
 
 
 def relabel(grasp, obj, kin, threshold, f_g, rng, gap_window_m=None, times=None, k=None,
-            kp=None, initial_dq=()):
+            kp=None, initial_dq=(), bounds=None):
     """(solution or None, n_contacts) of a grasp at F_g through the label path's problem and
     solve (``gap_window_m``: the continuous contact model; ``kp``: joint stiffness, N m/rad;
-    ``initial_dq``: extra starts); the solve's CPU time goes to ``times``."""
+    ``initial_dq``: extra starts; ``bounds``: the box (3b)); the solve's CPU time goes to
+    ``times``."""
     try:
         kw = {} if k is None else {"k_n_per_m": k}
         problem, g_dir = problem_from_grasp(grasp, obj, kin, threshold_m=threshold,
                                             gap_window_m=gap_window_m,
-                                            joint_stiffness_nm_per_rad=kp, **kw)
+                                            joint_stiffness_nm_per_rad=kp,
+                                            displacement_bounds=bounds, **kw)
     except ValueError:
         return None, 0
     if problem.n_contacts == 0:
@@ -145,8 +150,9 @@ def label_draws(gc, obj, kin, cfg, args, oseed, j, f_g, gap_window_m, second=Fal
     rng = np.random.default_rng([args.seed, oseed, 7, j])
     k = args.gap_k if second else None
     kp = args.joint_stiffness if second else None
+    bounds = bounds_arg(args) if second else None
     sol0, n0 = relabel(gc, obj, kin, cfg.contact_threshold_m, f_g, rng, gap_window_m, times, k,
-                       kp)
+                       kp, bounds=bounds)
     g = {"n_contacts_base": n0}
     if sol0 is None:
         g["status"] = "base infeasible"
@@ -163,7 +169,7 @@ def label_draws(gc, obj, kin, cfg, args, oseed, j, f_g, gap_window_m, second=Fal
             gp = fn(gc, prng)
             sol, n_c = relabel(gp, obj, kin, cfg.contact_threshold_m, f_g,
                                np.random.default_rng([args.seed, oseed, 9, j, d]),
-                               gap_window_m, times, k, kp)
+                               gap_window_m, times, k, kp, bounds=bounds)
             counts.append(n_c)
             if sol is None:
                 infeasible += 1
@@ -172,7 +178,8 @@ def label_draws(gc, obj, kin, cfg, args, oseed, j, f_g, gap_window_m, second=Fal
             if warm:
                 sol_w, _ = relabel(gp, obj, kin, cfg.contact_threshold_m, f_g,
                                    np.random.default_rng([args.seed, oseed, 9, j, d]),
-                                   gap_window_m, None, k, kp, initial_dq=[sol0.dq])
+                                   gap_window_m, None, k, kp, initial_dq=[sol0.dq],
+                                   bounds=bounds)
                 if sol_w is None:
                     inf_warm += 1
                 else:
@@ -283,13 +290,15 @@ def bench_object(entry, args, kin) -> dict:
                 g["other_seed_skipped"] = not bo.f_g_max_n >= cfg.f_g_min_n
             except (ValueError, RuntimeError, np.linalg.LinAlgError):
                 g["other_seed_skipped"] = True
-        if args.gap_window_mm is not None or args.joint_stiffness is not None:
+        if (args.gap_window_mm is not None or args.joint_stiffness is not None
+                or args.displacement_bounds is not None):
             # the second model on the same closed grasp: its own F_g^max (same seeds)
             w_m = None if args.gap_window_mm is None else 1e-3 * args.gap_window_mm
             kw = {} if args.gap_k is None else {"k_n_per_m": args.gap_k}
             pg, g_dir = problem_from_grasp(gc, obj, kin, threshold_m=cfg.contact_threshold_m,
                                            gap_window_m=w_m,
-                                           joint_stiffness_nm_per_rad=args.joint_stiffness, **kw)
+                                           joint_stiffness_nm_per_rad=args.joint_stiffness,
+                                           displacement_bounds=bounds_arg(args), **kw)
             t = time.process_time()
             fmg = fg_max(pg, g_dir, np.random.default_rng([cfg.seed, oseed, 1, j]),
                          max_solves=cfg.fg_max_solves, rtol=cfg.fg_max_rtol,
@@ -334,7 +343,19 @@ def second_model_name(args) -> str:
         parts.append(f"k {args.gap_k:g}")
     if getattr(args, "joint_stiffness", None) is not None:
         parts.append(f"+ kp {args.joint_stiffness:g}")
+    if getattr(args, "displacement_bounds", None) is not None:
+        dq, dv, dw = args.displacement_bounds
+        parts.append(f"box dq {dq:g} deg dv {dv:g} mm dw {dw:g} deg")
     return " ".join(parts)
+
+
+def bounds_arg(args):
+    """The box (3b) of ``--displacement-bounds`` (deg, mm, deg; 0: free) or None."""
+    if getattr(args, "displacement_bounds", None) is None:
+        return None
+    dq, dv, dw = args.displacement_bounds
+    return DisplacementBounds(np.radians(dq) if dq > 0 else None, 1e-3 * dv if dv > 0 else None,
+                              np.radians(dw) if dw > 0 else None)
 
 
 def summarise(records: list[dict], families: list[str], model: str = "threshold",
@@ -573,6 +594,10 @@ def main(argv=None) -> int:
     ap.add_argument("--joint-stiffness", type=float, default=None,
                     help="the second model commands tau_c = J^T f + k_p dq (N m/rad; the "
                          "simulation's k_p is 5); without --gap-window-mm: threshold + k_p")
+    ap.add_argument("--displacement-bounds", type=float, nargs=3, default=None,
+                    metavar=("DQ_DEG", "DV_MM", "DW_DEG"),
+                    help="the second model's box (3b): |dq_j| <= DQ_DEG, |dv| <= DV_MM, "
+                         "|dw| <= DW_DEG per axis (0: that part free)")
     ap.add_argument("--warm-from-base", action="store_true",
                     help="diagnostic: also start the second model's perturbed draws from the "
                          "base label's dq")
@@ -616,6 +641,11 @@ def main(argv=None) -> int:
         if not (np.isfinite(args.joint_stiffness) and args.joint_stiffness > 0):
             ap.error("--joint-stiffness must be finite and > 0 (N m/rad)")
         settings["joint_stiffness"] = args.joint_stiffness
+    if args.displacement_bounds is not None:
+        if not all(np.isfinite(v) and v >= 0 for v in args.displacement_bounds) or not any(
+                v > 0 for v in args.displacement_bounds):
+            ap.error("--displacement-bounds must be finite, >= 0 and not all 0")
+        settings["displacement_bounds"] = list(args.displacement_bounds)
     if args.warm_from_base:
         settings["warm_from_base"] = True
     if args.other_seed_offset is not None:

@@ -21,6 +21,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             extra["unit_from_fg_max"] = True
         if args.joint_stiffness is not None:
             extra["joint_stiffness_nm_per_rad"] = args.joint_stiffness
+        if args.displacement_bounds is not None:
+            extra["displacement_bounds"] = _displacement_bounds(args.displacement_bounds)
         cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp,
                           wrench_labels_per_grasp=args.wrench_labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
@@ -33,6 +35,18 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         return 130
     print(json.dumps(card(doc), indent=1))
     return 0
+
+
+def _displacement_bounds(values) -> tuple:
+    """(dq_max_deg, dv_max_mm, dw_max_deg) from the command line -> LabelConfig's (rad, m, rad);
+    0 leaves that part unbounded."""
+    import math
+
+    dq, dv, dw = (float(v) for v in values)
+    if not all(math.isfinite(v) and v >= 0 for v in (dq, dv, dw)):
+        raise ValueError(f"--displacement-bounds must be finite and >= 0, got {values!r}")
+    return (math.radians(dq) if dq > 0 else None, 1e-3 * dv if dv > 0 else None,
+            math.radians(dw) if dw > 0 else None)
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -102,6 +116,11 @@ def add_parser(subparsers) -> None:
                    help="label the commanded torques of the joint impedance controller, "
                         "tau_c = J^T f + k_p dq (N m/rad; the simulation's k_p is 5; default: "
                         "off, tau = J^T f)")
+    g.add_argument("--displacement-bounds", type=float, nargs=3, default=None,
+                   metavar=("DQ_DEG", "DV_MM", "DW_DEG"),
+                   help="bound the labels' displacements, |dq_j| <= DQ_DEG, |dv| <= DV_MM per "
+                        "axis, |dw| <= DW_DEG per axis (0: that part unbounded; Eq. 3b; "
+                        "default: off, free displacements); use with --gap-window-mm")
     g.add_argument("--ycb", choices=("all", "none"), default="all",
                    help="all: every YCB object is in the dataset (default; ds_v1-ds_v3); "
                         "none: procedural objects only")

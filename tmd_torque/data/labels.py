@@ -90,6 +90,11 @@ class LabelConfig:
     #: commanded torques tau_c = J^T f + K_p dq of the impedance controller (Eq. 2a of
     #: ``optimizer.model``), for F_g^max and the labels. Recorded in manifests only when set.
     joint_stiffness_nm_per_rad: float | None = None
+    #: the box (3b) of ``optimizer.model`` on the labels' displacements, (dq_max (rad),
+    #: dv_max (m), dw_max (rad)), each > 0 or None (unbounded): None (default), free
+    #: displacements (the paper's model). Used with ``gap_window_m`` (docs/GROUND_TRUTH.md
+    #: section 17). Recorded in manifests only when set.
+    displacement_bounds: tuple | None = None
     #: external-wrench labels per labelled grasp (module docstring, step 4); 0: none
     wrench_labels_per_grasp: int = 0
     #: largest |F| of a random external wrench (N)
@@ -121,6 +126,15 @@ class LabelConfig:
                                or not (math.isfinite(kp) and kp > 0)):
             raise ValueError(f"joint_stiffness_nm_per_rad must be None or a finite number > 0 "
                              f"(N m/rad), got {kp!r}")
+        if self.displacement_bounds is not None:
+            b = self.displacement_bounds
+            if not isinstance(b, (tuple, list)) or len(b) != 3 or any(
+                    isinstance(v, bool) or not (v is None or isinstance(v, (int, float)))
+                    for v in b):
+                raise ValueError(f"displacement_bounds must be None or (dq_max_rad, dv_max_m, "
+                                 f"dw_max_rad), each a number or None, got {b!r}")
+            object.__setattr__(self, "displacement_bounds", tuple(b))
+            self.bounds()   # the values: finite and > 0, at least one set (ValueError)
         if not (0 < self.f_g_min_n < self.f_g_cap_n) or not (
                 self.grasp_budget_s is None or self.grasp_budget_s > 0):
             raise ValueError("need 0 < f_g_min_n < f_g_cap_n and grasp_budget_s None or > 0")
@@ -128,6 +142,17 @@ class LabelConfig:
                 self.wrench_force_max_n > 0 and self.wrench_torque_max_nm >= 0):
             raise ValueError("need wrench_labels_per_grasp >= 0, wrench_force_max_n > 0 and "
                              "wrench_torque_max_nm >= 0")
+
+    def bounds(self):
+        """``displacement_bounds`` as an ``optimizer.model.DisplacementBounds`` (or None)."""
+        if self.displacement_bounds is None:
+            return None
+        from tmd_torque.optimizer.model import DisplacementBounds
+
+        b = DisplacementBounds(*self.displacement_bounds)
+        if all(v is None for v in self.displacement_bounds):
+            raise ValueError("displacement_bounds must bound dq, dv or dw (all are None)")
+        return b
 
     def to_dict(self) -> dict:
         """The fields; without the wrench ones while wrench labels are off, so that such a
@@ -140,6 +165,10 @@ class LabelConfig:
             d.pop("unit_from_fg_max")
         if self.joint_stiffness_nm_per_rad is None:
             d.pop("joint_stiffness_nm_per_rad")
+        if self.displacement_bounds is None:
+            d.pop("displacement_bounds")
+        else:
+            d["displacement_bounds"] = list(self.displacement_bounds)
         if self.wrench_labels_per_grasp == 0:
             for k in _WRENCH_CONFIG:
                 d.pop(k)
@@ -149,6 +178,9 @@ class LabelConfig:
     def from_dict(cls, d: dict) -> "LabelConfig":
         """The configuration a manifest recorded; one without ``contact_threshold_m`` (made
         before it was a field) used ``LEGACY_CONTACT_THRESHOLD_M``."""
+        d = dict(d)
+        if d.get("displacement_bounds") is not None:
+            d["displacement_bounds"] = tuple(d["displacement_bounds"])
         return cls(**{"contact_threshold_m": LEGACY_CONTACT_THRESHOLD_M, **d})
 
 
@@ -233,6 +265,7 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
                 fg_max_solves=cfg.fg_max_solves, fg_max_time_s=cfg.grasp_budget_s,
                 solver_options=solver_options, gap_window_m=cfg.gap_window_m,
                 joint_stiffness_nm_per_rad=cfg.joint_stiffness_nm_per_rad,
+                displacement_bounds=cfg.bounds(),
                 closed_by=None if closings is None else closings.pop(j, None))
             times["closing_s"] += b.closing_s
             times["fg_max_s"] += b.fg_max_s

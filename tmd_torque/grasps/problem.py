@@ -26,24 +26,26 @@ from tmd_torque.optimizer.model import DEFAULT_K_N_PER_M, GraspProblem
 def problem_from_contacts(c: GraspContacts, hand=None, k_n_per_m: float = DEFAULT_K_N_PER_M,
                           mu: float | None = None,
                           friction_factor: float = FRICTION_SAFETY_FACTOR,
-                          joint_stiffness_nm_per_rad=None) -> GraspProblem:
+                          joint_stiffness_nm_per_rad=None,
+                          displacement_bounds=None) -> GraspProblem:
     """The problem of the contacts ``c`` (hand frame): its positions, normals, Jacobian and
     centre of mass, the hand's torque limits, stiffness ``k_n_per_m`` (N/m) and friction ``mu``
     (None: per contact, ``friction_factor`` x the simulated friction of its link of ``hand``,
     the default hand when None) and joint stiffness ``joint_stiffness_nm_per_rad`` (N m/rad,
-    Eq. 2a of ``optimizer.model``; None: the paper's tau = J^T f)."""
+    Eq. 2a of ``optimizer.model``; None: the paper's tau = J^T f) and the box
+    ``displacement_bounds`` (``optimizer.model.DisplacementBounds``, Eq. 3b; None: free)."""
     mu_c = contact_mu(c.link_names, hand, friction_factor) if mu is None else float(mu)
     gap = c.gap_m if c.gap_m is not None and np.any(c.gap_m > 0.0) else None
     return GraspProblem(c.p_contact_hand_m, c.n_contact_hand, c.J_hand, c.com_hand_m,
                         TAU_MIN_NM, TAU_MAX_NM, k_n_per_m, mu_c, gap,
-                        joint_stiffness_nm_per_rad)
+                        joint_stiffness_nm_per_rad, displacement_bounds)
 
 
 def problem_from_grasp(grasp, obj=None, kin=None, k_n_per_m: float = DEFAULT_K_N_PER_M,
                        mu: float | None = None, threshold_m: float | None = None,
                        friction_factor: float = FRICTION_SAFETY_FACTOR,
                        gap_window_m: float | None = None,
-                       joint_stiffness_nm_per_rad=None
+                       joint_stiffness_nm_per_rad=None, displacement_bounds=None
                        ) -> tuple[GraspProblem, np.ndarray]:
     """(problem, gravity_dir_hand) of a ``tmd_torque.grasps.format.Grasp``.
 
@@ -63,13 +65,16 @@ def problem_from_grasp(grasp, obj=None, kin=None, k_n_per_m: float = DEFAULT_K_N
         joint_stiffness_nm_per_rad: None (default): tau = J^T f (Eq. 2); K_p (N m/rad, scalar
             or (12,)): the commanded torques of the impedance controller, tau_c = J^T f + K_p dq
             (Eq. 2a of ``optimizer.model``).
+        displacement_bounds: None (default): free displacements; a
+            ``optimizer.model.DisplacementBounds``: the box (3b) on the solution's (dq, dx).
     """
     kwargs = {} if threshold_m is None else {"threshold_m": threshold_m}
     if gap_window_m is not None:
         kwargs["gap_window_m"] = gap_window_m
     c = grasp_contacts(grasp, obj, kin, **kwargs)
     problem = problem_from_contacts(c, None if kin is None else kin.hand, k_n_per_m, mu,
-                                    friction_factor, joint_stiffness_nm_per_rad)
+                                    friction_factor, joint_stiffness_nm_per_rad,
+                                    displacement_bounds)
     return problem, np.asarray(c.gravity_dir_hand, dtype=float)
 
 

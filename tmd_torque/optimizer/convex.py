@@ -308,6 +308,10 @@ def mode_socp_duals(problem: GraspProblem, wrench, modes: np.ndarray,
     With joint stiffness (``GraspProblem.joint_stiffness_nm_per_rad``) the commanded torques
     tau_c = J^T f + K_p dq (Eq. 2a of ``model``) stay affine in v (K_p dq is linear).
 
+    With displacement bounds (``GraspProblem.displacement_bounds``) the box (3b) of ``model``,
+    |v_c| <= v_max_c, adds linear rows (a last non-negative block, after the cones, so the
+    duals' indices above are unchanged).
+
     Equilibrium (1), the torque limits (2) and the objective (6) are then linear/quadratic in v:
     a convex SOCP (Clarabel). Every solution satisfies the full non-linear model exactly, so it
     is an upper bound of the elastic optimum within reach of that mode. The limits are tightened
@@ -414,6 +418,7 @@ def mode_socp_duals(problem: GraspProblem, wrench, modes: np.ndarray,
         a_blocks.append(np.array(soc_rows))
         b_blocks.append(np.array(soc_b) if gaps else np.zeros(len(soc_rows)))
         cones += [clarabel.SecondOrderConeT(3) for _ in range(len(soc_rows) // 3)]
+    _append_box(problem, w_scale, s, a_blocks, b_blocks, cones)   # Eq. (3b), last block
     status, x, z_dual = _clarabel_solve(2.0 * q_mat, q_vec, a_blocks, b_blocks, cones,
                                         duals=True)
     if not (_solved(status) or (accept_inexact and status == "InsufficientProgress")):
@@ -434,14 +439,42 @@ def mode_socp_duals(problem: GraspProblem, wrench, modes: np.ndarray,
                         gains["slide"])
 
 
+#: relative tightening of the box (3b) in the convex subproblems (``solver.BOX_MARGIN``)
+_BOX_MARGIN = 1e-7
+
+
+def box_rows(problem: GraspProblem, w_scale: float, s: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Rows (A, b) of the box (3b) over the scaled variables z of ``mode_socp_duals``, A z <= b
+    (v = (W / k) [dq; dx / s] = (W / k) z, so |z_c| <= k v_max_c / (W s_c)), tightened by
+    ``_BOX_MARGIN``; None without bounds."""
+    if not problem.has_displacement_bounds:
+        return None
+    n_v = problem.n_joints + 6
+    z_max = (problem.v_max * (1.0 - _BOX_MARGIN) * problem.k_n_per_m / w_scale
+             / np.concatenate([np.ones(problem.n_joints), s]))
+    fin = np.flatnonzero(np.isfinite(z_max))
+    eye = np.eye(n_v)[fin]
+    return np.vstack([eye, -eye]), np.concatenate([z_max[fin], z_max[fin]])
+
+
+def _append_box(problem, w_scale, s, a_blocks, b_blocks, cones) -> None:
+    rows = box_rows(problem, w_scale, s)
+    if rows is not None:
+        a_blocks.append(rows[0])
+        b_blocks.append(rows[1])
+        cones.append(clarabel.NonnegativeConeT(rows[0].shape[0]))
+
+
 def rigid_match_start(problem: GraspProblem, wrench, f_rigid: np.ndarray,
                       tol_rel: float = 1e-6) -> tuple[np.ndarray, np.ndarray] | None:
     """(dq, dx) whose spring forces best match the rigid optimum f* (warm start of the solver).
 
     min_v sum_{i in A} ||e_i + f*_i / k||^2  s.t.  n_i . e_i <= 0 for i not in A, d = G^T dx - J dq,
     e_i = d_i - g_i n_i (Eq. 3a of ``model``; e = d without gaps), A = contacts with
-    f*_n,i > tol_rel |w|. A convex QP (Clarabel); a zero residual means the elastic model
-    reproduces the rigid optimum exactly (then f(d) = f*).
+    f*_n,i > tol_rel |w|, and with displacement bounds the box (3b) of ``model``. A convex QP
+    (Clarabel); a zero residual means the elastic model reproduces the rigid optimum exactly
+    (then f(d) = f*).
     """
     if clarabel is None:  # pragma: no cover
         raise ValueError("rigid_match_start needs the PyPI package clarabel")
@@ -466,11 +499,14 @@ def rigid_match_start(problem: GraspProblem, wrench, f_rigid: np.ndarray,
     q_mat = q_mat + 1e-9 * max(np.trace(q_mat), 1e-12) / n_v * np.eye(n_v)
     q_vec = -rows.T @ target
     open_rows = np.einsum("nk,nkv->nv", problem.n_contact_hand[~act], a_blk[~act])
-    if open_rows.shape[0]:
-        status, z = _clarabel_solve(2.0 * q_mat, 2.0 * q_vec, [open_rows],
-                                    [gam[~act] if problem.has_gaps
-                                     else np.zeros(open_rows.shape[0])],
-                                    [clarabel.NonnegativeConeT(open_rows.shape[0])])
+    if open_rows.shape[0] or problem.has_displacement_bounds:
+        a_blocks, b_blocks, cones = [], [], []
+        if open_rows.shape[0]:
+            a_blocks.append(open_rows)
+            b_blocks.append(gam[~act] if problem.has_gaps else np.zeros(open_rows.shape[0]))
+            cones.append(clarabel.NonnegativeConeT(open_rows.shape[0]))
+        _append_box(problem, w_scale, s, a_blocks, b_blocks, cones)   # Eq. (3b)
+        status, z = _clarabel_solve(2.0 * q_mat, 2.0 * q_vec, a_blocks, b_blocks, cones)
     else:
         status, z = "Solved", np.linalg.solve(q_mat, -q_vec)
     if not _solved(status):

@@ -85,6 +85,19 @@ joint that the object pushes open, dq against J^T f, is held by the controller's
 as by the command). With joint stiffness the solver therefore never reports a solution as
 certified optimal, and the rigid F_g^max only bounds the F_g^max search, not the grasp.
 
+Bounded displacements (``GraspProblem.displacement_bounds``, a ``DisplacementBounds``; None:
+the paper's free (dq, dx)). Eqs. (1)-(6) leave the displacements free, so with gaps a plan may
+close any gap by moving joints and object far outside the small-displacement model of Eq. (3)
+(a gap then costs nothing). With bounds the solution must also satisfy the box
+
+    |dq_j| <= dq_max_j,   |dv_a| <= dv_max,   |dw_a| <= dw_max   (a = x, y, z),           (3b)
+
+linear constraints on v = [dq; dx] that every subproblem carries (the mode SOCPs and the
+rigid-match start as rows, SLSQP as variable bounds, the root finder's candidates as a
+penalty, every verification as a check). Eq. (5a) holds with the bounds scaled too:
+solve(w, tau_lim, g, b) = W solve(w / W, tau_lim / W, g / W, b / W). The rigid optimum stays
+a lower bound (the box only shrinks the feasible set), so the certificate is unchanged.
+
 Objective (6): sum_j tau_j^2; alternatives (sum_i ||f_i||^2) are selected by name, see
 ``OBJECTIVES``.
 
@@ -157,6 +170,62 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class DisplacementBounds:
+    """The box (3b) on the displacements of a solution: |dq_j| <= dq_max_rad (rad, a scalar or
+    (L,)), |dv_a| <= dv_max_m (m, the object's translation, each hand-frame axis) and
+    |dw_a| <= dw_max_rad (rad, its rotation, each axis). Each is finite and > 0 or None (that
+    part unbounded); a scalar dq_max_rad applies to every joint. Bad values raise a one-line
+    ``ValueError``."""
+
+    dq_max_rad: float | np.ndarray | None = None
+    dv_max_m: float | None = None
+    dw_max_rad: float | None = None
+
+    def __post_init__(self):
+        for name in ("dq_max_rad", "dv_max_m", "dw_max_rad"):
+            val = getattr(self, name)
+            if val is None:
+                continue
+            try:
+                arr = np.array(val, dtype=float, copy=True)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{name} must be a number, got {val!r}") from exc
+            if name != "dq_max_rad" and arr.ndim != 0:
+                raise ValueError(f"{name} must be a scalar, got shape {arr.shape}")
+            if arr.ndim > 1:
+                raise ValueError(f"{name} must be a scalar or (L,), got shape {arr.shape}")
+            if not (arr.size and np.all(np.isfinite(arr)) and np.all(arr > 0.0)):
+                raise ValueError(f"{name} must be finite and > 0, got {val!r}")
+            if arr.ndim == 0:
+                object.__setattr__(self, name, float(arr))
+            else:
+                arr.setflags(write=False)
+                object.__setattr__(self, name, arr)
+
+    def scaled(self, factor: float) -> "DisplacementBounds":
+        """The bounds times ``factor`` > 0 (the unit-load problem of Eq. 5a: factor 1 / W)."""
+        f = float(factor)
+        if not (np.isfinite(f) and f > 0.0):
+            raise ValueError(f"factor must be finite and > 0, got {factor!r}")
+        return DisplacementBounds(*(None if b is None else b * f
+                                    for b in (self.dq_max_rad, self.dv_max_m, self.dw_max_rad)))
+
+    def v_max(self, n_joints: int) -> np.ndarray:
+        """(L + 6,) bound of |v| for v = [dq; dv; dw] (inf where unbounded)."""
+        out = np.full(n_joints + 6, np.inf)
+        if self.dq_max_rad is not None:
+            dq = np.asarray(self.dq_max_rad, dtype=float)
+            if dq.ndim == 1 and dq.shape != (n_joints,):
+                raise ValueError(f"dq_max_rad must have shape ({n_joints},), got {dq.shape}")
+            out[:n_joints] = dq
+        if self.dv_max_m is not None:
+            out[n_joints:n_joints + 3] = self.dv_max_m
+        if self.dw_max_rad is not None:
+            out[n_joints + 3:] = self.dw_max_rad
+        return out
+
+
+@dataclass(frozen=True)
 class GraspProblem:
     """One grasp, ROS- and hand-agnostic, everything in the hand frame (SI units).
 
@@ -178,6 +247,8 @@ class GraspProblem:
             applies the torques, a scalar or (L,), finite and > 0: the commanded torques are
             tau_c = J^T f + K_p dq (Eq. 2a). None (default): the paper's tau = J^T f (Eq. 2),
             bit for bit. Stored as None or a read-only (L,) array.
+        displacement_bounds: the box (3b) on (dq, dx), a ``DisplacementBounds`` (at least one
+            part set); None (default): free displacements, the paper's model bit for bit.
 
     N = 0 is allowed (the solver then reports status 'infeasible', reason 'no_contacts').
     Arrays are copied and made read-only; bad input raises ``ValueError``.
@@ -193,6 +264,7 @@ class GraspProblem:
     mu: float | np.ndarray = DEFAULT_MU
     gap_m: np.ndarray | None = None
     joint_stiffness_nm_per_rad: float | np.ndarray | None = None
+    displacement_bounds: DisplacementBounds | None = None
 
     def __post_init__(self):
         p = np.asarray(self.p_contact_hand_m, dtype=float)
@@ -244,6 +316,13 @@ class GraspProblem:
                 raise ValueError("gap_m must be finite and >= 0 (m)")
             gap = _finite_array("gap_m", gap_arr, (n_c,))
         kp = validate_joint_stiffness(self.joint_stiffness_nm_per_rad, n_j)
+        bounds = self.displacement_bounds
+        if bounds is not None:
+            if not isinstance(bounds, DisplacementBounds):
+                raise ValueError(f"displacement_bounds must be a DisplacementBounds or None, "
+                                 f"got {bounds!r}")
+            if not np.any(np.isfinite(bounds.v_max(n_j))):
+                raise ValueError("displacement_bounds must bound dq, dv or dw (all are None)")
         for name, val in (("p_contact_hand_m", p), ("n_contact_hand", n), ("J_hand", J),
                           ("com_hand_m", com), ("tau_min_nm", lo), ("tau_max_nm", hi),
                           ("k_n_per_m", k), ("mu", mu), ("gap_m", gap),
@@ -267,6 +346,25 @@ class GraspProblem:
         """The same grasp with the joint stiffness K_p (N m/rad, scalar or (L,); None: the
         paper's model) of Eq. (2a)."""
         return replace(self, joint_stiffness_nm_per_rad=k_p_nm_per_rad)
+
+    def with_displacement_bounds(self, bounds: DisplacementBounds | None) -> "GraspProblem":
+        """The same grasp with the box (3b) ``bounds`` (None: free displacements)."""
+        return replace(self, displacement_bounds=bounds)
+
+    @property
+    def has_displacement_bounds(self) -> bool:
+        """The solution's (dq, dx) must lie in the box (3b)."""
+        return self.displacement_bounds is not None
+
+    @cached_property
+    def v_max(self) -> np.ndarray:
+        """(L + 6,) read-only bound of |[dq; dv; dw]| of Eq. (3b) (inf where unbounded; all inf
+        without bounds)."""
+        n_j = self.n_joints
+        out = (np.full(n_j + 6, np.inf) if self.displacement_bounds is None
+               else self.displacement_bounds.v_max(n_j))
+        out.setflags(write=False)
+        return out
 
     @property
     def has_joint_stiffness(self) -> bool:
@@ -474,6 +572,23 @@ def commanded_torques(problem: GraspProblem, f: np.ndarray, dq: np.ndarray) -> n
     if kp is not None:
         tau = tau + np.asarray(dq, dtype=float).reshape(tau.shape) * kp[None, :]
     return tau
+
+
+#: relative tolerance of the box (3b) in checks of a solution (round-off of the scaled solves)
+BOUND_RTOL = 1e-9
+
+
+def displacement_violation(problem: GraspProblem, dq, dx) -> np.ndarray:
+    """(B,) relative violation of the box (3b), sum_c max(|v_c| / v_max_c - 1 - BOUND_RTOL, 0)
+    over v = [dq; dx] (B, L + 6); zero inside the box and without bounds."""
+    dq2, _ = _batch("dq", dq, problem.n_joints)
+    dx2, _ = _batch("dx", dx, 6)
+    if not problem.has_displacement_bounds:
+        return np.zeros(dq2.shape[0])
+    v = np.hstack([dq2, dx2])
+    vmax = problem.v_max
+    fin = np.isfinite(vmax)
+    return np.sum(np.maximum(np.abs(v[:, fin]) / vmax[fin] - 1.0 - BOUND_RTOL, 0.0), axis=1)
 
 
 def objective_tau_sq(tau_nm: np.ndarray, f: np.ndarray) -> np.ndarray:

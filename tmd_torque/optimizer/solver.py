@@ -59,6 +59,12 @@ Strategy.
    certified (``certified_optimal`` False, the search never stops at the bound, and
    ``convex_objective`` is the rigid optimum for reference only). The starts (a)-(c) match the
    rigid forces f* as without K_p; the local search and CMA-ES see the full cost.
+8. Bounded displacements (``GraspProblem.displacement_bounds``, the box (3b) of ``model``): the
+   mode SOCPs and the rigid-match start carry the box as linear rows, SLSQP as variable bounds
+   (tightened by ``BOX_MARGIN``), every candidate outside it is infeasible (penalty, like a
+   torque limit) and no solution outside it is verified. The normalised search scales the box
+   by 1 / W with the load (Eq. 5a); the rescue solves the fraction of the load in the box times
+   that fraction. The rigid optimum is still a lower bound: the certificate is unchanged.
 
 Infeasible reasons: 'no_contacts' (N = 0), 'wrench_not_resistible' (no candidate had an
 equilibrium, or the rigid problem without limits is infeasible), 'torque_limits' (equilibria exist
@@ -84,6 +90,7 @@ from tmd_torque.optimizer.model import (
     commanded_torques,
     contact_forces,
     contact_forces_reference,
+    displacement_violation,
     equilibrium_residual,
     residual_jacobian_dx,
     validate_wrench,
@@ -93,6 +100,9 @@ LOG = logging.getLogger(__name__)
 
 #: Penalty level of infeasible candidates (in units of the warm-start objective scale).
 BIG = 1.0e6
+#: Relative tightening of the box (3b) in the subproblems (SLSQP, mode SOCP), so that their
+#: points pass the checks (``model.BOUND_RTOL``) after the root finder's re-solve.
+BOX_MARGIN = 1e-7
 
 
 @dataclass(frozen=True)
@@ -368,6 +378,8 @@ def _evaluate(problem, dq, w, opts, obj_scale, dx0=None, tol_n=None) -> _Eval:
     obj = OBJECTIVES[opts.objective](tau, st.f_n)
     viol = np.sum(np.maximum(tau - problem.tau_max_nm, 0) + np.maximum(problem.tau_min_nm - tau,
                                                                        0), axis=1)
+    if problem.has_displacement_bounds:  # outside the box (3b): infeasible like a limit
+        viol = viol + displacement_violation(problem, dq, eq.dx)
     fitness = obj.copy()
     lim = viol > 0
     fitness[lim] = BIG * obj_scale * (1.0 + viol[lim])
@@ -446,16 +458,21 @@ def polish_slsqp(problem: GraspProblem, wrench: np.ndarray, dq0: np.ndarray, dx0
     hi = problem.tau_max_nm - margin_nm
     lo = problem.tau_min_nm + margin_nm
     z0 = np.concatenate([dq0, dx0 / s]) / conv
+    z_max = None
+    if problem.has_displacement_bounds:  # the box (3b) on z = [dq; dx / s] / conv
+        z_max = problem.v_max * (1.0 - BOX_MARGIN) / np.concatenate([np.ones(n_j), s]) / conv
+        z0 = np.clip(z0, -z_max, z_max)
     direct = direct and not reference
-    z = None if not direct else slsqp_direct(ev, z0, lo, hi, max_iter, 1e-12)
+    z = None if not direct else slsqp_direct(ev, z0, lo, hi, max_iter, 1e-12, z_max)
     if z is None:
         # the same rows as slsqp_direct: the residual, then both torque limits as one
         # inequality block [hi - tau; tau - lo]
         cons = [{"type": "eq", "fun": lambda z: ev(z)[2], "jac": lambda z: ev(z)[3]},
                 {"type": "ineq", "fun": lambda z: np.concatenate([hi - ev(z)[4], ev(z)[4] - lo]),
                  "jac": lambda z: np.vstack([-ev(z)[5], ev(z)[5]])}]
+        bounds = None if z_max is None else scipy.optimize.Bounds(-z_max, z_max)
         res = scipy.optimize.minimize(lambda z: ev(z)[0], z0, jac=lambda z: ev(z)[1],
-                                      constraints=cons, method="SLSQP",
+                                      constraints=cons, method="SLSQP", bounds=bounds,
                                       options={"maxiter": max_iter, "ftol": 1e-12})
         z = res.x
     v = z * conv
@@ -502,7 +519,7 @@ class _NumpyProblem:
 
 
 def slsqp_direct(ev, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int,
-                 ftol: float) -> np.ndarray | None:
+                 ftol: float, z_max: np.ndarray | None = None) -> np.ndarray | None:
     """SciPy's SLSQP routine driven without ``scipy.optimize.minimize``'s per-call wrappers.
 
     ``minimize(method='SLSQP')`` runs the compiled routine ``scipy.optimize._slsqplib.slsqp``
@@ -513,6 +530,8 @@ def slsqp_direct(ev, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: i
     wrappers' Python overhead (profiled: 2/3 of the polish time). Returns the final z, or None
     where the private routine is absent (another SciPy), and the caller uses ``minimize``.
     ``test_optimizer_kernels`` checks it against ``minimize`` on recorded problems.
+    ``z_max``: the variable bounds |z| <= z_max (inf: none), as ``minimize``'s ``bounds``
+    (x0 clipped into them, infinite ends passed as NaN).
     """
     try:
         from scipy.optimize._slsqplib import slsqp
@@ -526,6 +545,11 @@ def slsqp_direct(ev, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: i
     m = meq + m_ineq
     nan = np.full(n, np.nan)
     xl, xu = nan.copy(), nan.copy()
+    if z_max is not None:
+        fin = np.isfinite(z_max)
+        xl[fin], xu[fin] = -z_max[fin], z_max[fin]
+        x = np.clip(x, -z_max, z_max)
+        e = ev(x)
     state = {"acc": ftol, "alpha": 0.0, "f0": 0.0, "gs": 0.0, "h1": 0.0, "h2": 0.0, "h3": 0.0,
              "h4": 0.0, "t": 0.0, "t0": 0.0, "tol": 10.0 * ftol, "exact": 0, "inconsistent": 0,
              "reset": 0, "iter": 0, "itermax": int(max_iter), "line": 0, "m": m, "meq": meq,
@@ -736,6 +760,9 @@ def _solve_normalized(problem: GraspProblem, w: np.ndarray, scale_w: float,
     unit_problem = problem.with_limits(problem.tau_min_nm / scale_w, problem.tau_max_nm / scale_w)
     if problem.has_gaps:
         unit_problem = unit_problem.with_gaps(problem.gap_m / scale_w)
+    if problem.has_displacement_bounds:  # Eq. (5a): the box scales with the load too
+        unit_problem = unit_problem.with_displacement_bounds(
+            problem.displacement_bounds.scaled(1.0 / scale_w))
     unit = solve(unit_problem, w / scale_w, rng, replace(opts, normalize=False),
                  initial_dq=[h / scale_w for h in hints])
     s, s2 = scale_w, scale_w * scale_w
@@ -790,6 +817,8 @@ def verify_point(problem: GraspProblem, dq, dx, wrench, tol_n: float = 1e-9,
     if dq.shape != (problem.n_joints,) or dx.shape != (6,) or not (
             np.all(np.isfinite(dq)) and np.all(np.isfinite(dx))):
         return None
+    if problem.has_displacement_bounds and displacement_violation(problem, dq, dx)[0] > 0.0:
+        return None   # outside the box (3b)
     d = _displacements(problem, dq[None], dx[None])
     st = contact_forces(problem, d, reference=reference)
     res = equilibrium_residual(problem, st.f_n, w)[0]
@@ -945,7 +974,12 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
             and best["fit"] >= BIG * obj_scale and not out_of_time()):
         frac = opts.rescue_fraction
         left = None if deadline is None else max(deadline - time.process_time(), 1e-3)
-        part = solve(problem, frac * w, rng, replace(opts, rescue_fraction=None, max_time_s=left))
+        part_problem = problem
+        if problem.has_displacement_bounds:  # its solution / frac must lie in the box
+            part_problem = problem.with_displacement_bounds(
+                problem.displacement_bounds.scaled(frac))
+        part = solve(part_problem, frac * w, rng,
+                     replace(opts, rescue_fraction=None, max_time_s=left))
         if part.status == "optimal" and not out_of_time():
             refine(part.dq / frac, part.dx / frac)
             if best["fit"] < BIG * obj_scale:

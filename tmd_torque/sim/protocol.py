@@ -839,7 +839,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
                     gap_window_m: float | None = None,
                     fg_max_stop_at_n: float | None = None,
                     joint_stiffness_nm_per_rad=None,
-                    closed_by: BoundedGrasp | None = None) -> BoundedGrasp:
+                    closed_by: BoundedGrasp | None = None,
+                    displacement_bounds=None) -> BoundedGrasp:
     """The step shared by the label generator and the evaluation (paper Sec. IV-B, V-B):
 
     1. close the grasp in the protocol (``GraspSimulation(grasp, obj, seed).close()``, steps
@@ -847,7 +848,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     2. the problem of the CLOSED grasp (measured q, actual hand pose; contacts within
        ``threshold_m``, or within ``gap_window_m`` with their gaps where it is set; with
        ``joint_stiffness_nm_per_rad`` K_p set, the commanded torques tau_c = J^T f + K_p dq of
-       Eq. 2a of ``optimizer.model``, e.g. ``settings.k_p_nm_per_rad``;
+       Eq. 2a of ``optimizer.model``, e.g. ``settings.k_p_nm_per_rad``; with
+       ``displacement_bounds`` the box (3b) of ``optimizer.model`` on the solution's (dq, dx);
        ``problem_from_grasp``) and its F_g^max (``optimizer.fg_max`` with ``fg_max_rng``,
        gravity along the object's -z, the solver's ``solver_options``: None for the
        defaults);
@@ -885,7 +887,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     closing_s = time.process_time() - t if closed_by is None else 0.0
     problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin, threshold_m=threshold_m,
                                         gap_window_m=gap_window_m,
-                                        joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad)
+                                        joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad,
+                                        displacement_bounds=displacement_bounds)
     t = time.process_time()
     kw = {} if fg_max_rtol is None else {"rtol": fg_max_rtol}
     fm = fg_max(problem, g_dir, fg_max_rng, solver_options, max_solves=fg_max_solves,

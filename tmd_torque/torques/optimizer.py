@@ -105,12 +105,14 @@ class OptimizerSolver:
         joint_stiffness_nm_per_rad: None (default): the paper's tau = J^T f; K_p (N m/rad): the
             torques to command through the joint impedance controller, tau_c = J^T f + K_p dq
             (``optimizer.model``, Eq. 2a).
+        displacement_bounds: None (default): free displacements; a
+            ``optimizer.model.DisplacementBounds``: the box (3b) on the plan's (dq, dx).
     """
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
                  friction_factor: float | None = None, kin=None, record_links: bool = False,
                  gap_window_m: float | None = None, k_n_per_m: float | None = None,
-                 joint_stiffness_nm_per_rad=None):
+                 joint_stiffness_nm_per_rad=None, displacement_bounds=None):
         from tmd_torque.hand.kinematics import HandKinematics
         from tmd_torque.optimizer.model import validate_joint_stiffness
         from tmd_torque.optimizer.solver import SolverOptions
@@ -125,6 +127,13 @@ class OptimizerSolver:
         self.k_n_per_m = k_n_per_m
         validate_joint_stiffness(joint_stiffness_nm_per_rad, 12)  # one-line ValueError
         self.joint_stiffness_nm_per_rad = joint_stiffness_nm_per_rad
+        from tmd_torque.optimizer.model import DisplacementBounds
+
+        if displacement_bounds is not None and not isinstance(displacement_bounds,
+                                                              DisplacementBounds):
+            raise ValueError(f"displacement_bounds must be a DisplacementBounds or None, got "
+                             f"{displacement_bounds!r}")
+        self.displacement_bounds = displacement_bounds
         #: with ``record_links``, each solve of a grasp also finds the link of each contact
         self.record_links = bool(record_links)
         #: the solution of the latest solve (for reports) and the link of each of its contacts
@@ -140,7 +149,8 @@ class OptimizerSolver:
         problem, g_dir = problem_from_grasp(
             grasp, obj, self.kin, mu=self.mu, friction_factor=self.friction_factor,
             gap_window_m=self.gap_window_m,
-            joint_stiffness_nm_per_rad=self.joint_stiffness_nm_per_rad, **kw)
+            joint_stiffness_nm_per_rad=self.joint_stiffness_nm_per_rad,
+            displacement_bounds=self.displacement_bounds, **kw)
         links = None
         if self.record_links:
             from tmd_torque.grasps.contacts import grasp_contacts
@@ -251,17 +261,20 @@ class OptimizerTorques(OptimizerSolver, PredictorSource):
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
                  friction_factor: float | None = None, contacts: str = "model",
                  gap_window_m: float | None = None, k_n_per_m: float | None = None,
-                 joint_stiffness_nm_per_rad=None):
+                 joint_stiffness_nm_per_rad=None, displacement_bounds=None):
         if contacts not in CONTACT_MODES:
             raise ValueError(f"contacts must be one of {CONTACT_MODES}, got {contacts!r}")
         if gap_window_m is not None and contacts != "model":
             raise ValueError("gap_window_m applies to contacts='model' only")
         if joint_stiffness_nm_per_rad is not None and contacts != "model":
             raise ValueError("joint_stiffness_nm_per_rad applies to contacts='model' only")
+        if displacement_bounds is not None and contacts != "model":
+            raise ValueError("displacement_bounds applies to contacts='model' only")
         OptimizerSolver.__init__(self, options, seed=seed, mu=mu,
                                  friction_factor=friction_factor, record_links=True,
                                  gap_window_m=gap_window_m, k_n_per_m=k_n_per_m,
-                                 joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad)
+                                 joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad,
+                                 displacement_bounds=displacement_bounds)
         PredictorSource.__init__(self, self.as_predictor())
         self.contacts = contacts
 
@@ -321,11 +334,13 @@ class OptimizerGapTorques(OptimizerTorques):
     """Torque source ``optimizer_gap``: ``OptimizerTorques`` on the continuous contact model,
     every potential point within ``grasps.contacts.DEFAULT_GAP_WINDOW_M`` with its gap (the
     comparison of the two contact models on the same closed grasps, docs/GROUND_TRUTH.md);
-    ``optimizer_gap_k<k>`` plans with the stiffness k (N/m)."""
+    ``optimizer_gap_k<k>`` plans with the stiffness k (N/m); ``displacement_bounds`` (a
+    ``optimizer.model.DisplacementBounds``): the box (3b) on the plan's displacements
+    (sources ``optimizer_gap_bounded``, ``optimizer_gap[_w<mm>]_dq<deg>[_dv<mm>][_dw<deg>]``)."""
 
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
                  friction_factor: float | None = None, gap_window_m: float | None = None,
-                 k_n_per_m: float | None = None):
+                 k_n_per_m: float | None = None, displacement_bounds=None):
         from tmd_torque.grasps.contacts import DEFAULT_GAP_WINDOW_M
 
         if k_n_per_m is not None and not (np.isfinite(k_n_per_m) and k_n_per_m > 0):
@@ -333,4 +348,45 @@ class OptimizerGapTorques(OptimizerTorques):
         OptimizerTorques.__init__(self, options, seed=seed, mu=mu,
                                   friction_factor=friction_factor, contacts="model",
                                   gap_window_m=DEFAULT_GAP_WINDOW_M if gap_window_m is None
-                                  else gap_window_m, k_n_per_m=k_n_per_m)
+                                  else gap_window_m, k_n_per_m=k_n_per_m,
+                                  displacement_bounds=displacement_bounds)
+
+
+#: k_p (N m/rad) of the evaluation's joint impedance controller (``SimSettings``' default) and
+#: the torque error (N m) a plan may leave to it: the paper's tau = J^T f (Eq. 2) neglects the
+#: controller's spring torque K_p dq of Eq. (2a), so a plan whose joints move by dq needs
+#: k_p dq_j more (or less) command than it says; |dq_j| <= TAU_ERROR_NM / k_p keeps that error
+#: within 0.1 N m (10 % of the smallest torque limit, 1 N m; the labels' mean |tau_j| is
+#: ~0.25 N m): 0.02 rad = 1.15 deg. docs/GROUND_TRUTH.md section 17.
+BOUND_K_P_NM_PER_RAD = 5.0
+BOUND_TAU_ERROR_NM = 0.1
+#: the object's translation and rotation against the hand, per axis: MuJoCo's hand-object
+#: contacts of closed grasps sit at a median depth of 0.54 mm (docs/GROUND_TRUTH.md section
+#: 11), the scale of relative motion its soft contacts allow; 0.5 mm, and 1 deg (0.5-0.9 mm at
+#: the 3-5 cm levers of the contacts)
+BOUND_DV_M = 0.5e-3
+BOUND_DW_RAD = float(np.radians(1.0))
+
+
+def default_displacement_bounds():
+    """The box (3b) of the source ``optimizer_gap_bounded``: |dq_j| <= 0.1 N m / 5 N m/rad
+    (0.02 rad), |dv| <= 0.5 mm, |dw| <= 1 deg (constants above, reasons there)."""
+    from tmd_torque.optimizer.model import DisplacementBounds
+
+    return DisplacementBounds(BOUND_TAU_ERROR_NM / BOUND_K_P_NM_PER_RAD, BOUND_DV_M,
+                              BOUND_DW_RAD)
+
+
+class OptimizerGapBoundedTorques(OptimizerGapTorques):
+    """Torque source ``optimizer_gap_bounded``: ``OptimizerGapTorques`` (the 3 mm window) with
+    the box (3b) ``default_displacement_bounds()`` on the plan's displacements, so that a gap
+    engages only where the plan can close it within small displacements."""
+
+    def __init__(self, options=None, seed: int = 0, mu: float | None = None,
+                 friction_factor: float | None = None, gap_window_m: float | None = None,
+                 k_n_per_m: float | None = None, displacement_bounds=None):
+        OptimizerGapTorques.__init__(
+            self, options, seed=seed, mu=mu, friction_factor=friction_factor,
+            gap_window_m=gap_window_m, k_n_per_m=k_n_per_m,
+            displacement_bounds=(default_displacement_bounds() if displacement_bounds is None
+                                 else displacement_bounds))

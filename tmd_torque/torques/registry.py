@@ -41,6 +41,7 @@ registry imports neither torch, Pinocchio nor clarabel.
 from __future__ import annotations
 
 import importlib
+import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -170,9 +171,37 @@ def _error_scaled_entry(name: str) -> Entry | None:
 #: of ``optimizer.model``, k_p of the evaluation's ``SimSettings``)
 _NUM = r"([0-9]+(?:\.[0-9]+)?)"
 GAP_OPTIMIZER = re.compile(rf"^optimizer_gap(?:_w{_NUM})?(?:_k{_NUM})?(_kp)?$")
+#: ``optimizer_gap[_w<mm>][_k<k>]_dq<deg>[_dv<mm>][_dw<deg>]`` (at least one of dq, dv, dw):
+#: the continuous contact model with the box (3b) of ``optimizer.model`` on the plan's
+#: displacements, |dq_j| <= <deg> deg, |dv| <= <mm> mm and |dw| <= <deg> deg per axis
+GAP_BOUNDED_OPTIMIZER = re.compile(
+    rf"^optimizer_gap(?:_w{_NUM})?(?:_k{_NUM})?(?:_dq{_NUM})?(?:_dv{_NUM})?(?:_dw{_NUM})?$")
+
+
+def _gap_bounded_entry(name: str) -> Entry | None:
+    m = GAP_BOUNDED_OPTIMIZER.match(name)
+    if m is None or all(m.group(i) is None for i in (3, 4, 5)):
+        return None
+    window = None if m.group(1) is None else 1e-3 * float(m.group(1))
+    k = None if m.group(2) is None else float(m.group(2))
+    dq, dv, dw = (None if m.group(i) is None else float(m.group(i)) for i in (3, 4, 5))
+
+    def factory():
+        from tmd_torque.optimizer.model import DisplacementBounds
+        from tmd_torque.torques.optimizer import OptimizerGapTorques
+
+        bounds = DisplacementBounds(None if dq is None else math.radians(dq),
+                                    None if dv is None else 1e-3 * dv,
+                                    None if dw is None else math.radians(dw))
+        return OptimizerGapTorques(gap_window_m=window, k_n_per_m=k,
+                                   displacement_bounds=bounds)
+    return Entry(name, source=factory)
 
 
 def _gap_stiffness_entry(name: str) -> Entry | None:
+    bounded = _gap_bounded_entry(name)
+    if bounded is not None:
+        return bounded
     m = GAP_OPTIMIZER.match(name)
     if m is None or (m.group(1) is None and m.group(2) is None and m.group(3) is None):
         return None
@@ -270,6 +299,10 @@ register("zero", f"{_A}:zero_predictor", source=f"{_A}:ZeroTorques")
 register("optimizer", _optimizer_factory, source="tmd_torque.torques.optimizer:OptimizerTorques")
 #: the continuous contact model (every point within 3 mm with its gap), for comparisons
 register_torque_source("optimizer_gap", "tmd_torque.torques.optimizer:OptimizerGapTorques")
+#: the continuous contact model with the box (3b) on the plan's displacements
+#: (``torques.optimizer.DEFAULT_DISPLACEMENT_BOUNDS``), for comparisons
+register_torque_source("optimizer_gap_bounded",
+                       "tmd_torque.torques.optimizer:OptimizerGapBoundedTorques")
 #: the threshold model's torques commanded through the joint impedance (Eq. 2a of
 #: ``optimizer.model``, k_p of the evaluation's ``SimSettings``), for comparisons
 register_torque_source("optimizer_kp", "tmd_torque.torques.optimizer:OptimizerKpTorques")
