@@ -608,6 +608,30 @@ def contact_modes(problem: GraspProblem, dq: np.ndarray, dx: np.ndarray, *,
     return modes, u
 
 
+def box_modes(problem: GraspProblem) -> list[np.ndarray]:
+    """Starting contact modes of a problem with displacement bounds (Eq. 3b of ``model``):
+    stick where the gap g_i <= t, open elsewhere, for t = 0, rho / 2, rho with rho the
+    reach of the box (dv_max; without it the lever times dq_max or dw_max), i.e. the contacts
+    the box can close for sure first. Modes with fewer than two sticking contacts are left
+    out; duplicates once."""
+    vmax = problem.v_max
+    b = problem.displacement_bounds
+    if b.dv_max_m is not None:
+        rho = float(b.dv_max_m)
+    else:
+        rho = problem.lever_m * float(np.min(vmax[np.isfinite(vmax)]))
+    out: list[np.ndarray] = []
+    seen = set()
+    for t in (0.0, 0.5 * rho, rho):
+        stick = problem.gap_m <= t
+        key = stick.tobytes()
+        if stick.sum() < 2 or key in seen:
+            continue
+        seen.add(key)
+        out.append(np.where(stick, convex.MODE_STICK, convex.MODE_OPEN))
+    return out
+
+
 def rigid_modes(problem: GraspProblem, f_rigid: np.ndarray, wrench: np.ndarray,
                 tol_rel: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """Contact modes of a rigid solution: open (f_n ~ 0), slide (on the cone), else stick;
@@ -929,6 +953,9 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
         r = convex.mode_socp(problem, w, modes, u, opts.objective)
         if r is not None:
             starts.append(r)
+        if problem.has_displacement_bounds:
+            starts += [lambda m=m: convex.mode_socp(problem, w, m, None, opts.objective)
+                       for m in box_modes(problem)]
         starts.append(lambda: convex.rigid_match_start(problem, w, rigid.f_contacts))
     starts += [(dq0, None), (np.zeros(n_j), None)]
     starts += [(h, None) for h in hints]
@@ -941,6 +968,12 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
         if stop():
             break
     u_start = best["dq"] * to_u
+    cma_bounds = {}
+    if problem.has_displacement_bounds:   # sample dq inside its box (3b)
+        u_max = problem.v_max[:n_j] * (1.0 - BOX_MARGIN) * to_u
+        if np.all(np.isfinite(u_max)):
+            u_start = np.clip(u_start, -u_max, u_max)
+            cma_bounds = {"bounds": [list(-u_max), list(u_max)]}
     sigma = opts.sigma0 * max(float(np.sqrt(np.mean(u_start**2))), 1.0)
     iters = 0
     stopped_by = "no_search" if opts.max_iter == 0 else "max_iter"
@@ -950,7 +983,7 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
             {"popsize": opts.popsize, "seed": np.nan, "verbose": -9, "verb_log": 0,
              "verb_disp": 0, "tolfun": 0, "tolx": 1e-14, "tolflatfitness": 10**9,
              "tolstagnation": 10**9, "tolfunhist": 0, "maxiter": 10**9,
-             "randn": lambda *shape: rng.standard_normal(shape)})
+             "randn": lambda *shape: rng.standard_normal(shape), **cma_bounds})
         history = [best["fit"]]
         fit_before_cma = best["fit"]
         while iters < opts.max_iter and not es.stop() and not out_of_time():
