@@ -62,7 +62,9 @@ Strategy.
 8. Bounded displacements (``GraspProblem.displacement_bounds``, the box (3b) of ``model``): the
    mode SOCPs and the rigid-match start carry the box as linear rows, SLSQP as variable bounds
    (tightened by ``BOX_MARGIN``), every candidate outside it is infeasible (penalty, like a
-   torque limit) and no solution outside it is verified. The normalised search scales the box
+   torque limit; CMA-ES samples dq freely: its own bounds, tried, lost 4 of 6 plans on v1
+   grasps) and no solution outside it is verified. Extra starts: the mode SOCPs that stick
+   the contacts the box can close for sure (``box_modes``). The normalised search scales the box
    by 1 / W with the load (Eq. 5a); the rescue solves the fraction of the load in the box times
    that fraction. The rigid optimum is still a lower bound: the certificate is unchanged.
 
@@ -968,12 +970,6 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
         if stop():
             break
     u_start = best["dq"] * to_u
-    cma_bounds = {}
-    if problem.has_displacement_bounds:   # sample dq inside its box (3b)
-        u_max = problem.v_max[:n_j] * (1.0 - BOX_MARGIN) * to_u
-        if np.all(np.isfinite(u_max)):
-            u_start = np.clip(u_start, -u_max, u_max)
-            cma_bounds = {"bounds": [list(-u_max), list(u_max)]}
     sigma = opts.sigma0 * max(float(np.sqrt(np.mean(u_start**2))), 1.0)
     iters = 0
     stopped_by = "no_search" if opts.max_iter == 0 else "max_iter"
@@ -983,7 +979,7 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
             {"popsize": opts.popsize, "seed": np.nan, "verbose": -9, "verb_log": 0,
              "verb_disp": 0, "tolfun": 0, "tolx": 1e-14, "tolflatfitness": 10**9,
              "tolstagnation": 10**9, "tolfunhist": 0, "maxiter": 10**9,
-             "randn": lambda *shape: rng.standard_normal(shape), **cma_bounds})
+             "randn": lambda *shape: rng.standard_normal(shape)})
         history = [best["fit"]]
         fit_before_cma = best["fit"]
         while iters < opts.max_iter and not es.stop() and not out_of_time():
