@@ -1,5 +1,5 @@
 """Settle objects of a family without a hand: how far they move and tip on the table and on a
-pedestal (docs/GROUND_TRUTH.md, section 17).
+pedestal (docs/GROUND_TRUTH.md, section 18).
 
     OMP_NUM_THREADS=1 scripts/tmd python bench/diagnose_rest.py small --n 6 --rim 0.016 [--rest]
 

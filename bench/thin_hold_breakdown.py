@@ -1,5 +1,5 @@
 """Hold at F_g of an evaluation (``sim evaluate --methods optimizer``) split by grasp type,
-fingers in contact, load share and pinch aim offset (docs/GROUND_TRUTH.md, section 17).
+fingers in contact, load share and pinch aim offset (docs/GROUND_TRUTH.md, section 18).
 
     scripts/tmd python bench/thin_hold_breakdown.py out/thin_hold_final \
         bench/data/thin_hold/grasps_final.json
