@@ -15,6 +15,15 @@ For the first ``--n`` grasps of the evaluation order (``tmd_torque.sim.evaluate.
   phase with the object held (hand frame, N), and the net force of the hand on the object
   predicted (= -w) vs MuJoCo's.
 
+With ``--grasps FILE`` another grasp file is diagnosed (``--indices``: only those indices of
+the evaluation order, e.g. the grasps that broke in a ``sim evaluate`` run of the same file;
+the index is the evaluation's, so seeds and F_g are the evaluation's). Per grasp it then also
+records ``contact_match`` (each planned contact against the MuJoCo contacts of the closed
+grasp on the same link: distance, normal angle, geom; planned contacts with no MuJoCo contact
+within 3 mm on their link are "unmatched"), the object's motion in the weight phase in the
+hand frame (``slip``: com displacement and rotation vector at the break or the end), the
+torques at their limits and F_g / F_g^max.
+
 Variants (``--variant``): ``default``; ``slow`` (the net weight ramps from 0 to F over
 ``--ramp-s`` seconds after the table removal, then holds); ``mjc`` (the optimizer on MuJoCo's
 contacts, ``OptimizerTorques(contacts='mujoco')``).
@@ -63,8 +72,11 @@ def mujoco_contact_state(sim) -> list[dict]:
         f_world_12 = frame.T @ f6[:3]
         f_hand_on_obj = -f_world_12 if c.geom2 == g else f_world_12
         fi = int(sc.geom_finger[g])
+        g_obj = int(c.geom1) if c.geom2 == g else int(c.geom2)
         out.append({
             "finger": ["f1", "f2", "f3", "f4"][fi] if fi >= 0 else "palm",
+            "object_geom": mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g_obj) or str(g_obj),
+            "pos_world": np.asarray(c.pos).tolist(),
             "geom": mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or str(int(g)),
             "fn": float(f6[0]), "ft": float(np.linalg.norm(f6[1:3])),
             "mu": float(c.friction[0]),
@@ -74,7 +86,7 @@ def mujoco_contact_state(sim) -> list[dict]:
     return out
 
 
-def hold_traced(sim, f_test_n: float, ramp_s: float = 0.0) -> dict:
+def hold_traced(sim, f_test_n: float, ramp_s: float = 0.0, early_s: float = 0.02) -> dict:
     """Protocol step 5 like ``GraspSimulation.hold`` but traced: optional weight ramp, joint
     motion, contact state at the break or the end."""
     from scipy.spatial.transform import Rotation
@@ -90,12 +102,17 @@ def hold_traced(sim, f_test_n: float, ramp_s: float = 0.0) -> dict:
     a = sc.object_qpos_adr
     max_drop, t_break, dq_max = 0.0, None, 0.0
     n_done, chunk = 0, st.control_steps
+    early = None
     while n_done < n_total:
         t = n_done * st.timestep_s
         f = f_test_n * (min(1.0, t / ramp_s) if ramp_s > 0 else 1.0)
         d.xfrc_applied[sc.object_body_id] = [0, 0, mass * st.gravity_m_s2 - f, 0, 0, 0]
         sim._step(chunk)
         n_done += chunk
+        if early is None and n_done * st.timestep_s >= early_s:
+            mujoco.mj_forward(sim.model, d)
+            early = {"t_s": n_done * st.timestep_s, "contacts": mujoco_contact_state(sim),
+                     "slip": _slip(sim)}
         R = Rotation.from_quat(np.roll(d.qpos[a + 3:a + 7], -1)).as_matrix()
         drop = z0 - float((d.qpos[a:a + 3] + R @ com_off)[2])
         max_drop = max(max_drop, drop)
@@ -108,9 +125,47 @@ def hold_traced(sim, f_test_n: float, ramp_s: float = 0.0) -> dict:
     return {"f": f_test_n, "broke": t_break is not None, "t_break_s": t_break,
             "max_drop_mm": 1e3 * max_drop, "dq_max_rad": dq_max,
             "dq_end_rad": (sim.q_measured_rad() - q0).tolist(),
-            "contacts_end": cs,
+            "contacts_end": cs, "slip": _slip(sim), "early": early,
             "max_ft_over_mu_fn": max([c["ft"] / max(c["mu"] * c["fn"], 1e-9) for c in cs
                                       if c["fn"] > 1e-3], default=None)}
+
+
+def _slip(sim) -> dict:
+    """The object's motion from the closed pose P_0 now, in the hand frame (mm, deg)."""
+    from scipy.spatial.transform import Rotation
+
+    d, sc = sim.data, sim.scene
+    a = sc.object_qpos_adr
+    R1 = Rotation.from_quat(np.roll(d.qpos[a + 3:a + 7], -1)).as_matrix()
+    com_off = np.asarray(sim.obj.com_object_m, dtype=float)
+    com1 = d.qpos[a:a + 3] + R1 @ com_off
+    R_wh = Rotation.from_quat(sim.closed.quat_xyzw_world_hand).as_matrix()
+    dcom = R_wh.T @ (com1 - sim._com0_world_m)
+    rotvec = R_wh.T @ Rotation.from_matrix(R1 @ sim._R0_world_object.T).as_rotvec()
+    return {"dcom_hand_mm": (1e3 * dcom).tolist(), "rot_hand_deg": np.degrees(rotvec).tolist()}
+
+
+def contact_match(gc, closed, radius_m: float = 3e-3) -> list[dict]:
+    """Each planned contact (``gc``) against the MuJoCo contacts of ``closed`` on its link."""
+    out = []
+    for i, ln in enumerate(gc.link_names):
+        p, n = gc.p_contact_hand_m[i], gc.n_contact_hand[i]
+        best = None
+        for c in closed.contacts:
+            if c.body != ln:
+                continue
+            dist = float(np.linalg.norm(np.asarray(c.p_hand_m) - p))
+            if best is None or dist < best[0]:
+                best = (dist, c)
+        rec = {"link": ln, "d_mm": 1e3 * float(gc.distance_m[i]), "matched": False}
+        if best is not None:
+            cn = np.asarray(best[1].n_hand)
+            rec.update(nearest_mm=1e3 * best[0], geom=best[1].geom,
+                       normal_angle_deg=float(np.degrees(np.arccos(np.clip(
+                           cn @ n / (np.linalg.norm(cn) * np.linalg.norm(n) + 1e-12), -1, 1)))),
+                       matched=best[0] <= radius_m)
+        out.append(rec)
+    return out
 
 
 def per_finger(vals: dict) -> dict:
@@ -147,6 +202,8 @@ def diagnose_grasp(grasp, obj, index: int, cfg, sources: dict, ramp_s: float) ->
         cosang = nm @ ns / (np.linalg.norm(nm) * np.linalg.norm(ns) + 1e-12)
         ang[f] = float(np.degrees(np.arccos(np.clip(cosang, -1, 1))))
     rec["normal_angle_deg_per_finger"] = ang
+    rec["contact_match"] = contact_match(gc, closed)
+    rec["sim_links"] = sorted({c.body for c in closed.contacts})
     if b.f_g_n is None:
         rec["skipped"] = True
         return rec
@@ -164,7 +221,12 @@ def diagnose_grasp(grasp, obj, index: int, cfg, sources: dict, ramp_s: float) ->
         sim.apply_torques(tau)
         h = hold_traced(sim, f_g, ramp_s)
         h0 = hold_traced(sim, 0.0, 0.0)
+        from tmd_torque.hand.description import TAU_MAX_NM, TAU_MIN_NM
+        at_lim = (tau >= np.asarray(TAU_MAX_NM) - 1e-6) | (tau <= np.asarray(TAU_MIN_NM) + 1e-6)
         mrec = {"tau_nm": tau.tolist(), "hold": h, "broke_at_0": h0["broke"],
+                "n_tau_at_limit": int(at_lim.sum()),
+                "f_g_over_f_g_max": (f_g / fm.f_g_max_n if math.isfinite(fm.f_g_max_n)
+                                     and fm.f_g_max_n > 0 else None),
                 "drop0_mm": h0["max_drop_mm"]}
         if hasattr(source, "last_solution") and source.last_solution is not None:
             sol = source.last_solution
@@ -179,6 +241,14 @@ def diagnose_grasp(grasp, obj, index: int, cfg, sources: dict, ramp_s: float) ->
                 simf[c["finger"]] += R_wh.T @ np.asarray(c["f_hand_on_obj_world"])
             mrec["pred_force_per_finger_hand_n"] = per_finger(pred)
             mrec["sim_force_per_finger_hand_n"] = per_finger(simf)
+            sime = {}
+            for c in (h["early"] or {}).get("contacts", []):
+                sime.setdefault(c["finger"], np.zeros(3))
+                sime[c["finger"]] += R_wh.T @ np.asarray(c["f_hand_on_obj_world"])
+            mrec["sim_force_early_per_finger_hand_n"] = per_finger(sime)
+            mrec["n_sliding_planned"] = int(getattr(sol, "n_sliding", -1))
+            mrec["planned_f_contacts_hand_n"] = np.asarray(sol.f_contacts).reshape(-1, 3).tolist()
+            mrec["planned_dx"] = np.asarray(sol.dx).tolist()
         rec["methods"][name] = mrec
     return rec
 
@@ -191,24 +261,38 @@ def main(argv=None) -> int:
     ap.add_argument("--ramp-s", type=float, default=0.5)
     ap.add_argument("--methods", default="optimizer,baseline_constant")
     ap.add_argument("--max-wall-s", type=float, default=400.0)
+    ap.add_argument("--friction-factor", type=float, default=None,
+                    help="the optimizer's friction factor (default: hand.friction's)")
+    ap.add_argument("--grasps", type=Path, default=DATA, help="grasp file (default: v1)")
+    ap.add_argument("--indices", type=int, nargs="+", default=None,
+                    help="only these grasp indices (the evaluation's), instead of the first --n")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     logging.getLogger("tmd_torque.sim.protocol").setLevel(logging.ERROR)
     from tmd_torque.objects import load_object
     from tmd_torque.torques import get_torque_source
 
-    grasps = grasp_set(DATA)
+    if args.grasps == DATA:
+        grasps = grasp_set(DATA)
+    else:
+        from tmd_torque.grasps.format import load_grasps
+        grasps = load_grasps(args.grasps)
     cfg = ev.EvalConfig()
     sources = {}
     for name in args.methods.split(","):
         if name == "optimizer" and args.variant == "mjc":
             from tmd_torque.torques.optimizer import OptimizerTorques
-            sources[name] = OptimizerTorques(contacts="mujoco")
+            sources[name] = OptimizerTorques(contacts="mujoco",
+                                             friction_factor=args.friction_factor)
+        elif name == "optimizer" and args.friction_factor is not None:
+            from tmd_torque.torques.optimizer import OptimizerTorques
+            sources[name] = OptimizerTorques(friction_factor=args.friction_factor)
         else:
             sources[name] = get_torque_source(name)
     ramp = args.ramp_s if args.variant == "slow" else 0.0
     out, objs, t0 = [], {}, time.monotonic()
-    for i in ev.round_robin(grasps)[:args.n]:
+    order = args.indices if args.indices is not None else ev.round_robin(grasps)[:args.n]
+    for i in order:
         if time.monotonic() - t0 > args.max_wall_s:
             log.info("wall budget used")
             break

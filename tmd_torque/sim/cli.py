@@ -190,7 +190,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.noslip_iterations is not None:
         settings = replace(settings, noslip_iterations=args.noslip_iterations)
     cfg = ev.EvalConfig(methods=tuple(results_key(m) for m in args.sources), seed=args.seed,
-                        step_n=args.step, settings=settings, sensor_noise=args.sensor_noise)
+                        step_n=args.step, settings=settings, sensor_noise=args.sensor_noise,
+                        gravity=args.gravity)
     t0 = time.perf_counter()
     doc = ev.evaluate(grasps, out, n_grasps=args.n_grasps, config=cfg,
                       max_wall_s=args.max_wall_s,
@@ -317,6 +318,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "baseline-constant, baseline-scaled, network-observed)")
     e.add_argument("--seed", type=int, default=0, help="seed of F_g and the pose noise")
     e.add_argument("--step", type=_force, default=0.5, help="force step of the F' grid (N)")
+    e.add_argument("--gravity", choices=("object", "world"), default="object",
+                   help="load direction of F_g^max: the object's -z (paper) or world -z at "
+                        "closing (differs on objects that tipped over or rolled; pair with "
+                        "the source optimizer_gw)")
     e.add_argument("--noslip-iterations", type=int, default=None,
                    help="MuJoCo noslip iterations (default: SimSettings')")
     e.add_argument("--sensor-noise", default="none", type=_noise_level,

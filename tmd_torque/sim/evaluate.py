@@ -79,11 +79,19 @@ class EvalConfig:
     settings: SimSettings = field(default_factory=SimSettings)
     #: the sensor-noise level of the perceiving sources (``perception.noise.LEVELS``)
     sensor_noise: str = "none"
+    #: the load direction of F_g^max (``protocol.close_and_bound``'s ``gravity``): ``object``
+    #: (the paper's object -z) or ``world`` (world -z at closing)
+    gravity: str = "object"
 
     def __post_init__(self):
         from tmd_torque.perception.noise import SensorNoise
 
         SensorNoise.from_level(self.sensor_noise)  # one-line ValueError naming the levels
+        from tmd_torque.sim.protocol import GRAVITY_MODES
+
+        if self.gravity not in GRAVITY_MODES:
+            raise ValueError(f"EvalConfig.gravity must be one of {GRAVITY_MODES}, "
+                             f"got {self.gravity!r}")
         if not self.methods or len(set(self.methods)) != len(self.methods):
             raise ValueError("methods must be a non-empty list of distinct torque sources")
         for name in ("f_g_min_n", "f_g_cap_n", "step_n", "extra_n"):
@@ -110,6 +118,8 @@ class EvalConfig:
         d = asdict(self)
         d["settings"] = drop_unset_pedestal(d["settings"])
         d["methods"] = list(self.methods)
+        if self.gravity == "object":  # results made before the option resume
+            del d["gravity"]
         if self.sensor_noise == "none":
             del d["sensor_noise"]
         else:
@@ -157,7 +167,8 @@ def evaluate_grasp(grasp: Grasp, obj, index: int, cfg: EvalConfig, sources: dict
                         fg_max_rng=np.random.default_rng([cfg.seed, index]),
                         f_g_rng=np.random.default_rng([cfg.seed, index, 1]),
                         f_g_min_n=cfg.f_g_min_n, f_g_cap_n=cfg.f_g_cap_n,
-                        fg_max_solves=cfg.fg_max_solves, fg_max_time_s=cfg.fg_max_time_s)
+                        fg_max_solves=cfg.fg_max_solves, fg_max_time_s=cfg.fg_max_time_s,
+                        gravity=cfg.gravity)
     sim, closed, problem, fm = b.sim, b.closed, b.problem, b.fg_max
     rec = {"index": index, "object_spec": grasp.object_spec, **object_fields(grasp),
            "n_contacts": problem.n_contacts,

@@ -173,6 +173,22 @@ class ClosedGrasp:
     def fingers_in_contact(self) -> tuple[str, ...]:
         return tuple(f for f in FINGER_NAMES if any(c.finger == f for c in self.contacts))
 
+    @property
+    def gravity_dir_hand(self) -> np.ndarray:
+        """The direction the weight acts in, hand frame, at closing: g_hand = R_world_hand^T
+        (0, 0, -1) (the weight phase's load is along world -z). It equals the paper's object
+        -z, R_object_hand^T (0, 0, -1), only while the object stands in its resting pose; an
+        object that tipped over while settling or rolled while the fingers closed is tilted
+        by arccos(R_world_object[2, 2]) (``gravity_tilt_deg``)."""
+        R_wh = Rotation.from_quat(self.quat_xyzw_world_hand).as_matrix()  # noqa: N806
+        return R_wh.T @ np.array([0.0, 0.0, -1.0])
+
+    @property
+    def gravity_tilt_deg(self) -> float:
+        """Angle between the object's -z and world -z at closing (deg)."""
+        R_wo = Rotation.from_quat(self.quat_xyzw_world_object).as_matrix()  # noqa: N806
+        return float(np.degrees(np.arccos(np.clip(R_wo[2, 2], -1.0, 1.0))))
+
     def grasp_closed(self, *, actual_pose: bool = True) -> Grasp:
         """The input grasp with q replaced by q_closed (and, with ``actual_pose``, the hand pose
         by the actual pose relative to the object at closing): the grasp the torques act on."""
@@ -800,6 +816,10 @@ __all__ = [
 ]
 
 
+#: load directions of ``close_and_bound`` (its docstring)
+GRAVITY_MODES = ("object", "world")
+
+
 @dataclass
 class BoundedGrasp:
     """A grasp closed in the protocol with the F_g^max of its closed state
@@ -809,7 +829,7 @@ class BoundedGrasp:
     sim: GraspSimulation
     closed: ClosedGrasp
     problem: object        # tmd_torque.optimizer.model.GraspProblem of the closed grasp
-    g_dir_hand: np.ndarray  # (3,) unit gravity direction, hand frame (object's -z)
+    g_dir_hand: np.ndarray  # (3,) unit gravity direction, hand frame (object -z, or world -z)
     fg_max: object         # tmd_torque.optimizer.fg_max.FgMaxResult
     f_g_n: float | np.ndarray | None
     closing_s: float       # CPU time of the closing (s, this process)
@@ -839,7 +859,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
                     gap_window_m: float | None = None,
                     fg_max_stop_at_n: float | None = None,
                     joint_stiffness_nm_per_rad=None,
-                    closed_by: BoundedGrasp | None = None) -> BoundedGrasp:
+                    closed_by: BoundedGrasp | None = None,
+                    gravity: str = "object") -> BoundedGrasp:
     """The step shared by the label generator and the evaluation (paper Sec. IV-B, V-B):
 
     1. close the grasp in the protocol (``GraspSimulation(grasp, obj, seed).close()``, steps
@@ -859,6 +880,12 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     (``fg_max``'s ``stop_at_n``; F_g^max is then that lower bound), and with ``f_g_rng`` None
     no load is drawn (``f_g_n`` None).
 
+    ``gravity``: the load direction of the problem: ``"object"`` (default; the paper's Eq. 7
+    convention, the object's -z, R_object_hand^T (0, 0, -1)) or ``"world"`` (the direction the
+    weight phase loads the object in, world -z at closing, ``ClosedGrasp.gravity_dir_hand``; it
+    differs from the object's -z on objects that tipped over or rolled,
+    ``ClosedGrasp.gravity_tilt_deg``). ValueError for any other value.
+
     ``closed_by``: an earlier result of this step for the same ``grasp`` object, ``seed``,
     ``settings`` and object (the sampler's check of a grasp it returned): its simulation, in
     its closed state, is taken instead of closing again. Step 1 is deterministic (a fresh
@@ -873,6 +900,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     from tmd_torque.grasps.problem import problem_from_grasp
     from tmd_torque.optimizer.fg_max import fg_max
 
+    if gravity not in GRAVITY_MODES:
+        raise ValueError(f"gravity must be one of {GRAVITY_MODES}, got {gravity!r}")
     t = time.process_time()
     if closed_by is None:
         sim = GraspSimulation(grasp, obj, seed=seed, settings=settings, scene=scene)
@@ -886,6 +915,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin, threshold_m=threshold_m,
                                         gap_window_m=gap_window_m,
                                         joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad)
+    if gravity == "world":
+        g_dir = closed.gravity_dir_hand
     t = time.process_time()
     kw = {} if fg_max_rtol is None else {"rtol": fg_max_rtol}
     fm = fg_max(problem, g_dir, fg_max_rng, solver_options, max_solves=fg_max_solves,

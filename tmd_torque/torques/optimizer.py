@@ -23,6 +23,13 @@ mass; ``solver.solve`` gives the minimal torques (``OptimizerSolver.solve_grasp`
       J_i = (J_v,l - [p_i - p_l]x J_w,l) C          (Pinocchio frame Jacobian of link l, 16 -> 12),
 
   and the per-link friction x ``friction_factor``.
+- Load direction (option ``gravity``): ``"object"`` (default, the paper's w along the object's
+  -z above) or ``"world"`` (source ``optimizer_gw``): w = [F_g g_hand; 0] with g_hand =
+  R_world_hand^T (0, 0, -1) of the closed grasp (``ClosedGrasp.gravity_dir_hand``), the
+  direction the simulation's weight phase loads the object in. The two differ on objects that
+  are not in their resting pose at closing (tipped over while settling, rolled while the
+  fingers closed); the Eq. (7) inputs do not carry the world's gravity, so ``"world"`` is a
+  simulation-face option (the closed grasp knows the hand's world pose).
 
 An infeasible grasp (no contacts, wrench not resistible, torque limits) raises
 ``OptimizerInfeasibleError`` (a ``ValueError``) naming the reason: no torques are invented.
@@ -40,6 +47,7 @@ from tmd_torque.torques.adapter import PredictorSource
 from tmd_torque.torques.protocol import Predictor
 
 CONTACT_MODES = ("model", "mujoco")
+GRAVITY_MODES = ("object", "world")
 
 
 class OptimizerInfeasibleError(ValueError):
@@ -251,9 +259,11 @@ class OptimizerTorques(OptimizerSolver, PredictorSource):
     def __init__(self, options=None, seed: int = 0, mu: float | None = None,
                  friction_factor: float | None = None, contacts: str = "model",
                  gap_window_m: float | None = None, k_n_per_m: float | None = None,
-                 joint_stiffness_nm_per_rad=None):
+                 joint_stiffness_nm_per_rad=None, gravity: str = "object"):
         if contacts not in CONTACT_MODES:
             raise ValueError(f"contacts must be one of {CONTACT_MODES}, got {contacts!r}")
+        if gravity not in GRAVITY_MODES:
+            raise ValueError(f"gravity must be one of {GRAVITY_MODES}, got {gravity!r}")
         if gap_window_m is not None and contacts != "model":
             raise ValueError("gap_window_m applies to contacts='model' only")
         if joint_stiffness_nm_per_rad is not None and contacts != "model":
@@ -264,6 +274,7 @@ class OptimizerTorques(OptimizerSolver, PredictorSource):
                                  joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad)
         PredictorSource.__init__(self, self.as_predictor())
         self.contacts = contacts
+        self.gravity = gravity
 
     def problem_closed(self, closed):
         """(problem, gravity direction (hand frame), link of each contact) of the closed grasp."""
@@ -274,11 +285,15 @@ class OptimizerTorques(OptimizerSolver, PredictorSource):
                                       friction_factor=self.friction_factor)
 
     def solve_closed(self, closed, f_g_n: float):
-        """The solver's ``Solution`` for the closed grasp and F_g (N), feasible or not."""
-        return self.solve_problem(*self.problem_closed(closed), f_g_n)
+        """The solver's ``Solution`` for the closed grasp and F_g (N), feasible or not; the
+        load along ``closed.gravity_dir_hand`` with ``gravity="world"``."""
+        problem, g_dir, links = self.problem_closed(closed)
+        if self.gravity == "world":
+            g_dir = np.asarray(closed.gravity_dir_hand, dtype=float)
+        return self.solve_problem(problem, g_dir, links, f_g_n)
 
     def __call__(self, closed, f_g_n: float) -> np.ndarray:
-        if self.contacts == "model":
+        if self.contacts == "model" and self.gravity == "object":
             return PredictorSource.__call__(self, closed, f_g_n)
         return self.torques(self.solve_closed(closed, f_g_n), f_g_n, closed.obj.name)
 
@@ -334,3 +349,13 @@ class OptimizerGapTorques(OptimizerTorques):
                                   friction_factor=friction_factor, contacts="model",
                                   gap_window_m=DEFAULT_GAP_WINDOW_M if gap_window_m is None
                                   else gap_window_m, k_n_per_m=k_n_per_m)
+
+
+class OptimizerWorldGravityTorques(OptimizerTorques):
+    """Torque source ``optimizer_gw``: ``OptimizerTorques`` with ``gravity="world"`` (module
+    docstring): the load along world -z at closing, expressed in the hand frame."""
+
+    def __init__(self, options=None, seed: int = 0, mu: float | None = None,
+                 friction_factor: float | None = None):
+        OptimizerTorques.__init__(self, options, seed=seed, mu=mu,
+                                  friction_factor=friction_factor, gravity="world")

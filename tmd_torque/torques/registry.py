@@ -12,6 +12,8 @@ Names use underscores (the ROS parameter style):
 ``network_x<s>``              simulation only: ``network`` with its output scale set to s
 ``network_observed_x<s>``     (e.g. ``network_x1.15``), to choose the scale by simulated outcome
 ``network_err<a>``            simulation only, a what-if: optimizer + a (network - optimizer)
+``optimizer_gw``              simulation only: the optimizer with the load along world -z at
+                              closing (objects not in their resting pose)
 ============================  ==============================================================
 
 Each entry gives both faces:
@@ -273,6 +275,9 @@ register_torque_source("optimizer_gap", "tmd_torque.torques.optimizer:OptimizerG
 #: the threshold model's torques commanded through the joint impedance (Eq. 2a of
 #: ``optimizer.model``, k_p of the evaluation's ``SimSettings``), for comparisons
 register_torque_source("optimizer_kp", "tmd_torque.torques.optimizer:OptimizerKpTorques")
+#: ``optimizer_gw``: the optimizer with the load along world -z at closing (``gravity="world"``
+#: of ``OptimizerTorques``), for objects not in their resting pose when grasped
+register_torque_source("optimizer_gw", "tmd_torque.torques.optimizer:OptimizerWorldGravityTorques")
 register("network", _network_factory, source="tmd_torque.torques.network:NetworkTorques",
          sdf="exact")
 register("network_observed", _network_factory,
