@@ -30,15 +30,19 @@ FAMILIES = ("superquadric", "cup", "mug", "blob", "tumbler")
 log = logging.getLogger("diagnosis_set")
 
 
-def diagnosis_objects(families=FAMILIES, per_family: int = 2, max_index: int = 2000) -> list:
-    """The first ``per_family`` training-split household objects of each family."""
+def diagnosis_objects(families=FAMILIES, per_family: int = 2, max_index: int = 2000,
+                      skip_per_family: int = 0) -> list:
+    """The first ``per_family`` training-split household objects of each family after its
+    first ``skip_per_family`` (a confirmation set disjoint from the diagnosis set)."""
     out, count = [], dict.fromkeys(families, 0)
+    n = per_family + skip_per_family
     for k in range(max_index):
         e = split.household_entry(k)
-        if e.family in count and count[e.family] < per_family and e.split == "train":
-            out.append(e)
+        if e.family in count and count[e.family] < n and e.split == "train":
+            if count[e.family] >= skip_per_family:
+                out.append(e)
             count[e.family] += 1
-        if all(v >= per_family for v in count.values()):
+        if all(v >= n for v in count.values()):
             break
     if any(e.split != "train" for e in out):  # never a test / held-out object
         raise ValueError("diagnosis objects must be training-split objects")
@@ -50,6 +54,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("out/diag_set.json"))
     ap.add_argument("--families", nargs="+", default=list(FAMILIES))
     ap.add_argument("--per-family", type=int, default=2)
+    ap.add_argument("--skip-per-family", type=int, default=0,
+                    help="leave out each family's first N objects (a disjoint set)")
     ap.add_argument("--candidates", type=int, default=128)
     ap.add_argument("--grasps-per-object", type=int, default=6)
     args = ap.parse_args(argv)
@@ -59,7 +65,8 @@ def main(argv=None) -> int:
                 "max_candidates": 4 * args.candidates, "diagnosis_set": 1}
     partial = args.out.with_suffix(".partial.json")
     done = json.loads(partial.read_text()) if partial.is_file() else {}
-    for k, e in enumerate(diagnosis_objects(args.families, args.per_family)):
+    for k, e in enumerate(diagnosis_objects(args.families, args.per_family,
+                                                skip_per_family=args.skip_per_family)):
         if e.object_id in done:
             continue
         res = sample_object_grasps(e.to_dict(), settings, k)
