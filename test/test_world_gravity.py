@@ -108,3 +108,25 @@ def test_close_and_bound_world_gravity_and_bad_values():
         EvalConfig(gravity="sideways")
     assert "gravity" not in EvalConfig().to_dict()
     assert EvalConfig(gravity="world").to_dict()["gravity"] == "world"
+
+
+def test_sampler_check_and_label_config_take_the_option():
+    from tmd_torque.data.labels import LabelConfig
+    from tmd_torque.grasps.sampler import SamplerConfig, protocol_check
+
+    obj = load_object(BOX_SPEC)
+    kin = HandKinematics()
+    for gravity in ("object", "world"):
+        b = protocol_check(obj, box_pinch_grasp(obj), 0, SamplerConfig(gravity=gravity),
+                           np.random.default_rng(0), kin=kin)
+        R_oh = Rotation.from_quat(b.closed.quat_xyzw_object_hand).as_matrix()
+        want = (b.closed.gravity_dir_hand if gravity == "world"
+                else R_oh.T @ np.array([0.0, 0.0, -1.0]))
+        np.testing.assert_allclose(b.g_dir_hand, want, atol=1e-12)
+    with pytest.raises(ValueError, match="gravity"):
+        SamplerConfig(gravity="up")
+    with pytest.raises(ValueError, match="gravity"):
+        LabelConfig(gravity="up")
+    assert "gravity" not in LabelConfig().to_dict()  # manifests as before the option
+    cfg = LabelConfig(gravity="world")
+    assert LabelConfig.from_dict(cfg.to_dict()) == cfg

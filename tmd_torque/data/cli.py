@@ -21,6 +21,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             extra["unit_from_fg_max"] = True
         if args.joint_stiffness is not None:
             extra["joint_stiffness_nm_per_rad"] = args.joint_stiffness
+        if args.gravity != "object":
+            extra["gravity"] = args.gravity
         cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp,
                           wrench_labels_per_grasp=args.wrench_labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
@@ -102,6 +104,10 @@ def add_parser(subparsers) -> None:
                    help="label the commanded torques of the joint impedance controller, "
                         "tau_c = J^T f + k_p dq (N m/rad; the simulation's k_p is 5; default: "
                         "off, tau = J^T f)")
+    g.add_argument("--gravity", choices=("object", "world"), default="object",
+                   help="load direction of the sampler's check, F_g^max and the labels: the "
+                        "object's -z (default, the paper) or world -z at closing (objects that "
+                        "tipped over or rolled; the network's inputs do not carry it)")
     g.add_argument("--ycb", choices=("all", "none"), default="all",
                    help="all: every YCB object is in the dataset (default; ds_v1-ds_v3); "
                         "none: procedural objects only")

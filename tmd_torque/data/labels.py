@@ -102,6 +102,11 @@ class LabelConfig:
     #: optimum can come out); False (default) keeps the labels as they were. Recorded in
     #: manifests only when set.
     unit_from_fg_max: bool = False
+    #: load direction of the sampler's check, F_g^max and the labels
+    #: (``sim.protocol.close_and_bound``'s ``gravity``): ``object`` (default, the paper's object
+    #: -z) or ``world`` (world -z at closing; differs on objects that tipped over or rolled).
+    #: Recorded in manifests only when not ``object``.
+    gravity: str = "object"
 
     def __post_init__(self):
         if self.labels_per_grasp < 1 or self.n_candidates < 1 or self.fg_max_solves < 1:
@@ -116,6 +121,8 @@ class LabelConfig:
             raise ValueError("gap_window_m must be None or lie in (0, 0.01] m")
         if not isinstance(self.unit_from_fg_max, bool):
             raise ValueError("unit_from_fg_max must be True or False")
+        if self.gravity not in ("object", "world"):
+            raise ValueError(f"gravity must be 'object' or 'world', got {self.gravity!r}")
         kp = self.joint_stiffness_nm_per_rad
         if kp is not None and (isinstance(kp, bool) or not isinstance(kp, (int, float))
                                or not (math.isfinite(kp) and kp > 0)):
@@ -138,6 +145,8 @@ class LabelConfig:
             d.pop("gap_window_m")
         if not self.unit_from_fg_max:
             d.pop("unit_from_fg_max")
+        if self.gravity == "object":
+            d.pop("gravity")
         if self.joint_stiffness_nm_per_rad is None:
             d.pop("joint_stiffness_nm_per_rad")
         if self.wrench_labels_per_grasp == 0:
@@ -202,7 +211,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
     grasps = sample_grasps(obj, np.random.default_rng([cfg.seed, oseed, 0]), cfg.n_candidates,
                            kin=kin, config=SamplerConfig(
                                contact_threshold_m=cfg.contact_threshold_m,
-                               solver_options=solver_options), closings=closings)
+                               solver_options=solver_options, gravity=cfg.gravity),
+                           closings=closings)
     times["sampling_s"] = time.process_time() - t
     settings = SimSettings()
     # the label step's own scene, only where a grasp has no closing to reuse
@@ -233,7 +243,8 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
                 fg_max_solves=cfg.fg_max_solves, fg_max_time_s=cfg.grasp_budget_s,
                 solver_options=solver_options, gap_window_m=cfg.gap_window_m,
                 joint_stiffness_nm_per_rad=cfg.joint_stiffness_nm_per_rad,
-                closed_by=None if closings is None else closings.pop(j, None))
+                closed_by=None if closings is None else closings.pop(j, None),
+                gravity=cfg.gravity)
             times["closing_s"] += b.closing_s
             times["fg_max_s"] += b.fg_max_s
             sim, closed, problem, g_dir, fm = b.sim, b.closed, b.problem, b.g_dir_hand, b.fg_max

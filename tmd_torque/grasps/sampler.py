@@ -214,6 +214,9 @@ class SamplerConfig:
     #: pinch types: the idle fingers start curled toward the palm and hold there
     #: (``grasp_types``, T9) instead of following the ramp near straight (T7)
     pinch_idle_curled: bool = False
+    #: load direction of the holding check (``sim.protocol.close_and_bound``'s ``gravity``):
+    #: ``object`` (the paper's object -z) or ``world`` (world -z at closing)
+    gravity: str = "object"
 
     def __post_init__(self) -> None:
         def pos(name, v):
@@ -236,6 +239,9 @@ class SamplerConfig:
             raise ValueError(f"fg_max_solves must be an integer >= 1, got {self.fg_max_solves!r}")
         if self.fg_max_time_s is not None:
             pos("fg_max_time_s", self.fg_max_time_s)
+        if self.gravity not in ("object", "world"):
+            raise ValueError(f"SamplerConfig.gravity must be 'object' or 'world', "
+                             f"got {self.gravity!r}")
         if self.sim_settings is not None and not isinstance(self.sim_settings, SimSettings):
             raise ValueError("SamplerConfig.sim_settings must be SimSettings or None, got "
                              f"{type(self.sim_settings).__name__}")
@@ -864,7 +870,8 @@ def protocol_check(obj: ObjectModel, grasp: Grasp, seed: int, cfg: SamplerConfig
     ``grasp`` closed by ``GraspSimulation(grasp, obj, seed).close()`` in the protocol's scene
     (``sim.scene.build_scene``; table, pose noise ``seed``, settling; ``cfg.sim_settings``),
     then ``optimizer.fg_max`` of the CLOSED grasp (contacts within ``cfg.contact_threshold_m``,
-    the planned per-link friction, gravity along the object's -z), stopping once a load >=
+    the planned per-link friction, gravity along the object's -z or, with ``cfg.gravity``
+    ``world``, world -z at closing), stopping once a load >=
     ``cfg.min_fg_max_n`` is verified. Returns the ``BoundedGrasp``; errors of the closing or the
     optimizer (ValueError, RuntimeError, LinAlgError) propagate."""
     from tmd_torque.sim.protocol import close_and_bound
@@ -875,7 +882,7 @@ def protocol_check(obj: ObjectModel, grasp: Grasp, seed: int, cfg: SamplerConfig
         threshold_m=cfg.contact_threshold_m, fg_max_rng=fg_max_rng, f_g_rng=None,
         f_g_min_n=cfg.min_fg_max_n, f_g_cap_n=math.inf, fg_max_solves=cfg.fg_max_solves,
         fg_max_time_s=cfg.fg_max_time_s, solver_options=cfg.solver_options,
-        fg_max_stop_at_n=cfg.min_fg_max_n)
+        fg_max_stop_at_n=cfg.min_fg_max_n, gravity=cfg.gravity)
 
 
 @dataclass
