@@ -26,7 +26,8 @@ torques at their limits and F_g / F_g^max.
 
 Variants (``--variant``): ``default``; ``slow`` (the net weight ramps from 0 to F over
 ``--ramp-s`` seconds after the table removal, then holds); ``mjc`` (the optimizer on MuJoCo's
-contacts, ``OptimizerTorques(contacts='mujoco')``).
+contacts, ``OptimizerTorques(contacts='mujoco')``); ``--friction-factor f`` plans the optimizer with
+another friction factor.
 
     OMP_NUM_THREADS=1 python bench/diagnose_holding.py --n 20 --out out/diag.json
 """
