@@ -23,6 +23,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             extra["joint_stiffness_nm_per_rad"] = args.joint_stiffness
         if args.gravity != "object":
             extra["gravity"] = args.gravity
+        if args.displacement_bounds is not None:
+            extra["displacement_bounds"] = _displacement_bounds(args.displacement_bounds)
         cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp,
                           wrench_labels_per_grasp=args.wrench_labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
@@ -35,6 +37,18 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         return 130
     print(json.dumps(card(doc), indent=1))
     return 0
+
+
+def _displacement_bounds(values) -> tuple:
+    """(dq_max_deg, dv_max_mm, dw_max_deg) from the command line -> LabelConfig's (rad, m, rad);
+    0 leaves that part unbounded."""
+    import math
+
+    dq, dv, dw = (float(v) for v in values)
+    if not all(math.isfinite(v) and v >= 0 for v in (dq, dv, dw)):
+        raise ValueError(f"--displacement-bounds must be finite and >= 0, got {values!r}")
+    return (math.radians(dq) if dq > 0 else None, 1e-3 * dv if dv > 0 else None,
+            math.radians(dw) if dw > 0 else None)
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -108,6 +122,11 @@ def add_parser(subparsers) -> None:
                    help="load direction of the sampler's check, F_g^max and the labels: the "
                         "object's -z (default, the paper) or world -z at closing (objects that "
                         "tipped over or rolled; the network's inputs do not carry it)")
+    g.add_argument("--displacement-bounds", type=float, nargs=3, default=None,
+                   metavar=("DQ_DEG", "DV_MM", "DW_DEG"),
+                   help="bound the labels' displacements, |dq_j| <= DQ_DEG, |dv| <= DV_MM per "
+                        "axis, |dw| <= DW_DEG per axis (0: that part unbounded; Eq. 3b; "
+                        "default: off, free displacements); use with --gap-window-mm")
     g.add_argument("--ycb", choices=("all", "none"), default="all",
                    help="all: every YCB object is in the dataset (default; ds_v1-ds_v3); "
                         "none: procedural objects only")

@@ -860,6 +860,7 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
                     fg_max_stop_at_n: float | None = None,
                     joint_stiffness_nm_per_rad=None,
                     closed_by: BoundedGrasp | None = None,
+                    displacement_bounds=None,
                     gravity: str = "object") -> BoundedGrasp:
     """The step shared by the label generator and the evaluation (paper Sec. IV-B, V-B):
 
@@ -868,7 +869,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     2. the problem of the CLOSED grasp (measured q, actual hand pose; contacts within
        ``threshold_m``, or within ``gap_window_m`` with their gaps where it is set; with
        ``joint_stiffness_nm_per_rad`` K_p set, the commanded torques tau_c = J^T f + K_p dq of
-       Eq. 2a of ``optimizer.model``, e.g. ``settings.k_p_nm_per_rad``;
+       Eq. 2a of ``optimizer.model``, e.g. ``settings.k_p_nm_per_rad``; with
+       ``displacement_bounds`` the box (3b) of ``optimizer.model`` on the solution's (dq, dx);
        ``problem_from_grasp``) and its F_g^max (``optimizer.fg_max`` with ``fg_max_rng``,
        gravity along the object's -z, the solver's ``solver_options``: None for the
        defaults);
@@ -914,7 +916,8 @@ def close_and_bound(grasp: Grasp, obj: ObjectModel, *, seed: int, settings: SimS
     closing_s = time.process_time() - t if closed_by is None else 0.0
     problem, g_dir = problem_from_grasp(closed.grasp_closed(), obj, kin, threshold_m=threshold_m,
                                         gap_window_m=gap_window_m,
-                                        joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad)
+                                        joint_stiffness_nm_per_rad=joint_stiffness_nm_per_rad,
+                                        displacement_bounds=displacement_bounds)
     if gravity == "world":
         g_dir = closed.gravity_dir_hand
     t = time.process_time()
