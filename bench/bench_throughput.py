@@ -51,6 +51,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+#: LabelConfig.solver_certify_rtol of the cert paths (``--certify-rtol``)
+CERTIFY_RTOL = [1e-3]
 STAGES = ("proposal", "check", "closing", "fg_max", "optimizer", "sim_verdict", "other")
 DEFAULT_OBJECTS = (0, 2, 3, 4, 5, 7, 8, 11, 12)  # cylinder hull sphere box superquadric can
 #                                                  ellipsoid cup bottle
@@ -235,9 +237,13 @@ def run_one(entry, cfg, path: str) -> dict:
         patches.update(BASELINE)
     if path == "opt":
         cfg = replace(cfg, unit_from_fg_max=True)
+    if path.startswith("cert"):
+        cfg = replace(cfg, solver_certify_rtol=CERTIFY_RTOL[0],
+                      unit_from_fg_max=path == "cert_unit")
     with patched(patches):
         c0 = time.process_time()
-        arrays, summary = label_object(entry, cfg, reuse_closings=(path != "base"))
+        arrays, summary = label_object(entry, cfg, reuse_closings=(path != "base"),
+                                       reuse_solves=(path != "base"))
         cpu = time.process_time() - c0
     st = dict(clock.t)
     st["optimizer"] = float(summary["times"]["optimizer_s"])
@@ -246,23 +252,72 @@ def run_one(entry, cfg, path: str) -> dict:
     return {"cpu_s": cpu, "stages_s": st, "n_grasps": summary["n_grasps"],
             "labelled": len(set(arrays["label_grasp"].tolist())),
             "n_labels": summary["n_labels"], "sha256": shard_digest(arrays),
-            "labels": {k: arrays[k] for k in ("label_grasp", "status", "tau_nm", "held")}}
+            "labels": {k: arrays[k] for k in ("label_grasp", "status", "tau_nm", "held",
+                                              "f_g_n", "f_g_max_n", "q_closed_rad",
+                                              "p_hand_object_m")}}
 
 
 def compare_labels(a: dict, b: dict) -> dict:
-    """How the labels of two runs of one object differ (the same grasps and loads: only the
-    optimizer's unit-load optimum differs): counts, equal statuses, equal held verdicts, and
-    max |tau_a - tau_b| / max(|tau_a|, 1e-3 N m) over the labels optimal in both."""
-    if a["label_grasp"].tolist() != b["label_grasp"].tolist():
-        return {"comparable": False}
+    """How the labels of two runs of one object differ, where both have the same grasps (their
+    closed states ``q_closed_rad``, ``p_hand_object_m`` bit for bit) and label rows
+    (``label_grasp``): counts, equal statuses, equal held
+    verdicts, equal F_g, max |tau_a - tau_b| / max(|tau_a|, 1e-3 N m) over the labels optimal
+    in both (``tau_rel_diff``), the same for the torques per newton of load, tau / F_g
+    (``unit_tau_rel_diff``: the comparison that stays meaningful where F_g^max and so the
+    drawn F_g moved), and |F_g^max_b / F_g^max_a - 1| per grasp."""
+    same = all(a[k].shape == b[k].shape and a[k].tobytes() == b[k].tobytes()
+               for k in ("q_closed_rad", "p_hand_object_m"))
+    if not same or a["label_grasp"].tolist() != b["label_grasp"].tolist():
+        return {"comparable": False, "labels": len(a["status"]), "labels_b": len(b["status"])}
     both = (a["status"] == "optimal") & (b["status"] == "optimal")
-    d = np.abs(a["tau_nm"][both] - b["tau_nm"][both]).max(axis=1, initial=0.0)
-    scale = np.maximum(np.abs(a["tau_nm"][both]).max(axis=1, initial=0.0), 1e-3)
+    ta, tb = a["tau_nm"][both], b["tau_nm"][both]
+    d = np.abs(ta - tb).max(axis=1, initial=0.0)
+    scale = np.maximum(np.abs(ta).max(axis=1, initial=0.0), 1e-3)
+    ua, ub = ta / a["f_g_n"][both, None], tb / b["f_g_n"][both, None]
+    du = np.abs(ua - ub).max(axis=1, initial=0.0)
+    su = np.maximum(np.abs(ua).max(axis=1, initial=0.0), 1e-3)
+    fa, fb = a["f_g_max_n"], b["f_g_max_n"]
+    ok = np.isfinite(fa) & np.isfinite(fb) & (fa > 0)
     return {"comparable": True, "labels": len(a["status"]),
             "same_status": int((a["status"] == b["status"]).sum()),
             "same_held": int((a["held"] == b["held"]).sum()),
+            "same_f_g": int((a["f_g_n"] == b["f_g_n"]).sum()),
             "tau_identical": int((d == 0).sum()), "optimal_both": int(both.sum()),
-            "tau_rel_diff": [float(x) for x in d / scale]}
+            "tau_rel_diff": [float(x) for x in d / scale],
+            "unit_tau_rel_diff": [float(x) for x in du / su],
+            "fg_max_rel_diff": [float(x) for x in np.abs(fb[ok] / fa[ok] - 1.0)]}
+
+
+def summarise_comparison(c: list[dict]) -> dict:
+    """The totals of ``compare_labels`` over objects (quantiles q50 / q90 / max)."""
+    ok = [x for x in c if x["comparable"]]
+
+    def q(key):
+        v = np.concatenate([np.asarray(x[key], float) for x in ok] + [np.zeros(0)])
+        return [float(t) for t in np.percentile(v, [50, 90, 100])] if len(v) else [np.nan] * 3
+
+    return {"objects": len(c), "objects_comparable": len(ok),
+            "labels": sum(x["labels"] for x in ok),
+            "labels_not_comparable_a_b": [sum(x["labels"] for x in c if not x["comparable"]),
+                                          sum(x["labels_b"] for x in c if not x["comparable"])],
+            **{k: sum(x[k] for x in ok) for k in ("same_status", "same_held", "same_f_g",
+                                                  "optimal_both", "tau_identical")},
+            "tau_rel_diff_q50_q90_max": q("tau_rel_diff"),
+            "unit_tau_rel_diff_q50_q90_max": q("unit_tau_rel_diff"),
+            "fg_max_rel_diff_q50_q90_max": q("fg_max_rel_diff")}
+
+
+def comparison_text(name: str, o: dict) -> str:
+    a, b, c = o["tau_rel_diff_q50_q90_max"], o["unit_tau_rel_diff_q50_q90_max"], \
+        o["fg_max_rel_diff_q50_q90_max"]
+    nc = o["labels_not_comparable_a_b"]
+    return (f"{name} / base: labels of {o['objects_comparable']} of {o['objects']} objects "
+            f"comparable (same grasps; the others {nc[0]} base / {nc[1]} labels): "
+            f"{o['same_status']} / {o['labels']} same status, {o['same_held']} same held "
+            f"verdict, {o['same_f_g']} same F_g, torques identical on {o['tau_identical']} / "
+            f"{o['optimal_both']}; relative max |d tau| q50 / q90 / max {a[0]:.2e} / {a[1]:.2e}"
+            f" / {a[2]:.2e}, per newton of load {b[0]:.2e} / {b[1]:.2e} / {b[2]:.2e}; "
+            f"|d F_g^max| / F_g^max {c[0]:.2e} / {c[1]:.2e} / {c[2]:.2e}")
 
 
 def main(argv=None) -> int:
@@ -273,8 +328,11 @@ def main(argv=None) -> int:
                     help="sampler candidates (default: LabelConfig's)")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     ap.add_argument("--options", action="store_true",
-                    help="also run the new path with the off-by-default option that changes "
-                         "labels (LabelConfig.unit_from_fg_max) and compare its labels")
+                    help="also run the new path with the off-by-default options that change "
+                         "labels (LabelConfig.unit_from_fg_max: opt; solver_certify_rtol: "
+                         "cert; both: cert_unit) and compare their labels with base's")
+    ap.add_argument("--certify-rtol", type=float, default=1e-3,
+                    help="LabelConfig.solver_certify_rtol of the cert paths (default 1e-3)")
     args = ap.parse_args(argv)
     try:
         idx = [int(x) for x in args.objects.split(",") if x.strip()]
@@ -290,22 +348,24 @@ def main(argv=None) -> int:
         seed=0, n_candidates=args.candidates)
     # warm-up: numba's kernels (loaded or compiled once per process) and imports
     label_object(split.procedural_entry(idx[0]), LabelConfig(seed=0, n_candidates=8))
+    CERTIFY_RTOL[0] = args.certify_rtol
     rows = []
-    paths = ("base", "new", "opt") if args.options else ("base", "new")
+    options = ("opt", "cert", "cert_unit") if args.options else ()
+    paths = ("base", "new") + options
     for n, k in enumerate(idx):
         entry = split.procedural_entry(k)
         order = ("base", "new") if n % 2 == 0 else ("new", "base")
-        order += ("opt",) if args.options else ()
+        order += options
         r = {p: run_one(entry, cfg, p) for p in order}
         r = {"object_id": entry.object_id, "family": entry.family, **r,
              "identical": r["base"]["sha256"] == r["new"]["sha256"]}
-        if args.options:
-            r["opt_vs_base"] = compare_labels(r["base"]["labels"], r["opt"]["labels"])
+        for p in options:
+            r[f"{p}_vs_base"] = compare_labels(r["base"]["labels"], r[p]["labels"])
         for p in paths:
             r[p].pop("labels")
         rows.append(r)
-        opt = (f"  opt {r['opt']['cpu_s']:6.1f} CPU-s x{r['base']['cpu_s'] / r['opt']['cpu_s']:.2f}"
-               if args.options else "")
+        opt = "".join(f"  {p} {r[p]['cpu_s']:6.1f} CPU-s x{r['base']['cpu_s'] / r[p]['cpu_s']:.2f}"
+                      for p in options)
         print(f"{entry.object_id:>8} {entry.family:<13} {r['new']['n_grasps']:3d} grasps "
               f"{r['new']['labelled']:3d} labelled  base {r['base']['cpu_s']:6.1f} CPU-s  "
               f"new {r['new']['cpu_s']:6.1f} CPU-s  x{r['base']['cpu_s'] / r['new']['cpu_s']:.2f}"
@@ -329,26 +389,11 @@ def main(argv=None) -> int:
     ratio = res["base"]["cpu_s"] / res["new"]["cpu_s"]
     print(f"ratio new / base (labelled grasps per CPU-s): {ratio:.3f} x; labels identical "
           f"on all {len(rows)} objects: {same}")
-    if args.options:
-        c = [r["opt_vs_base"] for r in rows]
-        ok = [x for x in c if x["comparable"]]
-        rel = np.concatenate([x["tau_rel_diff"] for x in ok] + [np.zeros(0)])
-        n_l = sum(x["labels"] for x in ok)
-        q = (np.percentile(rel, [50, 90, 100]) if len(rel) else [np.nan] * 3)
-        res["opt_vs_base"] = {
-            "objects_comparable": len(ok), "labels": n_l,
-            "same_status": sum(x["same_status"] for x in ok),
-            "same_held": sum(x["same_held"] for x in ok),
-            "optimal_both": sum(x["optimal_both"] for x in ok),
-            "tau_identical": sum(x["tau_identical"] for x in ok),
-            "tau_rel_diff_q50_q90_max": [float(v) for v in q]}
-        o = res["opt_vs_base"]
-        print(f"opt (--unit-from-fg-max, other labels) / base: "
-              f"{res['base']['cpu_s'] / res['opt']['cpu_s']:.3f} x; labels of {len(ok)} of "
-              f"{len(rows)} objects comparable: {o['same_status']} / {n_l} same status, "
-              f"{o['same_held']} same held verdict, torques identical on {o['tau_identical']} / "
-              f"{o['optimal_both']}, relative max |d tau| q50 / q90 / max "
-              f"{q[0]:.2e} / {q[1]:.2e} / {q[2]:.2e}")
+    for p in options:
+        o = res[f"{p}_vs_base"] = summarise_comparison([r[f"{p}_vs_base"] for r in rows])
+        print(f"{p}: x{res[p]['labelled_per_cpu_s'] / res['base']['labelled_per_cpu_s']:.3f} "
+              f"labelled grasps per CPU-s vs base; "
+              + comparison_text(p, o))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"objects": rows, "totals": res, "ratio": ratio,

@@ -21,6 +21,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             extra["unit_from_fg_max"] = True
         if args.joint_stiffness is not None:
             extra["joint_stiffness_nm_per_rad"] = args.joint_stiffness
+        if args.certify_rtol is not None:
+            extra["solver_certify_rtol"] = args.certify_rtol
         cfg = LabelConfig(seed=args.seed, labels_per_grasp=args.labels_per_grasp,
                           wrench_labels_per_grasp=args.wrench_labels_per_grasp, **extra)
         doc = generate(args.out, args.objects, args.seed, workers=args.workers,
@@ -98,6 +100,10 @@ def add_parser(subparsers) -> None:
     g.add_argument("--unit-from-fg-max", action="store_true",
                    help="take the unit-load optimum from F_g^max's own 1 N solve (one solve per "
                         "grasp less; other labels: default off, docs/DATASET.md)")
+    g.add_argument("--certify-rtol", type=float, default=None, metavar="RTOL",
+                   help="the solver's certificate for every solve (e.g. 1e-3: a search within "
+                        "that share of the rigid bound stops before CMA-ES; other labels: "
+                        "default off, the solver's 1e-6; docs/DATASET.md)")
     g.add_argument("--joint-stiffness", type=float, default=None, metavar="NM_PER_RAD",
                    help="label the commanded torques of the joint impedance controller, "
                         "tau_c = J^T f + k_p dq (N m/rad; the simulation's k_p is 5; default: "

@@ -43,6 +43,7 @@ The result is a dict of numpy arrays (``LABEL_FIELDS``), written as one compress
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -102,6 +103,13 @@ class LabelConfig:
     #: optimum can come out); False (default) keeps the labels as they were. Recorded in
     #: manifests only when set.
     unit_from_fg_max: bool = False
+    #: the solver's certificate (``SolverOptions.certify_rtol``) for every solve of the object
+    #: (the sampler's holding checks, F_g^max, the labels): None (default) keeps the solver's
+    #: 1e-6; a looser one (e.g. 1e-3) ends a search whose best point is within that share of
+    #: the rigid lower bound before CMA-ES: other labels (torques whose objective is within
+    #: that share of the global optimum; F_g^max and so the drawn F_g move with the bracket's
+    #: solves). Recorded in manifests only when set.
+    solver_certify_rtol: float | None = None
 
     def __post_init__(self):
         if self.labels_per_grasp < 1 or self.n_candidates < 1 or self.fg_max_solves < 1:
@@ -116,6 +124,10 @@ class LabelConfig:
             raise ValueError("gap_window_m must be None or lie in (0, 0.01] m")
         if not isinstance(self.unit_from_fg_max, bool):
             raise ValueError("unit_from_fg_max must be True or False")
+        c = self.solver_certify_rtol
+        if c is not None and (isinstance(c, bool) or not isinstance(c, (int, float))
+                              or not 0 < c <= 0.1):
+            raise ValueError(f"solver_certify_rtol must be None or lie in (0, 0.1], got {c!r}")
         kp = self.joint_stiffness_nm_per_rad
         if kp is not None and (isinstance(kp, bool) or not isinstance(kp, (int, float))
                                or not (math.isfinite(kp) and kp > 0)):
@@ -138,6 +150,8 @@ class LabelConfig:
             d.pop("gap_window_m")
         if not self.unit_from_fg_max:
             d.pop("unit_from_fg_max")
+        if self.solver_certify_rtol is None:
+            d.pop("solver_certify_rtol")
         if self.joint_stiffness_nm_per_rad is None:
             d.pop("joint_stiffness_nm_per_rad")
         if self.wrench_labels_per_grasp == 0:
@@ -166,7 +180,8 @@ def random_wrench(rng: np.random.Generator, force_max_n: float, torque_max_nm: f
 
 
 def label_object(entry: ObjectEntry, cfg: LabelConfig,
-                 solver_options=None, *, reuse_closings: bool = True) -> tuple[dict, dict]:
+                 solver_options=None, *, reuse_closings: bool = True,
+                 reuse_solves: bool = True) -> tuple[dict, dict]:
     """(arrays, summary) of one object; raises ValueError for an object that cannot be used
     (unreadable mesh, too big for the hand), with the reason. ``solver_options``: the
     ``SolverOptions`` of every solve (None: the defaults; ``reference=True``: the numpy
@@ -174,7 +189,21 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
     the sampler's holding check of grasp j (seed j, the same scene settings: the same closed
     state bit for bit, ``sim.protocol.close_and_bound``'s ``closed_by``) instead of closing
     the grasp again; False closes every grasp again (the same labels, one closing more per
-    grasp)."""
+    grasp). ``reuse_solves``: the object is labelled inside ``optimizer.solver.solve_memo``,
+    so a solve that drew nothing from its generator (and the rigid F_g^max) is not repeated
+    for the same problem and load: the label step's F_g^max starts with the holding check's
+    1 N solve of the same closed grasp, and the unit-load optimum of step 3 is F_g^max's own
+    1 N solve wherever that one was decided without CMA-ES (the same numbers; False solves
+    each again)."""
+    from tmd_torque.optimizer.solver import solve_memo
+
+    with solve_memo() if reuse_solves else contextlib.nullcontext():
+        return _label_object(entry, cfg, solver_options, reuse_closings)
+
+
+def _label_object(entry: ObjectEntry, cfg: LabelConfig, solver_options,
+                  reuse_closings: bool) -> tuple[dict, dict]:
+    """The body of ``label_object``."""
     from tmd_torque.grasps.format import grasps_to_json
     from tmd_torque.grasps.sampler import SamplerConfig, sample_grasps
     from tmd_torque.hand.kinematics import HandKinematics
@@ -186,6 +215,13 @@ def label_object(entry: ObjectEntry, cfg: LabelConfig,
     from tmd_torque.sim.scene import build_scene
     from tmd_torque.sim.settings import SimSettings
 
+    if cfg.solver_certify_rtol is not None:
+        from dataclasses import replace
+
+        from tmd_torque.optimizer.solver import SolverOptions
+
+        solver_options = replace(solver_options or SolverOptions(),
+                                 certify_rtol=float(cfg.solver_certify_rtol))
     t0 = time.process_time()
     times = {"load_s": 0.0, "sampling_s": 0.0, "closing_s": 0.0, "fg_max_s": 0.0,
              "optimizer_s": 0.0, "sim_verdict_s": 0.0}

@@ -120,6 +120,20 @@ def rigid_fg_max(problem: GraspProblem, g_dir_hand, rtol: float = 1e-3,
     (1 -+ rtol) of it; if the check fails, bisection with ``solve_convex`` as the oracle to
     relative precision rtol (the largest load found feasible is returned). 0.0 if no positive
     load is held, inf if unbounded (>= ``convex.FG_CAP_N``)."""
+    from tmd_torque.optimizer import solver
+
+    memo = solver._MEMO
+    if memo is None:
+        return _rigid_fg_max(problem, g_dir_hand, rtol, max_checks)
+    # deterministic (no generator, no clock): one result per argument set in a solve_memo block
+    key = ("rigid_fg_max", problem.digest, np.asarray(g_dir_hand, dtype=float).tobytes(),
+           float(rtol), int(max_checks))
+    if key not in memo:
+        memo[key] = _rigid_fg_max(problem, g_dir_hand, rtol, max_checks)
+    return memo[key]
+
+
+def _rigid_fg_max(problem: GraspProblem, g_dir_hand, rtol: float, max_checks: int) -> float:
     g = np.asarray(g_dir_hand, dtype=float)
     est = convex.convex_fg_max(problem, g)
     if np.isinf(est):

@@ -283,6 +283,24 @@ class GraspProblem:
         return self.p_contact_hand_m.shape[0]
 
     @cached_property
+    def digest(self) -> bytes:
+        """BLAKE2b digest of every field (name, dtype, shape, bytes): equal digests, the same
+        problem to every function of it (``solver.solve_memo``'s key)."""
+        import hashlib
+
+        h = hashlib.blake2b(digest_size=20)
+        for name in ("p_contact_hand_m", "n_contact_hand", "J_hand", "com_hand_m", "tau_min_nm",
+                     "tau_max_nm", "k_n_per_m", "mu", "gap_m", "joint_stiffness_nm_per_rad"):
+            v = getattr(self, name)
+            if v is None:
+                h.update(f"{name}:None;".encode())
+                continue
+            a = np.asarray(v)
+            h.update(f"{name}:{type(v).__name__}:{a.dtype.str}:{a.shape};".encode())
+            h.update(np.ascontiguousarray(a).tobytes())
+        return h.digest()
+
+    @cached_property
     def mu_contacts(self) -> np.ndarray:
         """(N,) friction coefficient of each contact (the scalar ``mu`` broadcast)."""
         out = np.broadcast_to(np.asarray(self.mu, dtype=float), (self.n_contacts,)).copy()

@@ -69,6 +69,7 @@ Paper setting (the reference): population 120, 2000 iterations (``PAPER_OPTIONS`
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from dataclasses import dataclass, replace
@@ -835,6 +836,61 @@ def solve(problem: GraspProblem, wrench, rng: np.random.Generator,
     hints = [np.asarray(h, dtype=float).reshape(-1) for h in initial_dq]
     if any(h.shape != (n_j,) or not np.all(np.isfinite(h)) for h in hints):
         raise ValueError(f"initial_dq must hold finite ({n_j},) vectors")
+    memo = _MEMO
+    if memo is None or opts.max_time_s is not None:
+        return _solve(problem, w, rng, opts, hints, t0)
+    # solve_memo: a search that drew nothing from rng is a function of these arguments alone
+    key = (problem.digest, w.tobytes(), tuple(h.tobytes() for h in hints))
+    hit = memo.get(key + (opts,))
+    if hit is None and opts.rescue_fraction is not None:
+        hit = memo.get(key + (replace(opts, rescue_fraction=None), "rescue_free"))
+    if hit is not None:
+        return hit
+    state0 = rng.bit_generator.state
+    sol = _solve(problem, w, rng, opts, hints, t0)
+    if rng.bit_generator.state == state0:
+        memo[key + (opts,)] = sol
+        if opts.rescue_fraction is None and sol.status == "optimal":
+            memo[key + (opts, "rescue_free")] = sol
+    return sol
+
+
+#: the memo of ``solve_memo`` while one is open (None: off)
+_MEMO: dict | None = None
+
+
+@contextlib.contextmanager
+def solve_memo():
+    """Within this block ``solve`` reuses its own earlier results where that is exact.
+
+    ``solve``'s only source of randomness is its generator (CMA-ES's samples and the rescue's
+    search, which share it); every other step is a deterministic function of (problem, wrench,
+    options, initial_dq) (no clock while ``max_time_s`` is None). A call that returned without
+    drawing from its generator (its state unchanged: certified by a start, or decided before
+    CMA-ES) is therefore the call any generator would have made: its Solution is kept under
+    those arguments (``GraspProblem.digest`` for the problem) and returned to a later call with
+    the same ones, whatever its generator, without touching that generator, as the search
+    would not have either. ``rescue_fraction`` matters only where a search ends with roots but
+    none within the limits; a search without the rescue (None) that ended 'optimal' never got
+    there, so its result also stands for the same call with any rescue fraction. Calls with a
+    time budget are never kept (their path depends on the clock). The results are the same
+    numbers as without the memo; only ``wall_time_s`` is that of the first call. Nested blocks
+    share the outermost memo; it is dropped when that block ends."""
+    global _MEMO
+    outer = _MEMO
+    if outer is None:
+        _MEMO = {}
+    try:
+        yield
+    finally:
+        if outer is None:
+            _MEMO = None
+
+
+def _solve(problem: GraspProblem, w: np.ndarray, rng: np.random.Generator,
+           opts: SolverOptions, hints: list, t0: float) -> Solution:
+    """The body of ``solve`` (arguments validated)."""
+    n_j = problem.n_joints
     if problem.n_contacts == 0:
         return _infeasible(problem, "no_contacts", t0)
     scale_w = _wrench_scale(problem, w)
