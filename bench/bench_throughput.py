@@ -22,9 +22,14 @@ jobs on the machine change it little), per object and per stage:
     optimizer  the label step's torque solves        sim_verdict  the hold phases
     other      the rest (loading, grouping, arrays)
 
-With ``--options`` a third path ``opt`` runs the new path with the off-by-default option that
-changes labels (``LabelConfig.unit_from_fg_max``) and its labels are compared with ``base``'s
-(statuses, held verdicts, torques).
+``base`` also runs without ``optimizer.solver.solve_memo`` (``label_object``'s
+``reuse_solves=False``), ``new`` with it.
+
+With ``--options`` three more paths run the new path with the off-by-default options that
+change labels: ``opt`` (``LabelConfig.unit_from_fg_max``), ``cert``
+(``LabelConfig.solver_certify_rtol`` = ``--certify-rtol``, 1e-3 by default) and ``cert_unit``
+(both); their labels are compared with ``base``'s where the grasps are the same (statuses,
+held verdicts, F_g, torques, torques per newton of load, F_g^max).
 
 Printed: labelled grasps (grasps with >= 1 label) per CPU second of each path, the ratio, the
 stage split, and whether the two label sets are identical (SHA-256 over every array of each
@@ -34,7 +39,7 @@ single-threaded and independent; Ray's start-up and the load imbalance of a shor
 in it).
 
     OMP_NUM_THREADS=1 scripts/tmd python bench/bench_throughput.py [--objects 0,2,3,4,5,7,8,11,12]
-        [--candidates 256] [--options] [--json out/bench_throughput.json]
+        [--candidates 256] [--options] [--certify-rtol 1e-3] [--json out/bench_throughput.json]
 """
 
 from __future__ import annotations

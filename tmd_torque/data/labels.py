@@ -20,7 +20,9 @@ produced them:
 3. Per grasp, K values F_g,jk ~ U(0.1 N, min(20 N, F_g^max)) (paper: one; K >= 4 here), each
    with the optimizer's minimal torques tau_jk (Eq. 6; status, objective, residuals, rigid-bound
    ratio; the unit-load optimum they are scaled from is a solve of its own, or, with
-   ``unit_from_fg_max``, F_g^max's 1 N solve) and its verdict in the simulation: tau_jk
+   ``unit_from_fg_max``, F_g^max's 1 N solve; every solve of the object with the solver's
+   certificate, or with ``solver_certify_rtol``'s looser one) and its verdict in the
+   simulation: tau_jk
    applied through Eq. (8) from the closed state, table removed, net weight F_g,jk for the
    protocol's hold time: held (no 6 mm drop), translation (mm), rotation (deg).
    Grasps with F_g^max < 0.1 N keep their record with zero labels; infeasible labels keep
