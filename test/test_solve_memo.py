@@ -62,6 +62,12 @@ def test_problem_digest_sees_every_field():
     assert replace(prob, mu=np.full(prob.n_contacts, 0.5)).digest != d  # per contact
     assert replace(prob, mu=0.8).digest != d
     assert replace(prob, k_n_per_m=999.0).digest != d
+    from tmd_torque.optimizer.model import DisplacementBounds
+
+    bv = prob.with_displacement_bounds(DisplacementBounds(dv_max_m=0.01)).digest
+    bw = prob.with_displacement_bounds(DisplacementBounds(dw_max_rad=0.01)).digest
+    assert len({d, bv, bw}) == 3
+    assert prob.with_displacement_bounds(DisplacementBounds(dv_max_m=0.01)).digest == bv
 
 
 def test_a_generator_free_solve_is_reused_for_another_generator():
@@ -121,8 +127,9 @@ def test_rigid_fg_max_is_kept_only_inside_the_memo():
     assert solver._MEMO is None
 
 
-@pytest.mark.parametrize("cfg", [CFG, replace(CFG, solver_certify_rtol=1e-3)],
-                         ids=["default", "certify_rtol"])
+@pytest.mark.parametrize("cfg", [CFG, replace(CFG, solver_certify_rtol=1e-3),
+                                 replace(CFG, displacement_bounds=(0.3, 0.01, 0.2))],
+                         ids=["default", "certify_rtol", "displacement_bounds"])
 def test_labels_with_the_memo_are_the_labels_without_it(cfg):
     entry = split.procedural_entry(11)
     a, sa = label_object(entry, cfg)
