@@ -225,6 +225,26 @@ class DisplacementBounds:
         return out
 
 
+def _digest_update(h, name: str, value) -> None:
+    """Feed ``value`` (None, a dataclass, or anything numpy holds as numbers) to the hash ``h``
+    with its name and type: the bytes of ``GraspProblem.digest``."""
+    from dataclasses import fields, is_dataclass
+
+    if value is None:
+        h.update(f"{name}:None;".encode())
+    elif is_dataclass(value):
+        h.update(f"{name}:{type(value).__name__}{{".encode())
+        for f in fields(value):
+            _digest_update(h, f.name, getattr(value, f.name))
+        h.update(b"}")
+    else:
+        a = np.asarray(value)
+        if a.dtype == object:
+            raise TypeError(f"cannot digest the field {name} of type {type(value).__name__}")
+        h.update(f"{name}:{type(value).__name__}:{a.dtype.str}:{a.shape};".encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+
+
 @dataclass(frozen=True)
 class GraspProblem:
     """One grasp, ROS- and hand-agnostic, everything in the hand frame (SI units).
@@ -379,6 +399,18 @@ class GraspProblem:
     @property
     def n_contacts(self) -> int:
         return self.p_contact_hand_m.shape[0]
+
+    @cached_property
+    def digest(self) -> bytes:
+        """BLAKE2b digest of every field (``dataclasses.fields``, nested dataclasses such as
+        ``DisplacementBounds`` field by field; each value's type, dtype, shape and bytes):
+        equal digests, the same problem to every function of it (``solver.solve_memo``'s
+        key)."""
+        import hashlib
+
+        h = hashlib.blake2b(digest_size=20)
+        _digest_update(h, "GraspProblem", self)
+        return h.digest()
 
     @cached_property
     def mu_contacts(self) -> np.ndarray:
