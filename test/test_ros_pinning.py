@@ -4,10 +4,6 @@ on joint_states and hand_epoch: the node goes to its safe state (no set-point) w
 status, a forged epoch resets nothing, and the node follows its pinned publisher again once the
 other one is gone."""
 
-import os
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -82,6 +78,7 @@ def test_two_publishers_at_pinning_pin_nobody():
 pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from rogue_process import RogueProcess  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from test_ros_impedance_node import NAMES, Harness  # noqa: E402
 
@@ -92,7 +89,6 @@ from tmd_torque.ros.qos import LATCHED  # noqa: E402
 from tmd_torque_msgs.msg import HandEpoch  # noqa: E402
 
 Q_MID = 0.5 * (hand.Q_MIN_RAD + hand.Q_MAX_RAD)
-ROGUE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "rogue_publisher.py")
 
 
 class PinHarness(Harness):
@@ -163,20 +159,13 @@ def test_a_second_publisher_in_the_process_puts_the_node_in_its_safe_state(harne
     assert harness.spin_until(lambda: harness.pin_status[-1].level == diag.OK, 5.0)
 
 
-def _rogue(topic: str, rate_hz: float, duration_s: float, arg: str = "") -> subprocess.Popen:
-    cmd = [sys.executable, ROGUE, topic, str(rate_hz), str(duration_s)] + ([arg] if arg else [])
-    env = dict(os.environ, TMD_NO_PDEATHSIG="1")
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=env)
-
-
 @pytest.mark.ros
 def test_a_rogue_process_on_joint_states_gets_no_set_point_through(harness):
     harness.holding_command()
     n_commands = len(harness.commands)
-    proc = _rogue("joint_states", 100.0, 4.0, "0.0")
-    try:
-        assert harness.spin_until(lambda: harness.node.pins.unsafe, 30.0), proc.poll()
+    # the rogue publishes from when it matched the node's subscription until it is stopped
+    with RogueProcess("joint_states", 100.0, "0.0", wait_for=("impedance_setpoint",)) as rogue:
+        assert harness.spin_until(lambda: harness.node.pins.unsafe, 30.0), rogue.out
         pin = harness.node.pins.pins["joint_states"]
         assert pin.state == PinState.CONFLICT  # (the graph may not know the rogue's name yet)
         assert harness.spin_until(lambda: pin.refused > 20, 10.0)
@@ -186,12 +175,8 @@ def test_a_rogue_process_on_joint_states_gets_no_set_point_through(harness):
             harness.spin_for(0.05)
         assert len(harness.commands) == n_commands
         assert harness.node.q_m is None
-        out, _ = proc.communicate(timeout=60)
-        assert proc.returncode == 0, out
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        assert rogue.running(), rogue.out
+    assert rogue.returncode == 0, rogue.out
     assert harness.spin_until(lambda: not harness.node.pins.unsafe, 30.0)
     harness.holding_command()  # the pinned publisher is followed again
 
@@ -201,18 +186,13 @@ def test_a_forged_hand_epoch_from_another_process_resets_nothing(harness):
     harness.holding_command()
     latched = harness.node.q_m_latched.copy()
     ramp_state = harness.node.ramp.state
-    proc = _rogue("hand_epoch", 20.0, 30.0, "rogue.0")
     pin = harness.node.pins.pins["hand_epoch"]
-    try:  # (on a loaded machine the rogue's first sample can take seconds to arrive)
-        assert harness.spin_until(lambda: pin.refused >= 1 or proc.poll() is not None, 60.0)
-        assert proc.poll() is None, proc.communicate()[0]
-        proc.terminate()
-        proc.wait(timeout=30)
-        harness.spin_for(0.5)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    with RogueProcess("hand_epoch", 20.0, "rogue.0", wait_for=("impedance_setpoint",)) as rogue:
+        # (on a loaded machine the rogue's first sample can take seconds to arrive)
+        assert harness.spin_until(lambda: pin.refused >= 1 or not rogue.running(), 60.0)
+        assert rogue.running(), rogue.out
+    assert rogue.returncode == 0, rogue.out
+    harness.spin_for(0.5)
     assert pin.entered_unsafe >= 1 and pin.refused >= 1  # the forged one arrived, refused
     assert harness.node.hand_restarts == 0 and harness.node.hand_epoch == "aaaa.0"
     np.testing.assert_array_equal(harness.node.q_m_latched, latched)

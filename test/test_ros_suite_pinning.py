@@ -1,9 +1,10 @@
 """The suite as deployed (separate processes over real DDS, pinning on) holding the mustard
 bottle against a rogue *process* and a storm of requests:
 
-- plausible joint_states (all 12 joints at 0.0 rad, 100 Hz, 1.5 s) from another process: the
-  nodes that take joint_states (impedance_setpoint, torque_predictor) go to their safe state
-  with an ERROR status, no set-point follows the fake q_m, sim_bridge holds the last valid
+- plausible joint_states (all 12 joints at 0.0 rad, 100 Hz) from another process, publishing
+  from when both nodes' subscriptions match it until both said so and 1.5 s more: the nodes
+  that take joint_states (impedance_setpoint, torque_predictor) go to their safe state with an
+  ERROR status naming the topic, no set-point follows the fake q_m, sim_bridge holds the last valid
   set-point, the object does not drop; once the rogue is gone the suite follows its pinned
   publishers again (commanded);
 - a forged restart (hand_epoch ``rogue.0`` from another process): the ramp stays LIFTED, no
@@ -18,8 +19,6 @@ node of its own). Bounded: about 60 s on a 2-core machine.
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -29,6 +28,7 @@ pytest.importorskip("rclpy")
 import rclpy  # noqa: E402
 from ament_index_python.packages import get_package_share_directory  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rogue_process import RogueProcess  # noqa: E402
 from suite_helpers import SuiteObserver, SuiteProcesses  # noqa: E402
 
 from tmd_torque.hand import description as hand  # noqa: E402
@@ -41,7 +41,10 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 NAMES = list(hand.ACTUATED_JOINT_NAMES)
 MAX_DROP_MM = 6.0   # held: the object drops (world -z, relative to the hand) less than this
-ROGUE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "rogue_publisher.py")
+#: how long each pinned node may take to say it is in its safe state once the rogue publishes
+SEEN_TIMEOUT_S = 30.0
+#: how long the rogue goes on publishing after both nodes said so (the old fixed run was 1.5 s)
+ROGUE_AFTER_S = 1.5
 
 
 def _grasp_file() -> str:
@@ -52,9 +55,10 @@ def _grasp_file() -> str:
 @pytest.fixture(scope="module")
 def suite():
     rclpy.init()
-    procs = SuiteProcesses(pinned=True)
-    obs = SuiteObserver(rogues=False)
+    procs = obs = None
     try:
+        procs = SuiteProcesses(pinned=True)
+        obs = SuiteObserver(rogues=False)
         up = obs.wait_for(lambda: obs.mode() is not None
                           and obs.clients["start_ramp"].service_is_ready()
                           and obs.clients["predict_torques"].service_is_ready()
@@ -63,8 +67,10 @@ def suite():
         _lift(obs)
         yield procs, obs
     finally:
-        obs.close()
-        procs.stop()
+        if obs is not None:
+            obs.close()
+        if procs is not None:
+            procs.stop()
         rclpy.try_shutdown()
 
 
@@ -83,26 +89,24 @@ def _lift(obs) -> None:
     time.sleep(0.3)
 
 
-def _rogue(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, ROGUE, *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True,
-                            env=dict(os.environ, TMD_NO_PDEATHSIG="1"))
-
-
-def _run_rogue(*args: str) -> str:
-    proc = _rogue(*args)
-    try:
-        out, _ = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 0, out
-    return out
-
-
-def _pin_levels(obs, name: str, t0: float) -> list[bytes]:
-    return [lv for t, n, lv, _ in obs.since("pin_status", t0) if n == f"{name}: input publishers"]
+def _rogue_until_seen(obs, topic: str, rate_hz: float, value: str,
+                      nodes: tuple[str, ...]) -> str:
+    """Run a rogue process on ``topic`` until each node of ``nodes`` said it entered its safe
+    state for that topic (``_safe_state_seen``), and ROGUE_AFTER_S longer, publishing all the
+    while; then stop it (its clean end: its endpoints leave the graph at once) and return its
+    output. The rogue starts publishing once those nodes' subscriptions are matched, and
+    publishes until the test has seen their reaction (not a fixed time that discovery on a busy
+    machine can outlast)."""
+    t0 = time.monotonic()
+    with RogueProcess(topic, rate_hz, value, wait_for=nodes) as rogue:
+        assert rogue.up(60.0), rogue.out
+        for name in nodes:
+            assert _safe_state_seen(obs, name, f"/{topic}", t0, SEEN_TIMEOUT_S), (
+                name, rogue.out, obs.since("pin_status", t0)[-6:])
+        time.sleep(ROGUE_AFTER_S)  # the rogue keeps publishing into the safe state
+        assert rogue.running(), rogue.out
+    assert rogue.returncode == 0, rogue.out
+    return rogue.out
 
 
 def _all_pins_ok(obs, t0: float) -> bool:
@@ -116,11 +120,9 @@ def test_a_rogue_joint_state_process_does_not_drop_the_held_object(suite):
     procs, obs = suite
     t0 = time.monotonic()
     n_cmd_before = len(obs.since("commands", 0.0))
-    out = _run_rogue("joint_states", "100", "1.5", "0.0")
+    out = _rogue_until_seen(obs, "joint_states", 100.0, "0.0",
+                            ("impedance_setpoint", "torque_predictor"))
     t_rogue_end = time.monotonic()
-    assert _safe_state_seen(obs, "impedance_setpoint", "/joint_states", t0), \
-        obs.since("pin_status", t0)
-    assert _safe_state_seen(obs, "torque_predictor", "/joint_states", t0)
     # the fake q_m = 0 never became a set-point: every set-point since is near the held one
     cmds = obs.since("commands", t0)
     if cmds:
@@ -142,20 +144,22 @@ def test_a_rogue_joint_state_process_does_not_drop_the_held_object(suite):
     assert all(procs.alive(exe) for exe in procs.configs)
 
 
-def _safe_state_seen(obs, name: str, topic: str, t0: float) -> bool:
-    """The node said it entered its safe state for ``topic``: its pin status at ERROR, or its
-    /rosout error line (the observer's /diagnostics reader keeps one sample for all writers:
-    a short ERROR can be overwritten by another node's status before it is taken)."""
-    return obs.wait_for(lambda: diag.ERROR in _pin_levels(obs, name, t0)
-                        or bool(obs.logs(name, f"{topic}: second publisher", t0)), 10.0)
+def _safe_state_seen(obs, name: str, topic: str, t0: float, timeout_s: float = 10.0) -> bool:
+    """The node said it entered its safe state for ``topic`` since t0: its pin status at ERROR
+    naming the topic, or its /rosout error line (the observer's /diagnostics reader keeps one
+    sample for all writers: a short ERROR can be overwritten by another node's status before
+    it is taken)."""
+    status = f"{name}: input publishers"
+    return obs.wait_for(lambda: any(
+        n == status and lv == diag.ERROR and f"{topic}: " in m
+        for _t, n, lv, m in obs.since("pin_status", t0))
+        or bool(obs.logs(name, f"{topic}: second publisher", t0)), timeout_s)
 
 
 def test_a_forged_restart_from_another_process_resets_nothing(suite):
     procs, obs = suite
     t0 = time.monotonic()
-    out = _run_rogue("hand_epoch", "20", "1.5", "rogue.0")
-    assert _safe_state_seen(obs, "impedance_setpoint", "/hand_epoch", t0), \
-        (obs.since("pin_status", t0), procs.tail(8))
+    out = _rogue_until_seen(obs, "hand_epoch", 20.0, "rogue.0", ("impedance_setpoint",))
     time.sleep(0.5)
     assert not obs.logs("impedance_setpoint", "hand restarted", t0)
     assert obs.ramp.state == GravityRamp.STATE_LIFTED
