@@ -8,10 +8,15 @@ from pathlib import Path
 
 import pytest
 
-# Isolate this test session's DDS traffic: its own domain (inherited by the node processes the
-# tests start) and discovery on this host only, so parallel sessions on one machine never
-# cross-talk.
-os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+# Isolate this test session's DDS traffic: its own domain, held by no other session on this
+# host (test/ros_domain.py; inherited by the node processes the tests start), and discovery on
+# this host only, so parallel sessions on one machine never cross-talk.
+if "ROS_DOMAIN_ID" not in os.environ:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import ros_domain
+
+    _domain, _DOMAIN_LOCK = ros_domain.reserve(os.getpid())  # held while this session runs
+    os.environ["ROS_DOMAIN_ID"] = str(_domain)
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 #: Modules whose use starts DDS: a test module that imports one of them is marked ``ros``.
