@@ -80,8 +80,12 @@ class SuiteProcesses:
         self.pinned = pinned
         self.procs: dict[str, subprocess.Popen] = {}
         self.output: dict[str, list[str]] = {}
-        for exe in self.configs:
-            self.start(exe)
+        try:
+            for exe in self.configs:
+                self.start(exe)
+        except BaseException:  # a failed start: stop the ones started already
+            self.stop()
+            raise
 
     def start(self, exe: str, extra_args: list[str] | None = None) -> subprocess.Popen:
         if exe in self.procs and self.procs[exe].poll() is None:
@@ -111,6 +115,7 @@ class SuiteProcesses:
                        for line in lines[-n:])
 
     def stop(self, timeout_s: float = 5.0) -> None:
+        """SIGINT, SIGTERM, SIGKILL (bringup's ``stop_processes``): every node ended and reaped."""
         stop_processes(self.procs.values(), timeout_s)
 
 

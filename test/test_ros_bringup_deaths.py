@@ -12,6 +12,8 @@ import time
 import pytest
 
 pytest.importorskip("rclpy")
+from process_tree import stop_tree  # noqa: E402
+
 from tmd_torque.ros.bringup import DeathWatch, executable_path  # noqa: E402
 
 
@@ -90,9 +92,8 @@ def test_bringup_exits_1_when_its_recorder_is_killed(tmp_path):
         os.kill(recorder[0], signal.SIGKILL)
         rc = proc.wait(timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        left = stop_tree(proc)  # bringup and its nodes, all gone before the next test
+    assert not left, f"processes of bringup still running: {left}"
     text = "".join(lines)
     assert rc == 1, text[-3000:]
     assert "recorder exited with -9" in text or "node exited: {'recorder': -9}" in text, \

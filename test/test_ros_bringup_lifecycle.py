@@ -10,6 +10,7 @@ import threading
 import time
 
 import pytest
+from process_tree import stop_tree
 
 pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -29,7 +30,8 @@ class Bringup:
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      text=True, bufsize=1)
         self.lines: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
 
     def _read(self):
         for line in iter(self.proc.stdout.readline, ""):
@@ -47,10 +49,17 @@ class Bringup:
     def text(self, n: int = 60) -> str:
         return "".join(self.lines[-n:])
 
+    def wait(self, timeout_s: float) -> int:
+        """Wait for bringup's exit and for the reader to have taken all its output (EOF)."""
+        rc = self.proc.wait(timeout_s)
+        self._reader.join(timeout=10.0)
+        return rc
+
     def cleanup(self):
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.proc.wait()
+        """Stop bringup and every node below it, and wait until they are all gone."""
+        left = stop_tree(self.proc)
+        self._reader.join(timeout=10.0)
+        assert not left, f"processes of bringup still running: {left}"
 
 
 def test_bringup_brings_the_managed_nodes_to_active_and_deactivates_them_at_the_end(ros):
@@ -77,7 +86,7 @@ def test_bringup_brings_the_managed_nodes_to_active_and_deactivates_them_at_the_
         for name in MANAGED_NODES:  # and the nodes themselves say so
             assert lifecycle.get_state(name) == "active"
         b.proc.send_signal(signal.SIGINT)
-        assert b.proc.wait(30.0) == 0, b.text()
+        assert b.wait(30.0) == 0, b.text()
         stopping = next((line for line in b.lines if "before stopping" in line), "")
         assert "impedance_setpoint inactive" in stopping and "torque_predictor inactive" in \
             stopping, b.text()
@@ -94,8 +103,7 @@ def test_bringup_fails_loudly_naming_the_node_whose_configure_failed():
     # object (object_spec); an unknown name is refused at the node's start instead (below)
     b = Bringup("--predictor", "optimizer")
     try:
-        rc = b.proc.wait(UP_TIMEOUT_S + 30.0)
-        time.sleep(0.2)  # the reader thread takes the last lines
+        rc = b.wait(UP_TIMEOUT_S + 30.0)
         assert rc == 1, b.text()
         text = b.text(10_000)
         assert "bringup: torque_predictor: configure failed (the node is unconfigured" in text, \
@@ -112,8 +120,7 @@ def test_bringup_names_the_node_refused_at_start():
     bringup stops the suite naming it."""
     b = Bringup("--predictor", "no_such_predictor")
     try:
-        rc = b.proc.wait(UP_TIMEOUT_S + 30.0)
-        time.sleep(0.2)
+        rc = b.wait(UP_TIMEOUT_S + 30.0)
         assert rc == 1, b.text()
         text = b.text(10_000)
         assert "[torque_predictor] torque_predictor: error: torque_predictor: predictor: " \

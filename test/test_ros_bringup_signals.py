@@ -11,6 +11,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 pytestmark = [pytest.mark.ros, pytest.mark.slow]  # the suite's processes, real signals
+from process_tree import descendants, stop_tree  # noqa: E402
+
 from tmd_torque.ros.bringup import executable_path  # noqa: E402
 from tmd_torque.ros.suite import SUITE  # noqa: E402
 
@@ -59,8 +61,12 @@ class Bringup:
         deadline = time.monotonic() + UP_TIMEOUT_S
         while time.monotonic() < deadline and not self.up() and self.proc.poll() is None:
             time.sleep(0.2)
-        assert self.up(), "suite did not come up:\n" + "".join(self.lines[-40:])
+        if not self.up():  # no test to clean up after this one: stop the suite here
+            left = stop_tree(self.proc)
+            raise AssertionError("suite did not come up:\n" + "".join(self.lines[-40:])
+                                 + (f"\nstill running: {left}" if left else ""))
         self.nodes = _children(self.proc.pid)
+        self.tree = descendants(self.proc.pid)  # (pid, start time): safe against pid reuse
         assert len(self.nodes) == len(SUITE), self.nodes
 
     def _read(self):
@@ -77,12 +83,9 @@ class Bringup:
         return [p for p in self.nodes if _alive(p)]
 
     def cleanup(self):
-        for pid in self.nodes:
-            if _alive(pid):
-                os.kill(pid, signal.SIGKILL)
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.proc.wait()
+        """bringup and its nodes (taken while it ran) stopped and all gone."""
+        left = stop_tree(self.proc, known=self.tree)
+        assert not left, f"processes of bringup still running: {left}"
 
 
 @pytest.mark.parametrize("sig, background", [(signal.SIGTERM, False), (signal.SIGINT, False),

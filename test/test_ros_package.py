@@ -82,6 +82,7 @@ def test_node_starts_with_its_config_and_stops_cleanly(name):
     finally:
         if proc.poll() is None:
             proc.kill()
+        proc.wait()
 
 
 def test_setup_cfg_installs_scripts_into_lib_package():
@@ -129,9 +130,8 @@ def test_bringup_demo_lifts_the_object_through_the_suite(tmp_path):
     with the gravity ramp) lifts a YCB object of
     unknown mass, with every torque within the limits, and records the episode."""
     bag_path = tmp_path / "episode"
-    out = subprocess.run([_exe("bringup"), "--demo", "--record", str(bag_path),
-                          "--demo-args", f"--out {tmp_path}"],
-                         capture_output=True, text=True, timeout=240)
+    out = _run_tree([_exe("bringup"), "--demo", "--record", str(bag_path),
+                     "--demo-args", f"--out {tmp_path}"], timeout_s=240)
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]
     assert '"lifted": true' in out.stdout and '"torques_within_limits": true' in out.stdout
     assert (tmp_path / "grasp_lift.png").stat().st_size > 10_000
@@ -142,8 +142,8 @@ def test_bringup_demo_lifts_the_object_through_the_suite(tmp_path):
             "/gravity_ramp", "/object_pose", "/sim_bridge/scenario"} <= topics
     _check_bag_shows_the_hand_moving(bag_path)
     # replay the recorded episode against a fresh sim bridge: the same outcome
-    out = subprocess.run([_exe("replay"), str(bag_path), "--out", str(tmp_path / "r.json")],
-                         capture_output=True, text=True, timeout=180)
+    out = _run_tree([_exe("replay"), str(bag_path), "--out", str(tmp_path / "r.json")],
+                    timeout_s=180)
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]
     import json
 
@@ -151,6 +151,21 @@ def test_bringup_demo_lifts_the_object_through_the_suite(tmp_path):
     assert result["recorded"]["lifted"] and result["replayed"]["lifted"]
     assert result["set_points"] > 50
     assert abs(result["difference"]["object_rise_mm"]) < 20.0
+
+
+def _run_tree(cmd: list[str], timeout_s: float) -> subprocess.CompletedProcess:
+    """``subprocess.run(cmd, capture_output=True, text=True)``, but on the timeout (or any
+    error) the process *and every process below it* (bringup's nodes, replay's sim bridge) are
+    stopped and waited for (``process_tree.stop_tree``), not only the top one killed."""
+    from process_tree import stop_tree
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout_s)
+    finally:
+        left = stop_tree(proc)
+    assert not left, f"processes below {cmd[0]} still running: {left}"
+    return subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr)
 
 
 def _check_bag_shows_the_hand_moving(bag_path: Path) -> None:

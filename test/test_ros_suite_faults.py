@@ -92,9 +92,10 @@ def _grasp_file() -> str:
 @pytest.fixture(scope="module")
 def suite():
     rclpy.init()
-    procs = SuiteProcesses()
-    obs = SuiteObserver()
-    try:
+    procs = obs = None
+    try:  # (a failed start of the observer still stops the node processes)
+        procs = SuiteProcesses()
+        obs = SuiteObserver()
         up = obs.wait_for(lambda: obs.mode() is not None
                           and obs.clients["start_ramp"].service_is_ready()
                           and obs.clients["predict_torques"].service_is_ready()
@@ -102,8 +103,10 @@ def suite():
         assert up, "suite did not come up:\n" + procs.tail()
         yield procs, obs
     finally:
-        obs.close()
-        procs.stop()
+        if obs is not None:
+            obs.close()
+        if procs is not None:
+            procs.stop()
         rclpy.try_shutdown()
 
 
