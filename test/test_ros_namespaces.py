@@ -18,6 +18,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 from ament_index_python.packages import get_package_prefix  # noqa: E402
+from process_tree import stop_tree  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
@@ -70,7 +71,16 @@ def test_two_suites_in_two_namespaces_do_not_collide(ros, tmp_path):
                                  LATCHED)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    stop_spin = threading.Event()
+
+    def spin() -> None:
+        # stopped (and joined) before the executor and the node go: executor.shutdown() from
+        # another thread destroys its guard conditions without waiting for a spin under way
+        while not stop_spin.is_set() and ros.ok():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
     procs, lines, exited = {}, {}, {}
 
     def note_exits() -> None:
@@ -95,11 +105,12 @@ def test_two_suites_in_two_namespaces_do_not_collide(ros, tmp_path):
                                                   2.0)
         watch_until(lambda: all(p.poll() is not None for p in procs.values()), 600)
     finally:
-        for proc in procs.values():
-            if proc.poll() is None:
-                proc.kill()
+        left = [p for proc in procs.values() for p in stop_tree(proc)]  # bringups and nodes
+        stop_spin.set()
+        spinner.join(timeout=10.0)
         executor.shutdown()
         node.destroy_node()
+    assert not left, f"processes of the bringups still running: {left}"
 
     outputs = {ns: "".join(lines[ns]) for ns in procs}
     lifted = {}
