@@ -69,7 +69,7 @@ import time
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
-from tmd_torque.ros.node_main import PARENT_PID_ENV
+from tmd_torque.ros.node_main import PARENT_PID_ENV, RCLError
 from tmd_torque.ros.suite import (
     MANAGED_NODES,
     PREFIXED_FRAMES,
@@ -349,7 +349,12 @@ class Manager:
 
         self.executor.shutdown()
         self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        try:
+            rclpy.try_shutdown(context=self.context)
+        except RCLError:
+            # a signal's shutdown (an rclpy handler installed in this process shuts down every
+            # context) between try_shutdown's check and its call: the context is down, as wanted
+            pass
 
 
 def main(argv=None) -> int:
@@ -447,7 +452,9 @@ def main(argv=None) -> int:
             demo_args = shlex.split(args.demo_args)
             if namespace:
                 demo_args += ["--ros-args", "-r", f"__ns:={namespace}"]
-            status = grasp_lift_demo.main(demo_args)
+            # bringup handles the signals: without rclpy's handlers in the demo, a Ctrl-C
+            # leaves this manager's context up to deactivate the managed nodes (init_ros)
+            status = grasp_lift_demo.main(demo_args, signal_handlers=False)
             if watch.poll(grace_s=0.0):
                 print(f"bringup: the demo ran with dead processes: {watch.died}",
                       file=sys.stderr, flush=True)

@@ -321,7 +321,24 @@ class PredictorLatency:
         return latency_summary(self.new_grid, [m.compute_time_s for m in torques])
 
 
-def main(argv=None) -> int:
+def init_ros(ros_args: list[str], signal_handlers: bool = True) -> None:
+    """``rclpy.init`` of the demo's (default) context. ``signal_handlers`` false: without
+    rclpy's SIGINT/SIGTERM handlers, for a caller that handles the signals itself (bringup):
+    rclpy's handler shuts down *every* context of the process, from another thread, so under
+    bringup a Ctrl-C in the demo would also take down bringup's lifecycle manager before it
+    could deactivate the managed nodes (and land in a spin as the context goes)."""
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=["grasp_lift_demo", *ros_args],
+               signal_handler_options=None if signal_handlers else SignalHandlerOptions.NO)
+
+
+def main(argv=None, *, signal_handlers: bool = True) -> int:
+    """The demo (module docstring); returns the exit status. ``signal_handlers``: see
+    ``init_ros`` (bringup passes False). Stopped by Ctrl-C or SIGTERM with rclpy's handlers,
+    it prints its result with the error ``stopped by a signal`` and returns 1."""
+    from rclpy.executors import ExternalShutdownException
+
     parser = argparse.ArgumentParser(prog="grasp_lift_demo", description=__doc__.splitlines()[0])
     parser.add_argument("--grasp-file", default=None,
                         help=f"grasp file (default: share/tmd_torque/grasps/{DEFAULT_GRASPS})")
@@ -347,7 +364,7 @@ def main(argv=None) -> int:
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
 
-    rclpy.init(args=["grasp_lift_demo", *ros_args])
+    init_ros(ros_args, signal_handlers)
     node = rclpy.create_node("tmd_grasp_lift_demo")
     obs = Observer(node)
     latency = PredictorLatency(node)
@@ -422,11 +439,18 @@ def main(argv=None) -> int:
                 "size": [obs.grid.size_x, obs.grid.size_y, obs.grid.size_z],
                 "occupied_voxels": int(np.sum(np.asarray(obs.grid.data) < 0.0))},
         })
+    except (KeyboardInterrupt, ExternalShutdownException):
+        result["error"] = "stopped by a signal"
     except RuntimeError as err:
-        result["error"] = str(err)
+        # with the context down (rclpy's signal handler, landing in a spin: RCLError, or
+        # pybind11's RuntimeError from take_message) it is the same stop by a signal
+        result["error"] = str(err) if rclpy.ok() else "stopped by a signal"
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except RuntimeError:  # "rcl_shutdown already called": the signal's shutdown won the race
+            pass
     print(json.dumps(result, indent=2), flush=True)
     return 0 if result["ok"] else 1
 
