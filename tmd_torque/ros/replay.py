@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
+from rclpy.executors import ExternalShutdownException
 from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64MultiArray
 
@@ -40,6 +41,7 @@ from tmd_torque.ros import conversions as conv
 from tmd_torque.ros.bag import BagError, read_bag
 from tmd_torque.ros.bringup import Suite, wait_for_nodes
 from tmd_torque.ros.impedance_node import COMMANDS_QOS
+from tmd_torque.ros.node_main import RCLError
 from tmd_torque.sim.episode import EpisodeOutcome, episode_outcome
 from tmd_torque_msgs.msg import GravityRamp
 from tmd_torque_msgs.srv import LoadScenario
@@ -211,10 +213,29 @@ def main(argv=None) -> int:
             print("replay: sim_bridge did not come up", file=sys.stderr)
             return 1
         rclpy.init()
+        stopped = False
         try:
             result = replay(episode, speed=args.speed)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            stopped = True
+        except RuntimeError:
+            # rclpy's signal handler shutting the context down as a spin waits (RCLError) or
+            # takes a message (pybind11's RuntimeError): the stop by a signal
+            # (node_main.run_node's rule); with the context up, a real error (below)
+            if rclpy.ok():
+                raise
+            stopped = True
         finally:
-            rclpy.try_shutdown()
+            try:
+                rclpy.try_shutdown()
+            except RCLError:  # the signal's shutdown between try_shutdown's check and call
+                pass
+        if stopped:
+            print("replay: stopped by a signal", file=sys.stderr)
+            return 1
+    except KeyboardInterrupt:  # Ctrl-C while the sim bridge starts
+        print("replay: stopped by a signal", file=sys.stderr)
+        return 1
     except RuntimeError as err:
         print(f"replay: {err}", file=sys.stderr)
         return 1
