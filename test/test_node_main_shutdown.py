@@ -5,7 +5,10 @@ the executor takes a message, ``take_message`` raises pybind11's plain ``Runtime
 ("Unable to convert call argument '0' ...", seen on CI in the impedance_setpoint node as the
 bring-up stopped it); landing while it builds its wait set, an ``RCLError``. With the context
 down both are the clean stop (no traceback, status 0); with the context up the same error is a
-real one and must end the process with its traceback. Each case runs ``run_node`` in its own
+real one and must end the process with its traceback, unless a SIGINT came: Python's handler
+raises KeyboardInterrupt, and landing inside take_message's conversion of a message that
+reaches run_node as the same pybind11 RuntimeError, before rclpy's thread has shut the context
+down. Each case runs ``run_node`` in its own
 process with ``rclpy.spin`` replaced by one that raises the error, after shutting the context
 down or not."""
 
@@ -28,6 +31,7 @@ SCRIPT = textwrap.dedent("""
     from tmd_torque.ros.node_main import RCLError
 
     shut_first, kind = sys.argv[1] == "down", sys.argv[2]
+    sigint = sys.argv[1] == "sigint"
 
     class Probe(Node):
         def __init__(self):
@@ -39,6 +43,19 @@ SCRIPT = textwrap.dedent("""
     def spin(node):
         if shut_first:
             rclpy.shutdown()
+        if sigint:
+            # SIGINT with the context still up: rclpy's handler (whose other thread would shut
+            # the context down) taken away, Python's raises KeyboardInterrupt, which pybind11
+            # turns into its conversion error when it lands inside take_message
+            from rclpy.signals import uninstall_signal_handlers
+            import signal
+            uninstall_signal_handlers()
+            try:
+                signal.raise_signal(signal.SIGINT)
+            except KeyboardInterrupt:
+                assert rclpy.ok()
+                raise RuntimeError("Unable to convert call argument '0' to Python object")
+            raise AssertionError("no KeyboardInterrupt")
         if kind == "runtime":
             raise RuntimeError("Unable to convert call argument '0' to Python object")
         raise RCLError("the context is not valid")
@@ -49,11 +66,11 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
-def _run(shut_first: bool, kind: str) -> subprocess.CompletedProcess:
+def _run(shut_first: bool | str, kind: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, TMD_NO_PDEATHSIG="1")
-    return subprocess.run(
-        [sys.executable, "-c", SCRIPT, "down" if shut_first else "up", kind],
-        capture_output=True, text=True, timeout=120, env=env)
+    mode = shut_first if isinstance(shut_first, str) else "down" if shut_first else "up"
+    return subprocess.run([sys.executable, "-c", SCRIPT, mode, kind],
+                          capture_output=True, text=True, timeout=120, env=env)
 
 
 @pytest.mark.parametrize("kind", ["runtime", "rcl"])
@@ -72,3 +89,12 @@ def test_the_same_error_with_the_context_up_ends_the_process_with_its_traceback(
     message = "Unable to convert call argument" if kind == "runtime" else "context is not valid"
     assert message in proc.stderr, proc.stderr
     assert proc.stdout.split() == ["closed"], proc.stdout  # closed, and did not return
+
+
+def test_the_conversion_error_of_a_sigint_is_the_clean_stop_with_the_context_still_up():
+    """CI: state_publisher's traceback as bringup stopped it, with the context still up when
+    run_node looked (rclpy's shutdown thread had not run yet): the SIGINT itself decides."""
+    proc = _run("sigint", "runtime")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stdout.split() == ["closed", "returned"], proc.stdout

@@ -221,6 +221,30 @@ def _executable() -> str:
     return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "tmd_torque"
 
 
+class _StopSignals:
+    """Python's SIGINT handler (KeyboardInterrupt, as ``signal.default_int_handler``) that also
+    notes in ``received`` that the stop signal came. SIGTERM keeps its default action until
+    rclpy's handler takes it over at init (which shuts the context down and raises nothing):
+    a parent-death signal before that still ends the process at once."""
+
+    def __init__(self) -> None:
+        self.received = False
+        signal.signal(signal.SIGINT, self._on_sigint)
+
+    def _on_sigint(self, signum, frame):
+        self.received = True
+        raise KeyboardInterrupt
+
+
+def _context_goes_down(timeout_s: float = 1.0) -> bool:
+    """Whether rclpy's context is down within ``timeout_s`` (rclpy's signal handler shuts it
+    down from another thread, a moment after the signal)."""
+    deadline = time.monotonic() + timeout_s
+    while rclpy.ok() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return not rclpy.ok()
+
+
 def run_node(node_class, args=None) -> None:
     """rclpy.init, construct ``node_class()``, spin until Ctrl-C, SIGTERM or an external
     shutdown, then ``node.close()`` if the node has one (e.g. to finish a file),
@@ -234,9 +258,10 @@ def run_node(node_class, args=None) -> None:
         if parent_gone():
             return  # the bring-up died while this process started: nobody to run for
     # A process started in the background by a non-interactive shell inherits SIGINT ignored;
-    # restore Python's handler so that rclpy's (installed by init, for SIGINT and SIGTERM)
-    # chains to it and Ctrl-C / SIGINT always stops the node.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    # install Python's handler so that rclpy's (installed by init, for SIGINT and SIGTERM)
+    # chains to it and Ctrl-C / SIGINT always stops the node; it notes the signal
+    # (``_StopSignals``).
+    stop_signals = _StopSignals()
     use_project_dds_profiles()
     rclpy.init(args=args)
     node = None
@@ -251,12 +276,14 @@ def run_node(node_class, args=None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        # a signal's shutdown (rclpy's handler) landing while the executor builds its wait set
-        # reads as "context is not valid" (RCLError), and landing while it takes a message as
-        # pybind11's "Unable to convert call argument" (a plain RuntimeError from
-        # take_message): the same clean stop once the context is down; with the context still
-        # up it is an error
-        if rclpy.ok():
+        # a stop signal landing in the executor: rclpy's handler shuts the context down from
+        # another thread, which reads as "context is not valid" (RCLError) as the executor
+        # builds its wait set; and the KeyboardInterrupt that Python's SIGINT handler raises
+        # while take_message converts a message to Python reaches here as pybind11's plain
+        # RuntimeError "Unable to convert call argument", possibly before that thread has
+        # shut the context down. Either is the clean stop once SIGINT came or the context is
+        # down (a SIGTERM's shutdown, let finish for a moment); otherwise it is an error.
+        if not stop_signals.received and not _context_goes_down():
             raise
     finally:
         if node is not None:
