@@ -5,12 +5,11 @@ the executor takes a message, ``take_message`` raises pybind11's plain ``Runtime
 ("Unable to convert call argument '0' ...", seen on CI in the impedance_setpoint node as the
 bring-up stopped it); landing while it builds its wait set, an ``RCLError``. With the context
 down both are the clean stop (no traceback, status 0); with the context up the same error is a
-real one and must end the process with its traceback, unless a SIGINT came: Python's handler
-raises KeyboardInterrupt, and landing inside take_message's conversion of a message that
-reaches run_node as the same pybind11 RuntimeError, before rclpy's thread has shut the context
-down. Each case runs ``run_node`` in its own
-process with ``rclpy.spin`` replaced by one that raises the error, after shutting the context
-down or not."""
+real one and must end the process with its traceback, unless a SIGINT came (the context may
+still be up then: rclpy's thread shuts it down a moment later). Once rclpy is up a SIGINT
+raises no KeyboardInterrupt in the main thread: the context's shutdown ends the spin. Each
+case runs ``run_node`` in its own process with ``rclpy.spin`` replaced by one that raises the
+error, after shutting the context down or not, or sends the process a SIGINT."""
 
 from __future__ import annotations
 
@@ -44,18 +43,24 @@ SCRIPT = textwrap.dedent("""
         if shut_first:
             rclpy.shutdown()
         if sigint:
-            # SIGINT with the context still up: rclpy's handler (whose other thread would shut
-            # the context down) taken away, Python's raises KeyboardInterrupt, which pybind11
-            # turns into its conversion error when it lands inside take_message
-            from rclpy.signals import uninstall_signal_handlers
             import signal
-            uninstall_signal_handlers()
-            try:
+            import time
+            from rclpy.signals import uninstall_signal_handlers
+            if kind == "runtime":
+                # the conversion error with the context still up: rclpy's handler (whose other
+                # thread would shut the context down) taken away before the SIGINT
+                uninstall_signal_handlers()
                 signal.raise_signal(signal.SIGINT)
-            except KeyboardInterrupt:
                 assert rclpy.ok()
                 raise RuntimeError("Unable to convert call argument '0' to Python object")
-            raise AssertionError("no KeyboardInterrupt")
+            # a SIGINT while spinning: no KeyboardInterrupt in the spin; rclpy's handler shuts
+            # the context down, which ends the spin by itself
+            signal.raise_signal(signal.SIGINT)
+            deadline = time.monotonic() + 10.0
+            while rclpy.ok() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            print("no-interrupt" if not rclpy.ok() else "context-up", flush=True)
+            return
         if kind == "runtime":
             raise RuntimeError("Unable to convert call argument '0' to Python object")
         raise RCLError("the context is not valid")
@@ -98,3 +103,44 @@ def test_the_conversion_error_of_a_sigint_is_the_clean_stop_with_the_context_sti
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "Traceback" not in proc.stderr, proc.stderr
     assert proc.stdout.split() == ["closed", "returned"], proc.stdout
+
+
+def test_a_sigint_while_spinning_raises_nothing_and_the_context_shutdown_ends_the_spin():
+    """No KeyboardInterrupt at an arbitrary point of the main thread once rclpy is up (inside
+    take_message it became the conversion error; inside a numba compilation of the voxelizer,
+    an 'Exception ignored ... KeyboardInterrupt' traceback on a clean stop)."""
+    proc = _run("sigint", "spin")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stdout.split() == ["no-interrupt", "closed", "returned"], proc.stdout
+
+
+def test_a_callback_error_as_the_context_goes_down_is_no_internal_error(ros):
+    """A timer or subscription callback that publishes while a signal's shutdown takes the
+    context down raises "publisher's context is invalid": ``guarded`` swallows it without
+    counting an internal error (or logging one on the dead context); with the context up the
+    same error is counted."""
+    from collections import Counter
+
+    from tmd_torque.ros.node_main import RCLError, guarded
+
+    class Probe:
+        def __init__(self, node):
+            self.node, self.rejections = node, Counter()
+            self.context = node.context
+
+        def get_logger(self):
+            return self.node.get_logger()
+
+        @guarded
+        def on_tick(self):
+            raise RCLError("Failed to publish: publisher's context is invalid")
+
+    node = ros.create_node("guarded_probe")
+    probe = Probe(node)
+    probe.on_tick()
+    assert probe.rejections["internal_error"] == 1
+    node.destroy_node()
+    ros.shutdown()
+    probe.on_tick()
+    assert probe.rejections["internal_error"] == 1  # not counted: the node is stopping

@@ -161,12 +161,23 @@ def subscribe_draining(node, msg_type, topic: str, handler, qos, max_batch: int 
 
 
 def _count_internal_error(node, where: str, err: BaseException) -> str:
+    text = f"{where}: unexpected {type(err).__name__}: {err}"
+    if not _context_ok(node):
+        # the node is stopping (a signal's shutdown of the context while a callback ran: its
+        # publish raised "context is invalid"): the end of the process, no internal error
+        return text
     counter = getattr(node, "rejections", None)
     if counter is not None:
         counter["internal_error"] += 1
-    text = f"{where}: unexpected {type(err).__name__}: {err}"
     node.get_logger().error(text, throttle_duration_sec=1.0)
     return text
+
+
+def _context_ok(node) -> bool:
+    try:
+        return bool(node.context.ok())
+    except Exception:  # a node without a context: treat as up  # noqa: BLE001
+        return True
 
 
 def guarded(method):
@@ -222,18 +233,28 @@ def _executable() -> str:
 
 
 class _StopSignals:
-    """Python's SIGINT handler (KeyboardInterrupt, as ``signal.default_int_handler``) that also
-    notes in ``received`` that the stop signal came. SIGTERM keeps its default action until
-    rclpy's handler takes it over at init (which shuts the context down and raises nothing):
-    a parent-death signal before that still ends the process at once."""
+    """Python's SIGINT handler for a node process, noting in ``received`` that the signal came.
+
+    Until ``rclpy_handles`` is set (after ``rclpy.init``) it raises KeyboardInterrupt, as
+    ``signal.default_int_handler`` (an import or a start then ends at once). From then on
+    rclpy's handler, which runs first and chains to this one, shuts the context down and the
+    spin ends by itself, so this one raises nothing: a KeyboardInterrupt raised at an
+    arbitrary point of the main thread lands inside library code and prints a traceback on a
+    clean stop (inside take_message's conversion of a message it became pybind11's
+    "Unable to convert call argument" RuntimeError; inside a numba compilation, an
+    "Exception ignored ... KeyboardInterrupt" traceback). SIGTERM keeps its default action
+    until rclpy's handler takes it over at init (a parent-death signal before that still ends
+    the process)."""
 
     def __init__(self) -> None:
         self.received = False
+        self.rclpy_handles = False
         signal.signal(signal.SIGINT, self._on_sigint)
 
     def _on_sigint(self, signum, frame):
         self.received = True
-        raise KeyboardInterrupt
+        if not self.rclpy_handles:
+            raise KeyboardInterrupt
 
 
 def _context_goes_down(timeout_s: float = 1.0) -> bool:
@@ -258,12 +279,12 @@ def run_node(node_class, args=None) -> None:
         if parent_gone():
             return  # the bring-up died while this process started: nobody to run for
     # A process started in the background by a non-interactive shell inherits SIGINT ignored;
-    # install Python's handler so that rclpy's (installed by init, for SIGINT and SIGTERM)
-    # chains to it and Ctrl-C / SIGINT always stops the node; it notes the signal
-    # (``_StopSignals``).
+    # install a Python handler so that rclpy's (installed by init, for SIGINT and SIGTERM)
+    # chains to it and Ctrl-C / SIGINT always stops the node (``_StopSignals``).
     stop_signals = _StopSignals()
     use_project_dds_profiles()
     rclpy.init(args=args)
+    stop_signals.rclpy_handles = True  # rclpy's SIGINT/SIGTERM handlers are installed now
     node = None
     try:
         try:
@@ -278,11 +299,9 @@ def run_node(node_class, args=None) -> None:
     except RuntimeError:
         # a stop signal landing in the executor: rclpy's handler shuts the context down from
         # another thread, which reads as "context is not valid" (RCLError) as the executor
-        # builds its wait set; and the KeyboardInterrupt that Python's SIGINT handler raises
-        # while take_message converts a message to Python reaches here as pybind11's plain
-        # RuntimeError "Unable to convert call argument", possibly before that thread has
-        # shut the context down. Either is the clean stop once SIGINT came or the context is
-        # down (a SIGTERM's shutdown, let finish for a moment); otherwise it is an error.
+        # builds its wait set or as pybind11's plain RuntimeError "Unable to convert call
+        # argument" as it takes a message. The clean stop once a SIGINT came or the context
+        # is down (a SIGTERM's shutdown, let finish for a moment); otherwise an error.
         if not stop_signals.received and not _context_goes_down():
             raise
     finally:
