@@ -22,6 +22,9 @@ from tmd_torque.ros.suite import MANAGED_NODES  # noqa: E402
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 UP_TIMEOUT_S = 120.0  # the suite's start on two busy cores (imports, weights, the closed grasp)
+#: each lifecycle transition may take this long (bringup --wait-s): torque_predictor's configure
+#: (the network) took 50 s at a load average of 20 on two cores, past bringup's default 60 s
+TRANSITION_S = 150.0
 
 
 class Bringup:
@@ -63,14 +66,14 @@ class Bringup:
 
 
 def test_bringup_brings_the_managed_nodes_to_active_and_deactivates_them_at_the_end(ros):
-    b = Bringup()
+    b = Bringup("--wait-s", f"{TRANSITION_S:.0f}")
     node = ros.create_node("bringup_lifecycle_probe")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     lifecycle = LifecycleClient(node, lambda future, timeout_s: executor.spin_until_future_complete(
         future, timeout_sec=timeout_s))
     try:
-        up = b.wait_line("bringup: suite up", UP_TIMEOUT_S)
+        up = b.wait_line("bringup: suite up", UP_TIMEOUT_S + 2 * TRANSITION_S)
         assert up, b.text()
         assert "torque_predictor active" in up and "impedance_setpoint active" in up, up
         # started unconfigured, configured and activated by bringup, in that order
