@@ -30,6 +30,22 @@ def test_pins_the_single_publisher_and_refuses_while_a_second_one_publishes():
     assert kinds == ["info", "error", "info"]  # pinned, conflict, pinned again
 
 
+def test_a_message_received_while_unsafe_is_refused_when_taken_after_the_conflict_ended():
+    """Under load the executor takes a message late: the rogue's sample, received during the
+    conflict, taken once the rogue has gone (count 1, graph {A}: PINNED again) is refused;
+    what is received after the look that found the topic safe again is taken."""
+    pin = TopicPin("/hand_epoch")
+    pin.observe([A], 1, now_ns=100)
+    assert pin.accepts(1, received_ns=150)
+    assert pin.observe([A, B], 2, now_ns=200) and pin.state == PinState.CONFLICT
+    assert pin.observe([A], 1, now_ns=300) and pin.state == PinState.PINNED
+    assert pin.unsafe_until_ns == 300
+    assert not pin.accepts(1, received_ns=250) and pin.stale == 1 and pin.refused == 1
+    assert not pin.accepts(1, received_ns=300) and pin.stale == 2
+    assert pin.accepts(1, received_ns=301) and pin.accepts(1)  # no timestamp: as before
+    assert pin.describe()["stale"] == 2
+
+
 def test_a_writer_matched_before_the_graph_lists_it_is_a_conflict_at_once():
     pin = TopicPin("/torques")
     pin.observe([A], 1)

@@ -134,7 +134,7 @@ DRAIN_MAX = 100
 
 
 def subscribe_draining(node, msg_type, topic: str, handler, qos, max_batch: int = DRAIN_MAX,
-                       **kwargs):
+                       with_info: bool = False, **kwargs):
     """``node.create_subscription`` whose callback hands ``handler`` the message the executor
     took and then every message already waiting in the subscription's queue (up to
     ``max_batch``), taken directly from the rmw without a round trip through the executor.
@@ -143,20 +143,30 @@ def subscribe_draining(node, msg_type, topic: str, handler, qos, max_batch: int 
     microseconds here, more than deserialising and rejecting an invalid message); under a
     flood of invalid messages that overhead, not the checks, is what starves the valid inputs.
     Messages are handled one by one, in arrival order, exactly as separate callbacks would
-    (``handler`` should be ``guarded``)."""
+    (``handler`` should be ``guarded``); ``with_info``: ``handler(msg, info)`` with each
+    message's rmw info (a dict: ``received_timestamp`` and so on), as rclpy hands a callback
+    that takes two arguments."""
     holder = []
 
-    def callback(msg):
-        handler(msg)
+    def drain():
         sub = holder[0]
         for _ in range(max_batch):
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, sub.raw)
             if taken is None:
                 return
-            handler(taken[0])
+            handler(*taken) if with_info else handler(taken[0])
 
-    holder.append(node.create_subscription(msg_type, topic, callback, qos, **kwargs))
+    def callback(msg):
+        handler(msg)
+        drain()
+
+    def callback_with_info(msg, info):
+        handler(msg, info)
+        drain()
+
+    holder.append(node.create_subscription(
+        msg_type, topic, callback_with_info if with_info else callback, qos, **kwargs))
     return holder[0]
 
 

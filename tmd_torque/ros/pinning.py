@@ -29,11 +29,14 @@ Per topic, with P the graph's publisher endpoints and m the matched-writer count
                        the new GID (counted in ``repins``, a warning), PINNED
                        g not in P otherwise: FOREIGN (someone else publishes in its place)
 
-A message is taken (``TopicPin.accepts``) only in PINNED with m <= 1; every other message is
-counted in ``refused`` and dropped. CONFLICT and FOREIGN are the *unsafe* states: the node goes
-to its safe state (impedance_setpoint publishes no set-point, torque_predictor no torques,
-sim_bridge holds the last valid set-point, the voxelizer publishes no grid) and reports ERROR
-on /diagnostics (status ``"<node>: input publishers"``); it leaves it by itself when the graph
+A message is taken (``TopicPin.accepts``) only in PINNED with m <= 1, and only if DDS received
+it after the look that last found the topic safe again: a message received while a second
+publisher was matched can be taken late by a busy executor, after that publisher has gone, when
+the count and the graph show the pinned one alone. Every other message is counted in
+``refused`` and dropped. CONFLICT and FOREIGN are the *unsafe* states: the node goes to its
+safe state (impedance_setpoint publishes no set-point, torque_predictor no torques, sim_bridge
+holds the last valid set-point, the voxelizer publishes no grid) and reports ERROR on
+/diagnostics (status ``"<node>: input publishers"``); it leaves it by itself when the graph
 shows the pinned publisher alone again (the other process stopped). ``entered_unsafe`` counts
 the entries. A managed node forgets its pins at deactivation and pins afresh at activation; a
 plain node pins at the first look that shows one publisher.
@@ -58,6 +61,7 @@ the matched count, read per message, is a counter (about 1 us).
 from __future__ import annotations
 
 import enum
+import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -115,6 +119,11 @@ class TopicPin:
     entered_unsafe: int = 0
     #: re-pins to a restarted pinned node
     repins: int = 0
+    #: when (system clock, ns) the last look found the topic safe again after CONFLICT or
+    #: FOREIGN: a message received before it is refused (``accepts``)
+    unsafe_until_ns: int | None = None
+    #: messages refused for that (received while the topic was unsafe, taken after)
+    stale: int = 0
     #: one line per noteworthy change since the last ``take_events`` (for the node's log)
     events: list[tuple[str, str]] = field(default_factory=list)
 
@@ -129,9 +138,11 @@ class TopicPin:
         """Forget the pinned publisher (a managed node's deactivation): the next look pins."""
         self.pinned, self.state, self.reason = None, PinState.NO_PUBLISHER, "not pinned"
 
-    def observe(self, publishers: Sequence[Endpoint], matched: int | None = None) -> bool:
+    def observe(self, publishers: Sequence[Endpoint], matched: int | None = None,
+                now_ns: int | None = None) -> bool:
         """Apply the rule to the graph's ``publishers`` of the topic and the subscription's
-        matched-writer count ``matched`` (None: unknown); returns whether the state changed."""
+        matched-writer count ``matched`` (None: unknown) at ``now_ns`` (system clock; None:
+        unknown); returns whether the state changed."""
         pubs = tuple(publishers)
         gids = {p.gid for p in pubs}
         n = max(len(gids), matched or 0)
@@ -175,15 +186,28 @@ class TopicPin:
             self.events.append(("error", f"{self.topic}: {self.reason}"))
         elif changed and before[0] in UNSAFE_STATES and not self.unsafe:
             self.events.append(("info", f"{self.topic}: {self.reason} again ({self.state.value})"))
+            if now_ns is not None:
+                self.unsafe_until_ns = int(now_ns)
         return changed
 
-    def accepts(self, matched: int | None = None) -> bool:
+    def accepts(self, matched: int | None = None, received_ns: int | None = None) -> bool:
         """Whether a message that just arrived may be used: PINNED and at most one matched
         writer (else it is counted in ``refused``). A matched count above one while PINNED
-        means a writer the graph does not list yet: CONFLICT at once."""
+        means a writer the graph does not list yet: CONFLICT at once.
+
+        ``received_ns``: when DDS received the message (system clock; rmw's
+        ``received_timestamp``). A message received before the look that found the topic safe
+        again (``unsafe_until_ns``) is refused too (counted in ``stale``): taken late (a busy
+        executor), it may be the second publisher's, which has left in the meantime, so that
+        the count and the graph no longer show it."""
         if self.state == PinState.PINNED and matched is not None and matched > 1:
             self.observe(self.publishers, matched)
         if self.state == PinState.PINNED:
+            if received_ns and self.unsafe_until_ns is not None \
+                    and received_ns <= self.unsafe_until_ns:
+                self.stale += 1
+                self.refused += 1
+                return False
             self.accepted += 1
             return True
         self.refused += 1
@@ -197,8 +221,8 @@ class TopicPin:
         return {"state": self.state.value, "reason": self.reason,
                 "pinned": None if self.pinned is None else str(self.pinned),
                 "publishers": len(self.publishers), "accepted": self.accepted,
-                "refused": self.refused, "entered_unsafe": self.entered_unsafe,
-                "repins": self.repins}
+                "refused": self.refused, "stale": self.stale,
+                "entered_unsafe": self.entered_unsafe, "repins": self.repins}
 
 
 def status_level(pins: Iterable[TopicPin]) -> tuple[bytes, str]:
@@ -235,13 +259,13 @@ class PublisherPins:
 
         from tmd_torque.ros.node_main import subscribe_draining
 
-        def gated(msg):
-            if self.accepts(topic):
+        def gated(msg, info):  # two arguments: rclpy hands the message's info too
+            if self.accepts(topic, info):
                 handler(msg)
 
         events = SubscriptionEventCallbacks(matched=lambda _info: self.check())
         if draining:
-            sub = subscribe_draining(self.node, msg_type, topic, gated, qos,
+            sub = subscribe_draining(self.node, msg_type, topic, gated, qos, with_info=True,
                                      event_callbacks=events, **kwargs)
         else:
             sub = self.node.create_subscription(msg_type, topic, gated, qos,
@@ -270,14 +294,16 @@ class PublisherPins:
     def unsafe_reason(self) -> str:
         return "; ".join(f"{p.topic}: {p.reason}" for p in self.pins.values() if p.unsafe)
 
-    def accepts(self, topic: str) -> bool:
+    def accepts(self, topic: str, info: dict | None = None) -> bool:
+        """Whether the message just taken on ``topic`` (with its rmw ``info``) may be used."""
         if not self.enabled:
             return True
         pin = self.pins[topic]
         matched = self._subs[topic].get_publisher_count()
         if pin.pinned is None and pin.state == PinState.NO_PUBLISHER and matched >= 1:
             self.check()  # a first writer matched before the graph listed it: look now
-        ok = pin.accepts(matched)
+        received_ns = info.get("received_timestamp") if isinstance(info, dict) else None
+        ok = pin.accepts(matched, received_ns)
         if pin.events:  # the matched count showed an unlisted writer: CONFLICT now
             self._changed()
         return ok
@@ -306,7 +332,8 @@ class PublisherPins:
         for topic, pin in self.pins.items():
             try:
                 sub = self._subs[topic]
-                changed |= pin.observe(self._endpoints(topic), sub.get_publisher_count())
+                changed |= pin.observe(self._endpoints(topic), sub.get_publisher_count(),
+                                       time.time_ns())
             except Exception as err:  # a destroyed subscription or context: look next time
                 self.node.get_logger().warning(f"pin check of {topic} failed: {err}",
                                                throttle_duration_sec=5.0)

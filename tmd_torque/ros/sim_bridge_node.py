@@ -587,8 +587,8 @@ class SimBridgeNode(Node):
         for sub in self._input_subs:
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            if taken is not None:
-                sub.callback(taken[0])
+            if taken is not None:  # (message, info): the pinned callbacks take both
+                sub.callback(*taken)
 
     def _check_watchdog(self) -> None:
         now = self.now_s()
