@@ -134,7 +134,7 @@ DRAIN_MAX = 100
 
 
 def subscribe_draining(node, msg_type, topic: str, handler, qos, max_batch: int = DRAIN_MAX,
-                       **kwargs):
+                       with_info: bool = False, **kwargs):
     """``node.create_subscription`` whose callback hands ``handler`` the message the executor
     took and then every message already waiting in the subscription's queue (up to
     ``max_batch``), taken directly from the rmw without a round trip through the executor.
@@ -143,30 +143,51 @@ def subscribe_draining(node, msg_type, topic: str, handler, qos, max_batch: int 
     microseconds here, more than deserialising and rejecting an invalid message); under a
     flood of invalid messages that overhead, not the checks, is what starves the valid inputs.
     Messages are handled one by one, in arrival order, exactly as separate callbacks would
-    (``handler`` should be ``guarded``)."""
+    (``handler`` should be ``guarded``); ``with_info``: ``handler(msg, info)`` with each
+    message's rmw info (a dict: ``received_timestamp`` and so on), as rclpy hands a callback
+    that takes two arguments."""
     holder = []
 
-    def callback(msg):
-        handler(msg)
+    def drain():
         sub = holder[0]
         for _ in range(max_batch):
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, sub.raw)
             if taken is None:
                 return
-            handler(taken[0])
+            handler(*taken) if with_info else handler(taken[0])
 
-    holder.append(node.create_subscription(msg_type, topic, callback, qos, **kwargs))
+    def callback(msg):
+        handler(msg)
+        drain()
+
+    def callback_with_info(msg, info):
+        handler(msg, info)
+        drain()
+
+    holder.append(node.create_subscription(
+        msg_type, topic, callback_with_info if with_info else callback, qos, **kwargs))
     return holder[0]
 
 
 def _count_internal_error(node, where: str, err: BaseException) -> str:
+    text = f"{where}: unexpected {type(err).__name__}: {err}"
+    if not _context_ok(node):
+        # the node is stopping (a signal's shutdown of the context while a callback ran: its
+        # publish raised "context is invalid"): the end of the process, no internal error
+        return text
     counter = getattr(node, "rejections", None)
     if counter is not None:
         counter["internal_error"] += 1
-    text = f"{where}: unexpected {type(err).__name__}: {err}"
     node.get_logger().error(text, throttle_duration_sec=1.0)
     return text
+
+
+def _context_ok(node) -> bool:
+    try:
+        return bool(node.context.ok())
+    except Exception:  # a node without a context: treat as up  # noqa: BLE001
+        return True
 
 
 def guarded(method):
@@ -221,6 +242,40 @@ def _executable() -> str:
     return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "tmd_torque"
 
 
+class _StopSignals:
+    """Python's SIGINT handler for a node process, noting in ``received`` that the signal came.
+
+    Until ``rclpy_handles`` is set (after ``rclpy.init``) it raises KeyboardInterrupt, as
+    ``signal.default_int_handler`` (an import or a start then ends at once). From then on
+    rclpy's handler, which runs first and chains to this one, shuts the context down and the
+    spin ends by itself, so this one raises nothing: a KeyboardInterrupt raised at an
+    arbitrary point of the main thread lands inside library code and prints a traceback on a
+    clean stop (inside take_message's conversion of a message it became pybind11's
+    "Unable to convert call argument" RuntimeError; inside a numba compilation, an
+    "Exception ignored ... KeyboardInterrupt" traceback). SIGTERM keeps its default action
+    until rclpy's handler takes it over at init (a parent-death signal before that still ends
+    the process)."""
+
+    def __init__(self) -> None:
+        self.received = False
+        self.rclpy_handles = False
+        signal.signal(signal.SIGINT, self._on_sigint)
+
+    def _on_sigint(self, signum, frame):
+        self.received = True
+        if not self.rclpy_handles:
+            raise KeyboardInterrupt
+
+
+def _context_goes_down(timeout_s: float = 1.0) -> bool:
+    """Whether rclpy's context is down within ``timeout_s`` (rclpy's signal handler shuts it
+    down from another thread, a moment after the signal)."""
+    deadline = time.monotonic() + timeout_s
+    while rclpy.ok() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return not rclpy.ok()
+
+
 def run_node(node_class, args=None) -> None:
     """rclpy.init, construct ``node_class()``, spin until Ctrl-C, SIGTERM or an external
     shutdown, then ``node.close()`` if the node has one (e.g. to finish a file),
@@ -234,11 +289,12 @@ def run_node(node_class, args=None) -> None:
         if parent_gone():
             return  # the bring-up died while this process started: nobody to run for
     # A process started in the background by a non-interactive shell inherits SIGINT ignored;
-    # restore Python's handler so that rclpy's (installed by init, for SIGINT and SIGTERM)
-    # chains to it and Ctrl-C / SIGINT always stops the node.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    # install a Python handler so that rclpy's (installed by init, for SIGINT and SIGTERM)
+    # chains to it and Ctrl-C / SIGINT always stops the node (``_StopSignals``).
+    stop_signals = _StopSignals()
     use_project_dds_profiles()
     rclpy.init(args=args)
+    stop_signals.rclpy_handles = True  # rclpy's SIGINT/SIGTERM handlers are installed now
     node = None
     try:
         try:
@@ -251,12 +307,12 @@ def run_node(node_class, args=None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        # a signal's shutdown (rclpy's handler) landing while the executor builds its wait set
-        # reads as "context is not valid" (RCLError), and landing while it takes a message as
-        # pybind11's "Unable to convert call argument" (a plain RuntimeError from
-        # take_message): the same clean stop once the context is down; with the context still
-        # up it is an error
-        if rclpy.ok():
+        # a stop signal landing in the executor: rclpy's handler shuts the context down from
+        # another thread, which reads as "context is not valid" (RCLError) as the executor
+        # builds its wait set or as pybind11's plain RuntimeError "Unable to convert call
+        # argument" as it takes a message. The clean stop once a SIGINT came or the context
+        # is down (a SIGTERM's shutdown, let finish for a moment); otherwise an error.
+        if not stop_signals.received and not _context_goes_down():
             raise
     finally:
         if node is not None:
