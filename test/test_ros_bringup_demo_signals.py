@@ -105,6 +105,9 @@ def test_bringup_runs_the_demo_without_rclpy_signal_handlers(monkeypatch):
         def wait_for_nodes(self, names, timeout_s):
             return []
 
+        def wait_for_ready(self, ready, timeout_s, say=lambda line: None):
+            return []
+
         def close(self):
             calls["manager closed"] = True
 
