@@ -39,9 +39,15 @@ SCRIPT = textwrap.dedent("""
         def close(self):
             print("closed", flush=True)
 
+    real_spin = rclpy.spin
+
     def spin(node):
+        if kind == "real":
+            rclpy.get_global_executor()  # made before the signal, as in a node's process
         if shut_first:
             rclpy.shutdown()
+        if kind == "real":  # rclpy's own spin on a context a signal took down just before
+            return real_spin(node)
         if sigint:
             import signal
             import time
@@ -144,3 +150,28 @@ def test_a_callback_error_as_the_context_goes_down_is_no_internal_error(ros):
     ros.shutdown()
     probe.on_tick()
     assert probe.rejections["internal_error"] == 1  # not counted: the node is stopping
+
+
+def test_rclpy_spin_on_a_context_a_signal_took_down_just_before_is_the_clean_stop():
+    """CI: torque_predictor exited 1 on a SIGINT that came right after its "up" line: rclpy's
+    handler had shut the context down before ``rclpy.spin`` began, whose global executor is
+    then gone (AttributeError on None)."""
+    proc = _run(True, "real")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    # nothing propagates through run_node (rclpy itself may print an "Exception ignored" of
+    # the executor it half-builds on the dead context)
+    assert "node_main.py" not in proc.stderr, proc.stderr
+    assert proc.stdout.split() == ["closed", "returned"], proc.stdout
+
+
+def test_a_context_already_down_after_the_construction_is_not_spun():
+    """A stop signal during the node's construction: ``run_node`` closes it without spinning
+    (the patched spin would print)."""
+    script = SCRIPT.replace('node_main.rclpy.spin = spin',
+                            'node_main.rclpy.spin = lambda node: print("spun", flush=True)')
+    script = script.replace('super().__init__("node_main_shutdown_probe")',
+                            'super().__init__("node_main_shutdown_probe"); rclpy.shutdown()')
+    proc = subprocess.run([sys.executable, "-c", script, "up", "rcl"], capture_output=True,
+                          text=True, timeout=120, env=dict(os.environ, TMD_NO_PDEATHSIG="1"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.split() == ["closed", "returned"], proc.stdout

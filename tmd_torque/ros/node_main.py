@@ -303,15 +303,19 @@ def run_node(node_class, args=None) -> None:
             # a configuration error (a bad parameter, a missing file): one line, no traceback
             print(f"{_executable()}: error: {err}", file=sys.stderr)
             raise SystemExit(2) from None
-        rclpy.spin(node)
+        if rclpy.ok():  # a stop signal during the construction: nothing to spin
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RuntimeError:
+    except Exception:
         # a stop signal landing in the executor: rclpy's handler shuts the context down from
         # another thread, which reads as "context is not valid" (RCLError) as the executor
-        # builds its wait set or as pybind11's plain RuntimeError "Unable to convert call
-        # argument" as it takes a message. The clean stop once a SIGINT came or the context
-        # is down (a SIGTERM's shutdown, let finish for a moment); otherwise an error.
+        # builds its wait set, as pybind11's plain RuntimeError "Unable to convert call
+        # argument" as it takes a message, and, landing between the check above and
+        # rclpy.spin's start, as an AttributeError or TypeError on the global executor or
+        # context handle the shutdown set to None: the type depends on where it lands, so the
+        # state decides. The clean stop once a SIGINT came or the context is down (a
+        # SIGTERM's shutdown, let finish for a moment); otherwise an error.
         if not stop_signals.received and not _context_goes_down():
             raise
     finally:
